@@ -1,0 +1,535 @@
+//! The two-step control law (eq. 16-20) and the controller that runs it on
+//! each image: rectify, fit the robots' homography, compute each robot's
+//! desired point, switch between the steps with hysteresis, and saturate.
+//!
+//! Angles follow the paper: a direction `(dx, dy)` has angle
+//! `atan2(-dx, dy)` from `+y`, counter-clockwise seen from above (the
+//! rectified frame is already oriented that way, see [`crate::rectify`]).
+//! Robot kinematics (eq. 13): `x' = -v sin(phi)`, `y' = v cos(phi)`,
+//! `phi' = omega`.
+
+use std::collections::HashMap;
+use std::f64::consts::PI;
+
+use protocol::{ImageObservations, ImageSize, ObservationError, PixelPoint, RobotId, RobotObservation};
+
+use crate::error::GeometryError;
+use crate::formation::{fit_robot_homography, formation_error_percent, rms_radius, RobotHomography};
+use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
+use crate::rectify::{Orientation, Rectification, RectificationMode};
+
+/// Control gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gains {
+    /// `k_v`, 1/s: linear speed per unit of distance to the goal (step 1).
+    pub k_v: f64,
+    /// `k_w`, 1/s: angular speed per radian of heading error (both steps).
+    pub k_w: f64,
+}
+
+impl Default for Gains {
+    /// `k_v = 0.1 /s`, `k_w = 1.0 /s`: `k_w` well above `k_v` so that the
+    /// stability condition (32) holds for robots starting far from their goal
+    /// facing the wrong way.
+    fn default() -> Self {
+        Self { k_v: 0.1, k_w: 1.0 }
+    }
+}
+
+/// Velocity limits. `None` means no limit on that quantity.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Limits {
+    /// Largest |v|, rectified units per second (m/s when the size is known).
+    pub max_linear: Option<f64>,
+    /// Largest |omega|, rad/s.
+    pub max_angular: Option<f64>,
+}
+
+impl Limits {
+    /// Scales `(v, omega)` by one common factor so that both are within the
+    /// limits: the path's curvature `omega / v` is kept.
+    pub fn saturate(&self, v: f64, omega: f64) -> (f64, f64) {
+        let mut k: f64 = 1.0;
+        if let Some(m) = self.max_linear {
+            if v.abs() > m {
+                k = k.min(m / v.abs());
+            }
+        }
+        if let Some(m) = self.max_angular {
+            if omega.abs() > m {
+                k = k.min(m / omega.abs());
+            }
+        }
+        (v * k, omega * k)
+    }
+}
+
+/// When to switch from step 1 to step 2 and back, relative to the target
+/// formation's RMS radius (so the final position error scales with it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Switching {
+    /// Enter step 2 when every robot's `rho_m` is below this fraction.
+    pub enter_fraction: f64,
+    /// Go back to step 1 when some robot's `rho_m` exceeds this fraction
+    /// (larger than `enter_fraction`: the hysteresis band).
+    pub exit_fraction: f64,
+}
+
+impl Default for Switching {
+    /// Enter at 0.4% of the RMS radius, leave at 1.5%.
+    fn default() -> Self {
+        Self { enter_fraction: 0.004, exit_fraction: 0.015 }
+    }
+}
+
+/// Everything the control law is tuned by.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlConfig {
+    /// Gains.
+    pub gains: Gains,
+    /// Velocity limits.
+    pub limits: Limits,
+    /// Step switching.
+    pub switching: Switching,
+    /// The robot pair `(j, k)` whose connecting vector is the heading
+    /// reference of step 2; chosen automatically when `None` or not seen.
+    pub heading_pair: Option<(RobotId, RobotId)>,
+}
+
+/// The step of the control law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Step 1: reach the formation up to orientation (eq. 18).
+    Reach = 1,
+    /// Step 2: rotate in place to the formation's relative headings (eq. 19-20).
+    Align = 2,
+}
+
+impl Step {
+    /// 1 or 2.
+    pub fn number(self) -> u8 {
+        self as u8
+    }
+}
+
+/// Step 1 (eq. 18): `v = k_v rho_m`, `omega = k_w wrap(alpha_m - pi)`.
+pub fn step_one(rho: f64, alpha: f64, gains: &Gains) -> (f64, f64) {
+    (gains.k_v * rho, gains.k_w * wrap_angle(alpha - PI))
+}
+
+/// Step 2 (eq. 19-20): `v = 0`,
+/// `omega = -k_w wrap((phi_m - psi_rm) - (phi'_m - psi'_rm))`.
+pub fn step_two(phi: f64, psi_r: f64, target_phi: f64, target_psi_r: f64, gains: &Gains) -> (f64, f64) {
+    (0.0, -gains.k_w * wrap_angle((phi - psi_r) - (target_phi - target_psi_r)))
+}
+
+/// Why a robot got the command it got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandStatus {
+    /// Computed by the control law.
+    Active,
+    /// Not seen in the current image: stop.
+    Missing,
+    /// Seen without a heading (no front point), or in step 2 its target has
+    /// no heading: stop.
+    NoHeading,
+    /// Its point is beyond the floor's vanishing line: stop.
+    OffFloor,
+    /// The frame could not be used at all (see the error): stop.
+    Halted,
+}
+
+/// One robot's command and the law's diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotCommand {
+    /// Robot id.
+    pub id: RobotId,
+    /// Linear speed `v`, rectified units per second (m/s with a known size).
+    pub linear: f64,
+    /// Angular speed `omega`, rad/s, positive counter-clockwise seen from above.
+    pub angular: f64,
+    /// The step that produced it.
+    pub step: Step,
+    /// Why.
+    pub status: CommandStatus,
+    /// `rho_m`, distance to the desired point (NaN when not seen).
+    pub rho: f64,
+    /// `alpha_m = psi_m - phi_m`, radians (NaN without a heading).
+    pub alpha: f64,
+    /// Desired point on the floor frame (NaN when it could not be computed).
+    pub desired: RectifiedPoint,
+    /// Desired point in the current image.
+    pub desired_pixel: Option<PixelPoint>,
+}
+
+impl RobotCommand {
+    fn stop(id: RobotId, step: Step, status: CommandStatus) -> Self {
+        Self {
+            id,
+            linear: 0.0,
+            angular: 0.0,
+            step,
+            status,
+            rho: f64::NAN,
+            alpha: f64::NAN,
+            desired: RectifiedPoint::new(f64::NAN, f64::NAN),
+            desired_pixel: None,
+        }
+    }
+}
+
+/// A robot of the target image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetRobot {
+    /// Robot id.
+    pub id: RobotId,
+    /// Its point in the target's floor frame.
+    pub point: RectifiedPoint,
+    /// Its heading `phi'_m`, if the target image shows it.
+    pub heading: Option<f64>,
+}
+
+/// The target image, rectified once.
+#[derive(Debug, Clone)]
+pub struct Target {
+    robots: Vec<TargetRobot>,
+    index: HashMap<RobotId, usize>,
+    rectification: Rectification,
+    image_size: ImageSize,
+    default_pair: (usize, usize),
+}
+
+fn robot_heading(r: &RobotObservation, rect: &Rectification, centre: RectifiedPoint) -> Option<f64> {
+    let f = rect.rectify(r.front?)?;
+    let (dx, dy) = (f.x - centre.x, f.y - centre.y);
+    (dx != 0.0 || dy != 0.0).then(|| direction_angle(dx, dy))
+}
+
+impl Target {
+    /// Rectifies the target image's observations.
+    pub fn new(obs: &ImageObservations, mode: &RectificationMode) -> Result<Self, GeometryError> {
+        obs.validate()?;
+        let rectification = mode.rectify(&obs.landmarks, obs.image_size)?;
+        let mut robots = Vec::with_capacity(obs.robots.len());
+        for r in &obs.robots {
+            let point = rectification.rectify(r.pixel).ok_or(GeometryError::RobotOffFloor(r.id))?;
+            robots.push(TargetRobot { id: r.id, point, heading: robot_heading(r, &rectification, point) });
+        }
+        let points: Vec<RectifiedPoint> = robots.iter().map(|r| r.point).collect();
+        if points.len() >= 2 && !(rms_radius(&points) > 0.0) {
+            return Err(GeometryError::DegenerateTarget);
+        }
+        let index = robots.iter().enumerate().map(|(i, r)| (r.id, i)).collect();
+        // Step 2's default reference pair: far apart for a well-defined angle.
+        let far_from = |p: RectifiedPoint| {
+            points
+                .iter()
+                .enumerate()
+                .fold((0, -1.0), |(bi, bd), (i, q)| if q.distance(p) > bd { (i, q.distance(p)) } else { (bi, bd) })
+                .0
+        };
+        let default_pair = if points.len() >= 2 {
+            let c = RectifiedPoint::new(
+                points.iter().map(|p| p.x).sum::<f64>() / points.len() as f64,
+                points.iter().map(|p| p.y).sum::<f64>() / points.len() as f64,
+            );
+            let j = far_from(c);
+            (j, far_from(points[j]))
+        } else {
+            (0, 0)
+        };
+        Ok(Self { robots, index, rectification, image_size: obs.image_size, default_pair })
+    }
+
+    /// The target robots, in the order of the target observations.
+    pub fn robots(&self) -> &[TargetRobot] {
+        &self.robots
+    }
+
+    /// The target image's rectification.
+    pub fn rectification(&self) -> &Rectification {
+        &self.rectification
+    }
+
+    /// The target image's size.
+    pub fn image_size(&self) -> ImageSize {
+        self.image_size
+    }
+
+    /// RMS radius of the whole target formation, floor units.
+    pub fn rms_radius(&self) -> f64 {
+        let pts: Vec<RectifiedPoint> = self.robots.iter().map(|r| r.point).collect();
+        rms_radius(&pts)
+    }
+}
+
+/// What one controller update produced.
+#[derive(Debug, Clone, Default)]
+pub struct ControlOutput {
+    /// The step in force after this update.
+    pub step: Option<Step>,
+    /// The robots' homography (None when the frame was unusable).
+    pub homography: Option<RobotHomography>,
+    /// The target homography `H^d` of eq. (12).
+    pub target_homography: Option<SimilarityHomography>,
+    /// One command per target robot, in target order.
+    pub commands: Vec<RobotCommand>,
+    /// Robots seen in the current image but absent from the target: ignored.
+    pub unknown: Vec<RobotId>,
+    /// Orientation of the current image.
+    pub orientation: Option<Orientation>,
+    /// RMS formation error over the common robots, percent of their target
+    /// RMS radius.
+    pub formation_error_percent: f64,
+    /// The reference pair used in step 2, when it ran.
+    pub heading_pair: Option<(RobotId, RobotId)>,
+}
+
+/// The controller: the target, the step state and reusable buffers.
+#[derive(Debug, Clone)]
+pub struct FormationController {
+    config: ControlConfig,
+    mode: RectificationMode,
+    target: Target,
+    step: Step,
+    output: ControlOutput,
+    // Per update, for the common robots, in target order.
+    current: Vec<RectifiedPoint>,
+    targets: Vec<RectifiedPoint>,
+    desired: Vec<RectifiedPoint>,
+    // Per target robot: where it is in the current observations, or usize::MAX.
+    seen: Vec<usize>,
+    seen_point: Vec<RectifiedPoint>,
+    seen_heading: Vec<Option<f64>>,
+    seen_status: Vec<CommandStatus>,
+}
+
+const NOT_SEEN: usize = usize::MAX;
+
+impl FormationController {
+    /// A controller for `target`, starting in step 1.
+    pub fn new(config: ControlConfig, mode: RectificationMode, target: Target) -> Self {
+        let n = target.robots.len();
+        Self {
+            config,
+            mode,
+            step: Step::Reach,
+            output: ControlOutput { commands: Vec::with_capacity(n), ..ControlOutput::default() },
+            current: Vec::with_capacity(n),
+            targets: Vec::with_capacity(n),
+            desired: Vec::with_capacity(n),
+            seen: vec![NOT_SEEN; n],
+            seen_point: vec![RectifiedPoint::default(); n],
+            seen_heading: vec![None; n],
+            seen_status: vec![CommandStatus::Missing; n],
+            target,
+        }
+    }
+
+    /// The step in force.
+    pub fn step(&self) -> Step {
+        self.step
+    }
+
+    /// The target.
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControlConfig {
+        &self.config
+    }
+
+    /// Replaces the target (e.g. a new target published at run time); the
+    /// law restarts in step 1.
+    pub fn set_target(&mut self, target: Target) {
+        *self = Self::new(self.config, self.mode, target);
+    }
+
+    /// The last output.
+    pub fn output(&self) -> &ControlOutput {
+        &self.output
+    }
+
+    /// Current and desired floor points of the common robots of the last
+    /// successful update, paired by index.
+    pub fn current_and_desired(&self) -> (&[RectifiedPoint], &[RectifiedPoint]) {
+        (&self.current, &self.desired)
+    }
+
+    /// The paper's inter-robot distance error of the last update, percent.
+    /// O(N^2): for reports.
+    pub fn distance_error_percent(&self) -> f64 {
+        crate::formation::distance_error_percent(&self.current, &self.desired)
+    }
+
+    fn halt(&mut self, err: GeometryError) -> GeometryError {
+        let out = &mut self.output;
+        out.commands.clear();
+        for r in &self.target.robots {
+            out.commands.push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted));
+        }
+        out.homography = None;
+        out.target_homography = None;
+        out.formation_error_percent = f64::NAN;
+        out.heading_pair = None;
+        out.step = Some(self.step);
+        self.current.clear();
+        self.desired.clear();
+        err
+    }
+
+    /// Runs the law on one current image. On error the output holds a stop
+    /// for every target robot (fewer than two common robots stops everyone).
+    /// O(N) and, once the buffers have grown to the target's size, free of
+    /// allocation.
+    pub fn update(&mut self, obs: &ImageObservations) -> Result<&ControlOutput, GeometryError> {
+        match self.update_inner(obs) {
+            Ok(()) => Ok(&self.output),
+            Err(e) => Err(self.halt(e)),
+        }
+    }
+
+    fn update_inner(&mut self, obs: &ImageObservations) -> Result<(), GeometryError> {
+        if obs.image_size.width == 0 || obs.image_size.height == 0 {
+            return Err(ObservationError::EmptyImage { width: obs.image_size.width, height: obs.image_size.height }.into());
+        }
+        let rect = self.mode.rectify(&obs.landmarks, obs.image_size)?;
+        self.output.orientation = Some(rect.orientation());
+        self.output.unknown.clear();
+        self.seen.iter_mut().for_each(|s| *s = NOT_SEEN);
+
+        // Match current robots to target robots and rectify them.
+        for (k, r) in obs.robots.iter().enumerate() {
+            if !r.pixel.is_finite() || !r.front.is_none_or(|f| f.is_finite()) {
+                return Err(ObservationError::NonFinite { what: format!("robot {} point", r.id) }.into());
+            }
+            let Some(&i) = self.target.index.get(&r.id) else {
+                self.output.unknown.push(r.id);
+                continue;
+            };
+            if self.seen[i] != NOT_SEEN {
+                return Err(ObservationError::DuplicateRobot(r.id).into());
+            }
+            self.seen[i] = k;
+            match rect.rectify(r.pixel) {
+                Some(p) => {
+                    self.seen_point[i] = p;
+                    self.seen_heading[i] = robot_heading(r, &rect, p);
+                    self.seen_status[i] = CommandStatus::Active;
+                }
+                None => self.seen_status[i] = CommandStatus::OffFloor,
+            }
+        }
+
+        self.current.clear();
+        self.targets.clear();
+        for (i, t) in self.target.robots.iter().enumerate() {
+            if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
+                self.current.push(self.seen_point[i]);
+                self.targets.push(t.point);
+            }
+        }
+        let fit = fit_robot_homography(&self.current, &self.targets)?;
+        self.desired.clear();
+        let mut max_rho: f64 = 0.0;
+        for (p, t) in self.current.iter().zip(&self.targets) {
+            let d = fit.desired_point(*t);
+            max_rho = max_rho.max(p.distance(d));
+            self.desired.push(d);
+        }
+        let radius = rms_radius(&self.targets);
+
+        // Step switching with hysteresis.
+        let sw = self.config.switching;
+        self.step = match self.step {
+            Step::Reach if max_rho < sw.enter_fraction * radius => Step::Align,
+            Step::Align if max_rho > sw.exit_fraction * radius => Step::Reach,
+            s => s,
+        };
+
+        // Step 2's reference pair among the common robots with headings.
+        let pair = match self.step {
+            Step::Align => self.reference_pair(),
+            Step::Reach => None,
+        };
+        let psi = pair.map(|(j, k)| {
+            let (a, b) = (self.seen_point[j], self.seen_point[k]);
+            let (ta, tb) = (self.target.robots[j].point, self.target.robots[k].point);
+            (direction_angle(b.x - a.x, b.y - a.y), direction_angle(tb.x - ta.x, tb.y - ta.y))
+        });
+
+        let gains = self.config.gains;
+        let limits = self.config.limits;
+        let step = self.step;
+        let out = &mut self.output;
+        out.commands.clear();
+        let mut common = 0;
+        for (i, t) in self.target.robots.iter().enumerate() {
+            if self.seen[i] == NOT_SEEN {
+                out.commands.push(RobotCommand::stop(t.id, step, CommandStatus::Missing));
+                continue;
+            }
+            if self.seen_status[i] != CommandStatus::Active {
+                out.commands.push(RobotCommand::stop(t.id, step, self.seen_status[i]));
+                continue;
+            }
+            let p = self.seen_point[i];
+            let d = self.desired[common];
+            common += 1;
+            let rho = p.distance(d);
+            let psi_m = direction_angle(p.x - d.x, p.y - d.y);
+            let desired_pixel = rect.to_pixel(d);
+            let mut cmd = RobotCommand::stop(t.id, step, CommandStatus::NoHeading);
+            cmd.rho = rho;
+            cmd.desired = d;
+            cmd.desired_pixel = desired_pixel;
+            if let Some(phi) = self.seen_heading[i] {
+                let alpha = wrap_angle(psi_m - phi);
+                cmd.alpha = alpha;
+                let law = match (step, psi, t.heading) {
+                    (Step::Reach, _, _) => Some(step_one(rho, alpha, &gains)),
+                    (Step::Align, Some((psi_r, psi_rt)), Some(phi_t)) => {
+                        Some(step_two(phi, psi_r, phi_t, psi_rt, &gains))
+                    }
+                    (Step::Align, _, _) => None,
+                };
+                if let Some((v, w)) = law {
+                    let (v, w) = limits.saturate(v, w);
+                    cmd.linear = v;
+                    cmd.angular = w;
+                    cmd.status = CommandStatus::Active;
+                }
+            }
+            out.commands.push(cmd);
+        }
+        out.step = Some(step);
+        out.homography = Some(fit);
+        out.target_homography = Some(fit.target_homography());
+        out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
+        out.heading_pair = pair.map(|(j, k)| (self.target.robots[j].id, self.target.robots[k].id));
+        Ok(())
+    }
+
+    /// Target indices of step 2's reference pair: the configured pair, else
+    /// the target's far-apart default pair, else the first two usable robots.
+    fn reference_pair(&self) -> Option<(usize, usize)> {
+        let usable = |i: usize| {
+            self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active
+        };
+        if let Some((a, b)) = self.config.heading_pair {
+            if let (Some(&j), Some(&k)) = (self.target.index.get(&a), self.target.index.get(&b)) {
+                if usable(j) && usable(k) && j != k {
+                    return Some((j, k));
+                }
+            }
+        }
+        let (j, k) = self.target.default_pair;
+        if j != k && usable(j) && usable(k) {
+            return Some((j, k));
+        }
+        let mut it = (0..self.target.robots.len()).filter(|&i| usable(i));
+        Some((it.next()?, it.next()?))
+    }
+}

@@ -1,0 +1,14 @@
+//! The controller: the paper's homography-based formation control as a pure
+//! library (no I/O, no clock reads), plus the offline `solve` command's file
+//! handling.
+//!
+//! Pipeline per image: [`rectify`] the pixel points onto the floor frame,
+//! fit the robots' homography ([`formation`]), derive the target homography
+//! and each robot's desired point, and apply the two-step control law
+//! ([`control`]).
+
+pub mod error;
+pub mod geometry;
+pub mod rectify;
+pub mod control;
+pub mod formation;
