@@ -1,0 +1,255 @@
+//! The two-step control law: unit cases, a single unicycle from many starts,
+//! and whole formations driven through a fixed tilted camera.
+
+mod common;
+
+use std::f64::consts::PI;
+
+use common::{observe, Pinhole, LANDMARKS};
+use controller_node::control::{
+    step_one, step_two, CommandStatus, ControlConfig, FormationController, Gains, Limits, Step, Target,
+};
+use controller_node::error::GeometryError;
+use controller_node::geometry::{direction_angle, wrap_angle};
+use controller_node::rectify::{RectangleLayout, RectangleMethod, RectificationMode};
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const SIDE: f64 = 0.8;
+
+fn mode(method: RectangleMethod) -> RectificationMode {
+    RectificationMode::Rectangle { layout: RectangleLayout { ids: LANDMARKS, width: SIDE, height: SIDE }, method }
+}
+
+/// Exact unicycle motion (eq. 13) over `dt` with constant `(v, omega)`.
+fn integrate(pose: &mut (f64, f64, f64), v: f64, w: f64, dt: f64) {
+    let (x, y, phi) = *pose;
+    if w.abs() < 1e-12 {
+        *pose = (x - v * dt * phi.sin(), y + v * dt * phi.cos(), phi);
+    } else {
+        let phi2 = phi + w * dt;
+        // x' = -v sin(phi), y' = v cos(phi) integrated in closed form.
+        *pose = (x + v / w * (phi2.cos() - phi.cos()), y + v / w * (phi2.sin() - phi.sin()), phi2);
+    }
+}
+
+#[test]
+fn law_is_zero_at_the_goal_and_straight_when_facing_it() {
+    let g = Gains::default();
+    assert_eq!(step_one(0.0, PI, &g), (0.0, 0.0));
+    // Robot at (0, -1) heading +y (phi = 0) with its goal at the origin:
+    // psi = angle of (robot - goal) = (0, -1) -> pi, alpha = pi.
+    let psi = direction_angle(0.0, -1.0);
+    let (v, w) = step_one(1.0, wrap_angle(psi - 0.0), &g);
+    assert!(v > 0.0);
+    assert!(w.abs() < 1e-12, "omega = {w}");
+    // Goal to the robot's left: it must turn left (omega > 0). Robot at the
+    // origin heading +y, goal at (-1, 0): psi = angle of (1, 0) = -pi/2,
+    // alpha = -pi/2, alpha - pi wraps to pi/2.
+    let (_, w) = step_one(1.0, wrap_angle(direction_angle(1.0, 0.0)), &g);
+    assert!((w - g.k_w * PI / 2.0).abs() < 1e-12);
+    assert_eq!(step_two(0.3, 0.1, 0.5, 0.3, &g), (0.0, 0.0));
+    let (v, w) = step_two(0.4, 0.0, 0.0, 0.0, &g);
+    assert_eq!(v, 0.0);
+    assert!((w + g.k_w * 0.4).abs() < 1e-12);
+}
+
+#[test]
+fn saturation_keeps_curvature() {
+    let l = Limits { max_linear: Some(0.03), max_angular: Some(0.5) };
+    let (v, w) = l.saturate(0.06, 0.4);
+    assert!((v - 0.03).abs() < 1e-15 && (w - 0.2).abs() < 1e-15);
+    let (v, w) = l.saturate(0.01, -2.0);
+    assert!((w + 0.5).abs() < 1e-15 && (v - 0.0025).abs() < 1e-15);
+    assert_eq!(Limits::default().saturate(5.0, 9.0), (5.0, 9.0));
+}
+
+/// One unicycle driven by step 1 toward a fixed goal from 100 random seeded
+/// starts reaches within 1% of its initial distance.
+#[test]
+fn single_unicycle_converges_from_random_starts() {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let g = Gains::default();
+    let dt = 0.01;
+    for trial in 0..100 {
+        let mut pose: (f64, f64, f64) = (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-PI..PI));
+        let d0 = pose.0.hypot(pose.1);
+        let mut reached = false;
+        for _ in 0..20_000 {
+            let rho = pose.0.hypot(pose.1);
+            if rho < 0.01 * d0 {
+                reached = true;
+                break;
+            }
+            let alpha = wrap_angle(direction_angle(pose.0, pose.1) - pose.2);
+            let (v, w) = step_one(rho, alpha, &g);
+            integrate(&mut pose, v, w, dt);
+        }
+        assert!(reached, "trial {trial}: ended at {pose:?} from distance {d0}");
+    }
+}
+
+fn shape(points: &[(f64, f64)], centre: (f64, f64), heading: f64) -> Vec<(u32, f64, f64, f64)> {
+    points.iter().enumerate().map(|(i, &(x, y))| (i as u32 + 1, centre.0 + x, centre.1 + y, heading)).collect()
+}
+
+/// Ground truth error: RMS distance after the best rigid alignment of the
+/// final floor positions onto the target shape, percent of its RMS radius.
+fn rigid_error_percent(current: &[(f64, f64)], target: &[(f64, f64)]) -> f64 {
+    let n = current.len() as f64;
+    let c = current.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let t = target.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (p, q) in current.iter().zip(target) {
+        let (px, py, qx, qy) = (p.0 - c.0, p.1 - c.1, q.0 - t.0, q.1 - t.1);
+        dot += qx * px + qy * py;
+        cross += qx * py - qy * px;
+    }
+    let phi = cross.atan2(dot);
+    let (mut err, mut rad) = (0.0, 0.0);
+    for (p, q) in current.iter().zip(target) {
+        let (qx, qy) = (q.0 - t.0, q.1 - t.1);
+        let (rx, ry) = (phi.cos() * qx - phi.sin() * qy, phi.sin() * qx + phi.cos() * qy);
+        err += (p.0 - c.0 - rx).powi(2) + (p.1 - c.1 - ry).powi(2);
+        rad += qx * qx + qy * qy;
+    }
+    100.0 * (err / rad).sqrt()
+}
+
+struct Outcome {
+    error_percent: f64,
+    heading_spread: f64,
+    step: Step,
+    controller_error: f64,
+}
+
+/// Drives robots to the target through a fixed tilted camera in a plain loop:
+/// true poses -> camera -> controller -> exact unicycle motion.
+fn drive(
+    target_cam: &Pinhole,
+    cam: &Pinhole,
+    target: &[(u32, f64, f64, f64)],
+    start: &[(u32, f64, f64, f64)],
+    method: RectangleMethod,
+    seconds: f64,
+) -> Outcome {
+    let mode = mode(method);
+    let target_obs = observe(target_cam, target, SIDE, SIDE);
+    let tgt = Target::new(&target_obs, &mode).expect("target rectifies");
+    let config = ControlConfig {
+        limits: Limits { max_linear: Some(0.03), max_angular: Some(1.0) },
+        ..ControlConfig::default()
+    };
+    let mut ctl = FormationController::new(config, mode, tgt);
+    let mut poses: Vec<(f64, f64, f64)> = start.iter().map(|r| (r.1, r.2, r.3)).collect();
+    let dt = 0.1;
+    for _ in 0..(seconds / dt) as usize {
+        let robots: Vec<_> = start.iter().zip(&poses).map(|(r, p)| (r.0, p.0, p.1, p.2)).collect();
+        let out = ctl.update(&observe(cam, &robots, SIDE, SIDE)).expect("frame usable");
+        let cmds: Vec<_> = out.commands.iter().map(|c| (c.linear, c.angular)).collect();
+        for (p, (v, w)) in poses.iter_mut().zip(cmds) {
+            integrate(p, v, w, dt);
+        }
+    }
+    let robots: Vec<_> = start.iter().zip(&poses).map(|(r, p)| (r.0, p.0, p.1, p.2)).collect();
+    let controller_error = ctl.update(&observe(cam, &robots, SIDE, SIDE)).expect("frame usable").formation_error_percent;
+    let current: Vec<_> = poses.iter().map(|p| (p.0, p.1)).collect();
+    let want: Vec<_> = target.iter().map(|t| (t.1, t.2)).collect();
+    // Relative headings: phi_i - phi'_i must be the same for all robots.
+    let rel: Vec<f64> = poses.iter().zip(target).map(|(p, t)| wrap_angle(p.2 - t.3)).collect();
+    let spread = rel.iter().map(|r| wrap_angle(r - rel[0]).abs()).fold(0.0, f64::max);
+    let error_percent = rigid_error_percent(&current, &want);
+    eprintln!("final formation error {error_percent:.4}% (controller {controller_error:.4}%), heading spread {spread:.2e} rad");
+    Outcome {
+        error_percent,
+        heading_spread: spread,
+        step: ctl.step(),
+        controller_error,
+    }
+}
+
+fn random_start(rng: &mut ChaCha8Rng, n: usize) -> Vec<(u32, f64, f64, f64)> {
+    let mut out: Vec<(u32, f64, f64, f64)> = Vec::new();
+    while out.len() < n {
+        let (x, y) = (rng.random_range(0.1..0.7), rng.random_range(0.1..0.7));
+        if out.iter().all(|r| (r.1 - x).hypot(r.2 - y) > 0.15) {
+            out.push((out.len() as u32 + 1, x, y, rng.random_range(-PI..PI)));
+        }
+    }
+    out
+}
+
+/// 4 robots to a square through a fixed tilted camera (target image from
+/// another camera): below 0.5% formation error, relative headings aligned.
+#[test]
+fn four_robots_reach_a_square_through_a_tilted_camera() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let square = [(-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)];
+    let target = shape(&square, (0.4, 0.4), 0.0);
+    let target_cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.5, 0.2, 0.0, 0.0, 8.0);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.35, 0.0), 2.0, 50f64.to_radians(), 0.7, 0.3, 6.0);
+    for method in [RectangleMethod::FourPoint, RectangleMethod::Stratified] {
+        let start = random_start(&mut rng, 4);
+        let out = drive(&target_cam, &cam, &target, &start, method, 200.0);
+        assert!(out.error_percent < 0.5, "{method:?}: {}%", out.error_percent);
+        assert!((out.controller_error - out.error_percent).abs() < 0.05, "{} vs {}", out.controller_error, out.error_percent);
+        assert_eq!(out.step, Step::Align);
+        assert!(out.heading_spread < 1e-3, "heading spread {}", out.heading_spread);
+    }
+}
+
+/// 6 robots to a triangle through a fixed tilted, mirrored camera.
+#[test]
+fn six_robots_reach_a_triangle_through_a_mirrored_tilted_camera() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let h = 0.3 * 3f64.sqrt() / 2.0;
+    let tri = [(-0.15, 0.0), (0.0, 0.0), (0.15, 0.0), (-0.075, h / 2.0), (0.075, h / 2.0), (0.0, h)];
+    let target = shape(&tri, (0.4, 0.3), 0.5);
+    let target_cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 3.0, 0.4, 2.0, -0.5, 10.0);
+    let mut cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 1.8, 45f64.to_radians(), -1.0, 0.5, 5.0);
+    cam.mirrored = true;
+    let start = random_start(&mut rng, 6);
+    let out = drive(&target_cam, &cam, &target, &start, RectangleMethod::FourPoint, 250.0);
+    assert!(out.error_percent < 0.5, "{}%", out.error_percent);
+    assert_eq!(out.step, Step::Align);
+    assert!(out.heading_spread < 1e-3, "heading spread {}", out.heading_spread);
+}
+
+/// Step 2 alone: robots already in formation with random headings end with
+/// the target's relative headings.
+#[test]
+fn step_two_aligns_relative_headings() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let square = [(-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)];
+    let target = shape(&square, (0.4, 0.4), 1.0);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.6, 0.2, 0.1, 6.0);
+    let start: Vec<_> = target.iter().map(|t| (t.0, t.1, t.2, rng.random_range(-PI..PI))).collect();
+    let out = drive(&cam, &cam, &target, &start, RectangleMethod::FourPoint, 30.0);
+    assert_eq!(out.step, Step::Align);
+    assert!(out.heading_spread < 1e-4, "{}", out.heading_spread);
+    assert!(out.error_percent < 1e-6);
+}
+
+#[test]
+fn missing_unknown_and_too_few_robots() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let target = shape(&[(-0.1, 0.0), (0.1, 0.0), (0.0, 0.1)], (0.4, 0.4), 0.0);
+    let tgt = Target::new(&observe(&cam, &target, SIDE, SIDE), &m).expect("target");
+    let mut ctl = FormationController::new(ControlConfig::default(), m, tgt);
+    // Robot 3 missing, robot 9 unknown.
+    let current = [(1, 0.2, 0.2, 0.0), (2, 0.5, 0.3, 1.0), (9, 0.6, 0.6, 0.0)];
+    let out = ctl.update(&observe(&cam, &current, SIDE, SIDE)).expect("two common robots suffice");
+    assert_eq!(out.unknown, vec![9]);
+    assert_eq!(out.commands.len(), 3);
+    assert_eq!(out.commands[2].status, CommandStatus::Missing);
+    assert_eq!((out.commands[2].linear, out.commands[2].angular), (0.0, 0.0));
+    assert_eq!(out.commands[0].status, CommandStatus::Active);
+    assert!(out.commands[0].linear > 0.0);
+    // Only one common robot: an error, and everyone stopped.
+    let err = ctl.update(&observe(&cam, &current[..1], SIDE, SIDE)).expect_err("one robot");
+    assert_eq!(err, GeometryError::TooFewCommonRobots { found: 1 });
+    assert!(ctl.output().commands.iter().all(|c| c.linear == 0.0 && c.angular == 0.0));
+    assert!(ctl.output().commands.iter().all(|c| c.status == CommandStatus::Halted));
+}
