@@ -1,1 +1,94 @@
-fn main() {}
+//! One full controller step (rectify the landmarks and every robot, fit the
+//! robots' homography, the target homography, desired points and commands)
+//! for N = 4 to 16384 robots seen through a fixed tilted camera.
+
+use std::hint::black_box;
+
+use controller_node::control::{ControlConfig, FormationController, Target};
+use controller_node::rectify::{RectangleLayout, RectangleMethod, RectificationMode};
+use criterion::{criterion_main, BenchmarkId, Criterion, Throughput};
+use nalgebra::Matrix3;
+use protocol::{ImageObservations, ImageSize, LandmarkObservation, PixelPoint, RobotObservation};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A floor-to-image homography of a tilted camera (from a pinhole model).
+fn camera() -> Matrix3<f64> {
+    Matrix3::new(900.0, -250.0, 400.0, 120.0, 500.0, 300.0, 0.05, 0.35, 1.0)
+}
+
+fn project(h: &Matrix3<f64>, x: f64, y: f64) -> PixelPoint {
+    let p = h * nalgebra::Vector3::new(x, y, 1.0);
+    PixelPoint::new(p.x / p.z, p.y / p.z)
+}
+
+fn observations(h: &Matrix3<f64>, rng: &mut ChaCha8Rng, n: usize) -> ImageObservations {
+    let robots = (0..n as u32)
+        .map(|id| {
+            let (x, y, phi) = (
+                rng.random_range(0.0..1.0),
+                rng.random_range(0.0..1.0),
+                rng.random_range(-3.0..3.0f64),
+            );
+            RobotObservation {
+                id,
+                pixel: project(h, x, y),
+                front: Some(project(h, x - 0.01 * phi.sin(), y + 0.01 * phi.cos())),
+            }
+        })
+        .collect();
+    let corners = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)];
+    let landmarks = corners
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| LandmarkObservation {
+            id: 100 + i as u32,
+            pixel: project(h, x, y),
+        })
+        .collect();
+    ImageObservations {
+        image_size: ImageSize::new(1280, 960),
+        robots,
+        landmarks,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let h = camera();
+    let mut group = c.benchmark_group("controller_step");
+    for method in [RectangleMethod::FourPoint, RectangleMethod::Stratified] {
+        let mode = RectificationMode::Rectangle {
+            layout: RectangleLayout {
+                ids: [100, 101, 102, 103],
+                width: 1.0,
+                height: 1.0,
+            },
+            method,
+        };
+        for n in [4usize, 64, 1024, 16384] {
+            let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+            let target = Target::new(&observations(&h, &mut rng, n), &mode).expect("target");
+            let current = observations(&h, &mut rng, n);
+            let mut ctl = FormationController::new(ControlConfig::default(), mode, target);
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_with_input(
+                BenchmarkId::new(format!("{method:?}"), n),
+                &current,
+                |b, obs| {
+                    b.iter(|| {
+                        let out = ctl.update(black_box(obs)).expect("usable");
+                        black_box(out.commands.len());
+                    })
+                },
+            );
+        }
+    }
+    group.finish();
+}
+
+#[allow(missing_docs)]
+mod group {
+    criterion::criterion_group!(benches, super::bench);
+}
+use group::benches;
+criterion_main!(benches);

@@ -11,10 +11,14 @@
 use std::collections::HashMap;
 use std::f64::consts::PI;
 
-use protocol::{ImageObservations, ImageSize, ObservationError, PixelPoint, RobotId, RobotObservation};
+use protocol::{
+    ImageObservations, ImageSize, ObservationError, PixelPoint, RobotId, RobotObservation,
+};
 
 use crate::error::GeometryError;
-use crate::formation::{fit_robot_homography, formation_error_percent, rms_radius, RobotHomography};
+use crate::formation::{
+    fit_robot_homography, formation_error_percent, rms_radius, RobotHomography,
+};
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 
@@ -78,7 +82,10 @@ pub struct Switching {
 impl Default for Switching {
     /// Enter at 0.4% of the RMS radius, leave at 1.5%.
     fn default() -> Self {
-        Self { enter_fraction: 0.004, exit_fraction: 0.015 }
+        Self {
+            enter_fraction: 0.004,
+            exit_fraction: 0.015,
+        }
     }
 }
 
@@ -119,8 +126,17 @@ pub fn step_one(rho: f64, alpha: f64, gains: &Gains) -> (f64, f64) {
 
 /// Step 2 (eq. 19-20): `v = 0`,
 /// `omega = -k_w wrap((phi_m - psi_rm) - (phi'_m - psi'_rm))`.
-pub fn step_two(phi: f64, psi_r: f64, target_phi: f64, target_psi_r: f64, gains: &Gains) -> (f64, f64) {
-    (0.0, -gains.k_w * wrap_angle((phi - psi_r) - (target_phi - target_psi_r)))
+pub fn step_two(
+    phi: f64,
+    psi_r: f64,
+    target_phi: f64,
+    target_psi_r: f64,
+    gains: &Gains,
+) -> (f64, f64) {
+    (
+        0.0,
+        -gains.k_w * wrap_angle((phi - psi_r) - (target_phi - target_psi_r)),
+    )
 }
 
 /// Why a robot got the command it got.
@@ -199,7 +215,11 @@ pub struct Target {
     default_pair: (usize, usize),
 }
 
-fn robot_heading(r: &RobotObservation, rect: &Rectification, centre: RectifiedPoint) -> Option<f64> {
+fn robot_heading(
+    r: &RobotObservation,
+    rect: &Rectification,
+    centre: RectifiedPoint,
+) -> Option<f64> {
     let f = rect.rectify(r.front?)?;
     let (dx, dy) = (f.x - centre.x, f.y - centre.y);
     (dx != 0.0 || dy != 0.0).then(|| direction_angle(dx, dy))
@@ -212,8 +232,14 @@ impl Target {
         let rectification = mode.rectify(&obs.landmarks, obs.image_size)?;
         let mut robots = Vec::with_capacity(obs.robots.len());
         for r in &obs.robots {
-            let point = rectification.rectify(r.pixel).ok_or(GeometryError::RobotOffFloor(r.id))?;
-            robots.push(TargetRobot { id: r.id, point, heading: robot_heading(r, &rectification, point) });
+            let point = rectification
+                .rectify(r.pixel)
+                .ok_or(GeometryError::RobotOffFloor(r.id))?;
+            robots.push(TargetRobot {
+                id: r.id,
+                point,
+                heading: robot_heading(r, &rectification, point),
+            });
         }
         let points: Vec<RectifiedPoint> = robots.iter().map(|r| r.point).collect();
         if points.len() >= 2 && !(rms_radius(&points) > 0.0) {
@@ -225,7 +251,13 @@ impl Target {
             points
                 .iter()
                 .enumerate()
-                .fold((0, -1.0), |(bi, bd), (i, q)| if q.distance(p) > bd { (i, q.distance(p)) } else { (bi, bd) })
+                .fold((0, -1.0), |(bi, bd), (i, q)| {
+                    if q.distance(p) > bd {
+                        (i, q.distance(p))
+                    } else {
+                        (bi, bd)
+                    }
+                })
                 .0
         };
         let default_pair = if points.len() >= 2 {
@@ -238,7 +270,13 @@ impl Target {
         } else {
             (0, 0)
         };
-        Ok(Self { robots, index, rectification, image_size: obs.image_size, default_pair })
+        Ok(Self {
+            robots,
+            index,
+            rectification,
+            image_size: obs.image_size,
+            default_pair,
+        })
     }
 
     /// The target robots, in the order of the target observations.
@@ -314,7 +352,10 @@ impl FormationController {
             config,
             mode,
             step: Step::Reach,
-            output: ControlOutput { commands: Vec::with_capacity(n), ..ControlOutput::default() },
+            output: ControlOutput {
+                commands: Vec::with_capacity(n),
+                ..ControlOutput::default()
+            },
             current: Vec::with_capacity(n),
             targets: Vec::with_capacity(n),
             desired: Vec::with_capacity(n),
@@ -368,7 +409,8 @@ impl FormationController {
         let out = &mut self.output;
         out.commands.clear();
         for r in &self.target.robots {
-            out.commands.push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted));
+            out.commands
+                .push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted));
         }
         out.homography = None;
         out.target_homography = None;
@@ -393,7 +435,11 @@ impl FormationController {
 
     fn update_inner(&mut self, obs: &ImageObservations) -> Result<(), GeometryError> {
         if obs.image_size.width == 0 || obs.image_size.height == 0 {
-            return Err(ObservationError::EmptyImage { width: obs.image_size.width, height: obs.image_size.height }.into());
+            return Err(ObservationError::EmptyImage {
+                width: obs.image_size.width,
+                height: obs.image_size.height,
+            }
+            .into());
         }
         let rect = self.mode.rectify(&obs.landmarks, obs.image_size)?;
         self.output.orientation = Some(rect.orientation());
@@ -403,7 +449,10 @@ impl FormationController {
         // Match current robots to target robots and rectify them.
         for (k, r) in obs.robots.iter().enumerate() {
             if !r.pixel.is_finite() || !r.front.is_none_or(|f| f.is_finite()) {
-                return Err(ObservationError::NonFinite { what: format!("robot {} point", r.id) }.into());
+                return Err(ObservationError::NonFinite {
+                    what: format!("robot {} point", r.id),
+                }
+                .into());
             }
             let Some(&i) = self.target.index.get(&r.id) else {
                 self.output.unknown.push(r.id);
@@ -457,7 +506,10 @@ impl FormationController {
         let psi = pair.map(|(j, k)| {
             let (a, b) = (self.seen_point[j], self.seen_point[k]);
             let (ta, tb) = (self.target.robots[j].point, self.target.robots[k].point);
-            (direction_angle(b.x - a.x, b.y - a.y), direction_angle(tb.x - ta.x, tb.y - ta.y))
+            (
+                direction_angle(b.x - a.x, b.y - a.y),
+                direction_angle(tb.x - ta.x, tb.y - ta.y),
+            )
         });
 
         let gains = self.config.gains;
@@ -468,11 +520,13 @@ impl FormationController {
         let mut common = 0;
         for (i, t) in self.target.robots.iter().enumerate() {
             if self.seen[i] == NOT_SEEN {
-                out.commands.push(RobotCommand::stop(t.id, step, CommandStatus::Missing));
+                out.commands
+                    .push(RobotCommand::stop(t.id, step, CommandStatus::Missing));
                 continue;
             }
             if self.seen_status[i] != CommandStatus::Active {
-                out.commands.push(RobotCommand::stop(t.id, step, self.seen_status[i]));
+                out.commands
+                    .push(RobotCommand::stop(t.id, step, self.seen_status[i]));
                 continue;
             }
             let p = self.seen_point[i];
@@ -515,9 +569,8 @@ impl FormationController {
     /// Target indices of step 2's reference pair: the configured pair, else
     /// the target's far-apart default pair, else the first two usable robots.
     fn reference_pair(&self) -> Option<(usize, usize)> {
-        let usable = |i: usize| {
-            self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active
-        };
+        let usable =
+            |i: usize| self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active;
         if let Some((a, b)) = self.config.heading_pair {
             if let (Some(&j), Some(&k)) = (self.target.index.get(&a), self.target.index.get(&b)) {
                 if usable(j) && usable(k) && j != k {

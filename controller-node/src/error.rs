@@ -18,7 +18,9 @@ pub enum LandmarkProblem {
     NotConvex,
     /// The imaged line at infinity of the floor passes between the landmarks:
     /// they cannot all be on the floor (wrong ids or a false detection).
-    #[error("the floor's vanishing line passes between the landmarks (wrong ids or a false detection)")]
+    #[error(
+        "the floor's vanishing line passes between the landmarks (wrong ids or a false detection)"
+    )]
     HorizonThroughLandmarks,
     /// Too few line pairs were given to the stratified method.
     #[error("{needed} {what} line pairs are needed, {given} given")]

@@ -27,7 +27,9 @@ pub struct RobotHomography {
 
 fn centroid(points: &[RectifiedPoint]) -> RectifiedPoint {
     let n = points.len() as f64;
-    let (sx, sy) = points.iter().fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x, y + p.y));
     RectifiedPoint::new(sx / n, sy / n)
 }
 
@@ -72,7 +74,9 @@ pub fn fit_robot_homography(
     if !(sqq > floor) {
         return Err(GeometryError::DegenerateRobotSet);
     }
-    let target_extent = target.iter().fold(0.0_f64, |m, t| m.max(t.x.abs()).max(t.y.abs()));
+    let target_extent = target
+        .iter()
+        .fold(0.0_f64, |m, t| m.max(t.x.abs()).max(t.y.abs()));
     if !(stt > (f64::EPSILON * target_extent.max(f64::MIN_POSITIVE)).powi(2) * n as f64) {
         return Err(GeometryError::DegenerateTarget);
     }
@@ -116,7 +120,10 @@ impl RobotHomography {
     /// best-fit rotation, centred where the robots are now.
     pub fn desired_point(&self, target: RectifiedPoint) -> RectifiedPoint {
         let (c, s) = (self.rotation.cos(), self.rotation.sin());
-        let (dx, dy) = (target.x - self.target_centroid.x, target.y - self.target_centroid.y);
+        let (dx, dy) = (
+            target.x - self.target_centroid.x,
+            target.y - self.target_centroid.y,
+        );
         RectifiedPoint::new(
             self.current_centroid.x + c * dx - s * dy,
             self.current_centroid.y + s * dx + c * dy,
@@ -130,7 +137,10 @@ pub fn rms_radius(points: &[RectifiedPoint]) -> f64 {
         return 0.0;
     }
     let c = centroid(points);
-    let s: f64 = points.iter().map(|p| (p.x - c.x).powi(2) + (p.y - c.y).powi(2)).sum();
+    let s: f64 = points
+        .iter()
+        .map(|p| (p.x - c.x).powi(2) + (p.y - c.y).powi(2))
+        .sum();
     (s / points.len() as f64).sqrt()
 }
 

@@ -100,7 +100,10 @@ impl<F: Frame, T: Frame> PartialEq for Homography<F, T> {
 impl<F: Frame, T: Frame> Homography<F, T> {
     /// Wraps a matrix. It is the caller's promise that it maps `F` to `T`.
     pub fn from_matrix(matrix: Matrix3<f64>) -> Self {
-        Self { matrix, frames: PhantomData }
+        Self {
+            matrix,
+            frames: PhantomData,
+        }
     }
 
     /// The matrix (defined up to scale).
@@ -170,7 +173,12 @@ pub struct SimilarityHomography {
 
 impl SimilarityHomography {
     /// The identity.
-    pub const IDENTITY: Self = Self { h11: 1.0, h12: 0.0, h13: 0.0, h23: 0.0 };
+    pub const IDENTITY: Self = Self {
+        h11: 1.0,
+        h12: 0.0,
+        h13: 0.0,
+        h23: 0.0,
+    };
 
     /// `s = sqrt(h11^2 + h12^2)`, the square root of the 2x2 block's determinant.
     pub fn scale(&self) -> f64 {
@@ -242,7 +250,12 @@ mod tests {
     fn similarity_scale_and_rotation() {
         let th: f64 = 0.7;
         let s = 2.5;
-        let h = SimilarityHomography { h11: s * th.cos(), h12: s * th.sin(), h13: 1.0, h23: -2.0 };
+        let h = SimilarityHomography {
+            h11: s * th.cos(),
+            h12: s * th.sin(),
+            h13: 1.0,
+            h23: -2.0,
+        };
         assert!((h.scale() - s).abs() < 1e-12);
         assert!((h.rotation() - th).abs() < 1e-12);
         let p = h.apply(RectifiedPoint::new(1.0, 0.0));

@@ -7,8 +7,10 @@
 //! and each robot's desired point, and apply the two-step control law
 //! ([`control`]).
 
+pub mod config;
+pub mod control;
 pub mod error;
+pub mod formation;
 pub mod geometry;
 pub mod rectify;
-pub mod control;
-pub mod formation;
+pub mod solve;

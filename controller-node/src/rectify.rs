@@ -89,7 +89,11 @@ impl Rectification {
         }
         let to_floor = Homography::from_matrix(to_floor / w);
         let to_image = to_floor.inverse().ok_or(LandmarkProblem::Collinear)?;
-        Ok(Self { to_floor, to_image, orientation })
+        Ok(Self {
+            to_floor,
+            to_image,
+            orientation,
+        })
     }
 
     /// The identity-like rectification for a camera parallel to the floor
@@ -102,8 +106,14 @@ impl Rectification {
         let flip = -orientation.sigma();
         let m = Matrix3::new(1.0, 0.0, -c.u, 0.0, flip, -flip * c.v, 0.0, 0.0, 1.0);
         let to_floor = Homography::from_matrix(m);
-        let to_image = to_floor.inverse().expect("a translation and a flip are invertible");
-        Self { to_floor, to_image, orientation }
+        let to_image = to_floor
+            .inverse()
+            .expect("a translation and a flip are invertible");
+        Self {
+            to_floor,
+            to_image,
+            orientation,
+        }
     }
 
     /// Maps an image point to the floor frame; `None` on or beyond the
@@ -157,7 +167,12 @@ fn normalization(points: &[PixelPoint]) -> Result<Homography<Pixel, Pixel>, Land
     let n = points.len() as f64;
     let cu = points.iter().map(|p| p.u).sum::<f64>() / n;
     let cv = points.iter().map(|p| p.v).sum::<f64>() / n;
-    let rms = (points.iter().map(|p| (p.u - cu).powi(2) + (p.v - cv).powi(2)).sum::<f64>() / n).sqrt();
+    let rms = (points
+        .iter()
+        .map(|p| (p.u - cu).powi(2) + (p.v - cv).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
     if !(rms > 0.0 && rms.is_finite()) {
         return Err(LandmarkProblem::Collinear);
     }
@@ -213,7 +228,11 @@ fn vanishing_line(
     }
     let mut points = Vec::with_capacity(pairs.len());
     for [s, t] in pairs {
-        let n = |p| norm.apply(p).map(xy).ok_or(LandmarkProblem::NoVanishingLine);
+        let n = |p| {
+            norm.apply(p)
+                .map(xy)
+                .ok_or(LandmarkProblem::NoVanishingLine)
+        };
         let l = line_through(n(s.a)?, n(s.b)?).normalize();
         let m = line_through(n(t.a)?, n(t.b)?).normalize();
         let v = l.cross(&m);
@@ -242,7 +261,9 @@ fn floor_side(
     let l = if l.z < 0.0 { -l } else { l };
     let scale = l.norm();
     for p in points {
-        let q = norm.apply(*p).ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
+        let q = norm
+            .apply(*p)
+            .ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
         if !(l.dot(&Vector3::new(q.u, q.v, 1.0)) > COLLINEAR_TOLERANCE * scale) {
             return Err(LandmarkProblem::HorizonThroughLandmarks);
         }
@@ -294,7 +315,17 @@ fn metric_step(directions: &[[(f64, f64); 2]]) -> Result<Matrix3<f64>, LandmarkP
     let a = s11.sqrt();
     let b = s12 / a;
     let c = (s22 - b * b).sqrt();
-    Ok(Matrix3::new(1.0 / a, 0.0, 0.0, -b / (a * c), 1.0 / c, 0.0, 0.0, 0.0, 1.0))
+    Ok(Matrix3::new(
+        1.0 / a,
+        0.0,
+        0.0,
+        -b / (a * c),
+        1.0 / c,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    ))
 }
 
 /// Twice the signed area of the triangle `(a, b, c)`, counter-clockwise positive
@@ -313,11 +344,19 @@ fn image_orientation(ccw: [PixelPoint; 3]) -> Result<Orientation, LandmarkProble
     if !(z.abs() > COLLINEAR_TOLERANCE * scale) {
         return Err(LandmarkProblem::Collinear);
     }
-    Ok(if z < 0.0 { Orientation::Direct } else { Orientation::Mirrored })
+    Ok(if z < 0.0 {
+        Orientation::Direct
+    } else {
+        Orientation::Mirrored
+    })
 }
 
 /// The similarity putting `a` at the origin and `b` on `+x` at distance `length`.
-fn anchor(a: RectifiedPoint, b: RectifiedPoint, length: f64) -> Result<Matrix3<f64>, LandmarkProblem> {
+fn anchor(
+    a: RectifiedPoint,
+    b: RectifiedPoint,
+    length: f64,
+) -> Result<Matrix3<f64>, LandmarkProblem> {
     let (dx, dy) = (b.x - a.x, b.y - a.y);
     let len = dx.hypot(dy);
     if !(len > 0.0 && len.is_finite()) {
@@ -354,7 +393,11 @@ fn finish(
             .ok_or(LandmarkProblem::HorizonThroughLandmarks)
     };
     let tri = [map(&m, ccw[0])?, map(&m, ccw[1])?, map(&m, ccw[2])?];
-    let z = cross3((tri[0].x, tri[0].y), (tri[1].x, tri[1].y), (tri[2].x, tri[2].y));
+    let z = cross3(
+        (tri[0].x, tri[0].y),
+        (tri[1].x, tri[1].y),
+        (tri[2].x, tri[2].y),
+    );
     if z < 0.0 {
         m = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0) * m;
     }
@@ -385,14 +428,23 @@ pub fn stratified(input: &StratifiedInput<'_>) -> Result<Rectification, Landmark
     let mut directions = Vec::with_capacity(input.orthogonal_pairs.len());
     for [s, t] in input.orthogonal_pairs {
         let dir = |seg: &Segment| -> Result<(f64, f64), LandmarkProblem> {
-            let a = to_affine.apply(seg.a).ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
-            let b = to_affine.apply(seg.b).ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
+            let a = to_affine
+                .apply(seg.a)
+                .ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
+            let b = to_affine
+                .apply(seg.b)
+                .ok_or(LandmarkProblem::HorizonThroughLandmarks)?;
             Ok((b.u - a.u, b.v - a.v))
         };
         directions.push([dir(s)?, dir(t)?]);
     }
     let metric = metric_step(&directions)? * affine;
-    finish(metric, input.reference, input.reference_length, input.counter_clockwise)
+    finish(
+        metric,
+        input.reference,
+        input.reference_length,
+        input.counter_clockwise,
+    )
 }
 
 /// Which route rectifies a four-landmark rectangle.
@@ -423,7 +475,11 @@ impl RectangleLayout {
     /// A layout of unknown physical size: side `c0 -> c1` has length 1 and
     /// `aspect_ratio = |c0 c1| / |c1 c2|` (1 for a square).
     pub fn with_aspect_ratio(ids: [LandmarkId; 4], aspect_ratio: f64) -> Self {
-        Self { ids, width: 1.0, height: 1.0 / aspect_ratio }
+        Self {
+            ids,
+            width: 1.0,
+            height: 1.0 / aspect_ratio,
+        }
     }
 
     /// The corners in the canonical floor frame.
@@ -436,10 +492,7 @@ impl RectangleLayout {
         ]
     }
 
-    fn find(
-        &self,
-        landmarks: &[LandmarkObservation],
-    ) -> Result<[PixelPoint; 4], LandmarkProblem> {
+    fn find(&self, landmarks: &[LandmarkObservation]) -> Result<[PixelPoint; 4], LandmarkProblem> {
         let mut out = [PixelPoint::new(0.0, 0.0); 4];
         for (slot, id) in out.iter_mut().zip(self.ids) {
             *slot = landmarks
@@ -506,7 +559,11 @@ pub fn rectify_rectangle(
     landmarks: &[LandmarkObservation],
     method: RectangleMethod,
 ) -> Result<Rectification, LandmarkProblem> {
-    if !(layout.width > 0.0 && layout.height > 0.0 && layout.width.is_finite() && layout.height.is_finite()) {
+    if !(layout.width > 0.0
+        && layout.height > 0.0
+        && layout.width.is_finite()
+        && layout.height.is_finite())
+    {
         return Err(LandmarkProblem::BadReferenceLength);
     }
     let c = layout.find(landmarks)?;
@@ -521,8 +578,8 @@ pub fn rectify_rectangle(
             }
             let quad = square_to_quad(&cn);
             let to_square = quad.try_inverse().ok_or(LandmarkProblem::Collinear)?;
-            let m = Matrix3::from_diagonal(&Vector3::new(layout.width, layout.height, 1.0))
-                * to_square;
+            let m =
+                Matrix3::from_diagonal(&Vector3::new(layout.width, layout.height, 1.0)) * to_square;
             // Its third row is the vanishing line in normalized coordinates.
             let mut l = m.row(2).transpose();
             if l.dot(&Vector3::new(cn[0].u, cn[0].v, 1.0)) < 0.0 {
@@ -546,16 +603,32 @@ pub fn rectify_rectangle(
             let back = affine.inverse().ok_or(LandmarkProblem::Collinear)?;
             let mut a = [(0.0, 0.0); 4];
             for (slot, p) in a.iter_mut().zip(c) {
-                *slot = xy(affine.apply(p).ok_or(LandmarkProblem::HorizonThroughLandmarks)?);
+                *slot = xy(affine
+                    .apply(p)
+                    .ok_or(LandmarkProblem::HorizonThroughLandmarks)?);
             }
-            let e1 = ((a[1].0 - a[0].0 + a[2].0 - a[3].0) / 2.0, (a[1].1 - a[0].1 + a[2].1 - a[3].1) / 2.0);
-            let e2 = ((a[3].0 - a[0].0 + a[2].0 - a[1].0) / 2.0, (a[3].1 - a[0].1 + a[2].1 - a[1].1) / 2.0);
+            let e1 = (
+                (a[1].0 - a[0].0 + a[2].0 - a[3].0) / 2.0,
+                (a[1].1 - a[0].1 + a[2].1 - a[3].1) / 2.0,
+            );
+            let e2 = (
+                (a[3].0 - a[0].0 + a[2].0 - a[1].0) / 2.0,
+                (a[3].1 - a[0].1 + a[2].1 - a[1].1) / 2.0,
+            );
             let r = layout.width / layout.height;
             let corner = |s: f64, t: f64| {
-                back.apply(PixelPoint::new(a[0].0 + s * e1.0 + t * e2.0, a[0].1 + s * e1.1 + t * e2.1))
-                    .ok_or(LandmarkProblem::HorizonThroughLandmarks)
+                back.apply(PixelPoint::new(
+                    a[0].0 + s * e1.0 + t * e2.0,
+                    a[0].1 + s * e1.1 + t * e2.1,
+                ))
+                .ok_or(LandmarkProblem::HorizonThroughLandmarks)
             };
-            let (q0, q1, q2, q3) = (corner(0.0, 0.0)?, corner(1.0 / r, 0.0)?, corner(1.0 / r, 1.0)?, corner(0.0, 1.0)?);
+            let (q0, q1, q2, q3) = (
+                corner(0.0, 0.0)?,
+                corner(1.0 / r, 0.0)?,
+                corner(1.0 / r, 1.0)?,
+                corner(0.0, 1.0)?,
+            );
             let orthogonal = [[s01, s03], [Segment::new(q0, q2), Segment::new(q1, q3)]];
             stratified(&StratifiedInput {
                 parallel_pairs: &parallel,

@@ -7,7 +7,8 @@ use std::f64::consts::PI;
 
 use common::{observe, Pinhole, LANDMARKS};
 use controller_node::control::{
-    step_one, step_two, CommandStatus, ControlConfig, FormationController, Gains, Limits, Step, Target,
+    step_one, step_two, CommandStatus, ControlConfig, FormationController, Gains, Limits, Step,
+    Target,
 };
 use controller_node::error::GeometryError;
 use controller_node::geometry::{direction_angle, wrap_angle};
@@ -19,7 +20,14 @@ use rand_chacha::ChaCha8Rng;
 const SIDE: f64 = 0.8;
 
 fn mode(method: RectangleMethod) -> RectificationMode {
-    RectificationMode::Rectangle { layout: RectangleLayout { ids: LANDMARKS, width: SIDE, height: SIDE }, method }
+    RectificationMode::Rectangle {
+        layout: RectangleLayout {
+            ids: LANDMARKS,
+            width: SIDE,
+            height: SIDE,
+        },
+        method,
+    }
 }
 
 /// Exact unicycle motion (eq. 13) over `dt` with constant `(v, omega)`.
@@ -30,7 +38,11 @@ fn integrate(pose: &mut (f64, f64, f64), v: f64, w: f64, dt: f64) {
     } else {
         let phi2 = phi + w * dt;
         // x' = -v sin(phi), y' = v cos(phi) integrated in closed form.
-        *pose = (x + v / w * (phi2.cos() - phi.cos()), y + v / w * (phi2.sin() - phi.sin()), phi2);
+        *pose = (
+            x + v / w * (phi2.cos() - phi.cos()),
+            y + v / w * (phi2.sin() - phi.sin()),
+            phi2,
+        );
     }
 }
 
@@ -57,7 +69,10 @@ fn law_is_zero_at_the_goal_and_straight_when_facing_it() {
 
 #[test]
 fn saturation_keeps_curvature() {
-    let l = Limits { max_linear: Some(0.03), max_angular: Some(0.5) };
+    let l = Limits {
+        max_linear: Some(0.03),
+        max_angular: Some(0.5),
+    };
     let (v, w) = l.saturate(0.06, 0.4);
     assert!((v - 0.03).abs() < 1e-15 && (w - 0.2).abs() < 1e-15);
     let (v, w) = l.saturate(0.01, -2.0);
@@ -73,7 +88,11 @@ fn single_unicycle_converges_from_random_starts() {
     let g = Gains::default();
     let dt = 0.01;
     for trial in 0..100 {
-        let mut pose: (f64, f64, f64) = (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-PI..PI));
+        let mut pose: (f64, f64, f64) = (
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-PI..PI),
+        );
         let d0 = pose.0.hypot(pose.1);
         let mut reached = false;
         for _ in 0..20_000 {
@@ -86,20 +105,31 @@ fn single_unicycle_converges_from_random_starts() {
             let (v, w) = step_one(rho, alpha, &g);
             integrate(&mut pose, v, w, dt);
         }
-        assert!(reached, "trial {trial}: ended at {pose:?} from distance {d0}");
+        assert!(
+            reached,
+            "trial {trial}: ended at {pose:?} from distance {d0}"
+        );
     }
 }
 
 fn shape(points: &[(f64, f64)], centre: (f64, f64), heading: f64) -> Vec<(u32, f64, f64, f64)> {
-    points.iter().enumerate().map(|(i, &(x, y))| (i as u32 + 1, centre.0 + x, centre.1 + y, heading)).collect()
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| (i as u32 + 1, centre.0 + x, centre.1 + y, heading))
+        .collect()
 }
 
 /// Ground truth error: RMS distance after the best rigid alignment of the
 /// final floor positions onto the target shape, percent of its RMS radius.
 fn rigid_error_percent(current: &[(f64, f64)], target: &[(f64, f64)]) -> f64 {
     let n = current.len() as f64;
-    let c = current.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
-    let t = target.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let c = current
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let t = target
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
     let (mut dot, mut cross) = (0.0, 0.0);
     for (p, q) in current.iter().zip(target) {
         let (px, py, qx, qy) = (p.0 - c.0, p.1 - c.1, q.0 - t.0, q.1 - t.1);
@@ -110,7 +140,10 @@ fn rigid_error_percent(current: &[(f64, f64)], target: &[(f64, f64)]) -> f64 {
     let (mut err, mut rad) = (0.0, 0.0);
     for (p, q) in current.iter().zip(target) {
         let (qx, qy) = (q.0 - t.0, q.1 - t.1);
-        let (rx, ry) = (phi.cos() * qx - phi.sin() * qy, phi.sin() * qx + phi.cos() * qy);
+        let (rx, ry) = (
+            phi.cos() * qx - phi.sin() * qy,
+            phi.sin() * qx + phi.cos() * qy,
+        );
         err += (p.0 - c.0 - rx).powi(2) + (p.1 - c.1 - ry).powi(2);
         rad += qx * qx + qy * qy;
     }
@@ -138,27 +171,50 @@ fn drive(
     let target_obs = observe(target_cam, target, SIDE, SIDE);
     let tgt = Target::new(&target_obs, &mode).expect("target rectifies");
     let config = ControlConfig {
-        limits: Limits { max_linear: Some(0.03), max_angular: Some(1.0) },
+        limits: Limits {
+            max_linear: Some(0.03),
+            max_angular: Some(1.0),
+        },
         ..ControlConfig::default()
     };
     let mut ctl = FormationController::new(config, mode, tgt);
     let mut poses: Vec<(f64, f64, f64)> = start.iter().map(|r| (r.1, r.2, r.3)).collect();
     let dt = 0.1;
     for _ in 0..(seconds / dt) as usize {
-        let robots: Vec<_> = start.iter().zip(&poses).map(|(r, p)| (r.0, p.0, p.1, p.2)).collect();
-        let out = ctl.update(&observe(cam, &robots, SIDE, SIDE)).expect("frame usable");
+        let robots: Vec<_> = start
+            .iter()
+            .zip(&poses)
+            .map(|(r, p)| (r.0, p.0, p.1, p.2))
+            .collect();
+        let out = ctl
+            .update(&observe(cam, &robots, SIDE, SIDE))
+            .expect("frame usable");
         let cmds: Vec<_> = out.commands.iter().map(|c| (c.linear, c.angular)).collect();
         for (p, (v, w)) in poses.iter_mut().zip(cmds) {
             integrate(p, v, w, dt);
         }
     }
-    let robots: Vec<_> = start.iter().zip(&poses).map(|(r, p)| (r.0, p.0, p.1, p.2)).collect();
-    let controller_error = ctl.update(&observe(cam, &robots, SIDE, SIDE)).expect("frame usable").formation_error_percent;
+    let robots: Vec<_> = start
+        .iter()
+        .zip(&poses)
+        .map(|(r, p)| (r.0, p.0, p.1, p.2))
+        .collect();
+    let controller_error = ctl
+        .update(&observe(cam, &robots, SIDE, SIDE))
+        .expect("frame usable")
+        .formation_error_percent;
     let current: Vec<_> = poses.iter().map(|p| (p.0, p.1)).collect();
     let want: Vec<_> = target.iter().map(|t| (t.1, t.2)).collect();
     // Relative headings: phi_i - phi'_i must be the same for all robots.
-    let rel: Vec<f64> = poses.iter().zip(target).map(|(p, t)| wrap_angle(p.2 - t.3)).collect();
-    let spread = rel.iter().map(|r| wrap_angle(r - rel[0]).abs()).fold(0.0, f64::max);
+    let rel: Vec<f64> = poses
+        .iter()
+        .zip(target)
+        .map(|(p, t)| wrap_angle(p.2 - t.3))
+        .collect();
+    let spread = rel
+        .iter()
+        .map(|r| wrap_angle(r - rel[0]).abs())
+        .fold(0.0, f64::max);
     let error_percent = rigid_error_percent(&current, &want);
     eprintln!("final formation error {error_percent:.4}% (controller {controller_error:.4}%), heading spread {spread:.2e} rad");
     Outcome {
@@ -188,14 +244,34 @@ fn four_robots_reach_a_square_through_a_tilted_camera() {
     let square = [(-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)];
     let target = shape(&square, (0.4, 0.4), 0.0);
     let target_cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.5, 0.2, 0.0, 0.0, 8.0);
-    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.35, 0.0), 2.0, 50f64.to_radians(), 0.7, 0.3, 6.0);
+    let cam = Pinhole::looking_at(
+        Vector3::new(0.4, 0.35, 0.0),
+        2.0,
+        50f64.to_radians(),
+        0.7,
+        0.3,
+        6.0,
+    );
     for method in [RectangleMethod::FourPoint, RectangleMethod::Stratified] {
         let start = random_start(&mut rng, 4);
         let out = drive(&target_cam, &cam, &target, &start, method, 200.0);
-        assert!(out.error_percent < 0.5, "{method:?}: {}%", out.error_percent);
-        assert!((out.controller_error - out.error_percent).abs() < 0.05, "{} vs {}", out.controller_error, out.error_percent);
+        assert!(
+            out.error_percent < 0.5,
+            "{method:?}: {}%",
+            out.error_percent
+        );
+        assert!(
+            (out.controller_error - out.error_percent).abs() < 0.05,
+            "{} vs {}",
+            out.controller_error,
+            out.error_percent
+        );
         assert_eq!(out.step, Step::Align);
-        assert!(out.heading_spread < 1e-3, "heading spread {}", out.heading_spread);
+        assert!(
+            out.heading_spread < 1e-3,
+            "heading spread {}",
+            out.heading_spread
+        );
     }
 }
 
@@ -204,16 +280,41 @@ fn four_robots_reach_a_square_through_a_tilted_camera() {
 fn six_robots_reach_a_triangle_through_a_mirrored_tilted_camera() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let h = 0.3 * 3f64.sqrt() / 2.0;
-    let tri = [(-0.15, 0.0), (0.0, 0.0), (0.15, 0.0), (-0.075, h / 2.0), (0.075, h / 2.0), (0.0, h)];
+    let tri = [
+        (-0.15, 0.0),
+        (0.0, 0.0),
+        (0.15, 0.0),
+        (-0.075, h / 2.0),
+        (0.075, h / 2.0),
+        (0.0, h),
+    ];
     let target = shape(&tri, (0.4, 0.3), 0.5);
     let target_cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 3.0, 0.4, 2.0, -0.5, 10.0);
-    let mut cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 1.8, 45f64.to_radians(), -1.0, 0.5, 5.0);
+    let mut cam = Pinhole::looking_at(
+        Vector3::new(0.4, 0.4, 0.0),
+        1.8,
+        45f64.to_radians(),
+        -1.0,
+        0.5,
+        5.0,
+    );
     cam.mirrored = true;
     let start = random_start(&mut rng, 6);
-    let out = drive(&target_cam, &cam, &target, &start, RectangleMethod::FourPoint, 250.0);
+    let out = drive(
+        &target_cam,
+        &cam,
+        &target,
+        &start,
+        RectangleMethod::FourPoint,
+        250.0,
+    );
     assert!(out.error_percent < 0.5, "{}%", out.error_percent);
     assert_eq!(out.step, Step::Align);
-    assert!(out.heading_spread < 1e-3, "heading spread {}", out.heading_spread);
+    assert!(
+        out.heading_spread < 1e-3,
+        "heading spread {}",
+        out.heading_spread
+    );
 }
 
 /// Step 2 alone: robots already in formation with random headings end with
@@ -224,8 +325,18 @@ fn step_two_aligns_relative_headings() {
     let square = [(-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1)];
     let target = shape(&square, (0.4, 0.4), 1.0);
     let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.6, 0.2, 0.1, 6.0);
-    let start: Vec<_> = target.iter().map(|t| (t.0, t.1, t.2, rng.random_range(-PI..PI))).collect();
-    let out = drive(&cam, &cam, &target, &start, RectangleMethod::FourPoint, 30.0);
+    let start: Vec<_> = target
+        .iter()
+        .map(|t| (t.0, t.1, t.2, rng.random_range(-PI..PI)))
+        .collect();
+    let out = drive(
+        &cam,
+        &cam,
+        &target,
+        &start,
+        RectangleMethod::FourPoint,
+        30.0,
+    );
     assert_eq!(out.step, Step::Align);
     assert!(out.heading_spread < 1e-4, "{}", out.heading_spread);
     assert!(out.error_percent < 1e-6);
@@ -240,16 +351,31 @@ fn missing_unknown_and_too_few_robots() {
     let mut ctl = FormationController::new(ControlConfig::default(), m, tgt);
     // Robot 3 missing, robot 9 unknown.
     let current = [(1, 0.2, 0.2, 0.0), (2, 0.5, 0.3, 1.0), (9, 0.6, 0.6, 0.0)];
-    let out = ctl.update(&observe(&cam, &current, SIDE, SIDE)).expect("two common robots suffice");
+    let out = ctl
+        .update(&observe(&cam, &current, SIDE, SIDE))
+        .expect("two common robots suffice");
     assert_eq!(out.unknown, vec![9]);
     assert_eq!(out.commands.len(), 3);
     assert_eq!(out.commands[2].status, CommandStatus::Missing);
-    assert_eq!((out.commands[2].linear, out.commands[2].angular), (0.0, 0.0));
+    assert_eq!(
+        (out.commands[2].linear, out.commands[2].angular),
+        (0.0, 0.0)
+    );
     assert_eq!(out.commands[0].status, CommandStatus::Active);
     assert!(out.commands[0].linear > 0.0);
     // Only one common robot: an error, and everyone stopped.
-    let err = ctl.update(&observe(&cam, &current[..1], SIDE, SIDE)).expect_err("one robot");
+    let err = ctl
+        .update(&observe(&cam, &current[..1], SIDE, SIDE))
+        .expect_err("one robot");
     assert_eq!(err, GeometryError::TooFewCommonRobots { found: 1 });
-    assert!(ctl.output().commands.iter().all(|c| c.linear == 0.0 && c.angular == 0.0));
-    assert!(ctl.output().commands.iter().all(|c| c.status == CommandStatus::Halted));
+    assert!(ctl
+        .output()
+        .commands
+        .iter()
+        .all(|c| c.linear == 0.0 && c.angular == 0.0));
+    assert!(ctl
+        .output()
+        .commands
+        .iter()
+        .all(|c| c.status == CommandStatus::Halted));
 }

@@ -1,7 +1,9 @@
 //! The robots' homography and the desired points against independent references.
 
 use controller_node::error::GeometryError;
-use controller_node::formation::{distance_error_percent, fit_robot_homography, formation_error_percent};
+use controller_node::formation::{
+    distance_error_percent, fit_robot_homography, formation_error_percent,
+};
 use controller_node::geometry::RectifiedPoint;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
@@ -15,7 +17,9 @@ fn similarity(p: RectifiedPoint, s: f64, th: f64, tx: f64, ty: f64) -> Rectified
 }
 
 fn random_points(rng: &mut ChaCha8Rng, n: usize) -> Vec<RectifiedPoint> {
-    (0..n).map(|_| RectifiedPoint::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))).collect()
+    (0..n)
+        .map(|_| RectifiedPoint::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)))
+        .collect()
 }
 
 /// The generic least-squares solve of eq. (9), the 2N x 4 system, by SVD.
@@ -39,7 +43,10 @@ fn recovers_a_known_similarity_from_2_and_100_points() {
     for n in [2, 100] {
         let current = random_points(&mut rng, n);
         let (s, th, tx, ty) = (1.7, -2.4, 0.3, -1.2);
-        let target: Vec<_> = current.iter().map(|&p| similarity(p, s, th, tx, ty)).collect();
+        let target: Vec<_> = current
+            .iter()
+            .map(|&p| similarity(p, s, th, tx, ty))
+            .collect();
         let fit = fit_robot_homography(&current, &target).expect("fits");
         assert!((fit.scale - s).abs() < 1e-12, "n={n} s={}", fit.scale);
         assert!((fit.rotation - th).abs() < 1e-12);
@@ -58,7 +65,10 @@ fn equals_the_generic_least_squares_solution() {
         let x = svd_solve(&current, &target);
         let got = [fit.h.h11, fit.h.h12, fit.h.h13, fit.h.h23];
         for k in 0..4 {
-            assert!((got[k] - x[k]).abs() < 1e-9 * (1.0 + x[k].abs()), "n={n} k={k}: {got:?} vs {x:?}");
+            assert!(
+                (got[k] - x[k]).abs() < 1e-9 * (1.0 + x[k].abs()),
+                "n={n} k={k}: {got:?} vs {x:?}"
+            );
         }
         // The residual equals the generic solution's.
         let r: f64 = current
@@ -77,12 +87,27 @@ fn equals_the_generic_least_squares_solution() {
 fn degenerate_inputs_are_named_errors() {
     let p = RectifiedPoint::new(1.0, 2.0);
     let q = RectifiedPoint::new(3.0, -1.0);
-    assert_eq!(fit_robot_homography(&[p], &[q]), Err(GeometryError::TooFewCommonRobots { found: 1 }));
-    assert_eq!(fit_robot_homography(&[], &[]), Err(GeometryError::TooFewCommonRobots { found: 0 }));
-    assert_eq!(fit_robot_homography(&[p, p, p], &[p, q, q]), Err(GeometryError::DegenerateRobotSet));
-    assert_eq!(fit_robot_homography(&[p, q], &[q, q]), Err(GeometryError::DegenerateTarget));
+    assert_eq!(
+        fit_robot_homography(&[p], &[q]),
+        Err(GeometryError::TooFewCommonRobots { found: 1 })
+    );
+    assert_eq!(
+        fit_robot_homography(&[], &[]),
+        Err(GeometryError::TooFewCommonRobots { found: 0 })
+    );
+    assert_eq!(
+        fit_robot_homography(&[p, p, p], &[p, q, q]),
+        Err(GeometryError::DegenerateRobotSet)
+    );
+    assert_eq!(
+        fit_robot_homography(&[p, q], &[q, q]),
+        Err(GeometryError::DegenerateTarget)
+    );
     let nan = RectifiedPoint::new(f64::NAN, 0.0);
-    assert!(matches!(fit_robot_homography(&[p, nan], &[p, q]), Err(GeometryError::NonFinite(_))));
+    assert!(matches!(
+        fit_robot_homography(&[p, nan], &[p, q]),
+        Err(GeometryError::NonFinite(_))
+    ));
 }
 
 /// Desired points equal the target shape moved by the least-squares rotation
@@ -92,7 +117,8 @@ fn degenerate_inputs_are_named_errors() {
 fn desired_points_are_the_target_shape_rotated_onto_the_current_centroid() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     // A square of side 0.4 as the target, robots anywhere.
-    let target = [(0.0, 0.0), (0.4, 0.0), (0.4, 0.4), (0.0, 0.4)].map(|(x, y)| RectifiedPoint::new(x + 2.0, y - 1.0));
+    let target = [(0.0, 0.0), (0.4, 0.0), (0.4, 0.4), (0.0, 0.4)]
+        .map(|(x, y)| RectifiedPoint::new(x + 2.0, y - 1.0));
     for _ in 0..50 {
         let current = random_points(&mut rng, 4);
         let fit = fit_robot_homography(&current, &target).expect("fits");
@@ -106,19 +132,24 @@ fn desired_points_are_the_target_shape_rotated_onto_the_current_centroid() {
                 .zip(&target)
                 .map(|(p, t)| {
                     let (dx, dy) = (t.x - ct.x, t.y - ct.y);
-                    let (rx, ry) = (phi.cos() * dx - phi.sin() * dy, phi.sin() * dx + phi.cos() * dy);
+                    let (rx, ry) = (
+                        phi.cos() * dx - phi.sin() * dy,
+                        phi.sin() * dx + phi.cos() * dy,
+                    );
                     (rx - (p.x - c.x)).powi(2) + (ry - (p.y - c.y)).powi(2)
                 })
                 .sum()
         };
-        let best = (0..3600).map(|k| k as f64 * std::f64::consts::TAU / 3600.0).fold((0.0, f64::MAX), |b, phi| {
-            let v = cost(phi);
-            if v < b.1 {
-                (phi, v)
-            } else {
-                b
-            }
-        });
+        let best = (0..3600)
+            .map(|k| k as f64 * std::f64::consts::TAU / 3600.0)
+            .fold((0.0, f64::MAX), |b, phi| {
+                let v = cost(phi);
+                if v < b.1 {
+                    (phi, v)
+                } else {
+                    b
+                }
+            });
         let (mut lo, mut hi) = (best.0 - 0.002, best.0 + 0.002);
         for _ in 0..100 {
             let m1 = lo + (hi - lo) / 3.0;
@@ -133,7 +164,10 @@ fn desired_points_are_the_target_shape_rotated_onto_the_current_centroid() {
         for t in &target {
             let d = fit.desired_point(*t);
             let (dx, dy) = (t.x - ct.x, t.y - ct.y);
-            let want = RectifiedPoint::new(c.x + phi.cos() * dx - phi.sin() * dy, c.y + phi.sin() * dx + phi.cos() * dy);
+            let want = RectifiedPoint::new(
+                c.x + phi.cos() * dx - phi.sin() * dy,
+                c.y + phi.sin() * dx + phi.cos() * dy,
+            );
             assert!(d.distance(want) < 1e-6, "{d:?} vs {want:?}");
         }
         // H^d maps the desired points onto the target points exactly.
@@ -148,13 +182,17 @@ fn desired_points_are_the_target_shape_rotated_onto_the_current_centroid() {
 
 fn centroid(p: &[RectifiedPoint]) -> RectifiedPoint {
     let n = p.len() as f64;
-    RectifiedPoint::new(p.iter().map(|q| q.x).sum::<f64>() / n, p.iter().map(|q| q.y).sum::<f64>() / n)
+    RectifiedPoint::new(
+        p.iter().map(|q| q.x).sum::<f64>() / n,
+        p.iter().map(|q| q.y).sum::<f64>() / n,
+    )
 }
 
 #[test]
 fn formation_metrics_by_hand() {
     // Desired: unit square. Current: one corner 0.1 off.
-    let d = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, y)| RectifiedPoint::new(x, y));
+    let d =
+        [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, y)| RectifiedPoint::new(x, y));
     let mut c = d;
     c[1].x = 1.1;
     // RMS error = sqrt(0.01 / 4) = 0.05; RMS radius of the square = sqrt(0.5).

@@ -6,8 +6,8 @@ use common::{Pinhole, LANDMARKS};
 use controller_node::error::LandmarkProblem;
 use controller_node::geometry::RectifiedPoint;
 use controller_node::rectify::{
-    rectify_rectangle, stratified, Orientation, RectangleLayout, RectangleMethod, Rectification, Segment,
-    StratifiedInput,
+    rectify_rectangle, stratified, Orientation, RectangleLayout, RectangleMethod, Rectification,
+    Segment, StratifiedInput,
 };
 use nalgebra::Vector3;
 use protocol::{LandmarkObservation, PixelPoint};
@@ -19,7 +19,14 @@ const H: f64 = 0.6;
 
 fn landmarks(cam: &Pinhole, w: f64, h: f64) -> Vec<LandmarkObservation> {
     let corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)];
-    LANDMARKS.iter().zip(corners).map(|(&id, (x, y))| LandmarkObservation { id, pixel: cam.floor(x, y) }).collect()
+    LANDMARKS
+        .iter()
+        .zip(corners)
+        .map(|(&id, (x, y))| LandmarkObservation {
+            id,
+            pixel: cam.floor(x, y),
+        })
+        .collect()
 }
 
 /// Largest distance between rectified points and their floor truth, relative
@@ -27,8 +34,13 @@ fn landmarks(cam: &Pinhole, w: f64, h: f64) -> Vec<LandmarkObservation> {
 fn worst_error(rect: &Rectification, cam: &Pinhole, rng: &mut ChaCha8Rng, scale: f64) -> f64 {
     (0..50)
         .map(|_| {
-            let (x, y) = (rng.random_range(-0.2..W + 0.2), rng.random_range(-0.2..H + 0.2));
-            let r = rect.rectify(cam.floor(x, y)).expect("floor point rectifies");
+            let (x, y) = (
+                rng.random_range(-0.2..W + 0.2),
+                rng.random_range(-0.2..H + 0.2),
+            );
+            let r = rect
+                .rectify(cam.floor(x, y))
+                .expect("floor point rectifies");
             (r.x - x).hypot(r.y - y) / scale
         })
         .fold(0.0, f64::max)
@@ -39,7 +51,11 @@ fn worst_error(rect: &Rectification, cam: &Pinhole, rng: &mut ChaCha8Rng, scale:
 #[test]
 fn rectangle_routes_recover_floor_coordinates_in_general_poses() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let layout = RectangleLayout { ids: LANDMARKS, width: W, height: H };
+    let layout = RectangleLayout {
+        ids: LANDMARKS,
+        width: W,
+        height: H,
+    };
     for trial in 0..300 {
         let mut cam = Pinhole::random(&mut rng, Vector3::new(W / 2.0, H / 2.0, 0.0));
         cam.mirrored = trial % 2 == 1;
@@ -47,8 +63,15 @@ fn rectangle_routes_recover_floor_coordinates_in_general_poses() {
         for method in [RectangleMethod::FourPoint, RectangleMethod::Stratified] {
             let rect = rectify_rectangle(&layout, &lms, method).expect("general pose rectifies");
             let err = worst_error(&rect, &cam, &mut rng, W);
-            assert!(err < 1e-9, "trial {trial} {method:?}: relative error {err:e}");
-            let expected = if cam.mirrored { Orientation::Mirrored } else { Orientation::Direct };
+            assert!(
+                err < 1e-9,
+                "trial {trial} {method:?}: relative error {err:e}"
+            );
+            let expected = if cam.mirrored {
+                Orientation::Mirrored
+            } else {
+                Orientation::Direct
+            };
             assert_eq!(rect.orientation(), expected, "trial {trial}");
         }
     }
@@ -68,7 +91,10 @@ fn stratified_and_four_point_agree_with_unknown_size() {
         for _ in 0..20 {
             let (x, y) = (rng.random_range(0.0..W), rng.random_range(0.0..H));
             let p = cam.floor(x, y);
-            let (ra, rb) = (a.rectify(p).expect("rectifies"), b.rectify(p).expect("rectifies"));
+            let (ra, rb) = (
+                a.rectify(p).expect("rectifies"),
+                b.rectify(p).expect("rectifies"),
+            );
             assert!(ra.distance(rb) < 1e-9, "{ra:?} vs {rb:?}");
             // Unit: side c0-c1 has length 1.
             assert!((ra.x - x / W).abs() < 1e-9 && (ra.y - y / W).abs() < 1e-9);
@@ -80,10 +106,17 @@ fn stratified_and_four_point_agree_with_unknown_size() {
 #[test]
 fn to_pixel_inverts_rectify() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let layout = RectangleLayout { ids: LANDMARKS, width: W, height: H };
+    let layout = RectangleLayout {
+        ids: LANDMARKS,
+        width: W,
+        height: H,
+    };
     let cam = Pinhole::random(&mut rng, Vector3::new(0.4, 0.3, 0.0));
-    let rect = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::FourPoint).expect("rectifies");
-    let px = rect.to_pixel(RectifiedPoint::new(0.25, 0.5)).expect("finite");
+    let rect = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::FourPoint)
+        .expect("rectifies");
+    let px = rect
+        .to_pixel(RectifiedPoint::new(0.25, 0.5))
+        .expect("finite");
     let truth = cam.floor(0.25, 0.5);
     assert!((px.u - truth.u).abs() < 1e-7 && (px.v - truth.v).abs() < 1e-7);
 }
@@ -98,11 +131,16 @@ fn stratified_on_arbitrary_lines_is_a_similarity_of_the_floor() {
         let mut cam = Pinhole::random(&mut rng, Vector3::new(0.4, 0.4, 0.0));
         cam.mirrored = trial % 3 == 0;
         let mut pt = || (rng.random_range(0.0..0.8), rng.random_range(0.0..0.8));
-        let seg = |cam: &Pinhole, a: (f64, f64), b: (f64, f64)| Segment::new(cam.floor(a.0, a.1), cam.floor(b.0, b.1));
+        let seg = |cam: &Pinhole, a: (f64, f64), b: (f64, f64)| {
+            Segment::new(cam.floor(a.0, a.1), cam.floor(b.0, b.1))
+        };
         // Parallel pairs: a segment and its translate, in two directions.
         let mut parallel = Vec::new();
         for k in 0..3 {
-            let (a, d) = (pt(), (0.3 * (k as f64 + 0.4).cos(), 0.3 * (k as f64 + 0.4).sin()));
+            let (a, d) = (
+                pt(),
+                (0.3 * (k as f64 + 0.4).cos(), 0.3 * (k as f64 + 0.4).sin()),
+            );
             let off = pt();
             parallel.push([
                 seg(&cam, a, (a.0 + d.0, a.1 + d.1)),
@@ -115,11 +153,18 @@ fn stratified_on_arbitrary_lines_is_a_similarity_of_the_floor() {
             let ang = 0.3 + 1.1 * k as f64;
             let (a, b) = (pt(), pt());
             let d = (0.2 * f64::cos(ang), 0.2 * f64::sin(ang));
-            orthogonal.push([seg(&cam, a, (a.0 + d.0, a.1 + d.1)), seg(&cam, b, (b.0 - d.1, b.1 + d.0))]);
+            orthogonal.push([
+                seg(&cam, a, (a.0 + d.0, a.1 + d.1)),
+                seg(&cam, b, (b.0 - d.1, b.1 + d.0)),
+            ]);
         }
         let (ra, rb) = ((0.1, 0.2), (0.6, 0.5));
         let length = 2.0;
-        let ccw = [cam.floor(0.0, 0.0), cam.floor(0.5, 0.0), cam.floor(0.0, 0.5)];
+        let ccw = [
+            cam.floor(0.0, 0.0),
+            cam.floor(0.5, 0.0),
+            cam.floor(0.0, 0.5),
+        ];
         let rect = stratified(&StratifiedInput {
             parallel_pairs: &parallel,
             orthogonal_pairs: &orthogonal,
@@ -137,18 +182,27 @@ fn stratified_on_arbitrary_lines_is_a_similarity_of_the_floor() {
             let got = rect.rectify(cam.floor(x, y)).expect("rectifies");
             let (qx, qy) = (x - ra.0, y - ra.1);
             let want = RectifiedPoint::new(k * (c * qx + s * qy), k * (-s * qx + c * qy));
-            assert!(got.distance(want) < 1e-9 * length, "trial {trial}: {got:?} vs {want:?}");
+            assert!(
+                got.distance(want) < 1e-9 * length,
+                "trial {trial}: {got:?} vs {want:?}"
+            );
         }
     }
 }
 
 #[test]
 fn mirrored_and_direct_images_rectify_to_the_same_frame() {
-    let layout = RectangleLayout { ids: LANDMARKS, width: W, height: H };
+    let layout = RectangleLayout {
+        ids: LANDMARKS,
+        width: W,
+        height: H,
+    };
     let mut cam = Pinhole::looking_at(Vector3::new(0.4, 0.3, 0.0), 2.0, 0.5, 0.3, 0.2, 6.0);
-    let direct = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::Stratified).expect("ok");
+    let direct = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::Stratified)
+        .expect("ok");
     cam.mirrored = true;
-    let mirrored = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::Stratified).expect("ok");
+    let mirrored = rectify_rectangle(&layout, &landmarks(&cam, W, H), RectangleMethod::Stratified)
+        .expect("ok");
     assert_eq!(direct.orientation().sigma(), 1.0);
     assert_eq!(mirrored.orientation().sigma(), -1.0);
     let p = mirrored.rectify(cam.floor(0.7, 0.1)).expect("rectifies");
@@ -158,23 +212,47 @@ fn mirrored_and_direct_images_rectify_to_the_same_frame() {
 #[test]
 fn degenerate_landmarks_are_named() {
     let layout = RectangleLayout::with_aspect_ratio(LANDMARKS, 1.0);
-    let lm = |id, u, v| LandmarkObservation { id, pixel: PixelPoint::new(u, v) };
-    let square = vec![lm(100, 100.0, 500.0), lm(101, 500.0, 500.0), lm(102, 500.0, 100.0), lm(103, 100.0, 100.0)];
+    let lm = |id, u, v| LandmarkObservation {
+        id,
+        pixel: PixelPoint::new(u, v),
+    };
+    let square = vec![
+        lm(100, 100.0, 500.0),
+        lm(101, 500.0, 500.0),
+        lm(102, 500.0, 100.0),
+        lm(103, 100.0, 100.0),
+    ];
     for method in [RectangleMethod::FourPoint, RectangleMethod::Stratified] {
         assert!(rectify_rectangle(&layout, &square, method).is_ok());
         let missing: Vec<_> = square[..3].to_vec();
-        assert_eq!(rectify_rectangle(&layout, &missing, method), Err(LandmarkProblem::Missing(103)));
+        assert_eq!(
+            rectify_rectangle(&layout, &missing, method),
+            Err(LandmarkProblem::Missing(103))
+        );
         let mut swapped = square.clone();
         swapped.swap(1, 2);
         swapped[1].id = 101;
         swapped[2].id = 102;
-        assert_eq!(rectify_rectangle(&layout, &swapped, method), Err(LandmarkProblem::NotConvex));
+        assert_eq!(
+            rectify_rectangle(&layout, &swapped, method),
+            Err(LandmarkProblem::NotConvex)
+        );
         let mut collinear = square.clone();
         collinear[2].pixel = PixelPoint::new(900.0, 500.0);
-        assert_eq!(rectify_rectangle(&layout, &collinear, method), Err(LandmarkProblem::Collinear));
+        assert_eq!(
+            rectify_rectangle(&layout, &collinear, method),
+            Err(LandmarkProblem::Collinear)
+        );
     }
-    let bad = RectangleLayout { ids: LANDMARKS, width: 0.0, height: 1.0 };
-    assert_eq!(rectify_rectangle(&bad, &square, RectangleMethod::FourPoint), Err(LandmarkProblem::BadReferenceLength));
+    let bad = RectangleLayout {
+        ids: LANDMARKS,
+        width: 0.0,
+        height: 1.0,
+    };
+    assert_eq!(
+        rectify_rectangle(&bad, &square, RectangleMethod::FourPoint),
+        Err(LandmarkProblem::BadReferenceLength)
+    );
 }
 
 #[test]
@@ -194,7 +272,14 @@ fn stratified_needs_two_directions() {
     };
     assert_eq!(
         input(&[[s, t]]),
-        Err(LandmarkProblem::TooFewLinePairs { what: "parallel", needed: 2, given: 1 })
+        Err(LandmarkProblem::TooFewLinePairs {
+            what: "parallel",
+            needed: 2,
+            given: 1
+        })
     );
-    assert_eq!(input(&[[s, t], [t, s]]), Err(LandmarkProblem::NoVanishingLine));
+    assert_eq!(
+        input(&[[s, t], [t, s]]),
+        Err(LandmarkProblem::NoVanishingLine)
+    );
 }

@@ -226,8 +226,16 @@ mod tests {
         let mut obs = ImageObservations {
             image_size: ImageSize::new(10, 10),
             robots: vec![
-                RobotObservation { id: 1, pixel: PixelPoint::new(1.0, 1.0), front: None },
-                RobotObservation { id: 1, pixel: PixelPoint::new(2.0, 1.0), front: None },
+                RobotObservation {
+                    id: 1,
+                    pixel: PixelPoint::new(1.0, 1.0),
+                    front: None,
+                },
+                RobotObservation {
+                    id: 1,
+                    pixel: PixelPoint::new(2.0, 1.0),
+                    front: None,
+                },
             ],
             landmarks: vec![],
         };
@@ -236,12 +244,17 @@ mod tests {
         obs.robots[1].front = Some(PixelPoint::new(f64::NAN, 0.0));
         assert_eq!(
             obs.validate(),
-            Err(ObservationError::NonFinite { what: "robot 2 front".into() })
+            Err(ObservationError::NonFinite {
+                what: "robot 2 front".into()
+            })
         );
         obs.robots[1].front = None;
         assert_eq!(obs.validate(), Ok(()));
         obs.image_size = ImageSize::new(0, 10);
-        assert!(matches!(obs.validate(), Err(ObservationError::EmptyImage { .. })));
+        assert!(matches!(
+            obs.validate(),
+            Err(ObservationError::EmptyImage { .. })
+        ));
     }
 
     #[test]

@@ -30,7 +30,14 @@ impl Pinhole {
     /// A camera looking at `look_at` on the floor from height `height`,
     /// optical axis `tilt` from the vertical, turned by `yaw` about the
     /// vertical and by `roll` about its optical axis, focal length in mm.
-    pub fn looking_at(look_at: Vector3<f64>, height: f64, tilt: f64, yaw: f64, roll: f64, focal_mm: f64) -> Self {
+    pub fn looking_at(
+        look_at: Vector3<f64>,
+        height: f64,
+        tilt: f64,
+        yaw: f64,
+        roll: f64,
+        focal_mm: f64,
+    ) -> Self {
         // Looking straight down: image x = world X, image y (down) = world -Y.
         let down = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
         let c2w = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw).into_inner()
@@ -40,14 +47,34 @@ impl Pinhole {
         let axis = c2w.column(2).into_owned();
         let centre = look_at - axis * (height / tilt.cos());
         let f = focal_mm * 1e-3 / PIXEL_PITCH;
-        let k = Matrix3::new(f, 0.0, f64::from(WIDTH) / 2.0, 0.0, f, f64::from(HEIGHT) / 2.0, 0.0, 0.0, 1.0);
-        Self { k, r: c2w.transpose(), centre, mirrored: false }
+        let k = Matrix3::new(
+            f,
+            0.0,
+            f64::from(WIDTH) / 2.0,
+            0.0,
+            f,
+            f64::from(HEIGHT) / 2.0,
+            0.0,
+            0.0,
+            1.0,
+        );
+        Self {
+            k,
+            r: c2w.transpose(),
+            centre,
+            mirrored: false,
+        }
     }
 
     /// A random general pose: height 1.5-4 m, tilt up to 60 degrees, any yaw
     /// and roll, focal 4-12 mm, looking near `around`.
     pub fn random(rng: &mut impl Rng, around: Vector3<f64>) -> Self {
-        let look = around + Vector3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), 0.0);
+        let look = around
+            + Vector3::new(
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                0.0,
+            );
         Self::looking_at(
             look,
             rng.random_range(1.5..4.0),
@@ -65,13 +92,18 @@ impl Pinhole {
             return None;
         }
         let p = self.k * (xc / xc.z);
-        let u = if self.mirrored { f64::from(WIDTH) - p.x } else { p.x };
+        let u = if self.mirrored {
+            f64::from(WIDTH) - p.x
+        } else {
+            p.x
+        };
         Some(PixelPoint::new(u, p.y))
     }
 
     /// Projects a floor point `(x, y)`.
     pub fn floor(&self, x: f64, y: f64) -> PixelPoint {
-        self.project(Vector3::new(x, y, 0.0)).expect("floor point in front of the camera")
+        self.project(Vector3::new(x, y, 0.0))
+            .expect("floor point in front of the camera")
     }
 }
 
@@ -80,7 +112,12 @@ pub const LANDMARKS: [u32; 4] = [100, 101, 102, 103];
 
 /// Observations of robots `(id, x, y, heading)` on the floor and of the four
 /// corners of a `w x h` rectangle at the origin.
-pub fn observe(cam: &Pinhole, robots: &[(u32, f64, f64, f64)], w: f64, h: f64) -> ImageObservations {
+pub fn observe(
+    cam: &Pinhole,
+    robots: &[(u32, f64, f64, f64)],
+    w: f64,
+    h: f64,
+) -> ImageObservations {
     let corners = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)];
     ImageObservations {
         image_size: ImageSize::new(WIDTH, HEIGHT),
@@ -96,7 +133,10 @@ pub fn observe(cam: &Pinhole, robots: &[(u32, f64, f64, f64)], w: f64, h: f64) -
         landmarks: LANDMARKS
             .iter()
             .zip(corners)
-            .map(|(&id, (x, y))| LandmarkObservation { id, pixel: cam.floor(x, y) })
+            .map(|(&id, (x, y))| LandmarkObservation {
+                id,
+                pixel: cam.floor(x, y),
+            })
             .collect(),
     }
 }

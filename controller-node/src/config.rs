@@ -1,0 +1,389 @@
+//! The controller's configuration file (`controller.toml`): landmark layout,
+//! gains, limits and switching, parsed strictly and validated with errors
+//! that name the field and the fix.
+//!
+//! ```toml
+//! [rectification]
+//! mode = "landmarks"              # or "none": camera parallel to the floor
+//! method = "four-point"           # or "stratified" (the paper's route)
+//! landmark_ids = [100, 101, 102, 103]   # counter-clockwise seen from above
+//! aspect_ratio = 1.0              # |c0 c1| / |c1 c2| when size_m is absent
+//! size_m = [0.8, 0.8]             # optional: |c0 c1|, |c1 c2| in metres
+//! mirrored = false                # mode = "none" only: image is mirrored
+//!
+//! [gains]
+//! k_v = 0.1                       # 1/s
+//! k_w = 1.0                       # 1/s
+//!
+//! [limits]                        # omit a key for no limit
+//! max_linear = 0.03               # m/s with size_m, else rectified units/s
+//! max_angular = 1.0               # rad/s
+//!
+//! [switching]
+//! enter_fraction = 0.004          # of the target's RMS radius
+//! exit_fraction = 0.015
+//! heading_pair = [1, 2]           # optional: step 2's reference robots
+//! ```
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::control::{ControlConfig, Gains, Limits, Switching};
+use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
+use protocol::{LandmarkId, RobotId};
+
+/// A configuration problem: the field and what to do about it.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    /// The TOML does not parse or has unknown keys or wrong types.
+    #[error("{0}")]
+    Syntax(String),
+    /// A value is out of range.
+    #[error("{field}: {problem}")]
+    Invalid {
+        /// Dotted path of the field, e.g. `gains.k_v`.
+        field: &'static str,
+        /// What is wrong and how to fix it.
+        problem: String,
+    },
+}
+
+/// How images are rectified.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModeName {
+    /// Four landmarks at the corners of a rectangle.
+    #[default]
+    Landmarks,
+    /// No rectification: the camera is parallel to the floor.
+    None,
+}
+
+/// Which rectification route to use with landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum MethodName {
+    /// 4-point homography onto the canonical rectangle.
+    #[default]
+    FourPoint,
+    /// The paper's stratified method.
+    Stratified,
+}
+
+/// `[rectification]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RectificationSection {
+    /// `landmarks` or `none`.
+    pub mode: ModeName,
+    /// `four-point` or `stratified`.
+    pub method: MethodName,
+    /// Landmark ids at the rectangle's corners, counter-clockwise seen from above.
+    pub landmark_ids: [LandmarkId; 4],
+    /// `|c0 c1| / |c1 c2|`; 1 for a square. Ignored when `size_m` is given.
+    pub aspect_ratio: Option<f64>,
+    /// `[|c0 c1|, |c1 c2|]` in metres; rectified units become metres.
+    pub size_m: Option<[f64; 2]>,
+    /// With `mode = "none"`: the image is mirrored.
+    pub mirrored: bool,
+}
+
+impl Default for RectificationSection {
+    fn default() -> Self {
+        Self {
+            mode: ModeName::Landmarks,
+            method: MethodName::FourPoint,
+            landmark_ids: [100, 101, 102, 103],
+            aspect_ratio: None,
+            size_m: None,
+            mirrored: false,
+        }
+    }
+}
+
+/// `[gains]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GainsSection {
+    /// `k_v`, 1/s.
+    pub k_v: f64,
+    /// `k_w`, 1/s.
+    pub k_w: f64,
+}
+
+impl Default for GainsSection {
+    fn default() -> Self {
+        let g = Gains::default();
+        Self {
+            k_v: g.k_v,
+            k_w: g.k_w,
+        }
+    }
+}
+
+/// `[limits]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsSection {
+    /// Largest |v|.
+    pub max_linear: Option<f64>,
+    /// Largest |omega|, rad/s.
+    pub max_angular: Option<f64>,
+}
+
+/// `[switching]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwitchingSection {
+    /// Fraction of the target RMS radius to enter step 2.
+    pub enter_fraction: f64,
+    /// Fraction of the target RMS radius to go back to step 1.
+    pub exit_fraction: f64,
+    /// Step 2's reference pair.
+    pub heading_pair: Option<[RobotId; 2]>,
+}
+
+impl Default for SwitchingSection {
+    fn default() -> Self {
+        let s = Switching::default();
+        Self {
+            enter_fraction: s.enter_fraction,
+            exit_fraction: s.exit_fraction,
+            heading_pair: None,
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerFile {
+    /// `[rectification]`.
+    pub rectification: RectificationSection,
+    /// `[gains]`.
+    pub gains: GainsSection,
+    /// `[limits]`.
+    pub limits: LimitsSection,
+    /// `[switching]`.
+    pub switching: SwitchingSection,
+}
+
+/// A validated configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerSettings {
+    /// The control law's configuration.
+    pub control: ControlConfig,
+    /// How images are rectified.
+    pub rectification: RectificationMode,
+    /// True when rectified units are metres.
+    pub metric: bool,
+}
+
+fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ConfigError::Invalid {
+            field,
+            problem: format!("must be a positive number, got {v}; {fix}"),
+        })
+    }
+}
+
+impl ControllerFile {
+    /// Parses TOML text.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))
+    }
+
+    /// Checks every value and builds the settings.
+    pub fn validate(&self) -> Result<ControllerSettings, ConfigError> {
+        let r = &self.rectification;
+        let mut ids = r.landmark_ids.to_vec();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.len() != 4 {
+            return Err(ConfigError::Invalid {
+                field: "rectification.landmark_ids",
+                problem: "the four ids must differ".into(),
+            });
+        }
+        let (layout, metric) = match (r.size_m, r.aspect_ratio) {
+            (Some([w, h]), aspect) => {
+                let w = positive(
+                    "rectification.size_m",
+                    w,
+                    "give [width c0-c1, height c1-c2] in metres",
+                )?;
+                let h = positive(
+                    "rectification.size_m",
+                    h,
+                    "give [width c0-c1, height c1-c2] in metres",
+                )?;
+                if let Some(a) = aspect {
+                    if (a - w / h).abs() > 1e-6 * (w / h) {
+                        return Err(ConfigError::Invalid {
+                            field: "rectification.aspect_ratio",
+                            problem: format!(
+                                "{a} contradicts size_m ({}); remove one of them",
+                                w / h
+                            ),
+                        });
+                    }
+                }
+                (
+                    RectangleLayout {
+                        ids: r.landmark_ids,
+                        width: w,
+                        height: h,
+                    },
+                    true,
+                )
+            }
+            (None, aspect) => {
+                let a = positive(
+                    "rectification.aspect_ratio",
+                    aspect.unwrap_or(1.0),
+                    "it is |c0 c1| / |c1 c2|, 1 for a square",
+                )?;
+                (RectangleLayout::with_aspect_ratio(r.landmark_ids, a), false)
+            }
+        };
+        let rectification = match r.mode {
+            ModeName::Landmarks => RectificationMode::Rectangle {
+                layout,
+                method: match r.method {
+                    MethodName::FourPoint => RectangleMethod::FourPoint,
+                    MethodName::Stratified => RectangleMethod::Stratified,
+                },
+            },
+            ModeName::None => RectificationMode::ParallelCamera {
+                orientation: if r.mirrored {
+                    Orientation::Mirrored
+                } else {
+                    Orientation::Direct
+                },
+            },
+        };
+        let metric = metric && r.mode == ModeName::Landmarks;
+        let gains = Gains {
+            k_v: positive("gains.k_v", self.gains.k_v, "the paper uses k_v > 0")?,
+            k_w: positive("gains.k_w", self.gains.k_w, "the paper uses k_w > 0")?,
+        };
+        let limits = Limits {
+            max_linear: self
+                .limits
+                .max_linear
+                .map(|v| positive("limits.max_linear", v, "omit the key for no limit"))
+                .transpose()?,
+            max_angular: self
+                .limits
+                .max_angular
+                .map(|v| positive("limits.max_angular", v, "omit the key for no limit"))
+                .transpose()?,
+        };
+        let s = &self.switching;
+        let enter = positive(
+            "switching.enter_fraction",
+            s.enter_fraction,
+            "e.g. 0.004 (0.4% of the formation's RMS radius)",
+        )?;
+        let exit = positive("switching.exit_fraction", s.exit_fraction, "e.g. 0.015")?;
+        if exit < enter {
+            return Err(ConfigError::Invalid {
+                field: "switching.exit_fraction",
+                problem: format!("{exit} is below enter_fraction {enter}; it must be at least as large (hysteresis)"),
+            });
+        }
+        if let Some([a, b]) = s.heading_pair {
+            if a == b {
+                return Err(ConfigError::Invalid {
+                    field: "switching.heading_pair",
+                    problem: "the two robots must differ".into(),
+                });
+            }
+        }
+        Ok(ControllerSettings {
+            control: ControlConfig {
+                gains,
+                limits,
+                switching: Switching {
+                    enter_fraction: enter,
+                    exit_fraction: exit,
+                },
+                heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
+            },
+            rectification,
+            metric,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_a_unit_square() {
+        let s = ControllerFile::parse("")
+            .expect("empty file")
+            .validate()
+            .expect("valid");
+        assert_eq!(s.control, ControlConfig::default());
+        assert!(!s.metric);
+        match s.rectification {
+            RectificationMode::Rectangle { layout, method } => {
+                assert_eq!(layout.ids, [100, 101, 102, 103]);
+                assert_eq!((layout.width, layout.height), (1.0, 1.0));
+                assert_eq!(method, RectangleMethod::FourPoint);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let e = ControllerFile::parse("[gains]\nk_v = -1.0\n")
+            .expect("parses")
+            .validate()
+            .expect_err("bad");
+        assert!(e.to_string().starts_with("gains.k_v:"), "{e}");
+        let e = ControllerFile::parse("[gains]\nkv = 1.0\n").expect_err("unknown key");
+        assert!(e.to_string().contains("kv"), "{e}");
+        let e = ControllerFile::parse("[rectification]\nsize_m = [1.0, 0.5]\naspect_ratio = 1.0\n")
+            .expect("parses")
+            .validate()
+            .expect_err("contradiction");
+        assert!(
+            e.to_string().starts_with("rectification.aspect_ratio:"),
+            "{e}"
+        );
+        let e = ControllerFile::parse("[switching]\nenter_fraction = 0.1\nexit_fraction = 0.05\n")
+            .expect("parses")
+            .validate()
+            .expect_err("no hysteresis");
+        assert!(e.to_string().starts_with("switching.exit_fraction:"), "{e}");
+    }
+
+    #[test]
+    fn size_gives_metres() {
+        let s = ControllerFile::parse("[rectification]\nsize_m = [1.2, 0.6]\nmethod = \"stratified\"\n[limits]\nmax_linear = 0.03\n")
+            .expect("parses")
+            .validate()
+            .expect("valid");
+        assert!(s.metric);
+        assert_eq!(s.control.limits.max_linear, Some(0.03));
+        assert_eq!(s.control.limits.max_angular, None);
+        assert!(matches!(
+            s.rectification,
+            RectificationMode::Rectangle {
+                layout: RectangleLayout {
+                    width: 1.2,
+                    height: 0.6,
+                    ..
+                },
+                method: RectangleMethod::Stratified
+            }
+        ));
+    }
+}
