@@ -1,3 +1,16 @@
-//! Robot agent: applies velocity commands to one robot safely.
+//! The robot agent: the thin, safe layer between velocity commands and one
+//! robot. Pure state machine ([`agent`]) plus drivers behind a trait
+//! ([`driver`]); the differential-drive model is in [`drive`].
 //!
-//! Not built yet: this crate holds no functionality so far (see the open issues).
+//! The agent rejects non-finite, stale and out-of-order commands, clamps to
+//! the robot's limits keeping the path's curvature, and stops the robot when
+//! no valid command arrived within the watchdog timeout. Time is always
+//! passed in, never read.
+
+pub mod agent;
+pub mod drive;
+pub mod driver;
+
+pub use agent::{Agent, AgentConfig, AgentCounters, Rejection};
+pub use drive::DiffDrive;
+pub use driver::{DriverError, RobotDriver, SimDriver};

@@ -1,0 +1,258 @@
+//! The agent's state machine: command validation, clamping and the watchdog.
+//!
+//! A command is accepted when it is for this robot, every number is finite,
+//! its validity is positive, it is not already stale on arrival
+//! (`now - stamp > valid_for`), and its sequence number is above the last
+//! accepted one. An accepted command is applied until it expires
+//! (`stamp + valid_for`) or until the watchdog timeout passes without a newer
+//! one, whichever comes first; then the robot is stopped. After a watchdog
+//! stop the sequence history is forgotten, so a restarted controller (whose
+//! numbering starts again) is obeyed.
+
+use protocol::{RobotId, VelocityCommand, WheelSpeeds};
+use thiserror::Error;
+
+use crate::drive::DiffDrive;
+use crate::driver::{DriverError, RobotDriver};
+
+/// Default watchdog timeout, seconds.
+pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
+
+/// An agent's configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentConfig {
+    /// The robot this agent drives.
+    pub robot_id: RobotId,
+    /// Its drive geometry and wheel limit.
+    pub drive: DiffDrive,
+    /// Largest |v|, m/s; `None` for the wheel limit alone.
+    pub max_linear_mps: Option<f64>,
+    /// Largest |omega|, rad/s; `None` for the wheel limit alone.
+    pub max_angular_radps: Option<f64>,
+    /// Stop when no valid command arrived for this long, seconds.
+    pub watchdog_timeout_s: f64,
+}
+
+impl AgentConfig {
+    /// A Khepera III capped at the paper's 3 cm/s, 250 ms watchdog.
+    pub fn khepera(robot_id: RobotId) -> Self {
+        Self {
+            robot_id,
+            drive: DiffDrive::KHEPERA_III,
+            max_linear_mps: Some(0.03),
+            max_angular_radps: None,
+            watchdog_timeout_s: DEFAULT_WATCHDOG_S,
+        }
+    }
+}
+
+/// Why a command was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum Rejection {
+    /// It is for another robot.
+    #[error("command for robot {got}, this agent drives robot {want}")]
+    WrongRobot {
+        /// The command's robot.
+        got: RobotId,
+        /// This agent's robot.
+        want: RobotId,
+    },
+    /// A number is NaN or infinite, or the validity is not positive.
+    #[error("command {sequence} has a non-finite value or a non-positive validity")]
+    Invalid {
+        /// Its sequence number.
+        sequence: u64,
+    },
+    /// It arrived after its validity ended.
+    #[error("command {sequence} is stale: {age_s:.3} s old, valid for {valid_for_s:.3} s")]
+    Stale {
+        /// Its sequence number.
+        sequence: u64,
+        /// Its age on arrival.
+        age_s: f64,
+        /// Its validity.
+        valid_for_s: f64,
+    },
+    /// Its sequence number is not above the last accepted one.
+    #[error("command {sequence} is out of order (last accepted {last})")]
+    OutOfOrder {
+        /// Its sequence number.
+        sequence: u64,
+        /// The last accepted sequence number.
+        last: u64,
+    },
+}
+
+/// What the agent has seen, for status reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AgentCounters {
+    /// Commands accepted.
+    pub accepted: u64,
+    /// Refused: for another robot.
+    pub wrong_robot: u64,
+    /// Refused: non-finite or invalid.
+    pub invalid: u64,
+    /// Refused: stale on arrival.
+    pub stale: u64,
+    /// Refused: out of order.
+    pub out_of_order: u64,
+    /// Times the robot was stopped because commands stopped coming or expired.
+    pub watchdog_stops: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Active {
+    wheels: WheelSpeeds,
+    received_s: f64,
+    expires_s: f64,
+}
+
+/// One robot's agent.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    config: AgentConfig,
+    last_sequence: Option<u64>,
+    active: Option<Active>,
+    counters: AgentCounters,
+}
+
+impl Agent {
+    /// A stopped agent.
+    pub fn new(config: AgentConfig) -> Self {
+        Self {
+            config,
+            last_sequence: None,
+            active: None,
+            counters: AgentCounters::default(),
+        }
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &AgentConfig {
+        &self.config
+    }
+
+    /// Its counters.
+    pub fn counters(&self) -> AgentCounters {
+        self.counters
+    }
+
+    /// True while a valid command is being applied.
+    pub fn is_moving(&self) -> bool {
+        self.active.is_some_and(|a| a.wheels != WheelSpeeds::STOP)
+    }
+
+    /// Clamps `(v, omega)` to the configured limits with one common factor.
+    fn clamp(&self, v: f64, omega: f64) -> (f64, f64) {
+        let mut k: f64 = 1.0;
+        if let Some(m) = self.config.max_linear_mps {
+            if v.abs() > m {
+                k = k.min(m / v.abs());
+            }
+        }
+        if let Some(m) = self.config.max_angular_radps {
+            if omega.abs() > m {
+                k = k.min(m / omega.abs());
+            }
+        }
+        (v * k, omega * k)
+    }
+
+    /// Takes a command received at `now_s`.
+    pub fn on_command(&mut self, cmd: &VelocityCommand, now_s: f64) -> Result<(), Rejection> {
+        let result = self.check(cmd, now_s);
+        match result {
+            Ok(()) => {
+                let (v, w) = self.clamp(cmd.linear_mps, cmd.angular_radps);
+                self.active = Some(Active {
+                    wheels: self.config.drive.wheels(v, w),
+                    received_s: now_s,
+                    expires_s: cmd.stamp_s + cmd.valid_for_s,
+                });
+                self.last_sequence = Some(cmd.sequence);
+                self.counters.accepted += 1;
+            }
+            Err(Rejection::WrongRobot { .. }) => self.counters.wrong_robot += 1,
+            Err(Rejection::Invalid { .. }) => self.counters.invalid += 1,
+            Err(Rejection::Stale { .. }) => self.counters.stale += 1,
+            Err(Rejection::OutOfOrder { .. }) => self.counters.out_of_order += 1,
+        }
+        result
+    }
+
+    fn check(&self, cmd: &VelocityCommand, now_s: f64) -> Result<(), Rejection> {
+        if cmd.robot_id != self.config.robot_id {
+            return Err(Rejection::WrongRobot {
+                got: cmd.robot_id,
+                want: self.config.robot_id,
+            });
+        }
+        let finite = [
+            cmd.linear_mps,
+            cmd.angular_radps,
+            cmd.stamp_s,
+            cmd.valid_for_s,
+        ]
+        .iter()
+        .all(|x| x.is_finite());
+        if !finite || !(cmd.valid_for_s > 0.0) || !now_s.is_finite() {
+            return Err(Rejection::Invalid {
+                sequence: cmd.sequence,
+            });
+        }
+        let age_s = now_s - cmd.stamp_s;
+        if age_s > cmd.valid_for_s {
+            return Err(Rejection::Stale {
+                sequence: cmd.sequence,
+                age_s,
+                valid_for_s: cmd.valid_for_s,
+            });
+        }
+        if let Some(last) = self.last_sequence {
+            if cmd.sequence <= last {
+                return Err(Rejection::OutOfOrder {
+                    sequence: cmd.sequence,
+                    last,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The wheel speeds to apply at `now_s`: the active command's, or a stop
+    /// when it expired or the watchdog timed out.
+    pub fn tick(&mut self, now_s: f64) -> WheelSpeeds {
+        match self.active {
+            Some(a)
+                if now_s - a.received_s <= self.config.watchdog_timeout_s
+                    && now_s <= a.expires_s =>
+            {
+                a.wheels
+            }
+            Some(_) => {
+                self.active = None;
+                self.last_sequence = None;
+                self.counters.watchdog_stops += 1;
+                WheelSpeeds::STOP
+            }
+            None => WheelSpeeds::STOP,
+        }
+    }
+
+    /// [`Agent::tick`] and hand the result to `driver`.
+    pub fn drive<D: RobotDriver>(
+        &mut self,
+        now_s: f64,
+        driver: &mut D,
+    ) -> Result<WheelSpeeds, DriverError> {
+        let w = self.tick(now_s);
+        driver.apply(w)?;
+        Ok(w)
+    }
+
+    /// Stops at once (shutdown): forgets the active command and stops the robot.
+    pub fn halt<D: RobotDriver>(&mut self, driver: &mut D) -> Result<(), DriverError> {
+        self.active = None;
+        driver.stop()
+    }
+}

@@ -1,0 +1,172 @@
+//! The agent's safety logic: the driver never sees a stale, out-of-order or
+//! non-finite command, the watchdog stops within its timeout plus one tick,
+//! and clamping keeps the curvature.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use protocol::{VelocityCommand, WheelSpeeds};
+use robot_agent::{Agent, AgentConfig, DiffDrive, Rejection, SimDriver};
+
+fn cmd(sequence: u64, stamp_s: f64, v: f64, w: f64) -> VelocityCommand {
+    VelocityCommand {
+        robot_id: 7,
+        sequence,
+        frame: sequence,
+        stamp_s,
+        valid_for_s: 0.5,
+        linear_mps: v,
+        angular_radps: w,
+    }
+}
+
+fn body(w: WheelSpeeds) -> (f64, f64) {
+    DiffDrive::KHEPERA_III.body(w)
+}
+
+#[test]
+fn watchdog_stops_within_timeout_plus_one_tick() {
+    let mut agent = Agent::new(AgentConfig::khepera(7));
+    let log: Rc<RefCell<Vec<(f64, WheelSpeeds)>>> = Rc::default();
+    let sink = log.clone();
+    let now = Rc::new(RefCell::new(0.0));
+    let t = now.clone();
+    let mut driver = SimDriver::new(7, move |_, w| sink.borrow_mut().push((*t.borrow(), w)));
+    agent
+        .on_command(&cmd(1, 0.0, 0.02, 0.1), 0.0)
+        .expect("valid");
+    let tick = 0.02;
+    for k in 0..40 {
+        let now_s = k as f64 * tick;
+        *now.borrow_mut() = now_s;
+        agent.drive(now_s, &mut driver).expect("sim driver");
+    }
+    let log = log.borrow();
+    let last_moving = log
+        .iter()
+        .filter(|(_, w)| *w != WheelSpeeds::STOP)
+        .map(|(t, _)| *t)
+        .fold(0.0, f64::max);
+    let first_stop = log
+        .iter()
+        .find(|(_, w)| *w == WheelSpeeds::STOP)
+        .map(|(t, _)| *t)
+        .expect("stopped");
+    assert!(last_moving <= 0.25 + 1e-9, "moved at {last_moving}");
+    assert!(
+        first_stop <= 0.25 + tick + 1e-9,
+        "stopped only at {first_stop}"
+    );
+    assert!(log
+        .iter()
+        .filter(|(t, _)| *t > first_stop)
+        .all(|(_, w)| *w == WheelSpeeds::STOP));
+    assert_eq!(agent.counters().watchdog_stops, 1);
+    let (v, w) = body(log[0].1);
+    assert!((v - 0.02).abs() < 1e-12 && (w - 0.1).abs() < 1e-12);
+}
+
+#[test]
+fn bad_commands_never_reach_the_driver() {
+    let mut agent = Agent::new(AgentConfig::khepera(7));
+    agent
+        .on_command(&cmd(5, 1.0, 0.01, 0.0), 1.0)
+        .expect("valid");
+    let good = agent.tick(1.0);
+    // Out of order, repeated, stale, non-finite, other robot: all refused,
+    // and the wheels keep the last valid command.
+    assert!(matches!(
+        agent.on_command(&cmd(4, 1.0, 0.02, 0.0), 1.01),
+        Err(Rejection::OutOfOrder { .. })
+    ));
+    assert!(matches!(
+        agent.on_command(&cmd(5, 1.0, 0.02, 0.0), 1.01),
+        Err(Rejection::OutOfOrder { .. })
+    ));
+    assert!(matches!(
+        agent.on_command(&cmd(6, 0.0, 0.02, 0.0), 1.01),
+        Err(Rejection::Stale { .. })
+    ));
+    assert!(matches!(
+        agent.on_command(&cmd(7, 1.0, f64::NAN, 0.0), 1.01),
+        Err(Rejection::Invalid { .. })
+    ));
+    assert!(matches!(
+        agent.on_command(&cmd(8, 1.0, 0.0, f64::INFINITY), 1.01),
+        Err(Rejection::Invalid { .. })
+    ));
+    let mut other = cmd(9, 1.0, 0.02, 0.0);
+    other.robot_id = 8;
+    assert!(matches!(
+        agent.on_command(&other, 1.01),
+        Err(Rejection::WrongRobot { .. })
+    ));
+    let mut zero_validity = cmd(10, 1.0, 0.02, 0.0);
+    zero_validity.valid_for_s = 0.0;
+    assert!(matches!(
+        agent.on_command(&zero_validity, 1.01),
+        Err(Rejection::Invalid { .. })
+    ));
+    assert_eq!(agent.tick(1.02), good);
+    let c = agent.counters();
+    assert_eq!(
+        (
+            c.accepted,
+            c.out_of_order,
+            c.stale,
+            c.invalid,
+            c.wrong_robot
+        ),
+        (1, 2, 1, 3, 1)
+    );
+}
+
+#[test]
+fn expired_command_stops_even_with_a_long_watchdog() {
+    let mut config = AgentConfig::khepera(7);
+    config.watchdog_timeout_s = 10.0;
+    let mut agent = Agent::new(config);
+    agent
+        .on_command(&cmd(1, 0.0, 0.02, 0.0), 0.1)
+        .expect("valid");
+    assert_ne!(agent.tick(0.45), WheelSpeeds::STOP);
+    assert_eq!(agent.tick(0.51), WheelSpeeds::STOP);
+}
+
+#[test]
+fn restarted_controller_is_obeyed_after_a_watchdog_stop() {
+    let mut agent = Agent::new(AgentConfig::khepera(7));
+    agent
+        .on_command(&cmd(100, 0.0, 0.02, 0.0), 0.0)
+        .expect("valid");
+    assert_eq!(agent.tick(1.0), WheelSpeeds::STOP);
+    agent
+        .on_command(&cmd(1, 1.0, 0.01, 0.0), 1.0)
+        .expect("numbering restarts after a stop");
+    assert_ne!(agent.tick(1.05), WheelSpeeds::STOP);
+}
+
+#[test]
+fn clamping_keeps_curvature() {
+    let mut config = AgentConfig::khepera(7);
+    config.max_angular_radps = Some(0.5);
+    let mut agent = Agent::new(config);
+    // 0.06 m/s, 0.4 rad/s: the linear cap 0.03 halves both.
+    agent
+        .on_command(&cmd(1, 0.0, 0.06, 0.4), 0.0)
+        .expect("valid");
+    let (v, w) = body(agent.tick(0.0));
+    assert!(
+        (v - 0.03).abs() < 1e-12 && (w - 0.2).abs() < 1e-12,
+        "{v} {w}"
+    );
+    // 0.01 m/s, -2 rad/s: the angular cap 0.5 quarters both.
+    agent
+        .on_command(&cmd(2, 0.0, 0.01, -2.0), 0.0)
+        .expect("valid");
+    let (v, w) = body(agent.tick(0.0));
+    assert!(
+        (v - 0.0025).abs() < 1e-12 && (w + 0.5).abs() < 1e-12,
+        "{v} {w}"
+    );
+}
