@@ -1,0 +1,327 @@
+//! The in-process runner: world -> virtual camera -> control core -> agents
+//! -> world, for one scenario, with no network. It is the reference the
+//! distributed system must match. Deterministic: the same scenario gives
+//! bit-identical trajectories.
+
+use std::collections::VecDeque;
+
+use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
+use controller_node::config::{ControllerFile, ModeName, RectificationSection};
+use controller_node::control::{FormationController, Target};
+use controller_node::error::GeometryError;
+use protocol::{CameraPose, ImageObservations, RobotId, RobotPose, VelocityCommand};
+use robot_agent::{Agent, AgentConfig, DiffDrive};
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::metrics::{distance_error_percent, heading_error_deg, rigid_error_percent};
+use crate::motion::CameraRig;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::world::{World, WorldConfig};
+
+/// Why a scenario cannot run.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The target image cannot serve as a target.
+    #[error("target image: {0}")]
+    Target(GeometryError),
+    /// Something of the target formation is not in the target image.
+    #[error("target image: {0} is not visible from the target camera; move the target camera or the formation")]
+    TargetNotVisible(String),
+}
+
+/// One camera frame's record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sample {
+    /// Simulated time of the capture, seconds.
+    pub t_s: f64,
+    /// True robot poses.
+    pub poses: Vec<RobotPose>,
+    /// True camera pose.
+    pub camera: CameraPose,
+    /// Focal length, pixels.
+    pub focal_px: f64,
+    /// The step in force (None when the frame was unusable).
+    pub step: Option<u8>,
+    /// Current robots' homography `(h11, h12, h13, h23)`.
+    pub homography: Option<[f64; 4]>,
+    /// Target homography `H^d` `(h11, h12, h13, h23)`.
+    pub target_homography: Option<[f64; 4]>,
+    /// Commands sent: `(id, v, omega)`.
+    pub commands: Vec<(RobotId, f64, f64)>,
+    /// Robots' image points `(id, u, v)`.
+    pub image_points: Vec<(RobotId, f64, f64)>,
+    /// Ground-truth formation error, percent.
+    pub formation_error_percent: f64,
+    /// Ground-truth relative heading error, degrees.
+    pub heading_error_deg: f64,
+}
+
+/// What a run reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Formation and headings held within the convergence bounds for the
+    /// hold time (and, for a run that goes on after that, ended within them).
+    pub converged: bool,
+    /// When they first started to hold, seconds.
+    pub convergence_time_s: Option<f64>,
+    /// Ground-truth formation error at the end, percent of the target RMS radius.
+    pub final_formation_error_percent: f64,
+    /// Ground-truth inter-robot distance error at the end, percent.
+    pub final_distance_error_percent: f64,
+    /// Ground-truth relative heading error at the end, degrees.
+    pub final_heading_error_deg: f64,
+    /// Robot-robot contacts.
+    pub collisions: u64,
+    /// Robot-wall contacts.
+    pub wall_hits: u64,
+    /// Simulated time, seconds.
+    pub sim_time_s: f64,
+    /// Wall-clock time, seconds (filled in by the caller that has a clock).
+    pub wall_time_s: Option<f64>,
+    /// Controller updates.
+    pub cycles: u64,
+    /// Frames the controller could not use (every robot stopped).
+    pub controller_errors: u64,
+    /// Commands the agents refused.
+    pub agent_rejections: u64,
+    /// Watchdog stops.
+    pub watchdog_stops: u64,
+    /// Final true poses.
+    pub final_poses: Vec<RobotPose>,
+}
+
+/// A run's outcome.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The summary.
+    pub summary: Summary,
+    /// One sample per camera frame.
+    pub trajectory: Vec<Sample>,
+    /// The target image's observations.
+    pub target_image: ImageObservations,
+}
+
+/// The controller's settings for a scenario.
+pub fn controller_settings(scn: &Scenario) -> Result<controller_node::config::ControllerSettings, ScenarioError> {
+    let file = ControllerFile {
+        rectification: RectificationSection {
+            mode: ModeName::Landmarks,
+            method: scn.controller.method,
+            landmark_ids: scn.landmarks.ids,
+            aspect_ratio: None,
+            size_m: Some(scn.landmarks.size_m),
+            mirrored: false,
+        },
+        gains: scn.controller.gains.clone(),
+        limits: scn.controller.limits.clone(),
+        switching: scn.controller.switching.clone(),
+    };
+    file.validate().map_err(|e| ScenarioError::Invalid { key: "controller", problem: e.to_string() })
+}
+
+fn marker(scn: &Scenario) -> MarkerGeometry {
+    MarkerGeometry { height_m: scn.marker.height_m, front_offset_m: scn.marker.front_offset_m }
+}
+
+/// The target image: the virtual camera's picture of the robots standing in
+/// the target formation, from the target camera.
+pub fn target_image(scn: &Scenario) -> Result<ImageObservations, RunError> {
+    let tc = &scn.target.camera;
+    let rig = CameraRig::new(
+        tc.motion.clone().unwrap_or_else(|| scn.camera.motion.clone()),
+        tc.aim.clone().unwrap_or_else(|| scn.camera.aim.clone()),
+        tc.intrinsics.clone().unwrap_or_else(|| scn.camera.intrinsics.clone()),
+    );
+    let config = VirtualCameraConfig { noise_sigma_px: scn.target.noise_px, dropout_probability: 0.0, marker: marker(scn) };
+    let mut cam = VirtualCamera::new(config, scn.seed ^ 0x7A26_E7u64);
+    let poses = scn.target_poses();
+    let obs = cam.observe(&rig.pose(tc.time_s), &rig.intrinsics(tc.time_s), &poses, &scn.landmark_positions());
+    for p in &poses {
+        match obs.robot(p.id) {
+            None => return Err(RunError::TargetNotVisible(format!("robot {}", p.id))),
+            Some(r) if r.front.is_none() => return Err(RunError::TargetNotVisible(format!("robot {}'s heading", p.id))),
+            Some(_) => {}
+        }
+    }
+    for (id, _) in scn.landmark_positions() {
+        if obs.landmark(id).is_none() {
+            return Err(RunError::TargetNotVisible(format!("landmark {id}")));
+        }
+    }
+    Ok(obs)
+}
+
+fn entries(h: &controller_node::geometry::SimilarityHomography) -> [f64; 4] {
+    [h.h11, h.h12, h.h13, h.h23]
+}
+
+/// Runs a scenario in-process.
+pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
+    scn.validate()?;
+    let settings = controller_settings(scn)?;
+    let target_obs = target_image(scn)?;
+    let target = Target::new(&target_obs, &settings.rectification).map_err(RunError::Target)?;
+    let mut controller = FormationController::new(settings.control, settings.rectification, target);
+    let rig = CameraRig::new(scn.camera.motion.clone(), scn.camera.aim.clone(), scn.camera.intrinsics.clone());
+    let mut camera = VirtualCamera::new(
+        VirtualCameraConfig {
+            noise_sigma_px: scn.camera.noise_px,
+            dropout_probability: scn.camera.dropout,
+            marker: marker(scn),
+        },
+        scn.seed,
+    );
+    let initial = scn.initial_poses()?;
+    let target_poses = scn.target_poses();
+    let drive = DiffDrive::KHEPERA_III;
+    let mut world = World::new(
+        WorldConfig {
+            dt_s: scn.dt_s,
+            drive,
+            robot_radius_m: scn.world.robot_radius_m,
+            actuator_lag_s: scn.world.actuator_lag_s,
+            boundary: scn.world.boundary,
+        },
+        &initial,
+    );
+    let mut agents: Vec<Agent> = initial
+        .iter()
+        .map(|p| {
+            Agent::new(AgentConfig {
+                robot_id: p.id,
+                drive,
+                max_linear_mps: scn.agent.max_linear_mps,
+                max_angular_radps: scn.agent.max_angular_radps,
+                watchdog_timeout_s: scn.agent.watchdog_ms / 1000.0,
+            })
+        })
+        .collect();
+    let mut sequence = vec![0u64; agents.len()];
+    let landmarks = scn.landmark_positions();
+    let period = 1.0 / scn.camera.fps;
+    let valid_for = scn.agent.command_valid_ms / 1000.0;
+    let steps = (scn.duration_s / scn.dt_s).round() as u64;
+    let conv = &scn.convergence;
+
+    let mut pending: VecDeque<(f64, u64, usize, ImageObservations)> = VecDeque::new();
+    let mut trajectory: Vec<Sample> = Vec::new();
+    let mut frame: u64 = 0;
+    let mut next_frame_s = 0.0;
+    let mut cycles = 0;
+    let mut controller_errors = 0;
+    let mut holding_since: Option<f64> = None;
+    let mut converged_at: Option<f64> = None;
+    let mut poses: Vec<RobotPose> = world.poses().collect();
+
+    for k in 0..=steps {
+        let t = k as f64 * scn.dt_s;
+        poses.clear();
+        poses.extend(world.poses());
+        let fe = rigid_error_percent(&poses, &target_poses);
+        let he = heading_error_deg(&poses, &target_poses);
+        if fe < conv.formation_error_percent && he < conv.heading_error_deg {
+            let since = *holding_since.get_or_insert(t);
+            if converged_at.is_none() && t - since >= conv.hold_s - 1e-9 {
+                converged_at = Some(since);
+            }
+        } else {
+            holding_since = None;
+        }
+        if k == steps || (conv.stop_when_converged && converged_at.is_some()) {
+            break;
+        }
+        // Camera frames, delivered after the latency.
+        if t >= next_frame_s - 1e-9 {
+            let pose = rig.pose(t);
+            let intr = rig.intrinsics(t);
+            let obs = camera.observe(&pose, &intr, &poses, &landmarks);
+            trajectory.push(Sample {
+                t_s: t,
+                poses: poses.clone(),
+                camera: pose,
+                focal_px: intr.focal_px,
+                step: None,
+                homography: None,
+                target_homography: None,
+                commands: Vec::new(),
+                image_points: obs.robots.iter().map(|r| (r.id, r.pixel.u, r.pixel.v)).collect(),
+                formation_error_percent: fe,
+                heading_error_deg: he,
+            });
+            pending.push_back((t + scn.camera.latency_s, frame, trajectory.len() - 1, obs));
+            frame += 1;
+            next_frame_s = frame as f64 * period;
+        }
+        while pending.front().is_some_and(|p| p.0 <= t + 1e-9) {
+            let Some((_, frame_seq, sample, obs)) = pending.pop_front() else { break };
+            cycles += 1;
+            let out = match controller.update(&obs) {
+                Ok(out) => out,
+                Err(_) => {
+                    controller_errors += 1;
+                    controller.output()
+                }
+            };
+            let s = &mut trajectory[sample];
+            s.step = out.step.map(|x| x.number()).filter(|_| out.homography.is_some());
+            s.homography = out.homography.map(|h| entries(&h.h));
+            s.target_homography = out.target_homography.map(|h| entries(&h));
+            for c in &out.commands {
+                let Some(i) = agents.iter().position(|a| a.config().robot_id == c.id) else { continue };
+                sequence[i] += 1;
+                let cmd = VelocityCommand {
+                    robot_id: c.id,
+                    sequence: sequence[i],
+                    frame: frame_seq,
+                    stamp_s: t,
+                    valid_for_s: valid_for,
+                    linear_mps: c.linear,
+                    angular_radps: c.angular,
+                };
+                s.commands.push((c.id, c.linear, c.angular));
+                // A refusal is counted by the agent; nothing else to do here.
+                let _ = agents[i].on_command(&cmd, t);
+            }
+        }
+        for (i, a) in agents.iter_mut().enumerate() {
+            world.set_wheels_at(i, a.tick(t));
+        }
+        world.step();
+    }
+    poses.clear();
+    poses.extend(world.poses());
+    let rejections = agents.iter().map(|a| {
+        let c = a.counters();
+        c.wrong_robot + c.invalid + c.stale + c.out_of_order
+    });
+    let final_formation = rigid_error_percent(&poses, &target_poses);
+    let final_heading = heading_error_deg(&poses, &target_poses);
+    // A run that goes on after converging must also end within the bounds.
+    let converged = converged_at.is_some()
+        && (conv.stop_when_converged
+            || (final_formation < conv.formation_error_percent && final_heading < conv.heading_error_deg));
+    let summary = Summary {
+        scenario: scn.name.clone(),
+        converged,
+        convergence_time_s: converged_at,
+        final_formation_error_percent: final_formation,
+        final_distance_error_percent: distance_error_percent(&poses, &target_poses),
+        final_heading_error_deg: final_heading,
+        collisions: world.collisions(),
+        wall_hits: world.wall_hits(),
+        sim_time_s: world.time_s(),
+        wall_time_s: None,
+        cycles,
+        controller_errors,
+        agent_rejections: rejections.sum(),
+        watchdog_stops: agents.iter().map(|a| a.counters().watchdog_stops).sum(),
+        final_poses: poses,
+    };
+    Ok(RunResult { summary, trajectory, target_image: target_obs })
+}

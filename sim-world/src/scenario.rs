@@ -1,0 +1,548 @@
+//! Scenario files (TOML): the robots, the target formation, the landmarks,
+//! the camera (path, aim, intrinsics, detector noise), the controller's
+//! gains, the agents' limits, the world's physics and what counts as
+//! converged. Unknown keys and bad values are errors that name the key.
+//!
+//! The target is given as a shape on the floor; the target *image* (the
+//! paper defines the target by an image) is made by the virtual camera as a
+//! picture of the robots standing in that formation, from the target camera
+//! (by default the run's camera at t = 0).
+
+use std::f64::consts::PI;
+
+use controller_node::config::{GainsSection, LimitsSection, MethodName, SwitchingSection};
+use protocol::{LandmarkId, RobotId, RobotPose};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::motion::{Aim, IntrinsicsSpec, Motion};
+
+/// A scenario problem, naming the key.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ScenarioError {
+    /// The TOML does not parse, or has an unknown key or a wrong type.
+    #[error("{0}")]
+    Syntax(String),
+    /// A value is out of range or inconsistent.
+    #[error("{key}: {problem}")]
+    Invalid {
+        /// Dotted key, e.g. `camera.fps`.
+        key: &'static str,
+        /// What is wrong and how to fix it.
+        problem: String,
+    },
+}
+
+fn invalid(key: &'static str, problem: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid { key, problem: problem.into() }
+}
+
+/// A seeded random layout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomLayout {
+    /// `[[x_min, y_min], [x_max, y_max]]`, metres.
+    pub area: [[f64; 2]; 2],
+    /// Smallest distance between two robots' centres, metres.
+    pub min_spacing_m: f64,
+    /// Seed; the scenario's seed when absent.
+    #[serde(default)]
+    pub seed: Option<u64>,
+}
+
+/// `[robots]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotsSpec {
+    /// Robot ids.
+    pub ids: Vec<RobotId>,
+    /// Initial `[x, y, heading]` per robot (metres, radians from +y).
+    #[serde(default)]
+    pub poses: Option<Vec<[f64; 3]>>,
+    /// Or a seeded random layout.
+    #[serde(default)]
+    pub random: Option<RandomLayout>,
+}
+
+/// A target formation's shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shape {
+    /// Robots evenly spaced along a square's perimeter from a corner.
+    Square,
+    /// Robots evenly spaced along an equilateral triangle's perimeter.
+    Triangle,
+    /// Robots evenly spaced on a segment.
+    Line,
+    /// Robots evenly spaced on a circle.
+    Circle,
+    /// Floor points given one by one.
+    Custom,
+}
+
+/// Optional camera that takes the target image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TargetCameraSpec {
+    /// Path; the run camera's when absent.
+    #[serde(default)]
+    pub motion: Option<Motion>,
+    /// Aim; the run camera's when absent.
+    #[serde(default)]
+    pub aim: Option<Aim>,
+    /// Intrinsics; the run camera's when absent.
+    #[serde(default)]
+    pub intrinsics: Option<IntrinsicsSpec>,
+    /// Time along its path at which the picture is taken, seconds.
+    #[serde(default)]
+    pub time_s: f64,
+}
+
+/// `[target]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// The shape.
+    pub shape: Shape,
+    /// Side (square, triangle), length (line) or diameter (circle), metres.
+    #[serde(default)]
+    pub size_m: Option<f64>,
+    /// Centre on the floor, metres.
+    #[serde(default)]
+    pub centre: [f64; 2],
+    /// Rotation of the shape, radians, counter-clockwise.
+    #[serde(default)]
+    pub rotation_rad: f64,
+    /// Every robot's heading in the target, radians from +y.
+    #[serde(default)]
+    pub heading_rad: f64,
+    /// Custom shape: `[x, y, heading]` per robot.
+    #[serde(default)]
+    pub points: Option<Vec<[f64; 3]>>,
+    /// Pixel noise of the target image, standard deviation.
+    #[serde(default)]
+    pub noise_px: f64,
+    /// The camera that takes the target image.
+    #[serde(default)]
+    pub camera: TargetCameraSpec,
+}
+
+/// `[landmarks]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LandmarksSpec {
+    /// Ids at the corners, counter-clockwise seen from above.
+    #[serde(default = "default_landmark_ids")]
+    pub ids: [LandmarkId; 4],
+    /// `[|c0 c1|, |c1 c2|]`, metres.
+    pub size_m: [f64; 2],
+    /// Floor position of corner c0, metres.
+    #[serde(default)]
+    pub origin: [f64; 2],
+}
+
+fn default_landmark_ids() -> [LandmarkId; 4] {
+    [100, 101, 102, 103]
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Frames per second.
+    #[serde(default = "default_fps")]
+    pub fps: f64,
+    /// Capture-to-controller delay, seconds.
+    #[serde(default)]
+    pub latency_s: f64,
+    /// Pixel noise standard deviation.
+    #[serde(default)]
+    pub noise_px: f64,
+    /// Per-detection dropout probability.
+    #[serde(default)]
+    pub dropout: f64,
+    /// The camera's path.
+    pub motion: Motion,
+    /// Where it looks.
+    pub aim: Aim,
+    /// Its intrinsics over time.
+    #[serde(default)]
+    pub intrinsics: IntrinsicsSpec,
+}
+
+fn default_fps() -> f64 {
+    10.0
+}
+
+/// `[marker]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarkerSpec {
+    /// Marker height above the floor, metres.
+    pub height_m: f64,
+    /// Front point distance ahead of the centre, metres.
+    pub front_offset_m: f64,
+}
+
+impl Default for MarkerSpec {
+    fn default() -> Self {
+        Self { height_m: 0.0, front_offset_m: 0.05 }
+    }
+}
+
+/// `[controller]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSpec {
+    /// Rectification route.
+    pub method: MethodName,
+    /// Gains.
+    pub gains: GainsSection,
+    /// Limits applied by the controller (the agents clamp too).
+    pub limits: LimitsSection,
+    /// Step switching.
+    pub switching: SwitchingSection,
+}
+
+/// `[agent]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentSpec {
+    /// Watchdog timeout, milliseconds.
+    pub watchdog_ms: f64,
+    /// How long a command stays valid, milliseconds.
+    pub command_valid_ms: f64,
+    /// Largest |v|, m/s.
+    pub max_linear_mps: Option<f64>,
+    /// Largest |omega|, rad/s.
+    pub max_angular_radps: Option<f64>,
+}
+
+impl Default for AgentSpec {
+    /// 250 ms watchdog, 500 ms validity, 3 cm/s (the paper's cap).
+    fn default() -> Self {
+        Self { watchdog_ms: 250.0, command_valid_ms: 500.0, max_linear_mps: Some(0.03), max_angular_radps: None }
+    }
+}
+
+/// `[world]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldSpec {
+    /// Robot disk radius, metres.
+    pub robot_radius_m: f64,
+    /// Actuator lag time constant, seconds.
+    pub actuator_lag_s: Option<f64>,
+    /// Walls `[[x_min, y_min], [x_max, y_max]]`.
+    pub boundary: Option<[[f64; 2]; 2]>,
+}
+
+impl Default for WorldSpec {
+    fn default() -> Self {
+        Self { robot_radius_m: 0.065, actuator_lag_s: None, boundary: None }
+    }
+}
+
+/// `[convergence]`: when a run counts as converged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConvergenceSpec {
+    /// Ground-truth formation error below this, percent of the target's RMS radius.
+    pub formation_error_percent: f64,
+    /// Relative headings within this, degrees.
+    pub heading_error_deg: f64,
+    /// Both held for this long, seconds.
+    pub hold_s: f64,
+    /// Stop the run once converged (else run for the whole duration).
+    pub stop_when_converged: bool,
+}
+
+impl Default for ConvergenceSpec {
+    fn default() -> Self {
+        Self { formation_error_percent: 0.5, heading_error_deg: 1.0, hold_s: 2.0, stop_when_converged: true }
+    }
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for run directories.
+    pub name: String,
+    /// What it shows.
+    #[serde(default)]
+    pub description: String,
+    /// Longest simulated time, seconds.
+    pub duration_s: f64,
+    /// World integration step, seconds.
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    /// Master seed (layout, camera noise).
+    #[serde(default)]
+    pub seed: u64,
+    /// `[robots]`.
+    pub robots: RobotsSpec,
+    /// `[target]`.
+    pub target: TargetSpec,
+    /// `[landmarks]`.
+    pub landmarks: LandmarksSpec,
+    /// `[camera]`.
+    pub camera: CameraSpec,
+    /// `[marker]`.
+    #[serde(default)]
+    pub marker: MarkerSpec,
+    /// `[controller]`.
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    /// `[agent]`.
+    #[serde(default)]
+    pub agent: AgentSpec,
+    /// `[world]`.
+    #[serde(default)]
+    pub world: WorldSpec,
+    /// `[convergence]`.
+    #[serde(default)]
+    pub convergence: ConvergenceSpec,
+}
+
+fn default_dt() -> f64 {
+    0.01
+}
+
+fn check_positive(key: &'static str, v: f64) -> Result<(), ScenarioError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be a positive number, got {v}")))
+    }
+}
+
+fn check_non_negative(key: &'static str, v: f64) -> Result<(), ScenarioError> {
+    if v >= 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(key, format!("must be zero or positive, got {v}")))
+    }
+}
+
+/// Evenly spaced points along a closed polygon's perimeter, from vertex 0.
+fn along_perimeter(vertices: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
+    let m = vertices.len();
+    let edge = |i: usize| (vertices[i], vertices[(i + 1) % m]);
+    let len = |(a, b): ((f64, f64), (f64, f64))| (b.0 - a.0).hypot(b.1 - a.1);
+    let total: f64 = (0..m).map(|i| len(edge(i))).sum();
+    (0..n)
+        .map(|k| {
+            let mut s = total * k as f64 / n as f64;
+            for i in 0..m {
+                let (a, b) = edge(i);
+                let l = len((a, b));
+                if s <= l + 1e-12 || i == m - 1 {
+                    let f = (s / l).min(1.0);
+                    return (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
+                }
+                s -= l;
+            }
+            vertices[0]
+        })
+        .collect()
+}
+
+impl Scenario {
+    /// Parses and validates TOML text.
+    pub fn parse(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Syntax(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks every value that parsing cannot.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        check_positive("duration_s", self.duration_s)?;
+        check_positive("dt_s", self.dt_s)?;
+        let n = self.robots.ids.len();
+        if n < 2 {
+            return Err(invalid("robots.ids", "at least two robots are needed"));
+        }
+        let mut ids = self.robots.ids.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.len() != n {
+            return Err(invalid("robots.ids", "ids must be distinct"));
+        }
+        match (&self.robots.poses, &self.robots.random) {
+            (Some(p), None) if p.len() == n => {
+                if p.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(invalid("robots.poses", "values must be finite"));
+                }
+            }
+            (Some(p), None) => {
+                return Err(invalid("robots.poses", format!("{} poses for {n} ids; give one [x, y, heading] per id", p.len())))
+            }
+            (None, Some(r)) => {
+                check_positive("robots.random.min_spacing_m", r.min_spacing_m)?;
+                let [[x0, y0], [x1, y1]] = r.area;
+                if !(x1 > x0 && y1 > y0) {
+                    return Err(invalid("robots.random.area", "give [[x_min, y_min], [x_max, y_max]] with max > min"));
+                }
+            }
+            _ => return Err(invalid("robots", "give exactly one of `poses` and `random`")),
+        }
+        let t = &self.target;
+        match t.shape {
+            Shape::Custom => match &t.points {
+                Some(p) if p.len() == n => {}
+                Some(p) => return Err(invalid("target.points", format!("{} points for {n} robots", p.len()))),
+                None => return Err(invalid("target.points", "a custom shape needs `points` = [[x, y, heading], ...]")),
+            },
+            _ => {
+                if t.points.is_some() {
+                    return Err(invalid("target.points", "only for shape = \"custom\""));
+                }
+                check_positive("target.size_m", t.size_m.unwrap_or(f64::NAN))?;
+            }
+        }
+        check_non_negative("target.noise_px", t.noise_px)?;
+        check_positive("landmarks.size_m", self.landmarks.size_m[0])?;
+        check_positive("landmarks.size_m", self.landmarks.size_m[1])?;
+        let mut lids = self.landmarks.ids.to_vec();
+        lids.sort_unstable();
+        lids.dedup();
+        if lids.len() != 4 {
+            return Err(invalid("landmarks.ids", "the four ids must differ"));
+        }
+        let c = &self.camera;
+        check_positive("camera.fps", c.fps)?;
+        check_non_negative("camera.latency_s", c.latency_s)?;
+        check_non_negative("camera.noise_px", c.noise_px)?;
+        if !(0.0..1.0).contains(&c.dropout) {
+            return Err(invalid("camera.dropout", format!("must be in [0, 1), got {}", c.dropout)));
+        }
+        check_positive("camera.intrinsics.pixel_pitch_um", c.intrinsics.pixel_pitch_um)?;
+        if let crate::motion::FocalSchedule::Timed(p) = &c.intrinsics.focal_mm {
+            if p.is_empty() || p.windows(2).any(|w| w[1][0] < w[0][0]) || p.iter().any(|x| !(x[1] > 0.0)) {
+                return Err(invalid("camera.intrinsics.focal_mm", "give [[t_s, f_mm], ...] with times increasing and f > 0"));
+            }
+        } else {
+            check_positive("camera.intrinsics.focal_mm", c.intrinsics.focal_mm.at(0.0))?;
+        }
+        if let Motion::Waypoints { points } = &c.motion {
+            if points.is_empty() || points.windows(2).any(|w| !(w[1][0] > w[0][0])) {
+                return Err(invalid("camera.motion.points", "give [[t_s, x, y, z], ...] with times strictly increasing"));
+            }
+        }
+        check_non_negative("marker.height_m", self.marker.height_m)?;
+        check_positive("marker.front_offset_m", self.marker.front_offset_m)?;
+        check_positive("agent.watchdog_ms", self.agent.watchdog_ms)?;
+        check_positive("agent.command_valid_ms", self.agent.command_valid_ms)?;
+        check_positive("world.robot_radius_m", self.world.robot_radius_m)?;
+        if let Some(l) = self.world.actuator_lag_s {
+            check_positive("world.actuator_lag_s", l)?;
+        }
+        check_positive("convergence.formation_error_percent", self.convergence.formation_error_percent)?;
+        check_positive("convergence.heading_error_deg", self.convergence.heading_error_deg)?;
+        check_non_negative("convergence.hold_s", self.convergence.hold_s)?;
+        Ok(())
+    }
+
+    /// The robots' initial poses.
+    pub fn initial_poses(&self) -> Result<Vec<RobotPose>, ScenarioError> {
+        let ids = &self.robots.ids;
+        if let Some(p) = &self.robots.poses {
+            return Ok(ids.iter().zip(p).map(|(&id, q)| RobotPose { id, x_m: q[0], y_m: q[1], heading_rad: q[2] }).collect());
+        }
+        let r = self.robots.random.as_ref().ok_or_else(|| invalid("robots", "no poses"))?;
+        let mut rng = ChaCha8Rng::seed_from_u64(r.seed.unwrap_or(self.seed));
+        let [[x0, y0], [x1, y1]] = r.area;
+        let mut out: Vec<RobotPose> = Vec::with_capacity(ids.len());
+        let mut tries = 0;
+        while out.len() < ids.len() {
+            tries += 1;
+            if tries > 100_000 {
+                return Err(invalid(
+                    "robots.random",
+                    format!("cannot place {} robots {} m apart in the area; enlarge it or reduce min_spacing_m", ids.len(), r.min_spacing_m),
+                ));
+            }
+            let (x, y) = (rng.random_range(x0..x1), rng.random_range(y0..y1));
+            if out.iter().all(|p| (p.x_m - x).hypot(p.y_m - y) >= r.min_spacing_m) {
+                out.push(RobotPose { id: ids[out.len()], x_m: x, y_m: y, heading_rad: rng.random_range(-PI..PI) });
+            }
+        }
+        Ok(out)
+    }
+
+    /// The target formation on the floor: each robot's pose, in id order.
+    pub fn target_poses(&self) -> Vec<RobotPose> {
+        let t = &self.target;
+        let n = self.robots.ids.len();
+        let s = t.size_m.unwrap_or(0.0);
+        let local: Vec<(f64, f64, f64)> = match t.shape {
+            Shape::Custom => {
+                return self
+                    .robots
+                    .ids
+                    .iter()
+                    .zip(t.points.as_deref().unwrap_or(&[]))
+                    .map(|(&id, p)| RobotPose { id, x_m: p[0], y_m: p[1], heading_rad: p[2] })
+                    .collect()
+            }
+            Shape::Square => {
+                let h = s / 2.0;
+                along_perimeter(&[(-h, -h), (h, -h), (h, h), (-h, h)], n)
+            }
+            Shape::Triangle => {
+                let h = s * 3f64.sqrt() / 2.0;
+                along_perimeter(&[(-s / 2.0, -h / 3.0), (s / 2.0, -h / 3.0), (0.0, 2.0 * h / 3.0)], n)
+            }
+            Shape::Line => (0..n)
+                .map(|k| (-s / 2.0 + s * k as f64 / (n.max(2) - 1) as f64, 0.0))
+                .collect(),
+            Shape::Circle => (0..n)
+                .map(|k| {
+                    let a = 2.0 * PI * k as f64 / n as f64;
+                    (s / 2.0 * a.cos(), s / 2.0 * a.sin())
+                })
+                .collect(),
+        }
+        .into_iter()
+        .map(|(x, y)| (x, y, t.heading_rad))
+        .collect();
+        let (c, sn) = (t.rotation_rad.cos(), t.rotation_rad.sin());
+        self.robots
+            .ids
+            .iter()
+            .zip(local)
+            .map(|(&id, (x, y, h))| RobotPose {
+                id,
+                x_m: t.centre[0] + c * x - sn * y,
+                y_m: t.centre[1] + sn * x + c * y,
+                heading_rad: h,
+            })
+            .collect()
+    }
+
+    /// The landmarks on the floor, `(id, [x, y])`, counter-clockwise.
+    pub fn landmark_positions(&self) -> [(LandmarkId, [f64; 2]); 4] {
+        let [w, h] = self.landmarks.size_m;
+        let [x, y] = self.landmarks.origin;
+        let ids = self.landmarks.ids;
+        [(ids[0], [x, y]), (ids[1], [x + w, y]), (ids[2], [x + w, y + h]), (ids[3], [x, y + h])]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perimeter_points_of_a_triangle_with_six_robots() {
+        let p = along_perimeter(&[(0.0, 0.0), (1.0, 0.0), (0.5, 0.75f64.sqrt())], 6);
+        let want = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (0.75, 0.75f64.sqrt() / 2.0), (0.5, 0.75f64.sqrt()), (0.25, 0.75f64.sqrt() / 2.0)];
+        for (a, b) in p.iter().zip(want) {
+            assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} vs {b:?}");
+        }
+    }
+}

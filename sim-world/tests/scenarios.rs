@@ -1,0 +1,105 @@
+//! Every shipped scenario, run in-process, against the world's ground truth.
+
+use std::path::PathBuf;
+
+use sim_world::{run_local, Scenario, ScenarioError};
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let text = std::fs::read_to_string(&path).expect("scenario file");
+    Scenario::parse(&text).expect("valid scenario")
+}
+
+/// Noise-free scenarios converge below 0.5% formation error with the
+/// relative headings aligned, and the controller never loses a frame.
+#[test]
+fn noise_free_scenarios_converge() {
+    for name in ["fig5", "fig6", "fig8", "fixed-camera", "hand-held"] {
+        let r = run_local(&scenario(name)).expect("runs");
+        let s = &r.summary;
+        assert!(s.converged, "{name}: {s:?}");
+        assert!(s.final_formation_error_percent < 0.5, "{name}: {}", s.final_formation_error_percent);
+        assert!(s.final_heading_error_deg < 1.0, "{name}: {}", s.final_heading_error_deg);
+        assert_eq!(s.controller_errors, 0, "{name}");
+        assert_eq!(s.agent_rejections, 0, "{name}");
+        // The controller's own desired points agree with the ground truth:
+        // the last frame's step is step 2.
+        assert_eq!(r.trajectory.last().and_then(|t| t.step), Some(2), "{name}");
+    }
+}
+
+/// Fig. 7: 3 px noise. Bounds measured over seeds 5-10 (docs/NOISE.md):
+/// final formation error at most 2.6%, distance error 1.4%, headings 5.5 deg.
+#[test]
+fn fig7_with_noise_stays_within_its_measured_bound() {
+    let r = run_local(&scenario("fig7")).expect("runs");
+    let s = &r.summary;
+    assert!(s.final_formation_error_percent < 3.5, "{s:?}");
+    assert!(s.final_distance_error_percent < 2.0, "{s:?}");
+    assert!(s.final_heading_error_deg < 10.0, "{s:?}");
+    assert!(s.converged, "{s:?}");
+}
+
+/// The method does not depend on the camera: without noise, fig8 (zoom
+/// 12 -> 6 mm, a higher helix) drives the robots exactly as fig5 does.
+#[test]
+fn camera_motion_and_zoom_do_not_change_the_robots_paths() {
+    let a = run_local(&scenario("fig5")).expect("runs").summary;
+    let b = run_local(&scenario("fig8")).expect("runs").summary;
+    for (p, q) in a.final_poses.iter().zip(&b.final_poses) {
+        assert!((p.x_m - q.x_m).abs() < 1e-6 && (p.y_m - q.y_m).abs() < 1e-6, "{p:?} vs {q:?}");
+        assert!((p.heading_rad - q.heading_rad).abs() < 1e-6);
+    }
+}
+
+/// Same seed, bit-identical runs (noise and dropout included).
+#[test]
+fn same_seed_gives_bit_identical_runs() {
+    let mut scn = scenario("fig7");
+    scn.camera.dropout = 0.05;
+    scn.duration_s = 60.0;
+    let (a, b) = (run_local(&scn).expect("runs"), run_local(&scn).expect("runs"));
+    assert_eq!(a.trajectory, b.trajectory);
+    assert_eq!(a.summary, b.summary);
+    scn.seed += 1;
+    let c = run_local(&scn).expect("runs");
+    assert_ne!(a.trajectory, c.trajectory);
+}
+
+/// The paper's Fig. 7 sweep in small: the final distance error grows with
+/// the image noise (means over three seeds).
+#[test]
+fn distance_error_grows_with_noise() {
+    let base = scenario("fig5");
+    let mean_error = |sigma: f64| {
+        let mut total = 0.0;
+        for k in 0..3 {
+            let mut scn = base.clone();
+            scn.camera.noise_px = sigma;
+            scn.seed = base.seed + k;
+            scn.convergence.stop_when_converged = false;
+            total += run_local(&scn).expect("runs").summary.final_distance_error_percent;
+        }
+        total / 3.0
+    };
+    let (e0, e4, e8) = (mean_error(0.0), mean_error(4.0), mean_error(8.0));
+    assert!(e0 < e4 && e4 < e8, "{e0} {e4} {e8}");
+    assert!(e8 < 3.0, "{e8}");
+}
+
+#[test]
+fn bad_scenarios_name_the_key() {
+    let text = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fig5.toml"))
+        .expect("scenario file");
+    let err = |t: &str| Scenario::parse(t).expect_err("invalid").to_string();
+    assert!(err(&text.replace("fps = 10.0", "fps = -1.0")).starts_with("camera.fps:"));
+    assert!(err(&text.replace("fps = 10.0", "fps = 10.0\nframerate = 3")).contains("framerate"));
+    assert!(err(&text.replace("size_m = 0.4 ", "size_m = 0.0 ")).starts_with("target.size_m:"));
+    assert!(err(&text.replace("ids = [1, 2, 3, 4]", "ids = [1, 1, 3, 4]")).starts_with("robots.ids:"));
+    assert!(err(&text.replace("kind = \"helix\"", "kind = \"spiral\"")).contains("spiral"));
+    let e = Scenario::parse(&text.replace("min_spacing_m = 0.25", "min_spacing_m = 0.9"))
+        .expect("valid")
+        .initial_poses()
+        .expect_err("cannot place");
+    assert!(matches!(e, ScenarioError::Invalid { key: "robots.random", .. }), "{e}");
+}
