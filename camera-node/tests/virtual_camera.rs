@@ -22,6 +22,7 @@ fn intrinsics(focal_mm: f64) -> Intrinsics {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // index notation mirrors the matrix product
 fn matches_a_hand_built_projection_matrix() {
     // A tilted camera: rotation about X by 30 degrees of the looking-down one.
     let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());

@@ -45,14 +45,21 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("world_step");
     for n in [6usize, 100, 1000] {
         let poses: Vec<RobotPose> = (0..n)
-            .map(|i| RobotPose { id: i as u32, x_m: (i % 40) as f64, y_m: (i / 40) as f64, heading_rad: i as f64 })
+            .map(|i| RobotPose {
+                id: i as u32,
+                x_m: (i % 40) as f64,
+                y_m: (i / 40) as f64,
+                heading_rad: i as f64,
+            })
             .collect();
         let mut world = World::new(WorldConfig::default(), &poses);
         for i in 0..n {
             world.set_wheels_at(i, DiffDrive::KHEPERA_III.wheels(0.03, 0.1));
         }
         g.throughput(Throughput::Elements(1));
-        g.bench_function(BenchmarkId::from_parameter(n), |b| b.iter(|| black_box(&mut world).step()));
+        g.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| black_box(&mut world).step())
+        });
     }
     g.finish();
     let mut g = c.benchmark_group("in_process_10s_100_cycles");

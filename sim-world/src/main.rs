@@ -44,7 +44,8 @@ enum Command {
 }
 
 fn load(path: &Path) -> Result<Scenario> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     Scenario::parse(&text).with_context(|| format!("scenario {}", path.display()))
 }
 
@@ -55,12 +56,24 @@ fn print_summary(s: &Summary) {
         Some(t) => println!("convergence_time_s            {t:.2}"),
         None => println!("convergence_time_s            -"),
     }
-    println!("final_formation_error_percent {:.4}", s.final_formation_error_percent);
-    println!("final_distance_error_percent  {:.4}", s.final_distance_error_percent);
-    println!("final_heading_error_deg       {:.4}", s.final_heading_error_deg);
+    println!(
+        "final_formation_error_percent {:.4}",
+        s.final_formation_error_percent
+    );
+    println!(
+        "final_distance_error_percent  {:.4}",
+        s.final_distance_error_percent
+    );
+    println!(
+        "final_heading_error_deg       {:.4}",
+        s.final_heading_error_deg
+    );
     println!("collisions                    {}", s.collisions);
     println!("sim_time_s                    {:.2}", s.sim_time_s);
-    println!("wall_time_s                   {:.3}", s.wall_time_s.unwrap_or(f64::NAN));
+    println!(
+        "wall_time_s                   {:.3}",
+        s.wall_time_s.unwrap_or(f64::NAN)
+    );
     println!("cycles                        {}", s.cycles);
     println!("controller_errors             {}", s.controller_errors);
     println!("final poses (id: x_m y_m heading_rad)");
@@ -72,9 +85,15 @@ fn print_summary(s: &Summary) {
 fn parse_range(text: &str) -> Result<Vec<f64>> {
     let parts: Vec<f64> = text
         .split(':')
-        .map(|p| p.trim().parse::<f64>().with_context(|| format!("--sigma: `{p}` is not a number")))
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .with_context(|| format!("--sigma: `{p}` is not a number"))
+        })
         .collect::<Result<_>>()?;
-    let [start, end, step] = parts[..] else { bail!("--sigma: give start:end:step, e.g. 0:10:1") };
+    let [start, end, step] = parts[..] else {
+        bail!("--sigma: give start:end:step, e.g. 0:10:1")
+    };
     if !(step > 0.0) || end < start {
         bail!("--sigma: need step > 0 and end >= start");
     }
@@ -84,10 +103,15 @@ fn parse_range(text: &str) -> Result<Vec<f64>> {
 
 fn run(cli: Cli) -> Result<bool> {
     match cli.command {
-        Command::RunLocal { scenario, json, trajectory } => {
+        Command::RunLocal {
+            scenario,
+            json,
+            trajectory,
+        } => {
             let scn = load(&scenario)?;
             let started = Instant::now();
-            let mut result = run_local(&scn).with_context(|| format!("scenario {}", scenario.display()))?;
+            let mut result =
+                run_local(&scn).with_context(|| format!("scenario {}", scenario.display()))?;
             result.summary.wall_time_s = Some(started.elapsed().as_secs_f64());
             if let Some(path) = trajectory {
                 let mut text = String::new();
@@ -95,7 +119,8 @@ fn run(cli: Cli) -> Result<bool> {
                     text.push_str(&serde_json::to_string(sample)?);
                     text.push('\n');
                 }
-                std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+                std::fs::write(&path, text)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&result.summary)?);
@@ -104,7 +129,11 @@ fn run(cli: Cli) -> Result<bool> {
             }
             Ok(result.summary.converged)
         }
-        Command::Sweep { scenario, sigma, seeds } => {
+        Command::Sweep {
+            scenario,
+            sigma,
+            seeds,
+        } => {
             let base = load(&scenario)?;
             let sigmas = parse_range(&sigma)?;
             println!("| sigma (px) | final distance error (%) mean | min | max | final formation error (%) mean |");
@@ -117,14 +146,19 @@ fn run(cli: Cli) -> Result<bool> {
                     scn.camera.noise_px = s;
                     scn.seed = base.seed.wrapping_add(k);
                     scn.convergence.stop_when_converged = false;
-                    let r = run_local(&scn).with_context(|| format!("sigma {s}, seed {}", scn.seed))?;
+                    let r =
+                        run_local(&scn).with_context(|| format!("sigma {s}, seed {}", scn.seed))?;
                     dist.push(r.summary.final_distance_error_percent);
                     form.push(r.summary.final_formation_error_percent);
                 }
                 let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
                 let min = dist.iter().cloned().fold(f64::INFINITY, f64::min);
                 let max = dist.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                println!("| {s} | {:.3} | {min:.3} | {max:.3} | {:.3} |", mean(&dist), mean(&form));
+                println!(
+                    "| {s} | {:.3} | {min:.3} | {max:.3} | {:.3} |",
+                    mean(&dist),
+                    mean(&form)
+                );
             }
             Ok(true)
         }

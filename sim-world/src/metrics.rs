@@ -11,7 +11,8 @@ use protocol::RobotPose;
 pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
     let n = current.len() as f64;
     let mean = |p: &[RobotPose]| {
-        p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.x_m / n, a.1 + q.y_m / n))
+        p.iter()
+            .fold((0.0, 0.0), |a, q| (a.0 + q.x_m / n, a.1 + q.y_m / n))
     };
     let (c, t) = (mean(current), mean(target));
     let (mut dot, mut cross) = (0.0, 0.0);
@@ -35,7 +36,11 @@ pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
 /// The paper's measure on the floor: mean relative error of every
 /// inter-robot distance against the target's, percent.
 pub fn distance_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
-    let pts = |p: &[RobotPose]| p.iter().map(|q| RectifiedPoint::new(q.x_m, q.y_m)).collect::<Vec<_>>();
+    let pts = |p: &[RobotPose]| {
+        p.iter()
+            .map(|q| RectifiedPoint::new(q.x_m, q.y_m))
+            .collect::<Vec<_>>()
+    };
     controller_node::formation::distance_error_percent(&pts(current), &pts(target))
 }
 
@@ -43,8 +48,15 @@ pub fn distance_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f6
 /// 0's, degrees: 0 when the formation's headings are those of the target up
 /// to one common rotation.
 pub fn heading_error_deg(current: &[RobotPose], target: &[RobotPose]) -> f64 {
-    let rel: Vec<f64> = current.iter().zip(target).map(|(p, q)| wrap_angle(p.heading_rad - q.heading_rad)).collect();
-    rel.iter().map(|r| wrap_angle(r - rel[0]).abs()).fold(0.0, f64::max).to_degrees()
+    let rel: Vec<f64> = current
+        .iter()
+        .zip(target)
+        .map(|(p, q)| wrap_angle(p.heading_rad - q.heading_rad))
+        .collect();
+    rel.iter()
+        .map(|r| wrap_angle(r - rel[0]).abs())
+        .fold(0.0, f64::max)
+        .to_degrees()
 }
 
 #[cfg(test)]
@@ -52,16 +64,31 @@ mod tests {
     use super::*;
 
     fn pose(x: f64, y: f64, h: f64) -> RobotPose {
-        RobotPose { id: 0, x_m: x, y_m: y, heading_rad: h }
+        RobotPose {
+            id: 0,
+            x_m: x,
+            y_m: y,
+            heading_rad: h,
+        }
     }
 
     #[test]
     fn rigid_motion_has_no_error() {
-        let t = [pose(0.0, 0.0, 0.0), pose(1.0, 0.0, 0.5), pose(0.0, 2.0, 1.0)];
+        let t = [
+            pose(0.0, 0.0, 0.0),
+            pose(1.0, 0.0, 0.5),
+            pose(0.0, 2.0, 1.0),
+        ];
         let a: f64 = 0.8;
         let c: Vec<_> = t
             .iter()
-            .map(|p| pose(3.0 + a.cos() * p.x_m - a.sin() * p.y_m, -1.0 + a.sin() * p.x_m + a.cos() * p.y_m, p.heading_rad + a))
+            .map(|p| {
+                pose(
+                    3.0 + a.cos() * p.x_m - a.sin() * p.y_m,
+                    -1.0 + a.sin() * p.x_m + a.cos() * p.y_m,
+                    p.heading_rad + a,
+                )
+            })
             .collect();
         assert!(rigid_error_percent(&c, &t) < 1e-12);
         assert!(distance_error_percent(&c, &t) < 1e-12);

@@ -206,7 +206,9 @@ impl IntrinsicsSpec {
         let [w, h] = self.image_size;
         Intrinsics {
             focal_px: self.focal_mm.at(t) * 1e-3 / (self.pixel_pitch_um * 1e-6),
-            principal_point: self.principal_point.unwrap_or([f64::from(w) / 2.0, f64::from(h) / 2.0]),
+            principal_point: self
+                .principal_point
+                .unwrap_or([f64::from(w) / 2.0, f64::from(h) / 2.0]),
             image_size: ImageSize::new(w, h),
             radial_k1: self.radial_k1,
         }
@@ -227,14 +229,21 @@ impl Wander {
         for dof in terms.iter_mut() {
             for (k, term) in dof.iter_mut().enumerate() {
                 let amp = 0.6 / (k as f64 + 1.0);
-                *term = (amp, rng.random_range(0.02..0.25), rng.random_range(0.0..TAU));
+                *term = (
+                    amp,
+                    rng.random_range(0.02..0.25),
+                    rng.random_range(0.0..TAU),
+                );
             }
         }
         Self { terms }
     }
 
     fn at(&self, dof: usize, t: f64) -> f64 {
-        self.terms[dof].iter().map(|(a, f, p)| a * (TAU * f * t + p).sin()).sum()
+        self.terms[dof]
+            .iter()
+            .map(|(a, f, p)| a * (TAU * f * t + p).sin())
+            .sum()
     }
 }
 
@@ -266,7 +275,10 @@ fn catmull_rom(points: &[[f64; 4]], t: f64) -> Vector3<f64> {
     let p0 = if i > 0 { p(i - 1) } else { p1 };
     let p3 = if i + 2 < n { p(i + 2) } else { p2 };
     let (s2, s3) = (s * s, s * s * s);
-    0.5 * ((2.0 * p1) + (p2 - p0) * s + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2 + (3.0 * p1 - p0 - 3.0 * p2 + p3) * s3)
+    0.5 * ((2.0 * p1)
+        + (p2 - p0) * s
+        + (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3) * s2
+        + (3.0 * p1 - p0 - 3.0 * p2 + p3) * s3)
 }
 
 /// Camera-to-world rotation looking from `eye` at `point`: `z` along the
@@ -291,28 +303,57 @@ impl CameraRig {
             Motion::HandHeld { seed, .. } => Some(Wander::new(*seed)),
             _ => None,
         };
-        Self { motion, aim, intrinsics, wander }
+        Self {
+            motion,
+            aim,
+            intrinsics,
+            wander,
+        }
     }
 
     /// The camera's optical centre at `t`, metres.
     pub fn position(&self, t: f64) -> Vector3<f64> {
         match &self.motion {
             Motion::Static { position } => Vector3::from(*position),
-            Motion::Helix { centre, radius_start, radius_end, height_start, height_end, period_s, duration_s } => {
+            Motion::Helix {
+                centre,
+                radius_start,
+                radius_end,
+                height_start,
+                height_end,
+                period_s,
+                duration_s,
+            } => {
                 let s = (t / duration_s).clamp(0.0, 1.0);
                 let r = radius_start + s * (radius_end - radius_start);
                 let h = height_start + s * (height_end - height_start);
                 let a = TAU * t / period_s;
                 Vector3::new(centre[0] + r * a.cos(), centre[1] + r * a.sin(), h)
             }
-            Motion::Circle { centre, radius, height, height_amplitude, height_period_s, period_s } => {
+            Motion::Circle {
+                centre,
+                radius,
+                height,
+                height_amplitude,
+                height_period_s,
+                period_s,
+            } => {
                 let a = TAU * t / period_s;
                 let h = height + height_amplitude * (TAU * t / height_period_s).sin();
-                Vector3::new(centre[0] + radius * a.cos(), centre[1] + radius * a.sin(), h)
+                Vector3::new(
+                    centre[0] + radius * a.cos(),
+                    centre[1] + radius * a.sin(),
+                    h,
+                )
             }
-            Motion::HandHeld { position, amplitude_m, .. } => {
+            Motion::HandHeld {
+                position,
+                amplitude_m,
+                ..
+            } => {
                 let w = self.wander.as_ref().expect("hand-held rigs have a wander");
-                Vector3::from(*position) + *amplitude_m * Vector3::new(w.at(0, t), w.at(1, t), w.at(2, t))
+                Vector3::from(*position)
+                    + *amplitude_m * Vector3::new(w.at(0, t), w.at(1, t), w.at(2, t))
             }
             Motion::Waypoints { points } => catmull_rom(points, t),
         }
@@ -322,7 +363,13 @@ impl CameraRig {
     pub fn pose(&self, t: f64) -> CameraPose {
         let eye = self.position(t);
         let mut c2w = match &self.aim {
-            Aim::LookAt { point, roll_rad, roll_wobble_rad, tilt_wobble_rad, wobble_period_s } => {
+            Aim::LookAt {
+                point,
+                roll_rad,
+                roll_wobble_rad,
+                tilt_wobble_rad,
+                wobble_period_s,
+            } => {
                 let base = look_at(eye, Vector3::from(*point));
                 let ph = TAU * t / wobble_period_s;
                 let roll = roll_rad + roll_wobble_rad * ph.sin();
@@ -330,7 +377,11 @@ impl CameraRig {
                 base * Rotation3::from_axis_angle(&Vector3::x_axis(), tilt).into_inner()
                     * Rotation3::from_axis_angle(&Vector3::z_axis(), roll).into_inner()
             }
-            Aim::Explicit { yaw_rad, tilt_rad, roll_rad } => {
+            Aim::Explicit {
+                yaw_rad,
+                tilt_rad,
+                roll_rad,
+            } => {
                 let down = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
                 Rotation3::from_axis_angle(&Vector3::z_axis(), *yaw_rad).into_inner()
                     * Rotation3::from_axis_angle(&Vector3::x_axis(), *tilt_rad).into_inner()
@@ -338,9 +389,17 @@ impl CameraRig {
                     * Rotation3::from_axis_angle(&Vector3::z_axis(), *roll_rad).into_inner()
             }
         };
-        if let (Motion::HandHeld { angle_amplitude_rad, .. }, Some(w)) = (&self.motion, &self.wander) {
+        if let (
+            Motion::HandHeld {
+                angle_amplitude_rad,
+                ..
+            },
+            Some(w),
+        ) = (&self.motion, &self.wander)
+        {
             let a = *angle_amplitude_rad;
-            c2w *= Rotation3::from_euler_angles(a * w.at(3, t), a * w.at(4, t), a * w.at(5, t)).into_inner();
+            c2w *= Rotation3::from_euler_angles(a * w.at(3, t), a * w.at(4, t), a * w.at(5, t))
+                .into_inner();
         }
         let r = c2w.transpose();
         CameraPose {
@@ -375,7 +434,13 @@ mod tests {
                 period_s: 40.0,
                 duration_s: 100.0,
             },
-            Aim::LookAt { point: [0.5, 0.5, 0.0], roll_rad: 0.0, roll_wobble_rad: 0.0, tilt_wobble_rad: 0.0, wobble_period_s: 20.0 },
+            Aim::LookAt {
+                point: [0.5, 0.5, 0.0],
+                roll_rad: 0.0,
+                roll_wobble_rad: 0.0,
+                tilt_wobble_rad: 0.0,
+                wobble_period_s: 20.0,
+            },
             IntrinsicsSpec::default(),
         );
         let p0 = rig.position(0.0);
@@ -395,14 +460,28 @@ mod tests {
         assert_eq!(s.at(-1.0), 12.0);
         assert!((s.at(50.0) - 9.0).abs() < 1e-12);
         assert_eq!(s.at(200.0), 6.0);
-        let i = IntrinsicsSpec { focal_mm: s, ..IntrinsicsSpec::default() };
+        let i = IntrinsicsSpec {
+            focal_mm: s,
+            ..IntrinsicsSpec::default()
+        };
         assert!((i.at(0.0).focal_px - 3200.0).abs() < 1e-9);
     }
 
     #[test]
     fn hand_held_is_smooth_and_seeded() {
-        let m = Motion::HandHeld { position: [0.5, -1.0, 1.6], amplitude_m: 0.1, angle_amplitude_rad: 0.05, seed: 3 };
-        let aim = Aim::LookAt { point: [0.5, 0.5, 0.0], roll_rad: 0.0, roll_wobble_rad: 0.0, tilt_wobble_rad: 0.0, wobble_period_s: 20.0 };
+        let m = Motion::HandHeld {
+            position: [0.5, -1.0, 1.6],
+            amplitude_m: 0.1,
+            angle_amplitude_rad: 0.05,
+            seed: 3,
+        };
+        let aim = Aim::LookAt {
+            point: [0.5, 0.5, 0.0],
+            roll_rad: 0.0,
+            roll_wobble_rad: 0.0,
+            tilt_wobble_rad: 0.0,
+            wobble_period_s: 20.0,
+        };
         let a = CameraRig::new(m.clone(), aim.clone(), IntrinsicsSpec::default());
         let b = CameraRig::new(m, aim, IntrinsicsSpec::default());
         assert_eq!(a.pose(7.3), b.pose(7.3));
@@ -414,8 +493,22 @@ mod tests {
 
     #[test]
     fn waypoints_pass_through_their_points() {
-        let m = Motion::Waypoints { points: vec![[0.0, 0.0, 0.0, 2.0], [10.0, 1.0, 0.0, 2.0], [20.0, 1.0, 1.0, 3.0]] };
-        let rig = CameraRig::new(m, Aim::Explicit { yaw_rad: 0.0, tilt_rad: 0.0, roll_rad: 0.0 }, IntrinsicsSpec::default());
+        let m = Motion::Waypoints {
+            points: vec![
+                [0.0, 0.0, 0.0, 2.0],
+                [10.0, 1.0, 0.0, 2.0],
+                [20.0, 1.0, 1.0, 3.0],
+            ],
+        };
+        let rig = CameraRig::new(
+            m,
+            Aim::Explicit {
+                yaw_rad: 0.0,
+                tilt_rad: 0.0,
+                roll_rad: 0.0,
+            },
+            IntrinsicsSpec::default(),
+        );
         assert!((rig.position(10.0) - Vector3::new(1.0, 0.0, 2.0)).norm() < 1e-12);
         assert!((rig.position(25.0) - Vector3::new(1.0, 1.0, 3.0)).norm() < 1e-12);
         // Explicit, no tilt: looking straight down, image x = world X.

@@ -19,6 +19,9 @@ use crate::motion::CameraRig;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::world::{World, WorldConfig};
 
+/// Mixed into the scenario seed for the target image's own noise generator.
+const TARGET_IMAGE_SEED: u64 = 0x7A26_E7A2;
+
 /// Why a scenario cannot run.
 #[derive(Debug, Error)]
 pub enum RunError {
@@ -108,7 +111,9 @@ pub struct RunResult {
 }
 
 /// The controller's settings for a scenario.
-pub fn controller_settings(scn: &Scenario) -> Result<controller_node::config::ControllerSettings, ScenarioError> {
+pub fn controller_settings(
+    scn: &Scenario,
+) -> Result<controller_node::config::ControllerSettings, ScenarioError> {
     let file = ControllerFile {
         rectification: RectificationSection {
             mode: ModeName::Landmarks,
@@ -122,11 +127,17 @@ pub fn controller_settings(scn: &Scenario) -> Result<controller_node::config::Co
         limits: scn.controller.limits.clone(),
         switching: scn.controller.switching.clone(),
     };
-    file.validate().map_err(|e| ScenarioError::Invalid { key: "controller", problem: e.to_string() })
+    file.validate().map_err(|e| ScenarioError::Invalid {
+        key: "controller",
+        problem: e.to_string(),
+    })
 }
 
 fn marker(scn: &Scenario) -> MarkerGeometry {
-    MarkerGeometry { height_m: scn.marker.height_m, front_offset_m: scn.marker.front_offset_m }
+    MarkerGeometry {
+        height_m: scn.marker.height_m,
+        front_offset_m: scn.marker.front_offset_m,
+    }
 }
 
 /// The target image: the virtual camera's picture of the robots standing in
@@ -134,18 +145,36 @@ fn marker(scn: &Scenario) -> MarkerGeometry {
 pub fn target_image(scn: &Scenario) -> Result<ImageObservations, RunError> {
     let tc = &scn.target.camera;
     let rig = CameraRig::new(
-        tc.motion.clone().unwrap_or_else(|| scn.camera.motion.clone()),
+        tc.motion
+            .clone()
+            .unwrap_or_else(|| scn.camera.motion.clone()),
         tc.aim.clone().unwrap_or_else(|| scn.camera.aim.clone()),
-        tc.intrinsics.clone().unwrap_or_else(|| scn.camera.intrinsics.clone()),
+        tc.intrinsics
+            .clone()
+            .unwrap_or_else(|| scn.camera.intrinsics.clone()),
     );
-    let config = VirtualCameraConfig { noise_sigma_px: scn.target.noise_px, dropout_probability: 0.0, marker: marker(scn) };
-    let mut cam = VirtualCamera::new(config, scn.seed ^ 0x7A26_E7u64);
+    let config = VirtualCameraConfig {
+        noise_sigma_px: scn.target.noise_px,
+        dropout_probability: 0.0,
+        marker: marker(scn),
+    };
+    let mut cam = VirtualCamera::new(config, scn.seed ^ TARGET_IMAGE_SEED);
     let poses = scn.target_poses();
-    let obs = cam.observe(&rig.pose(tc.time_s), &rig.intrinsics(tc.time_s), &poses, &scn.landmark_positions());
+    let obs = cam.observe(
+        &rig.pose(tc.time_s),
+        &rig.intrinsics(tc.time_s),
+        &poses,
+        &scn.landmark_positions(),
+    );
     for p in &poses {
         match obs.robot(p.id) {
             None => return Err(RunError::TargetNotVisible(format!("robot {}", p.id))),
-            Some(r) if r.front.is_none() => return Err(RunError::TargetNotVisible(format!("robot {}'s heading", p.id))),
+            Some(r) if r.front.is_none() => {
+                return Err(RunError::TargetNotVisible(format!(
+                    "robot {}'s heading",
+                    p.id
+                )))
+            }
             Some(_) => {}
         }
     }
@@ -168,7 +197,11 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     let target_obs = target_image(scn)?;
     let target = Target::new(&target_obs, &settings.rectification).map_err(RunError::Target)?;
     let mut controller = FormationController::new(settings.control, settings.rectification, target);
-    let rig = CameraRig::new(scn.camera.motion.clone(), scn.camera.aim.clone(), scn.camera.intrinsics.clone());
+    let rig = CameraRig::new(
+        scn.camera.motion.clone(),
+        scn.camera.aim.clone(),
+        scn.camera.intrinsics.clone(),
+    );
     let mut camera = VirtualCamera::new(
         VirtualCameraConfig {
             noise_sigma_px: scn.camera.noise_px,
@@ -250,7 +283,11 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
                 homography: None,
                 target_homography: None,
                 commands: Vec::new(),
-                image_points: obs.robots.iter().map(|r| (r.id, r.pixel.u, r.pixel.v)).collect(),
+                image_points: obs
+                    .robots
+                    .iter()
+                    .map(|r| (r.id, r.pixel.u, r.pixel.v))
+                    .collect(),
                 formation_error_percent: fe,
                 heading_error_deg: he,
             });
@@ -259,7 +296,9 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
             next_frame_s = frame as f64 * period;
         }
         while pending.front().is_some_and(|p| p.0 <= t + 1e-9) {
-            let Some((_, frame_seq, sample, obs)) = pending.pop_front() else { break };
+            let Some((_, frame_seq, sample, obs)) = pending.pop_front() else {
+                break;
+            };
             cycles += 1;
             let out = match controller.update(&obs) {
                 Ok(out) => out,
@@ -269,11 +308,16 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
                 }
             };
             let s = &mut trajectory[sample];
-            s.step = out.step.map(|x| x.number()).filter(|_| out.homography.is_some());
+            s.step = out
+                .step
+                .map(|x| x.number())
+                .filter(|_| out.homography.is_some());
             s.homography = out.homography.map(|h| entries(&h.h));
             s.target_homography = out.target_homography.map(|h| entries(&h));
             for c in &out.commands {
-                let Some(i) = agents.iter().position(|a| a.config().robot_id == c.id) else { continue };
+                let Some(i) = agents.iter().position(|a| a.config().robot_id == c.id) else {
+                    continue;
+                };
                 sequence[i] += 1;
                 let cmd = VelocityCommand {
                     robot_id: c.id,
@@ -305,7 +349,8 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     // A run that goes on after converging must also end within the bounds.
     let converged = converged_at.is_some()
         && (conv.stop_when_converged
-            || (final_formation < conv.formation_error_percent && final_heading < conv.heading_error_deg));
+            || (final_formation < conv.formation_error_percent
+                && final_heading < conv.heading_error_deg));
     let summary = Summary {
         scenario: scn.name.clone(),
         converged,
@@ -323,5 +368,9 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
         watchdog_stops: agents.iter().map(|a| a.counters().watchdog_stops).sum(),
         final_poses: poses,
     };
-    Ok(RunResult { summary, trajectory, target_image: target_obs })
+    Ok(RunResult {
+        summary,
+        trajectory,
+        target_image: target_obs,
+    })
 }

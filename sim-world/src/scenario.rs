@@ -36,7 +36,10 @@ pub enum ScenarioError {
 }
 
 fn invalid(key: &'static str, problem: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid { key, problem: problem.into() }
+    ScenarioError::Invalid {
+        key,
+        problem: problem.into(),
+    }
 }
 
 /// A seeded random layout.
@@ -188,7 +191,10 @@ pub struct MarkerSpec {
 
 impl Default for MarkerSpec {
     fn default() -> Self {
-        Self { height_m: 0.0, front_offset_m: 0.05 }
+        Self {
+            height_m: 0.0,
+            front_offset_m: 0.05,
+        }
     }
 }
 
@@ -223,7 +229,12 @@ pub struct AgentSpec {
 impl Default for AgentSpec {
     /// 250 ms watchdog, 500 ms validity, 3 cm/s (the paper's cap).
     fn default() -> Self {
-        Self { watchdog_ms: 250.0, command_valid_ms: 500.0, max_linear_mps: Some(0.03), max_angular_radps: None }
+        Self {
+            watchdog_ms: 250.0,
+            command_valid_ms: 500.0,
+            max_linear_mps: Some(0.03),
+            max_angular_radps: None,
+        }
     }
 }
 
@@ -241,7 +252,11 @@ pub struct WorldSpec {
 
 impl Default for WorldSpec {
     fn default() -> Self {
-        Self { robot_radius_m: 0.065, actuator_lag_s: None, boundary: None }
+        Self {
+            robot_radius_m: 0.065,
+            actuator_lag_s: None,
+            boundary: None,
+        }
     }
 }
 
@@ -261,7 +276,12 @@ pub struct ConvergenceSpec {
 
 impl Default for ConvergenceSpec {
     fn default() -> Self {
-        Self { formation_error_percent: 0.5, heading_error_deg: 1.0, hold_s: 2.0, stop_when_converged: true }
+        Self {
+            formation_error_percent: 0.5,
+            heading_error_deg: 1.0,
+            hold_s: 2.0,
+            stop_when_converged: true,
+        }
     }
 }
 
@@ -379,23 +399,47 @@ impl Scenario {
                 }
             }
             (Some(p), None) => {
-                return Err(invalid("robots.poses", format!("{} poses for {n} ids; give one [x, y, heading] per id", p.len())))
+                return Err(invalid(
+                    "robots.poses",
+                    format!(
+                        "{} poses for {n} ids; give one [x, y, heading] per id",
+                        p.len()
+                    ),
+                ))
             }
             (None, Some(r)) => {
                 check_positive("robots.random.min_spacing_m", r.min_spacing_m)?;
                 let [[x0, y0], [x1, y1]] = r.area;
                 if !(x1 > x0 && y1 > y0) {
-                    return Err(invalid("robots.random.area", "give [[x_min, y_min], [x_max, y_max]] with max > min"));
+                    return Err(invalid(
+                        "robots.random.area",
+                        "give [[x_min, y_min], [x_max, y_max]] with max > min",
+                    ));
                 }
             }
-            _ => return Err(invalid("robots", "give exactly one of `poses` and `random`")),
+            _ => {
+                return Err(invalid(
+                    "robots",
+                    "give exactly one of `poses` and `random`",
+                ))
+            }
         }
         let t = &self.target;
         match t.shape {
             Shape::Custom => match &t.points {
                 Some(p) if p.len() == n => {}
-                Some(p) => return Err(invalid("target.points", format!("{} points for {n} robots", p.len()))),
-                None => return Err(invalid("target.points", "a custom shape needs `points` = [[x, y, heading], ...]")),
+                Some(p) => {
+                    return Err(invalid(
+                        "target.points",
+                        format!("{} points for {n} robots", p.len()),
+                    ))
+                }
+                None => {
+                    return Err(invalid(
+                        "target.points",
+                        "a custom shape needs `points` = [[x, y, heading], ...]",
+                    ))
+                }
             },
             _ => {
                 if t.points.is_some() {
@@ -418,19 +462,34 @@ impl Scenario {
         check_non_negative("camera.latency_s", c.latency_s)?;
         check_non_negative("camera.noise_px", c.noise_px)?;
         if !(0.0..1.0).contains(&c.dropout) {
-            return Err(invalid("camera.dropout", format!("must be in [0, 1), got {}", c.dropout)));
+            return Err(invalid(
+                "camera.dropout",
+                format!("must be in [0, 1), got {}", c.dropout),
+            ));
         }
-        check_positive("camera.intrinsics.pixel_pitch_um", c.intrinsics.pixel_pitch_um)?;
+        check_positive(
+            "camera.intrinsics.pixel_pitch_um",
+            c.intrinsics.pixel_pitch_um,
+        )?;
         if let crate::motion::FocalSchedule::Timed(p) = &c.intrinsics.focal_mm {
-            if p.is_empty() || p.windows(2).any(|w| w[1][0] < w[0][0]) || p.iter().any(|x| !(x[1] > 0.0)) {
-                return Err(invalid("camera.intrinsics.focal_mm", "give [[t_s, f_mm], ...] with times increasing and f > 0"));
+            if p.is_empty()
+                || p.windows(2).any(|w| w[1][0] < w[0][0])
+                || p.iter().any(|x| !(x[1] > 0.0))
+            {
+                return Err(invalid(
+                    "camera.intrinsics.focal_mm",
+                    "give [[t_s, f_mm], ...] with times increasing and f > 0",
+                ));
             }
         } else {
             check_positive("camera.intrinsics.focal_mm", c.intrinsics.focal_mm.at(0.0))?;
         }
         if let Motion::Waypoints { points } = &c.motion {
             if points.is_empty() || points.windows(2).any(|w| !(w[1][0] > w[0][0])) {
-                return Err(invalid("camera.motion.points", "give [[t_s, x, y, z], ...] with times strictly increasing"));
+                return Err(invalid(
+                    "camera.motion.points",
+                    "give [[t_s, x, y, z], ...] with times strictly increasing",
+                ));
             }
         }
         check_non_negative("marker.height_m", self.marker.height_m)?;
@@ -441,8 +500,14 @@ impl Scenario {
         if let Some(l) = self.world.actuator_lag_s {
             check_positive("world.actuator_lag_s", l)?;
         }
-        check_positive("convergence.formation_error_percent", self.convergence.formation_error_percent)?;
-        check_positive("convergence.heading_error_deg", self.convergence.heading_error_deg)?;
+        check_positive(
+            "convergence.formation_error_percent",
+            self.convergence.formation_error_percent,
+        )?;
+        check_positive(
+            "convergence.heading_error_deg",
+            self.convergence.heading_error_deg,
+        )?;
         check_non_negative("convergence.hold_s", self.convergence.hold_s)?;
         Ok(())
     }
@@ -451,9 +516,22 @@ impl Scenario {
     pub fn initial_poses(&self) -> Result<Vec<RobotPose>, ScenarioError> {
         let ids = &self.robots.ids;
         if let Some(p) = &self.robots.poses {
-            return Ok(ids.iter().zip(p).map(|(&id, q)| RobotPose { id, x_m: q[0], y_m: q[1], heading_rad: q[2] }).collect());
+            return Ok(ids
+                .iter()
+                .zip(p)
+                .map(|(&id, q)| RobotPose {
+                    id,
+                    x_m: q[0],
+                    y_m: q[1],
+                    heading_rad: q[2],
+                })
+                .collect());
         }
-        let r = self.robots.random.as_ref().ok_or_else(|| invalid("robots", "no poses"))?;
+        let r = self
+            .robots
+            .random
+            .as_ref()
+            .ok_or_else(|| invalid("robots", "no poses"))?;
         let mut rng = ChaCha8Rng::seed_from_u64(r.seed.unwrap_or(self.seed));
         let [[x0, y0], [x1, y1]] = r.area;
         let mut out: Vec<RobotPose> = Vec::with_capacity(ids.len());
@@ -467,8 +545,16 @@ impl Scenario {
                 ));
             }
             let (x, y) = (rng.random_range(x0..x1), rng.random_range(y0..y1));
-            if out.iter().all(|p| (p.x_m - x).hypot(p.y_m - y) >= r.min_spacing_m) {
-                out.push(RobotPose { id: ids[out.len()], x_m: x, y_m: y, heading_rad: rng.random_range(-PI..PI) });
+            if out
+                .iter()
+                .all(|p| (p.x_m - x).hypot(p.y_m - y) >= r.min_spacing_m)
+            {
+                out.push(RobotPose {
+                    id: ids[out.len()],
+                    x_m: x,
+                    y_m: y,
+                    heading_rad: rng.random_range(-PI..PI),
+                });
             }
         }
         Ok(out)
@@ -486,7 +572,12 @@ impl Scenario {
                     .ids
                     .iter()
                     .zip(t.points.as_deref().unwrap_or(&[]))
-                    .map(|(&id, p)| RobotPose { id, x_m: p[0], y_m: p[1], heading_rad: p[2] })
+                    .map(|(&id, p)| RobotPose {
+                        id,
+                        x_m: p[0],
+                        y_m: p[1],
+                        heading_rad: p[2],
+                    })
                     .collect()
             }
             Shape::Square => {
@@ -495,7 +586,14 @@ impl Scenario {
             }
             Shape::Triangle => {
                 let h = s * 3f64.sqrt() / 2.0;
-                along_perimeter(&[(-s / 2.0, -h / 3.0), (s / 2.0, -h / 3.0), (0.0, 2.0 * h / 3.0)], n)
+                along_perimeter(
+                    &[
+                        (-s / 2.0, -h / 3.0),
+                        (s / 2.0, -h / 3.0),
+                        (0.0, 2.0 * h / 3.0),
+                    ],
+                    n,
+                )
             }
             Shape::Line => (0..n)
                 .map(|k| (-s / 2.0 + s * k as f64 / (n.max(2) - 1) as f64, 0.0))
@@ -529,7 +627,12 @@ impl Scenario {
         let [w, h] = self.landmarks.size_m;
         let [x, y] = self.landmarks.origin;
         let ids = self.landmarks.ids;
-        [(ids[0], [x, y]), (ids[1], [x + w, y]), (ids[2], [x + w, y + h]), (ids[3], [x, y + h])]
+        [
+            (ids[0], [x, y]),
+            (ids[1], [x + w, y]),
+            (ids[2], [x + w, y + h]),
+            (ids[3], [x, y + h]),
+        ]
     }
 }
 
@@ -540,9 +643,19 @@ mod tests {
     #[test]
     fn perimeter_points_of_a_triangle_with_six_robots() {
         let p = along_perimeter(&[(0.0, 0.0), (1.0, 0.0), (0.5, 0.75f64.sqrt())], 6);
-        let want = [(0.0, 0.0), (0.5, 0.0), (1.0, 0.0), (0.75, 0.75f64.sqrt() / 2.0), (0.5, 0.75f64.sqrt()), (0.25, 0.75f64.sqrt() / 2.0)];
+        let want = [
+            (0.0, 0.0),
+            (0.5, 0.0),
+            (1.0, 0.0),
+            (0.75, 0.75f64.sqrt() / 2.0),
+            (0.5, 0.75f64.sqrt()),
+            (0.25, 0.75f64.sqrt() / 2.0),
+        ];
         for (a, b) in p.iter().zip(want) {
-            assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} vs {b:?}");
+            assert!(
+                (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                "{a:?} vs {b:?}"
+            );
         }
     }
 }

@@ -65,10 +65,18 @@ pub struct World {
 /// `x' = -v sin(phi)`, `y' = v cos(phi)`, `phi' = omega`.
 pub fn unicycle_step(x: f64, y: f64, phi: f64, v: f64, omega: f64, dt: f64) -> (f64, f64, f64) {
     if omega.abs() < 1e-9 {
-        (x - v * dt * phi.sin(), y + v * dt * phi.cos(), phi + omega * dt)
+        (
+            x - v * dt * phi.sin(),
+            y + v * dt * phi.cos(),
+            phi + omega * dt,
+        )
     } else {
         let phi2 = phi + omega * dt;
-        (x + v / omega * (phi2.cos() - phi.cos()), y + v / omega * (phi2.sin() - phi.sin()), phi2)
+        (
+            x + v / omega * (phi2.cos() - phi.cos()),
+            y + v / omega * (phi2.sin() - phi.sin()),
+            phi2,
+        )
     }
 }
 
@@ -133,7 +141,10 @@ impl World {
     /// Advances by one step.
     pub fn step(&mut self) {
         let dt = self.config.dt_s;
-        let blend = self.config.actuator_lag_s.map(|tau| 1.0 - (-dt / tau).exp());
+        let blend = self
+            .config
+            .actuator_lag_s
+            .map(|tau| 1.0 - (-dt / tau).exp());
         let radius = self.config.robot_radius_m;
         for r in &mut self.robots {
             let (v_cmd, w_cmd) = self.config.drive.body(r.wheels);
@@ -151,7 +162,10 @@ impl World {
             r.phi = protocol_wrap(phi);
             (r.x, r.y) = (x, y);
             if let Some([[x0, y0], [x1, y1]]) = self.config.boundary {
-                let (cx, cy) = (r.x.clamp(x0 + radius, x1 - radius), r.y.clamp(y0 + radius, y1 - radius));
+                let (cx, cy) = (
+                    r.x.clamp(x0 + radius, x1 - radius),
+                    r.y.clamp(y0 + radius, y1 - radius),
+                );
                 let hit = cx != r.x || cy != r.y;
                 if hit && !r.at_wall {
                     self.wall_hits += 1;
@@ -221,7 +235,12 @@ impl World {
 
     /// The robots' poses, in the order of creation.
     pub fn poses(&self) -> impl Iterator<Item = RobotPose> + '_ {
-        self.robots.iter().map(|r| RobotPose { id: r.id, x_m: r.x, y_m: r.y, heading_rad: r.phi })
+        self.robots.iter().map(|r| RobotPose {
+            id: r.id,
+            x_m: r.x,
+            y_m: r.y,
+            heading_rad: r.phi,
+        })
     }
 
     /// The robots' actual `(v, omega)`, in the order of creation.
@@ -240,8 +259,19 @@ mod tests {
     use std::f64::consts::PI;
 
     fn world(pose: (f64, f64, f64)) -> World {
-        let config = WorldConfig { dt_s: 0.01, ..WorldConfig::default() };
-        World::new(config, &[RobotPose { id: 1, x_m: pose.0, y_m: pose.1, heading_rad: pose.2 }])
+        let config = WorldConfig {
+            dt_s: 0.01,
+            ..WorldConfig::default()
+        };
+        World::new(
+            config,
+            &[RobotPose {
+                id: 1,
+                x_m: pose.0,
+                y_m: pose.1,
+                heading_rad: pose.2,
+            }],
+        )
     }
 
     fn pose(w: &World) -> (f64, f64, f64) {
@@ -300,7 +330,13 @@ mod tests {
     fn wheel_limits_are_respected() {
         let mut w = world((0.0, 0.0, 0.0));
         let d = w.config().drive;
-        w.set_wheels(1, WheelSpeeds { left_radps: 1e3, right_radps: 1e3 });
+        w.set_wheels(
+            1,
+            WheelSpeeds {
+                left_radps: 1e3,
+                right_radps: 1e3,
+            },
+        );
         w.step();
         let (v, _) = w.velocities().next().expect("robot");
         assert!((v - d.max_wheel_radps * d.wheel_radius_m).abs() < 1e-12);
@@ -308,8 +344,20 @@ mod tests {
 
     #[test]
     fn actuator_lag_is_first_order() {
-        let config = WorldConfig { dt_s: 0.01, actuator_lag_s: Some(0.2), ..WorldConfig::default() };
-        let mut w = World::new(config, &[RobotPose { id: 1, x_m: 0.0, y_m: 0.0, heading_rad: 0.0 }]);
+        let config = WorldConfig {
+            dt_s: 0.01,
+            actuator_lag_s: Some(0.2),
+            ..WorldConfig::default()
+        };
+        let mut w = World::new(
+            config,
+            &[RobotPose {
+                id: 1,
+                x_m: 0.0,
+                y_m: 0.0,
+                heading_rad: 0.0,
+            }],
+        );
         w.set_wheels(1, config.drive.wheels(0.02, 0.0));
         for _ in 0..20 {
             w.step();
@@ -328,9 +376,24 @@ mod tests {
         };
         // Two robots 0.2 m apart driving at each other along x, and one at a wall.
         let poses = [
-            RobotPose { id: 1, x_m: 0.3, y_m: 0.5, heading_rad: -PI / 2.0 },
-            RobotPose { id: 2, x_m: 0.5, y_m: 0.5, heading_rad: PI / 2.0 },
-            RobotPose { id: 3, x_m: 0.5, y_m: 0.9, heading_rad: 0.0 },
+            RobotPose {
+                id: 1,
+                x_m: 0.3,
+                y_m: 0.5,
+                heading_rad: -PI / 2.0,
+            },
+            RobotPose {
+                id: 2,
+                x_m: 0.5,
+                y_m: 0.5,
+                heading_rad: PI / 2.0,
+            },
+            RobotPose {
+                id: 3,
+                x_m: 0.5,
+                y_m: 0.9,
+                heading_rad: 0.0,
+            },
         ];
         let mut w = World::new(config, &poses);
         let d = config.drive;

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use sim_world::{run_local, Scenario, ScenarioError};
 
 fn scenario(name: &str) -> Scenario {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(format!("{name}.toml"));
     let text = std::fs::read_to_string(&path).expect("scenario file");
     Scenario::parse(&text).expect("valid scenario")
 }
@@ -18,8 +20,16 @@ fn noise_free_scenarios_converge() {
         let r = run_local(&scenario(name)).expect("runs");
         let s = &r.summary;
         assert!(s.converged, "{name}: {s:?}");
-        assert!(s.final_formation_error_percent < 0.5, "{name}: {}", s.final_formation_error_percent);
-        assert!(s.final_heading_error_deg < 1.0, "{name}: {}", s.final_heading_error_deg);
+        assert!(
+            s.final_formation_error_percent < 0.5,
+            "{name}: {}",
+            s.final_formation_error_percent
+        );
+        assert!(
+            s.final_heading_error_deg < 1.0,
+            "{name}: {}",
+            s.final_heading_error_deg
+        );
         assert_eq!(s.controller_errors, 0, "{name}");
         assert_eq!(s.agent_rejections, 0, "{name}");
         // The controller's own desired points agree with the ground truth:
@@ -47,7 +57,10 @@ fn camera_motion_and_zoom_do_not_change_the_robots_paths() {
     let a = run_local(&scenario("fig5")).expect("runs").summary;
     let b = run_local(&scenario("fig8")).expect("runs").summary;
     for (p, q) in a.final_poses.iter().zip(&b.final_poses) {
-        assert!((p.x_m - q.x_m).abs() < 1e-6 && (p.y_m - q.y_m).abs() < 1e-6, "{p:?} vs {q:?}");
+        assert!(
+            (p.x_m - q.x_m).abs() < 1e-6 && (p.y_m - q.y_m).abs() < 1e-6,
+            "{p:?} vs {q:?}"
+        );
         assert!((p.heading_rad - q.heading_rad).abs() < 1e-6);
     }
 }
@@ -58,7 +71,10 @@ fn same_seed_gives_bit_identical_runs() {
     let mut scn = scenario("fig7");
     scn.camera.dropout = 0.05;
     scn.duration_s = 60.0;
-    let (a, b) = (run_local(&scn).expect("runs"), run_local(&scn).expect("runs"));
+    let (a, b) = (
+        run_local(&scn).expect("runs"),
+        run_local(&scn).expect("runs"),
+    );
     assert_eq!(a.trajectory, b.trajectory);
     assert_eq!(a.summary, b.summary);
     scn.seed += 1;
@@ -78,7 +94,10 @@ fn distance_error_grows_with_noise() {
             scn.camera.noise_px = sigma;
             scn.seed = base.seed + k;
             scn.convergence.stop_when_converged = false;
-            total += run_local(&scn).expect("runs").summary.final_distance_error_percent;
+            total += run_local(&scn)
+                .expect("runs")
+                .summary
+                .final_distance_error_percent;
         }
         total / 3.0
     };
@@ -89,17 +108,30 @@ fn distance_error_grows_with_noise() {
 
 #[test]
 fn bad_scenarios_name_the_key() {
-    let text = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fig5.toml"))
-        .expect("scenario file");
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/fig5.toml"),
+    )
+    .expect("scenario file");
     let err = |t: &str| Scenario::parse(t).expect_err("invalid").to_string();
     assert!(err(&text.replace("fps = 10.0", "fps = -1.0")).starts_with("camera.fps:"));
     assert!(err(&text.replace("fps = 10.0", "fps = 10.0\nframerate = 3")).contains("framerate"));
     assert!(err(&text.replace("size_m = 0.4 ", "size_m = 0.0 ")).starts_with("target.size_m:"));
-    assert!(err(&text.replace("ids = [1, 2, 3, 4]", "ids = [1, 1, 3, 4]")).starts_with("robots.ids:"));
+    assert!(
+        err(&text.replace("ids = [1, 2, 3, 4]", "ids = [1, 1, 3, 4]")).starts_with("robots.ids:")
+    );
     assert!(err(&text.replace("kind = \"helix\"", "kind = \"spiral\"")).contains("spiral"));
     let e = Scenario::parse(&text.replace("min_spacing_m = 0.25", "min_spacing_m = 0.9"))
         .expect("valid")
         .initial_poses()
         .expect_err("cannot place");
-    assert!(matches!(e, ScenarioError::Invalid { key: "robots.random", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            ScenarioError::Invalid {
+                key: "robots.random",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
