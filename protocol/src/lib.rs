@@ -1,15 +1,38 @@
-//! The vocabulary every rendezvous node shares: identifiers, pixel points,
-//! the observations one image yields (robots and floor landmarks), ground
-//! truth of a simulated world, and velocity commands.
+//! The vocabulary every rendezvous node shares, and the wire between them.
 //!
-//! This crate is the only place that defines types crossing a process or file
-//! boundary. It knows nothing about Zenoh, geometry or control.
+//! Files are named for who talks to whom, so the list shows the topology:
+//! `camera_to_controller` (image points), `controller_to_agent` (velocity
+//! commands), `agent_to_world` (actuation, simulation only),
+//! `world_to_camera` (ground truth), `operator_to_controller` (the target),
+//! `controller_to_operator` (status), `node_status` (every node's counters).
+//! [`observation`] holds the observation types also used in files. [`codec`]
+//! is the one encoder and decoder, [`keys`] the one key builder. With the
+//! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
+//! and QoS; without it this crate knows nothing about Zenoh.
 
+pub mod agent_to_world;
+pub mod camera_to_controller;
+pub mod codec;
+pub mod controller_to_agent;
+pub mod controller_to_operator;
+pub mod keys;
+pub mod node_status;
 pub mod observation;
-pub mod world;
+pub mod operator_to_controller;
+#[cfg(feature = "node")]
+pub mod transport;
+pub mod world_to_camera;
 
+pub use agent_to_world::{Actuation, WheelSpeeds};
+pub use camera_to_controller::ImagePoints;
+pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
+pub use controller_to_agent::VelocityCommand;
+pub use controller_to_operator::{ControllerStatus, Counters, RobotStatus};
+pub use keys::{Keys, Role};
+pub use node_status::NodeStatus;
 pub use observation::{
     ImageObservations, ImageSize, LandmarkId, LandmarkObservation, ObservationError, PixelPoint,
     RobotId, RobotObservation,
 };
-pub use world::{CameraPose, Intrinsics, RobotPose, VelocityCommand, WheelSpeeds};
+pub use operator_to_controller::{LandmarkLayout, TargetImage};
+pub use world_to_camera::{CameraPose, Intrinsics, RobotPose, RobotState, WorldState};

@@ -101,7 +101,9 @@ pub struct RobotObservation {
     /// The marker centre, pixels.
     pub pixel: PixelPoint,
     /// A point ahead of the centre along the robot's heading, pixels, if seen.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// (Always written, as `null` when absent: the binary wire format has no
+    /// optional fields.)
+    #[serde(default)]
     pub front: Option<PixelPoint>,
 }
 
@@ -214,6 +216,10 @@ mod tests {
     fn json_round_trip_matches_documented_format() {
         let text = r#"{"image_size":[1280,960],"robots":[{"id":1,"pixel":[640.0,480.0],"front":[650.0,470.0]},{"id":2,"pixel":[1.5,2.5]}],"landmarks":[{"id":100,"pixel":[100.0,100.0]}]}"#;
         let obs: ImageObservations = serde_json::from_str(text).expect("documented format parses");
+        let text = text.replace(
+            r#""pixel":[1.5,2.5]}"#,
+            r#""pixel":[1.5,2.5],"front":null}"#,
+        );
         assert_eq!(obs.image_size, ImageSize::new(1280, 960));
         assert_eq!(obs.robots[0].front, Some(PixelPoint::new(650.0, 470.0)));
         assert_eq!(obs.robots[1].front, None);

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod motion;
 pub mod runner;
 pub mod scenario;
+pub mod simulation;
 pub mod world;
 
 pub use runner::{run_local, RunError, RunResult, Sample, Summary};

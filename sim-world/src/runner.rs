@@ -14,10 +14,9 @@ use robot_agent::{Agent, AgentConfig, DiffDrive};
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::metrics::{distance_error_percent, heading_error_deg, rigid_error_percent};
 use crate::motion::CameraRig;
 use crate::scenario::{Scenario, ScenarioError};
-use crate::world::{World, WorldConfig};
+use crate::simulation::Simulation;
 
 /// Mixed into the scenario seed for the target image's own noise generator.
 const TARGET_IMAGE_SEED: u64 = 0x7A26_E7A2;
@@ -133,7 +132,8 @@ pub fn controller_settings(
     })
 }
 
-fn marker(scn: &Scenario) -> MarkerGeometry {
+/// The scenario's marker geometry.
+pub fn marker(scn: &Scenario) -> MarkerGeometry {
     MarkerGeometry {
         height_m: scn.marker.height_m,
         front_offset_m: scn.marker.front_offset_m,
@@ -192,16 +192,11 @@ fn entries(h: &controller_node::geometry::SimilarityHomography) -> [f64; 4] {
 
 /// Runs a scenario in-process.
 pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
-    scn.validate()?;
+    let mut sim = Simulation::new(scn)?;
     let settings = controller_settings(scn)?;
     let target_obs = target_image(scn)?;
     let target = Target::new(&target_obs, &settings.rectification).map_err(RunError::Target)?;
     let mut controller = FormationController::new(settings.control, settings.rectification, target);
-    let rig = CameraRig::new(
-        scn.camera.motion.clone(),
-        scn.camera.aim.clone(),
-        scn.camera.intrinsics.clone(),
-    );
     let mut camera = VirtualCamera::new(
         VirtualCameraConfig {
             noise_sigma_px: scn.camera.noise_px,
@@ -210,20 +205,9 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
         },
         scn.seed,
     );
-    let initial = scn.initial_poses()?;
-    let target_poses = scn.target_poses();
     let drive = DiffDrive::KHEPERA_III;
-    let mut world = World::new(
-        WorldConfig {
-            dt_s: scn.dt_s,
-            drive,
-            robot_radius_m: scn.world.robot_radius_m,
-            actuator_lag_s: scn.world.actuator_lag_s,
-            boundary: scn.world.boundary,
-        },
-        &initial,
-    );
-    let mut agents: Vec<Agent> = initial
+    let mut agents: Vec<Agent> = sim
+        .poses()
         .iter()
         .map(|p| {
             Agent::new(AgentConfig {
@@ -236,49 +220,24 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
         })
         .collect();
     let mut sequence = vec![0u64; agents.len()];
-    let landmarks = scn.landmark_positions();
-    let period = 1.0 / scn.camera.fps;
+    let landmarks = *sim.landmarks();
     let valid_for = scn.agent.command_valid_ms / 1000.0;
-    let steps = (scn.duration_s / scn.dt_s).round() as u64;
-    let conv = &scn.convergence;
 
     let mut pending: VecDeque<(f64, u64, usize, ImageObservations)> = VecDeque::new();
     let mut trajectory: Vec<Sample> = Vec::new();
-    let mut frame: u64 = 0;
-    let mut next_frame_s = 0.0;
     let mut cycles = 0;
     let mut controller_errors = 0;
-    let mut holding_since: Option<f64> = None;
-    let mut converged_at: Option<f64> = None;
-    let mut poses: Vec<RobotPose> = world.poses().collect();
 
-    for k in 0..=steps {
-        let t = k as f64 * scn.dt_s;
-        poses.clear();
-        poses.extend(world.poses());
-        let fe = rigid_error_percent(&poses, &target_poses);
-        let he = heading_error_deg(&poses, &target_poses);
-        if fe < conv.formation_error_percent && he < conv.heading_error_deg {
-            let since = *holding_since.get_or_insert(t);
-            if converged_at.is_none() && t - since >= conv.hold_s - 1e-9 {
-                converged_at = Some(since);
-            }
-        } else {
-            holding_since = None;
-        }
-        if k == steps || (conv.stop_when_converged && converged_at.is_some()) {
-            break;
-        }
+    while !sim.check_end() {
+        let t = sim.time_s();
         // Camera frames, delivered after the latency.
-        if t >= next_frame_s - 1e-9 {
-            let pose = rig.pose(t);
-            let intr = rig.intrinsics(t);
-            let obs = camera.observe(&pose, &intr, &poses, &landmarks);
+        if let Some(frame) = sim.take_frame() {
+            let obs = camera.observe(&frame.camera, &frame.intrinsics, sim.poses(), &landmarks);
             trajectory.push(Sample {
                 t_s: t,
-                poses: poses.clone(),
-                camera: pose,
-                focal_px: intr.focal_px,
+                poses: sim.poses().to_vec(),
+                camera: frame.camera,
+                focal_px: frame.intrinsics.focal_px,
                 step: None,
                 homography: None,
                 target_homography: None,
@@ -288,12 +247,15 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
                     .iter()
                     .map(|r| (r.id, r.pixel.u, r.pixel.v))
                     .collect(),
-                formation_error_percent: fe,
-                heading_error_deg: he,
+                formation_error_percent: sim.formation_error_percent(),
+                heading_error_deg: sim.heading_error_deg(),
             });
-            pending.push_back((t + scn.camera.latency_s, frame, trajectory.len() - 1, obs));
-            frame += 1;
-            next_frame_s = frame as f64 * period;
+            pending.push_back((
+                t + scn.camera.latency_s,
+                frame.tick,
+                trajectory.len() - 1,
+                obs,
+            ));
         }
         while pending.front().is_some_and(|p| p.0 <= t + 1e-9) {
             let Some((_, frame_seq, sample, obs)) = pending.pop_front() else {
@@ -334,40 +296,20 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
             }
         }
         for (i, a) in agents.iter_mut().enumerate() {
-            world.set_wheels_at(i, a.tick(t));
+            let wheels = a.tick(t);
+            sim.world_mut().set_wheels_at(i, wheels);
         }
-        world.step();
+        sim.step();
     }
-    poses.clear();
-    poses.extend(world.poses());
-    let rejections = agents.iter().map(|a| {
-        let c = a.counters();
-        c.wrong_robot + c.invalid + c.stale + c.out_of_order
-    });
-    let final_formation = rigid_error_percent(&poses, &target_poses);
-    let final_heading = heading_error_deg(&poses, &target_poses);
-    // A run that goes on after converging must also end within the bounds.
-    let converged = converged_at.is_some()
-        && (conv.stop_when_converged
-            || (final_formation < conv.formation_error_percent
-                && final_heading < conv.heading_error_deg));
-    let summary = Summary {
-        scenario: scn.name.clone(),
-        converged,
-        convergence_time_s: converged_at,
-        final_formation_error_percent: final_formation,
-        final_distance_error_percent: distance_error_percent(&poses, &target_poses),
-        final_heading_error_deg: final_heading,
-        collisions: world.collisions(),
-        wall_hits: world.wall_hits(),
-        sim_time_s: world.time_s(),
-        wall_time_s: None,
-        cycles,
-        controller_errors,
-        agent_rejections: rejections.sum(),
-        watchdog_stops: agents.iter().map(|a| a.counters().watchdog_stops).sum(),
-        final_poses: poses,
-    };
+    let rejections = agents
+        .iter()
+        .map(|a| {
+            let c = a.counters();
+            c.wrong_robot + c.invalid + c.stale + c.out_of_order
+        })
+        .sum();
+    let watchdog = agents.iter().map(|a| a.counters().watchdog_stops).sum();
+    let summary = sim.summary(cycles, controller_errors, rejections, watchdog);
     Ok(RunResult {
         summary,
         trajectory,

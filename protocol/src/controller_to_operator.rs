@@ -1,0 +1,78 @@
+//! Controller -> operator: what the control law did with the last frame.
+
+use serde::{Deserialize, Serialize};
+
+use crate::codec::{DecodeError, Message};
+use crate::observation::RobotId;
+
+/// One robot's line of the status.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotStatus {
+    /// Robot id.
+    pub id: RobotId,
+    /// `active`, `missing`, `no-heading`, `off-floor`, `halted`, `offline`
+    /// as a code: 0..=5 in that order.
+    pub status: u8,
+    /// Commanded linear speed.
+    pub linear_mps: f64,
+    /// Commanded angular speed.
+    pub angular_radps: f64,
+    /// `rho_m`, if computed.
+    pub rho: Option<f64>,
+    /// `alpha_m`, if computed.
+    pub alpha: Option<f64>,
+}
+
+/// Message counters of a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Counters {
+    /// Messages received.
+    pub received: u64,
+    /// Messages that did not decode (dropped).
+    pub invalid: u64,
+    /// Messages dropped for another reason (stale, out of order, not ours).
+    pub dropped: u64,
+    /// Messages sent.
+    pub sent: u64,
+}
+
+/// The controller's status after one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerStatus {
+    /// The frame it answers.
+    pub frame: u64,
+    /// That frame's capture time.
+    pub capture_time_s: f64,
+    /// 1 or 2; 0 when the frame was unusable and every robot was stopped.
+    pub step: u8,
+    /// Robots' homography `(h11, h12, h13, h23)`.
+    pub homography: Option<[f64; 4]>,
+    /// Target homography `H^d`.
+    pub target_homography: Option<[f64; 4]>,
+    /// `s`.
+    pub scale: Option<f64>,
+    /// `theta`, radians.
+    pub rotation: Option<f64>,
+    /// Formation error, percent of the target's RMS radius.
+    pub formation_error_percent: Option<f64>,
+    /// Per robot.
+    pub robots: Vec<RobotStatus>,
+    /// Target robots not seen.
+    pub missing: Vec<RobotId>,
+    /// Seen robots not in the target.
+    pub unknown: Vec<RobotId>,
+    /// Robots whose agent is not alive (excluded from the formation).
+    pub offline: Vec<RobotId>,
+    /// Why the frame was unusable, if it was.
+    pub error: Option<String>,
+    /// Message counters.
+    pub counters: Counters,
+}
+
+impl Message for ControllerStatus {
+    const KIND: u8 = 6;
+    const NAME: &'static str = "ControllerStatus";
+    fn validate(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}

@@ -1,0 +1,199 @@
+//! The one module that builds key expressions. Every key lives under a
+//! namespace (`rendezvous` by default, a unique one per test):
+//!
+//! | key | message |
+//! |---|---|
+//! | `<ns>/camera/<cam>/points` | [`crate::ImagePoints`] |
+//! | `<ns>/robot/<id>/cmd_vel` | [`crate::VelocityCommand`] |
+//! | `<ns>/robot/<id>/actuation` | [`crate::Actuation`] |
+//! | `<ns>/world/state` | [`crate::WorldState`] |
+//! | `<ns>/controller/status` | [`crate::ControllerStatus`] |
+//! | `<ns>/target` | [`crate::TargetImage`] (queryable, and put to replace) |
+//! | `<ns>/alive/<role>/<id>` | liveliness tokens |
+//! | `<ns>/node/<role>/<id>/status` | [`crate::NodeStatus`] |
+
+use std::fmt;
+
+use thiserror::Error;
+
+use crate::observation::RobotId;
+
+/// The default namespace.
+pub const DEFAULT_NAMESPACE: &str = "rendezvous";
+
+/// A namespace that is not usable as a key prefix.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("namespace `{0}`: use letters, digits, `-`, `_` and `/`-separated non-empty chunks")]
+pub struct NamespaceError(pub String);
+
+/// A node's role, as it appears in liveliness and status keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// A camera node.
+    Camera,
+    /// The controller.
+    Controller,
+    /// A robot agent.
+    Agent,
+    /// The simulated world.
+    World,
+    /// The launcher or a recorder.
+    Operator,
+}
+
+impl Role {
+    /// The key chunk.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Camera => "camera",
+            Role::Controller => "controller",
+            Role::Agent => "agent",
+            Role::World => "world",
+            Role::Operator => "operator",
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Builds every key of one namespace.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    ns: String,
+}
+
+fn valid_chunk(c: &str) -> bool {
+    !c.is_empty()
+        && c.chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' || ch == '.')
+}
+
+impl Keys {
+    /// Keys under `namespace`.
+    pub fn new(namespace: &str) -> Result<Self, NamespaceError> {
+        if namespace.split('/').all(valid_chunk) {
+            Ok(Self {
+                ns: namespace.to_string(),
+            })
+        } else {
+            Err(NamespaceError(namespace.to_string()))
+        }
+    }
+
+    /// The namespace.
+    pub fn namespace(&self) -> &str {
+        &self.ns
+    }
+
+    /// `<ns>/camera/<cam>/points`.
+    pub fn camera_points(&self, camera: &str) -> String {
+        format!("{}/camera/{camera}/points", self.ns)
+    }
+
+    /// Every camera's points.
+    pub fn all_camera_points(&self) -> String {
+        format!("{}/camera/*/points", self.ns)
+    }
+
+    /// `<ns>/robot/<id>/cmd_vel`.
+    pub fn cmd_vel(&self, robot: RobotId) -> String {
+        format!("{}/robot/{robot}/cmd_vel", self.ns)
+    }
+
+    /// `<ns>/robot/<id>/actuation`.
+    pub fn actuation(&self, robot: RobotId) -> String {
+        format!("{}/robot/{robot}/actuation", self.ns)
+    }
+
+    /// Every robot's actuation.
+    pub fn all_actuation(&self) -> String {
+        format!("{}/robot/*/actuation", self.ns)
+    }
+
+    /// `<ns>/world/state`.
+    pub fn world_state(&self) -> String {
+        format!("{}/world/state", self.ns)
+    }
+
+    /// `<ns>/controller/status`.
+    pub fn controller_status(&self) -> String {
+        format!("{}/controller/status", self.ns)
+    }
+
+    /// `<ns>/target`.
+    pub fn target(&self) -> String {
+        format!("{}/target", self.ns)
+    }
+
+    /// `<ns>/alive/<role>/<id>`.
+    pub fn alive(&self, role: Role, id: &str) -> String {
+        format!("{}/alive/{role}/{id}", self.ns)
+    }
+
+    /// Every liveliness token of a role.
+    pub fn all_alive(&self, role: Role) -> String {
+        format!("{}/alive/{role}/*", self.ns)
+    }
+
+    /// `<ns>/node/<role>/<id>/status`.
+    pub fn node_status(&self, role: Role, id: &str) -> String {
+        format!("{}/node/{role}/{id}/status", self.ns)
+    }
+
+    /// Every node's status.
+    pub fn all_node_status(&self) -> String {
+        format!("{}/node/*/*/status", self.ns)
+    }
+
+    /// Everything under the namespace.
+    pub fn everything(&self) -> String {
+        format!("{}/**", self.ns)
+    }
+
+    /// The last chunk of a key (the id in `<ns>/alive/<role>/<id>`).
+    pub fn last_chunk(key: &str) -> &str {
+        key.rsplit('/').next().unwrap_or(key)
+    }
+
+    /// The robot id in `<ns>/robot/<id>/...`.
+    pub fn robot_of(&self, key: &str) -> Option<RobotId> {
+        key.strip_prefix(&self.ns)?
+            .strip_prefix("/robot/")?
+            .split('/')
+            .next()?
+            .parse()
+            .ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_have_the_documented_shape() {
+        let k = Keys::new("lab/run-1").expect("valid");
+        assert_eq!(k.camera_points("cam0"), "lab/run-1/camera/cam0/points");
+        assert_eq!(k.cmd_vel(3), "lab/run-1/robot/3/cmd_vel");
+        assert_eq!(k.actuation(3), "lab/run-1/robot/3/actuation");
+        assert_eq!(k.world_state(), "lab/run-1/world/state");
+        assert_eq!(k.controller_status(), "lab/run-1/controller/status");
+        assert_eq!(k.target(), "lab/run-1/target");
+        assert_eq!(k.alive(Role::Agent, "3"), "lab/run-1/alive/agent/3");
+        assert_eq!(k.all_alive(Role::Agent), "lab/run-1/alive/agent/*");
+        assert_eq!(k.robot_of("lab/run-1/robot/17/actuation"), Some(17));
+        assert_eq!(k.robot_of("lab/run-1/robot/x/actuation"), None);
+        assert_eq!(Keys::last_chunk("lab/run-1/alive/agent/3"), "3");
+    }
+
+    #[test]
+    fn bad_namespaces_are_refused() {
+        for ns in ["", "a//b", "a/*", "a/**", "a b", "$x", "a/"] {
+            assert!(Keys::new(ns).is_err(), "{ns}");
+        }
+    }
+}

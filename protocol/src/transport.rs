@@ -1,0 +1,241 @@
+//! The Zenoh side shared by every node binary (feature `node`): the one set
+//! of connection flags, session opening with laptop-safe defaults, the
+//! project's QoS per message kind, strict decoding of samples, logging and
+//! shutdown signals.
+//!
+//! Defaults, when no `--config` file is given: client mode connecting to a
+//! router on `tcp/127.0.0.1:7447` (the `rendezvous router` default), multicast
+//! scouting off, nothing listening beyond loopback. A node on a lab LAN gets
+//! `--connect tcp/<router>:7447`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{anyhow, Context, Result};
+use zenoh::pubsub::Publisher;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Sample;
+use zenoh::Session;
+
+use crate::codec::{decode, encode, DecodeError, Message};
+use crate::keys::{Keys, DEFAULT_NAMESPACE};
+
+/// The router endpoint a node connects to by default.
+pub const DEFAULT_ROUTER: &str = "tcp/127.0.0.1:7447";
+
+/// Zenoh session mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Talks to peers directly (and to routers).
+    Peer,
+    /// Talks through one router.
+    Client,
+    /// Routes for clients (`rendezvous router`).
+    Router,
+}
+
+impl Mode {
+    fn as_json(self) -> &'static str {
+        match self {
+            Mode::Peer => "\"peer\"",
+            Mode::Client => "\"client\"",
+            Mode::Router => "\"router\"",
+        }
+    }
+}
+
+/// Connection flags, flattened into every node binary.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConnectArgs {
+    /// Zenoh configuration file (JSON5); the flags below override it.
+    #[arg(long = "config", value_name = "FILE.json5")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Session mode (default: client, or what the file says).
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Key namespace shared by one system's nodes.
+    #[arg(long, default_value = DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// How long a client waits for its router at start-up, milliseconds.
+    #[arg(long, default_value_t = 10_000)]
+    pub connect_timeout_ms: u64,
+}
+
+impl Default for ConnectArgs {
+    fn default() -> Self {
+        Self {
+            zenoh_config: None,
+            mode: None,
+            connect: Vec::new(),
+            listen: Vec::new(),
+            namespace: DEFAULT_NAMESPACE.to_string(),
+            connect_timeout_ms: 10_000,
+        }
+    }
+}
+
+fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
+    move |e| anyhow!("{what}: {e}")
+}
+
+fn json_list(items: &[String]) -> String {
+    let quoted: Vec<String> = items.iter().map(|i| format!("{i:?}")).collect();
+    format!("[{}]", quoted.join(","))
+}
+
+impl ConnectArgs {
+    /// The keys of this namespace.
+    pub fn keys(&self) -> Result<Keys> {
+        Keys::new(&self.namespace).context("--namespace")
+    }
+
+    /// The Zenoh configuration these flags describe.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config> {
+        let mut config = match &self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| anyhow!("--config {}: {e}", path.display()))?,
+            None => {
+                let mut c = zenoh::Config::default();
+                c.insert_json5("scouting/multicast/enabled", "false")
+                    .map_err(zerr("scouting"))?;
+                c.insert_json5("mode", Mode::Client.as_json())
+                    .map_err(zerr("mode"))?;
+                c
+            }
+        };
+        if let Some(mode) = self.mode {
+            config
+                .insert_json5("mode", mode.as_json())
+                .map_err(zerr("--mode"))?;
+        }
+        let mode = self.mode.unwrap_or(if self.zenoh_config.is_some() {
+            Mode::Peer
+        } else {
+            Mode::Client
+        });
+        let connect =
+            if self.connect.is_empty() && self.zenoh_config.is_none() && mode == Mode::Client {
+                vec![DEFAULT_ROUTER.to_string()]
+            } else {
+                self.connect.clone()
+            };
+        if !connect.is_empty() {
+            config
+                .insert_json5("connect/endpoints", &json_list(&connect))
+                .map_err(zerr("--connect"))?;
+        }
+        let listen =
+            if self.listen.is_empty() && self.zenoh_config.is_none() && mode != Mode::Client {
+                vec!["tcp/127.0.0.1:0".to_string()]
+            } else {
+                self.listen.clone()
+            };
+        if !listen.is_empty() {
+            config
+                .insert_json5("listen/endpoints", &json_list(&listen))
+                .map_err(zerr("--listen"))?;
+        }
+        if mode == Mode::Client {
+            config
+                .insert_json5("connect/timeout_ms", &self.connect_timeout_ms.to_string())
+                .map_err(zerr("connect timeout"))?;
+        }
+        Ok(config)
+    }
+
+    /// Opens the session.
+    pub async fn open(&self) -> Result<Session> {
+        let config = self.zenoh_config()?;
+        zenoh::open(config).await.map_err(|e| {
+            anyhow!("cannot open the Zenoh session ({e}); is the router running? (--connect)")
+        })
+    }
+}
+
+/// A publisher for velocity commands: express, real-time priority, dropped
+/// rather than queued on congestion (a late command is worse than none).
+pub async fn command_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .express(true)
+        .priority(Priority::RealTime)
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .map_err(zerr("declare command publisher"))
+}
+
+/// A publisher for point sets and world states: high data priority, dropped
+/// on congestion (the next frame supersedes it).
+pub async fn data_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .express(true)
+        .priority(Priority::DataHigh)
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .map_err(zerr("declare data publisher"))
+}
+
+/// A publisher for status reports: default priority, never blocking.
+pub async fn status_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .priority(Priority::Data)
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .map_err(zerr("declare status publisher"))
+}
+
+/// Encodes and publishes a message.
+pub async fn put<M: Message>(publisher: &Publisher<'_>, message: &M) -> Result<()> {
+    publisher
+        .put(encode(message))
+        .await
+        .map_err(|e| anyhow!("put {}: {e}", M::NAME))
+}
+
+/// Decodes a sample's payload, strictly.
+pub fn decode_sample<M: Message>(sample: &Sample) -> Result<M, DecodeError> {
+    decode(&sample.payload().to_bytes())
+}
+
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`, zenoh at `warn`).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn")
+    });
+    // A second initialisation (tests) is harmless.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() -> Result<()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).context("SIGTERM handler")?;
+    let mut int = signal(SignalKind::interrupt()).context("SIGINT handler")?;
+    tokio::select! {
+        _ = term.recv() => {},
+        _ = int.recv() => {},
+    }
+    Ok(())
+}
+
+/// Seconds since the UNIX epoch: the system clock of real-time runs.
+pub fn unix_time_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// How often nodes publish their status.
+pub const STATUS_PERIOD: Duration = Duration::from_secs(1);

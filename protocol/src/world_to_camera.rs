@@ -1,0 +1,113 @@
+//! World -> camera (and anyone watching): the simulated world's ground truth
+//! each tick: robot poses and velocities, the camera's pose and intrinsics,
+//! the landmarks' floor positions.
+
+use serde::{Deserialize, Serialize};
+
+use crate::codec::{all_finite, DecodeError, Message};
+use crate::observation::{ImageSize, LandmarkId, RobotId};
+
+/// A robot's pose on the floor: position in metres and heading in the
+/// paper's convention (radians from the floor's `+y` axis, counter-clockwise
+/// seen from above; the robot moves along `(-sin, cos)`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotPose {
+    /// Robot id.
+    pub id: RobotId,
+    /// Floor `x`, metres.
+    pub x_m: f64,
+    /// Floor `y`, metres.
+    pub y_m: f64,
+    /// Heading, radians, from `+y`, counter-clockwise.
+    pub heading_rad: f64,
+}
+
+/// A camera's pose in the world (`Z` up, floor at `Z = 0`). Camera axes:
+/// `x` right in the image, `y` down, `z` along the optical axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraPose {
+    /// Optical centre, world metres.
+    pub position_m: [f64; 3],
+    /// Rotation taking world directions to camera directions, rows first.
+    pub world_to_camera: [[f64; 3]; 3],
+}
+
+/// A pinhole camera's intrinsics with optional radial distortion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Focal length in pixels (focal length / pixel pitch).
+    pub focal_px: f64,
+    /// Principal point `[u, v]`, pixels.
+    pub principal_point: [f64; 2],
+    /// Image size.
+    pub image_size: ImageSize,
+    /// First radial distortion coefficient `k1` on normalized coordinates
+    /// (`x_d = x (1 + k1 r^2)`); 0 for none.
+    pub radial_k1: f64,
+}
+
+/// A robot's true state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Its pose.
+    pub pose: RobotPose,
+    /// Actual linear speed, m/s.
+    pub linear_mps: f64,
+    /// Actual angular speed, rad/s.
+    pub angular_radps: f64,
+}
+
+/// The world's ground truth at one tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldState {
+    /// Tick number: one per camera frame.
+    pub tick: u64,
+    /// Simulated time, seconds.
+    pub time_s: f64,
+    /// Every robot.
+    pub robots: Vec<RobotState>,
+    /// The camera's pose.
+    pub camera: CameraPose,
+    /// The camera's intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Floor landmarks `(id, [x, y])`, metres.
+    pub landmarks: Vec<(LandmarkId, [f64; 2])>,
+    /// True when the world waits for every agent's answer before stepping.
+    pub lockstep: bool,
+}
+
+impl Message for WorldState {
+    const KIND: u8 = 4;
+    const NAME: &'static str = "WorldState";
+    fn validate(&self) -> Result<(), DecodeError> {
+        let robots = self.robots.iter().flat_map(|r| {
+            [
+                r.pose.x_m,
+                r.pose.y_m,
+                r.pose.heading_rad,
+                r.linear_mps,
+                r.angular_radps,
+            ]
+        });
+        let cam = self
+            .camera
+            .position_m
+            .into_iter()
+            .chain(self.camera.world_to_camera.into_iter().flatten());
+        let intr = [
+            self.intrinsics.focal_px,
+            self.intrinsics.principal_point[0],
+            self.intrinsics.principal_point[1],
+            self.intrinsics.radial_k1,
+        ];
+        let lms = self.landmarks.iter().flat_map(|(_, p)| *p);
+        all_finite(
+            "WorldState",
+            robots
+                .chain(cam)
+                .chain(intr)
+                .chain(lms)
+                .chain([self.time_s]),
+        )
+    }
+}

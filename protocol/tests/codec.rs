@@ -1,0 +1,274 @@
+//! The codec: round trips, strictness on every malformed input, and the
+//! byte layout documented in docs/PROTOCOL.md.
+
+use protocol::{
+    decode, encode, Actuation, CameraPose, ControllerStatus, Counters, DecodeError,
+    ImageObservations, ImagePoints, ImageSize, Intrinsics, LandmarkLayout, LandmarkObservation,
+    Message, NodeStatus, PixelPoint, RobotObservation, RobotPose, RobotState, RobotStatus,
+    TargetImage, VelocityCommand, WheelSpeeds, WorldState, PROTOCOL_VERSION,
+};
+
+fn command() -> VelocityCommand {
+    VelocityCommand {
+        robot_id: 3,
+        sequence: 42,
+        frame: 41,
+        stamp_s: 12.5,
+        valid_for_s: 0.5,
+        linear_mps: 0.03,
+        angular_radps: -0.25,
+    }
+}
+
+fn observations() -> ImageObservations {
+    ImageObservations {
+        image_size: ImageSize::new(1280, 960),
+        robots: vec![RobotObservation {
+            id: 1,
+            pixel: PixelPoint::new(640.5, 480.25),
+            front: Some(PixelPoint::new(650.0, 470.0)),
+        }],
+        landmarks: vec![LandmarkObservation {
+            id: 100,
+            pixel: PixelPoint::new(10.0, 20.0),
+        }],
+    }
+}
+
+fn image_points() -> ImagePoints {
+    ImagePoints {
+        camera_id: "cam0".into(),
+        frame: 7,
+        capture_time_s: 1.5,
+        observations: observations(),
+    }
+}
+
+fn world_state() -> WorldState {
+    WorldState {
+        tick: 3,
+        time_s: 0.3,
+        robots: vec![RobotState {
+            pose: RobotPose {
+                id: 1,
+                x_m: 0.1,
+                y_m: 0.2,
+                heading_rad: 0.3,
+            },
+            linear_mps: 0.01,
+            angular_radps: 0.0,
+        }],
+        camera: CameraPose {
+            position_m: [0.0, 0.0, 2.0],
+            world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+        },
+        intrinsics: Intrinsics {
+            focal_px: 1600.0,
+            principal_point: [640.0, 480.0],
+            image_size: ImageSize::new(1280, 960),
+            radial_k1: 0.0,
+        },
+        landmarks: vec![(100, [0.0, 0.0])],
+        lockstep: true,
+    }
+}
+
+fn round_trip<M: Message + PartialEq + std::fmt::Debug>(m: &M) {
+    let bytes = encode(m);
+    assert_eq!(bytes[0], PROTOCOL_VERSION);
+    assert_eq!(bytes[1], M::KIND);
+    assert_eq!(&decode::<M>(&bytes).expect("decodes"), m);
+    // Every truncation is an error, never a panic.
+    for n in 0..bytes.len() {
+        assert!(
+            decode::<M>(&bytes[..n]).is_err(),
+            "{} truncated to {n} bytes decoded",
+            M::NAME
+        );
+    }
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert_eq!(
+        decode::<M>(&longer),
+        Err(DecodeError::TrailingBytes {
+            message: M::NAME,
+            count: 1
+        })
+    );
+    let mut other = bytes.clone();
+    other[0] = PROTOCOL_VERSION + 1;
+    assert_eq!(
+        decode::<M>(&other),
+        Err(DecodeError::UnknownVersion {
+            got: PROTOCOL_VERSION + 1
+        })
+    );
+}
+
+#[test]
+fn every_message_round_trips_strictly() {
+    round_trip(&command());
+    round_trip(&image_points());
+    round_trip(&world_state());
+    round_trip(&Actuation {
+        robot_id: 2,
+        sequence: 9,
+        frame: Some(4),
+        wheels: WheelSpeeds {
+            left_radps: 1.0,
+            right_radps: -1.0,
+        },
+    });
+    round_trip(&TargetImage {
+        observations: observations(),
+        layout: Some(LandmarkLayout {
+            ids: [100, 101, 102, 103],
+            size_m: Some([1.0, 1.0]),
+            aspect_ratio: 1.0,
+        }),
+    });
+    round_trip(&ControllerStatus {
+        frame: 1,
+        capture_time_s: 0.1,
+        step: 1,
+        homography: Some([1.0, 0.0, 0.0, 0.0]),
+        target_homography: None,
+        scale: Some(1.0),
+        rotation: Some(0.0),
+        formation_error_percent: Some(3.0),
+        robots: vec![RobotStatus {
+            id: 1,
+            status: 0,
+            linear_mps: 0.01,
+            angular_radps: 0.1,
+            rho: Some(0.1),
+            alpha: None,
+        }],
+        missing: vec![2],
+        unknown: vec![],
+        offline: vec![],
+        error: None,
+        counters: Counters {
+            received: 5,
+            invalid: 1,
+            dropped: 0,
+            sent: 4,
+        },
+    });
+    round_trip(&NodeStatus {
+        role: "agent".into(),
+        id: "3".into(),
+        counters: Counters::default(),
+        extra: vec![("watchdog_stops".into(), 2)],
+        problem: None,
+        final_report: true,
+    });
+}
+
+#[test]
+fn wrong_kind_and_garbage_are_errors() {
+    let bytes = encode(&command());
+    assert!(matches!(
+        decode::<ImagePoints>(&bytes),
+        Err(DecodeError::WrongKind { got: 2, .. })
+    ));
+    assert_eq!(
+        decode::<VelocityCommand>(&[]),
+        Err(DecodeError::TooShort(0))
+    );
+    // Random garbage after a valid header never panics.
+    let mut state = 12345u64;
+    for len in 0..200 {
+        let mut b = vec![PROTOCOL_VERSION, ImagePoints::KIND];
+        for _ in 0..len {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            b.push((state >> 33) as u8);
+        }
+        let _ = decode::<ImagePoints>(&b);
+        b[1] = WorldState::KIND;
+        let _ = decode::<WorldState>(&b);
+    }
+}
+
+#[test]
+fn non_finite_numbers_are_refused() {
+    let mut c = command();
+    c.linear_mps = f64::NAN;
+    assert_eq!(
+        decode::<VelocityCommand>(&encode(&c)),
+        Err(DecodeError::NonFinite("VelocityCommand"))
+    );
+    let mut p = image_points();
+    p.observations.robots[0].pixel.u = f64::INFINITY;
+    assert!(matches!(
+        decode::<ImagePoints>(&encode(&p)),
+        Err(DecodeError::Invalid { .. })
+    ));
+    let mut w = world_state();
+    w.robots[0].pose.x_m = f64::NAN;
+    assert_eq!(
+        decode::<WorldState>(&encode(&w)),
+        Err(DecodeError::NonFinite("WorldState"))
+    );
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The velocity command's layout is fixed-size: 2 header bytes, u32 robot
+/// id, u64 sequence, u64 frame, then four little-endian f64.
+#[test]
+fn velocity_command_layout_matches_protocol_md() {
+    let bytes = encode(&command());
+    assert_eq!(bytes.len(), 54);
+    let mut want = vec![PROTOCOL_VERSION, 2];
+    want.extend_from_slice(&3u32.to_le_bytes());
+    want.extend_from_slice(&42u64.to_le_bytes());
+    want.extend_from_slice(&41u64.to_le_bytes());
+    for x in [12.5f64, 0.5, 0.03, -0.25] {
+        want.extend_from_slice(&x.to_le_bytes());
+    }
+    assert_eq!(bytes, want);
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
+        .expect("docs/PROTOCOL.md");
+    assert!(
+        doc.contains(&hex(&bytes)),
+        "docs/PROTOCOL.md must show the example bytes:\n{}",
+        hex(&bytes)
+    );
+}
+
+/// The image-points example of docs/PROTOCOL.md (varint integers, strings
+/// and sequences with a varint length, options with a 0/1 tag).
+#[test]
+fn image_points_layout_matches_protocol_md() {
+    let p = ImagePoints {
+        camera_id: "c0".into(),
+        frame: 300,
+        capture_time_s: 2.0,
+        observations: ImageObservations {
+            image_size: ImageSize::new(1280, 960),
+            robots: vec![RobotObservation {
+                id: 1,
+                pixel: PixelPoint::new(640.0, 480.0),
+                front: None,
+            }],
+            landmarks: vec![],
+        },
+    };
+    let bytes = encode(&p);
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
+        .expect("docs/PROTOCOL.md");
+    assert!(
+        doc.contains(&hex(&bytes)),
+        "docs/PROTOCOL.md must show the example bytes:\n{}",
+        hex(&bytes)
+    );
+}
