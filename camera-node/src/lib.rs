@@ -3,6 +3,7 @@
 //! camera and marker detector produce. The real capture path (OpenCV) and the
 //! node process come with later issues.
 
+pub mod node;
 pub mod virtual_camera;
 
 pub use virtual_camera::{

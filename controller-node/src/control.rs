@@ -153,6 +153,8 @@ pub enum CommandStatus {
     OffFloor,
     /// The frame could not be used at all (see the error): stop.
     Halted,
+    /// Its agent is known to be down: left out of the formation, stop.
+    Offline,
 }
 
 /// One robot's command and the law's diagnostics.
@@ -340,6 +342,8 @@ pub struct FormationController {
     seen_point: Vec<RectifiedPoint>,
     seen_heading: Vec<Option<f64>>,
     seen_status: Vec<CommandStatus>,
+    // Per target robot: its agent is down.
+    offline: Vec<bool>,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -363,6 +367,7 @@ impl FormationController {
             seen_point: vec![RectifiedPoint::default(); n],
             seen_heading: vec![None; n],
             seen_status: vec![CommandStatus::Missing; n],
+            offline: vec![false; n],
             target,
         }
     }
@@ -383,9 +388,24 @@ impl FormationController {
     }
 
     /// Replaces the target (e.g. a new target published at run time); the
-    /// law restarts in step 1.
+    /// law restarts in step 1. Offline marks are kept.
     pub fn set_target(&mut self, target: Target) {
+        let offline: Vec<RobotId> = self.offline_robots().collect();
         *self = Self::new(self.config, self.mode, target);
+        self.set_offline(&offline);
+    }
+
+    /// Marks the robots whose agents are down: they are left out of the
+    /// formation (the others form up without them) and get a stop.
+    pub fn set_offline(&mut self, robots: &[RobotId]) {
+        for (flag, r) in self.offline.iter_mut().zip(&self.target.robots) {
+            *flag = robots.contains(&r.id);
+        }
+    }
+
+    /// The robots marked offline.
+    pub fn offline_robots(&self) -> impl Iterator<Item = RobotId> + '_ {
+        self.target.robots.iter().zip(&self.offline).filter(|(_, &o)| o).map(|(r, _)| r.id)
     }
 
     /// The last output.
@@ -462,6 +482,10 @@ impl FormationController {
                 return Err(ObservationError::DuplicateRobot(r.id).into());
             }
             self.seen[i] = k;
+            if self.offline[i] {
+                self.seen_status[i] = CommandStatus::Offline;
+                continue;
+            }
             match rect.rectify(r.pixel) {
                 Some(p) => {
                     self.seen_point[i] = p;

@@ -11,6 +11,7 @@ pub mod config;
 pub mod control;
 pub mod error;
 pub mod formation;
+pub mod node;
 pub mod geometry;
 pub mod rectify;
 pub mod solve;

@@ -1,14 +1,16 @@
 //! `controller-node`: the controller's command line. `solve` applies the
-//! control core to observation files offline.
+//! control core to observation files offline; `run` is the node over Zenoh.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
-use controller_node::config::ControllerFile;
+use clap::{Parser, Subcommand, ValueEnum};
+use controller_node::config::{ControllerFile, ControllerSettings};
+use controller_node::node::{self, CommandClock, NodeConfig};
 use controller_node::solve::solve;
-use protocol::ImageObservations;
+use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use protocol::{ImageObservations, TargetImage};
 
 /// Homography-based formation control from an uncalibrated camera.
 #[derive(Debug, Parser)]
@@ -16,6 +18,12 @@ use protocol::ImageObservations;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Clock {
+    Realtime,
+    Lockstep,
 }
 
 #[derive(Debug, Subcommand)]
@@ -38,62 +46,91 @@ enum Command {
         #[arg(long)]
         kw: Option<f64>,
     },
+    /// The controller node: image points and the target in, commands and status out.
+    Run {
+        /// Target observation file; replaceable at run time by a put on <ns>/target.
+        #[arg(long)]
+        target: PathBuf,
+        /// Controller configuration (TOML); defaults when absent.
+        #[arg(long)]
+        settings: Option<PathBuf>,
+        /// Which clock stamps the commands.
+        #[arg(long, value_enum, default_value = "realtime")]
+        clock: Clock,
+        /// How long a command stays valid, milliseconds.
+        #[arg(long, default_value_t = 500.0)]
+        command_valid_ms: f64,
+        /// Exit when standard input closes (the launcher died).
+        #[arg(long)]
+        exit_with_parent: bool,
+        #[command(flatten)]
+        connect: ConnectArgs,
+    },
 }
 
 /// Reads an observation file, naming the file and the field on error.
 fn read_observations(path: &Path) -> Result<ImageObservations> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let de = &mut serde_json::Deserializer::from_str(&text);
     let obs: ImageObservations = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         anyhow::anyhow!("{}: field `{}`: {}", path.display(), field, e.inner())
     })?;
-    obs.validate()
-        .with_context(|| format!("{}: invalid observations", path.display()))?;
+    obs.validate().with_context(|| format!("{}: invalid observations", path.display()))?;
     Ok(obs)
+}
+
+fn read_settings(path: Option<&Path>, kv: Option<f64>, kw: Option<f64>) -> Result<ControllerSettings> {
+    let mut file = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            ControllerFile::parse(&text).with_context(|| format!("{}", p.display()))?
+        }
+        None => ControllerFile::default(),
+    };
+    if let Some(k) = kv {
+        file.gains.k_v = k;
+    }
+    if let Some(k) = kw {
+        file.gains.k_w = k;
+    }
+    let origin = path.map_or("defaults".to_string(), |p| p.display().to_string());
+    file.validate().with_context(|| format!("configuration ({origin})"))
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Solve {
-            target,
-            current,
-            config,
-            kv,
-            kw,
-        } => {
-            let mut file = match &config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p)
-                        .with_context(|| format!("cannot read {}", p.display()))?;
-                    ControllerFile::parse(&text).with_context(|| format!("{}", p.display()))?
-                }
-                None => ControllerFile::default(),
-            };
-            if let Some(k) = kv {
-                file.gains.k_v = k;
-            }
-            if let Some(k) = kw {
-                file.gains.k_w = k;
-            }
-            let origin = config
-                .as_ref()
-                .map_or("defaults".to_string(), |p| p.display().to_string());
-            let settings = file
-                .validate()
-                .with_context(|| format!("configuration ({origin})"))?;
+        Command::Solve { target, current, config, kv, kw } => {
+            let settings = read_settings(config.as_deref(), kv, kw)?;
             let t = read_observations(&target)?;
             let c = read_observations(&current)?;
             let report = solve(&t, &c, &settings).with_context(|| {
-                format!(
-                    "cannot solve {} against target {}",
-                    current.display(),
-                    target.display()
-                )
+                format!("cannot solve {} against target {}", current.display(), target.display())
             })?;
             println!("{}", serde_json::to_string_pretty(&report)?);
             Ok(())
+        }
+        Command::Run { target, settings, clock, command_valid_ms, exit_with_parent, connect } => {
+            init_logging();
+            let settings = read_settings(settings.as_deref(), None, None)?;
+            let observations = read_observations(&target)?;
+            anyhow::ensure!(command_valid_ms > 0.0, "--command-valid-ms must be positive");
+            let config = NodeConfig {
+                settings,
+                target: TargetImage { observations, layout: None },
+                command_valid_s: command_valid_ms / 1000.0,
+                clock: match clock {
+                    Clock::Realtime => CommandClock::Realtime,
+                    Clock::Lockstep => CommandClock::Lockstep,
+                },
+            };
+                        protocol::transport::block_on(async {
+                let keys = connect.keys()?;
+                let session = connect.open().await?;
+                let result = node::run(&session, &keys, config, shutdown_requested(exit_with_parent)).await;
+                let _ = session.close().await;
+                result.map(|_| ())
+            })
         }
     }
 }

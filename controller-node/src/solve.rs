@@ -79,6 +79,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::NoHeading => "no-heading",
         CommandStatus::OffFloor => "off-floor",
         CommandStatus::Halted => "halted",
+        CommandStatus::Offline => "offline",
     }
 }
 

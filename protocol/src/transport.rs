@@ -239,3 +239,47 @@ pub fn unix_time_s() -> f64 {
 
 /// How often nodes publish their status.
 pub const STATUS_PERIOD: Duration = Duration::from_secs(1);
+
+/// Resolves when standard input reaches its end: the parent that holds its
+/// other end has exited (even when killed with SIGKILL).
+pub async fn parent_gone() {
+    use tokio::io::AsyncReadExt;
+    let mut stdin = tokio::io::stdin();
+    let mut buf = [0u8; 64];
+    loop {
+        match stdin.read(&mut buf).await {
+            Ok(0) | Err(_) => return,
+            Ok(_) => {}
+        }
+    }
+}
+
+/// Resolves on SIGINT, SIGTERM, or (with `exit_with_parent`) when the parent is gone.
+pub async fn shutdown_requested(exit_with_parent: bool) {
+    let parent = async {
+        if exit_with_parent {
+            parent_gone().await
+        } else {
+            std::future::pending::<()>().await
+        }
+    };
+    tokio::select! {
+        r = shutdown_signal() => {
+            if let Err(e) = r {
+                tracing::error!("cannot watch signals: {e:#}");
+                std::future::pending::<()>().await;
+            }
+        }
+        _ = parent => tracing::info!("parent gone, shutting down"),
+    }
+}
+
+/// Runs a node's async main on a multi-thread runtime (Zenoh needs one) and
+/// shuts the runtime down without waiting for blocked readers (standard
+/// input) longer than a second.
+pub fn block_on<T>(future: impl std::future::Future<Output = Result<T>>) -> Result<T> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("tokio runtime")?;
+    let result = runtime.block_on(future);
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    result
+}

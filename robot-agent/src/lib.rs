@@ -10,6 +10,7 @@
 pub mod agent;
 pub mod drive;
 pub mod driver;
+pub mod node;
 
 pub use agent::{Agent, AgentConfig, AgentCounters, Rejection};
 pub use drive::DiffDrive;

@@ -9,6 +9,7 @@
 
 pub mod metrics;
 pub mod motion;
+pub mod node;
 pub mod runner;
 pub mod scenario;
 pub mod simulation;

@@ -1,13 +1,21 @@
-//! `sim-world`: runs scenarios in-process (`run-local`) and noise sweeps
-//! (`sweep`). The world node over Zenoh comes with the distributed system.
+//! `sim-world`: the world node over Zenoh (`run`), scenarios in one process
+//! (`run-local`) and noise sweeps (`sweep`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand};
+use anyhow::{bail, ensure, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use sim_world::node::{self, WorldClock};
 use sim_world::{run_local, Scenario, Summary};
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Clock {
+    Realtime,
+    Lockstep,
+}
 
 /// Simulated world of unicycle robots and a flying uncalibrated camera.
 #[derive(Debug, Parser)]
@@ -19,6 +27,31 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The world node: publishes ground truth per camera frame, applies the agents' actuation.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Lockstep (deterministic) or real time.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: Clock,
+        /// Real time only: simulated seconds per wall second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Lockstep only: longest wait for the agents' answers to one frame, milliseconds.
+        #[arg(long, default_value_t = 2000)]
+        step_timeout_ms: u64,
+        /// Longest wait for the camera, the controller and every agent at start, milliseconds.
+        #[arg(long, default_value_t = 60_000)]
+        startup_timeout_ms: u64,
+        /// Write the run's summary (JSON) here at the end.
+        #[arg(long)]
+        summary_out: Option<PathBuf>,
+        /// Exit when standard input closes (the launcher died).
+        #[arg(long)]
+        exit_with_parent: bool,
+        #[command(flatten)]
+        connect: ConnectArgs,
+    },
     /// Runs a scenario in one process (world, camera, controller, agents) and prints a summary.
     RunLocal {
         /// Scenario file (TOML), e.g. scenarios/fig5.toml.
@@ -103,6 +136,39 @@ fn parse_range(text: &str) -> Result<Vec<f64>> {
 
 fn run(cli: Cli) -> Result<bool> {
     match cli.command {
+        Command::Run { scenario, clock, speed, step_timeout_ms, startup_timeout_ms, summary_out, exit_with_parent, connect } => {
+            init_logging();
+            let scn = load(&scenario)?;
+            ensure!(speed > 0.0 && speed.is_finite(), "--speed must be positive");
+            let clock = match clock {
+                Clock::Lockstep => WorldClock::Lockstep { step_timeout: std::time::Duration::from_millis(step_timeout_ms) },
+                Clock::Realtime => WorldClock::Realtime { speed },
+            };
+                        let started = Instant::now();
+            let report = protocol::transport::block_on(async {
+                let keys = connect.keys()?;
+                let session = connect.open().await?;
+                let startup = std::time::Duration::from_millis(startup_timeout_ms);
+                let r = node::run(&session, &keys, &scn, clock, startup, shutdown_requested(exit_with_parent)).await;
+                let _ = session.close().await;
+                r
+            })?;
+            let mut summary = report.summary;
+            summary.wall_time_s = Some(started.elapsed().as_secs_f64());
+            let value = serde_json::json!({
+                "summary": summary,
+                "frames": report.frames,
+                "lockstep_timeouts": report.lockstep_timeouts,
+                "counters": { "received": report.counters.received, "invalid": report.counters.invalid,
+                              "dropped": report.counters.dropped, "sent": report.counters.sent },
+            });
+            let text = serde_json::to_string_pretty(&value)?;
+            match summary_out {
+                Some(path) => std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?,
+                None => println!("{text}"),
+            }
+            Ok(summary.converged)
+        }
         Command::RunLocal {
             scenario,
             json,

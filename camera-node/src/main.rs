@@ -1,0 +1,83 @@
+//! `camera-node`: turns images into image points. `virtual` is the simulated
+//! camera (world state in); the real OpenCV capture comes with its own issue.
+
+use std::process::ExitCode;
+
+use anyhow::{ensure, Result};
+use camera_node::{node, MarkerGeometry, VirtualCamera, VirtualCameraConfig};
+use clap::{Parser, Subcommand};
+use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+
+/// Camera node: observations of robots and floor landmarks from a camera.
+#[derive(Debug, Parser)]
+#[command(name = "camera-node", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The virtual camera: projects the simulated world's ground truth.
+    Virtual {
+        /// Camera id in the key `<ns>/camera/<id>/points`.
+        #[arg(long, default_value = "cam0")]
+        camera_id: String,
+        /// Gaussian pixel noise, standard deviation in pixels.
+        #[arg(long, default_value_t = 0.0)]
+        noise_px: f64,
+        /// Per-detection dropout probability.
+        #[arg(long, default_value_t = 0.0)]
+        dropout: f64,
+        /// Seed of the noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Marker height above the floor, metres.
+        #[arg(long, default_value_t = 0.0)]
+        marker_height_m: f64,
+        /// Distance from a marker's centre to its front point, metres.
+        #[arg(long, default_value_t = 0.05)]
+        front_offset_m: f64,
+        /// Exit when standard input closes (the launcher died).
+        #[arg(long)]
+        exit_with_parent: bool,
+        #[command(flatten)]
+        connect: ConnectArgs,
+    },
+}
+
+fn run(cli: Cli) -> Result<()> {
+    init_logging();
+    match cli.command {
+        Command::Virtual { camera_id, noise_px, dropout, seed, marker_height_m, front_offset_m, exit_with_parent, connect } => {
+            ensure!(noise_px >= 0.0 && noise_px.is_finite(), "--noise-px must be zero or positive");
+            ensure!((0.0..1.0).contains(&dropout), "--dropout must be in [0, 1)");
+            ensure!(front_offset_m > 0.0, "--front-offset-m must be positive");
+            let camera = VirtualCamera::new(
+                VirtualCameraConfig {
+                    noise_sigma_px: noise_px,
+                    dropout_probability: dropout,
+                    marker: MarkerGeometry { height_m: marker_height_m, front_offset_m },
+                },
+                seed,
+            );
+                        protocol::transport::block_on(async {
+                let keys = connect.keys()?;
+                let session = connect.open().await?;
+                let r = node::run_virtual(&session, &keys, &camera_id, camera, shutdown_requested(exit_with_parent)).await;
+                let _ = session.close().await;
+                r.map(|_| ())
+            })
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
