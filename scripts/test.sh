@@ -21,4 +21,6 @@ fi
 
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The process tests spawn these release binaries (built once, here).
+cargo build --release --bins --locked
 cargo test --workspace --locked

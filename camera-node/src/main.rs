@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{ensure, Result};
 use camera_node::{node, MarkerGeometry, VirtualCamera, VirtualCameraConfig};
 use clap::{Parser, Subcommand};
-use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use protocol::transport::{init_logging, shutdown_requested, ConnectArgs, Delivery};
 
 /// Camera node: observations of robots and floor landmarks from a camera.
 #[derive(Debug, Parser)]
@@ -38,6 +38,9 @@ enum Command {
         /// Distance from a marker's centre to its front point, metres.
         #[arg(long, default_value_t = 0.05)]
         front_offset_m: f64,
+        /// Lockstep world: every frame must arrive (no dropping on congestion).
+        #[arg(long)]
+        lockstep: bool,
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,
@@ -49,22 +52,51 @@ enum Command {
 fn run(cli: Cli) -> Result<()> {
     init_logging();
     match cli.command {
-        Command::Virtual { camera_id, noise_px, dropout, seed, marker_height_m, front_offset_m, exit_with_parent, connect } => {
-            ensure!(noise_px >= 0.0 && noise_px.is_finite(), "--noise-px must be zero or positive");
+        Command::Virtual {
+            camera_id,
+            noise_px,
+            dropout,
+            seed,
+            marker_height_m,
+            front_offset_m,
+            lockstep,
+            exit_with_parent,
+            connect,
+        } => {
+            ensure!(
+                noise_px >= 0.0 && noise_px.is_finite(),
+                "--noise-px must be zero or positive"
+            );
             ensure!((0.0..1.0).contains(&dropout), "--dropout must be in [0, 1)");
             ensure!(front_offset_m > 0.0, "--front-offset-m must be positive");
+            let delivery = if lockstep {
+                Delivery::Every
+            } else {
+                Delivery::Latest
+            };
             let camera = VirtualCamera::new(
                 VirtualCameraConfig {
                     noise_sigma_px: noise_px,
                     dropout_probability: dropout,
-                    marker: MarkerGeometry { height_m: marker_height_m, front_offset_m },
+                    marker: MarkerGeometry {
+                        height_m: marker_height_m,
+                        front_offset_m,
+                    },
                 },
                 seed,
             );
-                        protocol::transport::block_on(async {
+            protocol::transport::block_on(async {
                 let keys = connect.keys()?;
                 let session = connect.open().await?;
-                let r = node::run_virtual(&session, &keys, &camera_id, camera, shutdown_requested(exit_with_parent)).await;
+                let r = node::run_virtual(
+                    &session,
+                    &keys,
+                    &camera_id,
+                    camera,
+                    delivery,
+                    shutdown_requested(exit_with_parent),
+                )
+                .await;
                 let _ = session.close().await;
                 r.map(|_| ())
             })

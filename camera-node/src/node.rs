@@ -5,7 +5,10 @@
 use std::future::Future;
 
 use anyhow::{anyhow, Result};
-use protocol::transport::{data_publisher, decode_sample, put, status_publisher, unix_time_s, STATUS_PERIOD};
+use protocol::transport::{
+    data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
+    READERS_WAIT, STATUS_PERIOD,
+};
 use protocol::{Counters, ImagePoints, Keys, NodeStatus, RobotPose, Role, WorldState};
 use tokio::time::interval;
 use tracing::{info, warn};
@@ -14,12 +17,14 @@ use zenoh::Session;
 
 use crate::virtual_camera::VirtualCamera;
 
-/// Runs the virtual camera until `shutdown` resolves.
+/// Runs the virtual camera until `shutdown` resolves. `delivery` is
+/// [`Delivery::Every`] for a lockstep world.
 pub async fn run_virtual(
     session: &Session,
     keys: &Keys,
     camera_id: &str,
     mut camera: VirtualCamera,
+    delivery: Delivery,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
     let states = session
@@ -27,8 +32,11 @@ pub async fn run_virtual(
         .with(RingChannel::new(1))
         .await
         .map_err(|e| anyhow!("subscribe world state: {e}"))?;
-    let points = data_publisher(session, keys.camera_points(camera_id)).await?;
+    let points = data_publisher(session, keys.camera_points(camera_id), delivery).await?;
     let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
+    if !wait_matched(&points, READERS_WAIT).await {
+        warn!("no controller listens to the image points yet");
+    }
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::Camera, camera_id))

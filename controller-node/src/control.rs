@@ -405,7 +405,12 @@ impl FormationController {
 
     /// The robots marked offline.
     pub fn offline_robots(&self) -> impl Iterator<Item = RobotId> + '_ {
-        self.target.robots.iter().zip(&self.offline).filter(|(_, &o)| o).map(|(r, _)| r.id)
+        self.target
+            .robots
+            .iter()
+            .zip(&self.offline)
+            .filter(|(_, &o)| o)
+            .map(|(r, _)| r.id)
     }
 
     /// The last output.

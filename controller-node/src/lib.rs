@@ -11,7 +11,7 @@ pub mod config;
 pub mod control;
 pub mod error;
 pub mod formation;
-pub mod node;
 pub mod geometry;
+pub mod node;
 pub mod rectify;
 pub mod solve;

@@ -70,20 +70,27 @@ enum Command {
 
 /// Reads an observation file, naming the file and the field on error.
 fn read_observations(path: &Path) -> Result<ImageObservations> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let de = &mut serde_json::Deserializer::from_str(&text);
     let obs: ImageObservations = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         anyhow::anyhow!("{}: field `{}`: {}", path.display(), field, e.inner())
     })?;
-    obs.validate().with_context(|| format!("{}: invalid observations", path.display()))?;
+    obs.validate()
+        .with_context(|| format!("{}: invalid observations", path.display()))?;
     Ok(obs)
 }
 
-fn read_settings(path: Option<&Path>, kv: Option<f64>, kw: Option<f64>) -> Result<ControllerSettings> {
+fn read_settings(
+    path: Option<&Path>,
+    kv: Option<f64>,
+    kw: Option<f64>,
+) -> Result<ControllerSettings> {
     let mut file = match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
             ControllerFile::parse(&text).with_context(|| format!("{}", p.display()))?
         }
         None => ControllerFile::default(),
@@ -95,39 +102,69 @@ fn read_settings(path: Option<&Path>, kv: Option<f64>, kw: Option<f64>) -> Resul
         file.gains.k_w = k;
     }
     let origin = path.map_or("defaults".to_string(), |p| p.display().to_string());
-    file.validate().with_context(|| format!("configuration ({origin})"))
+    file.validate()
+        .with_context(|| format!("configuration ({origin})"))
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Solve { target, current, config, kv, kw } => {
+        Command::Solve {
+            target,
+            current,
+            config,
+            kv,
+            kw,
+        } => {
             let settings = read_settings(config.as_deref(), kv, kw)?;
             let t = read_observations(&target)?;
             let c = read_observations(&current)?;
             let report = solve(&t, &c, &settings).with_context(|| {
-                format!("cannot solve {} against target {}", current.display(), target.display())
+                format!(
+                    "cannot solve {} against target {}",
+                    current.display(),
+                    target.display()
+                )
             })?;
             println!("{}", serde_json::to_string_pretty(&report)?);
             Ok(())
         }
-        Command::Run { target, settings, clock, command_valid_ms, exit_with_parent, connect } => {
+        Command::Run {
+            target,
+            settings,
+            clock,
+            command_valid_ms,
+            exit_with_parent,
+            connect,
+        } => {
             init_logging();
             let settings = read_settings(settings.as_deref(), None, None)?;
             let observations = read_observations(&target)?;
-            anyhow::ensure!(command_valid_ms > 0.0, "--command-valid-ms must be positive");
+            anyhow::ensure!(
+                command_valid_ms > 0.0,
+                "--command-valid-ms must be positive"
+            );
             let config = NodeConfig {
                 settings,
-                target: TargetImage { observations, layout: None },
+                target: TargetImage {
+                    observations,
+                    layout: None,
+                },
                 command_valid_s: command_valid_ms / 1000.0,
                 clock: match clock {
                     Clock::Realtime => CommandClock::Realtime,
                     Clock::Lockstep => CommandClock::Lockstep,
                 },
             };
-                        protocol::transport::block_on(async {
+            protocol::transport::block_on(async {
                 let keys = connect.keys()?;
                 let session = connect.open().await?;
-                let result = node::run(&session, &keys, config, shutdown_requested(exit_with_parent)).await;
+                let result = node::run(
+                    &session,
+                    &keys,
+                    config,
+                    shutdown_requested(exit_with_parent),
+                )
+                .await;
                 let _ = session.close().await;
                 result.map(|_| ())
             })

@@ -14,10 +14,13 @@ use std::collections::{HashMap, HashSet};
 use std::future::Future;
 
 use anyhow::{anyhow, Result};
-use protocol::transport::{command_publisher, decode_sample, put, status_publisher, unix_time_s, STATUS_PERIOD};
+use protocol::transport::{
+    command_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
+    READERS_WAIT, STATUS_PERIOD,
+};
 use protocol::{
-    encode, ControllerStatus, Counters, ImagePoints, Keys, NodeStatus, RobotId, RobotStatus, Role, TargetImage,
-    VelocityCommand,
+    encode, ControllerStatus, Counters, ImagePoints, Keys, NodeStatus, RobotId, RobotStatus, Role,
+    TargetImage, VelocityCommand,
 };
 use tokio::time::interval;
 use tracing::{info, warn};
@@ -68,7 +71,11 @@ fn mode_for(target: &TargetImage, settings: &ControllerSettings) -> Rectificatio
     match (target.layout, settings.rectification) {
         (Some(l), RectificationMode::Rectangle { method, .. }) => {
             let layout = match l.size_m {
-                Some([w, h]) => RectangleLayout { ids: l.ids, width: w, height: h },
+                Some([w, h]) => RectangleLayout {
+                    ids: l.ids,
+                    width: w,
+                    height: h,
+                },
                 None => RectangleLayout::with_aspect_ratio(l.ids, l.aspect_ratio),
             };
             RectificationMode::Rectangle { layout, method }
@@ -78,10 +85,20 @@ fn mode_for(target: &TargetImage, settings: &ControllerSettings) -> Rectificatio
 }
 
 /// Runs the controller node until `shutdown` resolves.
-pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: impl Future<Output = ()>) -> Result<Counters> {
+pub async fn run(
+    session: &Session,
+    keys: &Keys,
+    config: NodeConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Counters> {
+    let delivery = match config.clock {
+        CommandClock::Realtime => Delivery::Latest,
+        CommandClock::Lockstep => Delivery::Every,
+    };
     let mut current_target = config.target.clone();
     let mode = mode_for(&current_target, &config.settings);
-    let target = Target::new(&current_target.observations, &mode).map_err(|e| anyhow!("target: {e}"))?;
+    let target =
+        Target::new(&current_target.observations, &mode).map_err(|e| anyhow!("target: {e}"))?;
     let mut controller = FormationController::new(config.settings.control, mode, target);
 
     let points = session
@@ -89,8 +106,14 @@ pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: i
         .with(RingChannel::new(1))
         .await
         .map_err(|e| anyhow!("subscribe points: {e}"))?;
-    let target_puts = session.declare_subscriber(keys.target()).await.map_err(|e| anyhow!("subscribe target: {e}"))?;
-    let target_queries = session.declare_queryable(keys.target()).await.map_err(|e| anyhow!("queryable target: {e}"))?;
+    let target_puts = session
+        .declare_subscriber(keys.target())
+        .await
+        .map_err(|e| anyhow!("subscribe target: {e}"))?;
+    let target_queries = session
+        .declare_queryable(keys.target())
+        .await
+        .map_err(|e| anyhow!("queryable target: {e}"))?;
     let agents = session
         .liveliness()
         .declare_subscriber(keys.all_alive(Role::Agent))
@@ -99,13 +122,28 @@ pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: i
         .map_err(|e| anyhow!("watch agents: {e}"))?;
     let status_pub = status_publisher(session, keys.controller_status()).await?;
     let node_pub = status_publisher(session, keys.node_status(Role::Controller, "0")).await?;
+    // One command publisher per target robot; alive only once each reaches
+    // its agent (bounded: agents may come later).
+    let mut publishers: HashMap<RobotId, Publisher<'static>> = HashMap::new();
+    for r in controller.target().robots() {
+        publishers.insert(
+            r.id,
+            command_publisher(session, keys.cmd_vel(r.id), delivery).await?,
+        );
+    }
+    let until = tokio::time::Instant::now() + READERS_WAIT;
+    for (id, p) in &publishers {
+        let left = until.saturating_duration_since(tokio::time::Instant::now());
+        if !wait_matched(p, left).await {
+            warn!(robot = id, "no agent listens to its commands yet");
+        }
+    }
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::Controller, "0"))
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
 
-    let mut publishers: HashMap<RobotId, Publisher<'static>> = HashMap::new();
     let mut sequence: HashMap<RobotId, u64> = HashMap::new();
     let mut seen_alive: HashSet<RobotId> = HashSet::new();
     let mut offline: Vec<RobotId> = Vec::new();
@@ -113,7 +151,11 @@ pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: i
     let mut problem: Option<String> = None;
     let mut ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
-    info!(namespace = keys.namespace(), robots = controller.target().robots().len(), "controller up");
+    info!(
+        namespace = keys.namespace(),
+        robots = controller.target().robots().len(),
+        "controller up"
+    );
 
     loop {
         tokio::select! {
@@ -152,8 +194,8 @@ pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: i
                         linear_mps: c.linear,
                         angular_radps: c.angular,
                     };
-                    if !publishers.contains_key(&c.id) {
-                        publishers.insert(c.id, command_publisher(session, keys.cmd_vel(c.id)).await?);
+                    if let std::collections::hash_map::Entry::Vacant(e) = publishers.entry(c.id) {
+                        e.insert(command_publisher(session, keys.cmd_vel(c.id), delivery).await?);
                     }
                     if let Some(p) = publishers.get(&c.id) {
                         put(p, &cmd).await?;
@@ -264,7 +306,12 @@ pub async fn run(session: &Session, keys: &Keys, config: NodeConfig, shutdown: i
     Ok(counters)
 }
 
-fn node_status(counters: Counters, offline: &[RobotId], problem: Option<String>, final_report: bool) -> NodeStatus {
+fn node_status(
+    counters: Counters,
+    offline: &[RobotId],
+    problem: Option<String>,
+    final_report: bool,
+) -> NodeStatus {
     NodeStatus {
         role: Role::Controller.as_str().into(),
         id: "0".into(),

@@ -158,26 +158,53 @@ impl ConnectArgs {
     }
 }
 
-/// A publisher for velocity commands: express, real-time priority, dropped
-/// rather than queued on congestion (a late command is worse than none).
-pub async fn command_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+/// What a publisher does when the network cannot take a message at once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Drop it: the next one supersedes it (real time: a late command is
+    /// worse than none).
+    Latest,
+    /// Wait until it can be sent (lockstep: every frame must arrive, or the
+    /// run is not reproducible).
+    Every,
+}
+
+impl Delivery {
+    fn congestion(self) -> CongestionControl {
+        match self {
+            Delivery::Latest => CongestionControl::Drop,
+            Delivery::Every => CongestionControl::Block,
+        }
+    }
+}
+
+/// A publisher for velocity commands: express, real-time priority.
+pub async fn command_publisher(
+    session: &Session,
+    key: String,
+    delivery: Delivery,
+) -> Result<Publisher<'static>> {
     session
         .declare_publisher(key)
         .express(true)
         .priority(Priority::RealTime)
-        .congestion_control(CongestionControl::Drop)
+        .congestion_control(delivery.congestion())
         .await
         .map_err(zerr("declare command publisher"))
 }
 
-/// A publisher for point sets and world states: high data priority, dropped
-/// on congestion (the next frame supersedes it).
-pub async fn data_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+/// A publisher for point sets, world states and actuation: express, high
+/// data priority.
+pub async fn data_publisher(
+    session: &Session,
+    key: String,
+    delivery: Delivery,
+) -> Result<Publisher<'static>> {
     session
         .declare_publisher(key)
         .express(true)
         .priority(Priority::DataHigh)
-        .congestion_control(CongestionControl::Drop)
+        .congestion_control(delivery.congestion())
         .await
         .map_err(zerr("declare data publisher"))
 }
@@ -278,8 +305,33 @@ pub async fn shutdown_requested(exit_with_parent: bool) {
 /// shuts the runtime down without waiting for blocked readers (standard
 /// input) longer than a second.
 pub fn block_on<T>(future: impl std::future::Future<Output = Result<T>>) -> Result<T> {
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("tokio runtime")?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("tokio runtime")?;
     let result = runtime.block_on(future);
     runtime.shutdown_timeout(Duration::from_secs(1));
     result
 }
+
+/// Waits until `publisher` has at least one matching subscriber, polling,
+/// for at most `limit`. True when matched. Nodes call this before declaring
+/// their liveliness token, so that "alive" also means "my messages reach
+/// their readers" (the lockstep world starts on the tokens).
+pub async fn wait_matched(publisher: &Publisher<'_>, limit: Duration) -> bool {
+    let until = tokio::time::Instant::now() + limit;
+    loop {
+        if let Ok(status) = publisher.matching_status().await {
+            if status.matching() {
+                return true;
+            }
+        }
+        if tokio::time::Instant::now() >= until {
+            return false;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// How long a node waits for its readers before declaring itself alive anyway.
+pub const READERS_WAIT: Duration = Duration::from_secs(30);

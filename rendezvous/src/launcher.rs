@@ -88,10 +88,19 @@ fn shell_line(program: &Path, args: &[String]) -> String {
 
 /// Runs a scenario over processes. Ok(true) when it converged with no node failure.
 pub async fn up(opt: UpOptions) -> Result<bool> {
-    let text = std::fs::read_to_string(&opt.scenario).with_context(|| format!("cannot read {}", opt.scenario.display()))?;
-    let scn = Scenario::parse(&text).with_context(|| format!("scenario {}", opt.scenario.display()))?;
+    let text = std::fs::read_to_string(&opt.scenario)
+        .with_context(|| format!("cannot read {}", opt.scenario.display()))?;
+    let scn =
+        Scenario::parse(&text).with_context(|| format!("scenario {}", opt.scenario.display()))?;
     anyhow::ensure!(opt.speed > 0.0, "--speed must be positive");
-    let roles: Vec<String> = opt.only.clone().unwrap_or_else(|| vec!["world".into(), "camera".into(), "controller".into(), "agents".into()]);
+    let roles: Vec<String> = opt.only.clone().unwrap_or_else(|| {
+        vec![
+            "world".into(),
+            "camera".into(),
+            "controller".into(),
+            "agents".into(),
+        ]
+    });
     for r in &roles {
         if !["world", "camera", "controller", "agents"].contains(&r.as_str()) {
             bail!("--only: unknown role `{r}` (world, camera, controller, agents)");
@@ -113,22 +122,44 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     std::fs::write(&settings_path, toml::to_string(&controller_file(&scn))?)?;
 
     // The router.
-    let namespace = opt.namespace.clone().unwrap_or_else(|| format!("rendezvous/run-{}-{}", std::process::id(), stamp.to_string().replace(['.', ':'], "")));
+    let namespace = opt.namespace.clone().unwrap_or_else(|| {
+        format!(
+            "rendezvous/run-{}-{}",
+            std::process::id(),
+            stamp.to_string().replace(['.', ':'], "")
+        )
+    });
     let keys = Keys::new(&namespace)?;
-    let socket = std::env::temp_dir().join(format!("rendezvous-{}-{}.sock", std::process::id(), run_dir.file_name().map(|f| f.len()).unwrap_or(0)));
+    let socket = std::env::temp_dir().join(format!(
+        "rendezvous-{}-{}.sock",
+        std::process::id(),
+        run_dir.file_name().map(|f| f.len()).unwrap_or(0)
+    ));
     let _ = std::fs::remove_file(&socket);
     let (endpoint, router) = match &opt.connect {
         Some(ep) => (ep.clone(), None),
         None => {
             let ep = format!("unixsock-stream/{}", socket.display());
-            let args = ConnectArgs { mode: Some(Mode::Router), listen: vec![ep.clone()], ..ConnectArgs::default() };
+            let args = ConnectArgs {
+                mode: Some(Mode::Router),
+                listen: vec![ep.clone()],
+                ..ConnectArgs::default()
+            };
             (ep, Some(args.open().await.context("embedded router")?))
         }
     };
-    let observer_args = ConnectArgs { mode: Some(Mode::Client), connect: vec![endpoint.clone()], namespace: namespace.clone(), ..ConnectArgs::default() };
+    let observer_args = ConnectArgs {
+        mode: Some(Mode::Client),
+        connect: vec![endpoint.clone()],
+        namespace: namespace.clone(),
+        ..ConnectArgs::default()
+    };
     let observer = match &router {
         Some(r) => r.clone(),
-        None => observer_args.open().await.context("connect to the router")?,
+        None => observer_args
+            .open()
+            .await
+            .context("connect to the router")?,
     };
 
     // The nodes.
@@ -146,36 +177,66 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     let mut plan: Vec<(String, &'static str, &'static str, Vec<String>)> = Vec::new();
     let world_summary = run_dir.join("world.json");
     if has("world") {
-        let mut a = vec!["run".into(), scenario_copy.display().to_string(), "--clock".into(), clock.clone(), "--speed".into(), opt.speed.to_string(), "--summary-out".into(), world_summary.display().to_string()];
+        let mut a = vec![
+            "run".into(),
+            scenario_copy.display().to_string(),
+            "--clock".into(),
+            clock.clone(),
+            "--speed".into(),
+            opt.speed.to_string(),
+            "--summary-out".into(),
+            world_summary.display().to_string(),
+        ];
         a.extend(common.clone());
         plan.push(("world".into(), "world", "sim-world", a));
     }
     if has("camera") {
         let mut a = vec![
             "virtual".into(),
-            "--noise-px".into(), scn.camera.noise_px.to_string(),
-            "--dropout".into(), scn.camera.dropout.to_string(),
-            "--seed".into(), scn.seed.to_string(),
-            "--marker-height-m".into(), scn.marker.height_m.to_string(),
-            "--front-offset-m".into(), scn.marker.front_offset_m.to_string(),
+            "--noise-px".into(),
+            scn.camera.noise_px.to_string(),
+            "--dropout".into(),
+            scn.camera.dropout.to_string(),
+            "--seed".into(),
+            scn.seed.to_string(),
+            "--marker-height-m".into(),
+            scn.marker.height_m.to_string(),
+            "--front-offset-m".into(),
+            scn.marker.front_offset_m.to_string(),
         ];
+        if opt.clock == Clock::Lockstep {
+            a.push("--lockstep".into());
+        }
         a.extend(common.clone());
         plan.push(("camera".into(), "camera", "camera-node", a));
     }
     if has("controller") {
         let mut a = vec![
             "run".into(),
-            "--target".into(), target_path.display().to_string(),
-            "--settings".into(), settings_path.display().to_string(),
-            "--clock".into(), clock.clone(),
-            "--command-valid-ms".into(), scn.agent.command_valid_ms.to_string(),
+            "--target".into(),
+            target_path.display().to_string(),
+            "--settings".into(),
+            settings_path.display().to_string(),
+            "--clock".into(),
+            clock.clone(),
+            "--command-valid-ms".into(),
+            scn.agent.command_valid_ms.to_string(),
         ];
         a.extend(common.clone());
         plan.push(("controller".into(), "controller", "controller-node", a));
     }
     if has("agents") {
         for id in &scn.robots.ids {
-            let mut a = vec!["--id".into(), id.to_string(), "--driver".into(), "sim".into(), "--clock".into(), clock.clone(), "--watchdog-ms".into(), scn.agent.watchdog_ms.to_string()];
+            let mut a = vec![
+                "--id".into(),
+                id.to_string(),
+                "--driver".into(),
+                "sim".into(),
+                "--clock".into(),
+                clock.clone(),
+                "--watchdog-ms".into(),
+                scn.agent.watchdog_ms.to_string(),
+            ];
             if let Some(v) = scn.agent.max_linear_mps {
                 a.extend(["--max-linear-mps".into(), v.to_string()]);
             }
@@ -192,7 +253,10 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         let path = bins.join(program);
         if !path.exists() {
             teardown(&mut nodes).await;
-            bail!("{} not found (build with `cargo build --release --bins`, or pass --bin-dir)", path.display());
+            bail!(
+                "{} not found (build with `cargo build --release --bins`, or pass --bin-dir)",
+                path.display()
+            );
         }
         lines.push_str(&shell_line(&path, args));
         lines.push('\n');
@@ -205,15 +269,28 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
             .kill_on_drop(true)
             .spawn()
             .with_context(|| format!("cannot start {}", path.display()))?;
-        nodes.push(Node { name: name.clone(), role, child });
+        nodes.push(Node {
+            name: name.clone(),
+            role,
+            child,
+        });
     }
     std::fs::write(run_dir.join("commands.txt"), lines)?;
     eprintln!("run directory {}", run_dir.display());
 
     // Progress and node reports.
-    let status_sub = observer.declare_subscriber(keys.controller_status()).await.map_err(|e| anyhow!("{e}"))?;
-    let world_sub = observer.declare_subscriber(keys.world_state()).await.map_err(|e| anyhow!("{e}"))?;
-    let node_sub = observer.declare_subscriber(keys.all_node_status()).await.map_err(|e| anyhow!("{e}"))?;
+    let status_sub = observer
+        .declare_subscriber(keys.controller_status())
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let world_sub = observer
+        .declare_subscriber(keys.world_state())
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let node_sub = observer
+        .declare_subscriber(keys.all_node_status())
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
     let alive_sub = observer
         .liveliness()
         .declare_subscriber(keys.all_alive(protocol::Role::Agent))
@@ -224,7 +301,11 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     let mut alive: std::collections::BTreeSet<String> = Default::default();
     let (mut sim_t, mut step, mut err) = (0.0, 0u8, f64::NAN);
     let tty = std::io::stderr().is_terminal();
-    let mut ticker = interval(if tty { Duration::from_millis(250) } else { Duration::from_secs(10) });
+    let mut ticker = interval(if tty {
+        Duration::from_millis(250)
+    } else {
+        Duration::from_secs(10)
+    });
     let limit = opt.timeout_s.unwrap_or(match opt.clock {
         Clock::Realtime => scn.duration_s / opt.speed + 120.0,
         Clock::Lockstep => 600.0 + scn.duration_s,
@@ -246,10 +327,13 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         }
         if let Some((i, status)) = ended {
             let n = nodes.remove(i);
-            if n.role == "world" && status.success() || n.role == "world" && status.code() == Some(2) {
+            if n.role == "world" && (status.success() || status.code() == Some(2)) {
                 break;
             }
-            failures.push(format!("{} exited with {status} (see logs/{}.log)", n.name, n.name));
+            failures.push(format!(
+                "{} exited with {status} (see logs/{}.log)",
+                n.name, n.name
+            ));
             break;
         }
         tokio::select! {
@@ -296,11 +380,16 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     }
     let _ = std::fs::remove_file(&socket);
 
-    let world: Option<Value> = std::fs::read_to_string(&world_summary).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let world: Option<Value> = std::fs::read_to_string(&world_summary)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
     if has("world") && world.is_none() && failures.is_empty() && !interrupted {
         failures.push("the world wrote no summary".into());
     }
-    let mut summary = world.as_ref().and_then(|w| w.get("summary").cloned()).unwrap_or_else(|| json!({}));
+    let mut summary = world
+        .as_ref()
+        .and_then(|w| w.get("summary").cloned())
+        .unwrap_or_else(|| json!({}));
     let node_counts: BTreeMap<String, Value> = reports
         .iter()
         .map(|(k, r)| {
@@ -309,20 +398,57 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         })
         .collect();
     if let Value::Object(m) = &mut summary {
-        let agent_extra = |key: &str| reports.values().filter(|r| r.role == "agent").flat_map(|r| r.extra.iter()).filter(|(k, _)| k == key).map(|(_, v)| v).sum::<u64>();
-        m.insert("watchdog_stops".into(), json!(agent_extra("watchdog_stops")));
-        m.insert("agent_rejections".into(), json!(agent_extra("stale") + agent_extra("out_of_order") + agent_extra("invalid") + agent_extra("wrong_robot")));
+        let agent_extra = |key: &str| {
+            reports
+                .values()
+                .filter(|r| r.role == "agent")
+                .flat_map(|r| r.extra.iter())
+                .filter(|(k, _)| k == key)
+                .map(|(_, v)| v)
+                .sum::<u64>()
+        };
+        m.insert(
+            "watchdog_stops".into(),
+            json!(agent_extra("watchdog_stops")),
+        );
+        m.insert(
+            "agent_rejections".into(),
+            json!(
+                agent_extra("stale")
+                    + agent_extra("out_of_order")
+                    + agent_extra("invalid")
+                    + agent_extra("wrong_robot")
+            ),
+        );
         m.insert("clock".into(), json!(opt.clock.as_arg()));
         m.insert("namespace".into(), json!(namespace));
-        m.insert("frames".into(), world.as_ref().and_then(|w| w.get("frames").cloned()).unwrap_or(Value::Null));
-        m.insert("lockstep_timeouts".into(), world.as_ref().and_then(|w| w.get("lockstep_timeouts").cloned()).unwrap_or(Value::Null));
+        m.insert(
+            "frames".into(),
+            world
+                .as_ref()
+                .and_then(|w| w.get("frames").cloned())
+                .unwrap_or(Value::Null),
+        );
+        m.insert(
+            "lockstep_timeouts".into(),
+            world
+                .as_ref()
+                .and_then(|w| w.get("lockstep_timeouts").cloned())
+                .unwrap_or(Value::Null),
+        );
         m.insert("nodes".into(), json!(node_counts));
         m.insert("failures".into(), json!(failures));
         m.insert("interrupted".into(), json!(interrupted));
     }
-    std::fs::write(run_dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    std::fs::write(
+        run_dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
-    let converged = summary.get("converged").and_then(Value::as_bool).unwrap_or(false);
+    let converged = summary
+        .get("converged")
+        .and_then(Value::as_bool)
+        .unwrap_or(false);
     Ok(failures.is_empty() && !interrupted && (converged || !has("world")))
 }
 

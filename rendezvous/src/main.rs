@@ -82,31 +82,45 @@ enum Command {
 fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
-    let result: Result<bool> = (|| {
-        match cli.command {
-            Command::Up { scenario, clock, speed, connect, only, namespace, runs_dir, bin_dir, timeout_s } => {
-                protocol::transport::block_on(launcher::up(launcher::UpOptions {
-                    scenario,
-                    clock,
-                    speed,
-                    connect,
-                    only,
-                    namespace,
-                    runs_dir,
-                    bin_dir,
-                    timeout_s,
-                }))
-            }
-            Command::Router { listen, zenoh_config } => protocol::transport::block_on(async {
-                let args = ConnectArgs { zenoh_config, mode: Some(Mode::Router), listen, ..ConnectArgs::default() };
-                let session = args.open().await?;
-                eprintln!("router up on {:?}; Ctrl-C to stop", args.listen);
-                shutdown_signal().await?;
-                let _ = session.close().await;
-                Ok(true)
-            }),
-        }
-    })();
+    let result: Result<bool> = match cli.command {
+        Command::Up {
+            scenario,
+            clock,
+            speed,
+            connect,
+            only,
+            namespace,
+            runs_dir,
+            bin_dir,
+            timeout_s,
+        } => protocol::transport::block_on(launcher::up(launcher::UpOptions {
+            scenario,
+            clock,
+            speed,
+            connect,
+            only,
+            namespace,
+            runs_dir,
+            bin_dir,
+            timeout_s,
+        })),
+        Command::Router {
+            listen,
+            zenoh_config,
+        } => protocol::transport::block_on(async {
+            let args = ConnectArgs {
+                zenoh_config,
+                mode: Some(Mode::Router),
+                listen,
+                ..ConnectArgs::default()
+            };
+            let session = args.open().await?;
+            eprintln!("router up on {:?}; Ctrl-C to stop", args.listen);
+            shutdown_signal().await?;
+            let _ = session.close().await;
+            Ok(true)
+        }),
+    };
     match result {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(2),

@@ -66,13 +66,22 @@ fn run(cli: Cli) -> Result<()> {
         watchdog_timeout_s: cli.watchdog_ms / 1000.0,
     };
     let clock = match cli.clock {
-        Clock::Realtime => AgentClock::Realtime { tick: Duration::from_millis(cli.tick_ms) },
+        Clock::Realtime => AgentClock::Realtime {
+            tick: Duration::from_millis(cli.tick_ms),
+        },
         Clock::Lockstep => AgentClock::Lockstep,
     };
-        protocol::transport::block_on(async {
+    protocol::transport::block_on(async {
         let keys = cli.connect.keys()?;
         let session = cli.connect.open().await?;
-        let result = node::run(&session, &keys, config, clock, shutdown_requested(cli.exit_with_parent)).await;
+        let result = node::run(
+            &session,
+            &keys,
+            config,
+            clock,
+            shutdown_requested(cli.exit_with_parent),
+        )
+        .await;
         let _ = session.close().await;
         result.map(|_| ())
     })

@@ -11,7 +11,10 @@ use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use protocol::transport::{data_publisher, decode_sample, put, status_publisher, unix_time_s, STATUS_PERIOD};
+use protocol::transport::{
+    data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
+    READERS_WAIT, STATUS_PERIOD,
+};
 use protocol::{encode, Actuation, Counters, Keys, NodeStatus, Role, VelocityCommand, WheelSpeeds};
 use tokio::time::{interval, MissedTickBehavior};
 use tracing::{info, warn};
@@ -45,27 +48,52 @@ pub struct ActuationDriver {
 
 impl ActuationDriver {
     /// A driver publishing on `<ns>/robot/<id>/actuation`.
-    pub async fn new(session: &Session, keys: &Keys, robot: protocol::RobotId) -> Result<Self> {
-        Ok(Self { publisher: data_publisher(session, keys.actuation(robot)).await?, robot, sequence: 0, frame: None, sent: 0 })
+    pub async fn new(
+        session: &Session,
+        keys: &Keys,
+        robot: protocol::RobotId,
+        delivery: Delivery,
+    ) -> Result<Self> {
+        let publisher = data_publisher(session, keys.actuation(robot), delivery).await?;
+        Ok(Self {
+            publisher,
+            robot,
+            sequence: 0,
+            frame: None,
+            sent: 0,
+        })
     }
 }
 
 impl RobotDriver for ActuationDriver {
     fn apply(&mut self, wheels: WheelSpeeds) -> Result<(), DriverError> {
         self.sequence += 1;
-        let msg = Actuation { robot_id: self.robot, sequence: self.sequence, frame: self.frame, wheels };
+        let msg = Actuation {
+            robot_id: self.robot,
+            sequence: self.sequence,
+            frame: self.frame,
+            wheels,
+        };
         // A synchronous put: the driver trait is synchronous (real drivers
         // write to a serial port or a socket); an express put does not block.
         self.publisher
             .put(encode(&msg))
             .wait()
-            .map_err(|e| DriverError::Link { robot: self.robot, reason: e.to_string() })?;
+            .map_err(|e| DriverError::Link {
+                robot: self.robot,
+                reason: e.to_string(),
+            })?;
         self.sent += 1;
         Ok(())
     }
 }
 
-fn report(agent: &Agent, counters: Counters, problem: Option<String>, final_report: bool) -> NodeStatus {
+fn report(
+    agent: &Agent,
+    counters: Counters,
+    problem: Option<String>,
+    final_report: bool,
+) -> NodeStatus {
     let c = agent.counters();
     NodeStatus {
         role: Role::Agent.as_str().into(),
@@ -94,13 +122,20 @@ pub async fn run(
 ) -> Result<Counters> {
     let id = config.robot_id;
     let mut agent = Agent::new(config);
-    let mut driver = ActuationDriver::new(session, keys, id).await?;
+    let delivery = match clock {
+        AgentClock::Realtime { .. } => Delivery::Latest,
+        AgentClock::Lockstep => Delivery::Every,
+    };
+    let mut driver = ActuationDriver::new(session, keys, id, delivery).await?;
     let commands = session
         .declare_subscriber(keys.cmd_vel(id))
         .with(RingChannel::new(1))
         .await
         .map_err(|e| anyhow!("subscribe commands: {e}"))?;
     let status = status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await?;
+    if !wait_matched(&driver.publisher, READERS_WAIT).await {
+        warn!(robot = id, "nothing listens to the actuation yet");
+    }
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::Agent, &id.to_string()))

@@ -136,20 +136,39 @@ fn parse_range(text: &str) -> Result<Vec<f64>> {
 
 fn run(cli: Cli) -> Result<bool> {
     match cli.command {
-        Command::Run { scenario, clock, speed, step_timeout_ms, startup_timeout_ms, summary_out, exit_with_parent, connect } => {
+        Command::Run {
+            scenario,
+            clock,
+            speed,
+            step_timeout_ms,
+            startup_timeout_ms,
+            summary_out,
+            exit_with_parent,
+            connect,
+        } => {
             init_logging();
             let scn = load(&scenario)?;
             ensure!(speed > 0.0 && speed.is_finite(), "--speed must be positive");
             let clock = match clock {
-                Clock::Lockstep => WorldClock::Lockstep { step_timeout: std::time::Duration::from_millis(step_timeout_ms) },
+                Clock::Lockstep => WorldClock::Lockstep {
+                    step_timeout: std::time::Duration::from_millis(step_timeout_ms),
+                },
                 Clock::Realtime => WorldClock::Realtime { speed },
             };
-                        let started = Instant::now();
+            let started = Instant::now();
             let report = protocol::transport::block_on(async {
                 let keys = connect.keys()?;
                 let session = connect.open().await?;
                 let startup = std::time::Duration::from_millis(startup_timeout_ms);
-                let r = node::run(&session, &keys, &scn, clock, startup, shutdown_requested(exit_with_parent)).await;
+                let r = node::run(
+                    &session,
+                    &keys,
+                    &scn,
+                    clock,
+                    startup,
+                    shutdown_requested(exit_with_parent),
+                )
+                .await;
                 let _ = session.close().await;
                 r
             })?;
@@ -164,7 +183,8 @@ fn run(cli: Cli) -> Result<bool> {
             });
             let text = serde_json::to_string_pretty(&value)?;
             match summary_out {
-                Some(path) => std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?,
+                Some(path) => std::fs::write(&path, text)
+                    .with_context(|| format!("cannot write {}", path.display()))?,
                 None => println!("{text}"),
             }
             Ok(summary.converged)

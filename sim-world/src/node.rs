@@ -16,7 +16,9 @@ use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
-use protocol::transport::{data_publisher, decode_sample, put, status_publisher};
+use protocol::transport::{
+    data_publisher, decode_sample, put, status_publisher, wait_matched, Delivery,
+};
 use protocol::{Actuation, Counters, Keys, NodeStatus, RobotId, Role, WheelSpeeds};
 use tokio::time::{interval, sleep_until, Instant, MissedTickBehavior};
 use tracing::{info, warn};
@@ -66,7 +68,10 @@ struct Liveliness {
 
 impl Liveliness {
     fn update(&mut self, keys: &Keys, key: &str, alive: bool) {
-        let rest = key.strip_prefix(keys.namespace()).and_then(|k| k.strip_prefix("/alive/")).unwrap_or("");
+        let rest = key
+            .strip_prefix(keys.namespace())
+            .and_then(|k| k.strip_prefix("/alive/"))
+            .unwrap_or("");
         let mut parts = rest.split('/');
         match (parts.next(), parts.next()) {
             (Some("agent"), Some(id)) => {
@@ -97,7 +102,11 @@ pub async fn run(
 ) -> Result<WorldReport> {
     let mut sim = Simulation::new(scenario)?;
     let robots: Vec<RobotId> = sim.poses().iter().map(|p| p.id).collect();
-    let state_pub = data_publisher(session, keys.world_state()).await?;
+    let delivery = match clock {
+        WorldClock::Lockstep { .. } => Delivery::Every,
+        WorldClock::Realtime { .. } => Delivery::Latest,
+    };
+    let state_pub = data_publisher(session, keys.world_state(), delivery).await?;
     let status_pub = status_publisher(session, keys.node_status(Role::World, "0")).await?;
     let actuation = session
         .declare_subscriber(keys.all_actuation())
@@ -114,7 +123,11 @@ pub async fn run(
         .declare_token(keys.alive(Role::World, "0"))
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
-    let mut live = Liveliness { agents: HashSet::new(), camera: false, controller: false };
+    let mut live = Liveliness {
+        agents: HashSet::new(),
+        camera: false,
+        controller: false,
+    };
     let mut counters = Counters::default();
     tokio::pin!(shutdown);
 
@@ -138,6 +151,10 @@ pub async fn run(
                 live.update(keys, s.key_expr().as_str(), s.kind() == SampleKind::Put);
             }
         }
+    }
+    let left = deadline.saturating_duration_since(Instant::now());
+    if !wait_matched(&state_pub, left).await {
+        bail!("start-up: no camera subscribed to the world state");
     }
     info!(robots = robots.len(), ?clock, "world running");
 
@@ -186,7 +203,11 @@ pub async fn run(
             if lockstep {
                 let mut answered: HashSet<RobotId> = HashSet::new();
                 let deadline = Instant::now() + step_timeout;
-                while !robots.iter().filter(|r| live.agents.contains(r)).all(|r| answered.contains(r)) {
+                while !robots
+                    .iter()
+                    .filter(|r| live.agents.contains(r))
+                    .all(|r| answered.contains(r))
+                {
                     tokio::select! {
                         _ = &mut shutdown => break 'run,
                         _ = sleep_until(deadline) => {
@@ -234,10 +255,18 @@ pub async fn run(
         role: Role::World.as_str().into(),
         id: "0".into(),
         counters,
-        extra: vec![("frames".into(), frames), ("lockstep_timeouts".into(), timeouts)],
+        extra: vec![
+            ("frames".into(), frames),
+            ("lockstep_timeouts".into(), timeouts),
+        ],
         problem: None,
         final_report: true,
     };
     put(&status_pub, &report).await?;
-    Ok(WorldReport { summary, frames, lockstep_timeouts: timeouts, counters })
+    Ok(WorldReport {
+        summary,
+        frames,
+        lockstep_timeouts: timeouts,
+        counters,
+    })
 }

@@ -1,3 +1,191 @@
-//! Integration tests across the rendezvous crates.
-//!
-//! Not built yet: this crate holds no functionality so far (see the open issues).
+//! The shared harness of the process tests: the release binaries (built
+//! once per test run), children that are killed when dropped, unique
+//! namespaces and private router sockets, and bounded waits.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+
+/// The workspace root.
+pub fn workspace() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The directory of the release binaries. They are built once, before the
+/// tests, by `scripts/test.sh` (`cargo build --release --bins --locked`);
+/// a missing binary or one older than the sources fails the test with the
+/// command to run, rather than testing stale code.
+pub fn binaries() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let target = std::env::var("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|_| workspace().join("target"));
+        let dir = target.join("release");
+        // The sources the binaries are built from (not the tests').
+        let newest_source = [
+            "protocol",
+            "camera-node",
+            "controller-node",
+            "robot-agent",
+            "sim-world",
+            "rendezvous",
+        ]
+        .iter()
+        .filter_map(|c| newest(&workspace().join(c).join("src"), 0))
+        .max()
+        .unwrap_or(std::time::SystemTime::UNIX_EPOCH);
+        for bin in [
+            "sim-world",
+            "camera-node",
+            "controller-node",
+            "robot-agent",
+            "rendezvous",
+        ] {
+            let built = std::fs::metadata(dir.join(bin)).and_then(|m| m.modified());
+            match built {
+                Ok(t) if t >= newest_source => {}
+                Ok(_) => panic!(
+                    "{bin} is older than the sources: run `cargo build --release --bins` first"
+                ),
+                Err(_) => panic!(
+                    "{} missing: run `cargo build --release --bins` first",
+                    dir.join(bin).display()
+                ),
+            }
+        }
+        dir
+    })
+}
+
+/// The newest modification time of the Rust sources below `dir`.
+fn newest(dir: &Path, depth: usize) -> Option<std::time::SystemTime> {
+    let mut best = None;
+    for entry in std::fs::read_dir(dir).ok()?.flatten() {
+        let path = entry.path();
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') || name == "target" || name == "runs" {
+            continue;
+        }
+        let t = if path.is_dir() {
+            if depth > 4 {
+                continue;
+            }
+            newest(&path, depth + 1)
+        } else if name.ends_with(".rs") || name == "Cargo.toml" {
+            entry.metadata().and_then(|m| m.modified()).ok()
+        } else {
+            None
+        };
+        best = best.max(t);
+    }
+    best
+}
+
+/// A child process killed (SIGKILL) and reaped when dropped.
+pub struct Guard {
+    /// Its name, for messages.
+    pub name: String,
+    /// The process.
+    pub child: Child,
+}
+
+impl Guard {
+    /// Starts `program` from the release binaries with `args`; its output
+    /// goes to `log`. Standard input is a pipe held by the guard (for
+    /// `--exit-with-parent`).
+    pub fn spawn(name: &str, program: &str, args: &[String], log: &Path) -> Result<Self> {
+        let file = std::fs::File::create(log).with_context(|| format!("log {}", log.display()))?;
+        let child = Command::new(binaries().join(program))
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .spawn()
+            .with_context(|| format!("start {program}"))?;
+        Ok(Self {
+            name: name.into(),
+            child,
+        })
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> i32 {
+        self.child.id() as i32
+    }
+
+    /// Sends a signal.
+    pub fn signal(&self, signal: nix::sys::signal::Signal) {
+        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.pid()), signal);
+    }
+
+    /// Waits for the exit, at most `limit`.
+    pub fn wait_for_exit(&mut self, limit: Duration) -> Result<std::process::ExitStatus> {
+        let until = Instant::now() + limit;
+        loop {
+            if let Some(s) = self.child.try_wait()? {
+                return Ok(s);
+            }
+            if Instant::now() > until {
+                bail!("{} still running after {limit:?}", self.name);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A unique name per test and process: namespace and file names.
+pub fn unique(prefix: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "{prefix}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// A fresh temporary directory.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(unique(name));
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// Connection flags for a node: client of the router at `endpoint`, in `namespace`.
+pub fn client_args(endpoint: &str, namespace: &str) -> Vec<String> {
+    [
+        "--mode",
+        "client",
+        "--connect",
+        endpoint,
+        "--namespace",
+        namespace,
+        "--exit-with-parent",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// A scenario file of the repository.
+pub fn scenario_path(name: &str) -> PathBuf {
+    workspace().join("scenarios").join(format!("{name}.toml"))
+}
+
+/// A parsed scenario of the repository.
+pub fn scenario(name: &str) -> sim_world::Scenario {
+    let text = std::fs::read_to_string(scenario_path(name)).expect("scenario file");
+    sim_world::Scenario::parse(&text).expect("valid scenario")
+}
