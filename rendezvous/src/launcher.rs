@@ -422,20 +422,13 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         );
         m.insert("clock".into(), json!(opt.clock.as_arg()));
         m.insert("namespace".into(), json!(namespace));
-        m.insert(
-            "frames".into(),
-            world
+        for key in ["frames", "lockstep_timeouts", "loop_wall_time_s"] {
+            let value = world
                 .as_ref()
-                .and_then(|w| w.get("frames").cloned())
-                .unwrap_or(Value::Null),
-        );
-        m.insert(
-            "lockstep_timeouts".into(),
-            world
-                .as_ref()
-                .and_then(|w| w.get("lockstep_timeouts").cloned())
-                .unwrap_or(Value::Null),
-        );
+                .and_then(|w| w.get(key).cloned())
+                .unwrap_or(Value::Null);
+            m.insert(key.into(), value);
+        }
         m.insert("nodes".into(), json!(node_counts));
         m.insert("failures".into(), json!(failures));
         m.insert("interrupted".into(), json!(interrupted));

@@ -178,6 +178,7 @@ fn run(cli: Cli) -> Result<bool> {
                 "summary": summary,
                 "frames": report.frames,
                 "lockstep_timeouts": report.lockstep_timeouts,
+                "loop_wall_time_s": report.loop_wall_time_s,
                 "counters": { "received": report.counters.received, "invalid": report.counters.invalid,
                               "dropped": report.counters.dropped, "sent": report.counters.sent },
             });

@@ -58,6 +58,8 @@ pub struct WorldReport {
     pub lockstep_timeouts: u64,
     /// Message counters.
     pub counters: Counters,
+    /// Wall time from the first frame to the end (start-up excluded), seconds.
+    pub loop_wall_time_s: f64,
 }
 
 struct Liveliness {
@@ -157,6 +159,7 @@ pub async fn run(
         bail!("start-up: no camera subscribed to the world state");
     }
     info!(robots = robots.len(), ?clock, "world running");
+    let loop_started = Instant::now();
 
     let mut frames = 0u64;
     let mut timeouts = 0u64;
@@ -268,5 +271,6 @@ pub async fn run(
         frames,
         lockstep_timeouts: timeouts,
         counters,
+        loop_wall_time_s: loop_started.elapsed().as_secs_f64(),
     })
 }

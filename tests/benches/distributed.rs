@@ -120,6 +120,7 @@ async fn latency() -> Result<()> {
     let rounds = 1000;
     let mut frame_lat = Vec::with_capacity(rounds);
     let mut ping_lat = Vec::with_capacity(rounds);
+    let mut lost = 0;
     for k in 0..rounds + 50 {
         let msg = ImagePoints {
             camera_id: "bench".into(),
@@ -130,15 +131,24 @@ async fn latency() -> Result<()> {
         let t0 = Instant::now();
         points.put(encode(&msg)).await.map_err(|e| anyhow!("{e}"))?;
         let mut got = 0;
+        // Real-time commands drop on congestion: a frame whose six commands
+        // are not all in within 200 ms counts as lost.
+        let until = tokio::time::Instant::now() + Duration::from_millis(200);
         while got < 6 {
-            let s = tokio::time::timeout(Duration::from_secs(5), commands.recv_async())
-                .await
-                .context("commands")?
-                .map_err(|e| anyhow!("{e}"))?;
-            let c: protocol::VelocityCommand = protocol::transport::decode_sample(&s)?;
-            if c.frame == k as u64 {
-                got += 1;
+            match tokio::time::timeout_at(until, commands.recv_async()).await {
+                Ok(Ok(s)) => {
+                    let c: protocol::VelocityCommand = protocol::transport::decode_sample(&s)?;
+                    if c.frame == k as u64 {
+                        got += 1;
+                    }
+                }
+                Ok(Err(e)) => return Err(anyhow!("{e}")),
+                Err(_) => break,
             }
+        }
+        if got < 6 {
+            lost += 1;
+            continue;
         }
         let frame_time = t0.elapsed().as_secs_f64() * 1e6;
         let t1 = Instant::now();
@@ -163,7 +173,12 @@ async fn latency() -> Result<()> {
     );
     println!("latency frame -> last of 6 commands: p50 {f50:.0} us, p99 {f99:.0} us");
     println!("bare ping-pong through the router:  p50 {p50:.0} us, p99 {p99:.0} us");
-    println!("ratio p50 {:.2}, p99 {:.2}", f50 / p50, f99 / p99);
+    println!(
+        "ratio p50 {:.2}, p99 {:.2}; frames with a command lost: {lost} of {}",
+        f50 / p50,
+        f99 / p99,
+        rounds + 50
+    );
     echo_task.abort();
     let _ = session.close().await;
     let _ = echo.close().await;
@@ -229,7 +244,8 @@ fn cycles(scn: &Scenario, file: &std::path::Path) -> Result<()> {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
     let frames = summary["frames"].as_f64().unwrap_or(f64::NAN);
-    let wall = summary["wall_time_s"].as_f64().unwrap_or(f64::NAN);
+    // From the first frame to the end: the nodes' start-up is not a cycle.
+    let wall = summary["loop_wall_time_s"].as_f64().unwrap_or(f64::NAN);
     let rate = frames / wall;
     println!(
         "N = {:4}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",

@@ -26,31 +26,42 @@ pub fn binaries() -> &'static Path {
             .map(PathBuf::from)
             .unwrap_or_else(|_| workspace().join("target"));
         let dir = target.join("release");
-        // The sources the binaries are built from (not the tests').
-        let newest_source = [
+        // Each binary against the sources it is built from (not the tests').
+        let all = [
             "protocol",
             "camera-node",
             "controller-node",
             "robot-agent",
             "sim-world",
             "rendezvous",
-        ]
-        .iter()
-        .filter_map(|c| newest(&workspace().join(c).join("src"), 0))
-        .max()
-        .unwrap_or(std::time::SystemTime::UNIX_EPOCH);
-        for bin in [
-            "sim-world",
-            "camera-node",
-            "controller-node",
-            "robot-agent",
-            "rendezvous",
-        ] {
+        ];
+        let sources: [(&str, &[&str]); 5] = [
+            (
+                "sim-world",
+                &[
+                    "protocol",
+                    "camera-node",
+                    "controller-node",
+                    "robot-agent",
+                    "sim-world",
+                ],
+            ),
+            ("camera-node", &["protocol", "camera-node"]),
+            ("controller-node", &["protocol", "controller-node"]),
+            ("robot-agent", &["protocol", "robot-agent"]),
+            ("rendezvous", &all),
+        ];
+        for (bin, crates) in sources {
+            let newest_source = crates
+                .iter()
+                .filter_map(|c| newest(&workspace().join(c).join("src"), 0))
+                .max()
+                .unwrap_or(std::time::SystemTime::UNIX_EPOCH);
             let built = std::fs::metadata(dir.join(bin)).and_then(|m| m.modified());
             match built {
                 Ok(t) if t >= newest_source => {}
                 Ok(_) => panic!(
-                    "{bin} is older than the sources: run `cargo build --release --bins` first"
+                    "{bin} is older than its sources: run `cargo build --release --bins` first"
                 ),
                 Err(_) => panic!(
                     "{} missing: run `cargo build --release --bins` first",
