@@ -131,18 +131,12 @@ pub async fn run(
             command_publisher(session, keys.cmd_vel(r.id), delivery).await?,
         );
     }
-    let until = tokio::time::Instant::now() + READERS_WAIT;
-    for (id, p) in &publishers {
-        let left = until.saturating_duration_since(tokio::time::Instant::now());
-        if !wait_matched(p, left).await {
-            warn!(robot = id, "no agent listens to its commands yet");
-        }
-    }
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::Controller, "0"))
-        .await
-        .map_err(|e| anyhow!("liveliness: {e}"))?;
+    // The node works from the start; it declares itself alive once every
+    // robot's agent listens (or after READERS_WAIT), which is what a
+    // lockstep world waits for.
+    let ready_by = tokio::time::Instant::now() + READERS_WAIT;
+    let mut token = None;
+    let mut ready_check = interval(std::time::Duration::from_millis(20));
 
     let mut sequence: HashMap<RobotId, u64> = HashMap::new();
     let mut seen_alive: HashSet<RobotId> = HashSet::new();
@@ -277,6 +271,24 @@ pub async fn run(
                     }
                 }
                 controller.set_offline(&offline);
+            }
+            _ = ready_check.tick(), if token.is_none() => {
+                let mut all = true;
+                for p in publishers.values() {
+                    all &= wait_matched(p, std::time::Duration::ZERO).await;
+                }
+                if all || tokio::time::Instant::now() >= ready_by {
+                    if !all {
+                        warn!("not every robot's agent listens to its commands; declaring alive anyway");
+                    }
+                    token = Some(
+                        session
+                            .liveliness()
+                            .declare_token(keys.alive(Role::Controller, "0"))
+                            .await
+                            .map_err(|e| anyhow!("liveliness: {e}"))?,
+                    );
+                }
             }
             _ = ticker.tick() => {
                 let report = node_status(counters, &offline, problem.clone(), false);
