@@ -85,10 +85,8 @@ fn run(cli: Cli) -> Result<()> {
                 },
                 seed,
             );
-            protocol::transport::block_on(async {
-                let keys = connect.keys()?;
-                let session = connect.open().await?;
-                let r = node::run_virtual(
+            protocol::transport::run_node(&connect, |session, keys| async move {
+                node::run_virtual(
                     &session,
                     &keys,
                     &camera_id,
@@ -96,20 +94,13 @@ fn run(cli: Cli) -> Result<()> {
                     delivery,
                     shutdown_requested(exit_with_parent),
                 )
-                .await;
-                let _ = session.close().await;
-                r.map(|_| ())
+                .await
+                .map(|_| ())
             })
         }
     }
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    protocol::transport::exit_code(run(Cli::parse()))
 }

@@ -155,29 +155,20 @@ fn run(cli: Cli) -> Result<()> {
                     Clock::Lockstep => CommandClock::Lockstep,
                 },
             };
-            protocol::transport::block_on(async {
-                let keys = connect.keys()?;
-                let session = connect.open().await?;
-                let result = node::run(
+            protocol::transport::run_node(&connect, |session, keys| async move {
+                node::run(
                     &session,
                     &keys,
                     config,
                     shutdown_requested(exit_with_parent),
                 )
-                .await;
-                let _ = session.close().await;
-                result.map(|_| ())
+                .await
+                .map(|_| ())
             })
         }
     }
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    protocol::transport::exit_code(run(Cli::parse()))
 }

@@ -335,3 +335,31 @@ pub async fn wait_matched(publisher: &Publisher<'_>, limit: Duration) -> bool {
 
 /// How long a node waits for its readers before declaring itself alive anyway.
 pub const READERS_WAIT: Duration = Duration::from_secs(30);
+
+/// A node binary's whole life: opens the session of `connect`, runs `node`
+/// on it with the namespace's keys, closes the session, and shuts the
+/// runtime down.
+pub fn run_node<T, F, Fut>(connect: &ConnectArgs, node: F) -> Result<T>
+where
+    F: FnOnce(Session, Keys) -> Fut,
+    Fut: std::future::Future<Output = Result<T>>,
+{
+    block_on(async {
+        let keys = connect.keys()?;
+        let session = connect.open().await?;
+        let result = node(session.clone(), keys).await;
+        let _ = session.close().await;
+        result
+    })
+}
+
+/// Maps a binary's result to its exit code, printing the error chain.
+pub fn exit_code(result: Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -13,13 +13,12 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
-use controller_node::config::{ControllerFile, ModeName, RectificationSection};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use protocol::transport::{decode_sample, ConnectArgs, Mode};
 use protocol::{ControllerStatus, Keys, NodeStatus, WorldState};
 use serde_json::{json, Value};
-use sim_world::runner::target_image;
+use sim_world::runner::{controller_file, target_image};
 use sim_world::Scenario;
 use tokio::process::{Child, Command};
 use tokio::time::{interval, sleep, Instant};
@@ -54,22 +53,6 @@ fn bin_dir(opt: &Option<PathBuf>) -> Result<PathBuf> {
             let exe = std::env::current_exe().context("cannot find this executable")?;
             Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
         }
-    }
-}
-
-fn controller_file(scn: &Scenario) -> ControllerFile {
-    ControllerFile {
-        rectification: RectificationSection {
-            mode: ModeName::Landmarks,
-            method: scn.controller.method,
-            landmark_ids: scn.landmarks.ids,
-            aspect_ratio: None,
-            size_m: Some(scn.landmarks.size_m),
-            mirrored: false,
-        },
-        gains: scn.controller.gains.clone(),
-        limits: scn.controller.limits.clone(),
-        switching: scn.controller.switching.clone(),
     }
 }
 

@@ -71,28 +71,20 @@ fn run(cli: Cli) -> Result<()> {
         },
         Clock::Lockstep => AgentClock::Lockstep,
     };
-    protocol::transport::block_on(async {
-        let keys = cli.connect.keys()?;
-        let session = cli.connect.open().await?;
-        let result = node::run(
+    let exit_with_parent = cli.exit_with_parent;
+    protocol::transport::run_node(&cli.connect, |session, keys| async move {
+        node::run(
             &session,
             &keys,
             config,
             clock,
-            shutdown_requested(cli.exit_with_parent),
+            shutdown_requested(exit_with_parent),
         )
-        .await;
-        let _ = session.close().await;
-        result.map(|_| ())
+        .await
+        .map(|_| ())
     })
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    protocol::transport::exit_code(run(Cli::parse()))
 }

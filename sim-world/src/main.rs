@@ -156,11 +156,9 @@ fn run(cli: Cli) -> Result<bool> {
                 Clock::Realtime => WorldClock::Realtime { speed },
             };
             let started = Instant::now();
-            let report = protocol::transport::block_on(async {
-                let keys = connect.keys()?;
-                let session = connect.open().await?;
-                let startup = std::time::Duration::from_millis(startup_timeout_ms);
-                let r = node::run(
+            let startup = std::time::Duration::from_millis(startup_timeout_ms);
+            let report = protocol::transport::run_node(&connect, |session, keys| async move {
+                node::run(
                     &session,
                     &keys,
                     &scn,
@@ -168,9 +166,7 @@ fn run(cli: Cli) -> Result<bool> {
                     startup,
                     shutdown_requested(exit_with_parent),
                 )
-                .await;
-                let _ = session.close().await;
-                r
+                .await
             })?;
             let mut summary = report.summary;
             summary.wall_time_s = Some(started.elapsed().as_secs_f64());

@@ -109,11 +109,10 @@ pub struct RunResult {
     pub target_image: ImageObservations,
 }
 
-/// The controller's settings for a scenario.
-pub fn controller_settings(
-    scn: &Scenario,
-) -> Result<controller_node::config::ControllerSettings, ScenarioError> {
-    let file = ControllerFile {
+/// The controller's configuration file for a scenario (what `rendezvous up`
+/// writes as `controller.toml`).
+pub fn controller_file(scn: &Scenario) -> ControllerFile {
+    ControllerFile {
         rectification: RectificationSection {
             mode: ModeName::Landmarks,
             method: scn.controller.method,
@@ -125,11 +124,19 @@ pub fn controller_settings(
         gains: scn.controller.gains.clone(),
         limits: scn.controller.limits.clone(),
         switching: scn.controller.switching.clone(),
-    };
-    file.validate().map_err(|e| ScenarioError::Invalid {
-        key: "controller",
-        problem: e.to_string(),
-    })
+    }
+}
+
+/// The controller's settings for a scenario.
+pub fn controller_settings(
+    scn: &Scenario,
+) -> Result<controller_node::config::ControllerSettings, ScenarioError> {
+    controller_file(scn)
+        .validate()
+        .map_err(|e| ScenarioError::Invalid {
+            key: "controller",
+            problem: e.to_string(),
+        })
 }
 
 /// The scenario's marker geometry.

@@ -16,7 +16,7 @@ use protocol::transport::{
     block_on, command_publisher, data_publisher, ConnectArgs, Delivery, Mode,
 };
 use protocol::{encode, ImagePoints, Keys};
-use sim_world::runner::{controller_settings, marker, target_image};
+use sim_world::runner::{controller_file, marker, target_image};
 use sim_world::simulation::Simulation;
 use sim_world::{run_local, Scenario};
 use tests::{binaries, client_args, scenario, temp_dir, unique, Guard};
@@ -51,15 +51,10 @@ async fn latency() -> Result<()> {
     let scn = scenario("fig6");
     let target = target_image(&scn)?;
     std::fs::write(dir.join("target.json"), serde_json::to_string(&target)?)?;
-    let file = controller_node::config::ControllerFile {
-        rectification: controller_node::config::RectificationSection {
-            size_m: Some(scn.landmarks.size_m),
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let _ = controller_settings(&scn)?;
-    std::fs::write(dir.join("controller.toml"), toml_text(&file))?;
+    std::fs::write(
+        dir.join("controller.toml"),
+        toml::to_string(&controller_file(&scn))?,
+    )?;
     let mut args = vec![
         "run".into(),
         "--target".into(),
@@ -184,10 +179,6 @@ async fn latency() -> Result<()> {
     let _ = echo.close().await;
     let _ = router.close().await;
     Ok(())
-}
-
-fn toml_text(file: &controller_node::config::ControllerFile) -> String {
-    toml::to_string(file).unwrap_or_default()
 }
 
 fn many_robots(n: usize) -> Scenario {

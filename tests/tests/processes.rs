@@ -206,8 +206,10 @@ impl System {
         )?;
         let target = sim_world::runner::target_image(&scn)?;
         std::fs::write(dir.join("target.json"), serde_json::to_string(&target)?)?;
-        let settings = sim_world::runner::controller_settings(&scn)?;
-        let _ = settings;
+        std::fs::write(
+            dir.join("controller.toml"),
+            toml::to_string(&sim_world::runner::controller_file(&scn))?,
+        )?;
         let mut agents = Vec::new();
         for id in &scn.robots.ids {
             let a = with(vec![
@@ -244,8 +246,6 @@ impl System {
     }
 
     fn start_controller(&mut self) -> Result<()> {
-        let size = "[rectification]\nsize_m = [1.0, 1.0]\n";
-        std::fs::write(self.dir.join("controller.toml"), size)?;
         let mut a = vec![
             "run".into(),
             "--target".into(),
