@@ -27,16 +27,33 @@ use zenoh::sample::SampleKind;
 use crate::Clock;
 
 /// What `up` was asked to do.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct UpOptions {
+    /// Scenario file (TOML), e.g. scenarios/fig5.toml.
     pub scenario: PathBuf,
+    /// Lockstep (reproducible, as fast as the machine allows) or real time.
+    #[arg(long, value_enum, default_value = "lockstep")]
     pub clock: Clock,
+    /// Real time only: simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Use this router instead of starting one (e.g. tcp/192.168.1.10:7447).
+    #[arg(long, value_name = "ENDPOINT")]
     pub connect: Option<String>,
+    /// Start only these roles (comma-separated: world,camera,controller,agents).
+    #[arg(long, value_delimiter = ',')]
     pub only: Option<Vec<String>>,
+    /// Key namespace (default: a fresh one per run).
+    #[arg(long)]
     pub namespace: Option<String>,
+    /// Where run directories go.
+    #[arg(long, default_value = "runs")]
     pub runs_dir: PathBuf,
+    /// Where the node binaries are (default: next to this one).
+    #[arg(long)]
     pub bin_dir: Option<PathBuf>,
+    /// Give up after this many wall seconds (default: scaled from the scenario).
+    #[arg(long)]
     pub timeout_s: Option<f64>,
 }
 

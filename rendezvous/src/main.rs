@@ -40,34 +40,7 @@ impl Clock {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Runs a scenario over processes: world, camera, controller, one agent per robot.
-    Up {
-        /// Scenario file (TOML), e.g. scenarios/fig5.toml.
-        scenario: PathBuf,
-        /// Lockstep (reproducible, as fast as the machine allows) or real time.
-        #[arg(long, value_enum, default_value = "lockstep")]
-        clock: Clock,
-        /// Real time only: simulated seconds per wall second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Use this router instead of starting one (e.g. tcp/192.168.1.10:7447).
-        #[arg(long, value_name = "ENDPOINT")]
-        connect: Option<String>,
-        /// Start only these roles (comma-separated: world,camera,controller,agents).
-        #[arg(long, value_delimiter = ',')]
-        only: Option<Vec<String>>,
-        /// Key namespace (default: a fresh one per run).
-        #[arg(long)]
-        namespace: Option<String>,
-        /// Where run directories go.
-        #[arg(long, default_value = "runs")]
-        runs_dir: PathBuf,
-        /// Where the node binaries are (default: next to this one).
-        #[arg(long)]
-        bin_dir: Option<PathBuf>,
-        /// Give up after this many wall seconds (default: scaled from the scenario).
-        #[arg(long)]
-        timeout_s: Option<f64>,
-    },
+    Up(launcher::UpOptions),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable).
@@ -83,27 +56,7 @@ fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
     let result: Result<bool> = match cli.command {
-        Command::Up {
-            scenario,
-            clock,
-            speed,
-            connect,
-            only,
-            namespace,
-            runs_dir,
-            bin_dir,
-            timeout_s,
-        } => protocol::transport::block_on(launcher::up(launcher::UpOptions {
-            scenario,
-            clock,
-            speed,
-            connect,
-            only,
-            namespace,
-            runs_dir,
-            bin_dir,
-            timeout_s,
-        })),
+        Command::Up(options) => protocol::transport::block_on(launcher::up(options)),
         Command::Router {
             listen,
             zenoh_config,
