@@ -200,3 +200,11 @@ pub fn scenario(name: &str) -> sim_world::Scenario {
     let text = std::fs::read_to_string(scenario_path(name)).expect("scenario file");
     sim_world::Scenario::parse(&text).expect("valid scenario")
 }
+
+/// Process tests take this lock so that they run one at a time: the
+/// timing assertions (the watchdog bound) must not compete for the two
+/// cores with another system of processes.
+pub fn one_system_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}

@@ -12,7 +12,9 @@ use protocol::{ControllerStatus, Keys, WorldState};
 use serde_json::Value;
 use sim_world::metrics::rigid_error_percent;
 use sim_world::run_local;
-use tests::{binaries, client_args, scenario, scenario_path, temp_dir, unique, Guard};
+use tests::{
+    binaries, client_args, one_system_at_a_time, scenario, scenario_path, temp_dir, unique, Guard,
+};
 
 fn s(p: &Path) -> String {
     p.display().to_string()
@@ -37,6 +39,7 @@ fn f(v: &Value, key: &str) -> f64 {
 /// in-process runner ends (same seeds: equal to 1e-6).
 #[test]
 fn lockstep_over_processes_matches_run_local() {
+    let _serial = one_system_at_a_time();
     for name in ["fig5", "fig6"] {
         let runs = temp_dir("runs");
         let log = runs.join("rendezvous.log");
@@ -112,6 +115,7 @@ fn lockstep_over_processes_matches_run_local() {
 /// A real-time run (4x speed) converges over processes.
 #[test]
 fn realtime_run_converges() {
+    let _serial = one_system_at_a_time();
     let runs = temp_dir("runs");
     let log = runs.join("rendezvous.log");
     let args = [
@@ -308,7 +312,11 @@ async fn next_state(
 /// measured on the world's ground truth; a restarted controller takes over
 /// and the formation converges.
 #[tokio::test(flavor = "multi_thread")]
+// Each test has its own runtime; holding the serialising lock across awaits
+// only makes the other process tests wait, which is its purpose.
+#[allow(clippy::await_holding_lock)]
 async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
+    let _serial = one_system_at_a_time();
     let speed = 4.0;
     let mut sys = System::start("fig5", "realtime", speed).expect("system starts");
     let session = sys.observer().await.expect("observer");
@@ -385,7 +393,11 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
 /// SIGKILL of one agent: the controller reports it offline (liveliness),
 /// leaves it out, and the other robots still form up around where it is.
 #[tokio::test(flavor = "multi_thread")]
+// Each test has its own runtime; holding the serialising lock across awaits
+// only makes the other process tests wait, which is its purpose.
+#[allow(clippy::await_holding_lock)]
 async fn killing_an_agent_is_reported_and_the_rest_form_up() {
+    let _serial = one_system_at_a_time();
     let mut sys = System::start("fig5", "lockstep", 1.0).expect("system starts");
     let session = sys.observer().await.expect("observer");
     let keys = sys.keys();
