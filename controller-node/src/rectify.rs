@@ -19,6 +19,14 @@
 //! condition is the orientation sign of the paper: it comes from points
 //! declared counter-clockwise on the floor, never from a constant, so a
 //! mirrored image rectifies to the same frame as a normal one.
+//!
+//! Degenerate views: ALGORITHM.md suggests rejecting a vanishing line that
+//! crosses the image. A 4 mm lens tilted 60 degrees (a pose this module must
+//! handle) does see the horizon, so instead the line is rejected when it
+//! passes between the landmarks (they cannot all be on the floor), the
+//! homogeneous coordinates are centred on the landmarks (so the line never
+//! passes near the origin), and points beyond the line are refused one by
+//! one ([`Rectification::rectify`] returns `None`).
 
 use nalgebra::{Matrix3, OMatrix, Vector3, U3};
 use protocol::{ImageSize, LandmarkId, LandmarkObservation, PixelPoint};
