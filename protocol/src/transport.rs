@@ -178,19 +178,37 @@ impl Delivery {
     }
 }
 
+/// Declares a publisher with the given QoS.
+async fn publisher(
+    session: &Session,
+    key: String,
+    express: bool,
+    priority: Priority,
+    congestion: CongestionControl,
+) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .express(express)
+        .priority(priority)
+        .congestion_control(congestion)
+        .await
+        .map_err(zerr("declare publisher"))
+}
+
 /// A publisher for velocity commands: express, real-time priority.
 pub async fn command_publisher(
     session: &Session,
     key: String,
     delivery: Delivery,
 ) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key)
-        .express(true)
-        .priority(Priority::RealTime)
-        .congestion_control(delivery.congestion())
-        .await
-        .map_err(zerr("declare command publisher"))
+    publisher(
+        session,
+        key,
+        true,
+        Priority::RealTime,
+        delivery.congestion(),
+    )
+    .await
 }
 
 /// A publisher for point sets, world states and actuation: express, high
@@ -200,23 +218,19 @@ pub async fn data_publisher(
     key: String,
     delivery: Delivery,
 ) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key)
-        .express(true)
-        .priority(Priority::DataHigh)
-        .congestion_control(delivery.congestion())
-        .await
-        .map_err(zerr("declare data publisher"))
+    publisher(
+        session,
+        key,
+        true,
+        Priority::DataHigh,
+        delivery.congestion(),
+    )
+    .await
 }
 
 /// A publisher for status reports: default priority, never blocking.
 pub async fn status_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key)
-        .priority(Priority::Data)
-        .congestion_control(CongestionControl::Drop)
-        .await
-        .map_err(zerr("declare status publisher"))
+    publisher(session, key, false, Priority::Data, CongestionControl::Drop).await
 }
 
 /// Encodes and publishes a message.
