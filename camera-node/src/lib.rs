@@ -1,11 +1,17 @@
-//! The camera node's library. So far: the virtual camera ([`virtual_camera`]),
-//! which turns a simulated world's ground truth into the observations a real
-//! camera and marker detector produce. The real capture path (OpenCV) and the
-//! node process come with later issues.
+//! The camera node's library: the virtual camera ([`virtual_camera`]), which
+//! turns a simulated world's ground truth into the observations a marker
+//! detector produces; the marker configuration and geometry ([`markers`],
+//! no OpenCV); with the `opencv` feature, the real camera path ([`vision`]:
+//! capture, ArUco detection, rendered frames, printable sheets); and the
+//! node loops ([`node`]).
 
+pub mod markers;
 pub mod node;
 pub mod virtual_camera;
+#[cfg(feature = "opencv")]
+pub mod vision;
 
+pub use markers::{CameraConfigError, CameraFile, Dictionary, MarkerConfig, MarkerRole};
 pub use virtual_camera::{
     project, FrameTiming, MarkerGeometry, VirtualCamera, VirtualCameraConfig,
 };

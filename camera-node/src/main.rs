@@ -1,5 +1,8 @@
 //! `camera-node`: turns images into image points. `virtual` is the simulated
-//! camera (world state in); the real OpenCV capture comes with its own issue.
+//! camera (world state in); with the `opencv` feature, `capture` reads a real
+//! camera, video, folder or stream, `rendered` renders the simulated world
+//! and detects its markers, `detect` prints one image's observations and
+//! `print-markers` writes printable marker sheets.
 
 use std::process::ExitCode;
 
@@ -47,7 +50,13 @@ enum Command {
         #[command(flatten)]
         connect: ConnectArgs,
     },
+    #[cfg(feature = "opencv")]
+    #[command(flatten)]
+    Vision(vision_cli::VisionCommand),
 }
+
+#[cfg(feature = "opencv")]
+mod vision_cli;
 
 fn run(cli: Cli) -> Result<()> {
     init_logging();
@@ -98,6 +107,8 @@ fn run(cli: Cli) -> Result<()> {
                 .map(|_| ())
             })
         }
+        #[cfg(feature = "opencv")]
+        Command::Vision(v) => vision_cli::run(v),
     }
 }
 

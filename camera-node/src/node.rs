@@ -1,6 +1,9 @@
-//! The virtual camera node: the world's ground truth in, image points out.
-//! One frame per world state, numbered by the world's tick so that the
-//! lockstep world can match answers to frames.
+//! The camera node loops. World-driven cameras (the virtual camera and,
+//! with OpenCV, the rendered camera) make one frame per world state,
+//! numbered by the world's tick so that the lockstep world can match
+//! answers to frames. The capture loop (OpenCV) reads a real frame source
+//! on its own thread, detects markers and publishes each frame stamped with
+//! its capture time; a lost camera is reported and reopened.
 
 use std::future::Future;
 
@@ -9,7 +12,9 @@ use protocol::transport::{
     data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
     READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{Counters, ImagePoints, Keys, NodeStatus, RobotPose, Role, WorldState};
+use protocol::{
+    Counters, ImageObservations, ImagePoints, Keys, NodeStatus, RobotPose, Role, WorldState,
+};
 use tokio::time::interval;
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
@@ -17,13 +22,76 @@ use zenoh::Session;
 
 use crate::virtual_camera::VirtualCamera;
 
-/// Runs the virtual camera until `shutdown` resolves. `delivery` is
+/// A camera that turns the world's ground truth into one frame's
+/// observations.
+pub trait WorldCamera {
+    /// What this frame shows; an error drops the frame (counted).
+    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String>;
+    /// Role-specific counters for the status report.
+    fn extra(&self) -> Vec<(String, u64)> {
+        Vec::new()
+    }
+    /// Name for the logs.
+    fn kind(&self) -> &'static str;
+}
+
+/// The virtual camera as a [`WorldCamera`].
+#[derive(Debug)]
+pub struct Virtual {
+    camera: VirtualCamera,
+    poses: Vec<RobotPose>,
+}
+
+impl Virtual {
+    /// Wraps a virtual camera.
+    pub fn new(camera: VirtualCamera) -> Self {
+        Self {
+            camera,
+            poses: Vec::new(),
+        }
+    }
+}
+
+impl WorldCamera for Virtual {
+    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
+        self.poses.clear();
+        self.poses.extend(state.robots.iter().map(|r| r.pose));
+        Ok(self.camera.observe(
+            &state.camera,
+            &state.intrinsics,
+            &self.poses,
+            &state.landmarks,
+        ))
+    }
+    fn kind(&self) -> &'static str {
+        "virtual"
+    }
+}
+
+fn report(
+    camera_id: &str,
+    counters: Counters,
+    extra: Vec<(String, u64)>,
+    problem: Option<String>,
+    final_report: bool,
+) -> NodeStatus {
+    NodeStatus {
+        role: Role::Camera.as_str().into(),
+        id: camera_id.to_string(),
+        counters,
+        extra,
+        problem,
+        final_report,
+    }
+}
+
+/// Runs a world-driven camera until `shutdown` resolves. `delivery` is
 /// [`Delivery::Every`] for a lockstep world.
-pub async fn run_virtual(
+pub async fn run_world_camera(
     session: &Session,
     keys: &Keys,
     camera_id: &str,
-    mut camera: VirtualCamera,
+    camera: &mut impl WorldCamera,
     delivery: Delivery,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
@@ -43,18 +111,10 @@ pub async fn run_virtual(
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
     let mut counters = Counters::default();
+    let mut problem: Option<String> = None;
     let mut ticker = interval(STATUS_PERIOD);
-    let mut poses: Vec<RobotPose> = Vec::new();
-    let report = |counters, final_report| NodeStatus {
-        role: Role::Camera.as_str().into(),
-        id: camera_id.to_string(),
-        counters,
-        extra: vec![],
-        problem: None,
-        final_report,
-    };
     tokio::pin!(shutdown);
-    info!(camera = camera_id, "virtual camera up");
+    info!(camera = camera_id, kind = camera.kind(), "camera up");
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
@@ -69,9 +129,18 @@ pub async fn run_virtual(
                         continue;
                     }
                 };
-                poses.clear();
-                poses.extend(state.robots.iter().map(|r| r.pose));
-                let observations = camera.observe(&state.camera, &state.intrinsics, &poses, &state.landmarks);
+                // Rendering and detection take milliseconds of CPU: keep
+                // them off the runtime's other tasks.
+                let observed = tokio::task::block_in_place(|| camera.observe(&state));
+                let observations = match observed {
+                    Ok(o) => o,
+                    Err(e) => {
+                        counters.dropped += 1;
+                        warn!(frame = state.tick, "frame dropped: {e}");
+                        problem = Some(e);
+                        continue;
+                    }
+                };
                 let msg = ImagePoints {
                     camera_id: camera_id.to_string(),
                     frame: state.tick,
@@ -81,9 +150,370 @@ pub async fn run_virtual(
                 put(&points, &msg).await?;
                 counters.sent += 1;
             }
-            _ = ticker.tick() => put(&status, &report(counters, false)).await?,
+            _ = ticker.tick() => put(&status, &report(camera_id, counters, camera.extra(), problem.clone(), false)).await?,
         }
     }
-    put(&status, &report(counters, true)).await?;
+    put(
+        &status,
+        &report(camera_id, counters, camera.extra(), problem, true),
+    )
+    .await?;
     Ok(counters)
+}
+
+/// Runs the virtual camera until `shutdown` resolves.
+pub async fn run_virtual(
+    session: &Session,
+    keys: &Keys,
+    camera_id: &str,
+    camera: VirtualCamera,
+    delivery: Delivery,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Counters> {
+    run_world_camera(
+        session,
+        keys,
+        camera_id,
+        &mut Virtual::new(camera),
+        delivery,
+        shutdown,
+    )
+    .await
+}
+
+#[cfg(feature = "opencv")]
+pub use self::opencv_nodes::*;
+
+#[cfg(feature = "opencv")]
+mod opencv_nodes {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+
+    use super::*;
+    use crate::vision::capture::{FrameSource, Grab, SourceSpec};
+    use crate::vision::detect::{DetectionStats, Detector};
+    use crate::vision::render::{Renderer, Scene};
+
+    /// Running totals of a detecting camera, reported in its status.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    pub struct DetectionTotals {
+        /// Frames detected.
+        pub frames: u64,
+        /// Sum of detection times, microseconds.
+        pub detect_us: u64,
+        /// Sum of render times, microseconds (rendered camera).
+        pub render_us: u64,
+        /// Markers decoded.
+        pub markers: u64,
+        /// Markers with no role.
+        pub unknown: u64,
+        /// Ids seen twice in a frame.
+        pub duplicates: u64,
+    }
+
+    impl DetectionTotals {
+        fn add(&mut self, s: DetectionStats, detect: Duration) {
+            self.frames += 1;
+            self.detect_us += detect.as_micros() as u64;
+            self.markers += u64::from(s.markers);
+            self.unknown += u64::from(s.unknown);
+            self.duplicates += u64::from(s.duplicates);
+        }
+
+        /// As status counters.
+        pub fn extra(&self) -> Vec<(String, u64)> {
+            let mean = |t: u64| t.checked_div(self.frames).unwrap_or(0);
+            vec![
+                ("frames_detected".into(), self.frames),
+                ("detect_us_mean".into(), mean(self.detect_us)),
+                ("render_us_mean".into(), mean(self.render_us)),
+                ("markers".into(), self.markers),
+                ("unknown_markers".into(), self.unknown),
+                ("duplicate_markers".into(), self.duplicates),
+            ]
+        }
+    }
+
+    /// The rendered camera: synthetic frames of the world state through
+    /// the true camera, then the same detector a real camera uses.
+    pub struct Rendered {
+        renderer: Renderer,
+        detector: Detector,
+        poses: Vec<RobotPose>,
+        totals: DetectionTotals,
+    }
+
+    impl std::fmt::Debug for Rendered {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.debug_struct("Rendered")
+                .field("totals", &self.totals)
+                .finish_non_exhaustive()
+        }
+    }
+
+    impl Rendered {
+        /// A rendered camera from its parts.
+        pub fn new(renderer: Renderer, detector: Detector) -> Self {
+            Self {
+                renderer,
+                detector,
+                poses: Vec::new(),
+                totals: DetectionTotals::default(),
+            }
+        }
+    }
+
+    impl WorldCamera for Rendered {
+        fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
+            self.poses.clear();
+            self.poses.extend(state.robots.iter().map(|r| r.pose));
+            let t0 = Instant::now();
+            let frame = self
+                .renderer
+                .render(&Scene {
+                    camera: &state.camera,
+                    intrinsics: &state.intrinsics,
+                    robots: &self.poses,
+                    landmarks: &state.landmarks,
+                    time_s: state.time_s,
+                })
+                .map_err(|e| e.to_string())?;
+            let t1 = Instant::now();
+            let (obs, stats) = self.detector.detect(frame).map_err(|e| e.to_string())?;
+            self.totals.add(stats, t1.elapsed());
+            self.totals.render_us += (t1 - t0).as_micros() as u64;
+            Ok(obs)
+        }
+        fn extra(&self) -> Vec<(String, u64)> {
+            self.totals.extra()
+        }
+        fn kind(&self) -> &'static str {
+            "rendered"
+        }
+    }
+
+    /// How the capture loop paces and recovers.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct CaptureOptions {
+        /// Frames per second for files and folders (live sources run at
+        /// their own rate); `None`: as fast as detection goes.
+        pub file_fps: Option<f64>,
+        /// Start a file or folder again at its end instead of stopping.
+        pub repeat: bool,
+        /// Wait between attempts to reopen a lost camera.
+        pub retry: Duration,
+    }
+
+    impl Default for CaptureOptions {
+        fn default() -> Self {
+            Self {
+                file_fps: Some(10.0),
+                repeat: false,
+                retry: Duration::from_millis(500),
+            }
+        }
+    }
+
+    /// What the capture thread tells the node.
+    enum Event {
+        Frame(ImageObservations, f64, DetectionStats, Duration),
+        Lost(String),
+        Back,
+        End,
+        Failed(String),
+    }
+
+    /// The capture thread: grab, stamp, detect, hand over; reopen a lost
+    /// live source every `retry` until `stop`.
+    fn capture_thread(
+        spec: SourceSpec,
+        mut detector: Detector,
+        options: CaptureOptions,
+        stop: Arc<AtomicBool>,
+        tx: tokio::sync::mpsc::Sender<Event>,
+    ) {
+        let sleep_until_stop = |d: Duration| {
+            let until = Instant::now() + d;
+            while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(20).min(d));
+            }
+        };
+        let mut source: Option<FrameSource> = None;
+        let mut lost = false;
+        let period = options.file_fps.map(|f| Duration::from_secs_f64(1.0 / f));
+        let mut next_due = Instant::now();
+        while !stop.load(Ordering::Relaxed) {
+            let src = match &mut source {
+                Some(s) => s,
+                None => match FrameSource::open(&spec) {
+                    Ok(s) => {
+                        if lost {
+                            lost = false;
+                            let _ = tx.blocking_send(Event::Back);
+                        }
+                        source.insert(s)
+                    }
+                    Err(e) if spec.is_live() => {
+                        if !lost {
+                            lost = true;
+                            let _ = tx.blocking_send(Event::Lost(e.to_string()));
+                        }
+                        sleep_until_stop(options.retry);
+                        continue;
+                    }
+                    Err(e) => {
+                        let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                        return;
+                    }
+                },
+            };
+            if !spec.is_live() {
+                if let Some(p) = period {
+                    let now = Instant::now();
+                    if next_due > now {
+                        sleep_until_stop(next_due - now);
+                    }
+                    next_due = next_due.max(now) + p;
+                }
+            }
+            match src.grab() {
+                Ok(Grab::Frame(frame)) => {
+                    let stamp = unix_time_s();
+                    let t0 = Instant::now();
+                    match detector.detect(&frame) {
+                        Ok((obs, stats)) => {
+                            // Newest first: a full queue drops this frame.
+                            let _ = tx.try_send(Event::Frame(obs, stamp, stats, t0.elapsed()));
+                        }
+                        Err(e) => {
+                            let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                            return;
+                        }
+                    }
+                }
+                Ok(Grab::End) if options.repeat => source = None,
+                Ok(Grab::End) => {
+                    let _ = tx.blocking_send(Event::End);
+                    return;
+                }
+                Err(e) if spec.is_live() => {
+                    source = None;
+                    lost = true;
+                    let _ = tx.blocking_send(Event::Lost(e.to_string()));
+                    sleep_until_stop(options.retry);
+                }
+                Err(e) => {
+                    let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Runs the capture camera until `shutdown` resolves or a file source
+    /// ends. A lost live camera is reported (status `problem`, the
+    /// `camera_lost` counter) and reopened; meanwhile no points are
+    /// published, so the robots stop through their watchdogs.
+    pub async fn run_capture(
+        session: &Session,
+        keys: &Keys,
+        camera_id: &str,
+        spec: SourceSpec,
+        detector: Detector,
+        options: CaptureOptions,
+        shutdown: impl Future<Output = ()>,
+    ) -> Result<Counters> {
+        let points =
+            data_publisher(session, keys.camera_points(camera_id), Delivery::Latest).await?;
+        let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
+        let _token = session
+            .liveliness()
+            .declare_token(keys.alive(Role::Camera, camera_id))
+            .await
+            .map_err(|e| anyhow!("liveliness: {e}"))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, mut rx) = tokio::sync::mpsc::channel(2);
+        let thread = {
+            let stop = stop.clone();
+            let spec = spec.clone();
+            std::thread::Builder::new()
+                .name("capture".into())
+                .spawn(move || capture_thread(spec, detector, options, stop, tx))?
+        };
+        let mut counters = Counters::default();
+        let mut totals = DetectionTotals::default();
+        let mut lost_count = 0u64;
+        let mut problem: Option<String> = None;
+        let mut failure: Option<String> = None;
+        let mut frame = 0u64;
+        let mut ticker = interval(STATUS_PERIOD);
+        let extra = |t: &DetectionTotals, lost: u64| {
+            let mut e = t.extra();
+            e.push(("camera_lost".into(), lost));
+            e
+        };
+        tokio::pin!(shutdown);
+        info!(camera = camera_id, source = %spec, "capture camera up");
+        loop {
+            tokio::select! {
+                _ = &mut shutdown => break,
+                event = rx.recv() => match event {
+                    Some(Event::Frame(observations, stamp, stats, took)) => {
+                        counters.received += 1;
+                        totals.add(stats, took);
+                        let msg = ImagePoints {
+                            camera_id: camera_id.to_string(),
+                            frame,
+                            capture_time_s: stamp,
+                            observations,
+                        };
+                        frame += 1;
+                        put(&points, &msg).await?;
+                        counters.sent += 1;
+                    }
+                    Some(Event::Lost(why)) => {
+                        lost_count += 1;
+                        warn!(camera = camera_id, "camera lost, retrying: {why}");
+                        problem = Some(format!("camera lost: {why}"));
+                        put(&status, &report(camera_id, counters, extra(&totals, lost_count), problem.clone(), false)).await?;
+                    }
+                    Some(Event::Back) => {
+                        info!(camera = camera_id, "camera back");
+                        problem = None;
+                        put(&status, &report(camera_id, counters, extra(&totals, lost_count), None, false)).await?;
+                    }
+                    Some(Event::End) | None => {
+                        info!(camera = camera_id, "end of the source");
+                        break;
+                    }
+                    Some(Event::Failed(why)) => {
+                        problem = Some(why.clone());
+                        failure = Some(why);
+                        break;
+                    }
+                },
+                _ = ticker.tick() => put(&status, &report(camera_id, counters, extra(&totals, lost_count), problem.clone(), false)).await?,
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        drop(rx);
+        put(
+            &status,
+            &report(
+                camera_id,
+                counters,
+                extra(&totals, lost_count),
+                problem,
+                true,
+            ),
+        )
+        .await?;
+        // The thread notices `stop` within a read timeout.
+        let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+        match failure {
+            Some(f) => Err(anyhow!(f)),
+            None => Ok(counters),
+        }
+    }
 }

@@ -18,13 +18,29 @@ use nix::unistd::Pid;
 use protocol::transport::{decode_sample, ConnectArgs, Mode};
 use protocol::{ControllerStatus, Keys, NodeStatus, WorldState};
 use serde_json::{json, Value};
-use sim_world::runner::{controller_file, target_image};
+use sim_world::runner::{camera_file, controller_file, target_image};
+use sim_world::scenario::CameraMode;
 use sim_world::Scenario;
 use tokio::process::{Child, Command};
 use tokio::time::{interval, sleep, Instant};
 use zenoh::sample::SampleKind;
 
 use crate::Clock;
+
+/// A rendered scenario's target image, rendered and detected.
+#[cfg(feature = "opencv")]
+fn rendered_target(scn: &Scenario, run_dir: &Path) -> Result<protocol::ImageObservations> {
+    crate::vision::rendered_target(scn, run_dir).context("rendered target image")
+}
+
+/// Without OpenCV there is no rendered camera.
+#[cfg(not(feature = "opencv"))]
+fn rendered_target(_: &Scenario, _: &Path) -> Result<protocol::ImageObservations> {
+    bail!(
+        "camera.mode = \"rendered\" needs the OpenCV build: \
+         `cargo build --release --bins --all-features` (see the README)"
+    )
+}
 
 /// What `up` was asked to do.
 #[derive(Debug, Clone, clap::Args)]
@@ -115,7 +131,14 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let scenario_copy = run_dir.join("scenario.toml");
     std::fs::write(&scenario_copy, &text)?;
-    let target = target_image(&scn).context("target image")?;
+    let rendered = scn.camera.mode == CameraMode::Rendered;
+    let camera_config_path = run_dir.join("camera.toml");
+    let target = if rendered {
+        std::fs::write(&camera_config_path, camera_file(&scn))?;
+        rendered_target(&scn, &run_dir)?
+    } else {
+        target_image(&scn).context("target image")?
+    };
     let target_path = run_dir.join("target.json");
     std::fs::write(&target_path, serde_json::to_string_pretty(&target)?)?;
     let settings_path = run_dir.join("controller.toml");
@@ -190,7 +213,31 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         a.extend(common.clone());
         plan.push(("world".into(), "world", "sim-world", a));
     }
-    if has("camera") {
+    if has("camera") && rendered {
+        let r = &scn.camera.render;
+        let mut a = vec![
+            "rendered".into(),
+            "--config".into(),
+            camera_config_path.display().to_string(),
+            "--marker-height-m".into(),
+            scn.marker.height_m.to_string(),
+            "--robot-radius-m".into(),
+            scn.world.robot_radius_m.to_string(),
+            "--blur-px".into(),
+            r.blur_px.to_string(),
+            "--noise".into(),
+            r.noise.to_string(),
+            "--lighting".into(),
+            r.lighting.to_string(),
+            "--seed".into(),
+            scn.seed.to_string(),
+        ];
+        if opt.clock == Clock::Lockstep {
+            a.push("--lockstep".into());
+        }
+        a.extend(common.clone());
+        plan.push(("camera".into(), "camera", "camera-node", a));
+    } else if has("camera") {
         let mut a = vec![
             "virtual".into(),
             "--noise-px".into(),

@@ -3,6 +3,8 @@
 //! `router` runs a router for a lab LAN.
 
 mod launcher;
+#[cfg(feature = "opencv")]
+mod vision;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,6 +43,12 @@ impl Clock {
 enum Command {
     /// Runs a scenario over processes: world, camera, controller, one agent per robot.
     Up(launcher::UpOptions),
+    /// The target formation from a photo or a camera (needs the opencv build).
+    #[command(subcommand)]
+    Target(TargetCommand),
+    /// Renders one frame of a scenario as the rendered camera sees it.
+    #[cfg(feature = "opencv")]
+    Render(vision::RenderPreview),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable).
@@ -52,11 +60,31 @@ enum Command {
     },
 }
 
+/// `rendezvous target ...`.
+#[derive(Debug, Subcommand)]
+enum TargetCommand {
+    /// Detects the markers of a reference photo (or a camera frame) and
+    /// writes the target file the controller takes (`--target`).
+    #[cfg(feature = "opencv")]
+    Capture(vision::CaptureOptions),
+    /// Stand-in when built without OpenCV: explains how to get it.
+    #[cfg(not(feature = "opencv"))]
+    Capture,
+}
+
 fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
     let result: Result<bool> = match cli.command {
         Command::Up(options) => protocol::transport::block_on(launcher::up(options)),
+        #[cfg(feature = "opencv")]
+        Command::Target(TargetCommand::Capture(o)) => vision::target_capture(&o).map(|_| true),
+        #[cfg(not(feature = "opencv"))]
+        Command::Target(TargetCommand::Capture) => Err(anyhow::anyhow!(
+            "this rendezvous was built without OpenCV; rebuild with `cargo build --release --bins --all-features`"
+        )),
+        #[cfg(feature = "opencv")]
+        Command::Render(o) => vision::render_preview(&o).map(|_| true),
         Command::Router {
             listen,
             zenoh_config,

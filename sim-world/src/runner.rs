@@ -9,7 +9,9 @@ use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
 use controller_node::config::{ControllerFile, ModeName, RectificationSection};
 use controller_node::control::{FormationController, Target};
 use controller_node::error::GeometryError;
-use protocol::{CameraPose, ImageObservations, RobotId, RobotPose, VelocityCommand};
+use protocol::{
+    CameraPose, ImageObservations, Intrinsics, LandmarkId, RobotId, RobotPose, VelocityCommand,
+};
 use robot_agent::{Agent, AgentConfig, DiffDrive};
 use serde::Serialize;
 use thiserror::Error;
@@ -30,6 +32,9 @@ pub enum RunError {
     /// The target image cannot serve as a target.
     #[error("target image: {0}")]
     Target(GeometryError),
+    /// The scenario asks for the rendered camera, which runs over processes.
+    #[error("camera.mode = \"rendered\" runs through image processing over processes (`rendezvous up`); run-local projects the ground truth: remove camera.mode to use it")]
+    RenderedNeedsProcesses,
     /// Something of the target formation is not in the target image.
     #[error("target image: {0} is not visible from the target camera; move the target camera or the formation")]
     TargetNotVisible(String),
@@ -150,6 +155,39 @@ pub fn marker(scn: &Scenario) -> MarkerGeometry {
 /// The target image: the virtual camera's picture of the robots standing in
 /// the target formation, from the target camera.
 pub fn target_image(scn: &Scenario) -> Result<ImageObservations, RunError> {
+    let view = target_view(scn);
+    let config = VirtualCameraConfig {
+        noise_sigma_px: scn.target.noise_px,
+        dropout_probability: 0.0,
+        marker: marker(scn),
+    };
+    let mut cam = VirtualCamera::new(config, scn.seed ^ TARGET_IMAGE_SEED);
+    let obs = cam.observe(
+        &view.camera,
+        &view.intrinsics,
+        &view.robots,
+        &view.landmarks,
+    );
+    check_target_image(scn, &obs)?;
+    Ok(obs)
+}
+
+/// What the target camera sees: the robots standing in the target
+/// formation, through the target camera's pose and intrinsics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetView {
+    /// The target camera's pose.
+    pub camera: CameraPose,
+    /// Its intrinsics.
+    pub intrinsics: Intrinsics,
+    /// The robots in the target formation.
+    pub robots: Vec<RobotPose>,
+    /// The landmarks.
+    pub landmarks: Vec<(LandmarkId, [f64; 2])>,
+}
+
+/// The target camera's view of the target formation.
+pub fn target_view(scn: &Scenario) -> TargetView {
     let tc = &scn.target.camera;
     let rig = CameraRig::new(
         tc.motion
@@ -160,19 +198,45 @@ pub fn target_image(scn: &Scenario) -> Result<ImageObservations, RunError> {
             .clone()
             .unwrap_or_else(|| scn.camera.intrinsics.clone()),
     );
-    let config = VirtualCameraConfig {
-        noise_sigma_px: scn.target.noise_px,
-        dropout_probability: 0.0,
-        marker: marker(scn),
-    };
-    let mut cam = VirtualCamera::new(config, scn.seed ^ TARGET_IMAGE_SEED);
+    TargetView {
+        camera: rig.pose(tc.time_s),
+        intrinsics: rig.intrinsics(tc.time_s),
+        robots: scn.target_poses(),
+        landmarks: scn.landmark_positions().to_vec(),
+    }
+}
+
+/// The camera configuration (`camera-node --config`, TOML) a rendered
+/// scenario's markers need: the scenario's landmark ids on markers 46-49,
+/// robot `n` on marker `n`, the scenario's marker sizes and front offset.
+pub fn camera_file(scn: &Scenario) -> String {
+    let ids = scn.landmarks.ids;
+    format!(
+        "# Camera configuration for scenario {name} (see camera-node/src/markers.rs).\n\
+         [markers]\n\
+         dictionary = \"4x4_50\"\n\
+         robot_size_m = {robot}\n\
+         landmark_size_m = {landmark}\n\
+         front_offset_m = {front}\n\
+         \n\
+         [landmarks]\n\
+         marker_ids = [46, 47, 48, 49]   # counter-clockwise seen from above\n\
+         ids = [{a}, {b}, {c}, {d}]\n",
+        name = scn.name,
+        robot = scn.camera.render.robot_marker_m,
+        landmark = scn.camera.render.landmark_marker_m,
+        front = scn.marker.front_offset_m,
+        a = ids[0],
+        b = ids[1],
+        c = ids[2],
+        d = ids[3],
+    )
+}
+
+/// Checks that a target image shows every robot with its heading and every
+/// landmark.
+pub fn check_target_image(scn: &Scenario, obs: &ImageObservations) -> Result<(), RunError> {
     let poses = scn.target_poses();
-    let obs = cam.observe(
-        &rig.pose(tc.time_s),
-        &rig.intrinsics(tc.time_s),
-        &poses,
-        &scn.landmark_positions(),
-    );
     for p in &poses {
         match obs.robot(p.id) {
             None => return Err(RunError::TargetNotVisible(format!("robot {}", p.id))),
@@ -190,7 +254,7 @@ pub fn target_image(scn: &Scenario) -> Result<ImageObservations, RunError> {
             return Err(RunError::TargetNotVisible(format!("landmark {id}")));
         }
     }
-    Ok(obs)
+    Ok(())
 }
 
 fn entries(h: &controller_node::geometry::SimilarityHomography) -> [f64; 4] {
@@ -199,6 +263,9 @@ fn entries(h: &controller_node::geometry::SimilarityHomography) -> [f64; 4] {
 
 /// Runs a scenario in-process.
 pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
+    if scn.camera.mode == crate::scenario::CameraMode::Rendered {
+        return Err(RunError::RenderedNeedsProcesses);
+    }
     let mut sim = Simulation::new(scn)?;
     let settings = controller_settings(scn)?;
     let target_obs = target_image(scn)?;

@@ -173,6 +173,54 @@ pub struct CameraSpec {
     /// Its intrinsics over time.
     #[serde(default)]
     pub intrinsics: IntrinsicsSpec,
+    /// `virtual`: the true projection of the markers' points (with
+    /// `noise_px`); `rendered`: synthetic images through the ArUco detector
+    /// (needs the `opencv` build).
+    #[serde(default)]
+    pub mode: CameraMode,
+    /// Image synthesis for `mode = "rendered"`.
+    #[serde(default)]
+    pub render: RenderSpec,
+}
+
+/// How the simulated camera makes its observations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraMode {
+    /// Project the ground truth.
+    #[default]
+    Virtual,
+    /// Render frames and detect their markers.
+    Rendered,
+}
+
+/// `[camera.render]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderSpec {
+    /// Robot marker side (black square), metres.
+    pub robot_marker_m: f64,
+    /// Landmark marker side, metres.
+    pub landmark_marker_m: f64,
+    /// Gaussian blur, pixels.
+    pub blur_px: f64,
+    /// Pixel noise, grey levels.
+    pub noise: f64,
+    /// Brightness change amplitude in [0, 1).
+    pub lighting: f64,
+}
+
+impl Default for RenderSpec {
+    /// 8 cm robot markers, 10 cm landmark markers, sharp and clean.
+    fn default() -> Self {
+        Self {
+            robot_marker_m: 0.08,
+            landmark_marker_m: 0.10,
+            blur_px: 0.0,
+            noise: 0.0,
+            lighting: 0.0,
+        }
+    }
 }
 
 fn default_fps() -> f64 {
@@ -381,6 +429,20 @@ impl Scenario {
     /// Checks every value that parsing cannot.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         check_positive("duration_s", self.duration_s)?;
+        let r = &self.camera.render;
+        check_positive("camera.render.robot_marker_m", r.robot_marker_m)?;
+        check_positive("camera.render.landmark_marker_m", r.landmark_marker_m)?;
+        for (field, v) in [
+            ("camera.render.blur_px", r.blur_px),
+            ("camera.render.noise", r.noise),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(invalid(field, "must be zero or positive"));
+            }
+        }
+        if !(0.0..1.0).contains(&r.lighting) {
+            return Err(invalid("camera.render.lighting", "must be in [0, 1)"));
+        }
         check_positive("dt_s", self.dt_s)?;
         let n = self.robots.ids.len();
         if n < 2 {

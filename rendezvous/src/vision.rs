@@ -1,0 +1,237 @@
+//! The launcher's image work (feature `opencv`): the target from a photo or
+//! a camera (`rendezvous target capture`), a rendered scenario's target
+//! image for `up`, and a preview frame of a scenario (`rendezvous render`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use camera_node::markers::MarkerConfig;
+use camera_node::vision::capture::{FrameSource, Grab, SourceSpec};
+use camera_node::vision::detect::{read_image, Detector};
+use camera_node::vision::render::{RenderOptions, Renderer, Scene};
+use camera_node::vision::Frame;
+use opencv::core::Vector;
+use opencv::imgcodecs;
+use protocol::ImageObservations;
+use sim_world::runner::{camera_file, check_target_image, target_view};
+use sim_world::Scenario;
+
+/// `rendezvous target capture`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CaptureOptions {
+    /// Where to write the target (observation-file JSON).
+    #[arg(long, default_value = "target.json")]
+    pub out: PathBuf,
+    /// A photo of the robots in the desired formation.
+    #[arg(long, conflicts_with = "source")]
+    pub image: Option<PathBuf>,
+    /// Or a live source to take the photo from (index, device, URL).
+    #[arg(long)]
+    pub source: Option<String>,
+    /// Frames to discard first (auto exposure settling).
+    #[arg(long, default_value_t = 10)]
+    pub skip: u32,
+    /// Camera configuration (markers, ids).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Robots that must be in the target (e.g. `1,2,3,4`); empty: any.
+    #[arg(long, value_delimiter = ',')]
+    pub robots: Vec<u32>,
+    /// Also save the photo used here.
+    #[arg(long)]
+    pub save_image: Option<PathBuf>,
+}
+
+/// `rendezvous render`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RenderPreview {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// The frame to write (PNG).
+    #[arg(long, default_value = "frame.png")]
+    pub out: PathBuf,
+    /// Render the target camera's view of the target formation (default:
+    /// the run camera at the start, robots at their initial poses).
+    #[arg(long)]
+    pub target: bool,
+    /// Also write the true projections of the marker points (JSON).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+}
+
+fn load_config(path: Option<&Path>) -> Result<MarkerConfig> {
+    match path {
+        None => Ok(MarkerConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("read camera configuration {}", p.display()))?;
+            MarkerConfig::from_toml(&text)
+                .with_context(|| format!("camera configuration {}", p.display()))
+        }
+    }
+}
+
+fn write_png(path: &Path, frame: &Frame) -> Result<()> {
+    if !imgcodecs::imwrite(&path.display().to_string(), frame, &Vector::new())? {
+        bail!("could not write {}", path.display());
+    }
+    Ok(())
+}
+
+/// Checks a target observation: four landmarks, and every robot (or the
+/// listed ones) with its heading.
+pub fn check_target(obs: &ImageObservations, config: &MarkerConfig, robots: &[u32]) -> Result<()> {
+    let landmarks: Vec<u32> = (0..config.dictionary.count())
+        .filter_map(|m| match config.role(m) {
+            Some(camera_node::MarkerRole::Landmark(id)) => Some(id),
+            _ => None,
+        })
+        .collect();
+    let missing: Vec<u32> = landmarks
+        .iter()
+        .copied()
+        .filter(|id| obs.landmark(*id).is_none())
+        .collect();
+    if !missing.is_empty() {
+        bail!("landmarks {missing:?} are not in the picture; all four workspace corners must be visible");
+    }
+    for &r in robots {
+        match obs.robot(r) {
+            None => bail!("robot {r} is not in the picture"),
+            Some(o) if o.front.is_none() => bail!("robot {r}'s front point is outside the picture"),
+            Some(_) => {}
+        }
+    }
+    if obs.robots.len() < 2 {
+        bail!(
+            "{} robot(s) seen; a formation needs at least two",
+            obs.robots.len()
+        );
+    }
+    Ok(())
+}
+
+/// `rendezvous target capture`: the target image from a photo or a camera.
+pub fn target_capture(o: &CaptureOptions) -> Result<()> {
+    let config = load_config(o.config.as_deref())?;
+    let mut detector = Detector::new(config.clone())?;
+    let frame = match (&o.image, &o.source) {
+        (Some(p), None) => read_image(p)?,
+        (None, Some(s)) => {
+            let spec: SourceSpec = s.parse().map_err(anyhow::Error::msg)?;
+            let mut src = FrameSource::open(&spec)?;
+            let mut last = None;
+            for _ in 0..=o.skip {
+                match src.grab()? {
+                    Grab::Frame(f) => last = Some(f),
+                    Grab::End => break,
+                }
+            }
+            last.with_context(|| format!("{s} gave no frame"))?
+        }
+        _ => bail!("give --image PHOTO or --source CAMERA"),
+    };
+    let (obs, stats) = detector.detect(&frame)?;
+    check_target(&obs, &config, &o.robots)?;
+    if let Some(p) = &o.save_image {
+        write_png(p, &frame)?;
+    }
+    std::fs::write(&o.out, serde_json::to_string_pretty(&obs)?)
+        .with_context(|| format!("write {}", o.out.display()))?;
+    eprintln!(
+        "{}: {} robots ({:?}), {} landmarks, {} markers decoded ({} unknown)",
+        o.out.display(),
+        obs.robots.len(),
+        obs.robots.iter().map(|r| r.id).collect::<Vec<_>>(),
+        obs.landmarks.len(),
+        stats.markers,
+        stats.unknown
+    );
+    Ok(())
+}
+
+fn render_options(scn: &Scenario) -> RenderOptions {
+    RenderOptions {
+        marker_height_m: scn.marker.height_m,
+        robot_radius_m: scn.world.robot_radius_m,
+        blur_sigma_px: scn.camera.render.blur_px,
+        noise_sigma: scn.camera.render.noise,
+        lighting: scn.camera.render.lighting,
+        seed: scn.seed,
+    }
+}
+
+/// The camera configuration of a scenario, parsed.
+pub fn scenario_camera_config(scn: &Scenario) -> Result<MarkerConfig> {
+    MarkerConfig::from_toml(&camera_file(scn)).context("the scenario's marker settings")
+}
+
+/// A rendered scenario's target: the target camera's rendered frame
+/// (saved as `target.png` in `run_dir`) through the detector.
+pub fn rendered_target(scn: &Scenario, run_dir: &Path) -> Result<ImageObservations> {
+    let config = scenario_camera_config(scn)?;
+    let view = target_view(scn);
+    let mut renderer = Renderer::new(config.clone(), render_options(scn))?;
+    let frame = renderer
+        .render(&Scene {
+            camera: &view.camera,
+            intrinsics: &view.intrinsics,
+            robots: &view.robots,
+            landmarks: &view.landmarks,
+            time_s: 0.0,
+        })?
+        .clone();
+    write_png(&run_dir.join("target.png"), &frame)?;
+    let (obs, _) = Detector::new(config)?.detect(&frame)?;
+    check_target_image(scn, &obs)?;
+    Ok(obs)
+}
+
+/// `rendezvous render`: one frame of a scenario, and optionally its truth.
+pub fn render_preview(o: &RenderPreview) -> Result<()> {
+    let text = std::fs::read_to_string(&o.scenario)
+        .with_context(|| format!("read {}", o.scenario.display()))?;
+    let scn =
+        Scenario::parse(&text).with_context(|| format!("scenario {}", o.scenario.display()))?;
+    let config = scenario_camera_config(&scn)?;
+    let (camera, intrinsics, robots, landmarks) = if o.target {
+        let v = target_view(&scn);
+        (v.camera, v.intrinsics, v.robots, v.landmarks)
+    } else {
+        let mut sim = sim_world::simulation::Simulation::new(&scn)?;
+        let first = sim
+            .take_frame()
+            .context("the scenario has no frame at t = 0")?;
+        let state = sim.world_state(&first, false);
+        (
+            state.camera,
+            state.intrinsics,
+            state.robots.iter().map(|r| r.pose).collect(),
+            state.landmarks,
+        )
+    };
+    let mut renderer = Renderer::new(config.clone(), render_options(&scn))?;
+    let frame = renderer
+        .render(&Scene {
+            camera: &camera,
+            intrinsics: &intrinsics,
+            robots: &robots,
+            landmarks: &landmarks,
+            time_s: 0.0,
+        })?
+        .clone();
+    write_png(&o.out, &frame)?;
+    if let Some(t) = &o.truth {
+        let mut virtual_camera = camera_node::VirtualCamera::new(
+            camera_node::VirtualCameraConfig {
+                marker: sim_world::runner::marker(&scn),
+                ..Default::default()
+            },
+            0,
+        );
+        let truth = virtual_camera.observe(&camera, &intrinsics, &robots, &landmarks);
+        std::fs::write(t, serde_json::to_string_pretty(&truth)?)?;
+    }
+    eprintln!("{}", o.out.display());
+    Ok(())
+}
