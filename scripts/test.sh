@@ -5,9 +5,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# System packages the build and tests need: none beyond Rust and a C
-# toolchain so far (OpenCV and clang join with the camera issue).
-packages=()
+# System packages the build and tests need besides Rust and a C toolchain:
+# OpenCV 4.6 with its contrib modules (ArUco) and clang for the opencv
+# crate's bindings.
+packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
@@ -20,7 +21,9 @@ if ((${#missing[@]})); then
 fi
 
 cargo fmt --all -- --check
+# Lints with and without the OpenCV camera path (feature `opencv`).
 cargo clippy --workspace --all-targets --locked -- -D warnings
+cargo clippy --workspace --all-targets --all-features --locked -- -D warnings
 # The process tests spawn these release binaries (built once, here).
-cargo build --release --bins --locked
-cargo test --workspace --locked
+cargo build --release --bins --all-features --locked
+cargo test --workspace --all-features --locked

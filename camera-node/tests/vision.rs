@@ -120,7 +120,7 @@ fn run_poses(seed: u64, poses: usize, options: RenderOptions) -> Errors {
                 id: i + 1,
                 x_m: 0.25 + 0.25 * (i % 3) as f64 + rng.random_range(-0.04..0.04),
                 y_m: 0.3 + 0.4 * (i / 3) as f64 + rng.random_range(-0.04..0.04),
-                heading_rad: rng.random_range(-3.14..3.14),
+                heading_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
             })
             .collect();
         let focal_mm = rng.random_range(4.0..12.0);

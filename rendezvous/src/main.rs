@@ -49,6 +49,13 @@ enum Command {
     /// Renders one frame of a scenario as the rendered camera sees it.
     #[cfg(feature = "opencv")]
     Render(vision::RenderPreview),
+    /// Runs a rendered scenario in one process (every frame rendered and
+    /// detected) and prints its summary as JSON.
+    #[cfg(feature = "opencv")]
+    Local {
+        /// Scenario file with `camera.mode = "rendered"`.
+        scenario: PathBuf,
+    },
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable).
@@ -85,6 +92,8 @@ fn main() -> ExitCode {
         )),
         #[cfg(feature = "opencv")]
         Command::Render(o) => vision::render_preview(&o).map(|_| true),
+        #[cfg(feature = "opencv")]
+        Command::Local { scenario } => vision::local(&scenario),
         Command::Router {
             listen,
             zenoh_config,

@@ -72,7 +72,7 @@ fn load_config(path: Option<&Path>) -> Result<MarkerConfig> {
 }
 
 fn write_png(path: &Path, frame: &Frame) -> Result<()> {
-    if !imgcodecs::imwrite(&path.display().to_string(), frame, &Vector::new())? {
+    if !imgcodecs::imwrite(path, frame, &Vector::new())? {
         bail!("could not write {}", path.display());
     }
     Ok(())
@@ -234,4 +234,65 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
     }
     eprintln!("{}", o.out.display());
     Ok(())
+}
+
+/// Runs a rendered scenario in-process: every frame rendered and detected,
+/// the controller and agents as in `sim-world run-local`. Also returns,
+/// per frame, how many of the markers were not detected.
+pub fn run_local_rendered(scn: &Scenario) -> Result<(sim_world::RunResult, Vec<u32>)> {
+    let dir = std::env::temp_dir().join(format!("rendezvous-local-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let target = rendered_target(scn, &dir)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = scenario_camera_config(scn)?;
+    let mut renderer = Renderer::new(config.clone(), render_options(scn))?;
+    let mut detector = Detector::new(config)?;
+    let mut missing = Vec::new();
+    let mut failure = None;
+    let result =
+        sim_world::runner::run_local_with(scn, &target, &mut |frame, poses, landmarks| {
+            let scene = Scene {
+                camera: &frame.camera,
+                intrinsics: &frame.intrinsics,
+                robots: poses,
+                landmarks,
+                time_s: frame.time_s,
+            };
+            let detected = renderer.render(&scene).and_then(|f| detector.detect(f));
+            match detected {
+                Ok((obs, _)) => {
+                    let expected = poses.len() + landmarks.len();
+                    missing.push(
+                        expected.saturating_sub(obs.robots.len() + obs.landmarks.len()) as u32,
+                    );
+                    obs
+                }
+                Err(e) => {
+                    failure.get_or_insert(e.to_string());
+                    ImageObservations {
+                        image_size: frame.intrinsics.image_size,
+                        robots: vec![],
+                        landmarks: vec![],
+                    }
+                }
+            }
+        })?;
+    if let Some(f) = failure {
+        bail!("frame failed: {f}");
+    }
+    Ok((result, missing))
+}
+
+/// `rendezvous local`: prints the summary and the missed-marker counts.
+pub fn local(path: &Path) -> Result<bool> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let scn = Scenario::parse(&text).with_context(|| format!("scenario {}", path.display()))?;
+    let (result, missing) = run_local_rendered(&scn)?;
+    let frames_missing = missing.iter().filter(|m| **m > 0).count();
+    let markers_missing: u32 = missing.iter().sum();
+    let mut v = serde_json::to_value(&result.summary)?;
+    v["frames_with_missed_markers"] = frames_missing.into();
+    v["missed_markers"] = markers_missing.into();
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(result.summary.converged)
 }

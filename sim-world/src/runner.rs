@@ -266,11 +266,6 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     if scn.camera.mode == crate::scenario::CameraMode::Rendered {
         return Err(RunError::RenderedNeedsProcesses);
     }
-    let mut sim = Simulation::new(scn)?;
-    let settings = controller_settings(scn)?;
-    let target_obs = target_image(scn)?;
-    let target = Target::new(&target_obs, &settings.rectification).map_err(RunError::Target)?;
-    let mut controller = FormationController::new(settings.control, settings.rectification, target);
     let mut camera = VirtualCamera::new(
         VirtualCameraConfig {
             noise_sigma_px: scn.camera.noise_px,
@@ -279,6 +274,27 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
         },
         scn.seed,
     );
+    run_local_with(scn, &target_image(scn)?, &mut |frame, poses, landmarks| {
+        camera.observe(&frame.camera, &frame.intrinsics, poses, landmarks)
+    })
+}
+
+/// What a camera model sees of one frame: the frame (pose, intrinsics,
+/// time), the robots' true poses and the landmarks.
+pub type ObserveFn<'a> = dyn FnMut(&crate::simulation::Frame, &[RobotPose], &[(LandmarkId, [f64; 2])]) -> ImageObservations
+    + 'a;
+
+/// Runs a scenario in-process with any camera model and target image (the
+/// rendered camera's detector, say).
+pub fn run_local_with(
+    scn: &Scenario,
+    target_obs: &ImageObservations,
+    camera: &mut ObserveFn<'_>,
+) -> Result<RunResult, RunError> {
+    let mut sim = Simulation::new(scn)?;
+    let settings = controller_settings(scn)?;
+    let target = Target::new(target_obs, &settings.rectification).map_err(RunError::Target)?;
+    let mut controller = FormationController::new(settings.control, settings.rectification, target);
     let drive = DiffDrive::KHEPERA_III;
     let mut agents: Vec<Agent> = sim
         .poses()
@@ -306,7 +322,7 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
         let t = sim.time_s();
         // Camera frames, delivered after the latency.
         if let Some(frame) = sim.take_frame() {
-            let obs = camera.observe(&frame.camera, &frame.intrinsics, sim.poses(), &landmarks);
+            let obs = camera(&frame, sim.poses(), &landmarks);
             trajectory.push(Sample {
                 t_s: t,
                 poses: sim.poses().to_vec(),
@@ -387,6 +403,6 @@ pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     Ok(RunResult {
         summary,
         trajectory,
-        target_image: target_obs,
+        target_image: target_obs.clone(),
     })
 }

@@ -4,11 +4,15 @@
 //! marker face up on top, seen through the true camera (pose and pinhole
 //! intrinsics), with optional blur, pixel noise and a lighting change.
 //!
-//! Every planar element is drawn by warping its marker bitmap with the
-//! homography `K [R e_x | R e_y | R (o - C)]` of its plane into the bounding
-//! box it covers (so a frame costs about its markers' area, not the image's
-//! area per marker). Bitmaps are made at about the resolution they are seen
-//! at, so bilinear sampling antialiases edges without shifting them.
+//! Every marker is drawn by warping its bitmap with the homography
+//! `K [R e_x | R e_y | R (o - C)]` of its plane into the bounding box it
+//! covers (so a frame costs about its markers' area, not the image's area
+//! per marker), after its white quiet zone (one cell wide) is filled.
+//! Bitmaps are made at about the resolution they are seen at, so bilinear
+//! sampling antialiases edges without shifting them. Robots that overlap
+//! (the simulated world counts collisions but does not resolve them) are
+//! drawn bodies first, then quiet zones, then codes, so both stay readable
+//! unless their black squares overlap.
 
 use std::collections::HashMap;
 
@@ -149,19 +153,18 @@ impl Renderer {
             k * m
         };
 
+        // Every marker's plane: landmarks on the floor, robots' on their tops.
+        let mut markers: Vec<(u32, f64, Plane)> = Vec::new();
         for &(id, [x, y]) in scene.landmarks {
-            let Some(marker) = self.config.landmark_marker(id) else {
-                continue;
-            };
-            let plane = Plane {
-                origin: Vector3::new(x, y, 0.0),
-                ex: Vector3::x(),
-                ey: Vector3::y(),
-            };
-            let hm = plane_h(&plane);
-            self.draw_marker(marker, self.config.landmark_size_m, &hm, &to_image, &plane)?;
+            if let Some(marker) = self.config.landmark_marker(id) {
+                let plane = Plane {
+                    origin: Vector3::new(x, y, 0.0),
+                    ex: Vector3::x(),
+                    ey: Vector3::y(),
+                };
+                markers.push((marker, self.config.landmark_size_m, plane));
+            }
         }
-
         // Far robots first, so that nearer ones hide them.
         let mut order: Vec<(f64, &RobotPose)> = scene
             .robots
@@ -172,24 +175,30 @@ impl Renderer {
             })
             .collect();
         order.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for (_, pose) in order {
-            let z = self.options.marker_height_m;
-            let fwd = Vector3::new(-pose.heading_rad.sin(), pose.heading_rad.cos(), 0.0);
-            let right = Vector3::new(pose.heading_rad.cos(), pose.heading_rad.sin(), 0.0);
-            let centre = Vector3::new(pose.x_m, pose.y_m, z);
+        for (_, pose) in &order {
             if self.options.robot_radius_m > 0.0 {
                 self.draw_body(pose, &to_image)?;
             }
-            let Some(marker) = self.config.robot_marker(pose.id) else {
-                continue;
-            };
-            let plane = Plane {
-                origin: centre,
-                ex: right,
-                ey: fwd,
-            };
-            let hm = plane_h(&plane);
-            self.draw_marker(marker, self.config.robot_size_m, &hm, &to_image, &plane)?;
+            if let Some(marker) = self.config.robot_marker(pose.id) {
+                let (s, co) = pose.heading_rad.sin_cos();
+                let plane = Plane {
+                    origin: Vector3::new(pose.x_m, pose.y_m, self.options.marker_height_m),
+                    ex: Vector3::new(co, s, 0.0),
+                    ey: Vector3::new(-s, co, 0.0),
+                };
+                markers.push((marker, self.config.robot_size_m, plane));
+            }
+        }
+        // The simulated world lets robots overlap (collisions are counted,
+        // not resolved): bodies first, then every white quiet zone, then
+        // every code, so that two overlapping robots both stay readable
+        // unless their black squares themselves overlap.
+        for (_, size_m, plane) in &markers {
+            self.draw_quiet_zone(*size_m, plane, &to_image)?;
+        }
+        for (marker, size_m, plane) in &markers {
+            let hm = plane_h(plane);
+            self.draw_marker(*marker, *size_m, &hm, &to_image, plane)?;
         }
         self.finish(scene.time_s)?;
         Ok(&self.frame)
@@ -230,8 +239,39 @@ impl Renderer {
         Ok(())
     }
 
-    /// Warps one marker (black square of side `size_m` plus a one-cell
-    /// white quiet zone) onto the frame through the plane homography `hm`.
+    /// The white square one cell wider than the marker on each side.
+    fn draw_quiet_zone(
+        &mut self,
+        size_m: f64,
+        plane: &Plane,
+        to_image: &impl Fn(Vector3<f64>) -> Option<[f64; 2]>,
+    ) -> Result<(), VisionError> {
+        let bits = f64::from(self.config.dictionary.bits());
+        let half = size_m * (bits + 4.0) / (bits + 2.0) / 2.0;
+        let mut pts = Vector::<Point>::new();
+        for (sx, sy) in [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)] {
+            let p = plane.origin + plane.ex * (sx * half) + plane.ey * (sy * half);
+            let Some([u, v]) = to_image(p) else {
+                return Ok(());
+            };
+            pts.push(Point::new(
+                (u * 16.0).round() as i32,
+                (v * 16.0).round() as i32,
+            ));
+        }
+        imgproc::fill_convex_poly(
+            &mut self.frame,
+            &pts,
+            Scalar::all(255.0),
+            imgproc::LINE_AA,
+            4,
+        )?;
+        Ok(())
+    }
+
+    /// Warps one marker's black square of side `size_m` (with a margin of
+    /// `MARGIN` white bitmap pixels, for antialiased outer edges) onto the
+    /// frame through the plane homography `hm`, into the box it covers.
     fn draw_marker(
         &mut self,
         marker: u32,
@@ -240,50 +280,21 @@ impl Renderer {
         to_image: &impl Fn(Vector3<f64>) -> Option<[f64; 2]>,
         plane: &Plane,
     ) -> Result<(), VisionError> {
-        let bits = self.config.dictionary.bits() as i32;
-        let cells = bits + 4; // code, black border, white quiet zone
-        let side = size_m * f64::from(cells) / f64::from(bits + 2);
-        let half = side / 2.0;
+        const MARGIN: i32 = 2;
+        let cells = self.config.dictionary.bits() as i32 + 2; // code and black border
+        let cell_m = size_m / f64::from(cells);
+        // The black square's corners, for the bitmap resolution.
         let mut quad = [[0.0; 2]; 4];
+        let half_black = size_m / 2.0;
         for (q, (sx, sy)) in
             quad.iter_mut()
                 .zip([(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)])
         {
-            let p = plane.origin + plane.ex * (sx * half) + plane.ey * (sy * half);
+            let p = plane.origin + plane.ex * (sx * half_black) + plane.ey * (sy * half_black);
             match to_image(p) {
                 Some(uv) => *q = uv,
                 None => return Ok(()),
             }
-        }
-        let (w, h) = (self.frame.cols(), self.frame.rows());
-        let umin = quad
-            .iter()
-            .map(|p| p[0])
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            - 1.0;
-        let umax = quad
-            .iter()
-            .map(|p| p[0])
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil()
-            + 1.0;
-        let vmin = quad
-            .iter()
-            .map(|p| p[1])
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            - 1.0;
-        let vmax = quad
-            .iter()
-            .map(|p| p[1])
-            .fold(f64::NEG_INFINITY, f64::max)
-            .ceil()
-            + 1.0;
-        let (x0, x1) = (umin.max(0.0) as i32, umax.min(f64::from(w)) as i32);
-        let (y0, y1) = (vmin.max(0.0) as i32, vmax.min(f64::from(h)) as i32);
-        if x1 <= x0 || y1 <= y0 {
-            return Ok(());
         }
         // About one bitmap pixel per image pixel at the marker's largest
         // extent, so that bilinear sampling is near area sampling.
@@ -294,10 +305,54 @@ impl Renderer {
             })
             .fold(0.0, f64::max);
         let ppc = ((edge / f64::from(cells)).round() as i32).clamp(1, 64);
-        let bitmap = self.bitmap(marker, ppc)?;
-        let wpx = f64::from(cells * ppc);
-        let s = side / wpx;
-        // Bitmap pixel (col, row) -> marker-plane metres (y up).
+        let bitmap = self.bitmap(marker, ppc, MARGIN)?;
+        let s = cell_m / f64::from(ppc); // metres per bitmap pixel
+        let half = s * f64::from(cells * ppc + 2 * MARGIN) / 2.0;
+        // The bitmap's outline (black square plus margin) bounds the box.
+        let mut outline = [[0.0; 2]; 4];
+        for (q, (sx, sy)) in
+            outline
+                .iter_mut()
+                .zip([(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)])
+        {
+            let p = plane.origin + plane.ex * (sx * half) + plane.ey * (sy * half);
+            match to_image(p) {
+                Some(uv) => *q = uv,
+                None => return Ok(()),
+            }
+        }
+        let (w, h) = (self.frame.cols(), self.frame.rows());
+        let umin = outline
+            .iter()
+            .map(|p| p[0])
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            - 1.0;
+        let umax = outline
+            .iter()
+            .map(|p| p[0])
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil()
+            + 1.0;
+        let vmin = outline
+            .iter()
+            .map(|p| p[1])
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            - 1.0;
+        let vmax = outline
+            .iter()
+            .map(|p| p[1])
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil()
+            + 1.0;
+        let (x0, x1) = (umin.max(0.0) as i32, umax.min(f64::from(w)) as i32);
+        let (y0, y1) = (vmin.max(0.0) as i32, vmax.min(f64::from(h)) as i32);
+        if x1 <= x0 || y1 <= y0 {
+            return Ok(());
+        }
+        // Bitmap pixel (col, row) -> marker-plane metres (y up); pixel
+        // centres at integers, the bitmap's edge half a pixel outside.
         let b = Matrix3::new(
             s,
             0.0,
@@ -339,8 +394,9 @@ impl Renderer {
         Ok(())
     }
 
-    /// A marker's bitmap with its quiet zone at `ppc` pixels per cell.
-    fn bitmap(&mut self, marker: u32, ppc: i32) -> Result<Mat, VisionError> {
+    /// A marker's bitmap at `ppc` pixels per cell with a white margin of
+    /// `margin` pixels.
+    fn bitmap(&mut self, marker: u32, ppc: i32, margin: i32) -> Result<Mat, VisionError> {
         if let Some(b) = self.bitmaps.get(&(marker, ppc)) {
             return Ok(b.clone());
         }
@@ -357,10 +413,10 @@ impl Renderer {
         core::copy_make_border(
             &code,
             &mut padded,
-            ppc,
-            ppc,
-            ppc,
-            ppc,
+            margin,
+            margin,
+            margin,
+            margin,
             core::BORDER_CONSTANT,
             Scalar::all(255.0),
         )?;

@@ -245,7 +245,7 @@ pub fn write_sheets(
         })?;
         let png_path = dir.join(format!("{stem}.png"));
         let params = Vector::<i32>::new();
-        if !imgcodecs::imwrite(&png_path.display().to_string(), &png, &params)? {
+        if !imgcodecs::imwrite(&png_path, &png, &params)? {
             return Err(VisionError::File {
                 path: png_path.display().to_string(),
                 problem: "could not write the PNG".into(),
