@@ -282,6 +282,13 @@ mod opencv_nodes {
             let t1 = Instant::now();
             let (obs, stats) = self.detector.detect(frame).map_err(|e| e.to_string())?;
             self.totals.add(stats, t1.elapsed());
+            tracing::debug!(
+                frame = state.tick,
+                render_us = (t1 - t0).as_micros() as u64,
+                detect_us = t1.elapsed().as_micros() as u64,
+                markers = stats.markers,
+                "frame rendered and detected"
+            );
             self.totals.render_us += (t1 - t0).as_micros() as u64;
             Ok(obs)
         }
@@ -462,6 +469,7 @@ mod opencv_nodes {
                     Some(Event::Frame(observations, stamp, stats, took)) => {
                         counters.received += 1;
                         totals.add(stats, took);
+                        tracing::debug!(frame, detect_us = took.as_micros() as u64, markers = stats.markers, "frame detected");
                         let msg = ImagePoints {
                             camera_id: camera_id.to_string(),
                             frame,

@@ -135,3 +135,36 @@ fn bad_scenarios_name_the_key() {
         "{e}"
     );
 }
+
+/// The rendered scenarios parse, name their bad render values, and refuse
+/// the virtual in-process runner rather than silently projecting.
+#[test]
+fn rendered_scenarios_parse_and_refuse_the_virtual_runner() {
+    use sim_world::scenario::CameraMode;
+    for name in ["fig5-rendered", "hand-held-rendered"] {
+        let scn = scenario(name);
+        assert_eq!(scn.camera.mode, CameraMode::Rendered, "{name}");
+        assert!(
+            matches!(
+                run_local(&scn),
+                Err(sim_world::RunError::RenderedNeedsProcesses)
+            ),
+            "{name}"
+        );
+    }
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/hand-held-rendered.toml"),
+    )
+    .expect("scenario file");
+    let err = |t: &str| Scenario::parse(t).expect_err("invalid").to_string();
+    assert!(err(&text.replace("lighting = 0.2", "lighting = 1.5"))
+        .starts_with("camera.render.lighting:"));
+    assert!(
+        err(&text.replace("robot_marker_m = 0.08", "robot_marker_m = 0"))
+            .starts_with("camera.render.robot_marker_m:")
+    );
+    assert!(
+        err(&text.replace("mode = \"rendered\"", "mode = \"photographed\""))
+            .contains("photographed")
+    );
+}

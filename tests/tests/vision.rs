@@ -115,6 +115,29 @@ fn rendered_fig5_converges_over_processes() {
     );
 }
 
+/// The hand-held experiment through image processing: the target photo
+/// from an 8 mm camera above, the run through a wandering 4.8 mm camera,
+/// frames blurred, noisy and with changing light; in one process
+/// (`rendezvous local`), against the world's ground truth.
+#[test]
+fn hand_held_rendered_with_a_target_from_another_camera_converges() {
+    let _serial = one_system_at_a_time();
+    opencv_binaries();
+    let out = run(
+        "rendezvous",
+        &["local".into(), s(&scenario_path("hand-held-rendered"))],
+    );
+    let summary: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
+    let err = summary["final_formation_error_percent"].as_f64().unwrap();
+    let heading = summary["final_heading_error_deg"].as_f64().unwrap();
+    assert!(err < 0.5 && heading < 2.0, "{err} %, {heading} deg");
+    eprintln!(
+        "hand-held rendered: {err:.3} % formation error, {heading:.2} deg, {} frames with a missed marker",
+        summary["frames_with_missed_markers"]
+    );
+}
+
 /// An MJPEG-over-HTTP camera (what phone camera apps and many IP cameras
 /// serve) that can be switched off and on again on the same port.
 struct MjpegServer {
