@@ -8,6 +8,7 @@ use crate::observation::RobotId;
 
 /// Wheel speeds of a differential-drive robot.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct WheelSpeeds {
     /// Left wheel, rad/s, positive forwards.
     pub left_radps: f64,
@@ -25,6 +26,7 @@ impl WheelSpeeds {
 
 /// An agent's actuation of its simulated robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Actuation {
     /// The robot.
     pub robot_id: RobotId,

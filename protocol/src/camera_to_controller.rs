@@ -7,6 +7,7 @@ use crate::observation::ImageObservations;
 
 /// One frame's observations from one camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ImagePoints {
     /// Which camera.
     pub camera_id: String,

@@ -7,6 +7,7 @@ use crate::observation::RobotId;
 
 /// One robot's line of the status.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct RobotStatus {
     /// Robot id.
     pub id: RobotId,
@@ -25,6 +26,7 @@ pub struct RobotStatus {
 
 /// Message counters of a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Counters {
     /// Messages received.
     pub received: u64,
@@ -38,6 +40,7 @@ pub struct Counters {
 
 /// The controller's status after one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ControllerStatus {
     /// The frame it answers.
     pub frame: u64,

@@ -8,6 +8,7 @@ use crate::controller_to_operator::Counters;
 
 /// A node's report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct NodeStatus {
     /// `camera`, `controller`, `agent`, `world`.
     pub role: String,

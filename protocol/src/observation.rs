@@ -21,7 +21,9 @@ pub type LandmarkId = u32;
 /// A point in image pixel coordinates: `u` to the right, `v` downwards, origin
 /// at the top-left corner of the top-left pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(from = "[f64; 2]", into = "[f64; 2]")]
+#[cfg_attr(feature = "schema", schemars(with = "[f64; 2]"))]
 pub struct PixelPoint {
     /// Column coordinate, pixels, to the right.
     pub u: f64,
@@ -55,7 +57,9 @@ impl From<PixelPoint> for [f64; 2] {
 
 /// Image size in pixels, `[width, height]` in JSON.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(from = "[u32; 2]", into = "[u32; 2]")]
+#[cfg_attr(feature = "schema", schemars(with = "[u32; 2]"))]
 pub struct ImageSize {
     /// Width in pixels.
     pub width: u32,
@@ -94,6 +98,7 @@ impl From<ImageSize> for [u32; 2] {
 
 /// One robot seen in one image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RobotObservation {
     /// The robot's id.
@@ -109,6 +114,7 @@ pub struct RobotObservation {
 
 /// One floor landmark seen in one image.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct LandmarkObservation {
     /// The landmark's id.
@@ -120,6 +126,7 @@ pub struct LandmarkObservation {
 /// Everything one image shows: the unit the camera publishes and the
 /// controller consumes, and the content of an observation or target file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ImageObservations {
     /// Size of the image the points were measured in.

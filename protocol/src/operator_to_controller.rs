@@ -9,6 +9,7 @@ use crate::observation::{ImageObservations, LandmarkId};
 
 /// Four floor landmarks at the corners of a rectangle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct LandmarkLayout {
     /// Ids at the corners, counter-clockwise seen from above.
     pub ids: [LandmarkId; 4],
@@ -20,6 +21,7 @@ pub struct LandmarkLayout {
 
 /// The desired formation, defined by an image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct TargetImage {
     /// The reference image's observations (robots with front points, landmarks).
     pub observations: ImageObservations,

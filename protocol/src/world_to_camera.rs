@@ -11,6 +11,7 @@ use crate::observation::{ImageSize, LandmarkId, RobotId};
 /// paper's convention (radians from the floor's `+y` axis, counter-clockwise
 /// seen from above; the robot moves along `(-sin, cos)`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct RobotPose {
     /// Robot id.
     pub id: RobotId,
@@ -25,6 +26,7 @@ pub struct RobotPose {
 /// A camera's pose in the world (`Z` up, floor at `Z = 0`). Camera axes:
 /// `x` right in the image, `y` down, `z` along the optical axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct CameraPose {
     /// Optical centre, world metres.
     pub position_m: [f64; 3],
@@ -34,6 +36,7 @@ pub struct CameraPose {
 
 /// A pinhole camera's intrinsics with optional radial distortion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Intrinsics {
     /// Focal length in pixels (focal length / pixel pitch).
     pub focal_px: f64,
@@ -48,6 +51,7 @@ pub struct Intrinsics {
 
 /// A robot's true state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct RobotState {
     /// Its pose.
     pub pose: RobotPose,
@@ -59,6 +63,7 @@ pub struct RobotState {
 
 /// The world's ground truth at one tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct WorldState {
     /// Tick number: one per camera frame.
     pub tick: u64,

@@ -71,6 +71,13 @@ pub struct UpOptions {
     /// Give up after this many wall seconds (default: scaled from the scenario).
     #[arg(long)]
     pub timeout_s: Option<f64>,
+    /// Record every message into `run.mcap` and draw the figures (the
+    /// default).
+    #[arg(long, overrides_with = "no_record")]
+    pub record: bool,
+    /// Do not record (no `run.mcap`, no `figures/`).
+    #[arg(long)]
+    pub no_record: bool,
 }
 
 struct Node {
@@ -104,6 +111,11 @@ fn shell_line(program: &Path, args: &[String]) -> String {
 
 /// Runs a scenario over processes. Ok(true) when it converged with no node failure.
 pub async fn up(opt: UpOptions) -> Result<bool> {
+    up_run(opt).await.map(|(ok, _)| ok)
+}
+
+/// [`up`], also returning the run directory.
+pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let text = std::fs::read_to_string(&opt.scenario)
         .with_context(|| format!("cannot read {}", opt.scenario.display()))?;
     let scn =
@@ -296,6 +308,41 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     }
     let mut lines = String::new();
     let mut nodes: Vec<Node> = Vec::new();
+    let recording = run_dir.join("run.mcap");
+    let mut recorder: Option<Child> = None;
+    if !opt.no_record {
+        let exe = std::env::current_exe().context("the rendezvous binary")?;
+        let mut a = vec![
+            "record".to_string(),
+            "--out".into(),
+            recording.display().to_string(),
+        ];
+        a.extend(common.clone());
+        lines.push_str(&shell_line(&exe, &a));
+        lines.push('\n');
+        let log = std::fs::File::create(logs.join("recorder.log"))?;
+        let watch = observer
+            .liveliness()
+            .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        recorder = Some(
+            Command::new(&exe)
+                .args(&a)
+                .stdin(Stdio::piped())
+                .stdout(log.try_clone()?)
+                .stderr(log)
+                .kill_on_drop(true)
+                .spawn()
+                .context("cannot start the recorder")?,
+        );
+        // The nodes start once the recorder listens, so it sees everything.
+        match tokio::time::timeout(Duration::from_secs(30), watch.recv_async()).await {
+            Ok(Ok(_)) => {}
+            _ => bail!("the recorder did not come up (see logs/recorder.log)"),
+        }
+    }
     for (name, role, program, args) in &plan {
         let path = bins.join(program);
         if !path.exists() {
@@ -420,6 +467,22 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
             reports.insert(format!("{}-{}", r.role, r.id), r);
         }
     }
+    // The recorder last, once every node's final messages are out.
+    if let Some(mut r) = recorder.take() {
+        if let Some(pid) = r.id() {
+            let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
+        }
+        match tokio::time::timeout(Duration::from_secs(20), r.wait()).await {
+            Ok(Ok(s)) if s.success() => {}
+            Ok(Ok(s)) => failures.push(format!(
+                "the recorder exited with {s} (see logs/recorder.log)"
+            )),
+            _ => {
+                let _ = r.kill().await;
+                failures.push("the recorder did not finish within 20 s".into());
+            }
+        }
+    }
     drop((status_sub, world_sub, node_sub, alive_sub));
     let _ = observer.close().await;
     if let Some(r) = router {
@@ -480,6 +543,27 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         m.insert("failures".into(), json!(failures));
         m.insert("interrupted".into(), json!(interrupted));
     }
+    if !opt.no_record && recording.exists() {
+        let figures = run_dir.join("figures");
+        let drawn = std::fs::read(&recording)
+            .map_err(anyhow::Error::from)
+            .and_then(|b| crate::recording::read(&b))
+            .and_then(|rec| {
+                let target = scn.target_poses();
+                let series = crate::plot::Series::from_recording(&rec, Some(&target));
+                crate::plot::plot_series(&series, &figures)
+            });
+        if let Value::Object(m) = &mut summary {
+            match drawn {
+                Ok(files) => {
+                    m.insert("figures".into(), json!(files.len()));
+                }
+                Err(e) => {
+                    m.insert("figure_error".into(), json!(format!("{e:#}")));
+                }
+            }
+        }
+    }
     std::fs::write(
         run_dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
@@ -489,7 +573,10 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
         .get("converged")
         .and_then(Value::as_bool)
         .unwrap_or(false);
-    Ok(failures.is_empty() && !interrupted && (converged || !has("world")))
+    Ok((
+        failures.is_empty() && !interrupted && (converged || !has("world")),
+        run_dir,
+    ))
 }
 
 /// SIGTERM every node, wait up to 5 s, then SIGKILL what is left.

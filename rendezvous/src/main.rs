@@ -3,6 +3,10 @@
 //! `router` runs a router for a lab LAN.
 
 mod launcher;
+mod plot;
+mod record;
+mod recording;
+mod sweep;
 #[cfg(feature = "opencv")]
 mod vision;
 
@@ -56,6 +60,23 @@ enum Command {
         /// Scenario file with `camera.mode = "rendered"`.
         scenario: PathBuf,
     },
+    /// Records everything published under a namespace into an MCAP file.
+    Record(record::RecordOptions),
+    /// Republishes a recording's messages (all, or `--only` some roles).
+    Replay(record::ReplayOptions),
+    /// Draws the paper's figure panels (PNG, SVG, CSV) from a recording.
+    Plot {
+        /// The recording (run.mcap).
+        recording: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "figures")]
+        out: PathBuf,
+        /// The scenario, for the ground-truth formation error.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// The noise sweep over processes: final distance error against sigma.
+    Sweep(sweep::SweepOptions),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable).
@@ -79,11 +100,47 @@ enum TargetCommand {
     Capture,
 }
 
+/// `rendezvous plot`.
+fn plot_command(
+    recording: &std::path::Path,
+    out: &std::path::Path,
+    scenario: Option<&std::path::Path>,
+) -> Result<()> {
+    use anyhow::Context;
+    let bytes =
+        std::fs::read(recording).with_context(|| format!("read {}", recording.display()))?;
+    let rec = recording::read(&bytes).with_context(|| recording.display().to_string())?;
+    if let Some(t) = &rec.truncated {
+        eprintln!("warning: the recording is cut off ({t}); plotting what it holds");
+    }
+    let target = match scenario {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
+            Some(sim_world::Scenario::parse(&text)?.target_poses())
+        }
+        None => None,
+    };
+    let series = plot::Series::from_recording(&rec, target.as_deref());
+    for f in plot::plot_series(&series, out)? {
+        println!("{}", f.display());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
     let result: Result<bool> = match cli.command {
         Command::Up(options) => protocol::transport::block_on(launcher::up(options)),
+        Command::Record(o) => record::record(o).map(|_| true),
+        Command::Replay(o) => record::replay(o).map(|_| true),
+        Command::Plot {
+            recording,
+            out,
+            scenario,
+        } => plot_command(&recording, &out, scenario.as_deref()).map(|_| true),
+        Command::Sweep(o) => sweep::sweep(o),
         #[cfg(feature = "opencv")]
         Command::Target(TargetCommand::Capture(o)) => vision::target_capture(&o).map(|_| true),
         #[cfg(not(feature = "opencv"))]

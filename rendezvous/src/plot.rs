@@ -1,0 +1,779 @@
+//! The paper's figure panels from a recording, as PNG and SVG (plotters),
+//! each with the CSV of exactly what it draws:
+//!
+//! - (a) `a-top-view`: the robots' paths on the floor (world ground truth),
+//!   the initial formation dashed and the final one solid, the camera's path;
+//! - (b) `b-image-traces`: the robots' image points over the run;
+//! - (c) `c-homography`: the entries h11, h12, h13, h23 of the robots'
+//!   homography (thin) and of the target homography (thick);
+//! - (d) `d-velocities`: each robot's commanded linear and angular speed;
+//! - (e) `e-formation-error`: the formation error over time (log scale; the
+//!   controller's image estimate, and the ground truth when the world is
+//!   recorded), the switch to step 2 marked;
+//! - (f) `f-noise-sweep`: final distance error against pixel noise (from a
+//!   sweep table, [`plot_sweep`]).
+//!
+//! Times are seconds from the first frame. A robot has the same colour in
+//! every panel (by its rank among the ids).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use protocol::{ControllerStatus, ImagePoints, RobotId, WorldState};
+
+use crate::recording::Recording;
+
+/// Robots' colours, by rank.
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+const SIZE: (u32, u32) = (900, 700);
+
+fn colour(rank: usize) -> RGBColor {
+    PALETTE[rank % PALETTE.len()]
+}
+
+fn font() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| {
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        )
+        .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        bail!("the embedded font did not load")
+    }
+}
+
+/// What the panels draw, taken from a recording.
+#[derive(Debug, Clone, Default)]
+pub struct Series {
+    /// Robot ids, sorted (colour rank).
+    pub robots: Vec<RobotId>,
+    /// World states (ground truth), in order.
+    pub world: Vec<WorldState>,
+    /// Image points of the first camera.
+    pub points: Vec<ImagePoints>,
+    /// Controller statuses.
+    pub status: Vec<ControllerStatus>,
+    /// Image size of the camera, pixels.
+    pub image_size: (u32, u32),
+    /// Ground-truth formation error per world state (percent), when the
+    /// target poses are known.
+    pub true_error: Vec<(f64, f64)>,
+}
+
+impl Series {
+    /// Extracts the series from a recording; `target` (the target poses)
+    /// adds the ground-truth formation error.
+    pub fn from_recording(rec: &Recording, target: Option<&[protocol::RobotPose]>) -> Self {
+        let world: Vec<WorldState> = rec
+            .decoded::<WorldState>("world/state")
+            .into_iter()
+            .map(|x| x.2)
+            .collect();
+        let points: Vec<ImagePoints> = rec
+            .decoded::<ImagePoints>("camera/")
+            .into_iter()
+            .map(|x| x.2)
+            .collect();
+        let status: Vec<ControllerStatus> = rec
+            .decoded::<ControllerStatus>("controller/status")
+            .into_iter()
+            .map(|x| x.2)
+            .collect();
+        let mut robots: Vec<RobotId> = world
+            .first()
+            .map(|w| w.robots.iter().map(|r| r.pose.id).collect())
+            .unwrap_or_default();
+        if robots.is_empty() {
+            robots = points
+                .iter()
+                .flat_map(|p| p.observations.robots.iter().map(|r| r.id))
+                .collect();
+        }
+        robots.sort_unstable();
+        robots.dedup();
+        let image_size = points
+            .first()
+            .map(|p| {
+                (
+                    p.observations.image_size.width,
+                    p.observations.image_size.height,
+                )
+            })
+            .or_else(|| {
+                world.first().map(|w| {
+                    (
+                        w.intrinsics.image_size.width,
+                        w.intrinsics.image_size.height,
+                    )
+                })
+            })
+            .unwrap_or((1280, 960));
+        let t0 = world.first().map(|w| w.time_s).unwrap_or(0.0);
+        let true_error = match target {
+            Some(t) => world
+                .iter()
+                .map(|w| {
+                    let poses: Vec<_> = w.robots.iter().map(|r| r.pose).collect();
+                    (
+                        w.time_s - t0,
+                        sim_world::metrics::rigid_error_percent(&poses, t),
+                    )
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        Self {
+            robots,
+            world,
+            points,
+            status,
+            image_size,
+            true_error,
+        }
+    }
+
+    fn rank(&self, id: RobotId) -> usize {
+        self.robots.iter().position(|r| *r == id).unwrap_or(0)
+    }
+
+    fn t0(&self) -> f64 {
+        self.points
+            .first()
+            .map(|p| p.capture_time_s)
+            .or_else(|| self.status.first().map(|s| s.capture_time_s))
+            .unwrap_or(0.0)
+    }
+}
+
+type Drawn = std::result::Result<(), String>;
+
+macro_rules! t {
+    ($e:expr) => {
+        $e.map_err(|e| format!("{e:?}"))?
+    };
+}
+
+fn span(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let d = (hi - lo).max(1e-9) * pad;
+    (lo - d, hi + d)
+}
+
+fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let xs = s.world.iter().flat_map(|w| {
+        w.robots
+            .iter()
+            .map(|r| r.pose.x_m)
+            .chain([w.camera.position_m[0]])
+    });
+    let ys = s.world.iter().flat_map(|w| {
+        w.robots
+            .iter()
+            .map(|r| r.pose.y_m)
+            .chain([w.camera.position_m[1]])
+    });
+    let landmark_x = s
+        .world
+        .first()
+        .into_iter()
+        .flat_map(|w| w.landmarks.iter().map(|l| l.1[0]));
+    let landmark_y = s
+        .world
+        .first()
+        .into_iter()
+        .flat_map(|w| w.landmarks.iter().map(|l| l.1[1]));
+    let (x0, x1) = span(xs.chain(landmark_x), 0.05);
+    let (y0, y1) = span(ys.chain(landmark_y), 0.05);
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption(
+            "(a) Top view: robots' paths and the camera's path",
+            ("sans-serif", 22)
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, y0..y1));
+    t!(chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw());
+    let (Some(first), Some(last)) = (s.world.first(), s.world.last()) else {
+        return Ok(());
+    };
+    // The camera's path, grey.
+    t!(chart
+        .draw_series(LineSeries::new(
+            s.world
+                .iter()
+                .map(|w| (w.camera.position_m[0], w.camera.position_m[1])),
+            RGBColor(150, 150, 150).stroke_width(1),
+        ))
+        .map(|a| a.label("camera").legend(|(x, y)| PathElement::new(
+            vec![(x, y), (x + 20, y)],
+            RGBColor(150, 150, 150)
+        ))));
+    // Landmarks.
+    t!(
+        chart.draw_series(first.landmarks.iter().map(|(_, p)| Rectangle::new(
+            [(p[0] - 0.015, p[1] - 0.015), (p[0] + 0.015, p[1] + 0.015)],
+            BLACK.filled()
+        )))
+    );
+    for &id in &s.robots {
+        let c = colour(s.rank(id));
+        let path: Vec<(f64, f64)> = s
+            .world
+            .iter()
+            .filter_map(|w| w.robots.iter().find(|r| r.pose.id == id))
+            .map(|r| (r.pose.x_m, r.pose.y_m))
+            .collect();
+        t!(chart
+            .draw_series(LineSeries::new(path.clone(), c.stroke_width(2)))
+            .map(|a| a
+                .label(format!("robot {id}"))
+                .legend(move |(x, y)| PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    c.stroke_width(2)
+                ))));
+        if let Some(p) = path.first() {
+            t!(chart.draw_series([Circle::new(*p, 4, c.filled())]));
+        }
+        if let Some(p) = path.last() {
+            t!(chart.draw_series([TriangleMarker::new(*p, 6, c.filled())]));
+        }
+    }
+    // Formations: initial dashed, final solid (closed polygons in id order).
+    let polygon = |w: &WorldState| -> Vec<(f64, f64)> {
+        let mut p: Vec<(f64, f64)> = s
+            .robots
+            .iter()
+            .filter_map(|id| w.robots.iter().find(|r| r.pose.id == *id))
+            .map(|r| (r.pose.x_m, r.pose.y_m))
+            .collect();
+        if let Some(f) = p.first().copied() {
+            p.push(f);
+        }
+        p
+    };
+    t!(chart.draw_series(DashedLineSeries::new(
+        polygon(first),
+        8,
+        6,
+        BLACK.stroke_width(1)
+    )));
+    t!(chart.draw_series(LineSeries::new(polygon(last), BLACK.stroke_width(2))));
+    t!(chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw());
+    t!(root.present());
+    Ok(())
+}
+
+fn image_traces<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let (w, h) = (f64::from(s.image_size.0), f64::from(s.image_size.1));
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption("(b) Robots in the image", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..w, h..0.0));
+    t!(chart
+        .configure_mesh()
+        .x_desc("u (px)")
+        .y_desc("v (px)")
+        .draw());
+    for &id in &s.robots {
+        let c = colour(s.rank(id));
+        let trace: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter_map(|p| p.observations.robot(id))
+            .map(|r| (r.pixel.u, r.pixel.v))
+            .collect();
+        t!(chart
+            .draw_series(trace.iter().map(|p| Circle::new(*p, 1, c.filled())))
+            .map(|a| a
+                .label(format!("robot {id}"))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()))));
+        if let Some(p) = trace.first() {
+            t!(chart.draw_series([Circle::new(*p, 5, c.stroke_width(2))]));
+        }
+    }
+    t!(chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw());
+    t!(root.present());
+    Ok(())
+}
+
+fn homography<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let (title, rest) = root.split_vertically(36);
+    t!(title.titled(
+        "(c) Homography entries: current (thin), desired (thick)",
+        ("sans-serif", 22)
+    ));
+    let t0 = s.t0();
+    let names = ["h11", "h12", "h13", "h23"];
+    let colours = [PALETTE[0], PALETTE[1], PALETTE[2], PALETTE[3]];
+    for (k, area) in rest.split_evenly((2, 2)).iter().enumerate() {
+        let cur: Vec<(f64, f64)> = s
+            .status
+            .iter()
+            .filter_map(|st| st.homography.map(|h| (st.capture_time_s - t0, h[k])))
+            .collect();
+        let des: Vec<(f64, f64)> = s
+            .status
+            .iter()
+            .filter_map(|st| st.target_homography.map(|h| (st.capture_time_s - t0, h[k])))
+            .collect();
+        let (x0, x1) = span(cur.iter().chain(&des).map(|p| p.0), 0.0);
+        let (y0, y1) = span(cur.iter().chain(&des).map(|p| p.1), 0.1);
+        let mut chart = t!(ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(65)
+            .build_cartesian_2d(x0..x1, y0..y1));
+        t!(chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(names[k])
+            .draw());
+        t!(chart.draw_series(LineSeries::new(des, colours[k].stroke_width(4))));
+        t!(chart.draw_series(LineSeries::new(cur, BLACK.stroke_width(1))));
+    }
+    t!(root.present());
+    Ok(())
+}
+
+fn velocities<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let (title, rest) = root.split_vertically(36);
+    t!(title.titled("(d) Commanded velocities", ("sans-serif", 22)));
+    let (top, bottom) = rest.split_vertically(rest.dim_in_pixel().1 / 2);
+    let t0 = s.t0();
+    for (area, linear) in [(top, true), (bottom, false)] {
+        let series = |id: RobotId| -> Vec<(f64, f64)> {
+            s.status
+                .iter()
+                .filter_map(|st| {
+                    st.robots.iter().find(|r| r.id == id).map(|r| {
+                        (
+                            st.capture_time_s - t0,
+                            if linear {
+                                r.linear_mps * 100.0
+                            } else {
+                                r.angular_radps
+                            },
+                        )
+                    })
+                })
+                .collect()
+        };
+        let all: Vec<(f64, f64)> = s.robots.iter().flat_map(|id| series(*id)).collect();
+        let (x0, x1) = span(all.iter().map(|p| p.0), 0.0);
+        let (y0, y1) = span(all.iter().map(|p| p.1), 0.1);
+        let mut chart = t!(ChartBuilder::on(&area)
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(65)
+            .build_cartesian_2d(x0..x1, y0..y1));
+        t!(chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc(if linear { "v (cm/s)" } else { "omega (rad/s)" })
+            .draw());
+        for &id in &s.robots {
+            let c = colour(s.rank(id));
+            t!(chart
+                .draw_series(LineSeries::new(series(id), c.stroke_width(1)))
+                .map(|a| a
+                    .label(format!("robot {id}"))
+                    .legend(move |(x, y)| PathElement::new(
+                        vec![(x, y), (x + 20, y)],
+                        c.stroke_width(2)
+                    ))));
+        }
+        if linear {
+            t!(chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw());
+        }
+    }
+    t!(root.present());
+    Ok(())
+}
+
+fn formation_error<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let t0 = s.t0();
+    let est: Vec<(f64, f64)> = s
+        .status
+        .iter()
+        .filter_map(|st| {
+            st.formation_error_percent
+                .map(|e| (st.capture_time_s - t0, e.max(1e-3)))
+        })
+        .collect();
+    let truth: Vec<(f64, f64)> = s
+        .true_error
+        .iter()
+        .map(|(t, e)| (*t, e.max(1e-3)))
+        .collect();
+    let (x0, x1) = span(est.iter().chain(&truth).map(|p| p.0), 0.0);
+    let (lo, hi) = span(est.iter().chain(&truth).map(|p| p.1), 0.0);
+    let (y0, y1) = ((lo * 0.5).max(1e-3), hi * 2.0);
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption("(e) Formation error", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x0..x1, (y0..y1).log_scale()));
+    t!(chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("formation error (% of RMS radius)")
+        .draw());
+    t!(chart
+        .draw_series(LineSeries::new(est, PALETTE[0].stroke_width(2)))
+        .map(|a| a
+            .label("controller (image)")
+            .legend(|(x, y)| PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                PALETTE[0].stroke_width(2)
+            ))));
+    if !truth.is_empty() {
+        t!(chart
+            .draw_series(LineSeries::new(truth, PALETTE[3].stroke_width(1)))
+            .map(|a| a
+                .label("ground truth")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[3]))));
+    }
+    if let Some(sw) = s.status.iter().find(|st| st.step == 2) {
+        let t = sw.capture_time_s - t0;
+        t!(chart
+            .draw_series(DashedLineSeries::new(
+                [(t, y0), (t, y1)],
+                6,
+                4,
+                BLACK.stroke_width(1)
+            ))
+            .map(|a| a
+                .label(format!("step 2 from {t:.1} s"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK))));
+    }
+    t!(chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw());
+    t!(root.present());
+    Ok(())
+}
+
+/// The CSV of each panel.
+fn csv_a(s: &Series) -> String {
+    let mut out = String::from("t_s,robot,x_m,y_m,heading_rad,camera_x_m,camera_y_m,camera_z_m\n");
+    let t0 = s.world.first().map(|w| w.time_s).unwrap_or(0.0);
+    for w in &s.world {
+        for r in &w.robots {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{}",
+                w.time_s - t0,
+                r.pose.id,
+                r.pose.x_m,
+                r.pose.y_m,
+                r.pose.heading_rad,
+                w.camera.position_m[0],
+                w.camera.position_m[1],
+                w.camera.position_m[2]
+            );
+        }
+    }
+    out
+}
+
+fn csv_b(s: &Series) -> String {
+    let mut out = String::from("t_s,frame,robot,u_px,v_px\n");
+    let t0 = s.t0();
+    for p in &s.points {
+        for r in &p.observations.robots {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{}",
+                p.capture_time_s - t0,
+                p.frame,
+                r.id,
+                r.pixel.u,
+                r.pixel.v
+            );
+        }
+    }
+    out
+}
+
+fn csv_c(s: &Series) -> String {
+    let mut out = String::from("t_s,frame,h11,h12,h13,h23,hd11,hd12,hd13,hd23\n");
+    let t0 = s.t0();
+    let f = |o: Option<[f64; 4]>, k: usize| o.map(|h| h[k].to_string()).unwrap_or_default();
+    for st in &s.status {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
+            st.capture_time_s - t0,
+            st.frame,
+            f(st.homography, 0),
+            f(st.homography, 1),
+            f(st.homography, 2),
+            f(st.homography, 3),
+            f(st.target_homography, 0),
+            f(st.target_homography, 1),
+            f(st.target_homography, 2),
+            f(st.target_homography, 3)
+        );
+    }
+    out
+}
+
+fn csv_d(s: &Series) -> String {
+    let mut out = String::from("t_s,frame,robot,linear_mps,angular_radps\n");
+    let t0 = s.t0();
+    for st in &s.status {
+        for r in &st.robots {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{}",
+                st.capture_time_s - t0,
+                st.frame,
+                r.id,
+                r.linear_mps,
+                r.angular_radps
+            );
+        }
+    }
+    out
+}
+
+fn csv_e(s: &Series) -> String {
+    let mut out = String::from("t_s,frame,step,formation_error_percent\n");
+    let t0 = s.t0();
+    for st in &s.status {
+        let e = st
+            .formation_error_percent
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        let _ = writeln!(
+            out,
+            "{},{},{},{}",
+            st.capture_time_s - t0,
+            st.frame,
+            st.step,
+            e
+        );
+    }
+    if !s.true_error.is_empty() {
+        out.push_str("\n# ground truth\nt_s,true_formation_error_percent\n");
+        for (t, e) in &s.true_error {
+            let _ = writeln!(out, "{t},{e}");
+        }
+    }
+    out
+}
+
+fn write_panel(
+    dir: &Path,
+    name: &str,
+    csv: String,
+    png: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Drawn,
+    svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Drawn,
+) -> Result<Vec<PathBuf>> {
+    let png_path = dir.join(format!("{name}.png"));
+    let svg_path = dir.join(format!("{name}.svg"));
+    let csv_path = dir.join(format!("{name}.csv"));
+    {
+        let root = BitMapBackend::new(&png_path, SIZE).into_drawing_area();
+        png(&root).map_err(|e| anyhow!("{name}.png: {e}"))?;
+    }
+    {
+        let root = SVGBackend::new(&svg_path, SIZE).into_drawing_area();
+        svg(&root).map_err(|e| anyhow!("{name}.svg: {e}"))?;
+    }
+    std::fs::write(&csv_path, csv).with_context(|| format!("write {}", csv_path.display()))?;
+    Ok(vec![png_path, svg_path, csv_path])
+}
+
+/// Writes panels (a)-(e) of a recording into `dir`; returns the files.
+pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
+    font()?;
+    std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+    let mut files = Vec::new();
+    if !s.world.is_empty() {
+        files.extend(write_panel(
+            dir,
+            "a-top-view",
+            csv_a(s),
+            |r| top_view(r, s),
+            |r| top_view(r, s),
+        )?);
+    }
+    if !s.points.is_empty() {
+        files.extend(write_panel(
+            dir,
+            "b-image-traces",
+            csv_b(s),
+            |r| image_traces(r, s),
+            |r| image_traces(r, s),
+        )?);
+    }
+    if !s.status.is_empty() {
+        files.extend(write_panel(
+            dir,
+            "c-homography",
+            csv_c(s),
+            |r| homography(r, s),
+            |r| homography(r, s),
+        )?);
+        files.extend(write_panel(
+            dir,
+            "d-velocities",
+            csv_d(s),
+            |r| velocities(r, s),
+            |r| velocities(r, s),
+        )?);
+        files.extend(write_panel(
+            dir,
+            "e-formation-error",
+            csv_e(s),
+            |r| formation_error(r, s),
+            |r| formation_error(r, s),
+        )?);
+    }
+    if files.is_empty() {
+        bail!("the recording holds no world state, image points or controller status to plot");
+    }
+    Ok(files)
+}
+
+/// One row of a noise sweep: sigma (px) and the final distance errors (%)
+/// of its seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepRow {
+    /// Pixel noise.
+    pub sigma_px: f64,
+    /// Final distance error of each seed, percent.
+    pub distance_error_percent: Vec<f64>,
+}
+
+fn sweep_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[SweepRow]) -> Drawn {
+    t!(root.fill(&WHITE));
+    let (x0, x1) = span(rows.iter().map(|r| r.sigma_px), 0.05);
+    let (_, y1) = span(
+        rows.iter()
+            .flat_map(|r| r.distance_error_percent.iter().copied()),
+        0.1,
+    );
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption(
+            "(f) Final distance error against image noise",
+            ("sans-serif", 22)
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x0..x1, 0.0..y1.max(1e-6)));
+    t!(chart
+        .configure_mesh()
+        .x_desc("noise sigma (px)")
+        .y_desc("final distance error (%)")
+        .draw());
+    let mean = |r: &SweepRow| {
+        r.distance_error_percent.iter().sum::<f64>() / r.distance_error_percent.len().max(1) as f64
+    };
+    t!(chart.draw_series(rows.iter().flat_map(|r| {
+        r.distance_error_percent
+            .iter()
+            .map(move |e| Circle::new((r.sigma_px, *e), 3, PALETTE[0].mix(0.5).filled()))
+    })));
+    t!(chart
+        .draw_series(LineSeries::new(
+            rows.iter().map(|r| (r.sigma_px, mean(r))),
+            PALETTE[3].stroke_width(2)
+        ))
+        .map(
+            |a| a.label("mean over seeds").legend(|(x, y)| PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                PALETTE[3].stroke_width(2)
+            ))
+        ));
+    t!(chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw());
+    t!(root.present());
+    Ok(())
+}
+
+/// Writes panel (f) and its CSV.
+pub fn plot_sweep(rows: &[SweepRow], dir: &Path) -> Result<Vec<PathBuf>> {
+    font()?;
+    std::fs::create_dir_all(dir)?;
+    let mut csv = String::from("sigma_px,seed_index,final_distance_error_percent\n");
+    for r in rows {
+        for (k, e) in r.distance_error_percent.iter().enumerate() {
+            let _ = writeln!(csv, "{},{k},{e}", r.sigma_px);
+        }
+    }
+    write_panel(
+        dir,
+        "f-noise-sweep",
+        csv,
+        |r| sweep_panel(r, rows),
+        |r| sweep_panel(r, rows),
+    )
+}

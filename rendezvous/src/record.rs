@@ -1,0 +1,208 @@
+//! `rendezvous record` and `rendezvous replay`: the Zenoh side of
+//! recordings (the file side is [`crate::recording`]).
+//!
+//! The recorder subscribes to everything under the namespace, writes each
+//! sample as it arrives, flushes a chunk every second, declares
+//! `alive/operator/recorder` once subscribed (the launcher starts the nodes
+//! after it), and finishes the file on SIGINT, SIGTERM, `--duration-s` or a
+//! closed standard input. Replay republishes the raw wire bytes of the
+//! chosen keys with their recorded spacing (or as fast as possible).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{anyhow, Context, Result};
+use protocol::transport::{shutdown_requested, ConnectArgs, Delivery};
+use protocol::{Keys, Role};
+use zenoh::handlers::FifoChannel;
+
+use crate::recording::{read, McapRecorder};
+
+/// `rendezvous record`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecordOptions {
+    /// The MCAP file to write.
+    #[arg(long, default_value = "run.mcap")]
+    pub out: PathBuf,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Exit when standard input closes (the launcher died).
+    #[arg(long)]
+    pub exit_with_parent: bool,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// `rendezvous replay`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayOptions {
+    /// The recording.
+    pub recording: PathBuf,
+    /// Only these roles' topics: camera, world, controller, robot, node, target.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Option<Vec<String>>,
+    /// As fast as possible instead of with the recorded timing.
+    #[arg(long)]
+    pub fast: bool,
+    /// Playback speed: recorded seconds per wall second (0.5: half speed).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Wait this long for subscribers before the first message, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait_readers_s: f64,
+    /// Exit when standard input closes (the launcher died).
+    #[arg(long)]
+    pub exit_with_parent: bool,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Runs the recorder until it is told to stop; prints what it wrote.
+pub fn record(o: RecordOptions) -> Result<()> {
+    let out = o.out.clone();
+    let exit_with_parent = o.exit_with_parent;
+    let duration = o.duration_s;
+    protocol::transport::run_node(&o.connect, |session, keys| async move {
+        let mut recorder = McapRecorder::create(&out)?;
+        let prefix = format!("{}/", keys.namespace());
+        let sub = session
+            .declare_subscriber(keys.everything())
+            .with(FifoChannel::new(65536))
+            .await
+            .map_err(|e| anyhow!("subscribe: {e}"))?;
+        let _token = session
+            .liveliness()
+            .declare_token(keys.alive(Role::Operator, "recorder"))
+            .await
+            .map_err(|e| anyhow!("liveliness: {e}"))?;
+        let stop = shutdown_requested(exit_with_parent);
+        tokio::pin!(stop);
+        let limit = async {
+            match duration {
+                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::pin!(limit);
+        let mut flush = tokio::time::interval(Duration::from_secs(1));
+        tracing::info!(file = %out.display(), "recording");
+        loop {
+            tokio::select! {
+                _ = &mut stop => break,
+                _ = &mut limit => break,
+                _ = flush.tick() => recorder.flush()?,
+                s = sub.recv_async() => {
+                    let Ok(s) = s else { break };
+                    let key = s.key_expr().as_str();
+                    let topic = key.strip_prefix(&prefix).unwrap_or(key);
+                    recorder.record(topic, &s.payload().to_bytes(), now_ns())?;
+                }
+            }
+        }
+        // Whatever arrived meanwhile.
+        while let Ok(Some(s)) = sub.try_recv() {
+            let key = s.key_expr().as_str();
+            let topic = key.strip_prefix(&prefix).unwrap_or(key);
+            recorder.record(topic, &s.payload().to_bytes(), now_ns())?;
+        }
+        let counts = recorder.finish()?;
+        eprintln!(
+            "{}: {} messages, {} undecodable",
+            out.display(),
+            counts.messages,
+            counts.invalid
+        );
+        Ok(())
+    })
+}
+
+/// The roles `--only` knows, as the first chunk of a relative key.
+pub const REPLAY_ROLES: [&str; 6] = ["camera", "world", "controller", "robot", "node", "target"];
+
+/// Republishes a recording; returns the number of messages sent.
+pub fn replay(o: ReplayOptions) -> Result<u64> {
+    let bytes =
+        std::fs::read(&o.recording).with_context(|| format!("read {}", o.recording.display()))?;
+    let rec = read(&bytes).with_context(|| format!("{}", o.recording.display()))?;
+    if let Some(t) = &rec.truncated {
+        tracing::warn!("recording cut off ({t}); replaying what it holds");
+    }
+    if let Some(only) = &o.only {
+        for r in only {
+            anyhow::ensure!(
+                REPLAY_ROLES.contains(&r.as_str()),
+                "--only: unknown role `{r}` ({})",
+                REPLAY_ROLES.join(", ")
+            );
+        }
+    }
+    let wanted = |key: &str| match &o.only {
+        None => true,
+        Some(only) => only
+            .iter()
+            .any(|r| key.split('/').next() == Some(r.as_str())),
+    };
+    let messages: Vec<(String, u64, Vec<u8>)> = rec
+        .raw("")
+        .filter(|(k, _)| wanted(k))
+        .map(|(k, m)| (k.to_string(), m.log_time_ns, m.data.clone()))
+        .collect();
+    anyhow::ensure!(!messages.is_empty(), "nothing to replay (check --only)");
+    let fast = o.fast;
+    anyhow::ensure!(
+        o.speed > 0.0 && o.speed.is_finite(),
+        "--speed must be positive"
+    );
+    let speed = o.speed;
+    let wait = Duration::from_secs_f64(o.wait_readers_s.max(0.0));
+    let exit_with_parent = o.exit_with_parent;
+    protocol::transport::run_node(&o.connect, |session, keys: Keys| async move {
+        let mut publishers = std::collections::HashMap::new();
+        for (k, _, _) in &messages {
+            if !publishers.contains_key(k) {
+                let p = protocol::transport::data_publisher(
+                    &session,
+                    format!("{}/{k}", keys.namespace()),
+                    Delivery::Every,
+                )
+                .await?;
+                publishers.insert(k.clone(), p);
+            }
+        }
+        let deadline = tokio::time::Instant::now() + wait;
+        for p in publishers.values() {
+            let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+            protocol::transport::wait_matched(p, left).await;
+        }
+        let start = tokio::time::Instant::now();
+        let t0 = messages[0].1;
+        let mut sent = 0u64;
+        let stop = shutdown_requested(exit_with_parent);
+        tokio::pin!(stop);
+        for (k, t, data) in &messages {
+            if !fast {
+                let due =
+                    start + Duration::from_secs_f64(t.saturating_sub(t0) as f64 * 1e-9 / speed);
+                tokio::select! {
+                    _ = &mut stop => break,
+                    _ = tokio::time::sleep_until(due) => {}
+                }
+            }
+            publishers[k]
+                .put(data.clone())
+                .await
+                .map_err(|e| anyhow!("put {k}: {e}"))?;
+            sent += 1;
+        }
+        eprintln!("replayed {sent} messages");
+        Ok(sent)
+    })
+}

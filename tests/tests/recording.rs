@@ -1,0 +1,583 @@
+//! Recordings, replay and figures, with real binaries: a recorded fig5 run
+//! read back with the `mcap` crate against the nodes' own counters and the
+//! JSON Schemas (checked by the `jsonschema` crate); a recorder killed with
+//! SIGKILL leaves a readable file; a replay into a fresh controller
+//! reproduces the recorded commands exactly; the figures' CSVs hold the
+//! recording's numbers; the noise sweep over processes.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::Signal;
+use protocol::transport::{decode_sample, ConnectArgs, Mode};
+use protocol::{
+    decode, ControllerStatus, ImagePoints, Keys, NodeStatus, VelocityCommand, WorldState,
+};
+use serde_json::Value;
+use tests::{binaries, client_args, one_system_at_a_time, scenario_path, temp_dir, unique, Guard};
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Every message of an MCAP file, with the `mcap` crate; the file may be
+/// cut off (reading stops at the first bad record).
+struct Msg {
+    topic: String,
+    encoding: String,
+    schema: Option<(String, Vec<u8>)>,
+    data: Vec<u8>,
+}
+
+fn read_mcap(bytes: &[u8]) -> (Vec<Msg>, bool) {
+    let mut out = Vec::new();
+    let stream = mcap::MessageStream::new_with_options(
+        bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .expect("MCAP magic");
+    for m in stream {
+        match m {
+            Ok(m) => out.push(Msg {
+                topic: m.channel.topic.clone(),
+                encoding: m.channel.message_encoding.clone(),
+                schema: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.clone(), s.data.to_vec())),
+                data: m.data.to_vec(),
+            }),
+            Err(_) => return (out, true),
+        }
+    }
+    (out, false)
+}
+
+/// `rendezvous up` on a scenario (lockstep, recording on); the run dir.
+fn up(scenario: &str, runs: &Path) -> PathBuf {
+    let log = runs.join("rendezvous.log");
+    let args = [
+        "up".into(),
+        s(&scenario_path(scenario)),
+        "--runs-dir".into(),
+        s(runs),
+        "--record".into(),
+    ];
+    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("starts");
+    let status = up.wait_for_exit(Duration::from_secs(300)).expect("ends");
+    assert!(
+        status.success(),
+        "{status}: {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    std::fs::read_dir(runs)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .expect("run dir")
+}
+
+fn count_csv_rows(path: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .skip(1)
+        .take_while(|l| !l.is_empty())
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
+
+#[test]
+fn a_recorded_run_has_every_message_its_nodes_counted() {
+    let _serial = one_system_at_a_time();
+    let runs = temp_dir("rec-runs");
+    let dir = up("fig5", &runs);
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let (messages, cut) = read_mcap(&bytes);
+    assert!(!cut, "a finished recording reads to its end");
+
+    // Counts per topic, JSON and raw channels alike.
+    let mut json: BTreeMap<&str, u64> = BTreeMap::new();
+    let mut raw: BTreeMap<&str, u64> = BTreeMap::new();
+    for m in &messages {
+        match m.encoding.as_str() {
+            "json" => *json.entry(m.topic.as_str()).or_default() += 1,
+            "rendezvous-postcard" => {
+                *raw.entry(m.topic.strip_prefix("raw/").unwrap())
+                    .or_default() += 1
+            }
+            other => panic!("unexpected encoding {other}"),
+        }
+    }
+    assert_eq!(json, raw, "every message on both channels");
+    let nodes = &summary["nodes"];
+    let sent = |node: &str| {
+        nodes[node]["sent"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{node}: {nodes}"))
+    };
+    let frames = summary["frames"].as_u64().unwrap();
+    assert_eq!(json["camera/cam0/points"], sent("camera-cam0"));
+    assert_eq!(json["camera/cam0/points"], frames);
+    assert_eq!(json["world/state"], frames);
+    let commands: u64 = (1..=4)
+        .map(|r| json[format!("robot/{r}/cmd_vel").as_str()])
+        .sum();
+    assert_eq!(commands, sent("controller-0"));
+    for r in 1..=4 {
+        assert_eq!(
+            json[format!("robot/{r}/actuation").as_str()],
+            sent(&format!("agent-{r}")),
+            "agent {r}"
+        );
+    }
+    assert!(json.keys().any(|k| k.starts_with("node/")), "{json:?}");
+    assert_eq!(json["controller/status"], frames);
+
+    // JSON messages validate against the schema stored with their channel,
+    // and equal their raw twins decoded.
+    let mut validators: BTreeMap<String, jsonschema::Validator> = BTreeMap::new();
+    let mut checked = 0;
+    let raw_by_topic: BTreeMap<&str, Vec<&Msg>> = messages
+        .iter()
+        .filter(|m| m.encoding != "json")
+        .fold(BTreeMap::new(), |mut acc, m| {
+            acc.entry(m.topic.strip_prefix("raw/").unwrap())
+                .or_default()
+                .push(m);
+            acc
+        });
+    let mut index: BTreeMap<&str, usize> = BTreeMap::new();
+    for m in messages.iter().filter(|m| m.encoding == "json") {
+        let (name, schema) = m.schema.as_ref().expect("JSON channels carry a schema");
+        let validator = validators.entry(name.clone()).or_insert_with(|| {
+            let schema: Value = serde_json::from_slice(schema).expect("schema JSON");
+            jsonschema::validator_for(&schema).unwrap_or_else(|e| panic!("{name}: {e}"))
+        });
+        let value: Value = serde_json::from_slice(&m.data).unwrap();
+        if let Err(e) = validator.validate(&value) {
+            panic!("{} ({name}) does not validate: {e}", m.topic);
+        }
+        let k = index.entry(m.topic.as_str()).or_default();
+        let twin = raw_by_topic[m.topic.as_str()][*k];
+        *k += 1;
+        let again = match name.as_str() {
+            "rendezvous.ImagePoints" => {
+                serde_json::to_value(decode::<ImagePoints>(&twin.data).unwrap())
+            }
+            "rendezvous.WorldState" => {
+                serde_json::to_value(decode::<WorldState>(&twin.data).unwrap())
+            }
+            "rendezvous.VelocityCommand" => {
+                serde_json::to_value(decode::<VelocityCommand>(&twin.data).unwrap())
+            }
+            "rendezvous.ControllerStatus" => {
+                serde_json::to_value(decode::<ControllerStatus>(&twin.data).unwrap())
+            }
+            "rendezvous.NodeStatus" => {
+                serde_json::to_value(decode::<NodeStatus>(&twin.data).unwrap())
+            }
+            "rendezvous.Actuation" => {
+                serde_json::to_value(decode::<protocol::Actuation>(&twin.data).unwrap())
+            }
+            other => panic!("unexpected schema {other}"),
+        }
+        .unwrap();
+        assert_eq!(again, value, "{}", m.topic);
+        checked += 1;
+    }
+    assert_eq!(checked, json.values().sum::<u64>());
+    assert!(validators.len() >= 6, "{:?}", validators.keys());
+
+    // A wrong message does not validate (the schemas constrain something).
+    let v = &validators["rendezvous.VelocityCommand"];
+    assert!(!v.is_valid(&serde_json::json!({"robot_id": "one"})));
+
+    // The figures and their CSVs, against the recording.
+    let figures = dir.join("figures");
+    for panel in [
+        "a-top-view",
+        "b-image-traces",
+        "c-homography",
+        "d-velocities",
+        "e-formation-error",
+    ] {
+        for ext in ["png", "svg", "csv"] {
+            let f = figures.join(format!("{panel}.{ext}"));
+            let len = std::fs::metadata(&f)
+                .unwrap_or_else(|e| panic!("{}: {e}", f.display()))
+                .len();
+            assert!(len > 1000, "{} is {len} bytes", f.display());
+        }
+    }
+    let png = std::fs::read(figures.join("a-top-view.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let decoded = |topic: &str| -> Vec<&Msg> { raw_by_topic[topic].clone() };
+    let points: Vec<ImagePoints> = decoded("camera/cam0/points")
+        .iter()
+        .map(|m| decode(&m.data).unwrap())
+        .collect();
+    let world: Vec<WorldState> = decoded("world/state")
+        .iter()
+        .map(|m| decode(&m.data).unwrap())
+        .collect();
+    let status: Vec<ControllerStatus> = decoded("controller/status")
+        .iter()
+        .map(|m| decode(&m.data).unwrap())
+        .collect();
+    let b = count_csv_rows(&figures.join("b-image-traces.csv"));
+    assert_eq!(
+        b.len(),
+        points
+            .iter()
+            .map(|p| p.observations.robots.len())
+            .sum::<usize>()
+    );
+    let first = &points[0].observations.robots[0];
+    assert_eq!(b[0][2].parse::<u32>().unwrap(), first.id);
+    assert_eq!(b[0][3].parse::<f64>().unwrap(), first.pixel.u);
+    let a = count_csv_rows(&figures.join("a-top-view.csv"));
+    assert_eq!(a.len(), world.len() * 4);
+    let last = world.last().unwrap();
+    let row = &a[a.len() - 1];
+    assert_eq!(row[2].parse::<f64>().unwrap(), last.robots[3].pose.x_m);
+    let c = count_csv_rows(&figures.join("c-homography.csv"));
+    assert_eq!(c.len(), status.len());
+    let mid = status.len() / 2;
+    assert_eq!(
+        c[mid][2].parse::<f64>().unwrap(),
+        status[mid].homography.unwrap()[0]
+    );
+    assert_eq!(
+        c[mid][9].parse::<f64>().unwrap(),
+        status[mid].target_homography.unwrap()[3]
+    );
+    let e = count_csv_rows(&figures.join("e-formation-error.csv"));
+    assert_eq!(e.len(), status.len());
+    assert_eq!(
+        e[mid][3].parse::<f64>().unwrap(),
+        status[mid].formation_error_percent.unwrap()
+    );
+    let d = count_csv_rows(&figures.join("d-velocities.csv"));
+    assert_eq!(
+        d.len(),
+        status.iter().map(|s| s.robots.len()).sum::<usize>()
+    );
+    // `rendezvous plot` on the same file writes the same CSV.
+    let again = temp_dir("replot");
+    let out = std::process::Command::new(binaries().join("rendezvous"))
+        .args(["plot", &s(&dir.join("run.mcap")), "--out", &s(&again)])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        std::fs::read(again.join("c-homography.csv")).unwrap(),
+        std::fs::read(figures.join("c-homography.csv")).unwrap()
+    );
+
+    // Replay the camera's points into a fresh controller: it answers every
+    // frame with exactly the recorded commands.
+    replay_into_fresh_controller(&dir, &raw_by_topic);
+}
+
+fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>) {
+    let dir = temp_dir("replay");
+    let socket = dir.join("router.sock");
+    let endpoint = format!("unixsock-stream/{}", socket.display());
+    let namespace = format!("test/{}", unique("replay"));
+    let _router = Guard::spawn(
+        "router",
+        "rendezvous",
+        &["router".into(), "--listen".into(), endpoint.clone()],
+        &dir.join("router.log"),
+    )
+    .unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !socket.exists() {
+        assert!(Instant::now() < until, "router socket never appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut args = vec![
+        "run".into(),
+        "--target".into(),
+        s(&run.join("target.json")),
+        "--settings".into(),
+        s(&run.join("controller.toml")),
+        "--clock".into(),
+        "lockstep".into(),
+    ];
+    args.extend(client_args(&endpoint, &namespace));
+    let _controller = Guard::spawn(
+        "controller",
+        "controller-node",
+        &args,
+        &dir.join("controller.log"),
+    )
+    .unwrap();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let got: BTreeMap<String, Vec<Vec<u8>>> = runtime.block_on(async {
+        let session = ConnectArgs {
+            mode: Some(Mode::Client),
+            connect: vec![endpoint.clone()],
+            namespace: namespace.clone(),
+            ..ConnectArgs::default()
+        }
+        .open()
+        .await
+        .unwrap();
+        let keys = Keys::new(&namespace).unwrap();
+        let sub = session
+            .declare_subscriber(format!("{}/robot/*/cmd_vel", keys.namespace()))
+            .with(zenoh::handlers::FifoChannel::new(100_000))
+            .await
+            .unwrap();
+        // The controller is up once its status publisher answers a frame;
+        // start the replay (slowed 4x so that no frame overtakes another).
+        let mut replay_args = vec![
+            "replay".to_string(),
+            s(&run.join("run.mcap")),
+            "--only".into(),
+            "camera".into(),
+            "--speed".into(),
+            "0.25".into(),
+        ];
+        replay_args.extend(client_args(&endpoint, &namespace));
+        let mut replay = Guard::spawn(
+            "replay",
+            "rendezvous",
+            &replay_args,
+            &dir.join("replay.log"),
+        )
+        .unwrap();
+        let status = replay
+            .wait_for_exit(Duration::from_secs(120))
+            .expect("replay ends");
+        assert!(
+            status.success(),
+            "{}",
+            std::fs::read_to_string(dir.join("replay.log")).unwrap_or_default()
+        );
+        let mut got: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+        let expected: usize = (1..=4)
+            .map(|r| recorded[format!("robot/{r}/cmd_vel").as_str()].len() - 1)
+            .sum();
+        let mut n = 0;
+        while n < expected {
+            let Ok(Ok(sample)) =
+                tokio::time::timeout(Duration::from_secs(5), sub.recv_async()).await
+            else {
+                break;
+            };
+            let key = sample
+                .key_expr()
+                .as_str()
+                .strip_prefix(&format!("{namespace}/"))
+                .unwrap()
+                .to_string();
+            let _: VelocityCommand = decode_sample(&sample).expect("a command");
+            got.entry(key)
+                .or_default()
+                .push(sample.payload().to_bytes().to_vec());
+            n += 1;
+        }
+        let _ = session.close().await;
+        got
+    });
+    for r in 1..=4 {
+        let key = format!("robot/{r}/cmd_vel");
+        // The recorded run ends with the controller's shutdown stop (frame
+        // u64::MAX, wall-clock stamp): one per robot, not an answer to a frame.
+        let (stops, answers): (Vec<&&Msg>, Vec<&&Msg>) = recorded[key.as_str()]
+            .iter()
+            .partition(|m| decode::<VelocityCommand>(&m.data).unwrap().frame == u64::MAX);
+        assert_eq!(stops.len(), 1, "{key}: one shutdown stop");
+        let stop: VelocityCommand = decode(&stops[0].data).unwrap();
+        assert_eq!((stop.linear_mps, stop.angular_radps), (0.0, 0.0));
+        let want: Vec<Vec<u8>> = answers.iter().map(|m| m.data.clone()).collect();
+        let have = got.get(&key).cloned().unwrap_or_default();
+        assert_eq!(
+            have.len(),
+            want.len(),
+            "{key}: {} commands, recorded {}",
+            have.len(),
+            want.len()
+        );
+        assert!(
+            have == want,
+            "{key}: the replayed controller's commands differ from the recording"
+        );
+    }
+}
+
+/// SIGKILL of a recorder mid-stream: the file reads up to its last
+/// complete chunk, every message in it intact.
+#[tokio::test(flavor = "multi_thread")]
+// Each test has its own runtime; holding the serialising lock across awaits
+// only makes the other process tests wait, which is its purpose.
+#[allow(clippy::await_holding_lock)]
+async fn a_killed_recording_reads_up_to_its_last_chunk() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("rec-kill");
+    let socket = dir.join("router.sock");
+    let endpoint = format!("unixsock-stream/{}", socket.display());
+    let namespace = format!("test/{}", unique("rec-kill"));
+    let _router = Guard::spawn(
+        "router",
+        "rendezvous",
+        &["router".into(), "--listen".into(), endpoint.clone()],
+        &dir.join("router.log"),
+    )
+    .unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !socket.exists() {
+        assert!(Instant::now() < until, "router socket never appeared");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let file = dir.join("cut.mcap");
+    let mut args = vec!["record".to_string(), "--out".into(), s(&file)];
+    args.extend(client_args(&endpoint, &namespace));
+    let recorder =
+        Guard::spawn("recorder", "rendezvous", &args, &dir.join("recorder.log")).unwrap();
+    let session = ConnectArgs {
+        mode: Some(Mode::Client),
+        connect: vec![endpoint.clone()],
+        namespace: namespace.clone(),
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await
+    .unwrap();
+    let keys = Keys::new(&namespace).unwrap();
+    let token = session
+        .liveliness()
+        .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
+        .history(true)
+        .await
+        .unwrap();
+    tokio::time::timeout(Duration::from_secs(20), token.recv_async())
+        .await
+        .expect("recorder up")
+        .unwrap();
+    let publisher = protocol::transport::data_publisher(
+        &session,
+        keys.node_status(protocol::Role::Camera, "cam0"),
+        protocol::transport::Delivery::Every,
+    )
+    .await
+    .unwrap();
+    // 3.5 s of status messages at 1 kHz, then SIGKILL mid-chunk.
+    let start = Instant::now();
+    let mut n = 0u64;
+    while start.elapsed() < Duration::from_millis(3500) {
+        let msg = NodeStatus {
+            role: "camera".into(),
+            id: "cam0".into(),
+            counters: protocol::Counters {
+                sent: n,
+                ..Default::default()
+            },
+            extra: vec![("n".into(), n)],
+            problem: None,
+            final_report: false,
+        };
+        protocol::transport::put(&publisher, &msg).await.unwrap();
+        n += 1;
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    recorder.signal(Signal::SIGKILL);
+    drop(recorder);
+    let bytes = std::fs::read(&file).expect("the file exists");
+    let (messages, _cut) = read_mcap(&bytes);
+    let statuses: Vec<NodeStatus> = messages
+        .iter()
+        .filter(|m| m.encoding == "rendezvous-postcard")
+        .map(|m| decode(&m.data).expect("intact"))
+        .collect();
+    // Chunks close at 256 KiB or every second: at least the first 2 s.
+    let kept = statuses.len() as u64;
+    assert!(kept * 2 >= n, "only {kept} of {n} messages readable");
+    assert!(kept <= n);
+    for (k, st) in statuses.iter().enumerate() {
+        assert_eq!(
+            st.counters.sent, k as u64,
+            "messages in order, none missing"
+        );
+    }
+    eprintln!("SIGKILL after {n} messages: {kept} readable");
+    let _ = session.close().await;
+}
+
+/// The noise sweep over processes: at sigma 0 the final distance error is
+/// the noise-free lockstep run's (which equals the in-process run's), and
+/// it grows with sigma; table, CSV and panel (f) are written.
+#[test]
+fn the_sweep_runs_over_processes() {
+    let _serial = one_system_at_a_time();
+    let out = temp_dir("sweep");
+    let log = out.join("sweep.log");
+    let args = [
+        "sweep".into(),
+        s(&scenario_path("fig5")),
+        "--sigma".into(),
+        "0:4:4".into(),
+        "--seeds".into(),
+        "2".into(),
+        "--out".into(),
+        s(&out),
+    ];
+    let mut sweep = Guard::spawn("sweep", "rendezvous", &args, &log).unwrap();
+    let status = sweep.wait_for_exit(Duration::from_secs(300)).expect("ends");
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    let rows = count_csv_rows(&out.join("sweep.csv"));
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    let at = |sigma: &str, seed: &str| -> f64 {
+        rows.iter()
+            .find(|r| r[0] == sigma && r[1] == seed)
+            .map(|r| r[2].parse().unwrap())
+            .unwrap_or_else(|| panic!("no row for sigma {sigma}, seed {seed}: {rows:?}"))
+    };
+    // Seed index 0 is the scenario's own seed: at sigma 0 it is fig5 itself.
+    let reference = sim_world::run_local(&tests::scenario("fig5"))
+        .unwrap()
+        .summary
+        .final_distance_error_percent;
+    let e0 = at("0", "0");
+    assert!(
+        (e0 - reference).abs() < 1e-6,
+        "sigma 0: {e0} vs in-process {reference}"
+    );
+    for seed in ["0", "1"] {
+        assert!(
+            at("4", seed) > at("0", seed),
+            "seed {seed}: noise did not raise the error"
+        );
+    }
+    assert!(out.join("sweep.md").exists());
+    assert!(
+        std::fs::metadata(out.join("figures/f-noise-sweep.png"))
+            .unwrap()
+            .len()
+            > 1000
+    );
+    assert!(
+        std::fs::metadata(out.join("figures/f-noise-sweep.svg"))
+            .unwrap()
+            .len()
+            > 1000
+    );
+}
