@@ -240,18 +240,23 @@ impl CameraFile {
                 problem: format!("must be in (0, 4), got {rate}; 0.02 suits most lenses"),
             });
         }
-        let mut roles: Vec<Option<MarkerRole>> = vec![None; count as usize];
-        for (k, &marker) in self.landmarks.marker_ids.iter().enumerate() {
-            if marker >= count {
-                return Err(CameraConfigError::Invalid {
-                    field: "landmarks.marker_ids",
+        let in_dictionary = |field: &'static str, marker: u32| {
+            if marker < count {
+                Ok(())
+            } else {
+                Err(CameraConfigError::Invalid {
+                    field,
                     problem: format!(
                         "marker {marker} is not in dictionary {} (ids 0-{})",
                         m.dictionary.name(),
                         count - 1
                     ),
-                });
+                })
             }
+        };
+        let mut roles: Vec<Option<MarkerRole>> = vec![None; count as usize];
+        for (k, &marker) in self.landmarks.marker_ids.iter().enumerate() {
+            in_dictionary("landmarks.marker_ids", marker)?;
             if roles[marker as usize].is_some() {
                 return Err(CameraConfigError::Invalid {
                     field: "landmarks.marker_ids",
@@ -281,16 +286,7 @@ impl CameraFile {
                     field: "robots.markers",
                     problem: format!("key {key:?} is not a marker id; write `{{ 3 = 1 }}` for marker 3 on robot 1"),
                 })?;
-                if marker >= count {
-                    return Err(CameraConfigError::Invalid {
-                        field: "robots.markers",
-                        problem: format!(
-                            "marker {marker} is not in dictionary {} (ids 0-{})",
-                            m.dictionary.name(),
-                            count - 1
-                        ),
-                    });
-                }
+                in_dictionary("robots.markers", marker)?;
                 if roles[marker as usize].is_some() {
                     return Err(CameraConfigError::Invalid {
                         field: "robots.markers",

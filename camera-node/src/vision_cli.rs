@@ -2,14 +2,14 @@
 //! and `print-markers`. Argument parsing and file reading only; the work is
 //! in the library's `vision` and `node` modules.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, ensure, Context, Result};
-use camera_node::markers::MarkerConfig;
+use anyhow::{bail, ensure, Result};
 use camera_node::node::{self, CaptureOptions, Rendered};
 use camera_node::vision::capture::SourceSpec;
 use camera_node::vision::detect::Detector;
+use camera_node::vision::load_config;
 use camera_node::vision::render::{RenderOptions, Renderer};
 use camera_node::vision::sheets::{markers_for, write_sheets};
 use clap::Subcommand;
@@ -112,19 +112,6 @@ pub enum VisionCommand {
         #[arg(long)]
         landmark_size_mm: Option<f64>,
     },
-}
-
-/// Reads a camera configuration file, or the defaults.
-pub fn load_config(path: Option<&Path>) -> Result<MarkerConfig> {
-    match path {
-        None => Ok(MarkerConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("read camera configuration {}", p.display()))?;
-            MarkerConfig::from_toml(&text)
-                .with_context(|| format!("camera configuration {}", p.display()))
-        }
-    }
 }
 
 /// Runs one OpenCV subcommand.

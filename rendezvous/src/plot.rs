@@ -650,46 +650,28 @@ pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
     font()?;
     std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
     let mut files = Vec::new();
+    // The same drawing function for both backends.
+    macro_rules! panel {
+        ($name:expr, $csv:expr, $draw:ident) => {
+            files.extend(write_panel(
+                dir,
+                $name,
+                $csv,
+                |r| $draw(r, s),
+                |r| $draw(r, s),
+            )?)
+        };
+    }
     if !s.world.is_empty() {
-        files.extend(write_panel(
-            dir,
-            "a-top-view",
-            csv_a(s),
-            |r| top_view(r, s),
-            |r| top_view(r, s),
-        )?);
+        panel!("a-top-view", csv_a(s), top_view);
     }
     if !s.points.is_empty() {
-        files.extend(write_panel(
-            dir,
-            "b-image-traces",
-            csv_b(s),
-            |r| image_traces(r, s),
-            |r| image_traces(r, s),
-        )?);
+        panel!("b-image-traces", csv_b(s), image_traces);
     }
     if !s.status.is_empty() {
-        files.extend(write_panel(
-            dir,
-            "c-homography",
-            csv_c(s),
-            |r| homography(r, s),
-            |r| homography(r, s),
-        )?);
-        files.extend(write_panel(
-            dir,
-            "d-velocities",
-            csv_d(s),
-            |r| velocities(r, s),
-            |r| velocities(r, s),
-        )?);
-        files.extend(write_panel(
-            dir,
-            "e-formation-error",
-            csv_e(s),
-            |r| formation_error(r, s),
-            |r| formation_error(r, s),
-        )?);
+        panel!("c-homography", csv_c(s), homography);
+        panel!("d-velocities", csv_d(s), velocities);
+        panel!("e-formation-error", csv_e(s), formation_error);
     }
     if files.is_empty() {
         bail!("the recording holds no world state, image points or controller status to plot");

@@ -8,6 +8,7 @@ use anyhow::{bail, Context, Result};
 use camera_node::markers::MarkerConfig;
 use camera_node::vision::capture::{FrameSource, Grab, SourceSpec};
 use camera_node::vision::detect::{read_image, Detector};
+use camera_node::vision::load_config;
 use camera_node::vision::render::{RenderOptions, Renderer, Scene};
 use camera_node::vision::Frame;
 use opencv::core::Vector;
@@ -57,18 +58,6 @@ pub struct RenderPreview {
     /// Also write the true projections of the marker points (JSON).
     #[arg(long)]
     pub truth: Option<PathBuf>,
-}
-
-fn load_config(path: Option<&Path>) -> Result<MarkerConfig> {
-    match path {
-        None => Ok(MarkerConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("read camera configuration {}", p.display()))?;
-            MarkerConfig::from_toml(&text)
-                .with_context(|| format!("camera configuration {}", p.display()))
-        }
-    }
 }
 
 fn write_png(path: &Path, frame: &Frame) -> Result<()> {

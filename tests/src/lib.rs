@@ -157,6 +157,25 @@ impl Drop for Guard {
     }
 }
 
+/// A router process listening on a unix socket in `dir`, once the socket
+/// exists (at most 20 s); with its endpoint for `--connect`.
+pub fn start_router(dir: &Path) -> Result<(Guard, String)> {
+    let socket = dir.join("router.sock");
+    let endpoint = format!("unixsock-stream/{}", socket.display());
+    let router = Guard::spawn(
+        "router",
+        "rendezvous",
+        &["router".into(), "--listen".into(), endpoint.clone()],
+        &dir.join("router.log"),
+    )?;
+    let until = Instant::now() + Duration::from_secs(20);
+    while !socket.exists() {
+        anyhow::ensure!(Instant::now() < until, "router socket never appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok((router, endpoint))
+}
+
 /// A unique name per test and process: namespace and file names.
 pub fn unique(prefix: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);

@@ -13,7 +13,8 @@ use serde_json::Value;
 use sim_world::metrics::rigid_error_percent;
 use sim_world::run_local;
 use tests::{
-    binaries, client_args, one_system_at_a_time, scenario, scenario_path, temp_dir, unique, Guard,
+    binaries, client_args, one_system_at_a_time, scenario, scenario_path, start_router, temp_dir,
+    unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -163,20 +164,8 @@ struct System {
 impl System {
     fn start(name: &str, clock: &'static str, speed: f64) -> Result<Self> {
         let dir = temp_dir("system");
-        let socket = dir.join("router.sock");
-        let endpoint = format!("unixsock-stream/{}", socket.display());
         let namespace = format!("test/{}", unique(name));
-        let router = Guard::spawn(
-            "router",
-            "rendezvous",
-            &["router".into(), "--listen".into(), endpoint.clone()],
-            &dir.join("router.log"),
-        )?;
-        let until = Instant::now() + Duration::from_secs(20);
-        while !socket.exists() {
-            anyhow::ensure!(Instant::now() < until, "router socket never appeared");
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        let (router, endpoint) = start_router(&dir)?;
         let scn = scenario(name);
         let common = client_args(&endpoint, &namespace);
         let with = |mut a: Vec<String>| {

@@ -15,7 +15,10 @@ use protocol::{
     decode, ControllerStatus, ImagePoints, Keys, NodeStatus, VelocityCommand, WorldState,
 };
 use serde_json::Value;
-use tests::{binaries, client_args, one_system_at_a_time, scenario_path, temp_dir, unique, Guard};
+use tests::{
+    binaries, client_args, one_system_at_a_time, scenario_path, start_router, temp_dir, unique,
+    Guard,
+};
 
 fn s(p: &Path) -> String {
     p.display().to_string()
@@ -290,21 +293,8 @@ fn a_recorded_run_has_every_message_its_nodes_counted() {
 
 fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>) {
     let dir = temp_dir("replay");
-    let socket = dir.join("router.sock");
-    let endpoint = format!("unixsock-stream/{}", socket.display());
     let namespace = format!("test/{}", unique("replay"));
-    let _router = Guard::spawn(
-        "router",
-        "rendezvous",
-        &["router".into(), "--listen".into(), endpoint.clone()],
-        &dir.join("router.log"),
-    )
-    .unwrap();
-    let until = Instant::now() + Duration::from_secs(20);
-    while !socket.exists() {
-        assert!(Instant::now() < until, "router socket never appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_router, endpoint) = start_router(&dir).expect("router");
     let mut args = vec![
         "run".into(),
         "--target".into(),
@@ -429,21 +419,8 @@ fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>
 async fn a_killed_recording_reads_up_to_its_last_chunk() {
     let _serial = one_system_at_a_time();
     let dir = temp_dir("rec-kill");
-    let socket = dir.join("router.sock");
-    let endpoint = format!("unixsock-stream/{}", socket.display());
     let namespace = format!("test/{}", unique("rec-kill"));
-    let _router = Guard::spawn(
-        "router",
-        "rendezvous",
-        &["router".into(), "--listen".into(), endpoint.clone()],
-        &dir.join("router.log"),
-    )
-    .unwrap();
-    let until = Instant::now() + Duration::from_secs(20);
-    while !socket.exists() {
-        assert!(Instant::now() < until, "router socket never appeared");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let (_router, endpoint) = start_router(&dir).expect("router");
     let file = dir.join("cut.mcap");
     let mut args = vec!["record".to_string(), "--out".into(), s(&file)];
     args.extend(client_args(&endpoint, &namespace));

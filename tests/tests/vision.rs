@@ -20,7 +20,8 @@ use protocol::transport::{decode_sample, ConnectArgs, Mode};
 use protocol::{Keys, NodeStatus, WorldState};
 use serde_json::Value;
 use tests::{
-    binaries, client_args, one_system_at_a_time, scenario, scenario_path, temp_dir, unique, Guard,
+    binaries, client_args, one_system_at_a_time, scenario, scenario_path, start_router, temp_dir,
+    unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -315,21 +316,8 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
     let mut server = MjpegServer::start(jpeg.to_vec());
     let url = format!("http://127.0.0.1:{}/video.mjpg", server.port);
 
-    let socket = dir.join("router.sock");
-    let endpoint = format!("unixsock-stream/{}", socket.display());
     let namespace = format!("test/{}", unique("lost-camera"));
-    let _router = Guard::spawn(
-        "router",
-        "rendezvous",
-        &["router".into(), "--listen".into(), endpoint.clone()],
-        &dir.join("router.log"),
-    )
-    .unwrap();
-    let until = Instant::now() + Duration::from_secs(20);
-    while !socket.exists() {
-        assert!(Instant::now() < until, "router socket never appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_router, endpoint) = start_router(&dir).expect("router");
     let common = client_args(&endpoint, &namespace);
     let with = |mut a: Vec<String>| {
         a.extend(common.iter().cloned());

@@ -11,6 +11,21 @@ pub mod sheets;
 
 use thiserror::Error;
 
+/// Reads a camera configuration file (TOML), or the defaults without one;
+/// errors name the file and the field.
+pub fn load_config(path: Option<&std::path::Path>) -> anyhow::Result<crate::markers::MarkerConfig> {
+    use anyhow::Context;
+    match path {
+        None => Ok(crate::markers::MarkerConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("read camera configuration {}", p.display()))?;
+            crate::markers::MarkerConfig::from_toml(&text)
+                .with_context(|| format!("camera configuration {}", p.display()))
+        }
+    }
+}
+
 /// An image as OpenCV holds it (grey or BGR, 8 bits).
 pub type Frame = opencv::core::Mat;
 
