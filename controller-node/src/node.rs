@@ -2,7 +2,10 @@
 //! and status out, over Zenoh. The control law is [`crate::control`]; this
 //! module only moves messages.
 //!
-//! - Subscribes to every camera's points through a 1-deep ring (latest frame wins).
+//! - Subscribes to every camera's points: in real time through a 1-deep
+//!   ring (the newest frame wins), in lockstep through a deep one
+//!   ([`LOCKSTEP_BACKLOG`] frames), so that every frame is answered in order
+//!   even when frames come faster than they are answered (a replay).
 //! - Serves the current target on `<ns>/target` (queryable) and replaces it
 //!   when a [`TargetImage`] is put there.
 //! - Watches the agents' liveliness: a robot whose agent was alive and is
@@ -84,6 +87,11 @@ fn mode_for(target: &TargetImage, settings: &ControllerSettings) -> Rectificatio
     }
 }
 
+/// How many unanswered frames a lockstep controller keeps (real time keeps
+/// one, the newest). A lockstep world sends one frame at a time; a replay
+/// with `--fast` sends them all at once and needs them all answered.
+pub const LOCKSTEP_BACKLOG: usize = 4096;
+
 /// Runs the controller node until `shutdown` resolves.
 pub async fn run(
     session: &Session,
@@ -101,9 +109,13 @@ pub async fn run(
         Target::new(&current_target.observations, &mode).map_err(|e| anyhow!("target: {e}"))?;
     let mut controller = FormationController::new(config.settings.control, mode, target);
 
+    let backlog = match delivery {
+        Delivery::Latest => 1,
+        Delivery::Every => LOCKSTEP_BACKLOG,
+    };
     let points = session
         .declare_subscriber(keys.all_camera_points())
-        .with(RingChannel::new(1))
+        .with(RingChannel::new(backlog))
         .await
         .map_err(|e| anyhow!("subscribe points: {e}"))?;
     let target_puts = session

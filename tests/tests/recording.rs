@@ -332,15 +332,15 @@ fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>
             .with(zenoh::handlers::FifoChannel::new(100_000))
             .await
             .unwrap();
-        // The controller is up once its status publisher answers a frame;
-        // start the replay (slowed 4x so that no frame overtakes another).
+        // As fast as it goes: the replay waits for the controller's
+        // subscription, and a lockstep controller answers every frame in
+        // order however fast they come (a real-time one keeps the newest).
         let mut replay_args = vec![
             "replay".to_string(),
             s(&run.join("run.mcap")),
             "--only".into(),
             "camera".into(),
-            "--speed".into(),
-            "0.25".into(),
+            "--fast".into(),
         ];
         replay_args.extend(client_args(&endpoint, &namespace));
         let mut replay = Guard::spawn(
