@@ -272,10 +272,13 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
             t!(chart.draw_series([TriangleMarker::new(*p, 6, c.filled())]));
         }
     }
-    // Formations: initial dashed, final solid (closed polygons in id order).
+    // Formations: initial dashed, final solid, closed polygons with the
+    // robots in the order of their final bearings around the final centroid
+    // (the final one does not cross itself; the initial one joins the same
+    // robots).
+    let order = formation_order(last, &s.robots);
     let polygon = |w: &WorldState| -> Vec<(f64, f64)> {
-        let mut p: Vec<(f64, f64)> = s
-            .robots
+        let mut p: Vec<(f64, f64)> = order
             .iter()
             .filter_map(|id| w.robots.iter().find(|r| r.pose.id == *id))
             .map(|r| (r.pose.x_m, r.pose.y_m))
@@ -301,6 +304,28 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
         .draw());
     t!(root.present());
     Ok(())
+}
+
+/// The robots of `robots` found in `w`, counter-clockwise by their bearing
+/// from the centroid of those robots (ties by id).
+fn formation_order(w: &WorldState, robots: &[RobotId]) -> Vec<RobotId> {
+    let found: Vec<(RobotId, f64, f64)> = robots
+        .iter()
+        .filter_map(|id| w.robots.iter().find(|r| r.pose.id == *id))
+        .map(|r| (r.pose.id, r.pose.x_m, r.pose.y_m))
+        .collect();
+    if found.is_empty() {
+        return Vec::new();
+    }
+    let n = found.len() as f64;
+    let cx = found.iter().map(|r| r.1).sum::<f64>() / n;
+    let cy = found.iter().map(|r| r.2).sum::<f64>() / n;
+    let mut by_bearing: Vec<(f64, RobotId)> = found
+        .iter()
+        .map(|&(id, x, y)| ((y - cy).atan2(x - cx), id))
+        .collect();
+    by_bearing.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    by_bearing.into_iter().map(|(_, id)| id).collect()
 }
 
 fn image_traces<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
@@ -758,4 +783,54 @@ pub fn plot_sweep(rows: &[SweepRow], dir: &Path) -> Result<Vec<PathBuf>> {
         |r| sweep_panel(r, rows),
         |r| sweep_panel(r, rows),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{CameraPose, ImageSize, Intrinsics, RobotPose, RobotState};
+
+    fn world(robots: &[(RobotId, f64, f64)]) -> WorldState {
+        WorldState {
+            tick: 0,
+            time_s: 0.0,
+            robots: robots
+                .iter()
+                .map(|&(id, x_m, y_m)| RobotState {
+                    pose: RobotPose {
+                        id,
+                        x_m,
+                        y_m,
+                        heading_rad: 0.0,
+                    },
+                    linear_mps: 0.0,
+                    angular_radps: 0.0,
+                })
+                .collect(),
+            camera: CameraPose {
+                position_m: [0.0, 0.0, 3.0],
+                world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+            },
+            intrinsics: Intrinsics {
+                focal_px: 1000.0,
+                principal_point: [640.0, 480.0],
+                image_size: ImageSize::new(1280, 960),
+                radial_k1: 0.0,
+            },
+            landmarks: Vec::new(),
+            lockstep: true,
+        }
+    }
+
+    /// A unit square whose ids alternate across the diagonals: in id order
+    /// the polygon crosses itself; by bearing it goes round.
+    #[test]
+    fn the_formation_polygon_goes_round_the_centroid() {
+        let w = world(&[(1, 0.0, 0.0), (2, 1.0, 1.0), (3, 1.0, 0.0), (4, 0.0, 1.0)]);
+        // Bearings from (0.5, 0.5): 1 at -135 deg, 3 at -45, 2 at 45, 4 at 135.
+        assert_eq!(formation_order(&w, &[1, 2, 3, 4]), vec![1, 3, 2, 4]);
+        // Robots not in the world are left out; an empty set stays empty.
+        assert_eq!(formation_order(&w, &[2, 4, 9]), vec![2, 4]);
+        assert!(formation_order(&world(&[]), &[1, 2]).is_empty());
+    }
 }
