@@ -174,6 +174,21 @@ macro_rules! t {
     };
 }
 
+/// The legend box every panel uses: translucent white, black border.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_size: u32,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font_size))
+        .draw()
+}
+
 fn span(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -295,13 +310,7 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
         BLACK.stroke_width(1)
     )));
     t!(chart.draw_series(LineSeries::new(polygon(last), BLACK.stroke_width(2))));
-    t!(chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw());
+    t!(legend(&mut chart, SeriesLabelPosition::UpperRight, 15));
     t!(root.present());
     Ok(())
 }
@@ -359,12 +368,7 @@ fn image_traces<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -
             t!(chart.draw_series([Circle::new(*p, 5, c.stroke_width(2))]));
         }
     }
-    t!(chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw());
+    t!(legend(&mut chart, SeriesLabelPosition::MiddleRight, 15));
     t!(root.present());
     Ok(())
 }
@@ -458,12 +462,7 @@ fn velocities<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> 
                     ))));
         }
         if linear {
-            t!(chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw());
+            t!(legend(&mut chart, SeriesLabelPosition::MiddleRight, 14));
         }
     }
     t!(root.present());
@@ -528,12 +527,7 @@ fn formation_error<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series
                 .label(format!("step 2 from {t:.1} s"))
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK))));
     }
-    t!(chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw());
+    t!(legend(&mut chart, SeriesLabelPosition::MiddleRight, 15));
     t!(root.present());
     Ok(())
 }
@@ -755,13 +749,7 @@ fn sweep_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[SweepR
                 PALETTE[3].stroke_width(2)
             ))
         ));
-    t!(chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw());
+    t!(legend(&mut chart, SeriesLabelPosition::UpperLeft, 15));
     t!(root.present());
     Ok(())
 }

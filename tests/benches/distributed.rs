@@ -19,7 +19,7 @@ use protocol::{encode, ImagePoints, Keys};
 use sim_world::runner::{controller_file, marker, target_image};
 use sim_world::simulation::Simulation;
 use sim_world::{run_local, Scenario};
-use tests::{binaries, client_args, scenario, temp_dir, unique, Guard};
+use tests::{binaries, client_args, client_connect, scenario, temp_dir, unique, Guard};
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -38,12 +38,7 @@ async fn latency() -> Result<()> {
     }
     .open()
     .await?;
-    let client = || ConnectArgs {
-        mode: Some(Mode::Client),
-        connect: vec![endpoint.clone()],
-        namespace: namespace.clone(),
-        ..ConnectArgs::default()
-    };
+    let client = || client_connect(&endpoint, &namespace);
     let session = client().open().await?;
     let echo = client().open().await?;
 

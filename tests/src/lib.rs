@@ -209,6 +209,16 @@ pub fn client_args(endpoint: &str, namespace: &str) -> Vec<String> {
     .collect()
 }
 
+/// The same connection as [`client_args`], for a session the test opens itself.
+pub fn client_connect(endpoint: &str, namespace: &str) -> protocol::transport::ConnectArgs {
+    protocol::transport::ConnectArgs {
+        mode: Some(protocol::transport::Mode::Client),
+        connect: vec![endpoint.to_string()],
+        namespace: namespace.to_string(),
+        ..protocol::transport::ConnectArgs::default()
+    }
+}
+
 /// A scenario file of the repository.
 pub fn scenario_path(name: &str) -> PathBuf {
     workspace().join("scenarios").join(format!("{name}.toml"))

@@ -7,14 +7,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use nix::sys::signal::Signal;
-use protocol::transport::{decode_sample, ConnectArgs, Mode};
+use protocol::transport::decode_sample;
 use protocol::{ControllerStatus, Keys, WorldState};
 use serde_json::Value;
 use sim_world::metrics::rigid_error_percent;
 use sim_world::run_local;
 use tests::{
-    binaries, client_args, one_system_at_a_time, scenario, scenario_path, start_router, temp_dir,
-    unique, Guard,
+    binaries, client_args, client_connect, one_system_at_a_time, scenario, scenario_path,
+    start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -260,12 +260,7 @@ impl System {
     }
 
     async fn observer(&self) -> Result<zenoh::Session> {
-        let args = ConnectArgs {
-            mode: Some(Mode::Client),
-            connect: vec![self.endpoint.clone()],
-            namespace: self.namespace.clone(),
-            ..ConnectArgs::default()
-        };
+        let args = client_connect(&self.endpoint, &self.namespace);
         args.open().await
     }
 

@@ -10,14 +10,14 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
-use protocol::transport::{decode_sample, ConnectArgs, Mode};
+use protocol::transport::decode_sample;
 use protocol::{
     decode, ControllerStatus, ImagePoints, Keys, NodeStatus, VelocityCommand, WorldState,
 };
 use serde_json::Value;
 use tests::{
-    binaries, client_args, one_system_at_a_time, scenario_path, start_router, temp_dir, unique,
-    Guard,
+    binaries, client_args, client_connect, one_system_at_a_time, scenario_path, start_router,
+    temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -317,15 +317,7 @@ fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>
         .build()
         .unwrap();
     let got: BTreeMap<String, Vec<Vec<u8>>> = runtime.block_on(async {
-        let session = ConnectArgs {
-            mode: Some(Mode::Client),
-            connect: vec![endpoint.clone()],
-            namespace: namespace.clone(),
-            ..ConnectArgs::default()
-        }
-        .open()
-        .await
-        .unwrap();
+        let session = client_connect(&endpoint, &namespace).open().await.unwrap();
         let keys = Keys::new(&namespace).unwrap();
         let sub = session
             .declare_subscriber(format!("{}/robot/*/cmd_vel", keys.namespace()))
@@ -426,15 +418,7 @@ async fn a_killed_recording_reads_up_to_its_last_chunk() {
     args.extend(client_args(&endpoint, &namespace));
     let recorder =
         Guard::spawn("recorder", "rendezvous", &args, &dir.join("recorder.log")).unwrap();
-    let session = ConnectArgs {
-        mode: Some(Mode::Client),
-        connect: vec![endpoint.clone()],
-        namespace: namespace.clone(),
-        ..ConnectArgs::default()
-    }
-    .open()
-    .await
-    .unwrap();
+    let session = client_connect(&endpoint, &namespace).open().await.unwrap();
     let keys = Keys::new(&namespace).unwrap();
     let token = session
         .liveliness()

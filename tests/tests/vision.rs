@@ -16,12 +16,12 @@ use anyhow::{anyhow, Result};
 use opencv::core::Vector;
 use opencv::imgcodecs;
 use opencv::prelude::VectorToVec;
-use protocol::transport::{decode_sample, ConnectArgs, Mode};
+use protocol::transport::decode_sample;
 use protocol::{Keys, NodeStatus, WorldState};
 use serde_json::Value;
 use tests::{
-    binaries, client_args, one_system_at_a_time, scenario, scenario_path, start_router, temp_dir,
-    unique, Guard,
+    binaries, client_args, client_connect, one_system_at_a_time, scenario, scenario_path,
+    start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -384,15 +384,10 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
     }
     let log = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap_or_default();
 
-    let session = ConnectArgs {
-        mode: Some(Mode::Client),
-        connect: vec![endpoint.clone()],
-        namespace: namespace.clone(),
-        ..ConnectArgs::default()
-    }
-    .open()
-    .await
-    .expect("observer");
+    let session = client_connect(&endpoint, &namespace)
+        .open()
+        .await
+        .expect("observer");
     let keys = Keys::new(&namespace).unwrap();
     let states = session
         .declare_subscriber(keys.world_state())
