@@ -21,6 +21,8 @@ if ((${#missing[@]})); then
 fi
 
 cargo fmt --all -- --check
+# Who may know what (ARCHITECTURE.md): cargo tree and the cores on their own.
+bash scripts/check-layers.sh
 # Lints with and without the OpenCV camera path (feature `opencv`).
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo clippy --workspace --all-targets --all-features --locked -- -D warnings

@@ -2,11 +2,14 @@
 //! turns a simulated world's ground truth into the observations a marker
 //! detector produces; the marker configuration and geometry ([`markers`],
 //! no OpenCV); with the `opencv` feature, the real camera path ([`vision`]:
-//! capture, ArUco detection, rendered frames, printable sheets); and the
-//! node loops ([`node`]).
+//! capture, ArUco detection, rendered frames, printable sheets); the
+//! world-driven camera's pure step ([`step`]); and, with the `node`
+//! feature, the node loops over Zenoh ([`node`]).
 
 pub mod markers;
+#[cfg(feature = "node")]
 pub mod node;
+pub mod step;
 pub mod virtual_camera;
 #[cfg(feature = "opencv")]
 pub mod vision;

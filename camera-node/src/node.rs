@@ -1,9 +1,9 @@
-//! The camera node loops. World-driven cameras (the virtual camera and,
-//! with OpenCV, the rendered camera) make one frame per world state,
-//! numbered by the world's tick so that the lockstep world can match
-//! answers to frames. The capture loop (OpenCV) reads a real frame source
-//! on its own thread, detects markers and publishes each frame stamped with
-//! its capture time; a lost camera is reported and reopened.
+//! The camera node's Zenoh shells (feature `node`). World-driven cameras
+//! (the virtual camera and, with OpenCV, the rendered camera) run
+//! [`CameraNode`] (the pure step, [`crate::step`]) on each world state. The
+//! capture loop (OpenCV) reads a real frame source on its own thread,
+//! detects markers and publishes each frame stamped with its capture time;
+//! a lost camera is reported and reopened.
 
 use std::future::Future;
 
@@ -12,86 +12,22 @@ use protocol::transport::{
     data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
     READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{
-    Counters, ImageObservations, ImagePoints, Keys, NodeStatus, RobotPose, Role, WorldState,
-};
+use protocol::{Counters, Keys, Role, WorldState};
 use tokio::time::interval;
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::Session;
 
+pub use crate::step::{CameraNode, Virtual, WorldCamera};
 use crate::virtual_camera::VirtualCamera;
-
-/// A camera that turns the world's ground truth into one frame's
-/// observations.
-pub trait WorldCamera {
-    /// What this frame shows; an error drops the frame (counted).
-    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String>;
-    /// Role-specific counters for the status report.
-    fn extra(&self) -> Vec<(String, u64)> {
-        Vec::new()
-    }
-    /// Name for the logs.
-    fn kind(&self) -> &'static str;
-}
-
-/// The virtual camera as a [`WorldCamera`].
-#[derive(Debug)]
-pub struct Virtual {
-    camera: VirtualCamera,
-    poses: Vec<RobotPose>,
-}
-
-impl Virtual {
-    /// Wraps a virtual camera.
-    pub fn new(camera: VirtualCamera) -> Self {
-        Self {
-            camera,
-            poses: Vec::new(),
-        }
-    }
-}
-
-impl WorldCamera for Virtual {
-    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
-        self.poses.clear();
-        self.poses.extend(state.robots.iter().map(|r| r.pose));
-        Ok(self.camera.observe(
-            &state.camera,
-            &state.intrinsics,
-            &self.poses,
-            &state.landmarks,
-        ))
-    }
-    fn kind(&self) -> &'static str {
-        "virtual"
-    }
-}
-
-fn report(
-    camera_id: &str,
-    counters: Counters,
-    extra: Vec<(String, u64)>,
-    problem: Option<String>,
-    final_report: bool,
-) -> NodeStatus {
-    NodeStatus {
-        role: Role::Camera.as_str().into(),
-        id: camera_id.to_string(),
-        counters,
-        extra,
-        problem,
-        final_report,
-    }
-}
 
 /// Runs a world-driven camera until `shutdown` resolves. `delivery` is
 /// [`Delivery::Every`] for a lockstep world.
-pub async fn run_world_camera(
+pub async fn run_world_camera<C: WorldCamera>(
     session: &Session,
     keys: &Keys,
     camera_id: &str,
-    camera: &mut impl WorldCamera,
+    camera: C,
     delivery: Delivery,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
@@ -110,55 +46,32 @@ pub async fn run_world_camera(
         .declare_token(keys.alive(Role::Camera, camera_id))
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
-    let mut counters = Counters::default();
-    let mut problem: Option<String> = None;
+    let mut node = CameraNode::new(camera_id, camera);
     let mut ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
-    info!(camera = camera_id, kind = camera.kind(), "camera up");
+    info!(camera = camera_id, kind = node.camera().kind(), "camera up");
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
             sample = states.recv_async() => {
                 let Ok(sample) = sample else { break };
-                counters.received += 1;
                 let state: WorldState = match decode_sample(&sample) {
                     Ok(s) => s,
-                    Err(e) => {
-                        counters.invalid += 1;
-                        warn!("dropped world state: {e}");
-                        continue;
-                    }
+                    Err(e) => { node.on_invalid(); warn!("dropped world state: {e}"); continue; }
                 };
                 // Rendering and detection take milliseconds of CPU: keep
                 // them off the runtime's other tasks.
-                let observed = tokio::task::block_in_place(|| camera.observe(&state));
-                let observations = match observed {
-                    Ok(o) => o,
-                    Err(e) => {
-                        counters.dropped += 1;
-                        warn!(frame = state.tick, "frame dropped: {e}");
-                        problem = Some(e);
-                        continue;
-                    }
-                };
-                let msg = ImagePoints {
-                    camera_id: camera_id.to_string(),
-                    frame: state.tick,
-                    capture_time_s: if state.lockstep { state.time_s } else { unix_time_s() },
-                    observations,
-                };
-                put(&points, &msg).await?;
-                counters.sent += 1;
+                let frame = tokio::task::block_in_place(|| node.on_world_state(&state, unix_time_s()));
+                match frame {
+                    Some(msg) => put(&points, &msg).await?,
+                    None => warn!(frame = state.tick, "frame dropped: {}", node.problem().unwrap_or("")),
+                }
             }
-            _ = ticker.tick() => put(&status, &report(camera_id, counters, camera.extra(), problem.clone(), false)).await?,
+            _ = ticker.tick() => put(&status, &node.status(false)).await?,
         }
     }
-    put(
-        &status,
-        &report(camera_id, counters, camera.extra(), problem, true),
-    )
-    .await?;
-    Ok(counters)
+    put(&status, &node.status(true)).await?;
+    Ok(node.counters())
 }
 
 /// Runs the virtual camera until `shutdown` resolves.
@@ -174,7 +87,7 @@ pub async fn run_virtual(
         session,
         keys,
         camera_id,
-        &mut Virtual::new(camera),
+        Virtual::new(camera),
         delivery,
         shutdown,
     )
@@ -191,112 +104,25 @@ mod opencv_nodes {
     use std::time::{Duration, Instant};
 
     use super::*;
+    use crate::step::DetectionTotals;
     use crate::vision::capture::{FrameSource, Grab, SourceSpec};
     use crate::vision::detect::{DetectionStats, Detector};
-    use crate::vision::render::{Renderer, Scene};
+    use protocol::{ImageObservations, ImagePoints, NodeDetail, NodeStatus};
 
-    /// Running totals of a detecting camera, reported in its status.
-    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-    pub struct DetectionTotals {
-        /// Frames detected.
-        pub frames: u64,
-        /// Sum of detection times, microseconds.
-        pub detect_us: u64,
-        /// Sum of render times, microseconds (rendered camera).
-        pub render_us: u64,
-        /// Markers decoded.
-        pub markers: u64,
-        /// Markers with no role.
-        pub unknown: u64,
-        /// Ids seen twice in a frame.
-        pub duplicates: u64,
-    }
-
-    impl DetectionTotals {
-        fn add(&mut self, s: DetectionStats, detect: Duration) {
-            self.frames += 1;
-            self.detect_us += detect.as_micros() as u64;
-            self.markers += u64::from(s.markers);
-            self.unknown += u64::from(s.unknown);
-            self.duplicates += u64::from(s.duplicates);
-        }
-
-        /// As status counters.
-        pub fn extra(&self) -> Vec<(String, u64)> {
-            let mean = |t: u64| t.checked_div(self.frames).unwrap_or(0);
-            vec![
-                ("frames_detected".into(), self.frames),
-                ("detect_us_mean".into(), mean(self.detect_us)),
-                ("render_us_mean".into(), mean(self.render_us)),
-                ("markers".into(), self.markers),
-                ("unknown_markers".into(), self.unknown),
-                ("duplicate_markers".into(), self.duplicates),
-            ]
-        }
-    }
-
-    /// The rendered camera: synthetic frames of the world state through
-    /// the true camera, then the same detector a real camera uses.
-    pub struct Rendered {
-        renderer: Renderer,
-        detector: Detector,
-        poses: Vec<RobotPose>,
-        totals: DetectionTotals,
-    }
-
-    impl std::fmt::Debug for Rendered {
-        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.debug_struct("Rendered")
-                .field("totals", &self.totals)
-                .finish_non_exhaustive()
-        }
-    }
-
-    impl Rendered {
-        /// A rendered camera from its parts.
-        pub fn new(renderer: Renderer, detector: Detector) -> Self {
-            Self {
-                renderer,
-                detector,
-                poses: Vec::new(),
-                totals: DetectionTotals::default(),
-            }
-        }
-    }
-
-    impl WorldCamera for Rendered {
-        fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
-            self.poses.clear();
-            self.poses.extend(state.robots.iter().map(|r| r.pose));
-            let t0 = Instant::now();
-            let frame = self
-                .renderer
-                .render(&Scene {
-                    camera: &state.camera,
-                    intrinsics: &state.intrinsics,
-                    robots: &self.poses,
-                    landmarks: &state.landmarks,
-                    time_s: state.time_s,
-                })
-                .map_err(|e| e.to_string())?;
-            let t1 = Instant::now();
-            let (obs, stats) = self.detector.detect(frame).map_err(|e| e.to_string())?;
-            self.totals.add(stats, t1.elapsed());
-            tracing::debug!(
-                frame = state.tick,
-                render_us = (t1 - t0).as_micros() as u64,
-                detect_us = t1.elapsed().as_micros() as u64,
-                markers = stats.markers,
-                "frame rendered and detected"
-            );
-            self.totals.render_us += (t1 - t0).as_micros() as u64;
-            Ok(obs)
-        }
-        fn extra(&self) -> Vec<(String, u64)> {
-            self.totals.extra()
-        }
-        fn kind(&self) -> &'static str {
-            "rendered"
+    fn report(
+        camera_id: &str,
+        counters: Counters,
+        detail: protocol::CameraDetail,
+        problem: Option<String>,
+        final_report: bool,
+    ) -> NodeStatus {
+        NodeStatus {
+            role: Role::Camera,
+            id: camera_id.to_string(),
+            counters,
+            detail: NodeDetail::Camera(detail),
+            problem,
+            final_report,
         }
     }
 
@@ -455,10 +281,9 @@ mod opencv_nodes {
         let mut failure: Option<String> = None;
         let mut frame = 0u64;
         let mut ticker = interval(STATUS_PERIOD);
-        let extra = |t: &DetectionTotals, lost: u64| {
-            let mut e = t.extra();
-            e.push(("camera_lost".into(), lost));
-            e
+        let extra = |t: &DetectionTotals, lost: u64| protocol::CameraDetail {
+            camera_lost: lost,
+            ..t.detail()
         };
         tokio::pin!(shutdown);
         info!(camera = camera_id, source = %spec, "capture camera up");

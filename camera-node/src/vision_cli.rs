@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{bail, ensure, Result};
-use camera_node::node::{self, CaptureOptions, Rendered};
+use camera_node::node::{self, CaptureOptions};
+use camera_node::step::Rendered;
 use camera_node::vision::capture::SourceSpec;
 use camera_node::vision::detect::Detector;
 use camera_node::vision::load_config;
@@ -200,12 +201,11 @@ pub fn run(command: VisionCommand) -> Result<()> {
                 Delivery::Latest
             };
             protocol::transport::run_node(&connect, |session, keys| async move {
-                let mut camera = Rendered::new(renderer, detector);
                 node::run_world_camera(
                     &session,
                     &keys,
                     &camera_id,
-                    &mut camera,
+                    Rendered::new(renderer, detector),
                     delivery,
                     shutdown_requested(exit_with_parent),
                 )

@@ -221,8 +221,9 @@ fn rendered_random_views_are_detected_at_sub_pixel_accuracy() {
         "{} markers: median centre error {c:.3} px (worst {worst:.3}), median heading error {hd:.3} deg",
         e.expected
     );
-    assert!(c < 0.5, "median centre error {c} px");
-    assert!(hd < 2.0, "median heading error {hd} deg");
+    // Measured: 0.050 px and 0.175 deg (docs/SIMULATION.md); about twice that.
+    assert!(c < 0.1, "median centre error {c} px");
+    assert!(hd < 0.35, "median heading error {hd} deg");
 }
 
 #[test]
@@ -251,7 +252,8 @@ fn blur_noise_and_lighting_still_give_sub_pixel_centres() {
         "degraded: {} of {}, median centre {c:.3} px, heading {hd:.3} deg",
         e.found, e.expected
     );
-    assert!(c < 0.5 && hd < 2.0, "centre {c} px, heading {hd} deg");
+    // Measured: 0.053 px and 0.060 deg; about twice that.
+    assert!(c < 0.11 && hd < 0.12, "centre {c} px, heading {hd} deg");
 }
 
 #[test]
@@ -325,7 +327,14 @@ fn printed_sheets_have_every_marker_at_its_size() {
         }
         let svg = std::fs::read_to_string(png.with_extension("svg")).unwrap();
         assert!(
-            svg.contains("width=\"210mm\"") && svg.contains("robot") || svg.contains("landmark")
+            svg.contains("width=\"210mm\""),
+            "{}: not A4 wide",
+            png.display()
+        );
+        assert!(
+            svg.contains("robot") || svg.contains("landmark"),
+            "{}: no marker labels",
+            png.display()
         );
     }
     seen.sort();
@@ -364,4 +373,63 @@ fn bad_image_files_give_clear_errors() {
         }
     }
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A world state that asks the rendered camera for a huge frame is refused
+/// and counted (`oversize_frames`, a dropped frame), never allocated; the
+/// camera goes on with the next, normal frame.
+#[test]
+fn an_oversize_world_state_is_refused_and_counted() {
+    use camera_node::step::{CameraNode, Rendered};
+    use protocol::{NodeDetail, RobotState, WorldState};
+    let config = MarkerConfig::default();
+    let rendered = Rendered::new(
+        Renderer::new(config.clone(), RenderOptions::default()).unwrap(),
+        Detector::new(config).unwrap(),
+    );
+    let mut node = CameraNode::new("cam0", rendered);
+    let mut state = WorldState {
+        tick: 0,
+        time_s: 0.0,
+        robots: vec![RobotState {
+            pose: RobotPose {
+                id: 1,
+                x_m: 0.5,
+                y_m: 0.5,
+                heading_rad: 0.0,
+            },
+            linear_mps: 0.0,
+            angular_radps: 0.0,
+        }],
+        camera: camera(
+            Vector3::new(0.5, 0.45, 2.5),
+            Vector3::new(0.5, 0.5, 0.0),
+            0.0,
+        ),
+        intrinsics: Intrinsics {
+            image_size: ImageSize::new(100_000, 100_000),
+            ..intrinsics(6.0)
+        },
+        landmarks: LANDMARKS.to_vec(),
+        lockstep: true,
+    };
+    assert!(node.on_world_state(&state, 0.0).is_none());
+    let detail = |n: &CameraNode<Rendered>| match n.status(false).detail {
+        NodeDetail::Camera(d) => d,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(detail(&node).oversize_frames, 1);
+    assert_eq!(node.counters().dropped, 1);
+    assert!(node.problem().unwrap().contains("100000x100000"));
+    // One side too long, though the pixel count would pass.
+    state.intrinsics.image_size = ImageSize::new(20_000, 10);
+    assert!(node.on_world_state(&state, 0.0).is_none());
+    assert_eq!(detail(&node).oversize_frames, 2);
+    // The next frame of a normal size is rendered and detected.
+    state.tick = 1;
+    state.intrinsics = intrinsics(6.0);
+    let points = node.on_world_state(&state, 0.0).expect("a normal frame");
+    assert_eq!(points.frame, 1);
+    assert_eq!(points.observations.landmarks.len(), 4);
+    assert_eq!(detail(&node).frames_detected, 1);
 }

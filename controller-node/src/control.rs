@@ -139,23 +139,10 @@ pub fn step_two(
     )
 }
 
-/// Why a robot got the command it got.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CommandStatus {
-    /// Computed by the control law.
-    Active,
-    /// Not seen in the current image: stop.
-    Missing,
-    /// Seen without a heading (no front point), or in step 2 its target has
-    /// no heading: stop.
-    NoHeading,
-    /// Its point is beyond the floor's vanishing line: stop.
-    OffFloor,
-    /// The frame could not be used at all (see the error): stop.
-    Halted,
-    /// Its agent is known to be down: left out of the formation, stop.
-    Offline,
-}
+/// Why a robot got the command it got: the wire's
+/// [`protocol::CommandState`], so that the law's verdict reaches the status
+/// unchanged.
+pub use protocol::CommandState as CommandStatus;
 
 /// One robot's command and the law's diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -6,12 +6,17 @@
 //! fit the robots' homography ([`formation`]), derive the target homography
 //! and each robot's desired point, and apply the two-step control law
 //! ([`control`]).
+//!
+//! The node is a pure step ([`step`]: a frame in, commands and status out)
+//! and, with the `node` feature, a thin Zenoh shell ([`node`]).
 
 pub mod config;
 pub mod control;
 pub mod error;
 pub mod formation;
 pub mod geometry;
+#[cfg(feature = "node")]
 pub mod node;
 pub mod rectify;
 pub mod solve;
+pub mod step;

@@ -150,16 +150,17 @@ fn run(cli: Cli) -> Result<()> {
                     layout: None,
                 },
                 command_valid_s: command_valid_ms / 1000.0,
-                clock: match clock {
-                    Clock::Realtime => CommandClock::Realtime,
-                    Clock::Lockstep => CommandClock::Lockstep,
-                },
+            };
+            let clock = match clock {
+                Clock::Realtime => CommandClock::Realtime,
+                Clock::Lockstep => CommandClock::Lockstep,
             };
             protocol::transport::run_node(&connect, |session, keys| async move {
                 node::run(
                     &session,
                     &keys,
                     config,
+                    clock,
                     shutdown_requested(exit_with_parent),
                 )
                 .await

@@ -8,7 +8,8 @@ use serde::Serialize;
 use thiserror::Error;
 
 /// The wire version this build speaks.
-pub const PROTOCOL_VERSION: u8 = 1;
+/// Version 2: typed node details and robot command states.
+pub const PROTOCOL_VERSION: u8 = 2;
 
 /// Why bytes are not a valid message.
 #[derive(Debug, Clone, PartialEq, Error)]

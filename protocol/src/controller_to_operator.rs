@@ -5,15 +5,34 @@ use serde::{Deserialize, Serialize};
 use crate::codec::{DecodeError, Message};
 use crate::observation::RobotId;
 
+/// Why a robot got the command it got (on the wire: the discriminant,
+/// 0..=5 in this order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "kebab-case")]
+pub enum CommandState {
+    /// Driven by the control law.
+    Active,
+    /// Not seen in this frame: stopped.
+    Missing,
+    /// Seen without a front point in step 2: stopped.
+    NoHeading,
+    /// Its image point does not map onto the floor: stopped.
+    OffFloor,
+    /// The frame was unusable: stopped.
+    Halted,
+    /// Its agent is offline: left out of the formation, stopped.
+    Offline,
+}
+
 /// One robot's line of the status.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct RobotStatus {
     /// Robot id.
     pub id: RobotId,
-    /// `active`, `missing`, `no-heading`, `off-floor`, `halted`, `offline`
-    /// as a code: 0..=5 in that order.
-    pub status: u8,
+    /// What the law did with it.
+    pub status: CommandState,
     /// Commanded linear speed.
     pub linear_mps: f64,
     /// Commanded angular speed.

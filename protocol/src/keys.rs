@@ -14,6 +14,7 @@
 
 use std::fmt;
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::observation::RobotId;
@@ -26,8 +27,11 @@ pub const DEFAULT_NAMESPACE: &str = "rendezvous";
 #[error("namespace `{0}`: use letters, digits, `-`, `_` and `/`-separated non-empty chunks")]
 pub struct NamespaceError(pub String);
 
-/// A node's role, as it appears in liveliness and status keys.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// A node's role, as it appears in liveliness and status keys (and, as
+/// its discriminant 0..=4 in this order, in [`crate::NodeStatus`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "lowercase")]
 pub enum Role {
     /// A camera node.
     Camera,
@@ -42,6 +46,20 @@ pub enum Role {
 }
 
 impl Role {
+    /// Every role, in discriminant order.
+    pub const ALL: [Role; 5] = [
+        Role::Camera,
+        Role::Controller,
+        Role::Agent,
+        Role::World,
+        Role::Operator,
+    ];
+
+    /// The role whose key chunk is `chunk`.
+    pub fn from_chunk(chunk: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.as_str() == chunk)
+    }
+
     /// The key chunk.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -159,6 +177,19 @@ impl Keys {
         key.rsplit('/').next().unwrap_or(key)
     }
 
+    /// The role and id of a liveliness key `<ns>/alive/<role>/<id>` of this
+    /// namespace.
+    pub fn alive_of<'k>(&self, key: &'k str) -> Option<(Role, &'k str)> {
+        let rest = key
+            .strip_prefix(self.ns.as_str())?
+            .strip_prefix("/alive/")?;
+        let (role, id) = rest.split_once('/')?;
+        if id.is_empty() || id.contains('/') {
+            return None;
+        }
+        Some((Role::from_chunk(role)?, id))
+    }
+
     /// The robot id in `<ns>/robot/<id>/...`.
     pub fn robot_of(&self, key: &str) -> Option<RobotId> {
         key.strip_prefix(&self.ns)?
@@ -188,6 +219,23 @@ mod tests {
         assert_eq!(k.robot_of("lab/run-1/robot/17/actuation"), Some(17));
         assert_eq!(k.robot_of("lab/run-1/robot/x/actuation"), None);
         assert_eq!(Keys::last_chunk("lab/run-1/alive/agent/3"), "3");
+        assert_eq!(
+            k.alive_of("lab/run-1/alive/agent/3"),
+            Some((Role::Agent, "3"))
+        );
+        assert_eq!(
+            k.alive_of(&k.alive(Role::Controller, "0")),
+            Some((Role::Controller, "0"))
+        );
+        for bad in [
+            "lab/run-1/alive/robot/3",
+            "lab/run-2/alive/agent/3",
+            "lab/run-1/alive/agent/",
+            "lab/run-1/alive/agent/3/x",
+            "lab/run-1/node/agent/3",
+        ] {
+            assert_eq!(k.alive_of(bad), None, "{bad}");
+        }
     }
 
     #[test]

@@ -27,9 +27,11 @@ pub use agent_to_world::{Actuation, WheelSpeeds};
 pub use camera_to_controller::ImagePoints;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use controller_to_agent::VelocityCommand;
-pub use controller_to_operator::{ControllerStatus, Counters, RobotStatus};
+pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};
 pub use keys::{Keys, Role};
-pub use node_status::NodeStatus;
+pub use node_status::{
+    AgentDetail, CameraDetail, ControllerDetail, NodeDetail, NodeStatus, WorldDetail,
+};
 pub use observation::{
     ImageObservations, ImageSize, LandmarkId, LandmarkObservation, ObservationError, PixelPoint,
     RobotId, RobotObservation,

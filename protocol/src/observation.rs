@@ -163,6 +163,13 @@ pub enum ObservationError {
     },
 }
 
+/// The smallest id that occurs more than once, if any.
+fn first_duplicate(ids: impl Iterator<Item = u32>) -> Option<u32> {
+    let mut ids: Vec<u32> = ids.collect();
+    ids.sort_unstable();
+    ids.windows(2).find(|w| w[0] == w[1]).map(|w| w[0])
+}
+
 impl ImageObservations {
     /// Checks what the geometry relies on: a non-empty image, finite
     /// coordinates and unique ids. Positions outside the image are allowed
@@ -174,7 +181,7 @@ impl ImageObservations {
                 height: self.image_size.height,
             });
         }
-        for (i, r) in self.robots.iter().enumerate() {
+        for r in &self.robots {
             if !r.pixel.is_finite() {
                 return Err(ObservationError::NonFinite {
                     what: format!("robot {} pixel", r.id),
@@ -187,19 +194,20 @@ impl ImageObservations {
                     });
                 }
             }
-            if self.robots[..i].iter().any(|o| o.id == r.id) {
-                return Err(ObservationError::DuplicateRobot(r.id));
-            }
         }
-        for (i, l) in self.landmarks.iter().enumerate() {
+        for l in &self.landmarks {
             if !l.pixel.is_finite() {
                 return Err(ObservationError::NonFinite {
                     what: format!("landmark {} pixel", l.id),
                 });
             }
-            if self.landmarks[..i].iter().any(|o| o.id == l.id) {
-                return Err(ObservationError::DuplicateLandmark(l.id));
-            }
+        }
+        // Unique ids: sorted, a duplicate is a neighbour (O(N log N)).
+        if let Some(id) = first_duplicate(self.robots.iter().map(|r| r.id)) {
+            return Err(ObservationError::DuplicateRobot(id));
+        }
+        if let Some(id) = first_duplicate(self.landmarks.iter().map(|l| l.id)) {
+            return Err(ObservationError::DuplicateLandmark(id));
         }
         Ok(())
     }
@@ -268,6 +276,37 @@ mod tests {
             obs.validate(),
             Err(ObservationError::EmptyImage { .. })
         ));
+    }
+
+    /// Many robots validate, and a duplicate among them is still found, in
+    /// any position (the check sorts the ids: O(N log N), not a pairwise
+    /// scan; `benches/validate.rs` measures it).
+    #[test]
+    fn duplicates_are_found_among_many() {
+        let robot = |id: u32| RobotObservation {
+            id,
+            pixel: PixelPoint::new(f64::from(id), 1.0),
+            front: None,
+        };
+        let mut obs = ImageObservations {
+            image_size: ImageSize::new(10, 10),
+            robots: (0..50_000).rev().map(robot).collect(),
+            landmarks: (0..4)
+                .map(|id| LandmarkObservation {
+                    id,
+                    pixel: PixelPoint::new(0.0, 0.0),
+                })
+                .collect(),
+        };
+        assert_eq!(obs.validate(), Ok(()));
+        obs.robots.push(robot(12_345));
+        assert_eq!(
+            obs.validate(),
+            Err(ObservationError::DuplicateRobot(12_345))
+        );
+        obs.robots.pop();
+        obs.landmarks[3].id = 1;
+        assert_eq!(obs.validate(), Err(ObservationError::DuplicateLandmark(1)));
     }
 
     #[test]

@@ -2,10 +2,11 @@
 //! byte layout documented in docs/PROTOCOL.md.
 
 use protocol::{
-    decode, encode, Actuation, CameraPose, ControllerStatus, Counters, DecodeError,
-    ImageObservations, ImagePoints, ImageSize, Intrinsics, LandmarkLayout, LandmarkObservation,
-    Message, NodeStatus, PixelPoint, RobotObservation, RobotPose, RobotState, RobotStatus,
-    TargetImage, VelocityCommand, WheelSpeeds, WorldState, PROTOCOL_VERSION,
+    decode, encode, Actuation, AgentDetail, CameraPose, CommandState, ControllerStatus, Counters,
+    DecodeError, ImageObservations, ImagePoints, ImageSize, Intrinsics, LandmarkLayout,
+    LandmarkObservation, Message, NodeDetail, NodeStatus, PixelPoint, RobotObservation, RobotPose,
+    RobotState, RobotStatus, Role, TargetImage, VelocityCommand, WheelSpeeds, WorldDetail,
+    WorldState, PROTOCOL_VERSION,
 };
 
 fn command() -> VelocityCommand {
@@ -138,7 +139,7 @@ fn every_message_round_trips_strictly() {
         formation_error_percent: Some(3.0),
         robots: vec![RobotStatus {
             id: 1,
-            status: 0,
+            status: CommandState::Active,
             linear_mps: 0.01,
             angular_radps: 0.1,
             rho: Some(0.1),
@@ -155,14 +156,95 @@ fn every_message_round_trips_strictly() {
             sent: 4,
         },
     });
-    round_trip(&NodeStatus {
-        role: "agent".into(),
+    round_trip(&agent_status());
+}
+
+fn agent_status() -> NodeStatus {
+    NodeStatus {
+        role: Role::Agent,
         id: "3".into(),
-        counters: Counters::default(),
-        extra: vec![("watchdog_stops".into(), 2)],
+        counters: Counters {
+            received: 5,
+            invalid: 0,
+            dropped: 1,
+            sent: 4,
+        },
+        detail: NodeDetail::Agent(AgentDetail {
+            accepted: 4,
+            stale: 1,
+            out_of_order: 0,
+            invalid: 0,
+            wrong_robot: 0,
+            watchdog_stops: 2,
+        }),
         problem: None,
         final_report: true,
-    });
+    }
+}
+
+/// The node-status example of docs/PROTOCOL.md: enums as their varint
+/// discriminant (role agent = 2, detail agent = 3), then the fields.
+#[test]
+fn node_status_layout_matches_protocol_md() {
+    let bytes = encode(&agent_status());
+    let want = [
+        PROTOCOL_VERSION,
+        7,
+        2, // role: agent
+        1,
+        b'3', // id "3"
+        5,
+        0,
+        1,
+        4, // counters
+        3, // detail: agent
+        4,
+        1,
+        0,
+        0,
+        0,
+        2, // accepted, stale, out_of_order, invalid, wrong_robot, watchdog_stops
+        0, // problem: none
+        1, // final_report
+    ];
+    assert_eq!(bytes, want);
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
+        .expect("docs/PROTOCOL.md");
+    assert!(
+        doc.contains(&hex(&bytes)),
+        "docs/PROTOCOL.md must show the example bytes:\n{}",
+        hex(&bytes)
+    );
+}
+
+/// A status whose detail belongs to another role is refused, and a
+/// robot's command state is its discriminant on the wire.
+#[test]
+fn node_status_role_and_detail_must_agree() {
+    let mut s = agent_status();
+    s.detail = NodeDetail::World(WorldDetail::default());
+    assert!(matches!(
+        decode::<NodeStatus>(&encode(&s)),
+        Err(DecodeError::Invalid { .. })
+    ));
+    let states = [
+        CommandState::Active,
+        CommandState::Missing,
+        CommandState::NoHeading,
+        CommandState::OffFloor,
+        CommandState::Halted,
+        CommandState::Offline,
+    ];
+    for (code, state) in states.into_iter().enumerate() {
+        assert_eq!(
+            postcard::to_allocvec(&state).expect("encodes"),
+            [code as u8]
+        );
+    }
+    assert_eq!(
+        serde_json::to_string(&CommandState::NoHeading).expect("json"),
+        "\"no-heading\""
+    );
 }
 
 #[test]

@@ -4,7 +4,9 @@
 //! spawns every node with `--exit-with-parent` (each child's standard input
 //! is a pipe from here: if this process dies, even by SIGKILL, the pipes
 //! close and the nodes stop their robots and exit), shows progress on one
-//! line, and tears everything down at the end.
+//! line, and tears everything down at the end. Each node's settings and
+//! command line come from `system::nodes`; the summary is assembled from
+//! the nodes' typed final reports (`system::summary`).
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -16,17 +18,43 @@ use anyhow::{anyhow, bail, Context, Result};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use protocol::transport::{decode_sample, ConnectArgs, Mode};
-use protocol::{ControllerStatus, Keys, NodeStatus, WorldState};
-use serde_json::{json, Value};
-use sim_world::runner::{camera_file, controller_file, target_image};
-use sim_world::scenario::CameraMode;
-use sim_world::Scenario;
+use protocol::{ControllerStatus, Keys, NodeStatus, Role, WorldState};
+use serde::Serialize;
+use sim_world::WorldReport;
+use system::nodes::{Connection, Launch, NodeCommand, NodeFiles, NodeRole, NodeSettings};
+use system::scenario::CameraMode;
+use system::target::target_image;
+use system::{Scenario, Summary};
 use tokio::process::{Child, Command};
 use tokio::time::{interval, sleep, Instant};
 use zenoh::sample::SampleKind;
 
 use crate::Clock;
 
+/// What `up` leaves in `summary.json`: the run's summary (when a world
+/// ran), how it was run, every node's final report and what went wrong.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Ground truth and the nodes' counts (absent without a world).
+    #[serde(flatten)]
+    pub summary: Option<Summary>,
+    /// `lockstep` or `realtime`.
+    pub clock: &'static str,
+    /// The key namespace.
+    pub namespace: String,
+    /// The world's loop wall time (start-up excluded), seconds.
+    pub loop_wall_time_s: Option<f64>,
+    /// Every node's last report, by `<role>-<id>`.
+    pub nodes: BTreeMap<String, NodeStatus>,
+    /// What went wrong (empty for a clean run).
+    pub failures: Vec<String>,
+    /// Stopped by Ctrl-C.
+    pub interrupted: bool,
+    /// Figure files drawn from the recording.
+    pub figures: Option<usize>,
+    /// Why the figures could not be drawn.
+    pub figure_error: Option<String>,
+}
 /// A rendered scenario's target image, rendered and detected.
 #[cfg(feature = "opencv")]
 fn rendered_target(scn: &Scenario, run_dir: &Path) -> Result<protocol::ImageObservations> {
@@ -82,7 +110,7 @@ pub struct UpOptions {
 
 struct Node {
     name: String,
-    role: &'static str,
+    role: Role,
     child: Child,
 }
 
@@ -96,20 +124,36 @@ fn bin_dir(opt: &Option<PathBuf>) -> Result<PathBuf> {
     }
 }
 
-fn shell_line(program: &Path, args: &[String]) -> String {
-    let mut out = program.display().to_string();
-    for a in args {
-        out.push(' ');
-        if a.contains(' ') {
-            out.push_str(&format!("'{a}'"));
-        } else {
-            out.push_str(a);
-        }
+/// The groups `--only` names (all of them by default).
+fn roles(only: &Option<Vec<String>>) -> Result<Vec<NodeRole>> {
+    match only {
+        None => Ok(NodeRole::ALL.to_vec()),
+        Some(names) => names
+            .iter()
+            .map(|r| {
+                NodeRole::parse(r).with_context(|| {
+                    format!("--only: unknown role `{r}` (world, camera, controller, agents)")
+                })
+            })
+            .collect(),
     }
-    out
 }
 
-/// Runs a scenario over processes. Ok(true) when it converged with no node failure.
+fn spawn(program: &Path, args: &[String], log: &Path) -> Result<Child> {
+    let log =
+        std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+    Command::new(program)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("cannot start {}", program.display()))
+}
+
+/// Runs a scenario over processes. Ok(true) when it converged with no node
+/// failure (a run without a world: when it ended cleanly).
 pub async fn up(opt: UpOptions) -> Result<bool> {
     up_run(opt).await.map(|(ok, _)| ok)
 }
@@ -121,40 +165,23 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let scn =
         Scenario::parse(&text).with_context(|| format!("scenario {}", opt.scenario.display()))?;
     anyhow::ensure!(opt.speed > 0.0, "--speed must be positive");
-    let roles: Vec<String> = opt.only.clone().unwrap_or_else(|| {
-        vec![
-            "world".into(),
-            "camera".into(),
-            "controller".into(),
-            "agents".into(),
-        ]
-    });
-    for r in &roles {
-        if !["world", "camera", "controller", "agents"].contains(&r.as_str()) {
-            bail!("--only: unknown role `{r}` (world, camera, controller, agents)");
-        }
-    }
-    let has = |r: &str| roles.iter().any(|x| x == r);
+    let roles = roles(&opt.only)?;
+    let with_world = roles.contains(&NodeRole::World);
 
-    // The run directory.
+    // The run directory and every node's files.
     let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%S%.3fZ");
     let run_dir = opt.runs_dir.join(format!("{stamp}-{}", scn.name));
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-    let scenario_copy = run_dir.join("scenario.toml");
-    std::fs::write(&scenario_copy, &text)?;
-    let rendered = scn.camera.mode == CameraMode::Rendered;
-    let camera_config_path = run_dir.join("camera.toml");
-    let target = if rendered {
-        std::fs::write(&camera_config_path, camera_file(&scn))?;
+    std::fs::write(run_dir.join("scenario.toml"), &text)?;
+    let settings = NodeSettings::from_scenario(&scn)?;
+    let target = if scn.camera.mode == CameraMode::Rendered {
         rendered_target(&scn, &run_dir)?
     } else {
         target_image(&scn).context("target image")?
     };
-    let target_path = run_dir.join("target.json");
-    std::fs::write(&target_path, serde_json::to_string_pretty(&target)?)?;
-    let settings_path = run_dir.join("controller.toml");
-    std::fs::write(&settings_path, toml::to_string(&controller_file(&scn))?)?;
+    let files = NodeFiles::in_dir(&run_dir);
+    settings.write_files(&files, &target)?;
 
     // The router.
     let namespace = opt.namespace.clone().unwrap_or_else(|| {
@@ -183,129 +210,32 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             (ep, Some(args.open().await.context("embedded router")?))
         }
     };
-    let observer_args = ConnectArgs {
-        mode: Some(Mode::Client),
-        connect: vec![endpoint.clone()],
+    let connection = Connection {
+        endpoint: endpoint.clone(),
         namespace: namespace.clone(),
-        ..ConnectArgs::default()
+        exit_with_parent: true,
     };
     let observer = match &router {
         Some(r) => r.clone(),
-        None => observer_args
-            .open()
-            .await
-            .context("connect to the router")?,
+        None => ConnectArgs {
+            mode: Some(Mode::Client),
+            connect: vec![endpoint.clone()],
+            namespace: namespace.clone(),
+            ..ConnectArgs::default()
+        }
+        .open()
+        .await
+        .context("connect to the router")?,
     };
+    let launch = Launch {
+        clock: opt.clock.as_system(),
+        speed: opt.speed,
+        connection: connection.clone(),
+    };
+    let plan: Vec<NodeCommand> = settings.commands(&files, &launch, &roles);
 
-    // The nodes.
+    // The recorder first, so that it sees everything.
     let bins = bin_dir(&opt.bin_dir)?;
-    let clock = opt.clock.as_arg().to_string();
-    let common = vec![
-        "--mode".to_string(),
-        "client".into(),
-        "--connect".into(),
-        endpoint.clone(),
-        "--namespace".into(),
-        namespace.clone(),
-        "--exit-with-parent".into(),
-    ];
-    let mut plan: Vec<(String, &'static str, &'static str, Vec<String>)> = Vec::new();
-    let world_summary = run_dir.join("world.json");
-    if has("world") {
-        let mut a = vec![
-            "run".into(),
-            scenario_copy.display().to_string(),
-            "--clock".into(),
-            clock.clone(),
-            "--speed".into(),
-            opt.speed.to_string(),
-            "--summary-out".into(),
-            world_summary.display().to_string(),
-        ];
-        a.extend(common.clone());
-        plan.push(("world".into(), "world", "sim-world", a));
-    }
-    if has("camera") && rendered {
-        let r = &scn.camera.render;
-        let mut a = vec![
-            "rendered".into(),
-            "--config".into(),
-            camera_config_path.display().to_string(),
-            "--marker-height-m".into(),
-            scn.marker.height_m.to_string(),
-            "--robot-radius-m".into(),
-            scn.world.robot_radius_m.to_string(),
-            "--blur-px".into(),
-            r.blur_px.to_string(),
-            "--noise".into(),
-            r.noise.to_string(),
-            "--lighting".into(),
-            r.lighting.to_string(),
-            "--seed".into(),
-            scn.seed.to_string(),
-        ];
-        if opt.clock == Clock::Lockstep {
-            a.push("--lockstep".into());
-        }
-        a.extend(common.clone());
-        plan.push(("camera".into(), "camera", "camera-node", a));
-    } else if has("camera") {
-        let mut a = vec![
-            "virtual".into(),
-            "--noise-px".into(),
-            scn.camera.noise_px.to_string(),
-            "--dropout".into(),
-            scn.camera.dropout.to_string(),
-            "--seed".into(),
-            scn.seed.to_string(),
-            "--marker-height-m".into(),
-            scn.marker.height_m.to_string(),
-            "--front-offset-m".into(),
-            scn.marker.front_offset_m.to_string(),
-        ];
-        if opt.clock == Clock::Lockstep {
-            a.push("--lockstep".into());
-        }
-        a.extend(common.clone());
-        plan.push(("camera".into(), "camera", "camera-node", a));
-    }
-    if has("controller") {
-        let mut a = vec![
-            "run".into(),
-            "--target".into(),
-            target_path.display().to_string(),
-            "--settings".into(),
-            settings_path.display().to_string(),
-            "--clock".into(),
-            clock.clone(),
-            "--command-valid-ms".into(),
-            scn.agent.command_valid_ms.to_string(),
-        ];
-        a.extend(common.clone());
-        plan.push(("controller".into(), "controller", "controller-node", a));
-    }
-    if has("agents") {
-        for id in &scn.robots.ids {
-            let mut a = vec![
-                "--id".into(),
-                id.to_string(),
-                "--driver".into(),
-                "sim".into(),
-                "--clock".into(),
-                clock.clone(),
-                "--watchdog-ms".into(),
-                scn.agent.watchdog_ms.to_string(),
-            ];
-            if let Some(v) = scn.agent.max_linear_mps {
-                a.extend(["--max-linear-mps".into(), v.to_string()]);
-            }
-            if let Some(v) = scn.agent.max_angular_radps {
-                a.extend(["--max-angular-radps".into(), v.to_string()]);
-            }
-            a.extend(common.clone());
-            plan.push((format!("agent-{id}"), "agent", "robot-agent", a));
-        }
-    }
     let mut lines = String::new();
     let mut nodes: Vec<Node> = Vec::new();
     let recording = run_dir.join("run.mcap");
@@ -317,34 +247,31 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             "--out".into(),
             recording.display().to_string(),
         ];
-        a.extend(common.clone());
-        lines.push_str(&shell_line(&exe, &a));
+        a.extend(connection.args());
+        lines.push_str(
+            &NodeCommand {
+                name: "recorder".into(),
+                role: Role::Operator,
+                program: "rendezvous",
+                args: a.clone(),
+            }
+            .shell_line(exe.parent().unwrap_or(Path::new("."))),
+        );
         lines.push('\n');
-        let log = std::fs::File::create(logs.join("recorder.log"))?;
         let watch = observer
             .liveliness()
-            .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
+            .declare_subscriber(keys.alive(Role::Operator, "recorder"))
             .history(true)
             .await
             .map_err(|e| anyhow!("{e}"))?;
-        recorder = Some(
-            Command::new(&exe)
-                .args(&a)
-                .stdin(Stdio::piped())
-                .stdout(log.try_clone()?)
-                .stderr(log)
-                .kill_on_drop(true)
-                .spawn()
-                .context("cannot start the recorder")?,
-        );
-        // The nodes start once the recorder listens, so it sees everything.
+        recorder = Some(spawn(&exe, &a, &logs.join("recorder.log")).context("the recorder")?);
         match tokio::time::timeout(Duration::from_secs(30), watch.recv_async()).await {
             Ok(Ok(_)) => {}
             _ => bail!("the recorder did not come up (see logs/recorder.log)"),
         }
     }
-    for (name, role, program, args) in &plan {
-        let path = bins.join(program);
+    for cmd in &plan {
+        let path = bins.join(cmd.program);
         if !path.exists() {
             teardown(&mut nodes).await;
             bail!(
@@ -352,20 +279,12 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
                 path.display()
             );
         }
-        lines.push_str(&shell_line(&path, args));
+        lines.push_str(&cmd.shell_line(&bins));
         lines.push('\n');
-        let log = std::fs::File::create(logs.join(format!("{name}.log")))?;
-        let child = Command::new(&path)
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(log.try_clone()?)
-            .stderr(log)
-            .kill_on_drop(true)
-            .spawn()
-            .with_context(|| format!("cannot start {}", path.display()))?;
+        let child = spawn(&path, &cmd.args, &logs.join(format!("{}.log", cmd.name)))?;
         nodes.push(Node {
-            name: name.clone(),
-            role,
+            name: cmd.name.clone(),
+            role: cmd.role,
             child,
         });
     }
@@ -387,12 +306,13 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         .map_err(|e| anyhow!("{e}"))?;
     let alive_sub = observer
         .liveliness()
-        .declare_subscriber(keys.all_alive(protocol::Role::Agent))
+        .declare_subscriber(format!("{}/alive/**", keys.namespace()))
         .history(true)
         .await
         .map_err(|e| anyhow!("{e}"))?;
     let mut reports: BTreeMap<String, NodeStatus> = BTreeMap::new();
-    let mut alive: std::collections::BTreeSet<String> = Default::default();
+    let mut alive: std::collections::BTreeSet<(Role, String)> = Default::default();
+    let mut world_seen = false;
     let (mut sim_t, mut step, mut err) = (0.0, 0u8, f64::NAN);
     let tty = std::io::stderr().is_terminal();
     let mut ticker = interval(if tty {
@@ -400,9 +320,11 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     } else {
         Duration::from_secs(10)
     });
-    let limit = opt.timeout_s.unwrap_or(match opt.clock {
-        Clock::Realtime => scn.duration_s / opt.speed + 120.0,
-        Clock::Lockstep => 600.0 + scn.duration_s,
+    let limit = opt.timeout_s.unwrap_or(match (opt.clock, with_world) {
+        (Clock::Realtime, true) => scn.duration_s / opt.speed + 120.0,
+        (Clock::Lockstep, true) => 600.0 + scn.duration_s,
+        // A subset serves its peers until they leave or Ctrl-C (30 days).
+        (_, false) => 30.0 * 86_400.0,
     });
     let deadline = Instant::now() + Duration::from_secs_f64(limit);
     let mut failures: Vec<String> = Vec::new();
@@ -412,22 +334,23 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let n_agents = scn.robots.ids.len();
     loop {
         // A node that exited ends the run: the world when it is done, any other as a failure.
-        let mut ended = None;
-        for (i, n) in nodes.iter_mut().enumerate() {
-            if let Ok(Some(status)) = n.child.try_wait() {
-                ended = Some((i, status));
-                break;
-            }
-        }
+        let ended = nodes
+            .iter_mut()
+            .enumerate()
+            .find_map(|(i, n)| n.child.try_wait().ok().flatten().map(|s| (i, s)));
         if let Some((i, status)) = ended {
             let n = nodes.remove(i);
-            if n.role == "world" && (status.success() || status.code() == Some(2)) {
-                break;
+            if n.role != Role::World || !(status.success() || status.code() == Some(2)) {
+                failures.push(format!(
+                    "{} exited with {status} (see logs/{}.log)",
+                    n.name, n.name
+                ));
             }
-            failures.push(format!(
-                "{} exited with {status} (see logs/{}.log)",
-                n.name, n.name
-            ));
+            break;
+        }
+        // A subset run ends when the world it served has left.
+        if !with_world && world_seen && !alive.iter().any(|(r, _)| *r == Role::World) {
+            eprintln!("the world left; stopping");
             break;
         }
         tokio::select! {
@@ -446,11 +369,14 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
                 if let Ok(r) = decode_sample::<NodeStatus>(&s) { reports.insert(format!("{}-{}", r.role, r.id), r); }
             },
             s = alive_sub.recv_async() => if let Ok(s) = s {
-                let id = Keys::last_chunk(s.key_expr().as_str()).to_string();
-                if s.kind() == SampleKind::Put { alive.insert(id); } else { alive.remove(&id); }
+                if let Some((role, id)) = keys.alive_of(s.key_expr().as_str()) {
+                    world_seen |= role == Role::World;
+                    if s.kind() == SampleKind::Put { alive.insert((role, id.to_string())); } else { alive.remove(&(role, id.to_string())); }
+                }
             },
             _ = ticker.tick() => {
-                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {}/{n_agents}", scn.name, alive.len());
+                let agents = alive.iter().filter(|(r, _)| *r == Role::Agent).count();
+                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {agents}/{n_agents}", scn.name);
                 if tty { eprint!("\r{line}   "); } else { eprintln!("{line}"); }
             }
             _ = sleep(Duration::from_millis(50)) => {}
@@ -490,93 +416,57 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     }
     let _ = std::fs::remove_file(&socket);
 
-    let world: Option<Value> = std::fs::read_to_string(&world_summary)
+    // The summary, from the world's report and every node's final status.
+    let world: Option<WorldReport> = std::fs::read_to_string(&files.world_report)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    if has("world") && world.is_none() && failures.is_empty() && !interrupted {
+    if with_world && world.is_none() && failures.is_empty() && !interrupted {
         failures.push("the world wrote no summary".into());
     }
-    let mut summary = world
-        .as_ref()
-        .and_then(|w| w.get("summary").cloned())
-        .unwrap_or_else(|| json!({}));
-    let node_counts: BTreeMap<String, Value> = reports
-        .iter()
-        .map(|(k, r)| {
-            let extra: BTreeMap<String, u64> = r.extra.iter().cloned().collect();
-            (k.clone(), json!({ "received": r.counters.received, "invalid": r.counters.invalid, "dropped": r.counters.dropped, "sent": r.counters.sent, "extra": extra, "problem": r.problem, "final": r.final_report }))
-        })
-        .collect();
-    if let Value::Object(m) = &mut summary {
-        let agent_extra = |key: &str| {
-            reports
-                .values()
-                .filter(|r| r.role == "agent")
-                .flat_map(|r| r.extra.iter())
-                .filter(|(k, _)| k == key)
-                .map(|(_, v)| v)
-                .sum::<u64>()
-        };
-        m.insert(
-            "watchdog_stops".into(),
-            json!(agent_extra("watchdog_stops")),
-        );
-        m.insert(
-            "agent_rejections".into(),
-            json!(
-                agent_extra("stale")
-                    + agent_extra("out_of_order")
-                    + agent_extra("invalid")
-                    + agent_extra("wrong_robot")
-            ),
-        );
-        m.insert("clock".into(), json!(opt.clock.as_arg()));
-        m.insert("namespace".into(), json!(namespace));
-        for key in ["frames", "lockstep_timeouts", "loop_wall_time_s"] {
-            let value = world
-                .as_ref()
-                .and_then(|w| w.get(key).cloned())
-                .unwrap_or(Value::Null);
-            m.insert(key.into(), value);
-        }
-        m.insert("nodes".into(), json!(node_counts));
-        m.insert("failures".into(), json!(failures));
-        m.insert("interrupted".into(), json!(interrupted));
+    let summary = world.as_ref().map(|w| {
+        let mut all: Vec<NodeStatus> = reports
+            .values()
+            .filter(|r| r.role != Role::World)
+            .cloned()
+            .collect();
+        all.push(w.status.clone());
+        Summary::new(w.ground_truth.clone(), &all)
+    });
+    if let Some(w) = &world {
+        reports.insert("world-0".into(), w.status.clone());
     }
+    let mut run = RunSummary {
+        summary,
+        clock: opt.clock.as_system().as_arg(),
+        namespace,
+        loop_wall_time_s: world.as_ref().map(|w| w.loop_wall_time_s),
+        nodes: reports,
+        failures,
+        interrupted,
+        figures: None,
+        figure_error: None,
+    };
     if !opt.no_record && recording.exists() {
-        let figures = run_dir.join("figures");
         let drawn = std::fs::read(&recording)
             .map_err(anyhow::Error::from)
             .and_then(|b| crate::recording::read(&b))
             .and_then(|rec| {
                 let target = scn.target_poses();
                 let series = crate::plot::Series::from_recording(&rec, Some(&target));
-                crate::plot::plot_series(&series, &figures)
+                crate::plot::plot_series(&series, &run_dir.join("figures"))
             });
-        if let Value::Object(m) = &mut summary {
-            match drawn {
-                Ok(files) => {
-                    m.insert("figures".into(), json!(files.len()));
-                }
-                Err(e) => {
-                    m.insert("figure_error".into(), json!(format!("{e:#}")));
-                }
-            }
+        match drawn {
+            Ok(files) => run.figures = Some(files.len()),
+            Err(e) => run.figure_error = Some(format!("{e:#}")),
         }
     }
-    std::fs::write(
-        run_dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
-    println!("{}", serde_json::to_string_pretty(&summary)?);
-    let converged = summary
-        .get("converged")
-        .and_then(Value::as_bool)
-        .unwrap_or(false);
-    Ok((
-        failures.is_empty() && !interrupted && (converged || !has("world")),
-        run_dir,
-    ))
+    let text = serde_json::to_string_pretty(&run)?;
+    std::fs::write(run_dir.join("summary.json"), &text)?;
+    println!("{text}");
+    let converged = run.summary.as_ref().is_some_and(Summary::converged);
+    // Without a world, Ctrl-C is how a subset run ends.
+    let clean = run.failures.is_empty() && (!run.interrupted || !with_world);
+    Ok((clean && (converged || !with_world), run_dir))
 }
 
 /// SIGTERM every node, wait up to 5 s, then SIGKILL what is left.

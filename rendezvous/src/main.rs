@@ -3,6 +3,7 @@
 //! `router` runs a router for a lab LAN.
 
 mod launcher;
+mod local;
 mod plot;
 mod record;
 mod recording;
@@ -35,10 +36,11 @@ pub enum Clock {
 }
 
 impl Clock {
-    fn as_arg(self) -> &'static str {
+    /// The system's clock of the same name.
+    pub fn as_system(self) -> system::nodes::Clock {
         match self {
-            Clock::Realtime => "realtime",
-            Clock::Lockstep => "lockstep",
+            Clock::Realtime => system::nodes::Clock::Realtime,
+            Clock::Lockstep => system::nodes::Clock::Lockstep,
         }
     }
 }
@@ -53,13 +55,10 @@ enum Command {
     /// Renders one frame of a scenario as the rendered camera sees it.
     #[cfg(feature = "opencv")]
     Render(vision::RenderPreview),
-    /// Runs a rendered scenario in one process (every frame rendered and
-    /// detected) and prints its summary as JSON.
-    #[cfg(feature = "opencv")]
-    Local {
-        /// Scenario file with `camera.mode = "rendered"`.
-        scenario: PathBuf,
-    },
+    /// Runs a scenario in one process (the same node steps as `up`, no
+    /// network) and prints its summary as JSON; a rendered scenario renders
+    /// and detects every frame (opencv build).
+    Local(local::LocalOptions),
     /// Records everything published under a namespace into an MCAP file.
     Record(record::RecordOptions),
     /// Republishes a recording's messages (all, or `--only` some roles).
@@ -75,7 +74,7 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
     },
-    /// The noise sweep over processes: final distance error against sigma.
+    /// The noise sweep (over processes, or `--in-process`): final distance error against sigma.
     Sweep(sweep::SweepOptions),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
@@ -117,7 +116,7 @@ fn plot_command(
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
-            Some(sim_world::Scenario::parse(&text)?.target_poses())
+            Some(system::Scenario::parse(&text)?.target_poses())
         }
         None => None,
     };
@@ -149,8 +148,7 @@ fn main() -> ExitCode {
         )),
         #[cfg(feature = "opencv")]
         Command::Render(o) => vision::render_preview(&o).map(|_| true),
-        #[cfg(feature = "opencv")]
-        Command::Local { scenario } => vision::local(&scenario),
+        Command::Local(o) => local::local(&o),
         Command::Router {
             listen,
             zenoh_config,

@@ -65,13 +65,38 @@ fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// What the receiving loop hands the writer thread.
+enum ToWriter {
+    Message(String, Vec<u8>, u64),
+    Flush,
+}
+
+/// The writer thread: owns the file, so that no write or flush runs on the
+/// async runtime's workers; returns the counts when the channel closes.
+fn writer(
+    mut recorder: McapRecorder<std::io::BufWriter<std::fs::File>>,
+    rx: std::sync::mpsc::Receiver<ToWriter>,
+) -> Result<crate::recording::RecordCounts> {
+    for m in rx {
+        match m {
+            ToWriter::Message(topic, bytes, t) => recorder.record(&topic, &bytes, t)?,
+            ToWriter::Flush => recorder.flush()?,
+        }
+    }
+    recorder.finish()
+}
+
 /// Runs the recorder until it is told to stop; prints what it wrote.
 pub fn record(o: RecordOptions) -> Result<()> {
     let out = o.out.clone();
     let exit_with_parent = o.exit_with_parent;
     let duration = o.duration_s;
     protocol::transport::run_node(&o.connect, |session, keys| async move {
-        let mut recorder = McapRecorder::create(&out)?;
+        let recorder = McapRecorder::create(&out)?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || writer(recorder, rx))?;
         let prefix = format!("{}/", keys.namespace());
         let sub = session
             .declare_subscriber(keys.everything())
@@ -93,27 +118,36 @@ pub fn record(o: RecordOptions) -> Result<()> {
         };
         tokio::pin!(limit);
         let mut flush = tokio::time::interval(Duration::from_secs(1));
+        let hand_over = |s: zenoh::sample::Sample| {
+            let key = s.key_expr().as_str();
+            let topic = key.strip_prefix(&prefix).unwrap_or(key).to_string();
+            // A closed channel means the writer failed; its error is reported at the end.
+            let _ = tx.send(ToWriter::Message(
+                topic,
+                s.payload().to_bytes().into_owned(),
+                now_ns(),
+            ));
+        };
         tracing::info!(file = %out.display(), "recording");
         loop {
             tokio::select! {
                 _ = &mut stop => break,
                 _ = &mut limit => break,
-                _ = flush.tick() => recorder.flush()?,
+                _ = flush.tick() => { let _ = tx.send(ToWriter::Flush); }
                 s = sub.recv_async() => {
                     let Ok(s) = s else { break };
-                    let key = s.key_expr().as_str();
-                    let topic = key.strip_prefix(&prefix).unwrap_or(key);
-                    recorder.record(topic, &s.payload().to_bytes(), now_ns())?;
+                    hand_over(s);
                 }
             }
         }
         // Whatever arrived meanwhile.
         while let Ok(Some(s)) = sub.try_recv() {
-            let key = s.key_expr().as_str();
-            let topic = key.strip_prefix(&prefix).unwrap_or(key);
-            recorder.record(topic, &s.payload().to_bytes(), now_ns())?;
+            hand_over(s);
         }
-        let counts = recorder.finish()?;
+        drop(tx);
+        let counts = tokio::task::spawn_blocking(move || thread.join())
+            .await?
+            .map_err(|_| anyhow!("the writer thread panicked"))??;
         eprintln!(
             "{}: {} messages, {} undecodable",
             out.display(),

@@ -324,13 +324,16 @@ mod tests {
 
     fn status(n: u64) -> NodeStatus {
         NodeStatus {
-            role: "camera".into(),
+            role: protocol::Role::Camera,
             id: "cam0".into(),
             counters: Counters {
                 sent: n,
                 ..Counters::default()
             },
-            extra: vec![("frames".into(), n)],
+            detail: protocol::NodeDetail::Camera(protocol::CameraDetail {
+                frames_detected: n,
+                ..Default::default()
+            }),
             problem: None,
             final_report: false,
         }

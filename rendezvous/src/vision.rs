@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use camera_node::markers::MarkerConfig;
+use camera_node::step::{Rendered, WorldCamera};
 use camera_node::vision::capture::{FrameSource, Grab, SourceSpec};
 use camera_node::vision::detect::{read_image, Detector};
 use camera_node::vision::load_config;
@@ -13,9 +14,10 @@ use camera_node::vision::render::{RenderOptions, Renderer, Scene};
 use camera_node::vision::Frame;
 use opencv::core::Vector;
 use opencv::imgcodecs;
-use protocol::ImageObservations;
-use sim_world::runner::{camera_file, check_target_image, target_view};
-use sim_world::Scenario;
+use protocol::{CameraDetail, ImageObservations, WorldState};
+use system::nodes::camera_file;
+use system::target::{check_target_image, marker, target_view};
+use system::Scenario;
 
 /// `rendezvous target capture`.
 #[derive(Debug, Clone, clap::Args)]
@@ -187,7 +189,7 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
         let v = target_view(&scn);
         (v.camera, v.intrinsics, v.robots, v.landmarks)
     } else {
-        let mut sim = sim_world::simulation::Simulation::new(&scn)?;
+        let mut sim = sim_world::simulation::Simulation::new(&scn.world_setup()?)?;
         let first = sim
             .take_frame()
             .context("the scenario has no frame at t = 0")?;
@@ -213,7 +215,7 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
     if let Some(t) = &o.truth {
         let mut virtual_camera = camera_node::VirtualCamera::new(
             camera_node::VirtualCameraConfig {
-                marker: sim_world::runner::marker(&scn),
+                marker: marker(&scn),
                 ..Default::default()
             },
             0,
@@ -225,63 +227,57 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
     Ok(())
 }
 
+/// The rendered camera, counting per frame the markers it did not detect
+/// and keeping the first failure.
+struct Counting {
+    camera: Rendered,
+    missing: Vec<u32>,
+    failure: Option<String>,
+}
+
+impl WorldCamera for Counting {
+    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
+        let result = self.camera.observe(state);
+        match &result {
+            Ok(obs) => {
+                let expected = state.robots.len() + state.landmarks.len();
+                let seen = obs.robots.len() + obs.landmarks.len();
+                self.missing.push(expected.saturating_sub(seen) as u32);
+            }
+            Err(e) => {
+                self.failure.get_or_insert_with(|| e.clone());
+            }
+        }
+        result
+    }
+    fn detail(&self) -> CameraDetail {
+        self.camera.detail()
+    }
+    fn kind(&self) -> &'static str {
+        "rendered"
+    }
+}
+
 /// Runs a rendered scenario in-process: every frame rendered and detected,
-/// the controller and agents as in `sim-world run-local`. Also returns,
+/// the same node steps as every other run (`system::runner`). Also returns,
 /// per frame, how many of the markers were not detected.
-pub fn run_local_rendered(scn: &Scenario) -> Result<(sim_world::RunResult, Vec<u32>)> {
+pub fn run_local_rendered(scn: &Scenario) -> Result<(system::RunResult, Vec<u32>)> {
     let dir = std::env::temp_dir().join(format!("rendezvous-local-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let target = rendered_target(scn, &dir)?;
     let _ = std::fs::remove_dir_all(&dir);
     let config = scenario_camera_config(scn)?;
-    let mut renderer = Renderer::new(config.clone(), render_options(scn))?;
-    let mut detector = Detector::new(config)?;
-    let mut missing = Vec::new();
-    let mut failure = None;
-    let result =
-        sim_world::runner::run_local_with(scn, &target, &mut |frame, poses, landmarks| {
-            let scene = Scene {
-                camera: &frame.camera,
-                intrinsics: &frame.intrinsics,
-                robots: poses,
-                landmarks,
-                time_s: frame.time_s,
-            };
-            let detected = renderer.render(&scene).and_then(|f| detector.detect(f));
-            match detected {
-                Ok((obs, _)) => {
-                    let expected = poses.len() + landmarks.len();
-                    missing.push(
-                        expected.saturating_sub(obs.robots.len() + obs.landmarks.len()) as u32,
-                    );
-                    obs
-                }
-                Err(e) => {
-                    failure.get_or_insert(e.to_string());
-                    ImageObservations {
-                        image_size: frame.intrinsics.image_size,
-                        robots: vec![],
-                        landmarks: vec![],
-                    }
-                }
-            }
-        })?;
-    if let Some(f) = failure {
+    let camera = Counting {
+        camera: Rendered::new(
+            Renderer::new(config.clone(), render_options(scn))?,
+            Detector::new(config)?,
+        ),
+        missing: Vec::new(),
+        failure: None,
+    };
+    let (result, camera) = system::runner::run_local_keeping(scn, &target, camera)?;
+    if let Some(f) = camera.failure {
         bail!("frame failed: {f}");
     }
-    Ok((result, missing))
-}
-
-/// `rendezvous local`: prints the summary and the missed-marker counts.
-pub fn local(path: &Path) -> Result<bool> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
-    let scn = Scenario::parse(&text).with_context(|| format!("scenario {}", path.display()))?;
-    let (result, missing) = run_local_rendered(&scn)?;
-    let frames_missing = missing.iter().filter(|m| **m > 0).count();
-    let markers_missing: u32 = missing.iter().sum();
-    let mut v = serde_json::to_value(&result.summary)?;
-    v["frames_with_missed_markers"] = frames_missing.into();
-    v["missed_markers"] = markers_missing.into();
-    println!("{}", serde_json::to_string_pretty(&v)?);
-    Ok(result.summary.converged)
+    Ok((result, camera.missing))
 }

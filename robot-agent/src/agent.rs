@@ -252,7 +252,12 @@ impl Agent {
 
     /// Stops at once (shutdown): forgets the active command and stops the robot.
     pub fn halt<D: RobotDriver>(&mut self, driver: &mut D) -> Result<(), DriverError> {
-        self.active = None;
+        self.forget();
         driver.stop()
+    }
+
+    /// Forgets the active command: the next [`Agent::tick`] is a stop.
+    pub fn forget(&mut self) {
+        self.active = None;
     }
 }

@@ -1,6 +1,8 @@
 //! The robot agent: the thin, safe layer between velocity commands and one
-//! robot. Pure state machine ([`agent`]) plus drivers behind a trait
-//! ([`driver`]); the differential-drive model is in [`drive`].
+//! robot. Pure state machine ([`agent`]), the node's pure step ([`step`]:
+//! commands and ticks in, wheel speeds out) and, with the `node` feature,
+//! its Zenoh shell ([`node`]); drivers behind a trait ([`driver`]); the
+//! differential-drive model is in [`drive`].
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -10,8 +12,11 @@
 pub mod agent;
 pub mod drive;
 pub mod driver;
+#[cfg(feature = "node")]
 pub mod node;
+pub mod step;
 
 pub use agent::{Agent, AgentConfig, AgentCounters, Rejection};
 pub use drive::DiffDrive;
 pub use driver::{DriverError, RobotDriver, SimDriver};
+pub use step::{AgentMode, AgentNode};

@@ -1,45 +1,11 @@
-//! World steps per second, and in-process control cycles per second (camera
-//! frame -> controller -> agents -> ten 10 ms world steps), for N = 6, 100
-//! and 1000 robots.
+//! World steps per second for N = 6, 100 and 1000 robots. The in-process
+//! control loop's cycles are benchmarked in `system/benches/in_process.rs`.
 
 use std::hint::black_box;
 
 use criterion::{criterion_main, BenchmarkId, Criterion, Throughput};
 use protocol::RobotPose;
-use robot_agent::DiffDrive;
-use sim_world::world::{World, WorldConfig};
-use sim_world::{run_local, Scenario};
-
-/// A scenario with `n` robots on a 40 m square seen from 60 m above.
-fn scenario(n: usize) -> Scenario {
-    let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
-    let text = format!(
-        r#"
-name = "bench-{n}"
-duration_s = 10.0
-dt_s = 0.01
-seed = 1
-[robots]
-ids = [{ids}]
-random = {{ area = [[0.5, 0.5], [39.5, 39.5]], min_spacing_m = 0.4 }}
-[target]
-shape = "circle"
-size_m = 30.0
-centre = [20.0, 20.0]
-[landmarks]
-size_m = [40.0, 40.0]
-[camera]
-fps = 10.0
-motion = {{ kind = "static", position = [20.0, 19.0, 60.0] }}
-aim = {{ kind = "look-at", point = [20.0, 20.0, 0.0] }}
-intrinsics = {{ focal_mm = 4.0 }}
-[convergence]
-stop_when_converged = false
-"#,
-        ids = ids.join(", ")
-    );
-    Scenario::parse(&text).expect("bench scenario")
-}
+use sim_world::world::{Chassis, World, WorldConfig};
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("world_step");
@@ -54,24 +20,11 @@ fn bench(c: &mut Criterion) {
             .collect();
         let mut world = World::new(WorldConfig::default(), &poses);
         for i in 0..n {
-            world.set_wheels_at(i, DiffDrive::KHEPERA_III.wheels(0.03, 0.1));
+            world.set_wheels_at(i, Chassis::KHEPERA_III.wheels_for(0.03, 0.1));
         }
         g.throughput(Throughput::Elements(1));
         g.bench_function(BenchmarkId::from_parameter(n), |b| {
             b.iter(|| black_box(&mut world).step())
-        });
-    }
-    g.finish();
-    let mut g = c.benchmark_group("in_process_10s_100_cycles");
-    g.sample_size(10);
-    for n in [6usize, 100, 1000] {
-        let scn = scenario(n);
-        g.throughput(Throughput::Elements(100));
-        g.bench_function(BenchmarkId::from_parameter(n), |b| {
-            b.iter(|| {
-                let r = run_local(black_box(&scn)).expect("runs");
-                assert_eq!(r.summary.cycles, 100);
-            })
         });
     }
     g.finish();

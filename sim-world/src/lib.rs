@@ -1,19 +1,24 @@
-//! The simulated world: unicycle robots ([`world`]), the flying camera's
-//! motion and intrinsics ([`motion`]), scenario files ([`scenario`]),
-//! ground-truth measures ([`metrics`]) and the in-process runner
-//! ([`runner`]) that closes the loop world -> virtual camera -> controller ->
-//! agents -> world without a network.
+//! The simulated world and nothing else: unicycle robots ([`world`]), the
+//! flying camera's motion and intrinsics ([`motion`]), the world node's
+//! setup ([`setup`]), ground-truth measures ([`metrics`]), the clockwork
+//! ([`simulation`]) and the world node's pure step ([`step`]); with the
+//! `node` feature, its Zenoh shell ([`node`]). It knows the wire
+//! vocabulary (`protocol`) and no other node: the in-process loop that
+//! joins the world to the camera, controller and agents is
+//! `system::runner`.
 //!
-//! Everything here is pure: time advances by the scenario's step and all
-//! randomness is seeded, so runs are reproducible bit for bit.
+//! Everything but the shell is pure: time advances by the setup's step
+//! and all randomness is seeded, so runs are reproducible bit for bit.
 
 pub mod metrics;
 pub mod motion;
+#[cfg(feature = "node")]
 pub mod node;
-pub mod runner;
-pub mod scenario;
+pub mod setup;
 pub mod simulation;
+pub mod step;
 pub mod world;
 
-pub use runner::{run_local, RunError, RunResult, Sample, Summary};
-pub use scenario::{Scenario, ScenarioError};
+pub use setup::{ConvergenceSpec, SetupError, WorldSetup, WorldSpec};
+pub use simulation::GroundTruth;
+pub use step::{WorldMode, WorldNode, WorldReport};

@@ -1,8 +1,20 @@
 //! Ground-truth formation measures, computed on the floor from the world's
-//! true poses (independent of the camera and the controller's estimates).
+//! true poses, with this crate's own arithmetic: nothing here calls the
+//! controller's code, so the measures are an independent check of it.
 
-use controller_node::geometry::{wrap_angle, RectifiedPoint};
+use std::f64::consts::{PI, TAU};
+
 use protocol::RobotPose;
+
+/// `a` wrapped to `(-pi, pi]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let r = a.rem_euclid(TAU);
+    if r > PI {
+        r - TAU
+    } else {
+        r
+    }
+}
 
 /// RMS distance between the robots and the target shape after the best
 /// rigid alignment (rotation and translation) of the shape onto them, as a
@@ -35,13 +47,26 @@ pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
 
 /// The paper's measure on the floor: mean relative error of every
 /// inter-robot distance against the target's, percent.
+/// Pairs with a target distance of zero are skipped; NaN with fewer than
+/// two robots.
 pub fn distance_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
-    let pts = |p: &[RobotPose]| {
-        p.iter()
-            .map(|q| RectifiedPoint::new(q.x_m, q.y_m))
-            .collect::<Vec<_>>()
-    };
-    controller_node::formation::distance_error_percent(&pts(current), &pts(target))
+    let n = current.len().min(target.len());
+    let (mut sum, mut pairs) = (0.0, 0u64);
+    for i in 0..n {
+        for j in i + 1..n {
+            let want = (target[i].x_m - target[j].x_m).hypot(target[i].y_m - target[j].y_m);
+            if want > 0.0 {
+                let got = (current[i].x_m - current[j].x_m).hypot(current[i].y_m - current[j].y_m);
+                sum += (got - want).abs() / want;
+                pairs += 1;
+            }
+        }
+    }
+    if pairs == 0 {
+        f64::NAN
+    } else {
+        100.0 * sum / pairs as f64
+    }
 }
 
 /// Largest deviation of the relative headings `phi_i - phi'_i` from robot
@@ -93,6 +118,33 @@ mod tests {
         assert!(rigid_error_percent(&c, &t) < 1e-12);
         assert!(distance_error_percent(&c, &t) < 1e-12);
         assert!(heading_error_deg(&c, &t) < 1e-9);
+    }
+
+    #[test]
+    fn wrapping_by_hand() {
+        assert_eq!(wrap_angle(0.25), 0.25);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(-3.0 * PI / 2.0) - PI / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(PI) - PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn distances_by_hand() {
+        // A 3-4-5 triangle against one with sides 3, 4.4, 5 (first side unchanged).
+        let t = [
+            pose(0.0, 0.0, 0.0),
+            pose(3.0, 0.0, 0.0),
+            pose(0.0, 4.0, 0.0),
+        ];
+        let c = [
+            pose(0.0, 0.0, 0.0),
+            pose(3.0, 0.0, 0.0),
+            pose(0.0, 4.4, 0.0),
+        ];
+        let hyp = (9.0f64 + 4.4 * 4.4).sqrt();
+        let want = 100.0 * (0.0 + 0.4 / 4.0 + (hyp - 5.0) / 5.0) / 3.0;
+        assert!((distance_error_percent(&c, &t) - want).abs() < 1e-12);
+        assert!(distance_error_percent(&c[..1], &t[..1]).is_nan());
     }
 
     #[test]

@@ -1,16 +1,42 @@
-//! The simulation's clockwork shared by the in-process runner and the world
-//! node: the world, the camera rig, the frame schedule and the convergence
-//! tracking, stepped one world step at a time. Who computes the commands
-//! (the controller in-process, or nodes over Zenoh) is the caller's affair.
+//! The simulation's clockwork: the world, the camera rig, the frame
+//! schedule and the convergence tracking, stepped one world step at a time.
+//! [`crate::step::WorldNode`] wraps it with the world node's message
+//! handling; who computes the commands is not its affair.
 
 use protocol::{CameraPose, Intrinsics, LandmarkId, RobotPose, RobotState, WorldState};
-use robot_agent::DiffDrive;
+use serde::{Deserialize, Serialize};
 
 use crate::metrics::{distance_error_percent, heading_error_deg, rigid_error_percent};
 use crate::motion::CameraRig;
-use crate::runner::Summary;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::setup::{SetupError, WorldSetup};
 use crate::world::{World, WorldConfig};
+
+/// What the world knows of a run: the ground truth, measured from the true
+/// poses by [`crate::metrics`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundTruth {
+    /// The run's name.
+    pub scenario: String,
+    /// Formation and headings held within the convergence bounds for the
+    /// hold time (and, for a run that goes on after that, ended within them).
+    pub converged: bool,
+    /// When they first started to hold, seconds.
+    pub convergence_time_s: Option<f64>,
+    /// Formation error at the end, percent of the target RMS radius.
+    pub final_formation_error_percent: f64,
+    /// Inter-robot distance error at the end, percent.
+    pub final_distance_error_percent: f64,
+    /// Relative heading error at the end, degrees.
+    pub final_heading_error_deg: f64,
+    /// Robot-robot contacts.
+    pub collisions: u64,
+    /// Robot-wall contacts.
+    pub wall_hits: u64,
+    /// Simulated time, seconds.
+    pub sim_time_s: f64,
+    /// Final true poses.
+    pub final_poses: Vec<RobotPose>,
+}
 
 /// A camera frame that is due.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,7 +54,7 @@ pub struct Frame {
 /// A scenario's world, camera and schedule in motion.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    scenario: Scenario,
+    setup: WorldSetup,
     world: World,
     rig: CameraRig,
     target: Vec<RobotPose>,
@@ -45,30 +71,30 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// Sets the scenario's world up at t = 0.
-    pub fn new(scenario: &Scenario) -> Result<Self, ScenarioError> {
-        scenario.validate()?;
-        let initial = scenario.initial_poses()?;
+    /// Sets the world up at t = 0.
+    pub fn new(setup: &WorldSetup) -> Result<Self, SetupError> {
+        setup.validate()?;
+        let initial = setup.robots.clone();
         let world = World::new(
             WorldConfig {
-                dt_s: scenario.dt_s,
-                drive: DiffDrive::KHEPERA_III,
-                robot_radius_m: scenario.world.robot_radius_m,
-                actuator_lag_s: scenario.world.actuator_lag_s,
-                boundary: scenario.world.boundary,
+                dt_s: setup.dt_s,
+                drive: setup.chassis,
+                robot_radius_m: setup.world.robot_radius_m,
+                actuator_lag_s: setup.world.actuator_lag_s,
+                boundary: setup.world.boundary,
             },
             &initial,
         );
         let rig = CameraRig::new(
-            scenario.camera.motion.clone(),
-            scenario.camera.aim.clone(),
-            scenario.camera.intrinsics.clone(),
+            setup.camera.motion.clone(),
+            setup.camera.aim.clone(),
+            setup.camera.intrinsics.clone(),
         );
         Ok(Self {
-            target: scenario.target_poses(),
-            landmarks: scenario.landmark_positions(),
-            steps: (scenario.duration_s / scenario.dt_s).round() as u64,
-            scenario: scenario.clone(),
+            target: setup.target.clone(),
+            landmarks: setup.landmarks,
+            steps: (setup.duration_s / setup.dt_s).round() as u64,
+            setup: setup.clone(),
             world,
             rig,
             step: 0,
@@ -82,14 +108,14 @@ impl Simulation {
         })
     }
 
-    /// The scenario.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+    /// The setup.
+    pub fn setup(&self) -> &WorldSetup {
+        &self.setup
     }
 
     /// Simulated time, seconds.
     pub fn time_s(&self) -> f64 {
-        self.step as f64 * self.scenario.dt_s
+        self.step as f64 * self.setup.dt_s
     }
 
     /// The robots' true poses now.
@@ -128,7 +154,7 @@ impl Simulation {
         let t = self.time_s();
         self.formation_error = rigid_error_percent(&self.poses, &self.target);
         self.heading_error = heading_error_deg(&self.poses, &self.target);
-        let conv = &self.scenario.convergence;
+        let conv = &self.setup.convergence;
         if self.formation_error < conv.formation_error_percent
             && self.heading_error < conv.heading_error_deg
         {
@@ -155,7 +181,7 @@ impl Simulation {
             intrinsics: self.rig.intrinsics(t),
         };
         self.frame += 1;
-        self.next_frame_s = self.frame as f64 / self.scenario.camera.fps;
+        self.next_frame_s = self.frame as f64 / self.setup.camera.fps;
         Some(frame)
     }
 
@@ -189,25 +215,17 @@ impl Simulation {
         }
     }
 
-    /// The run's summary so far. `cycles`, `controller_errors`,
-    /// `agent_rejections` and `watchdog_stops` come from whoever ran the
-    /// controller and the agents.
-    pub fn summary(
-        &self,
-        cycles: u64,
-        controller_errors: u64,
-        agent_rejections: u64,
-        watchdog_stops: u64,
-    ) -> Summary {
-        let conv = &self.scenario.convergence;
+    /// The ground truth so far.
+    pub fn ground_truth(&self) -> GroundTruth {
+        let conv = &self.setup.convergence;
         let formation = rigid_error_percent(&self.poses, &self.target);
         let heading = heading_error_deg(&self.poses, &self.target);
         // A run that goes on after converging must also end within the bounds.
         let converged = self.converged_at.is_some()
             && (conv.stop_when_converged
                 || (formation < conv.formation_error_percent && heading < conv.heading_error_deg));
-        Summary {
-            scenario: self.scenario.name.clone(),
+        GroundTruth {
+            scenario: self.setup.name.clone(),
             converged,
             convergence_time_s: self.converged_at,
             final_formation_error_percent: formation,
@@ -216,11 +234,6 @@ impl Simulation {
             collisions: self.world.collisions(),
             wall_hits: self.world.wall_hits(),
             sim_time_s: self.time_s(),
-            wall_time_s: None,
-            cycles,
-            controller_errors,
-            agent_rejections,
-            watchdog_stops,
             final_poses: self.poses.clone(),
         }
     }

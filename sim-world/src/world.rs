@@ -4,8 +4,52 @@
 //! count of collisions between robot disks (reported, not resolved).
 
 use protocol::{RobotId, RobotPose, WheelSpeeds};
-use robot_agent::DiffDrive;
+use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
+
+/// A differential-drive chassis as the world's physics sees it: what wheel
+/// speeds do to the body. It is the world's own model of the robot, kept
+/// apart from the agent's kinematics (`robot_agent::drive`) so that the
+/// ground truth does not run the code it checks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Chassis {
+    /// Distance between the wheels' contact points, metres.
+    pub wheel_base_m: f64,
+    /// Wheel radius, metres.
+    pub wheel_radius_m: f64,
+    /// The motors' top wheel speed, rad/s (faster requests saturate).
+    pub max_wheel_radps: f64,
+}
+
+impl Chassis {
+    /// The K-Team Khepera III: 88.4 mm between the wheels, 20.5 mm wheel
+    /// radius, 0.5 m/s top speed at the rim.
+    pub const KHEPERA_III: Self = Self {
+        wheel_base_m: 0.0884,
+        wheel_radius_m: 0.0205,
+        max_wheel_radps: 0.5 / 0.0205,
+    };
+
+    /// The body's `(v, omega)` under `wheels`, each wheel saturating at the
+    /// motors' top speed on its own.
+    pub fn body(&self, wheels: WheelSpeeds) -> (f64, f64) {
+        let m = self.max_wheel_radps;
+        let rim_l = self.wheel_radius_m * wheels.left_radps.clamp(-m, m);
+        let rim_r = self.wheel_radius_m * wheels.right_radps.clamp(-m, m);
+        (0.5 * (rim_r + rim_l), (rim_r - rim_l) / self.wheel_base_m)
+    }
+
+    /// The wheel speeds that move the body at `(v, omega)`, unsaturated
+    /// (for tests and scripted robots).
+    pub fn wheels_for(&self, linear_mps: f64, angular_radps: f64) -> WheelSpeeds {
+        let spread = 0.5 * angular_radps * self.wheel_base_m;
+        WheelSpeeds {
+            left_radps: (linear_mps - spread) / self.wheel_radius_m,
+            right_radps: (linear_mps + spread) / self.wheel_radius_m,
+        }
+    }
+}
 
 /// How the world behaves.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -13,7 +57,7 @@ pub struct WorldConfig {
     /// Integration step, seconds.
     pub dt_s: f64,
     /// The robots' drive (wheel limits are applied by the world too).
-    pub drive: DiffDrive,
+    pub drive: Chassis,
     /// Radius of a robot's disk, metres (Khepera III: 6.5 cm).
     pub robot_radius_m: f64,
     /// Time constant of the actuators' first-order lag, seconds; `None` for
@@ -28,7 +72,7 @@ impl Default for WorldConfig {
     fn default() -> Self {
         Self {
             dt_s: 0.01,
-            drive: DiffDrive::KHEPERA_III,
+            drive: Chassis::KHEPERA_III,
             robot_radius_m: 0.065,
             actuator_lag_s: None,
             boundary: None,
@@ -249,8 +293,9 @@ impl World {
     }
 }
 
+/// `a` wrapped to `(-pi, pi]`.
 fn protocol_wrap(a: f64) -> f64 {
-    controller_node::geometry::wrap_angle(a)
+    crate::metrics::wrap_angle(a)
 }
 
 #[cfg(test)]
@@ -283,7 +328,7 @@ mod tests {
     fn straight_line() {
         let mut w = world((0.0, 0.0, 0.0));
         let d = w.config().drive;
-        w.set_wheels(1, d.wheels(0.02, 0.0));
+        w.set_wheels(1, d.wheels_for(0.02, 0.0));
         for _ in 0..100 {
             w.step();
         }
@@ -296,7 +341,7 @@ mod tests {
     fn pure_rotation_turns_left_for_positive_omega() {
         let mut w = world((0.3, 0.4, 0.0));
         let d = w.config().drive;
-        w.set_wheels(1, d.wheels(0.0, PI / 4.0));
+        w.set_wheels(1, d.wheels_for(0.0, PI / 4.0));
         for _ in 0..100 {
             w.step();
         }
@@ -304,7 +349,7 @@ mod tests {
         assert!((x - 0.3).abs() < 1e-12 && (y - 0.4).abs() < 1e-12);
         assert!((phi - PI / 4.0).abs() < 1e-9);
         // Now facing up-left: moving forward decreases x.
-        w.set_wheels(1, d.wheels(0.01, 0.0));
+        w.set_wheels(1, d.wheels_for(0.01, 0.0));
         w.step();
         assert!(pose(&w).0 < 0.3);
     }
@@ -314,7 +359,7 @@ mod tests {
         let (v, om) = (0.03, 0.3);
         let mut w = world((0.0, 0.0, 0.0));
         let d = w.config().drive;
-        w.set_wheels(1, d.wheels(v, om));
+        w.set_wheels(1, d.wheels_for(v, om));
         // Heading +y turning left: the centre is at (-v/omega, 0).
         let centre = (-v / om, 0.0);
         let mut max_dev: f64 = 0.0;
@@ -358,7 +403,7 @@ mod tests {
                 heading_rad: 0.0,
             }],
         );
-        w.set_wheels(1, config.drive.wheels(0.02, 0.0));
+        w.set_wheels(1, config.drive.wheels_for(0.02, 0.0));
         for _ in 0..20 {
             w.step();
         }
@@ -398,7 +443,7 @@ mod tests {
         let mut w = World::new(config, &poses);
         let d = config.drive;
         for id in 1..=3 {
-            w.set_wheels(id, d.wheels(0.05, 0.0));
+            w.set_wheels(id, d.wheels_for(0.05, 0.0));
         }
         for _ in 0..200 {
             w.step();

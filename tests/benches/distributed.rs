@@ -16,10 +16,11 @@ use protocol::transport::{
     block_on, command_publisher, data_publisher, ConnectArgs, Delivery, Mode,
 };
 use protocol::{encode, ImagePoints, Keys};
-use sim_world::runner::{controller_file, marker, target_image};
 use sim_world::simulation::Simulation;
-use sim_world::{run_local, Scenario};
-use tests::{binaries, client_args, client_connect, scenario, temp_dir, unique, Guard};
+use system::nodes::{Clock, Launch, NodeFiles, NodeRole, NodeSettings};
+use system::target::{marker, target_image};
+use system::{run_local, Scenario};
+use tests::{binaries, client_connect, connection, scenario, temp_dir, unique, Guard};
 
 fn percentile(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -42,31 +43,29 @@ async fn latency() -> Result<()> {
     let session = client().open().await?;
     let echo = client().open().await?;
 
-    // The controller process on fig6's target.
+    // The controller process on fig6's target, real time, as `up` starts it.
     let scn = scenario("fig6");
-    let target = target_image(&scn)?;
-    std::fs::write(dir.join("target.json"), serde_json::to_string(&target)?)?;
-    std::fs::write(
-        dir.join("controller.toml"),
-        toml::to_string(&controller_file(&scn))?,
-    )?;
-    let mut args = vec![
-        "run".into(),
-        "--target".into(),
-        dir.join("target.json").display().to_string(),
-        "--settings".into(),
-        dir.join("controller.toml").display().to_string(),
-    ];
-    args.extend(client_args(&endpoint, &namespace));
+    let settings = NodeSettings::from_scenario(&scn)?;
+    let files = NodeFiles::in_dir(&dir);
+    settings.write_files(&files, &target_image(&scn)?)?;
+    let launch = Launch {
+        clock: Clock::Realtime,
+        speed: 1.0,
+        connection: connection(&endpoint, &namespace),
+    };
+    let command = settings
+        .commands(&files, &launch, &[NodeRole::Controller])
+        .pop()
+        .ok_or_else(|| anyhow!("no controller command"))?;
     let _controller = Guard::spawn(
         "controller",
-        "controller-node",
-        &args,
+        command.program,
+        &command.args,
         &dir.join("controller.log"),
     )?;
 
     // One frame of fig6 at t = 0, as the virtual camera sees it.
-    let mut sim = Simulation::new(&scn)?;
+    let mut sim = Simulation::new(&scn.world_setup()?)?;
     let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
     let mut cam = VirtualCamera::new(
         VirtualCameraConfig {

@@ -33,19 +33,11 @@ pub fn binaries() -> &'static Path {
             "controller-node",
             "robot-agent",
             "sim-world",
+            "system",
             "rendezvous",
         ];
         let sources: [(&str, &[&str]); 5] = [
-            (
-                "sim-world",
-                &[
-                    "protocol",
-                    "camera-node",
-                    "controller-node",
-                    "robot-agent",
-                    "sim-world",
-                ],
-            ),
+            ("sim-world", &["protocol", "sim-world"]),
             ("camera-node", &["protocol", "camera-node"]),
             ("controller-node", &["protocol", "controller-node"]),
             ("robot-agent", &["protocol", "robot-agent"]),
@@ -193,20 +185,19 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
+/// The connection of a node started by a test: client of the router at
+/// `endpoint`, in `namespace`, exiting with the test.
+pub fn connection(endpoint: &str, namespace: &str) -> system::nodes::Connection {
+    system::nodes::Connection {
+        endpoint: endpoint.to_string(),
+        namespace: namespace.to_string(),
+        exit_with_parent: true,
+    }
+}
+
 /// Connection flags for a node: client of the router at `endpoint`, in `namespace`.
 pub fn client_args(endpoint: &str, namespace: &str) -> Vec<String> {
-    [
-        "--mode",
-        "client",
-        "--connect",
-        endpoint,
-        "--namespace",
-        namespace,
-        "--exit-with-parent",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    connection(endpoint, namespace).args()
 }
 
 /// The same connection as [`client_args`], for a session the test opens itself.
@@ -225,9 +216,9 @@ pub fn scenario_path(name: &str) -> PathBuf {
 }
 
 /// A parsed scenario of the repository.
-pub fn scenario(name: &str) -> sim_world::Scenario {
+pub fn scenario(name: &str) -> system::Scenario {
     let text = std::fs::read_to_string(scenario_path(name)).expect("scenario file");
-    sim_world::Scenario::parse(&text).expect("valid scenario")
+    system::Scenario::parse(&text).expect("valid scenario")
 }
 
 /// Process tests take this lock so that they run one at a time: the

@@ -64,7 +64,7 @@ fn shipped_camera_config_is_the_defaults() {
     assert_eq!(shipped, camera_node::MarkerConfig::default());
     for name in ["fig5-rendered", "hand-held-rendered"] {
         let scn = tests::scenario(name);
-        let config = camera_node::MarkerConfig::from_toml(&sim_world::runner::camera_file(&scn))
+        let config = camera_node::MarkerConfig::from_toml(&system::nodes::camera_file(&scn))
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(config.robot_size_m, scn.camera.render.robot_marker_m);
         assert_eq!(config.landmark_size_m, scn.camera.render.landmark_marker_m);

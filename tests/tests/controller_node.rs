@@ -53,15 +53,20 @@ async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
             layout: None,
         },
         command_valid_s: 0.5,
-        clock: CommandClock::Lockstep,
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let node = {
         let keys = keys.clone();
         tokio::spawn(async move {
-            run(&node_session, &keys, config, async {
-                let _ = stop_rx.await;
-            })
+            run(
+                &node_session,
+                &keys,
+                config,
+                CommandClock::Lockstep,
+                async {
+                    let _ = stop_rx.await;
+                },
+            )
             .await
         })
     };
@@ -106,8 +111,8 @@ async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
         observations: observations("current.json"),
     };
     let good = encode(&frame);
-    // (The node reads through a 1-deep ring: a pause between puts lets it
-    // take each one instead of only the newest.)
+    // (In lockstep the node reads through a ring of LOCKSTEP_BACKLOG frames:
+    // none of the four is lost, however fast they come.)
     let mut wrong = good.clone();
     wrong[0] = 9;
     for bad in [
@@ -116,7 +121,6 @@ async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
         good[..good.len() - 3].to_vec(),
     ] {
         points.put(bad).await.expect("put");
-        tokio::time::sleep(Duration::from_millis(150)).await;
     }
     points.put(good).await.expect("put");
 
@@ -136,15 +140,9 @@ async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
         .expect("sample");
     let st: ControllerStatus = decode_sample(&sample).expect("status decodes");
     assert_eq!(st.step, 1);
-    // Every sample the node took was either refused or the good frame (the
-    // ring may have let a newer one overwrite an unread one on a busy machine).
-    assert!((1..=3).contains(&st.counters.invalid), "{:?}", st.counters);
-    assert_eq!(
-        st.counters.received,
-        st.counters.invalid + 1,
-        "{:?}",
-        st.counters
-    );
+    // The three bad samples were counted and dropped, the good one answered.
+    assert_eq!(st.counters.invalid, 3, "{:?}", st.counters);
+    assert_eq!(st.counters.received, 4, "{:?}", st.counters);
     assert_eq!(st.robots.len(), 4);
 
     stop_tx.send(()).expect("node running");

@@ -8,12 +8,14 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use nix::sys::signal::Signal;
 use protocol::transport::decode_sample;
-use protocol::{ControllerStatus, Keys, WorldState};
+use protocol::{CommandState, ControllerStatus, Keys, RobotPose, WorldState};
 use serde_json::Value;
 use sim_world::metrics::rigid_error_percent;
-use sim_world::run_local;
+use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSettings};
+use system::run_local;
+use system::target::target_image;
 use tests::{
-    binaries, client_args, client_connect, one_system_at_a_time, scenario, scenario_path,
+    binaries, client_connect, connection, one_system_at_a_time, scenario, scenario_path,
     start_router, temp_dir, unique, Guard,
 };
 
@@ -36,12 +38,14 @@ fn f(v: &Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))
 }
 
-/// fig5 and fig6 over processes in lockstep end exactly where the
-/// in-process runner ends (same seeds: equal to 1e-6).
+/// fig5, fig6 and fixed-camera (50 ms camera latency, actuator lag, walls)
+/// over processes in lockstep end exactly where the in-process runner ends:
+/// the same seeds and the same node steps give bit-identical runs, so the
+/// numbers are equal, not close.
 #[test]
 fn lockstep_over_processes_matches_run_local() {
     let _serial = one_system_at_a_time();
-    for name in ["fig5", "fig6"] {
+    for name in ["fig5", "fig6", "fixed-camera"] {
         let runs = temp_dir("runs");
         let log = runs.join("rendezvous.log");
         let mut up = Guard::spawn(
@@ -68,6 +72,7 @@ fn lockstep_over_processes_matches_run_local() {
         );
         let distributed = read_summary(&runs);
         let local = run_local(&scenario(name)).expect("runs").summary;
+        let truth = &local.ground_truth;
         assert_eq!(distributed["converged"], Value::Bool(true), "{name}");
         assert_eq!(
             distributed["lockstep_timeouts"].as_u64(),
@@ -77,39 +82,37 @@ fn lockstep_over_processes_matches_run_local() {
         for (key, want) in [
             (
                 "final_formation_error_percent",
-                local.final_formation_error_percent,
+                truth.final_formation_error_percent,
             ),
             (
                 "final_distance_error_percent",
-                local.final_distance_error_percent,
+                truth.final_distance_error_percent,
             ),
-            ("final_heading_error_deg", local.final_heading_error_deg),
-            ("sim_time_s", local.sim_time_s),
+            ("final_heading_error_deg", truth.final_heading_error_deg),
+            ("sim_time_s", truth.sim_time_s),
         ] {
-            assert!(
-                (f(&distributed, key) - want).abs() < 1e-6,
-                "{name} {key}: {} vs {want}",
-                f(&distributed, key)
-            );
+            assert_eq!(f(&distributed, key), want, "{name} {key}");
         }
-        let poses = distributed["final_poses"].as_array().expect("poses");
-        for (p, q) in poses.iter().zip(&local.final_poses) {
-            assert!(
-                (f(p, "x_m") - q.x_m).abs() < 1e-6 && (f(p, "y_m") - q.y_m).abs() < 1e-6,
-                "{name}: {p} vs {q:?}"
-            );
-        }
+        let poses: Vec<RobotPose> =
+            serde_json::from_value(distributed["final_poses"].clone()).expect("poses");
+        assert_eq!(poses.len(), scenario(name).robots.ids.len(), "{name}");
+        assert_eq!(poses, truth.final_poses, "{name}");
         // Every frame reached the controller and every command an agent.
         let frames = distributed["frames"].as_u64().expect("frames");
-        assert_eq!(frames, local.cycles);
+        assert_eq!(frames, local.frames);
+        assert_eq!(distributed["cycles"].as_u64(), Some(local.cycles));
         let nodes = &distributed["nodes"];
+        let controller = &nodes["controller-0"]["counters"];
+        assert_eq!(controller["received"].as_u64(), Some(frames), "{nodes}");
+        assert_eq!(controller["invalid"].as_u64(), Some(0));
         assert_eq!(
-            nodes["controller-0"]["received"].as_u64(),
-            Some(frames),
-            "{nodes}"
+            distributed["watchdog_stops"].as_u64(),
+            Some(local.watchdog_stops)
         );
-        assert_eq!(nodes["controller-0"]["invalid"].as_u64(), Some(0));
-        assert_eq!(distributed["lockstep_timeouts"].as_u64(), Some(0));
+        assert_eq!(
+            distributed["agent_rejections"].as_u64(),
+            Some(local.agent_rejections)
+        );
     }
 }
 
@@ -148,130 +151,101 @@ fn realtime_run_converges() {
     );
 }
 
-/// A system started node by node, as on a LAN: a router and clients.
+/// A system started node by node, as on a LAN: a router and clients, each
+/// node with the command line `rendezvous up` gives it.
 struct System {
     dir: PathBuf,
+    files: NodeFiles,
     endpoint: String,
     namespace: String,
     _router: Guard,
     world: Guard,
     camera: Guard,
+    controller_command: NodeCommand,
     controller: Option<Guard>,
     agents: Vec<(u32, Guard)>,
-    clock: &'static str,
 }
 
 impl System {
-    fn start(name: &str, clock: &'static str, speed: f64) -> Result<Self> {
+    fn start(name: &str, clock: Clock, speed: f64) -> Result<Self> {
         let dir = temp_dir("system");
         let namespace = format!("test/{}", unique(name));
         let (router, endpoint) = start_router(&dir)?;
         let scn = scenario(name);
-        let common = client_args(&endpoint, &namespace);
-        let with = |mut a: Vec<String>| {
-            a.extend(common.iter().cloned());
-            a
+        let settings = NodeSettings::from_scenario(&scn)?;
+        let files = NodeFiles::in_dir(&dir);
+        settings.write_files(&files, &target_image(&scn)?)?;
+        let launch = Launch {
+            clock,
+            speed,
+            connection: connection(&endpoint, &namespace),
         };
-        let world = Guard::spawn(
-            "world",
-            "sim-world",
-            &with(vec![
-                "run".into(),
-                s(&scenario_path(name)),
-                "--clock".into(),
-                clock.into(),
-                "--speed".into(),
-                speed.to_string(),
-                "--summary-out".into(),
-                s(&dir.join("world.json")),
-            ]),
-            &dir.join("world.log"),
-        )?;
-        let mut camera_args = vec!["virtual".into(), "--seed".into(), scn.seed.to_string()];
-        if clock == "lockstep" {
-            camera_args.push("--lockstep".into());
-        }
-        let camera = Guard::spawn(
-            "camera",
-            "camera-node",
-            &with(camera_args),
-            &dir.join("camera.log"),
-        )?;
-        let target = sim_world::runner::target_image(&scn)?;
-        std::fs::write(dir.join("target.json"), serde_json::to_string(&target)?)?;
-        std::fs::write(
-            dir.join("controller.toml"),
-            toml::to_string(&sim_world::runner::controller_file(&scn))?,
-        )?;
+        let commands = settings.commands(&files, &launch, &NodeRole::ALL);
+        let spawn = |c: &NodeCommand| {
+            Guard::spawn(
+                &c.name,
+                c.program,
+                &c.args,
+                &dir.join(format!("{}.log", c.name)),
+            )
+        };
+        let mut world = None;
+        let mut camera = None;
+        let mut controller_command = None;
         let mut agents = Vec::new();
-        for id in &scn.robots.ids {
-            let a = with(vec![
-                "--id".into(),
-                id.to_string(),
-                "--clock".into(),
-                clock.into(),
-                "--max-linear-mps".into(),
-                "0.03".into(),
-            ]);
-            agents.push((
-                *id,
-                Guard::spawn(
-                    &format!("agent-{id}"),
-                    "robot-agent",
-                    &a,
-                    &dir.join(format!("agent-{id}.log")),
-                )?,
-            ));
+        for c in &commands {
+            match c.role {
+                protocol::Role::World => world = Some(spawn(c)?),
+                protocol::Role::Camera => camera = Some(spawn(c)?),
+                protocol::Role::Controller => controller_command = Some(c.clone()),
+                _ => {
+                    let id = c.name.trim_start_matches("agent-").parse()?;
+                    agents.push((id, spawn(c)?));
+                }
+            }
         }
         let mut sys = Self {
             dir,
+            files,
             endpoint,
             namespace,
             _router: router,
-            world,
-            camera,
+            world: world.ok_or_else(|| anyhow!("no world command"))?,
+            camera: camera.ok_or_else(|| anyhow!("no camera command"))?,
+            controller_command: controller_command
+                .ok_or_else(|| anyhow!("no controller command"))?,
             controller: None,
             agents,
-            clock,
         };
         sys.start_controller()?;
         Ok(sys)
     }
 
     fn start_controller(&mut self) -> Result<()> {
-        let mut a = vec![
-            "run".into(),
-            "--target".into(),
-            s(&self.dir.join("target.json")),
-            "--settings".into(),
-            s(&self.dir.join("controller.toml")),
-            "--clock".into(),
-            self.clock.into(),
-        ];
-        a.extend(client_args(&self.endpoint, &self.namespace));
         let n = std::fs::read_dir(&self.dir)?.count();
+        let c = &self.controller_command;
         self.controller = Some(Guard::spawn(
             "controller",
-            "controller-node",
-            &a,
+            c.program,
+            &c.args,
             &self.dir.join(format!("controller-{n}.log")),
         )?);
         Ok(())
     }
 
     async fn observer(&self) -> Result<zenoh::Session> {
-        let args = client_connect(&self.endpoint, &self.namespace);
-        args.open().await
+        client_connect(&self.endpoint, &self.namespace).open().await
     }
 
     fn keys(&self) -> Keys {
         Keys::new(&self.namespace).expect("namespace")
     }
 
+    /// The world's report (`WorldReport` as JSON) once it has exited.
     fn world_summary(&mut self) -> Result<Value> {
         self.world.wait_for_exit(Duration::from_secs(150))?;
         Ok(serde_json::from_str(&std::fs::read_to_string(
-            self.dir.join("world.json"),
+            &self.files.world_report,
         )?)?)
     }
 
@@ -302,7 +276,7 @@ async fn next_state(
 async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
     let _serial = one_system_at_a_time();
     let speed = 4.0;
-    let mut sys = System::start("fig5", "realtime", speed).expect("system starts");
+    let mut sys = System::start("fig5", Clock::Realtime, speed).expect("system starts");
     let session = sys.observer().await.expect("observer");
     let states = session
         .declare_subscriber(sys.keys().world_state())
@@ -350,14 +324,16 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
         "robots stopped {delay:?} after the kill (bound {bound:?})"
     );
     eprintln!("robots stopped {delay:?} after the controller was killed");
-    // They stay stopped while no controller runs.
+    // They stay stopped, neither driving nor turning, while no controller runs.
     let quiet_until = Instant::now() + Duration::from_millis(500);
     while Instant::now() < quiet_until {
         let (w, _) = next_state(&states, Duration::from_secs(5))
             .await
             .expect("world keeps running");
         assert!(
-            w.robots.iter().all(|r| r.linear_mps == 0.0),
+            w.robots
+                .iter()
+                .all(|r| r.linear_mps == 0.0 && r.angular_radps == 0.0),
             "a robot moved without a controller"
         );
     }
@@ -365,11 +341,11 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
     drop(states);
     let summary = sys.world_summary().expect("world ends");
     assert_eq!(
-        summary["summary"]["converged"],
+        summary["ground_truth"]["converged"],
         Value::Bool(true),
         "{summary}"
     );
-    assert!(f(&summary["summary"], "final_formation_error_percent") < 0.5);
+    assert!(f(&summary["ground_truth"], "final_formation_error_percent") < 0.5);
     let _ = session.close().await;
     sys.camera.signal(Signal::SIGTERM);
 }
@@ -382,7 +358,7 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
 #[allow(clippy::await_holding_lock)]
 async fn killing_an_agent_is_reported_and_the_rest_form_up() {
     let _serial = one_system_at_a_time();
-    let mut sys = System::start("fig5", "lockstep", 1.0).expect("system starts");
+    let mut sys = System::start("fig5", Clock::Lockstep, 1.0).expect("system starts");
     let session = sys.observer().await.expect("observer");
     let keys = sys.keys();
     let states = session
@@ -416,7 +392,7 @@ async fn killing_an_agent_is_reported_and_the_rest_form_up() {
         if st.offline.contains(&victim) {
             assert_eq!(
                 st.robots.iter().find(|r| r.id == victim).map(|r| r.status),
-                Some(5),
+                Some(CommandState::Offline),
                 "offline robot gets a stop"
             );
             break;
@@ -430,8 +406,8 @@ async fn killing_an_agent_is_reported_and_the_rest_form_up() {
     let summary = sys.world_summary().expect("world ends");
     let scn = scenario("fig5");
     let target = scn.target_poses();
-    let finals: Vec<protocol::RobotPose> =
-        serde_json::from_value(summary["summary"]["final_poses"].clone()).expect("poses");
+    let finals: Vec<RobotPose> =
+        serde_json::from_value(summary["ground_truth"]["final_poses"].clone()).expect("poses");
     let keep: Vec<usize> = (0..finals.len())
         .filter(|&i| finals[i].id != victim)
         .collect();
@@ -441,4 +417,92 @@ async fn killing_an_agent_is_reported_and_the_rest_form_up() {
     assert!(err < 0.5, "the remaining robots' formation error is {err}%");
     let _ = session.close().await;
     let _ = binaries();
+}
+
+/// `rendezvous up --only camera,controller,agents` serves a world that runs
+/// elsewhere, and ends cleanly (exit 0, no failure) when that world leaves;
+/// a subset run is also ended cleanly by Ctrl-C.
+#[test]
+fn a_subset_run_ends_cleanly_when_its_world_leaves_or_on_ctrl_c() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("subset");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let subset = |namespace: &str, runs: &Path| -> Guard {
+        Guard::spawn(
+            "rendezvous",
+            "rendezvous",
+            &[
+                "up".into(),
+                s(&scenario_path("fig5")),
+                "--only".into(),
+                "camera,controller,agents".into(),
+                "--connect".into(),
+                endpoint.clone(),
+                "--namespace".into(),
+                namespace.into(),
+                "--runs-dir".into(),
+                s(runs),
+                "--no-record".into(),
+            ],
+            &runs.join("up.log"),
+        )
+        .expect("rendezvous starts")
+    };
+    // The world leaves: the subset ends with it.
+    let namespace = format!("test/{}", unique("subset"));
+    let runs = temp_dir("runs");
+    let mut up = subset(&namespace, &runs);
+    let scn = scenario("fig5");
+    let settings = NodeSettings::from_scenario(&scn).expect("settings");
+    let files = NodeFiles::in_dir(&dir);
+    settings
+        .write_files(&files, &target_image(&scn).expect("target"))
+        .expect("files");
+    let launch = Launch {
+        clock: Clock::Lockstep,
+        speed: 1.0,
+        connection: connection(&endpoint, &namespace),
+    };
+    let world = settings
+        .commands(&files, &launch, &[NodeRole::World])
+        .pop()
+        .expect("world command");
+    let mut world = Guard::spawn("world", world.program, &world.args, &dir.join("world.log"))
+        .expect("world starts");
+    let world_status = world
+        .wait_for_exit(Duration::from_secs(120))
+        .expect("the world ends");
+    assert!(
+        world_status.success(),
+        "{}",
+        std::fs::read_to_string(dir.join("world.log")).unwrap_or_default()
+    );
+    let status = up
+        .wait_for_exit(Duration::from_secs(30))
+        .expect("the subset ends when the world leaves");
+    let log = std::fs::read_to_string(runs.join("up.log")).unwrap_or_default();
+    assert!(status.success(), "{status}; {log}");
+    let summary = read_summary(&runs);
+    assert_eq!(summary["failures"], serde_json::json!([]), "{summary}");
+    assert_eq!(summary["interrupted"], Value::Bool(false));
+    // Ctrl-C: the subset stops its nodes and exits 0.
+    let namespace = format!("test/{}", unique("subset"));
+    let runs = temp_dir("runs");
+    let mut up = subset(&namespace, &runs);
+    let until = Instant::now() + Duration::from_secs(30);
+    while !std::fs::read_to_string(runs.join("up.log"))
+        .unwrap_or_default()
+        .contains("run directory")
+    {
+        assert!(Instant::now() < until, "the subset never started");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    up.signal(Signal::SIGINT);
+    let status = up
+        .wait_for_exit(Duration::from_secs(20))
+        .expect("Ctrl-C ends the subset");
+    let log = std::fs::read_to_string(runs.join("up.log")).unwrap_or_default();
+    assert!(status.success(), "{status}; {log}");
+    assert_eq!(read_summary(&runs)["interrupted"], Value::Bool(true));
 }

@@ -119,7 +119,7 @@ fn a_recorded_run_has_every_message_its_nodes_counted() {
     assert_eq!(json, raw, "every message on both channels");
     let nodes = &summary["nodes"];
     let sent = |node: &str| {
-        nodes[node]["sent"]
+        nodes[node]["counters"]["sent"]
             .as_u64()
             .unwrap_or_else(|| panic!("{node}: {nodes}"))
     };
@@ -442,13 +442,16 @@ async fn a_killed_recording_reads_up_to_its_last_chunk() {
     let mut n = 0u64;
     while start.elapsed() < Duration::from_millis(3500) {
         let msg = NodeStatus {
-            role: "camera".into(),
+            role: protocol::Role::Camera,
             id: "cam0".into(),
             counters: protocol::Counters {
                 sent: n,
                 ..Default::default()
             },
-            extra: vec![("n".into(), n)],
+            detail: protocol::NodeDetail::Camera(protocol::CameraDetail {
+                frames_detected: n,
+                ..Default::default()
+            }),
             problem: None,
             final_report: false,
         };
@@ -512,16 +515,16 @@ fn the_sweep_runs_over_processes() {
             .map(|r| r[2].parse().unwrap())
             .unwrap_or_else(|| panic!("no row for sigma {sigma}, seed {seed}: {rows:?}"))
     };
-    // Seed index 0 is the scenario's own seed: at sigma 0 it is fig5 itself.
-    let reference = sim_world::run_local(&tests::scenario("fig5"))
-        .unwrap()
-        .summary
-        .final_distance_error_percent;
-    let e0 = at("0", "0");
-    assert!(
-        (e0 - reference).abs() < 1e-6,
-        "sigma 0: {e0} vs in-process {reference}"
-    );
+    // The in-process sweep runs the same scenarios through the same node
+    // steps: the same numbers, exactly (both run the whole duration).
+    let text = std::fs::read_to_string(scenario_path("fig5")).unwrap();
+    let reference = system::sweep::sweep_in_process(&text, &[0.0, 4.0], 2).unwrap();
+    for level in &reference {
+        for (k, want) in level.distance_error_percent.iter().enumerate() {
+            let got = at(&level.sigma_px.to_string(), &k.to_string());
+            assert_eq!(got, *want, "sigma {}, seed {k}", level.sigma_px);
+        }
+    }
     for seed in ["0", "1"] {
         assert!(
             at("4", seed) > at("0", seed),

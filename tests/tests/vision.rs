@@ -19,8 +19,9 @@ use opencv::prelude::VectorToVec;
 use protocol::transport::decode_sample;
 use protocol::{Keys, NodeStatus, WorldState};
 use serde_json::Value;
+use system::nodes::{Clock, Launch, NodeFiles, NodeRole, NodeSettings};
 use tests::{
-    binaries, client_args, client_connect, one_system_at_a_time, scenario, scenario_path,
+    binaries, client_connect, connection, one_system_at_a_time, scenario, scenario_path,
     start_router, temp_dir, unique, Guard,
 };
 
@@ -86,13 +87,13 @@ fn rendered_fig5_converges_over_processes() {
     let camera = &summary["nodes"]["camera-cam0"];
     let frames = summary["frames"].as_u64().unwrap();
     assert_eq!(
-        camera["extra"]["frames_detected"].as_u64(),
+        camera["detail"]["camera"]["frames_detected"].as_u64(),
         Some(frames),
         "{camera}"
     );
-    assert_eq!(camera["sent"].as_u64(), Some(frames));
+    assert_eq!(camera["counters"]["sent"].as_u64(), Some(frames));
     assert!(
-        camera["extra"]["markers"].as_u64().unwrap() > 7 * frames,
+        camera["detail"]["camera"]["markers"].as_u64().unwrap() > 7 * frames,
         "{camera}"
     );
     assert!(dir.join("target.png").exists() && dir.join("camera.toml").exists());
@@ -103,16 +104,16 @@ fn rendered_fig5_converges_over_processes() {
         &["local".into(), s(&scenario_path("fig5-rendered"))],
     ))
     .unwrap();
-    for key in ["final_formation_error_percent", "convergence_time_s"] {
-        let (a, b) = (local[key].as_f64().unwrap(), summary[key].as_f64().unwrap());
-        assert!(
-            (a - b).abs() < 1e-6,
-            "{key}: in-process {a}, over processes {b}"
-        );
+    for key in [
+        "final_formation_error_percent",
+        "convergence_time_s",
+        "final_poses",
+    ] {
+        assert_eq!(local[key], summary[key], "{key}");
     }
     eprintln!(
         "rendered fig5: {err:.3} % formation error, converged at {} s, detection {} us/frame",
-        summary["convergence_time_s"], camera["extra"]["detect_us_mean"]
+        summary["convergence_time_s"], camera["detail"]["camera"]["detect_us_mean"]
     );
 }
 
@@ -278,7 +279,7 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
     imgcodecs::imencode(".jpg", &frame, &mut jpeg, &Vector::new()).unwrap();
     // The target from a rendered photo, through `rendezvous target capture`.
     let camera_toml = dir.join("camera.toml");
-    std::fs::write(&camera_toml, sim_world::runner::camera_file(&scn)).unwrap();
+    std::fs::write(&camera_toml, system::nodes::camera_file(&scn)).unwrap();
     let target_png = dir.join("target.png");
     run(
         "rendezvous",
@@ -290,7 +291,13 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
             s(&target_png),
         ],
     );
-    let target = dir.join("target.json");
+    // The world, controller and agents as `rendezvous up` starts them in
+    // real time; the target file is the captured photo's.
+    let settings = NodeSettings::from_scenario(&scn).unwrap();
+    let files = NodeFiles::in_dir(&dir);
+    settings
+        .write_files(&files, &system::target::target_image(&scn).unwrap())
+        .unwrap();
     run(
         "rendezvous",
         &[
@@ -303,85 +310,55 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
             "--robots".into(),
             "1,2,3,4".into(),
             "--out".into(),
-            s(&target),
+            s(&files.target),
         ],
     );
-    let settings = dir.join("controller.toml");
-    std::fs::write(
-        &settings,
-        toml::to_string(&sim_world::runner::controller_file(&scn)).unwrap(),
-    )
-    .unwrap();
 
     let mut server = MjpegServer::start(jpeg.to_vec());
     let url = format!("http://127.0.0.1:{}/video.mjpg", server.port);
 
     let namespace = format!("test/{}", unique("lost-camera"));
     let (_router, endpoint) = start_router(&dir).expect("router");
-    let common = client_args(&endpoint, &namespace);
-    let with = |mut a: Vec<String>| {
-        a.extend(common.iter().cloned());
-        a
+    let launch = Launch {
+        clock: Clock::Realtime,
+        speed: 1.0,
+        connection: connection(&endpoint, &namespace),
     };
-    let _world = Guard::spawn(
-        "world",
-        "sim-world",
-        &with(vec![
-            "run".into(),
-            s(&scenario_path(name)),
-            "--clock".into(),
-            "realtime".into(),
-        ]),
-        &dir.join("world.log"),
-    )
-    .unwrap();
+    let _nodes: Vec<Guard> = settings
+        .commands(
+            &files,
+            &launch,
+            &[NodeRole::World, NodeRole::Controller, NodeRole::Agents],
+        )
+        .iter()
+        .map(|c| {
+            Guard::spawn(
+                &c.name,
+                c.program,
+                &c.args,
+                &dir.join(format!("{}.log", c.name)),
+            )
+            .unwrap()
+        })
+        .collect();
+    // The real camera's capture node, not a scenario node: its own command line.
+    let mut camera_args = vec![
+        "capture".into(),
+        "--source".into(),
+        url,
+        "--config".into(),
+        s(&camera_toml),
+        "--retry-ms".into(),
+        "200".into(),
+    ];
+    camera_args.extend(launch.connection.args());
     let _camera = Guard::spawn(
         "camera",
         "camera-node",
-        &with(vec![
-            "capture".into(),
-            "--source".into(),
-            url,
-            "--config".into(),
-            s(&camera_toml),
-            "--retry-ms".into(),
-            "200".into(),
-        ]),
+        &camera_args,
         &dir.join("camera.log"),
     )
     .unwrap();
-    let _controller = Guard::spawn(
-        "controller",
-        "controller-node",
-        &with(vec![
-            "run".into(),
-            "--target".into(),
-            s(&target),
-            "--settings".into(),
-            s(&settings),
-            "--clock".into(),
-            "realtime".into(),
-        ]),
-        &dir.join("controller.log"),
-    )
-    .unwrap();
-    let mut agents = Vec::new();
-    for id in &scn.robots.ids {
-        agents.push(
-            Guard::spawn(
-                &format!("agent-{id}"),
-                "robot-agent",
-                &with(vec![
-                    "--id".into(),
-                    id.to_string(),
-                    "--clock".into(),
-                    "realtime".into(),
-                ]),
-                &dir.join(format!("agent-{id}.log")),
-            )
-            .unwrap(),
-        );
-    }
     let log = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap_or_default();
 
     let session = client_connect(&endpoint, &namespace)
@@ -455,12 +432,10 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
             .as_deref()
             .is_some_and(|p| p.contains("camera lost"))
         {
-            let lost = st
-                .extra
-                .iter()
-                .find(|(k, _)| k == "camera_lost")
-                .map(|e| e.1);
-            assert!(lost >= Some(1), "{st:?}");
+            let protocol::NodeDetail::Camera(detail) = st.detail else {
+                panic!("a camera status with another detail: {st:?}");
+            };
+            assert!(detail.camera_lost >= 1, "{st:?}");
             break;
         }
         assert!(

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use sim_world::{run_local, Scenario, ScenarioError};
+use system::{run_local, Scenario, ScenarioError};
 
 fn scenario(name: &str) -> Scenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -19,16 +19,16 @@ fn noise_free_scenarios_converge() {
     for name in ["fig5", "fig6", "fig8", "fixed-camera", "hand-held"] {
         let r = run_local(&scenario(name)).expect("runs");
         let s = &r.summary;
-        assert!(s.converged, "{name}: {s:?}");
+        assert!(s.ground_truth.converged, "{name}: {s:?}");
         assert!(
-            s.final_formation_error_percent < 0.5,
+            s.ground_truth.final_formation_error_percent < 0.5,
             "{name}: {}",
-            s.final_formation_error_percent
+            s.ground_truth.final_formation_error_percent
         );
         assert!(
-            s.final_heading_error_deg < 1.0,
+            s.ground_truth.final_heading_error_deg < 1.0,
             "{name}: {}",
-            s.final_heading_error_deg
+            s.ground_truth.final_heading_error_deg
         );
         assert_eq!(s.controller_errors, 0, "{name}");
         assert_eq!(s.agent_rejections, 0, "{name}");
@@ -38,16 +38,17 @@ fn noise_free_scenarios_converge() {
     }
 }
 
-/// Fig. 7: 3 px noise. Bounds measured over seeds 5-10 (docs/NOISE.md):
-/// final formation error at most 2.6%, distance error 1.4%, headings 5.5 deg.
+/// Fig. 7: 3 px noise, seed 5. Measured (docs/SIMULATION.md, "Results"):
+/// final formation error 1.536 %, distance error 0.934 %, headings 2.07
+/// deg; the bounds are about twice that.
 #[test]
 fn fig7_with_noise_stays_within_its_measured_bound() {
     let r = run_local(&scenario("fig7")).expect("runs");
     let s = &r.summary;
-    assert!(s.final_formation_error_percent < 3.5, "{s:?}");
-    assert!(s.final_distance_error_percent < 2.0, "{s:?}");
-    assert!(s.final_heading_error_deg < 10.0, "{s:?}");
-    assert!(s.converged, "{s:?}");
+    assert!(s.ground_truth.converged, "{s:?}");
+    assert!(s.ground_truth.final_formation_error_percent < 3.1, "{s:?}");
+    assert!(s.ground_truth.final_distance_error_percent < 1.9, "{s:?}");
+    assert!(s.ground_truth.final_heading_error_deg < 4.2, "{s:?}");
 }
 
 /// The method does not depend on the camera: without noise, fig8 (zoom
@@ -56,7 +57,12 @@ fn fig7_with_noise_stays_within_its_measured_bound() {
 fn camera_motion_and_zoom_do_not_change_the_robots_paths() {
     let a = run_local(&scenario("fig5")).expect("runs").summary;
     let b = run_local(&scenario("fig8")).expect("runs").summary;
-    for (p, q) in a.final_poses.iter().zip(&b.final_poses) {
+    for (p, q) in a
+        .ground_truth
+        .final_poses
+        .iter()
+        .zip(&b.ground_truth.final_poses)
+    {
         assert!(
             (p.x_m - q.x_m).abs() < 1e-6 && (p.y_m - q.y_m).abs() < 1e-6,
             "{p:?} vs {q:?}"
@@ -97,6 +103,7 @@ fn distance_error_grows_with_noise() {
             total += run_local(&scn)
                 .expect("runs")
                 .summary
+                .ground_truth
                 .final_distance_error_percent;
         }
         total / 3.0
@@ -121,8 +128,6 @@ fn bad_scenarios_name_the_key() {
     );
     assert!(err(&text.replace("kind = \"helix\"", "kind = \"spiral\"")).contains("spiral"));
     let e = Scenario::parse(&text.replace("min_spacing_m = 0.25", "min_spacing_m = 0.9"))
-        .expect("valid")
-        .initial_poses()
         .expect_err("cannot place");
     assert!(
         matches!(
@@ -140,15 +145,12 @@ fn bad_scenarios_name_the_key() {
 /// the virtual in-process runner rather than silently projecting.
 #[test]
 fn rendered_scenarios_parse_and_refuse_the_virtual_runner() {
-    use sim_world::scenario::CameraMode;
+    use system::scenario::CameraMode;
     for name in ["fig5-rendered", "hand-held-rendered"] {
         let scn = scenario(name);
         assert_eq!(scn.camera.mode, CameraMode::Rendered, "{name}");
         assert!(
-            matches!(
-                run_local(&scn),
-                Err(sim_world::RunError::RenderedNeedsProcesses)
-            ),
+            matches!(run_local(&scn), Err(system::RunError::RenderedNeedsCamera)),
             "{name}"
         );
     }

@@ -2,6 +2,8 @@
 //! the camera (path, aim, intrinsics, detector noise), the controller's
 //! gains, the agents' limits, the world's physics and what counts as
 //! converged. Unknown keys and bad values are errors that name the key.
+//! A scenario describes the whole system; [`crate::nodes`] turns it into
+//! each node's settings (the world's is [`Scenario::world_setup`]).
 //!
 //! The target is given as a shape on the floor; the target *image* (the
 //! paper defines the target by an image) is made by the virtual camera as a
@@ -15,9 +17,11 @@ use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use sim_world::motion::{Aim, IntrinsicsSpec, Motion};
+use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec, SetupError};
+use sim_world::world::Chassis;
+use sim_world::{ConvergenceSpec, WorldSetup, WorldSpec};
 use thiserror::Error;
-
-use crate::motion::{Aim, IntrinsicsSpec, Motion};
 
 /// A scenario problem, naming the key.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -33,6 +37,18 @@ pub enum ScenarioError {
         /// What is wrong and how to fix it.
         problem: String,
     },
+}
+
+impl From<SetupError> for ScenarioError {
+    fn from(e: SetupError) -> Self {
+        match e {
+            SetupError::Syntax(s) => ScenarioError::Syntax(s),
+            SetupError::Invalid { field, problem } => ScenarioError::Invalid {
+                key: field,
+                problem,
+            },
+        }
+    }
 }
 
 fn invalid(key: &'static str, problem: impl Into<String>) -> ScenarioError {
@@ -286,53 +302,6 @@ impl Default for AgentSpec {
     }
 }
 
-/// `[world]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct WorldSpec {
-    /// Robot disk radius, metres.
-    pub robot_radius_m: f64,
-    /// Actuator lag time constant, seconds.
-    pub actuator_lag_s: Option<f64>,
-    /// Walls `[[x_min, y_min], [x_max, y_max]]`.
-    pub boundary: Option<[[f64; 2]; 2]>,
-}
-
-impl Default for WorldSpec {
-    fn default() -> Self {
-        Self {
-            robot_radius_m: 0.065,
-            actuator_lag_s: None,
-            boundary: None,
-        }
-    }
-}
-
-/// `[convergence]`: when a run counts as converged.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ConvergenceSpec {
-    /// Ground-truth formation error below this, percent of the target's RMS radius.
-    pub formation_error_percent: f64,
-    /// Relative headings within this, degrees.
-    pub heading_error_deg: f64,
-    /// Both held for this long, seconds.
-    pub hold_s: f64,
-    /// Stop the run once converged (else run for the whole duration).
-    pub stop_when_converged: bool,
-}
-
-impl Default for ConvergenceSpec {
-    fn default() -> Self {
-        Self {
-            formation_error_percent: 0.5,
-            heading_error_deg: 1.0,
-            hold_s: 2.0,
-            stop_when_converged: true,
-        }
-    }
-}
-
 /// A whole scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -377,22 +346,6 @@ pub struct Scenario {
 
 fn default_dt() -> f64 {
     0.01
-}
-
-fn check_positive(key: &'static str, v: f64) -> Result<(), ScenarioError> {
-    if v > 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be a positive number, got {v}")))
-    }
-}
-
-fn check_non_negative(key: &'static str, v: f64) -> Result<(), ScenarioError> {
-    if v >= 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(key, format!("must be zero or positive, got {v}")))
-    }
 }
 
 /// Evenly spaced points along a closed polygon's perimeter, from vertex 0.
@@ -520,8 +473,6 @@ impl Scenario {
             return Err(invalid("landmarks.ids", "the four ids must differ"));
         }
         let c = &self.camera;
-        check_positive("camera.fps", c.fps)?;
-        check_non_negative("camera.latency_s", c.latency_s)?;
         check_non_negative("camera.noise_px", c.noise_px)?;
         if !(0.0..1.0).contains(&c.dropout) {
             return Err(invalid(
@@ -529,48 +480,13 @@ impl Scenario {
                 format!("must be in [0, 1), got {}", c.dropout),
             ));
         }
-        check_positive(
-            "camera.intrinsics.pixel_pitch_um",
-            c.intrinsics.pixel_pitch_um,
-        )?;
-        if let crate::motion::FocalSchedule::Timed(p) = &c.intrinsics.focal_mm {
-            if p.is_empty()
-                || p.windows(2).any(|w| w[1][0] < w[0][0])
-                || p.iter().any(|x| !(x[1] > 0.0))
-            {
-                return Err(invalid(
-                    "camera.intrinsics.focal_mm",
-                    "give [[t_s, f_mm], ...] with times increasing and f > 0",
-                ));
-            }
-        } else {
-            check_positive("camera.intrinsics.focal_mm", c.intrinsics.focal_mm.at(0.0))?;
-        }
-        if let Motion::Waypoints { points } = &c.motion {
-            if points.is_empty() || points.windows(2).any(|w| !(w[1][0] > w[0][0])) {
-                return Err(invalid(
-                    "camera.motion.points",
-                    "give [[t_s, x, y, z], ...] with times strictly increasing",
-                ));
-            }
-        }
         check_non_negative("marker.height_m", self.marker.height_m)?;
         check_positive("marker.front_offset_m", self.marker.front_offset_m)?;
         check_positive("agent.watchdog_ms", self.agent.watchdog_ms)?;
         check_positive("agent.command_valid_ms", self.agent.command_valid_ms)?;
-        check_positive("world.robot_radius_m", self.world.robot_radius_m)?;
-        if let Some(l) = self.world.actuator_lag_s {
-            check_positive("world.actuator_lag_s", l)?;
-        }
-        check_positive(
-            "convergence.formation_error_percent",
-            self.convergence.formation_error_percent,
-        )?;
-        check_positive(
-            "convergence.heading_error_deg",
-            self.convergence.heading_error_deg,
-        )?;
-        check_non_negative("convergence.hold_s", self.convergence.hold_s)?;
+        // The world's part: time, camera path and intrinsics, physics,
+        // convergence (the same checks as the world node's).
+        self.world_setup()?.validate()?;
         Ok(())
     }
 
@@ -682,6 +598,28 @@ impl Scenario {
                 heading_rad: h,
             })
             .collect()
+    }
+
+    /// What the world node runs from: the world's part of the scenario.
+    pub fn world_setup(&self) -> Result<WorldSetup, ScenarioError> {
+        Ok(WorldSetup {
+            name: self.name.clone(),
+            duration_s: self.duration_s,
+            dt_s: self.dt_s,
+            robots: self.initial_poses()?,
+            target: self.target_poses(),
+            landmarks: self.landmark_positions(),
+            camera: CameraRigSpec {
+                fps: self.camera.fps,
+                latency_s: self.camera.latency_s,
+                motion: self.camera.motion.clone(),
+                aim: self.camera.aim.clone(),
+                intrinsics: self.camera.intrinsics.clone(),
+            },
+            chassis: Chassis::KHEPERA_III,
+            world: self.world.clone(),
+            convergence: self.convergence.clone(),
+        })
     }
 
     /// The landmarks on the floor, `(id, [x, y])`, counter-clockwise.

@@ -1,0 +1,292 @@
+//! The world-driven camera's pure step: one world state in, one frame of
+//! image points out, without a network or a clock. The Zenoh shell
+//! ([`crate::node`], feature `node`) receives the world state, calls
+//! [`CameraNode::on_world_state`] and publishes; the in-process runner
+//! (`system::runner`) calls the very same method.
+//!
+//! Frames are numbered by the world's tick, so that a lockstep world can
+//! match answers to frames, and stamped with the world's time in lockstep
+//! (the caller's UNIX time in real time).
+
+use protocol::{
+    CameraDetail, Counters, ImageObservations, ImagePoints, NodeDetail, NodeStatus, RobotPose,
+    Role, WorldState,
+};
+
+use crate::virtual_camera::VirtualCamera;
+
+/// A camera that turns the world's ground truth into one frame's
+/// observations.
+pub trait WorldCamera {
+    /// What this frame shows; an error drops the frame (counted).
+    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String>;
+    /// Role-specific counts for the status report.
+    fn detail(&self) -> CameraDetail {
+        CameraDetail::default()
+    }
+    /// Name for the logs.
+    fn kind(&self) -> &'static str;
+}
+
+/// The virtual camera as a [`WorldCamera`].
+#[derive(Debug)]
+pub struct Virtual {
+    camera: VirtualCamera,
+    poses: Vec<RobotPose>,
+}
+
+impl Virtual {
+    /// Wraps a virtual camera.
+    pub fn new(camera: VirtualCamera) -> Self {
+        Self {
+            camera,
+            poses: Vec::new(),
+        }
+    }
+}
+
+impl WorldCamera for Virtual {
+    fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
+        self.poses.clear();
+        self.poses.extend(state.robots.iter().map(|r| r.pose));
+        Ok(self.camera.observe(
+            &state.camera,
+            &state.intrinsics,
+            &self.poses,
+            &state.landmarks,
+        ))
+    }
+    fn kind(&self) -> &'static str {
+        "virtual"
+    }
+}
+
+/// A world-driven camera node.
+#[derive(Debug)]
+pub struct CameraNode<C> {
+    id: String,
+    camera: C,
+    counters: Counters,
+    problem: Option<String>,
+}
+
+impl<C: WorldCamera> CameraNode<C> {
+    /// Camera `id` (the key's `<ns>/camera/<id>/points`).
+    pub fn new(id: &str, camera: C) -> Self {
+        Self {
+            id: id.to_string(),
+            camera,
+            counters: Counters::default(),
+            problem: None,
+        }
+    }
+
+    /// Its id.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &C {
+        &self.camera
+    }
+
+    /// The camera, the node taken apart.
+    pub fn into_camera(self) -> C {
+        self.camera
+    }
+
+    /// One world state: the frame to publish, or `None` when the camera
+    /// could not make one (counted as dropped, the reason kept for the
+    /// status). `now_unix_s` stamps real-time frames.
+    pub fn on_world_state(&mut self, state: &WorldState, now_unix_s: f64) -> Option<ImagePoints> {
+        self.counters.received += 1;
+        match self.camera.observe(state) {
+            Ok(observations) => {
+                self.counters.sent += 1;
+                Some(ImagePoints {
+                    camera_id: self.id.clone(),
+                    frame: state.tick,
+                    capture_time_s: if state.lockstep {
+                        state.time_s
+                    } else {
+                        now_unix_s
+                    },
+                    observations,
+                })
+            }
+            Err(e) => {
+                self.counters.dropped += 1;
+                self.problem = Some(e);
+                None
+            }
+        }
+    }
+
+    /// A message that did not decode.
+    pub fn on_invalid(&mut self) {
+        self.counters.received += 1;
+        self.counters.invalid += 1;
+    }
+
+    /// The last problem, if any.
+    pub fn problem(&self) -> Option<&str> {
+        self.problem.as_deref()
+    }
+
+    /// Message counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The status report.
+    pub fn status(&self, final_report: bool) -> NodeStatus {
+        NodeStatus {
+            role: Role::Camera,
+            id: self.id.clone(),
+            counters: self.counters,
+            detail: NodeDetail::Camera(self.camera.detail()),
+            problem: self.problem.clone(),
+            final_report,
+        }
+    }
+}
+
+#[cfg(feature = "opencv")]
+pub use self::rendered::*;
+
+/// The rendered camera: a world-driven camera through OpenCV.
+#[cfg(feature = "opencv")]
+mod rendered {
+    use std::time::{Duration, Instant};
+
+    use super::*;
+    use crate::vision::detect::{DetectionStats, Detector};
+    use crate::vision::render::{Renderer, Scene};
+
+    /// The largest image side the rendered camera renders, pixels: a world
+    /// state asking for more is refused (counted), never allocated.
+    pub const MAX_RENDER_SIDE: u64 = 8192;
+    /// The largest image the rendered camera renders, pixels (16 MP).
+    pub const MAX_RENDER_PIXELS: u64 = 4096 * 4096;
+
+    /// Running totals of a detecting camera, reported in its status.
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+    pub struct DetectionTotals {
+        /// Frames detected.
+        pub frames: u64,
+        /// Sum of detection times, microseconds.
+        pub detect_us: u64,
+        /// Sum of render times, microseconds (rendered camera).
+        pub render_us: u64,
+        /// Markers decoded.
+        pub markers: u64,
+        /// Markers with no role.
+        pub unknown: u64,
+        /// Ids seen twice in a frame.
+        pub duplicates: u64,
+        /// World states refused for an image above [`MAX_RENDER_PIXELS`].
+        pub oversize: u64,
+    }
+
+    impl DetectionTotals {
+        /// Adds one detected frame.
+        pub fn add(&mut self, s: DetectionStats, detect: Duration) {
+            self.frames += 1;
+            self.detect_us += detect.as_micros() as u64;
+            self.markers += u64::from(s.markers);
+            self.unknown += u64::from(s.unknown);
+            self.duplicates += u64::from(s.duplicates);
+        }
+
+        /// As status counts.
+        pub fn detail(&self) -> CameraDetail {
+            let mean = |t: u64| t.checked_div(self.frames).unwrap_or(0);
+            CameraDetail {
+                frames_detected: self.frames,
+                detect_us_mean: mean(self.detect_us),
+                render_us_mean: mean(self.render_us),
+                markers: self.markers,
+                unknown_markers: self.unknown,
+                duplicate_markers: self.duplicates,
+                camera_lost: 0,
+                oversize_frames: self.oversize,
+            }
+        }
+    }
+
+    /// The rendered camera: synthetic frames of the world state through
+    /// the true camera, then the same detector a real camera uses.
+    pub struct Rendered {
+        renderer: Renderer,
+        detector: Detector,
+        poses: Vec<RobotPose>,
+        totals: DetectionTotals,
+    }
+
+    impl std::fmt::Debug for Rendered {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.debug_struct("Rendered")
+                .field("totals", &self.totals)
+                .finish_non_exhaustive()
+        }
+    }
+
+    impl Rendered {
+        /// A rendered camera from its parts.
+        pub fn new(renderer: Renderer, detector: Detector) -> Self {
+            Self {
+                renderer,
+                detector,
+                poses: Vec::new(),
+                totals: DetectionTotals::default(),
+            }
+        }
+    }
+
+    impl WorldCamera for Rendered {
+        fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
+            let size = state.intrinsics.image_size;
+            let (w, h) = (u64::from(size.width), u64::from(size.height));
+            if w > MAX_RENDER_SIDE || h > MAX_RENDER_SIDE || w * h > MAX_RENDER_PIXELS {
+                self.totals.oversize += 1;
+                return Err(format!(
+                    "world state {}: a {}x{} image is larger than the rendered camera renders ({MAX_RENDER_SIDE} px a side, {MAX_RENDER_PIXELS} pixels)",
+                    state.tick, size.width, size.height
+                ));
+            }
+            self.poses.clear();
+            self.poses.extend(state.robots.iter().map(|r| r.pose));
+            // The clock is read for the timing figures of the status only.
+            let t0 = Instant::now();
+            let frame = self
+                .renderer
+                .render(&Scene {
+                    camera: &state.camera,
+                    intrinsics: &state.intrinsics,
+                    robots: &self.poses,
+                    landmarks: &state.landmarks,
+                    time_s: state.time_s,
+                })
+                .map_err(|e| e.to_string())?;
+            let t1 = Instant::now();
+            let (obs, stats) = self.detector.detect(frame).map_err(|e| e.to_string())?;
+            self.totals.add(stats, t1.elapsed());
+            tracing::debug!(
+                frame = state.tick,
+                render_us = (t1 - t0).as_micros() as u64,
+                detect_us = t1.elapsed().as_micros() as u64,
+                markers = stats.markers,
+                "frame rendered and detected"
+            );
+            self.totals.render_us += (t1 - t0).as_micros() as u64;
+            Ok(obs)
+        }
+        fn detail(&self) -> CameraDetail {
+            self.totals.detail()
+        }
+        fn kind(&self) -> &'static str {
+            "rendered"
+        }
+    }
+}

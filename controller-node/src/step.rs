@@ -1,0 +1,287 @@
+//! The controller node's pure step: what the node does with each message,
+//! without a network or a clock. The Zenoh shell ([`crate::node`], feature
+//! `node`) receives, calls these methods with the time it wants on the
+//! commands, and publishes; the in-process runner (`system::runner`) calls
+//! the very same methods.
+//!
+//! - [`ControllerNode::on_frame`]: one frame of image points in, one
+//!   command per target robot and one [`ControllerStatus`] out. Sequence
+//!   numbers count per robot from 1.
+//! - [`ControllerNode::on_target`]: a new target image (or refused, the
+//!   old one kept).
+//! - [`ControllerNode::on_agent`]: an agent's liveliness; a robot whose
+//!   agent was alive and is gone is offline and left out of the formation.
+//! - [`ControllerNode::stop_all`]: a stop for every robot (shutdown).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use protocol::{
+    ControllerDetail, ControllerStatus, Counters, ImagePoints, NodeDetail, NodeStatus, RobotId,
+    RobotStatus, Role, TargetImage, VelocityCommand,
+};
+use thiserror::Error;
+
+use crate::config::ControllerSettings;
+use crate::control::{CommandStatus, FormationController, Target};
+use crate::error::GeometryError;
+use crate::rectify::{RectangleLayout, RectificationMode};
+
+/// The `frame` of the stops sent on shutdown (they answer no frame).
+pub const SHUTDOWN_FRAME: u64 = u64::MAX;
+
+/// The node's configuration.
+#[derive(Debug, Clone)]
+pub struct NodeConfig {
+    /// Validated controller settings.
+    pub settings: ControllerSettings,
+    /// The initial target.
+    pub target: TargetImage,
+    /// How long a command stays valid, seconds.
+    pub command_valid_s: f64,
+}
+
+/// Why a target cannot be used.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("target: {0}")]
+pub struct TargetError(pub GeometryError);
+
+/// The rectification a target message asks for (its layout, or the configured one).
+fn mode_for(target: &TargetImage, settings: &ControllerSettings) -> RectificationMode {
+    match (target.layout, settings.rectification) {
+        (Some(l), RectificationMode::Rectangle { method, .. }) => {
+            let layout = match l.size_m {
+                Some([w, h]) => RectangleLayout {
+                    ids: l.ids,
+                    width: w,
+                    height: h,
+                },
+                None => RectangleLayout::with_aspect_ratio(l.ids, l.aspect_ratio),
+            };
+            RectificationMode::Rectangle { layout, method }
+        }
+        (_, mode) => mode,
+    }
+}
+
+fn controller_for(
+    target: &TargetImage,
+    settings: &ControllerSettings,
+) -> Result<FormationController, TargetError> {
+    let mode = mode_for(target, settings);
+    let t = Target::new(&target.observations, &mode).map_err(TargetError)?;
+    Ok(FormationController::new(settings.control, mode, t))
+}
+
+/// The next command to `robot`: its sequence number goes up by one.
+fn next_command(
+    sequence: &mut BTreeMap<RobotId, u64>,
+    counters: &mut Counters,
+    valid_for_s: f64,
+    (robot, frame, stamp_s): (RobotId, u64, f64),
+    (v, w): (f64, f64),
+) -> VelocityCommand {
+    let seq = sequence.entry(robot).or_insert(0);
+    *seq += 1;
+    counters.sent += 1;
+    VelocityCommand {
+        robot_id: robot,
+        sequence: *seq,
+        frame,
+        stamp_s,
+        valid_for_s,
+        linear_mps: v,
+        angular_radps: w,
+    }
+}
+
+/// The controller node's state.
+#[derive(Debug, Clone)]
+pub struct ControllerNode {
+    config: NodeConfig,
+    controller: FormationController,
+    sequence: BTreeMap<RobotId, u64>,
+    seen_alive: BTreeSet<RobotId>,
+    offline: Vec<RobotId>,
+    counters: Counters,
+    detail: ControllerDetail,
+    problem: Option<String>,
+}
+
+impl ControllerNode {
+    /// A controller for the configured target.
+    pub fn new(config: NodeConfig) -> Result<Self, TargetError> {
+        let controller = controller_for(&config.target, &config.settings)?;
+        Ok(Self {
+            config,
+            controller,
+            sequence: BTreeMap::new(),
+            seen_alive: BTreeSet::new(),
+            offline: Vec::new(),
+            counters: Counters::default(),
+            detail: ControllerDetail::default(),
+            problem: None,
+        })
+    }
+
+    /// The target robots, in the target's order.
+    pub fn robots(&self) -> Vec<RobotId> {
+        self.controller
+            .target()
+            .robots()
+            .iter()
+            .map(|r| r.id)
+            .collect()
+    }
+
+    /// The target in force.
+    pub fn target(&self) -> &TargetImage {
+        &self.config.target
+    }
+
+    /// One frame: the commands to send (one per target robot) and the
+    /// status to publish. `stamp_s` stamps the commands (the frame's
+    /// capture time in lockstep, the clock at issue in real time).
+    pub fn on_frame(
+        &mut self,
+        frame: &ImagePoints,
+        stamp_s: f64,
+    ) -> (Vec<VelocityCommand>, ControllerStatus) {
+        self.counters.received += 1;
+        self.detail.frames += 1;
+        let error = self
+            .controller
+            .update(&frame.observations)
+            .err()
+            .map(|e| e.to_string());
+        if let Some(e) = &error {
+            self.detail.frame_errors += 1;
+            self.problem = Some(e.clone());
+        }
+        let out = self.controller.output();
+        let mut commands = Vec::with_capacity(out.commands.len());
+        let mut robots = Vec::with_capacity(out.commands.len());
+        for c in &out.commands {
+            commands.push(next_command(
+                &mut self.sequence,
+                &mut self.counters,
+                self.config.command_valid_s,
+                (c.id, frame.frame, stamp_s),
+                (c.linear, c.angular),
+            ));
+            robots.push(RobotStatus {
+                id: c.id,
+                status: c.status,
+                linear_mps: c.linear,
+                angular_radps: c.angular,
+                rho: c.rho.is_finite().then_some(c.rho),
+                alpha: c.alpha.is_finite().then_some(c.alpha),
+            });
+        }
+        let h = out.homography;
+        let status = ControllerStatus {
+            frame: frame.frame,
+            capture_time_s: frame.capture_time_s,
+            step: if h.is_some() {
+                out.step.map_or(0, |s| s.number())
+            } else {
+                0
+            },
+            homography: h.map(|h| [h.h.h11, h.h.h12, h.h.h13, h.h.h23]),
+            target_homography: out.target_homography.map(|t| [t.h11, t.h12, t.h13, t.h23]),
+            scale: h.map(|h| h.scale),
+            rotation: h.map(|h| h.rotation),
+            formation_error_percent: out
+                .formation_error_percent
+                .is_finite()
+                .then_some(out.formation_error_percent),
+            missing: out
+                .commands
+                .iter()
+                .filter(|c| c.status == CommandStatus::Missing)
+                .map(|c| c.id)
+                .collect(),
+            unknown: out.unknown.clone(),
+            offline: self.offline.clone(),
+            robots,
+            error,
+            counters: self.counters,
+        };
+        (commands, status)
+    }
+
+    /// A new target: used from the next frame on, or refused (the old one
+    /// stays) with the reason.
+    pub fn on_target(&mut self, target: TargetImage) -> Result<(), TargetError> {
+        self.counters.received += 1;
+        match controller_for(&target, &self.config.settings) {
+            Ok(mut c) => {
+                c.set_offline(&self.offline);
+                self.controller = c;
+                self.config.target = target;
+                Ok(())
+            }
+            Err(e) => {
+                self.counters.dropped += 1;
+                self.problem = Some(format!("refused new target: {e}"));
+                Err(e)
+            }
+        }
+    }
+
+    /// A message that did not decode.
+    pub fn on_invalid(&mut self) {
+        self.counters.received += 1;
+        self.counters.invalid += 1;
+    }
+
+    /// Robot `id`'s agent came up (`alive`) or went away.
+    pub fn on_agent(&mut self, id: RobotId, alive: bool) {
+        if alive {
+            self.seen_alive.insert(id);
+            self.offline.retain(|&o| o != id);
+        } else if self.seen_alive.contains(&id) && !self.offline.contains(&id) {
+            self.offline.push(id);
+        }
+        self.detail.offline_agents = self.offline.len() as u64;
+        self.controller.set_offline(&self.offline);
+    }
+
+    /// Robots whose agent is offline.
+    pub fn offline(&self) -> &[RobotId] {
+        &self.offline
+    }
+
+    /// A stop for every target robot, stamped `stamp_s`.
+    pub fn stop_all(&mut self, stamp_s: f64) -> Vec<VelocityCommand> {
+        let valid = self.config.command_valid_s;
+        self.robots()
+            .into_iter()
+            .map(|id| {
+                next_command(
+                    &mut self.sequence,
+                    &mut self.counters,
+                    valid,
+                    (id, SHUTDOWN_FRAME, stamp_s),
+                    (0.0, 0.0),
+                )
+            })
+            .collect()
+    }
+
+    /// Message counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The node's status report.
+    pub fn status(&self, final_report: bool) -> NodeStatus {
+        NodeStatus {
+            role: Role::Controller,
+            id: "0".into(),
+            counters: self.counters,
+            detail: NodeDetail::Controller(self.detail),
+            problem: self.problem.clone(),
+            final_report,
+        }
+    }
+}

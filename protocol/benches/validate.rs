@@ -1,0 +1,47 @@
+//! `ImageObservations::validate` (run on every received frame) for N = 10,
+//! 100, 1 000 and 10 000 robots: the time per robot should stay flat
+//! (O(N log N)), where a pairwise duplicate scan grows with N.
+
+use std::hint::black_box;
+
+use criterion::{criterion_main, BenchmarkId, Criterion, Throughput};
+use protocol::{ImageObservations, ImageSize, LandmarkObservation, PixelPoint, RobotObservation};
+
+fn observations(n: u32) -> ImageObservations {
+    ImageObservations {
+        image_size: ImageSize::new(1280, 960),
+        robots: (0..n)
+            .map(|id| RobotObservation {
+                id: id.wrapping_mul(2_654_435_761),
+                pixel: PixelPoint::new(f64::from(id % 1280), f64::from(id % 960)),
+                front: Some(PixelPoint::new(1.0, 2.0)),
+            })
+            .collect(),
+        landmarks: (100..104)
+            .map(|id| LandmarkObservation {
+                id,
+                pixel: PixelPoint::new(10.0, 10.0),
+            })
+            .collect(),
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("validate");
+    for n in [10u32, 100, 1_000, 10_000] {
+        let obs = observations(n);
+        assert_eq!(obs.validate(), Ok(()));
+        g.throughput(Throughput::Elements(u64::from(n)));
+        g.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| black_box(&obs).validate())
+        });
+    }
+    g.finish();
+}
+
+#[allow(missing_docs)]
+mod group {
+    criterion::criterion_group!(benches, super::bench);
+}
+use group::benches;
+criterion_main!(benches);

@@ -1,0 +1,447 @@
+//! The world node's pure step: everything the world does with messages,
+//! without a network or a clock. The Zenoh shell ([`crate::node`], feature
+//! `node`) receives, calls these methods and publishes; the in-process
+//! runner (`system::runner`) calls the very same methods, so both run one
+//! code path.
+//!
+//! - [`WorldNode::begin_frame`] hands out the ground truth of a camera
+//!   frame when one is due.
+//! - [`WorldNode::on_actuation`] takes an agent's wheel speeds. The robot is
+//!   the one of the key the message came on; a payload naming another robot
+//!   is refused and counted.
+//! - Lockstep: the answers to frame k are applied `camera.latency_s` after
+//!   it (at once without latency); [`WorldNode::awaiting`] tells the shell
+//!   to wait until every live agent has answered; a robot whose agent did
+//!   not answer is stopped.
+//! - Real time: the latest wheel speeds of each robot apply, and wheel
+//!   speeds older than [`ACTUATION_TIMEOUT_S`] count as a stop.
+
+use std::collections::{BTreeSet, VecDeque};
+
+use protocol::{
+    Actuation, Counters, NodeDetail, NodeStatus, RobotId, Role, WheelSpeeds, WorldDetail,
+    WorldState,
+};
+
+use crate::setup::{SetupError, WorldSetup};
+use crate::simulation::{GroundTruth, Simulation};
+
+/// What the world node writes at the end (`sim-world run --summary-out`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WorldReport {
+    /// The ground truth.
+    pub ground_truth: GroundTruth,
+    /// The world's final status (counters and detail).
+    pub status: NodeStatus,
+    /// Wall time from the first frame to the end (start-up excluded), seconds.
+    pub loop_wall_time_s: f64,
+}
+
+/// In real time, wheel speeds older than this are treated as a stop, seconds.
+pub const ACTUATION_TIMEOUT_S: f64 = 0.5;
+
+/// How the world keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorldMode {
+    /// Deterministic: each frame's answers are waited for.
+    Lockstep,
+    /// The caller's clock: the latest actuation applies.
+    Realtime,
+}
+
+/// What became of one actuation message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActuationOutcome {
+    /// Applied (real time) or taken as the answer to its frame (lockstep).
+    Taken,
+    /// Lockstep: not an answer to a frame still open, or a second answer.
+    NotAnswer,
+    /// The payload names another robot than the key (refused).
+    Mismatched,
+    /// No robot of this world.
+    UnknownRobot,
+}
+
+#[derive(Debug, Clone)]
+struct OpenFrame {
+    tick: u64,
+    due_s: f64,
+    answers: Vec<Option<WheelSpeeds>>,
+}
+
+/// The world node's state.
+#[derive(Debug, Clone)]
+pub struct WorldNode {
+    sim: Simulation,
+    mode: WorldMode,
+    robots: Vec<RobotId>,
+    /// Applied wheel speeds and when they were received (real time).
+    wheels: Vec<(WheelSpeeds, f64)>,
+    open: VecDeque<OpenFrame>,
+    alive_agents: BTreeSet<RobotId>,
+    camera_alive: bool,
+    controller_alive: bool,
+    counters: Counters,
+    detail: WorldDetail,
+    finished: bool,
+}
+
+impl WorldNode {
+    /// A world at t = 0.
+    pub fn new(setup: &WorldSetup, mode: WorldMode) -> Result<Self, SetupError> {
+        let sim = Simulation::new(setup)?;
+        let robots: Vec<RobotId> = sim.poses().iter().map(|p| p.id).collect();
+        Ok(Self {
+            wheels: vec![(WheelSpeeds::STOP, f64::NEG_INFINITY); robots.len()],
+            robots,
+            sim,
+            mode,
+            open: VecDeque::new(),
+            alive_agents: BTreeSet::new(),
+            camera_alive: false,
+            controller_alive: false,
+            counters: Counters::default(),
+            detail: WorldDetail::default(),
+            finished: false,
+        })
+    }
+
+    /// The robots, in the world's order.
+    pub fn robots(&self) -> &[RobotId] {
+        &self.robots
+    }
+
+    /// The simulation (poses, time, metrics).
+    pub fn simulation(&self) -> &Simulation {
+        &self.sim
+    }
+
+    /// A node's liveliness token appeared (`alive`) or went away.
+    pub fn on_liveliness(&mut self, role: Role, id: &str, alive: bool) {
+        match role {
+            Role::Agent => {
+                if let Ok(r) = id.parse::<RobotId>() {
+                    if alive {
+                        self.alive_agents.insert(r);
+                    } else {
+                        self.alive_agents.remove(&r);
+                    }
+                }
+            }
+            Role::Camera => self.camera_alive = alive,
+            Role::Controller => self.controller_alive = alive,
+            Role::World | Role::Operator => {}
+        }
+    }
+
+    /// The nodes the loop still lacks before it can start (empty: start).
+    pub fn missing_nodes(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if !self.camera_alive {
+            out.push("camera".to_string());
+        }
+        if !self.controller_alive {
+            out.push("controller".to_string());
+        }
+        for r in &self.robots {
+            if !self.alive_agents.contains(r) {
+                out.push(format!("agent {r}"));
+            }
+        }
+        out
+    }
+
+    /// Measures the world and tells whether the run is over (time limit, or
+    /// converged when the setup stops at that). Call before each step.
+    pub fn finished(&mut self) -> bool {
+        if !self.finished {
+            self.finished = self.sim.check_end();
+        }
+        self.finished
+    }
+
+    /// The ground truth of the camera frame due now, if one is: publish it.
+    pub fn begin_frame(&mut self) -> Option<WorldState> {
+        let frame = self.sim.take_frame()?;
+        let lockstep = self.mode == WorldMode::Lockstep;
+        if lockstep {
+            self.open.push_back(OpenFrame {
+                tick: frame.tick,
+                due_s: frame.time_s + self.sim.setup().camera.latency_s,
+                answers: vec![None; self.robots.len()],
+            });
+        }
+        self.detail.frames += 1;
+        self.counters.sent += 1;
+        Some(self.sim.world_state(&frame, lockstep))
+    }
+
+    /// A message on the actuation key of robot `key_robot`, received at
+    /// `now_s` (the caller's clock, used in real time only).
+    pub fn on_actuation(
+        &mut self,
+        key_robot: RobotId,
+        a: &Actuation,
+        now_s: f64,
+    ) -> ActuationOutcome {
+        self.counters.received += 1;
+        if a.robot_id != key_robot {
+            self.counters.dropped += 1;
+            self.detail.actuation_mismatched += 1;
+            return ActuationOutcome::Mismatched;
+        }
+        let Some(i) = self.robots.iter().position(|&r| r == key_robot) else {
+            self.counters.dropped += 1;
+            return ActuationOutcome::UnknownRobot;
+        };
+        match self.mode {
+            WorldMode::Realtime => {
+                self.wheels[i] = (a.wheels, now_s);
+                ActuationOutcome::Taken
+            }
+            WorldMode::Lockstep => {
+                let open = self
+                    .open
+                    .iter_mut()
+                    .find(|f| Some(f.tick) == a.frame && f.answers[i].is_none());
+                match open {
+                    Some(f) => {
+                        f.answers[i] = Some(a.wheels);
+                        ActuationOutcome::Taken
+                    }
+                    None => {
+                        self.counters.dropped += 1;
+                        ActuationOutcome::NotAnswer
+                    }
+                }
+            }
+        }
+    }
+
+    /// An actuation message that did not decode.
+    pub fn on_invalid(&mut self) {
+        self.counters.received += 1;
+        self.counters.invalid += 1;
+    }
+
+    /// Lockstep: the oldest open frame is due and a live agent has not
+    /// answered it yet, so the world must wait before stepping.
+    pub fn awaiting(&self) -> bool {
+        let t = self.sim.time_s();
+        self.open.front().is_some_and(|f| {
+            f.due_s <= t + 1e-9
+                && self
+                    .robots
+                    .iter()
+                    .zip(&f.answers)
+                    .any(|(r, a)| a.is_none() && self.alive_agents.contains(r))
+        })
+    }
+
+    /// Lockstep: waiting for the answers timed out; the robots that did not
+    /// answer are stopped at the next step.
+    pub fn on_answer_timeout(&mut self) {
+        self.detail.lockstep_timeouts += 1;
+    }
+
+    /// The tick of the frame being waited for, if any.
+    pub fn awaited_tick(&self) -> Option<u64> {
+        self.open.front().map(|f| f.tick)
+    }
+
+    /// Applies what is due and advances the world by one step. `now_s` is
+    /// the caller's clock (real time: for the actuation timeout).
+    pub fn step(&mut self, now_s: f64) {
+        let t = self.sim.time_s();
+        while self.open.front().is_some_and(|f| f.due_s <= t + 1e-9) {
+            let Some(f) = self.open.pop_front() else {
+                break;
+            };
+            for (w, a) in self.wheels.iter_mut().zip(f.answers) {
+                *w = (a.unwrap_or(WheelSpeeds::STOP), now_s);
+            }
+        }
+        for (i, (w, at)) in self.wheels.iter().enumerate() {
+            let fresh = self.mode == WorldMode::Lockstep || now_s - at <= ACTUATION_TIMEOUT_S;
+            let w = if fresh { *w } else { WheelSpeeds::STOP };
+            self.sim.world_mut().set_wheels_at(i, w);
+        }
+        self.sim.step();
+    }
+
+    /// Message counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The world's own counts.
+    pub fn detail(&self) -> WorldDetail {
+        self.detail
+    }
+
+    /// The status report.
+    pub fn status(&self, problem: Option<String>, final_report: bool) -> NodeStatus {
+        NodeStatus {
+            role: Role::World,
+            id: "0".into(),
+            counters: self.counters,
+            detail: NodeDetail::World(self.detail),
+            problem,
+            final_report,
+        }
+    }
+
+    /// The ground truth so far.
+    pub fn ground_truth(&self) -> GroundTruth {
+        self.sim.ground_truth()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::{Aim, IntrinsicsSpec, Motion};
+    use crate::setup::{CameraRigSpec, ConvergenceSpec, WorldSpec};
+    use crate::world::Chassis;
+    use protocol::RobotPose;
+
+    fn pose(id: RobotId, x: f64) -> RobotPose {
+        RobotPose {
+            id,
+            x_m: x,
+            y_m: 0.5,
+            heading_rad: 0.0,
+        }
+    }
+
+    fn setup(latency_s: f64) -> WorldSetup {
+        let motion: Motion =
+            serde_json::from_str(r#"{"kind": "static", "position": [0.5, 0.4, 3.0]}"#)
+                .expect("motion");
+        let aim: Aim =
+            serde_json::from_str(r#"{"kind": "look-at", "point": [0.5, 0.5, 0.0]}"#).expect("aim");
+        WorldSetup {
+            name: "t".into(),
+            duration_s: 10.0,
+            dt_s: 0.01,
+            robots: vec![pose(1, 0.2), pose(2, 0.8)],
+            target: vec![pose(1, 0.3), pose(2, 0.7)],
+            landmarks: [
+                (100, [0.0, 0.0]),
+                (101, [1.0, 0.0]),
+                (102, [1.0, 1.0]),
+                (103, [0.0, 1.0]),
+            ],
+            camera: CameraRigSpec {
+                fps: 10.0,
+                latency_s,
+                motion,
+                aim,
+                intrinsics: IntrinsicsSpec::default(),
+            },
+            chassis: Chassis::KHEPERA_III,
+            world: WorldSpec::default(),
+            convergence: ConvergenceSpec::default(),
+        }
+    }
+
+    fn forward(robot: RobotId, frame: Option<u64>) -> Actuation {
+        Actuation {
+            robot_id: robot,
+            sequence: 1,
+            frame,
+            wheels: Chassis::KHEPERA_III.wheels_for(0.02, 0.0),
+        }
+    }
+
+    fn alive(w: &mut WorldNode) {
+        w.on_liveliness(Role::Camera, "cam0", true);
+        w.on_liveliness(Role::Controller, "0", true);
+        w.on_liveliness(Role::Agent, "1", true);
+        w.on_liveliness(Role::Agent, "2", true);
+    }
+
+    /// The robot is the key's: a payload naming another is refused and
+    /// counted, and moves nobody.
+    #[test]
+    fn actuation_naming_another_robot_is_refused() {
+        let mut w = WorldNode::new(&setup(0.0), WorldMode::Realtime).expect("setup");
+        assert_eq!(
+            w.on_actuation(1, &forward(2, None), 0.0),
+            ActuationOutcome::Mismatched
+        );
+        assert_eq!(
+            w.on_actuation(7, &forward(7, None), 0.0),
+            ActuationOutcome::UnknownRobot
+        );
+        assert_eq!(w.detail().actuation_mismatched, 1);
+        assert_eq!(w.counters().dropped, 2);
+        for _ in 0..10 {
+            w.step(0.0);
+        }
+        let p = w.simulation().poses();
+        assert_eq!((p[0].y_m, p[1].y_m), (0.5, 0.5), "nobody moved");
+    }
+
+    /// Lockstep: the world waits for every live agent's answer to the open
+    /// frame; a robot whose agent died is not waited for and is stopped.
+    #[test]
+    fn lockstep_waits_for_live_agents_and_stops_the_silent() {
+        let mut w = WorldNode::new(&setup(0.0), WorldMode::Lockstep).expect("setup");
+        alive(&mut w);
+        assert!(w.missing_nodes().is_empty());
+        assert!(!w.finished());
+        let state = w.begin_frame().expect("frame 0 at t = 0");
+        assert!(state.lockstep);
+        assert!(w.awaiting());
+        assert_eq!(
+            w.on_actuation(1, &forward(1, Some(5)), 0.0),
+            ActuationOutcome::NotAnswer
+        );
+        assert_eq!(
+            w.on_actuation(1, &forward(1, Some(0)), 0.0),
+            ActuationOutcome::Taken
+        );
+        assert!(w.awaiting(), "robot 2 has not answered");
+        w.on_liveliness(Role::Agent, "2", false);
+        assert!(!w.awaiting(), "a dead agent is not waited for");
+        w.step(0.0);
+        w.step(0.0);
+        let p = w.simulation().poses();
+        // Heading 0 drives along +y: robot 1 moved, robot 2 was stopped.
+        assert!(p[0].y_m > 0.5 && p[1].y_m == 0.5, "{p:?}");
+    }
+
+    /// With camera latency, a frame's answers apply `latency_s` after it.
+    #[test]
+    fn answers_apply_after_the_camera_latency() {
+        let mut w = WorldNode::new(&setup(0.05), WorldMode::Lockstep).expect("setup");
+        alive(&mut w);
+        w.begin_frame().expect("frame 0");
+        w.on_actuation(1, &forward(1, Some(0)), 0.0);
+        w.on_actuation(2, &forward(2, Some(0)), 0.0);
+        for _ in 0..5 {
+            assert!(!w.awaiting());
+            w.step(0.0);
+        }
+        assert_eq!(w.simulation().poses()[0].y_m, 0.5, "not before 50 ms");
+        w.step(0.0);
+        assert!(w.simulation().poses()[0].y_m > 0.5, "moving from 50 ms on");
+    }
+
+    /// Real time: wheel speeds older than the actuation timeout are a stop.
+    #[test]
+    fn stale_actuation_is_a_stop_in_real_time() {
+        let mut w = WorldNode::new(&setup(0.0), WorldMode::Realtime).expect("setup");
+        w.on_actuation(1, &forward(1, None), 0.0);
+        w.step(0.1);
+        let y = w.simulation().poses()[0].y_m;
+        assert!(y > 0.5);
+        w.step(ACTUATION_TIMEOUT_S - 0.01);
+        let y1 = w.simulation().poses()[0].y_m;
+        w.step(ACTUATION_TIMEOUT_S + 0.01);
+        assert!(y1 > y, "still fresh at the timeout's edge");
+        assert_eq!(w.simulation().poses()[0].y_m, y1, "stopped once stale");
+        assert_eq!(w.status(None, false).detail, NodeDetail::World(w.detail()));
+    }
+}

@@ -1,0 +1,20 @@
+//! The whole system without a network, at the top of the house: the
+//! scenario files ([`scenario`]), each node's settings and command line
+//! built from a scenario once ([`nodes`]), the target image a simulation
+//! takes ([`target`]), the in-process loop over the nodes' pure steps
+//! ([`runner`]), run summaries from the nodes' typed reports
+//! ([`summary`]) and the noise sweep ([`sweep`]).
+//!
+//! It depends on the node crates' pure cores only (no zenoh, no tokio):
+//! the in-process run and a run over processes go through the same steps.
+
+pub mod nodes;
+pub mod runner;
+pub mod scenario;
+pub mod summary;
+pub mod sweep;
+pub mod target;
+
+pub use runner::{run_local, run_local_with, RunError, RunResult, Sample};
+pub use scenario::{Scenario, ScenarioError};
+pub use summary::Summary;

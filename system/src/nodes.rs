@@ -1,0 +1,520 @@
+//! Each node's settings, built from a scenario once, and the command line
+//! that starts each node with them. `rendezvous up` writes the files and
+//! spawns the commands; the process tests spawn the very same commands;
+//! the in-process runner builds the same nodes from the same settings.
+//! Nowhere else is a node's argument list spelled out.
+//!
+//! | node | settings | file it reads |
+//! |---|---|---|
+//! | `sim-world run` | [`WorldSetup`] | `world.json` |
+//! | `camera-node virtual` / `rendered` | [`CameraSettings`] | `camera.toml` (rendered) |
+//! | `controller-node run` | [`ControllerFile`], command validity | `controller.toml`, `target.json` |
+//! | `robot-agent` | [`AgentSettings`] per robot | none |
+
+use std::path::{Path, PathBuf};
+
+use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
+use controller_node::config::{ControllerFile, ControllerSettings, ModeName, RectificationSection};
+use protocol::{ImageObservations, RobotId, Role};
+use robot_agent::{AgentConfig, DiffDrive};
+use sim_world::WorldSetup;
+
+use crate::scenario::{CameraMode, Scenario, ScenarioError};
+use crate::target::marker;
+
+/// The clock of a run, as every node's `--clock` spells it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clock {
+    /// Deterministic: the world steps when every agent has answered.
+    Lockstep,
+    /// Wall clock (times the speed).
+    Realtime,
+}
+
+impl Clock {
+    /// The flag value.
+    pub fn as_arg(self) -> &'static str {
+        match self {
+            Clock::Lockstep => "lockstep",
+            Clock::Realtime => "realtime",
+        }
+    }
+}
+
+/// The virtual camera's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VirtualSettings {
+    /// Detector noise, pixels.
+    pub noise_px: f64,
+    /// Per-detection dropout probability.
+    pub dropout: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// The markers' geometry.
+    pub marker: MarkerGeometry,
+}
+
+/// The rendered camera's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderedSettings {
+    /// Marker height above the floor, metres.
+    pub marker_height_m: f64,
+    /// Robot disk radius (drawn), metres.
+    pub robot_radius_m: f64,
+    /// Gaussian blur, pixels.
+    pub blur_px: f64,
+    /// Pixel noise, grey levels.
+    pub noise: f64,
+    /// Brightness change amplitude.
+    pub lighting: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// The camera configuration file's text (`camera.toml`).
+    pub camera_file: String,
+}
+
+/// The camera node's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraSettings {
+    /// `camera-node virtual`.
+    Virtual(VirtualSettings),
+    /// `camera-node rendered` (OpenCV build).
+    Rendered(RenderedSettings),
+}
+
+/// One robot agent's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentSettings {
+    /// The robot.
+    pub id: RobotId,
+    /// Watchdog timeout, milliseconds.
+    pub watchdog_ms: f64,
+    /// Largest |v|, m/s.
+    pub max_linear_mps: Option<f64>,
+    /// Largest |omega|, rad/s.
+    pub max_angular_radps: Option<f64>,
+}
+
+impl AgentSettings {
+    /// The agent's configuration (a Khepera III).
+    pub fn config(&self) -> AgentConfig {
+        AgentConfig {
+            robot_id: self.id,
+            drive: DiffDrive::KHEPERA_III,
+            max_linear_mps: self.max_linear_mps,
+            max_angular_radps: self.max_angular_radps,
+            watchdog_timeout_s: self.watchdog_ms / 1000.0,
+        }
+    }
+}
+
+/// Every node's settings for one scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeSettings {
+    /// The world's.
+    pub world: WorldSetup,
+    /// The camera's.
+    pub camera: CameraSettings,
+    /// The controller's file.
+    pub controller: ControllerFile,
+    /// How long a command stays valid, milliseconds (the controller's flag).
+    pub command_valid_ms: f64,
+    /// One per robot.
+    pub agents: Vec<AgentSettings>,
+}
+
+/// The camera configuration (`camera-node rendered --config`, TOML) a
+/// rendered scenario's markers need: the scenario's landmark ids on markers
+/// 46-49, robot `n` on marker `n`, the scenario's marker sizes and front
+/// offset.
+pub fn camera_file(scn: &Scenario) -> String {
+    let ids = scn.landmarks.ids;
+    format!(
+        "# Camera configuration for scenario {name} (see camera-node/src/markers.rs).\n\
+         [markers]\n\
+         dictionary = \"4x4_50\"\n\
+         robot_size_m = {robot}\n\
+         landmark_size_m = {landmark}\n\
+         front_offset_m = {front}\n\
+         \n\
+         [landmarks]\n\
+         marker_ids = [46, 47, 48, 49]   # counter-clockwise seen from above\n\
+         ids = [{a}, {b}, {c}, {d}]\n",
+        name = scn.name,
+        robot = scn.camera.render.robot_marker_m,
+        landmark = scn.camera.render.landmark_marker_m,
+        front = scn.marker.front_offset_m,
+        a = ids[0],
+        b = ids[1],
+        c = ids[2],
+        d = ids[3],
+    )
+}
+
+/// The controller's configuration file for a scenario.
+pub fn controller_file(scn: &Scenario) -> ControllerFile {
+    ControllerFile {
+        rectification: RectificationSection {
+            mode: ModeName::Landmarks,
+            method: scn.controller.method,
+            landmark_ids: scn.landmarks.ids,
+            aspect_ratio: None,
+            size_m: Some(scn.landmarks.size_m),
+            mirrored: false,
+        },
+        gains: scn.controller.gains.clone(),
+        limits: scn.controller.limits.clone(),
+        switching: scn.controller.switching.clone(),
+    }
+}
+
+impl NodeSettings {
+    /// Every node's settings for `scn`.
+    pub fn from_scenario(scn: &Scenario) -> Result<Self, ScenarioError> {
+        let camera = match scn.camera.mode {
+            CameraMode::Virtual => CameraSettings::Virtual(VirtualSettings {
+                noise_px: scn.camera.noise_px,
+                dropout: scn.camera.dropout,
+                seed: scn.seed,
+                marker: marker(scn),
+            }),
+            CameraMode::Rendered => {
+                let r = &scn.camera.render;
+                CameraSettings::Rendered(RenderedSettings {
+                    marker_height_m: scn.marker.height_m,
+                    robot_radius_m: scn.world.robot_radius_m,
+                    blur_px: r.blur_px,
+                    noise: r.noise,
+                    lighting: r.lighting,
+                    seed: scn.seed,
+                    camera_file: camera_file(scn),
+                })
+            }
+        };
+        let settings = Self {
+            world: scn.world_setup()?,
+            camera,
+            controller: controller_file(scn),
+            command_valid_ms: scn.agent.command_valid_ms,
+            agents: scn
+                .robots
+                .ids
+                .iter()
+                .map(|&id| AgentSettings {
+                    id,
+                    watchdog_ms: scn.agent.watchdog_ms,
+                    max_linear_mps: scn.agent.max_linear_mps,
+                    max_angular_radps: scn.agent.max_angular_radps,
+                })
+                .collect(),
+        };
+        settings.controller_settings()?;
+        Ok(settings)
+    }
+
+    /// The controller's validated settings.
+    pub fn controller_settings(&self) -> Result<ControllerSettings, ScenarioError> {
+        self.controller
+            .validate()
+            .map_err(|e| ScenarioError::Invalid {
+                key: "controller",
+                problem: e.to_string(),
+            })
+    }
+
+    /// The virtual camera these settings describe (none for the rendered one).
+    pub fn virtual_camera(&self) -> Option<VirtualCamera> {
+        match &self.camera {
+            CameraSettings::Virtual(v) => Some(VirtualCamera::new(
+                VirtualCameraConfig {
+                    noise_sigma_px: v.noise_px,
+                    dropout_probability: v.dropout,
+                    marker: v.marker,
+                },
+                v.seed,
+            )),
+            CameraSettings::Rendered(_) => None,
+        }
+    }
+
+    /// Writes the files the nodes read.
+    pub fn write_files(
+        &self,
+        files: &NodeFiles,
+        target: &ImageObservations,
+    ) -> std::io::Result<()> {
+        std::fs::write(&files.world, json(&self.world)?)?;
+        std::fs::write(&files.target, json(target)?)?;
+        let controller = toml::to_string(&self.controller).map_err(std::io::Error::other)?;
+        std::fs::write(&files.controller, controller)?;
+        if let CameraSettings::Rendered(r) = &self.camera {
+            std::fs::write(&files.camera, &r.camera_file)?;
+        }
+        Ok(())
+    }
+
+    /// The command line of every node of `roles`, connected as `launch` says.
+    pub fn commands(
+        &self,
+        files: &NodeFiles,
+        launch: &Launch,
+        roles: &[NodeRole],
+    ) -> Vec<NodeCommand> {
+        let clock = launch.clock.as_arg().to_string();
+        let connection = launch.connection.args();
+        let mut out = Vec::new();
+        let mut push = |name: String, role: Role, program: &'static str, mut args: Vec<String>| {
+            args.extend(connection.iter().cloned());
+            out.push(NodeCommand {
+                name,
+                role,
+                program,
+                args,
+            });
+        };
+        if roles.contains(&NodeRole::World) {
+            push(
+                "world".into(),
+                Role::World,
+                "sim-world",
+                strings([
+                    "run",
+                    "--setup",
+                    &path(&files.world),
+                    "--clock",
+                    &clock,
+                    "--speed",
+                    &launch.speed.to_string(),
+                    "--summary-out",
+                    &path(&files.world_report),
+                ]),
+            );
+        }
+        if roles.contains(&NodeRole::Camera) {
+            let mut a = match &self.camera {
+                CameraSettings::Virtual(v) => strings([
+                    "virtual",
+                    "--noise-px",
+                    &v.noise_px.to_string(),
+                    "--dropout",
+                    &v.dropout.to_string(),
+                    "--seed",
+                    &v.seed.to_string(),
+                    "--marker-height-m",
+                    &v.marker.height_m.to_string(),
+                    "--front-offset-m",
+                    &v.marker.front_offset_m.to_string(),
+                ]),
+                CameraSettings::Rendered(r) => strings([
+                    "rendered",
+                    "--config",
+                    &path(&files.camera),
+                    "--marker-height-m",
+                    &r.marker_height_m.to_string(),
+                    "--robot-radius-m",
+                    &r.robot_radius_m.to_string(),
+                    "--blur-px",
+                    &r.blur_px.to_string(),
+                    "--noise",
+                    &r.noise.to_string(),
+                    "--lighting",
+                    &r.lighting.to_string(),
+                    "--seed",
+                    &r.seed.to_string(),
+                ]),
+            };
+            if launch.clock == Clock::Lockstep {
+                a.push("--lockstep".into());
+            }
+            push("camera".into(), Role::Camera, "camera-node", a);
+        }
+        if roles.contains(&NodeRole::Controller) {
+            push(
+                "controller".into(),
+                Role::Controller,
+                "controller-node",
+                strings([
+                    "run",
+                    "--target",
+                    &path(&files.target),
+                    "--settings",
+                    &path(&files.controller),
+                    "--clock",
+                    &clock,
+                    "--command-valid-ms",
+                    &self.command_valid_ms.to_string(),
+                ]),
+            );
+        }
+        if roles.contains(&NodeRole::Agents) {
+            for a in &self.agents {
+                let mut args = strings([
+                    "--id",
+                    &a.id.to_string(),
+                    "--driver",
+                    "sim",
+                    "--clock",
+                    &clock,
+                    "--watchdog-ms",
+                    &a.watchdog_ms.to_string(),
+                ]);
+                if let Some(v) = a.max_linear_mps {
+                    args.extend(strings(["--max-linear-mps", &v.to_string()]));
+                }
+                if let Some(v) = a.max_angular_radps {
+                    args.extend(strings(["--max-angular-radps", &v.to_string()]));
+                }
+                push(format!("agent-{}", a.id), Role::Agent, "robot-agent", args);
+            }
+        }
+        out
+    }
+}
+
+/// Pretty JSON of a node file.
+fn json<T: serde::Serialize>(v: &T) -> std::io::Result<String> {
+    serde_json::to_string_pretty(v).map_err(std::io::Error::other)
+}
+
+fn strings<const N: usize>(a: [&str; N]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+fn path(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Where the node files of a run are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeFiles {
+    /// `world.json`: the world's setup.
+    pub world: PathBuf,
+    /// `world-report.json`: what the world writes at the end.
+    pub world_report: PathBuf,
+    /// `target.json`: the target image.
+    pub target: PathBuf,
+    /// `controller.toml`.
+    pub controller: PathBuf,
+    /// `camera.toml` (rendered camera).
+    pub camera: PathBuf,
+}
+
+impl NodeFiles {
+    /// The files in `dir`.
+    pub fn in_dir(dir: &Path) -> Self {
+        Self {
+            world: dir.join("world.json"),
+            world_report: dir.join("world-report.json"),
+            target: dir.join("target.json"),
+            controller: dir.join("controller.toml"),
+            camera: dir.join("camera.toml"),
+        }
+    }
+}
+
+/// A group of nodes `rendezvous up --only` can start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeRole {
+    /// The simulated world.
+    World,
+    /// The camera.
+    Camera,
+    /// The controller.
+    Controller,
+    /// One agent per robot.
+    Agents,
+}
+
+impl NodeRole {
+    /// Every group, in start order.
+    pub const ALL: [NodeRole; 4] = [
+        NodeRole::World,
+        NodeRole::Camera,
+        NodeRole::Controller,
+        NodeRole::Agents,
+    ];
+
+    /// The group named `name` (`world`, `camera`, `controller`, `agents`).
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            NodeRole::World => "world",
+            NodeRole::Camera => "camera",
+            NodeRole::Controller => "controller",
+            NodeRole::Agents => "agents",
+        }
+    }
+}
+
+/// How a node reaches the others: a client of one router.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Connection {
+    /// The router's endpoint.
+    pub endpoint: String,
+    /// The key namespace.
+    pub namespace: String,
+    /// The node exits (stopping its robot) when its standard input closes.
+    pub exit_with_parent: bool,
+}
+
+impl Connection {
+    /// The connection flags every node binary takes.
+    pub fn args(&self) -> Vec<String> {
+        let mut a = strings([
+            "--mode",
+            "client",
+            "--connect",
+            &self.endpoint,
+            "--namespace",
+            &self.namespace,
+        ]);
+        if self.exit_with_parent {
+            a.push("--exit-with-parent".into());
+        }
+        a
+    }
+}
+
+/// How a run's nodes are started.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Launch {
+    /// The clock.
+    pub clock: Clock,
+    /// Real time: simulated seconds per wall second.
+    pub speed: f64,
+    /// The connection.
+    pub connection: Connection,
+}
+
+/// One node's command line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeCommand {
+    /// Its name in logs (`world`, `camera`, `controller`, `agent-3`).
+    pub name: String,
+    /// Its role.
+    pub role: Role,
+    /// The binary.
+    pub program: &'static str,
+    /// Its arguments.
+    pub args: Vec<String>,
+}
+
+impl NodeCommand {
+    /// The command as one shell line, with `program` at `bin_dir`.
+    pub fn shell_line(&self, bin_dir: &Path) -> String {
+        let mut out = bin_dir.join(self.program).display().to_string();
+        for a in &self.args {
+            out.push(' ');
+            if a.contains(' ') {
+                out.push_str(&format!("'{a}'"));
+            } else {
+                out.push_str(a);
+            }
+        }
+        out
+    }
+}
