@@ -56,13 +56,13 @@ async fn send(
     commands: &[VelocityCommand],
 ) -> Result<()> {
     for cmd in commands {
-        if !publishers.contains_key(&cmd.robot_id) {
-            let p = command_publisher(session, keys.cmd_vel(cmd.robot_id), delivery).await?;
-            publishers.insert(cmd.robot_id, p);
-        }
-        if let Some(p) = publishers.get(&cmd.robot_id) {
-            put(p, cmd).await?;
-        }
+        let publisher = match publishers.entry(cmd.robot_id) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                e.insert(command_publisher(session, keys.cmd_vel(cmd.robot_id), delivery).await?)
+            }
+        };
+        put(publisher, cmd).await?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `ImageObservations::validate` (run on every received frame) for N = 10,
-//! 100, 1 000 and 10 000 robots: the time per robot should stay flat
-//! (O(N log N)), where a pairwise duplicate scan grows with N.
+//! 100, 1 000 and 10 000 robots, against the pairwise duplicate scan it
+//! replaced (`pairwise`, kept here as the reference): the time per robot of
+//! `validate` stays nearly flat (O(N log N)), the scan's grows with N.
 
 use std::hint::black_box;
 
@@ -26,6 +27,14 @@ fn observations(n: u32) -> ImageObservations {
     }
 }
 
+/// The former check: each id against every earlier one.
+fn pairwise(obs: &ImageObservations) -> bool {
+    obs.robots
+        .iter()
+        .enumerate()
+        .all(|(i, r)| r.pixel.is_finite() && !obs.robots[..i].iter().any(|o| o.id == r.id))
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("validate");
     for n in [10u32, 100, 1_000, 10_000] {
@@ -34,6 +43,16 @@ fn bench(c: &mut Criterion) {
         g.throughput(Throughput::Elements(u64::from(n)));
         g.bench_function(BenchmarkId::from_parameter(n), |b| {
             b.iter(|| black_box(&obs).validate())
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("pairwise");
+    for n in [10u32, 100, 1_000, 10_000] {
+        let obs = observations(n);
+        assert!(pairwise(&obs));
+        g.throughput(Throughput::Elements(u64::from(n)));
+        g.bench_function(BenchmarkId::from_parameter(n), |b| {
+            b.iter(|| pairwise(black_box(&obs)))
         });
     }
     g.finish();

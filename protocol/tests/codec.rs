@@ -208,13 +208,7 @@ fn node_status_layout_matches_protocol_md() {
         1, // final_report
     ];
     assert_eq!(bytes, want);
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
-        .expect("docs/PROTOCOL.md");
-    assert!(
-        doc.contains(&hex(&bytes)),
-        "docs/PROTOCOL.md must show the example bytes:\n{}",
-        hex(&bytes)
-    );
+    assert_documented(&bytes);
 }
 
 /// A status whose detail belongs to another role is refused, and a
@@ -296,6 +290,17 @@ fn non_finite_numbers_are_refused() {
     );
 }
 
+/// docs/PROTOCOL.md shows these example bytes.
+fn assert_documented(bytes: &[u8]) {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
+        .expect("docs/PROTOCOL.md");
+    assert!(
+        doc.contains(&hex(bytes)),
+        "docs/PROTOCOL.md must show the example bytes:\n{}",
+        hex(bytes)
+    );
+}
+
 fn hex(bytes: &[u8]) -> String {
     bytes
         .iter()
@@ -318,13 +323,7 @@ fn velocity_command_layout_matches_protocol_md() {
         want.extend_from_slice(&x.to_le_bytes());
     }
     assert_eq!(bytes, want);
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
-        .expect("docs/PROTOCOL.md");
-    assert!(
-        doc.contains(&hex(&bytes)),
-        "docs/PROTOCOL.md must show the example bytes:\n{}",
-        hex(&bytes)
-    );
+    assert_documented(&bytes);
 }
 
 /// The image-points example of docs/PROTOCOL.md (varint integers, strings
@@ -346,11 +345,5 @@ fn image_points_layout_matches_protocol_md() {
         },
     };
     let bytes = encode(&p);
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/PROTOCOL.md"))
-        .expect("docs/PROTOCOL.md");
-    assert!(
-        doc.contains(&hex(&bytes)),
-        "docs/PROTOCOL.md must show the example bytes:\n{}",
-        hex(&bytes)
-    );
+    assert_documented(&bytes);
 }

@@ -101,12 +101,7 @@ fn over_processes(
     std::fs::create_dir_all(&scenarios)?;
     let mut levels = Vec::new();
     for &sigma in sigmas {
-        let mut level = SweepLevel {
-            sigma_px: sigma,
-            distance_error_percent: Vec::new(),
-            formation_error_percent: Vec::new(),
-            converged: 0,
-        };
+        let mut level = SweepLevel::new(sigma);
         for k in 0..u64::from(o.seeds) {
             let path = scenarios.join(format!("sigma{sigma}-seed{k}.toml"));
             std::fs::write(&path, variant(text, sigma, k)?)?;

@@ -145,3 +145,62 @@ impl AgentNode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cmd(sequence: u64, frame: u64, stamp_s: f64, v: f64) -> VelocityCommand {
+        VelocityCommand {
+            robot_id: 3,
+            sequence,
+            frame,
+            stamp_s,
+            valid_for_s: 0.5,
+            linear_mps: v,
+            angular_radps: 0.0,
+        }
+    }
+
+    /// Lockstep: every command, accepted or not, is answered once, naming
+    /// its frame, with the wheel speeds the agent applies.
+    #[test]
+    fn lockstep_answers_every_command_with_its_frame() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Lockstep);
+        let first = a
+            .on_command(&cmd(1, 10, 1.0, 0.02), 99.0)
+            .expect("an answer");
+        assert_eq!(
+            (first.robot_id, first.sequence, first.frame),
+            (3, 1, Some(10))
+        );
+        let speed = first.wheels.left_radps;
+        assert!(speed > 0.0 && (speed - first.wheels.right_radps).abs() < 1e-12);
+        // Out of order: refused, the last command still applies.
+        let second = a
+            .on_command(&cmd(1, 11, 1.1, 0.01), 99.0)
+            .expect("an answer");
+        assert_eq!((second.sequence, second.frame), (2, Some(11)));
+        assert_eq!(second.wheels, first.wheels);
+        assert_eq!(a.detail().out_of_order, 1);
+        assert_eq!(a.counters().dropped, 1);
+        assert_eq!(a.counters().sent, 2);
+        assert_eq!(a.halt().wheels, WheelSpeeds::STOP);
+    }
+
+    /// Real time: commands answer nothing; the timer drives, and stops the
+    /// robot once the watchdog (250 ms) passes without a command.
+    #[test]
+    fn realtime_timer_drives_and_the_watchdog_stops() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Realtime);
+        assert_eq!(a.on_command(&cmd(1, 0, 100.0, 0.02), 100.0), None);
+        assert_ne!(a.on_timer(100.1).wheels, WheelSpeeds::STOP);
+        assert_eq!(a.on_timer(100.3).wheels, WheelSpeeds::STOP);
+        assert_eq!(a.detail().watchdog_stops, 1);
+        let st = a.status(true);
+        assert_eq!(
+            (st.role, st.id.as_str(), st.final_report),
+            (Role::Agent, "3", true)
+        );
+    }
+}

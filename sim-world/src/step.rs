@@ -16,7 +16,7 @@
 //! - Real time: the latest wheel speeds of each robot apply, and wheel
 //!   speeds older than [`ACTUATION_TIMEOUT_S`] count as a stop.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::{BTreeSet, HashMap, VecDeque};
 
 use protocol::{
     Actuation, Counters, NodeDetail, NodeStatus, RobotId, Role, WheelSpeeds, WorldDetail,
@@ -75,6 +75,7 @@ pub struct WorldNode {
     sim: Simulation,
     mode: WorldMode,
     robots: Vec<RobotId>,
+    index: HashMap<RobotId, usize>,
     /// Applied wheel speeds and when they were received (real time).
     wheels: Vec<(WheelSpeeds, f64)>,
     open: VecDeque<OpenFrame>,
@@ -93,6 +94,7 @@ impl WorldNode {
         let robots: Vec<RobotId> = sim.poses().iter().map(|p| p.id).collect();
         Ok(Self {
             wheels: vec![(WheelSpeeds::STOP, f64::NEG_INFINITY); robots.len()],
+            index: robots.iter().enumerate().map(|(i, &r)| (r, i)).collect(),
             robots,
             sim,
             mode,
@@ -190,7 +192,7 @@ impl WorldNode {
             self.detail.actuation_mismatched += 1;
             return ActuationOutcome::Mismatched;
         }
-        let Some(i) = self.robots.iter().position(|&r| r == key_robot) else {
+        let Some(&i) = self.index.get(&key_robot) else {
             self.counters.dropped += 1;
             return ActuationOutcome::UnknownRobot;
         };

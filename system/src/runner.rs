@@ -125,6 +125,11 @@ pub fn run_local_keeping<C: WorldCamera>(
         .iter()
         .map(|a| AgentNode::new(a.config(), AgentMode::Lockstep))
         .collect();
+    let agent_of: std::collections::HashMap<RobotId, usize> = agents
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.robot(), i))
+        .collect();
     // Every node is alive from the start, as the world waits for at start-up.
     world.on_liveliness(protocol::Role::Camera, camera.id(), true);
     world.on_liveliness(protocol::Role::Controller, "0", true);
@@ -168,7 +173,7 @@ pub fn run_local_keeping<C: WorldCamera>(
                     sample
                         .commands
                         .push((cmd.robot_id, cmd.linear_mps, cmd.angular_radps));
-                    let Some(agent) = agents.iter_mut().find(|a| a.robot() == cmd.robot_id) else {
+                    let Some(agent) = agent_of.get(&cmd.robot_id).map(|&i| &mut agents[i]) else {
                         continue;
                     };
                     if let Some(actuation) = agent.on_command(cmd, cmd.stamp_s) {

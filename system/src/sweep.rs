@@ -106,6 +106,25 @@ pub struct SweepLevel {
     pub converged: usize,
 }
 
+impl SweepLevel {
+    /// A level with no run yet.
+    pub fn new(sigma_px: f64) -> Self {
+        Self {
+            sigma_px,
+            distance_error_percent: Vec::new(),
+            formation_error_percent: Vec::new(),
+            converged: 0,
+        }
+    }
+
+    /// One run's final errors, percent.
+    pub fn add(&mut self, distance: f64, formation: f64, converged: bool) {
+        self.distance_error_percent.push(distance);
+        self.formation_error_percent.push(formation);
+        self.converged += usize::from(converged);
+    }
+}
+
 /// The sweep in-process.
 pub fn sweep_in_process(
     text: &str,
@@ -114,12 +133,7 @@ pub fn sweep_in_process(
 ) -> Result<Vec<SweepLevel>, SweepError> {
     let mut out = Vec::new();
     for &sigma in sigmas {
-        let mut level = SweepLevel {
-            sigma_px: sigma,
-            distance_error_percent: Vec::new(),
-            formation_error_percent: Vec::new(),
-            converged: 0,
-        };
+        let mut level = SweepLevel::new(sigma);
         for k in 0..seeds {
             let scn = Scenario::parse(&variant(text, sigma, k)?)?;
             let r = run_local(&scn).map_err(|source| SweepError::Run { sigma, k, source })?;
