@@ -115,3 +115,14 @@ fn run(cli: Cli) -> Result<()> {
 fn main() -> ExitCode {
     protocol::transport::exit_code(run(Cli::parse()))
 }
+
+#[cfg(test)]
+mod tests {
+    /// clap's own consistency checks on every subcommand (a flag declared
+    /// twice, say, panics here rather than in a user's debug build).
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
+}

@@ -27,7 +27,7 @@ pub enum VisionCommand {
         source: String,
         /// Camera configuration (markers, landmark and robot ids); defaults
         /// apply without it.
-        #[arg(long)]
+        #[arg(long = "camera-config", value_name = "CAMERA.toml")]
         config: Option<PathBuf>,
         /// Camera id in the key `<ns>/camera/<id>/points`.
         #[arg(long, default_value = "cam0")]
@@ -51,7 +51,7 @@ pub enum VisionCommand {
     /// camera's frames.
     Rendered {
         /// Camera configuration; defaults apply without it.
-        #[arg(long)]
+        #[arg(long = "camera-config", value_name = "CAMERA.toml")]
         config: Option<PathBuf>,
         /// Camera id in the key `<ns>/camera/<id>/points`.
         #[arg(long, default_value = "cam0")]
@@ -88,7 +88,7 @@ pub enum VisionCommand {
         /// The image (PNG, JPEG, ...).
         image: PathBuf,
         /// Camera configuration; defaults apply without it.
-        #[arg(long)]
+        #[arg(long = "camera-config", value_name = "CAMERA.toml")]
         config: Option<PathBuf>,
         /// Print the observation file (JSON, the controller's format).
         #[arg(long)]
@@ -100,7 +100,7 @@ pub enum VisionCommand {
         #[arg(long, default_value = "markers")]
         out: PathBuf,
         /// Camera configuration (dictionary, sizes, ids); defaults apply.
-        #[arg(long)]
+        #[arg(long = "camera-config", value_name = "CAMERA.toml")]
         config: Option<PathBuf>,
         /// Robot ids to print, e.g. `1,2,3,4`.
         #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5,6")]

@@ -35,7 +35,7 @@ fn samples_give_the_true_ids_and_positions() {
         let config = data("camera.toml");
         let out = detect(&[
             image.to_str().unwrap(),
-            "--config",
+            "--camera-config",
             config.to_str().unwrap(),
             "--json",
         ]);
@@ -97,7 +97,7 @@ fn unusable_files_and_configs_fail_with_the_reason() {
         (
             &[
                 sample.to_str().unwrap(),
-                "--config",
+                "--camera-config",
                 bad_config.to_str().unwrap(),
             ],
             "markers.robot_size_m",

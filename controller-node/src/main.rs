@@ -36,8 +36,8 @@ enum Command {
         /// Current observation file.
         #[arg(long)]
         current: PathBuf,
-        /// Controller configuration (TOML); defaults when absent.
-        #[arg(long)]
+        /// Controller configuration (TOML, as `run --settings`); defaults when absent.
+        #[arg(long = "settings", value_name = "CONTROLLER.toml")]
         config: Option<PathBuf>,
         /// Override gains.k_v (1/s).
         #[arg(long)]
@@ -172,4 +172,15 @@ fn run(cli: Cli) -> Result<()> {
 
 fn main() -> ExitCode {
     protocol::transport::exit_code(run(Cli::parse()))
+}
+
+#[cfg(test)]
+mod tests {
+    /// clap's own consistency checks on every subcommand (a flag declared
+    /// twice, say, panics here rather than in a user's debug build).
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

@@ -27,7 +27,7 @@ fn example_pair_gives_the_ground_truth_goal() {
         example("target.json").to_str().expect("utf-8"),
         "--current",
         example("current.json").to_str().expect("utf-8"),
-        "--config",
+        "--settings",
         example("controller.toml").to_str().expect("utf-8"),
     ]);
     assert!(
@@ -112,7 +112,7 @@ fn bad_files_name_the_file_and_field() {
         t.to_str().expect("utf-8"),
         "--current",
         t.to_str().expect("utf-8"),
-        "--config",
+        "--settings",
         cfg.to_str().expect("utf-8"),
     ]);
     assert!(!out.status.success());

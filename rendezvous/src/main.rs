@@ -26,6 +26,9 @@ struct Cli {
     command: Command,
 }
 
+/// Where `rendezvous router` listens without `--listen` or `--config`.
+const ROUTER_LISTEN: &str = "tcp/127.0.0.1:7447";
+
 /// The clock of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Clock {
@@ -78,8 +81,9 @@ enum Command {
     Sweep(sweep::SweepOptions),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
-        /// Endpoint to listen on (repeatable).
-        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        /// Endpoint to listen on (repeatable); overrides the file's. Without
+        /// either: tcp/127.0.0.1:7447, this machine only.
+        #[arg(long, value_name = "ENDPOINT")]
         listen: Vec<String>,
         /// Zenoh configuration file (JSON5), e.g. config/router.json5.
         #[arg(long = "config")]
@@ -153,6 +157,12 @@ fn main() -> ExitCode {
             listen,
             zenoh_config,
         } => protocol::transport::block_on(async {
+            // A flag overrides the file; a default never does.
+            let listen = if listen.is_empty() && zenoh_config.is_none() {
+                vec![ROUTER_LISTEN.to_string()]
+            } else {
+                listen
+            };
             let args = ConnectArgs {
                 zenoh_config,
                 mode: Some(Mode::Router),
@@ -160,7 +170,8 @@ fn main() -> ExitCode {
                 ..ConnectArgs::default()
             };
             let session = args.open().await?;
-            eprintln!("router up on {:?}; Ctrl-C to stop", args.listen);
+            let listening = args.zenoh_config()?.get_json("listen/endpoints").unwrap_or_default();
+            eprintln!("router up, listening on {listening}; Ctrl-C to stop");
             shutdown_signal().await?;
             let _ = session.close().await;
             Ok(true)
@@ -173,5 +184,16 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// clap's own consistency checks on every subcommand (a flag declared
+    /// twice, say, panics here rather than in a user's debug build).
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

@@ -34,8 +34,9 @@ pub struct CaptureOptions {
     /// Frames to discard first (auto exposure settling).
     #[arg(long, default_value_t = 10)]
     pub skip: u32,
-    /// Camera configuration (markers, ids).
-    #[arg(long)]
+    /// Camera configuration (markers, ids), the TOML every camera command
+    /// takes as `--camera-config`.
+    #[arg(long = "camera-config", value_name = "CAMERA.toml")]
     pub config: Option<PathBuf>,
     /// Robots that must be in the target (e.g. `1,2,3,4`); empty: any.
     #[arg(long, value_delimiter = ',')]

@@ -123,7 +123,7 @@ pub struct NodeSettings {
     pub agents: Vec<AgentSettings>,
 }
 
-/// The camera configuration (`camera-node rendered --config`, TOML) a
+/// The camera configuration (`camera-node rendered --camera-config`, TOML) a
 /// rendered scenario's markers need: the scenario's landmark ids on markers
 /// 46-49, robot `n` on marker `n`, the scenario's marker sizes and front
 /// offset.
@@ -307,7 +307,7 @@ impl NodeSettings {
                 ]),
                 CameraSettings::Rendered(r) => strings([
                     "rendered",
-                    "--config",
+                    "--camera-config",
                     &path(&files.camera),
                     "--marker-height-m",
                     &r.marker_height_m.to_string(),
