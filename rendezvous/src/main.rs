@@ -2,6 +2,7 @@
 //! with every node as its own OS process around an embedded Zenoh router;
 //! `router` runs a router for a lab LAN.
 
+mod inspect;
 mod launcher;
 mod local;
 mod plot;
@@ -79,6 +80,12 @@ enum Command {
     },
     /// The noise sweep (over processes, or `--in-process`): final distance error against sigma.
     Sweep(sweep::SweepOptions),
+    /// The alive nodes of a system, by role and id (from liveliness).
+    Nodes(inspect::NodesOptions),
+    /// Prints every message on a key, decoded (one line each; `--json`).
+    Echo(inspect::EchoOptions),
+    /// The rate and gaps of the messages on a key.
+    Hz(inspect::HzOptions),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable); overrides the file's. Without
@@ -144,6 +151,9 @@ fn main() -> ExitCode {
             scenario,
         } => plot_command(&recording, &out, scenario.as_deref()).map(|_| true),
         Command::Sweep(o) => sweep::sweep(o),
+        Command::Nodes(o) => inspect::nodes(o).map(|_| true),
+        Command::Echo(o) => inspect::echo(o).map(|_| true),
+        Command::Hz(o) => inspect::hz(o).map(|_| true),
         #[cfg(feature = "opencv")]
         Command::Target(TargetCommand::Capture(o)) => vision::target_capture(&o).map(|_| true),
         #[cfg(not(feature = "opencv"))]

@@ -506,3 +506,155 @@ fn a_subset_run_ends_cleanly_when_its_world_leaves_or_on_ctrl_c() {
     assert!(status.success(), "{status}; {log}");
     assert_eq!(read_summary(&runs)["interrupted"], Value::Bool(true));
 }
+
+/// Runs `rendezvous ARGS` to its end (bounded), returning its standard output.
+fn rendezvous_output(args: &[String], dir: &Path, limit: Duration) -> String {
+    let name = unique("cli");
+    let (out, err) = (
+        dir.join(format!("{name}.out")),
+        dir.join(format!("{name}.err")),
+    );
+    let mut child = std::process::Command::new(binaries().join("rendezvous"))
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&out).expect("stdout file"))
+        .stderr(std::fs::File::create(&err).expect("stderr file"))
+        .spawn()
+        .expect("rendezvous starts");
+    let until = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("rendezvous {args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stderr = std::fs::read_to_string(&err).unwrap_or_default();
+    assert!(status.success(), "rendezvous {args:?}: {status}; {stderr}");
+    std::fs::read_to_string(&out).expect("stdout")
+}
+
+/// `rendezvous nodes`, `echo` and `hz` against a live run (fig5 in real
+/// time, through a router of the test's): `nodes` lists the world, the
+/// camera, the controller and the four agents; `echo --json` prints the
+/// controller's statuses as JSON lines that decode as `ControllerStatus`
+/// (frames rising, a line per robot); `hz` measures the world state at the
+/// camera's 10 frames per second.
+#[test]
+fn nodes_echo_and_hz_show_a_live_run() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("inspect");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let namespace = format!("test/{}", unique("inspect"));
+    let _up = Guard::spawn(
+        "rendezvous",
+        "rendezvous",
+        &[
+            "up".into(),
+            s(&scenario_path("fig5")),
+            "--clock".into(),
+            "realtime".into(),
+            "--connect".into(),
+            endpoint.clone(),
+            "--namespace".into(),
+            namespace.clone(),
+            "--runs-dir".into(),
+            s(&dir.join("runs")),
+            "--no-record".into(),
+            "--timeout-s".into(),
+            "120".into(),
+        ],
+        &dir.join("up.log"),
+    )
+    .expect("rendezvous up starts");
+    let with = |mut a: Vec<String>| {
+        a.extend(
+            [
+                "--mode",
+                "client",
+                "--connect",
+                &endpoint,
+                "--namespace",
+                &namespace,
+            ]
+            .map(String::from),
+        );
+        a
+    };
+    let mut want: Vec<(String, String)> = vec![
+        ("camera".into(), "cam0".into()),
+        ("controller".into(), "0".into()),
+        ("agent".into(), "1".into()),
+        ("agent".into(), "2".into()),
+        ("agent".into(), "3".into()),
+        ("agent".into(), "4".into()),
+        ("world".into(), "0".into()),
+    ];
+    want.sort();
+    let until = Instant::now() + Duration::from_secs(40);
+    loop {
+        let out = rendezvous_output(&with(vec!["nodes".into()]), &dir, Duration::from_secs(20));
+        let mut seen: Vec<(String, String)> = out
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let mut w = l.split_whitespace();
+                Some((w.next()?.to_string(), w.next()?.to_string()))
+            })
+            .collect();
+        seen.sort();
+        if seen == want {
+            break;
+        }
+        assert!(
+            Instant::now() < until,
+            "nodes listed {seen:?}; {}",
+            std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let out = rendezvous_output(
+        &with(
+            ["echo", "controller/status", "--json", "--count", "5"]
+                .map(String::from)
+                .to_vec(),
+        ),
+        &dir,
+        Duration::from_secs(20),
+    );
+    let lines: Vec<Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(lines.len(), 5, "{out}");
+    let mut last = None;
+    for l in &lines {
+        assert_eq!(l["key"], "controller/status");
+        assert_eq!(l["type"], "ControllerStatus");
+        let st: ControllerStatus = serde_json::from_value(l["message"].clone()).expect("a status");
+        assert_eq!(st.robots.len(), 4);
+        assert!(last.is_none_or(|f| st.frame > f), "frames rise: {out}");
+        last = Some(st.frame);
+    }
+    let out = rendezvous_output(
+        &with(
+            ["hz", "world/state", "--duration-s", "3", "--window-s", "1"]
+                .map(String::from)
+                .to_vec(),
+        ),
+        &dir,
+        Duration::from_secs(20),
+    );
+    let whole = out.lines().last().unwrap_or_default();
+    let hz: f64 = whole
+        .strip_prefix("whole run: ")
+        .and_then(|r| r.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no rate in {out}"));
+    eprintln!("hz: {whole}");
+    assert!((hz - 10.0).abs() < 0.5, "world state at {hz} Hz; {out}");
+}

@@ -1,0 +1,259 @@
+//! Introspection of a running system, as ROS users know it from `ros2 node
+//! list`, `ros2 topic echo` and `ros2 topic hz`: `rendezvous nodes` (the
+//! alive nodes, from their liveliness tokens), `rendezvous echo KEY` (every
+//! message on a key decoded, one line each) and `rendezvous hz KEY` (rate
+//! and gaps). Keys are relative to the namespace (`controller/status`,
+//! `robot/*/cmd_vel`, `world/state`); all take the usual connection flags.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context, Result};
+use protocol::transport::{run_node, shutdown_signal, ConnectArgs};
+use protocol::Role;
+
+use crate::recording::decode_any;
+
+/// `rendezvous nodes`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodesOptions {
+    /// How long to collect the answers, milliseconds.
+    #[arg(long, default_value_t = 1000)]
+    pub wait_ms: u64,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// `rendezvous echo`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EchoOptions {
+    /// The key under the namespace, e.g. `controller/status` or `robot/*/cmd_vel`.
+    pub key: String,
+    /// One JSON object a line: `{"key", "type", "message"}`.
+    #[arg(long)]
+    pub json: bool,
+    /// Stop after this many messages.
+    #[arg(long)]
+    pub count: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// `rendezvous hz`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct HzOptions {
+    /// The key under the namespace, e.g. `world/state`.
+    pub key: String,
+    /// Report every this many seconds.
+    #[arg(long, default_value_t = 2.0)]
+    pub window_s: f64,
+    /// Stop after this many seconds (then print the whole run's figures).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// A key relative to the namespace, checked.
+fn full_key(namespace: &str, key: &str) -> Result<String> {
+    let key = key.trim_matches('/');
+    anyhow::ensure!(
+        !key.is_empty() && !key.contains("//"),
+        "key `{key}`: give one under the namespace, e.g. controller/status"
+    );
+    Ok(format!("{namespace}/{key}"))
+}
+
+/// Ends at Ctrl-C or after `duration_s`.
+async fn until_stopped(duration_s: Option<f64>) {
+    let limit = async {
+        match duration_s {
+            Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::select! {
+        _ = limit => {}
+        _ = shutdown_signal() => {}
+    }
+}
+
+/// `rendezvous nodes`: the alive nodes by role and id.
+pub fn nodes(o: NodesOptions) -> Result<()> {
+    let wait = Duration::from_millis(o.wait_ms);
+    run_node(&o.connect, |session, keys| async move {
+        let replies = session
+            .liveliness()
+            .get(format!("{}/alive/**", keys.namespace()))
+            .timeout(wait)
+            .await
+            .map_err(|e| anyhow!("liveliness query: {e}"))?;
+        let mut alive: Vec<(Role, String)> = Vec::new();
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                if let Some((role, id)) = keys.alive_of(sample.key_expr().as_str()) {
+                    alive.push((role, id.to_string()));
+                }
+            }
+        }
+        alive.sort_by(|a, b| (a.0, natural(&a.1)).cmp(&(b.0, natural(&b.1))));
+        alive.dedup();
+        println!("{:<12} id", "role");
+        for (role, id) in &alive {
+            println!("{:<12} {id}", role.as_str());
+        }
+        eprintln!("{} node(s) alive under {}", alive.len(), keys.namespace());
+        Ok(())
+    })
+}
+
+/// Ids sort as numbers where they are numbers (agent 2 before agent 10).
+fn natural(id: &str) -> (u64, &str) {
+    (id.parse().unwrap_or(u64::MAX), id)
+}
+
+/// `rendezvous echo`: every message on a key, decoded.
+pub fn echo(o: EchoOptions) -> Result<()> {
+    run_node(&o.connect, |session, keys| async move {
+        let key = full_key(keys.namespace(), &o.key)?;
+        let prefix = format!("{}/", keys.namespace());
+        let sub = session
+            .declare_subscriber(&key)
+            .await
+            .map_err(|e| anyhow!("subscribe {key}: {e}"))?;
+        let stop = until_stopped(o.duration_s);
+        tokio::pin!(stop);
+        let (mut shown, mut undecodable) = (0u64, 0u64);
+        while o.count.is_none_or(|c| shown < c) {
+            let sample = tokio::select! {
+                _ = &mut stop => break,
+                s = sub.recv_async() => s.map_err(|e| anyhow!("{e}"))?,
+            };
+            let at = sample.key_expr().as_str();
+            let rel = at.strip_prefix(&prefix).unwrap_or(at);
+            match decode_any(&sample.payload().to_bytes()) {
+                Ok((name, value, _)) => {
+                    shown += 1;
+                    if o.json {
+                        let line =
+                            serde_json::json!({ "key": rel, "type": name, "message": value });
+                        println!("{line}");
+                    } else {
+                        println!("{rel} {name}: {value}");
+                    }
+                }
+                Err(e) => {
+                    undecodable += 1;
+                    eprintln!("{rel}: undecodable ({e})");
+                }
+            }
+        }
+        eprintln!("{shown} message(s), {undecodable} undecodable");
+        Ok(())
+    })
+}
+
+/// The rate and gaps of a run of arrivals.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rate {
+    /// Messages counted.
+    pub messages: u64,
+    /// Messages per second between the first and the last.
+    pub hz: f64,
+    /// Shortest gap, seconds.
+    pub min_gap_s: f64,
+    /// Longest gap, seconds.
+    pub max_gap_s: f64,
+}
+
+/// Rate and gaps of arrival times (seconds, increasing).
+pub fn rate(times: &[f64]) -> Option<Rate> {
+    let (first, last) = (*times.first()?, *times.last()?);
+    let gaps = times.windows(2).map(|w| w[1] - w[0]);
+    let (min, max) = gaps.fold((f64::INFINITY, 0.0f64), |(a, b), g| (a.min(g), b.max(g)));
+    (times.len() >= 2 && last > first).then(|| Rate {
+        messages: times.len() as u64,
+        hz: (times.len() - 1) as f64 / (last - first),
+        min_gap_s: min,
+        max_gap_s: max,
+    })
+}
+
+fn print_rate(label: &str, r: Option<Rate>) {
+    match r {
+        Some(r) => println!(
+            "{label}: {:.2} Hz over {} messages, gaps {:.1} to {:.1} ms",
+            r.hz,
+            r.messages,
+            r.min_gap_s * 1e3,
+            r.max_gap_s * 1e3
+        ),
+        None => println!("{label}: fewer than two messages"),
+    }
+}
+
+/// `rendezvous hz`: the rate of a key, per window and over the whole run.
+pub fn hz(o: HzOptions) -> Result<()> {
+    anyhow::ensure!(
+        o.window_s > 0.0 && o.window_s.is_finite(),
+        "--window-s must be positive"
+    );
+    run_node(&o.connect, |session, keys| async move {
+        let key = full_key(keys.namespace(), &o.key)?;
+        let sub = session
+            .declare_subscriber(&key)
+            .await
+            .map_err(|e| anyhow!("subscribe {key}: {e}"))
+            .context("hz")?;
+        let stop = until_stopped(o.duration_s);
+        tokio::pin!(stop);
+        let start = Instant::now();
+        let mut window = tokio::time::interval(Duration::from_secs_f64(o.window_s));
+        window.tick().await;
+        let (mut all, mut recent) = (Vec::new(), Vec::new());
+        loop {
+            tokio::select! {
+                _ = &mut stop => break,
+                _ = window.tick() => {
+                    print_rate(&format!("last {:.1} s", o.window_s), rate(&recent));
+                    recent.clear();
+                }
+                s = sub.recv_async() => {
+                    s.map_err(|e| anyhow!("{e}"))?;
+                    let t = start.elapsed().as_secs_f64();
+                    all.push(t);
+                    recent.push(t);
+                }
+            }
+        }
+        print_rate("whole run", rate(&all));
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_by_hand() {
+        let r = rate(&[0.0, 0.1, 0.2, 0.5]).expect("a rate");
+        assert_eq!(r.messages, 4);
+        assert!((r.hz - 6.0).abs() < 1e-12);
+        assert!((r.min_gap_s - 0.1).abs() < 1e-12 && (r.max_gap_s - 0.3).abs() < 1e-12);
+        assert_eq!(rate(&[1.0]), None);
+        assert_eq!(rate(&[]), None);
+    }
+
+    #[test]
+    fn keys_are_relative_to_the_namespace() {
+        assert_eq!(
+            full_key("ns/a", "/controller/status").unwrap(),
+            "ns/a/controller/status"
+        );
+        assert!(full_key("ns", "").is_err());
+        assert!(full_key("ns", "a//b").is_err());
+    }
+}
