@@ -102,6 +102,9 @@ pub struct AgentDetail {
     pub stale: u64,
     /// Refused: sequence not above the last accepted one.
     pub out_of_order: u64,
+    /// Refused: sequence more than `robot_agent::agent::MAX_SEQUENCE_JUMP`
+    /// past the last accepted one.
+    pub sequence_jumps: u64,
     /// Refused: non-finite numbers or non-positive validity.
     pub invalid: u64,
     /// Refused: for another robot.
@@ -113,7 +116,7 @@ pub struct AgentDetail {
 impl AgentDetail {
     /// Every refused command.
     pub fn rejections(&self) -> u64 {
-        self.stale + self.out_of_order + self.invalid + self.wrong_robot
+        self.stale + self.out_of_order + self.sequence_jumps + self.invalid + self.wrong_robot
     }
 }
 

@@ -173,6 +173,7 @@ fn agent_status() -> NodeStatus {
             accepted: 4,
             stale: 1,
             out_of_order: 0,
+            sequence_jumps: 0,
             invalid: 0,
             wrong_robot: 0,
             watchdog_stops: 2,
@@ -203,7 +204,8 @@ fn node_status_layout_matches_protocol_md() {
         0,
         0,
         0,
-        2, // accepted, stale, out_of_order, invalid, wrong_robot, watchdog_stops
+        0,
+        2, // accepted, stale, out_of_order, sequence_jumps, invalid, wrong_robot, watchdog_stops
         0, // problem: none
         1, // final_report
     ];

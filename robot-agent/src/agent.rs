@@ -8,12 +8,24 @@
 //! one, whichever comes first; then the robot is stopped. After a watchdog
 //! stop the sequence history is forgotten, so a restarted controller (whose
 //! numbering starts again) is obeyed.
+//!
+//! A command whose sequence jumps more than [`MAX_SEQUENCE_JUMP`] past the
+//! last accepted one is refused: the controller being followed numbers its
+//! commands one by one, and any gap long enough to skip that many has
+//! already fired the watchdog and cleared the history. So one forged
+//! command with a huge number neither moves the robot nor locks its
+//! controller out.
 
 use protocol::{RobotId, VelocityCommand, WheelSpeeds};
 use thiserror::Error;
 
 use crate::drive::DiffDrive;
 use crate::driver::{DriverError, RobotDriver};
+
+/// The largest step in sequence number accepted from the controller being
+/// followed (its own numbering goes up by one per command; at 30 commands a
+/// second a 250 ms watchdog clears the history after 8 missing ones).
+pub const MAX_SEQUENCE_JUMP: u64 = 1000;
 
 /// Default watchdog timeout, seconds.
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
@@ -81,6 +93,15 @@ pub enum Rejection {
         /// The last accepted sequence number.
         last: u64,
     },
+    /// Its sequence number jumps more than [`MAX_SEQUENCE_JUMP`] ahead of
+    /// the last accepted one: not the controller being followed.
+    #[error("command {sequence} jumps more than {MAX_SEQUENCE_JUMP} past the last accepted {last}; refused (not the controller being followed)")]
+    SequenceJump {
+        /// Its sequence number.
+        sequence: u64,
+        /// The last accepted sequence number.
+        last: u64,
+    },
 }
 
 /// What the agent has seen, for status reports.
@@ -96,6 +117,8 @@ pub struct AgentCounters {
     pub stale: u64,
     /// Refused: out of order.
     pub out_of_order: u64,
+    /// Refused: sequence jumped too far ahead.
+    pub sequence_jumps: u64,
     /// Times the robot was stopped because commands stopped coming or expired.
     pub watchdog_stops: u64,
 }
@@ -176,6 +199,7 @@ impl Agent {
             Err(Rejection::Invalid { .. }) => self.counters.invalid += 1,
             Err(Rejection::Stale { .. }) => self.counters.stale += 1,
             Err(Rejection::OutOfOrder { .. }) => self.counters.out_of_order += 1,
+            Err(Rejection::SequenceJump { .. }) => self.counters.sequence_jumps += 1,
         }
         result
     }
@@ -211,6 +235,12 @@ impl Agent {
         if let Some(last) = self.last_sequence {
             if cmd.sequence <= last {
                 return Err(Rejection::OutOfOrder {
+                    sequence: cmd.sequence,
+                    last,
+                });
+            }
+            if cmd.sequence - last > MAX_SEQUENCE_JUMP {
+                return Err(Rejection::SequenceJump {
                     sequence: cmd.sequence,
                     last,
                 });

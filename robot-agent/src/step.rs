@@ -127,6 +127,7 @@ impl AgentNode {
             accepted: c.accepted,
             stale: c.stale,
             out_of_order: c.out_of_order,
+            sequence_jumps: c.sequence_jumps,
             invalid: c.invalid,
             wrong_robot: c.wrong_robot,
             watchdog_stops: c.watchdog_stops,

@@ -170,3 +170,59 @@ fn clamping_keeps_curvature() {
         "{v} {w}"
     );
 }
+
+/// One forged command with a huge sequence number neither moves the robot
+/// nor locks out the controller it follows: refused as a jump, counted, and
+/// the controller's next command is obeyed at once. After a watchdog stop
+/// a restarted controller (numbering from 1) is obeyed.
+#[test]
+fn a_forged_sequence_jump_locks_nobody_out() {
+    let mut agent = Agent::new(AgentConfig::khepera(7));
+    for k in 1..=10 {
+        agent
+            .on_command(
+                &cmd(k, 1.0 + 0.1 * k as f64, 0.02, 0.0),
+                1.0 + 0.1 * k as f64,
+            )
+            .expect("the controller's commands");
+    }
+    let following = agent.tick(2.0);
+    assert!(matches!(
+        agent.on_command(&cmd(u64::MAX - 1, 2.0, -0.2, 3.0), 2.0),
+        Err(Rejection::SequenceJump { last: 10, .. })
+    ));
+    assert!(matches!(
+        agent.on_command(
+            &cmd(
+                10 + robot_agent::agent::MAX_SEQUENCE_JUMP + 1,
+                2.0,
+                -0.2,
+                3.0
+            ),
+            2.0
+        ),
+        Err(Rejection::SequenceJump { .. })
+    ));
+    assert_eq!(
+        agent.tick(2.0),
+        following,
+        "the forged command was not applied"
+    );
+    agent
+        .on_command(&cmd(11, 2.05, 0.01, 0.0), 2.05)
+        .expect("the controller's next command is obeyed");
+    // A jump of exactly the limit is the controller's own (lost commands).
+    agent
+        .on_command(
+            &cmd(11 + robot_agent::agent::MAX_SEQUENCE_JUMP, 2.1, 0.01, 0.0),
+            2.1,
+        )
+        .expect("within the limit");
+    assert_eq!(agent.counters().sequence_jumps, 2);
+    // The controller dies; the watchdog stops the robot and forgets the
+    // numbering; a restarted controller starts from 1 and is obeyed.
+    assert_eq!(agent.tick(2.5), WheelSpeeds::STOP);
+    agent
+        .on_command(&cmd(1, 2.6, 0.02, 0.0), 2.6)
+        .expect("a restarted controller");
+}

@@ -658,3 +658,90 @@ fn nodes_echo_and_hz_show_a_live_run() {
     eprintln!("hz: {whole}");
     assert!((hz - 10.0).abs() < 0.5, "world state at {hz} Hz; {out}");
 }
+
+/// Over processes: a stock client publishing one well-formed command with a
+/// huge sequence number to robot 1 in the middle of a real-time run is
+/// refused by agent 1 (counted as a sequence jump in its status), and the
+/// agent keeps obeying the controller (its accepted count goes on rising);
+/// the formation still converges.
+#[tokio::test(flavor = "multi_thread")]
+// Each test has its own runtime; holding the serialising lock across awaits
+// only makes the other process tests wait, which is its purpose.
+#[allow(clippy::await_holding_lock)]
+async fn a_forged_sequence_jump_does_not_lock_the_controller_out() {
+    let _serial = one_system_at_a_time();
+    let mut sys = System::start("fig5", Clock::Realtime, 4.0).expect("system starts");
+    let session = sys.observer().await.expect("observer");
+    let keys = sys.keys();
+    let status = session
+        .declare_subscriber(keys.node_status(protocol::Role::Agent, "1"))
+        .await
+        .expect("subscribe");
+    let agent_detail = |s: &zenoh::sample::Sample| -> protocol::AgentDetail {
+        let st: protocol::NodeStatus = decode_sample(s).expect("status decodes");
+        match st.detail {
+            protocol::NodeDetail::Agent(d) => d,
+            other => panic!("agent 1 reports {other:?}"),
+        }
+    };
+    let next_detail = |limit: Duration| {
+        let status = &status;
+        async move {
+            let s = tokio::time::timeout(limit, status.recv_async())
+                .await
+                .expect("agent 1 reports")
+                .expect("sample");
+            agent_detail(&s)
+        }
+    };
+    // Under way: agent 1 has accepted commands.
+    let until = Instant::now() + Duration::from_secs(60);
+    let before = loop {
+        let d = next_detail(Duration::from_secs(10)).await;
+        if d.accepted > 20 {
+            break d;
+        }
+        assert!(
+            Instant::now() < until,
+            "agent 1 never got going; {}",
+            sys.log("world.log")
+        );
+    };
+    let forged = protocol::VelocityCommand {
+        robot_id: 1,
+        sequence: u64::MAX - 1,
+        frame: 0,
+        stamp_s: protocol::transport::unix_time_s(),
+        valid_for_s: 0.5,
+        linear_mps: -0.03,
+        angular_radps: 2.0,
+    };
+    session
+        .put(keys.cmd_vel(1), protocol::encode(&forged))
+        .await
+        .expect("the forged put");
+    let until = Instant::now() + Duration::from_secs(10);
+    let after = loop {
+        let d = next_detail(Duration::from_secs(5)).await;
+        if d.sequence_jumps >= 1 {
+            break d;
+        }
+        assert!(Instant::now() < until, "agent 1 never counted the jump");
+    };
+    assert_eq!(after.sequence_jumps, 1);
+    // The controller's commands keep being accepted after the forgery.
+    let later = next_detail(Duration::from_secs(5)).await;
+    assert!(
+        later.accepted > after.accepted && after.accepted > before.accepted,
+        "{before:?} {after:?} {later:?}"
+    );
+    assert_eq!(later.out_of_order, before.out_of_order, "no lock-out");
+    drop(status);
+    let summary = sys.world_summary().expect("world ends");
+    assert_eq!(
+        summary["ground_truth"]["converged"],
+        Value::Bool(true),
+        "{summary}"
+    );
+    let _ = session.close().await;
+}
