@@ -228,3 +228,35 @@ pub fn one_system_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
+
+/// Runs `program ARGS` from the release binaries to its end, at most
+/// `limit` (then it is killed and the test fails), and returns its standard
+/// output; a non-zero exit fails the test with its standard error.
+pub fn run_to_end(program: &str, args: &[String], limit: Duration) -> String {
+    let dir = temp_dir("run");
+    let (out, err) = (dir.join("stdout"), dir.join("stderr"));
+    let mut child = Command::new(binaries().join(program))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out).expect("stdout file"))
+        .stderr(std::fs::File::create(&err).expect("stderr file"))
+        .spawn()
+        .unwrap_or_else(|e| panic!("{program} does not start: {e}"));
+    let until = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{program} {args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stderr = std::fs::read_to_string(&err).unwrap_or_default();
+    assert!(status.success(), "{program} {args:?}: {status}; {stderr}");
+    let stdout = std::fs::read_to_string(&out).expect("stdout");
+    let _ = std::fs::remove_dir_all(&dir);
+    stdout
+}

@@ -15,8 +15,8 @@ use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSetting
 use system::run_local;
 use system::target::target_image;
 use tests::{
-    binaries, client_connect, connection, one_system_at_a_time, scenario, scenario_path,
-    start_router, temp_dir, unique, Guard,
+    binaries, client_connect, connection, one_system_at_a_time, run_to_end, scenario,
+    scenario_path, start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -507,37 +507,6 @@ fn a_subset_run_ends_cleanly_when_its_world_leaves_or_on_ctrl_c() {
     assert_eq!(read_summary(&runs)["interrupted"], Value::Bool(true));
 }
 
-/// Runs `rendezvous ARGS` to its end (bounded), returning its standard output.
-fn rendezvous_output(args: &[String], dir: &Path, limit: Duration) -> String {
-    let name = unique("cli");
-    let (out, err) = (
-        dir.join(format!("{name}.out")),
-        dir.join(format!("{name}.err")),
-    );
-    let mut child = std::process::Command::new(binaries().join("rendezvous"))
-        .args(args)
-        .stdin(std::process::Stdio::null())
-        .stdout(std::fs::File::create(&out).expect("stdout file"))
-        .stderr(std::fs::File::create(&err).expect("stderr file"))
-        .spawn()
-        .expect("rendezvous starts");
-    let until = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait") {
-            break s;
-        }
-        if Instant::now() > until {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("rendezvous {args:?} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let stderr = std::fs::read_to_string(&err).unwrap_or_default();
-    assert!(status.success(), "rendezvous {args:?}: {status}; {stderr}");
-    std::fs::read_to_string(&out).expect("stdout")
-}
-
 /// `rendezvous nodes`, `echo` and `hz` against a live run (fig5 in real
 /// time, through a router of the test's): `nodes` lists the world, the
 /// camera, the controller and the four agents; `echo --json` prints the
@@ -597,7 +566,11 @@ fn nodes_echo_and_hz_show_a_live_run() {
     want.sort();
     let until = Instant::now() + Duration::from_secs(40);
     loop {
-        let out = rendezvous_output(&with(vec!["nodes".into()]), &dir, Duration::from_secs(20));
+        let out = run_to_end(
+            "rendezvous",
+            &with(vec!["nodes".into()]),
+            Duration::from_secs(20),
+        );
         let mut seen: Vec<(String, String)> = out
             .lines()
             .skip(1)
@@ -617,13 +590,13 @@ fn nodes_echo_and_hz_show_a_live_run() {
         );
         std::thread::sleep(Duration::from_millis(500));
     }
-    let out = rendezvous_output(
+    let out = run_to_end(
+        "rendezvous",
         &with(
             ["echo", "controller/status", "--json", "--count", "5"]
                 .map(String::from)
                 .to_vec(),
         ),
-        &dir,
         Duration::from_secs(20),
     );
     let lines: Vec<Value> = out
@@ -640,13 +613,13 @@ fn nodes_echo_and_hz_show_a_live_run() {
         assert!(last.is_none_or(|f| st.frame > f), "frames rise: {out}");
         last = Some(st.frame);
     }
-    let out = rendezvous_output(
+    let out = run_to_end(
+        "rendezvous",
         &with(
             ["hz", "world/state", "--duration-s", "3", "--window-s", "1"]
                 .map(String::from)
                 .to_vec(),
         ),
-        &dir,
         Duration::from_secs(20),
     );
     let whole = out.lines().last().unwrap_or_default();

@@ -41,17 +41,10 @@ fn opencv_binaries() {
     );
 }
 
+/// `program ARGS` to its end (at most 5 minutes: a rendered run in one
+/// process takes about 20 s), its standard output.
 fn run(program: &str, args: &[String]) -> String {
-    let out = std::process::Command::new(binaries().join(program))
-        .args(args)
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "{program} {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    tests::run_to_end(program, args, Duration::from_secs(300))
 }
 
 #[test]
