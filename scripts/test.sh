@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 # System packages the build and tests need besides Rust and a C toolchain:
 # OpenCV 4.6 with its contrib modules (ArUco) and clang for the opencv
 # crate's bindings.
-packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev)
+packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl)
 missing=()
 for p in "${packages[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")

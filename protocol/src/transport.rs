@@ -114,11 +114,15 @@ impl ConnectArgs {
                 .insert_json5("mode", mode.as_json())
                 .map_err(zerr("--mode"))?;
         }
-        let mode = self.mode.unwrap_or(if self.zenoh_config.is_some() {
-            Mode::Peer
-        } else {
-            Mode::Client
-        });
+        // The mode in force: the flag's, else the config's (client without
+        // a file, set above; Zenoh's own default, peer, in a file without one).
+        let mode = self
+            .mode
+            .unwrap_or(match config.get_json("mode").as_deref() {
+                Ok("\"client\"") => Mode::Client,
+                Ok("\"router\"") => Mode::Router,
+                _ => Mode::Peer,
+            });
         let connect =
             if self.connect.is_empty() && self.zenoh_config.is_none() && mode == Mode::Client {
                 vec![DEFAULT_ROUTER.to_string()]
@@ -186,6 +190,12 @@ async fn publisher(
     priority: Priority,
     congestion: CongestionControl,
 ) -> Result<Publisher<'static>> {
+    // A declared key expression travels as a small id, and the router's
+    // access control checks it once, not on every message.
+    let key = session
+        .declare_keyexpr(key)
+        .await
+        .map_err(zerr("declare key expression"))?;
     session
         .declare_publisher(key)
         .express(express)

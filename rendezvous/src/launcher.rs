@@ -106,6 +106,15 @@ pub struct UpOptions {
     /// Do not record (no `run.mcap`, no `figures/`).
     #[arg(long)]
     pub no_record: bool,
+    /// Run through a TLS router with mutual TLS and access control: a fresh
+    /// lab (`rendezvous lab init`) in the run directory, every node with
+    /// its own certificate.
+    #[arg(long, conflicts_with_all = ["lab", "connect"])]
+    pub secure: bool,
+    /// Run nodes of this lab (`rendezvous lab init`) with their
+    /// certificates, through its router (`--connect`, default: the lab's).
+    #[arg(long, value_name = "DIR")]
+    pub lab: Option<PathBuf>,
 }
 
 struct Node {
@@ -184,23 +193,66 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     settings.write_files(&files, &target)?;
 
     // The router.
-    let namespace = opt.namespace.clone().unwrap_or_else(|| {
-        format!(
+    let real_lab = match &opt.lab {
+        Some(dir) => Some(crate::lab::load(dir)?),
+        None => None,
+    };
+    let namespace = match (&real_lab, &opt.namespace) {
+        (Some(lab), Some(ns)) if *ns != lab.manifest.namespace => bail!(
+            "--namespace {ns}: the lab's access control is for namespace `{}`",
+            lab.manifest.namespace
+        ),
+        (Some(lab), _) => lab.manifest.namespace.clone(),
+        (None, Some(ns)) => ns.clone(),
+        (None, None) => format!(
             "rendezvous/run-{}-{}",
             std::process::id(),
             stamp.to_string().replace(['.', ':'], "")
-        )
-    });
+        ),
+    };
     let keys = Keys::new(&namespace)?;
+    if let (Some(lab), true) = (&real_lab, roles.contains(&NodeRole::Agents)) {
+        if let Some(id) = scn
+            .robots
+            .ids
+            .iter()
+            .find(|id| !lab.manifest.robots.contains(id))
+        {
+            bail!(
+                "robot {id} of the scenario is not in the lab {}: `rendezvous lab add-robot {id} --lab {}`",
+                lab_dir_text(&opt.lab),
+                lab_dir_text(&opt.lab)
+            );
+        }
+    }
     let socket = std::env::temp_dir().join(format!(
         "rendezvous-{}-{}.sock",
         std::process::id(),
         run_dir.file_name().map(|f| f.len()).unwrap_or(0)
     ));
     let _ = std::fs::remove_file(&socket);
-    let (endpoint, router) = match &opt.connect {
-        Some(ep) => (ep.clone(), None),
-        None => {
+    let secure_lab = run_dir.join("lab");
+    let (endpoint, router) = match (&opt.connect, &real_lab) {
+        (Some(ep), _) => (ep.clone(), None),
+        (None, Some(lab)) => (lab.manifest.router.clone(), None),
+        (None, None) if opt.secure => {
+            // A free loopback port for the run's TLS router.
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|l| l.local_addr())
+                .context("a free port for the TLS router")?
+                .port();
+            let ep = format!("tls/127.0.0.1:{port}");
+            crate::lab::init(&secure_lab, &namespace, &ep, &scn.robots.ids, 2, false)
+                .context("the run's lab")?;
+            let args = ConnectArgs {
+                zenoh_config: Some(secure_lab.join("router.json5")),
+                mode: Some(Mode::Router),
+                listen: vec![ep.clone()],
+                ..ConnectArgs::default()
+            };
+            (ep, Some(args.open().await.context("embedded TLS router")?))
+        }
+        (None, None) => {
             let ep = format!("unixsock-stream/{}", socket.display());
             let args = ConnectArgs {
                 mode: Some(Mode::Router),
@@ -210,14 +262,23 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             (ep, Some(args.open().await.context("embedded router")?))
         }
     };
+    let lab_dir = match (&opt.lab, opt.secure) {
+        (Some(d), _) => Some(d.clone()),
+        (None, true) => Some(secure_lab.clone()),
+        (None, false) => None,
+    };
     let connection = Connection {
         endpoint: endpoint.clone(),
         namespace: namespace.clone(),
         exit_with_parent: true,
+        lab: lab_dir.clone(),
     };
     let observer = match &router {
         Some(r) => r.clone(),
         None => ConnectArgs {
+            zenoh_config: lab_dir
+                .as_ref()
+                .map(|d| crate::lab::client_config(d, "operator")),
             mode: Some(Mode::Client),
             connect: vec![endpoint.clone()],
             namespace: namespace.clone(),
@@ -247,7 +308,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             "--out".into(),
             recording.display().to_string(),
         ];
-        a.extend(connection.args());
+        a.extend(connection.args("recorder"));
         lines.push_str(
             &NodeCommand {
                 name: "recorder".into(),
@@ -467,6 +528,12 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     // Without a world, Ctrl-C is how a subset run ends.
     let clean = run.failures.is_empty() && (!run.interrupted || !with_world);
     Ok((clean && (converged || !with_world), run_dir))
+}
+
+fn lab_dir_text(dir: &Option<PathBuf>) -> String {
+    dir.as_ref()
+        .map(|d| d.display().to_string())
+        .unwrap_or_default()
 }
 
 /// SIGTERM every node, wait up to 5 s, then SIGKILL what is left.

@@ -1,8 +1,11 @@
 //! `rendezvous`: starts and inspects a whole system. `up` runs a scenario
-//! with every node as its own OS process around an embedded Zenoh router;
-//! `router` runs a router for a lab LAN.
+//! with every node as its own OS process around an embedded Zenoh router
+//! (a TLS one with access control under `--secure`); `lab` writes a lab
+//! LAN's certificates and configurations; `router` runs a router for a lab
+//! LAN.
 
 mod inspect;
+mod lab;
 mod launcher;
 mod local;
 mod plot;
@@ -86,6 +89,9 @@ enum Command {
     Echo(inspect::EchoOptions),
     /// The rate and gaps of the messages on a key.
     Hz(inspect::HzOptions),
+    /// A lab LAN's certificates, access control and configurations.
+    #[command(subcommand)]
+    Lab(lab::LabCommand),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable); overrides the file's. Without
@@ -151,6 +157,7 @@ fn main() -> ExitCode {
             scenario,
         } => plot_command(&recording, &out, scenario.as_deref()).map(|_| true),
         Command::Sweep(o) => sweep::sweep(o),
+        Command::Lab(c) => lab::lab(c).map(|_| true),
         Command::Nodes(o) => inspect::nodes(o).map(|_| true),
         Command::Echo(o) => inspect::echo(o).map(|_| true),
         Command::Hz(o) => inspect::hz(o).map(|_| true),

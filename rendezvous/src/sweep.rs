@@ -117,6 +117,8 @@ fn over_processes(
                 timeout_s: None,
                 record: false,
                 no_record: true,
+                secure: false,
+                lab: None,
             };
             let (ok, dir) = protocol::transport::block_on(up_run(opt))?;
             let summary: Value =

@@ -3,11 +3,13 @@
 //! built from a scenario once ([`nodes`]), the target image a simulation
 //! takes ([`target`]), the in-process loop over the nodes' pure steps
 //! ([`runner`]), run summaries from the nodes' typed reports
-//! ([`summary`]) and the noise sweep ([`sweep`]).
+//! ([`summary`]), the noise sweep ([`sweep`]) and a lab's certificates,
+//! access control and Zenoh configurations ([`lab`]).
 //!
 //! It depends on the node crates' pure cores only (no zenoh, no tokio):
 //! the in-process run and a run over processes go through the same steps.
 
+pub mod lab;
 pub mod nodes;
 pub mod runner;
 pub mod scenario;

@@ -261,10 +261,9 @@ impl NodeSettings {
         roles: &[NodeRole],
     ) -> Vec<NodeCommand> {
         let clock = launch.clock.as_arg().to_string();
-        let connection = launch.connection.args();
         let mut out = Vec::new();
         let mut push = |name: String, role: Role, program: &'static str, mut args: Vec<String>| {
-            args.extend(connection.iter().cloned());
+            args.extend(launch.connection.args(&name));
             out.push(NodeCommand {
                 name,
                 role,
@@ -459,19 +458,28 @@ pub struct Connection {
     pub namespace: String,
     /// The node exits (stopping its robot) when its standard input closes.
     pub exit_with_parent: bool,
+    /// A lab folder (`rendezvous lab init`): each node connects with its
+    /// own client configuration, `<lab>/clients/<node>.json5`.
+    pub lab: Option<PathBuf>,
 }
 
 impl Connection {
-    /// The connection flags every node binary takes.
-    pub fn args(&self) -> Vec<String> {
-        let mut a = strings([
+    /// The connection flags every node binary takes, for the node named
+    /// `node` (`world`, `camera`, `controller`, `agent-3`, `recorder`).
+    pub fn args(&self, node: &str) -> Vec<String> {
+        let mut a = Vec::new();
+        if let Some(lab) = &self.lab {
+            a.push("--config".to_string());
+            a.push(path(&lab.join("clients").join(format!("{node}.json5"))));
+        }
+        a.extend(strings([
             "--mode",
             "client",
             "--connect",
             &self.endpoint,
             "--namespace",
             &self.namespace,
-        ]);
+        ]));
         if self.exit_with_parent {
             a.push("--exit-with-parent".into());
         }

@@ -5,8 +5,11 @@
 //!     last of the six robots' commands, through a real `controller-node`
 //!     process and a router, p50/p99; against a bare Zenoh ping-pong through
 //!     the same router measured in the same run.
+//!     The same latency through plain TCP and through TLS with mutual TLS
+//!     and the lab's access control (`rendezvous lab init`), on loopback.
 //! (b) Lockstep control cycles per second over processes (`rendezvous up`)
-//!     for N = 6 and N = 100 robots, against the in-process runner.
+//!     for N = 6 (plain and `--secure`) and N = 100 robots, against the
+//!     in-process runner.
 
 use std::time::{Duration, Instant};
 
@@ -27,44 +30,138 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-async fn latency() -> Result<()> {
+/// The router a latency run goes through.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Link {
+    /// A unix socket (what `rendezvous up` uses on one machine).
+    Unix,
+    /// Plain TCP on loopback.
+    Tcp,
+    /// TLS with mutual authentication and the lab's access control, on
+    /// loopback (`rendezvous lab init`).
+    TlsAcl,
+    /// The same without the access control.
+    Tls,
+}
+
+/// The sessions and the controller process of one latency run.
+struct Rig {
+    router: zenoh::Session,
+    camera: zenoh::Session,
+    receiver: zenoh::Session,
+    keys: Keys,
+    _controller: Guard,
+    endpoint: String,
+    namespace: String,
+}
+
+async fn rig(link: Link) -> Result<Rig> {
     let dir = temp_dir("bench");
-    let endpoint = format!("unixsock-stream/{}", dir.join("router.sock").display());
-    let namespace = format!("bench/{}", unique("latency"));
+    let namespace = format!("bench-{}", unique("latency"));
     let keys = Keys::new(&namespace)?;
-    let router = ConnectArgs {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let lab = dir.join("lab");
+    let scn = scenario("fig6");
+    let endpoint = match link {
+        Link::Unix => format!("unixsock-stream/{}", dir.join("router.sock").display()),
+        Link::Tcp => format!("tcp/127.0.0.1:{port}"),
+        Link::TlsAcl | Link::Tls => format!("tls/127.0.0.1:{port}"),
+    };
+    let mut router_args = ConnectArgs {
         mode: Some(Mode::Router),
         listen: vec![endpoint.clone()],
         ..ConnectArgs::default()
+    };
+    let tls = matches!(link, Link::TlsAcl | Link::Tls);
+    if tls {
+        let robots: Vec<String> = scn.robots.ids.iter().map(|i| i.to_string()).collect();
+        tests::run_to_end(
+            "rendezvous",
+            &[
+                "lab".into(),
+                "init".into(),
+                "--robots".into(),
+                robots.join(","),
+                "--router".into(),
+                endpoint.clone(),
+                "--namespace".into(),
+                namespace.clone(),
+                "--out".into(),
+                lab.display().to_string(),
+            ],
+            Duration::from_secs(30),
+        );
+        router_args.zenoh_config = Some(lab.join("router.json5"));
+        if link == Link::Tls {
+            let text = std::fs::read_to_string(lab.join("router.json5"))?;
+            let body: String = text.lines().filter(|l| !l.starts_with("//")).collect();
+            let mut v: serde_json::Value = serde_json::from_str(&body)?;
+            v["access_control"]["enabled"] = serde_json::Value::Bool(false);
+            let open = lab.join("router-no-acl.json5");
+            std::fs::write(&open, v.to_string())?;
+            router_args.zenoh_config = Some(open);
+        }
     }
-    .open()
-    .await?;
-    let client = || client_connect(&endpoint, &namespace);
-    let session = client().open().await?;
-    let echo = client().open().await?;
+    let router = router_args.open().await?;
+    let client = |node: &str| {
+        let mut c = client_connect(&endpoint, &namespace);
+        if tls {
+            c.zenoh_config = Some(lab.join("clients").join(format!("{node}.json5")));
+        }
+        c
+    };
+    let camera = client("camera").open().await?;
+    // The recorder's certificate may read every robot's commands.
+    let receiver = client("recorder").open().await?;
 
     // The controller process on fig6's target, real time, as `up` starts it.
-    let scn = scenario("fig6");
     let settings = NodeSettings::from_scenario(&scn)?;
     let files = NodeFiles::in_dir(&dir);
     settings.write_files(&files, &target_image(&scn)?)?;
+    let mut connection = connection(&endpoint, &namespace);
+    if tls {
+        connection.lab = Some(lab.clone());
+    }
     let launch = Launch {
         clock: Clock::Realtime,
         speed: 1.0,
-        connection: connection(&endpoint, &namespace),
+        connection,
     };
     let command = settings
         .commands(&files, &launch, &[NodeRole::Controller])
         .pop()
         .ok_or_else(|| anyhow!("no controller command"))?;
-    let _controller = Guard::spawn(
+    let controller = Guard::spawn(
         "controller",
         command.program,
         &command.args,
         &dir.join("controller.log"),
     )?;
+    Ok(Rig {
+        router,
+        camera,
+        receiver,
+        keys,
+        _controller: controller,
+        endpoint,
+        namespace,
+    })
+}
 
+/// `rounds` frames (after 50 of warm-up) from the camera's session to the
+/// last of the six commands at the receiver: the latencies in
+/// microseconds, and how many frames lost a command. With `ping`, a bare
+/// 64-byte ping-pong after each frame, through the same router.
+async fn frame_latency(
+    rig: &Rig,
+    rounds: usize,
+    ping: bool,
+) -> Result<(Vec<f64>, Vec<f64>, usize)> {
+    let (keys, namespace) = (&rig.keys, &rig.namespace);
     // One frame of fig6 at t = 0, as the virtual camera sees it.
+    let scn = scenario("fig6");
     let mut sim = Simulation::new(&scn.world_setup()?)?;
     let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
     let mut cam = VirtualCamera::new(
@@ -80,39 +177,49 @@ async fn latency() -> Result<()> {
         sim.poses(),
         sim.landmarks(),
     );
-    let points = data_publisher(&session, keys.camera_points("bench"), Delivery::Latest).await?;
-    let commands = session
+    let points = data_publisher(&rig.camera, keys.camera_points("cam0"), Delivery::Latest).await?;
+    let commands = rig
+        .receiver
         .declare_subscriber(format!("{namespace}/robot/*/cmd_vel"))
         .await
         .map_err(|e| anyhow!("{e}"))?;
 
-    // Ping-pong baseline through the same router.
-    let ping = command_publisher(&session, format!("{namespace}/ping"), Delivery::Latest).await?;
-    let pong_sub = session
-        .declare_subscriber(format!("{namespace}/pong"))
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    let echo_sub = echo
-        .declare_subscriber(format!("{namespace}/ping"))
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    let pong = command_publisher(&echo, format!("{namespace}/pong"), Delivery::Latest).await?;
-    let echo_task = tokio::spawn(async move {
-        while let Ok(s) = echo_sub.recv_async().await {
-            if pong.put(s.payload().clone()).await.is_err() {
-                break;
+    // Ping-pong baseline through the same router (plain links only: the
+    // lab's access control has no ping key).
+    let mut pinger = None;
+    let mut echo_task = None;
+    if ping {
+        let echo = client_connect(&rig.endpoint, namespace).open().await?;
+        let ping =
+            command_publisher(&rig.camera, format!("{namespace}/ping"), Delivery::Latest).await?;
+        let pong_sub = rig
+            .camera
+            .declare_subscriber(format!("{namespace}/pong"))
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        let echo_sub = echo
+            .declare_subscriber(format!("{namespace}/ping"))
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        let pong = command_publisher(&echo, format!("{namespace}/pong"), Delivery::Latest).await?;
+        echo_task = Some(tokio::spawn(async move {
+            while let Ok(s) = echo_sub.recv_async().await {
+                if pong.put(s.payload().clone()).await.is_err() {
+                    break;
+                }
             }
-        }
-    });
+            let _ = echo.close().await;
+        }));
+        pinger = Some((ping, pong_sub));
+    }
     tokio::time::sleep(Duration::from_secs(2)).await;
 
-    let rounds = 1000;
     let mut frame_lat = Vec::with_capacity(rounds);
     let mut ping_lat = Vec::with_capacity(rounds);
     let mut lost = 0;
     for k in 0..rounds + 50 {
         let msg = ImagePoints {
-            camera_id: "bench".into(),
+            camera_id: "cam0".into(),
             frame: k as u64,
             capture_time_s: 0.0,
             observations: observations.clone(),
@@ -140,18 +247,38 @@ async fn latency() -> Result<()> {
             continue;
         }
         let frame_time = t0.elapsed().as_secs_f64() * 1e6;
-        let t1 = Instant::now();
-        ping.put(vec![0u8; 64]).await.map_err(|e| anyhow!("{e}"))?;
-        tokio::time::timeout(Duration::from_secs(5), pong_sub.recv_async())
-            .await
-            .context("pong")?
-            .map_err(|e| anyhow!("{e}"))?;
-        let ping_time = t1.elapsed().as_secs_f64() * 1e6;
+        if let Some((ping, pong_sub)) = &pinger {
+            let t1 = Instant::now();
+            ping.put(vec![0u8; 64]).await.map_err(|e| anyhow!("{e}"))?;
+            tokio::time::timeout(Duration::from_secs(5), pong_sub.recv_async())
+                .await
+                .context("pong")?
+                .map_err(|e| anyhow!("{e}"))?;
+            if k >= 50 {
+                ping_lat.push(t1.elapsed().as_secs_f64() * 1e6);
+            }
+        }
         if k >= 50 {
             frame_lat.push(frame_time);
-            ping_lat.push(ping_time);
         }
     }
+    if let Some(t) = echo_task {
+        t.abort();
+    }
+    Ok((frame_lat, ping_lat, lost))
+}
+
+async fn close(rig: Rig) {
+    let _ = rig.camera.close().await;
+    let _ = rig.receiver.close().await;
+    let _ = rig.router.close().await;
+}
+
+async fn latency() -> Result<()> {
+    let rounds = 1000;
+    let rig_unix = rig(Link::Unix).await?;
+    let (mut frame_lat, mut ping_lat, lost) = frame_latency(&rig_unix, rounds, true).await?;
+    close(rig_unix).await;
     let (f50, f99) = (
         percentile(&mut frame_lat, 0.5),
         percentile(&mut frame_lat, 0.99),
@@ -168,10 +295,37 @@ async fn latency() -> Result<()> {
         f99 / p99,
         rounds + 50
     );
-    echo_task.abort();
-    let _ = session.close().await;
-    let _ = echo.close().await;
-    let _ = router.close().await;
+
+    // Plain TCP against TLS + mutual TLS + the lab's access control, both
+    // on loopback: 4000 frames each, in alternating runs of 500 so that
+    // the machine's load moves all alike.
+    let links = [Link::Tcp, Link::Tls, Link::TlsAcl];
+    let mut rigs = Vec::new();
+    for l in links {
+        rigs.push(rig(l).await?);
+    }
+    let mut lat: Vec<Vec<f64>> = vec![Vec::new(); links.len()];
+    let mut lost = vec![0; links.len()];
+    for _ in 0..8 {
+        for (i, r) in rigs.iter().enumerate() {
+            let (v, _, l) = frame_latency(r, rounds / 2, false).await?;
+            lat[i].extend(v);
+            lost[i] += l;
+        }
+    }
+    for r in rigs {
+        close(r).await;
+    }
+    let (t50, t99) = (percentile(&mut lat[0], 0.5), percentile(&mut lat[0], 0.99));
+    for (i, name) in ["plain TCP", "TLS, no ACL", "TLS + ACL"].iter().enumerate() {
+        let (p50, p99) = (percentile(&mut lat[i], 0.5), percentile(&mut lat[i], 0.99));
+        println!(
+            "frame -> last of 6 commands, {name:<11}: p50 {p50:.0} us, p99 {p99:.0} us ({} lost); against plain TCP: p50 {:.2}, p99 {:.2}",
+            lost[i],
+            p50 / t50,
+            p99 / t99
+        );
+    }
     Ok(())
 }
 
@@ -205,20 +359,23 @@ stop_when_converged = false
     Scenario::parse(&text).expect("bench scenario")
 }
 
-fn cycles(scn: &Scenario, file: &std::path::Path) -> Result<()> {
+fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> {
     std::fs::write(file, toml::to_string(scn)?)?;
     let started = Instant::now();
     let local = run_local(scn)?;
     let local_rate = local.summary.cycles as f64 / started.elapsed().as_secs_f64();
     let runs = temp_dir("bench-runs");
-    let args = vec![
-        "up".into(),
+    let args = [
+        "up".to_string(),
         file.display().to_string(),
         "--runs-dir".into(),
         runs.display().to_string(),
         "--timeout-s".into(),
         "600".into(),
-    ];
+    ]
+    .into_iter()
+    .chain(extra.iter().map(|a| a.to_string()))
+    .collect::<Vec<String>>();
     let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &runs.join("up.log"))?;
     up.wait_for_exit(Duration::from_secs(900))?;
     let dir = std::fs::read_dir(&runs)?
@@ -233,8 +390,9 @@ fn cycles(scn: &Scenario, file: &std::path::Path) -> Result<()> {
     let wall = summary["loop_wall_time_s"].as_f64().unwrap_or(f64::NAN);
     let rate = frames / wall;
     println!(
-        "N = {:4}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",
+        "N = {:4}{}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",
         scn.robots.ids.len(),
+        extra.join(" "),
         rate / local_rate
     );
     Ok(())
@@ -247,7 +405,8 @@ fn main() -> Result<()> {
     let mut fig6 = scenario("fig6");
     fig6.convergence.stop_when_converged = false;
     fig6.duration_s = 60.0;
-    cycles(&fig6, &dir.join("fig6.toml"))?;
-    cycles(&many_robots(100), &dir.join("n100.toml"))?;
+    cycles(&fig6, &dir.join("fig6.toml"), &[])?;
+    cycles(&fig6, &dir.join("fig6.toml"), &["--secure"])?;
+    cycles(&many_robots(100), &dir.join("n100.toml"), &[])?;
     Ok(())
 }

@@ -103,9 +103,21 @@ impl Guard {
     /// goes to `log`. Standard input is a pipe held by the guard (for
     /// `--exit-with-parent`).
     pub fn spawn(name: &str, program: &str, args: &[String], log: &Path) -> Result<Self> {
+        Self::spawn_env(name, program, args, &[], log)
+    }
+
+    /// [`Guard::spawn`] with environment variables.
+    pub fn spawn_env(
+        name: &str,
+        program: &str,
+        args: &[String],
+        env: &[(&str, &str)],
+        log: &Path,
+    ) -> Result<Self> {
         let file = std::fs::File::create(log).with_context(|| format!("log {}", log.display()))?;
         let child = Command::new(binaries().join(program))
             .args(args)
+            .envs(env.iter().copied())
             .stdin(Stdio::piped())
             .stdout(file.try_clone()?)
             .stderr(file)
@@ -192,12 +204,13 @@ pub fn connection(endpoint: &str, namespace: &str) -> system::nodes::Connection 
         endpoint: endpoint.to_string(),
         namespace: namespace.to_string(),
         exit_with_parent: true,
+        lab: None,
     }
 }
 
 /// Connection flags for a node: client of the router at `endpoint`, in `namespace`.
 pub fn client_args(endpoint: &str, namespace: &str) -> Vec<String> {
-    connection(endpoint, namespace).args()
+    connection(endpoint, namespace).args("test")
 }
 
 /// The same connection as [`client_args`], for a session the test opens itself.
@@ -233,6 +246,18 @@ pub fn one_system_at_a_time() -> std::sync::MutexGuard<'static, ()> {
 /// `limit` (then it is killed and the test fails), and returns its standard
 /// output; a non-zero exit fails the test with its standard error.
 pub fn run_to_end(program: &str, args: &[String], limit: Duration) -> String {
+    let (status, stdout, stderr) = run_status(program, args, limit);
+    assert!(status.success(), "{program} {args:?}: {status}; {stderr}");
+    stdout
+}
+
+/// Runs `program ARGS` to its end, at most `limit` (then it is killed and
+/// the test fails): its exit status, standard output and standard error.
+pub fn run_status(
+    program: &str,
+    args: &[String],
+    limit: Duration,
+) -> (std::process::ExitStatus, String, String) {
     let dir = temp_dir("run");
     let (out, err) = (dir.join("stdout"), dir.join("stderr"));
     let mut child = Command::new(binaries().join(program))
@@ -255,8 +280,26 @@ pub fn run_to_end(program: &str, args: &[String], limit: Duration) -> String {
         std::thread::sleep(Duration::from_millis(20));
     };
     let stderr = std::fs::read_to_string(&err).unwrap_or_default();
-    assert!(status.success(), "{program} {args:?}: {status}; {stderr}");
     let stdout = std::fs::read_to_string(&out).expect("stdout");
     let _ = std::fs::remove_dir_all(&dir);
-    stdout
+    (status, stdout, stderr)
+}
+
+/// A loopback TCP port free at the time of the call.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+/// Waits (at most `limit`) until something accepts TCP connections on
+/// `127.0.0.1:port`.
+pub fn wait_for_port(port: u16, limit: Duration) -> Result<()> {
+    let until = Instant::now() + limit;
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        anyhow::ensure!(Instant::now() < until, "nothing listens on port {port}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
 }

@@ -344,7 +344,7 @@ async fn a_lost_camera_is_reported_and_the_robots_stop() {
         "--retry-ms".into(),
         "200".into(),
     ];
-    camera_args.extend(launch.connection.args());
+    camera_args.extend(launch.connection.args("camera"));
     let _camera = Guard::spawn(
         "camera",
         "camera-node",

@@ -1,0 +1,206 @@
+//! `rendezvous lab init` and `rendezvous lab add-robot`: the files of a lab
+//! LAN deployment (see `system::lab` for what they hold), written with
+//! private keys readable by their owner only (0600, folders 0700).
+
+use std::fs;
+use std::io::Write;
+use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use protocol::keys::DEFAULT_NAMESPACE;
+use protocol::RobotId;
+use system::lab::{Lab, LabFile, Manifest, LAB_PORT, MANIFEST};
+
+/// `rendezvous lab ...`.
+#[derive(Debug, clap::Subcommand)]
+pub enum LabCommand {
+    /// Makes a lab: a CA, a certificate and key per node, the router's
+    /// configuration (TLS, mutual TLS, access control) and one client
+    /// configuration per node.
+    Init(InitOptions),
+    /// Adds a robot to a lab (its agent's certificate and configuration;
+    /// the router's access control gains it: restart the router).
+    AddRobot(AddRobotOptions),
+}
+
+/// `rendezvous lab init`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct InitOptions {
+    /// The robot ids, comma-separated (e.g. 1,2,3,4).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub robots: Vec<RobotId>,
+    /// The router as the nodes reach it (default: tls/<this host's name>:7447).
+    #[arg(long, value_name = "tls/HOST:PORT")]
+    pub router: Option<String>,
+    /// The key namespace of the lab's system.
+    #[arg(long, default_value = DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// The lab folder.
+    #[arg(long, default_value = "lab")]
+    pub out: PathBuf,
+    /// Certificates are valid for this many days.
+    #[arg(long, default_value_t = 825)]
+    pub valid_days: u32,
+    /// Replace an existing lab (a new CA: every node's files must be copied again).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `rendezvous lab add-robot`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AddRobotOptions {
+    /// The new robot's id.
+    pub id: RobotId,
+    /// The lab folder.
+    #[arg(long, default_value = "lab")]
+    pub lab: PathBuf,
+}
+
+/// Runs a `lab` command.
+pub fn lab(command: LabCommand) -> Result<()> {
+    match command {
+        LabCommand::Init(o) => {
+            let router = o.router.clone().unwrap_or_else(default_router);
+            init(
+                &o.out,
+                &o.namespace,
+                &router,
+                &o.robots,
+                o.valid_days,
+                o.force,
+            )?;
+            println!("lab written to {}", o.out.display());
+            println!(
+                "router: rendezvous router --config {}",
+                o.out.join("router.json5").display()
+            );
+            println!(
+                "each node: its own {}/clients/<node>.json5 (--config); see the README, \"Deploying on a lab LAN\"",
+                o.out.display()
+            );
+            Ok(())
+        }
+        LabCommand::AddRobot(o) => {
+            add_robot(&o.lab, o.id)?;
+            println!(
+                "robot {} added: copy {} to it; restart the router (its access control changed)",
+                o.id,
+                o.lab
+                    .join(format!("clients/agent-{}.json5", o.id))
+                    .display()
+            );
+            Ok(())
+        }
+    }
+}
+
+/// `tls/<hostname>:7447`.
+fn default_router() -> String {
+    let host = fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into());
+    format!("tls/{host}:{LAB_PORT}")
+}
+
+/// Writes a new lab in `out`.
+pub fn init(
+    out: &Path,
+    namespace: &str,
+    router: &str,
+    robots: &[RobotId],
+    valid_days: u32,
+    force: bool,
+) -> Result<Lab> {
+    if out.join(MANIFEST).exists() && !force {
+        bail!(
+            "{} already holds a lab ({MANIFEST}); `rendezvous lab add-robot N --lab {}` adds a robot, \
+             --force replaces the whole lab with a new CA",
+            out.display(),
+            out.display()
+        );
+    }
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let manifest = Manifest {
+        namespace: namespace.to_string(),
+        router: router.to_string(),
+        robots: robots.to_vec(),
+        // A day back, for clocks a little behind.
+        valid_from_unix_s: now - 86_400,
+        valid_days,
+    };
+    let lab = Lab::generate(manifest)?;
+    if force {
+        for dir in ["ca", "certs", "keys", "clients"] {
+            let d = out.join(dir);
+            if d.exists() {
+                fs::remove_dir_all(&d).with_context(|| format!("cannot remove {}", d.display()))?;
+            }
+        }
+    }
+    write(out, &lab.files()?)?;
+    Ok(lab)
+}
+
+/// Adds robot `id` to the lab in `dir`.
+pub fn add_robot(dir: &Path, id: RobotId) -> Result<Lab> {
+    let mut lab = load(dir)?;
+    lab.add_robot(id)?;
+    write(dir, &lab.files()?)?;
+    Ok(lab)
+}
+
+/// Reads the lab in `dir`.
+pub fn load(dir: &Path) -> Result<Lab> {
+    if !dir.join(MANIFEST).exists() {
+        bail!(
+            "{} is not a lab (no {MANIFEST}); make one with `rendezvous lab init --robots 1,2 --out {}`",
+            dir.display(),
+            dir.display()
+        );
+    }
+    let lab = Lab::load(|p| fs::read_to_string(dir.join(p)).map_err(|e| e.to_string()))
+        .with_context(|| format!("lab {}", dir.display()))?;
+    Ok(lab)
+}
+
+fn write(out: &Path, files: &[LabFile]) -> Result<()> {
+    mkdir(out)?;
+    for f in files {
+        let path = out.join(&f.path);
+        if let Some(parent) = path.parent() {
+            mkdir(parent)?;
+        }
+        let mode = if f.secret { 0o600 } else { 0o644 };
+        let mut file = fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(mode)
+            .open(&path)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        // An existing file keeps its mode through open(): set it.
+        file.set_permissions(fs::Permissions::from_mode(mode))?;
+        file.write_all(f.contents.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn mkdir(dir: &Path) -> Result<()> {
+    fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .with_context(|| format!("cannot create the folder {}", dir.display()))
+}
+
+/// The client configuration of node `name` in a lab folder.
+pub fn client_config(dir: &Path, name: &str) -> PathBuf {
+    dir.join("clients").join(format!("{name}.json5"))
+}

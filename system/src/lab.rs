@@ -1,0 +1,755 @@
+//! A lab's credentials and Zenoh configurations, as `rendezvous lab init`
+//! writes them: one certificate authority, a certificate and key per node
+//! (its common name is the node's name, the subject of the router's access
+//! control), the router's configuration (TLS listener, mutual TLS, Zenoh's
+//! own `access_control` with default deny) and one self-contained client
+//! configuration per node (its certificate, key and the CA inline, so one
+//! file is all a robot needs).
+//!
+//! Who may do what is one table, [`access`]: each node's publications,
+//! subscriptions, liveliness tokens, liveliness watches, queryables and
+//! queries. [`acl`] turns it into Zenoh's rules, one per node and kind of
+//! traffic, for both directions a message crosses the router (a put enters
+//! from the publisher and leaves to each subscriber; a subscriber's
+//! declaration enters from it and leaves to each publisher, which only
+//! sends while it knows a subscriber: publishers may learn every
+//! subscription of the namespace).
+//!
+//! Pure: the caller gives the time (certificate validity) and writes the
+//! files ([`Lab::files`]); randomness is the key generator's.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use base64::Engine;
+use protocol::{Keys, RobotId, Role};
+use rcgen::{
+    BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
+    KeyUsagePurpose,
+};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use thiserror::Error;
+
+/// The port a lab router listens on by default.
+pub const LAB_PORT: u16 = 7447;
+
+/// The manifest's file name in a lab folder.
+pub const MANIFEST: &str = "lab.toml";
+
+/// Why a lab cannot be made or read.
+#[derive(Debug, Error)]
+pub enum LabError {
+    /// The robot list names a robot twice.
+    #[error("robot {0} is listed twice")]
+    DuplicateRobot(RobotId),
+    /// No robots.
+    #[error("a lab needs at least one robot (--robots 1,2,3)")]
+    NoRobots,
+    /// The lab already has this robot.
+    #[error("the lab already has robot {0}")]
+    RobotExists(RobotId),
+    /// The router endpoint is not `tls/HOST:PORT`.
+    #[error("router endpoint `{0}`: expected tls/HOST:PORT, e.g. tls/192.168.1.10:7447")]
+    RouterEndpoint(String),
+    /// The namespace is not a key prefix.
+    #[error(transparent)]
+    Namespace(#[from] protocol::keys::NamespaceError),
+    /// A file of the lab does not parse.
+    #[error("{file}: {reason}")]
+    File {
+        /// The file, relative to the lab folder.
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The certificate library refused.
+    #[error("certificate: {0}")]
+    Certificate(#[from] rcgen::Error),
+}
+
+/// What `lab init` was given, kept in `lab.toml`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// The key namespace of the lab's system.
+    pub namespace: String,
+    /// The router's endpoint as the nodes reach it, `tls/HOST:PORT`.
+    pub router: String,
+    /// The robots, one agent each.
+    pub robots: Vec<RobotId>,
+    /// Certificates are valid from this UNIX time, seconds.
+    pub valid_from_unix_s: i64,
+    /// For this many days.
+    pub valid_days: u32,
+}
+
+impl Manifest {
+    /// Checks the fields.
+    pub fn validate(&self) -> Result<(), LabError> {
+        Keys::new(&self.namespace)?;
+        router_host_port(&self.router)?;
+        if self.robots.is_empty() {
+            return Err(LabError::NoRobots);
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for &r in &self.robots {
+            if !seen.insert(r) {
+                return Err(LabError::DuplicateRobot(r));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every node of the lab, in a fixed order.
+    pub fn nodes(&self) -> Vec<Node> {
+        let mut out = vec![
+            Node::Controller,
+            Node::Camera,
+            Node::World,
+            Node::Operator,
+            Node::Recorder,
+        ];
+        out.extend(self.robots.iter().map(|&r| Node::Agent(r)));
+        out
+    }
+}
+
+/// `tls/HOST:PORT` split into the host and the port.
+pub fn router_host_port(endpoint: &str) -> Result<(String, u16), LabError> {
+    let bad = || LabError::RouterEndpoint(endpoint.to_string());
+    let rest = endpoint.strip_prefix("tls/").ok_or_else(bad)?;
+    let (host, port) = rest.rsplit_once(':').ok_or_else(bad)?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let port: u16 = port.parse().map_err(|_| bad())?;
+    if host.is_empty() || port == 0 {
+        return Err(bad());
+    }
+    Ok((host.to_string(), port))
+}
+
+/// A node of a lab: the common name of its certificate and the file names
+/// of its credentials are [`Node::name`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Node {
+    /// The controller.
+    Controller,
+    /// The camera (`cam0`).
+    Camera,
+    /// The simulated world (simulation only).
+    World,
+    /// A person's tools: `up` as an observer, `nodes`, `echo`, `hz`, a new target.
+    Operator,
+    /// `rendezvous record`.
+    Recorder,
+    /// One robot's agent.
+    Agent(RobotId),
+}
+
+impl Node {
+    /// The name: `controller`, `camera`, `world`, `operator`, `recorder`, `agent-N`.
+    pub fn name(self) -> String {
+        match self {
+            Node::Controller => "controller".into(),
+            Node::Camera => "camera".into(),
+            Node::World => "world".into(),
+            Node::Operator => "operator".into(),
+            Node::Recorder => "recorder".into(),
+            Node::Agent(id) => format!("agent-{id}"),
+        }
+    }
+}
+
+impl fmt::Display for Node {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+/// What a node may do, as key expressions.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Access {
+    /// It puts on these keys.
+    pub publish: Vec<String>,
+    /// It subscribes to these.
+    pub subscribe: Vec<String>,
+    /// Its liveliness tokens.
+    pub token: Vec<String>,
+    /// The liveliness it watches (subscribes to or queries).
+    pub watch: Vec<String>,
+    /// The queryables it declares (and answers).
+    pub queryable: Vec<String>,
+    /// What it queries.
+    pub query: Vec<String>,
+}
+
+/// The one table of who may do what in namespace `keys`.
+pub fn access(node: Node, keys: &Keys) -> Access {
+    let ns = keys.namespace();
+    match node {
+        Node::Controller => Access {
+            publish: vec![
+                format!("{ns}/robot/*/cmd_vel"),
+                keys.controller_status(),
+                keys.node_status(Role::Controller, "0"),
+            ],
+            subscribe: vec![keys.all_camera_points(), keys.target()],
+            token: vec![keys.alive(Role::Controller, "0")],
+            watch: vec![keys.all_alive(Role::Agent)],
+            queryable: vec![keys.target()],
+            query: vec![],
+        },
+        Node::Camera => Access {
+            publish: vec![
+                keys.camera_points("cam0"),
+                keys.node_status(Role::Camera, "cam0"),
+            ],
+            // The simulated camera's view of the world.
+            subscribe: vec![keys.world_state()],
+            token: vec![keys.alive(Role::Camera, "cam0")],
+            ..Access::default()
+        },
+        Node::World => Access {
+            publish: vec![keys.world_state(), keys.node_status(Role::World, "0")],
+            subscribe: vec![keys.all_actuation()],
+            token: vec![keys.alive(Role::World, "0")],
+            watch: vec![format!("{ns}/alive/**")],
+            ..Access::default()
+        },
+        Node::Operator => Access {
+            publish: vec![keys.target()],
+            subscribe: vec![keys.everything()],
+            watch: vec![format!("{ns}/alive/**")],
+            query: vec![keys.target()],
+            ..Access::default()
+        },
+        Node::Recorder => Access {
+            subscribe: vec![keys.everything()],
+            token: vec![keys.alive(Role::Operator, "recorder")],
+            ..Access::default()
+        },
+        Node::Agent(id) => Access {
+            publish: vec![
+                keys.actuation(id),
+                keys.node_status(Role::Agent, &id.to_string()),
+            ],
+            subscribe: vec![keys.cmd_vel(id)],
+            token: vec![keys.alive(Role::Agent, &id.to_string())],
+            ..Access::default()
+        },
+    }
+}
+
+/// Zenoh's `access_control` section for the lab: default deny, one subject
+/// per node by certificate common name, its rules from [`access`].
+pub fn acl(manifest: &Manifest) -> Result<Value, LabError> {
+    let keys = Keys::new(&manifest.namespace)?;
+    let mut rules = Vec::new();
+    let mut subjects = Vec::new();
+    let mut policies = Vec::new();
+    for node in manifest.nodes() {
+        let name = node.name();
+        let a = access(node, &keys);
+        let mut ids = Vec::new();
+        let mut rule = |what: &str, messages: &[&str], flow: &str, key_exprs: &[String]| {
+            if key_exprs.is_empty() {
+                return;
+            }
+            let id = format!("{name}-{what}");
+            rules.push(json!({
+                "id": id,
+                "messages": messages,
+                "flows": [flow],
+                "permission": "allow",
+                "key_exprs": key_exprs,
+            }));
+            ids.push(id);
+        };
+        rule("put", &["put"], "ingress", &a.publish);
+        // A client publisher sends only while it knows a matching
+        // subscriber, and subscriptions are often wider than one key (the
+        // recorder's `<ns>/**`): a publisher may learn every subscription
+        // of the namespace (key names only; its puts are still checked).
+        if !a.publish.is_empty() {
+            rule(
+                "learn-subscribers",
+                &["declare_subscriber"],
+                "egress",
+                &[keys.everything()],
+            );
+        }
+        rule(
+            "subscribe",
+            &["declare_subscriber"],
+            "ingress",
+            &a.subscribe,
+        );
+        rule("receive", &["put"], "egress", &a.subscribe);
+        rule("token", &["liveliness_token"], "ingress", &a.token);
+        rule(
+            "watch",
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            "ingress",
+            &a.watch,
+        );
+        rule(
+            "see-tokens",
+            &["liveliness_token", "reply"],
+            "egress",
+            &a.watch,
+        );
+        rule(
+            "queryable",
+            &["declare_queryable", "reply"],
+            "ingress",
+            &a.queryable,
+        );
+        rule("asked", &["query"], "egress", &a.queryable);
+        rule("query", &["query"], "ingress", &a.query);
+        rule(
+            "answers",
+            &["reply", "declare_queryable"],
+            "egress",
+            &a.query,
+        );
+        subjects.push(json!({ "id": name, "cert_common_names": [name] }));
+        policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
+    }
+    Ok(json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }))
+}
+
+/// A certificate and its private key, PEM.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Credentials {
+    /// The certificate.
+    pub cert_pem: String,
+    /// The private key.
+    pub key_pem: String,
+}
+
+/// Certificate validity, from the manifest.
+fn validity(params: &mut CertificateParams, m: &Manifest) -> Result<(), LabError> {
+    let from = time::OffsetDateTime::from_unix_timestamp(m.valid_from_unix_s).map_err(|e| {
+        LabError::File {
+            file: MANIFEST.into(),
+            reason: format!("valid_from_unix_s: {e}"),
+        }
+    })?;
+    params.not_before = from;
+    params.not_after = from + time::Duration::days(i64::from(m.valid_days));
+    Ok(())
+}
+
+/// The CA's parameters: fixed by the namespace, so that an issuer can be
+/// rebuilt from its key alone (`lab add-robot`).
+fn ca_params(m: &Manifest) -> Result<CertificateParams, LabError> {
+    let mut ca = CertificateParams::new(Vec::<String>::new())?;
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.key_usages = vec![
+        KeyUsagePurpose::KeyCertSign,
+        KeyUsagePurpose::CrlSign,
+        KeyUsagePurpose::DigitalSignature,
+    ];
+    ca.distinguished_name.push(
+        DnType::CommonName,
+        format!("rendezvous lab CA ({})", m.namespace),
+    );
+    ca.distinguished_name
+        .push(DnType::OrganizationName, "rendezvous");
+    validity(&mut ca, m)?;
+    Ok(ca)
+}
+
+/// A lab: what it was given, its CA and every node's credentials.
+#[derive(Debug, Clone)]
+pub struct Lab {
+    /// `lab.toml`.
+    pub manifest: Manifest,
+    /// The CA.
+    pub ca: Credentials,
+    /// The router's credentials.
+    pub router: Credentials,
+    /// Each node's, by name.
+    pub nodes: BTreeMap<String, Credentials>,
+}
+
+/// One file of a lab folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LabFile {
+    /// Relative to the lab folder.
+    pub path: String,
+    /// Its contents.
+    pub contents: String,
+    /// Holds a private key: readable by its owner only (0600).
+    pub secret: bool,
+}
+
+impl Lab {
+    /// A new lab: a fresh CA and credentials for the router and every node.
+    pub fn generate(manifest: Manifest) -> Result<Self, LabError> {
+        manifest.validate()?;
+        let ca_key = KeyPair::generate()?;
+        let params = ca_params(&manifest)?;
+        let ca_cert = params.self_signed(&ca_key)?;
+        let ca = Credentials {
+            cert_pem: ca_cert.pem(),
+            key_pem: ca_key.serialize_pem(),
+        };
+        let mut lab = Lab {
+            router: Credentials {
+                cert_pem: String::new(),
+                key_pem: String::new(),
+            },
+            nodes: BTreeMap::new(),
+            ca,
+            manifest,
+        };
+        lab.router = lab.issue_router()?;
+        for node in lab.manifest.nodes() {
+            let c = lab.issue(node)?;
+            lab.nodes.insert(node.name(), c);
+        }
+        Ok(lab)
+    }
+
+    /// Adds robot `id`: a certificate for `agent-<id>`, signed by the same CA.
+    pub fn add_robot(&mut self, id: RobotId) -> Result<(), LabError> {
+        if self.manifest.robots.contains(&id) {
+            return Err(LabError::RobotExists(id));
+        }
+        self.manifest.robots.push(id);
+        let c = self.issue(Node::Agent(id))?;
+        self.nodes.insert(Node::Agent(id).name(), c);
+        Ok(())
+    }
+
+    fn issuer(&self) -> Result<Issuer<'static, KeyPair>, LabError> {
+        let key = KeyPair::from_pem(&self.ca.key_pem).map_err(|e| LabError::File {
+            file: "ca/ca.key".into(),
+            reason: e.to_string(),
+        })?;
+        Ok(Issuer::new(ca_params(&self.manifest)?, key))
+    }
+
+    fn issue_router(&self) -> Result<Credentials, LabError> {
+        let (host, _) = router_host_port(&self.manifest.router)?;
+        let mut names = vec![host];
+        for local in ["localhost", "127.0.0.1"] {
+            if !names.iter().any(|n| n == local) {
+                names.push(local.to_string());
+            }
+        }
+        self.leaf("router", names, ExtendedKeyUsagePurpose::ServerAuth)
+    }
+
+    fn issue(&self, node: Node) -> Result<Credentials, LabError> {
+        self.leaf(&node.name(), vec![], ExtendedKeyUsagePurpose::ClientAuth)
+    }
+
+    fn leaf(
+        &self,
+        common_name: &str,
+        names: Vec<String>,
+        usage: ExtendedKeyUsagePurpose,
+    ) -> Result<Credentials, LabError> {
+        let key = KeyPair::generate()?;
+        let mut params = CertificateParams::new(names)?;
+        params
+            .distinguished_name
+            .push(DnType::CommonName, common_name);
+        params
+            .distinguished_name
+            .push(DnType::OrganizationName, "rendezvous");
+        params.key_usages = vec![
+            KeyUsagePurpose::DigitalSignature,
+            KeyUsagePurpose::KeyEncipherment,
+        ];
+        params.extended_key_usages = vec![usage];
+        params.use_authority_key_identifier_extension = true;
+        validity(&mut params, &self.manifest)?;
+        let cert = params.signed_by(&key, &self.issuer()?)?;
+        Ok(Credentials {
+            cert_pem: cert.pem(),
+            key_pem: key.serialize_pem(),
+        })
+    }
+
+    /// The router's Zenoh configuration: TLS on every interface at the
+    /// router's port, mutual TLS against the lab's CA, the ACL.
+    pub fn router_config(&self) -> Result<String, LabError> {
+        let (_, port) = router_host_port(&self.manifest.router)?;
+        let config = json!({
+            "mode": "router",
+            "listen": { "endpoints": [format!("tls/0.0.0.0:{port}")] },
+            "scouting": { "multicast": { "enabled": false } },
+            "transport": { "link": { "tls": {
+                "root_ca_certificate_base64": b64(&self.ca.cert_pem),
+                "listen_certificate_base64": b64(&self.router.cert_pem),
+                "listen_private_key_base64": b64(&self.router.key_pem),
+                "enable_mtls": true,
+            } } },
+            "access_control": acl(&self.manifest)?,
+        });
+        Ok(header("router", &self.manifest) + &pretty(&config))
+    }
+
+    /// The client configuration of `node`: connects to the router over
+    /// TLS with its own certificate.
+    pub fn client_config(&self, node: Node) -> Result<String, LabError> {
+        let name = node.name();
+        let c = self.nodes.get(&name).ok_or_else(|| LabError::File {
+            file: format!("certs/{name}.pem"),
+            reason: "missing".into(),
+        })?;
+        let config = json!({
+            "mode": "client",
+            "connect": { "endpoints": [self.manifest.router] },
+            "scouting": { "multicast": { "enabled": false } },
+            "transport": { "link": { "tls": {
+                "root_ca_certificate_base64": b64(&self.ca.cert_pem),
+                "connect_certificate_base64": b64(&c.cert_pem),
+                "connect_private_key_base64": b64(&c.key_pem),
+                "enable_mtls": true,
+            } } },
+        });
+        Ok(header(&name, &self.manifest) + &pretty(&config))
+    }
+
+    /// Every file of the lab folder.
+    pub fn files(&self) -> Result<Vec<LabFile>, LabError> {
+        let manifest = toml::to_string(&self.manifest).map_err(|e| LabError::File {
+            file: MANIFEST.into(),
+            reason: e.to_string(),
+        })?;
+        let mut out = vec![
+            LabFile {
+                path: MANIFEST.into(),
+                contents: format!(
+                    "# Written by `rendezvous lab init`; `rendezvous lab add-robot N` adds a robot.\n{manifest}"
+                ),
+                secret: false,
+            },
+            file("ca/ca.pem", &self.ca.cert_pem, false),
+            file("ca/ca.key", &self.ca.key_pem, true),
+            file("certs/router.pem", &self.router.cert_pem, false),
+            file("keys/router.key", &self.router.key_pem, true),
+            file("router.json5", &self.router_config()?, true),
+        ];
+        for node in self.manifest.nodes() {
+            let name = node.name();
+            if let Some(c) = self.nodes.get(&name) {
+                out.push(file(&format!("certs/{name}.pem"), &c.cert_pem, false));
+                out.push(file(&format!("keys/{name}.key"), &c.key_pem, true));
+                out.push(file(
+                    &format!("clients/{name}.json5"),
+                    &self.client_config(node)?,
+                    true,
+                ));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Reads a lab back from its files (`read(path)` gives a file's
+    /// contents, relative to the lab folder).
+    pub fn load(mut read: impl FnMut(&str) -> Result<String, String>) -> Result<Self, LabError> {
+        let mut get = |path: &str| {
+            read(path).map_err(|reason| LabError::File {
+                file: path.to_string(),
+                reason,
+            })
+        };
+        let text = get(MANIFEST)?;
+        let manifest: Manifest = toml::from_str(&text).map_err(|e| LabError::File {
+            file: MANIFEST.into(),
+            reason: e.to_string(),
+        })?;
+        manifest.validate()?;
+        let ca = Credentials {
+            cert_pem: get("ca/ca.pem")?,
+            key_pem: get("ca/ca.key")?,
+        };
+        let router = Credentials {
+            cert_pem: get("certs/router.pem")?,
+            key_pem: get("keys/router.key")?,
+        };
+        let mut nodes = BTreeMap::new();
+        for node in manifest.nodes() {
+            let name = node.name();
+            nodes.insert(
+                name.clone(),
+                Credentials {
+                    cert_pem: get(&format!("certs/{name}.pem"))?,
+                    key_pem: get(&format!("keys/{name}.key"))?,
+                },
+            );
+        }
+        let lab = Lab {
+            manifest,
+            ca,
+            router,
+            nodes,
+        };
+        // The CA key must still parse: add-robot signs with it.
+        lab.issuer()?;
+        Ok(lab)
+    }
+}
+
+fn file(path: &str, contents: &str, secret: bool) -> LabFile {
+    LabFile {
+        path: path.to_string(),
+        contents: contents.to_string(),
+        secret,
+    }
+}
+
+fn b64(pem: &str) -> String {
+    base64::engine::general_purpose::STANDARD.encode(pem.as_bytes())
+}
+
+fn pretty(v: &Value) -> String {
+    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
+    s.push('\n');
+    s
+}
+
+fn header(node: &str, m: &Manifest) -> String {
+    format!(
+        "// Zenoh configuration of `{node}` in the lab of namespace `{}` (router {}).\n\
+         // Written by `rendezvous lab init`: it holds a private key, keep it 0600.\n",
+        m.namespace, m.router
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest(robots: Vec<RobotId>) -> Manifest {
+        Manifest {
+            namespace: "lab1".into(),
+            router: "tls/192.168.1.10:7447".into(),
+            robots,
+            valid_from_unix_s: 1_797_000_000,
+            valid_days: 3650,
+        }
+    }
+
+    #[test]
+    fn bad_input_is_refused_with_the_reason() {
+        assert!(matches!(
+            Lab::generate(manifest(vec![1, 2, 1])),
+            Err(LabError::DuplicateRobot(1))
+        ));
+        assert!(matches!(
+            Lab::generate(manifest(vec![])),
+            Err(LabError::NoRobots)
+        ));
+        let mut m = manifest(vec![1]);
+        m.router = "tcp/1.2.3.4:7447".into();
+        assert!(matches!(Lab::generate(m), Err(LabError::RouterEndpoint(_))));
+        assert_eq!(
+            router_host_port("tls/[::1]:7447").unwrap(),
+            ("::1".to_string(), 7447)
+        );
+        assert!(router_host_port("tls/host:0").is_err());
+        assert!(router_host_port("tls/host").is_err());
+    }
+
+    /// Each agent may take only its own robot's commands and put only its
+    /// own actuation; nobody but the controller puts commands.
+    #[test]
+    fn the_acl_gives_each_agent_its_own_robot_only() {
+        let m = manifest(vec![1, 2]);
+        let acl = acl(&m).unwrap();
+        let rules = acl["rules"].as_array().unwrap();
+        let keys_of = |id: &str| -> Vec<String> {
+            let r = rules.iter().find(|r| r["id"] == id).unwrap();
+            r["key_exprs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|k| k.as_str().unwrap().to_string())
+                .collect()
+        };
+        assert_eq!(keys_of("agent-2-subscribe"), vec!["lab1/robot/2/cmd_vel"]);
+        assert_eq!(
+            keys_of("agent-2-put"),
+            vec!["lab1/robot/2/actuation", "lab1/node/agent/2/status"]
+        );
+        assert_eq!(keys_of("agent-2-token"), vec!["lab1/alive/agent/2"]);
+        let cmd_putters: Vec<&str> = rules
+            .iter()
+            .filter(|r| {
+                r["flows"][0] == "ingress"
+                    && r["messages"].as_array().unwrap().iter().any(|m| m == "put")
+                    && r["key_exprs"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .any(|k| k.as_str().unwrap().contains("cmd_vel"))
+            })
+            .map(|r| r["id"].as_str().unwrap())
+            .collect();
+        assert_eq!(cmd_putters, vec!["controller-put"]);
+        assert_eq!(acl["default_permission"], "deny");
+        // One subject per node, by common name; every rule id unique.
+        assert_eq!(acl["subjects"].as_array().unwrap().len(), 7);
+        let mut ids: Vec<&str> = rules.iter().map(|r| r["id"].as_str().unwrap()).collect();
+        let n = ids.len();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), n);
+    }
+
+    #[test]
+    fn a_lab_round_trips_through_its_files_and_adds_a_robot() {
+        let lab = Lab::generate(manifest(vec![1, 2])).unwrap();
+        let files = lab.files().unwrap();
+        let names: Vec<&str> = files.iter().map(|f| f.path.as_str()).collect();
+        for want in [
+            "lab.toml",
+            "ca/ca.pem",
+            "ca/ca.key",
+            "router.json5",
+            "clients/agent-2.json5",
+            "keys/controller.key",
+        ] {
+            assert!(names.contains(&want), "{want} missing from {names:?}");
+        }
+        for f in &files {
+            let private = f.contents.contains("PRIVATE KEY") || f.path.ends_with(".json5");
+            assert_eq!(f.secret, private, "{}", f.path);
+        }
+        let map: BTreeMap<String, String> = files
+            .iter()
+            .map(|f| (f.path.clone(), f.contents.clone()))
+            .collect();
+        let mut back = Lab::load(|p| map.get(p).cloned().ok_or("missing".into())).unwrap();
+        assert_eq!(back.manifest, lab.manifest);
+        assert_eq!(back.ca, lab.ca);
+        back.add_robot(5).unwrap();
+        assert!(matches!(back.add_robot(5), Err(LabError::RobotExists(5))));
+        let after = back.files().unwrap();
+        let get = |p: &str| after.iter().find(|f| f.path == p).map(|f| &f.contents);
+        assert!(get("clients/agent-5.json5").is_some());
+        // The CA and the other nodes' credentials are kept.
+        assert_eq!(get("ca/ca.pem"), map.get("ca/ca.pem"));
+        assert_eq!(get("keys/agent-1.key"), map.get("keys/agent-1.key"));
+        assert!(get("router.json5")
+            .unwrap()
+            .contains("lab1/robot/5/cmd_vel"));
+        // Configurations are JSON (a subset of JSON5) after the comment lines.
+        let cfg = get("clients/agent-5.json5").unwrap();
+        let body: String = cfg.lines().filter(|l| !l.starts_with("//")).collect();
+        let v: Value = serde_json::from_str(&body).unwrap();
+        assert_eq!(v["connect"]["endpoints"][0], "tls/192.168.1.10:7447");
+    }
+}

@@ -1,0 +1,719 @@
+//! The lab LAN locked down, with real TLS on loopback (127.0.0.1): the files
+//! `rendezvous lab init` writes, `up --secure` and `up --lab` through a TLS
+//! router with mutual TLS and Zenoh's access control, clients that must be
+//! refused, and certificates used for what they may not do. Ground truth
+//! is the in-process run (`run_local`): a lockstep run over processes ends
+//! exactly where it ends, so any forged message that moved a robot or
+//! changed the target shows up in the final poses.
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use base64::Engine;
+use protocol::codec::encode;
+use protocol::transport::{decode_sample, ConnectArgs};
+use protocol::{Actuation, Keys, RobotPose, TargetImage, VelocityCommand, WheelSpeeds, WorldState};
+use serde_json::Value;
+use system::run_local;
+use tests::{
+    free_port, one_system_at_a_time, run_status, run_to_end, scenario, scenario_path, temp_dir,
+    unique, wait_for_port, Guard,
+};
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn args(a: &[&str]) -> Vec<String> {
+    a.iter().map(|x| x.to_string()).collect()
+}
+
+fn summary_in(runs: &Path) -> Value {
+    let dir = std::fs::read_dir(runs)
+        .expect("runs dir")
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .expect("one run directory");
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary"))
+        .expect("json")
+}
+
+fn poses(summary: &Value) -> Vec<RobotPose> {
+    serde_json::from_value(summary["final_poses"].clone()).expect("final poses")
+}
+
+/// Every final pose within 1e-6 of the in-process run's.
+fn assert_same_end(summary: &Value, name: &str) {
+    let truth = run_local(&scenario(name))
+        .expect("runs")
+        .summary
+        .ground_truth;
+    let got = poses(summary);
+    assert_eq!(got.len(), truth.final_poses.len());
+    for (a, b) in got.iter().zip(&truth.final_poses) {
+        assert_eq!(a.id, b.id);
+        for (x, y) in [
+            (a.x_m, b.x_m),
+            (a.y_m, b.y_m),
+            (a.heading_rad, b.heading_rad),
+        ] {
+            assert!((x - y).abs() < 1e-6, "robot {}: {x} vs {y}", a.id);
+        }
+    }
+    assert_eq!(summary["converged"], Value::Bool(true));
+}
+
+fn mode(p: &Path) -> u32 {
+    std::fs::metadata(p).expect("metadata").permissions().mode() & 0o777
+}
+
+fn lab_init(dir: &Path, namespace: &str, port: u16, robots: &str) {
+    run_to_end(
+        "rendezvous",
+        &args(&[
+            "lab",
+            "init",
+            "--robots",
+            robots,
+            "--router",
+            &format!("tls/127.0.0.1:{port}"),
+            "--namespace",
+            namespace,
+            "--out",
+            &s(dir),
+        ]),
+        Duration::from_secs(30),
+    );
+}
+
+/// A session with node `name`'s client configuration of `lab`.
+async fn open_as(lab: &Path, name: &str, namespace: &str) -> anyhow::Result<zenoh::Session> {
+    ConnectArgs {
+        zenoh_config: Some(lab.join("clients").join(format!("{name}.json5"))),
+        namespace: namespace.to_string(),
+        connect_timeout_ms: 3000,
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await
+}
+
+/// `up --secure`: fig5 runs through the run's own TLS router, every node
+/// with its own certificate, and ends where the in-process run ends.
+#[test]
+fn a_secure_run_ends_where_the_plain_run_ends() {
+    let _serial = one_system_at_a_time();
+    let runs = temp_dir("runs");
+    let out = run_to_end(
+        "rendezvous",
+        &args(&[
+            "up",
+            &s(&scenario_path("fig5")),
+            "--secure",
+            "--no-record",
+            "--runs-dir",
+            &s(&runs),
+            "--timeout-s",
+            "240",
+        ]),
+        Duration::from_secs(300),
+    );
+    let summary: Value = serde_json::from_str(&out).expect("summary on stdout");
+    assert_same_end(&summary, "fig5");
+    assert_eq!(summary["lockstep_timeouts"].as_u64(), Some(0));
+    // Every node reported, each connected over TLS with its own file.
+    let nodes = summary["nodes"].as_object().expect("nodes");
+    for n in ["controller-0", "camera-cam0", "agent-1", "agent-4"] {
+        assert!(nodes.contains_key(n), "{n} missing: {:?}", nodes.keys());
+    }
+    let dir = std::fs::read_dir(&runs)
+        .expect("runs")
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .expect("run dir");
+    let commands = std::fs::read_to_string(dir.join("commands.txt")).expect("commands");
+    let agent3 = commands
+        .lines()
+        .find(|l| l.contains("robot-agent") && l.contains("--id 3"))
+        .expect("agent 3's command");
+    assert!(
+        agent3.contains(&format!(
+            "--config {}",
+            s(&dir.join("lab/clients/agent-3.json5"))
+        )) && agent3.contains("--connect tls/127.0.0.1:"),
+        "{agent3}"
+    );
+    assert_eq!(mode(&dir.join("lab/keys/agent-3.key")), 0o600);
+    assert_eq!(mode(&dir.join("lab/clients/agent-3.json5")), 0o600);
+}
+
+/// A lab's router refuses clients without the lab's certificates, and the
+/// access control keeps every certificate to its own keys: agent 2's
+/// certificate cannot command robot 1 or put `target` or `world/state`,
+/// the controller's cannot put robot 1's actuation. The run, attacked
+/// throughout, ends exactly where the in-process run ends; a recorder
+/// (allowed to read everything) saw none of the forged messages; the
+/// router's log names the denials.
+// The lock only keeps other process tests off the two cores while this runs.
+#[allow(clippy::await_holding_lock)]
+#[tokio::test(flavor = "multi_thread")]
+async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("lab");
+    let lab = dir.join("lab");
+    let ns = unique("lab");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    lab_init(&lab, &ns, port, "1,2,3,4");
+    let router_log = dir.join("router.log");
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut router = Guard::spawn_env(
+        "router",
+        "rendezvous",
+        &args(&[
+            "router",
+            "--config",
+            &s(&lab.join("router.json5")),
+            "--listen",
+            &endpoint,
+        ]),
+        &[(
+            "RUST_LOG",
+            "warn,zenoh::net::routing::interceptor::access_control=trace",
+        )],
+        &router_log,
+    )
+    .expect("router starts");
+    wait_for_port(port, Duration::from_secs(20)).expect("router listens");
+
+    // No client certificate: refused at the handshake.
+    let operator_cfg = std::fs::read_to_string(lab.join("clients/operator.json5")).expect("cfg");
+    let body: String = operator_cfg
+        .lines()
+        .filter(|l| !l.starts_with("//"))
+        .collect();
+    let mut v: Value = serde_json::from_str(&body).expect("json");
+    let tls = v["transport"]["link"]["tls"].as_object_mut().expect("tls");
+    tls.remove("connect_certificate_base64");
+    tls.remove("connect_private_key_base64");
+    let no_cert = dir.join("no-cert.json5");
+    std::fs::write(&no_cert, v.to_string()).expect("write");
+    let refused = ConnectArgs {
+        zenoh_config: Some(no_cert),
+        namespace: ns.clone(),
+        connect_timeout_ms: 2000,
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await;
+    assert!(refused.is_err(), "a client without a certificate connected");
+    // A certificate of another lab's CA: refused too.
+    let other = dir.join("other-lab");
+    lab_init(&other, &ns, port, "1");
+    assert!(
+        open_as(&other, "controller", &ns).await.is_err(),
+        "a certificate of another CA connected"
+    );
+
+    // The recorder may read everything: it counts what crosses the router.
+    let recorder = open_as(&lab, "recorder", &ns).await.expect("recorder");
+    let all = recorder
+        .declare_subscriber(keys.everything())
+        .await
+        .expect("subscribe");
+    let agent2 = open_as(&lab, "agent-2", &ns)
+        .await
+        .expect("agent-2's certificate");
+    let controller = open_as(&lab, "controller", &ns)
+        .await
+        .expect("controller's certificate");
+    let forged_target = {
+        let mut obs = system::target::target_image(&scenario("fig5")).expect("target");
+        // Another formation: robots 1 and 2 swap places.
+        let (a, b) = (obs.robots[0].pixel, obs.robots[1].pixel);
+        obs.robots[0].pixel = b;
+        obs.robots[1].pixel = a;
+        encode(&TargetImage {
+            observations: obs,
+            layout: None,
+        })
+    };
+
+    let runs = dir.join("runs");
+    let mut up = Guard::spawn(
+        "up",
+        "rendezvous",
+        &args(&[
+            "up",
+            &s(&scenario_path("fig5")),
+            "--lab",
+            &s(&lab),
+            "--connect",
+            &endpoint,
+            "--no-record",
+            "--runs-dir",
+            &s(&runs),
+            "--timeout-s",
+            "240",
+        ]),
+        &dir.join("up.log"),
+    )
+    .expect("up starts");
+
+    const MAGIC: f64 = 0.0123;
+    let (mut forged_seen, mut legit_cmd, mut legit_state, mut legit_act) = (0, 0, 0, 0);
+    let mut targets_seen = 0;
+    let mut sim_time = 0.0;
+    let mut last_world: Option<WorldState> = None;
+    let mut seq = 0u64;
+    let until = Instant::now() + Duration::from_secs(300);
+    let mut next_attack = Instant::now();
+    let status = loop {
+        if let Some(st) = up.child.try_wait().expect("wait") {
+            break st;
+        }
+        assert!(Instant::now() < until, "the lab run did not end");
+        if Instant::now() >= next_attack {
+            next_attack = Instant::now() + Duration::from_millis(20);
+            seq += 1;
+            let cmd = VelocityCommand {
+                robot_id: 1,
+                sequence: seq,
+                frame: 0,
+                stamp_s: sim_time,
+                valid_for_s: 1e6,
+                linear_mps: MAGIC,
+                angular_radps: 1.0,
+            };
+            agent2
+                .put(keys.cmd_vel(1), encode(&cmd))
+                .await
+                .expect("put");
+            agent2
+                .put(keys.target(), forged_target.clone())
+                .await
+                .expect("put");
+            if let Some(w) = &last_world {
+                let mut w = w.clone();
+                w.tick = u64::MAX / 2;
+                agent2
+                    .put(keys.world_state(), encode(&w))
+                    .await
+                    .expect("put");
+            }
+            let act = Actuation {
+                robot_id: 1,
+                sequence: seq,
+                frame: None,
+                wheels: WheelSpeeds {
+                    left_radps: MAGIC,
+                    right_radps: -MAGIC,
+                },
+            };
+            controller
+                .put(keys.actuation(1), encode(&act))
+                .await
+                .expect("put");
+        }
+        while let Ok(Some(sample)) = all.try_recv() {
+            let key = sample.key_expr().as_str().to_string();
+            if key == keys.cmd_vel(1) {
+                if let Ok(c) = decode_sample::<VelocityCommand>(&sample) {
+                    if c.linear_mps == MAGIC {
+                        forged_seen += 1;
+                    } else {
+                        legit_cmd += 1;
+                    }
+                }
+            } else if key == keys.target() {
+                targets_seen += 1;
+            } else if key == keys.world_state() {
+                if let Ok(w) = decode_sample::<WorldState>(&sample) {
+                    if w.tick == u64::MAX / 2 {
+                        forged_seen += 1;
+                    } else {
+                        legit_state += 1;
+                        sim_time = w.time_s;
+                        last_world = Some(w);
+                    }
+                }
+            } else if key == keys.actuation(1) {
+                if let Ok(a) = decode_sample::<Actuation>(&sample) {
+                    if a.wheels.left_radps == MAGIC {
+                        forged_seen += 1;
+                    } else {
+                        legit_act += 1;
+                    }
+                }
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    };
+    assert!(
+        status.success(),
+        "{status}: {}",
+        std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
+    );
+    assert!(seq > 20, "only {seq} attacks were sent");
+    assert_eq!(forged_seen, 0, "forged messages crossed the router");
+    assert_eq!(targets_seen, 0, "a forged target crossed the router");
+    assert!(
+        legit_cmd > 100 && legit_state > 100 && legit_act > 100,
+        "the recorder saw too little of the real run: {legit_cmd} commands, \
+         {legit_state} world states, {legit_act} actuations"
+    );
+    // The attacked run ends where the in-process run ends.
+    assert_same_end(&summary_in(&runs), "fig5");
+
+    // The same session may do what its certificate allows: agent 2's own
+    // actuation reaches the recorder (the denials above are the ACL's).
+    let own = Actuation {
+        robot_id: 2,
+        sequence: 1,
+        frame: None,
+        wheels: WheelSpeeds {
+            left_radps: MAGIC,
+            right_radps: MAGIC,
+        },
+    };
+    let until = Instant::now() + Duration::from_secs(10);
+    let mut delivered = false;
+    while !delivered && Instant::now() < until {
+        agent2
+            .put(keys.actuation(2), encode(&own))
+            .await
+            .expect("put");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        while let Ok(Some(sample)) = all.try_recv() {
+            if sample.key_expr().as_str() == keys.actuation(2) {
+                delivered |=
+                    decode_sample::<Actuation>(&sample).is_ok_and(|a| a.wheels.left_radps == MAGIC);
+            }
+        }
+    }
+    assert!(
+        delivered,
+        "agent 2's own actuation did not cross the router"
+    );
+
+    drop(all);
+    for s in [recorder, agent2, controller] {
+        let _ = s.close().await;
+    }
+    router.signal(nix::sys::signal::Signal::SIGTERM);
+    let _ = router.wait_for_exit(Duration::from_secs(10));
+    let log = std::fs::read_to_string(&router_log).expect("router log");
+    for key in [
+        keys.cmd_vel(1),
+        keys.target(),
+        keys.world_state(),
+        keys.actuation(1),
+    ] {
+        let denials = log
+            .lines()
+            .filter(|l| l.contains("unauthorized") && l.contains("Put") && l.contains(&key))
+            .count();
+        assert!(denials > 0, "the router logged no denial on {key}");
+    }
+}
+
+/// `lab init` and `lab add-robot` refuse bad input with the reason, keep
+/// private keys to their owner and keep the CA when adding a robot.
+#[test]
+fn lab_init_refuses_bad_input_and_keeps_keys_private() {
+    let dir = temp_dir("labinit");
+    let lab = dir.join("lab");
+    let fail = |a: &[&str]| {
+        let (status, _, err) = run_status("rendezvous", &args(a), Duration::from_secs(30));
+        assert!(!status.success(), "{a:?} succeeded");
+        err
+    };
+    let out = s(&lab);
+    let e = fail(&["lab", "init", "--robots", "1,2,1", "--out", &out]);
+    assert!(e.contains("robot 1 is listed twice"), "{e}");
+    let e = fail(&[
+        "lab", "init", "--robots", "1", "--router", "tcp/h:1", "--out", &out,
+    ]);
+    assert!(e.contains("expected tls/HOST:PORT"), "{e}");
+    let e = fail(&[
+        "lab",
+        "init",
+        "--robots",
+        "1",
+        "--out",
+        "/proc/rendezvous-lab",
+    ]);
+    assert!(
+        e.contains("cannot create the folder /proc/rendezvous-lab"),
+        "{e}"
+    );
+    let init = [
+        "lab",
+        "init",
+        "--robots",
+        "1,2",
+        "--router",
+        "tls/10.0.0.1:7447",
+        "--out",
+        &out,
+    ];
+    run_to_end("rendezvous", &args(&init), Duration::from_secs(30));
+    let ca = std::fs::read_to_string(lab.join("ca/ca.pem")).expect("ca");
+    let e = fail(&init);
+    assert!(
+        e.contains("already holds a lab") && e.contains("--force"),
+        "{e}"
+    );
+    for f in [
+        "ca/ca.key",
+        "keys/router.key",
+        "keys/agent-1.key",
+        "router.json5",
+    ] {
+        assert_eq!(mode(&lab.join(f)), 0o600, "{f}");
+    }
+    for d in ["", "keys", "clients"] {
+        assert_eq!(mode(&lab.join(d)), 0o700, "{d}/");
+    }
+    assert_eq!(mode(&lab.join("ca/ca.pem")), 0o644);
+
+    // add-robot keeps the CA and the others' keys, and the ACL gains robot 3.
+    let key1 = std::fs::read_to_string(lab.join("keys/agent-1.key")).expect("key");
+    run_to_end(
+        "rendezvous",
+        &args(&["lab", "add-robot", "3", "--lab", &out]),
+        Duration::from_secs(30),
+    );
+    assert_eq!(std::fs::read_to_string(lab.join("ca/ca.pem")).unwrap(), ca);
+    assert_eq!(
+        std::fs::read_to_string(lab.join("keys/agent-1.key")).unwrap(),
+        key1
+    );
+    assert_eq!(mode(&lab.join("clients/agent-3.json5")), 0o600);
+    let router = std::fs::read_to_string(lab.join("router.json5")).unwrap();
+    assert!(router.contains("rendezvous/robot/3/cmd_vel"));
+    let e = fail(&["lab", "add-robot", "3", "--lab", &out]);
+    assert!(e.contains("already has robot 3"), "{e}");
+    let e = fail(&["lab", "add-robot", "4", "--lab", &s(&dir.join("nowhere"))]);
+    assert!(e.contains("is not a lab"), "{e}");
+
+    // The agent's certificate is signed by the CA, for its own name: an
+    // independent check with openssl (scripts/test.sh installs it).
+    let verify = std::process::Command::new("openssl")
+        .args(["verify", "-CAfile"])
+        .arg(lab.join("ca/ca.pem"))
+        .arg(lab.join("certs/agent-3.pem"))
+        .output()
+        .expect("openssl verify");
+    let text = String::from_utf8_lossy(&verify.stdout);
+    assert!(verify.status.success() && text.contains(": OK"), "{text}");
+    let x509 = std::process::Command::new("openssl")
+        .args([
+            "x509",
+            "-noout",
+            "-subject",
+            "-ext",
+            "extendedKeyUsage",
+            "-in",
+        ])
+        .arg(lab.join("certs/agent-3.pem"))
+        .output()
+        .expect("openssl x509");
+    let text = String::from_utf8_lossy(&x509.stdout).to_string();
+    assert!(
+        (text.contains("CN = agent-3") || text.contains("CN=agent-3"))
+            && text.contains("TLS Web Client Authentication"),
+        "{text}"
+    );
+    let x509 = std::process::Command::new("openssl")
+        .args(["x509", "-noout", "-ext", "subjectAltName", "-in"])
+        .arg(lab.join("certs/router.pem"))
+        .output()
+        .expect("openssl x509");
+    let text = String::from_utf8_lossy(&x509.stdout).to_string();
+    assert!(
+        text.contains("IP Address:10.0.0.1") && text.contains("DNS:localhost"),
+        "{text}"
+    );
+    // The client file carries the same certificate inline.
+    let cfg = std::fs::read_to_string(lab.join("clients/agent-3.json5")).unwrap();
+    let body: String = cfg.lines().filter(|l| !l.starts_with("//")).collect();
+    let v: Value = serde_json::from_str(&body).expect("json");
+    let inline = base64::engine::general_purpose::STANDARD
+        .decode(
+            v["transport"]["link"]["tls"]["connect_certificate_base64"]
+                .as_str()
+                .unwrap(),
+        )
+        .unwrap();
+    assert_eq!(
+        String::from_utf8(inline).unwrap(),
+        std::fs::read_to_string(lab.join("certs/agent-3.pem")).unwrap()
+    );
+
+    // --force replaces the lab, with a new CA.
+    let mut forced = init.to_vec();
+    forced.push("--force");
+    run_to_end("rendezvous", &args(&forced), Duration::from_secs(30));
+    assert_ne!(std::fs::read_to_string(lab.join("ca/ca.pem")).unwrap(), ca);
+    assert!(!lab.join("clients/agent-3.json5").exists());
+}
+
+/// A shell running `line` in `cwd`, with the release binaries first on
+/// the PATH and `scp HOST:` copying into the folder `../HOST` (each robot
+/// of the README is a folder next to the laptop's).
+fn shell(line: &str, cwd: &Path, env: &[(&str, String)], log: &Path) -> std::process::Child {
+    let path = format!(
+        "{}:{}",
+        tests::binaries().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let script = format!(
+        "scp() {{ local to=\"../${{2%:}}\"; mkdir -p \"$to\" && cp \"$1\" \"$to/\"; }}\n{line}"
+    );
+    let file = std::fs::File::create(log).expect("log");
+    std::process::Command::new("bash")
+        .arg("-c")
+        .arg(script)
+        .current_dir(cwd)
+        .env("PATH", path)
+        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
+        .stdin(std::process::Stdio::null())
+        .stdout(file.try_clone().expect("log"))
+        .stderr(file)
+        .spawn()
+        .expect("bash starts")
+}
+
+/// Waits for `child` at most `limit`; its status.
+fn finish(child: &mut std::process::Child, limit: Duration) -> std::process::ExitStatus {
+    let until = Instant::now() + limit;
+    loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            return s;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The README's "Deploying on a lab LAN" block, run as written: the lab
+/// made by `lab init`, the router from its generated configuration, each
+/// robot's agent from the one file copied to it, `nodes` seeing all four,
+/// and the rest of the system through the lab, converging where the
+/// in-process run converges. Substituted: 127.0.0.1 for the laptop's
+/// address, a free port for 7447, a folder per robot.
+#[test]
+fn the_readme_lab_commands_work_as_written() {
+    let _serial = one_system_at_a_time();
+    let readme = std::fs::read_to_string(tests::workspace().join("README.md")).expect("README.md");
+    let block = readme
+        .split("<!-- lab-commands -->")
+        .nth(1)
+        .and_then(|rest| rest.split("```sh\n").nth(1))
+        .and_then(|rest| rest.split("\n```").next())
+        .expect("the README's lab-commands block");
+    let port = free_port();
+    let root = temp_dir("readme-lab");
+    let laptop = root.join("laptop");
+    std::fs::create_dir_all(&laptop).expect("laptop dir");
+    std::os::unix::fs::symlink(
+        tests::workspace().join("scenarios"),
+        laptop.join("scenarios"),
+    )
+    .expect("scenarios link");
+    let mut background: Vec<Guard> = Vec::new();
+    let mut done: Vec<&str> = Vec::new();
+    for (i, line) in block.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let line = line
+            .replace("192.168.1.10", "127.0.0.1")
+            .replace("7447", &port.to_string());
+        let log = root.join(format!("step-{i}.log"));
+        let read_log = |log: &Path| std::fs::read_to_string(log).unwrap_or_default();
+        if line.starts_with("rendezvous router") {
+            let child = shell(&format!("exec {line}"), &laptop, &[], &log);
+            background.push(Guard {
+                name: "router".into(),
+                child,
+            });
+            wait_for_port(port, Duration::from_secs(20)).expect("the router listens");
+            done.push("router");
+        } else if line.starts_with("robot-agent") {
+            for n in 1..=4 {
+                let dir = root.join(format!("robot{n}"));
+                let child = shell(
+                    &format!("exec {line}"),
+                    &dir,
+                    &[("N", n.to_string())],
+                    &root.join(format!("agent-{n}.log")),
+                );
+                background.push(Guard {
+                    name: format!("agent-{n}"),
+                    child,
+                });
+            }
+            done.push("agents");
+        } else if line.starts_with("rendezvous nodes") {
+            // Until every agent has connected (bounded).
+            let until = Instant::now() + Duration::from_secs(30);
+            loop {
+                let mut c = shell(&line, &laptop, &[], &log);
+                assert!(
+                    finish(&mut c, Duration::from_secs(30)).success(),
+                    "{}",
+                    read_log(&log)
+                );
+                let out = read_log(&log);
+                let agents = out
+                    .lines()
+                    .filter(|l| l.split_whitespace().next() == Some("agent"))
+                    .count();
+                if agents == 4 {
+                    break;
+                }
+                assert!(Instant::now() < until, "nodes never listed 4 agents: {out}");
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            done.push("nodes");
+        } else if line.starts_with("rendezvous up") {
+            let mut c = shell(&line, &laptop, &[], &log);
+            let status = finish(&mut c, Duration::from_secs(300));
+            assert!(status.success(), "{line}: {status}; {}", read_log(&log));
+            let summary = summary_in(&laptop.join("runs"));
+            assert_same_end(&summary, "fig5");
+            done.push("up");
+        } else {
+            let mut c = shell(&line, &laptop, &[], &log);
+            let status = finish(&mut c, Duration::from_secs(60));
+            assert!(status.success(), "{line}: {status}; {}", read_log(&log));
+            done.push(if line.contains("lab init") {
+                "init"
+            } else {
+                "copy"
+            });
+        }
+    }
+    assert_eq!(done, ["init", "copy", "router", "agents", "nodes", "up"]);
+    // Each robot got its own file, and it is all it holds.
+    for n in 1..=4 {
+        let files: Vec<String> = std::fs::read_dir(root.join(format!("robot{n}")))
+            .expect("robot dir")
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().to_string())
+            .filter(|f| f.ends_with(".json5"))
+            .collect();
+        assert_eq!(files, vec![format!("agent-{n}.json5")]);
+    }
+    drop(background);
+}
