@@ -1,6 +1,8 @@
 //! One full controller step (rectify the landmarks and every robot, fit the
 //! robots' homography, the target homography, desired points and commands)
-//! for N = 4 to 16384 robots seen through a fixed tilted camera.
+//! for N = 4 to 16384 robots seen through a fixed tilted camera; and the
+//! collision-avoidance filter alone (`safety_filter`) at N = 6, 12, 100
+//! robots crowded on a grid (0.24 m apart, every neighbour's row binding).
 
 use std::hint::black_box;
 
@@ -86,9 +88,44 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
+fn bench_safety(c: &mut Criterion) {
+    use controller_node::safety::{Body, SafetyConfig, SafetyFilter};
+    let mut group = c.benchmark_group("safety_filter");
+    for n in [6usize, 12, 100] {
+        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+        let side = (n as f64).sqrt().ceil() as usize;
+        let bodies: Vec<Body> = (0..n)
+            .map(|i| Body {
+                x: 0.24 * (i % side) as f64,
+                y: 0.24 * (i / side) as f64,
+                heading: Some(rng.random_range(-3.0..3.0)),
+                linear: 0.03,
+                angular: rng.random_range(-0.5..0.5),
+                moving: true,
+            })
+            .collect();
+        let mut filter = SafetyFilter::new(SafetyConfig {
+            max_speed_mps: 0.03,
+            ..SafetyConfig::default()
+        })
+        .expect("valid");
+        let out = filter.apply(&bodies);
+        let changed = out
+            .iter()
+            .zip(&bodies)
+            .filter(|(o, b)| o.linear != b.linear)
+            .count();
+        assert!(changed > 0, "the set-up must make the filter work");
+        group.bench_with_input(BenchmarkId::from_parameter(n), &bodies, |b, bodies| {
+            b.iter(|| black_box(filter.apply(black_box(bodies)).len()))
+        });
+    }
+    group.finish();
+}
+
 #[allow(missing_docs)]
 mod group {
-    criterion::criterion_group!(benches, super::bench);
+    criterion::criterion_group!(benches, super::bench, super::bench_safety);
 }
 use group::benches;
 criterion_main!(benches);

@@ -30,6 +30,7 @@ use thiserror::Error;
 
 use crate::control::{ControlConfig, Gains, Limits, Switching};
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
+use crate::safety::SafetyConfig;
 use protocol::{LandmarkId, RobotId};
 
 /// A configuration problem: the field and what to do about it.
@@ -154,6 +155,41 @@ impl Default for SwitchingSection {
     }
 }
 
+/// `[safety]`: the collision-avoidance filter (`crate::safety`). Every
+/// key may be left out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// On or off; left out: on when the landmark rectangle's size is known
+    /// (the filter works in metres), else off.
+    pub enabled: Option<bool>,
+    /// A robot's radius, metres (default 0.065, a Khepera III).
+    pub robot_radius_m: Option<f64>,
+    /// Extra distance kept between two robots' rims, metres (default 0.02).
+    pub margin_m: Option<f64>,
+    /// How far ahead of its centre a robot's point is taken, metres (default 0.02).
+    pub projection_m: Option<f64>,
+    /// The barrier gain (default 1000).
+    pub barrier_gain: Option<f64>,
+    /// Largest linear speed, m/s, as the agents cap it (default:
+    /// `limits.max_linear`, else 0.2).
+    pub max_speed_mps: Option<f64>,
+    /// Largest turn rate, rad/s, as the agents cap it (default:
+    /// `limits.max_angular`, else none).
+    pub max_turn_radps: Option<f64>,
+    /// The arena `[x_min, x_max, y_min, y_max]` in the floor frame, metres;
+    /// giving it turns the boundary on.
+    pub arena_m: Option<[f64; 4]>,
+    /// Keep the robots inside the arena (`arena_m`, or the landmark
+    /// rectangle `[0, width, 0, height]`). Off by default: the desired
+    /// formation's place is free, and a boundary at the landmarks stopped
+    /// 7 of 60 random starts from converging.
+    pub boundary: Option<bool>,
+    /// The clockwise turn given to a deadlocked robot's velocity, radians
+    /// (default 0.5).
+    pub deadlock_bias_rad: Option<f64>,
+}
+
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -166,6 +202,13 @@ pub struct ControllerFile {
     pub limits: LimitsSection,
     /// `[switching]`.
     pub switching: SwitchingSection,
+    /// `[safety]`.
+    #[serde(skip_serializing_if = "is_default")]
+    pub safety: SafetySection,
+}
+
+fn is_default(s: &SafetySection) -> bool {
+    *s == SafetySection::default()
 }
 
 /// A validated configuration.
@@ -191,6 +234,56 @@ fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> 
 }
 
 impl ControllerFile {
+    /// The safety filter's settings: None when it is off.
+    fn safety_config(
+        &self,
+        metric: bool,
+        size_m: Option<[f64; 2]>,
+        limits: &Limits,
+    ) -> Result<Option<SafetyConfig>, ConfigError> {
+        let s = &self.safety;
+        match (s.enabled, metric) {
+            (Some(false), _) | (None, false) => return Ok(None),
+            (Some(true), false) => {
+                return Err(ConfigError::Invalid {
+                    field: "safety.enabled",
+                    problem: "the filter works in metres: give rectification.size_m \
+                              (the landmark rectangle's size), or set enabled = false"
+                        .into(),
+                })
+            }
+            (_, true) => {}
+        }
+        let d = SafetyConfig::default();
+        let [w, h] = size_m.unwrap_or([1.0, 1.0]);
+        let config = SafetyConfig {
+            robot_radius_m: s.robot_radius_m.unwrap_or(d.robot_radius_m),
+            margin_m: s.margin_m.unwrap_or(d.margin_m),
+            projection_m: s.projection_m.unwrap_or(d.projection_m),
+            barrier_gain: s.barrier_gain.unwrap_or(d.barrier_gain),
+            max_speed_mps: s
+                .max_speed_mps
+                .or(limits.max_linear)
+                .unwrap_or(d.max_speed_mps),
+            deadlock_bias_rad: s.deadlock_bias_rad.unwrap_or(d.deadlock_bias_rad),
+            max_turn_radps: s.max_turn_radps.or(limits.max_angular),
+            // The desired formation's place on the floor is free (the
+            // fitted similarity), so a boundary can stand between the
+            // robots and it: only on request.
+            arena_m: match (s.boundary, s.arena_m) {
+                (Some(false), _) | (None, None) => None,
+                (_, Some(a)) => Some(a),
+                (Some(true), None) => Some([0.0, w, 0.0, h]),
+            },
+            ..d
+        };
+        config.validate().map_err(|e| ConfigError::Invalid {
+            field: "safety",
+            problem: e.to_string(),
+        })?;
+        Ok(Some(config))
+    }
+
     /// Parses TOML text.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
         toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))
@@ -303,6 +396,7 @@ impl ControllerFile {
                 });
             }
         }
+        let safety = self.safety_config(metric, r.size_m, &limits)?;
         Ok(ControllerSettings {
             control: ControlConfig {
                 gains,
@@ -312,6 +406,7 @@ impl ControllerFile {
                     exit_fraction: exit,
                 },
                 heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
+                safety,
             },
             rectification,
             metric,
@@ -385,5 +480,44 @@ mod tests {
                 method: RectangleMethod::Stratified
             }
         ));
+    }
+
+    /// The filter is on when metres are known, off (not an error) when
+    /// they are not, and asking for it without metres names the field.
+    #[test]
+    fn the_safety_filter_follows_the_landmark_size() {
+        let with_size = "[rectification]\nsize_m = [1.2, 0.6]\n[limits]\nmax_linear = 0.03\n";
+        let s = ControllerFile::parse(with_size)
+            .unwrap()
+            .validate()
+            .unwrap();
+        let f = s.control.safety.expect("on by default with metres");
+        assert_eq!(f.max_speed_mps, 0.03);
+        assert_eq!(f.arena_m, None);
+        let s = ControllerFile::parse(&format!("{with_size}[safety]\nboundary = true\n"))
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(
+            s.control.safety.unwrap().arena_m,
+            Some([0.0, 1.2, 0.0, 0.6])
+        );
+        let s = ControllerFile::parse(&format!("{with_size}[safety]\nenabled = false\n"))
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(s.control.safety, None);
+        let s = ControllerFile::parse("").unwrap().validate().unwrap();
+        assert_eq!(s.control.safety, None, "no size, no filter");
+        let e = ControllerFile::parse("[safety]\nenabled = true\n")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("safety.enabled"), "{e}");
+        let e = ControllerFile::parse(&format!("{with_size}[safety]\nrobot_radius_m = -1.0\n"))
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("robot_radius_m"), "{e}");
     }
 }

@@ -21,6 +21,7 @@ use crate::formation::{
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
+use crate::safety::{Body, SafetyConfig, SafetyFilter};
 
 /// Control gains.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,6 +102,11 @@ pub struct ControlConfig {
     /// The robot pair `(j, k)` whose connecting vector is the heading
     /// reference of step 2; chosen automatically when `None` or not seen.
     pub heading_pair: Option<(RobotId, RobotId)>,
+    /// The collision-avoidance filter between the law and the commands
+    /// (rectified units must be metres); `None`: the paper's law alone.
+    /// Settings that do not validate leave it off: build them through
+    /// `ControllerFile::validate`, which names the bad field.
+    pub safety: Option<SafetyConfig>,
 }
 
 /// The step of the control law.
@@ -331,6 +337,14 @@ pub struct FormationController {
     seen_status: Vec<CommandStatus>,
     // Per target robot: its agent is down.
     offline: Vec<bool>,
+    // The safety filter and, per update, the robots it sees (with the
+    // index of their command).
+    safety: Option<SafetyFilter>,
+    // Per target robot: seen on the floor at least once (`seen_point`
+    // holds where it was last seen).
+    placed: Vec<bool>,
+    bodies: Vec<Body>,
+    body_of: Vec<usize>,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -355,8 +369,17 @@ impl FormationController {
             seen_heading: vec![None; n],
             seen_status: vec![CommandStatus::Missing; n],
             offline: vec![false; n],
+            safety: config.safety.and_then(|c| SafetyFilter::new(c).ok()),
+            placed: vec![false; n],
+            bodies: Vec::with_capacity(n),
+            body_of: Vec::with_capacity(n),
             target,
         }
+    }
+
+    /// The safety filter in force.
+    pub fn safety(&self) -> Option<&SafetyFilter> {
+        self.safety.as_ref()
     }
 
     /// The step in force.
@@ -483,6 +506,7 @@ impl FormationController {
                     self.seen_point[i] = p;
                     self.seen_heading[i] = robot_heading(r, &rect, p);
                     self.seen_status[i] = CommandStatus::Active;
+                    self.placed[i] = true;
                 }
                 None => self.seen_status[i] = CommandStatus::OffFloor,
             }
@@ -573,6 +597,48 @@ impl FormationController {
                 }
             }
             out.commands.push(cmd);
+        }
+        // Step 2 turns robots in place (v = 0): nothing can collide, and
+        // the filter (which sees a point ahead of each robot) would only
+        // trade turning for driving.
+        if let (Some(filter), Step::Reach) = (&mut self.safety, step) {
+            // Every robot with a place on the floor: driven ones are
+            // filtered, stopped ones are obstacles.
+            self.bodies.clear();
+            self.body_of.clear();
+            for (i, cmd) in out.commands.iter().enumerate() {
+                let seen = self.seen[i] != NOT_SEEN;
+                let placed = matches!(
+                    self.seen_status[i],
+                    CommandStatus::Active | CommandStatus::NoHeading
+                );
+                // A robot not seen now (hidden, out of view) is stopped:
+                // it stands where it was last seen, an obstacle.
+                if (seen && placed) || (!seen && self.placed[i]) {
+                    let p = self.seen_point[i];
+                    self.bodies.push(Body {
+                        x: p.x,
+                        y: p.y,
+                        heading: self.seen_heading[i],
+                        linear: cmd.linear,
+                        angular: cmd.angular,
+                        moving: cmd.status == CommandStatus::Active,
+                    });
+                    self.body_of.push(i);
+                }
+            }
+            let filtered = filter.apply(&self.bodies);
+            for (f, &i) in filtered.iter().zip(&self.body_of) {
+                let cmd = &mut out.commands[i];
+                if cmd.status == CommandStatus::Active {
+                    let (v, w) = limits.saturate(f.linear, f.angular);
+                    cmd.linear = v;
+                    cmd.angular = w;
+                    if f.deadlock {
+                        cmd.status = CommandStatus::Deadlock;
+                    }
+                }
+            }
         }
         out.step = Some(step);
         out.homography = Some(fit);

@@ -18,5 +18,6 @@ pub mod geometry;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod rectify;
+pub mod safety;
 pub mod solve;
 pub mod step;

@@ -138,6 +138,18 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             init_logging();
             let settings = read_settings(settings.as_deref(), None, None)?;
+            match settings.control.safety {
+                Some(s) => tracing::info!(
+                    "safety filter on: robots {:.3} m in radius, {:.3} m apart at least",
+                    s.robot_radius_m,
+                    2.0 * s.robot_radius_m + s.margin_m
+                ),
+                None if !settings.metric => tracing::warn!(
+                    "safety filter off: the landmark rectangle's size is not known \
+                     (rectification.size_m), so there are no metres to keep robots apart in"
+                ),
+                None => tracing::info!("safety filter off ([safety] enabled = false)"),
+            }
             let observations = read_observations(&target)?;
             anyhow::ensure!(
                 command_valid_ms > 0.0,

@@ -80,6 +80,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::OffFloor => "off-floor",
         CommandStatus::Halted => "halted",
         CommandStatus::Offline => "offline",
+        CommandStatus::Deadlock => "deadlock",
     }
 }
 

@@ -23,6 +23,10 @@ pub enum CommandState {
     Halted,
     /// Its agent is offline: left out of the formation, stopped.
     Offline,
+    /// Driven, but the safety filter has held it back for several frames
+    /// (a deadlock, e.g. two robots facing each other): its velocity is
+    /// turned by a fixed bias until it gets past.
+    Deadlock,
 }
 
 /// One robot's line of the status.

@@ -230,6 +230,7 @@ fn node_status_role_and_detail_must_agree() {
         CommandState::OffFloor,
         CommandState::Halted,
         CommandState::Offline,
+        CommandState::Deadlock,
     ];
     for (code, state) in states.into_iter().enumerate() {
         assert_eq!(

@@ -14,7 +14,9 @@
 use std::path::{Path, PathBuf};
 
 use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
-use controller_node::config::{ControllerFile, ControllerSettings, ModeName, RectificationSection};
+use controller_node::config::{
+    ControllerFile, ControllerSettings, ModeName, RectificationSection, SafetySection,
+};
 use protocol::{ImageObservations, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
 use sim_world::WorldSetup;
@@ -165,6 +167,15 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
         gains: scn.controller.gains.clone(),
         limits: scn.controller.limits.clone(),
         switching: scn.controller.switching.clone(),
+        safety: {
+            let s = &scn.controller.safety;
+            SafetySection {
+                robot_radius_m: s.robot_radius_m.or(Some(scn.world.robot_radius_m)),
+                max_speed_mps: s.max_speed_mps.or(scn.agent.max_linear_mps),
+                max_turn_radps: s.max_turn_radps.or(scn.agent.max_angular_radps),
+                ..s.clone()
+            }
+        },
     }
 }
 

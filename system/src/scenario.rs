@@ -12,7 +12,9 @@
 
 use std::f64::consts::PI;
 
-use controller_node::config::{GainsSection, LimitsSection, MethodName, SwitchingSection};
+use controller_node::config::{
+    GainsSection, LimitsSection, MethodName, SafetySection, SwitchingSection,
+};
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -274,6 +276,10 @@ pub struct ControllerSpec {
     pub limits: LimitsSection,
     /// Step switching.
     pub switching: SwitchingSection,
+    /// `[controller.safety]`: the collision-avoidance filter (on by
+    /// default; the robot radius defaults to the world's, the speed bound
+    /// to the agents' `max_linear_mps`).
+    pub safety: SafetySection,
 }
 
 /// `[agent]`.

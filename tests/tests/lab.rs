@@ -605,10 +605,10 @@ fn finish(child: &mut std::process::Child, limit: Duration) -> std::process::Exi
 }
 
 /// The README's "Deploying on a lab LAN" block, run as written: the lab
-/// made by `lab init`, the router from its generated configuration, each
+/// made by `lab init`, the router from its generated configuration, the
+/// rest of the system through the lab (waiting for the robots), each
 /// robot's agent from the one file copied to it, `nodes` seeing all four,
-/// and the rest of the system through the lab, converging where the
-/// in-process run converges. Substituted: 127.0.0.1 for the laptop's
+/// and the run converging where the in-process run converges. Substituted: 127.0.0.1 for the laptop's
 /// address, a free port for 7447, a folder per robot.
 #[test]
 fn the_readme_lab_commands_work_as_written() {
@@ -631,6 +631,7 @@ fn the_readme_lab_commands_work_as_written() {
     .expect("scenarios link");
     let mut background: Vec<Guard> = Vec::new();
     let mut done: Vec<&str> = Vec::new();
+    let mut up: Option<(Guard, std::path::PathBuf, String)> = None;
     for (i, line) in block.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -687,11 +688,13 @@ fn the_readme_lab_commands_work_as_written() {
             }
             done.push("nodes");
         } else if line.starts_with("rendezvous up") {
-            let mut c = shell(&line, &laptop, &[], &log);
-            let status = finish(&mut c, Duration::from_secs(300));
-            assert!(status.success(), "{line}: {status}; {}", read_log(&log));
-            let summary = summary_in(&laptop.join("runs"));
-            assert_same_end(&summary, "fig5");
+            // Its own terminal: it runs once the robots have joined.
+            let child = shell(&line, &laptop, &[], &log);
+            let guard = Guard {
+                name: "up".into(),
+                child,
+            };
+            up = Some((guard, log.clone(), line.clone()));
             done.push("up");
         } else {
             let mut c = shell(&line, &laptop, &[], &log);
@@ -704,7 +707,15 @@ fn the_readme_lab_commands_work_as_written() {
             });
         }
     }
-    assert_eq!(done, ["init", "copy", "router", "agents", "nodes", "up"]);
+    assert_eq!(done, ["init", "copy", "router", "up", "agents", "nodes"]);
+    let (mut c, log, line) = up.expect("the up line");
+    let status = finish(&mut c.child, Duration::from_secs(300));
+    assert!(
+        status.success(),
+        "{line}: {status}; {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    assert_same_end(&summary_in(&laptop.join("runs")), "fig5");
     // Each robot got its own file, and it is all it holds.
     for n in 1..=4 {
         let files: Vec<String> = std::fs::read_dir(root.join(format!("robot{n}")))

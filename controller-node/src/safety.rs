@@ -1,0 +1,659 @@
+//! Collision avoidance as a safety filter between the two-step law and the
+//! commands: minimally invasive barrier certificates in the style of the
+//! Robotarium's (`rps.utilities.barrier_certificates`, unicycle version
+//! with a boundary), in the rectified floor frame, in metres.
+//!
+//! Each unicycle is represented by a point `d` ahead of its centre,
+//! `p = x + d e(phi)` with the heading direction `e(phi) = (-sin, cos)`
+//! (headings from `+y`, counter-clockwise). The point moves as a single
+//! integrator, `p' = v e + d omega n` with `n = de/dphi = (-cos, -sin)`,
+//! so the law's `(v, omega)` is a velocity `u^` of `p`, and back
+//! `v = e . u`, `omega = n . u / d`. The filter solves
+//!
+//! ```text
+//! min sum_i |u_i - u^_i|^2   subject to, for every pair i < j,
+//!     -2 (p_i - p_j) . (u_i - u_j) <= gamma h_ij^3,  h_ij = |p_i - p_j|^2 - Ds^2
+//! (the barrier h_ij' >= -gamma h_ij^3 keeps h_ij >= 0), for every robot
+//! and side of the arena  u . n_side <= kappa gamma (distance to side - radius)^3,
+//! and the speed bounds  |e . u| <= v_max,  |n . u| <= d w_i,
+//! ```
+//!
+//! (the law's command is first scaled into `v_max`, and `w_max` when set,
+//! as the agents scale it, so what is filtered is what the robots would
+//! do; `w_i` is the turn bound, or the law's turn if more: the law's
+//! velocity always meets its own bounds)
+//!
+//! with `Ds = 2 radius + margin + 2 d` (the Robotarium's inflation for the
+//! projected points). Robots that do not move (stopped, no heading) are
+//! obstacles with `u = 0`. The QP is solved by Clarabel (interior point);
+//! when the law's velocities already satisfy every constraint they are
+//! the solution and are returned unchanged. Pair rows that cannot bind
+//! (`2 |p_i - p_j| (|u_i|max + |u_j|max) < gamma h^3`) are left out, which
+//! changes nothing in the solution. When the QP fails, every robot stops
+//! (`u = 0` satisfies every pair row while the robots are apart).
+//!
+//! A deadlock (two robots facing each other: the filter cancels what the
+//! law asks) is detected per robot when the filtered speed stays under a
+//! fraction of the asked one for some frames; while it lasts, the law's
+//! velocity of that robot is turned clockwise by a fixed bias angle before
+//! filtering, so both robots of a symmetric pair veer the same way round.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// The turn rate the filter may ask of a robot without a turn cap, rad/s.
+pub const FREE_TURN_RADPS: f64 = 2.0;
+
+/// A bad safety setting.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SafetyError {
+    /// A number that must be positive (and finite) is not.
+    #[error("safety.{field} = {value}: must be a positive number")]
+    NotPositive {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The arena is empty.
+    #[error("safety.arena_m = {0:?}: give [x_min, x_max, y_min, y_max] with x_min < x_max, y_min < y_max")]
+    Arena([f64; 4]),
+}
+
+/// The filter's settings (`[safety]` in `controller.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SafetyConfig {
+    /// A robot's radius, metres (a Khepera III is 130 mm across).
+    pub robot_radius_m: f64,
+    /// Extra distance kept between two robots' rims, metres.
+    pub margin_m: f64,
+    /// How far ahead of its centre a robot's point is taken, metres.
+    pub projection_m: f64,
+    /// The barrier gain `gamma`.
+    pub barrier_gain: f64,
+    /// The boundary's gain, relative to `gamma` (the Robotarium's 0.4).
+    pub boundary_gain: f64,
+    /// Largest linear speed of a robot, m/s (the agents' cap).
+    pub max_speed_mps: f64,
+    /// Largest turn rate, rad/s (the agents' cap; None: none).
+    pub max_turn_radps: Option<f64>,
+    /// The arena `[x_min, x_max, y_min, y_max]` in the floor frame, metres
+    /// (None: no boundary).
+    pub arena_m: Option<[f64; 4]>,
+    /// A robot is in deadlock after this many frames held back.
+    pub deadlock_frames: u32,
+    /// Held back: filtered speed under this fraction of the asked one.
+    pub deadlock_fraction: f64,
+    /// The clockwise turn given to a deadlocked robot's velocity, radians.
+    pub deadlock_bias_rad: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            robot_radius_m: 0.065,
+            margin_m: 0.02,
+            projection_m: 0.02,
+            barrier_gain: 1000.0,
+            boundary_gain: 0.4,
+            max_speed_mps: 0.2,
+            max_turn_radps: None,
+            arena_m: None,
+            deadlock_frames: 5,
+            deadlock_fraction: 0.2,
+            deadlock_bias_rad: 0.5,
+        }
+    }
+}
+
+impl SafetyConfig {
+    /// Checks the numbers.
+    pub fn validate(&self) -> Result<(), SafetyError> {
+        for (field, value) in [
+            ("robot_radius_m", self.robot_radius_m),
+            ("projection_m", self.projection_m),
+            ("barrier_gain", self.barrier_gain),
+            ("boundary_gain", self.boundary_gain),
+            ("max_speed_mps", self.max_speed_mps),
+            ("deadlock_fraction", self.deadlock_fraction),
+        ] {
+            if !(value > 0.0) || !value.is_finite() {
+                return Err(SafetyError::NotPositive { field, value });
+            }
+        }
+        if !(self.margin_m >= 0.0) || !self.deadlock_bias_rad.is_finite() {
+            return Err(SafetyError::NotPositive {
+                field: "margin_m",
+                value: self.margin_m,
+            });
+        }
+        if let Some(value) = self.max_turn_radps {
+            if !(value > 0.0) || !value.is_finite() {
+                return Err(SafetyError::NotPositive {
+                    field: "max_turn_radps",
+                    value,
+                });
+            }
+        }
+        if let Some(a) = self.arena_m {
+            if !(a[0] < a[1] && a[2] < a[3]) || a.iter().any(|v| !v.is_finite()) {
+                return Err(SafetyError::Arena(a));
+            }
+        }
+        Ok(())
+    }
+
+    /// `(v, omega)` scaled by one factor into the bounds (curvature kept),
+    /// as an agent does.
+    pub fn saturate(&self, v: f64, w: f64) -> (f64, f64) {
+        let mut k: f64 = 1.0;
+        if v.abs() > self.max_speed_mps {
+            k = k.min(self.max_speed_mps / v.abs());
+        }
+        if let Some(m) = self.max_turn_radps {
+            if w.abs() > m {
+                k = k.min(m / w.abs());
+            }
+        }
+        (v * k, w * k)
+    }
+
+    /// The distance kept between two robots' points.
+    pub fn safety_distance(&self) -> f64 {
+        2.0 * self.robot_radius_m + self.margin_m + 2.0 * self.projection_m
+    }
+}
+
+/// One robot as the filter sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// Its centre on the floor, metres.
+    pub x: f64,
+    /// Its centre on the floor, metres.
+    pub y: f64,
+    /// Its heading (from `+y`, counter-clockwise), if known.
+    pub heading: Option<f64>,
+    /// The law's linear speed, m/s.
+    pub linear: f64,
+    /// The law's angular speed, rad/s.
+    pub angular: f64,
+    /// It is driven (false: an obstacle that does not move).
+    pub moving: bool,
+}
+
+/// What the filter made of one robot's command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Filtered {
+    /// The linear speed to send.
+    pub linear: f64,
+    /// The angular speed to send.
+    pub angular: f64,
+    /// It is held back in a deadlock (being broken).
+    pub deadlock: bool,
+}
+
+/// The filter, with each robot's deadlock count.
+#[derive(Debug, Clone)]
+pub struct SafetyFilter {
+    config: SafetyConfig,
+    held: Vec<u32>,
+    solves: u64,
+    failures: u64,
+}
+
+fn dir(phi: f64) -> [f64; 2] {
+    [-phi.sin(), phi.cos()]
+}
+
+fn normal(phi: f64) -> [f64; 2] {
+    [-phi.cos(), -phi.sin()]
+}
+
+fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// One inequality row: `sum coeffs . u <= b`.
+struct Row {
+    terms: [(usize, [f64; 2]); 2],
+    n: usize,
+    b: f64,
+}
+
+impl SafetyFilter {
+    /// A filter with `config`.
+    pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            held: Vec::new(),
+            solves: 0,
+            failures: 0,
+        })
+    }
+
+    /// Its settings.
+    pub fn config(&self) -> &SafetyConfig {
+        &self.config
+    }
+
+    /// QPs solved so far, and how many failed (every robot stopped).
+    pub fn solves(&self) -> (u64, u64) {
+        (self.solves, self.failures)
+    }
+
+    /// Filters the commands of `bodies` (the same robots in the same order
+    /// from frame to frame keep their deadlock counts).
+    pub fn apply(&mut self, bodies: &[Body]) -> Vec<Filtered> {
+        let c = self.config;
+        let d = c.projection_m;
+        let n = bodies.len();
+        if self.held.len() != n {
+            self.held = vec![0; n];
+        }
+        // Points and asked velocities; variables only for moving robots.
+        let mut p = Vec::with_capacity(n);
+        let mut asked = Vec::with_capacity(n);
+        let mut var = vec![usize::MAX; n];
+        let mut m = 0;
+        let mut law = Vec::with_capacity(n);
+        for (i, b) in bodies.iter().enumerate() {
+            let (e, nn) = match b.heading {
+                Some(phi) => (dir(phi), normal(phi)),
+                None => ([0.0, 0.0], [0.0, 0.0]),
+            };
+            p.push([b.x + d * e[0], b.y + d * e[1]]);
+            let moving = b.moving && b.heading.is_some();
+            // What the robot will really do: the law's command scaled
+            // into the speed bounds as an agent scales it (one factor,
+            // curvature kept).
+            let (v, w) = c.saturate(b.linear, b.angular);
+            law.push((v, w));
+            let mut u = if moving {
+                [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]]
+            } else {
+                [0.0, 0.0]
+            };
+            if moving && self.held[i] >= c.deadlock_frames {
+                let (s, co) = (-c.deadlock_bias_rad).sin_cos();
+                u = [co * u[0] - s * u[1], s * u[0] + co * u[1]];
+            }
+            asked.push(u);
+            if moving {
+                var[i] = m;
+                m += 1;
+            }
+        }
+        let headings: Vec<f64> = bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect();
+        let rows = self.rows(&p, &var, &asked, &headings);
+        let feasible = rows.iter().all(|r| {
+            let lhs: f64 = r.terms[..r.n]
+                .iter()
+                .map(|(k, a)| {
+                    let i = var.iter().position(|v| v == k).unwrap_or(0);
+                    dot(*a, asked[i])
+                })
+                .sum();
+            lhs <= r.b
+        });
+        let mut u = asked.clone();
+        if !feasible && m > 0 {
+            self.solves += 1;
+            match solve(m, &var, &asked, &rows) {
+                Some(x) => {
+                    for (i, &k) in var.iter().enumerate() {
+                        if k != usize::MAX {
+                            u[i] = [x[2 * k], x[2 * k + 1]];
+                        }
+                    }
+                }
+                None => {
+                    self.failures += 1;
+                    u.iter_mut().for_each(|v| *v = [0.0, 0.0]);
+                }
+            }
+        }
+        let mut out = Vec::with_capacity(n);
+        for (i, b) in bodies.iter().enumerate() {
+            if var[i] == usize::MAX {
+                out.push(Filtered {
+                    linear: b.linear,
+                    angular: b.angular,
+                    deadlock: false,
+                });
+                self.held[i] = 0;
+                continue;
+            }
+            let phi = b.heading.unwrap_or(0.0);
+            let (e, nn) = (dir(phi), normal(phi));
+            // The law's own (unbiased) ask, for the deadlock test.
+            let (v, w) = law[i];
+            let ask = [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]];
+            let (asked_speed, got_speed) = (dot(ask, ask).sqrt(), dot(u[i], u[i]).sqrt());
+            let held_back = asked_speed > 0.05 * c.max_speed_mps
+                && got_speed < c.deadlock_fraction * asked_speed;
+            self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
+            let (linear, angular) = if feasible && self.held[i] < c.deadlock_frames {
+                (v, w)
+            } else {
+                (dot(e, u[i]), dot(nn, u[i]) / d)
+            };
+            out.push(Filtered {
+                linear,
+                angular,
+                deadlock: self.held[i] >= c.deadlock_frames,
+            });
+        }
+        out
+    }
+
+    fn rows(
+        &self,
+        p: &[[f64; 2]],
+        var: &[usize],
+        asked: &[[f64; 2]],
+        headings: &[f64],
+    ) -> Vec<Row> {
+        let c = self.config;
+        let ds = c.safety_distance();
+        let gamma = c.barrier_gain;
+        // Each moving robot's bounds: |v| = |e . u| <= v_max (the law's
+        // ask is scaled into it first) and |omega| = |n . u| / d <= w_i,
+        // the configured turn bound (else FREE_TURN_RADPS) or, if more,
+        // what the law asks. The law's ask always meets its own rows, and
+        // |u| <= sqrt(v_max^2 + (d w_i)^2) bounds what a pair row can see.
+        let turn: Vec<f64> = var
+            .iter()
+            .zip(asked)
+            .zip(headings)
+            .map(|((&k, u), phi)| {
+                if k == usize::MAX {
+                    0.0
+                } else {
+                    let asked_turn = dot(normal(*phi), *u).abs() / c.projection_m;
+                    c.max_turn_radps.unwrap_or(FREE_TURN_RADPS).max(asked_turn)
+                }
+            })
+            .collect();
+        let reach: Vec<f64> = turn
+            .iter()
+            .zip(var)
+            .map(|(w, &k)| {
+                if k == usize::MAX {
+                    0.0
+                } else {
+                    c.max_speed_mps.hypot(c.projection_m * w)
+                }
+            })
+            .collect();
+        let mut rows = Vec::new();
+        let n = p.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                let (vi, vj) = (var[i], var[j]);
+                if vi == usize::MAX && vj == usize::MAX {
+                    continue;
+                }
+                let dp = [p[i][0] - p[j][0], p[i][1] - p[j][1]];
+                let dist2 = dot(dp, dp);
+                let h = dist2 - ds * ds;
+                let b = gamma * h * h * h;
+                if 2.0 * dist2.sqrt() * (reach[i] + reach[j]) < b {
+                    continue; // cannot bind under the speed rows
+                }
+                let mut row = Row {
+                    terms: [(0, [0.0; 2]); 2],
+                    n: 0,
+                    b,
+                };
+                if vi != usize::MAX {
+                    row.terms[row.n] = (vi, [-2.0 * dp[0], -2.0 * dp[1]]);
+                    row.n += 1;
+                }
+                if vj != usize::MAX {
+                    row.terms[row.n] = (vj, [2.0 * dp[0], 2.0 * dp[1]]);
+                    row.n += 1;
+                }
+                rows.push(row);
+            }
+        }
+        for (i, &k) in var.iter().enumerate() {
+            if k == usize::MAX {
+                continue;
+            }
+            if let Some([x0, x1, y0, y1]) = c.arena_m {
+                let [x, y] = p[i];
+                let kb = c.boundary_gain * gamma;
+                // The robot's disc stays inside: its point (ahead of the
+                // centre) keeps a radius from every side.
+                let r = c.robot_radius_m;
+                for (a, dist) in [
+                    ([1.0, 0.0], x1 - r - x),
+                    ([-1.0, 0.0], x - x0 - r),
+                    ([0.0, 1.0], y1 - r - y),
+                    ([0.0, -1.0], y - y0 - r),
+                ] {
+                    // A robot already past a side is not pushed back by it.
+                    if dist >= 0.0 {
+                        rows.push(Row {
+                            terms: [(k, a), (0, [0.0; 2])],
+                            n: 1,
+                            b: kb * dist * dist * dist,
+                        });
+                    }
+                }
+            }
+            let phi = headings[i];
+            let (e, nn) = (dir(phi), normal(phi));
+            for (a, b) in [
+                (e, c.max_speed_mps),
+                ([-e[0], -e[1]], c.max_speed_mps),
+                (nn, c.projection_m * turn[i]),
+                ([-nn[0], -nn[1]], c.projection_m * turn[i]),
+            ] {
+                // A touch of slack: the law's own ask sits on these bounds
+                // after scaling.
+                rows.push(Row {
+                    terms: [(k, a), (0, [0.0; 2])],
+                    n: 1,
+                    b: b * (1.0 + 1e-9) + 1e-12,
+                });
+            }
+        }
+        rows
+    }
+}
+
+/// The QP over `m` moving robots' velocities (variables `2k`, `2k + 1`).
+fn solve(m: usize, var: &[usize], asked: &[[f64; 2]], rows: &[Row]) -> Option<Vec<f64>> {
+    let nv = 2 * m;
+    // min |u - u^|^2  =  1/2 u' (2I) u - 2 u^' u + const
+    let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), vec![2.0; nv]);
+    let mut q = vec![0.0; nv];
+    for (i, &k) in var.iter().enumerate() {
+        if k != usize::MAX {
+            q[2 * k] = -2.0 * asked[i][0];
+            q[2 * k + 1] = -2.0 * asked[i][1];
+        }
+    }
+    // A in compressed columns: gather each variable's entries.
+    let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nv];
+    let mut b = Vec::with_capacity(rows.len());
+    for (r, row) in rows.iter().enumerate() {
+        for (k, a) in &row.terms[..row.n] {
+            for (c, v) in a.iter().enumerate() {
+                if *v != 0.0 {
+                    cols[2 * k + c].push((r, *v));
+                }
+            }
+        }
+        b.push(row.b);
+    }
+    let mut colptr = Vec::with_capacity(nv + 1);
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    colptr.push(0);
+    for col in &cols {
+        for (r, v) in col {
+            rowval.push(*r);
+            nzval.push(*v);
+        }
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(rows.len(), nv, colptr, rowval, nzval);
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(100)
+        .build()
+        .ok()?;
+    let cones = [NonnegativeConeT(rows.len())];
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let x = solver.solution.x.clone();
+            x.iter().all(|v| v.is_finite()).then_some(x)
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn body(x: f64, y: f64, heading: f64, v: f64) -> Body {
+        Body {
+            x,
+            y,
+            heading: Some(heading),
+            linear: v,
+            angular: 0.0,
+            moving: true,
+        }
+    }
+
+    /// Far apart, the law's commands pass unchanged.
+    #[test]
+    fn far_apart_nothing_changes() {
+        let mut f = SafetyFilter::new(SafetyConfig::default()).unwrap();
+        let bodies = [body(0.0, 0.0, 0.0, 0.1), body(2.0, 0.0, 0.0, 0.1)];
+        let out = f.apply(&bodies);
+        for (o, b) in out.iter().zip(&bodies) {
+            assert_eq!((o.linear, o.angular), (b.linear, b.angular));
+        }
+        assert_eq!(f.solves(), (0, 0));
+    }
+
+    /// One robot driving at a standing one: a single binding half-plane,
+    /// whose projection has a closed form (the independent reference).
+    #[test]
+    fn one_binding_row_matches_the_closed_form_projection() {
+        let c = SafetyConfig::default();
+        let mut f = SafetyFilter::new(c).unwrap();
+        let ds = c.safety_distance();
+        // Robot 0 at the origin heading +y (e = (0, 1)) at 0.1 m/s; robot 1
+        // stands ahead so that its point is 0.25 m from robot 0's point.
+        let d = c.projection_m;
+        let mut obstacle = body(0.0, d + 0.25, 0.0, 0.0);
+        obstacle.moving = false;
+        obstacle.heading = None;
+        let out = f.apply(&[body(0.0, 0.0, 0.0, 0.1), obstacle]);
+        // Row: -2 dp . u <= gamma h^3 with dp = p0 - p1 = (0, -0.25).
+        let dp = [0.0, -0.25];
+        let h = 0.25f64 * 0.25 - ds * ds;
+        let a = [-2.0 * dp[0], -2.0 * dp[1]];
+        let b = c.barrier_gain * h * h * h;
+        let u_hat = [0.0, 0.1];
+        let lambda = ((dot(a, u_hat) - b) / dot(a, a)).max(0.0);
+        assert!(lambda > 0.0, "the row must bind in this set-up");
+        let want = [u_hat[0] - lambda * a[0], u_hat[1] - lambda * a[1]];
+        // Back to (v, omega) with heading 0: v = u_y, omega = -u_x / d.
+        assert!(
+            (out[0].linear - want[1]).abs() < 1e-6,
+            "{out:?} vs {want:?}"
+        );
+        assert!((out[0].angular - (-want[0] / d)).abs() < 1e-6);
+        assert_eq!(f.solves(), (1, 0));
+    }
+
+    /// Two robots head-on: the filter keeps them apart through a simulated
+    /// approach, the deadlock is reported, and the bias lets them pass.
+    #[test]
+    fn a_head_on_pair_never_touches_and_gets_past() {
+        let c = SafetyConfig::default();
+        let mut f = SafetyFilter::new(c).unwrap();
+        // Robot 0 at (0, 0) heading +x (phi = -pi/2), robot 1 at (1, 0)
+        // heading -x: each to the other's start, straight at each other.
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let mut s: [(f64, f64, f64); 2] = [(0.0, 0.0, -half_pi), (1.0, 0.0, half_pi)];
+        let goals: [(f64, f64); 2] = [(1.0, 0.0), (0.0, 0.0)];
+        let dt = 0.05;
+        let mut min_dist = f64::INFINITY;
+        let mut deadlocked = false;
+        for _ in 0..4000 {
+            let bodies: Vec<Body> = s
+                .iter()
+                .zip(&goals)
+                .map(|(&(x, y, phi), &(gx, gy))| {
+                    // A plain go-to-goal law.
+                    let (dx, dy) = (gx - x, gy - y);
+                    let rho = (dx * dx + dy * dy).sqrt();
+                    let psi = (-dx).atan2(dy);
+                    let alpha = (psi - phi + std::f64::consts::PI)
+                        .rem_euclid(2.0 * std::f64::consts::PI)
+                        - std::f64::consts::PI;
+                    Body {
+                        x,
+                        y,
+                        heading: Some(phi),
+                        linear: (0.5 * rho).min(0.1) * alpha.cos().max(0.0),
+                        angular: 1.0 * alpha,
+                        moving: true,
+                    }
+                })
+                .collect();
+            let out = f.apply(&bodies);
+            deadlocked |= out.iter().any(|o| o.deadlock);
+            for (st, o) in s.iter_mut().zip(&out) {
+                st.0 += -st.2.sin() * o.linear * dt;
+                st.1 += st.2.cos() * o.linear * dt;
+                st.2 += o.angular * dt;
+            }
+            let dist = ((s[0].0 - s[1].0).powi(2) + (s[0].1 - s[1].1).powi(2)).sqrt();
+            min_dist = min_dist.min(dist);
+        }
+        assert!(
+            min_dist > 2.0 * c.robot_radius_m,
+            "they touched: {min_dist}"
+        );
+        for (st, g) in s.iter().zip(&goals) {
+            let e = ((st.0 - g.0).powi(2) + (st.1 - g.1).powi(2)).sqrt();
+            assert!(e < 0.05, "not at its goal: {st:?}");
+        }
+        assert!(deadlocked, "the symmetric pair should have been reported");
+    }
+
+    #[test]
+    fn bad_settings_name_the_field() {
+        let c = SafetyConfig {
+            robot_radius_m: 0.0,
+            ..SafetyConfig::default()
+        };
+        assert!(matches!(
+            SafetyFilter::new(c),
+            Err(SafetyError::NotPositive {
+                field: "robot_radius_m",
+                ..
+            })
+        ));
+        let c = SafetyConfig {
+            arena_m: Some([1.0, 0.0, 0.0, 1.0]),
+            ..SafetyConfig::default()
+        };
+        assert!(matches!(SafetyFilter::new(c), Err(SafetyError::Arena(_))));
+    }
+}
