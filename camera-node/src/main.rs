@@ -41,6 +41,9 @@ enum Command {
         /// Distance from a marker's centre to its front point, metres.
         #[arg(long, default_value_t = 0.05)]
         front_offset_m: f64,
+        /// Hide a robot for a while: ROBOT:FROM-TO in world seconds (repeatable).
+        #[arg(long, value_name = "ROBOT:FROM-TO")]
+        occlude: Vec<camera_node::step::Occlusion>,
         /// Lockstep world: every frame must arrive (no dropping on congestion).
         #[arg(long)]
         lockstep: bool,
@@ -68,6 +71,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             marker_height_m,
             front_offset_m,
+            occlude,
             lockstep,
             exit_with_parent,
             connect,
@@ -100,6 +104,7 @@ fn run(cli: Cli) -> Result<()> {
                     &keys,
                     &camera_id,
                     camera,
+                    occlude,
                     delivery,
                     shutdown_requested(exit_with_parent),
                 )

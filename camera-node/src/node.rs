@@ -80,6 +80,7 @@ pub async fn run_virtual(
     keys: &Keys,
     camera_id: &str,
     camera: VirtualCamera,
+    occlusions: Vec<crate::step::Occlusion>,
     delivery: Delivery,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
@@ -87,7 +88,7 @@ pub async fn run_virtual(
         session,
         keys,
         camera_id,
-        Virtual::new(camera),
+        Virtual::with_occlusions(camera, occlusions),
         delivery,
         shutdown,
     )

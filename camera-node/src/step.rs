@@ -9,9 +9,10 @@
 //! (the caller's UNIX time in real time).
 
 use protocol::{
-    CameraDetail, Counters, ImageObservations, ImagePoints, NodeDetail, NodeStatus, RobotPose,
-    Role, WorldState,
+    CameraDetail, Counters, ImageObservations, ImagePoints, NodeDetail, NodeStatus, RobotId,
+    RobotPose, Role, WorldState,
 };
+use serde::{Deserialize, Serialize};
 
 use crate::virtual_camera::VirtualCamera;
 
@@ -28,19 +29,72 @@ pub trait WorldCamera {
     fn kind(&self) -> &'static str;
 }
 
-/// The virtual camera as a [`WorldCamera`].
+/// A robot hidden from the camera from `from_s` to `to_s` (world time,
+/// seconds): `ID:FROM-TO` on the command line, e.g. `2:30-32`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Occlusion {
+    /// The robot.
+    pub robot: RobotId,
+    /// From (inclusive), seconds.
+    pub from_s: f64,
+    /// To (exclusive), seconds.
+    pub to_s: f64,
+}
+
+impl Occlusion {
+    /// Hidden at `t`.
+    pub fn hides(&self, robot: RobotId, t: f64) -> bool {
+        robot == self.robot && t >= self.from_s && t < self.to_s
+    }
+}
+
+impl std::str::FromStr for Occlusion {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("occlusion `{s}`: expected ROBOT:FROM-TO in seconds, e.g. 2:30-32");
+        let (robot, window) = s.split_once(':').ok_or_else(bad)?;
+        let (from, to) = window.split_once('-').ok_or_else(bad)?;
+        let o = Occlusion {
+            robot: robot.trim().parse().map_err(|_| bad())?,
+            from_s: from.trim().parse().map_err(|_| bad())?,
+            to_s: to.trim().parse().map_err(|_| bad())?,
+        };
+        if !(o.from_s.is_finite() && o.to_s.is_finite() && o.from_s < o.to_s) {
+            return Err(bad());
+        }
+        Ok(o)
+    }
+}
+
+impl std::fmt::Display for Occlusion {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}-{}", self.robot, self.from_s, self.to_s)
+    }
+}
+
+/// The virtual camera as a [`WorldCamera`], with robots hidden in their
+/// occlusion windows (the noise is drawn as if they were seen, so hiding
+/// one robot changes nothing else).
 #[derive(Debug)]
 pub struct Virtual {
     camera: VirtualCamera,
     poses: Vec<RobotPose>,
+    occlusions: Vec<Occlusion>,
 }
 
 impl Virtual {
     /// Wraps a virtual camera.
     pub fn new(camera: VirtualCamera) -> Self {
+        Self::with_occlusions(camera, Vec::new())
+    }
+
+    /// Wraps a virtual camera that does not see robots in `occlusions`.
+    pub fn with_occlusions(camera: VirtualCamera, occlusions: Vec<Occlusion>) -> Self {
         Self {
             camera,
             poses: Vec::new(),
+            occlusions,
         }
     }
 }
@@ -49,12 +103,18 @@ impl WorldCamera for Virtual {
     fn observe(&mut self, state: &WorldState) -> Result<ImageObservations, String> {
         self.poses.clear();
         self.poses.extend(state.robots.iter().map(|r| r.pose));
-        Ok(self.camera.observe(
+        let mut obs = self.camera.observe(
             &state.camera,
             &state.intrinsics,
             &self.poses,
             &state.landmarks,
-        ))
+        );
+        if !self.occlusions.is_empty() {
+            let t = state.time_s;
+            obs.robots
+                .retain(|r| !self.occlusions.iter().any(|o| o.hides(r.id, t)));
+        }
+        Ok(obs)
     }
     fn kind(&self) -> &'static str {
         "virtual"
@@ -287,6 +347,29 @@ mod rendered {
         }
         fn kind(&self) -> &'static str {
             "rendered"
+        }
+    }
+}
+
+#[cfg(test)]
+mod occlusion_tests {
+    use super::Occlusion;
+
+    #[test]
+    fn occlusions_parse_and_print_the_same() {
+        let o: Occlusion = "2:20-22.5".parse().expect("parses");
+        assert_eq!(
+            o,
+            Occlusion {
+                robot: 2,
+                from_s: 20.0,
+                to_s: 22.5
+            }
+        );
+        assert_eq!(o.to_string().parse::<Occlusion>(), Ok(o));
+        assert!(o.hides(2, 20.0) && o.hides(2, 22.4) && !o.hides(2, 22.5) && !o.hides(1, 21.0));
+        for bad in ["2", "2:20", "x:1-2", "2:3-1", "2:1-inf"] {
+            assert!(bad.parse::<Occlusion>().is_err(), "{bad}");
         }
     }
 }

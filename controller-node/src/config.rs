@@ -190,6 +190,21 @@ pub struct SafetySection {
     pub deadlock_bias_rad: Option<f64>,
 }
 
+/// `[occlusion]`: robots not seen for a while.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OcclusionSection {
+    /// A robot not seen keeps its last command this long, seconds, its
+    /// place predicted from it; then it is stopped (0: stopped at once).
+    pub hold_s: f64,
+}
+
+impl Default for OcclusionSection {
+    fn default() -> Self {
+        Self { hold_s: 1.0 }
+    }
+}
+
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -205,6 +220,8 @@ pub struct ControllerFile {
     /// `[safety]`.
     #[serde(skip_serializing_if = "is_default")]
     pub safety: SafetySection,
+    /// `[occlusion]`.
+    pub occlusion: OcclusionSection,
 }
 
 fn is_default(s: &SafetySection) -> bool {
@@ -397,6 +414,13 @@ impl ControllerFile {
             }
         }
         let safety = self.safety_config(metric, r.size_m, &limits)?;
+        let hold_s = self.occlusion.hold_s;
+        if !(hold_s >= 0.0 && hold_s.is_finite()) {
+            return Err(ConfigError::Invalid {
+                field: "occlusion.hold_s",
+                problem: format!("must be zero or a positive number of seconds, got {hold_s}"),
+            });
+        }
         Ok(ControllerSettings {
             control: ControlConfig {
                 gains,
@@ -407,6 +431,7 @@ impl ControllerFile {
                 },
                 heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
                 safety,
+                hold_s,
             },
             rectification,
             metric,
@@ -424,7 +449,15 @@ mod tests {
             .expect("empty file")
             .validate()
             .expect("valid");
-        assert_eq!(s.control, ControlConfig::default());
+        // The file holds a hidden robot's command 1 s; the library's
+        // default (the paper's law) stops it at once.
+        assert_eq!(
+            s.control,
+            ControlConfig {
+                hold_s: 1.0,
+                ..ControlConfig::default()
+            }
+        );
         assert!(!s.metric);
         match s.rectification {
             RectificationMode::Rectangle { layout, method } => {

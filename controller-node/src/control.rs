@@ -107,6 +107,11 @@ pub struct ControlConfig {
     /// Settings that do not validate leave it off: build them through
     /// `ControllerFile::validate`, which names the bad field.
     pub safety: Option<SafetyConfig>,
+    /// A robot not seen for up to this long (seconds, by the frames'
+    /// capture times, [`FormationController::update_at`]) keeps its last
+    /// command, its place predicted from it; then it is stopped. 0: stopped
+    /// at once.
+    pub hold_s: f64,
 }
 
 /// The step of the control law.
@@ -341,8 +346,11 @@ pub struct FormationController {
     // index of their command).
     safety: Option<SafetyFilter>,
     // Per target robot: seen on the floor at least once (`seen_point`
-    // holds where it was last seen).
+    // holds where it was last seen), when, and its last driven command.
     placed: Vec<bool>,
+    last_seen_s: Vec<f64>,
+    last_command: Vec<Option<(f64, f64)>>,
+    now_s: f64,
     bodies: Vec<Body>,
     body_of: Vec<usize>,
 }
@@ -371,6 +379,9 @@ impl FormationController {
             offline: vec![false; n],
             safety: config.safety.and_then(|c| SafetyFilter::new(c).ok()),
             placed: vec![false; n],
+            last_seen_s: vec![f64::NAN; n],
+            last_command: vec![None; n],
+            now_s: f64::NAN,
             bodies: Vec::with_capacity(n),
             body_of: Vec::with_capacity(n),
             target,
@@ -462,6 +473,18 @@ impl FormationController {
     /// O(N) and, once the buffers have grown to the target's size, free of
     /// allocation.
     pub fn update(&mut self, obs: &ImageObservations) -> Result<&ControlOutput, GeometryError> {
+        self.update_at(obs, f64::NAN)
+    }
+
+    /// [`FormationController::update`] for a frame captured at `time_s`
+    /// (seconds, any monotonic clock): robots not seen are predicted for
+    /// up to `hold_s` (NaN: no time, no prediction).
+    pub fn update_at(
+        &mut self,
+        obs: &ImageObservations,
+        time_s: f64,
+    ) -> Result<&ControlOutput, GeometryError> {
+        self.now_s = time_s;
         match self.update_inner(obs) {
             Ok(()) => Ok(&self.output),
             Err(e) => Err(self.halt(e)),
@@ -507,6 +530,7 @@ impl FormationController {
                     self.seen_heading[i] = robot_heading(r, &rect, p);
                     self.seen_status[i] = CommandStatus::Active;
                     self.placed[i] = true;
+                    self.last_seen_s[i] = self.now_s;
                 }
                 None => self.seen_status[i] = CommandStatus::OffFloor,
             }
@@ -558,10 +582,22 @@ impl FormationController {
         let out = &mut self.output;
         out.commands.clear();
         let mut common = 0;
+        let hold = self.config.hold_s;
         for (i, t) in self.target.robots.iter().enumerate() {
             if self.seen[i] == NOT_SEEN {
-                out.commands
-                    .push(RobotCommand::stop(t.id, step, CommandStatus::Missing));
+                let unseen_for = self.now_s - self.last_seen_s[i];
+                match self.last_command[i] {
+                    // Hidden a short while: it keeps its command.
+                    Some((v, w)) if unseen_for <= hold && !self.offline[i] => {
+                        let mut cmd = RobotCommand::stop(t.id, step, CommandStatus::Predicted);
+                        cmd.linear = v;
+                        cmd.angular = w;
+                        out.commands.push(cmd);
+                    }
+                    _ => out
+                        .commands
+                        .push(RobotCommand::stop(t.id, step, CommandStatus::Missing)),
+                }
                 continue;
             }
             if self.seen_status[i] != CommandStatus::Active {
@@ -612,17 +648,29 @@ impl FormationController {
                     self.seen_status[i],
                     CommandStatus::Active | CommandStatus::NoHeading
                 );
-                // A robot not seen now (hidden, out of view) is stopped:
-                // it stands where it was last seen, an obstacle.
+                // A robot not seen now (hidden, out of view) is where its
+                // commands since it was last seen took it (predicted), or
+                // stands where it was last seen (stopped), an obstacle.
                 if (seen && placed) || (!seen && self.placed[i]) {
-                    let p = self.seen_point[i];
+                    let (mut p, mut heading) = (self.seen_point[i], self.seen_heading[i]);
+                    if cmd.status == CommandStatus::Predicted {
+                        if let Some(phi) = heading {
+                            let dt = self.now_s - self.last_seen_s[i];
+                            let (q, phi1) = drive(p, phi, cmd.linear, cmd.angular, dt);
+                            p = q;
+                            heading = Some(phi1);
+                        }
+                    }
                     self.bodies.push(Body {
                         x: p.x,
                         y: p.y,
-                        heading: self.seen_heading[i],
+                        heading,
                         linear: cmd.linear,
                         angular: cmd.angular,
-                        moving: cmd.status == CommandStatus::Active,
+                        moving: matches!(
+                            cmd.status,
+                            CommandStatus::Active | CommandStatus::Predicted
+                        ),
                     });
                     self.body_of.push(i);
                 }
@@ -630,7 +678,7 @@ impl FormationController {
             let filtered = filter.apply(&self.bodies);
             for (f, &i) in filtered.iter().zip(&self.body_of) {
                 let cmd = &mut out.commands[i];
-                if cmd.status == CommandStatus::Active {
+                if matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted) {
                     let (v, w) = limits.saturate(f.linear, f.angular);
                     cmd.linear = v;
                     cmd.angular = w;
@@ -638,6 +686,17 @@ impl FormationController {
                         cmd.status = CommandStatus::Deadlock;
                     }
                 }
+            }
+        }
+        // What a robot hidden from the next frames keeps: its last command
+        // while it was seen and driven.
+        for (i, cmd) in out.commands.iter().enumerate() {
+            match cmd.status {
+                CommandStatus::Active | CommandStatus::Deadlock => {
+                    self.last_command[i] = Some((cmd.linear, cmd.angular));
+                }
+                CommandStatus::Predicted => {}
+                _ => self.last_command[i] = None,
             }
         }
         out.step = Some(step);
@@ -667,4 +726,28 @@ impl FormationController {
         let mut it = (0..self.target.robots.len()).filter(|&i| usable(i));
         Some((it.next()?, it.next()?))
     }
+}
+
+/// Where a unicycle at `p` with heading `phi` (from `+y`, counter-clockwise)
+/// is after `dt` at constant `(v, omega)`: the exact arc.
+pub fn drive(p: RectifiedPoint, phi: f64, v: f64, omega: f64, dt: f64) -> (RectifiedPoint, f64) {
+    if !(dt > 0.0) {
+        return (p, phi);
+    }
+    let phi1 = phi + omega * dt;
+    if omega.abs() < 1e-9 {
+        let (s, c) = phi.sin_cos();
+        return (
+            RectifiedPoint::new(p.x - v * dt * s, p.y + v * dt * c),
+            phi1,
+        );
+    }
+    let r = v / omega;
+    (
+        RectifiedPoint::new(
+            p.x + r * (phi1.cos() - phi.cos()),
+            p.y + r * (phi1.sin() - phi.sin()),
+        ),
+        wrap_angle(phi1),
+    )
 }

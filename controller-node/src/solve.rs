@@ -81,6 +81,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::Halted => "halted",
         CommandStatus::Offline => "offline",
         CommandStatus::Deadlock => "deadlock",
+        CommandStatus::Predicted => "predicted",
     }
 }
 

@@ -150,7 +150,7 @@ impl ControllerNode {
         self.detail.frames += 1;
         let error = self
             .controller
-            .update(&frame.observations)
+            .update_at(&frame.observations, frame.capture_time_s)
             .err()
             .map(|e| e.to_string());
         if let Some(e) = &error {

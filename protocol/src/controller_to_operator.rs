@@ -27,6 +27,9 @@ pub enum CommandState {
     /// (a deadlock, e.g. two robots facing each other): its velocity is
     /// turned by a fixed bias until it gets past.
     Deadlock,
+    /// Not seen for less than the controller's `hold_s`: its place is
+    /// predicted from its commands and it keeps its last command.
+    Predicted,
 }
 
 /// One robot's line of the status.

@@ -231,6 +231,7 @@ fn node_status_role_and_detail_must_agree() {
         CommandState::Halted,
         CommandState::Offline,
         CommandState::Deadlock,
+        CommandState::Predicted,
     ];
     for (code, state) in states.into_iter().enumerate() {
         assert_eq!(

@@ -13,6 +13,7 @@
 
 use std::path::{Path, PathBuf};
 
+use camera_node::step::{Occlusion, Virtual};
 use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
 use controller_node::config::{
     ControllerFile, ControllerSettings, ModeName, RectificationSection, SafetySection,
@@ -54,6 +55,8 @@ pub struct VirtualSettings {
     pub seed: u64,
     /// The markers' geometry.
     pub marker: MarkerGeometry,
+    /// Robots hidden for a while.
+    pub occlusions: Vec<Occlusion>,
 }
 
 /// The rendered camera's settings.
@@ -176,6 +179,7 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
                 ..s.clone()
             }
         },
+        occlusion: scn.controller.occlusion.clone(),
     }
 }
 
@@ -188,6 +192,7 @@ impl NodeSettings {
                 dropout: scn.camera.dropout,
                 seed: scn.seed,
                 marker: marker(scn),
+                occlusions: scn.camera.occlusions.clone(),
             }),
             CameraMode::Rendered => {
                 let r = &scn.camera.render;
@@ -231,6 +236,17 @@ impl NodeSettings {
                 key: "controller",
                 problem: e.to_string(),
             })
+    }
+
+    /// The virtual camera as the camera node runs it, with its occlusion
+    /// windows (none for the rendered camera).
+    pub fn virtual_world_camera(&self) -> Option<Virtual> {
+        let occlusions = match &self.camera {
+            CameraSettings::Virtual(v) => v.occlusions.clone(),
+            CameraSettings::Rendered(_) => return None,
+        };
+        self.virtual_camera()
+            .map(|c| Virtual::with_occlusions(c, occlusions))
     }
 
     /// The virtual camera these settings describe (none for the rendered one).
@@ -314,7 +330,14 @@ impl NodeSettings {
                     &v.marker.height_m.to_string(),
                     "--front-offset-m",
                     &v.marker.front_offset_m.to_string(),
-                ]),
+                ])
+                .into_iter()
+                .chain(
+                    v.occlusions
+                        .iter()
+                        .flat_map(|o| ["--occlude".to_string(), o.to_string()]),
+                )
+                .collect(),
                 CameraSettings::Rendered(r) => strings([
                     "rendered",
                     "--camera-config",

@@ -12,7 +12,7 @@
 //! construction; a test checks it bit for bit. Deterministic: the same
 //! scenario gives bit-identical trajectories.
 
-use camera_node::step::{CameraNode, Virtual, WorldCamera};
+use camera_node::step::{CameraNode, WorldCamera};
 use controller_node::step::{ControllerNode, NodeConfig, TargetError};
 use protocol::{CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage};
 use robot_agent::{AgentMode, AgentNode};
@@ -87,9 +87,9 @@ pub struct RunResult {
 pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
     let camera = settings
-        .virtual_camera()
+        .virtual_world_camera()
         .ok_or(RunError::RenderedNeedsCamera)?;
-    run_local_with(scn, &target_image(scn)?, Virtual::new(camera))
+    run_local_with(scn, &target_image(scn)?, camera)
 }
 
 /// Runs a scenario in-process with any world-driven camera (the rendered

@@ -12,8 +12,9 @@
 
 use std::f64::consts::PI;
 
+use camera_node::step::Occlusion;
 use controller_node::config::{
-    GainsSection, LimitsSection, MethodName, SafetySection, SwitchingSection,
+    GainsSection, LimitsSection, MethodName, OcclusionSection, SafetySection, SwitchingSection,
 };
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
@@ -199,6 +200,10 @@ pub struct CameraSpec {
     /// Image synthesis for `mode = "rendered"`.
     #[serde(default)]
     pub render: RenderSpec,
+    /// Robots hidden from the virtual camera for a while:
+    /// `occlusions = [{ robot = 2, from_s = 30.0, to_s = 32.0 }]`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub occlusions: Vec<Occlusion>,
 }
 
 /// How the simulated camera makes its observations.
@@ -280,6 +285,8 @@ pub struct ControllerSpec {
     /// default; the robot radius defaults to the world's, the speed bound
     /// to the agents' `max_linear_mps`).
     pub safety: SafetySection,
+    /// `[controller.occlusion]`: how long a robot not seen keeps its command.
+    pub occlusion: OcclusionSection,
 }
 
 /// `[agent]`.
@@ -484,6 +491,26 @@ impl Scenario {
             return Err(invalid(
                 "camera.dropout",
                 format!("must be in [0, 1), got {}", c.dropout),
+            ));
+        }
+        for o in &c.occlusions {
+            if !self.robots.ids.contains(&o.robot) {
+                return Err(invalid(
+                    "camera.occlusions",
+                    format!("robot {} is not in robots.ids", o.robot),
+                ));
+            }
+            if !(o.from_s.is_finite() && o.to_s.is_finite() && o.from_s < o.to_s) {
+                return Err(invalid(
+                    "camera.occlusions",
+                    format!("robot {}: from_s must be before to_s", o.robot),
+                ));
+            }
+        }
+        if !c.occlusions.is_empty() && c.mode == CameraMode::Rendered {
+            return Err(invalid(
+                "camera.occlusions",
+                "the rendered camera hides robots behind each other by itself; occlusion windows are for the virtual camera",
             ));
         }
         check_non_negative("marker.height_m", self.marker.height_m)?;
