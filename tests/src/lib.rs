@@ -285,6 +285,23 @@ pub fn run_status(
     (status, stdout, stderr)
 }
 
+/// The one run directory `rendezvous up --runs-dir runs` left in `runs`.
+pub fn run_dir(runs: &Path) -> PathBuf {
+    std::fs::read_dir(runs)
+        .unwrap_or_else(|e| panic!("{}: {e}", runs.display()))
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .unwrap_or_else(|| panic!("no run directory in {}", runs.display()))
+}
+
+/// The `summary.json` of the one run in `runs`.
+pub fn read_summary(runs: &Path) -> serde_json::Value {
+    let path = run_dir(runs).join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 /// A loopback TCP port free at the time of the call.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

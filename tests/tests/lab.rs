@@ -17,8 +17,8 @@ use protocol::{Actuation, Keys, RobotPose, TargetImage, VelocityCommand, WheelSp
 use serde_json::Value;
 use system::run_local;
 use tests::{
-    free_port, one_system_at_a_time, run_status, run_to_end, scenario, scenario_path, temp_dir,
-    unique, wait_for_port, Guard,
+    free_port, one_system_at_a_time, read_summary, run_dir, run_status, run_to_end, scenario,
+    scenario_path, temp_dir, unique, wait_for_port, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -27,17 +27,6 @@ fn s(p: &Path) -> String {
 
 fn args(a: &[&str]) -> Vec<String> {
     a.iter().map(|x| x.to_string()).collect()
-}
-
-fn summary_in(runs: &Path) -> Value {
-    let dir = std::fs::read_dir(runs)
-        .expect("runs dir")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .expect("one run directory");
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary"))
-        .expect("json")
 }
 
 fn poses(summary: &Value) -> Vec<RobotPose> {
@@ -128,12 +117,7 @@ fn a_secure_run_ends_where_the_plain_run_ends() {
     for n in ["controller-0", "camera-cam0", "agent-1", "agent-4"] {
         assert!(nodes.contains_key(n), "{n} missing: {:?}", nodes.keys());
     }
-    let dir = std::fs::read_dir(&runs)
-        .expect("runs")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .expect("run dir");
+    let dir = run_dir(&runs);
     let commands = std::fs::read_to_string(dir.join("commands.txt")).expect("commands");
     let agent3 = commands
         .lines()
@@ -366,7 +350,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
          {legit_state} world states, {legit_act} actuations"
     );
     // The attacked run ends where the in-process run ends.
-    assert_same_end(&summary_in(&runs), "fig5");
+    assert_same_end(&read_summary(&runs), "fig5");
 
     // The same session may do what its certificate allows: agent 2's own
     // actuation reaches the recorder (the denials above are the ACL's).
@@ -715,7 +699,7 @@ fn the_readme_lab_commands_work_as_written() {
         "{line}: {status}; {}",
         std::fs::read_to_string(&log).unwrap_or_default()
     );
-    assert_same_end(&summary_in(&laptop.join("runs")), "fig5");
+    assert_same_end(&read_summary(&laptop.join("runs")), "fig5");
     // Each robot got its own file, and it is all it holds.
     for n in 1..=4 {
         let files: Vec<String> = std::fs::read_dir(root.join(format!("robot{n}")))

@@ -15,23 +15,12 @@ use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSetting
 use system::run_local;
 use system::target::target_image;
 use tests::{
-    binaries, client_connect, connection, one_system_at_a_time, run_to_end, scenario,
+    binaries, client_connect, connection, one_system_at_a_time, read_summary, run_to_end, scenario,
     scenario_path, start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
     p.display().to_string()
-}
-
-fn read_summary(runs: &Path) -> Value {
-    let dir = std::fs::read_dir(runs)
-        .expect("runs dir")
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .expect("one run directory");
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary.json"))
-        .expect("json")
 }
 
 fn f(v: &Value, key: &str) -> f64 {

@@ -75,12 +75,7 @@ fn up(scenario: &str, runs: &Path) -> PathBuf {
         "{status}: {}",
         std::fs::read_to_string(&log).unwrap_or_default()
     );
-    std::fs::read_dir(runs)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .expect("run dir")
+    tests::run_dir(runs)
 }
 
 fn count_csv_rows(path: &Path) -> Vec<Vec<String>> {

@@ -65,14 +65,8 @@ fn rendered_fig5_converges_over_processes() {
     let status = up.wait_for_exit(Duration::from_secs(400)).expect("ends");
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(status.success(), "{status}; {text}");
-    let dir = std::fs::read_dir(&runs)
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .expect("run dir");
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let dir = tests::run_dir(&runs);
+    let summary: Value = tests::read_summary(&runs);
     assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
     let err = summary["final_formation_error_percent"].as_f64().unwrap();
     assert!(err < 0.5, "formation error {err} %");
