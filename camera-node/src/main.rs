@@ -41,6 +41,9 @@ enum Command {
         /// Distance from a marker's centre to its front point, metres.
         #[arg(long, default_value_t = 0.05)]
         front_offset_m: f64,
+        /// Probability that a whole frame is lost (published with nothing detected).
+        #[arg(long, default_value_t = 0.0)]
+        frame_loss: f64,
         /// Hide a robot for a while: ROBOT:FROM-TO in world seconds (repeatable).
         #[arg(long, value_name = "ROBOT:FROM-TO")]
         occlude: Vec<camera_node::step::Occlusion>,
@@ -71,6 +74,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             marker_height_m,
             front_offset_m,
+            frame_loss,
             occlude,
             lockstep,
             exit_with_parent,
@@ -81,6 +85,10 @@ fn run(cli: Cli) -> Result<()> {
                 "--noise-px must be zero or positive"
             );
             ensure!((0.0..1.0).contains(&dropout), "--dropout must be in [0, 1)");
+            ensure!(
+                (0.0..1.0).contains(&frame_loss),
+                "--frame-loss must be in [0, 1)"
+            );
             ensure!(front_offset_m > 0.0, "--front-offset-m must be positive");
             let delivery = if lockstep {
                 Delivery::Every
@@ -91,6 +99,7 @@ fn run(cli: Cli) -> Result<()> {
                 VirtualCameraConfig {
                     noise_sigma_px: noise_px,
                     dropout_probability: dropout,
+                    frame_loss_probability: frame_loss,
                     marker: MarkerGeometry {
                         height_m: marker_height_m,
                         front_offset_m,

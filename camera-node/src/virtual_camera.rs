@@ -42,6 +42,9 @@ pub struct VirtualCameraConfig {
     pub noise_sigma_px: f64,
     /// Probability that a robot or a landmark is not detected in a frame.
     pub dropout_probability: f64,
+    /// Probability that a whole frame is lost: nothing in it is detected
+    /// (motion blur, a dropped video frame), and the observation is empty.
+    pub frame_loss_probability: f64,
     /// Marker placement on the robots.
     pub marker: MarkerGeometry,
 }
@@ -129,11 +132,16 @@ impl VirtualCamera {
     ) -> ImageObservations {
         let h = self.config.marker.height_m;
         let f = self.config.marker.front_offset_m;
+        let lost = self.config.frame_loss_probability > 0.0
+            && self.rng.random::<f64>() < self.config.frame_loss_probability;
         let mut out = ImageObservations {
             image_size: intrinsics.image_size,
             robots: Vec::with_capacity(robots.len()),
             landmarks: Vec::with_capacity(landmarks.len()),
         };
+        if lost {
+            return out;
+        }
         for r in robots {
             // The generator advances the same way whatever is seen, so that
             // one robot leaving the image does not change another's noise.

@@ -160,6 +160,7 @@ fn same_seed_same_frames_and_dropout_rate() {
     let config = VirtualCameraConfig {
         noise_sigma_px: 1.0,
         dropout_probability: 0.2,
+        frame_loss_probability: 0.0,
         marker: MarkerGeometry {
             height_m: 0.07,
             front_offset_m: 0.03,

@@ -2,7 +2,9 @@
 //! robots' homography, the target homography, desired points and commands)
 //! for N = 4 to 16384 robots seen through a fixed tilted camera; and the
 //! collision-avoidance filter alone (`safety_filter`) at N = 6, 12, 100
-//! robots crowded on a grid (0.24 m apart, every neighbour's row binding).
+//! robots crowded on a grid (0.24 m apart, every neighbour's row binding);
+//! and the step with and without the measurement filter
+//! (`measurement_filter`) at N = 6, 12, 100.
 
 use std::hint::black_box;
 
@@ -124,8 +126,49 @@ fn bench_safety(c: &mut Criterion) {
 }
 
 #[allow(missing_docs)]
+fn bench_measurement_filter(c: &mut Criterion) {
+    use controller_node::filter::FilterConfig;
+    let h = camera();
+    let mut group = c.benchmark_group("measurement_filter");
+    let mode = RectificationMode::Rectangle {
+        layout: RectangleLayout {
+            ids: [100, 101, 102, 103],
+            width: 1.0,
+            height: 1.0,
+        },
+        method: RectangleMethod::FourPoint,
+    };
+    for n in [6usize, 12, 100] {
+        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+        let target = Target::new(&observations(&h, &mut rng, n), &mode).expect("target");
+        let current = observations(&h, &mut rng, n);
+        for (name, filter) in [("off", None), ("on", Some(FilterConfig::default()))] {
+            let config = ControlConfig {
+                filter,
+                hold_s: 1.0,
+                ..ControlConfig::default()
+            };
+            let mut ctl = FormationController::new(config, mode, target.clone());
+            let mut t = 0.0;
+            group.bench_with_input(BenchmarkId::new(name, n), &current, |b, obs| {
+                b.iter(|| {
+                    t += 1.0 / 30.0;
+                    let out = ctl.update_at(black_box(obs), t).expect("usable");
+                    black_box(out.commands.len());
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
 mod group {
-    criterion::criterion_group!(benches, super::bench, super::bench_safety);
+    criterion::criterion_group!(
+        benches,
+        super::bench,
+        super::bench_safety,
+        super::bench_measurement_filter
+    );
 }
 use group::benches;
 criterion_main!(benches);

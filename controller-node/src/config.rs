@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::control::{ControlConfig, Gains, Limits, Switching};
+use crate::filter::FilterConfig;
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
 use crate::safety::SafetyConfig;
 use protocol::{LandmarkId, RobotId};
@@ -190,6 +191,83 @@ pub struct SafetySection {
     pub deadlock_bias_rad: Option<f64>,
 }
 
+/// `[filter]`: temporal filtering of the landmarks and the robots
+/// (`crate::filter`). Every key may be left out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterSection {
+    /// On or off (default on).
+    pub enabled: Option<bool>,
+    /// The detector's pixel noise, standard deviation per coordinate;
+    /// left out: estimated online from the landmarks.
+    pub pixel_sigma_px: Option<f64>,
+    /// Error of the executed motion, fraction of the commanded (default 0.3).
+    pub motion_fraction: Option<f64>,
+    /// Position random walk, floor units (m) per square-root second
+    /// (default 0.002).
+    pub position_walk: Option<f64>,
+    /// Heading random walk, rad per square-root second (default 0.01).
+    pub heading_walk_rad: Option<f64>,
+    /// The landmarks' image acceleration, px/s² (how briskly the camera
+    /// moves; default 50).
+    pub landmark_accel_px_s2: Option<f64>,
+    /// Squared Mahalanobis distance that restarts a track (default 25).
+    pub gate: Option<f64>,
+    /// The agents' speed cap, m/s, the commands are predicted with
+    /// (default: the safety filter's, else `limits.max_linear`).
+    pub max_speed_mps: Option<f64>,
+    /// The agents' turn-rate cap, rad/s (default: the safety filter's,
+    /// else `limits.max_angular`).
+    pub max_turn_radps: Option<f64>,
+}
+
+impl FilterSection {
+    /// The filter's settings (None when off); the speed caps the agents
+    /// apply come from `limits` and the safety section.
+    fn config(
+        &self,
+        limits: &Limits,
+        safety: Option<&SafetyConfig>,
+    ) -> Result<Option<FilterConfig>, ConfigError> {
+        if self.enabled == Some(false) {
+            return Ok(None);
+        }
+        let d = FilterConfig::default();
+        let c = FilterConfig {
+            pixel_sigma_px: self.pixel_sigma_px,
+            motion_fraction: self.motion_fraction.unwrap_or(d.motion_fraction),
+            position_walk: self.position_walk.unwrap_or(d.position_walk),
+            heading_walk_rad: self.heading_walk_rad.unwrap_or(d.heading_walk_rad),
+            landmark_accel_px_s2: self.landmark_accel_px_s2.unwrap_or(d.landmark_accel_px_s2),
+            gate: self.gate.unwrap_or(d.gate),
+            max_linear: self
+                .max_speed_mps
+                .or(safety.map(|s| s.max_speed_mps))
+                .or(limits.max_linear),
+            max_angular: self
+                .max_turn_radps
+                .or(safety.and_then(|s| s.max_turn_radps))
+                .or(limits.max_angular),
+            ..d
+        };
+        c.validate().map_err(|e| ConfigError::Invalid {
+            field: match e.field {
+                "pixel_sigma_px" => "filter.pixel_sigma_px",
+                "motion_fraction" => "filter.motion_fraction",
+                "position_walk" => "filter.position_walk",
+                "heading_walk_rad" => "filter.heading_walk_rad",
+                "landmark_accel_px_s2" => "filter.landmark_accel_px_s2",
+                "gate" => "filter.gate",
+                "max_linear" => "filter.max_speed_mps",
+                "max_angular" => "filter.max_turn_radps",
+                _ => "filter",
+            },
+            problem: e.problem,
+        })?;
+        Ok(Some(c))
+    }
+}
+
 /// `[occlusion]`: robots not seen for a while.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -222,10 +300,13 @@ pub struct ControllerFile {
     pub safety: SafetySection,
     /// `[occlusion]`.
     pub occlusion: OcclusionSection,
+    /// `[filter]`.
+    #[serde(skip_serializing_if = "is_default")]
+    pub filter: FilterSection,
 }
 
-fn is_default(s: &SafetySection) -> bool {
-    *s == SafetySection::default()
+fn is_default<T: Default + PartialEq>(s: &T) -> bool {
+    *s == T::default()
 }
 
 /// A validated configuration.
@@ -430,6 +511,7 @@ impl ControllerFile {
                     exit_fraction: exit,
                 },
                 heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
+                filter: self.filter.config(&limits, safety.as_ref())?,
                 safety,
                 hold_s,
             },
@@ -449,15 +531,24 @@ mod tests {
             .expect("empty file")
             .validate()
             .expect("valid");
-        // The file holds a hidden robot's command 1 s; the library's
-        // default (the paper's law) stops it at once.
+        // The file holds a hidden robot's command 1 s and filters the
+        // measurements; the library's default (the paper's law) stops it
+        // at once and takes every frame on its own.
         assert_eq!(
             s.control,
             ControlConfig {
                 hold_s: 1.0,
+                filter: Some(crate::filter::FilterConfig::default()),
                 ..ControlConfig::default()
             }
         );
+        let off = ControllerFile::parse("[filter]\nenabled = false\n").unwrap();
+        assert_eq!(off.validate().unwrap().control.filter, None);
+        let e = ControllerFile::parse("[filter]\ngate = -1.0\n")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("filter.gate"), "{e}");
         assert!(!s.metric);
         match s.rectification {
             RectificationMode::Rectangle { layout, method } => {

@@ -16,6 +16,7 @@ use protocol::{
 };
 
 use crate::error::GeometryError;
+use crate::filter::{measure, FilterConfig, LandmarkFilter, RobotFilter};
 use crate::formation::{
     fit_robot_homography, formation_error_percent, rms_radius, RobotHomography,
 };
@@ -112,6 +113,10 @@ pub struct ControlConfig {
     /// command, its place predicted from it; then it is stopped. 0: stopped
     /// at once.
     pub hold_s: f64,
+    /// Temporal filtering of the landmarks and the robots
+    /// ([`crate::filter`]); `None`: every frame on its own (the paper).
+    /// It needs the frames' capture times ([`FormationController::update_at`]).
+    pub filter: Option<FilterConfig>,
 }
 
 /// The step of the control law.
@@ -349,7 +354,10 @@ pub struct FormationController {
     // holds where it was last seen), when, and its last driven command.
     placed: Vec<bool>,
     last_seen_s: Vec<f64>,
+    last_driven_s: Vec<f64>,
     last_command: Vec<Option<(f64, f64)>>,
+    landmark_filter: Option<LandmarkFilter>,
+    robot_filter: Option<RobotFilter>,
     now_s: f64,
     bodies: Vec<Body>,
     body_of: Vec<usize>,
@@ -380,7 +388,10 @@ impl FormationController {
             safety: config.safety.and_then(|c| SafetyFilter::new(c).ok()),
             placed: vec![false; n],
             last_seen_s: vec![f64::NAN; n],
+            last_driven_s: vec![f64::NAN; n],
             last_command: vec![None; n],
+            landmark_filter: config.filter.map(LandmarkFilter::new),
+            robot_filter: config.filter.map(|f| RobotFilter::new(f, n)),
             now_s: f64::NAN,
             bodies: Vec::with_capacity(n),
             body_of: Vec::with_capacity(n),
@@ -454,9 +465,28 @@ impl FormationController {
     fn halt(&mut self, err: GeometryError) -> GeometryError {
         let out = &mut self.output;
         out.commands.clear();
-        for r in &self.target.robots {
-            out.commands
-                .push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted));
+        // An unusable frame (a lost one, say) is not a stop of everybody:
+        // a robot driven within `hold_s` keeps its command.
+        for (i, r) in self.target.robots.iter().enumerate() {
+            let held = self.now_s - self.last_driven_s[i] <= self.config.hold_s;
+            match self.last_command[i] {
+                Some((v, w)) if held && !self.offline[i] => {
+                    let mut cmd = RobotCommand::stop(r.id, self.step, CommandStatus::Predicted);
+                    cmd.linear = v;
+                    cmd.angular = w;
+                    out.commands.push(cmd);
+                }
+                _ => out
+                    .commands
+                    .push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted)),
+            }
+        }
+        if let Some(f) = &mut self.robot_filter {
+            if self.now_s.is_finite() {
+                for (i, c) in out.commands.iter().enumerate() {
+                    f.commanded(i, self.now_s, c.linear, c.angular);
+                }
+            }
         }
         out.homography = None;
         out.target_homography = None;
@@ -499,7 +529,18 @@ impl FormationController {
             }
             .into());
         }
-        let rect = self.mode.rectify(&obs.landmarks, obs.image_size)?;
+        let filtering = self.now_s.is_finite();
+        let rect = match (&mut self.landmark_filter, filtering) {
+            (Some(f), true) => {
+                let landmarks = f.update(&obs.landmarks, self.now_s, self.config.hold_s);
+                self.mode.rectify(landmarks, obs.image_size)?
+            }
+            _ => self.mode.rectify(&obs.landmarks, obs.image_size)?,
+        };
+        let sigma_px = self
+            .landmark_filter
+            .as_ref()
+            .map_or(1.0, LandmarkFilter::pixel_sigma_px);
         self.output.orientation = Some(rect.orientation());
         self.output.unknown.clear();
         self.seen.iter_mut().for_each(|s| *s = NOT_SEEN);
@@ -524,10 +565,19 @@ impl FormationController {
                 self.seen_status[i] = CommandStatus::Offline;
                 continue;
             }
-            match rect.rectify(r.pixel) {
-                Some(p) => {
+            let measured = match (&mut self.robot_filter, filtering) {
+                (Some(f), true) => measure(&rect, r.pixel, r.front, sigma_px).map(|m| {
+                    let e = f.update(i, &m, self.now_s);
+                    (e.point, e.heading)
+                }),
+                _ => rect
+                    .rectify(r.pixel)
+                    .map(|p| (p, robot_heading(r, &rect, p))),
+            };
+            match measured {
+                Some((p, heading)) => {
                     self.seen_point[i] = p;
-                    self.seen_heading[i] = robot_heading(r, &rect, p);
+                    self.seen_heading[i] = heading;
                     self.seen_status[i] = CommandStatus::Active;
                     self.placed[i] = true;
                     self.last_seen_s[i] = self.now_s;
@@ -585,7 +635,7 @@ impl FormationController {
         let hold = self.config.hold_s;
         for (i, t) in self.target.robots.iter().enumerate() {
             if self.seen[i] == NOT_SEEN {
-                let unseen_for = self.now_s - self.last_seen_s[i];
+                let unseen_for = self.now_s - self.last_driven_s[i];
                 match self.last_command[i] {
                     // Hidden a short while: it keeps its command.
                     Some((v, w)) if unseen_for <= hold && !self.offline[i] => {
@@ -653,7 +703,14 @@ impl FormationController {
                 // stands where it was last seen (stopped), an obstacle.
                 if (seen && placed) || (!seen && self.placed[i]) {
                     let (mut p, mut heading) = (self.seen_point[i], self.seen_heading[i]);
-                    if cmd.status == CommandStatus::Predicted {
+                    let predicted = match (&mut self.robot_filter, seen, filtering) {
+                        (Some(f), false, true) => f.predicted(i, self.now_s),
+                        _ => None,
+                    };
+                    if let Some(e) = predicted {
+                        p = e.point;
+                        heading = e.heading;
+                    } else if cmd.status == CommandStatus::Predicted {
                         if let Some(phi) = heading {
                             let dt = self.now_s - self.last_seen_s[i];
                             let (q, phi1) = drive(p, phi, cmd.linear, cmd.angular, dt);
@@ -691,9 +748,13 @@ impl FormationController {
         // What a robot hidden from the next frames keeps: its last command
         // while it was seen and driven.
         for (i, cmd) in out.commands.iter().enumerate() {
+            if let (Some(f), true) = (&mut self.robot_filter, filtering) {
+                f.commanded(i, self.now_s, cmd.linear, cmd.angular);
+            }
             match cmd.status {
                 CommandStatus::Active | CommandStatus::Deadlock => {
                     self.last_command[i] = Some((cmd.linear, cmd.angular));
+                    self.last_driven_s[i] = self.now_s;
                 }
                 CommandStatus::Predicted => {}
                 _ => self.last_command[i] = None,

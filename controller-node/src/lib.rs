@@ -13,6 +13,7 @@
 pub mod config;
 pub mod control;
 pub mod error;
+pub mod filter;
 pub mod formation;
 pub mod geometry;
 #[cfg(feature = "node")]

@@ -91,11 +91,26 @@ fn frames_get_one_command_per_robot_with_rising_sequences() {
         })
         .is_err());
     assert_eq!(n.target().observations, observations("target.json"));
-    // A frame without landmarks halts every robot, counted as a frame error.
+    // A frame without landmarks 0.1 s after the last: the filter predicts
+    // them (for up to hold_s = 1 s) and the robots are driven on.
     let mut blind = frame(5);
     blind.observations.landmarks.clear();
     let (commands, status) = n.on_frame(&blind, 7.0);
+    assert_eq!(status.error, None);
+    assert_eq!(
+        commands.iter().filter(|c| c.linear_mps != 0.0).count(),
+        3,
+        "{commands:?}"
+    );
+    // Blind past hold_s: every robot halted, counted as a frame error.
+    let mut blind = frame(20);
+    blind.observations.landmarks.clear();
+    let (commands, status) = n.on_frame(&blind, 7.0);
     assert!(status.error.is_some() && status.step == 0);
+    assert!(status
+        .robots
+        .iter()
+        .all(|r| matches!(r.status, CommandState::Halted | CommandState::Offline)));
     assert!(commands
         .iter()
         .all(|c| c.linear_mps == 0.0 && c.angular_radps == 0.0));
@@ -104,9 +119,9 @@ fn frames_get_one_command_per_robot_with_rising_sequences() {
     assert_eq!(stops.len(), 4);
     assert!(stops
         .iter()
-        .all(|c| c.frame == SHUTDOWN_FRAME && c.sequence == 6));
+        .all(|c| c.frame == SHUTDOWN_FRAME && c.sequence == 7));
     let NodeDetail::Controller(d) = n.status(true).detail else {
         panic!("a controller detail");
     };
-    assert_eq!((d.frames, d.frame_errors, d.offline_agents), (5, 1, 1));
+    assert_eq!((d.frames, d.frame_errors, d.offline_agents), (6, 1, 1));
 }

@@ -704,8 +704,12 @@ pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
 pub struct SweepRow {
     /// Pixel noise.
     pub sigma_px: f64,
+    /// The measurement filter was on.
+    pub filtered: bool,
     /// Final distance error of each seed, percent.
     pub distance_error_percent: Vec<f64>,
+    /// Heading jitter over the last 10 s of each seed, degrees.
+    pub heading_jitter_deg: Vec<f64>,
 }
 
 fn sweep_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[SweepRow]) -> Drawn {
@@ -733,22 +737,26 @@ fn sweep_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[SweepR
     let mean = |r: &SweepRow| {
         r.distance_error_percent.iter().sum::<f64>() / r.distance_error_percent.len().max(1) as f64
     };
-    t!(chart.draw_series(rows.iter().flat_map(|r| {
-        r.distance_error_percent
-            .iter()
-            .map(move |e| Circle::new((r.sigma_px, *e), 3, PALETTE[0].mix(0.5).filled()))
-    })));
-    t!(chart
-        .draw_series(LineSeries::new(
-            rows.iter().map(|r| (r.sigma_px, mean(r))),
-            PALETTE[3].stroke_width(2)
-        ))
-        .map(
-            |a| a.label("mean over seeds").legend(|(x, y)| PathElement::new(
-                vec![(x, y), (x + 20, y)],
-                PALETTE[3].stroke_width(2)
+    for (filtered, colour, label) in [
+        (false, PALETTE[3], "paper's law, mean over seeds"),
+        (true, PALETTE[0], "filtered, mean over seeds"),
+    ] {
+        let curve = || rows.iter().filter(move |r| r.filtered == filtered);
+        t!(chart.draw_series(curve().flat_map(|r| {
+            r.distance_error_percent
+                .iter()
+                .map(move |e| Circle::new((r.sigma_px, *e), 3, colour.mix(0.4).filled()))
+        })));
+        t!(chart
+            .draw_series(LineSeries::new(
+                curve().map(|r| (r.sigma_px, mean(r))),
+                colour.stroke_width(2)
             ))
-        ));
+            .map(|a| a.label(label).legend(move |(x, y)| PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                colour.stroke_width(2)
+            ))));
+    }
     t!(legend(&mut chart, SeriesLabelPosition::UpperLeft, 15));
     t!(root.present());
     Ok(())
@@ -758,10 +766,18 @@ fn sweep_panel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, rows: &[SweepR
 pub fn plot_sweep(rows: &[SweepRow], dir: &Path) -> Result<Vec<PathBuf>> {
     font()?;
     std::fs::create_dir_all(dir)?;
-    let mut csv = String::from("sigma_px,seed_index,final_distance_error_percent\n");
+    let mut csv = String::from(
+        "sigma_px,filter,seed_index,final_distance_error_percent,heading_jitter_deg\n",
+    );
     for r in rows {
-        for (k, e) in r.distance_error_percent.iter().enumerate() {
-            let _ = writeln!(csv, "{},{k},{e}", r.sigma_px);
+        let filter = if r.filtered { "filtered" } else { "raw" };
+        for (k, (e, j)) in r
+            .distance_error_percent
+            .iter()
+            .zip(&r.heading_jitter_deg)
+            .enumerate()
+        {
+            let _ = writeln!(csv, "{},{filter},{k},{e},{j}", r.sigma_px);
         }
     }
     write_panel(

@@ -56,27 +56,16 @@ pub fn sweep(o: SweepOptions) -> Result<bool> {
     } else {
         over_processes(&o, &text, &sigmas, &out)?
     };
-    let mut table = String::from(
-        "| sigma (px) | runs | converged | mean | min | max |\n|---:|---:|---:|---:|---:|---:|\n",
-    );
-    let mut rows = Vec::new();
-    for l in &levels {
-        let errors = &l.distance_error_percent;
-        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-        let min = errors.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = errors.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let _ = writeln!(
-            table,
-            "| {} | {} | {} | {mean:.3} | {min:.3} | {max:.3} |",
-            l.sigma_px,
-            errors.len(),
-            l.converged
-        );
-        rows.push(SweepRow {
+    let table = sweep_table(&levels);
+    let rows: Vec<SweepRow> = levels
+        .iter()
+        .map(|l| SweepRow {
             sigma_px: l.sigma_px,
-            distance_error_percent: errors.clone(),
-        });
-    }
+            filtered: l.filtered,
+            distance_error_percent: l.distance_error_percent.clone(),
+            heading_jitter_deg: l.heading_jitter_deg.clone(),
+        })
+        .collect();
     std::fs::write(out.join("sweep.md"), &table)?;
     let files = plot_sweep(&rows, &out.join("figures"))?;
     std::fs::copy(
@@ -90,6 +79,47 @@ pub fn sweep(o: SweepOptions) -> Result<bool> {
     Ok(true)
 }
 
+/// The Markdown table: per noise level, the raw law's and the filtered
+/// runs side by side (final distance error mean, min, max in percent;
+/// heading jitter mean in degrees; runs converged).
+fn sweep_table(levels: &[SweepLevel]) -> String {
+    let mut table = String::from(
+        "| sigma (px) | runs | raw mean | raw min | raw max | filtered mean | filtered min | filtered max | jitter raw (deg) | jitter filtered (deg) | converged raw / filtered |\n\
+         |---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let stats = |e: &[f64]| {
+        (
+            SweepLevel::mean(e),
+            e.iter().copied().fold(f64::INFINITY, f64::min),
+            e.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
+    };
+    let mut sigmas: Vec<f64> = levels.iter().map(|l| l.sigma_px).collect();
+    sigmas.dedup();
+    for sigma in sigmas {
+        let find = |f: bool| {
+            levels
+                .iter()
+                .find(|l| l.sigma_px == sigma && l.filtered == f)
+        };
+        let (Some(raw), Some(filt)) = (find(false), find(true)) else {
+            continue;
+        };
+        let (rm, rlo, rhi) = stats(&raw.distance_error_percent);
+        let (fm, flo, fhi) = stats(&filt.distance_error_percent);
+        let _ = writeln!(
+            table,
+            "| {sigma} | {} | {rm:.3} | {rlo:.3} | {rhi:.3} | {fm:.3} | {flo:.3} | {fhi:.3} | {:.2} | {:.2} | {} / {} |",
+            raw.distance_error_percent.len(),
+            SweepLevel::mean(&raw.heading_jitter_deg),
+            SweepLevel::mean(&filt.heading_jitter_deg),
+            raw.converged,
+            filt.converged,
+        );
+    }
+    table
+}
+
 /// Every run with `rendezvous up`; a run with a failure makes the sweep fail.
 fn over_processes(
     o: &SweepOptions,
@@ -100,11 +130,14 @@ fn over_processes(
     let scenarios = out.join("scenarios");
     std::fs::create_dir_all(&scenarios)?;
     let mut levels = Vec::new();
-    for &sigma in sigmas {
-        let mut level = SweepLevel::new(sigma);
+    for (&sigma, filtered) in sigmas.iter().flat_map(|s| [(s, false), (s, true)]) {
+        let mut level = SweepLevel::new(sigma, filtered);
         for k in 0..u64::from(o.seeds) {
-            let path = scenarios.join(format!("sigma{sigma}-seed{k}.toml"));
-            std::fs::write(&path, variant(text, sigma, k)?)?;
+            let path = scenarios.join(format!(
+                "sigma{sigma}-seed{k}-{}.toml",
+                system::sweep::curve(filtered)
+            ));
+            std::fs::write(&path, variant(text, sigma, k, filtered)?)?;
             let opt = UpOptions {
                 scenario: path,
                 clock: crate::Clock::Lockstep,
@@ -131,12 +164,16 @@ fn over_processes(
                     .with_context(|| format!("{}: no {key}", dir.display()))
             };
             let e = number("final_distance_error_percent")?;
-            level.distance_error_percent.push(e);
-            level
-                .formation_error_percent
-                .push(number("final_formation_error_percent")?);
-            level.converged += usize::from(ok);
-            eprintln!("sigma {sigma} px, seed {k}: final distance error {e:.3} %");
+            level.add(
+                e,
+                number("final_formation_error_percent")?,
+                number("heading_jitter_deg")?,
+                ok,
+            );
+            eprintln!(
+                "sigma {sigma} px, seed {k}, {}: final distance error {e:.3} %",
+                system::sweep::curve(filtered)
+            );
         }
         levels.push(level);
     }

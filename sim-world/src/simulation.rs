@@ -11,6 +11,9 @@ use crate::motion::CameraRig;
 use crate::setup::{SetupError, WorldSetup};
 use crate::world::{World, WorldConfig};
 
+/// The window of [`GroundTruth::heading_jitter_deg`], seconds.
+pub const JITTER_WINDOW_S: f64 = 10.0;
+
 /// What the world knows of a run: the ground truth, measured from the true
 /// poses by [`crate::metrics`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,6 +31,12 @@ pub struct GroundTruth {
     pub final_distance_error_percent: f64,
     /// Relative heading error at the end, degrees.
     pub final_heading_error_deg: f64,
+    /// Heading jitter over the run's last [`JITTER_WINDOW_S`]: per robot,
+    /// the standard deviation over time of its heading relative to the
+    /// first robot's (`wrap((phi_i - phi'_i) - (phi_0 - phi'_0))`), then
+    /// the RMS over the robots, degrees.
+    #[serde(default)]
+    pub heading_jitter_deg: f64,
     /// Robot-robot contacts.
     pub collisions: u64,
     /// Robot-wall contacts.
@@ -68,6 +77,10 @@ pub struct Simulation {
     formation_error: f64,
     heading_error: f64,
     poses: Vec<RobotPose>,
+    // The last JITTER_WINDOW_S of relative headings: times, then one
+    // value per robot per time.
+    jitter_times: std::collections::VecDeque<f64>,
+    jitter_values: std::collections::VecDeque<f64>,
 }
 
 impl Simulation {
@@ -105,6 +118,8 @@ impl Simulation {
             formation_error: f64::NAN,
             heading_error: f64::NAN,
             poses: initial,
+            jitter_times: std::collections::VecDeque::new(),
+            jitter_values: std::collections::VecDeque::new(),
         })
     }
 
@@ -154,6 +169,7 @@ impl Simulation {
         let t = self.time_s();
         self.formation_error = rigid_error_percent(&self.poses, &self.target);
         self.heading_error = heading_error_deg(&self.poses, &self.target);
+        self.record_headings(t);
         let conv = &self.setup.convergence;
         if self.formation_error < conv.formation_error_percent
             && self.heading_error < conv.heading_error_deg
@@ -166,6 +182,48 @@ impl Simulation {
             self.holding_since = None;
         }
         self.step >= self.steps || (conv.stop_when_converged && self.converged_at.is_some())
+    }
+
+    fn record_headings(&mut self, t: f64) {
+        let n = self.poses.len();
+        if n == 0 {
+            return;
+        }
+        let r0 = self.poses[0].heading_rad - self.target[0].heading_rad;
+        self.jitter_times.push_back(t);
+        for (p, q) in self.poses.iter().zip(&self.target) {
+            self.jitter_values.push_back(crate::metrics::wrap_angle(
+                p.heading_rad - q.heading_rad - r0,
+            ));
+        }
+        while self
+            .jitter_times
+            .front()
+            .is_some_and(|&t0| t - t0 > JITTER_WINDOW_S + 1e-9)
+        {
+            self.jitter_times.pop_front();
+            self.jitter_values.drain(..n);
+        }
+    }
+
+    /// [`GroundTruth::heading_jitter_deg`] now.
+    fn heading_jitter_deg(&self) -> f64 {
+        let n = self.poses.len();
+        let m = self.jitter_times.len();
+        if n < 2 || m < 2 {
+            return 0.0;
+        }
+        let mut sum_var = 0.0;
+        for i in 1..n {
+            // Deviations from the last value, unwrapped, then their variance.
+            let last = self.jitter_values[(m - 1) * n + i];
+            let d: Vec<f64> = (0..m)
+                .map(|k| crate::metrics::wrap_angle(self.jitter_values[k * n + i] - last))
+                .collect();
+            let mean = d.iter().sum::<f64>() / m as f64;
+            sum_var += d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m as f64;
+        }
+        (sum_var / (n - 1) as f64).sqrt().to_degrees()
     }
 
     /// The camera frame due now, if one is; each is handed out once.
@@ -231,6 +289,7 @@ impl Simulation {
             final_formation_error_percent: formation,
             final_distance_error_percent: distance_error_percent(&self.poses, &self.target),
             final_heading_error_deg: heading,
+            heading_jitter_deg: self.heading_jitter_deg(),
             collisions: self.world.collisions(),
             wall_hits: self.world.wall_hits(),
             sim_time_s: self.time_s(),

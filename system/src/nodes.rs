@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 use camera_node::step::{Occlusion, Virtual};
 use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
 use controller_node::config::{
-    ControllerFile, ControllerSettings, ModeName, RectificationSection, SafetySection,
+    ControllerFile, ControllerSettings, FilterSection, ModeName, RectificationSection,
+    SafetySection,
 };
 use protocol::{ImageObservations, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
@@ -51,6 +52,8 @@ pub struct VirtualSettings {
     pub noise_px: f64,
     /// Per-detection dropout probability.
     pub dropout: f64,
+    /// Probability that a whole frame is lost.
+    pub frame_loss: f64,
     /// Seed of the noise.
     pub seed: u64,
     /// The markers' geometry.
@@ -180,6 +183,14 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             }
         },
         occlusion: scn.controller.occlusion.clone(),
+        filter: {
+            let f = &scn.controller.filter;
+            FilterSection {
+                max_speed_mps: f.max_speed_mps.or(scn.agent.max_linear_mps),
+                max_turn_radps: f.max_turn_radps.or(scn.agent.max_angular_radps),
+                ..f.clone()
+            }
+        },
     }
 }
 
@@ -190,6 +201,7 @@ impl NodeSettings {
             CameraMode::Virtual => CameraSettings::Virtual(VirtualSettings {
                 noise_px: scn.camera.noise_px,
                 dropout: scn.camera.dropout,
+                frame_loss: scn.camera.frame_loss,
                 seed: scn.seed,
                 marker: marker(scn),
                 occlusions: scn.camera.occlusions.clone(),
@@ -256,6 +268,7 @@ impl NodeSettings {
                 VirtualCameraConfig {
                     noise_sigma_px: v.noise_px,
                     dropout_probability: v.dropout,
+                    frame_loss_probability: v.frame_loss,
                     marker: v.marker,
                 },
                 v.seed,
@@ -330,6 +343,8 @@ impl NodeSettings {
                     &v.marker.height_m.to_string(),
                     "--front-offset-m",
                     &v.marker.front_offset_m.to_string(),
+                    "--frame-loss",
+                    &v.frame_loss.to_string(),
                 ])
                 .into_iter()
                 .chain(

@@ -14,7 +14,8 @@ use std::f64::consts::PI;
 
 use camera_node::step::Occlusion;
 use controller_node::config::{
-    GainsSection, LimitsSection, MethodName, OcclusionSection, SafetySection, SwitchingSection,
+    FilterSection, GainsSection, LimitsSection, MethodName, OcclusionSection, SafetySection,
+    SwitchingSection,
 };
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
@@ -185,6 +186,10 @@ pub struct CameraSpec {
     /// Per-detection dropout probability.
     #[serde(default)]
     pub dropout: f64,
+    /// Probability that a whole frame of the virtual camera is lost
+    /// (nothing detected in it), e.g. 0.3.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frame_loss: f64,
     /// The camera's path.
     pub motion: Motion,
     /// Where it looks.
@@ -287,6 +292,9 @@ pub struct ControllerSpec {
     pub safety: SafetySection,
     /// `[controller.occlusion]`: how long a robot not seen keeps its command.
     pub occlusion: OcclusionSection,
+    /// `[controller.filter]`: temporal filtering of the measurements (on
+    /// by default; the speed caps it predicts with are the agents').
+    pub filter: FilterSection,
 }
 
 /// `[agent]`.
@@ -493,6 +501,18 @@ impl Scenario {
                 format!("must be in [0, 1), got {}", c.dropout),
             ));
         }
+        if !(0.0..1.0).contains(&c.frame_loss) {
+            return Err(invalid(
+                "camera.frame_loss",
+                format!("must be in [0, 1), got {}", c.frame_loss),
+            ));
+        }
+        if c.frame_loss > 0.0 && c.mode == CameraMode::Rendered {
+            return Err(invalid(
+                "camera.frame_loss",
+                "frame loss is drawn by the virtual camera; the rendered camera loses what its detector misses",
+            ));
+        }
         for o in &c.occlusions {
             if !self.robots.ids.contains(&o.robot) {
                 return Err(invalid(
@@ -667,6 +687,10 @@ impl Scenario {
             (ids[3], [x, y + h]),
         ]
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 #[cfg(test)]

@@ -5,9 +5,11 @@
 //! scenarios and give the same numbers.
 //!
 //! Run k at noise sigma is the scenario with `camera.noise_px = sigma`,
-//! `seed = seed + k`, the name `<name>-s<sigma>-k<k>`, and
-//! `convergence.stop_when_converged = false`: every run lasts the whole
+//! `seed = seed + k`, the name `<name>-s<sigma>-k<k>-raw` or `-filtered`,
+//! `controller.filter.enabled` off (the paper's law on each frame) or on,
+//! and `convergence.stop_when_converged = false`: every run lasts the whole
 //! duration, so the final error is the error at the same time for all.
+//! Every level runs both ways, so the two curves share their seeds.
 
 use thiserror::Error;
 
@@ -67,8 +69,9 @@ pub fn parse_range(text: &str) -> Result<Vec<f64>, SweepError> {
     Ok((0..=n).map(|k| a + step * k as f64).collect())
 }
 
-/// The scenario text of run `k` at noise `sigma` (see the module's rules).
-pub fn variant(text: &str, sigma: f64, k: u64) -> Result<String, SweepError> {
+/// The scenario text of run `k` at noise `sigma`, with the measurement
+/// filter on or off (see the module's rules).
+pub fn variant(text: &str, sigma: f64, k: u64, filtered: bool) -> Result<String, SweepError> {
     let bad = |why: &str| SweepError::Scenario(why.to_string());
     let mut v: toml::Table = toml::from_str(text).map_err(|e| bad(&e.to_string()))?;
     let base = Scenario::parse(text)?;
@@ -78,8 +81,19 @@ pub fn variant(text: &str, sigma: f64, k: u64) -> Result<String, SweepError> {
     );
     v.insert(
         "name".into(),
-        toml::Value::String(format!("{}-s{sigma}-k{k}", base.name)),
+        toml::Value::String(format!("{}-s{sigma}-k{k}-{}", base.name, curve(filtered))),
     );
+    let controller = v
+        .entry("controller")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| bad("controller is not a table"))?;
+    controller
+        .entry("filter")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        .as_table_mut()
+        .ok_or_else(|| bad("controller.filter is not a table"))?
+        .insert("enabled".into(), toml::Value::Boolean(filtered));
     v.get_mut("camera")
         .and_then(toml::Value::as_table_mut)
         .ok_or_else(|| bad("no [camera] table"))?
@@ -93,39 +107,61 @@ pub fn variant(text: &str, sigma: f64, k: u64) -> Result<String, SweepError> {
     toml::to_string(&v).map_err(|e| bad(&e.to_string()))
 }
 
-/// One noise level's runs.
+/// `raw` or `filtered`: the curve's name in files and run names.
+pub fn curve(filtered: bool) -> &'static str {
+    if filtered {
+        "filtered"
+    } else {
+        "raw"
+    }
+}
+
+/// One noise level's runs, with the filter on or off.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepLevel {
     /// Noise, pixels.
     pub sigma_px: f64,
+    /// The measurement filter was on.
+    pub filtered: bool,
     /// Final distance error per seed, percent.
     pub distance_error_percent: Vec<f64>,
     /// Final formation error per seed, percent.
     pub formation_error_percent: Vec<f64>,
+    /// Heading jitter over the last 10 s per seed, degrees.
+    pub heading_jitter_deg: Vec<f64>,
     /// Runs that converged.
     pub converged: usize,
 }
 
 impl SweepLevel {
     /// A level with no run yet.
-    pub fn new(sigma_px: f64) -> Self {
+    pub fn new(sigma_px: f64, filtered: bool) -> Self {
         Self {
             sigma_px,
+            filtered,
             distance_error_percent: Vec::new(),
             formation_error_percent: Vec::new(),
+            heading_jitter_deg: Vec::new(),
             converged: 0,
         }
     }
 
-    /// One run's final errors, percent.
-    pub fn add(&mut self, distance: f64, formation: f64, converged: bool) {
+    /// One run's final errors, percent, and its heading jitter, degrees.
+    pub fn add(&mut self, distance: f64, formation: f64, jitter: f64, converged: bool) {
         self.distance_error_percent.push(distance);
         self.formation_error_percent.push(formation);
+        self.heading_jitter_deg.push(jitter);
         self.converged += usize::from(converged);
+    }
+
+    /// The mean of some per-seed values.
+    pub fn mean(values: &[f64]) -> f64 {
+        values.iter().sum::<f64>() / values.len().max(1) as f64
     }
 }
 
-/// The sweep in-process.
+/// The sweep in-process: per noise level, the raw law's runs then the
+/// filtered ones.
 pub fn sweep_in_process(
     text: &str,
     sigmas: &[f64],
@@ -133,20 +169,21 @@ pub fn sweep_in_process(
 ) -> Result<Vec<SweepLevel>, SweepError> {
     let mut out = Vec::new();
     for &sigma in sigmas {
-        let mut level = SweepLevel::new(sigma);
-        for k in 0..seeds {
-            let scn = Scenario::parse(&variant(text, sigma, k)?)?;
-            let r = run_local(&scn).map_err(|source| SweepError::Run { sigma, k, source })?;
-            let g = &r.summary.ground_truth;
-            level
-                .distance_error_percent
-                .push(g.final_distance_error_percent);
-            level
-                .formation_error_percent
-                .push(g.final_formation_error_percent);
-            level.converged += usize::from(g.converged);
+        for filtered in [false, true] {
+            let mut level = SweepLevel::new(sigma, filtered);
+            for k in 0..seeds {
+                let scn = Scenario::parse(&variant(text, sigma, k, filtered)?)?;
+                let r = run_local(&scn).map_err(|source| SweepError::Run { sigma, k, source })?;
+                let g = &r.summary.ground_truth;
+                level.add(
+                    g.final_distance_error_percent,
+                    g.final_formation_error_percent,
+                    g.heading_jitter_deg,
+                    g.converged,
+                );
+            }
+            out.push(level);
         }
-        out.push(level);
     }
     Ok(out)
 }

@@ -66,6 +66,7 @@ pub fn target_image(scn: &Scenario) -> Result<ImageObservations, TargetNotVisibl
     let config = VirtualCameraConfig {
         noise_sigma_px: scn.target.noise_px,
         dropout_probability: 0.0,
+        frame_loss_probability: 0.0,
         marker: marker(scn),
     };
     let mut cam = VirtualCamera::new(config, scn.seed ^ TARGET_IMAGE_SEED);

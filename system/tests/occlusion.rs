@@ -103,3 +103,61 @@ fn occlusion_windows_are_checked() {
     let e = bad("{ robot = 2, from_s = 3.0, to_s = 2.0 }");
     assert!(e.contains("from_s must be before to_s"), "{e}");
 }
+
+/// 30 % of the frames lost (nothing detected in them): the robots keep
+/// their commands through the lost frames (each lost frame is within
+/// `hold_s` of the last good one, or the robot is stopped), the run
+/// converges without a collision, and no robot is ever stopped before the
+/// formation has converged.
+#[test]
+fn lost_frames_are_not_a_stop_of_everybody() {
+    let path = format!("{}/../scenarios/fig5.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(path).expect("fig5");
+    let lossy = Scenario::parse(&text.replace("[camera]\n", "[camera]\nframe_loss = 0.3\n"))
+        .expect("valid");
+    let clean = Scenario::parse(&text).expect("valid");
+    let r = run_local(&lossy).expect("runs");
+    let g = &r.summary.ground_truth;
+    assert!(g.converged, "{g:?}");
+    assert_eq!(g.collisions, 0);
+    let frames = r.trajectory.len();
+    let lost = r
+        .trajectory
+        .iter()
+        .filter(|s| s.image_points.is_empty())
+        .count();
+    let share = lost as f64 / frames as f64;
+    eprintln!("{lost} of {frames} frames lost");
+    assert!((0.27..0.33).contains(&share), "{lost} of {frames} lost");
+    // Through every lost frame the robots keep driving (or turning).
+    let mut held = 0;
+    let first_good = r
+        .trajectory
+        .iter()
+        .position(|s| !s.image_points.is_empty())
+        .expect("a frame seen");
+    for s in &r.trajectory[first_good..] {
+        if g.convergence_time_s.is_some_and(|t| s.t_s >= t) {
+            break;
+        }
+        for c in &s.commands {
+            assert!(
+                (c.1, c.2) != (0.0, 0.0),
+                "t = {} s: robot {} stopped",
+                s.t_s,
+                c.0
+            );
+        }
+        held += usize::from(s.image_points.is_empty());
+    }
+    assert!(held > 100, "{held} lost frames before convergence");
+    let t_lossy = g.convergence_time_s.unwrap();
+    let t_clean = run_local(&clean)
+        .unwrap()
+        .summary
+        .ground_truth
+        .convergence_time_s
+        .unwrap();
+    eprintln!("converged at {t_lossy} s with 30 % loss, {t_clean} s without");
+    assert!(t_lossy < 1.2 * t_clean, "{t_lossy} vs {t_clean}");
+}

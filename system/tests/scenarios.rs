@@ -88,11 +88,13 @@ fn same_seed_gives_bit_identical_runs() {
     assert_ne!(a.trajectory, c.trajectory);
 }
 
-/// The paper's Fig. 7 sweep in small: the final distance error grows with
-/// the image noise (means over three seeds).
+/// The paper's Fig. 7 sweep in small: the final distance error of the
+/// paper's law (no measurement filter) grows with the image noise (means
+/// over three seeds). The filtered curve: `tests/filter.rs`.
 #[test]
 fn distance_error_grows_with_noise() {
-    let base = scenario("fig5");
+    let mut base = scenario("fig5");
+    base.controller.filter.enabled = Some(false);
     let mean_error = |sigma: f64| {
         let mut total = 0.0;
         for k in 0..3 {

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use base64::Engine;
 use protocol::codec::encode;
-use protocol::transport::{decode_sample, ConnectArgs};
+use protocol::transport::{decode_sample, wait_matched, ConnectArgs};
 use protocol::{Actuation, Keys, RobotPose, TargetImage, VelocityCommand, WheelSpeeds, WorldState};
 use serde_json::Value;
 use system::run_local;
@@ -363,13 +363,21 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
             right_radps: MAGIC,
         },
     };
-    let until = Instant::now() + Duration::from_secs(10);
+    // Through a declared publisher, once it knows the recorder's
+    // subscription (a put before that is dropped by the sender: in one
+    // suite run of 2026-12-14 a plain put loop saw nothing in 10 s).
+    let own_pub = agent2
+        .declare_publisher(keys.actuation(2))
+        .await
+        .expect("publisher");
+    assert!(
+        wait_matched(&own_pub, Duration::from_secs(20)).await,
+        "agent 2 never learnt of the recorder's subscription"
+    );
+    let until = Instant::now() + Duration::from_secs(20);
     let mut delivered = false;
     while !delivered && Instant::now() < until {
-        agent2
-            .put(keys.actuation(2), encode(&own))
-            .await
-            .expect("put");
+        own_pub.put(encode(&own)).await.expect("put");
         tokio::time::sleep(Duration::from_millis(50)).await;
         while let Ok(Some(sample)) = all.try_recv() {
             if sample.key_expr().as_str() == keys.actuation(2) {

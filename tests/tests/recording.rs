@@ -503,28 +503,36 @@ fn the_sweep_runs_over_processes() {
         std::fs::read_to_string(&log).unwrap_or_default()
     );
     let rows = count_csv_rows(&out.join("sweep.csv"));
-    assert_eq!(rows.len(), 4, "{rows:?}");
-    let at = |sigma: &str, seed: &str| -> f64 {
+    assert_eq!(
+        rows.len(),
+        8,
+        "two levels, two seeds, raw and filtered: {rows:?}"
+    );
+    let at = |sigma: &str, filter: &str, seed: &str| -> f64 {
         rows.iter()
-            .find(|r| r[0] == sigma && r[1] == seed)
-            .map(|r| r[2].parse().unwrap())
-            .unwrap_or_else(|| panic!("no row for sigma {sigma}, seed {seed}: {rows:?}"))
+            .find(|r| r[0] == sigma && r[1] == filter && r[2] == seed)
+            .map(|r| r[3].parse().unwrap())
+            .unwrap_or_else(|| panic!("no row for sigma {sigma}, {filter}, seed {seed}: {rows:?}"))
     };
     // The in-process sweep runs the same scenarios through the same node
     // steps: the same numbers, exactly (both run the whole duration).
     let text = std::fs::read_to_string(scenario_path("fig5")).unwrap();
     let reference = system::sweep::sweep_in_process(&text, &[0.0, 4.0], 2).unwrap();
+    assert_eq!(reference.len(), 4);
     for level in &reference {
+        let filter = system::sweep::curve(level.filtered);
         for (k, want) in level.distance_error_percent.iter().enumerate() {
-            let got = at(&level.sigma_px.to_string(), &k.to_string());
-            assert_eq!(got, *want, "sigma {}, seed {k}", level.sigma_px);
+            let got = at(&level.sigma_px.to_string(), filter, &k.to_string());
+            assert_eq!(got, *want, "sigma {}, {filter}, seed {k}", level.sigma_px);
         }
     }
     for seed in ["0", "1"] {
-        assert!(
-            at("4", seed) > at("0", seed),
-            "seed {seed}: noise did not raise the error"
-        );
+        for filter in ["raw", "filtered"] {
+            assert!(
+                at("4", filter, seed) > at("0", filter, seed),
+                "seed {seed}, {filter}: noise did not raise the error"
+            );
+        }
     }
     assert!(out.join("sweep.md").exists());
     assert!(
