@@ -3,6 +3,7 @@
 //! Files are named for who talks to whom, so the list shows the topology:
 //! `camera_to_controller` (image points), `controller_to_agent` (velocity
 //! commands), `agent_to_world` (actuation, simulation only),
+//! `agent_to_ros2` (a ROS 2 robot's Twist on its own Zenoh key),
 //! `world_to_camera` (ground truth), `operator_to_controller` (the target),
 //! `controller_to_operator` (status), `node_status` (every node's counters).
 //! [`observation`] holds the observation types also used in files. [`codec`]
@@ -10,6 +11,7 @@
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
 //! and QoS; without it this crate knows nothing about Zenoh.
 
+pub mod agent_to_ros2;
 pub mod agent_to_world;
 pub mod camera_to_controller;
 pub mod codec;

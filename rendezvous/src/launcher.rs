@@ -211,6 +211,12 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         ),
     };
     let keys = Keys::new(&namespace)?;
+    if scn.agent.base_station && (opt.secure || opt.lab.is_some()) {
+        bail!(
+            "[agent] base_station: the lab's access control has one certificate per robot agent, \
+             none for a base station yet; run it without --secure / --lab, or set base_station = false"
+        );
+    }
     if let (Some(lab), true) = (&real_lab, roles.contains(&NodeRole::Agents)) {
         if let Some(id) = scn
             .robots

@@ -14,6 +14,9 @@ pub mod drive;
 pub mod driver;
 #[cfg(feature = "node")]
 pub mod node;
+pub mod serial;
+#[cfg(feature = "node")]
+pub mod serial_link;
 pub mod step;
 
 pub use agent::{Agent, AgentConfig, AgentCounters, Rejection};

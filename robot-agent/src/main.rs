@@ -6,13 +6,21 @@ use std::time::Duration;
 use anyhow::{ensure, Result};
 use clap::{Parser, ValueEnum};
 use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
-use robot_agent::node::{self, AgentClock};
+use robot_agent::node::{self, AgentClock, Output};
 use robot_agent::{AgentConfig, DiffDrive};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Driver {
     /// A simulated robot: wheel speeds are published for `sim-world`.
     Sim,
+    /// A ROS 2 robot behind `zenoh-bridge-ros2dds`: a Twist (or
+    /// TwistStamped) on the bridge's key of `--topic`.
+    Ros2Bridge,
+    /// A ROS 2 robot running `rmw_zenoh` (rmw_zenoh_cpp 0.2.4 or later): a
+    /// Twist (or TwistStamped) with rmw_zenoh's attachment on its key.
+    RmwZenoh,
+    /// A serial lab robot (Khepera III, e-puck) on `--port`.
+    Serial,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -21,16 +29,49 @@ enum Clock {
     Lockstep,
 }
 
-/// Applies velocity commands to one robot safely: validation, limits, watchdog.
+/// Applies velocity commands to one robot safely: validation, limits,
+/// watchdog; or, as a base station (`--ids`), to several robots, each with
+/// its own.
 #[derive(Debug, Parser)]
 #[command(name = "robot-agent", version, about)]
 struct Cli {
     /// The robot's id.
-    #[arg(long)]
-    id: u32,
+    #[arg(long, required_unless_present = "ids", conflicts_with = "ids")]
+    id: Option<u32>,
+    /// A base station: one agent process for these robots (`1-20`,
+    /// `1,2,5-7`), each with its own watchdog, sequence numbers, liveliness
+    /// and status. With a ROS driver, `{id}` in `--topic` is each robot's id.
+    #[arg(long, value_parser = parse_ids)]
+    ids: Option<Ids>,
     /// Where wheel speeds go.
     #[arg(long, value_enum, default_value = "sim")]
     driver: Driver,
+    /// The robot's ROS 2 velocity topic (ros2-bridge, rmw-zenoh), e.g.
+    /// `/robot1/cmd_vel`, `/diff_drive_controller/cmd_vel`, or for a base
+    /// station `/robot{id}/cmd_vel`.
+    #[arg(long)]
+    topic: Option<String>,
+    /// Send `geometry_msgs/msg/TwistStamped` (Jazzy's `diff_drive_controller`)
+    /// instead of `Twist`.
+    #[arg(long)]
+    stamped: bool,
+    /// The serial port (serial), e.g. `/dev/ttyUSB0`; `{id}` is the robot's
+    /// id (a base station).
+    #[arg(long)]
+    port: Option<String>,
+    /// The serial robot's protocol (serial): khepera3 or epuck.
+    #[arg(long)]
+    protocol: Option<robot_agent::serial::SerialProtocol>,
+    /// A robot profile file (serial; default `config/robots/<protocol>.toml`
+    /// as shipped): geometry, speed unit, limits, baud, reply timeout.
+    #[arg(long)]
+    profile: Option<std::path::PathBuf>,
+    /// The bridge's `--namespace` (ros2-bridge).
+    #[arg(long, default_value = "/")]
+    ros_namespace: String,
+    /// The ROS domain id (rmw-zenoh; `ROS_DOMAIN_ID` is not read).
+    #[arg(long, default_value_t = 0)]
+    domain: u32,
     /// Real time (own watchdog timer) or lockstep (time from the commands).
     #[arg(long, value_enum, default_value = "realtime")]
     clock: Clock,
@@ -53,18 +94,153 @@ struct Cli {
     connect: ConnectArgs,
 }
 
+/// Robot ids of a base station.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Ids(Vec<u32>);
+
+/// `1-20`, `1,2,5-7`: distinct ids, in the order given.
+fn parse_ids(text: &str) -> Result<Ids, String> {
+    let mut ids = Vec::new();
+    for part in text.split(',') {
+        let part = part.trim();
+        let number = |s: &str| {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("{s:?} is not a robot id; write e.g. 1-20 or 1,2,5-7"))
+        };
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (number(a)?, number(b)?);
+                if b < a {
+                    return Err(format!("{part}: the range runs backwards"));
+                }
+                if b - a >= 10_000 {
+                    return Err(format!("{part}: more than 10000 robots"));
+                }
+                ids.extend(a..=b);
+            }
+            None => ids.push(number(part)?),
+        }
+    }
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("robot {} is listed twice", w[0]));
+    }
+    Ok(Ids(ids))
+}
+
+impl Cli {
+    /// The robots this process serves.
+    fn robots(&self) -> Vec<u32> {
+        match (&self.ids, self.id) {
+            (Some(ids), _) => ids.0.clone(),
+            (None, Some(id)) => vec![id],
+            (None, None) => Vec::new(),
+        }
+    }
+}
+
+/// The serial robot's profile: `--profile`, else the shipped one of
+/// `--protocol`; both given must agree.
+fn profile(cli: &Cli) -> Result<robot_agent::serial::RobotProfile> {
+    use robot_agent::serial::RobotProfile;
+    let profile = match (&cli.profile, cli.protocol) {
+        (Some(path), protocol) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| anyhow::anyhow!("--profile {}: {e}", path.display()))?;
+            let p = RobotProfile::parse(&text)
+                .map_err(|e| anyhow::anyhow!("--profile {}: {e}", path.display()))?;
+            if let Some(want) = protocol {
+                ensure!(
+                    p.protocol == want,
+                    "--protocol {want:?} but --profile {} is for {:?}; give one of them",
+                    path.display(),
+                    p.protocol
+                );
+            }
+            p
+        }
+        (None, Some(protocol)) => RobotProfile::default_for(protocol),
+        (None, None) => {
+            anyhow::bail!("--driver serial needs --protocol khepera3|epuck or --profile FILE")
+        }
+    };
+    Ok(profile)
+}
+
+/// Where robot `id`'s wheel speeds go, from the driver flags; errors name
+/// the flag.
+fn output(cli: &Cli, id: u32) -> Result<Output> {
+    Ok(match cli.driver {
+        Driver::Sim => Output::Sim,
+        Driver::Serial => {
+            let port = cli.port.as_deref().ok_or_else(|| {
+                anyhow::anyhow!("--driver serial needs --port, e.g. /dev/ttyUSB0")
+            })?;
+            ensure!(
+                cli.ids.is_none() || port.contains("{id}"),
+                "--port {port}: a base station's robots need a port each; put {{id}} in it, e.g. /dev/robot{{id}}"
+            );
+            Output::Serial {
+                port: port.replace("{id}", &id.to_string()),
+                profile: profile(cli)?,
+            }
+        }
+        Driver::Ros2Bridge | Driver::RmwZenoh => {
+            let name = cli.driver.to_possible_value().expect("a flag value");
+            let name = name.get_name();
+            ensure!(
+                matches!(cli.clock, Clock::Realtime),
+                "--driver {name}: a ROS 2 robot runs in real time; use --clock realtime"
+            );
+            let topic = cli.topic.as_deref().ok_or_else(|| {
+                anyhow::anyhow!("--driver {name} needs --topic, e.g. /robot{id}/cmd_vel")
+            })?;
+            ensure!(
+                cli.ids.is_none() || topic.contains("{id}"),
+                "--topic {topic}: a base station's robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/cmd_vel"
+            );
+            let topic = &topic.replace("{id}", &id.to_string());
+            let rmw_zenoh = matches!(cli.driver, Driver::RmwZenoh);
+            let key = if rmw_zenoh {
+                protocol::agent_to_ros2::rmw_zenoh_key(cli.domain, topic, cli.stamped)
+            } else {
+                protocol::agent_to_ros2::bridge_key(&cli.ros_namespace, topic)
+            }
+            .map_err(|e| anyhow::anyhow!("--topic / --ros-namespace: {e}"))?;
+            Output::Ros2 {
+                key,
+                stamped: cli.stamped,
+                rmw_zenoh,
+            }
+        }
+    })
+}
+
 fn run(cli: Cli) -> Result<()> {
     init_logging();
     ensure!(cli.watchdog_ms > 0.0, "--watchdog-ms must be positive");
     ensure!(cli.tick_ms > 0, "--tick-ms must be positive");
-    let Driver::Sim = cli.driver;
-    let config = AgentConfig {
-        robot_id: cli.id,
-        drive: DiffDrive::KHEPERA_III,
-        max_linear_mps: cli.max_linear_mps,
-        max_angular_radps: cli.max_angular_radps,
-        watchdog_timeout_s: cli.watchdog_ms / 1000.0,
-    };
+    let robots = cli
+        .robots()
+        .into_iter()
+        .map(|id| {
+            let output = output(&cli, id)?;
+            let drive = match &output {
+                Output::Serial { profile, .. } => profile.drive(),
+                _ => DiffDrive::KHEPERA_III,
+            };
+            let config = AgentConfig {
+                robot_id: id,
+                drive,
+                max_linear_mps: cli.max_linear_mps,
+                max_angular_radps: cli.max_angular_radps,
+                watchdog_timeout_s: cli.watchdog_ms / 1000.0,
+            };
+            Ok((config, output))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let clock = match cli.clock {
         Clock::Realtime => AgentClock::Realtime {
             tick: Duration::from_millis(cli.tick_ms),
@@ -73,10 +249,10 @@ fn run(cli: Cli) -> Result<()> {
     };
     let exit_with_parent = cli.exit_with_parent;
     protocol::transport::run_node(&cli.connect, |session, keys| async move {
-        node::run(
+        node::run_all(
             &session,
             &keys,
-            config,
+            robots,
             clock,
             shutdown_requested(exit_with_parent),
         )
@@ -97,5 +273,181 @@ mod tests {
     fn the_command_line_is_consistent() {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();
+    }
+
+    fn output(args: &[&str]) -> Result<super::Output, String> {
+        use clap::Parser;
+        let cli = super::Cli::try_parse_from(["robot-agent", "--id", "1"].iter().chain(args))
+            .map_err(|e| e.to_string())?;
+        super::output(&cli, 1).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn driver_flags_give_the_robot_key_or_name_the_problem() {
+        use super::Output;
+        assert_eq!(output(&[]).unwrap(), Output::Sim);
+        assert_eq!(
+            output(&["--driver", "ros2-bridge", "--topic", "/robot1/cmd_vel"]).unwrap(),
+            Output::Ros2 {
+                key: "robot1/cmd_vel".into(),
+                stamped: false,
+                rmw_zenoh: false
+            }
+        );
+        assert_eq!(
+            output(&[
+                "--driver",
+                "ros2-bridge",
+                "--topic",
+                "/cmd_vel",
+                "--ros-namespace",
+                "/lab/robot1",
+                "--stamped"
+            ])
+            .unwrap(),
+            Output::Ros2 {
+                key: "lab/robot1/cmd_vel".into(),
+                stamped: true,
+                rmw_zenoh: false
+            }
+        );
+        let Output::Ros2 { key, rmw_zenoh, .. } = output(&[
+            "--driver",
+            "rmw-zenoh",
+            "--topic",
+            "/robot1/cmd_vel",
+            "--domain",
+            "7",
+        ])
+        .unwrap() else {
+            panic!("a ROS output")
+        };
+        assert!(rmw_zenoh);
+        assert!(key.starts_with("7/robot1/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_9c45"));
+        let e = output(&["--driver", "rmw-zenoh"]).unwrap_err();
+        assert!(e.contains("needs --topic"), "{e}");
+        let e = output(&[
+            "--driver",
+            "ros2-bridge",
+            "--topic",
+            "/robot1/cmd_vel",
+            "--clock",
+            "lockstep",
+        ])
+        .unwrap_err();
+        assert!(e.contains("real time"), "{e}");
+        let e = output(&["--driver", "ros2-bridge", "--topic", "robot1/cmd_vel"]).unwrap_err();
+        assert!(e.contains("starts with '/'"), "{e}");
+        let e = output(&["--driver", "can-bus"]).unwrap_err();
+        assert!(e.contains("invalid value"), "{e}");
+        // Serial: a port and a protocol or a profile.
+        let Output::Serial { port, profile } = output(&[
+            "--driver",
+            "serial",
+            "--port",
+            "/dev/ttyUSB0",
+            "--protocol",
+            "epuck",
+        ])
+        .unwrap() else {
+            panic!("a serial output")
+        };
+        assert_eq!(port, "/dev/ttyUSB0");
+        assert_eq!(profile, robot_agent::serial::RobotProfile::epuck());
+        let e = output(&["--driver", "serial", "--protocol", "epuck"]).unwrap_err();
+        assert!(e.contains("needs --port"), "{e}");
+        let e = output(&["--driver", "serial", "--port", "/dev/x"]).unwrap_err();
+        assert!(e.contains("--protocol"), "{e}");
+        let e = output(&[
+            "--driver",
+            "serial",
+            "--port",
+            "/dev/x",
+            "--protocol",
+            "rs485",
+        ])
+        .unwrap_err();
+        assert!(e.contains("khepera3 or epuck"), "{e}");
+        let e = output(&[
+            "--driver",
+            "serial",
+            "--port",
+            "/dev/x",
+            "--profile",
+            "/nonexistent.toml",
+        ])
+        .unwrap_err();
+        assert!(e.contains("--profile /nonexistent.toml"), "{e}");
+        let shipped = format!(
+            "{}/../config/robots/khepera3.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let e = output(&[
+            "--driver",
+            "serial",
+            "--port",
+            "/dev/x",
+            "--profile",
+            &shipped,
+            "--protocol",
+            "epuck",
+        ])
+        .unwrap_err();
+        assert!(e.contains("give one of them"), "{e}");
+    }
+
+    #[test]
+    fn a_base_station_serves_the_listed_robots() {
+        use clap::Parser;
+        let parse = |args: &[&str]| {
+            super::Cli::try_parse_from(["robot-agent"].iter().chain(args))
+                .map_err(|e| e.to_string())
+        };
+        assert_eq!(
+            parse(&["--ids", "1-3,7"]).unwrap().robots(),
+            vec![1, 2, 3, 7]
+        );
+        assert_eq!(parse(&["--id", "4"]).unwrap().robots(), vec![4]);
+        for (bad, why) in [
+            (&["--ids", "1-3,2"][..], "listed twice"),
+            (&["--ids", "5-2"][..], "backwards"),
+            (&["--ids", "a"][..], "not a robot id"),
+            (&["--id", "1", "--ids", "2"][..], "cannot be used with"),
+            (&[][..], "required"),
+        ] {
+            let e = parse(bad).unwrap_err();
+            assert!(e.contains(why), "{bad:?}: {e}");
+        }
+        // With a ROS driver each robot gets its own topic.
+        let cli = parse(&[
+            "--ids",
+            "1-2",
+            "--driver",
+            "ros2-bridge",
+            "--topic",
+            "/robot{id}/cmd_vel",
+        ])
+        .unwrap();
+        assert_eq!(
+            super::output(&cli, 2).unwrap(),
+            super::Output::Ros2 {
+                key: "robot2/cmd_vel".into(),
+                stamped: false,
+                rmw_zenoh: false
+            }
+        );
+        let cli = parse(&[
+            "--ids",
+            "1-2",
+            "--driver",
+            "ros2-bridge",
+            "--topic",
+            "/cmd_vel",
+        ])
+        .unwrap();
+        assert!(super::output(&cli, 1)
+            .unwrap_err()
+            .to_string()
+            .contains("{id}"));
     }
 }

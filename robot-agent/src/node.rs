@@ -1,24 +1,32 @@
 //! The agent node's Zenoh shell (feature `node`): its robot's commands in
-//! (1-deep ring, latest wins), the simulation driver out (wheel speeds
-//! published as [`protocol::Actuation`] for the world, with the async API,
-//! so the runtime's workers never block). What the agent does with each
+//! (1-deep ring, latest wins), the wheel speeds out through its [`Output`]:
+//! the simulation (published as [`protocol::Actuation`] for the world), or
+//! a ROS 2 robot (a `geometry_msgs` Twist or TwistStamped on the robot's
+//! topic, through `zenoh-bridge-ros2dds` or to `rmw_zenoh` with its
+//! attachment; [`protocol::agent_to_ros2`]), always with the async API, so
+//! the runtime's workers never block. What the agent does with each
 //! command and tick is all in [`crate::step`].
 
 use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
+use protocol::agent_to_ros2::{encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist};
 use protocol::transport::{
     data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
     READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{Counters, Keys, Role, VelocityCommand};
+use protocol::{Actuation, Counters, Keys, Role, VelocityCommand};
 use tokio::time::{interval, MissedTickBehavior};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
+use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
 use crate::agent::AgentConfig;
+use crate::drive::DiffDrive;
+use crate::serial::RobotProfile;
+use crate::serial_link::{LinkState, SerialLink};
 use crate::step::{AgentMode, AgentNode};
 
 /// The agent's clock.
@@ -33,12 +41,168 @@ pub enum AgentClock {
     Lockstep,
 }
 
+/// Where the agent's wheel speeds go.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// The simulated world: [`protocol::Actuation`] on the robot's
+    /// `actuation` key.
+    Sim,
+    /// A ROS 2 robot: the body velocity the wheel speeds make, as a
+    /// `geometry_msgs` message on `key` (built by
+    /// [`protocol::agent_to_ros2`], outside this project's namespace).
+    Ros2 {
+        /// The Zenoh key of the robot's topic.
+        key: String,
+        /// TwistStamped rather than Twist (Jazzy's `diff_drive_controller`).
+        stamped: bool,
+        /// With rmw_zenoh's attachment on every sample (a robot running
+        /// `rmw_zenoh`; without it the bridge's plain samples).
+        rmw_zenoh: bool,
+    },
+    /// A serial lab robot (Khepera III, e-puck) on a port: its text
+    /// commands in its units ([`crate::serial`]), each acknowledgement
+    /// awaited; while it does not answer the agent's liveliness token is
+    /// withdrawn (the controller sees it offline) and the status says why.
+    Serial {
+        /// The port, e.g. `/dev/ttyUSB0`.
+        port: String,
+        /// The robot.
+        profile: RobotProfile,
+    },
+}
+
+/// How long the agent waits for the robot to acknowledge the final stop.
+const STOP_WAIT: Duration = Duration::from_secs(1);
+
+/// The publisher behind an [`Output`].
+enum Sink {
+    Sim(Publisher<'static>),
+    Serial {
+        link: SerialLink,
+        profile: RobotProfile,
+    },
+    Ros2 {
+        publisher: Publisher<'static>,
+        stamped: bool,
+        // rmw_zenoh: the last sequence number and the publisher's GID.
+        rmw: Option<(i64, [u8; 16])>,
+    },
+}
+
+impl Sink {
+    async fn send(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
+        match self {
+            Sink::Sim(p) => put(p, a).await,
+            Sink::Serial { link, profile } => {
+                link.send(profile.units(a.wheels));
+                Ok(())
+            }
+            Sink::Ros2 {
+                publisher,
+                stamped,
+                rmw,
+            } => {
+                let (v, w) = drive.body(a.wheels);
+                let twist = Twist::planar(v, w);
+                let now_ns = (unix_time_s() * 1e9) as i64;
+                let bytes = if *stamped {
+                    encode_twist_stamped(Time::from_unix_ns(now_ns), "", &twist)
+                } else {
+                    encode_twist(&twist)
+                };
+                let mut put = publisher.put(bytes);
+                if let Some((sequence, gid)) = rmw {
+                    *sequence += 1;
+                    put = put.attachment(rmw_attachment(*sequence, now_ns, *gid).to_vec());
+                }
+                put.await.map_err(|e| anyhow!("put twist: {e}"))
+            }
+        }
+    }
+
+    fn publisher(&self) -> Option<&Publisher<'static>> {
+        match self {
+            Sink::Sim(p) | Sink::Ros2 { publisher: p, .. } => Some(p),
+            Sink::Serial { .. } => None,
+        }
+    }
+
+    /// The final stop: sent, and for a serial robot acknowledged.
+    async fn halt(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
+        match self {
+            Sink::Serial { link, .. } => {
+                let answer = link.request_stop();
+                let until = tokio::time::Instant::now() + STOP_WAIT;
+                loop {
+                    match answer.as_ref().map(|r| r.try_recv()) {
+                        Some(Ok(r)) => return r.map_err(|e| anyhow!("stop: {e}")),
+                        Some(Err(std::sync::mpsc::TryRecvError::Empty))
+                            if tokio::time::Instant::now() < until =>
+                        {
+                            tokio::time::sleep(Duration::from_millis(2)).await;
+                        }
+                        _ => return Err(anyhow!("stop: no acknowledgement within {STOP_WAIT:?}")),
+                    }
+                }
+            }
+            _ => self.send(a, drive).await,
+        }
+    }
+}
+
+/// Runs one agent per `(config, output)` in this process until `shutdown`
+/// resolves (a base station: each robot with its own subscriber, watchdog,
+/// sequence numbers, liveliness token and status, on one session); every
+/// robot is stopped first. The first error, once all have ended.
+pub async fn run_all(
+    session: &Session,
+    keys: &Keys,
+    robots: Vec<(AgentConfig, Output)>,
+    clock: AgentClock,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Vec<Counters>> {
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let mut agents = tokio::task::JoinSet::new();
+    for (i, (config, output)) in robots.into_iter().enumerate() {
+        let (session, keys, mut stopped) = (session.clone(), keys.clone(), stopped.clone());
+        agents.spawn(async move {
+            let shutdown = async move {
+                let _ = stopped.wait_for(|s| *s).await;
+            };
+            (
+                i,
+                run(&session, &keys, config, clock, output, shutdown).await,
+            )
+        });
+    }
+    drop(stopped);
+    tokio::pin!(shutdown);
+    let mut results = Vec::new();
+    loop {
+        tokio::select! {
+            _ = &mut shutdown, if !*stop.borrow() => { let _ = stop.send(true); }
+            done = agents.join_next() => match done {
+                Some(Ok(r)) => {
+                    // One robot's loop ended (its link failed): stop the rest.
+                    let _ = stop.send(true);
+                    results.push(r);
+                }
+                Some(Err(e)) => return Err(anyhow!("an agent task failed: {e}")),
+                None => break,
+            },
+        }
+    }
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
+}
+
 /// Runs the agent until `shutdown` resolves; the robot is stopped first.
 pub async fn run(
     session: &Session,
     keys: &Keys,
     config: AgentConfig,
     clock: AgentClock,
+    output: Output,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
     let id = config.robot_id;
@@ -46,22 +210,63 @@ pub async fn run(
         AgentClock::Realtime { tick } => (AgentMode::Realtime, Delivery::Latest, Some(tick)),
         AgentClock::Lockstep => (AgentMode::Lockstep, Delivery::Every, None),
     };
+    let drive = config.drive;
     let mut node = AgentNode::new(config, mode);
-    let actuation = data_publisher(session, keys.actuation(id), delivery).await?;
+    let mut sink = match &output {
+        Output::Sim => Sink::Sim(data_publisher(session, keys.actuation(id), delivery).await?),
+        Output::Ros2 {
+            key,
+            stamped,
+            rmw_zenoh,
+        } => {
+            // A GID of this session's id and the robot: unique per publisher.
+            let mut gid = session.zid().to_le_bytes();
+            for (g, b) in gid.iter_mut().zip(id.to_le_bytes()) {
+                *g ^= b;
+            }
+            Sink::Ros2 {
+                publisher: data_publisher(session, key.clone(), delivery).await?,
+                stamped: *stamped,
+                rmw: rmw_zenoh.then_some((0, gid)),
+            }
+        }
+        Output::Serial { port, profile } => Sink::Serial {
+            link: SerialLink::start(port.clone(), profile.clone()),
+            profile: profile.clone(),
+        },
+    };
+    let mut link_state: Option<tokio::sync::watch::Receiver<LinkState>> = match &sink {
+        Sink::Serial { link, .. } => Some(link.state()),
+        _ => None,
+    };
     let commands = session
         .declare_subscriber(keys.cmd_vel(id))
         .with(RingChannel::new(1))
         .await
         .map_err(|e| anyhow!("subscribe commands: {e}"))?;
     let status = status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await?;
-    if !wait_matched(&actuation, READERS_WAIT).await {
-        warn!(robot = id, "nothing listens to the actuation yet");
+    if let Some(p) = sink.publisher() {
+        if !wait_matched(p, READERS_WAIT).await {
+            warn!(
+                robot = id,
+                ?output,
+                "nothing listens to the robot's wheel speeds yet"
+            );
+        }
     }
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::Agent, &id.to_string()))
-        .await
-        .map_err(|e| anyhow!("liveliness: {e}"))?;
+    let alive = keys.alive(Role::Agent, &id.to_string());
+    let declare = || async {
+        session
+            .liveliness()
+            .declare_token(alive.clone())
+            .await
+            .map_err(|e| anyhow!("liveliness: {e}"))
+    };
+    // A serial robot is alive once it has answered.
+    let mut token = match link_state {
+        Some(_) => None,
+        None => Some(declare().await?),
+    };
     // Lockstep never ticks: the timer is there but disabled below.
     let mut ticker = interval(tick.unwrap_or(Duration::from_secs(3600)));
     ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
@@ -79,14 +284,42 @@ pub async fn run(
                 }
             }
             _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(unix_time_s())),
+            changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
+                let state = match changed {
+                    Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),
+                    Err(_) => {
+                        link_state = None;
+                        LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
+                    }
+                };
+                match (state.up, token.is_some()) {
+                    (true, false) => {
+                        token = Some(declare().await?);
+                        node.set_driver_problem(None);
+                        put(&status, &node.status(false)).await?;
+                        info!(robot = id, "robot answers");
+                    }
+                    (false, true) | (false, false) if node.driver_problem() != state.problem.as_deref() => {
+                        if let Some(t) = token.take() {
+                            let _ = t.undeclare().await;
+                            warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
+                        }
+                        node.set_driver_problem(state.problem.clone());
+                        put(&status, &node.status(false)).await?;
+                    }
+                    _ => {}
+                }
+                None
+            }
             _ = status_ticker.tick() => { put(&status, &node.status(false)).await?; None }
         };
         if let Some(a) = out {
-            put(&actuation, &a).await?;
+            sink.send(&a, &drive).await?;
         }
     }
     // Stop the robot before anything else.
-    let halted = put(&actuation, &node.halt()).await;
+    let halted = sink.halt(&node.halt(), &drive).await;
+    drop(token);
     put(&status, &node.status(true)).await?;
     halted?;
     info!(robot = id, "agent down, robot stopped");

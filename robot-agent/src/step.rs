@@ -115,6 +115,17 @@ impl AgentNode {
         self.problem = Some(why);
     }
 
+    /// The driver's state for the status: why the robot does not answer,
+    /// or `None` once it does again.
+    pub fn set_driver_problem(&mut self, why: Option<String>) {
+        self.problem = why;
+    }
+
+    /// The problem in the status.
+    pub fn driver_problem(&self) -> Option<&str> {
+        self.problem.as_deref()
+    }
+
     /// Message counters.
     pub fn counters(&self) -> Counters {
         self.counters

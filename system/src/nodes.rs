@@ -129,6 +129,8 @@ pub struct NodeSettings {
     pub command_valid_ms: f64,
     /// One per robot.
     pub agents: Vec<AgentSettings>,
+    /// One agent process (a base station) for all the robots.
+    pub base_station: bool,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -235,6 +237,7 @@ impl NodeSettings {
                     max_angular_radps: scn.agent.max_angular_radps,
                 })
                 .collect(),
+            base_station: scn.agent.base_station,
         };
         settings.controller_settings()?;
         Ok(settings)
@@ -395,10 +398,23 @@ impl NodeSettings {
             );
         }
         if roles.contains(&NodeRole::Agents) {
-            for a in &self.agents {
+            // A base station: the first agent's command line for every
+            // robot (they share the scenario's [agent] settings).
+            let ids: Vec<String> = self.agents.iter().map(|a| a.id.to_string()).collect();
+            let served = if self.base_station {
+                &self.agents[..self.agents.len().min(1)]
+            } else {
+                &self.agents[..]
+            };
+            for a in served {
+                let (flag, ids, name) = if self.base_station {
+                    ("--ids", ids.join(","), BASE_STATION.to_string())
+                } else {
+                    ("--id", a.id.to_string(), format!("agent-{}", a.id))
+                };
                 let mut args = strings([
-                    "--id",
-                    &a.id.to_string(),
+                    flag,
+                    &ids,
                     "--driver",
                     "sim",
                     "--clock",
@@ -412,12 +428,15 @@ impl NodeSettings {
                 if let Some(v) = a.max_angular_radps {
                     args.extend(strings(["--max-angular-radps", &v.to_string()]));
                 }
-                push(format!("agent-{}", a.id), Role::Agent, "robot-agent", args);
+                push(name, Role::Agent, "robot-agent", args);
             }
         }
         out
     }
 }
+
+/// The node name of a base station's agent process.
+pub const BASE_STATION: &str = "base-station";
 
 /// Pretty JSON of a node file.
 fn json<T: serde::Serialize>(v: &T) -> std::io::Result<String> {

@@ -309,6 +309,10 @@ pub struct AgentSpec {
     pub max_linear_mps: Option<f64>,
     /// Largest |omega|, rad/s.
     pub max_angular_radps: Option<f64>,
+    /// One agent process for all the robots (`robot-agent --ids`), as a
+    /// base station serves robots that share a radio or a serial link.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub base_station: bool,
 }
 
 impl Default for AgentSpec {
@@ -319,6 +323,7 @@ impl Default for AgentSpec {
             command_valid_ms: 500.0,
             max_linear_mps: Some(0.03),
             max_angular_radps: None,
+            base_station: false,
         }
     }
 }

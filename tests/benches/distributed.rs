@@ -390,9 +390,14 @@ fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> 
     let wall = summary["loop_wall_time_s"].as_f64().unwrap_or(f64::NAN);
     let rate = frames / wall;
     println!(
-        "N = {:4}{}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",
+        "N = {:4}{}{}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",
         scn.robots.ids.len(),
         extra.join(" "),
+        if scn.agent.base_station {
+            " (one base station)"
+        } else {
+            ""
+        },
         rate / local_rate
     );
     Ok(())
@@ -408,5 +413,11 @@ fn main() -> Result<()> {
     cycles(&fig6, &dir.join("fig6.toml"), &[])?;
     cycles(&fig6, &dir.join("fig6.toml"), &["--secure"])?;
     cycles(&many_robots(100), &dir.join("n100.toml"), &[])?;
+    // The same runs with one agent process for all the robots.
+    fig6.agent.base_station = true;
+    cycles(&fig6, &dir.join("fig6-base.toml"), &[])?;
+    let mut n100 = many_robots(100);
+    n100.agent.base_station = true;
+    cycles(&n100, &dir.join("n100-base.toml"), &[])?;
     Ok(())
 }

@@ -1,0 +1,227 @@
+//! A serial robot's link (feature `node`): the port at the profile's baud,
+//! 8N1, owned by one thread per robot that writes the latest wheel command
+//! ([`crate::serial::RobotProfile::speed_command`]) and reads the robot's
+//! acknowledgement within the profile's reply timeout. A robot that does
+//! not answer in time, a reply that is not the acknowledgement, or a port
+//! that fails or disappears is reported ([`LinkState`]) and the port closed;
+//! the next command reopens it (at most every [`REOPEN_PERIOD`]).
+
+use std::io::{Read, Write};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+
+use crate::serial::{check_reply, RobotProfile};
+
+/// How often a closed port is tried again.
+pub const REOPEN_PERIOD: Duration = Duration::from_millis(500);
+
+/// What the link thread reports.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LinkState {
+    /// The robot acknowledged the last command.
+    pub up: bool,
+    /// Why it is down.
+    pub problem: Option<String>,
+    /// Commands acknowledged.
+    pub acknowledged: u64,
+    /// Commands that failed (no reply in time, a bad reply, a port error).
+    pub failures: u64,
+    /// Times the port was opened.
+    pub opens: u64,
+}
+
+enum Request {
+    Speeds((i64, i64)),
+    Stop(mpsc::Sender<Result<(), String>>),
+}
+
+/// The async side's handle on a link thread.
+pub struct SerialLink {
+    requests: mpsc::Sender<Request>,
+    state: watch::Receiver<LinkState>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SerialLink {
+    /// Starts the thread of the robot on `path`; the port opens with the
+    /// first command.
+    pub fn start(path: String, profile: RobotProfile) -> Self {
+        let (requests, rx) = mpsc::channel();
+        let (tx, state) = watch::channel(LinkState::default());
+        let thread = std::thread::Builder::new()
+            .name(format!("serial {path}"))
+            .spawn(move || Port::new(path, profile, tx).serve(rx))
+            .expect("a thread");
+        Self {
+            requests,
+            state,
+            thread: Some(thread),
+        }
+    }
+
+    /// The latest wheel command, in the robot's units (older unsent ones
+    /// are skipped).
+    pub fn send(&self, units: (i64, i64)) {
+        let _ = self.requests.send(Request::Speeds(units));
+    }
+
+    /// The link's state, to watch.
+    pub fn state(&self) -> watch::Receiver<LinkState> {
+        self.state.clone()
+    }
+
+    /// Sends the stop command; its acknowledgement (or why it failed)
+    /// arrives on the receiver. `None` when the thread is gone.
+    pub fn request_stop(&self) -> Option<mpsc::Receiver<Result<(), String>>> {
+        let (tx, rx) = mpsc::channel();
+        self.requests.send(Request::Stop(tx)).ok()?;
+        Some(rx)
+    }
+}
+
+impl Drop for SerialLink {
+    fn drop(&mut self) {
+        // Closing the channel ends the thread.
+        let (tx, _) = mpsc::channel();
+        self.requests = tx;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct Port {
+    path: String,
+    profile: RobotProfile,
+    port: Option<Box<dyn serialport::SerialPort>>,
+    last_open: Option<Instant>,
+    state: watch::Sender<LinkState>,
+    buffer: Vec<u8>,
+}
+
+impl Port {
+    fn new(path: String, profile: RobotProfile, state: watch::Sender<LinkState>) -> Self {
+        Self {
+            path,
+            profile,
+            port: None,
+            last_open: None,
+            state,
+            buffer: Vec::with_capacity(64),
+        }
+    }
+
+    fn serve(mut self, requests: mpsc::Receiver<Request>) {
+        while let Ok(mut request) = requests.recv() {
+            // Only the newest wheel command matters.
+            while let (Request::Speeds(_), Ok(next)) = (&request, requests.try_recv()) {
+                request = next;
+            }
+            match request {
+                Request::Speeds(units) => {
+                    let command = self.profile.speed_command(units);
+                    let _ = self.exchange(&command);
+                }
+                Request::Stop(reply) => {
+                    let command = self.profile.stop_command();
+                    let _ = reply.send(self.exchange(&command));
+                }
+            }
+        }
+    }
+
+    /// Writes `command` and waits for its acknowledgement.
+    fn exchange(&mut self, command: &str) -> Result<(), String> {
+        let result = self.try_exchange(command);
+        self.state.send_modify(|s| match &result {
+            Ok(()) => {
+                s.up = true;
+                s.problem = None;
+                s.acknowledged += 1;
+            }
+            Err(e) => {
+                s.up = false;
+                s.problem = Some(e.clone());
+                s.failures += 1;
+            }
+        });
+        if result.is_err() {
+            // Whatever went wrong, start again from a fresh port.
+            self.port = None;
+        }
+        result
+    }
+
+    fn open(&mut self) -> Result<(), String> {
+        if self.port.is_some() {
+            return Ok(());
+        }
+        if self.last_open.is_some_and(|t| t.elapsed() < REOPEN_PERIOD) {
+            // Keep the cause in the report.
+            let cause = self.state.borrow().problem.clone().unwrap_or_default();
+            let cause = cause
+                .trim_end_matches(" (port closed, reopening)")
+                .to_string();
+            return Err(format!("{cause} (port closed, reopening)"));
+        }
+        self.last_open = Some(Instant::now());
+        let port = serialport::new(&self.path, self.profile.baud)
+            .data_bits(serialport::DataBits::Eight)
+            .parity(serialport::Parity::None)
+            .stop_bits(serialport::StopBits::One)
+            .flow_control(serialport::FlowControl::None)
+            .timeout(Duration::from_millis(self.profile.reply_timeout_ms))
+            .open()
+            .map_err(|e| format!("{}: cannot open: {e}", self.path))?;
+        let _ = port.clear(serialport::ClearBuffer::All);
+        self.port = Some(port);
+        self.buffer.clear();
+        self.state.send_modify(|s| s.opens += 1);
+        Ok(())
+    }
+
+    fn try_exchange(&mut self, command: &str) -> Result<(), String> {
+        self.open()?;
+        let path = self.path.clone();
+        let port = self.port.as_mut().expect("opened");
+        port.write_all(command.as_bytes())
+            .and_then(|()| port.flush())
+            .map_err(|e| format!("{path}: write failed: {e}"))?;
+        let deadline = Instant::now() + Duration::from_millis(self.profile.reply_timeout_ms);
+        loop {
+            // One line: up to '\n' or '\r', empty lines skipped.
+            if let Some(end) = self.buffer.iter().position(|&b| b == b'\n' || b == b'\r') {
+                let line: Vec<u8> = self.buffer.drain(..=end).collect();
+                let line = String::from_utf8_lossy(&line[..line.len() - 1]).into_owned();
+                let line = line.trim();
+                if line.is_empty() || !line.starts_with(|c: char| c.is_ascii_lowercase()) {
+                    // A banner ("WELCOME to the SerCom protocol ...") or noise.
+                    continue;
+                }
+                return check_reply(command, line).map_err(|e| format!("{path}: {e}"));
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(format!(
+                    "{path}: no reply to {:?} within {} ms",
+                    command.trim_end(),
+                    self.profile.reply_timeout_ms
+                ));
+            }
+            let port = self.port.as_mut().expect("opened");
+            let _ = port.set_timeout(left);
+            let mut chunk = [0u8; 64];
+            match port.read(&mut chunk) {
+                Ok(0) => return Err(format!("{path}: the port closed")),
+                Ok(n) => self.buffer.extend_from_slice(&chunk[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(e) => return Err(format!("{path}: read failed: {e}")),
+            }
+            if self.buffer.len() > 4096 {
+                return Err(format!("{path}: 4 KiB without a line ending"));
+            }
+        }
+    }
+}

@@ -1,0 +1,387 @@
+//! Serial lab robots in the loop, emulated at their wire format: each agent
+//! runs `--driver serial` on a pseudo-terminal; at the other end a fake
+//! robot firmware (a thread of this test) reads the real text commands
+//! (Khepera III `D,l<left>,l<right>\n`, e-puck `D,<left>,<right>\r`, `S\r`),
+//! answers `d` after a millisecond as the robots do at 115200 baud, turns
+//! its units into wheel speeds with the robot's own constants (written here,
+//! not taken from the profile) and feeds the simulated world as its
+//! actuation. fig5 converges in real time (4x) for both robots; with a
+//! Khepera III that stops answering for 1 s (its agent reports it, the
+//! controller stops it) and a pseudo-terminal that closes and comes back
+//! (the agent reopens it).
+
+use std::io::{Read, Write};
+use std::os::fd::OwnedFd;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use protocol::codec::encode;
+use protocol::transport::decode_sample;
+use protocol::{Actuation, Keys, NodeStatus, WheelSpeeds};
+use serde_json::Value;
+use tests::{
+    client_connect, connection, one_system_at_a_time, read_summary, scenario, scenario_path,
+    start_router, temp_dir, unique, Guard,
+};
+use zenoh::Wait;
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// The robots' own numbers: rim speed per unit (m/s) and wheel radius (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Robot {
+    /// 6.2953e-6 m/s per unit, 21 mm wheels.
+    Khepera3,
+    /// 1000 steps per turn of a 41 mm wheel, i.e. pi * 0.041 / 1000 m.
+    Epuck,
+}
+
+impl Robot {
+    fn radps(self, units: i64) -> f64 {
+        match self {
+            Robot::Khepera3 => units as f64 * 6.2953e-6 / 0.021,
+            Robot::Epuck => units as f64 * std::f64::consts::TAU / 1000.0,
+        }
+    }
+
+    /// The wheel units of a speed command line, or None for another line.
+    fn parse(self, line: &str) -> Option<(i64, i64)> {
+        let rest = line.strip_prefix("D,")?;
+        let (l, r) = rest.split_once(',')?;
+        match self {
+            Robot::Khepera3 => Some((
+                l.strip_prefix('l')?.parse().ok()?,
+                r.strip_prefix('l')?.parse().ok()?,
+            )),
+            Robot::Epuck => Some((l.parse().ok()?, r.parse().ok()?)),
+        }
+    }
+}
+
+/// What a firmware saw and how it behaves.
+#[derive(Default)]
+struct Firmware {
+    commands: AtomicU64,
+    stops: AtomicU64,
+    bad: Mutex<Vec<String>>,
+    last: Mutex<Option<(i64, i64)>>,
+    /// Executes commands but sends no acknowledgement.
+    silent: AtomicBool,
+    /// Closes its pseudo-terminal and opens a new one behind the same path.
+    reopen: AtomicBool,
+    /// Commands received on the pseudo-terminal opened after the first.
+    after_reopen: AtomicU64,
+    quit: AtomicBool,
+}
+
+/// A pseudo-terminal whose slave is reachable at `link` (a symlink).
+fn open_pty(link: &Path) -> (std::fs::File, OwnedFd) {
+    let pty = nix::pty::openpty(None, None).expect("openpty");
+    let name = nix::unistd::ttyname(&pty.slave).expect("ttyname");
+    let _ = std::fs::remove_file(link);
+    std::os::unix::fs::symlink(&name, link).expect("symlink");
+    let flags = nix::fcntl::fcntl(&pty.master, nix::fcntl::FcntlArg::F_GETFL).expect("flags");
+    let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
+    nix::fcntl::fcntl(&pty.master, nix::fcntl::FcntlArg::F_SETFL(flags)).expect("nonblock");
+    // The slave stays open here so that the master never sees a hang-up
+    // between the agent's opens.
+    (std::fs::File::from(pty.master), pty.slave)
+}
+
+/// The firmware thread of robot `id` on `link`.
+fn firmware(
+    robot: Robot,
+    id: u32,
+    link: PathBuf,
+    state: Arc<Firmware>,
+    world: zenoh::pubsub::Publisher<'static>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let (mut master, mut slave) = open_pty(&link);
+        let mut buffer = Vec::new();
+        let mut sequence = 0;
+        let mut wheels = WheelSpeeds::STOP;
+        let mut last_feed = Instant::now();
+        let mut reopened = false;
+        while !state.quit.load(Ordering::Relaxed) {
+            if state.reopen.swap(false, Ordering::Relaxed) {
+                // The robot is unplugged: the port goes away for 300 ms.
+                drop(master);
+                drop(slave);
+                let _ = std::fs::remove_file(&link);
+                std::thread::sleep(Duration::from_millis(300));
+                (master, slave) = open_pty(&link);
+                buffer.clear();
+                reopened = true;
+            }
+            let mut chunk = [0u8; 256];
+            match master.read(&mut chunk) {
+                Ok(n) if n > 0 => buffer.extend_from_slice(&chunk[..n]),
+                _ => std::thread::sleep(Duration::from_millis(1)),
+            }
+            while let Some(end) = buffer.iter().position(|&b| b == b'\n' || b == b'\r') {
+                let line: Vec<u8> = buffer.drain(..=end).collect();
+                let line = String::from_utf8_lossy(&line[..line.len() - 1]).to_string();
+                if line.is_empty() {
+                    continue;
+                }
+                let reply = if line == "S" && robot == Robot::Epuck {
+                    state.stops.fetch_add(1, Ordering::Relaxed);
+                    wheels = WheelSpeeds::STOP;
+                    *state.last.lock().unwrap() = Some((0, 0));
+                    "s\r\n"
+                } else if let Some((l, r)) = robot.parse(&line) {
+                    state.commands.fetch_add(1, Ordering::Relaxed);
+                    if reopened {
+                        state.after_reopen.fetch_add(1, Ordering::Relaxed);
+                    }
+                    if (l, r) == (0, 0) {
+                        state.stops.fetch_add(1, Ordering::Relaxed);
+                    }
+                    *state.last.lock().unwrap() = Some((l, r));
+                    wheels = WheelSpeeds {
+                        left_radps: robot.radps(l),
+                        right_radps: robot.radps(r),
+                    };
+                    "d\r\n"
+                } else {
+                    state.bad.lock().unwrap().push(line.clone());
+                    continue;
+                };
+                if !state.silent.load(Ordering::Relaxed) {
+                    // A 10-byte reply at 115200 baud, and the robot's turnaround.
+                    std::thread::sleep(Duration::from_millis(1));
+                    let _ = master.write_all(reply.as_bytes());
+                }
+            }
+            // The robot runs its wheels; the world hears of them every 20 ms.
+            if last_feed.elapsed() >= Duration::from_millis(20) {
+                last_feed = Instant::now();
+                sequence += 1;
+                let a = Actuation {
+                    robot_id: id,
+                    sequence,
+                    frame: None,
+                    wheels,
+                };
+                let _ = world.put(encode(&a)).wait();
+            }
+        }
+        let _ = std::fs::remove_file(&link);
+    })
+}
+
+/// fig5 in real time through serial robots of kind `robot`; `during` runs
+/// while the system is up (with the test's session and keys).
+async fn run_fig5<F, Fut>(robot: Robot, protocol: &str, during: F)
+where
+    F: FnOnce(zenoh::Session, Keys, Arc<Vec<(u32, Arc<Firmware>)>>) -> Fut,
+    Fut: std::future::Future<Output = ()>,
+{
+    let dir = temp_dir(&format!("serial-{protocol}"));
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let ns = unique("serial");
+    let keys = Keys::new(&ns).expect("keys");
+    let session = client_connect(&endpoint, &ns)
+        .open()
+        .await
+        .expect("session");
+    let scn = scenario("fig5");
+    let mut firmwares = Vec::new();
+    let mut threads = Vec::new();
+    for &id in &scn.robots.ids {
+        let state = Arc::new(Firmware::default());
+        let world = session
+            .declare_publisher(keys.actuation(id))
+            .await
+            .expect("publisher");
+        let link = dir.join(format!("robot{id}.tty"));
+        threads.push(firmware(robot, id, link.clone(), state.clone(), world));
+        firmwares.push((id, state));
+    }
+    let firmwares = Arc::new(firmwares);
+    let runs = dir.join("runs");
+    let mut up = Guard::spawn(
+        "up",
+        "rendezvous",
+        &[
+            "up".into(),
+            s(&scenario_path("fig5")),
+            "--clock".into(),
+            "realtime".into(),
+            "--speed".into(),
+            "4".into(),
+            "--connect".into(),
+            endpoint.clone(),
+            "--namespace".into(),
+            ns.clone(),
+            "--only".into(),
+            "world,camera,controller".into(),
+            "--no-record".into(),
+            "--runs-dir".into(),
+            s(&runs),
+            "--timeout-s".into(),
+            "150".into(),
+        ],
+        &dir.join("up.log"),
+    )
+    .expect("up starts");
+    let settings = system::nodes::NodeSettings::from_scenario(&scn).expect("settings");
+    let launch = system::nodes::Launch {
+        clock: system::nodes::Clock::Realtime,
+        speed: 4.0,
+        connection: connection(&endpoint, &ns),
+    };
+    let mut agents = Vec::new();
+    for cmd in settings.commands(
+        &system::nodes::NodeFiles::in_dir(&dir),
+        &launch,
+        &[system::nodes::NodeRole::Agents],
+    ) {
+        let id: u32 = cmd.name.trim_start_matches("agent-").parse().expect("id");
+        let mut args = cmd.args.clone();
+        let at = args.iter().position(|a| a == "--driver").expect("--driver");
+        args[at + 1] = "serial".into();
+        args.extend([
+            "--port".into(),
+            s(&dir.join(format!("robot{id}.tty"))),
+            "--protocol".into(),
+            protocol.into(),
+        ]);
+        let log = dir.join(format!("{}.log", cmd.name));
+        agents.push((
+            id,
+            Guard::spawn(&cmd.name, cmd.program, &args, &log).expect("agent"),
+        ));
+    }
+    during(session.clone(), keys.clone(), firmwares.clone()).await;
+    let status = up.wait_for_exit(Duration::from_secs(240)).expect("up ends");
+    assert!(
+        status.success(),
+        "{status}: {}",
+        std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
+    );
+    let summary: Value = read_summary(&runs);
+    assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
+    assert_eq!(summary["collisions"].as_u64(), Some(0), "{summary}");
+    eprintln!(
+        "{protocol}: converged at {} s, final formation error {} %",
+        summary["convergence_time_s"], summary["final_formation_error_percent"]
+    );
+    // Every agent stops its robot when it is stopped (SIGTERM).
+    for (id, agent) in &mut agents {
+        agent.signal(nix::sys::signal::Signal::SIGTERM);
+        let until = Instant::now() + Duration::from_secs(10);
+        while agent.child.try_wait().expect("wait").is_none() {
+            assert!(Instant::now() < until, "agent {id} did not exit");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+    for (id, f) in firmwares.iter() {
+        let commands = f.commands.load(Ordering::Relaxed);
+        eprintln!("{protocol} robot {id}: {commands} commands over the pty");
+        assert!(commands > 300, "robot {id}: {commands} commands");
+        assert!(
+            f.bad.lock().unwrap().is_empty(),
+            "{:?}",
+            f.bad.lock().unwrap()
+        );
+        assert_eq!(
+            *f.last.lock().unwrap(),
+            Some((0, 0)),
+            "robot {id} left moving"
+        );
+        f.quit.store(true, Ordering::Relaxed);
+    }
+    for t in threads {
+        t.join().expect("firmware thread");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn fig5_converges_through_e_pucks_on_serial_ports() {
+    let _serial = one_system_at_a_time();
+    run_fig5(Robot::Epuck, "epuck", |_, _, _| async {}).await;
+}
+
+/// Khepera IIIs; robot 1 stops answering for 1 s, robot 2's port goes away
+/// and comes back.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
+    let _serial = one_system_at_a_time();
+    run_fig5(
+        Robot::Khepera3,
+        "khepera3",
+        |session, keys, firmwares| async move {
+            let status = session
+                .declare_subscriber(keys.node_status(protocol::Role::Agent, "1"))
+                .await
+                .expect("subscribe");
+            let states = session
+                .declare_subscriber(keys.world_state())
+                .await
+                .expect("subscribe");
+            // Under way first.
+            let until = Instant::now() + Duration::from_secs(90);
+            loop {
+                let sample = tokio::time::timeout(Duration::from_secs(60), states.recv_async())
+                    .await
+                    .expect("world state")
+                    .expect("sample");
+                let w: protocol::WorldState = decode_sample(&sample).expect("state");
+                if w.time_s > 8.0 && w.robots.iter().any(|r| r.linear_mps > 0.005) {
+                    break;
+                }
+                assert!(Instant::now() < until, "robots never moved");
+            }
+            let f1 = &firmwares[0].1;
+            f1.silent.store(true, Ordering::Relaxed);
+            let silent_from = Instant::now();
+            // The agent reports the robot lost, and robot 1 is stopped.
+            let mut reported = None;
+            let mut stopped = None;
+            while silent_from.elapsed() < Duration::from_secs(1) {
+                if let Ok(Some(sample)) = status.try_recv() {
+                    let st: NodeStatus = decode_sample(&sample).expect("status");
+                    if st
+                        .problem
+                        .as_deref()
+                        .is_some_and(|p| p.contains("no reply"))
+                    {
+                        reported.get_or_insert(silent_from.elapsed());
+                    }
+                }
+                if let Ok(Some(sample)) = states.try_recv() {
+                    let w: protocol::WorldState = decode_sample(&sample).expect("state");
+                    let r1 = w.robots.iter().find(|r| r.pose.id == 1).expect("robot 1");
+                    if r1.linear_mps == 0.0 && r1.angular_radps == 0.0 {
+                        stopped.get_or_insert(silent_from.elapsed());
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            f1.silent.store(false, Ordering::Relaxed);
+            eprintln!("silent robot 1: reported after {reported:?}, stopped after {stopped:?}");
+            assert!(
+                reported.is_some(),
+                "the agent never reported the silent robot"
+            );
+            assert!(stopped.is_some(), "robot 1 was not stopped while silent");
+            // Robot 2 unplugged and plugged back.
+            firmwares[1].1.reopen.store(true, Ordering::Relaxed);
+            let f2 = firmwares[1].1.clone();
+            let until = Instant::now() + Duration::from_secs(10);
+            while f2.after_reopen.load(Ordering::Relaxed) < 50 {
+                assert!(Instant::now() < until, "agent 2 never reopened its port");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        },
+    )
+    .await;
+}
