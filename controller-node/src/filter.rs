@@ -139,18 +139,11 @@ impl FilterConfig {
     /// `(v, omega)` as the agents execute it: scaled by one factor so both
     /// are within the caps.
     fn executed(&self, v: f64, w: f64) -> (f64, f64) {
-        let mut k: f64 = 1.0;
-        if let Some(m) = self.max_linear {
-            if v.abs() > m {
-                k = k.min(m / v.abs());
-            }
+        crate::control::Limits {
+            max_linear: self.max_linear,
+            max_angular: self.max_angular,
         }
-        if let Some(m) = self.max_angular {
-            if w.abs() > m {
-                k = k.min(m / w.abs());
-            }
-        }
-        (v * k, w * k)
+        .saturate(v, w)
     }
 }
 

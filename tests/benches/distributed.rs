@@ -9,7 +9,10 @@
 //!     and the lab's access control (`rendezvous lab init`), on loopback.
 //! (b) Lockstep control cycles per second over processes (`rendezvous up`)
 //!     for N = 6 (plain and `--secure`) and N = 100 robots, against the
-//!     in-process runner.
+//!     in-process runner; each with one agent process per robot and with
+//!     one base station (`robot-agent --ids`).
+//! (c) Real time, 100 robots in one base station, a frame every 1/30 s:
+//!     frame to the last of the 100 commands, p50/p99, commands dropped.
 
 use std::time::{Duration, Instant};
 
@@ -403,9 +406,155 @@ fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> 
     Ok(())
 }
 
+/// (c): `seconds` of frames at `fps` for `n` robots, through a real
+/// controller process and one base-station agent process serving all of
+/// them; the frame's time to the last of its `n` commands at a receiver.
+async fn realtime_base_station(n: usize, fps: f64, seconds: f64) -> Result<()> {
+    let dir = temp_dir("bench-rt");
+    let namespace = format!("bench-{}", unique("rt"));
+    let keys = Keys::new(&namespace)?;
+    let endpoint = format!("unixsock-stream/{}", dir.join("router.sock").display());
+    let router = ConnectArgs {
+        mode: Some(Mode::Router),
+        listen: vec![endpoint.clone()],
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await?;
+    let mut scn = many_robots(n);
+    scn.agent.base_station = true;
+    let settings = NodeSettings::from_scenario(&scn)?;
+    let files = NodeFiles::in_dir(&dir);
+    settings.write_files(&files, &target_image(&scn)?)?;
+    let launch = Launch {
+        clock: Clock::Realtime,
+        speed: 1.0,
+        connection: connection(&endpoint, &namespace),
+    };
+    let mut guards = Vec::new();
+    for c in settings.commands(&files, &launch, &[NodeRole::Controller, NodeRole::Agents]) {
+        guards.push(Guard::spawn(
+            &c.name,
+            c.program,
+            &c.args,
+            &dir.join(format!("{}.log", c.name)),
+        )?);
+    }
+    let camera = client_connect(&endpoint, &namespace).open().await?;
+    let receiver = client_connect(&endpoint, &namespace).open().await?;
+    let mut sim = Simulation::new(&scn.world_setup()?)?;
+    let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
+    let mut cam = VirtualCamera::new(
+        VirtualCameraConfig {
+            marker: marker(&scn),
+            ..Default::default()
+        },
+        1,
+    );
+    let observations = cam.observe(
+        &frame.camera,
+        &frame.intrinsics,
+        sim.poses(),
+        sim.landmarks(),
+    );
+    anyhow::ensure!(
+        observations.robots.len() == n,
+        "the camera sees every robot"
+    );
+    let points = data_publisher(&camera, keys.camera_points("cam0"), Delivery::Latest).await?;
+    let commands = receiver
+        .declare_subscriber(format!("{namespace}/robot/*/cmd_vel"))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    // Every agent of the base station alive (at most 60 s).
+    let mut agents = 0;
+    let until = Instant::now() + Duration::from_secs(60);
+    while agents < n && Instant::now() < until {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let alive = receiver
+            .liveliness()
+            .get(keys.all_alive(protocol::Role::Agent))
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        agents = 0;
+        while let Ok(r) = alive.recv_async().await {
+            agents += usize::from(r.result().is_ok());
+        }
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let frames = (seconds * fps) as usize;
+    let period = Duration::from_secs_f64(1.0 / fps);
+    // Frame k: when it was sent, how many of its commands came, the last one's time.
+    let mut sent: Vec<Option<Instant>> = vec![None; frames];
+    let mut got = vec![0usize; frames];
+    let mut last = vec![0.0f64; frames];
+    let mut ticker = tokio::time::interval(period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let mut k = 0;
+    let end = loop {
+        tokio::select! {
+            _ = ticker.tick(), if k < frames => {
+                let msg = ImagePoints {
+                    camera_id: "cam0".into(),
+                    frame: k as u64,
+                    capture_time_s: protocol::transport::unix_time_s(),
+                    observations: observations.clone(),
+                };
+                sent[k] = Some(Instant::now());
+                points.put(encode(&msg)).await.map_err(|e| anyhow!("{e}"))?;
+                k += 1;
+            }
+            s = commands.recv_async() => {
+                let s = s.map_err(|e| anyhow!("{e}"))?;
+                let c: protocol::VelocityCommand = protocol::transport::decode_sample(&s)?;
+                let f = c.frame as usize;
+                if let Some(Some(t0)) = sent.get(f) {
+                    got[f] += 1;
+                    last[f] = t0.elapsed().as_secs_f64() * 1e6;
+                }
+            }
+            _ = tokio::time::sleep(Duration::from_millis(500)), if k == frames => break Instant::now(),
+        }
+    };
+    let _ = end;
+    let warm = (fps as usize).min(frames / 2);
+    let mut lat: Vec<f64> = (warm..frames)
+        .filter(|&f| got[f] == n)
+        .map(|f| last[f])
+        .collect();
+    let complete = lat.len();
+    let dropped: usize = (warm..frames).map(|f| n - got[f].min(n)).sum();
+    let (p50, p99) = (percentile(&mut lat, 0.5), percentile(&mut lat, 0.99));
+    println!(
+        "real time, {n} robots in one base station ({agents} agents alive), {fps} fps: frame -> last of {n} commands p50 {p50:.0} us, p99 {p99:.0} us (one frame: {:.0} us); {complete} of {} frames complete, {dropped} commands dropped",
+        period.as_secs_f64() * 1e6,
+        frames - warm
+    );
+    drop(guards);
+    let _ = camera.close().await;
+    let _ = receiver.close().await;
+    let _ = router.close().await;
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let _ = binaries();
-    block_on(latency())?;
+    // `cargo bench -p tests --bench distributed -- realtime` (or `latency`,
+    // `lockstep`) runs one part; no name runs them all.
+    let parts = ["realtime", "latency", "lockstep"];
+    let asked: Vec<String> = std::env::args()
+        .filter(|a| parts.contains(&a.as_str()))
+        .collect();
+    let run = |part: &str| asked.is_empty() || asked.iter().any(|a| a == part);
+    if run("realtime") {
+        block_on(realtime_base_station(100, 30.0, 20.0))?;
+    }
+    if run("latency") {
+        block_on(latency())?;
+    }
+    if !run("lockstep") {
+        return Ok(());
+    }
     let dir = temp_dir("bench-scenarios");
     let mut fig6 = scenario("fig6");
     fig6.convergence.stop_when_converged = false;

@@ -320,3 +320,88 @@ pub fn wait_for_port(port: u16, limit: Duration) -> Result<()> {
     }
     Ok(())
 }
+
+/// `rendezvous up SCENARIO` in real time at `speed` with only the world,
+/// the camera and the controller, as clients of the router at `endpoint`
+/// in `namespace`, unrecorded, its run directory under `runs`: the agents
+/// are the test's own (`agent_commands`).
+pub fn spawn_without_agents(
+    scenario: &Path,
+    endpoint: &str,
+    namespace: &str,
+    speed: f64,
+    runs: &Path,
+    log: &Path,
+) -> Result<Guard> {
+    Guard::spawn(
+        "up",
+        "rendezvous",
+        &[
+            "up".into(),
+            scenario.display().to_string(),
+            "--clock".into(),
+            "realtime".into(),
+            "--speed".into(),
+            speed.to_string(),
+            "--connect".into(),
+            endpoint.into(),
+            "--namespace".into(),
+            namespace.into(),
+            "--only".into(),
+            "world,camera,controller".into(),
+            "--no-record".into(),
+            "--runs-dir".into(),
+            runs.display().to_string(),
+            "--timeout-s".into(),
+            "150".into(),
+        ],
+        log,
+    )
+}
+
+/// The agents' command lines of `scn` in real time at `speed`, as clients
+/// of the router at `endpoint` in `namespace` (`dir` for node files).
+pub fn agent_commands(
+    scn: &system::Scenario,
+    endpoint: &str,
+    namespace: &str,
+    speed: f64,
+    dir: &Path,
+) -> Vec<system::nodes::NodeCommand> {
+    let settings = system::nodes::NodeSettings::from_scenario(scn).expect("scenario settings");
+    let launch = system::nodes::Launch {
+        clock: system::nodes::Clock::Realtime,
+        speed,
+        connection: connection(endpoint, namespace),
+    };
+    settings.commands(
+        &system::nodes::NodeFiles::in_dir(dir),
+        &launch,
+        &[system::nodes::NodeRole::Agents],
+    )
+}
+
+/// An agent command line with its `--driver` replaced by `driver` and
+/// `extra` flags added.
+pub fn with_driver(args: &[String], driver: &str, extra: &[String]) -> Vec<String> {
+    let mut args = args.to_vec();
+    let at = args
+        .iter()
+        .position(|a| a == "--driver")
+        .expect("an agent command line has --driver");
+    args[at + 1] = driver.to_string();
+    args.extend(extra.iter().cloned());
+    args
+}
+
+/// The next world state on `states` within `limit`, and when it came.
+pub async fn next_world_state(
+    states: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    limit: Duration,
+) -> Result<(protocol::WorldState, Instant)> {
+    let sample = tokio::time::timeout(limit, states.recv_async())
+        .await
+        .map_err(|_| anyhow::anyhow!("no world state within {limit:?}"))?
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((protocol::transport::decode_sample(&sample)?, Instant::now()))
+}

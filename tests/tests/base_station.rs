@@ -7,15 +7,13 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use anyhow::anyhow;
 use nix::sys::signal::Signal;
-use protocol::transport::decode_sample;
-use protocol::{RobotPose, WorldState};
+use protocol::RobotPose;
 use serde_json::Value;
 use system::{run_local, Scenario};
 use tests::{
-    client_connect, connection, one_system_at_a_time, read_summary, scenario, start_router,
-    temp_dir, unique, Guard,
+    agent_commands, client_connect, connection, next_world_state, one_system_at_a_time,
+    read_summary, scenario, spawn_without_agents, start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -113,17 +111,6 @@ fn one_base_station_ends_where_one_agent_per_robot_ends() {
     }
 }
 
-async fn next_state(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    limit: Duration,
-) -> anyhow::Result<(WorldState, Instant)> {
-    let sample = tokio::time::timeout(limit, sub.recv_async())
-        .await
-        .map_err(|_| anyhow!("no world state within {limit:?}"))?
-        .map_err(|e| anyhow!("{e}"))?;
-    Ok((decode_sample(&sample)?, Instant::now()))
-}
-
 #[tokio::test(flavor = "multi_thread")]
 #[allow(clippy::await_holding_lock)]
 async fn killing_the_base_station_stops_every_robot() {
@@ -132,43 +119,16 @@ async fn killing_the_base_station_stops_every_robot() {
     let (path, scn) = with_base_station("fig5", &dir);
     let (_router, endpoint) = start_router(&dir).expect("router");
     let ns = unique("base");
-    let _up = Guard::spawn(
-        "up",
-        "rendezvous",
-        &[
-            "up".into(),
-            s(&path),
-            "--clock".into(),
-            "realtime".into(),
-            "--speed".into(),
-            "4".into(),
-            "--connect".into(),
-            endpoint.clone(),
-            "--namespace".into(),
-            ns.clone(),
-            "--only".into(),
-            "world,camera,controller".into(),
-            "--no-record".into(),
-            "--runs-dir".into(),
-            s(&dir.join("runs")),
-            "--timeout-s".into(),
-            "150".into(),
-        ],
+    let _up = spawn_without_agents(
+        &path,
+        &endpoint,
+        &ns,
+        4.0,
+        &dir.join("runs"),
         &dir.join("up.log"),
     )
     .expect("up starts");
-    let settings = system::nodes::NodeSettings::from_scenario(&scn).expect("settings");
-    let launch = system::nodes::Launch {
-        clock: system::nodes::Clock::Realtime,
-        speed: 4.0,
-        connection: connection(&endpoint, &ns),
-    };
-    let cmd = settings
-        .commands(
-            &system::nodes::NodeFiles::in_dir(&dir),
-            &launch,
-            &[system::nodes::NodeRole::Agents],
-        )
+    let cmd = agent_commands(&scn, &endpoint, &ns, 4.0, &dir)
         .pop()
         .expect("the base station");
     assert_eq!(cmd.name, system::nodes::BASE_STATION);
@@ -191,7 +151,7 @@ async fn killing_the_base_station_stops_every_robot() {
         .expect("subscribe");
     let until = Instant::now() + Duration::from_secs(90);
     loop {
-        let (w, _) = next_state(&states, Duration::from_secs(60))
+        let (w, _) = next_world_state(&states, Duration::from_secs(60))
             .await
             .unwrap_or_else(|e| {
                 panic!(
@@ -207,7 +167,7 @@ async fn killing_the_base_station_stops_every_robot() {
     let killed_at = Instant::now();
     station.signal(Signal::SIGKILL);
     let stopped_at = loop {
-        let (w, at) = next_state(&states, Duration::from_secs(5))
+        let (w, at) = next_world_state(&states, Duration::from_secs(5))
             .await
             .expect("world keeps running");
         if w.robots

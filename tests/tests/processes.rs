@@ -8,15 +8,15 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use nix::sys::signal::Signal;
 use protocol::transport::decode_sample;
-use protocol::{CommandState, ControllerStatus, Keys, RobotPose, WorldState};
+use protocol::{CommandState, ControllerStatus, Keys, RobotPose};
 use serde_json::Value;
 use sim_world::metrics::rigid_error_percent;
 use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSettings};
 use system::run_local;
 use system::target::target_image;
 use tests::{
-    binaries, client_connect, connection, one_system_at_a_time, read_summary, run_to_end, scenario,
-    scenario_path, start_router, temp_dir, unique, Guard,
+    binaries, client_connect, connection, next_world_state, one_system_at_a_time, read_summary,
+    run_to_end, scenario, scenario_path, start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -243,17 +243,6 @@ impl System {
     }
 }
 
-async fn next_state(
-    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    limit: Duration,
-) -> Result<(WorldState, Instant)> {
-    let sample = tokio::time::timeout(limit, sub.recv_async())
-        .await
-        .map_err(|_| anyhow!("no world state within {limit:?}"))?
-        .map_err(|e| anyhow!("{e}"))?;
-    Ok((decode_sample(&sample)?, Instant::now()))
-}
-
 /// SIGKILL of the controller mid-run: every robot stops within the agents'
 /// watchdog timeout (250 ms) plus one agent tick and one world frame,
 /// measured on the world's ground truth; a restarted controller takes over
@@ -274,7 +263,7 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
     // Wait until the robots are well under way.
     let until = Instant::now() + Duration::from_secs(60);
     loop {
-        let (w, _) = next_state(&states, Duration::from_secs(30))
+        let (w, _) = next_world_state(&states, Duration::from_secs(30))
             .await
             .expect("world runs");
         if w.time_s > 8.0 && w.robots.iter().any(|r| r.linear_mps > 0.005) {
@@ -291,7 +280,7 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
         c.signal(Signal::SIGKILL);
     }
     let stopped_at = loop {
-        let (w, at) = next_state(&states, Duration::from_secs(5))
+        let (w, at) = next_world_state(&states, Duration::from_secs(5))
             .await
             .expect("world keeps running");
         if w.robots
@@ -316,7 +305,7 @@ async fn killing_the_controller_stops_every_robot_and_a_restart_resumes() {
     // They stay stopped, neither driving nor turning, while no controller runs.
     let quiet_until = Instant::now() + Duration::from_millis(500);
     while Instant::now() < quiet_until {
-        let (w, _) = next_state(&states, Duration::from_secs(5))
+        let (w, _) = next_world_state(&states, Duration::from_secs(5))
             .await
             .expect("world keeps running");
         assert!(
@@ -359,7 +348,7 @@ async fn killing_an_agent_is_reported_and_the_rest_form_up() {
         .await
         .expect("subscribe");
     loop {
-        let (w, _) = next_state(&states, Duration::from_secs(60))
+        let (w, _) = next_world_state(&states, Duration::from_secs(60))
             .await
             .expect("world runs");
         if w.time_s > 5.0 {

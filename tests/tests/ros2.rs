@@ -18,13 +18,9 @@ use protocol::codec::encode;
 use protocol::{Actuation, Keys, WheelSpeeds};
 use serde_json::Value;
 use tests::{
-    binaries, client_connect, connection, one_system_at_a_time, read_summary, scenario,
-    scenario_path, start_router, temp_dir, unique, Guard,
+    agent_commands, binaries, client_connect, one_system_at_a_time, read_summary, scenario,
+    scenario_path, spawn_without_agents, start_router, temp_dir, unique, with_driver, Guard,
 };
-
-fn s(p: &std::path::Path) -> String {
-    p.display().to_string()
-}
 
 /// What a fake robot saw.
 #[derive(Debug, Default, Clone)]
@@ -201,60 +197,38 @@ async fn fig5_converges_through_ros2_robots() {
 
     // World, camera and controller; the agents with their ROS drivers.
     let runs = dir.join("runs");
-    let mut up = Guard::spawn(
-        "up",
-        "rendezvous",
-        &[
-            "up".into(),
-            s(&scenario_path("fig5")),
-            "--clock".into(),
-            "realtime".into(),
-            "--speed".into(),
-            "4".into(),
-            "--connect".into(),
-            endpoint.clone(),
-            "--namespace".into(),
-            ns.clone(),
-            "--only".into(),
-            "world,camera,controller".into(),
-            "--no-record".into(),
-            "--runs-dir".into(),
-            s(&runs),
-            "--timeout-s".into(),
-            "150".into(),
-        ],
+    let mut up = spawn_without_agents(
+        &scenario_path("fig5"),
+        &endpoint,
+        &ns,
+        4.0,
+        &runs,
         &dir.join("up.log"),
     )
     .expect("up starts");
-    let settings = system::nodes::NodeSettings::from_scenario(&scenario("fig5")).expect("settings");
-    let launch = system::nodes::Launch {
-        clock: system::nodes::Clock::Realtime,
-        speed: 4.0,
-        connection: connection(&endpoint, &ns),
-    };
-    let files = system::nodes::NodeFiles::in_dir(&dir);
     let mut agents = BTreeMap::new();
-    for cmd in settings.commands(&files, &launch, &[system::nodes::NodeRole::Agents]) {
+    for cmd in agent_commands(&scenario("fig5"), &endpoint, &ns, 4.0, &dir) {
         let id: u32 = cmd
             .name
             .trim_start_matches("agent-")
             .parse()
             .expect("agent id");
         let (driver, stamped, _) = &drivers[&id];
-        // The scenario's agent command line, its driver replaced.
-        let mut args = cmd.args.clone();
-        let at = args.iter().position(|a| a == "--driver").expect("--driver");
-        args[at + 1] = driver.to_string();
-        args.extend(["--topic".into(), format!("{ros_ns}/robot{id}/cmd_vel")]);
+        // The bridge's namespace is in its key; rmw_zenoh's key is the topic's.
+        let mut extra = vec!["--topic".to_string()];
         if *driver == "ros2-bridge" {
-            // The bridge's namespace is in the key; the topic is the robot's.
-            args.truncate(args.len() - 1);
-            args.push(format!("/robot{id}/cmd_vel"));
-            args.extend(["--ros-namespace".into(), ros_ns.clone()]);
+            extra.extend([
+                format!("/robot{id}/cmd_vel"),
+                "--ros-namespace".into(),
+                ros_ns.clone(),
+            ]);
+        } else {
+            extra.push(format!("{ros_ns}/robot{id}/cmd_vel"));
         }
         if *stamped {
-            args.push("--stamped".into());
+            extra.push("--stamped".into());
         }
+        let args = with_driver(&cmd.args, driver, &extra);
         let log = dir.join(format!("{}.log", cmd.name));
         agents.insert(
             id,

@@ -22,14 +22,10 @@ use protocol::transport::decode_sample;
 use protocol::{Actuation, Keys, NodeStatus, WheelSpeeds};
 use serde_json::Value;
 use tests::{
-    client_connect, connection, one_system_at_a_time, read_summary, scenario, scenario_path,
-    start_router, temp_dir, unique, Guard,
+    agent_commands, client_connect, next_world_state, one_system_at_a_time, read_summary, scenario,
+    scenario_path, spawn_without_agents, start_router, temp_dir, unique, with_driver, Guard,
 };
 use zenoh::Wait;
-
-fn s(p: &Path) -> String {
-    p.display().to_string()
-}
 
 /// The robots' own numbers: rim speed per unit (m/s) and wheel radius (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -205,53 +201,21 @@ where
     }
     let firmwares = Arc::new(firmwares);
     let runs = dir.join("runs");
-    let mut up = Guard::spawn(
-        "up",
-        "rendezvous",
-        &[
-            "up".into(),
-            s(&scenario_path("fig5")),
-            "--clock".into(),
-            "realtime".into(),
-            "--speed".into(),
-            "4".into(),
-            "--connect".into(),
-            endpoint.clone(),
-            "--namespace".into(),
-            ns.clone(),
-            "--only".into(),
-            "world,camera,controller".into(),
-            "--no-record".into(),
-            "--runs-dir".into(),
-            s(&runs),
-            "--timeout-s".into(),
-            "150".into(),
-        ],
+    let mut up = spawn_without_agents(
+        &scenario_path("fig5"),
+        &endpoint,
+        &ns,
+        4.0,
+        &runs,
         &dir.join("up.log"),
     )
     .expect("up starts");
-    let settings = system::nodes::NodeSettings::from_scenario(&scn).expect("settings");
-    let launch = system::nodes::Launch {
-        clock: system::nodes::Clock::Realtime,
-        speed: 4.0,
-        connection: connection(&endpoint, &ns),
-    };
     let mut agents = Vec::new();
-    for cmd in settings.commands(
-        &system::nodes::NodeFiles::in_dir(&dir),
-        &launch,
-        &[system::nodes::NodeRole::Agents],
-    ) {
+    for cmd in agent_commands(&scn, &endpoint, &ns, 4.0, &dir) {
         let id: u32 = cmd.name.trim_start_matches("agent-").parse().expect("id");
-        let mut args = cmd.args.clone();
-        let at = args.iter().position(|a| a == "--driver").expect("--driver");
-        args[at + 1] = "serial".into();
-        args.extend([
-            "--port".into(),
-            s(&dir.join(format!("robot{id}.tty"))),
-            "--protocol".into(),
-            protocol.into(),
-        ]);
+        let port = dir.join(format!("robot{id}.tty")).display().to_string();
+        let extra = ["--port".into(), port, "--protocol".into(), protocol.into()];
+        let args = with_driver(&cmd.args, "serial", &extra);
         let log = dir.join(format!("{}.log", cmd.name));
         agents.push((
             id,
@@ -330,11 +294,9 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
             // Under way first.
             let until = Instant::now() + Duration::from_secs(90);
             loop {
-                let sample = tokio::time::timeout(Duration::from_secs(60), states.recv_async())
+                let (w, _) = next_world_state(&states, Duration::from_secs(60))
                     .await
-                    .expect("world state")
-                    .expect("sample");
-                let w: protocol::WorldState = decode_sample(&sample).expect("state");
+                    .expect("world state");
                 if w.time_s > 8.0 && w.robots.iter().any(|r| r.linear_mps > 0.005) {
                     break;
                 }
