@@ -405,3 +405,37 @@ pub async fn next_world_state(
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok((protocol::transport::decode_sample(&sample)?, Instant::now()))
 }
+
+/// Waits (at most `limit`) for a `rendezvous up` to end, checks it
+/// succeeded (else its log `log`), and that the run in `runs` converged
+/// without a collision; its summary.
+pub fn converged_run(
+    up: &mut Guard,
+    log: &Path,
+    runs: &Path,
+    limit: Duration,
+) -> serde_json::Value {
+    let status = up.wait_for_exit(limit).expect("up ends");
+    assert!(
+        status.success(),
+        "{status}: {}",
+        std::fs::read_to_string(log).unwrap_or_default()
+    );
+    let summary = read_summary(runs);
+    assert_eq!(
+        summary["converged"],
+        serde_json::Value::Bool(true),
+        "{summary}"
+    );
+    assert_eq!(summary["collisions"].as_u64(), Some(0), "{summary}");
+    summary
+}
+
+/// The robot id of an agent's command (`agent-3`).
+pub fn agent_id(command: &system::nodes::NodeCommand) -> u32 {
+    command
+        .name
+        .trim_start_matches("agent-")
+        .parse()
+        .expect("an agent-N command")
+}

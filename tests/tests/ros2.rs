@@ -16,10 +16,10 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::Signal;
 use protocol::codec::encode;
 use protocol::{Actuation, Keys, WheelSpeeds};
-use serde_json::Value;
 use tests::{
-    agent_commands, binaries, client_connect, one_system_at_a_time, read_summary, scenario,
-    scenario_path, spawn_without_agents, start_router, temp_dir, unique, with_driver, Guard,
+    agent_commands, agent_id, binaries, client_connect, converged_run, one_system_at_a_time,
+    scenario, scenario_path, spawn_without_agents, start_router, temp_dir, unique, with_driver,
+    Guard,
 };
 
 /// What a fake robot saw.
@@ -208,11 +208,7 @@ async fn fig5_converges_through_ros2_robots() {
     .expect("up starts");
     let mut agents = BTreeMap::new();
     for cmd in agent_commands(&scenario("fig5"), &endpoint, &ns, 4.0, &dir) {
-        let id: u32 = cmd
-            .name
-            .trim_start_matches("agent-")
-            .parse()
-            .expect("agent id");
+        let id = agent_id(&cmd);
         let (driver, stamped, _) = &drivers[&id];
         // The bridge's namespace is in its key; rmw_zenoh's key is the topic's.
         let mut extra = vec!["--topic".to_string()];
@@ -237,15 +233,12 @@ async fn fig5_converges_through_ros2_robots() {
     }
     assert!(binaries().join("robot-agent").exists());
 
-    let status = up.wait_for_exit(Duration::from_secs(240)).expect("up ends");
-    assert!(
-        status.success(),
-        "{status}: {}",
-        std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
+    let summary = converged_run(
+        &mut up,
+        &dir.join("up.log"),
+        &runs,
+        Duration::from_secs(240),
     );
-    let summary: Value = read_summary(&runs);
-    assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
-    assert_eq!(summary["collisions"].as_u64(), Some(0), "{summary}");
     let formation = summary["final_formation_error_percent"]
         .as_f64()
         .expect("error");

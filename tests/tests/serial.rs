@@ -20,10 +20,10 @@ use std::time::{Duration, Instant};
 use protocol::codec::encode;
 use protocol::transport::decode_sample;
 use protocol::{Actuation, Keys, NodeStatus, WheelSpeeds};
-use serde_json::Value;
 use tests::{
-    agent_commands, client_connect, next_world_state, one_system_at_a_time, read_summary, scenario,
-    scenario_path, spawn_without_agents, start_router, temp_dir, unique, with_driver, Guard,
+    agent_commands, agent_id, client_connect, converged_run, next_world_state,
+    one_system_at_a_time, scenario, scenario_path, spawn_without_agents, start_router, temp_dir,
+    unique, with_driver, Guard,
 };
 use zenoh::Wait;
 
@@ -212,7 +212,7 @@ where
     .expect("up starts");
     let mut agents = Vec::new();
     for cmd in agent_commands(&scn, &endpoint, &ns, 4.0, &dir) {
-        let id: u32 = cmd.name.trim_start_matches("agent-").parse().expect("id");
+        let id = agent_id(&cmd);
         let port = dir.join(format!("robot{id}.tty")).display().to_string();
         let extra = ["--port".into(), port, "--protocol".into(), protocol.into()];
         let args = with_driver(&cmd.args, "serial", &extra);
@@ -223,15 +223,12 @@ where
         ));
     }
     during(session.clone(), keys.clone(), firmwares.clone()).await;
-    let status = up.wait_for_exit(Duration::from_secs(240)).expect("up ends");
-    assert!(
-        status.success(),
-        "{status}: {}",
-        std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
+    let summary = converged_run(
+        &mut up,
+        &dir.join("up.log"),
+        &runs,
+        Duration::from_secs(240),
     );
-    let summary: Value = read_summary(&runs);
-    assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
-    assert_eq!(summary["collisions"].as_u64(), Some(0), "{summary}");
     eprintln!(
         "{protocol}: converged at {} s, final formation error {} %",
         summary["convergence_time_s"], summary["final_formation_error_percent"]
