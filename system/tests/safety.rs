@@ -133,7 +133,8 @@ fn the_shipped_scenarios_converge_without_a_collision() {
 /// filter. Measured (docs/SIMULATION.md): the paper's law alone makes 563
 /// contacts, the filtered runs none, and every filtered run converges;
 /// convergence time against the unfiltered run on the same seed: median
-/// 1.03x, 90th percentile 1.16x, worst 1.57x (6 runs of 210 above 1.3x).
+/// 1.04x, 90th percentile 1.16x, worst 1.65x (6 runs of 210 above 1.3x;
+/// with the measurement filter on in both).
 #[test]
 fn random_starts_converge_without_a_collision() {
     let (mut on_collisions, mut off_collisions) = (0, 0);
