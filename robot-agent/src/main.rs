@@ -40,7 +40,8 @@ struct Cli {
     id: Option<u32>,
     /// A base station: one agent process for these robots (`1-20`,
     /// `1,2,5-7`), each with its own watchdog, sequence numbers, liveliness
-    /// and status. With a ROS driver, `{id}` in `--topic` is each robot's id.
+    /// and status. With a ROS or serial driver, `{id}` in `--topic` or
+    /// `--port` is each robot's id.
     #[arg(long, value_parser = parse_ids)]
     ids: Option<Ids>,
     /// Where wheel speeds go.
