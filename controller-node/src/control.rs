@@ -468,18 +468,14 @@ impl FormationController {
         // An unusable frame (a lost one, say) is not a stop of everybody:
         // a robot driven within `hold_s` keeps its command.
         for (i, r) in self.target.robots.iter().enumerate() {
-            let held = self.now_s - self.last_driven_s[i] <= self.config.hold_s;
-            match self.last_command[i] {
-                Some((v, w)) if held && !self.offline[i] => {
-                    let mut cmd = RobotCommand::stop(r.id, self.step, CommandStatus::Predicted);
-                    cmd.linear = v;
-                    cmd.angular = w;
-                    out.commands.push(cmd);
-                }
-                _ => out
-                    .commands
-                    .push(RobotCommand::stop(r.id, self.step, CommandStatus::Halted)),
-            }
+            out.commands.push(held_or(
+                r.id,
+                self.step,
+                self.last_command[i].filter(|_| {
+                    self.now_s - self.last_driven_s[i] <= self.config.hold_s && !self.offline[i]
+                }),
+                CommandStatus::Halted,
+            ));
         }
         if let Some(f) = &mut self.robot_filter {
             if self.now_s.is_finite() {
@@ -635,19 +631,14 @@ impl FormationController {
         let hold = self.config.hold_s;
         for (i, t) in self.target.robots.iter().enumerate() {
             if self.seen[i] == NOT_SEEN {
-                let unseen_for = self.now_s - self.last_driven_s[i];
-                match self.last_command[i] {
-                    // Hidden a short while: it keeps its command.
-                    Some((v, w)) if unseen_for <= hold && !self.offline[i] => {
-                        let mut cmd = RobotCommand::stop(t.id, step, CommandStatus::Predicted);
-                        cmd.linear = v;
-                        cmd.angular = w;
-                        out.commands.push(cmd);
-                    }
-                    _ => out
-                        .commands
-                        .push(RobotCommand::stop(t.id, step, CommandStatus::Missing)),
-                }
+                // Hidden a short while: it keeps its command.
+                out.commands.push(held_or(
+                    t.id,
+                    step,
+                    self.last_command[i]
+                        .filter(|_| self.now_s - self.last_driven_s[i] <= hold && !self.offline[i]),
+                    CommandStatus::Missing,
+                ));
                 continue;
             }
             if self.seen_status[i] != CommandStatus::Active {
@@ -786,6 +777,25 @@ impl FormationController {
         }
         let mut it = (0..self.target.robots.len()).filter(|&i| usable(i));
         Some((it.next()?, it.next()?))
+    }
+}
+
+/// A robot's command while it is held: its last command `(v, omega)`,
+/// reported predicted; or, with none to hold, a stop reported `otherwise`.
+fn held_or(
+    id: RobotId,
+    step: Step,
+    held: Option<(f64, f64)>,
+    otherwise: CommandStatus,
+) -> RobotCommand {
+    match held {
+        Some((v, w)) => {
+            let mut cmd = RobotCommand::stop(id, step, CommandStatus::Predicted);
+            cmd.linear = v;
+            cmd.angular = w;
+            cmd
+        }
+        None => RobotCommand::stop(id, step, otherwise),
     }
 }
 

@@ -231,7 +231,8 @@ pub async fn run(
             }
         }
         Output::Serial { port, profile } => Sink::Serial {
-            link: SerialLink::start(port.clone(), profile.clone()),
+            link: SerialLink::start(port.clone(), profile.clone())
+                .map_err(|e| anyhow!("serial link thread for {port}: {e}"))?,
             profile: profile.clone(),
         },
     };

@@ -46,19 +46,18 @@ pub struct SerialLink {
 
 impl SerialLink {
     /// Starts the thread of the robot on `path`; the port opens with the
-    /// first command.
-    pub fn start(path: String, profile: RobotProfile) -> Self {
+    /// first command. An error when no thread can be started.
+    pub fn start(path: String, profile: RobotProfile) -> std::io::Result<Self> {
         let (requests, rx) = mpsc::channel();
         let (tx, state) = watch::channel(LinkState::default());
         let thread = std::thread::Builder::new()
             .name(format!("serial {path}"))
-            .spawn(move || Port::new(path, profile, tx).serve(rx))
-            .expect("a thread");
-        Self {
+            .spawn(move || Port::new(path, profile, tx).serve(rx))?;
+        Ok(Self {
             requests,
             state,
             thread: Some(thread),
-        }
+        })
     }
 
     /// The latest wheel command, in the robot's units (older unsent ones

@@ -165,21 +165,7 @@ async fn frame_latency(
     let (keys, namespace) = (&rig.keys, &rig.namespace);
     // One frame of fig6 at t = 0, as the virtual camera sees it.
     let scn = scenario("fig6");
-    let mut sim = Simulation::new(&scn.world_setup()?)?;
-    let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
-    let mut cam = VirtualCamera::new(
-        VirtualCameraConfig {
-            marker: marker(&scn),
-            ..Default::default()
-        },
-        1,
-    );
-    let observations = cam.observe(
-        &frame.camera,
-        &frame.intrinsics,
-        sim.poses(),
-        sim.landmarks(),
-    );
+    let observations = first_frame(&scn)?;
     let points = data_publisher(&rig.camera, keys.camera_points("cam0"), Delivery::Latest).await?;
     let commands = rig
         .receiver
@@ -269,6 +255,25 @@ async fn frame_latency(
         t.abort();
     }
     Ok((frame_lat, ping_lat, lost))
+}
+
+/// What the noise-free virtual camera sees of `scn` at t = 0.
+fn first_frame(scn: &Scenario) -> Result<protocol::ImageObservations> {
+    let mut sim = Simulation::new(&scn.world_setup()?)?;
+    let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
+    let mut cam = VirtualCamera::new(
+        VirtualCameraConfig {
+            marker: marker(scn),
+            ..Default::default()
+        },
+        1,
+    );
+    Ok(cam.observe(
+        &frame.camera,
+        &frame.intrinsics,
+        sim.poses(),
+        sim.landmarks(),
+    ))
 }
 
 async fn close(rig: Rig) {
@@ -442,21 +447,7 @@ async fn realtime_base_station(n: usize, fps: f64, seconds: f64) -> Result<()> {
     }
     let camera = client_connect(&endpoint, &namespace).open().await?;
     let receiver = client_connect(&endpoint, &namespace).open().await?;
-    let mut sim = Simulation::new(&scn.world_setup()?)?;
-    let frame = sim.take_frame().ok_or_else(|| anyhow!("no frame"))?;
-    let mut cam = VirtualCamera::new(
-        VirtualCameraConfig {
-            marker: marker(&scn),
-            ..Default::default()
-        },
-        1,
-    );
-    let observations = cam.observe(
-        &frame.camera,
-        &frame.intrinsics,
-        sim.poses(),
-        sim.landmarks(),
-    );
+    let observations = first_frame(&scn)?;
     anyhow::ensure!(
         observations.robots.len() == n,
         "the camera sees every robot"
