@@ -67,6 +67,7 @@ fn main() -> Result<()> {
                     file_fps: Some(30.0),
                     repeat: true,
                     retry: Duration::from_millis(200),
+                    images: camera_node::node::ImageOptions::NONE,
                 },
                 async {
                     let _ = stop_rx.await;

@@ -29,6 +29,7 @@ pub async fn run_world_camera<C: WorldCamera>(
     camera_id: &str,
     camera: C,
     delivery: Delivery,
+    images: ImageOptions,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
     let states = session
@@ -38,6 +39,9 @@ pub async fn run_world_camera<C: WorldCamera>(
         .map_err(|e| anyhow!("subscribe world state: {e}"))?;
     let points = data_publisher(session, keys.camera_points(camera_id), delivery).await?;
     let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
+    // Pixels for whoever watches: dropped under congestion, never waited for.
+    let image_pub = data_publisher(session, keys.camera_image(camera_id), Delivery::Latest).await?;
+    let mut images_due = images.period();
     if !wait_matched(&points, READERS_WAIT).await {
         warn!("no controller listens to the image points yet");
     }
@@ -63,7 +67,28 @@ pub async fn run_world_camera<C: WorldCamera>(
                 // them off the runtime's other tasks.
                 let frame = tokio::task::block_in_place(|| node.on_world_state(&state, unix_time_s()));
                 match frame {
-                    Some(msg) => put(&points, &msg).await?,
+                    Some(msg) => {
+                        put(&points, &msg).await?;
+                        if images_due.as_mut().is_some_and(|d| d.due()) {
+                            let jpeg = tokio::task::block_in_place(|| node.camera_mut().jpeg(images.jpeg_quality));
+                            match jpeg {
+                                Some(Ok(crate::step::Jpeg { width, height, data })) => {
+                                    let image = protocol::CameraImage {
+                                        camera_id: camera_id.to_string(),
+                                        frame: msg.frame,
+                                        capture_time_s: msg.capture_time_s,
+                                        width,
+                                        height,
+                                        format: protocol::ImageFormat::Jpeg,
+                                        data,
+                                    };
+                                    put(&image_pub, &image).await?;
+                                }
+                                Some(Err(e)) => warn!("image not encoded: {e}"),
+                                None => images_due = None,
+                            }
+                        }
+                    }
                     None => warn!(frame = state.tick, "frame dropped: {}", node.problem().unwrap_or("")),
                 }
             }
@@ -72,6 +97,47 @@ pub async fn run_world_camera<C: WorldCamera>(
     }
     put(&status, &node.status(true)).await?;
     Ok(node.counters())
+}
+
+/// How often a camera with pixels publishes them (`camera/<id>/image`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageOptions {
+    /// Images per second of wall time at most; 0 for none.
+    pub hz: f64,
+    /// JPEG quality, 1-100.
+    pub jpeg_quality: i32,
+}
+
+impl ImageOptions {
+    /// No images.
+    pub const NONE: ImageOptions = ImageOptions {
+        hz: 0.0,
+        jpeg_quality: 80,
+    };
+
+    fn period(&self) -> Option<RateLimit> {
+        (self.hz > 0.0 && self.hz.is_finite()).then(|| RateLimit {
+            period: std::time::Duration::from_secs_f64(1.0 / self.hz),
+            next: std::time::Instant::now(),
+        })
+    }
+}
+
+/// A wall-clock rate limit (the shell's clock; the pure step has none).
+struct RateLimit {
+    period: std::time::Duration,
+    next: std::time::Instant,
+}
+
+impl RateLimit {
+    fn due(&mut self) -> bool {
+        let now = std::time::Instant::now();
+        if now < self.next {
+            return false;
+        }
+        self.next = now + self.period;
+        true
+    }
 }
 
 /// Runs the virtual camera until `shutdown` resolves.
@@ -90,6 +156,7 @@ pub async fn run_virtual(
         camera_id,
         Virtual::with_occlusions(camera, occlusions),
         delivery,
+        ImageOptions::NONE,
         shutdown,
     )
     .await
@@ -137,6 +204,8 @@ mod opencv_nodes {
         pub repeat: bool,
         /// Wait between attempts to reopen a lost camera.
         pub retry: Duration,
+        /// The frames' pixels for whoever watches.
+        pub images: ImageOptions,
     }
 
     impl Default for CaptureOptions {
@@ -145,13 +214,20 @@ mod opencv_nodes {
                 file_fps: Some(10.0),
                 repeat: false,
                 retry: Duration::from_millis(500),
+                images: ImageOptions::NONE,
             }
         }
     }
 
     /// What the capture thread tells the node.
     enum Event {
-        Frame(ImageObservations, f64, DetectionStats, Duration),
+        Frame(
+            ImageObservations,
+            f64,
+            DetectionStats,
+            Duration,
+            Option<crate::step::Jpeg>,
+        ),
         Lost(String),
         Back,
         End,
@@ -177,6 +253,7 @@ mod opencv_nodes {
         let mut lost = false;
         let period = options.file_fps.map(|f| Duration::from_secs_f64(1.0 / f));
         let mut next_due = Instant::now();
+        let mut images_due = options.images.period();
         while !stop.load(Ordering::Relaxed) {
             let src = match &mut source {
                 Some(s) => s,
@@ -217,8 +294,24 @@ mod opencv_nodes {
                     let t0 = Instant::now();
                     match detector.detect(&frame) {
                         Ok((obs, stats)) => {
+                            let took = t0.elapsed();
+                            // The pixels, now and then, after the detection.
+                            let due = images_due.as_mut().is_some_and(|d| d.due());
+                            let jpeg = match due {
+                                true => match crate::vision::encode_jpeg(
+                                    &frame,
+                                    options.images.jpeg_quality,
+                                ) {
+                                    Ok(j) => Some(j),
+                                    Err(e) => {
+                                        tracing::warn!("image not encoded: {e}");
+                                        None
+                                    }
+                                },
+                                false => None,
+                            };
                             // Newest first: a full queue drops this frame.
-                            let _ = tx.try_send(Event::Frame(obs, stamp, stats, t0.elapsed()));
+                            let _ = tx.try_send(Event::Frame(obs, stamp, stats, took, jpeg));
                         }
                         Err(e) => {
                             let _ = tx.blocking_send(Event::Failed(e.to_string()));
@@ -260,6 +353,8 @@ mod opencv_nodes {
     ) -> Result<Counters> {
         let points =
             data_publisher(session, keys.camera_points(camera_id), Delivery::Latest).await?;
+        let image_pub =
+            data_publisher(session, keys.camera_image(camera_id), Delivery::Latest).await?;
         let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
         let _token = session
             .liveliness()
@@ -292,7 +387,7 @@ mod opencv_nodes {
             tokio::select! {
                 _ = &mut shutdown => break,
                 event = rx.recv() => match event {
-                    Some(Event::Frame(observations, stamp, stats, took)) => {
+                    Some(Event::Frame(observations, stamp, stats, took, jpeg)) => {
                         counters.received += 1;
                         totals.add(stats, took);
                         tracing::debug!(frame, detect_us = took.as_micros() as u64, markers = stats.markers, "frame detected");
@@ -305,6 +400,18 @@ mod opencv_nodes {
                         frame += 1;
                         put(&points, &msg).await?;
                         counters.sent += 1;
+                        if let Some(crate::step::Jpeg { width, height, data }) = jpeg {
+                            let image = protocol::CameraImage {
+                                camera_id: camera_id.to_string(),
+                                frame: msg.frame,
+                                capture_time_s: stamp,
+                                width,
+                                height,
+                                format: protocol::ImageFormat::Jpeg,
+                                data,
+                            };
+                            put(&image_pub, &image).await?;
+                        }
                     }
                     Some(Event::Lost(why)) => {
                         lost_count += 1;

@@ -27,6 +27,24 @@ pub trait WorldCamera {
     }
     /// Name for the logs.
     fn kind(&self) -> &'static str;
+    /// The last observed frame's pixels as JPEG at `quality` (width,
+    /// height, bytes); `None` for a camera without pixels (the virtual
+    /// one) or before the first frame.
+    fn jpeg(&mut self, quality: i32) -> Option<Result<Jpeg, String>> {
+        let _ = quality;
+        None
+    }
+}
+
+/// A frame's pixels as JPEG.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Jpeg {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// The JPEG file's bytes.
+    pub data: Vec<u8>,
 }
 
 /// A robot hidden from the camera from `from_s` to `to_s` (world time,
@@ -149,6 +167,11 @@ impl<C: WorldCamera> CameraNode<C> {
     /// The camera.
     pub fn camera(&self) -> &C {
         &self.camera
+    }
+
+    /// The camera, mutably (for its pixels).
+    pub fn camera_mut(&mut self) -> &mut C {
+        &mut self.camera
     }
 
     /// The camera, the node taken apart.
@@ -347,6 +370,10 @@ mod rendered {
         }
         fn kind(&self) -> &'static str {
             "rendered"
+        }
+        fn jpeg(&mut self, quality: i32) -> Option<Result<Jpeg, String>> {
+            let frame = self.renderer.last_frame()?;
+            Some(crate::vision::encode_jpeg(frame, quality).map_err(|e| e.to_string()))
         }
     }
 }

@@ -45,6 +45,8 @@ pub enum VisionCommand {
         #[arg(long)]
         exit_with_parent: bool,
         #[command(flatten)]
+        images: ImageArgs,
+        #[command(flatten)]
         connect: ConnectArgs,
     },
     /// The simulated world rendered to images, then detected like a real
@@ -80,6 +82,8 @@ pub enum VisionCommand {
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,
+        #[command(flatten)]
+        images: ImageArgs,
         #[command(flatten)]
         connect: ConnectArgs,
     },
@@ -126,8 +130,10 @@ pub fn run(command: VisionCommand) -> Result<()> {
             repeat,
             retry_ms,
             exit_with_parent,
+            images,
             connect,
         } => {
+            let images = images.options()?;
             let spec: SourceSpec = source.parse().map_err(anyhow::Error::msg)?;
             ensure!(
                 file_fps >= 0.0 && file_fps.is_finite(),
@@ -138,6 +144,7 @@ pub fn run(command: VisionCommand) -> Result<()> {
                 file_fps: (file_fps > 0.0).then_some(file_fps),
                 repeat,
                 retry: Duration::from_millis(retry_ms.max(10)),
+                images,
             };
             protocol::transport::run_node(&connect, |session, keys| async move {
                 node::run_capture(
@@ -164,8 +171,10 @@ pub fn run(command: VisionCommand) -> Result<()> {
             seed,
             lockstep,
             exit_with_parent,
+            images,
             connect,
         } => {
+            let images = images.options()?;
             for (name, v) in [
                 ("--marker-height-m", marker_height_m),
                 ("--robot-radius-m", robot_radius_m),
@@ -207,6 +216,7 @@ pub fn run(command: VisionCommand) -> Result<()> {
                     &camera_id,
                     Rendered::new(renderer, detector),
                     delivery,
+                    images,
                     shutdown_requested(exit_with_parent),
                 )
                 .await
@@ -289,5 +299,34 @@ pub fn run(command: VisionCommand) -> Result<()> {
             );
             Ok(())
         }
+    }
+}
+
+/// The frames' pixels for the recorder and the live view.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ImageArgs {
+    /// JPEG images per second at most on `<ns>/camera/<id>/image`
+    /// (dropped under congestion); 0 for none.
+    #[arg(long, default_value_t = 5.0)]
+    image_hz: f64,
+    /// Their JPEG quality, 1-100.
+    #[arg(long, default_value_t = 80)]
+    jpeg_quality: i32,
+}
+
+impl ImageArgs {
+    fn options(&self) -> Result<node::ImageOptions> {
+        ensure!(
+            self.image_hz >= 0.0 && self.image_hz.is_finite(),
+            "--image-hz must be 0 or more (0: no images)"
+        );
+        ensure!(
+            (1..=100).contains(&self.jpeg_quality),
+            "--jpeg-quality must be 1 to 100"
+        );
+        Ok(node::ImageOptions {
+            hz: self.image_hz,
+            jpeg_quality: self.jpeg_quality,
+        })
     }
 }

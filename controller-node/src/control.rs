@@ -181,6 +181,9 @@ pub struct RobotCommand {
     pub desired: RectifiedPoint,
     /// Desired point in the current image.
     pub desired_pixel: Option<PixelPoint>,
+    /// Where the robot is on the floor frame and its heading (the filtered
+    /// estimate when filtering), when it was seen in this image.
+    pub position: Option<(RectifiedPoint, Option<f64>)>,
 }
 
 impl RobotCommand {
@@ -195,6 +198,7 @@ impl RobotCommand {
             alpha: f64::NAN,
             desired: RectifiedPoint::new(f64::NAN, f64::NAN),
             desired_pixel: None,
+            position: None,
         }
     }
 }
@@ -656,6 +660,7 @@ impl FormationController {
             cmd.rho = rho;
             cmd.desired = d;
             cmd.desired_pixel = desired_pixel;
+            cmd.position = Some((p, self.seen_heading[i]));
             if let Some(phi) = self.seen_heading[i] {
                 let alpha = wrap_angle(psi_m - phi);
                 cmd.alpha = alpha;

@@ -175,6 +175,11 @@ impl ControllerNode {
                 angular_radps: c.angular,
                 rho: c.rho.is_finite().then_some(c.rho),
                 alpha: c.alpha.is_finite().then_some(c.alpha),
+                desired_px: c.desired_pixel.map(|p| [p.u, p.v]),
+                desired_floor: (c.desired.x.is_finite() && c.desired.y.is_finite())
+                    .then_some([c.desired.x, c.desired.y]),
+                floor: c.position.map(|(p, _)| [p.x, p.y]),
+                heading_rad: c.position.and_then(|(_, h)| h),
             });
         }
         let h = out.homography;
@@ -194,6 +199,12 @@ impl ControllerNode {
                 .formation_error_percent
                 .is_finite()
                 .then_some(out.formation_error_percent),
+            distance_error_percent: if out.formation_error_percent.is_finite() {
+                let d = self.controller.distance_error_percent();
+                d.is_finite().then_some(d)
+            } else {
+                None
+            },
             missing: out
                 .commands
                 .iter()

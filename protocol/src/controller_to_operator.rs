@@ -48,6 +48,16 @@ pub struct RobotStatus {
     pub rho: Option<f64>,
     /// `alpha_m`, if computed.
     pub alpha: Option<f64>,
+    /// Its desired point in the image, pixels, if computed.
+    pub desired_px: Option<[f64; 2]>,
+    /// Its desired point on the controller's floor frame (the rectified
+    /// frame: metres when the landmarks' size is known), if computed.
+    pub desired_floor: Option<[f64; 2]>,
+    /// Where the controller has it on that frame (the filtered estimate
+    /// when filtering), when seen in this image.
+    pub floor: Option<[f64; 2]>,
+    /// Its heading on that frame, radians, when seen with a heading.
+    pub heading_rad: Option<f64>,
 }
 
 /// Message counters of a node.
@@ -84,6 +94,8 @@ pub struct ControllerStatus {
     pub rotation: Option<f64>,
     /// Formation error, percent of the target's RMS radius.
     pub formation_error_percent: Option<f64>,
+    /// The paper's inter-robot distance error, percent.
+    pub distance_error_percent: Option<f64>,
     /// Per robot.
     pub robots: Vec<RobotStatus>,
     /// Target robots not seen.

@@ -112,6 +112,21 @@ impl Keys {
         format!("{}/camera/{camera}/points", self.ns)
     }
 
+    /// `<ns>/camera/<cam>/image`: the compressed pixels of some frames.
+    pub fn camera_image(&self, camera: &str) -> String {
+        format!("{}/camera/{camera}/image", self.ns)
+    }
+
+    /// Every camera's images.
+    pub fn all_camera_images(&self) -> String {
+        format!("{}/camera/*/image", self.ns)
+    }
+
+    /// Every robot's commands.
+    pub fn all_cmd_vel(&self) -> String {
+        format!("{}/robot/*/cmd_vel", self.ns)
+    }
+
     /// Every camera's points.
     pub fn all_camera_points(&self) -> String {
         format!("{}/camera/*/points", self.ns)

@@ -14,6 +14,7 @@
 pub mod agent_to_ros2;
 pub mod agent_to_world;
 pub mod camera_to_controller;
+pub mod camera_to_operator;
 pub mod codec;
 pub mod controller_to_agent;
 pub mod controller_to_operator;
@@ -27,6 +28,7 @@ pub mod world_to_camera;
 
 pub use agent_to_world::{Actuation, WheelSpeeds};
 pub use camera_to_controller::ImagePoints;
+pub use camera_to_operator::{CameraImage, ImageFormat};
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use controller_to_agent::VelocityCommand;
 pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};

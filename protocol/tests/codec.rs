@@ -137,6 +137,7 @@ fn every_message_round_trips_strictly() {
         scale: Some(1.0),
         rotation: Some(0.0),
         formation_error_percent: Some(3.0),
+        distance_error_percent: Some(2.0),
         robots: vec![RobotStatus {
             id: 1,
             status: CommandState::Active,
@@ -144,6 +145,10 @@ fn every_message_round_trips_strictly() {
             angular_radps: 0.1,
             rho: Some(0.1),
             alpha: None,
+            desired_px: Some([320.0, 240.0]),
+            desired_floor: Some([0.5, 0.25]),
+            floor: Some([0.4, 0.2]),
+            heading_rad: Some(0.3),
         }],
         missing: vec![2],
         unknown: vec![],
@@ -157,6 +162,37 @@ fn every_message_round_trips_strictly() {
         },
     });
     round_trip(&agent_status());
+    round_trip(&camera_image());
+}
+
+fn camera_image() -> protocol::CameraImage {
+    protocol::CameraImage {
+        camera_id: "cam0".into(),
+        frame: 7,
+        capture_time_s: 0.7,
+        width: 640,
+        height: 480,
+        format: protocol::ImageFormat::Jpeg,
+        data: vec![0xff, 0xd8, 0xff, 0xd9],
+    }
+}
+
+#[test]
+fn camera_image_layout_and_refusals() {
+    let bytes = encode(&camera_image());
+    // version, kind 8, "cam0", frame 7, 0.7, 640, 480, jpeg, 4 bytes.
+    let mut want = vec![PROTOCOL_VERSION, 8, 4];
+    want.extend(b"cam0");
+    want.push(7);
+    want.extend(0.7f64.to_le_bytes());
+    want.extend([0x80, 0x05, 0xe0, 0x03, 0x00, 0x04, 0xff, 0xd8, 0xff, 0xd9]);
+    assert_eq!(bytes, want);
+    let mut empty = camera_image();
+    empty.data.clear();
+    assert!(decode::<protocol::CameraImage>(&encode(&empty)).is_err());
+    let mut zero = camera_image();
+    zero.width = 0;
+    assert!(decode::<protocol::CameraImage>(&encode(&zero)).is_err());
 }
 
 fn agent_status() -> NodeStatus {

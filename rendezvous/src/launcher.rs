@@ -106,6 +106,13 @@ pub struct UpOptions {
     /// Do not record (no `run.mcap`, no `figures/`).
     #[arg(long)]
     pub no_record: bool,
+    /// Serve the run live to the Foxglove app (`rendezvous view`, its own
+    /// process) on 127.0.0.1 at `--view-port`.
+    #[arg(long)]
+    pub view: bool,
+    /// The live view's WebSocket port.
+    #[arg(long, default_value_t = 8765, requires = "view")]
+    pub view_port: u16,
     /// Run through a TLS router with mutual TLS and access control: a fresh
     /// lab (`rendezvous lab init`) in the run directory, every node with
     /// its own certificate.
@@ -159,6 +166,19 @@ fn spawn(program: &Path, args: &[String], log: &Path) -> Result<Child> {
         .kill_on_drop(true)
         .spawn()
         .with_context(|| format!("cannot start {}", program.display()))
+}
+
+/// One of the launcher's own processes (the recorder, the view), as a
+/// line of `commands.txt`.
+fn own_line(lines: &mut String, name: &str, args: &[String], exe: &Path) {
+    let cmd = NodeCommand {
+        name: name.into(),
+        role: Role::Operator,
+        program: "rendezvous",
+        args: args.to_vec(),
+    };
+    lines.push_str(&cmd.shell_line(exe.parent().unwrap_or(Path::new("."))));
+    lines.push('\n');
 }
 
 /// Runs a scenario over processes. Ok(true) when it converged with no node
@@ -314,17 +334,12 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             "--out".into(),
             recording.display().to_string(),
         ];
+        a.extend([
+            "--robot-radius-m".to_string(),
+            settings.world.world.robot_radius_m.to_string(),
+        ]);
         a.extend(connection.args("recorder"));
-        lines.push_str(
-            &NodeCommand {
-                name: "recorder".into(),
-                role: Role::Operator,
-                program: "rendezvous",
-                args: a.clone(),
-            }
-            .shell_line(exe.parent().unwrap_or(Path::new("."))),
-        );
-        lines.push('\n');
+        own_line(&mut lines, "recorder", &a, &exe);
         let watch = observer
             .liveliness()
             .declare_subscriber(keys.alive(Role::Operator, "recorder"))
@@ -336,6 +351,26 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             Ok(Ok(_)) => {}
             _ => bail!("the recorder did not come up (see logs/recorder.log)"),
         }
+    }
+    // The live view: like the recorder, outside the run (its death ends
+    // nothing), stopped last.
+    let mut viewer: Option<Child> = None;
+    if opt.view {
+        let exe = std::env::current_exe().context("the rendezvous binary")?;
+        let mut a = vec![
+            "view".to_string(),
+            "--port".into(),
+            opt.view_port.to_string(),
+            "--robot-radius-m".into(),
+            settings.world.world.robot_radius_m.to_string(),
+        ];
+        a.extend(connection.args("operator"));
+        own_line(&mut lines, "view", &a, &exe);
+        viewer = Some(spawn(&exe, &a, &logs.join("view.log")).context("the live view")?);
+        eprintln!(
+            "live view on ws://127.0.0.1:{} (Foxglove: Open connection -> Foxglove WebSocket; layout docs/foxglove-layout.json)",
+            opt.view_port
+        );
     }
     for cmd in &plan {
         let path = bins.join(cmd.program);
@@ -458,6 +493,17 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     while let Ok(Ok(s)) = tokio::time::timeout_at(until, node_sub.recv_async()).await {
         if let Ok(r) = decode_sample::<NodeStatus>(&s) {
             reports.insert(format!("{}-{}", r.role, r.id), r);
+        }
+    }
+    if let Some(mut v) = viewer.take() {
+        if let Some(pid) = v.id() {
+            let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
+        }
+        if tokio::time::timeout(Duration::from_secs(5), v.wait())
+            .await
+            .is_err()
+        {
+            let _ = v.kill().await;
         }
     }
     // The recorder last, once every node's final messages are out.

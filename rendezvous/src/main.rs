@@ -12,8 +12,10 @@ mod plot;
 mod record;
 mod recording;
 mod sweep;
+mod view;
 #[cfg(feature = "opencv")]
 mod vision;
+mod visual;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -70,6 +72,9 @@ enum Command {
     Record(record::RecordOptions),
     /// Republishes a recording's messages (all, or `--only` some roles).
     Replay(record::ReplayOptions),
+    /// Serves a running system (or a replay) to the Foxglove app, live:
+    /// the floor scene, the camera image with its annotations, the plots.
+    View(view::ViewOptions),
     /// Draws the paper's figure panels (PNG, SVG, CSV) from a recording.
     Plot {
         /// The recording (run.mcap).
@@ -151,6 +156,7 @@ fn main() -> ExitCode {
         Command::Up(options) => protocol::transport::block_on(launcher::up(options)),
         Command::Record(o) => record::record(o).map(|_| true),
         Command::Replay(o) => record::replay(o).map(|_| true),
+        Command::View(o) => view::view(o).map(|_| true),
         Command::Plot {
             recording,
             out,

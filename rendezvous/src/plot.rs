@@ -42,7 +42,7 @@ const PALETTE: [RGBColor; 10] = [
 
 const SIZE: (u32, u32) = (900, 700);
 
-fn colour(rank: usize) -> RGBColor {
+pub(crate) fn colour(rank: usize) -> RGBColor {
     PALETTE[rank % PALETTE.len()]
 }
 

@@ -17,6 +17,7 @@ use protocol::{Keys, Role};
 use zenoh::handlers::FifoChannel;
 
 use crate::recording::{read, McapRecorder};
+use crate::visual::Visualizer;
 
 /// `rendezvous record`.
 #[derive(Debug, Clone, clap::Args)]
@@ -31,7 +32,43 @@ pub struct RecordOptions {
     #[arg(long)]
     pub exit_with_parent: bool,
     #[command(flatten)]
+    pub view: ViewArgs,
+    #[command(flatten)]
     pub connect: ConnectArgs,
+}
+
+/// What the Foxglove channels draw (recorder and live view).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ViewArgs {
+    /// Leave out the Foxglove channels (scene, transforms, image,
+    /// annotations, plots).
+    #[arg(long)]
+    pub no_foxglove: bool,
+    /// Drawn camera images per second at most; 0 for none.
+    #[arg(long, default_value_t = 5.0)]
+    pub image_hz: f64,
+    /// The robots' radius in the floor scene, metres.
+    #[arg(long, default_value_t = 0.0625)]
+    pub robot_radius_m: f64,
+}
+
+impl ViewArgs {
+    /// The visualizer's options; refuses a negative or non-finite rate.
+    pub fn options(&self) -> Result<crate::visual::Options> {
+        anyhow::ensure!(
+            self.image_hz.is_finite() && self.image_hz >= 0.0,
+            "--image-hz must be 0 or more (0: no images)"
+        );
+        anyhow::ensure!(
+            self.robot_radius_m.is_finite() && self.robot_radius_m > 0.0,
+            "--robot-radius-m must be positive"
+        );
+        Ok(crate::visual::Options {
+            image_hz: self.image_hz,
+            robot_radius_m: self.robot_radius_m,
+            ..crate::visual::Options::default()
+        })
+    }
 }
 
 /// `rendezvous replay`.
@@ -58,7 +95,8 @@ pub struct ReplayOptions {
     pub connect: ConnectArgs,
 }
 
-fn now_ns() -> u64 {
+/// The wall clock, UNIX nanoseconds (a shell's reception time).
+pub(crate) fn now_ns() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
@@ -71,19 +109,38 @@ enum ToWriter {
     Flush,
 }
 
+/// Messages waiting for the writer above which it stops drawing images.
+const PRESSURE_BACKLOG: usize = 256;
+
 /// The writer thread: owns the file, so that no write or flush runs on the
-/// async runtime's workers; returns the counts when the channel closes.
+/// async runtime's workers, and draws the Foxglove channels (so that an
+/// image never holds up reception); returns the counts when the channel
+/// closes.
 fn writer(
     mut recorder: McapRecorder<std::io::BufWriter<std::fs::File>>,
+    mut view: Option<Visualizer>,
     rx: std::sync::mpsc::Receiver<ToWriter>,
-) -> Result<crate::recording::RecordCounts> {
+    backlog: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+) -> Result<(
+    crate::recording::RecordCounts,
+    Option<crate::visual::Counts>,
+)> {
+    use std::sync::atomic::Ordering;
     for m in rx {
+        let waiting = backlog.fetch_sub(1, Ordering::Relaxed);
         match m {
-            ToWriter::Message(topic, bytes, t) => recorder.record(&topic, &bytes, t)?,
+            ToWriter::Message(topic, bytes, t) => {
+                let decoded = recorder.record(&topic, &bytes, t)?;
+                if let (Some(view), Some(m)) = (&mut view, decoded) {
+                    for out in view.on_message(&m, t, waiting > PRESSURE_BACKLOG) {
+                        recorder.record_foxglove(&out)?;
+                    }
+                }
+            }
             ToWriter::Flush => recorder.flush()?,
         }
     }
-    recorder.finish()
+    Ok((recorder.finish()?, view.map(|v| v.counts())))
 }
 
 /// Runs the recorder until it is told to stop; prints what it wrote.
@@ -91,12 +148,17 @@ pub fn record(o: RecordOptions) -> Result<()> {
     let out = o.out.clone();
     let exit_with_parent = o.exit_with_parent;
     let duration = o.duration_s;
+    let view = (!o.view.no_foxglove)
+        .then(|| o.view.options().map(Visualizer::new))
+        .transpose()?;
     protocol::transport::run_node(&o.connect, |session, keys| async move {
         let recorder = McapRecorder::create(&out)?;
         let (tx, rx) = std::sync::mpsc::channel();
+        let backlog = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let waiting = backlog.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || writer(recorder, rx))?;
+            .spawn(move || writer(recorder, view, rx, waiting))?;
         let prefix = format!("{}/", keys.namespace());
         let sub = session
             .declare_subscriber(keys.everything())
@@ -122,6 +184,7 @@ pub fn record(o: RecordOptions) -> Result<()> {
             let key = s.key_expr().as_str();
             let topic = key.strip_prefix(&prefix).unwrap_or(key).to_string();
             // A closed channel means the writer failed; its error is reported at the end.
+            backlog.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             let _ = tx.send(ToWriter::Message(
                 topic,
                 s.payload().to_bytes().into_owned(),
@@ -133,7 +196,10 @@ pub fn record(o: RecordOptions) -> Result<()> {
             tokio::select! {
                 _ = &mut stop => break,
                 _ = &mut limit => break,
-                _ = flush.tick() => { let _ = tx.send(ToWriter::Flush); }
+                _ = flush.tick() => {
+                    backlog.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let _ = tx.send(ToWriter::Flush);
+                }
                 s = sub.recv_async() => {
                     let Ok(s) = s else { break };
                     hand_over(s);
@@ -145,7 +211,7 @@ pub fn record(o: RecordOptions) -> Result<()> {
             hand_over(s);
         }
         drop(tx);
-        let counts = tokio::task::spawn_blocking(move || thread.join())
+        let (counts, view) = tokio::task::spawn_blocking(move || thread.join())
             .await?
             .map_err(|_| anyhow!("the writer thread panicked"))??;
         eprintln!(
@@ -154,6 +220,15 @@ pub fn record(o: RecordOptions) -> Result<()> {
             counts.messages,
             counts.invalid
         );
+        if let Some(v) = view {
+            eprintln!(
+                "{}: {} Foxglove messages, {} images drawn, {} images dropped under pressure",
+                out.display(),
+                counts.foxglove,
+                v.images,
+                v.images_dropped
+            );
+        }
         Ok(())
     })
 }

@@ -19,8 +19,8 @@ use std::io::{BufWriter, Seek, Write};
 
 use anyhow::{Context, Result};
 use protocol::{
-    decode, Actuation, ControllerStatus, DecodeError, ImagePoints, NodeStatus, TargetImage,
-    VelocityCommand, WorldState,
+    decode, Actuation, CameraImage, ControllerStatus, DecodeError, ImagePoints, NodeStatus,
+    TargetImage, VelocityCommand, WorldState,
 };
 use serde_json::Value;
 
@@ -46,48 +46,101 @@ pub fn schema(name: &str) -> Option<Value> {
     serde_json::to_value(s).ok()
 }
 
+/// Any wire message, decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyMessage {
+    /// A camera's image points.
+    Points(ImagePoints),
+    /// A velocity command.
+    Command(VelocityCommand),
+    /// An agent's wheel speeds for the world.
+    Actuation(Actuation),
+    /// The simulated world's state.
+    World(WorldState),
+    /// The target image.
+    Target(TargetImage),
+    /// The controller's status.
+    Status(ControllerStatus),
+    /// A node's status.
+    Node(NodeStatus),
+    /// A camera's pixels.
+    Image(CameraImage),
+}
+
+impl AnyMessage {
+    /// Decodes wire bytes of any message type (by its kind byte).
+    pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        Ok(match bytes.get(1).copied().unwrap_or(0) {
+            1 => Self::Points(decode(bytes)?),
+            2 => Self::Command(decode(bytes)?),
+            3 => Self::Actuation(decode(bytes)?),
+            4 => Self::World(decode(bytes)?),
+            5 => Self::Target(decode(bytes)?),
+            6 => Self::Status(decode(bytes)?),
+            8 => Self::Image(decode(bytes)?),
+            // 7, or any other kind: let the codec name the problem.
+            _ => Self::Node(decode(bytes)?),
+        })
+    }
+
+    /// The type's name.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Self::Points(_) => "ImagePoints",
+            Self::Command(_) => "VelocityCommand",
+            Self::Actuation(_) => "Actuation",
+            Self::World(_) => "WorldState",
+            Self::Target(_) => "TargetImage",
+            Self::Status(_) => "ControllerStatus",
+            Self::Node(_) => "NodeStatus",
+            Self::Image(_) => "CameraImage",
+        }
+    }
+
+    /// The message as JSON.
+    pub fn json(&self) -> Value {
+        fn json<T: serde::Serialize>(m: &T) -> Value {
+            serde_json::to_value(m).unwrap_or(Value::Null)
+        }
+        match self {
+            Self::Points(m) => json(m),
+            Self::Command(m) => json(m),
+            Self::Actuation(m) => json(m),
+            Self::World(m) => json(m),
+            Self::Target(m) => json(m),
+            Self::Status(m) => json(m),
+            Self::Node(m) => json(m),
+            // The pixels are left out: their size stands for them.
+            Self::Image(m) => serde_json::json!({
+                "camera_id": m.camera_id,
+                "frame": m.frame,
+                "capture_time_s": m.capture_time_s,
+                "width": m.width,
+                "height": m.height,
+                "format": m.format,
+                "bytes": m.data.len(),
+            }),
+        }
+    }
+
+    /// The message's own time (seconds), where it carries one.
+    pub fn own_time_s(&self) -> Option<f64> {
+        match self {
+            Self::Points(m) => Some(m.capture_time_s),
+            Self::Command(m) => Some(m.stamp_s),
+            Self::World(m) => Some(m.time_s),
+            Self::Status(m) => Some(m.capture_time_s),
+            Self::Image(m) => Some(m.capture_time_s),
+            Self::Actuation(_) | Self::Target(_) | Self::Node(_) => None,
+        }
+    }
+}
+
 /// Decodes wire bytes of any message type: its type name, its JSON and its
 /// own time (seconds) where it carries one.
 pub fn decode_any(bytes: &[u8]) -> Result<(&'static str, Value, Option<f64>), DecodeError> {
-    fn json<T: serde::Serialize>(m: &T) -> Value {
-        serde_json::to_value(m).unwrap_or(Value::Null)
-    }
-    let kind = bytes.get(1).copied().unwrap_or(0);
-    Ok(match kind {
-        1 => {
-            let m: ImagePoints = decode(bytes)?;
-            ("ImagePoints", json(&m), Some(m.capture_time_s))
-        }
-        2 => {
-            let m: VelocityCommand = decode(bytes)?;
-            ("VelocityCommand", json(&m), Some(m.stamp_s))
-        }
-        3 => {
-            let m: Actuation = decode(bytes)?;
-            ("Actuation", json(&m), None)
-        }
-        4 => {
-            let m: WorldState = decode(bytes)?;
-            ("WorldState", json(&m), Some(m.time_s))
-        }
-        5 => {
-            let m: TargetImage = decode(bytes)?;
-            ("TargetImage", json(&m), None)
-        }
-        6 => {
-            let m: ControllerStatus = decode(bytes)?;
-            ("ControllerStatus", json(&m), Some(m.capture_time_s))
-        }
-        7 => {
-            let m: NodeStatus = decode(bytes)?;
-            ("NodeStatus", json(&m), None)
-        }
-        // Any other kind: let the codec name the problem.
-        _ => {
-            let m: NodeStatus = decode(bytes)?;
-            ("NodeStatus", json(&m), None)
-        }
-    })
+    let m = AnyMessage::decode(bytes)?;
+    Ok((m.type_name(), m.json(), m.own_time_s()))
 }
 
 /// What a recorder has written.
@@ -97,6 +150,9 @@ pub struct RecordCounts {
     pub messages: u64,
     /// Messages that did not decode: written on the raw channel only.
     pub invalid: u64,
+    /// Foxglove messages written (scene, transforms, image, annotations,
+    /// plots).
+    pub foxglove: u64,
 }
 
 /// An MCAP file being written.
@@ -105,6 +161,8 @@ pub struct McapRecorder<W: Write + Seek> {
     channels: HashMap<(String, &'static str), (u16, u16)>,
     raw_only: HashMap<String, u16>,
     schemas: HashMap<&'static str, u16>,
+    foxglove: HashMap<String, u16>,
+    schemas_by_name: HashMap<String, u16>,
     sequence: u32,
     counts: RecordCounts,
 }
@@ -140,6 +198,8 @@ impl<W: Write + Seek> McapRecorder<W> {
             channels: HashMap::new(),
             raw_only: HashMap::new(),
             schemas: HashMap::new(),
+            foxglove: HashMap::new(),
+            schemas_by_name: HashMap::new(),
             sequence: 0,
             counts: RecordCounts::default(),
         })
@@ -160,8 +220,13 @@ impl<W: Write + Seek> McapRecorder<W> {
     }
 
     /// Records one message received on `topic` (relative key) at
-    /// `log_time_ns`.
-    pub fn record(&mut self, topic: &str, bytes: &[u8], log_time_ns: u64) -> Result<()> {
+    /// `log_time_ns`; returns it decoded, or `None` if it did not decode.
+    pub fn record(
+        &mut self,
+        topic: &str,
+        bytes: &[u8],
+        log_time_ns: u64,
+    ) -> Result<Option<AnyMessage>> {
         self.sequence = self.sequence.wrapping_add(1);
         let sequence = self.sequence;
         let header = move |channel_id, publish_time| mcap::records::MessageHeader {
@@ -170,8 +235,18 @@ impl<W: Write + Seek> McapRecorder<W> {
             log_time: log_time_ns,
             publish_time,
         };
-        match decode_any(bytes) {
-            Ok((name, json, own_time)) => {
+        match AnyMessage::decode(bytes) {
+            // Pixels: the wire bytes only (and `/camera/image` in
+            // Foxglove's format), no JSON copy.
+            Ok(m @ AnyMessage::Image(_)) => {
+                let raw_id = self.raw_channel(topic)?;
+                self.writer
+                    .write_to_known_channel(&header(raw_id, log_time_ns), bytes)?;
+                self.counts.messages += 1;
+                Ok(Some(m))
+            }
+            Ok(m) => {
+                let (name, own_time) = (m.type_name(), m.own_time_s());
                 let key = (topic.to_string(), name);
                 let (json_id, raw_id) = match self.channels.get(&key) {
                     Some(ids) => *ids,
@@ -202,20 +277,60 @@ impl<W: Write + Seek> McapRecorder<W> {
                     .filter(|t| *t > 1.0e9) // UNIX seconds, not simulated time
                     .map(|t| (t * 1e9) as u64)
                     .unwrap_or(log_time_ns);
-                let text = serde_json::to_vec(&json)?;
+                let text = serde_json::to_vec(&m.json())?;
                 self.writer
                     .write_to_known_channel(&header(json_id, publish), &text)?;
                 self.writer
                     .write_to_known_channel(&header(raw_id, publish), bytes)?;
                 self.counts.messages += 1;
+                Ok(Some(m))
             }
             Err(_) => {
                 let raw_id = self.raw_channel(topic)?;
                 self.writer
                     .write_to_known_channel(&header(raw_id, log_time_ns), bytes)?;
                 self.counts.invalid += 1;
+                Ok(None)
             }
         }
+    }
+
+    /// Records one Foxglove message (see [`crate::visual`]) on its own
+    /// channel, with the schema it names.
+    pub fn record_foxglove(&mut self, m: &crate::visual::Output) -> Result<()> {
+        let id = match self.foxglove.get(&m.topic) {
+            Some(id) => *id,
+            None => {
+                let schema_id = match self.schemas_by_name.get(&m.schema.name) {
+                    Some(id) => *id,
+                    None => {
+                        let id = self.writer.add_schema(
+                            &m.schema.name,
+                            &m.schema.encoding,
+                            &m.schema.data,
+                        )?;
+                        self.schemas_by_name.insert(m.schema.name.clone(), id);
+                        id
+                    }
+                };
+                let id =
+                    self.writer
+                        .add_channel(schema_id, &m.topic, &m.encoding, &BTreeMap::new())?;
+                self.foxglove.insert(m.topic.clone(), id);
+                id
+            }
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: self.sequence,
+                log_time: m.log_time_ns,
+                publish_time: m.log_time_ns,
+            },
+            &m.data,
+        )?;
+        self.counts.foxglove += 1;
         Ok(())
     }
 
@@ -356,7 +471,8 @@ mod tests {
             counts,
             RecordCounts {
                 messages: 2000,
-                invalid: 1
+                invalid: 1,
+                foxglove: 0,
             }
         );
         let bytes = buf.into_inner();

@@ -150,6 +150,8 @@ fn over_processes(
                 timeout_s: None,
                 record: false,
                 no_record: true,
+                view: false,
+                view_port: 8765,
                 secure: false,
                 lab: None,
             };

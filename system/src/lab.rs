@@ -189,7 +189,7 @@ pub fn access(node: Node, keys: &Keys) -> Access {
     match node {
         Node::Controller => Access {
             publish: vec![
-                format!("{ns}/robot/*/cmd_vel"),
+                keys.all_cmd_vel(),
                 keys.controller_status(),
                 keys.node_status(Role::Controller, "0"),
             ],
@@ -202,6 +202,7 @@ pub fn access(node: Node, keys: &Keys) -> Access {
         Node::Camera => Access {
             publish: vec![
                 keys.camera_points("cam0"),
+                keys.camera_image("cam0"),
                 keys.node_status(Role::Camera, "cam0"),
             ],
             // The simulated camera's view of the world.

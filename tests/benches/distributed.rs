@@ -13,6 +13,12 @@
 //!     one base station (`robot-agent --ids`).
 //! (c) Real time, 100 robots in one base station, a frame every 1/30 s:
 //!     frame to the last of the 100 commands, p50/p99, commands dropped.
+//! (d) `foxglove`: what watching costs. fig6 in lockstep (60 s) unrecorded
+//!     and recorded with the Foxglove channels, alternating; fig5-rendered
+//!     likewise (its camera's JPEG frames included); fig6 with the live
+//!     view (`up --view`) without and with a WebSocket client subscribed to
+//!     every channel: cycles/s of the run, messages and bytes per second
+//!     served.
 
 use std::time::{Duration, Instant};
 
@@ -367,11 +373,9 @@ stop_when_converged = false
     Scenario::parse(&text).expect("bench scenario")
 }
 
-fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> {
-    std::fs::write(file, toml::to_string(scn)?)?;
-    let started = Instant::now();
-    let local = run_local(scn)?;
-    let local_rate = local.summary.cycles as f64 / started.elapsed().as_secs_f64();
+/// `rendezvous up FILE EXTRA...` to its end: frames and the loop's wall
+/// time (from the first frame on) of its summary.
+fn up_loop(file: &std::path::Path, extra: &[&str]) -> Result<(f64, f64)> {
     let runs = temp_dir("bench-runs");
     let args = [
         "up".to_string(),
@@ -386,16 +390,100 @@ fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> 
     .collect::<Vec<String>>();
     let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &runs.join("up.log"))?;
     up.wait_for_exit(Duration::from_secs(900))?;
-    let dir = std::fs::read_dir(&runs)?
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.is_dir())
-        .ok_or_else(|| anyhow!("no run dir"))?;
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
-    let frames = summary["frames"].as_f64().unwrap_or(f64::NAN);
+    let summary = tests::read_summary(&runs);
+    let _ = std::fs::remove_dir_all(&runs);
+    Ok((
+        summary["frames"].as_f64().unwrap_or(f64::NAN),
+        summary["loop_wall_time_s"].as_f64().unwrap_or(f64::NAN),
+    ))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    percentile(&mut v, 0.5)
+}
+
+/// (d) What recording with the Foxglove channels and the live view cost.
+async fn foxglove_costs() -> Result<()> {
+    let dir = temp_dir("bench-fox");
+    let mut fig6 = scenario("fig6");
+    fig6.convergence.stop_when_converged = false;
+    fig6.duration_s = 60.0;
+    let fig6_file = dir.join("fig6.toml");
+    std::fs::write(&fig6_file, toml::to_string(&fig6)?)?;
+    let rendered = tests::scenario_path("fig5-rendered");
+    for (name, file, rounds) in [("fig6", &fig6_file, 3), ("fig5-rendered", &rendered, 2)] {
+        let (mut plain, mut recorded) = (Vec::new(), Vec::new());
+        let mut frames = 0.0;
+        for _ in 0..rounds {
+            let (f, w) = up_loop(file, &["--no-record"])?;
+            plain.push(w);
+            frames = f;
+            recorded.push(up_loop(file, &["--record"])?.1);
+        }
+        let (p, r) = (median(plain.clone()), median(recorded.clone()));
+        println!(
+            "{name} lockstep, {frames} frames: unrecorded {p:.2} s ({:.0} cycles/s), recorded with Foxglove channels {r:.2} s ({:.0} cycles/s), ratio {:.3}; runs {plain:.2?} / {recorded:.2?}",
+            frames / p,
+            frames / r,
+            r / p
+        );
+    }
+    // The live view: none, without a client, with a client subscribed to
+    // everything; alternating.
+    let (mut none, mut alone, mut watched) = (Vec::new(), Vec::new(), Vec::new());
+    let mut served = Vec::new();
+    let mut frames = 0.0;
+    for _ in 0..5 {
+        none.push(up_loop(&fig6_file, &["--no-record"])?.1);
+        let port = tests::free_port().to_string();
+        let (f, w) = up_loop(&fig6_file, &["--no-record", "--view", "--view-port", &port])?;
+        frames = f;
+        alone.push(w);
+        let port = tests::free_port();
+        let port_s = port.to_string();
+        let file = fig6_file.clone();
+        let run = std::thread::spawn(move || {
+            up_loop(&file, &["--no-record", "--view", "--view-port", &port_s])
+        });
+        tests::wait_for_port(port, Duration::from_secs(30))?;
+        let traffic = tests::watch_view(port, Instant::now() + Duration::from_secs(300)).await?;
+        let (_, w) = run.join().map_err(|_| anyhow!("the run panicked"))??;
+        watched.push(w);
+        served.push(traffic);
+    }
+    let (n, a, b) = (
+        median(none.clone()),
+        median(alone.clone()),
+        median(watched.clone()),
+    );
+    println!(
+        "fig6 lockstep, {frames} frames: no view {n:.2} s ({:.0} cycles/s), the view without a client {a:.2} s ({:.0} cycles/s, {:.3}), with one client {b:.2} s ({:.0} cycles/s, {:.3}); runs {none:.2?} / {alone:.2?} / {watched:.2?}",
+        frames / n,
+        frames / a,
+        a / n,
+        frames / b,
+        b / n
+    );
+    for t in served {
+        println!(
+            "  served {} messages, {:.1} MB in {:.2} s: {:.0} messages/s, {:.1} MB/s",
+            t.messages,
+            t.bytes as f64 / 1e6,
+            t.seconds,
+            t.messages as f64 / t.seconds,
+            t.bytes as f64 / 1e6 / t.seconds
+        );
+    }
+    Ok(())
+}
+
+fn cycles(scn: &Scenario, file: &std::path::Path, extra: &[&str]) -> Result<()> {
+    std::fs::write(file, toml::to_string(scn)?)?;
+    let started = Instant::now();
+    let local = run_local(scn)?;
+    let local_rate = local.summary.cycles as f64 / started.elapsed().as_secs_f64();
     // From the first frame to the end: the nodes' start-up is not a cycle.
-    let wall = summary["loop_wall_time_s"].as_f64().unwrap_or(f64::NAN);
+    let (frames, wall) = up_loop(file, extra)?;
     let rate = frames / wall;
     println!(
         "N = {:4}{}{}: lockstep over processes {rate:8.0} cycles/s ({frames} frames in {wall:.2} s), in-process {local_rate:9.0} cycles/s, ratio {:.4}",
@@ -532,7 +620,7 @@ fn main() -> Result<()> {
     let _ = binaries();
     // `cargo bench -p tests --bench distributed -- realtime` (or `latency`,
     // `lockstep`) runs one part; no name runs them all.
-    let parts = ["realtime", "latency", "lockstep"];
+    let parts = ["realtime", "latency", "lockstep", "foxglove"];
     let asked: Vec<String> = std::env::args()
         .filter(|a| parts.contains(&a.as_str()))
         .collect();
@@ -542,6 +630,9 @@ fn main() -> Result<()> {
     }
     if run("latency") {
         block_on(latency())?;
+    }
+    if run("foxglove") {
+        block_on(foxglove_costs())?;
     }
     if !run("lockstep") {
         return Ok(());

@@ -439,3 +439,103 @@ pub fn agent_id(command: &system::nodes::NodeCommand) -> u32 {
         .parse()
         .expect("an agent-N command")
 }
+
+/// What a Foxglove WebSocket client subscribed to every channel received.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ViewTraffic {
+    /// Message-data frames.
+    pub messages: u64,
+    /// Their payload bytes.
+    pub bytes: u64,
+    /// From the first to the last message, seconds.
+    pub seconds: f64,
+}
+
+/// Connects to a Foxglove WebSocket server on `127.0.0.1:port`
+/// (subprotocol `foxglove.sdk.v1`), subscribes to every channel it
+/// advertises and counts what arrives, until `until` or 3 s without a
+/// message after the first one. Written from the ws-protocol spec, not the
+/// server's code.
+pub async fn watch_view(port: u16, until: Instant) -> Result<ViewTraffic> {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::Message;
+    let mut req = format!("ws://127.0.0.1:{port}/").into_client_request()?;
+    req.headers_mut().insert(
+        "sec-websocket-protocol",
+        tokio_tungstenite::tungstenite::http::HeaderValue::from_static("foxglove.sdk.v1"),
+    );
+    let (mut ws, _) = tokio_tungstenite::connect_async(req).await?;
+    let mut out = ViewTraffic::default();
+    let mut first: Option<Instant> = None;
+    let mut last = Instant::now();
+    let mut next_sub = 1u64;
+    loop {
+        let mut left = until.saturating_duration_since(Instant::now());
+        if first.is_some() {
+            left = left.min(Duration::from_secs(3));
+        }
+        let Ok(Some(Ok(m))) = tokio::time::timeout(left, ws.next()).await else {
+            break;
+        };
+        match m {
+            Message::Text(t) => {
+                let v: serde_json::Value = serde_json::from_str(t.as_str())?;
+                if v["op"] == "advertise" {
+                    let subs: Vec<serde_json::Value> = v["channels"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|c| {
+                            next_sub += 1;
+                            serde_json::json!({"id": next_sub, "channelId": c["id"]})
+                        })
+                        .collect();
+                    let m = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                    ws.send(Message::Text(m.to_string().into())).await?;
+                }
+            }
+            Message::Binary(b) if b.first() == Some(&1) && b.len() >= 13 => {
+                let now = Instant::now();
+                first.get_or_insert(now);
+                last = now;
+                out.messages += 1;
+                out.bytes += (b.len() - 13) as u64;
+            }
+            _ => {}
+        }
+    }
+    out.seconds = first.map_or(0.0, |f| (last - f).as_secs_f64());
+    Ok(out)
+}
+
+/// `rendezvous record --out FILE` as a client of the router at `endpoint`
+/// in `namespace`, once its liveliness token shows it subscribed (at most
+/// 30 s), watched through `session`.
+pub async fn start_recorder(
+    session: &zenoh::Session,
+    endpoint: &str,
+    namespace: &str,
+    file: &Path,
+    log: &Path,
+) -> Result<Guard> {
+    let mut args = vec![
+        "record".to_string(),
+        "--out".into(),
+        file.display().to_string(),
+    ];
+    args.extend(client_args(endpoint, namespace));
+    let keys = protocol::Keys::new(namespace)?;
+    let token = session
+        .liveliness()
+        .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
+        .history(true)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let recorder = Guard::spawn("recorder", "rendezvous", &args, log)?;
+    tokio::time::timeout(Duration::from_secs(30), token.recv_async())
+        .await
+        .context("the recorder never came up")?
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(recorder)
+}

@@ -95,8 +95,14 @@ fn a_recorded_run_has_every_message_its_nodes_counted() {
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
-    let (messages, cut) = read_mcap(&bytes);
+    let (all, cut) = read_mcap(&bytes);
     assert!(!cut, "a finished recording reads to its end");
+    // The system's own channels (the Foxglove ones, `/floor/scene` and
+    // the like, are tests/tests/foxglove.rs's).
+    let messages: Vec<Msg> = all
+        .into_iter()
+        .filter(|m| !m.topic.starts_with('/'))
+        .collect();
 
     // Counts per topic, JSON and raw channels alike.
     let mut json: BTreeMap<&str, u64> = BTreeMap::new();
@@ -409,22 +415,17 @@ async fn a_killed_recording_reads_up_to_its_last_chunk() {
     let namespace = format!("test/{}", unique("rec-kill"));
     let (_router, endpoint) = start_router(&dir).expect("router");
     let file = dir.join("cut.mcap");
-    let mut args = vec!["record".to_string(), "--out".into(), s(&file)];
-    args.extend(client_args(&endpoint, &namespace));
-    let recorder =
-        Guard::spawn("recorder", "rendezvous", &args, &dir.join("recorder.log")).unwrap();
     let session = client_connect(&endpoint, &namespace).open().await.unwrap();
     let keys = Keys::new(&namespace).unwrap();
-    let token = session
-        .liveliness()
-        .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
-        .history(true)
-        .await
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(20), token.recv_async())
-        .await
-        .expect("recorder up")
-        .unwrap();
+    let recorder = tests::start_recorder(
+        &session,
+        &endpoint,
+        &namespace,
+        &file,
+        &dir.join("recorder.log"),
+    )
+    .await
+    .expect("recorder up");
     let publisher = protocol::transport::data_publisher(
         &session,
         keys.node_status(protocol::Role::Camera, "cam0"),

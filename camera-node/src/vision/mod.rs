@@ -61,3 +61,21 @@ pub enum VisionError {
     #[error("render: {0}")]
     Render(String),
 }
+
+/// A frame as JPEG bytes at `quality` (1-100), with its width and height.
+pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<crate::step::Jpeg, VisionError> {
+    use opencv::core::{MatTraitConst, Vector, VectorToVec};
+    let mut buf = Vector::<u8>::new();
+    let params = Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, quality]);
+    if !opencv::imgcodecs::imencode(".jpg", frame, &mut buf, &params)? {
+        return Err(VisionError::OpenCv(opencv::Error::new(
+            opencv::core::StsError,
+            "JPEG encoding refused the frame",
+        )));
+    }
+    Ok(crate::step::Jpeg {
+        width: frame.cols() as u32,
+        height: frame.rows() as u32,
+        data: buf.to_vec(),
+    })
+}

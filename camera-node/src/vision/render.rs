@@ -120,6 +120,12 @@ impl Renderer {
         })
     }
 
+    /// The last frame rendered, if any.
+    pub fn last_frame(&self) -> Option<&Mat> {
+        use opencv::core::MatTraitConst;
+        (!self.frame.empty()).then_some(&self.frame)
+    }
+
     /// Renders one frame (grey, 8 bits, the intrinsics' image size).
     pub fn render(&mut self, scene: &Scene<'_>) -> Result<&Mat, VisionError> {
         let intr = scene.intrinsics;

@@ -1,0 +1,206 @@
+//! `rendezvous view`: the live view. Subscribes to a running system (or a
+//! replay), turns every message into the Foxglove channels of
+//! [`crate::visual`] (the same ones the recorder writes) and serves them
+//! to the Foxglove app over its WebSocket protocol
+//! (`foxglove.websocket.v1`, the `foxglove` crate's server).
+//!
+//! It is its own process and never holds the run up: Zenoh's callback
+//! only hands each sample to a bounded queue (a full queue drops the
+//! sample and counts it), images are skipped while the queue is behind,
+//! and the server drops the oldest messages of a slow client. It says
+//! what it dropped every 10 s and when it stops.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{anyhow, Context as _, Result};
+use protocol::transport::{shutdown_requested, ConnectArgs};
+
+use crate::record::{now_ns, ViewArgs};
+use crate::recording::AnyMessage;
+use crate::visual::Visualizer;
+
+/// Samples waiting between Zenoh and the view; more are dropped.
+const QUEUE: usize = 4096;
+/// Waiting samples above which images are skipped.
+const PRESSURE: usize = 256;
+
+/// `rendezvous view`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ViewOptions {
+    /// Address the WebSocket server listens on (`0.0.0.0` for the LAN).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// Its port (Foxglove's default is 8765; 0 picks a free one).
+    #[arg(long, default_value_t = 8765)]
+    pub port: u16,
+    /// Join a lab LAN with its operator's credentials
+    /// (`<lab>/clients/operator.json5`).
+    #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
+    pub lab: Option<PathBuf>,
+    /// Messages per second at most on each channel (a lockstep run makes
+    /// hundreds of frames a second; a screen shows 60); 0 for all.
+    #[arg(long, default_value_t = 60.0)]
+    pub max_hz: f64,
+    /// Write the bound port to this file once serving (for scripts).
+    #[arg(long)]
+    pub port_file: Option<PathBuf>,
+    /// Exit when standard input closes (the launcher died).
+    #[arg(long)]
+    pub exit_with_parent: bool,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// What the view has done, for its reports.
+#[derive(Debug, Default)]
+struct Stats {
+    received: AtomicU64,
+    dropped: AtomicU64,
+}
+
+/// Serves the live view until told to stop.
+pub fn view(mut o: ViewOptions) -> Result<()> {
+    if let Some(lab) = &o.lab {
+        let file = lab.join("clients").join("operator.json5");
+        anyhow::ensure!(
+            file.is_file(),
+            "--lab {}: no {} (make the lab with `rendezvous lab init`)",
+            lab.display(),
+            file.display()
+        );
+        o.connect.zenoh_config = Some(file);
+    }
+    anyhow::ensure!(
+        o.max_hz >= 0.0 && o.max_hz.is_finite(),
+        "--max-hz must be 0 or more (0: every message)"
+    );
+    let options = crate::visual::Options {
+        max_hz: o.max_hz,
+        ..o.view.options()?
+    };
+    protocol::transport::run_node(&o.connect, |session, keys| async move {
+        let ctx = foxglove::Context::new();
+        let server = foxglove::WebSocketServer::new()
+            .name(format!("rendezvous {}", keys.namespace()))
+            .context(&ctx)
+            .bind(o.host.clone(), o.port)
+            .start()
+            .await
+            .map_err(|e| anyhow!("Foxglove WebSocket server on {}:{}: {e}", o.host, o.port))?;
+        let port = server.port();
+        eprintln!(
+            "view: serving {} on ws://{}:{port} (Foxglove: Open connection -> Foxglove WebSocket)",
+            keys.namespace(),
+            o.host
+        );
+        if let Some(f) = &o.port_file {
+            std::fs::write(f, port.to_string())
+                .with_context(|| format!("--port-file {}", f.display()))?;
+        }
+        let stats = Arc::new(Stats::default());
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<(Vec<u8>, u64)>(QUEUE);
+        // Only what the view draws (not the commands, whose values the
+        // status repeats, the actuation or node statuses): a subscriber
+        // costs the router a copy of every message it matches.
+        let mut subscribers = Vec::new();
+        for key in [
+            keys.world_state(),
+            keys.all_camera_points(),
+            keys.all_camera_images(),
+            keys.controller_status(),
+        ] {
+            let counting = stats.clone();
+            let tx = tx.clone();
+            let sub = session
+                .declare_subscriber(key.clone())
+                .callback(move |s| {
+                    counting.received.fetch_add(1, Ordering::Relaxed);
+                    if tx
+                        .try_send((s.payload().to_bytes().into_owned(), now_ns()))
+                        .is_err()
+                    {
+                        counting.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .await
+                .map_err(|e| anyhow!("subscribe {key}: {e}"))?;
+            subscribers.push(sub);
+        }
+        drop(tx);
+        let mut vis = Visualizer::new(options);
+        let mut channels: std::collections::HashMap<String, Arc<foxglove::RawChannel>> =
+            std::collections::HashMap::new();
+        let mut invalid = 0u64;
+        let mut sinks_checked = std::time::Instant::now();
+        let stop = shutdown_requested(o.exit_with_parent);
+        tokio::pin!(stop);
+        let mut report = tokio::time::interval(Duration::from_secs(10));
+        report.tick().await;
+        let say = |vis: &Visualizer, invalid: u64| {
+            let c = vis.counts();
+            eprintln!(
+                "view: {} messages received, {} dropped at the queue, {} undecodable, \
+                 {} Foxglove messages, {} images, {} images dropped under pressure, {} clients",
+                stats.received.load(Ordering::Relaxed),
+                stats.dropped.load(Ordering::Relaxed),
+                invalid,
+                c.outputs,
+                c.images,
+                c.images_dropped,
+                server.client_count()
+            );
+        };
+        loop {
+            tokio::select! {
+                _ = &mut stop => break,
+                _ = report.tick() => say(&vis, invalid),
+                m = rx.recv() => {
+                    let Some((bytes, t)) = m else { break };
+                    let Ok(msg) = AnyMessage::decode(&bytes) else {
+                        invalid += 1;
+                        continue;
+                    };
+                    let pressure = rx.len() > PRESSURE;
+                    // Channels nobody subscribed to are not encoded (a new
+                    // topic is, once, so that it is advertised); looked at
+                    // every 100 ms.
+                    if sinks_checked.elapsed() >= Duration::from_millis(100) {
+                        sinks_checked = std::time::Instant::now();
+                        vis.set_unwanted(
+                            channels
+                                .iter()
+                                .filter(|(_, ch)| !ch.has_sinks())
+                                .map(|(topic, _)| topic.clone())
+                                .collect(),
+                        );
+                    }
+                    for out in vis.on_message(&msg, t, pressure) {
+                        let ch = match channels.get(&out.topic) {
+                            Some(ch) => ch.clone(),
+                            None => {
+                                let ch = ctx
+                                    .channel_builder(out.topic.clone())
+                                    .message_encoding(out.encoding.clone())
+                                    .schema(out.schema.clone())
+                                    .build_raw()
+                                    .map_err(|e| anyhow!("channel {}: {e}", out.topic))?;
+                                channels.insert(out.topic.clone(), ch.clone());
+                                ch
+                            }
+                        };
+                        ch.log_with_meta(&out.data, foxglove::PartialMetadata { log_time: Some(out.log_time_ns) });
+                    }
+                }
+            }
+        }
+        say(&vis, invalid);
+        drop(subscribers);
+        server.stop().wait().await;
+        Ok(())
+    })
+}

@@ -1,0 +1,1294 @@
+//! Foxglove's view of a run, pure: the system's messages in, Foxglove's
+//! well-known messages out (protobuf, encoded by the `foxglove` crate with
+//! its own schemas), plus plain JSON channels Foxglove plots directly.
+//! The recorder writes the output into the run's MCAP file beside the
+//! project's own channels; `rendezvous view` serves the same output live
+//! over Foxglove's WebSocket protocol. Times are passed in (the reception
+//! time of the message that caused an output); nothing here reads a clock
+//! or does I/O.
+//!
+//! Channels (frame tree and contents in `docs/RECORDING.md`):
+//!
+//! | topic | schema | from |
+//! |---|---|---|
+//! | `/floor/scene` | `foxglove.SceneUpdate` | world state (robots, landmarks, camera frustum; the paths once per world second), controller status (desired points, target formation) |
+//! | `/floor/tf` | `foxglove.FrameTransforms` | `floor` -> `camera`, `floor` -> `robot/N` |
+//! | `/camera/image` | `foxglove.CompressedImage` | the camera's own JPEG frames (`camera/<id>/image`: rendered or real camera), else a PNG drawn from the observations (rate-limited) |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | detected points, front points, landmark outline, desired pixels |
+//! | `/plot/controller` | JSON | formation and distance error, scale, rotation, step |
+//! | `/plot/robot/N` | JSON | commanded v and omega (from the status), frame -> status latency |
+//!
+//! In a simulation the floor scene is the world's ground truth, and the
+//! desired points are the controller's desired pixels cast through the
+//! true camera onto the floor. Without a world (a real lab), the floor
+//! frame is the controller's rectified frame and the robots are where the
+//! controller has them.
+
+use std::collections::{BTreeMap, HashMap, VecDeque};
+
+use foxglove::messages::{
+    ArrowPrimitive, CircleAnnotation, Color, CompressedImage, CylinderPrimitive, FrameTransform,
+    FrameTransforms, ImageAnnotations, LinePrimitive, Point2, Point3, PointsAnnotation, Pose,
+    Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextAnnotation, TextPrimitive,
+    Timestamp, Vector3,
+};
+use foxglove::{Encode, Schema};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3 as V3};
+use protocol::{CameraPose, ControllerStatus, ImagePoints, Intrinsics, RobotId, WorldState};
+use serde::Serialize;
+
+use crate::recording::AnyMessage;
+
+/// The floor scene's topic.
+pub const SCENE: &str = "/floor/scene";
+/// The frame transforms' topic.
+pub const TF: &str = "/floor/tf";
+/// The camera image's topic.
+pub const IMAGE: &str = "/camera/image";
+/// The image annotations' topic.
+pub const ANNOTATIONS: &str = "/camera/annotations";
+/// The controller's plot channel.
+pub const PLOT_CONTROLLER: &str = "/plot/controller";
+/// The per-robot plot channels' prefix (`/plot/robot/3`).
+pub const PLOT_ROBOT: &str = "/plot/robot/";
+
+/// World seconds between two sends of the robots' paths.
+const PATHS_PERIOD_S: f64 = 1.0;
+
+/// How long after the first image points the view starts drawing images
+/// of its own (a camera with pixels has sent one by then).
+const DRAW_AFTER_NS: u64 = 500_000_000;
+
+/// The root frame: the floor (the world's frame in a simulation, the
+/// controller's rectified frame otherwise).
+pub const FLOOR_FRAME: &str = "floor";
+/// The camera's optical frame: x right, y down, z forward.
+pub const CAMERA_FRAME: &str = "camera";
+
+/// A robot's frame id.
+pub fn robot_frame(id: RobotId) -> String {
+    format!("robot/{id}")
+}
+
+/// One Foxglove message, encoded, with what a sink needs to make its
+/// channel.
+#[derive(Debug, Clone)]
+pub struct Output {
+    /// Channel topic.
+    pub topic: String,
+    /// Message encoding (`protobuf` or `json`).
+    pub encoding: String,
+    /// Its schema (Foxglove's own for the well-known types).
+    pub schema: Schema,
+    /// The encoded message.
+    pub data: Vec<u8>,
+    /// Log time, UNIX nanoseconds (the reception time of its cause).
+    pub log_time_ns: u64,
+}
+
+/// What to draw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options {
+    /// Drawn camera images per second of log time at most; 0 for none.
+    pub image_hz: f64,
+    /// The discs' radius, metres.
+    pub robot_radius_m: f64,
+    /// Path samples kept per robot (one per 0.1 s of world time).
+    pub path_points: usize,
+    /// Messages per second of log time at most on each topic; 0 for all
+    /// (the recorder keeps all; the live view needs no more than a screen
+    /// shows).
+    pub max_hz: f64,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            image_hz: 5.0,
+            robot_radius_m: 0.0625,
+            path_points: 3000,
+            max_hz: 0.0,
+        }
+    }
+}
+
+/// The controller's numbers, one message per status.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct ControllerPlot {
+    /// The frame answered.
+    pub frame: u64,
+    /// 1 or 2; 0 for an unusable frame.
+    pub step: u8,
+    /// Formation error, percent.
+    pub formation_error_percent: Option<f64>,
+    /// Inter-robot distance error, percent.
+    pub distance_error_percent: Option<f64>,
+    /// The robots' similarity's scale `s`.
+    pub scale: Option<f64>,
+    /// Its rotation `theta`, radians.
+    pub rotation_rad: Option<f64>,
+    /// Robots commanded.
+    pub robots: usize,
+    /// Target robots not seen.
+    pub missing: usize,
+}
+
+/// One robot's command, from each controller status.
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
+pub struct RobotPlot {
+    /// Robot id.
+    pub robot_id: RobotId,
+    /// The frame it answers.
+    pub frame: u64,
+    /// Commanded linear speed, m/s.
+    pub linear_mps: f64,
+    /// Commanded angular speed, rad/s.
+    pub angular_radps: f64,
+    /// From the frame's points to the controller's status for it
+    /// (published after its commands), both as received here,
+    /// milliseconds.
+    pub latency_ms: Option<f64>,
+}
+
+/// Counts of what was drawn and skipped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    /// Messages in.
+    pub messages: u64,
+    /// Foxglove messages out.
+    pub outputs: u64,
+    /// Images drawn.
+    pub images: u64,
+    /// Images skipped because the sink was under pressure.
+    pub images_dropped: u64,
+}
+
+/// The state the view needs across messages.
+#[derive(Debug)]
+pub struct Visualizer {
+    options: Options,
+    world: Option<WorldState>,
+    status: Option<ControllerStatus>,
+    // Robot id -> rank (colour), in order of first appearance.
+    ranks: BTreeMap<RobotId, usize>,
+    paths: BTreeMap<RobotId, VecDeque<[f64; 2]>>,
+    last_path_time: Option<f64>,
+    last_paths_time: Option<f64>,
+    // Frame number -> reception time of its points, for latencies.
+    frames: VecDeque<(u64, u64)>,
+    last_image_ns: Option<u64>,
+    image_encoding_failed: bool,
+    camera_pixels: bool,
+    first_points_ns: Option<u64>,
+    unwanted: Vec<String>,
+    last_sent: HashMap<String, u64>,
+    schemas: HashMap<&'static str, Schema>,
+    counts: Counts,
+}
+
+fn timestamp(ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
+}
+
+fn rgba(c: plotters::style::RGBColor, a: f64) -> Option<Color> {
+    Some(Color {
+        r: f64::from(c.0) / 255.0,
+        g: f64::from(c.1) / 255.0,
+        b: f64::from(c.2) / 255.0,
+        a,
+    })
+}
+
+fn grey(v: f64, a: f64) -> Option<Color> {
+    Some(Color {
+        r: v,
+        g: v,
+        b: v,
+        a,
+    })
+}
+
+fn yaw(angle: f64) -> Quaternion {
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (angle / 2.0).sin(),
+        w: (angle / 2.0).cos(),
+    }
+}
+
+fn pose(x: f64, y: f64, z: f64, q: Quaternion) -> Option<Pose> {
+    Some(Pose {
+        position: Some(Vector3 { x, y, z }),
+        orientation: Some(q),
+    })
+}
+
+fn p3(x: f64, y: f64, z: f64) -> Point3 {
+    Point3 { x, y, z }
+}
+
+/// The points in counter-clockwise order around their centroid (a convex
+/// polygon's outline from its corners in any order).
+fn around(mut points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    let n = points.len().max(1) as f64;
+    let cx = points.iter().map(|p| p[0]).sum::<f64>() / n;
+    let cy = points.iter().map(|p| p[1]).sum::<f64>() / n;
+    points.sort_by(|a, b| {
+        let ta = (a[1] - cy).atan2(a[0] - cx);
+        let tb = (b[1] - cy).atan2(b[0] - cx);
+        ta.total_cmp(&tb)
+    });
+    points
+}
+
+/// The camera's rotation from its optical frame to the floor's.
+fn camera_to_floor(pose: &CameraPose) -> Rotation3<f64> {
+    // Orthonormal by construction (the world builds it so): taken as it
+    // is, not re-orthogonalised (an iterative fit from the identity fails
+    // on the half-turn of a camera looking straight down).
+    let r = Matrix3::from_row_slice(&pose.world_to_camera.concat());
+    Rotation3::from_matrix_unchecked(r.transpose())
+}
+
+/// Where the ray through pixel `(u, v)` of the true camera meets the floor
+/// (`z = 0`), and the ray's direction on the floor frame. The radial
+/// distortion is inverted by fixed-point iteration.
+pub fn pixel_to_floor(
+    pose: &CameraPose,
+    k: &Intrinsics,
+    u: f64,
+    v: f64,
+) -> (Option<[f64; 2]>, V3<f64>) {
+    let (xd, yd) = (
+        (u - k.principal_point[0]) / k.focal_px,
+        (v - k.principal_point[1]) / k.focal_px,
+    );
+    let (mut x, mut y) = (xd, yd);
+    for _ in 0..20 {
+        let d = 1.0 + k.radial_k1 * (x * x + y * y);
+        x = xd / d;
+        y = yd / d;
+    }
+    let dir = camera_to_floor(pose) * V3::new(x, y, 1.0);
+    let c = V3::from(pose.position_m);
+    let hit = (dir.z < -1e-9).then(|| {
+        let t = -c.z / dir.z;
+        [c.x + t * dir.x, c.y + t * dir.y]
+    });
+    (hit, dir)
+}
+
+impl Visualizer {
+    /// A view with nothing seen yet.
+    pub fn new(options: Options) -> Self {
+        let mut schemas = HashMap::new();
+        let json_schema = |v: schemars::Schema, name: &str| Schema {
+            name: name.to_string(),
+            encoding: "jsonschema".into(),
+            data: serde_json::to_vec(&v).unwrap_or_default().into(),
+        };
+        schemas.insert(
+            "ControllerPlot",
+            json_schema(
+                schemars::schema_for!(ControllerPlot),
+                "rendezvous.ControllerPlot",
+            ),
+        );
+        schemas.insert(
+            "RobotPlot",
+            json_schema(schemars::schema_for!(RobotPlot), "rendezvous.RobotPlot"),
+        );
+        Self {
+            options,
+            world: None,
+            status: None,
+            ranks: BTreeMap::new(),
+            paths: BTreeMap::new(),
+            last_path_time: None,
+            last_paths_time: None,
+            frames: VecDeque::new(),
+            last_image_ns: None,
+            image_encoding_failed: false,
+            camera_pixels: false,
+            first_points_ns: None,
+            unwanted: Vec::new(),
+            last_sent: HashMap::new(),
+            schemas,
+            counts: Counts::default(),
+        }
+    }
+
+    /// What it has done so far.
+    pub fn counts(&self) -> Counts {
+        self.counts
+    }
+
+    fn rank(&mut self, id: RobotId) -> usize {
+        let n = self.ranks.len();
+        *self.ranks.entry(id).or_insert(n)
+    }
+
+    fn colour(&self, id: RobotId) -> plotters::style::RGBColor {
+        crate::plot::colour(self.ranks.get(&id).copied().unwrap_or(0))
+    }
+
+    fn proto<M: Encode>(&mut self, topic: &str, m: &M, t: u64, out: &mut Vec<Output>) {
+        if !self.admit(topic, t) {
+            return;
+        }
+        let mut data = Vec::with_capacity(m.encoded_len().unwrap_or(256));
+        if m.encode(&mut data).is_err() {
+            return;
+        }
+        let Some(schema) = M::get_schema() else {
+            return;
+        };
+        self.counts.outputs += 1;
+        out.push(Output {
+            topic: topic.to_string(),
+            encoding: M::get_message_encoding(),
+            schema,
+            data,
+            log_time_ns: t,
+        });
+    }
+
+    fn json<M: Serialize>(
+        &mut self,
+        topic: String,
+        kind: &'static str,
+        m: &M,
+        t: u64,
+        out: &mut Vec<Output>,
+    ) {
+        if !self.admit(&topic, t) {
+            return;
+        }
+        let (Ok(data), Some(schema)) = (serde_json::to_vec(m), self.schemas.get(kind)) else {
+            return;
+        };
+        self.counts.outputs += 1;
+        out.push(Output {
+            topic,
+            encoding: "json".into(),
+            schema: schema.clone(),
+            data,
+            log_time_ns: t,
+        });
+    }
+
+    /// Whether a message on `topic` at `t` goes out: someone reads the
+    /// topic, and its rate limit allows it (which then counts it sent).
+    fn admit(&mut self, topic: &str, t: u64) -> bool {
+        if !self.wants(topic) {
+            return false;
+        }
+        if self.options.max_hz > 0.0 {
+            let period = (1e9 / self.options.max_hz) as u64;
+            match self.last_sent.get_mut(topic) {
+                Some(last) if t.saturating_sub(*last) < period => return false,
+                Some(last) => *last = t,
+                None => {
+                    self.last_sent.insert(topic.to_string(), t);
+                }
+            }
+        }
+        true
+    }
+
+    fn wants(&self, topic: &str) -> bool {
+        self.unwanted.is_empty() || !self.unwanted.iter().any(|u| u == topic)
+    }
+
+    /// Topics nobody reads now (the live view without a subscriber): they
+    /// are not encoded, and no image is drawn for them; the state (paths,
+    /// last status) is kept up all the same.
+    pub fn set_unwanted(&mut self, topics: Vec<String>) {
+        self.unwanted = topics;
+    }
+
+    /// One message received at `log_time_ns` (UNIX ns); `pressure`: the
+    /// sink is behind, so an image that is due is skipped (and counted).
+    /// Returns the Foxglove messages it gives.
+    pub fn on_message(
+        &mut self,
+        msg: &AnyMessage,
+        log_time_ns: u64,
+        pressure: bool,
+    ) -> Vec<Output> {
+        self.counts.messages += 1;
+        let mut out = Vec::new();
+        match msg {
+            AnyMessage::World(w) => self.on_world(w, log_time_ns, &mut out),
+            AnyMessage::Points(p) => self.on_points(p, log_time_ns, pressure, &mut out),
+            AnyMessage::Status(s) => self.on_status(s, log_time_ns, &mut out),
+            AnyMessage::Image(i) => {
+                // A camera with pixels: its images replace the drawn ones.
+                self.camera_pixels = true;
+                self.counts.images += 1;
+                let image = CompressedImage {
+                    timestamp: timestamp(log_time_ns),
+                    frame_id: CAMERA_FRAME.into(),
+                    data: i.data.clone().into(),
+                    format: i.format.as_str().into(),
+                };
+                self.proto(IMAGE, &image, log_time_ns, &mut out);
+            }
+            _ => {}
+        }
+        out
+    }
+
+    fn on_world(&mut self, w: &WorldState, t: u64, out: &mut Vec<Output>) {
+        for r in &w.robots {
+            self.rank(r.pose.id);
+        }
+        // Paths: one sample per 0.1 s of world time.
+        let sample = match self.last_path_time {
+            Some(last) => w.time_s < last || w.time_s - last >= 0.1 - 1e-9,
+            None => true,
+        };
+        if sample {
+            if self.last_path_time.is_some_and(|last| w.time_s < last) {
+                self.paths.clear(); // a new run
+            }
+            self.last_path_time = Some(w.time_s);
+            for r in &w.robots {
+                let path = self.paths.entry(r.pose.id).or_default();
+                path.push_back([r.pose.x_m, r.pose.y_m]);
+                while path.len() > self.options.path_points.max(2) {
+                    path.pop_front();
+                }
+            }
+        }
+        // Transforms.
+        let q = UnitQuaternion::from_rotation_matrix(&camera_to_floor(&w.camera));
+        let mut transforms = vec![FrameTransform {
+            timestamp: timestamp(t),
+            parent_frame_id: FLOOR_FRAME.into(),
+            child_frame_id: CAMERA_FRAME.into(),
+            translation: Some(Vector3 {
+                x: w.camera.position_m[0],
+                y: w.camera.position_m[1],
+                z: w.camera.position_m[2],
+            }),
+            rotation: Some(Quaternion {
+                x: q.i,
+                y: q.j,
+                z: q.k,
+                w: q.w,
+            }),
+        }];
+        for r in &w.robots {
+            transforms.push(FrameTransform {
+                timestamp: timestamp(t),
+                parent_frame_id: FLOOR_FRAME.into(),
+                child_frame_id: robot_frame(r.pose.id),
+                translation: Some(Vector3 {
+                    x: r.pose.x_m,
+                    y: r.pose.y_m,
+                    z: 0.0,
+                }),
+                rotation: Some(yaw(r.pose.heading_rad)),
+            });
+        }
+        self.proto(TF, &FrameTransforms { transforms }, t, out);
+        // The scene.
+        let mut entities: Vec<SceneEntity> = w
+            .robots
+            .iter()
+            .map(|r| {
+                self.robot_entity(
+                    r.pose.id,
+                    [r.pose.x_m, r.pose.y_m, r.pose.heading_rad],
+                    vec![kv("pose", "ground truth"), kv("tick", w.tick)],
+                    t,
+                )
+            })
+            .collect();
+        entities.push(self.landmark_entity(&w.landmarks, t));
+        entities.push(camera_entity(w, t));
+        // The paths grow with the run: sent once per second of world time
+        // (an entity stays until replaced), not with every frame.
+        let paths_due = match self.last_paths_time {
+            Some(last) => w.time_s < last || w.time_s - last >= PATHS_PERIOD_S - 1e-9,
+            None => true,
+        };
+        if paths_due {
+            self.last_paths_time = Some(w.time_s);
+            entities.push(self.paths_entity(t));
+        }
+        self.world = Some(w.clone());
+        if let Some(d) = self.desired_entity(t) {
+            entities.push(d);
+        }
+        let scene = SceneUpdate {
+            deletions: Vec::new(),
+            entities,
+        };
+        self.proto(SCENE, &scene, t, out);
+    }
+
+    /// One robot: a disc, an arrow along its heading and its id;
+    /// `metadata` says where the pose comes from.
+    fn robot_entity(
+        &self,
+        id: RobotId,
+        pose3: [f64; 3],
+        metadata: Vec<foxglove::messages::KeyValuePair>,
+        t: u64,
+    ) -> SceneEntity {
+        let c = self.colour(id);
+        let r = self.options.robot_radius_m;
+        let [x, y, h] = pose3;
+        SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: FLOOR_FRAME.into(),
+            id: robot_frame(id),
+            frame_locked: false,
+            metadata,
+            cylinders: vec![CylinderPrimitive {
+                pose: pose(x, y, 0.01, yaw(h)),
+                size: Some(Vector3 {
+                    x: 2.0 * r,
+                    y: 2.0 * r,
+                    z: 0.02,
+                }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: rgba(c, 0.8),
+            }],
+            arrows: vec![ArrowPrimitive {
+                pose: pose(x, y, 0.025, yaw(h)),
+                shaft_length: 1.2 * r,
+                shaft_diameter: 0.2 * r,
+                head_length: 0.6 * r,
+                head_diameter: 0.5 * r,
+                color: grey(0.05, 1.0),
+            }],
+            texts: vec![TextPrimitive {
+                pose: pose(x, y, 0.06, yaw(0.0)),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: grey(1.0, 1.0),
+                text: id.to_string(),
+            }],
+            ..Default::default()
+        }
+    }
+
+    fn landmark_entity(&self, landmarks: &[(u32, [f64; 2])], t: u64) -> SceneEntity {
+        let outline = around(landmarks.iter().map(|l| l.1).collect());
+        SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: FLOOR_FRAME.into(),
+            id: "landmarks".into(),
+            spheres: landmarks
+                .iter()
+                .map(|(_, p)| SpherePrimitive {
+                    pose: pose(p[0], p[1], 0.0, yaw(0.0)),
+                    size: Some(Vector3 {
+                        x: 0.06,
+                        y: 0.06,
+                        z: 0.06,
+                    }),
+                    color: grey(0.95, 1.0),
+                })
+                .collect(),
+            texts: landmarks
+                .iter()
+                .map(|(id, p)| TextPrimitive {
+                    pose: pose(p[0], p[1], 0.08, yaw(0.0)),
+                    billboard: true,
+                    font_size: 12.0,
+                    scale_invariant: true,
+                    color: grey(0.8, 1.0),
+                    text: format!("L{id}"),
+                })
+                .collect(),
+            lines: vec![LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
+                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+                thickness: 2.0,
+                scale_invariant: true,
+                points: outline.iter().map(|p| p3(p[0], p[1], 0.001)).collect(),
+                color: grey(0.9, 0.8),
+                ..Default::default()
+            }],
+            ..Default::default()
+        }
+    }
+
+    fn paths_entity(&self, t: u64) -> SceneEntity {
+        SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: FLOOR_FRAME.into(),
+            id: "paths".into(),
+            lines: self
+                .paths
+                .iter()
+                .map(|(id, path)| LinePrimitive {
+                    r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+                    pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+                    thickness: 1.5,
+                    scale_invariant: true,
+                    points: path.iter().map(|p| p3(p[0], p[1], 0.002)).collect(),
+                    color: rgba(self.colour(*id), 0.7),
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        }
+    }
+
+    /// The desired points on the floor: from the world's true camera in a
+    /// simulation, else from the controller's floor frame.
+    fn desired_points(&self) -> Vec<(RobotId, [f64; 2])> {
+        let Some(s) = &self.status else {
+            return Vec::new();
+        };
+        s.robots
+            .iter()
+            .filter_map(|r| {
+                let p = match &self.world {
+                    Some(w) => {
+                        let [u, v] = r.desired_px?;
+                        pixel_to_floor(&w.camera, &w.intrinsics, u, v).0?
+                    }
+                    None => r.desired_floor?,
+                };
+                Some((r.id, p))
+            })
+            .collect()
+    }
+
+    fn desired_entity(&self, t: u64) -> Option<SceneEntity> {
+        let desired = self.desired_points();
+        if desired.is_empty() {
+            return None;
+        }
+        let r = self.options.robot_radius_m;
+        // A translucent disc of the robot's size and colour at each.
+        let discs: Vec<CylinderPrimitive> = desired
+            .iter()
+            .map(|(id, p)| CylinderPrimitive {
+                pose: pose(p[0], p[1], 0.003, yaw(0.0)),
+                size: Some(Vector3 {
+                    x: 2.0 * r,
+                    y: 2.0 * r,
+                    z: 0.004,
+                }),
+                bottom_scale: 1.0,
+                top_scale: 1.0,
+                color: rgba(self.colour(*id), 0.35),
+            })
+            .collect();
+        let mut lines = Vec::new();
+        // The target formation: its points joined in target order.
+        if desired.len() >= 2 {
+            lines.push(LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
+                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+                thickness: 1.0,
+                scale_invariant: true,
+                points: desired.iter().map(|(_, p)| p3(p[0], p[1], 0.003)).collect(),
+                color: grey(1.0, 0.5),
+                ..Default::default()
+            });
+        }
+        Some(SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: FLOOR_FRAME.into(),
+            id: "desired".into(),
+            cylinders: discs,
+            lines,
+            ..Default::default()
+        })
+    }
+
+    fn on_points(&mut self, p: &ImagePoints, t: u64, pressure: bool, out: &mut Vec<Output>) {
+        self.frames.push_back((p.frame, t));
+        while self.frames.len() > 256 {
+            self.frames.pop_front();
+        }
+        for r in &p.observations.robots {
+            self.rank(r.id);
+        }
+        // A camera with pixels sends its first image with its first frame:
+        // nothing is drawn for the first half second, nor once one came.
+        let first = *self.first_points_ns.get_or_insert(t);
+        let due = self.options.image_hz > 0.0
+            && !self.camera_pixels
+            && t.saturating_sub(first) >= DRAW_AFTER_NS
+            && self
+                .last_image_ns
+                .is_none_or(|last| t.saturating_sub(last) as f64 >= 1e9 / self.options.image_hz);
+        if due && pressure {
+            self.counts.images_dropped += 1;
+            self.last_image_ns = Some(t);
+        } else if due && self.wants(IMAGE) {
+            self.last_image_ns = Some(t);
+            if let Some(png) = self.draw(p) {
+                self.counts.images += 1;
+                let image = CompressedImage {
+                    timestamp: timestamp(t),
+                    frame_id: CAMERA_FRAME.into(),
+                    data: png.into(),
+                    format: "png".into(),
+                };
+                self.proto(IMAGE, &image, t, out);
+            }
+        }
+        let annotations = self.annotations(p, t);
+        self.proto(ANNOTATIONS, &annotations, t, out);
+    }
+
+    /// The annotations of one frame: landmarks and their outline, robots'
+    /// centres and front points with their ids, and the controller's last
+    /// desired pixels joined to the robots.
+    pub fn annotations(&self, p: &ImagePoints, t: u64) -> ImageAnnotations {
+        let o = &p.observations;
+        let mut circles = Vec::new();
+        let mut points = Vec::new();
+        let mut texts = Vec::new();
+        let outline = around(o.landmarks.iter().map(|l| [l.pixel.u, l.pixel.v]).collect());
+        if outline.len() >= 3 {
+            points.push(PointsAnnotation {
+                timestamp: timestamp(t),
+                r#type: foxglove::messages::points_annotation::Type::LineLoop as i32,
+                points: outline
+                    .iter()
+                    .map(|q| Point2 { x: q[0], y: q[1] })
+                    .collect(),
+                outline_color: grey(0.9, 1.0),
+                thickness: 2.0,
+                ..Default::default()
+            });
+        }
+        for l in &o.landmarks {
+            circles.push(CircleAnnotation {
+                timestamp: timestamp(t),
+                position: Some(Point2 {
+                    x: l.pixel.u,
+                    y: l.pixel.v,
+                }),
+                diameter: 14.0,
+                thickness: 2.0,
+                outline_color: grey(1.0, 1.0),
+                metadata: vec![kv("landmark", l.id)],
+                ..Default::default()
+            });
+        }
+        for r in &o.robots {
+            let c = self.colour(r.id);
+            circles.push(CircleAnnotation {
+                timestamp: timestamp(t),
+                position: Some(Point2 {
+                    x: r.pixel.u,
+                    y: r.pixel.v,
+                }),
+                diameter: 12.0,
+                thickness: 2.0,
+                fill_color: rgba(c, 0.9),
+                outline_color: rgba(c, 1.0),
+                metadata: vec![kv("robot", r.id)],
+            });
+            if let Some(f) = r.front {
+                points.push(PointsAnnotation {
+                    timestamp: timestamp(t),
+                    r#type: foxglove::messages::points_annotation::Type::LineStrip as i32,
+                    points: vec![
+                        Point2 {
+                            x: r.pixel.u,
+                            y: r.pixel.v,
+                        },
+                        Point2 { x: f.u, y: f.v },
+                    ],
+                    outline_color: rgba(c, 1.0),
+                    thickness: 2.0,
+                    metadata: vec![kv("front", r.id)],
+                    ..Default::default()
+                });
+            }
+            texts.push(TextAnnotation {
+                timestamp: timestamp(t),
+                position: Some(Point2 {
+                    x: r.pixel.u + 8.0,
+                    y: r.pixel.v - 8.0,
+                }),
+                text: r.id.to_string(),
+                font_size: 14.0,
+                text_color: grey(1.0, 1.0),
+                background_color: grey(0.0, 0.5),
+                ..Default::default()
+            });
+        }
+        if let Some(s) = &self.status {
+            for r in &s.robots {
+                let Some([u, v]) = r.desired_px else { continue };
+                let c = self.colour(r.id);
+                circles.push(CircleAnnotation {
+                    timestamp: timestamp(t),
+                    position: Some(Point2 { x: u, y: v }),
+                    diameter: 16.0,
+                    thickness: 1.5,
+                    outline_color: rgba(c, 1.0),
+                    metadata: vec![kv("desired", r.id)],
+                    ..Default::default()
+                });
+                if let Some(seen) = o.robots.iter().find(|x| x.id == r.id) {
+                    points.push(PointsAnnotation {
+                        timestamp: timestamp(t),
+                        r#type: foxglove::messages::points_annotation::Type::LineList as i32,
+                        points: vec![
+                            Point2 {
+                                x: seen.pixel.u,
+                                y: seen.pixel.v,
+                            },
+                            Point2 { x: u, y: v },
+                        ],
+                        outline_color: rgba(c, 0.5),
+                        thickness: 1.0,
+                        metadata: vec![kv("to_desired", r.id)],
+                        ..Default::default()
+                    });
+                }
+            }
+        }
+        ImageAnnotations {
+            timestamp: timestamp(t),
+            circles,
+            points,
+            texts,
+            metadata: vec![kv("frame", p.frame)],
+        }
+    }
+
+    /// A PNG of the virtual camera's view: the floor inside the landmarks
+    /// lighter than the rest, the robots as discs. `None` if encoding
+    /// fails (reported once).
+    fn draw(&mut self, p: &ImagePoints) -> Option<Vec<u8>> {
+        use plotters::prelude::*;
+        let size = p.observations.image_size;
+        let (w, h) = (size.width.clamp(1, 8192), size.height.clamp(1, 8192));
+        let mut buf = vec![0u8; w as usize * h as usize * 3];
+        let drawn = (|| -> Result<(), Box<dyn std::error::Error + '_>> {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.fill(&RGBColor(40, 44, 52))?;
+            let quad = around(
+                p.observations
+                    .landmarks
+                    .iter()
+                    .map(|l| [l.pixel.u, l.pixel.v])
+                    .collect(),
+            );
+            if quad.len() >= 3 {
+                let pts: Vec<(i32, i32)> =
+                    quad.iter().map(|q| (q[0] as i32, q[1] as i32)).collect();
+                root.draw(&Polygon::new(pts, RGBColor(92, 98, 110).filled()))?;
+            }
+            for r in &p.observations.robots {
+                let c = self.colour(r.id);
+                root.draw(&Circle::new(
+                    (r.pixel.u as i32, r.pixel.v as i32),
+                    7,
+                    c.filled(),
+                ))?;
+            }
+            root.present()?;
+            Ok(())
+        })();
+        if drawn.is_err() {
+            return None;
+        }
+        let mut png = Vec::new();
+        let enc = image::codecs::png::PngEncoder::new_with_quality(
+            &mut png,
+            image::codecs::png::CompressionType::Fast,
+            image::codecs::png::FilterType::Sub,
+        );
+        match image::ImageEncoder::write_image(enc, &buf, w, h, image::ColorType::Rgb8) {
+            Ok(()) => Some(png),
+            Err(e) => {
+                if !self.image_encoding_failed {
+                    self.image_encoding_failed = true;
+                    tracing::warn!("camera image not drawn: {e}");
+                }
+                None
+            }
+        }
+    }
+
+    fn on_status(&mut self, s: &ControllerStatus, t: u64, out: &mut Vec<Output>) {
+        for r in &s.robots {
+            self.rank(r.id);
+        }
+        self.status = Some(s.clone());
+        let plot = ControllerPlot {
+            frame: s.frame,
+            step: s.step,
+            formation_error_percent: s.formation_error_percent,
+            distance_error_percent: s.distance_error_percent,
+            scale: s.scale,
+            rotation_rad: s.rotation,
+            robots: s.robots.len(),
+            missing: s.missing.len(),
+        };
+        self.json(PLOT_CONTROLLER.to_string(), "ControllerPlot", &plot, t, out);
+        // Each robot's command, from the status (one message a frame, not
+        // one per robot: the view need not subscribe to the commands).
+        let latency_ms = self
+            .frames
+            .iter()
+            .rev()
+            .find(|(f, _)| *f == s.frame)
+            .map(|(_, at)| t.saturating_sub(*at) as f64 * 1e-6);
+        for r in &s.robots {
+            let plot = RobotPlot {
+                robot_id: r.id,
+                frame: s.frame,
+                linear_mps: r.linear_mps,
+                angular_radps: r.angular_radps,
+                latency_ms,
+            };
+            self.json(format!("{PLOT_ROBOT}{}", r.id), "RobotPlot", &plot, t, out);
+        }
+        // Without a world, the floor is the controller's.
+        if self.world.is_none() {
+            let mut entities: Vec<SceneEntity> = s
+                .robots
+                .iter()
+                .filter_map(|r| {
+                    let [x, y] = r.floor?;
+                    Some(self.robot_entity(
+                        r.id,
+                        [x, y, r.heading_rad.unwrap_or(0.0)],
+                        vec![kv("pose", "controller"), kv("frame", s.frame)],
+                        t,
+                    ))
+                })
+                .collect();
+            entities.extend(self.desired_entity(t));
+            self.proto(
+                SCENE,
+                &SceneUpdate {
+                    deletions: Vec::new(),
+                    entities,
+                },
+                t,
+                out,
+            );
+        }
+    }
+}
+
+fn kv(key: &str, value: impl std::fmt::Display) -> foxglove::messages::KeyValuePair {
+    foxglove::messages::KeyValuePair {
+        key: key.into(),
+        value: value.to_string(),
+    }
+}
+
+/// The camera: its centre and the rays through the image's corners to the
+/// floor (or 3 m along them where they miss it), on the floor frame.
+fn camera_entity(w: &WorldState, t: u64) -> SceneEntity {
+    let c = w.camera.position_m;
+    let size = w.intrinsics.image_size;
+    let (wd, ht) = (f64::from(size.width), f64::from(size.height));
+    let corners: Vec<Point3> = [(0.0, 0.0), (wd, 0.0), (wd, ht), (0.0, ht)]
+        .iter()
+        .map(|&(u, v)| {
+            let (hit, dir) = pixel_to_floor(&w.camera, &w.intrinsics, u, v);
+            match hit {
+                Some(p) => p3(p[0], p[1], 0.0),
+                None => {
+                    let d = dir.normalize() * 3.0;
+                    p3(c[0] + d.x, c[1] + d.y, c[2] + d.z)
+                }
+            }
+        })
+        .collect();
+    let centre = p3(c[0], c[1], c[2]);
+    let mut rays = Vec::new();
+    for k in &corners {
+        rays.push(centre);
+        rays.push(*k);
+    }
+    SceneEntity {
+        timestamp: timestamp(t),
+        frame_id: FLOOR_FRAME.into(),
+        id: "camera".into(),
+        spheres: vec![SpherePrimitive {
+            pose: pose(c[0], c[1], c[2], yaw(0.0)),
+            size: Some(Vector3 {
+                x: 0.08,
+                y: 0.08,
+                z: 0.08,
+            }),
+            color: Some(Color {
+                r: 1.0,
+                g: 0.85,
+                b: 0.2,
+                a: 1.0,
+            }),
+        }],
+        lines: vec![
+            LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineList as i32,
+                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+                thickness: 1.0,
+                scale_invariant: true,
+                points: rays,
+                color: Some(Color {
+                    r: 1.0,
+                    g: 0.85,
+                    b: 0.2,
+                    a: 0.6,
+                }),
+                ..Default::default()
+            },
+            LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
+                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+                thickness: 1.5,
+                scale_invariant: true,
+                points: corners,
+                color: Some(Color {
+                    r: 1.0,
+                    g: 0.85,
+                    b: 0.2,
+                    a: 0.9,
+                }),
+                ..Default::default()
+            },
+        ],
+        ..Default::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::{
+        CameraImage, ImageFormat, ImageObservations, ImageSize, LandmarkObservation, PixelPoint,
+        RobotObservation,
+    };
+
+    /// A camera 2.5 m up, tilted 30 degrees about x, with distortion.
+    fn camera() -> (CameraPose, Intrinsics) {
+        let t = 30f64.to_radians();
+        // Looking down (+z of the camera is -z of the world), then tilted.
+        let down = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        let tilt = Matrix3::new(1.0, 0.0, 0.0, 0.0, t.cos(), -t.sin(), 0.0, t.sin(), t.cos());
+        let r = tilt * down;
+        let rows = [
+            [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+            [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+            [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+        ];
+        (
+            CameraPose {
+                position_m: [1.0, -0.5, 2.5],
+                world_to_camera: rows,
+            },
+            Intrinsics {
+                focal_px: 800.0,
+                principal_point: [640.0, 480.0],
+                image_size: ImageSize::new(1280, 960),
+                radial_k1: -0.08,
+            },
+        )
+    }
+
+    #[test]
+    fn a_pixel_goes_back_to_the_floor_point_the_camera_projected() {
+        let (pose, k) = camera();
+        for (u, v) in [
+            (100.0, 100.0),
+            (640.0, 480.0),
+            (1200.0, 900.0),
+            (300.0, 800.0),
+        ] {
+            let (floor, _) = pixel_to_floor(&pose, &k, u, v);
+            let p = floor.expect("on the floor");
+            let px = camera_node::virtual_camera::project(&pose, &k, [p[0], p[1], 0.0])
+                .expect("in view");
+            assert!(
+                (px.u - u).abs() < 1e-6 && (px.v - v).abs() < 1e-6,
+                "({u}, {v}) -> {p:?} -> {px:?}"
+            );
+        }
+        // Above the horizon: no floor point.
+        let level = CameraPose {
+            position_m: [0.0, 0.0, 1.0],
+            world_to_camera: [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
+        };
+        assert!(pixel_to_floor(&level, &k, 640.0, 100.0).0.is_none());
+    }
+
+    #[test]
+    fn the_camera_transform_turns_its_optical_axis_onto_the_floor_frame() {
+        // Straight down: a half turn, where an iterative fit from the
+        // identity goes wrong.
+        let pose = CameraPose {
+            position_m: [0.0, 0.0, 3.0],
+            world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+        };
+        let q = UnitQuaternion::from_rotation_matrix(&camera_to_floor(&pose));
+        let z = q * V3::new(0.0, 0.0, 1.0);
+        let x = q * V3::new(1.0, 0.0, 0.0);
+        assert!((z - V3::new(0.0, 0.0, -1.0)).norm() < 1e-12, "{z}");
+        assert!((x - V3::new(1.0, 0.0, 0.0)).norm() < 1e-12, "{x}");
+    }
+
+    #[test]
+    fn corners_in_any_order_make_a_counter_clockwise_outline() {
+        let out = around(vec![[1.0, 1.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]);
+        assert_eq!(out, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
+    }
+
+    fn points(frame: u64) -> AnyMessage {
+        AnyMessage::Points(ImagePoints {
+            camera_id: "cam0".into(),
+            frame,
+            capture_time_s: frame as f64 * 0.01,
+            observations: ImageObservations {
+                image_size: ImageSize::new(320, 240),
+                robots: vec![RobotObservation {
+                    id: 3,
+                    pixel: PixelPoint::new(100.0, 120.0),
+                    front: Some(PixelPoint::new(104.0, 120.0)),
+                }],
+                landmarks: (0..4)
+                    .map(|i| LandmarkObservation {
+                        id: i,
+                        pixel: PixelPoint::new(
+                            [20.0, 300.0, 300.0, 20.0][i as usize],
+                            [20.0, 20.0, 220.0, 220.0][i as usize],
+                        ),
+                    })
+                    .collect(),
+            },
+        })
+    }
+
+    fn images(out: &[Output]) -> Vec<&Output> {
+        out.iter().filter(|o| o.topic == IMAGE).collect()
+    }
+
+    #[test]
+    fn images_are_drawn_at_the_rate_asked_and_skipped_under_pressure() {
+        let mut v = Visualizer::new(Options::default());
+        let ms = 1_000_000u64;
+        let t0 = 1_700_000_000_000 * ms;
+        let mut drawn = Vec::new();
+        // 2 s of frames every 10 ms: nothing for 0.5 s, then one every 0.2 s.
+        for k in 0..200 {
+            let out = v.on_message(&points(k), t0 + k * 10 * ms, false);
+            assert_eq!(out.iter().filter(|o| o.topic == ANNOTATIONS).count(), 1);
+            drawn.extend(images(&out).iter().map(|o| (o.log_time_ns - t0) / ms));
+        }
+        assert_eq!(drawn, vec![500, 700, 900, 1100, 1300, 1500, 1700, 1900]);
+        let png = images(&v.on_message(&points(500), t0 + 5000 * ms, false))[0].clone();
+        assert_eq!(png.schema.name, "foxglove.CompressedImage");
+        assert_eq!(png.encoding, "protobuf");
+        // Under pressure the due image is skipped and counted.
+        assert!(images(&v.on_message(&points(501), t0 + 6000 * ms, true)).is_empty());
+        assert_eq!(v.counts().images_dropped, 1);
+        assert_eq!(v.counts().images, 9);
+        // A camera with pixels: its frames pass through, nothing is drawn.
+        let jpeg = AnyMessage::Image(CameraImage {
+            camera_id: "cam0".into(),
+            frame: 502,
+            capture_time_s: 5.02,
+            width: 320,
+            height: 240,
+            format: ImageFormat::Jpeg,
+            data: vec![0xff, 0xd8, 0xff, 0xd9],
+        });
+        let out = v.on_message(&jpeg, t0 + 7000 * ms, false);
+        assert_eq!(images(&out).len(), 1);
+        let back = <foxglove::messages::CompressedImage as foxglove::Decode>::decode(
+            &mut out[0].data.as_slice(),
+        )
+        .unwrap();
+        assert_eq!(
+            (back.format.as_str(), &back.data[..]),
+            ("jpeg", &[0xff, 0xd8, 0xff, 0xd9][..])
+        );
+        assert!(images(&v.on_message(&points(503), t0 + 9000 * ms, false)).is_empty());
+    }
+
+    #[test]
+    fn without_a_world_the_floor_is_the_controllers() {
+        let mut v = Visualizer::new(Options::default());
+        let status = ControllerStatus {
+            frame: 9,
+            capture_time_s: 0.9,
+            step: 1,
+            homography: None,
+            target_homography: None,
+            scale: None,
+            rotation: None,
+            formation_error_percent: Some(4.0),
+            distance_error_percent: Some(3.0),
+            robots: vec![protocol::RobotStatus {
+                id: 2,
+                status: protocol::CommandState::Active,
+                linear_mps: 0.05,
+                angular_radps: 0.1,
+                rho: Some(0.2),
+                alpha: Some(0.1),
+                desired_px: Some([10.0, 20.0]),
+                desired_floor: Some([0.7, 0.4]),
+                floor: Some([0.5, 0.3]),
+                heading_rad: Some(1.0),
+            }],
+            missing: vec![],
+            unknown: vec![],
+            offline: vec![],
+            error: None,
+            counters: protocol::Counters::default(),
+        };
+        let out = v.on_message(&AnyMessage::Status(status), 5, false);
+        let plot: serde_json::Value = serde_json::from_slice(
+            &out.iter()
+                .find(|o| o.topic == PLOT_CONTROLLER)
+                .unwrap()
+                .data,
+        )
+        .unwrap();
+        assert_eq!(plot["formation_error_percent"], 4.0);
+        assert_eq!(plot["distance_error_percent"], 3.0);
+        let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
+        let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
+        let robot = scene.entities.iter().find(|e| e.id == "robot/2").unwrap();
+        let p = robot.cylinders[0].pose.unwrap().position.unwrap();
+        assert_eq!((p.x, p.y), (0.5, 0.3));
+        let desired = scene.entities.iter().find(|e| e.id == "desired").unwrap();
+        let d = desired.cylinders[0].pose.unwrap().position.unwrap();
+        assert_eq!((d.x, d.y), (0.7, 0.4));
+    }
+
+    #[test]
+    fn a_rate_limit_keeps_at_most_max_hz_per_topic() {
+        let mut v = Visualizer::new(Options {
+            max_hz: 60.0,
+            image_hz: 0.0,
+            ..Options::default()
+        });
+        let ms = 1_000_000u64;
+        // 1 s of frames at 600 per second.
+        let mut n = 0;
+        for k in 0..600u64 {
+            let out = v.on_message(&points(k), 10_000 * ms + k * ms * 10 / 6, false);
+            n += out.iter().filter(|o| o.topic == ANNOTATIONS).count();
+        }
+        assert!((59..=61).contains(&n), "{n}");
+    }
+}

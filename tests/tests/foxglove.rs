@@ -1,0 +1,963 @@
+//! Foxglove's view of a run, with real binaries and independent decoders:
+//!
+//! - a recorded fig5 run: every Foxglove channel decodes with the protobuf
+//!   descriptors stored in the file (`prost-reflect`, not the SDK's types)
+//!   or validates against its JSON Schema; the robots of the floor scene and
+//!   the transforms equal the world's ground truth, the image annotations
+//!   equal the camera's observations, the plots equal the controller's
+//!   status, and the desired points of the converged run lie on the robots;
+//! - the live view: a WebSocket client written here speaks the Foxglove
+//!   WebSocket protocol (ws-protocol v1; the SDK's server names it
+//!   `foxglove.sdk.v1`), subscribes to the scene, the transforms and the
+//!   plots, and receives exactly what the run published while it converges;
+//! - killing the viewer and the recorder mid-run changes nothing: the run
+//!   ends where the in-process run ends.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use base64::Engine as _;
+use futures_util::{SinkExt, StreamExt};
+use nix::sys::signal::Signal;
+use prost_reflect::{
+    DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage, Value as PV,
+};
+use protocol::transport::decode_sample;
+use protocol::{decode, ControllerStatus, ImagePoints, RobotPose, VelocityCommand, WorldState};
+use serde_json::Value;
+use tests::{
+    client_args, client_connect, one_system_at_a_time, run_dir, scenario_path, start_router,
+    temp_dir, unique, Guard,
+};
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::http::HeaderValue;
+use tokio_tungstenite::tungstenite::Message as WsMessage;
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+// ---- protobuf through reflection -------------------------------------------
+
+fn field(m: &DynamicMessage, name: &str) -> PV {
+    m.get_field_by_name(name)
+        .unwrap_or_else(|| panic!("{} has no field {name}", m.descriptor().full_name()))
+        .into_owned()
+}
+
+fn msg(v: PV) -> DynamicMessage {
+    match v {
+        PV::Message(m) => m,
+        other => panic!("not a message: {other:?}"),
+    }
+}
+
+fn list(v: PV) -> Vec<PV> {
+    match v {
+        PV::List(l) => l,
+        other => panic!("not a list: {other:?}"),
+    }
+}
+
+fn num(v: PV) -> f64 {
+    match v {
+        PV::F64(x) => x,
+        other => panic!("not a double: {other:?}"),
+    }
+}
+
+fn text(v: PV) -> String {
+    match v {
+        PV::String(x) => x,
+        other => panic!("not a string: {other:?}"),
+    }
+}
+
+fn at(m: &DynamicMessage, path: &[&str]) -> f64 {
+    let mut cur = m.clone();
+    for p in &path[..path.len() - 1] {
+        cur = msg(field(&cur, p));
+    }
+    num(field(&cur, path[path.len() - 1]))
+}
+
+fn metadata(m: &DynamicMessage) -> BTreeMap<String, String> {
+    list(field(m, "metadata"))
+        .into_iter()
+        .map(|kv| {
+            let kv = msg(kv);
+            (text(field(&kv, "key")), text(field(&kv, "value")))
+        })
+        .collect()
+}
+
+/// A message descriptor from the schema bytes stored with a channel
+/// (a serialized `FileDescriptorSet`).
+fn descriptor(schema: &[u8], name: &str) -> MessageDescriptor {
+    let pool = DescriptorPool::decode(schema).unwrap_or_else(|e| panic!("{name}: {e}"));
+    pool.get_message_by_name(name)
+        .unwrap_or_else(|| panic!("{name} not in its own schema"))
+}
+
+/// Decodes strictly: no bytes the schema does not know.
+fn decode_proto(desc: &MessageDescriptor, data: &[u8]) -> DynamicMessage {
+    let m = DynamicMessage::decode(desc.clone(), data)
+        .unwrap_or_else(|e| panic!("{}: {e}", desc.full_name()));
+    assert_eq!(m.unknown_fields().count(), 0, "{}", desc.full_name());
+    m
+}
+
+/// Yaw of a quaternion about +z (x = y = 0).
+fn yaw_of(q: &DynamicMessage) -> f64 {
+    assert!(at(q, &["x"]).abs() < 1e-15 && at(q, &["y"]).abs() < 1e-15);
+    2.0 * at(q, &["z"]).atan2(at(q, &["w"]))
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// `q v q*` by hand.
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    let u = [x, y, z];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let t = cross(u, v).map(|c| 2.0 * c);
+    let ut = cross(u, t);
+    [
+        v[0] + w * t[0] + ut[0],
+        v[1] + w * t[1] + ut[1],
+        v[2] + w * t[2] + ut[2],
+    ]
+}
+
+/// Checks a scene's ground-truth robots against the world state of the
+/// same tick; returns how many robots it checked.
+fn check_scene_robots(scene: &DynamicMessage, worlds: &BTreeMap<u64, WorldState>) -> usize {
+    let mut checked = 0;
+    for e in list(field(scene, "entities")) {
+        let e = msg(e);
+        let id = text(field(&e, "id"));
+        let Some(robot) = id.strip_prefix("robot/") else {
+            continue;
+        };
+        let robot: u32 = robot.parse().unwrap();
+        let meta = metadata(&e);
+        assert_eq!(meta["pose"], "ground truth");
+        let tick: u64 = meta["tick"].parse().unwrap();
+        let w = worlds
+            .get(&tick)
+            .unwrap_or_else(|| panic!("no world state of tick {tick}"));
+        let truth = w.robots.iter().find(|r| r.pose.id == robot).unwrap().pose;
+        let disc = msg(list(field(&e, "cylinders")).remove(0));
+        let pose = msg(field(&disc, "pose"));
+        assert_eq!(at(&pose, &["position", "x"]), truth.x_m);
+        assert_eq!(at(&pose, &["position", "y"]), truth.y_m);
+        let h = yaw_of(&msg(field(&pose, "orientation")));
+        assert!(
+            wrap(h - truth.heading_rad).abs() < 1e-12,
+            "{h} vs {truth:?}"
+        );
+        let label = msg(list(field(&e, "texts")).remove(0));
+        assert_eq!(text(field(&label, "text")), robot.to_string());
+        checked += 1;
+    }
+    checked
+}
+
+/// Checks the transforms against the world state (camera and robots).
+fn check_transforms(tf: &DynamicMessage, w: &WorldState) {
+    let transforms = list(field(tf, "transforms"));
+    assert_eq!(transforms.len(), 1 + w.robots.len());
+    for t in transforms {
+        let t = msg(t);
+        assert_eq!(text(field(&t, "parent_frame_id")), "floor");
+        let child = text(field(&t, "child_frame_id"));
+        let q = msg(field(&t, "rotation"));
+        let q = [
+            at(&q, &["x"]),
+            at(&q, &["y"]),
+            at(&q, &["z"]),
+            at(&q, &["w"]),
+        ];
+        let tr = [
+            at(&t, &["translation", "x"]),
+            at(&t, &["translation", "y"]),
+            at(&t, &["translation", "z"]),
+        ];
+        if child == "camera" {
+            assert_eq!(tr, w.camera.position_m);
+            // The optical axis (camera +z) on the floor frame is the third
+            // row of the world-to-camera rotation; +x the first.
+            let z = rotate(q, [0.0, 0.0, 1.0]);
+            let x = rotate(q, [1.0, 0.0, 0.0]);
+            for k in 0..3 {
+                assert!(
+                    (z[k] - w.camera.world_to_camera[2][k]).abs() < 1e-9,
+                    "{z:?}"
+                );
+                assert!(
+                    (x[k] - w.camera.world_to_camera[0][k]).abs() < 1e-9,
+                    "{x:?}"
+                );
+            }
+        } else {
+            let id: u32 = child.strip_prefix("robot/").unwrap().parse().unwrap();
+            let p = w.robots.iter().find(|r| r.pose.id == id).unwrap().pose;
+            assert_eq!(tr, [p.x_m, p.y_m, 0.0]);
+            let h = 2.0 * q[2].atan2(q[3]);
+            assert!(wrap(h - p.heading_rad).abs() < 1e-12);
+        }
+    }
+}
+
+/// The circles of an annotation message by their metadata `kind -> id`.
+fn circles(a: &DynamicMessage) -> BTreeMap<(String, String), [f64; 2]> {
+    list(field(a, "circles"))
+        .into_iter()
+        .map(|c| {
+            let c = msg(c);
+            let (k, v) = metadata(&c)
+                .into_iter()
+                .next()
+                .expect("a circle says what it is");
+            (
+                (k, v),
+                [at(&c, &["position", "x"]), at(&c, &["position", "y"])],
+            )
+        })
+        .collect()
+}
+
+/// A recorded MCAP message.
+struct Rec {
+    topic: String,
+    encoding: String,
+    schema: Option<(String, String, Vec<u8>)>,
+    data: Vec<u8>,
+}
+
+fn read_mcap(bytes: &[u8]) -> Vec<Rec> {
+    mcap::MessageStream::new(bytes)
+        .expect("MCAP")
+        .map(|m| {
+            let m = m.expect("a finished recording reads to its end");
+            Rec {
+                topic: m.channel.topic.clone(),
+                encoding: m.channel.message_encoding.clone(),
+                schema: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.clone(), s.encoding.clone(), s.data.to_vec())),
+                data: m.data.to_vec(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn a_recording_shows_the_floor_the_image_and_the_errors_in_foxglove() {
+    check_recording("fig5", "png", 0.006);
+}
+
+/// The rendered camera's own pixels: JPEG frames on `/camera/image`.
+#[cfg(feature = "opencv")]
+#[test]
+fn a_rendered_recording_has_the_cameras_own_frames() {
+    check_recording("fig5-rendered", "jpeg", 0.006);
+}
+
+/// Runs `scenario` recorded (lockstep) and checks every Foxglove channel
+/// of its file; `format` is the camera image's; `desired_m` bounds the
+/// distance from each converged robot to its desired point on the floor.
+fn check_recording(scenario: &str, format: &str, desired_m: f64) {
+    let _serial = one_system_at_a_time();
+    let runs = temp_dir("fox-runs");
+    let log = runs.join("up.log");
+    let mut up = Guard::spawn(
+        "rendezvous",
+        "rendezvous",
+        &[
+            "up".into(),
+            s(&scenario_path(scenario)),
+            "--runs-dir".into(),
+            s(&runs),
+        ],
+        &log,
+    )
+    .expect("starts");
+    let status = up.wait_for_exit(Duration::from_secs(300)).expect("ends");
+    assert!(
+        status.success(),
+        "{status}: {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    let dir = run_dir(&runs);
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["converged"], Value::Bool(true));
+    let recorder_log = std::fs::read_to_string(dir.join("logs/recorder.log")).unwrap();
+    let messages = read_mcap(&std::fs::read(dir.join("run.mcap")).unwrap());
+
+    let mut descriptors: BTreeMap<String, MessageDescriptor> = BTreeMap::new();
+    let mut validators: BTreeMap<String, jsonschema::Validator> = BTreeMap::new();
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut worlds: BTreeMap<u64, WorldState> = BTreeMap::new();
+    let mut last_world: Option<WorldState> = None;
+    let mut last_points: Option<ImagePoints> = None;
+    let mut last_status: Option<ControllerStatus> = None;
+    let mut statuses: Vec<ControllerStatus> = Vec::new();
+    let mut commands = 0usize;
+    let (mut robots_checked, mut annotations_checked, mut desired_checked) = (0, 0, 0);
+    let mut plots: Vec<Value> = Vec::new();
+    let mut robot_plots = 0usize;
+    let mut plots_by_robot: BTreeMap<u32, Value> = BTreeMap::new();
+    let mut last_desired: Vec<[f64; 2]> = Vec::new();
+    let mut images = 0usize;
+    let (mut n_world, mut n_points) = (0usize, 0usize);
+    for m in &messages {
+        // The system's own channels, for reference.
+        match m.topic.as_str() {
+            "raw/world/state" => {
+                let w: WorldState = decode(&m.data).unwrap();
+                worlds.insert(w.tick, w.clone());
+                last_world = Some(w);
+                n_world += 1;
+            }
+            "raw/camera/cam0/points" => {
+                last_points = Some(decode(&m.data).unwrap());
+                n_points += 1;
+            }
+            "raw/controller/status" => {
+                let st: ControllerStatus = decode(&m.data).unwrap();
+                statuses.push(st.clone());
+                last_status = Some(st);
+            }
+            t if t.starts_with("raw/robot/") && t.ends_with("/cmd_vel") => {
+                let _: VelocityCommand = decode(&m.data).unwrap();
+                commands += 1;
+            }
+            _ => {}
+        }
+        if !m.topic.starts_with('/') {
+            continue;
+        }
+        *counts.entry(m.topic.clone()).or_default() += 1;
+        let (name, encoding, schema) = m.schema.as_ref().expect("Foxglove channels carry a schema");
+        if m.encoding == "json" {
+            assert_eq!(encoding, "jsonschema");
+            let v = validators.entry(name.clone()).or_insert_with(|| {
+                jsonschema::validator_for(&serde_json::from_slice(schema).unwrap()).unwrap()
+            });
+            let value: Value = serde_json::from_slice(&m.data).unwrap();
+            assert!(v.is_valid(&value), "{}: {value}", m.topic);
+            if m.topic == "/plot/controller" {
+                plots.push(value);
+            } else {
+                let n: u32 = m
+                    .topic
+                    .strip_prefix("/plot/robot/")
+                    .unwrap()
+                    .parse()
+                    .unwrap();
+                plots_by_robot.insert(n, value);
+                robot_plots += 1;
+            }
+            continue;
+        }
+        assert_eq!(
+            (m.encoding.as_str(), encoding.as_str()),
+            ("protobuf", "protobuf")
+        );
+        let desc = descriptors
+            .entry(name.clone())
+            .or_insert_with(|| descriptor(schema, name))
+            .clone();
+        let decoded = decode_proto(&desc, &m.data);
+        match (m.topic.as_str(), name.as_str()) {
+            ("/floor/scene", "foxglove.SceneUpdate") => {
+                robots_checked += check_scene_robots(&decoded, &worlds);
+                for e in list(field(&decoded, "entities")) {
+                    let e = msg(e);
+                    if text(field(&e, "id")) == "desired" {
+                        // The target formation's outline: the desired points.
+                        let outline = list(field(&e, "lines"))
+                            .into_iter()
+                            .map(msg)
+                            .find(|l| list(field(l, "points")).len() == 4)
+                            .expect("the formation outline");
+                        last_desired = list(field(&outline, "points"))
+                            .into_iter()
+                            .map(|p| {
+                                let p = msg(p);
+                                [at(&p, &["x"]), at(&p, &["y"])]
+                            })
+                            .collect();
+                    }
+                }
+            }
+            ("/floor/tf", "foxglove.FrameTransforms") => {
+                check_transforms(&decoded, last_world.as_ref().expect("world first"));
+            }
+            ("/camera/annotations", "foxglove.ImageAnnotations") => {
+                let p = last_points.as_ref().expect("points first");
+                assert_eq!(metadata(&decoded)["frame"], p.frame.to_string());
+                let c = circles(&decoded);
+                for r in &p.observations.robots {
+                    assert_eq!(
+                        c[&("robot".to_string(), r.id.to_string())],
+                        [r.pixel.u, r.pixel.v]
+                    );
+                }
+                for l in &p.observations.landmarks {
+                    assert_eq!(
+                        c[&("landmark".to_string(), l.id.to_string())],
+                        [l.pixel.u, l.pixel.v]
+                    );
+                }
+                let n_robots = c.keys().filter(|k| k.0 == "robot").count();
+                assert_eq!(n_robots, p.observations.robots.len());
+                if let Some(st) = &last_status {
+                    for r in &st.robots {
+                        if let Some(d) = r.desired_px {
+                            assert_eq!(c[&("desired".to_string(), r.id.to_string())], d);
+                            desired_checked += 1;
+                        }
+                    }
+                }
+                annotations_checked += 1;
+            }
+            ("/camera/image", "foxglove.CompressedImage") => {
+                assert_eq!(text(field(&decoded, "format")), format);
+                assert_eq!(text(field(&decoded, "frame_id")), "camera");
+                let PV::Bytes(data) = field(&decoded, "data") else {
+                    panic!("image data")
+                };
+                let size = last_points.as_ref().unwrap().observations.image_size;
+                assert_eq!(image_size(&data, format), (size.width, size.height));
+                images += 1;
+            }
+            other => panic!("unexpected Foxglove channel {other:?}"),
+        }
+    }
+    let frames = summary["frames"].as_u64().unwrap() as usize;
+    assert_eq!(n_world, frames);
+    assert_eq!(counts["/floor/scene"], n_world, "{counts:?}");
+    assert_eq!(counts["/floor/tf"], n_world);
+    assert_eq!(counts["/camera/annotations"], n_points);
+    assert_eq!(plots.len(), statuses.len());
+    assert_eq!(
+        robot_plots,
+        statuses.iter().map(|s| s.robots.len()).sum::<usize>()
+    );
+    assert!(commands >= robot_plots, "{commands}");
+    assert_eq!(robots_checked, 4 * n_world);
+    assert_eq!(annotations_checked, n_points);
+    assert!(
+        desired_checked > 3 * n_points,
+        "{desired_checked} of {n_points}"
+    );
+    for (p, st) in plots.iter().zip(&statuses) {
+        assert_eq!(p["frame"].as_u64(), Some(st.frame));
+        assert_eq!(
+            p["formation_error_percent"].as_f64(),
+            st.formation_error_percent
+        );
+        assert_eq!(
+            p["distance_error_percent"].as_f64(),
+            st.distance_error_percent
+        );
+        assert_eq!(p["scale"].as_f64(), st.scale);
+        assert_eq!(p["step"].as_u64(), Some(u64::from(st.step)));
+    }
+    // At most 5 images per second of the run's wall time (+1).
+    let wall_s = summary["loop_wall_time_s"]
+        .as_f64()
+        .expect("the loop's wall time");
+    assert!(images >= 1, "{counts:?}");
+    assert!(
+        images as f64 <= 5.0 * wall_s + 2.0,
+        "{images} in {wall_s} s"
+    );
+    assert!(
+        recorder_log.contains("images dropped under pressure"),
+        "{recorder_log}"
+    );
+    // Every topic the shipped layout opens is one the file has (robots
+    // beyond this scenario's aside), and every field it plots exists.
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(tests::workspace().join("docs/foxglove-layout.json")).unwrap(),
+    )
+    .unwrap();
+    let mut referenced = Vec::new();
+    strings(&layout, &mut referenced);
+    let robot_plot = &plots_by_robot;
+    for r in referenced.iter().filter(|r| r.starts_with('/')) {
+        let (topic, path) = r.split_once('.').unwrap_or((r.as_str(), ""));
+        if let Some(n) = topic.strip_prefix("/plot/robot/") {
+            let n: u32 = n.parse().unwrap();
+            if let Some(sample) = robot_plot.get(&n) {
+                assert!(sample.get(path).is_some(), "{r}: {sample}");
+            }
+            continue;
+        }
+        assert!(
+            counts.contains_key(topic),
+            "the layout opens {topic}: {counts:?}"
+        );
+        if topic == "/plot/controller" {
+            assert!(plots[0].get(path).is_some(), "{r}");
+        }
+    }
+    // The converged run: the desired points (the controller's desired
+    // pixels through the true camera) lie on the robots.
+    let final_poses: Vec<RobotPose> =
+        serde_json::from_value(summary["final_poses"].clone()).unwrap();
+    assert_eq!(last_desired.len(), final_poses.len());
+    let worst = last_desired
+        .iter()
+        .zip(&final_poses)
+        .map(|(d, p)| (d[0] - p.x_m).hypot(d[1] - p.y_m))
+        .fold(0.0, f64::max);
+    eprintln!("desired points to the converged robots: worst {worst:.4} m");
+    assert!(worst < desired_m, "{worst}");
+}
+
+/// Every string in a JSON value.
+fn strings(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::String(s) => out.push(s.clone()),
+        Value::Array(a) => a.iter().for_each(|x| strings(x, out)),
+        Value::Object(o) => o.iter().for_each(|(k, x)| {
+            out.push(k.clone());
+            strings(x, out)
+        }),
+        _ => {}
+    }
+}
+
+/// Width and height from a PNG's header or a JPEG's start-of-frame.
+fn image_size(data: &[u8], format: &str) -> (u32, u32) {
+    match format {
+        "png" => {
+            assert_eq!(&data[..8], b"\x89PNG\r\n\x1a\n");
+            let be = |k: usize| u32::from_be_bytes(data[k..k + 4].try_into().unwrap());
+            (be(16), be(20))
+        }
+        "jpeg" => {
+            assert_eq!(&data[..2], [0xff, 0xd8], "SOI");
+            // Segments until a baseline or progressive start-of-frame.
+            let mut k = 2;
+            loop {
+                assert_eq!(data[k], 0xff, "a marker at {k}");
+                let marker = data[k + 1];
+                let len = usize::from(u16::from_be_bytes([data[k + 2], data[k + 3]]));
+                if marker == 0xc0 || marker == 0xc2 {
+                    let h = u16::from_be_bytes([data[k + 5], data[k + 6]]);
+                    let w = u16::from_be_bytes([data[k + 7], data[k + 8]]);
+                    break (u32::from(w), u32::from(h));
+                }
+                k += 2 + len;
+            }
+        }
+        other => panic!("format {other}"),
+    }
+}
+
+// ---- the live view ----------------------------------------------------------
+
+/// A `rendezvous view` on a free port; its guard and port.
+fn start_view(dir: &Path, endpoint: &str, ns: &str) -> (Guard, u16) {
+    let port_file = dir.join(format!("{}.port", unique("view")));
+    // Every message (no rate limit): the test compares them all.
+    let mut args = vec![
+        "view".to_string(),
+        "--max-hz".into(),
+        "0".into(),
+        "--port".into(),
+        "0".into(),
+        "--port-file".into(),
+        s(&port_file),
+    ];
+    args.extend(client_args(endpoint, ns));
+    let guard = Guard::spawn("view", "rendezvous", &args, &dir.join("view.log")).expect("view");
+    let until = Instant::now() + Duration::from_secs(30);
+    let port = loop {
+        if let Some(p) = std::fs::read_to_string(&port_file)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+        {
+            break p;
+        }
+        assert!(
+            Instant::now() < until,
+            "the view never served: {}",
+            std::fs::read_to_string(dir.join("view.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    (guard, port)
+}
+
+/// `rendezvous up SCENARIO` as a client of the router at `endpoint` in
+/// `ns`, unrecorded, with `extra` flags; its guard and runs directory.
+fn spawn_up(
+    dir: &Path,
+    scenario: &str,
+    endpoint: &str,
+    ns: &str,
+    extra: &[&str],
+) -> (Guard, std::path::PathBuf) {
+    let runs = dir.join("runs");
+    let mut args = vec![
+        "up".to_string(),
+        s(&scenario_path(scenario)),
+        "--runs-dir".into(),
+        s(&runs),
+        "--connect".into(),
+        endpoint.to_string(),
+        "--namespace".into(),
+        ns.to_string(),
+        "--no-record".into(),
+    ];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    let up = Guard::spawn("rendezvous", "rendezvous", &args, &dir.join("up.log")).expect("up");
+    (up, runs)
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// Connects offering `subprotocols`.
+async fn ws_connect(
+    port: u16,
+    subprotocols: &str,
+) -> Result<(Ws, Option<String>), tokio_tungstenite::tungstenite::Error> {
+    let mut req = format!("ws://127.0.0.1:{port}/").into_client_request()?;
+    req.headers_mut().insert(
+        "sec-websocket-protocol",
+        HeaderValue::from_str(subprotocols).unwrap(),
+    );
+    let (ws, resp) = tokio_tungstenite::connect_async(req).await?;
+    let chosen = resp
+        .headers()
+        .get("sec-websocket-protocol")
+        .map(|v| v.to_str().unwrap().to_string());
+    Ok((ws, chosen))
+}
+
+/// A channel the server advertised.
+struct Channel {
+    topic: String,
+    decode: Option<MessageDescriptor>,
+}
+
+/// What the test's client received, by topic.
+#[derive(Default)]
+struct Received {
+    scenes: Vec<DynamicMessage>,
+    transforms: Vec<DynamicMessage>,
+    plots: Vec<Value>,
+    robot_plots: usize,
+    server_info: Option<Value>,
+}
+
+/// Reads the socket until `until`, or until it has been quiet for 3 s
+/// after the first message data: answers every advertisement of a wanted
+/// channel with a subscription and decodes what arrives.
+async fn client_loop(ws: &mut Ws, wanted: &[&str], until: Instant) -> Received {
+    let mut channels: BTreeMap<u64, Channel> = BTreeMap::new();
+    // subscription id -> channel id
+    let mut subs: BTreeMap<u32, u64> = BTreeMap::new();
+    let mut out = Received::default();
+    let mut next_sub = 1u32;
+    loop {
+        let mut left = until.saturating_duration_since(Instant::now());
+        if !out.scenes.is_empty() {
+            left = left.min(Duration::from_secs(3));
+        }
+        let Ok(Some(Ok(m))) = tokio::time::timeout(left, ws.next()).await else {
+            break;
+        };
+        match m {
+            WsMessage::Text(t) => {
+                let v: Value = serde_json::from_str(t.as_str()).unwrap();
+                match v["op"].as_str() {
+                    Some("serverInfo") => out.server_info = Some(v),
+                    Some("advertise") => {
+                        let mut subscriptions = Vec::new();
+                        for c in v["channels"].as_array().unwrap() {
+                            let topic = c["topic"].as_str().unwrap().to_string();
+                            let id = c["id"].as_u64().unwrap();
+                            let decode = (c["schemaEncoding"] == "protobuf").then(|| {
+                                let bytes = base64::engine::general_purpose::STANDARD
+                                    .decode(c["schema"].as_str().unwrap())
+                                    .unwrap();
+                                descriptor(&bytes, c["schemaName"].as_str().unwrap())
+                            });
+                            let want = wanted.iter().any(|w| topic.starts_with(w));
+                            channels.insert(id, Channel { topic, decode });
+                            if want {
+                                subs.insert(next_sub, id);
+                                subscriptions
+                                    .push(serde_json::json!({"id": next_sub, "channelId": id}));
+                                next_sub += 1;
+                            }
+                        }
+                        if !subscriptions.is_empty() {
+                            let m = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
+                            ws.send(WsMessage::Text(m.to_string().into()))
+                                .await
+                                .unwrap();
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            WsMessage::Binary(b) => {
+                // Message data: opcode 1, subscription id (u32 LE), log time
+                // (u64 LE), payload.
+                if b.first() != Some(&1) {
+                    continue;
+                }
+                let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+                let payload = &b[13..];
+                let ch = &channels[&subs[&sub]];
+                match (&ch.decode, ch.topic.as_str()) {
+                    (Some(d), "/floor/scene") => out.scenes.push(decode_proto(d, payload)),
+                    (Some(d), "/floor/tf") => out.transforms.push(decode_proto(d, payload)),
+                    (None, "/plot/controller") => {
+                        out.plots.push(serde_json::from_slice(payload).unwrap())
+                    }
+                    (None, t) if t.starts_with("/plot/robot/") => out.robot_plots += 1,
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn the_live_view_serves_what_the_run_publishes() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("fox-live");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let ns = unique("fox");
+    let (_view, port) = start_view(&dir, &endpoint, &ns);
+
+    // A client offering only the protocol's old name is refused by the
+    // SDK's server (it negotiates `foxglove.sdk.v1` alone).
+    assert!(ws_connect(port, "foxglove.websocket.v1").await.is_err());
+    let (mut ws, chosen) = ws_connect(port, "foxglove.websocket.v1, foxglove.sdk.v1")
+        .await
+        .expect("connects");
+    assert_eq!(chosen.as_deref(), Some("foxglove.sdk.v1"));
+
+    // What the run publishes, seen by the test's own session.
+    let session = client_connect(&endpoint, &ns)
+        .open()
+        .await
+        .expect("session");
+    let keys = protocol::Keys::new(&ns).unwrap();
+    let world_sub = session
+        .declare_subscriber(keys.world_state())
+        .with(zenoh::handlers::FifoChannel::new(100_000))
+        .await
+        .unwrap();
+    let status_sub = session
+        .declare_subscriber(keys.controller_status())
+        .with(zenoh::handlers::FifoChannel::new(100_000))
+        .await
+        .unwrap();
+
+    let (mut up, runs) = spawn_up(
+        &dir,
+        "fig5",
+        &endpoint,
+        &ns,
+        &["--clock", "realtime", "--speed", "8"],
+    );
+    // The run ends on its own (converged); the client reads until then.
+    let received = client_loop(
+        &mut ws,
+        &["/floor/scene", "/floor/tf", "/plot/"],
+        Instant::now() + Duration::from_secs(90),
+    )
+    .await;
+    let status = tokio::task::spawn_blocking(move || up.wait_for_exit(Duration::from_secs(120)))
+        .await
+        .unwrap()
+        .expect("up ends");
+    assert!(status.success(), "{status}");
+    let summary = tests::read_summary(&runs);
+    assert_eq!(summary["converged"], Value::Bool(true));
+
+    let mut worlds: BTreeMap<u64, WorldState> = BTreeMap::new();
+    while let Ok(Some(s)) = world_sub.try_recv() {
+        let w: WorldState = decode_sample(&s).unwrap();
+        worlds.insert(w.tick, w);
+    }
+    let mut statuses: BTreeMap<u64, ControllerStatus> = BTreeMap::new();
+    while let Ok(Some(s)) = status_sub.try_recv() {
+        let st: ControllerStatus = decode_sample(&s).unwrap();
+        statuses.insert(st.frame, st);
+    }
+    assert!(received.server_info.is_some());
+    let frames = summary["frames"].as_u64().unwrap() as usize;
+    eprintln!(
+        "frames {frames}: client got {} scenes, {} transforms, {} controller plots, {} robot plots",
+        received.scenes.len(),
+        received.transforms.len(),
+        received.plots.len(),
+        received.robot_plots
+    );
+    assert!(
+        received.scenes.len() * 10 >= frames * 9,
+        "{}",
+        received.scenes.len()
+    );
+    let mut robots = 0;
+    for scene in &received.scenes {
+        robots += check_scene_robots(scene, &worlds);
+    }
+    assert_eq!(robots, 4 * received.scenes.len());
+    // Each transform set equals some world state's (the one with its
+    // camera position and first robot's place).
+    for tf in &received.transforms {
+        let all = list(field(tf, "transforms"));
+        let (cam, robot) = (msg(all[0].clone()), msg(all[1].clone()));
+        let c = [
+            at(&cam, &["translation", "x"]),
+            at(&cam, &["translation", "y"]),
+            at(&cam, &["translation", "z"]),
+        ];
+        let r = [
+            at(&robot, &["translation", "x"]),
+            at(&robot, &["translation", "y"]),
+        ];
+        let w = worlds
+            .values()
+            .find(|w| w.camera.position_m == c && [w.robots[0].pose.x_m, w.robots[0].pose.y_m] == r)
+            .expect("a published world state");
+        check_transforms(tf, w);
+    }
+    assert!(received.plots.len() * 10 >= frames * 9);
+    for p in &received.plots {
+        let st = &statuses[&p["frame"].as_u64().unwrap()];
+        assert_eq!(
+            p["formation_error_percent"].as_f64(),
+            st.formation_error_percent
+        );
+        assert_eq!(
+            p["distance_error_percent"].as_f64(),
+            st.distance_error_percent
+        );
+    }
+    assert!(received.robot_plots >= 4 * frames * 9 / 10);
+    let _ = session.close().await;
+}
+
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn killing_the_viewer_and_the_recorder_mid_run_changes_nothing() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("fox-kill");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let ns = unique("foxkill");
+    let (view, port) = start_view(&dir, &endpoint, &ns);
+    let (mut ws, _) = ws_connect(port, "foxglove.sdk.v1").await.expect("connects");
+    // Both subscribed before the run starts.
+    let session = client_connect(&endpoint, &ns)
+        .open()
+        .await
+        .expect("session");
+    let keys = protocol::Keys::new(&ns).unwrap();
+    let recorder = tests::start_recorder(
+        &session,
+        &endpoint,
+        &ns,
+        &dir.join("killed.mcap"),
+        &dir.join("record.log"),
+    )
+    .await
+    .expect("the recorder comes up");
+    // The world's tick, from a callback that never holds the run up (an
+    // unread subscriber queue would: lockstep messages are never dropped).
+    let tick = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let latest = tick.clone();
+    let _world_sub = session
+        .declare_subscriber(keys.world_state())
+        .callback(move |s| {
+            if let Ok(w) = decode_sample::<WorldState>(&s) {
+                latest.fetch_max(w.tick, std::sync::atomic::Ordering::Relaxed);
+            }
+        })
+        .await
+        .unwrap();
+
+    let (mut up, runs) = spawn_up(&dir, "fig6", &endpoint, &ns, &[]);
+    // The client is subscribed and receiving until the run is a quarter
+    // in (fig6 has about 750 frames); then both die.
+    let received = client_loop(
+        &mut ws,
+        &["/floor/scene", "/camera/", "/plot/"],
+        Instant::now() + Duration::from_secs(1),
+    )
+    .await;
+    let until = Instant::now() + Duration::from_secs(120);
+    while tick.load(std::sync::atomic::Ordering::Relaxed) < 200 {
+        assert!(Instant::now() < until, "the run never got to tick 200");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let killed_at = tick.load(std::sync::atomic::Ordering::Relaxed);
+    view.signal(Signal::SIGKILL);
+    recorder.signal(Signal::SIGKILL);
+    drop(ws);
+    let status = tokio::task::spawn_blocking(move || up.wait_for_exit(Duration::from_secs(300)))
+        .await
+        .unwrap()
+        .expect("up ends");
+    assert!(status.success(), "{status}");
+    eprintln!(
+        "killed at tick {killed_at}; before, the client had {} scenes",
+        received.scenes.len()
+    );
+    assert!(
+        killed_at < 600,
+        "the run was nearly over at the kill: {killed_at}"
+    );
+    assert!(!received.scenes.is_empty());
+    let distributed = tests::read_summary(&runs);
+    let local = system::run_local(&tests::scenario("fig6"))
+        .expect("runs")
+        .summary;
+    eprintln!(
+        "cycles {} (in-process {}), lockstep timeouts {}",
+        distributed["cycles"], local.cycles, distributed["lockstep_timeouts"]
+    );
+    assert_eq!(distributed["converged"], Value::Bool(true));
+    assert_eq!(distributed["lockstep_timeouts"].as_u64(), Some(0));
+    assert_eq!(distributed["failures"], serde_json::json!([]));
+    let poses: Vec<RobotPose> = serde_json::from_value(distributed["final_poses"].clone()).unwrap();
+    for (p, q) in poses.iter().zip(&local.ground_truth.final_poses) {
+        assert!(
+            (p.x_m - q.x_m).abs() <= 1e-6
+                && (p.y_m - q.y_m).abs() <= 1e-6
+                && (p.heading_rad - q.heading_rad).abs() <= 1e-6,
+            "{p:?} vs {q:?}"
+        );
+    }
+    assert_eq!(distributed["cycles"].as_u64(), Some(local.cycles));
+    let _ = session.close().await;
+}
