@@ -227,6 +227,34 @@ fn pose(x: f64, y: f64, z: f64, q: Quaternion) -> Option<Pose> {
     })
 }
 
+/// The camera's colour in the scene.
+fn camera_colour(a: f64) -> Option<Color> {
+    Some(Color {
+        r: 1.0,
+        g: 0.85,
+        b: 0.2,
+        a,
+    })
+}
+
+/// A line on the floor frame (scale-invariant thickness, pixels).
+fn line(
+    kind: foxglove::messages::line_primitive::Type,
+    thickness: f64,
+    points: Vec<Point3>,
+    color: Option<Color>,
+) -> LinePrimitive {
+    LinePrimitive {
+        r#type: kind as i32,
+        pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
+        thickness,
+        scale_invariant: true,
+        points,
+        color,
+        ..Default::default()
+    }
+}
+
 fn p3(x: f64, y: f64, z: f64) -> Point3 {
     Point3 { x, y, z }
 }
@@ -611,15 +639,12 @@ impl Visualizer {
                     text: format!("L{id}"),
                 })
                 .collect(),
-            lines: vec![LinePrimitive {
-                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
-                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
-                thickness: 2.0,
-                scale_invariant: true,
-                points: outline.iter().map(|p| p3(p[0], p[1], 0.001)).collect(),
-                color: grey(0.9, 0.8),
-                ..Default::default()
-            }],
+            lines: vec![line(
+                foxglove::messages::line_primitive::Type::LineLoop,
+                2.0,
+                outline.iter().map(|p| p3(p[0], p[1], 0.001)).collect(),
+                grey(0.9, 0.8),
+            )],
             ..Default::default()
         }
     }
@@ -632,14 +657,13 @@ impl Visualizer {
             lines: self
                 .paths
                 .iter()
-                .map(|(id, path)| LinePrimitive {
-                    r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
-                    pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
-                    thickness: 1.5,
-                    scale_invariant: true,
-                    points: path.iter().map(|p| p3(p[0], p[1], 0.002)).collect(),
-                    color: rgba(self.colour(*id), 0.7),
-                    ..Default::default()
+                .map(|(id, path)| {
+                    line(
+                        foxglove::messages::line_primitive::Type::LineStrip,
+                        1.5,
+                        path.iter().map(|p| p3(p[0], p[1], 0.002)).collect(),
+                        rgba(self.colour(*id), 0.7),
+                    )
                 })
                 .collect(),
             ..Default::default()
@@ -691,15 +715,12 @@ impl Visualizer {
         let mut lines = Vec::new();
         // The target formation: its points joined in target order.
         if desired.len() >= 2 {
-            lines.push(LinePrimitive {
-                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
-                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
-                thickness: 1.0,
-                scale_invariant: true,
-                points: desired.iter().map(|(_, p)| p3(p[0], p[1], 0.003)).collect(),
-                color: grey(1.0, 0.5),
-                ..Default::default()
-            });
+            lines.push(line(
+                foxglove::messages::line_primitive::Type::LineLoop,
+                1.0,
+                desired.iter().map(|(_, p)| p3(p[0], p[1], 0.003)).collect(),
+                grey(1.0, 0.5),
+            ));
         }
         Some(SceneEntity {
             timestamp: timestamp(t),
@@ -1030,42 +1051,21 @@ fn camera_entity(w: &WorldState, t: u64) -> SceneEntity {
                 y: 0.08,
                 z: 0.08,
             }),
-            color: Some(Color {
-                r: 1.0,
-                g: 0.85,
-                b: 0.2,
-                a: 1.0,
-            }),
+            color: camera_colour(1.0),
         }],
         lines: vec![
-            LinePrimitive {
-                r#type: foxglove::messages::line_primitive::Type::LineList as i32,
-                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
-                thickness: 1.0,
-                scale_invariant: true,
-                points: rays,
-                color: Some(Color {
-                    r: 1.0,
-                    g: 0.85,
-                    b: 0.2,
-                    a: 0.6,
-                }),
-                ..Default::default()
-            },
-            LinePrimitive {
-                r#type: foxglove::messages::line_primitive::Type::LineLoop as i32,
-                pose: pose(0.0, 0.0, 0.0, yaw(0.0)),
-                thickness: 1.5,
-                scale_invariant: true,
-                points: corners,
-                color: Some(Color {
-                    r: 1.0,
-                    g: 0.85,
-                    b: 0.2,
-                    a: 0.9,
-                }),
-                ..Default::default()
-            },
+            line(
+                foxglove::messages::line_primitive::Type::LineList,
+                1.0,
+                rays,
+                camera_colour(0.6),
+            ),
+            line(
+                foxglove::messages::line_primitive::Type::LineLoop,
+                1.5,
+                corners,
+                camera_colour(0.9),
+            ),
         ],
         ..Default::default()
     }
