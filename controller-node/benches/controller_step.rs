@@ -2,7 +2,8 @@
 //! robots' homography, the target homography, desired points and commands)
 //! for N = 4 to 16384 robots seen through a fixed tilted camera; and the
 //! collision-avoidance filter alone (`safety_filter`) at N = 6, 12, 100
-//! robots crowded on a grid (0.24 m apart, every neighbour's row binding);
+//! robots crowded on a grid (0.2 m apart: both rows of every neighbour in
+//! the QP);
 //! and the step with and without the measurement filter
 //! (`measurement_filter`) at N = 6, 12, 100.
 
@@ -98,8 +99,8 @@ fn bench_safety(c: &mut Criterion) {
         let side = (n as f64).sqrt().ceil() as usize;
         let bodies: Vec<Body> = (0..n)
             .map(|i| Body {
-                x: 0.24 * (i % side) as f64,
-                y: 0.24 * (i / side) as f64,
+                x: 0.2 * (i % side) as f64,
+                y: 0.2 * (i / side) as f64,
                 heading: Some(rng.random_range(-3.0..3.0)),
                 linear: 0.03,
                 angular: rng.random_range(-0.5..0.5),

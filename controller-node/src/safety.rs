@@ -12,8 +12,9 @@
 //!
 //! ```text
 //! min sum_i |u_i - u^_i|^2   subject to, for every pair i < j,
-//!     -2 (p_i - p_j) . (u_i - u_j) <= gamma h_ij^3,  h_ij = |p_i - p_j|^2 - Ds^2
-//! (the barrier h_ij' >= -gamma h_ij^3 keeps h_ij >= 0), for every robot
+//!     -2 (p_i - p_j) . (u_i - u_j) <= gamma h_ij^3,  h_ij = |p_i - p_j|^2 - Dp^2
+//!     -2 (c_i - c_j) . (v_i e_i - v_j e_j) <= gamma g_ij^3,  g_ij = |c_i - c_j|^2 - Dc^2
+//! (the barrier h' >= -gamma h^3 keeps h >= 0), for every robot
 //! and side of the arena  u . n_side <= kappa gamma (distance to side - radius)^3,
 //! and the speed bounds  |e . u| <= v_max,  |n . u| <= d w_i,
 //! ```
@@ -23,14 +24,23 @@
 //! do; `w_i` is the turn bound, or the law's turn if more: the law's
 //! velocity always meets its own bounds)
 //!
-//! with `Ds = 2 radius + margin + 2 d` (the Robotarium's inflation for the
-//! projected points). Robots that do not move (stopped, no heading) are
-//! obstacles with `u = 0`. The QP is solved by Clarabel (interior point);
-//! when the law's velocities already satisfy every constraint they are
-//! the solution and are returned unchanged. Pair rows that cannot bind
-//! (`2 |p_i - p_j| (|u_i|max + |u_j|max) < gamma h^3`) are left out, which
-//! changes nothing in the solution. When the QP fails, every robot stops
-//! (`u = 0` satisfies every pair row while the robots are apart).
+//! Two barriers per pair. The centres' (`c = x`, `v = e . u`, exact for a
+//! unicycle, whose centre moves only along its heading) is the guarantee:
+//! `Dc = 2 radius + margin` between the centres. Alone it can only brake;
+//! the points' barrier is what steers a robot round another, with `Dp =
+//! 2 radius + margin + d`. The Robotarium inflates the points' distance by
+//! `2 d` instead, which guarantees the centres' distance by itself but
+//! keeps two robots `2 d` further apart than needed when they are side by
+//! side: a ring of robots 0.37 m apart becomes a wall another cannot pass
+//! (docs/SIMULATION.md measures both). Robots that do not move (stopped, no
+//! heading) are obstacles with `u = 0`. The QP is solved by Clarabel
+//! (interior point); when the law's velocities already satisfy every
+//! constraint they are the solution and are returned unchanged. Pair rows
+//! that cannot bind (`2 |p_i - p_j| (|u_i|max + |u_j|max) < gamma h^3`,
+//! likewise for the centres with `v_max`) are left out, which changes
+//! nothing in the solution. `u = 0` meets every row while the robots are
+//! apart, so the QP is always feasible; when it fails all the same, every
+//! robot stops.
 //!
 //! A deadlock (two robots facing each other: the filter cancels what the
 //! law asks) is detected per robot when the filtered speed stays under a
@@ -162,9 +172,14 @@ impl SafetyConfig {
         (v * k, w * k)
     }
 
-    /// The distance kept between two robots' points.
-    pub fn safety_distance(&self) -> f64 {
-        2.0 * self.robot_radius_m + self.margin_m + 2.0 * self.projection_m
+    /// The distance kept between two robots' centres (the guarantee).
+    pub fn centre_distance(&self) -> f64 {
+        2.0 * self.robot_radius_m + self.margin_m
+    }
+
+    /// The distance kept between two robots' points (the steering).
+    pub fn point_distance(&self) -> f64 {
+        self.centre_distance() + self.projection_m
     }
 }
 
@@ -222,6 +237,23 @@ struct Row {
     terms: [(usize, [f64; 2]); 2],
     n: usize,
     b: f64,
+}
+
+/// The row `-a_i . u_i - a_j . u_j <= b` of a pair, with the terms of the
+/// robots that have variables (`a_j` is usually `-a_i`).
+fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64) -> Row {
+    let mut row = Row {
+        terms: [(0, [0.0; 2]); 2],
+        n: 0,
+        b,
+    };
+    for (k, a) in [(i, a[0]), (j, a[1])] {
+        if var[k] != usize::MAX {
+            row.terms[row.n] = (var[k], [-2.0 * a[0], -2.0 * a[1]]);
+            row.n += 1;
+        }
+    }
+    row
 }
 
 impl SafetyFilter {
@@ -289,7 +321,8 @@ impl SafetyFilter {
             }
         }
         let headings: Vec<f64> = bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect();
-        let rows = self.rows(&p, &var, &asked, &headings);
+        let centres: Vec<[f64; 2]> = bodies.iter().map(|b| [b.x, b.y]).collect();
+        let rows = self.rows(&p, &centres, &var, &asked, &headings);
         let feasible = rows.iter().all(|r| {
             let lhs: f64 = r.terms[..r.n]
                 .iter()
@@ -354,12 +387,13 @@ impl SafetyFilter {
     fn rows(
         &self,
         p: &[[f64; 2]],
+        centres: &[[f64; 2]],
         var: &[usize],
         asked: &[[f64; 2]],
         headings: &[f64],
     ) -> Vec<Row> {
         let c = self.config;
-        let ds = c.safety_distance();
+        let (dp_min, dc_min) = (c.point_distance(), c.centre_distance());
         let gamma = c.barrier_gain;
         // Each moving robot's bounds: |v| = |e . u| <= v_max (the law's
         // ask is scaled into it first) and |omega| = |n . u| / d <= w_i,
@@ -400,25 +434,26 @@ impl SafetyFilter {
                 }
                 let dp = [p[i][0] - p[j][0], p[i][1] - p[j][1]];
                 let dist2 = dot(dp, dp);
-                let h = dist2 - ds * ds;
+                let h = dist2 - dp_min * dp_min;
                 let b = gamma * h * h * h;
-                if 2.0 * dist2.sqrt() * (reach[i] + reach[j]) < b {
-                    continue; // cannot bind under the speed rows
+                // Left out when it cannot bind under the speed rows.
+                if 2.0 * dist2.sqrt() * (reach[i] + reach[j]) >= b {
+                    rows.push(pair_row(var, (i, j), [dp, [-dp[0], -dp[1]]], b));
                 }
-                let mut row = Row {
-                    terms: [(0, [0.0; 2]); 2],
-                    n: 0,
-                    b,
-                };
-                if vi != usize::MAX {
-                    row.terms[row.n] = (vi, [-2.0 * dp[0], -2.0 * dp[1]]);
-                    row.n += 1;
+                // The centres, moving as v e = e (e . u) (a moving robot
+                // has a heading).
+                let dc = [centres[i][0] - centres[j][0], centres[i][1] - centres[j][1]];
+                let dist2 = dot(dc, dc);
+                let g = dist2 - dc_min * dc_min;
+                let b = gamma * g * g * g;
+                if 4.0 * dist2.sqrt() * c.max_speed_mps >= b {
+                    let along = |k: usize, sign: f64| {
+                        let e = dir(headings[k]);
+                        let s = sign * dot(dc, e);
+                        [s * e[0], s * e[1]]
+                    };
+                    rows.push(pair_row(var, (i, j), [along(i, 1.0), along(j, -1.0)], b));
                 }
-                if vj != usize::MAX {
-                    row.terms[row.n] = (vj, [2.0 * dp[0], 2.0 * dp[1]]);
-                    row.n += 1;
-                }
-                rows.push(row);
             }
         }
         for (i, &k) in var.iter().enumerate() {
@@ -554,9 +589,11 @@ mod tests {
     fn one_binding_row_matches_the_closed_form_projection() {
         let c = SafetyConfig::default();
         let mut f = SafetyFilter::new(c).unwrap();
-        let ds = c.safety_distance();
+        let ds = c.point_distance();
         // Robot 0 at the origin heading +y (e = (0, 1)) at 0.1 m/s; robot 1
         // stands ahead so that its point is 0.25 m from robot 0's point.
+        // The centres' row (0.27 m apart) does not bind: 0.54 u_y <=
+        // 1000 (0.27^2 - 0.15^2)^3 allows u_y up to 0.24.
         let d = c.projection_m;
         let mut obstacle = body(0.0, d + 0.25, 0.0, 0.0);
         obstacle.moving = false;
@@ -635,6 +672,110 @@ mod tests {
             assert!(e < 0.05, "not at its goal: {st:?}");
         }
         assert!(deadlocked, "the symmetric pair should have been reported");
+    }
+
+    /// The centres' barrier binding alone: a robot backing onto a standing
+    /// one, its point ahead and away, so the points' row is the looser of
+    /// the two. One binding row, `-2 (dc . e)(e . u) <= gamma g^3`, whose
+    /// projection has a closed form.
+    #[test]
+    fn the_centres_row_binds_where_the_points_are_apart() {
+        let c = SafetyConfig::default();
+        let mut f = SafetyFilter::new(c).unwrap();
+        let d = c.projection_m;
+        // Robot 0 at the origin heading +y, backing (v < 0) towards an
+        // obstacle 0.17 m behind it: centres 0.17 apart (Dc = 0.15),
+        // points 0.17 + d apart (Dp = 0.17).
+        let mut obstacle = body(0.0, -0.17, 0.0, 0.0);
+        obstacle.moving = false;
+        obstacle.heading = None;
+        let out = f.apply(&[body(0.0, 0.0, 0.0, -0.1), obstacle]);
+        let g: f64 = 0.17 * 0.17 - c.centre_distance().powi(2);
+        let b = c.barrier_gain * g.powi(3);
+        // dc = (0, 0.17), e = (0, 1): -0.34 u_y <= b, so u_y >= -b / 0.34.
+        let want_v = -b / 0.34;
+        assert!(want_v > -0.1, "the row must bind in this set-up");
+        // The points' row, -2 (0.17 + d) u_y <= gamma h^3, allows more.
+        let hp: f64 = (0.17 + d) * (0.17 + d) - c.point_distance().powi(2);
+        assert!(-c.barrier_gain * hp.powi(3) / (2.0 * (0.17 + d)) < want_v);
+        assert!((out[0].linear - want_v).abs() < 1e-6, "{out:?} vs {want_v}");
+        assert!(out[0].angular.abs() < 1e-6);
+    }
+
+    /// Seeded random encounters of four robots in a small box, each driven
+    /// to a random goal by a go-to-goal law: the centres never come closer
+    /// than `2 radius + margin`, up to the discretisation, measured on the
+    /// simulated poses themselves.
+    #[test]
+    fn random_encounters_keep_the_centres_apart() {
+        use rand::{Rng, SeedableRng};
+        let c = SafetyConfig::default();
+        let mut worst = f64::INFINITY;
+        for seed in 0..40u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut f = SafetyFilter::new(c).unwrap();
+            let mut s: Vec<(f64, f64, f64)> = Vec::new();
+            while s.len() < 4 {
+                let q = (
+                    rng.random_range(0.0..0.8),
+                    rng.random_range(0.0..0.8),
+                    rng.random_range(-3.1..3.1),
+                );
+                if s.iter().all(|o| (o.0 - q.0).hypot(o.1 - q.1) > 0.2) {
+                    s.push(q);
+                }
+            }
+            // Each robot to another's start: every path crosses.
+            let goals: Vec<(f64, f64)> = (0..4)
+                .map(|i| (s[(i + 2) % 4].0, s[(i + 2) % 4].1))
+                .collect();
+            let dt = 0.05;
+            for _ in 0..3000 {
+                let bodies: Vec<Body> = s
+                    .iter()
+                    .zip(&goals)
+                    .enumerate()
+                    .map(|(k, (&(x, y, phi), &(gx, gy)))| {
+                        // Robots 0 and 1 drive forwards, 2 and 3 backwards
+                        // (their points trail: only the centres' row
+                        // holds them).
+                        let back = if k >= 2 { std::f64::consts::PI } else { 0.0 };
+                        let (dx, dy) = (gx - x, gy - y);
+                        let alpha = ((-dx).atan2(dy) - phi - back + std::f64::consts::PI)
+                            .rem_euclid(std::f64::consts::TAU)
+                            - std::f64::consts::PI;
+                        let v = (0.5 * dx.hypot(dy)).min(0.2) * alpha.cos();
+                        Body {
+                            x,
+                            y,
+                            heading: Some(phi),
+                            linear: if k >= 2 { -v } else { v },
+                            angular: 1.5 * alpha,
+                            moving: true,
+                        }
+                    })
+                    .collect();
+                let out = f.apply(&bodies);
+                for (st, o) in s.iter_mut().zip(&out) {
+                    st.0 += -st.2.sin() * o.linear * dt;
+                    st.1 += st.2.cos() * o.linear * dt;
+                    st.2 += o.angular * dt;
+                }
+                for i in 0..4 {
+                    for j in i + 1..4 {
+                        worst = worst.min((s[i].0 - s[j].0).hypot(s[i].1 - s[j].1));
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "closest centres: {worst:.4} m (kept: {:.3})",
+            c.centre_distance()
+        );
+        // Measured 0.1559 m: at most 2 mm under the kept distance, and the
+        // encounters do come within 12 mm of it (the test can fail).
+        assert!(worst > c.centre_distance() - 0.002, "{worst}");
+        assert!(worst < c.centre_distance() + 0.012, "{worst}");
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! built from a scenario once ([`nodes`]), the target image a simulation
 //! takes ([`target`]), the in-process loop over the nodes' pure steps
 //! ([`runner`]), run summaries from the nodes' typed reports
-//! ([`summary`]), the noise sweep ([`sweep`]) and a lab's certificates,
+//! ([`summary`]), the noise sweep ([`sweep`]), the collision-avoidance
+//! study over seeded random starts ([`study`]) and a lab's certificates,
 //! access control and Zenoh configurations ([`lab`]).
 //!
 //! It depends on the node crates' pure cores only (no zenoh, no tokio):
@@ -13,6 +14,7 @@ pub mod lab;
 pub mod nodes;
 pub mod runner;
 pub mod scenario;
+pub mod study;
 pub mod summary;
 pub mod sweep;
 pub mod target;
