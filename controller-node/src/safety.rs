@@ -30,9 +30,9 @@
 //! the points' barrier is what steers a robot round another, with `Dp =
 //! 2 radius + margin + d`. The Robotarium inflates the points' distance by
 //! `2 d` instead, which guarantees the centres' distance by itself but
-//! keeps two robots `2 d` further apart than needed when they are side by
-//! side: a ring of robots 0.37 m apart becomes a wall another cannot pass
-//! (docs/SIMULATION.md measures both). Robots that do not move (stopped, no
+//! keeps two robots side by side `2 d` further apart than their centres
+//! need (`d` here): a ring of robots 0.37 m apart becomes a wall another
+//! cannot pass (docs/SIMULATION.md measures both). Robots that do not move (stopped, no
 //! heading) are obstacles with `u = 0`. The QP is solved by Clarabel
 //! (interior point); when the law's velocities already satisfy every
 //! constraint they are the solution and are returned unchanged. Pair rows
@@ -239,8 +239,8 @@ struct Row {
     b: f64,
 }
 
-/// The row `-a_i . u_i - a_j . u_j <= b` of a pair, with the terms of the
-/// robots that have variables (`a_j` is usually `-a_i`).
+/// The row `-2 a_i . u_i - 2 a_j . u_j <= b` of a pair, with the terms of
+/// the robots that have variables.
 fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64) -> Row {
     let mut row = Row {
         terms: [(0, [0.0; 2]); 2],
