@@ -4,90 +4,56 @@
 //! same seeds. Ground truth from the simulated world: it counts every new
 //! contact of two robots' discs itself.
 
-use system::study::{self, FAMILIES};
-use system::{run_local, Scenario};
+use system::study::{self, Comparison, FAMILIES};
+use system::Scenario;
 
 fn shipped(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("valid")
 }
 
-fn without_filter(scn: &Scenario) -> Scenario {
-    let mut s = scn.clone();
-    s.controller.safety.enabled = Some(false);
-    s
-}
-
-struct Pair {
-    name: String,
-    on_time: f64,
-    off_time: f64,
-    on_collisions: u64,
-    off_collisions: u64,
-}
-
-fn compare(scn: &Scenario) -> Pair {
-    let c = study::compare(scn).expect("runs");
-    let (on, off) = (&c.with, &c.without);
-    assert!(on.converged, "{} with the filter: {on:?}", scn.name);
-    assert!(off.converged, "{} without the filter: {off:?}", scn.name);
-    Pair {
-        name: c.name.clone(),
-        on_time: on.convergence_time_s.expect("converged"),
-        off_time: off.convergence_time_s.expect("converged"),
-        on_collisions: on.collisions,
-        off_collisions: off.collisions,
-    }
-}
-
-fn report(pairs: &[Pair]) -> (f64, f64) {
-    let mut ratios: Vec<f64> = pairs.iter().map(|p| p.on_time / p.off_time).collect();
-    ratios.sort_by(f64::total_cmp);
-    let median = ratios[ratios.len() / 2];
-    let worst = *ratios.last().expect("runs");
-    let before: u64 = pairs.iter().map(|p| p.off_collisions).sum();
-    let after: u64 = pairs.iter().map(|p| p.on_collisions).sum();
-    eprintln!(
-        "{} runs: collisions {before} without the filter, {after} with it; \
-         convergence time ratio median {median:.3}, worst {worst:.3}",
-        pairs.len()
-    );
-    (median, worst)
-}
-
 /// Every shipped virtual-camera scenario converges with the filter, with
 /// no collision, within 1.3x the paper's law's time.
 #[test]
 fn the_shipped_scenarios_converge_without_a_collision() {
-    let mut pairs = Vec::new();
+    let mut runs: Vec<Comparison> = Vec::new();
     for name in ["fig5", "fig6", "fig7", "fig8", "fixed-camera", "hand-held"] {
-        let p = compare(&shipped(name));
+        let c = study::compare(&shipped(name)).expect("runs");
+        let (on, off) = (&c.with, &c.without);
+        assert!(on.converged, "{name} with the filter: {on:?}");
+        assert!(off.converged, "{name} without the filter: {off:?}");
         eprintln!(
             "{name}: {:.2} s, {} collisions with the filter; {:.2} s, {} without",
-            p.on_time, p.on_collisions, p.off_time, p.off_collisions
+            on.convergence_time_s.expect("converged"),
+            on.collisions,
+            off.convergence_time_s.expect("converged"),
+            off.collisions
         );
-        assert_eq!(p.on_collisions, 0, "{}", p.name);
-        pairs.push(p);
+        assert_eq!(on.collisions, 0, "{name}");
+        // Where no two robots come near each other (fixed-camera), the
+        // filter changes nothing: the same final formation error.
+        if name == "fixed-camera" {
+            let (a, b) = (
+                on.final_formation_error_percent,
+                off.final_formation_error_percent,
+            );
+            assert!((a - b).abs() < 0.05, "{a} vs {b}");
+        }
+        runs.push(c);
     }
-    // Where no two robots come near each other (fixed-camera), the filter
-    // changes nothing: the same final formation error.
-    let scn = shipped("fixed-camera");
-    let on = run_local(&scn).expect("runs").summary.ground_truth;
-    let off = run_local(&without_filter(&scn))
-        .expect("runs")
-        .summary
-        .ground_truth;
-    assert!(
-        (on.final_formation_error_percent - off.final_formation_error_percent).abs() < 0.05,
-        "{} vs {}",
-        on.final_formation_error_percent,
-        off.final_formation_error_percent
+    let r = study::ratios(&runs, 1.3).expect("converged runs");
+    let before: u64 = runs.iter().map(|c| c.without.collisions).sum();
+    eprintln!(
+        "{} runs: collisions {before} without the filter, 0 with it; \
+         convergence time ratio median {:.3}, worst {:.3}",
+        runs.len(),
+        r.median,
+        r.worst
     );
-    let (_, worst) = report(&pairs);
-    assert!(worst <= 1.3, "convergence {worst:.3}x slower");
+    assert!(r.worst <= 1.3, "convergence {:.3}x slower", r.worst);
     // The paper's law alone does collide in these scenarios (what the
     // filter is for): the comparison is not vacuous.
-    assert!(pairs.iter().map(|p| p.off_collisions).sum::<u64>() > 0);
+    assert!(before > 0);
 }
 
 /// 210 seeded random starts (`system::study`: 70 each of 6 robots to a
