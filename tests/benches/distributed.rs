@@ -62,6 +62,8 @@ struct Rig {
     _controller: Guard,
     endpoint: String,
     namespace: String,
+    /// Last, so the controller stops before its directory goes.
+    _dir: tests::Scratch,
 }
 
 async fn rig(link: Link) -> Result<Rig> {
@@ -156,6 +158,7 @@ async fn rig(link: Link) -> Result<Rig> {
         _controller: controller,
         endpoint,
         namespace,
+        _dir: dir,
     })
 }
 

@@ -190,11 +190,39 @@ pub fn unique(prefix: &str) -> String {
     )
 }
 
-/// A fresh temporary directory.
-pub fn temp_dir(name: &str) -> PathBuf {
+/// A fresh temporary directory, removed when the test that made it passes
+/// (kept, with its logs, when the test panics).
+pub fn temp_dir(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(unique(name));
     std::fs::create_dir_all(&d).expect("temp dir");
-    d
+    Scratch(d)
+}
+
+/// A test's temporary directory; see [`temp_dir`]. Dereferences to its path.
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// The connection of a node started by a test: client of the router at

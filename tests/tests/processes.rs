@@ -2,7 +2,7 @@
 //! per node, Zenoh between them. Every child is killed when its guard drops,
 //! every wait is bounded, every test has its own namespace and router.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
@@ -143,7 +143,6 @@ fn realtime_run_converges() {
 /// A system started node by node, as on a LAN: a router and clients, each
 /// node with the command line `rendezvous up` gives it.
 struct System {
-    dir: PathBuf,
     files: NodeFiles,
     endpoint: String,
     namespace: String,
@@ -153,6 +152,8 @@ struct System {
     controller_command: NodeCommand,
     controller: Option<Guard>,
     agents: Vec<(u32, Guard)>,
+    /// Last, so the nodes stop before their directory goes.
+    dir: tests::Scratch,
 }
 
 impl System {
