@@ -105,6 +105,7 @@ fn bench_safety(c: &mut Criterion) {
                 linear: 0.03,
                 angular: rng.random_range(-0.5..0.5),
                 moving: true,
+                to_go_m: rng.random_range(0.0..1.0),
             })
             .collect();
         let mut filter = SafetyFilter::new(SafetyConfig {

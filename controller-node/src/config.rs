@@ -189,6 +189,9 @@ pub struct SafetySection {
     /// The clockwise turn given to a deadlocked robot's velocity, radians
     /// (default 0.5).
     pub deadlock_bias_rad: Option<f64>,
+    /// How much more a robot's deviation weighs the farther it has to go:
+    /// weights `1 + k rho_i / max rho` (default 100; 0: all the same).
+    pub priority_gain: Option<f64>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -364,6 +367,7 @@ impl ControllerFile {
                 .or(limits.max_linear)
                 .unwrap_or(d.max_speed_mps),
             deadlock_bias_rad: s.deadlock_bias_rad.unwrap_or(d.deadlock_bias_rad),
+            priority_gain: s.priority_gain.unwrap_or(d.priority_gain),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the

@@ -724,6 +724,8 @@ impl FormationController {
                             cmd.status,
                             CommandStatus::Active | CommandStatus::Predicted
                         ),
+                        // NaN for a robot not seen now: no priority.
+                        to_go_m: cmd.rho,
                     });
                     self.body_of.push(i);
                 }

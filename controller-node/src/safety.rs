@@ -11,7 +11,7 @@
 //! `v = e . u`, `omega = n . u / d`. The filter solves
 //!
 //! ```text
-//! min sum_i |u_i - u^_i|^2   subject to, for every pair i < j,
+//! min sum_i w_i |u_i - u^_i|^2   subject to, for every pair i < j,
 //!     -2 (p_i - p_j) . (u_i - u_j) <= gamma h_ij^3,  h_ij = |p_i - p_j|^2 - Dp^2
 //!     -2 (c_i - c_j) . (v_i e_i - v_j e_j) <= gamma g_ij^3,  g_ij = |c_i - c_j|^2 - Dc^2
 //! (the barrier h' >= -gamma h^3 keeps h >= 0), for every robot
@@ -41,6 +41,14 @@
 //! nothing in the solution. `u = 0` meets every row while the robots are
 //! apart, so the QP is always feasible; when it fails all the same, every
 //! robot stops.
+//!
+//! The weights give way to the robot with the farthest to go: `w_i = 1 +
+//! k rho_i / max_j rho_j`, `rho` the distance to the desired point and `k`
+//! the priority gain (0: the Robotarium's equal weights). The run ends when
+//! the last robot arrives, so a robot near its place (which has time to
+//! spare) moves aside or waits rather than hold up the one whose path
+//! sets the convergence time; the constraints, and so the guarantee, are
+//! the same.
 //!
 //! A deadlock (two robots facing each other: the filter cancels what the
 //! law asks) is detected per robot when the filtered speed stays under a
@@ -100,6 +108,9 @@ pub struct SafetyConfig {
     pub deadlock_fraction: f64,
     /// The clockwise turn given to a deadlocked robot's velocity, radians.
     pub deadlock_bias_rad: f64,
+    /// The priority gain `k` of the weights `1 + k rho_i / max rho` (0:
+    /// every robot's deviation weighs the same).
+    pub priority_gain: f64,
 }
 
 impl Default for SafetyConfig {
@@ -116,6 +127,7 @@ impl Default for SafetyConfig {
             deadlock_frames: 5,
             deadlock_fraction: 0.2,
             deadlock_bias_rad: 0.5,
+            priority_gain: 100.0,
         }
     }
 }
@@ -134,6 +146,12 @@ impl SafetyConfig {
             if !(value > 0.0) || !value.is_finite() {
                 return Err(SafetyError::NotPositive { field, value });
             }
+        }
+        if !(self.priority_gain >= 0.0) || !self.priority_gain.is_finite() {
+            return Err(SafetyError::NotPositive {
+                field: "priority_gain",
+                value: self.priority_gain,
+            });
         }
         if !(self.margin_m >= 0.0) || !self.deadlock_bias_rad.is_finite() {
             return Err(SafetyError::NotPositive {
@@ -198,6 +216,8 @@ pub struct Body {
     pub angular: f64,
     /// It is driven (false: an obstacle that does not move).
     pub moving: bool,
+    /// Its distance to its desired point, metres (not finite: 0).
+    pub to_go_m: f64,
 }
 
 /// What the filter made of one robot's command.
@@ -336,7 +356,22 @@ impl SafetyFilter {
         let mut u = asked.clone();
         if !feasible && m > 0 {
             self.solves += 1;
-            match solve(m, &var, &asked, &rows) {
+            let to_go = |b: &Body| {
+                if b.to_go_m.is_finite() {
+                    b.to_go_m.max(0.0)
+                } else {
+                    0.0
+                }
+            };
+            let farthest = bodies.iter().map(to_go).fold(0.0, f64::max);
+            let weights: Vec<f64> = bodies
+                .iter()
+                .map(|b| match farthest > 0.0 {
+                    true => 1.0 + c.priority_gain * to_go(b) / farthest,
+                    false => 1.0,
+                })
+                .collect();
+            match solve(m, &var, &asked, &rows, &weights) {
                 Some(x) => {
                     for (i, &k) in var.iter().enumerate() {
                         if k != usize::MAX {
@@ -504,17 +539,27 @@ impl SafetyFilter {
 }
 
 /// The QP over `m` moving robots' velocities (variables `2k`, `2k + 1`).
-fn solve(m: usize, var: &[usize], asked: &[[f64; 2]], rows: &[Row]) -> Option<Vec<f64>> {
+fn solve(
+    m: usize,
+    var: &[usize],
+    asked: &[[f64; 2]],
+    rows: &[Row],
+    weights: &[f64],
+) -> Option<Vec<f64>> {
     let nv = 2 * m;
-    // min |u - u^|^2  =  1/2 u' (2I) u - 2 u^' u + const
-    let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), vec![2.0; nv]);
+    // min sum w |u - u^|^2  =  1/2 u' (2W) u - 2 (W u^)' u + const
+    let mut diag = vec![2.0; nv];
     let mut q = vec![0.0; nv];
     for (i, &k) in var.iter().enumerate() {
         if k != usize::MAX {
-            q[2 * k] = -2.0 * asked[i][0];
-            q[2 * k + 1] = -2.0 * asked[i][1];
+            let w = weights[i];
+            diag[2 * k] = 2.0 * w;
+            diag[2 * k + 1] = 2.0 * w;
+            q[2 * k] = -2.0 * w * asked[i][0];
+            q[2 * k + 1] = -2.0 * w * asked[i][1];
         }
     }
+    let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), diag);
     // A in compressed columns: gather each variable's entries.
     let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nv];
     let mut b = Vec::with_capacity(rows.len());
@@ -568,6 +613,7 @@ mod tests {
             linear: v,
             angular: 0.0,
             moving: true,
+            to_go_m: 0.0,
         }
     }
 
@@ -650,6 +696,7 @@ mod tests {
                         linear: (0.5 * rho).min(0.1) * alpha.cos().max(0.0),
                         angular: 1.0 * alpha,
                         moving: true,
+                        to_go_m: rho,
                     }
                 })
                 .collect();
@@ -702,6 +749,53 @@ mod tests {
         assert!(out[0].angular.abs() < 1e-6);
     }
 
+    /// Two robots driving straight at each other, 0.25 m apart (their
+    /// points 0.21 m): only the points' row binds, and its coefficients
+    /// for the two robots are opposite and along the line. The weighted
+    /// QP's answer is then `u_i = u^_i - lambda a_i / w_i`, so the two
+    /// slow-downs are in the inverse ratio of the weights: 1 to 1 with
+    /// equal weights; with `k = 100`, a robot 0.1 m from its place and one
+    /// 0.5 m from it weigh 1 + 100 x 0.2 = 21 and 101, and the first gives
+    /// way 101 / 21 times as much.
+    #[test]
+    fn the_robot_with_less_to_go_gives_way_in_the_ratio_of_the_weights() {
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let v = 0.03;
+        for (gain, to_go, want) in [
+            (0.0, [0.1, 0.5], 1.0),
+            (100.0, [0.1, 0.5], 101.0 / 21.0),
+            (100.0, [0.5, 0.1], 21.0 / 101.0),
+            (100.0, [0.3, 0.3], 1.0),
+        ] {
+            let c = SafetyConfig {
+                max_speed_mps: v,
+                priority_gain: gain,
+                ..SafetyConfig::default()
+            };
+            // The points' row binds, the centres' does not (module docs):
+            // h = 0.21^2 - 0.17^2, gamma h^3 = 3.5e-3 < 2 x 0.21 x 0.06;
+            // g = 0.25^2 - 0.15^2, gamma g^3 = 0.064 > 2 x 0.25 x 0.06.
+            let mut a = body(0.0, 0.0, -half_pi, v);
+            let mut b = body(0.25, 0.0, half_pi, v);
+            a.to_go_m = to_go[0];
+            b.to_go_m = to_go[1];
+            let out = SafetyFilter::new(c).unwrap().apply(&[a, b]);
+            let (slow_a, slow_b) = (v - out[0].linear, v - out[1].linear);
+            assert!(slow_a > 1e-3 && slow_b > 1e-4, "{out:?}");
+            assert!(
+                ((slow_a / slow_b) / want - 1.0).abs() < 1e-4,
+                "gain {gain}, to go {to_go:?}: {} vs {want}",
+                slow_a / slow_b
+            );
+            // Along the line: no turn.
+            assert!(out[0].angular.abs() < 1e-6 && out[1].angular.abs() < 1e-6);
+            // The row holds with equality: -2 (p_a - p_b) . (u_a - u_b) = gamma h^3.
+            let h: f64 = 0.21 * 0.21 - 0.17 * 0.17;
+            let lhs = 2.0 * 0.21 * (out[0].linear + out[1].linear);
+            assert!((lhs - c.barrier_gain * h.powi(3)).abs() < 1e-7, "{lhs}");
+        }
+    }
+
     /// Seeded random encounters of four robots in a small box, each driven
     /// to a random goal by a go-to-goal law: the centres never come closer
     /// than `2 radius + margin`, up to the discretisation, measured on the
@@ -752,6 +846,7 @@ mod tests {
                             linear: if k >= 2 { -v } else { v },
                             angular: 1.5 * alpha,
                             moving: true,
+                            to_go_m: dx.hypot(dy),
                         }
                     })
                     .collect();
@@ -796,5 +891,23 @@ mod tests {
             ..SafetyConfig::default()
         };
         assert!(matches!(SafetyFilter::new(c), Err(SafetyError::Arena(_))));
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let c = SafetyConfig {
+                priority_gain: bad,
+                ..SafetyConfig::default()
+            };
+            assert!(matches!(
+                SafetyFilter::new(c),
+                Err(SafetyError::NotPositive {
+                    field: "priority_gain",
+                    ..
+                })
+            ));
+        }
+        let c = SafetyConfig {
+            priority_gain: 0.0,
+            ..SafetyConfig::default()
+        };
+        assert!(SafetyFilter::new(c).is_ok());
     }
 }

@@ -13,7 +13,7 @@
 //! `[controller.safety]` table (newlines as `;`); `--each` prints every
 //! run. It prints, per family, the contacts both ways and the
 //! convergence-time ratios (median, 90th percentile, worst, runs above
-//! the bound).
+//! the bound), then the same over all the families' runs together.
 
 use std::process::ExitCode;
 
@@ -89,6 +89,7 @@ fn main() -> ExitCode {
         }
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut all = Vec::new();
     for family in &args.families {
         let seeds: Vec<u64> = args.seeds.clone().collect();
         let chunk = seeds.len().div_ceil(threads);
@@ -114,11 +115,12 @@ fn main() -> ExitCode {
         }
         if args.each {
             for c in &runs {
+                let time = |t: Option<f64>| t.map_or("never".into(), |t| format!("{t:.2} s"));
                 println!(
-                    "{}: {:?} s with the filter, {:?} s without, ratio {}, contacts {} / {}",
+                    "{}: {} with the filter, {} without, ratio {}, contacts {} / {}",
                     c.name,
-                    c.with.convergence_time_s,
-                    c.without.convergence_time_s,
+                    time(c.with.convergence_time_s),
+                    time(c.without.convergence_time_s),
                     c.ratio().map_or("-".into(), |r| format!("{r:.3}")),
                     c.with.collisions,
                     c.without.collisions
@@ -149,6 +151,20 @@ fn main() -> ExitCode {
                 "{} robots to a {}: no run converged both ways",
                 family.robots, family.shape
             ),
+        }
+        all.extend(runs);
+    }
+    if args.families.len() > 1 {
+        if let Some(r) = study::ratios(&all, args.bound) {
+            println!(
+                "all {} runs: ratio median {:.3}, p90 {:.3}, worst {:.3}, {} above {}",
+                all.len(),
+                r.median,
+                r.p90,
+                r.worst,
+                r.above,
+                args.bound
+            );
         }
     }
     ExitCode::SUCCESS

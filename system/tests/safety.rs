@@ -92,12 +92,13 @@ fn random_starts_converge_without_a_collision() {
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
     assert_eq!(r.runs, 210, "every run converges both ways");
-    // Measured: median 1.026x, 90th percentile 1.141x, worst 1.504x, 4
-    // runs above 1.3x. The 1.3x on every seed is not met
-    // (docs/SIMULATION.md: no setting tried meets it); the bounds are about
+    // Measured: median 1.017x, 90th percentile 1.122x, worst 1.601x, 2
+    // runs above 1.3x (with equal QP weights, `priority_gain = 0`: 1.026x,
+    // 1.141x, 1.504x, 4). The 1.3x on every seed is not met
+    // (docs/SIMULATION.md: nothing tried meets it); the bounds are about
     // twice the measured excess.
-    assert!(r.median <= 1.05, "median {:.3}", r.median);
-    assert!(r.p90 <= 1.28, "90th percentile {:.3}", r.p90);
-    assert!(r.worst <= 2.0, "worst {:.3}", r.worst);
-    assert!(r.above <= 8, "{} runs over 1.3x", r.above);
+    assert!(r.median <= 1.035, "median {:.3}", r.median);
+    assert!(r.p90 <= 1.25, "90th percentile {:.3}", r.p90);
+    assert!(r.worst <= 2.2, "worst {:.3}", r.worst);
+    assert!(r.above <= 4, "{} runs over 1.3x", r.above);
 }
