@@ -29,6 +29,11 @@ struct Seen {
     bad: Vec<String>,
     last: Option<(f64, f64)>,
     last_sequence: i64,
+    /// Sequence numbers skipped: messages zenoh dropped on congestion (the
+    /// agent publishes real-time commands drop-on-congestion; under load a
+    /// put can be dropped). rmw_zenoh counts a gap as lost messages and
+    /// takes the next one, and so does the fake robot.
+    skipped: i64,
 }
 
 /// `(v, omega)` from a serialized Twist or TwistStamped, by the CDR rules:
@@ -69,7 +74,7 @@ fn check_attachment(a: &[u8], last_sequence: i64) -> Result<i64, String> {
     }
     let sequence = i64::from_le_bytes(a[..8].try_into().expect("8"));
     let time_ns = i64::from_le_bytes(a[8..16].try_into().expect("8"));
-    if sequence != last_sequence + 1 {
+    if sequence <= last_sequence {
         return Err(format!("sequence {sequence} after {last_sequence}"));
     }
     let now_ns = std::time::SystemTime::now()
@@ -161,7 +166,12 @@ async fn fig5_converges_through_ros2_robots() {
                     match sample.attachment() {
                         None => result = Err("no attachment: rmw_zenoh drops it".into()),
                         Some(a) => match check_attachment(&a.to_bytes(), last) {
-                            Ok(sq) => seen.lock().unwrap().get_mut(&id).unwrap().last_sequence = sq,
+                            Ok(sq) => {
+                                let mut all = seen.lock().unwrap();
+                                let entry = all.get_mut(&id).unwrap();
+                                entry.skipped += sq - last - 1;
+                                entry.last_sequence = sq;
+                            }
                             Err(e) => result = Err(e),
                         },
                     }
@@ -266,9 +276,10 @@ async fn fig5_converges_through_ros2_robots() {
     let seen = seen.lock().unwrap().clone();
     for (id, s) in &seen {
         eprintln!(
-            "robot {id}: {} messages decoded, {} bad",
+            "robot {id}: {} messages decoded, {} bad, {} skipped in the sequence",
             s.decoded,
-            s.bad.len()
+            s.bad.len(),
+            s.skipped
         );
         assert!(
             s.bad.is_empty(),
@@ -276,6 +287,14 @@ async fn fig5_converges_through_ros2_robots() {
             &s.bad[..s.bad.len().min(5)]
         );
         assert!(s.decoded > 200, "robot {id}: only {} messages", s.decoded);
+        // Numbered one by one: a few dropped under load at most (none
+        // measured in a quiet run).
+        assert!(
+            s.skipped * 20 < s.decoded as i64,
+            "robot {id}: {} skipped, {} decoded",
+            s.skipped,
+            s.decoded
+        );
     }
     assert_eq!(seen.len(), 4);
     assert_eq!(seen[&2].last, Some((0.0, 0.0)), "agent 2's last message");
