@@ -366,9 +366,12 @@ impl SafetyFilter {
             let farthest = bodies.iter().map(to_go).fold(0.0, f64::max);
             let weights: Vec<f64> = bodies
                 .iter()
-                .map(|b| match farthest > 0.0 {
-                    true => 1.0 + c.priority_gain * to_go(b) / farthest,
-                    false => 1.0,
+                .map(|b| {
+                    if farthest > 0.0 {
+                        1.0 + c.priority_gain * to_go(b) / farthest
+                    } else {
+                        1.0
+                    }
                 })
                 .collect();
             match solve(m, &var, &asked, &rows, &weights) {
@@ -875,35 +878,48 @@ mod tests {
 
     #[test]
     fn bad_settings_name_the_field() {
-        let c = SafetyConfig {
-            robot_radius_m: 0.0,
-            ..SafetyConfig::default()
-        };
-        assert!(matches!(
-            SafetyFilter::new(c),
-            Err(SafetyError::NotPositive {
-                field: "robot_radius_m",
-                ..
-            })
-        ));
+        let d = SafetyConfig::default();
+        let bad = [
+            (
+                SafetyConfig {
+                    robot_radius_m: 0.0,
+                    ..d
+                },
+                "robot_radius_m",
+            ),
+            (
+                SafetyConfig {
+                    priority_gain: -1.0,
+                    ..d
+                },
+                "priority_gain",
+            ),
+            (
+                SafetyConfig {
+                    priority_gain: f64::NAN,
+                    ..d
+                },
+                "priority_gain",
+            ),
+            (
+                SafetyConfig {
+                    priority_gain: f64::INFINITY,
+                    ..d
+                },
+                "priority_gain",
+            ),
+        ];
+        for (c, want) in bad {
+            assert!(
+                matches!(SafetyFilter::new(c), Err(SafetyError::NotPositive { field, .. }) if field == want),
+                "{want}"
+            );
+        }
         let c = SafetyConfig {
             arena_m: Some([1.0, 0.0, 0.0, 1.0]),
             ..SafetyConfig::default()
         };
         assert!(matches!(SafetyFilter::new(c), Err(SafetyError::Arena(_))));
-        for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            let c = SafetyConfig {
-                priority_gain: bad,
-                ..SafetyConfig::default()
-            };
-            assert!(matches!(
-                SafetyFilter::new(c),
-                Err(SafetyError::NotPositive {
-                    field: "priority_gain",
-                    ..
-                })
-            ));
-        }
         let c = SafetyConfig {
             priority_gain: 0.0,
             ..SafetyConfig::default()
