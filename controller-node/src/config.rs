@@ -192,6 +192,9 @@ pub struct SafetySection {
     /// How much more a robot's deviation weighs the farther it has to go:
     /// weights `1 + k rho_i / max rho` (default 100; 0: all the same).
     pub priority_gain: Option<f64>,
+    /// How far beyond the robots' distance a robot with less to go gives
+    /// way to one sliding round it, metres (default 0.03; 0: never).
+    pub give_way_m: Option<f64>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -368,6 +371,7 @@ impl ControllerFile {
                 .unwrap_or(d.max_speed_mps),
             deadlock_bias_rad: s.deadlock_bias_rad.unwrap_or(d.deadlock_bias_rad),
             priority_gain: s.priority_gain.unwrap_or(d.priority_gain),
+            give_way_m: s.give_way_m.unwrap_or(d.give_way_m),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the

@@ -50,6 +50,20 @@
 //! sets the convergence time; the constraints, and so the guarantee, are
 //! the same.
 //!
+//! Priority alone does not let a robot pass another in a sliding contact.
+//! The QP removes only the approaching part of two robots' velocities;
+//! when both ask to move the same way along the contact's tangent (one
+//! crossing the other's path, the other drifting across it), both slide
+//! that way together and the one with the farther to go is carried
+//! along beside the other, round it at the difference of their speeds (a
+//! robot was carried 1 m this way, for 36 s). So before the QP, in every
+//! pair of moving robots whose points are closer than `Dp + give_way_m`
+//! and closing: when the one with the farther to go is sliding (its ask
+//! along the tangent at least [`SLIDING`] of its ask along the line
+//! between them), the other drops the part of its ask along the tangent
+//! that has the same sign. It then stands aside on the line while the
+//! first goes round it; the constraints are the same.
+//!
 //! A deadlock (two robots facing each other: the filter cancels what the
 //! law asks) is detected per robot when the filtered speed stays under a
 //! fraction of the asked one for some frames; while it lasts, the law's
@@ -65,6 +79,12 @@ use thiserror::Error;
 
 /// The turn rate the filter may ask of a robot without a turn cap, rad/s.
 pub const FREE_TURN_RADPS: f64 = 2.0;
+
+/// A robot is sliding round another, for the give-way rule, when its ask
+/// along their contact's tangent is at least this fraction of its ask
+/// along the line between them (below it, it is pushing the other, and the
+/// other's own slide is what clears the way).
+pub const SLIDING: f64 = 0.25;
 
 /// A bad safety setting.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -111,6 +131,9 @@ pub struct SafetyConfig {
     /// The priority gain `k` of the weights `1 + k rho_i / max rho` (0:
     /// every robot's deviation weighs the same).
     pub priority_gain: f64,
+    /// How far beyond the points' distance the give-way rule reaches,
+    /// metres (0: never; module docs).
+    pub give_way_m: f64,
 }
 
 impl Default for SafetyConfig {
@@ -128,6 +151,7 @@ impl Default for SafetyConfig {
             deadlock_fraction: 0.2,
             deadlock_bias_rad: 0.5,
             priority_gain: 100.0,
+            give_way_m: 0.03,
         }
     }
 }
@@ -147,11 +171,13 @@ impl SafetyConfig {
                 return Err(SafetyError::NotPositive { field, value });
             }
         }
-        if !(self.priority_gain >= 0.0) || !self.priority_gain.is_finite() {
-            return Err(SafetyError::NotPositive {
-                field: "priority_gain",
-                value: self.priority_gain,
-            });
+        for (field, value) in [
+            ("priority_gain", self.priority_gain),
+            ("give_way_m", self.give_way_m),
+        ] {
+            if !(value >= 0.0) || !value.is_finite() {
+                return Err(SafetyError::NotPositive { field, value });
+            }
         }
         if !(self.margin_m >= 0.0) || !self.deadlock_bias_rad.is_finite() {
             return Err(SafetyError::NotPositive {
@@ -340,6 +366,7 @@ impl SafetyFilter {
                 m += 1;
             }
         }
+        let gave_way = give_way(&c, bodies, &p, &var, &mut asked);
         let headings: Vec<f64> = bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect();
         let centres: Vec<[f64; 2]> = bodies.iter().map(|b| [b.x, b.y]).collect();
         let rows = self.rows(&p, &centres, &var, &asked, &headings);
@@ -408,7 +435,8 @@ impl SafetyFilter {
             let held_back = asked_speed > 0.05 * c.max_speed_mps
                 && got_speed < c.deadlock_fraction * asked_speed;
             self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
-            let (linear, angular) = if feasible && self.held[i] < c.deadlock_frames {
+            let (linear, angular) = if feasible && self.held[i] < c.deadlock_frames && !gave_way[i]
+            {
                 (v, w)
             } else {
                 (dot(e, u[i]), dot(nn, u[i]) / d)
@@ -539,6 +567,65 @@ impl SafetyFilter {
         }
         rows
     }
+}
+
+/// The give-way rule (module docs) on the asked point velocities `asked`
+/// of robots at points `p` (`var[i]`: `usize::MAX` when robot `i` does not
+/// move); tells which robots gave way.
+fn give_way(
+    c: &SafetyConfig,
+    bodies: &[Body],
+    p: &[[f64; 2]],
+    var: &[usize],
+    asked: &mut [[f64; 2]],
+) -> Vec<bool> {
+    let n = p.len();
+    let mut gave = vec![false; n];
+    if !(c.give_way_m > 0.0) {
+        return gave;
+    }
+    let reach = c.point_distance() + c.give_way_m;
+    let to_go = |b: &Body| {
+        if b.to_go_m.is_finite() {
+            b.to_go_m
+        } else {
+            0.0
+        }
+    };
+    // The pairs are judged on the asks before the rule (the law's, turned
+    // by the deadlock bias where it acts).
+    let law = asked.to_vec();
+    for i in 0..n {
+        for j in i + 1..n {
+            if var[i] == usize::MAX || var[j] == usize::MAX {
+                continue;
+            }
+            // The first of the pair on ties, so the rule is deterministic.
+            let (first, other) = if to_go(&bodies[i]) >= to_go(&bodies[j]) {
+                (i, j)
+            } else {
+                (j, i)
+            };
+            let r = [p[other][0] - p[first][0], p[other][1] - p[first][1]];
+            let dist = dot(r, r).sqrt();
+            let du = [law[other][0] - law[first][0], law[other][1] - law[first][1]];
+            if dist >= reach || dist == 0.0 || dot(r, du) >= 0.0 {
+                continue; // apart, or not closing
+            }
+            let line = [r[0] / dist, r[1] / dist];
+            let tangent = [-line[1], line[0]];
+            let slide = dot(law[first], tangent);
+            let along = dot(asked[other], tangent);
+            if slide * along > 0.0 && slide.abs() >= SLIDING * dot(law[first], line).abs() {
+                asked[other] = [
+                    asked[other][0] - along * tangent[0],
+                    asked[other][1] - along * tangent[1],
+                ];
+                gave[other] = true;
+            }
+        }
+    }
+    gave
 }
 
 /// The QP over `m` moving robots' velocities (variables `2k`, `2k + 1`).
@@ -876,6 +963,60 @@ mod tests {
         assert!(worst < c.centre_distance() + 0.012, "{worst}");
     }
 
+    /// The give-way rule on hand-made asks (module docs): robot 0 with
+    /// the farther to go at the origin, robot 1's point 0.18 m along +x
+    /// (within `Dp + give_way_m` = 0.2 m), so the line is +x and the
+    /// tangent +y.
+    #[test]
+    fn the_robot_with_less_to_go_steps_off_the_tangent_the_other_slides_along() {
+        let c = SafetyConfig::default();
+        let run =
+            |c: &SafetyConfig, at: f64, to_go: [f64; 2], asks: [[f64; 2]; 2], var: [usize; 2]| {
+                let bodies: Vec<Body> = to_go
+                    .iter()
+                    .map(|&g| Body {
+                        to_go_m: g,
+                        ..body(0.0, 0.0, 0.0, 0.0)
+                    })
+                    .collect();
+                let mut asked = asks.to_vec();
+                let gave = give_way(c, &bodies, &[[0.0, 0.0], [at, 0.0]], &var, &mut asked);
+                (asked, gave)
+            };
+        let sliding = [0.012, 0.024]; // along the tangent 2x along the line
+        let (far, near) = ([0.8, 0.2], [0.2, 0.8]);
+        // Robot 1 slides the same way: it drops its tangential part.
+        let (asked, gave) = run(&c, 0.18, far, [sliding, [-0.01, 0.02]], [0, 1]);
+        assert_eq!(asked, vec![sliding, [-0.01, 0.0]]);
+        assert_eq!(gave, vec![false, true]);
+        // With the distances to go swapped, robot 0 gives way: the line
+        // is -x from robot 1, the tangent -y, and robot 0's 0.024 along +y
+        // is the same way as robot 1's 0.02.
+        let (asked, gave) = run(&c, 0.18, near, [sliding, [-0.01, 0.02]], [0, 1]);
+        assert_eq!(asked, vec![[0.012, 0.0], [-0.01, 0.02]]);
+        assert_eq!(gave, vec![true, false]);
+        // Nothing changes when robot 1 slides the other way, when robot 0
+        // pushes (0.005 along the tangent < 0.25 x 0.03 along the line),
+        // when they are not closing, when they are beyond the reach, when
+        // the rule is off, or when robot 1 does not move.
+        let off = SafetyConfig {
+            give_way_m: 0.0,
+            ..c
+        };
+        for (c, at, asks, var) in [
+            (&c, 0.18, [sliding, [-0.01, -0.02]], [0, 1]),
+            (&c, 0.18, [[0.03, 0.005], [-0.01, 0.02]], [0, 1]),
+            (&c, 0.18, [[-0.01, 0.024], [0.0, 0.02]], [0, 1]),
+            (&c, 0.201, [sliding, [-0.01, 0.02]], [0, 1]),
+            (&off, 0.18, [sliding, [-0.01, 0.02]], [0, 1]),
+            (&c, 0.18, [sliding, [-0.01, 0.02]], [0, usize::MAX]),
+        ] {
+            let (asked, gave) = run(c, at, far, asks, var);
+            assert_eq!(asked, asks.to_vec(), "{at} {asks:?} {var:?}");
+            assert_eq!(gave, vec![false, false]);
+        }
+    }
+
     #[test]
     fn bad_settings_name_the_field() {
         let d = SafetyConfig::default();
@@ -907,6 +1048,20 @@ mod tests {
                     ..d
                 },
                 "priority_gain",
+            ),
+            (
+                SafetyConfig {
+                    give_way_m: -0.01,
+                    ..d
+                },
+                "give_way_m",
+            ),
+            (
+                SafetyConfig {
+                    give_way_m: f64::NAN,
+                    ..d
+                },
+                "give_way_m",
             ),
         ];
         for (c, want) in bad {

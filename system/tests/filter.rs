@@ -33,7 +33,7 @@ fn filtering_halves_the_final_distance_error_under_noise() {
             SweepLevel::mean(&filtered.heading_jitter_deg),
         );
         eprintln!("sigma {sigma}: raw {r:.3} %, filtered {f:.3} %; jitter {jr:.2} / {jf:.2} deg");
-        // Measured: 0.361 -> 0.127 % at 3 px, 1.643 -> 0.405 % at 10 px.
+        // Measured: 0.361 -> 0.127 % at 3 px, 1.690 -> 0.405 % at 10 px.
         assert!(f <= 0.5 * r, "sigma {sigma}: filtered {f} vs raw {r}");
         assert!(jf < jr, "sigma {sigma}: jitter {jf} vs {jr}");
     }

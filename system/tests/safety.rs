@@ -92,13 +92,17 @@ fn random_starts_converge_without_a_collision() {
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
     assert_eq!(r.runs, 210, "every run converges both ways");
-    // Measured: median 1.017x, 90th percentile 1.122x, worst 1.601x, 2
-    // runs above 1.3x (with equal QP weights, `priority_gain = 0`: 1.026x,
-    // 1.141x, 1.504x, 4). The 1.3x on every seed is not met
-    // (docs/SIMULATION.md: nothing tried meets it); the bounds are about
-    // twice the measured excess.
-    assert!(r.median <= 1.035, "median {:.3}", r.median);
-    assert!(r.p90 <= 1.25, "90th percentile {:.3}", r.p90);
-    assert!(r.worst <= 2.2, "worst {:.3}", r.worst);
-    assert!(r.above <= 4, "{} runs over 1.3x", r.above);
+    // The bound: every run within 1.3x. Measured: median 1.013x,
+    // 90th percentile 1.074x, worst 1.216x, none above 1.3x. Without the
+    // give-way rule (`give_way_m = 0`): 1.017x, 1.122x, 1.601x, 2 above;
+    // with equal QP weights as well: 1.026x, 1.141x, 1.504x, 4. The median
+    // and 90th percentile bounds are about twice the measured excess.
+    assert!(r.median <= 1.03, "median {:.3}", r.median);
+    assert!(r.p90 <= 1.15, "90th percentile {:.3}", r.p90);
+    assert_eq!(
+        r.above, 0,
+        "{} runs over 1.3x (worst {:.3})",
+        r.above, r.worst
+    );
+    assert!(r.worst <= 1.3, "worst {:.3}", r.worst);
 }
