@@ -720,3 +720,101 @@ fn the_readme_lab_commands_work_as_written() {
     }
     drop(background);
 }
+
+/// A TLS link busy both ways at once stays up and loses nothing. zenoh-link-tls
+/// 1.10.2 let a link's receive and send tasks use its one rustls connection
+/// at the same instant; a send that met a received record being processed
+/// failed ("handshake not complete") and the link closed, dropping what was
+/// in flight: under load, one lockstep frame in a few runs. The copy in
+/// `vendor/zenoh-link-tls` (the workspace's `[patch.crates-io]`) takes the
+/// stream one poll at a time. Here agent 1's link carries the controller's
+/// commands in while it sends its actuation out, every message express
+/// (one TLS record each), reliable and blocking, so none may go missing.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_tls_link_busy_both_ways_loses_nothing() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+    use zenoh::qos::CongestionControl;
+
+    const N: u64 = 20_000;
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("tls-link");
+    let lab = dir.join("lab");
+    let ns = unique("tls-link");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    lab_init(&lab, &ns, port, "1");
+    let _router = ConnectArgs {
+        zenoh_config: Some(lab.join("router.json5")),
+        mode: Some(protocol::transport::Mode::Router),
+        listen: vec![format!("tls/127.0.0.1:{port}")],
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await
+    .expect("the lab's TLS router");
+    let controller = open_as(&lab, "controller", &ns).await.expect("controller");
+    let agent = open_as(&lab, "agent-1", &ns).await.expect("agent 1");
+    let world = open_as(&lab, "world", &ns).await.expect("world");
+
+    let counter = |n: &Arc<AtomicU64>| {
+        let n = n.clone();
+        move |_: zenoh::sample::Sample| {
+            n.fetch_add(1, Ordering::Relaxed);
+        }
+    };
+    let (commands, actuations) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let _at_agent = agent
+        .declare_subscriber(keys.cmd_vel(1))
+        .callback(counter(&commands))
+        .await
+        .expect("agent subscribes");
+    let _at_world = world
+        .declare_subscriber(keys.actuation(1))
+        .callback(counter(&actuations))
+        .await
+        .expect("world subscribes");
+    let publisher = |s: &zenoh::Session, key: String| {
+        let s = s.clone();
+        async move {
+            s.declare_publisher(key)
+                .express(true)
+                .congestion_control(CongestionControl::Block)
+                .await
+                .expect("publisher")
+        }
+    };
+    let to_agent = publisher(&controller, keys.cmd_vel(1)).await;
+    let to_world = publisher(&agent, keys.actuation(1)).await;
+    assert!(wait_matched(&to_agent, Duration::from_secs(10)).await);
+    assert!(wait_matched(&to_world, Duration::from_secs(10)).await);
+
+    let flood = |p: zenoh::pubsub::Publisher<'static>| {
+        tokio::spawn(async move {
+            for i in 0..N {
+                p.put(i.to_le_bytes().repeat(8)).await.expect("put");
+            }
+        })
+    };
+    let (a, b) = (flood(to_agent), flood(to_world));
+    tokio::time::timeout(Duration::from_secs(120), async {
+        a.await.expect("commands sent");
+        b.await.expect("actuations sent");
+    })
+    .await
+    .expect("both floods sent within 120 s");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while (commands.load(Ordering::Relaxed) < N || actuations.load(Ordering::Relaxed) < N)
+        && Instant::now() < deadline
+    {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(
+        (
+            commands.load(Ordering::Relaxed),
+            actuations.load(Ordering::Relaxed)
+        ),
+        (N, N),
+        "(commands at agent 1, actuations at the world) of {N} each: a link closed"
+    );
+}
