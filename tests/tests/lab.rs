@@ -730,6 +730,8 @@ fn the_readme_lab_commands_work_as_written() {
 /// stream one poll at a time. Here agent 1's link carries the controller's
 /// commands in while it sends its actuation out, every message express
 /// (one TLS record each), reliable and blocking, so none may go missing.
+// The lock only keeps other process tests off the two cores while this runs.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread")]
 async fn a_tls_link_busy_both_ways_loses_nothing() {
     use std::sync::atomic::{AtomicU64, Ordering};
