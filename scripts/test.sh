@@ -1,31 +1,123 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh Debian/Ubuntu machine with Rust:
-# installs the system packages the tests need, checks formatting and lints,
-# then runs every test of the workspace. `.ci/run` calls exactly this.
+# installs the system packages the tests need, checks formatting, the
+# layering and lints, builds, then runs every test of the workspace.
+# `.ci/run` calls exactly this. It ends with a table of the seconds each
+# step took (each test binary apart), also when a step fails.
+#
+# One profile, `release`, for everything: the lint passes check in it (so
+# the build reuses their build scripts and proc macros, the OpenCV
+# bindings' generation among them), the process tests spawn the release
+# binaries, and the binaries and the tests are built in one invocation
+# against the same compiled dependencies: each dependency's code goes
+# through codegen once per run. CONTRIBUTING.md has the budget.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+log_dir=$(mktemp -d "${TMPDIR:-/tmp}/rendezvous-test.XXXXXX")
+started=$SECONDS
+rows=()
+
+# The timing table: every step so far, then each test binary (its time as
+# cargo test reports it, named by package and target) and the total.
+table() {
+  local rc=$?
+  echo
+  echo "== time per step (seconds) =="
+  local row
+  for row in "${rows[@]}"; do
+    printf '%-48s %8s\n' "${row%%|*}" "${row#*|}"
+  done
+  if [ -f "$log_dir/test.log" ]; then
+    # `Running ... (target/release/deps/NAME-HASH)` or `Doc-tests NAME`,
+    # then `test result: ...; finished in Xs`.
+    awk -v names="$log_dir/names" '
+      BEGIN { while ((getline line < names) > 0) { split(line, kv, "\t"); label[kv[1]] = kv[2] } }
+      /^ *Running / { n = $NF; gsub(/[()]/, "", n); sub(/.*\//, "", n)
+                      name = (n in label) ? label[n] : n }
+      /^ *Doc-tests / { name = $2 " doc-tests" }
+      /^test result:/ {
+        t = $NF; sub(/s$/, "", t); printf "  %-46s %8.1f\n", name, t
+        for (i = 2; i <= NF; i++) {
+          if ($i ~ /^passed;?$/) passed += $(i - 1)
+          if ($i ~ /^failed;?$/) failed += $(i - 1)
+          if ($i ~ /^ignored;?$/) skipped += $(i - 1)
+        }
+      }
+      END { if (passed + failed + skipped > 0) printf "%d passed, %d failed, %d skipped\n", passed, failed, skipped > "/dev/stderr" }
+    ' "$log_dir/test.log" 2>"$log_dir/counts" || true
+  fi
+  printf '%-48s %8s\n' total "$((SECONDS - started))"
+  if [ -s "$log_dir/counts" ]; then
+    printf 'tests: %s\n' "$(cat "$log_dir/counts")"
+  fi
+  rm -rf "$log_dir"
+  exit "$rc"
+}
+trap table EXIT
+
+# step NAME COMMAND...: runs it and adds its seconds to the table. (A
+# function run here runs without `set -e`: it returns its failures itself.)
+step() {
+  local name=$1 t0=$SECONDS rc=0 note=""
+  shift
+  echo "== $name: $*"
+  "$@" || rc=$?
+  if ((rc != 0)); then
+    note=" (failed: exit $rc)"
+  fi
+  rows+=("$name|$((SECONDS - t0))$note")
+  return "$rc"
+}
 
 # System packages the build and tests need besides Rust and a C toolchain:
 # OpenCV 4.6 with its contrib modules (ArUco) and clang for the opencv
 # crate's bindings.
-packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl)
-missing=()
-for p in "${packages[@]}"; do
-  dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
-done
-if ((${#missing[@]})); then
-  sudo_cmd=""
-  [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
-  $sudo_cmd apt-get update -q
-  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}"
-fi
+install() {
+  local packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl)
+  local missing=() p sudo_cmd=""
+  for p in "${packages[@]}"; do
+    dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
+  done
+  if ((${#missing[@]})); then
+    [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
+    $sudo_cmd apt-get update -q || return
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}"
+  fi
+}
 
-cargo fmt --all -- --check
-# Who may know what (ARCHITECTURE.md): cargo tree and the cores on their own.
-bash scripts/check-layers.sh
-# Lints with and without the OpenCV camera path (feature `opencv`).
-cargo clippy --workspace --all-targets --locked -- -D warnings
-cargo clippy --workspace --all-targets --all-features --locked -- -D warnings
-# The process tests spawn these release binaries (built once, here).
-cargo build --release --bins --all-features --locked
-cargo test --workspace --all-features --locked
+# The binaries the process tests spawn (tests/src/lib.rs) and every test
+# target, in one build. Building the tests with the binaries matters: a
+# build that takes in dev-dependencies resolves some shared dependencies
+# with more features (syn, bitflags, zerocopy, ahash, ...), and those change
+# serde's and so nearly every crate's fingerprint, so binaries built without
+# them (`--bins` alone) would be a second compilation of the whole tree. The
+# test binaries' names for the table (executable, then package and target)
+# come from cargo's own JSON messages.
+build() {
+  cargo build --release --all-features --locked --bins --tests --examples \
+    --message-format=json-render-diagnostics >"$log_dir/build.json" || return
+  sed -n 's|.*"manifest_path":"[^"]*/\([^/"]*\)/Cargo.toml".*"target":{"kind":\["\([^"]*\)"\][^}]*"name":"\([^"]*\)".*"executable":"[^"]*/\([^/"]*\)".*|\4\t\1 \2 \3|p' \
+    "$log_dir/build.json" >"$log_dir/names"
+}
+
+# cargo test, its output kept for the table: it builds nothing more.
+run_tests() {
+  cargo test --release --workspace --all-features --locked 2>&1 | tee "$log_dir/test.log"
+}
+
+step install install
+step fmt cargo fmt --all -- --check
+# Who may know what (ARCHITECTURE.md): the `cargo tree` rules, and the pure
+# cores linted on their own (no default features: no zenoh, no tokio).
+step layering bash scripts/check-layers.sh
+# The one full lint pass: every crate and target with every feature.
+step "lint (all features)" cargo clippy --release --workspace --all-targets --all-features --locked -- -D warnings
+# The default features (no `opencv`): the code behind
+# `cfg(not(feature = "opencv"))` is in the binaries' crates. `--examples`
+# keeps the dev-dependencies in, so the dependencies' features are the
+# pass above's and only the crates that see `opencv` are checked again
+# (`-p rendezvous` alone would re-check nearly every dependency).
+step "lint (no opencv)" cargo clippy --release --workspace --bins --examples --locked -- -D warnings
+step build build
+step tests run_tests

@@ -16,7 +16,8 @@ pub fn workspace() -> PathBuf {
 }
 
 /// The directory of the release binaries. They are built once, before the
-/// tests, by `scripts/test.sh` (`cargo build --release --bins --locked`);
+/// tests, by `scripts/test.sh` (one `cargo build --release --bins --tests`
+/// with the test binaries, so that both use the same dependencies);
 /// a missing binary or one older than the sources fails the test with the
 /// command to run, rather than testing stale code.
 pub fn binaries() -> &'static Path {
@@ -52,18 +53,16 @@ pub fn binaries() -> &'static Path {
             let built = std::fs::metadata(dir.join(bin)).and_then(|m| m.modified());
             match built {
                 Ok(t) if t >= newest_source => {}
-                Ok(_) => panic!(
-                    "{bin} is older than its sources: run `cargo build --release --bins` first"
-                ),
-                Err(_) => panic!(
-                    "{} missing: run `cargo build --release --bins` first",
-                    dir.join(bin).display()
-                ),
+                Ok(_) => panic!("{bin} is older than its sources: run `{BUILD}` first"),
+                Err(_) => panic!("{} missing: run `{BUILD}` first", dir.join(bin).display()),
             }
         }
         dir
     })
 }
+
+/// The build that makes the binaries and the tests together (scripts/test.sh).
+const BUILD: &str = "cargo build --release --all-features --bins --tests";
 
 /// The newest modification time of the Rust sources below `dir`.
 fn newest(dir: &Path, depth: usize) -> Option<std::time::SystemTime> {
@@ -262,12 +261,28 @@ pub fn scenario(name: &str) -> system::Scenario {
     system::Scenario::parse(&text).expect("valid scenario")
 }
 
-/// Process tests take this lock so that they run one at a time: the
-/// timing assertions (the watchdog bound) must not compete for the two
-/// cores with another system of processes.
-pub fn one_system_at_a_time() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+/// Who may run beside whom: a whole system takes it alone, short processes
+/// share it. The integration tests of this crate are one binary, so the
+/// lock covers all of them.
+static SYSTEMS: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+/// A test that runs a system of processes takes this so that it runs
+/// alone: its timing assertions (the watchdog bound, real-time
+/// convergence) must not compete for the two cores with another system
+/// of processes, nor with a short process test.
+pub fn one_system_at_a_time() -> std::sync::RwLockWriteGuard<'static, ()> {
+    SYSTEMS
+        .write()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// A test that starts only short processes (a router, one node, a CLI
+/// call) and asserts no timing takes this: such tests overlap one another,
+/// but never a test holding [`one_system_at_a_time`].
+pub fn short_processes() -> std::sync::RwLockReadGuard<'static, ()> {
+    SYSTEMS
+        .read()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// Runs `program ARGS` from the release binaries to its end, at most
@@ -323,9 +338,75 @@ pub fn run_dir(runs: &Path) -> PathBuf {
         .unwrap_or_else(|| panic!("no run directory in {}", runs.display()))
 }
 
+/// The run directory of one `rendezvous up scenarios/fig5.toml` in lockstep
+/// with its recording: the same run that a user's first command makes,
+/// made once per test binary by the first test that asks and then read by
+/// every test that checks a finished fig5 run (its end against the
+/// in-process run, its recording against the nodes' counters, its
+/// Foxglove channels). They only read it. The caller holds
+/// [`one_system_at_a_time`]. It lives under the target directory
+/// (`tmp/shared-fig5-PID`), where a later test run removes it.
+pub fn fig5_lockstep_run() -> &'static Path {
+    static RUN: OnceLock<PathBuf> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let tmp = std::env::var("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|_| workspace().join("target"))
+            .join("tmp");
+        // Earlier test runs' copies, their processes gone.
+        for entry in std::fs::read_dir(&tmp).into_iter().flatten().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if let Some(pid) = name.strip_prefix("shared-fig5-") {
+                if !Path::new("/proc").join(pid).exists() {
+                    let _ = std::fs::remove_dir_all(entry.path());
+                }
+            }
+        }
+        let runs = tmp.join(format!("shared-fig5-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&runs);
+        up_to_end(
+            &scenario_path("fig5"),
+            &runs,
+            &["--record", "--timeout-s", "240"],
+        )
+    })
+}
+
+/// Runs `rendezvous up SCENARIO --runs-dir RUNS EXTRA...` (lockstep unless
+/// EXTRA says otherwise) to its end, at most 300 s; a
+/// failed run fails the test with its log (`RUNS/up.log`). Returns the run
+/// directory.
+pub fn up_to_end(scenario: &Path, runs: &Path, extra: &[&str]) -> PathBuf {
+    std::fs::create_dir_all(runs).expect("runs directory");
+    let log = runs.join("up.log");
+    let mut args: Vec<String> = vec![
+        "up".into(),
+        scenario.display().to_string(),
+        "--runs-dir".into(),
+        runs.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("rendezvous starts");
+    let status = up
+        .wait_for_exit(Duration::from_secs(300))
+        .expect("rendezvous ends");
+    assert!(
+        status.success(),
+        "{}: {status}; {}",
+        scenario.display(),
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    run_dir(runs)
+}
+
 /// The `summary.json` of the one run in `runs`.
 pub fn read_summary(runs: &Path) -> serde_json::Value {
-    let path = run_dir(runs).join("summary.json");
+    summary_of(&run_dir(runs))
+}
+
+/// The `summary.json` of the run directory `dir`.
+pub fn summary_of(dir: &Path) -> serde_json::Value {
+    let path = dir.join("summary.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

@@ -12,13 +12,9 @@ use protocol::RobotPose;
 use serde_json::Value;
 use system::{run_local, Scenario};
 use tests::{
-    agent_commands, client_connect, connection, next_world_state, one_system_at_a_time,
-    read_summary, scenario, spawn_without_agents, start_router, temp_dir, unique, Guard,
+    agent_commands, client_connect, connection, next_world_state, one_system_at_a_time, scenario,
+    spawn_without_agents, start_router, temp_dir, unique, Guard,
 };
-
-fn s(p: &Path) -> String {
-    p.display().to_string()
-}
 
 /// Scenario `name` with `[agent] base_station = true`, written into `dir`.
 fn with_base_station(name: &str, dir: &Path) -> (std::path::PathBuf, Scenario) {
@@ -55,30 +51,7 @@ fn one_base_station_ends_where_one_agent_per_robot_ends() {
     assert_eq!(agents[0].args[at + 1], "1,2,3,4,5,6");
 
     let runs = dir.join("runs");
-    let log = dir.join("up.log");
-    let mut up = Guard::spawn(
-        "rendezvous",
-        "rendezvous",
-        &[
-            "up".into(),
-            s(&path),
-            "--runs-dir".into(),
-            s(&runs),
-            "--timeout-s".into(),
-            "240".into(),
-        ],
-        &log,
-    )
-    .expect("rendezvous starts");
-    let status = up
-        .wait_for_exit(Duration::from_secs(300))
-        .expect("rendezvous ends");
-    assert!(
-        status.success(),
-        "{status}; {}",
-        std::fs::read_to_string(&log).unwrap_or_default()
-    );
-    let distributed = read_summary(&runs);
+    let distributed = tests::summary_of(&tests::up_to_end(&path, &runs, &["--timeout-s", "240"]));
     let local = run_local(&scenario("fig6")).expect("runs").summary;
     let truth = &local.ground_truth;
     assert_eq!(distributed["converged"], Value::Bool(true));

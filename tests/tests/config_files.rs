@@ -129,8 +129,12 @@ async fn reaches(endpoint: &str) -> bool {
 /// free) listens on all interfaces, so a client reaches it on another
 /// loopback address, 127.0.0.2; `--listen` overrides the file; a router on
 /// 127.0.0.1 alone is not reached on 127.0.0.2. Only loopback is used.
+// The guard is held across awaits on purpose: it orders whole tests (a
+// blocking lock, on its own test thread), not tasks.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread")]
 async fn the_router_listens_where_its_file_or_flag_says() {
+    let _short = tests::short_processes();
     let dir = tests::temp_dir("router-file");
     let shipped = std::fs::read_to_string(workspace().join("config/router.json5")).expect("file");
     assert!(shipped.contains("tcp/0.0.0.0:7447"), "{shipped}");

@@ -19,8 +19,12 @@ fn observations(name: &str) -> ImageObservations {
     serde_json::from_str(&text).expect("observations")
 }
 
+// The guard is held across awaits on purpose: it orders whole tests (a
+// blocking lock, on its own test thread), not tasks.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread")]
 async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
+    let _short = tests::short_processes();
     let dir = temp_dir("zenoh");
     let endpoint = format!("unixsock-stream/{}", dir.join("peer.sock").display());
     let namespace = format!("test/{}", unique("controller"));

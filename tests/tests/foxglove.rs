@@ -27,8 +27,8 @@ use protocol::transport::decode_sample;
 use protocol::{decode, ControllerStatus, ImagePoints, RobotPose, VelocityCommand, WorldState};
 use serde_json::Value;
 use tests::{
-    client_args, client_connect, one_system_at_a_time, run_dir, scenario_path, start_router,
-    temp_dir, unique, Guard,
+    client_args, client_connect, one_system_at_a_time, scenario_path, start_router, temp_dir,
+    unique, Guard,
 };
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
@@ -281,26 +281,12 @@ fn a_rendered_recording_has_the_cameras_own_frames() {
 fn check_recording(scenario: &str, format: &str, desired_m: f64) {
     let _serial = one_system_at_a_time();
     let runs = temp_dir("fox-runs");
-    let log = runs.join("up.log");
-    let mut up = Guard::spawn(
-        "rendezvous",
-        "rendezvous",
-        &[
-            "up".into(),
-            s(&scenario_path(scenario)),
-            "--runs-dir".into(),
-            s(&runs),
-        ],
-        &log,
-    )
-    .expect("starts");
-    let status = up.wait_for_exit(Duration::from_secs(300)).expect("ends");
-    assert!(
-        status.success(),
-        "{status}: {}",
-        std::fs::read_to_string(&log).unwrap_or_default()
-    );
-    let dir = run_dir(&runs);
+    let dir = if scenario == "fig5" {
+        // The suite's one fig5 run (lockstep, recorded), read only.
+        tests::fig5_lockstep_run().to_path_buf()
+    } else {
+        tests::up_to_end(&scenario_path(scenario), &runs, &[])
+    };
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["converged"], Value::Bool(true));

@@ -416,6 +416,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
 /// private keys to their owner and keep the CA when adding a robot.
 #[test]
 fn lab_init_refuses_bad_input_and_keeps_keys_private() {
+    let _short = tests::short_processes();
     let dir = temp_dir("labinit");
     let lab = dir.join("lab");
     let fail = |a: &[&str]| {

@@ -43,6 +43,8 @@ fn alive(pid: i32) -> bool {
 
 #[test]
 fn sigkill_of_rendezvous_leaves_no_orphan() {
+    // A whole system, started and killed: it runs alone.
+    let _serial = tests::one_system_at_a_time();
     let runs = temp_dir("runs");
     let args = [
         "up".into(),

@@ -15,8 +15,9 @@ use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSetting
 use system::run_local;
 use system::target::target_image;
 use tests::{
-    binaries, client_connect, connection, next_world_state, one_system_at_a_time, read_summary,
-    run_to_end, scenario, scenario_path, start_router, temp_dir, unique, Guard,
+    binaries, client_connect, connection, fig5_lockstep_run, next_world_state,
+    one_system_at_a_time, read_summary, run_to_end, scenario, scenario_path, start_router,
+    temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -36,30 +37,12 @@ fn lockstep_over_processes_matches_run_local() {
     let _serial = one_system_at_a_time();
     for name in ["fig5", "fig6", "fixed-camera"] {
         let runs = temp_dir("runs");
-        let log = runs.join("rendezvous.log");
-        let mut up = Guard::spawn(
-            "rendezvous",
-            "rendezvous",
-            &[
-                "up".into(),
-                s(&scenario_path(name)),
-                "--runs-dir".into(),
-                s(&runs),
-                "--timeout-s".into(),
-                "240".into(),
-            ],
-            &log,
-        )
-        .expect("rendezvous starts");
-        let status = up
-            .wait_for_exit(Duration::from_secs(300))
-            .expect("rendezvous ends");
-        assert!(
-            status.success(),
-            "{name}: {status}; {}",
-            std::fs::read_to_string(&log).unwrap_or_default()
-        );
-        let distributed = read_summary(&runs);
+        let distributed = tests::summary_of(&if name == "fig5" {
+            // The suite's one fig5 run (the recording tests read it too).
+            fig5_lockstep_run().to_path_buf()
+        } else {
+            tests::up_to_end(&scenario_path(name), &runs, &["--timeout-s", "240"])
+        });
         let local = run_local(&scenario(name)).expect("runs").summary;
         let truth = &local.ground_truth;
         assert_eq!(distributed["converged"], Value::Bool(true), "{name}");

@@ -6,7 +6,7 @@
 //! recording's numbers; the noise sweep over processes.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::Signal;
@@ -58,26 +58,6 @@ fn read_mcap(bytes: &[u8]) -> (Vec<Msg>, bool) {
     (out, false)
 }
 
-/// `rendezvous up` on a scenario (lockstep, recording on); the run dir.
-fn up(scenario: &str, runs: &Path) -> PathBuf {
-    let log = runs.join("rendezvous.log");
-    let args = [
-        "up".into(),
-        s(&scenario_path(scenario)),
-        "--runs-dir".into(),
-        s(runs),
-        "--record".into(),
-    ];
-    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("starts");
-    let status = up.wait_for_exit(Duration::from_secs(300)).expect("ends");
-    assert!(
-        status.success(),
-        "{status}: {}",
-        std::fs::read_to_string(&log).unwrap_or_default()
-    );
-    tests::run_dir(runs)
-}
-
 fn count_csv_rows(path: &Path) -> Vec<Vec<String>> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     text.lines()
@@ -90,8 +70,8 @@ fn count_csv_rows(path: &Path) -> Vec<Vec<String>> {
 #[test]
 fn a_recorded_run_has_every_message_its_nodes_counted() {
     let _serial = one_system_at_a_time();
-    let runs = temp_dir("rec-runs");
-    let dir = up("fig5", &runs);
+    // The suite's one fig5 run (lockstep, recorded), read only.
+    let dir = tests::fig5_lockstep_run();
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
@@ -289,7 +269,7 @@ fn a_recorded_run_has_every_message_its_nodes_counted() {
 
     // Replay the camera's points into a fresh controller: it answers every
     // frame with exactly the recorded commands.
-    replay_into_fresh_controller(&dir, &raw_by_topic);
+    replay_into_fresh_controller(dir, &raw_by_topic);
 }
 
 fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>) {
