@@ -5,12 +5,13 @@
 # `.ci/run` calls exactly this. It ends with a table of the seconds each
 # step took (each test binary apart), also when a step fails.
 #
-# One profile, `release`, for everything: the lint passes check in it (so
-# the build reuses their build scripts and proc macros, the OpenCV
-# bindings' generation among them), the process tests spawn the release
-# binaries, and the binaries and the tests are built in one invocation
-# against the same compiled dependencies: each dependency's code goes
-# through codegen once per run. CONTRIBUTING.md has the budget.
+# One profile, `release`, for everything, and each dependency compiled
+# once: the lint pass runs inside the build (scripts/lint-wrapper.sh, as
+# cargo's RUSTC_WORKSPACE_WRAPPER: clippy on each workspace crate against
+# the dependencies the build compiles anyway, in both configurations, with
+# and without `opencv`), the process tests spawn the release binaries, and
+# the binaries and the tests are built in one invocation. CONTRIBUTING.md
+# has the budget.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -86,22 +87,24 @@ install() {
   fi
 }
 
-# The binaries the process tests spawn (tests/src/lib.rs) and every test
-# target, in one build. Building the tests with the binaries matters: a
-# build that takes in dev-dependencies resolves some shared dependencies
-# with more features (syn, bitflags, zerocopy, ahash, ...), and those change
-# serde's and so nearly every crate's fingerprint, so binaries built without
-# them (`--bins` alone) would be a second compilation of the whole tree. The
-# test binaries' names for the table (executable, then package and target)
-# come from cargo's own JSON messages.
+# The lint pass, the binaries the process tests spawn (tests/src/lib.rs)
+# and every target (tests, benchmarks, examples), in one build. Building
+# the tests with the binaries matters: a build that takes in
+# dev-dependencies resolves some shared dependencies with more features
+# (syn, bitflags, zerocopy, ahash, ...), and those change serde's and so
+# nearly every crate's fingerprint, so binaries built without them (`--bins`
+# alone) would be a second compilation of the whole tree. The test
+# binaries' names for the table (executable, then package and target) come
+# from cargo's own JSON messages.
 build() {
-  cargo build --release --all-features --locked --bins --tests --examples \
+  cargo build --release --all-features --locked --all-targets \
     --message-format=json-render-diagnostics >"$log_dir/build.json" || return
   sed -n 's|.*"manifest_path":"[^"]*/\([^/"]*\)/Cargo.toml".*"target":{"kind":\["\([^"]*\)"\][^}]*"name":"\([^"]*\)".*"executable":"[^"]*/\([^/"]*\)".*|\4\t\1 \2 \3|p' \
     "$log_dir/build.json" >"$log_dir/names"
 }
 
-# cargo test, its output kept for the table: it builds nothing more.
+# cargo test, its output kept for the table: it builds nothing more (the
+# same wrapper, so the same fingerprints).
 run_tests() {
   cargo test --release --workspace --all-features --locked 2>&1 | tee "$log_dir/test.log"
 }
@@ -111,13 +114,8 @@ step fmt cargo fmt --all -- --check
 # Who may know what (ARCHITECTURE.md): the `cargo tree` rules, and the pure
 # cores linted on their own (no default features: no zenoh, no tokio).
 step layering bash scripts/check-layers.sh
-# The one full lint pass: every crate and target with every feature.
-step "lint (all features)" cargo clippy --release --workspace --all-targets --all-features --locked -- -D warnings
-# The default features (no `opencv`): the code behind
-# `cfg(not(feature = "opencv"))` is in the binaries' crates. `--examples`
-# keeps the dev-dependencies in, so the dependencies' features are the
-# pass above's and only the crates that see `opencv` are checked again
-# (`-p rendezvous` alone would re-check nearly every dependency).
-step "lint (no opencv)" cargo clippy --release --workspace --bins --examples --locked -- -D warnings
-step build build
+# Every crate and target linted with every feature, and the configuration
+# without `opencv` (the README's build), inside the build.
+export RUSTC_WORKSPACE_WRAPPER="$PWD/scripts/lint-wrapper.sh"
+step "build + lint" build
 step tests run_tests

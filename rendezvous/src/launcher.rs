@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -187,6 +188,28 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
     up_run(opt).await.map(|(ok, _)| ok)
 }
 
+/// How many runs this process has started: each run's number, for its
+/// socket and its namespace.
+static RUNS: AtomicU64 = AtomicU64::new(0);
+
+/// Creates `runs_dir/NAME`, or `NAME-2`, `NAME-3`, ... when a run of the
+/// same scenario started in the same millisecond has it.
+fn new_run_dir(runs_dir: &Path, name: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(runs_dir)
+        .with_context(|| format!("cannot create {}", runs_dir.display()))?;
+    let mut dir = runs_dir.join(name);
+    for k in 2..=1000u32 {
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                dir = runs_dir.join(format!("{name}-{k}"));
+            }
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", dir.display())),
+        }
+    }
+    bail!("{}: 1000 runs named {name} already", runs_dir.display())
+}
+
 /// [`up`], also returning the run directory.
 pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let text = std::fs::read_to_string(&opt.scenario)
@@ -197,9 +220,11 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let roles = roles(&opt.only)?;
     let with_world = roles.contains(&NodeRole::World);
 
-    // The run directory and every node's files.
+    // The run directory and every node's files. Runs of one process (a
+    // sweep's, side by side) are told apart by their number in it.
+    let run_number = RUNS.fetch_add(1, Ordering::Relaxed);
     let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%S%.3fZ");
-    let run_dir = opt.runs_dir.join(format!("{stamp}-{}", scn.name));
+    let run_dir = new_run_dir(&opt.runs_dir, &format!("{stamp}-{}", scn.name))?;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     std::fs::write(run_dir.join("scenario.toml"), &text)?;
@@ -225,7 +250,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         (Some(lab), _) => lab.manifest.namespace.clone(),
         (None, Some(ns)) => ns.clone(),
         (None, None) => format!(
-            "rendezvous/run-{}-{}",
+            "rendezvous/run-{}-{run_number}-{}",
             std::process::id(),
             stamp.to_string().replace(['.', ':'], "")
         ),
@@ -252,9 +277,8 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         }
     }
     let socket = std::env::temp_dir().join(format!(
-        "rendezvous-{}-{}.sock",
-        std::process::id(),
-        run_dir.file_name().map(|f| f.len()).unwrap_or(0)
+        "rendezvous-{}-{run_number}.sock",
+        std::process::id()
     ));
     let _ = std::fs::remove_file(&socket);
     let secure_lab = run_dir.join("lab");

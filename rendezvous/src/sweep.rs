@@ -36,6 +36,10 @@ pub struct SweepOptions {
     /// Run every scenario in this process instead of over processes.
     #[arg(long)]
     pub in_process: bool,
+    /// Runs over processes side by side (default: one per core). A
+    /// lockstep run's numbers do not depend on it.
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
 /// Runs the sweep; an error when a run failed.
@@ -120,7 +124,20 @@ fn sweep_table(levels: &[SweepLevel]) -> String {
     table
 }
 
-/// Every run with `rendezvous up`; a run with a failure makes the sweep fail.
+/// One run of the sweep: its noise level, law and seed, and its scenario file.
+struct SweepRun {
+    sigma: f64,
+    filtered: bool,
+    seed: u64,
+    scenario: PathBuf,
+}
+
+/// What a run gave: final distance and formation errors, heading jitter,
+/// converged.
+type RunResult = (f64, f64, f64, bool);
+
+/// Every run with `rendezvous up`, `--jobs` at a time; a run with a failure
+/// makes the sweep fail.
 fn over_processes(
     o: &SweepOptions,
     text: &str,
@@ -129,55 +146,113 @@ fn over_processes(
 ) -> Result<Vec<SweepLevel>> {
     let scenarios = out.join("scenarios");
     std::fs::create_dir_all(&scenarios)?;
-    let mut levels = Vec::new();
+    let mut runs = Vec::new();
     for (&sigma, filtered) in sigmas.iter().flat_map(|s| [(s, false), (s, true)]) {
-        let mut level = SweepLevel::new(sigma, filtered);
-        for k in 0..u64::from(o.seeds) {
+        for seed in 0..u64::from(o.seeds) {
             let path = scenarios.join(format!(
-                "sigma{sigma}-seed{k}-{}.toml",
+                "sigma{sigma}-seed{seed}-{}.toml",
                 system::sweep::curve(filtered)
             ));
-            std::fs::write(&path, variant(text, sigma, k, filtered)?)?;
-            let opt = UpOptions {
+            std::fs::write(&path, variant(text, sigma, seed, filtered)?)?;
+            runs.push(SweepRun {
+                sigma,
+                filtered,
+                seed,
                 scenario: path,
-                clock: crate::Clock::Lockstep,
-                speed: 1.0,
-                connect: None,
-                only: None,
-                namespace: None,
-                runs_dir: out.join("runs"),
-                bin_dir: o.bin_dir.clone(),
-                timeout_s: None,
-                record: false,
-                no_record: true,
-                view: false,
-                view_port: 8765,
-                secure: false,
-                lab: None,
-            };
-            let (ok, dir) = protocol::transport::block_on(up_run(opt))?;
-            let summary: Value =
-                serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
-            let failures = summary["failures"].as_array().map_or(0, Vec::len);
-            anyhow::ensure!(failures == 0, "{}: {}", dir.display(), summary["failures"]);
-            let number = |key: &str| {
-                summary[key]
-                    .as_f64()
-                    .with_context(|| format!("{}: no {key}", dir.display()))
-            };
-            let e = number("final_distance_error_percent")?;
-            level.add(
-                e,
-                number("final_formation_error_percent")?,
-                number("heading_jitter_deg")?,
-                ok,
-            );
-            eprintln!(
-                "sigma {sigma} px, seed {k}, {}: final distance error {e:.3} %",
-                system::sweep::curve(filtered)
-            );
+            });
         }
-        levels.push(level);
+    }
+    let jobs = match o.jobs {
+        Some(0) => anyhow::bail!("--jobs must be at least 1"),
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    }
+    .min(runs.len());
+    // Workers take the next run in order; each result goes in its run's slot.
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<Result<RunResult>>>> =
+        runs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(run) = runs.get(i) else { break };
+                let result = one_run(o, run, out);
+                let failed = result.is_err();
+                *results[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(result);
+                if failed {
+                    // No new run starts after a failure.
+                    next.store(runs.len(), std::sync::atomic::Ordering::Relaxed);
+                }
+            });
+        }
+    });
+    let mut levels: Vec<SweepLevel> = Vec::new();
+    for (run, slot) in runs.iter().zip(results) {
+        let result = slot
+            .into_inner()
+            .unwrap_or_else(|p| p.into_inner())
+            .unwrap_or_else(|| Err(anyhow::anyhow!("not run: an earlier run failed")));
+        let (e, formation, jitter, ok) = result.with_context(|| {
+            format!(
+                "sigma {} px, seed {}, {}",
+                run.sigma,
+                run.seed,
+                system::sweep::curve(run.filtered)
+            )
+        })?;
+        let fresh = levels
+            .last()
+            .is_none_or(|l| l.sigma_px != run.sigma || l.filtered != run.filtered);
+        if fresh {
+            levels.push(SweepLevel::new(run.sigma, run.filtered));
+        }
+        if let Some(level) = levels.last_mut() {
+            level.add(e, formation, jitter, ok);
+        }
     }
     Ok(levels)
+}
+
+/// One lockstep run of the sweep with `rendezvous up`, in a runtime of its own.
+fn one_run(o: &SweepOptions, run: &SweepRun, out: &std::path::Path) -> Result<RunResult> {
+    let opt = UpOptions {
+        scenario: run.scenario.clone(),
+        clock: crate::Clock::Lockstep,
+        speed: 1.0,
+        connect: None,
+        only: None,
+        namespace: None,
+        runs_dir: out.join("runs"),
+        bin_dir: o.bin_dir.clone(),
+        timeout_s: None,
+        record: false,
+        no_record: true,
+        view: false,
+        view_port: 8765,
+        secure: false,
+        lab: None,
+    };
+    let (ok, dir) = protocol::transport::block_on(up_run(opt))?;
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;
+    let failures = summary["failures"].as_array().map_or(0, Vec::len);
+    anyhow::ensure!(failures == 0, "{}: {}", dir.display(), summary["failures"]);
+    let number = |key: &str| {
+        summary[key]
+            .as_f64()
+            .with_context(|| format!("{}: no {key}", dir.display()))
+    };
+    let e = number("final_distance_error_percent")?;
+    eprintln!(
+        "sigma {} px, seed {}, {}: final distance error {e:.3} %",
+        run.sigma,
+        run.seed,
+        system::sweep::curve(run.filtered)
+    );
+    Ok((
+        e,
+        number("final_formation_error_percent")?,
+        number("heading_jitter_deg")?,
+        ok,
+    ))
 }

@@ -58,6 +58,58 @@ impl AgentConfig {
     }
 }
 
+/// The longest watchdog timeout accepted, seconds: a robot that heard
+/// nothing for longer than this is stopped whatever the settings say.
+pub const MAX_WATCHDOG_S: f64 = 10.0;
+
+/// A setting of [`AgentConfig`] out of its range.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{field} = {value}: {why}")]
+pub struct ConfigError {
+    /// The setting, by its field name.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub why: &'static str,
+}
+
+impl AgentConfig {
+    /// Every limit finite and positive (a negative cap would reverse the
+    /// robot, a NaN one would cap nothing), the watchdog at most
+    /// [`MAX_WATCHDOG_S`], the geometry positive.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |field: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError {
+                    field,
+                    value,
+                    why: "must be a positive finite number",
+                })
+            }
+        };
+        if let Some(v) = self.max_linear_mps {
+            positive("max_linear_mps", v)?;
+        }
+        if let Some(v) = self.max_angular_radps {
+            positive("max_angular_radps", v)?;
+        }
+        positive("watchdog_timeout_s", self.watchdog_timeout_s)?;
+        if self.watchdog_timeout_s > MAX_WATCHDOG_S {
+            return Err(ConfigError {
+                field: "watchdog_timeout_s",
+                value: self.watchdog_timeout_s,
+                why: "must be at most 10 s: a robot that heard nothing for longer is stopped",
+            });
+        }
+        positive("drive.wheel_base_m", self.drive.wheel_base_m)?;
+        positive("drive.wheel_radius_m", self.drive.wheel_radius_m)?;
+        positive("drive.max_wheel_radps", self.drive.max_wheel_radps)
+    }
+}
+
 /// Why a command was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum Rejection {

@@ -24,8 +24,21 @@ impl DiffDrive {
     };
 
     /// Wheel speeds for `(v, omega)`, scaled down together (curvature kept)
-    /// when a wheel would exceed its limit.
+    /// when a wheel would exceed its limit. Always finite: a NaN or
+    /// infinite input is a stop, and `(v, omega)` are first scaled (together)
+    /// into what the wheels can reach, so that no huge finite value
+    /// overflows.
     pub fn wheels(&self, linear_mps: f64, angular_radps: f64) -> WheelSpeeds {
+        if !(linear_mps.is_finite() && angular_radps.is_finite()) {
+            return WheelSpeeds::STOP;
+        }
+        let reach_v = self.max_wheel_radps * self.wheel_radius_m;
+        let reach_omega = 2.0 * reach_v / self.wheel_base_m;
+        // reach / |x| rather than |x| / reach: no overflow near f64::MAX.
+        let k = (reach_v / linear_mps.abs())
+            .min(reach_omega / angular_radps.abs())
+            .min(1.0);
+        let (linear_mps, angular_radps) = (linear_mps * k, angular_radps * k);
         let half = self.wheel_base_m / 2.0;
         let left = (linear_mps - angular_radps * half) / self.wheel_radius_m;
         let right = (linear_mps + angular_radps * half) / self.wheel_radius_m;
@@ -68,5 +81,34 @@ mod tests {
         assert!(w.left_radps.abs().max(w.right_radps.abs()) <= d.max_wheel_radps + 1e-12);
         let (v, om) = d.body(w);
         assert!((om / v - 5.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn any_input_gives_finite_wheel_speeds_within_the_limit() {
+        let d = DiffDrive::KHEPERA_III;
+        let huge = [f64::MAX, -f64::MAX, 1e308, -1e308, 1e300, 5e-324, 0.0];
+        for &v in &huge {
+            for &om in &huge {
+                let w = d.wheels(v, om);
+                assert!(
+                    w.left_radps.is_finite() && w.right_radps.is_finite(),
+                    "{v} {om}: {w:?}"
+                );
+                let peak = w.left_radps.abs().max(w.right_radps.abs());
+                assert!(peak <= d.max_wheel_radps * (1.0 + 1e-12), "{v} {om}: {w:?}");
+            }
+        }
+        // Huge omega alone: a turn in place at the wheel limit, by hand
+        // (left = -right = max).
+        let w = d.wheels(0.0, 1e308);
+        assert!((w.right_radps - d.max_wheel_radps).abs() < 1e-9, "{w:?}");
+        assert!((w.left_radps + d.max_wheel_radps).abs() < 1e-9, "{w:?}");
+        // Curvature kept when scaled from a huge command: omega / v = 2.
+        let (v, om) = d.body(d.wheels(1e300, 2e300));
+        assert!((om / v - 2.0).abs() < 1e-9, "{v} {om}");
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(d.wheels(bad, 0.1), WheelSpeeds::STOP);
+            assert_eq!(d.wheels(0.01, bad), WheelSpeeds::STOP);
+        }
     }
 }

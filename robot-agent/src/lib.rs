@@ -19,7 +19,7 @@ pub mod serial;
 pub mod serial_link;
 pub mod step;
 
-pub use agent::{Agent, AgentConfig, AgentCounters, Rejection};
+pub use agent::{Agent, AgentConfig, AgentCounters, ConfigError, Rejection, MAX_WATCHDOG_S};
 pub use drive::DiffDrive;
 pub use driver::{DriverError, RobotDriver, SimDriver};
 pub use step::{AgentMode, AgentNode};

@@ -176,6 +176,13 @@ fn output(cli: &Cli, id: u32) -> Result<Output> {
     Ok(match cli.driver {
         Driver::Sim => Output::Sim,
         Driver::Serial => {
+            ensure!(
+                matches!(cli.clock, Clock::Realtime),
+                "--driver serial: a serial robot runs in real time; use --clock realtime \
+                 (in lockstep the agent's clock is the commands' stamps, so its watchdog \
+                 would never stop a robot whose commands stop, and the firmware has no \
+                 command timeout of its own)"
+            );
             let port = cli.port.as_deref().ok_or_else(|| {
                 anyhow::anyhow!("--driver serial needs --port, e.g. /dev/ttyUSB0")
             })?;
@@ -219,10 +226,44 @@ fn output(cli: &Cli, id: u32) -> Result<Output> {
     })
 }
 
+/// The numeric flags in range, each error naming its flag: a negative cap
+/// would reverse the robot, a NaN one cap nothing, an infinite watchdog
+/// never fire, and a tick longer than the watchdog delay the stop.
+fn check_flags(cli: &Cli) -> Result<()> {
+    let positive = |flag: &str, value: f64| {
+        ensure!(
+            value.is_finite() && value > 0.0,
+            "{flag} {value}: must be a positive finite number"
+        );
+        Ok(())
+    };
+    if let Some(v) = cli.max_linear_mps {
+        positive("--max-linear-mps", v)?;
+    }
+    if let Some(v) = cli.max_angular_radps {
+        positive("--max-angular-radps", v)?;
+    }
+    positive("--watchdog-ms", cli.watchdog_ms)?;
+    ensure!(
+        cli.watchdog_ms <= robot_agent::MAX_WATCHDOG_S * 1000.0,
+        "--watchdog-ms {}: at most {} ms; a robot that heard nothing for longer must stop",
+        cli.watchdog_ms,
+        robot_agent::MAX_WATCHDOG_S * 1000.0
+    );
+    ensure!(cli.tick_ms > 0, "--tick-ms 0: must be positive");
+    ensure!(
+        cli.tick_ms as f64 <= cli.watchdog_ms,
+        "--tick-ms {}: longer than --watchdog-ms {}, it would delay the watchdog's stop; \
+         give a tick at most the watchdog (the default 20 ms)",
+        cli.tick_ms,
+        cli.watchdog_ms
+    );
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     init_logging();
-    ensure!(cli.watchdog_ms > 0.0, "--watchdog-ms must be positive");
-    ensure!(cli.tick_ms > 0, "--tick-ms must be positive");
+    check_flags(&cli)?;
     let robots = cli
         .robots()
         .into_iter()
@@ -239,6 +280,9 @@ fn run(cli: Cli) -> Result<()> {
                 max_angular_radps: cli.max_angular_radps,
                 watchdog_timeout_s: cli.watchdog_ms / 1000.0,
             };
+            config
+                .validate()
+                .map_err(|e| anyhow::anyhow!("robot {id}: {e}"))?;
             Ok((config, output))
         })
         .collect::<Result<Vec<_>>>()?;
@@ -395,6 +439,63 @@ mod tests {
         ])
         .unwrap_err();
         assert!(e.contains("give one of them"), "{e}");
+    }
+
+    /// Every numeric flag out of range is refused before anything starts,
+    /// the error naming the flag; a serial robot refuses lockstep.
+    #[test]
+    fn bad_flags_are_refused_by_name() {
+        use clap::Parser;
+        // Each parses (clap takes it) and is refused by the check.
+        let check = |args: &[&str]| {
+            let cli = super::Cli::try_parse_from(["robot-agent", "--id", "1"].iter().chain(args))
+                .unwrap_or_else(|e| panic!("{args:?} parses: {e}"));
+            super::check_flags(&cli).map_err(|e| e.to_string())
+        };
+        assert_eq!(check(&[]), Ok(()));
+        assert_eq!(
+            check(&[
+                "--max-linear-mps",
+                "0.03",
+                "--watchdog-ms",
+                "10000",
+                "--tick-ms",
+                "50"
+            ]),
+            Ok(())
+        );
+        for (args, flag) in [
+            (&["--max-linear-mps=-0.03"][..], "--max-linear-mps"),
+            (&["--max-linear-mps", "NaN"][..], "--max-linear-mps"),
+            (&["--max-linear-mps", "0"][..], "--max-linear-mps"),
+            (&["--max-angular-radps=-1"][..], "--max-angular-radps"),
+            (&["--max-angular-radps", "inf"][..], "--max-angular-radps"),
+            (&["--watchdog-ms", "inf"][..], "--watchdog-ms"),
+            (&["--watchdog-ms", "NaN"][..], "--watchdog-ms"),
+            (&["--watchdog-ms", "0"][..], "--watchdog-ms"),
+            (&["--watchdog-ms=-250"][..], "--watchdog-ms"),
+            (&["--watchdog-ms", "10001"][..], "--watchdog-ms"),
+            (&["--tick-ms", "0"][..], "--tick-ms"),
+            (&["--tick-ms", "300"][..], "--tick-ms"),
+        ] {
+            let e = check(args).expect_err(flag);
+            assert!(e.contains(flag), "{args:?}: {e}");
+        }
+        let e = output(&[
+            "--driver",
+            "serial",
+            "--port",
+            "/dev/x",
+            "--protocol",
+            "epuck",
+            "--clock",
+            "lockstep",
+        ])
+        .unwrap_err();
+        assert!(
+            e.contains("--driver serial") && e.contains("real time"),
+            "{e}"
+        );
     }
 
     #[test]

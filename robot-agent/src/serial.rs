@@ -79,6 +79,9 @@ pub enum ProfileError {
     },
 }
 
+/// The longest reply timeout a profile may set, milliseconds.
+pub const MAX_REPLY_TIMEOUT_MS: u64 = 10_000;
+
 impl RobotProfile {
     /// The Khepera III of `config/robots/khepera3.toml`.
     pub fn khepera3() -> Self {
@@ -98,7 +101,8 @@ impl RobotProfile {
         }
     }
 
-    /// Parses and checks a profile file's text.
+    /// Parses and checks a profile file's text: every field in range, each
+    /// error naming its key.
     pub fn parse(text: &str) -> Result<Self, ProfileError> {
         let p: Self = toml::from_str(text).map_err(|e| ProfileError::Syntax(e.to_string()))?;
         let positive = |field, v: f64| {
@@ -126,10 +130,14 @@ impl RobotProfile {
                 problem: "must be positive, e.g. 115200".into(),
             });
         }
-        if p.reply_timeout_ms == 0 {
+        if p.reply_timeout_ms == 0 || p.reply_timeout_ms > MAX_REPLY_TIMEOUT_MS {
             return Err(ProfileError::Invalid {
                 field: "reply_timeout_ms",
-                problem: "must be positive, e.g. 100".into(),
+                problem: format!(
+                    "must be from 1 to {MAX_REPLY_TIMEOUT_MS} ms (a robot that does not answer \
+                     for longer is lost), e.g. 100; got {}",
+                    p.reply_timeout_ms
+                ),
             });
         }
         Ok(p)
@@ -290,6 +298,24 @@ mod tests {
                 .unwrap_err()
                 .to_string();
         assert!(e.contains("protocol") || e.contains("rs485"), "{e}");
+        for (line, bad) in [
+            ("reply_timeout_ms = 100", "reply_timeout_ms = 0"),
+            (
+                "reply_timeout_ms = 100",
+                "reply_timeout_ms = 9223372036854775807",
+            ),
+            ("reply_timeout_ms = 100", "reply_timeout_ms = 10001"),
+            ("baud = 115200", "baud = 0"),
+            ("wheel_radius_m = 0.021", "wheel_radius_m = nan"),
+            ("speed_unit_mps = ", "speed_unit_mps = -1.0 #"),
+        ] {
+            assert!(text.contains(line), "{line}");
+            let key = &line[..line.find(' ').unwrap()];
+            let e = RobotProfile::parse(&text.replace(line, bad))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{bad}: {e}");
+        }
         let e = RobotProfile::parse(&format!("{text}\nwheels = 3\n"))
             .unwrap_err()
             .to_string();

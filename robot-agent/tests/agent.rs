@@ -226,3 +226,135 @@ fn a_forged_sequence_jump_locks_nobody_out() {
         .on_command(&cmd(1, 2.6, 0.02, 0.0), 2.6)
         .expect("a restarted controller");
 }
+
+/// Huge finite commands (omega about 1e308) drive the wheels at most at
+/// their limit, never NaN or infinite, with and without caps.
+#[test]
+fn huge_commands_give_finite_wheel_speeds_within_the_caps() {
+    for (cap_v, cap_w) in [(None, None), (Some(0.03), None), (Some(0.03), Some(0.5))] {
+        let mut config = AgentConfig::khepera(7);
+        config.max_linear_mps = cap_v;
+        config.max_angular_radps = cap_w;
+        let mut agent = Agent::new(config);
+        for (k, (v, w)) in [
+            (1e308, 1e308),
+            (-f64::MAX, 1e308),
+            (0.0, -1e308),
+            (1e308, 0.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            agent
+                .on_command(&cmd(k as u64 + 1, 0.0, v, w), 0.0)
+                .expect("finite: valid");
+            let wheels = agent.tick(0.0);
+            assert!(
+                wheels.left_radps.is_finite() && wheels.right_radps.is_finite(),
+                "{v} {w}: {wheels:?}"
+            );
+            let limit = DiffDrive::KHEPERA_III.max_wheel_radps;
+            assert!(
+                wheels.left_radps.abs().max(wheels.right_radps.abs()) <= limit * (1.0 + 1e-12),
+                "{v} {w}: {wheels:?}"
+            );
+            let (bv, bw) = body(wheels);
+            if let Some(m) = cap_v {
+                assert!(bv.abs() <= m * (1.0 + 1e-12), "{v} {w}: v {bv}");
+            }
+            if let Some(m) = cap_w {
+                assert!(bw.abs() <= m * (1.0 + 1e-12), "{v} {w}: omega {bw}");
+            }
+        }
+    }
+}
+
+/// Every limit of the configuration is checked, and the error names it.
+#[test]
+fn bad_settings_are_refused_by_name() {
+    assert_eq!(AgentConfig::khepera(7).validate(), Ok(()));
+    let base = AgentConfig::khepera(7);
+    let cases: Vec<(AgentConfig, &str)> = vec![
+        (
+            AgentConfig {
+                max_linear_mps: Some(-0.03),
+                ..base
+            },
+            "max_linear_mps",
+        ),
+        (
+            AgentConfig {
+                max_linear_mps: Some(f64::NAN),
+                ..base
+            },
+            "max_linear_mps",
+        ),
+        (
+            AgentConfig {
+                max_linear_mps: Some(0.0),
+                ..base
+            },
+            "max_linear_mps",
+        ),
+        (
+            AgentConfig {
+                max_angular_radps: Some(-1.0),
+                ..base
+            },
+            "max_angular_radps",
+        ),
+        (
+            AgentConfig {
+                max_angular_radps: Some(f64::INFINITY),
+                ..base
+            },
+            "max_angular_radps",
+        ),
+        (
+            AgentConfig {
+                watchdog_timeout_s: f64::INFINITY,
+                ..base
+            },
+            "watchdog_timeout_s",
+        ),
+        (
+            AgentConfig {
+                watchdog_timeout_s: 0.0,
+                ..base
+            },
+            "watchdog_timeout_s",
+        ),
+        (
+            AgentConfig {
+                watchdog_timeout_s: 10.5,
+                ..base
+            },
+            "watchdog_timeout_s",
+        ),
+        (
+            AgentConfig {
+                drive: DiffDrive {
+                    wheel_base_m: -0.08,
+                    ..base.drive
+                },
+                ..base
+            },
+            "drive.wheel_base_m",
+        ),
+        (
+            AgentConfig {
+                drive: DiffDrive {
+                    max_wheel_radps: f64::NAN,
+                    ..base.drive
+                },
+                ..base
+            },
+            "drive.max_wheel_radps",
+        ),
+    ];
+    for (config, field) in cases {
+        let e = config.validate().expect_err(field);
+        assert_eq!(e.field, field, "{e}");
+        assert!(e.to_string().starts_with(field), "{e}");
+    }
+}
