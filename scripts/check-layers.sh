@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The layering of ARCHITECTURE.md ("Invariants: who may know what"), held by
-# `cargo tree` and a lint pass of the pure cores on their own:
+# `cargo tree`:
 # - the node crates' cores (no default features) and `system` link neither
 #   zenoh nor tokio;
 # - sim-world knows no other node crate and not `system`;
@@ -37,12 +37,10 @@ for crate in controller-node camera-node robot-agent; do
   done
   forbid "$crate" "$(deps "$crate")" "${others[@]}"
 done
-# The pure cores and the in-process system build on their own, and their
-# configuration without the `node` feature is linted here: this is the
-# suite's lint pass for it (scripts/test.sh), in the profile of the rest.
-cargo clippy --release --locked --lib --no-default-features \
-  -p protocol -p sim-world -p controller-node -p camera-node -p robot-agent -p system \
-  -- -D warnings
+# That the pure cores and the in-process system also build and lint on
+# their own, in this configuration, is checked inside the suite's build
+# (scripts/lint-wrapper.sh, which scripts/test.sh sets as cargo's
+# RUSTC_WORKSPACE_WRAPPER): the third lint pass of each of their libraries.
 if ((fail)); then
   exit 1
 fi

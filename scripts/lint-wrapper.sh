@@ -16,8 +16,11 @@
 # built with `feature="opencv"`, or one that uses a crate so linted, is
 # linted a second time with that feature and the `opencv` crate removed,
 # against the no-opencv metadata of those crates (camera-node, then
-# system, then the binaries). Test and benchmark targets are linted in the
-# configuration built only, as `cargo clippy --bins --examples` did.
+# system, then the binaries). And the libraries of the pure cores and of
+# `system` are linted a third time on their own, with no default features
+# (no `node`: no zenoh, no tokio), as the layering rules want them to
+# build. Test and benchmark targets are linted in the configuration built
+# only, as `cargo clippy --bins --examples` did.
 set -euo pipefail
 
 rustc=$1
@@ -44,7 +47,8 @@ clippy=$(dirname "$rustc")/clippy-driver
 
 scratch_all=$(dirname "$out")/lint/all
 scratch_bare=$(dirname "$out")/lint/no-opencv
-mkdir -p "$scratch_all" "$scratch_bare"
+scratch_core=$(dirname "$out")/lint/no-default
+mkdir -p "$scratch_all" "$scratch_bare" "$scratch_core"
 
 # ARGS for a lint run into folder $1: metadata only, diagnostics only (no
 # artifact notice, which cargo would take for the real unit's metadata).
@@ -67,41 +71,87 @@ lint_args() {
 lint_args "$scratch_all" "${args[@]}"
 "$clippy" "$rustc" "${lint[@]}"
 
-# The no-opencv configuration: drop the feature and the crate, and use the
-# no-opencv metadata of every dependency that has one.
-needs_bare=0 bare=()
-for ((i = 0; i < ${#args[@]}; i++)); do
-  a=${args[i]}
-  if [ "$a" = "--cfg" ] && [ "${args[i + 1]}" = 'feature="opencv"' ]; then
-    needs_bare=1
-    i=$((i + 1))
-    continue
-  fi
-  if [ "$a" = "--extern" ]; then
-    dep=${args[i + 1]}
-    i=$((i + 1))
-    case $dep in
-      opencv=*) continue ;;
-    esac
-    path=${dep#*=}
-    file=$(basename "${path%.*}").rmeta
-    if [ -f "$scratch_bare/$file" ]; then
-      needs_bare=1
-      bare+=(--extern "${dep%%=*}=$scratch_bare/$file")
-    else
-      bare+=(--extern "$dep")
+# A variant of the unit's arguments for lint folder $1: the features
+# `drop_feature` matches (a glob on `feature="..."`) and the crates named in
+# `drop_crates` left out, and every dependency that has metadata in that
+# folder taken from there. Sets `variant` (the arguments) and `changed`
+# (1 when a feature or a crate was left out or a dependency redirected).
+make_variant() {
+  local dir=$1 i a dep path file name
+  variant=()
+  changed=0
+  for ((i = 0; i < ${#args[@]}; i++)); do
+    a=${args[i]}
+    # shellcheck disable=SC2053 # drop_feature is a glob
+    if [ "$a" = "--cfg" ] && [[ ${args[i + 1]} == $drop_feature ]]; then
+      changed=1
+      i=$((i + 1))
+      continue
     fi
-    continue
-  fi
-  bare+=("$a")
-done
-case $src in
-  "(test)" | */benches/*) needs_bare=0 ;;
-esac
-if ((needs_bare)); then
-  # The no-opencv metadata first, for what the crates used depend on in turn.
-  lint_args "$scratch_bare" -L "dependency=$scratch_bare" "${bare[@]}"
+    if [ "$a" = "--extern" ]; then
+      dep=${args[i + 1]}
+      i=$((i + 1))
+      name=${dep%%=*}
+      if [[ " ${drop_crates[*]} " == *" $name "* ]]; then
+        changed=1
+        continue
+      fi
+      path=${dep#*=}
+      file=$(basename "${path%.*}").rmeta
+      if [ "$dep" != "$name" ] && [ -f "$dir/$file" ]; then
+        changed=1
+        variant+=(--extern "$name=$dir/$file")
+      else
+        variant+=(--extern "$dep")
+      fi
+      continue
+    fi
+    variant+=("$a")
+  done
+}
+
+# The lint run of a variant into folder $1 (its metadata first, for what
+# the crates used depend on in turn).
+lint_variant() {
+  lint_args "$1" -L "dependency=$1" "${variant[@]}"
   "$clippy" "$rustc" "${lint[@]}"
+}
+
+linted_as_built=1
+case $src in
+  "(test)" | */benches/*) linted_as_built=0 ;;
+esac
+
+# The no-opencv configuration (the README's build): the feature and the
+# `opencv` crate left out, the no-opencv metadata of every dependency that
+# has one. Test and benchmark targets: only as built.
+if ((linted_as_built)); then
+  drop_feature='feature="opencv"' drop_crates=(opencv)
+  make_variant "$scratch_bare"
+  if ((changed)); then
+    lint_variant "$scratch_bare"
+  fi
 fi
+
+# The pure cores and the in-process system on their own (no default
+# features: no `node`, so no zenoh and no tokio; ARCHITECTURE.md), their
+# libraries only, as `cargo clippy --lib --no-default-features -p ...` of
+# these crates would: every feature and every optional dependency of the
+# crate's own manifest left out, the dependencies' no-default metadata
+# used. (The dependencies outside the workspace keep the features the
+# build unifies; `scripts/check-layers.sh` holds the dependency graph of
+# this configuration with `cargo tree`.)
+case $crate in
+  protocol | sim_world | controller_node | camera_node | robot_agent | system)
+    if ((linted_as_built)) && [[ " ${args[*]} " == *" --crate-type lib "* ]]; then
+      manifest=${CARGO_MANIFEST_DIR:-.}/Cargo.toml
+      # The optional dependencies: `name = { ... optional = true ... }`.
+      mapfile -t drop_crates < <(sed -n 's/^\([A-Za-z0-9_-]*\) *= *{.*optional *= *true.*/\1/p' "$manifest" | tr - _)
+      drop_feature='feature=*'
+      make_variant "$scratch_core"
+      lint_variant "$scratch_core"
+    fi
+    ;;
+esac
 
 exec "$rustc" "$@"

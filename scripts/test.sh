@@ -103,19 +103,44 @@ build() {
     "$log_dir/build.json" >"$log_dir/names"
 }
 
-# cargo test, its output kept for the table: it builds nothing more (the
-# same wrapper, so the same fingerprints).
+# The tests, their output kept for the table; they build nothing more (the
+# same wrapper, so the same fingerprints). The process tests (the
+# `integration` binary of `tests`: every test that starts the system's
+# processes) are most of the time, and their timed systems mostly wait on
+# the clock: they use under half of two cores. So every other test binary
+# runs beside them, at a lower priority (nice 10: the scheduler serves the
+# process tests first whenever they have work, and their timing bounds see
+# the machine they would see alone), and the doc-tests after both. Inside
+# the integration binary the lockstep and in-process systems run beside the
+# timed ones the same way (`tests::lockstep_systems`).
 run_tests() {
-  cargo test --release --workspace --all-features --locked 2>&1 | tee "$log_dir/test.log"
+  local targets=() t rc=0 rc_unit=0 rc_doc=0 unit_pid
+  # Every test target but the process tests, by name (cargo's JSON).
+  while IFS= read -r t; do
+    [ "$t" = integration ] || targets+=(--test "$t")
+  done < <(awk -F'\t' '{ split($2, w, " "); if (w[2] == "test") print w[3] }' "$log_dir/names" | sort -u)
+  local cargo_test=(cargo test --release --workspace --all-features --locked)
+  nice -n 10 "${cargo_test[@]}" --lib --bins "${targets[@]}" >"$log_dir/unit.log" 2>&1 &
+  unit_pid=$!
+  # Many threads: each test takes its lane's lock first (tests/src/lib.rs),
+  # so with every test started, each lane always has its next one waiting.
+  "${cargo_test[@]}" --test integration -- --test-threads 64 2>&1 |
+    tee "$log_dir/integration.log" || rc=$?
+  wait "$unit_pid" || rc_unit=$?
+  echo "== the other test binaries (beside the process tests, nice 10)"
+  cat "$log_dir/unit.log"
+  "${cargo_test[@]}" --doc 2>&1 | tee "$log_dir/doc.log" || rc_doc=$?
+  cat "$log_dir/unit.log" "$log_dir/integration.log" "$log_dir/doc.log" >"$log_dir/test.log"
+  ((rc == 0 && rc_unit == 0 && rc_doc == 0))
 }
 
 step install install
 step fmt cargo fmt --all -- --check
-# Who may know what (ARCHITECTURE.md): the `cargo tree` rules, and the pure
-# cores linted on their own (no default features: no zenoh, no tokio).
+# Who may know what (ARCHITECTURE.md): the `cargo tree` rules.
 step layering bash scripts/check-layers.sh
-# Every crate and target linted with every feature, and the configuration
-# without `opencv` (the README's build), inside the build.
+# Every crate and target linted with every feature, the configuration
+# without `opencv` (the README's build), and the pure cores' libraries on
+# their own (no default features: no zenoh, no tokio), inside the build.
 export RUSTC_WORKSPACE_WRAPPER="$PWD/scripts/lint-wrapper.sh"
 step "build + lint" build
 step tests run_tests

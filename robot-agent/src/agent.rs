@@ -2,10 +2,14 @@
 //!
 //! A command is accepted when it is for this robot, every number is finite,
 //! its validity is positive, it is not already stale on arrival
-//! (`now - stamp > valid_for`), and its sequence number is above the last
-//! accepted one. An accepted command is applied until it expires
-//! (`stamp + valid_for`) or until the watchdog timeout passes without a newer
-//! one, whichever comes first; then the robot is stopped. After a watchdog
+//! (`now - stamp > valid_for`) nor stamped further ahead of this robot's
+//! clock than its validity (`stamp - now > valid_for`: the controller's
+//! clock and the robot's disagree, and the staleness check would mean
+//! nothing), and its sequence number is above the last accepted one. An
+//! accepted command is applied until it expires (`stamp + valid_for`, and
+//! never later than `valid_for` after its arrival) or until the watchdog
+//! timeout passes without a newer one, whichever comes first; then the
+//! robot is stopped. After a watchdog
 //! stop the sequence history is forgotten, so a restarted controller (whose
 //! numbering starts again) is obeyed.
 //!
@@ -137,6 +141,17 @@ pub enum Rejection {
         /// Its validity.
         valid_for_s: f64,
     },
+    /// It is stamped further ahead of this robot's clock than its validity:
+    /// the two clocks disagree (counted with the stale ones).
+    #[error("command {sequence} is stamped {ahead_s:.3} s ahead of this robot's clock (valid for {valid_for_s:.3} s): the controller's clock and the robot's disagree; synchronise them (NTP, chrony)")]
+    Ahead {
+        /// Its sequence number.
+        sequence: u64,
+        /// How far ahead of the robot's clock it is stamped.
+        ahead_s: f64,
+        /// Its validity.
+        valid_for_s: f64,
+    },
     /// Its sequence number is not above the last accepted one.
     #[error("command {sequence} is out of order (last accepted {last})")]
     OutOfOrder {
@@ -165,7 +180,8 @@ pub struct AgentCounters {
     pub wrong_robot: u64,
     /// Refused: non-finite or invalid.
     pub invalid: u64,
-    /// Refused: stale on arrival.
+    /// Refused: stale on arrival, or stamped ahead of the robot's clock by
+    /// more than its validity ([`Rejection::Ahead`]).
     pub stale: u64,
     /// Refused: out of order.
     pub out_of_order: u64,
@@ -242,14 +258,15 @@ impl Agent {
                 self.active = Some(Active {
                     wheels: self.config.drive.wheels(v, w),
                     received_s: now_s,
-                    expires_s: cmd.stamp_s + cmd.valid_for_s,
+                    // Never valid for longer than its validity from now.
+                    expires_s: (cmd.stamp_s + cmd.valid_for_s).min(now_s + cmd.valid_for_s),
                 });
                 self.last_sequence = Some(cmd.sequence);
                 self.counters.accepted += 1;
             }
             Err(Rejection::WrongRobot { .. }) => self.counters.wrong_robot += 1,
             Err(Rejection::Invalid { .. }) => self.counters.invalid += 1,
-            Err(Rejection::Stale { .. }) => self.counters.stale += 1,
+            Err(Rejection::Stale { .. } | Rejection::Ahead { .. }) => self.counters.stale += 1,
             Err(Rejection::OutOfOrder { .. }) => self.counters.out_of_order += 1,
             Err(Rejection::SequenceJump { .. }) => self.counters.sequence_jumps += 1,
         }
@@ -281,6 +298,13 @@ impl Agent {
             return Err(Rejection::Stale {
                 sequence: cmd.sequence,
                 age_s,
+                valid_for_s: cmd.valid_for_s,
+            });
+        }
+        if -age_s > cmd.valid_for_s {
+            return Err(Rejection::Ahead {
+                sequence: cmd.sequence,
+                ahead_s: -age_s,
                 valid_for_s: cmd.valid_for_s,
             });
         }

@@ -178,19 +178,29 @@ pub async fn run_all(
     drop(stopped);
     tokio::pin!(shutdown);
     let mut results = Vec::new();
+    let mut failed = None;
     loop {
         tokio::select! {
             _ = &mut shutdown, if !*stop.borrow() => { let _ = stop.send(true); }
             done = agents.join_next() => match done {
+                // One robot's loop ended (its link failed, or its task
+                // panicked): stop the rest, and wait for every one of them
+                // to stop its robot (returning here would drop their tasks
+                // before their final stop).
                 Some(Ok(r)) => {
-                    // One robot's loop ended (its link failed): stop the rest.
                     let _ = stop.send(true);
                     results.push(r);
                 }
-                Some(Err(e)) => return Err(anyhow!("an agent task failed: {e}")),
+                Some(Err(e)) => {
+                    let _ = stop.send(true);
+                    failed.get_or_insert_with(|| anyhow!("an agent task failed: {e}"));
+                }
                 None => break,
             },
         }
+    }
+    if let Some(e) = failed {
+        return Err(e);
     }
     results.sort_by_key(|(i, _)| *i);
     results.into_iter().map(|(_, r)| r).collect()
@@ -274,55 +284,63 @@ pub async fn run(
     let mut status_ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
     info!(robot = id, "agent up");
-    loop {
-        let out = tokio::select! {
-            _ = &mut shutdown => break,
-            sample = commands.recv_async() => {
-                let Ok(sample) = sample else { break };
-                match decode_sample::<VelocityCommand>(&sample) {
-                    Ok(cmd) => node.on_command(&cmd, unix_time_s()),
-                    Err(e) => { node.on_invalid(); warn!(robot = id, "dropped command: {e}"); None }
+    // Every way out of the loop, its errors included, goes through the
+    // final stop below.
+    let ended: Result<()> = async {
+        loop {
+            let out = tokio::select! {
+                _ = &mut shutdown => break,
+                sample = commands.recv_async() => {
+                    let Ok(sample) = sample else { break };
+                    match decode_sample::<VelocityCommand>(&sample) {
+                        Ok(cmd) => node.on_command(&cmd, unix_time_s()),
+                        Err(e) => { node.on_invalid(); warn!(robot = id, "dropped command: {e}"); None }
+                    }
                 }
-            }
-            _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(unix_time_s())),
-            changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
-                let state = match changed {
-                    Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),
-                    Err(_) => {
-                        link_state = None;
-                        LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
-                    }
-                };
-                match (state.up, token.is_some()) {
-                    (true, false) => {
-                        token = Some(declare().await?);
-                        node.set_driver_problem(None);
-                        put(&status, &node.status(false)).await?;
-                        info!(robot = id, "robot answers");
-                    }
-                    (false, true) | (false, false) if node.driver_problem() != state.problem.as_deref() => {
-                        if let Some(t) = token.take() {
-                            let _ = t.undeclare().await;
-                            warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
+                _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(unix_time_s())),
+                changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
+                    let state = match changed {
+                        Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),
+                        Err(_) => {
+                            link_state = None;
+                            LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
                         }
-                        node.set_driver_problem(state.problem.clone());
-                        put(&status, &node.status(false)).await?;
+                    };
+                    match (state.up, token.is_some()) {
+                        (true, false) => {
+                            token = Some(declare().await?);
+                            node.set_driver_problem(None);
+                            put(&status, &node.status(false)).await?;
+                            info!(robot = id, "robot answers");
+                        }
+                        (false, true) | (false, false) if node.driver_problem() != state.problem.as_deref() => {
+                            if let Some(t) = token.take() {
+                                let _ = t.undeclare().await;
+                                warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
+                            }
+                            node.set_driver_problem(state.problem.clone());
+                            put(&status, &node.status(false)).await?;
+                        }
+                        _ => {}
                     }
-                    _ => {}
+                    None
                 }
-                None
+                _ = status_ticker.tick() => { put(&status, &node.status(false)).await?; None }
+            };
+            if let Some(a) = out {
+                sink.send(&a, &drive).await?;
             }
-            _ = status_ticker.tick() => { put(&status, &node.status(false)).await?; None }
-        };
-        if let Some(a) = out {
-            sink.send(&a, &drive).await?;
         }
+        Ok(())
     }
+    .await;
     // Stop the robot before anything else.
     let halted = sink.halt(&node.halt(), &drive).await;
     drop(token);
-    put(&status, &node.status(true)).await?;
+    let reported = put(&status, &node.status(true)).await;
+    ended?;
     halted?;
+    reported?;
     info!(robot = id, "agent down, robot stopped");
     Ok(node.counters())
 }

@@ -113,6 +113,8 @@ impl Port {
     }
 
     fn serve(mut self, requests: mpsc::Receiver<Request>) {
+        // The robot acknowledged a stop (or zero speeds) last: it stands.
+        let mut standing = true;
         while let Ok(mut request) = requests.recv() {
             // Only the newest wheel command matters.
             while let (Request::Speeds(_), Ok(next)) = (&request, requests.try_recv()) {
@@ -121,13 +123,24 @@ impl Port {
             match request {
                 Request::Speeds(units) => {
                     let command = self.profile.speed_command(units);
-                    let _ = self.exchange(&command);
+                    let acknowledged = self.exchange(&command).is_ok();
+                    standing = acknowledged && units == (0, 0);
                 }
                 Request::Stop(reply) => {
                     let command = self.profile.stop_command();
-                    let _ = reply.send(self.exchange(&command));
+                    let result = self.exchange(&command);
+                    standing = result.is_ok();
+                    let _ = reply.send(result);
                 }
             }
+        }
+        // The agent's side is gone (whatever way it ended, its own stop
+        // included if that failed): a robot not known to stand gets the
+        // stop command, once, before the port closes. (Like the real
+        // firmware, the robot has no command timeout of its own.)
+        if !standing {
+            let command = self.profile.stop_command();
+            let _ = self.exchange(&command);
         }
     }
 

@@ -121,6 +121,33 @@ fn bad_commands_never_reach_the_driver() {
     );
 }
 
+/// A command stamped ahead of the robot's clock by more than its validity
+/// (a skewed clock: the staleness check would mean nothing) is refused and
+/// counted, with the fix in its message; one just within is taken, and runs
+/// no longer than its validity after its arrival.
+#[test]
+fn commands_from_a_clock_ahead_are_refused() {
+    let mut config = AgentConfig::khepera(7);
+    config.watchdog_timeout_s = 10.0;
+    let mut agent = Agent::new(config);
+    // 10 s ahead, valid for 0.5 s.
+    let refused = agent.on_command(&cmd(1, 110.0, 0.02, 0.0), 100.0);
+    let Err(r @ Rejection::Ahead { .. }) = refused else {
+        panic!("{refused:?}")
+    };
+    assert!(r.to_string().contains("10.000 s ahead"), "{r}");
+    assert!(r.to_string().contains("synchronise"), "{r}");
+    assert_eq!(agent.tick(100.0), WheelSpeeds::STOP);
+    assert_eq!((agent.counters().stale, agent.counters().accepted), (1, 0));
+    // 0.4 s ahead: taken, and stopped 0.5 s after its arrival (not at its
+    // stamp's expiry, 0.9 s after).
+    agent
+        .on_command(&cmd(2, 100.4, 0.02, 0.0), 100.0)
+        .expect("within its validity");
+    assert_ne!(agent.tick(100.49), WheelSpeeds::STOP);
+    assert_eq!(agent.tick(100.51), WheelSpeeds::STOP);
+}
+
 #[test]
 fn expired_command_stops_even_with_a_long_watchdog() {
     let mut config = AgentConfig::khepera(7);

@@ -31,10 +31,15 @@ pub struct GroundTruth {
     pub final_distance_error_percent: f64,
     /// Relative heading error at the end, degrees.
     pub final_heading_error_deg: f64,
-    /// Heading jitter over the run's last [`JITTER_WINDOW_S`]: per robot,
-    /// the standard deviation over time of its heading relative to the
-    /// first robot's (`wrap((phi_i - phi'_i) - (phi_0 - phi'_0))`), then
-    /// the RMS over the robots, degrees.
+    /// Heading jitter where the robots are meant to hold still: over the
+    /// final hold when the run ends within the convergence bounds (from
+    /// when they started to hold, at most the last [`JITTER_WINDOW_S`]),
+    /// else over the run's last [`JITTER_WINDOW_S`]. Per robot, the
+    /// standard deviation over time of its heading relative to the first
+    /// robot's (`wrap((phi_i - phi'_i) - (phi_0 - phi'_0))`), then the RMS
+    /// over the robots, degrees. (A window that took in step 2's turn, as
+    /// the last 10 s of a run that stops once converged do, would measure
+    /// the turn, not the jitter.)
     #[serde(default)]
     pub heading_jitter_deg: f64,
     /// Robot-robot contacts.
@@ -210,18 +215,28 @@ impl Simulation {
     fn heading_jitter_deg(&self) -> f64 {
         let n = self.poses.len();
         let m = self.jitter_times.len();
-        if n < 2 || m < 2 {
+        // The final hold's samples only, when the run ends holding.
+        let first = match self.holding_since {
+            Some(since) => self
+                .jitter_times
+                .iter()
+                .position(|&t| t >= since - 1e-9)
+                .unwrap_or(m),
+            None => 0,
+        };
+        if n < 2 || m < first + 2 {
             return 0.0;
         }
+        let count = (m - first) as f64;
         let mut sum_var = 0.0;
         for i in 1..n {
             // Deviations from the last value, unwrapped, then their variance.
             let last = self.jitter_values[(m - 1) * n + i];
-            let d: Vec<f64> = (0..m)
+            let d: Vec<f64> = (first..m)
                 .map(|k| crate::metrics::wrap_angle(self.jitter_values[k * n + i] - last))
                 .collect();
-            let mean = d.iter().sum::<f64>() / m as f64;
-            sum_var += d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / m as f64;
+            let mean = d.iter().sum::<f64>() / count;
+            sum_var += d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / count;
         }
         (sum_var / (n - 1) as f64).sqrt().to_degrees()
     }

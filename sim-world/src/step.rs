@@ -446,4 +446,55 @@ mod tests {
         assert_eq!(w.simulation().poses()[0].y_m, y1, "stopped once stale");
         assert_eq!(w.status(None, false).detail, NodeDetail::World(w.detail()));
     }
+
+    /// Runs `setup` for its whole duration, robot 2 turning in place at
+    /// `turn_radps` for `turn_s` and every robot still after that.
+    fn turn_then_hold(mut setup: WorldSetup, turn_radps: f64, turn_s: f64) -> crate::GroundTruth {
+        setup.convergence.stop_when_converged = false;
+        let mut sim = crate::simulation::Simulation::new(&setup).expect("setup");
+        let turn = Chassis::KHEPERA_III.wheels_for(0.0, turn_radps);
+        while !sim.check_end() {
+            let wheels = if sim.time_s() < turn_s - 1e-9 {
+                turn
+            } else {
+                Chassis::KHEPERA_III.wheels_for(0.0, 0.0)
+            };
+            sim.world_mut().set_wheels(2, wheels);
+            sim.step();
+        }
+        sim.ground_truth()
+    }
+
+    /// The heading jitter is measured where the robots hold still: a turn
+    /// before the final hold (step 2's) is not in it; a run that ends
+    /// outside the bounds is measured over its last 10 s.
+    #[test]
+    fn heading_jitter_leaves_out_the_turn_before_the_hold() {
+        // Both robots on their places; robot 2 starts 0.5 rad off and turns
+        // onto its heading in 2.5 s (0.2 rad/s), then holds for 7.5 s.
+        let mut s = setup(0.0);
+        s.robots = s.target.clone();
+        s.robots[1].heading_rad = 0.5;
+        let held = turn_then_hold(s.clone(), -0.2, 2.5);
+        assert!(held.converged, "{held:?}");
+        assert!(held.final_heading_error_deg < 0.1, "{held:?}");
+        // The hold starts within the 1 degree bound, 0.09 s before the turn
+        // ends: only that last degree is in the window (0.059 degrees
+        // measured); the last 10 s, the turn's 29 degrees with it, would
+        // give about 7.
+        assert!(held.heading_jitter_deg < 0.12, "{held:?}");
+
+        // Turning for the whole 10 s at 0.05 rad/s: never within the
+        // bounds after 0.35 s, so the window is the last 10 s, a ramp of
+        // 0.5 rad, whose standard deviation is 0.5 / sqrt(12) rad.
+        s.robots[1].heading_rad = 0.0;
+        let turning = turn_then_hold(s, 0.05, 10.0);
+        assert!(!turning.converged);
+        let ramp = (0.5 / 12f64.sqrt()).to_degrees();
+        assert!(
+            (turning.heading_jitter_deg - ramp).abs() < 0.05 * ramp,
+            "{} vs {ramp}",
+            turning.heading_jitter_deg
+        );
+    }
 }

@@ -114,7 +114,7 @@ impl Guard {
         log: &Path,
     ) -> Result<Self> {
         let file = std::fs::File::create(log).with_context(|| format!("log {}", log.display()))?;
-        let child = Command::new(binaries().join(program))
+        let child = command(program)
             .args(args)
             .envs(env.iter().copied())
             .stdin(Stdio::piped())
@@ -279,10 +279,63 @@ pub fn one_system_at_a_time() -> std::sync::RwLockWriteGuard<'static, ()> {
 /// A test that starts only short processes (a router, one node, a CLI
 /// call) and asserts no timing takes this: such tests overlap one another,
 /// but never a test holding [`one_system_at_a_time`].
+///
+/// A test whose systems assert no wall-clock timing (lockstep runs over
+/// processes, in-process runs, the sweep: deterministic, however slowly
+/// they go) takes [`lockstep_systems`] instead: those run one at a time,
+/// beside a timed test, with their processes at a lower priority (nice
+/// 10). A timed system mostly waits on its clock (under half of two cores
+/// on average); the scheduler serves it first whenever it has work, so its
+/// timing bounds see the machine it would see alone, and the lockstep run
+/// takes the rest.
 pub fn short_processes() -> std::sync::RwLockReadGuard<'static, ()> {
     SYSTEMS
         .read()
         .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+static LOCKSTEP: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+std::thread_local! {
+    /// This test's processes start at a lower priority ([`lockstep_systems`]).
+    static LOW_PRIORITY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Held by a test that runs lockstep or in-process systems only (see
+/// [`short_processes`]): one such test at a time, beside at most one test
+/// holding [`one_system_at_a_time`]; every process it starts from this
+/// thread ([`Guard::spawn`], [`run_to_end`]) runs under `nice -n 10`.
+pub fn lockstep_systems() -> LockstepGuard {
+    let guard = LOCKSTEP
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    LOW_PRIORITY.with(|low| low.set(true));
+    LockstepGuard { _guard: guard }
+}
+
+/// See [`lockstep_systems`]; the priority is back to normal when dropped.
+pub struct LockstepGuard {
+    _guard: std::sync::MutexGuard<'static, ()>,
+}
+
+impl Drop for LockstepGuard {
+    fn drop(&mut self) {
+        LOW_PRIORITY.with(|low| low.set(false));
+    }
+}
+
+/// The command that starts `program` from the release binaries: under
+/// `nice -n 10` in a test holding [`lockstep_systems`] (`nice` execs the
+/// program, so the child's id is the program's).
+fn command(program: &str) -> Command {
+    let path = binaries().join(program);
+    if LOW_PRIORITY.with(|low| low.get()) {
+        let mut c = Command::new("nice");
+        c.arg("-n").arg("10").arg(path);
+        c
+    } else {
+        Command::new(path)
+    }
 }
 
 /// Runs `program ARGS` from the release binaries to its end, at most
@@ -303,7 +356,7 @@ pub fn run_status(
 ) -> (std::process::ExitStatus, String, String) {
     let dir = temp_dir("run");
     let (out, err) = (dir.join("stdout"), dir.join("stderr"));
-    let mut child = Command::new(binaries().join(program))
+    let mut child = command(program)
         .args(args)
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(&out).expect("stdout file"))
@@ -344,7 +397,7 @@ pub fn run_dir(runs: &Path) -> PathBuf {
 /// every test that checks a finished fig5 run (its end against the
 /// in-process run, its recording against the nodes' counters, its
 /// Foxglove channels). They only read it. The caller holds
-/// [`one_system_at_a_time`]. It lives under the target directory
+/// [`lockstep_systems`]. It lives under the target directory
 /// (`tmp/shared-fig5-PID`), where a later test run removes it.
 pub fn fig5_lockstep_run() -> &'static Path {
     static RUN: OnceLock<PathBuf> = OnceLock::new();

@@ -12,8 +12,8 @@ use protocol::RobotPose;
 use serde_json::Value;
 use system::{run_local, Scenario};
 use tests::{
-    agent_commands, client_connect, connection, next_world_state, one_system_at_a_time, scenario,
-    spawn_without_agents, start_router, temp_dir, unique, Guard,
+    agent_commands, client_connect, connection, lockstep_systems, next_world_state,
+    one_system_at_a_time, scenario, spawn_without_agents, start_router, temp_dir, unique, Guard,
 };
 
 /// Scenario `name` with `[agent] base_station = true`, written into `dir`.
@@ -28,7 +28,7 @@ fn with_base_station(name: &str, dir: &Path) -> (std::path::PathBuf, Scenario) {
 
 #[test]
 fn one_base_station_ends_where_one_agent_per_robot_ends() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     let dir = temp_dir("base-station");
     let (path, scn) = with_base_station("fig6", &dir);
     let settings = system::nodes::NodeSettings::from_scenario(&scn).expect("settings");

@@ -27,8 +27,8 @@ use protocol::transport::decode_sample;
 use protocol::{decode, ControllerStatus, ImagePoints, RobotPose, VelocityCommand, WorldState};
 use serde_json::Value;
 use tests::{
-    client_args, client_connect, one_system_at_a_time, scenario_path, start_router, temp_dir,
-    unique, Guard,
+    client_args, client_connect, lockstep_systems, one_system_at_a_time, scenario_path,
+    start_router, temp_dir, unique, Guard,
 };
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
@@ -279,7 +279,7 @@ fn a_rendered_recording_has_the_cameras_own_frames() {
 /// of its file; `format` is the camera image's; `desired_m` bounds the
 /// distance from each converged robot to its desired point on the floor.
 fn check_recording(scenario: &str, format: &str, desired_m: f64) {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     let runs = temp_dir("fox-runs");
     let dir = if scenario == "fig5" {
         // The suite's one fig5 run (lockstep, recorded), read only.

@@ -15,7 +15,7 @@ use system::nodes::{Clock, Launch, NodeCommand, NodeFiles, NodeRole, NodeSetting
 use system::run_local;
 use system::target::target_image;
 use tests::{
-    binaries, client_connect, connection, fig5_lockstep_run, next_world_state,
+    binaries, client_connect, connection, fig5_lockstep_run, lockstep_systems, next_world_state,
     one_system_at_a_time, read_summary, run_to_end, scenario, scenario_path, start_router,
     temp_dir, unique, Guard,
 };
@@ -34,7 +34,7 @@ fn f(v: &Value, key: &str) -> f64 {
 /// numbers are equal, not close.
 #[test]
 fn lockstep_over_processes_matches_run_local() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     for name in ["fig5", "fig6", "fixed-camera"] {
         let runs = temp_dir("runs");
         let distributed = tests::summary_of(&if name == "fig5" {

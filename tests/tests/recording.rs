@@ -16,8 +16,8 @@ use protocol::{
 };
 use serde_json::Value;
 use tests::{
-    binaries, client_args, client_connect, one_system_at_a_time, scenario_path, start_router,
-    temp_dir, unique, Guard,
+    binaries, client_args, client_connect, lockstep_systems, one_system_at_a_time, scenario_path,
+    start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -69,7 +69,7 @@ fn count_csv_rows(path: &Path) -> Vec<Vec<String>> {
 
 #[test]
 fn a_recorded_run_has_every_message_its_nodes_counted() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     // The suite's one fig5 run (lockstep, recorded), read only.
     let dir = tests::fig5_lockstep_run();
     let summary: Value =
@@ -463,7 +463,7 @@ async fn a_killed_recording_reads_up_to_its_last_chunk() {
 /// it grows with sigma; table, CSV and panel (f) are written.
 #[test]
 fn the_sweep_runs_over_processes() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     let out = temp_dir("sweep");
     let log = out.join("sweep.log");
     let args = [

@@ -344,3 +344,63 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
     )
     .await;
 }
+
+/// The serial link's thread ends without the agent's own stop (the agent's
+/// loop failed before it, or its stop went unacknowledged): the robot,
+/// which like the real firmware has no command timeout, still gets the
+/// stop command before the port closes. A robot that stands is not sent
+/// one. The firmware here answers every line (`d`, `s`) at once.
+#[test]
+fn a_serial_link_that_ends_without_its_stop_stops_the_robot() {
+    use robot_agent::serial::RobotProfile;
+    use robot_agent::serial_link::SerialLink;
+
+    let dir = temp_dir("serial-drop");
+    for (speeds, want_stop) in [((300, -300), true), ((0, 0), false)] {
+        let link = dir.join(format!("tty-{}", speeds.0));
+        let (mut master, _slave) = open_pty(&link);
+        let lines: Arc<Mutex<Vec<String>>> = Arc::default();
+        let quit = Arc::new(AtomicBool::new(false));
+        let fake = {
+            let (lines, quit) = (lines.clone(), quit.clone());
+            std::thread::spawn(move || {
+                let mut pending = Vec::new();
+                let until = Instant::now() + Duration::from_secs(20);
+                while !quit.load(Ordering::SeqCst) && Instant::now() < until {
+                    let mut chunk = [0u8; 64];
+                    match master.read(&mut chunk) {
+                        Ok(n) if n > 0 => pending.extend_from_slice(&chunk[..n]),
+                        _ => std::thread::sleep(Duration::from_millis(1)),
+                    }
+                    while let Some(end) = pending.iter().position(|&b| b == b'\r') {
+                        let line: Vec<u8> = pending.drain(..=end).collect();
+                        let line = String::from_utf8_lossy(&line[..end]).into_owned();
+                        let answer = format!("{}\r\n", line[..1].to_ascii_lowercase());
+                        let _ = master.write_all(answer.as_bytes());
+                        lines.lock().unwrap().push(line);
+                    }
+                }
+            })
+        };
+        let profile = RobotProfile::epuck();
+        let serial = SerialLink::start(link.to_string_lossy().into_owned(), profile).unwrap();
+        serial.send(speeds);
+        let mut state = serial.state();
+        let until = Instant::now() + Duration::from_secs(10);
+        while state.borrow_and_update().acknowledged < 1 {
+            assert!(Instant::now() < until, "no acknowledgement: {:?}", lines);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        // Dropped without `request_stop`: the thread's own end.
+        drop(serial);
+        quit.store(true, Ordering::SeqCst);
+        fake.join().unwrap();
+        let seen = lines.lock().unwrap().clone();
+        let speed_line = format!("D,{},{}", speeds.0, speeds.1);
+        if want_stop {
+            assert_eq!(seen, vec![speed_line, "S".to_string()], "moving robot");
+        } else {
+            assert_eq!(seen, vec![speed_line], "a standing robot gets no stop");
+        }
+    }
+}

@@ -21,8 +21,8 @@ use protocol::{Keys, NodeStatus, WorldState};
 use serde_json::Value;
 use system::nodes::{Clock, Launch, NodeFiles, NodeRole, NodeSettings};
 use tests::{
-    binaries, client_connect, connection, one_system_at_a_time, scenario, scenario_path,
-    start_router, temp_dir, unique, Guard,
+    binaries, client_connect, connection, lockstep_systems, one_system_at_a_time, scenario,
+    scenario_path, start_router, temp_dir, unique, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -49,7 +49,7 @@ fn run(program: &str, args: &[String]) -> String {
 
 #[test]
 fn rendered_fig5_converges_over_processes() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     opencv_binaries();
     let runs = temp_dir("runs");
     let log = runs.join("rendezvous.log");
@@ -110,7 +110,7 @@ fn rendered_fig5_converges_over_processes() {
 /// (`rendezvous local`), against the world's ground truth.
 #[test]
 fn hand_held_rendered_with_a_target_from_another_camera_converges() {
-    let _serial = one_system_at_a_time();
+    let _lockstep = lockstep_systems();
     opencv_binaries();
     let out = run(
         "rendezvous",
