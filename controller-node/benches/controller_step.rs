@@ -106,6 +106,7 @@ fn bench_safety(c: &mut Criterion) {
                 angular: rng.random_range(-0.5..0.5),
                 moving: true,
                 to_go_m: rng.random_range(0.0..1.0),
+                goal: None,
             })
             .collect();
         let mut filter = SafetyFilter::new(SafetyConfig {

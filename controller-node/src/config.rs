@@ -23,6 +23,7 @@
 //! enter_fraction = 0.004          # of the target's RMS radius
 //! exit_fraction = 0.015
 //! heading_pair = [1, 2]           # optional: step 2's reference robots
+//! stall_s = 20.0                  # no progress this long in step 1: a stall
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -143,6 +144,9 @@ pub struct SwitchingSection {
     pub exit_fraction: f64,
     /// Step 2's reference pair.
     pub heading_pair: Option<[RobotId; 2]>,
+    /// Step 1 has stalled (reported, the run goes on) when the formation
+    /// error has not fallen by 10 % for this long, seconds (default 20).
+    pub stall_s: f64,
 }
 
 impl Default for SwitchingSection {
@@ -152,6 +156,7 @@ impl Default for SwitchingSection {
             enter_fraction: s.enter_fraction,
             exit_fraction: s.exit_fraction,
             heading_pair: None,
+            stall_s: s.stall_s,
         }
     }
 }
@@ -195,6 +200,15 @@ pub struct SafetySection {
     /// How far beyond the robots' distance a robot with less to go gives
     /// way to one sliding round it, metres (default 0.03; 0: never).
     pub give_way_m: Option<f64>,
+    /// The least gap between two robots' rims at their places, metres
+    /// (default 0.01): a formation whose two places are closer than
+    /// `2 robot_radius_m + clearance_m` is refused; the filter never lets
+    /// two centres closer than `2 robot_radius_m + clearance_m / 2`.
+    pub clearance_m: Option<f64>,
+    /// Within this distance of their places, metres, two robots' margin
+    /// and look-ahead fade out, so that formations denser than the margin
+    /// arrive (default 0.1; 0: never).
+    pub settle_m: Option<f64>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -372,6 +386,8 @@ impl ControllerFile {
             deadlock_bias_rad: s.deadlock_bias_rad.unwrap_or(d.deadlock_bias_rad),
             priority_gain: s.priority_gain.unwrap_or(d.priority_gain),
             give_way_m: s.give_way_m.unwrap_or(d.give_way_m),
+            clearance_m: s.clearance_m.unwrap_or(d.clearance_m),
+            settle_m: s.settle_m.unwrap_or(d.settle_m),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the
@@ -517,6 +533,7 @@ impl ControllerFile {
                 switching: Switching {
                     enter_fraction: enter,
                     exit_fraction: exit,
+                    stall_s: positive("switching.stall_s", s.stall_s, "e.g. 20 (seconds)")?,
                 },
                 heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
                 filter: self.filter.config(&limits, safety.as_ref())?,
@@ -590,6 +607,23 @@ mod tests {
             .validate()
             .expect_err("no hysteresis");
         assert!(e.to_string().starts_with("switching.exit_fraction:"), "{e}");
+        for bad in ["0.0", "-1.0", "nan", "inf"] {
+            let e = ControllerFile::parse(&format!("[switching]\nstall_s = {bad}\n"))
+                .expect("parses")
+                .validate()
+                .expect_err("no stall time");
+            assert!(
+                e.to_string().starts_with("switching.stall_s:"),
+                "{bad}: {e}"
+            );
+        }
+        let e = ControllerFile::parse(
+            "[rectification]\nsize_m = [1.0, 1.0]\n[safety]\nclearance_m = -0.01\n",
+        )
+        .expect("parses")
+        .validate()
+        .expect_err("negative clearance");
+        assert!(e.to_string().contains("clearance_m"), "{e}");
     }
 
     #[test]

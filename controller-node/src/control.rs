@@ -79,7 +79,14 @@ pub struct Switching {
     /// Go back to step 1 when some robot's `rho_m` exceeds this fraction
     /// (larger than `enter_fraction`: the hysteresis band).
     pub exit_fraction: f64,
+    /// Step 1 has stalled when the formation error has not fallen below
+    /// [`STALL_PROGRESS`] of its best for this long, seconds.
+    pub stall_s: f64,
 }
+
+/// The fraction of its best the formation error must fall below to count
+/// as progress (the stall test, [`Switching::stall_s`]).
+pub const STALL_PROGRESS: f64 = 0.9;
 
 impl Default for Switching {
     /// Enter at 0.4% of the RMS radius, leave at 1.5%.
@@ -87,6 +94,7 @@ impl Default for Switching {
         Self {
             enter_fraction: 0.004,
             exit_fraction: 0.015,
+            stall_s: 20.0,
         }
     }
 }
@@ -184,6 +192,8 @@ pub struct RobotCommand {
     /// Where the robot is on the floor frame and its heading (the filtered
     /// estimate when filtering), when it was seen in this image.
     pub position: Option<(RectifiedPoint, Option<f64>)>,
+    /// The safety filter holds it back, for this robot.
+    pub held_by: Option<RobotId>,
 }
 
 impl RobotCommand {
@@ -199,6 +209,7 @@ impl RobotCommand {
             desired: RectifiedPoint::new(f64::NAN, f64::NAN),
             desired_pixel: None,
             position: None,
+            held_by: None,
         }
     }
 }
@@ -330,6 +341,9 @@ pub struct ControlOutput {
     pub formation_error_percent: f64,
     /// The reference pair used in step 2, when it ran.
     pub heading_pair: Option<(RobotId, RobotId)>,
+    /// How long step 1 has made no progress, seconds, once that is at
+    /// least [`Switching::stall_s`] (None: not stalled).
+    pub stalled_s: Option<f64>,
 }
 
 /// The controller: the target, the step state and reusable buffers.
@@ -365,6 +379,8 @@ pub struct FormationController {
     now_s: f64,
     bodies: Vec<Body>,
     body_of: Vec<usize>,
+    best_error: f64,
+    best_at_s: f64,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -399,6 +415,8 @@ impl FormationController {
             now_s: f64::NAN,
             bodies: Vec::with_capacity(n),
             body_of: Vec::with_capacity(n),
+            best_error: f64::NAN,
+            best_at_s: f64::NAN,
             target,
         }
     }
@@ -714,6 +732,9 @@ impl FormationController {
                             heading = Some(phi1);
                         }
                     }
+                    // Its place under this frame's fit, seen now or not
+                    // (the barriers fade as two robots settle in theirs).
+                    let goal = fit.desired_point(self.target.robots[i].point);
                     self.bodies.push(Body {
                         x: p.x,
                         y: p.y,
@@ -724,8 +745,8 @@ impl FormationController {
                             cmd.status,
                             CommandStatus::Active | CommandStatus::Predicted
                         ),
-                        // NaN for a robot not seen now: no priority.
-                        to_go_m: cmd.rho,
+                        to_go_m: p.distance(goal),
+                        goal: goal.is_finite().then_some([goal.x, goal.y]),
                     });
                     self.body_of.push(i);
                 }
@@ -740,6 +761,7 @@ impl FormationController {
                     if f.deadlock {
                         cmd.status = CommandStatus::Deadlock;
                     }
+                    cmd.held_by = f.held_by.map(|k| self.target.robots[self.body_of[k]].id);
                 }
             }
         }
@@ -762,6 +784,21 @@ impl FormationController {
         out.homography = Some(fit);
         out.target_homography = Some(fit.target_homography());
         out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
+        // The stall test: step 1's error not falling for stall_s.
+        let e = out.formation_error_percent;
+        out.stalled_s = None;
+        if step == Step::Reach && e.is_finite() && self.now_s.is_finite() {
+            if !(e >= STALL_PROGRESS * self.best_error) {
+                self.best_error = e;
+                self.best_at_s = self.now_s;
+            }
+            let since = self.now_s - self.best_at_s;
+            if since >= self.config.switching.stall_s {
+                out.stalled_s = Some(since);
+            }
+        } else if step == Step::Align {
+            self.best_error = f64::NAN;
+        }
         out.heading_pair = pair.map(|(j, k)| (self.target.robots[j].id, self.target.robots[k].id));
         Ok(())
     }

@@ -42,6 +42,20 @@
 //! apart, so the QP is always feasible; when it fails all the same, every
 //! robot stops.
 //!
+//! Dense formations. A formation whose neighbours stand closer than `Dc`
+//! or `Dp` could never be reached: the robots stopped a few centimetres
+//! short for good. So the distances are per pair
+//! ([`SafetyConfig::pair_distances`]): the centres' is at most the two
+//! robots' places' distance less half the clearance, and within `settle_m`
+//! of their places both fade in proportion to the farther one's distance
+//! to go, the centres' to the floor `2 radius + clearance / 2`, the
+//! points' to nothing (the points' barrier only steers, and two robots at
+//! their places facing each other have their points `2 d` closer than
+//! their centres). The floor is the guarantee. A formation whose places
+//! are closer than `2 radius + clearance` is refused before the run
+//! ([`check_formation`]). A robot without a place (not seen) keeps the
+//! whole barrier with every other.
+//!
 //! The weights give way to the robot with the farthest to go: `w_i = 1 +
 //! k rho_i / max_j rho_j`, `rho` the distance to the desired point and `k`
 //! the priority gain (0: the Robotarium's equal weights). The run ends when
@@ -134,6 +148,14 @@ pub struct SafetyConfig {
     /// How far beyond the points' distance the give-way rule reaches,
     /// metres (0: never; module docs).
     pub give_way_m: f64,
+    /// The least gap between two robots' rims in a feasible formation,
+    /// metres: every two places at least `2 radius + clearance` apart
+    /// ([`check_formation`]). The filter never lets two centres closer
+    /// than `2 radius + clearance / 2`.
+    pub clearance_m: f64,
+    /// Within this distance of their places, metres, two robots' margin
+    /// and look-ahead fade out (module docs; 0: never).
+    pub settle_m: f64,
 }
 
 impl Default for SafetyConfig {
@@ -152,6 +174,8 @@ impl Default for SafetyConfig {
             deadlock_bias_rad: 0.5,
             priority_gain: 100.0,
             give_way_m: 0.03,
+            clearance_m: 0.01,
+            settle_m: 0.1,
         }
     }
 }
@@ -174,6 +198,8 @@ impl SafetyConfig {
         for (field, value) in [
             ("priority_gain", self.priority_gain),
             ("give_way_m", self.give_way_m),
+            ("clearance_m", self.clearance_m),
+            ("settle_m", self.settle_m),
         ] {
             if !(value >= 0.0) || !value.is_finite() {
                 return Err(SafetyError::NotPositive { field, value });
@@ -225,6 +251,101 @@ impl SafetyConfig {
     pub fn point_distance(&self) -> f64 {
         self.centre_distance() + self.projection_m
     }
+
+    /// The least distance two places of a feasible formation keep.
+    pub fn place_distance(&self) -> f64 {
+        2.0 * self.robot_radius_m + self.clearance_m
+    }
+
+    /// The least distance the filter ever keeps between two centres.
+    pub fn floor_distance(&self) -> f64 {
+        2.0 * self.robot_radius_m + self.clearance_m / 2.0
+    }
+
+    /// The centres' and the points' distances kept between robots `a` and
+    /// `b` (module docs): the centres' `2 radius + margin`, but no more
+    /// than their places' distance less half the clearance (and no less
+    /// than [`Self::floor_distance`]); within `settle_m` of their places
+    /// both fade, the centres' to the floor, the points' to nothing.
+    pub fn pair_distances(&self, a: &Body, b: &Body) -> (f64, f64) {
+        let floor = self.floor_distance();
+        let mut dc = self.centre_distance();
+        if let (Some(ga), Some(gb)) = (a.goal, b.goal) {
+            let s = (ga[0] - gb[0]).hypot(ga[1] - gb[1]);
+            if s.is_finite() {
+                dc = dc.min(s - self.clearance_m / 2.0).max(floor);
+            }
+        }
+        let to_go = |b: &Body| {
+            if b.to_go_m.is_finite() && b.goal.is_some() {
+                b.to_go_m.max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        };
+        let f = if self.settle_m > 0.0 {
+            (to_go(a).max(to_go(b)) / self.settle_m).min(1.0)
+        } else {
+            1.0
+        };
+        let dc = floor.min(dc) + (dc - floor).max(0.0) * f;
+        (dc, f * (dc + self.projection_m))
+    }
+}
+
+/// Two places of a formation too close for the robots (the run is refused).
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error(
+    "robots {a} and {b}: their places in the formation are {distance_m:.3} m apart, \
+     but two robots need {needed_m:.3} m (2 x robot_radius_m {radius_m} + clearance_m {clearance_m}); \
+     make the formation at least {scale:.2}x larger, or lower the robots' radius or the clearance"
+)]
+pub struct Infeasible {
+    /// The first robot's id.
+    pub a: String,
+    /// The second robot's id.
+    pub b: String,
+    /// Their places' distance, metres.
+    pub distance_m: f64,
+    /// What two robots need, metres.
+    pub needed_m: f64,
+    /// The robots' radius, metres.
+    pub radius_m: f64,
+    /// The clearance, metres.
+    pub clearance_m: f64,
+    /// How much larger the formation must be.
+    pub scale: f64,
+}
+
+/// Checks that a formation's places (`(name, [x, y])`, metres) keep every
+/// two robots [`SafetyConfig::place_distance`] apart; the error names the
+/// closest pair.
+pub fn check_formation<N: std::fmt::Display>(
+    config: &SafetyConfig,
+    places: &[(N, [f64; 2])],
+) -> Result<(), Infeasible> {
+    let needed = config.place_distance();
+    let mut worst: Option<(usize, usize, f64)> = None;
+    for (i, (_, a)) in places.iter().enumerate() {
+        for (j, (_, b)) in places.iter().enumerate().skip(i + 1) {
+            let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+            if !(d >= needed) && worst.is_none_or(|w| d < w.2) {
+                worst = Some((i, j, d));
+            }
+        }
+    }
+    match worst {
+        None => Ok(()),
+        Some((i, j, d)) => Err(Infeasible {
+            a: places[i].0.to_string(),
+            b: places[j].0.to_string(),
+            distance_m: d,
+            needed_m: needed,
+            radius_m: config.robot_radius_m,
+            clearance_m: config.clearance_m,
+            scale: if d > 0.0 { needed / d } else { f64::INFINITY },
+        }),
+    }
 }
 
 /// One robot as the filter sees it.
@@ -244,6 +365,8 @@ pub struct Body {
     pub moving: bool,
     /// Its distance to its desired point, metres (not finite: 0).
     pub to_go_m: f64,
+    /// Its desired point on the floor, metres, if it has one now.
+    pub goal: Option<[f64; 2]>,
 }
 
 /// What the filter made of one robot's command.
@@ -255,6 +378,10 @@ pub struct Filtered {
     pub angular: f64,
     /// It is held back in a deadlock (being broken).
     pub deadlock: bool,
+    /// It is held back (its speed under `deadlock_fraction` of the asked
+    /// one), by this robot (an index into the bodies): the one whose
+    /// barrier is nearest to binding.
+    pub held_by: Option<usize>,
 }
 
 /// The filter, with each robot's deadlock count.
@@ -369,7 +496,7 @@ impl SafetyFilter {
         let gave_way = give_way(&c, bodies, &p, &var, &mut asked);
         let headings: Vec<f64> = bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect();
         let centres: Vec<[f64; 2]> = bodies.iter().map(|b| [b.x, b.y]).collect();
-        let rows = self.rows(&p, &centres, &var, &asked, &headings);
+        let rows = self.rows(bodies, &p, &centres, &var, &asked, &headings);
         let feasible = rows.iter().all(|r| {
             let lhs: f64 = r.terms[..r.n]
                 .iter()
@@ -422,6 +549,7 @@ impl SafetyFilter {
                     linear: b.linear,
                     angular: b.angular,
                     deadlock: false,
+                    held_by: None,
                 });
                 self.held[i] = 0;
                 continue;
@@ -445,13 +573,34 @@ impl SafetyFilter {
                 linear,
                 angular,
                 deadlock: self.held[i] >= c.deadlock_frames,
+                held_by: if held_back {
+                    self.blocker(bodies, i)
+                } else {
+                    None
+                },
             });
         }
         out
     }
 
+    /// The robot nearest to robot `i` in its barrier's terms: least
+    /// centres' distance over the distance their barrier keeps.
+    fn blocker(&self, bodies: &[Body], i: usize) -> Option<usize> {
+        let a = &bodies[i];
+        (0..bodies.len())
+            .filter(|&j| j != i)
+            .map(|j| {
+                let b = &bodies[j];
+                let (dc, _) = self.config.pair_distances(a, b);
+                (j, (a.x - b.x).hypot(a.y - b.y) / dc)
+            })
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .map(|(j, _)| j)
+    }
+
     fn rows(
         &self,
+        bodies: &[Body],
         p: &[[f64; 2]],
         centres: &[[f64; 2]],
         var: &[usize],
@@ -459,7 +608,6 @@ impl SafetyFilter {
         headings: &[f64],
     ) -> Vec<Row> {
         let c = self.config;
-        let (dp_min, dc_min) = (c.point_distance(), c.centre_distance());
         let gamma = c.barrier_gain;
         // Each moving robot's bounds: |v| = |e . u| <= v_max (the law's
         // ask is scaled into it first) and |omega| = |n . u| / d <= w_i,
@@ -498,12 +646,14 @@ impl SafetyFilter {
                 if vi == usize::MAX && vj == usize::MAX {
                     continue;
                 }
+                let (dc_min, dp_min) = c.pair_distances(&bodies[i], &bodies[j]);
                 let dp = [p[i][0] - p[j][0], p[i][1] - p[j][1]];
                 let dist2 = dot(dp, dp);
                 let h = dist2 - dp_min * dp_min;
                 let b = gamma * h * h * h;
-                // Left out when it cannot bind under the speed rows.
-                if 2.0 * dist2.sqrt() * (reach[i] + reach[j]) >= b {
+                // Left out when it cannot bind under the speed rows (or
+                // faded out).
+                if dp_min > 0.0 && 2.0 * dist2.sqrt() * (reach[i] + reach[j]) >= b {
                     rows.push(pair_row(var, (i, j), [dp, [-dp[0], -dp[1]]], b));
                 }
                 // The centres, moving as v e = e (e . u) (a moving robot
@@ -584,7 +734,6 @@ fn give_way(
     if !(c.give_way_m > 0.0) {
         return gave;
     }
-    let reach = c.point_distance() + c.give_way_m;
     let to_go = |b: &Body| {
         if b.to_go_m.is_finite() {
             b.to_go_m
@@ -608,6 +757,8 @@ fn give_way(
             };
             let r = [p[other][0] - p[first][0], p[other][1] - p[first][1]];
             let dist = dot(r, r).sqrt();
+            let (_, dp) = c.pair_distances(&bodies[i], &bodies[j]);
+            let reach = if dp > 0.0 { dp + c.give_way_m } else { 0.0 };
             let du = [law[other][0] - law[first][0], law[other][1] - law[first][1]];
             if dist >= reach || dist == 0.0 || dot(r, du) >= 0.0 {
                 continue; // apart, or not closing
@@ -704,6 +855,7 @@ mod tests {
             angular: 0.0,
             moving: true,
             to_go_m: 0.0,
+            goal: None,
         }
     }
 
@@ -771,32 +923,11 @@ mod tests {
             let bodies: Vec<Body> = s
                 .iter()
                 .zip(&goals)
-                .map(|(&(x, y, phi), &(gx, gy))| {
-                    // A plain go-to-goal law.
-                    let (dx, dy) = (gx - x, gy - y);
-                    let rho = (dx * dx + dy * dy).sqrt();
-                    let psi = (-dx).atan2(dy);
-                    let alpha = (psi - phi + std::f64::consts::PI)
-                        .rem_euclid(2.0 * std::f64::consts::PI)
-                        - std::f64::consts::PI;
-                    Body {
-                        x,
-                        y,
-                        heading: Some(phi),
-                        linear: (0.5 * rho).min(0.1) * alpha.cos().max(0.0),
-                        angular: 1.0 * alpha,
-                        moving: true,
-                        to_go_m: rho,
-                    }
-                })
+                .map(|(&st, &g)| go_to_goal(st, g, false, 0.0))
                 .collect();
             let out = f.apply(&bodies);
             deadlocked |= out.iter().any(|o| o.deadlock);
-            for (st, o) in s.iter_mut().zip(&out) {
-                st.0 += -st.2.sin() * o.linear * dt;
-                st.1 += st.2.cos() * o.linear * dt;
-                st.2 += o.angular * dt;
-            }
+            step_unicycles(&mut s, &out, dt);
             let dist = ((s[0].0 - s[1].0).powi(2) + (s[0].1 - s[1].1).powi(2)).sqrt();
             min_dist = min_dist.min(dist);
         }
@@ -809,6 +940,186 @@ mod tests {
             assert!(e < 0.05, "not at its goal: {st:?}");
         }
         assert!(deadlocked, "the symmetric pair should have been reported");
+    }
+
+    /// One Euler step of `dt` of unicycles `(x, y, phi)` under the filtered
+    /// commands.
+    fn step_unicycles(s: &mut [(f64, f64, f64)], out: &[Filtered], dt: f64) {
+        for (st, o) in s.iter_mut().zip(out) {
+            st.0 += -st.2.sin() * o.linear * dt;
+            st.1 += st.2.cos() * o.linear * dt;
+            st.2 += o.angular * dt;
+        }
+    }
+
+    /// A plain go-to-goal law's body for a unicycle at `(x, y, phi)` and
+    /// its goal (told the filter when `tell`); it stops turning within
+    /// `still` of the goal.
+    fn go_to_goal(
+        (x, y, phi): (f64, f64, f64),
+        (gx, gy): (f64, f64),
+        tell: bool,
+        still: f64,
+    ) -> Body {
+        let (dx, dy) = (gx - x, gy - y);
+        let rho = dx.hypot(dy);
+        let psi = (-dx).atan2(dy);
+        let alpha = (psi - phi + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+            - std::f64::consts::PI;
+        Body {
+            x,
+            y,
+            heading: Some(phi),
+            linear: (0.5 * rho).min(0.1) * alpha.cos().max(0.0),
+            angular: if rho > still { alpha } else { 0.0 },
+            moving: true,
+            to_go_m: rho,
+            goal: tell.then_some([gx, gy]),
+        }
+    }
+
+    /// Drives unicycles with a plain go-to-goal law through the filter for
+    /// `steps` of 50 ms; the largest distance left to a goal and the
+    /// least distance two centres came to. `tell_goals`: the filter is
+    /// told the goals (as the controller tells it).
+    fn drive_to(
+        c: SafetyConfig,
+        starts: &[(f64, f64, f64)],
+        goals: &[(f64, f64)],
+        tell_goals: bool,
+        steps: usize,
+    ) -> (f64, f64) {
+        let mut f = SafetyFilter::new(c).unwrap();
+        let mut s = starts.to_vec();
+        let dt = 0.05;
+        let mut min_dist = f64::INFINITY;
+        for _ in 0..steps {
+            let bodies: Vec<Body> = s
+                .iter()
+                .zip(goals)
+                .map(|(&st, &g)| go_to_goal(st, g, tell_goals, 1e-3))
+                .collect();
+            let out = f.apply(&bodies);
+            step_unicycles(&mut s, &out, dt);
+            for (i, a) in s.iter().enumerate() {
+                for b in &s[i + 1..] {
+                    min_dist = min_dist.min((a.0 - b.0).hypot(a.1 - b.1));
+                }
+            }
+        }
+        let left = s
+            .iter()
+            .zip(goals)
+            .map(|(st, g)| (st.0 - g.0).hypot(st.1 - g.1))
+            .fold(0.0, f64::max);
+        (left, min_dist)
+    }
+
+    /// The pair distances by hand (defaults: radius 0.065, margin 0.02,
+    /// look-ahead 0.02, clearance 0.01, settle 0.1): far from their places
+    /// 0.15 / 0.17; places 0.145 apart cap the centres' at 0.14; both
+    /// within 5 cm of their places (half of settle) halfway to the floor
+    /// 0.135 and half the points'; at their places the floor and no points'.
+    #[test]
+    fn the_pair_distances_by_hand() {
+        let c = SafetyConfig::default();
+        let body = |x: f64, goal: Option<[f64; 2]>, to_go: f64| Body {
+            x,
+            y: 0.0,
+            heading: Some(0.0),
+            linear: 0.0,
+            angular: 0.0,
+            moving: true,
+            to_go_m: to_go,
+            goal,
+        };
+        let close = |a: (f64, f64), b: (f64, f64)| {
+            assert!(
+                (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                "{a:?} vs {b:?}"
+            );
+        };
+        let far = (body(0.0, None, 1.0), body(1.0, None, 1.0));
+        close(c.pair_distances(&far.0, &far.1), (0.15, 0.17));
+        let (a, b) = (
+            body(0.0, Some([0.0, 0.0]), 1.0),
+            body(1.0, Some([0.145, 0.0]), 1.0),
+        );
+        close(c.pair_distances(&a, &b), (0.14, 0.16));
+        // Places 1 m apart: the margin in full.
+        let (a, b) = (
+            body(0.0, Some([0.0, 0.0]), 1.0),
+            body(1.0, Some([1.0, 0.0]), 0.5),
+        );
+        close(c.pair_distances(&a, &b), (0.15, 0.17));
+        let (a, b) = (
+            body(0.0, Some([0.0, 0.0]), 0.05),
+            body(1.0, Some([0.145, 0.0]), 0.02),
+        );
+        close(c.pair_distances(&a, &b), (0.1375, 0.5 * 0.1575));
+        let (a, b) = (
+            body(0.0, Some([0.0, 0.0]), 0.0),
+            body(1.0, Some([0.145, 0.0]), 0.0),
+        );
+        close(c.pair_distances(&a, &b), (0.135, 0.0));
+        // A robot without a place (not seen) keeps the pair's barrier whole.
+        let (a, b) = (body(0.0, Some([0.0, 0.0]), 0.0), body(1.0, None, f64::NAN));
+        close(c.pair_distances(&a, &b), (0.15, 0.17));
+        let off = SafetyConfig { settle_m: 0.0, ..c };
+        let (a, b) = (
+            body(0.0, Some([0.0, 0.0]), 0.0),
+            body(1.0, Some([0.145, 0.0]), 0.0),
+        );
+        close(off.pair_distances(&a, &b), (0.14, 0.16));
+    }
+
+    /// A line of four robots to places 14.5 cm apart (rims 1.5 cm apart,
+    /// just above the 1 cm clearance), driven in from 40 cm away for 120 s:
+    /// told their places, every robot ends on its own (measured 2e-12 m
+    /// left; 1.7 mm after 60 s) and no two centres come closer than the
+    /// floor 13.5 cm (measured 14.5 cm, the places' own distance); with the
+    /// full margin kept (not told) they stop 6.4 cm short, centres at least
+    /// 16.8 cm apart: the stall of a dense formation.
+    #[test]
+    fn a_dense_line_arrives_and_keeps_the_floor() {
+        let c = SafetyConfig::default();
+        let pi = std::f64::consts::PI;
+        let starts: Vec<(f64, f64, f64)> = (0..4)
+            .map(|k| (0.2 * k as f64 - 0.08, 0.4, pi + 0.2 * (k as f64 - 1.5)))
+            .collect();
+        let goals: Vec<(f64, f64)> = (0..4).map(|k| (0.145 * k as f64, 0.0)).collect();
+        let (left, min_dist) = drive_to(c, &starts, &goals, true, 2400);
+        eprintln!("told: {left} m left, centres {min_dist} m apart at least");
+        assert!(left < 1e-4, "{left}");
+        assert!(min_dist >= c.floor_distance() - 1e-6, "{min_dist}");
+        let (left, min_dist) = drive_to(c, &starts, &goals, false, 1200);
+        eprintln!("not told: {left} m left, centres {min_dist} m apart at least");
+        assert!(left > 0.03, "{left}");
+        assert!(min_dist >= c.centre_distance() - 1e-4, "{min_dist}");
+    }
+
+    /// The refusal by hand: a triangle of side 0.139 m is 1 mm short of
+    /// 2 x 0.065 + 0.01; the error names the closest pair and the factor.
+    #[test]
+    fn an_infeasible_formation_names_its_closest_pair() {
+        let c = SafetyConfig::default();
+        let h = 0.139 * 3f64.sqrt() / 2.0;
+        let mut places = vec![("a", [0.0, 0.0]), ("b", [0.139, 0.0]), ("c", [0.0695, h])];
+        places.push(("d", [1.0, 1.0]));
+        let e = check_formation(&c, &places).unwrap_err();
+        assert_eq!((e.a.as_str(), e.b.as_str()), ("a", "b"));
+        assert!((e.distance_m - 0.139).abs() < 1e-12);
+        assert!((e.needed_m - 0.14).abs() < 1e-12);
+        assert!((e.scale - 0.14 / 0.139).abs() < 1e-12);
+        let text = e.to_string();
+        assert!(
+            text.contains("0.139 m apart") && text.contains("0.140 m"),
+            "{text}"
+        );
+        assert!(text.contains("1.01x larger"), "{text}");
+        places[1].1 = [0.14, 0.0];
+        places[2].1 = [0.07, 0.14 * 3f64.sqrt() / 2.0 + 1e-9];
+        assert_eq!(check_formation(&c, &places), Ok(()));
     }
 
     /// The centres' barrier binding alone: a robot backing onto a standing
@@ -937,15 +1248,12 @@ mod tests {
                             angular: 1.5 * alpha,
                             moving: true,
                             to_go_m: dx.hypot(dy),
+                            goal: None,
                         }
                     })
                     .collect();
                 let out = f.apply(&bodies);
-                for (st, o) in s.iter_mut().zip(&out) {
-                    st.0 += -st.2.sin() * o.linear * dt;
-                    st.1 += st.2.cos() * o.linear * dt;
-                    st.2 += o.angular * dt;
-                }
+                step_unicycles(&mut s, &out, dt);
                 for i in 0..4 {
                     for j in i + 1..4 {
                         worst = worst.min((s[i].0 - s[j].0).hypot(s[i].1 - s[j].1));
@@ -976,6 +1284,7 @@ mod tests {
                     .iter()
                     .map(|&g| Body {
                         to_go_m: g,
+                        goal: None,
                         ..body(0.0, 0.0, 0.0, 0.0)
                     })
                     .collect();

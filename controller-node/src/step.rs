@@ -25,6 +25,7 @@ use crate::config::ControllerSettings;
 use crate::control::{CommandStatus, FormationController, Target};
 use crate::error::GeometryError;
 use crate::rectify::{RectangleLayout, RectificationMode};
+use crate::safety::{check_formation, Infeasible};
 
 /// The `frame` of the stops sent on shutdown (they answer no frame).
 pub const SHUTDOWN_FRAME: u64 = u64::MAX;
@@ -42,8 +43,14 @@ pub struct NodeConfig {
 
 /// Why a target cannot be used.
 #[derive(Debug, Clone, PartialEq, Error)]
-#[error("target: {0}")]
-pub struct TargetError(pub GeometryError);
+pub enum TargetError {
+    /// The target image does not give a formation.
+    #[error("target: {0}")]
+    Geometry(#[from] GeometryError),
+    /// The robots do not fit in the formation (the safety filter is on).
+    #[error("target: {0}")]
+    Infeasible(#[from] Infeasible),
+}
 
 /// The rectification a target message asks for (its layout, or the configured one).
 fn mode_for(target: &TargetImage, settings: &ControllerSettings) -> RectificationMode {
@@ -68,7 +75,15 @@ fn controller_for(
     settings: &ControllerSettings,
 ) -> Result<FormationController, TargetError> {
     let mode = mode_for(target, settings);
-    let t = Target::new(&target.observations, &mode).map_err(TargetError)?;
+    let t = Target::new(&target.observations, &mode)?;
+    if let Some(safety) = &settings.control.safety {
+        let places: Vec<(RobotId, [f64; 2])> = t
+            .robots()
+            .iter()
+            .map(|r| (r.id, [r.point.x, r.point.y]))
+            .collect();
+        check_formation(safety, &places)?;
+    }
     Ok(FormationController::new(settings.control, mode, t))
 }
 
@@ -158,6 +173,11 @@ impl ControllerNode {
             self.problem = Some(e.clone());
         }
         let out = self.controller.output();
+        let stalled = out.stalled_s.is_some();
+        if stalled && !self.detail.stalled {
+            self.detail.stalls += 1;
+        }
+        self.detail.stalled = stalled;
         let mut commands = Vec::with_capacity(out.commands.len());
         let mut robots = Vec::with_capacity(out.commands.len());
         for c in &out.commands {
@@ -180,6 +200,7 @@ impl ControllerNode {
                     .then_some([c.desired.x, c.desired.y]),
                 floor: c.position.map(|(p, _)| [p.x, p.y]),
                 heading_rad: c.position.and_then(|(_, h)| h),
+                held_by: c.held_by,
             });
         }
         let h = out.homography;
@@ -215,6 +236,7 @@ impl ControllerNode {
             offline: self.offline.clone(),
             robots,
             error,
+            stalled_s: out.stalled_s,
             counters: self.counters,
         };
         (commands, status)

@@ -58,6 +58,9 @@ pub struct RobotStatus {
     pub floor: Option<[f64; 2]>,
     /// Its heading on that frame, radians, when seen with a heading.
     pub heading_rad: Option<f64>,
+    /// The safety filter holds it back (its speed under a fifth of what
+    /// the law asks), for this robot: the one nearest in its barrier.
+    pub held_by: Option<RobotId>,
 }
 
 /// Message counters of a node.
@@ -106,6 +109,10 @@ pub struct ControllerStatus {
     pub offline: Vec<RobotId>,
     /// Why the frame was unusable, if it was.
     pub error: Option<String>,
+    /// Step 1 has stalled: the formation error has not fallen by 10 % for
+    /// this long, seconds (at least the controller's `switching.stall_s`);
+    /// the robots held back say by whom in `robots[].held_by`.
+    pub stalled_s: Option<f64>,
     /// Message counters.
     pub counters: Counters,
 }

@@ -89,6 +89,10 @@ pub struct ControllerDetail {
     pub frame_errors: u64,
     /// Robots whose agent is offline now.
     pub offline_agents: u64,
+    /// Stalls begun (step 1 without progress for `switching.stall_s`).
+    pub stalls: u64,
+    /// A stall is going on now.
+    pub stalled: bool,
 }
 
 /// A robot agent's counts (the agent's own validation, see

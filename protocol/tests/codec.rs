@@ -149,11 +149,13 @@ fn every_message_round_trips_strictly() {
             desired_floor: Some([0.5, 0.25]),
             floor: Some([0.4, 0.2]),
             heading_rad: Some(0.3),
+            held_by: Some(3),
         }],
         missing: vec![2],
         unknown: vec![],
         offline: vec![],
         error: None,
+        stalled_s: Some(21.5),
         counters: Counters {
             received: 5,
             invalid: 1,

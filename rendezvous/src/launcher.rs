@@ -440,6 +440,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let mut alive: std::collections::BTreeSet<(Role, String)> = Default::default();
     let mut world_seen = false;
     let (mut sim_t, mut step, mut err) = (0.0, 0u8, f64::NAN);
+    let mut stall = String::new();
     let tty = std::io::stderr().is_terminal();
     let mut ticker = interval(if tty {
         Duration::from_millis(250)
@@ -486,6 +487,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
                 if let Ok(st) = decode_sample::<ControllerStatus>(&s) {
                     step = st.step;
                     err = st.formation_error_percent.unwrap_or(f64::NAN);
+                    stall = stall_note(&st);
                 }
             },
             s = world_sub.recv_async() => if let Ok(s) = s {
@@ -502,7 +504,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             },
             _ = ticker.tick() => {
                 let agents = alive.iter().filter(|(r, _)| *r == Role::Agent).count();
-                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {agents}/{n_agents}", scn.name);
+                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {agents}/{n_agents}{stall}", scn.name);
                 if tty { eprint!("\r{line}   "); } else { eprintln!("{line}"); }
             }
             _ = sleep(Duration::from_millis(50)) => {}
@@ -604,6 +606,24 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     // Without a world, Ctrl-C is how a subset run ends.
     let clean = run.failures.is_empty() && (!run.interrupted || !with_world);
     Ok((clean && (converged || !with_world), run_dir))
+}
+
+/// The progress line's stall note: how long, and who holds whom back
+/// (empty while the formation error falls).
+pub(crate) fn stall_note(st: &ControllerStatus) -> String {
+    let Some(s) = st.stalled_s else {
+        return String::new();
+    };
+    let held: Vec<String> = st
+        .robots
+        .iter()
+        .filter_map(|r| r.held_by.map(|b| format!("{} by {b}", r.id)))
+        .collect();
+    if held.is_empty() {
+        format!("  STALLED {s:.0} s")
+    } else {
+        format!("  STALLED {s:.0} s, held back: {}", held.join(", "))
+    }
 }
 
 fn lab_dir_text(dir: &Option<PathBuf>) -> String {

@@ -1248,11 +1248,13 @@ mod tests {
                 desired_floor: Some([0.7, 0.4]),
                 floor: Some([0.5, 0.3]),
                 heading_rad: Some(1.0),
+                held_by: None,
             }],
             missing: vec![],
             unknown: vec![],
             offline: vec![],
             error: None,
+            stalled_s: None,
             counters: protocol::Counters::default(),
         };
         let out = v.on_message(&AnyMessage::Status(status), 5, false);

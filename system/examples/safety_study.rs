@@ -4,35 +4,40 @@
 //!
 //! ```text
 //! cargo run --release -p system --example safety_study -- \
-//!     [--family triangle|circle|line|all] [--seeds 0-70] \
-//!     [--safety 'margin_m = 0.005'] [--bound 1.3] [--each]
+//!     [--family triangle|square|line|circle|grid|star|random|all] \
+//!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each]
 //! ```
 //!
-//! `--seeds A-B` runs seeds `1000 + A .. 1000 + B` (0-70: the 210 runs of
-//! `system/tests/safety.rs`); `--safety` is the body of a
+//! `--starts A-B` runs the study's starts `A .. B` (`system::study::family`,
+//! seed `1000 + k`; the forms in turn, 4 to 24 robots, 1.2 to 3 diameters
+//! apart, arenas filled 30 % to 70 %); `--safety` is the body of a
 //! `[controller.safety]` table (newlines as `;`); `--each` prints every
-//! run. It prints, per family, the contacts both ways and the
+//! run. It prints, per form, the contacts both ways and the
 //! convergence-time ratios (median, 90th percentile, worst, runs above
-//! the bound), then the same over all the families' runs together.
+//! the bound), then the same over the dense starts and over all.
 
 use std::process::ExitCode;
 
-use system::study::{self, Comparison, Family, FAMILIES};
+use system::study::{self, Comparison, Family, FORMS};
 
 struct Args {
-    families: Vec<Family>,
-    seeds: std::ops::Range<u64>,
+    forms: Vec<&'static str>,
+    starts: std::ops::Range<u64>,
     safety: String,
     bound: f64,
     each: bool,
 }
 
+fn names() -> Vec<&'static str> {
+    FORMS.iter().map(|f| f.name()).collect()
+}
+
 fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
     let mut a = Args {
-        families: FAMILIES.to_vec(),
-        seeds: 0..70,
+        forms: names(),
+        starts: 0..700,
         safety: String::new(),
-        bound: 1.3,
+        bound: 1.5,
         each: false,
     };
     while let Some(flag) = it.next() {
@@ -42,27 +47,27 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
         }
         let value = it.next().ok_or(format!("{flag} needs a value"))?;
         match flag.as_str() {
-            "--family" if value == "all" => a.families = FAMILIES.to_vec(),
+            "--family" if value == "all" => {}
             "--family" => {
-                a.families = vec![*FAMILIES.iter().find(|f| f.shape == value).ok_or(format!(
-                    "--family {value}: give triangle, circle, line or all"
-                ))?]
+                let bad = || format!("--family {value}: give {} or all", names().join(", "));
+                let form = FORMS.iter().find(|f| f.name() == value).ok_or_else(bad)?;
+                a.forms = vec![form.name()];
             }
-            "--seeds" => {
-                let bad = || format!("--seeds {value}: give A-B with A < B, e.g. 0-70");
+            "--starts" => {
+                let bad = || format!("--starts {value}: give A-B with A < B, e.g. 0-700");
                 let (x, y) = value.split_once('-').ok_or_else(bad)?;
                 let (x, y): (u64, u64) =
                     (x.parse().map_err(|_| bad())?, y.parse().map_err(|_| bad())?);
                 if x >= y {
                     return Err(bad());
                 }
-                a.seeds = x..y;
+                a.starts = x..y;
             }
             "--safety" => a.safety = value.replace(';', "\n"),
             "--bound" => {
                 a.bound = value
                     .parse()
-                    .map_err(|_| format!("--bound {value}: give a number, e.g. 1.3"))?
+                    .map_err(|_| format!("--bound {value}: give a number, e.g. 1.5"))?
             }
             _ => return Err(format!("unknown flag {flag} (see the file's header)")),
         }
@@ -70,14 +75,36 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
     Ok(a)
 }
 
-fn run(family: Family, seeds: &[u64], safety: &str) -> Result<Vec<Comparison>, String> {
-    seeds
+fn run(starts: &[(u64, Family)], safety: &str) -> Result<Vec<(Family, Comparison)>, String> {
+    starts
         .iter()
-        .map(|&s| {
-            let scn = study::random_start(family, 1000 + s, safety).map_err(|e| e.to_string())?;
-            study::compare(&scn).map_err(|e| e.to_string())
+        .map(|&(k, f)| {
+            let scn = study::random_start(f, 1000 + k, safety).map_err(|e| e.to_string())?;
+            Ok((f, study::compare(&scn).map_err(|e| e.to_string())?))
         })
         .collect()
+}
+
+fn report(label: &str, runs: &[&Comparison], bound: f64) {
+    let unconverged = runs.iter().filter(|c| !c.with.converged).count();
+    let contacts: (u64, u64) = runs.iter().fold((0, 0), |(a, b), c| {
+        (a + c.with.collisions, b + c.without.collisions)
+    });
+    let owned: Vec<Comparison> = runs.iter().map(|c| (*c).clone()).collect();
+    match study::ratios(&owned, bound) {
+        Some(r) => println!(
+            "{label} ({} runs): contacts {} with the filter, {} without; not converged with it \
+             {unconverged}; ratio median {:.3}, p90 {:.3}, worst {:.3}, {} above {bound}",
+            runs.len(),
+            contacts.0,
+            contacts.1,
+            r.median,
+            r.p90,
+            r.worst,
+            r.above,
+        ),
+        None => println!("{label}: no run converged both ways"),
+    }
 }
 
 fn main() -> ExitCode {
@@ -89,83 +116,65 @@ fn main() -> ExitCode {
         }
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut all = Vec::new();
-    for family in &args.families {
-        let seeds: Vec<u64> = args.seeds.clone().collect();
-        let chunk = seeds.len().div_ceil(threads);
-        let parts: Vec<Result<Vec<Comparison>, String>> = std::thread::scope(|s| {
-            let handles: Vec<_> = seeds
-                .chunks(chunk)
-                .map(|c| s.spawn(|| run(*family, c, &args.safety)))
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|_| Err("a run panicked".into())))
-                .collect()
-        });
-        let mut runs = Vec::new();
-        for p in parts {
-            match p {
-                Ok(r) => runs.extend(r),
-                Err(e) => {
-                    eprintln!("safety_study: {e}");
-                    return ExitCode::FAILURE;
-                }
+    let starts: Vec<(u64, Family)> = args
+        .starts
+        .clone()
+        .map(|k| (k, study::family(k)))
+        .filter(|(_, f)| args.forms.contains(&f.form.name()))
+        .collect();
+    let chunk = starts.len().div_ceil(threads).max(1);
+    let parts: Vec<Result<Vec<(Family, Comparison)>, String>> = std::thread::scope(|s| {
+        let handles: Vec<_> = starts
+            .chunks(chunk)
+            .map(|c| s.spawn(|| run(c, &args.safety)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err("a run panicked".into())))
+            .collect()
+    });
+    let mut runs = Vec::new();
+    for p in parts {
+        match p {
+            Ok(r) => runs.extend(r),
+            Err(e) => {
+                eprintln!("safety_study: {e}");
+                return ExitCode::FAILURE;
             }
         }
-        if args.each {
-            for c in &runs {
-                let time = |t: Option<f64>| t.map_or("never".into(), |t| format!("{t:.2} s"));
-                println!(
-                    "{}: {} with the filter, {} without, ratio {}, contacts {} / {}",
-                    c.name,
-                    time(c.with.convergence_time_s),
-                    time(c.without.convergence_time_s),
-                    c.ratio().map_or("-".into(), |r| format!("{r:.3}")),
-                    c.with.collisions,
-                    c.without.collisions
-                );
-            }
-        }
-        let unconverged = runs.iter().filter(|c| !c.with.converged).count();
-        let contacts: (u64, u64) = runs.iter().fold((0, 0), |(a, b), c| {
-            (a + c.with.collisions, b + c.without.collisions)
-        });
-        match study::ratios(&runs, args.bound) {
-            Some(r) => println!(
-                "{} robots to a {} ({} runs): contacts {} with the filter, {} without; \
-                 not converged with it {unconverged}; ratio median {:.3}, p90 {:.3}, worst {:.3}, \
-                 {} above {}",
-                family.robots,
-                family.shape,
-                runs.len(),
-                contacts.0,
-                contacts.1,
-                r.median,
-                r.p90,
-                r.worst,
-                r.above,
-                args.bound
-            ),
-            None => println!(
-                "{} robots to a {}: no run converged both ways",
-                family.robots, family.shape
-            ),
-        }
-        all.extend(runs);
     }
-    if args.families.len() > 1 {
-        if let Some(r) = study::ratios(&all, args.bound) {
+    if args.each {
+        for (f, c) in &runs {
+            let time = |t: Option<f64>| t.map_or("never".into(), |t| format!("{t:.2} s"));
             println!(
-                "all {} runs: ratio median {:.3}, p90 {:.3}, worst {:.3}, {} above {}",
-                all.len(),
-                r.median,
-                r.p90,
-                r.worst,
-                r.above,
-                args.bound
+                "{} (spacing {:.2}, fill {:.2}): {} with the filter ({:.2} %), {} without, ratio {}, contacts {} / {}",
+                c.name,
+                f.spacing,
+                f.fill,
+                time(c.with.convergence_time_s),
+                c.with.final_formation_error_percent,
+                time(c.without.convergence_time_s),
+                c.ratio().map_or("-".into(), |r| format!("{r:.3}")),
+                c.with.collisions,
+                c.without.collisions
             );
         }
     }
+    for form in &args.forms {
+        let of: Vec<&Comparison> = runs
+            .iter()
+            .filter(|(f, _)| f.form.name() == *form)
+            .map(|(_, c)| c)
+            .collect();
+        report(form, &of, args.bound);
+    }
+    let dense: Vec<&Comparison> = runs
+        .iter()
+        .filter(|(f, _)| f.spacing < 1.5)
+        .map(|(_, c)| c)
+        .collect();
+    report("dense (spacing under 1.5 diameters)", &dense, args.bound);
+    let all: Vec<&Comparison> = runs.iter().map(|(_, c)| c).collect();
+    report("all", &all, args.bound);
     ExitCode::SUCCESS
 }

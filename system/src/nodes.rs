@@ -19,6 +19,7 @@ use controller_node::config::{
     ControllerFile, ControllerSettings, FilterSection, ModeName, RectificationSection,
     SafetySection,
 };
+use controller_node::safety::check_formation;
 use protocol::{ImageObservations, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
 use sim_world::WorldSetup;
@@ -239,7 +240,20 @@ impl NodeSettings {
                 .collect(),
             base_station: scn.agent.base_station,
         };
-        settings.controller_settings()?;
+        let controller = settings.controller_settings()?;
+        // A formation the robots do not fit in is refused before anything
+        // runs (with the filter off the user has chosen to risk contacts).
+        if let Some(safety) = controller.control.safety {
+            let places: Vec<(RobotId, [f64; 2])> = scn
+                .target_poses()
+                .iter()
+                .map(|p| (p.id, [p.x_m, p.y_m]))
+                .collect();
+            check_formation(&safety, &places).map_err(|e| ScenarioError::Invalid {
+                key: "target",
+                problem: e.to_string(),
+            })?;
+        }
         Ok(settings)
     }
 

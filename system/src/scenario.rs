@@ -375,7 +375,7 @@ fn default_dt() -> f64 {
 }
 
 /// Evenly spaced points along a closed polygon's perimeter, from vertex 0.
-fn along_perimeter(vertices: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
+pub(crate) fn along_perimeter(vertices: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
     let m = vertices.len();
     let edge = |i: usize| (vertices[i], vertices[(i + 1) % m]);
     let len = |(a, b): ((f64, f64), (f64, f64))| (b.0 - a.0).hypot(b.1 - a.1);

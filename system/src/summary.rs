@@ -16,6 +16,11 @@ pub struct Summary {
     pub cycles: u64,
     /// Frames the controller could not use (every robot stopped).
     pub controller_errors: u64,
+    /// Step 1 stalled at the end (the formation error not falling for the
+    /// controller's `switching.stall_s`; its status said who held whom).
+    pub stalled: bool,
+    /// Stalls begun over the run.
+    pub stalls: u64,
     /// Commands the agents refused.
     pub agent_rejections: u64,
     /// Watchdog stops.
@@ -36,6 +41,8 @@ impl Summary {
             ground_truth,
             cycles: 0,
             controller_errors: 0,
+            stalled: false,
+            stalls: 0,
             agent_rejections: 0,
             watchdog_stops: 0,
             frames: 0,
@@ -47,6 +54,8 @@ impl Summary {
                 (Role::Controller, NodeDetail::Controller(c)) => {
                     s.cycles += c.frames;
                     s.controller_errors += c.frame_errors;
+                    s.stalled |= c.stalled;
+                    s.stalls += c.stalls;
                 }
                 (Role::Agent, NodeDetail::Agent(a)) => {
                     s.agent_rejections += a.rejections();
