@@ -94,19 +94,26 @@ fn bench(c: &mut Criterion) {
 fn bench_safety(c: &mut Criterion) {
     use controller_node::safety::{Body, SafetyConfig, SafetyFilter};
     let mut group = c.benchmark_group("safety_filter");
-    for n in [6usize, 12, 100] {
+    for n in [6usize, 12, 24, 100] {
         let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
         let side = (n as f64).sqrt().ceil() as usize;
+        // Each robot's place a random distance (0 to 1 m) away in a random
+        // direction: the per-pair distances are computed from the places.
         let bodies: Vec<Body> = (0..n)
-            .map(|i| Body {
-                x: 0.2 * (i % side) as f64,
-                y: 0.2 * (i / side) as f64,
-                heading: Some(rng.random_range(-3.0..3.0)),
-                linear: 0.03,
-                angular: rng.random_range(-0.5..0.5),
-                moving: true,
-                to_go_m: rng.random_range(0.0..1.0),
-                goal: None,
+            .map(|i| {
+                let (x, y) = (0.2 * (i % side) as f64, 0.2 * (i / side) as f64);
+                let (to_go, dir): (f64, f64) =
+                    (rng.random_range(0.0..1.0), rng.random_range(-3.0..3.0));
+                Body {
+                    x,
+                    y,
+                    heading: Some(rng.random_range(-3.0..3.0)),
+                    linear: 0.03,
+                    angular: rng.random_range(-0.5..0.5),
+                    moving: true,
+                    to_go_m: to_go,
+                    goal: Some([x + to_go * dir.cos(), y + to_go * dir.sin()]),
+                }
             })
             .collect();
         let mut filter = SafetyFilter::new(SafetyConfig {

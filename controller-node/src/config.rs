@@ -24,11 +24,16 @@
 //! exit_fraction = 0.015
 //! heading_pair = [1, 2]           # optional: step 2's reference robots
 //! stall_s = 20.0                  # no progress this long in step 1: a stall
+//!
+//! [assignment]                    # optional
+//! mode = "fixed"                  # or "free": identical robots, places re-assigned
+//! hysteresis = 0.1                # free: a new assignment must lower the cost by this
 //! ```
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub use crate::control::AssignmentMode;
 use crate::control::{ControlConfig, Gains, Limits, Switching};
 use crate::filter::FilterConfig;
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
@@ -303,6 +308,28 @@ impl Default for OcclusionSection {
     }
 }
 
+/// `[assignment]`: which robot takes which place.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AssignmentSection {
+    /// `"fixed"` (the paper's labelled robots: each robot its own place,
+    /// the default) or `"free"` (identical robots: the places re-assigned
+    /// to the robots, least sum of squared distances).
+    pub mode: AssignmentMode,
+    /// A new assignment is taken only when it lowers the cost by this
+    /// fraction (default 0.1: no chattering between near ties).
+    pub hysteresis: f64,
+}
+
+impl Default for AssignmentSection {
+    fn default() -> Self {
+        Self {
+            mode: AssignmentMode::Fixed,
+            hysteresis: 0.1,
+        }
+    }
+}
+
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -323,6 +350,9 @@ pub struct ControllerFile {
     /// `[filter]`.
     #[serde(skip_serializing_if = "is_default")]
     pub filter: FilterSection,
+    /// `[assignment]`.
+    #[serde(skip_serializing_if = "is_default")]
+    pub assignment: AssignmentSection,
 }
 
 fn is_default<T: Default + PartialEq>(s: &T) -> bool {
@@ -539,6 +569,21 @@ impl ControllerFile {
                 filter: self.filter.config(&limits, safety.as_ref())?,
                 safety,
                 hold_s,
+                assignment: match self.assignment.mode {
+                    AssignmentMode::Fixed => None,
+                    AssignmentMode::Free => {
+                        let h = self.assignment.hysteresis;
+                        if !(0.0..1.0).contains(&h) {
+                            return Err(ConfigError::Invalid {
+                                field: "assignment.hysteresis",
+                                problem: format!(
+                                    "{h}: give a fraction from 0 to below 1, e.g. 0.1"
+                                ),
+                            });
+                        }
+                        Some(h)
+                    }
+                },
             },
             rectification,
             metric,

@@ -18,11 +18,13 @@ use protocol::{
 use crate::error::GeometryError;
 use crate::filter::{measure, FilterConfig, LandmarkFilter, RobotFilter};
 use crate::formation::{
-    fit_robot_homography, formation_error_percent, rms_radius, RobotHomography,
+    fit_robot_homography, formation_error_percent, least_cost_assignment, rms_radius,
+    RobotHomography,
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
+use serde::{Deserialize, Serialize};
 
 /// Control gains.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,6 +101,21 @@ impl Default for Switching {
     }
 }
 
+/// Which robot takes which place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AssignmentMode {
+    /// Each robot its own place (the paper's labelled robots).
+    #[default]
+    Fixed,
+    /// Identical robots: places re-assigned in step 1 to the least sum of
+    /// squared distances on the rectified floor.
+    Free,
+}
+
+/// How many rotations of the formation the free assignment starts from.
+pub const ASSIGNMENT_STARTS: usize = 12;
+
 /// Everything the control law is tuned by.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ControlConfig {
@@ -121,6 +138,10 @@ pub struct ControlConfig {
     /// command, its place predicted from it; then it is stopped. 0: stopped
     /// at once.
     pub hold_s: f64,
+    /// Free assignment (identical robots) with this hysteresis: a new
+    /// assignment is taken when it lowers the cost by at least this
+    /// fraction; `None`: each robot its own place.
+    pub assignment: Option<f64>,
     /// Temporal filtering of the landmarks and the robots
     /// ([`crate::filter`]); `None`: every frame on its own (the paper).
     /// It needs the frames' capture times ([`FormationController::update_at`]).
@@ -381,6 +402,7 @@ pub struct FormationController {
     body_of: Vec<usize>,
     best_error: f64,
     best_at_s: f64,
+    place_of: Vec<usize>,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -417,6 +439,7 @@ impl FormationController {
             body_of: Vec::with_capacity(n),
             best_error: f64::NAN,
             best_at_s: f64::NAN,
+            place_of: (0..n).collect(),
             target,
         }
     }
@@ -579,10 +602,8 @@ impl FormationController {
                 return Err(ObservationError::DuplicateRobot(r.id).into());
             }
             self.seen[i] = k;
-            if self.offline[i] {
-                self.seen_status[i] = CommandStatus::Offline;
-                continue;
-            }
+            // An offline robot is measured too: out of the formation, but
+            // an obstacle to the others' safety filter where it stands.
             let measured = match (&mut self.robot_filter, filtering) {
                 (Some(f), true) => measure(&rect, r.pixel, r.front, sigma_px).map(|m| {
                     let e = f.update(i, &m, self.now_s);
@@ -602,17 +623,17 @@ impl FormationController {
                 }
                 None => self.seen_status[i] = CommandStatus::OffFloor,
             }
-        }
-
-        self.current.clear();
-        self.targets.clear();
-        for (i, t) in self.target.robots.iter().enumerate() {
-            if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
-                self.current.push(self.seen_point[i]);
-                self.targets.push(t.point);
+            if self.offline[i] {
+                self.seen_status[i] = CommandStatus::Offline;
             }
         }
-        let fit = fit_robot_homography(&self.current, &self.targets)?;
+
+        let mut fit = self.fit()?;
+        if let (Some(hysteresis), Step::Reach) = (self.config.assignment, self.step) {
+            if self.reassign(&fit, hysteresis) {
+                fit = self.fit()?;
+            }
+        }
         self.desired.clear();
         let mut max_rho: f64 = 0.0;
         for (p, t) in self.current.iter().zip(&self.targets) {
@@ -624,8 +645,18 @@ impl FormationController {
 
         // Step switching with hysteresis.
         let sw = self.config.switching;
+        // Step 2 only on a frame that sees every robot but those given up
+        // (offline, or not seen for longer than hold_s): a fit over a
+        // part of the team can put its robots within the bound while the
+        // others are not (fig6 with detections lost ended at 0.61 %).
+        let hold_s = self.config.hold_s;
+        let all_seen = (0..self.target.robots.len()).all(|i| {
+            let seen_now = self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active;
+            let hidden_briefly = !seen_now && self.now_s - self.last_seen_s[i] <= hold_s;
+            self.offline[i] || !hidden_briefly
+        });
         self.step = match self.step {
-            Step::Reach if max_rho < sw.enter_fraction * radius => Step::Align,
+            Step::Reach if max_rho < sw.enter_fraction * radius && all_seen => Step::Align,
             Step::Align if max_rho > sw.exit_fraction * radius => Step::Reach,
             s => s,
         };
@@ -637,7 +668,10 @@ impl FormationController {
         };
         let psi = pair.map(|(j, k)| {
             let (a, b) = (self.seen_point[j], self.seen_point[k]);
-            let (ta, tb) = (self.target.robots[j].point, self.target.robots[k].point);
+            let (ta, tb) = (
+                self.target.robots[self.place_of[j]].point,
+                self.target.robots[self.place_of[k]].point,
+            );
             (
                 direction_angle(b.x - a.x, b.y - a.y),
                 direction_angle(tb.x - ta.x, tb.y - ta.y),
@@ -651,7 +685,12 @@ impl FormationController {
         out.commands.clear();
         let mut common = 0;
         let hold = self.config.hold_s;
-        for (i, t) in self.target.robots.iter().enumerate() {
+        for (i, robot) in self.target.robots.iter().enumerate() {
+            // The robot's own id, the target of its place.
+            let t = TargetRobot {
+                id: robot.id,
+                ..self.target.robots[self.place_of[i]]
+            };
             if self.seen[i] == NOT_SEEN {
                 // Hidden a short while: it keeps its command.
                 out.commands.push(held_or(
@@ -708,10 +747,12 @@ impl FormationController {
             self.body_of.clear();
             for (i, cmd) in out.commands.iter().enumerate() {
                 let seen = self.seen[i] != NOT_SEEN;
-                let placed = matches!(
-                    self.seen_status[i],
-                    CommandStatus::Active | CommandStatus::NoHeading
-                );
+                let placed = match self.seen_status[i] {
+                    CommandStatus::Active | CommandStatus::NoHeading => true,
+                    // Offline: where it was measured in this frame.
+                    CommandStatus::Offline => self.last_seen_s[i] == self.now_s,
+                    _ => false,
+                };
                 // A robot not seen now (hidden, out of view) is where its
                 // commands since it was last seen took it (predicted), or
                 // stands where it was last seen (stopped), an obstacle.
@@ -734,7 +775,7 @@ impl FormationController {
                     }
                     // Its place under this frame's fit, seen now or not
                     // (the barriers fade as two robots settle in theirs).
-                    let goal = fit.desired_point(self.target.robots[i].point);
+                    let goal = fit.desired_point(self.target.robots[self.place_of[i]].point);
                     self.bodies.push(Body {
                         x: p.x,
                         y: p.y,
@@ -801,6 +842,90 @@ impl FormationController {
         }
         out.heading_pair = pair.map(|(j, k)| (self.target.robots[j].id, self.target.robots[k].id));
         Ok(())
+    }
+
+    /// The robots' homography of the robots seen now, each to its place.
+    fn fit(&mut self) -> Result<RobotHomography, GeometryError> {
+        self.current.clear();
+        self.targets.clear();
+        for i in 0..self.target.robots.len() {
+            if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
+                self.current.push(self.seen_point[i]);
+                self.targets
+                    .push(self.target.robots[self.place_of[i]].point);
+            }
+        }
+        fit_robot_homography(&self.current, &self.targets)
+    }
+
+    /// Free assignment: the places of the robots seen now re-assigned
+    /// among themselves to the least sum of squared distances to their
+    /// desired points. The desired points hang on the fit, and the fit on
+    /// the assignment, so from each of [`ASSIGNMENT_STARTS`] rotations of
+    /// the formation about the robots' centroid (the current fit's first)
+    /// the Hungarian method assigns, the fit is redone, and the cheapest
+    /// under its own fit wins; it is taken when it lowers the current
+    /// assignment's cost under `fit` by `hysteresis`. Tells whether it
+    /// changed.
+    fn reassign(&mut self, fit: &RobotHomography, hysteresis: f64) -> bool {
+        let robots: Vec<usize> = (0..self.target.robots.len())
+            .filter(|&i| self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active)
+            .collect();
+        let places: Vec<usize> = robots.iter().map(|&i| self.place_of[i]).collect();
+        let at: Vec<RectifiedPoint> = robots.iter().map(|&i| self.seen_point[i]).collect();
+        let spot: Vec<RectifiedPoint> = places
+            .iter()
+            .map(|&j| self.target.robots[j].point)
+            .collect();
+        // The sum of squared distances of an assignment under its own fit.
+        let own_cost = |a: &[usize]| -> Option<f64> {
+            let t: Vec<RectifiedPoint> = a.iter().map(|&p| spot[p]).collect();
+            let f = fit_robot_homography(&at, &t).ok()?;
+            Some(
+                at.iter()
+                    .zip(&t)
+                    .map(|(q, &p)| q.distance(f.desired_point(p)).powi(2))
+                    .sum(),
+            )
+        };
+        let now: f64 = at
+            .iter()
+            .zip(&spot)
+            .map(|(q, &p)| q.distance(fit.desired_point(p)).powi(2))
+            .sum();
+        let mut best: Option<(f64, Vec<usize>)> = None;
+        for k in 0..ASSIGNMENT_STARTS {
+            let turn = fit.rotation + std::f64::consts::TAU * k as f64 / ASSIGNMENT_STARTS as f64;
+            let start = RobotHomography {
+                rotation: turn,
+                ..*fit
+            };
+            let cost = |r: usize, p: usize| at[r].distance(start.desired_point(spot[p])).powi(2);
+            let Some(a) = least_cost_assignment(robots.len(), cost) else {
+                continue;
+            };
+            if let Some(c) = own_cost(&a) {
+                if best.as_ref().is_none_or(|(b, _)| c < *b) {
+                    best = Some((c, a));
+                }
+            }
+        }
+        let Some((new, a)) = best else {
+            return false;
+        };
+        if !(new < (1.0 - hysteresis) * now) {
+            return false;
+        }
+        for (r, &p) in a.iter().enumerate() {
+            self.place_of[robots[r]] = places[p];
+        }
+        true
+    }
+
+    /// Each robot's place now (target indices, in target order): itself
+    /// unless the assignment is free.
+    pub fn places(&self) -> &[usize] {
+        &self.place_of
     }
 
     /// Target indices of step 2's reference pair: the configured pair, else

@@ -182,3 +182,82 @@ pub fn distance_error_percent(current: &[RectifiedPoint], desired: &[RectifiedPo
         100.0 * sum / count as f64
     }
 }
+/// The assignment of `n` rows to `n` columns of least total `cost(row,
+/// column)` (the Hungarian method, `pathfinding`'s Kuhn-Munkres on the
+/// costs scaled to integers: 1e-12 of the largest); `result[row]` is the
+/// row's column. None when `n` is 0 or a cost is not finite.
+pub fn least_cost_assignment(n: usize, cost: impl Fn(usize, usize) -> f64) -> Option<Vec<usize>> {
+    if n == 0 {
+        return None;
+    }
+    let mut top: f64 = 0.0;
+    for r in 0..n {
+        for c in 0..n {
+            let v = cost(r, c);
+            if !v.is_finite() || v < 0.0 {
+                return None;
+            }
+            top = top.max(v);
+        }
+    }
+    let unit = if top > 0.0 { top / 1e12 } else { 1.0 };
+    let weights =
+        pathfinding::matrix::Matrix::from_fn(n, n, |(r, c)| (cost(r, c) / unit).round() as i64);
+    Some(pathfinding::kuhn_munkres::kuhn_munkres_min(&weights).1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Every permutation of `0..n`.
+    fn permutations(n: usize) -> Vec<Vec<usize>> {
+        if n == 0 {
+            return vec![Vec::new()];
+        }
+        let mut out = Vec::new();
+        for p in permutations(n - 1) {
+            for k in 0..=p.len() {
+                let mut q = p.clone();
+                q.insert(k, n - 1);
+                out.push(q);
+            }
+        }
+        out
+    }
+
+    /// The Hungarian method's assignment costs what the best of all 720
+    /// (or 24, or 2) permutations costs, by brute force, on seeded random
+    /// squared distances.
+    #[test]
+    fn the_least_cost_assignment_is_the_brute_force_one() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        for n in [2usize, 4, 6] {
+            let perms = permutations(n);
+            for _ in 0..50 {
+                let pts: Vec<(f64, f64)> = (0..2 * n)
+                    .map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
+                    .collect();
+                let cost = |r: usize, c: usize| {
+                    let (a, b) = (pts[r], pts[n + c]);
+                    (a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)
+                };
+                let total =
+                    |p: &[usize]| p.iter().enumerate().map(|(r, &c)| cost(r, c)).sum::<f64>();
+                let best = perms.iter().map(|p| total(p)).fold(f64::INFINITY, f64::min);
+                let got = least_cost_assignment(n, cost).unwrap();
+                let mut seen = got.clone();
+                seen.sort_unstable();
+                assert_eq!(seen, (0..n).collect::<Vec<_>>(), "a permutation");
+                assert!(
+                    (total(&got) - best).abs() <= 1e-9 * best.max(1.0),
+                    "{} vs {best}",
+                    total(&got)
+                );
+            }
+        }
+        assert_eq!(least_cost_assignment(0, |_, _| 0.0), None);
+        assert_eq!(least_cost_assignment(2, |_, _| f64::NAN), None);
+    }
+}

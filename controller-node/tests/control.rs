@@ -379,3 +379,88 @@ fn missing_unknown_and_too_few_robots() {
         .iter()
         .all(|c| c.status == CommandStatus::Halted));
 }
+
+/// Free assignment: the robots stand exactly on the target's places, but
+/// labelled in another order (robot 1 on robot 3's place, ...). With fixed
+/// places the formation error is large; with `assignment` free the
+/// controller takes the permutation (known by construction) and every
+/// robot is at its place at once, nothing to drive.
+#[test]
+fn free_assignment_takes_the_places_the_robots_stand_on() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let places = [(-0.15, -0.1), (0.15, -0.1), (0.15, 0.1), (-0.1, 0.12)];
+    let target = shape(&places, (0.4, 0.4), 0.0);
+    let tgt = Target::new(&observe(&cam, &target, SIDE, SIDE), &m).expect("target");
+    // Robot k + 1 stands on place perm[k].
+    let perm = [2usize, 0, 3, 1];
+    let current: Vec<(u32, f64, f64, f64)> = perm
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| (k as u32 + 1, target[p].1, target[p].2, target[p].3))
+        .collect();
+    let mut fixed = FormationController::new(ControlConfig::default(), m, tgt.clone());
+    let e = fixed
+        .update(&observe(&cam, &current, SIDE, SIDE))
+        .expect("usable")
+        .formation_error_percent;
+    assert!(e > 30.0, "{e}");
+    let config = ControlConfig {
+        assignment: Some(0.1),
+        ..ControlConfig::default()
+    };
+    let mut free = FormationController::new(config, m, tgt);
+    let out = free
+        .update(&observe(&cam, &current, SIDE, SIDE))
+        .expect("usable");
+    assert!(
+        out.formation_error_percent < 1e-6,
+        "{}",
+        out.formation_error_percent
+    );
+    assert!(
+        out.commands.iter().all(|c| c.rho < 1e-6),
+        "{:?}",
+        out.commands
+    );
+    assert_eq!(free.places(), &perm);
+}
+
+/// An offline robot (its agent gone) is out of the formation but still on
+/// the floor: it is an obstacle to the others' safety filter. Robot 1
+/// drives +x toward its desired point; offline robot 3 stands 16 cm
+/// ahead on its path. Robot 1 is braked (the centres' barrier keeps 15
+/// cm); with robot 3 out of the image it is not.
+#[test]
+fn an_offline_robot_is_an_obstacle() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let target = shape(&[(-0.1, 0.0), (0.1, 0.0), (0.0, 0.2)], (0.4, 0.4), 0.0);
+    let tgt = Target::new(&observe(&cam, &target, SIDE, SIDE), &m).expect("target");
+    let config = ControlConfig {
+        safety: Some(controller_node::safety::SafetyConfig::default()),
+        ..ControlConfig::default()
+    };
+    let east = -PI / 2.0;
+    let with = [
+        (1, 0.1, 0.4, east),
+        (2, 0.7, 0.4, east),
+        (3, 0.26, 0.4, 0.0),
+    ];
+    let run = |robots: &[(u32, f64, f64, f64)]| {
+        let mut ctl = FormationController::new(config, m, tgt.clone());
+        ctl.set_offline(&[3]);
+        let out = ctl
+            .update_at(&observe(&cam, robots, SIDE, SIDE), 1.0)
+            .expect("usable");
+        if robots.len() == 3 {
+            assert_eq!(out.commands[2].status, CommandStatus::Offline);
+        }
+        out.commands[0].linear
+    };
+    let (blocked, free) = (run(&with), run(&with[..2]));
+    eprintln!("robot 1: {blocked} m/s with offline robot 3 ahead, {free} without it");
+    // Measured: 0.020 m/s without it, -0.0021 m/s (backing off) with it.
+    assert!(free > 0.015, "{free}");
+    assert!(blocked.abs() < 0.2 * free, "{blocked} vs {free}");
+}

@@ -21,6 +21,20 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// percentage of the shape's RMS radius. `current` and `target` are paired
 /// by index.
 pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
+    let (c, t, cs, sn) = rigid_fit(current, target);
+    let (mut err, mut rad) = (0.0, 0.0);
+    for (p, q) in current.iter().zip(target) {
+        let (qx, qy) = (q.x_m - t.0, q.y_m - t.1);
+        let (rx, ry) = (cs * qx - sn * qy, sn * qx + cs * qy);
+        err += (p.x_m - c.0 - rx).powi(2) + (p.y_m - c.1 - ry).powi(2);
+        rad += qx * qx + qy * qy;
+    }
+    100.0 * (err / rad).sqrt()
+}
+
+/// The best rigid alignment of `target` onto `current` (paired by index):
+/// their centroids and the rotation's cosine and sine.
+fn rigid_fit(current: &[RobotPose], target: &[RobotPose]) -> ((f64, f64), (f64, f64), f64, f64) {
     let n = current.len() as f64;
     let mean = |p: &[RobotPose]| {
         p.iter()
@@ -34,15 +48,90 @@ pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
         cross += qx * py - qy * px;
     }
     let phi = cross.atan2(dot);
-    let (cs, sn) = (phi.cos(), phi.sin());
-    let (mut err, mut rad) = (0.0, 0.0);
-    for (p, q) in current.iter().zip(target) {
-        let (qx, qy) = (q.x_m - t.0, q.y_m - t.1);
-        let (rx, ry) = (cs * qx - sn * qy, sn * qx + cs * qy);
-        err += (p.x_m - c.0 - rx).powi(2) + (p.y_m - c.1 - ry).powi(2);
-        rad += qx * qx + qy * qy;
+    (c, t, phi.cos(), phi.sin())
+}
+
+/// Unlabelled robots: `target`'s places re-paired with `current` (each
+/// robot keeps its id) to the least sum of squared distances after the
+/// best rigid alignment. From the current pairing and from 12 rotations of
+/// the places about the robots' centroid, alternately the Hungarian
+/// method (`pathfinding`'s Kuhn-Munkres on distances in micrometres
+/// squared) and the rigid alignment, until the pairing holds (at most 10
+/// rounds); the least final error wins.
+pub fn matched_target(current: &[RobotPose], target: &[RobotPose]) -> Vec<RobotPose> {
+    matched(current, target, true)
+}
+
+/// [`matched_target`] from the current pairing only (no rotated starts):
+/// what keeps a matching up to date between two full searches.
+pub fn rematched_target(current: &[RobotPose], target: &[RobotPose]) -> Vec<RobotPose> {
+    matched(current, target, false)
+}
+
+fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<RobotPose> {
+    let n = current.len().min(target.len());
+    let given: Vec<RobotPose> = target[..n].to_vec();
+    if n < 2 {
+        return given;
     }
-    100.0 * (err / rad).sqrt()
+    let c = centroid(&current[..n]);
+    let t = centroid(&given);
+    // Each start: where every place lies on the floor.
+    let mut starts: Vec<Option<(f64, f64)>> = vec![None];
+    if global {
+        starts.extend((0..12).map(|k| Some((std::f64::consts::TAU * k as f64 / 12.0).sin_cos())));
+    }
+    let mut best: Option<(f64, Vec<RobotPose>)> = None;
+    for start in starts {
+        let mut out = given.clone();
+        let mut turn = start;
+        for _ in 0..10 {
+            let (cc, tt, cs, sn) = match turn.take() {
+                Some((sn, cs)) => (c, t, cs, sn),
+                None => rigid_fit(&current[..n], &out),
+            };
+            let placed: Vec<(f64, f64)> = given
+                .iter()
+                .map(|q| {
+                    let (qx, qy) = (q.x_m - tt.0, q.y_m - tt.1);
+                    (cc.0 + cs * qx - sn * qy, cc.1 + sn * qx + cs * qy)
+                })
+                .collect();
+            let weights = pathfinding::matrix::Matrix::from_fn(n, n, |(r, k)| {
+                let d2 =
+                    (current[r].x_m - placed[k].0).powi(2) + (current[r].y_m - placed[k].1).powi(2);
+                (d2 * 1e12).round() as i64
+            });
+            let (_, cols) = pathfinding::kuhn_munkres::kuhn_munkres_min(&weights);
+            let next: Vec<RobotPose> = cols
+                .iter()
+                .enumerate()
+                .map(|(r, &k)| RobotPose {
+                    id: given[r].id,
+                    ..given[k]
+                })
+                .collect();
+            let same = next
+                .iter()
+                .zip(&out)
+                .all(|(a, b)| (a.x_m, a.y_m) == (b.x_m, b.y_m));
+            out = next;
+            if same {
+                break;
+            }
+        }
+        let e = rigid_error_percent(&current[..n], &out);
+        if best.as_ref().is_none_or(|(b, _)| e < *b) {
+            best = Some((e, out));
+        }
+    }
+    best.map_or(given, |(_, out)| out)
+}
+
+fn centroid(p: &[RobotPose]) -> (f64, f64) {
+    let n = p.len() as f64;
+    p.iter()
+        .fold((0.0, 0.0), |a, q| (a.0 + q.x_m / n, a.1 + q.y_m / n))
 }
 
 /// The paper's measure on the floor: mean relative error of every
@@ -95,6 +184,52 @@ mod tests {
             y_m: y,
             heading_rad: h,
         }
+    }
+
+    /// Unlabelled: a turned and shifted formation whose robots stand on
+    /// the places in another order measures 0 once matched (each robot
+    /// keeps its id), and 36 % by id; a formation off by a few millimetres
+    /// measures the same matched as by id when it is already the best
+    /// pairing.
+    #[test]
+    fn matched_target_pairs_robots_with_their_places() {
+        let t: Vec<RobotPose> = [(0.0, 0.0), (0.3, 0.0), (0.3, 0.2), (0.0, 0.25), (0.15, 0.4)]
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| RobotPose {
+                id: k as u32 + 1,
+                x_m: x,
+                y_m: y,
+                heading_rad: 0.0,
+            })
+            .collect();
+        let (cs, sn) = (0.7f64.cos(), 0.7f64.sin());
+        let perm = [3usize, 0, 4, 1, 2];
+        let current: Vec<RobotPose> = perm
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| RobotPose {
+                id: k as u32 + 1,
+                x_m: 1.0 + cs * t[p].x_m - sn * t[p].y_m,
+                y_m: 2.0 + sn * t[p].x_m + cs * t[p].y_m,
+                heading_rad: 0.7,
+            })
+            .collect();
+        assert!(rigid_error_percent(&current, &t) > 30.0);
+        let m = matched_target(&current, &t);
+        assert!(rigid_error_percent(&current, &m) < 1e-9);
+        for (k, q) in m.iter().enumerate() {
+            assert_eq!(q.id, k as u32 + 1);
+            assert_eq!((q.x_m, q.y_m), (t[perm[k]].x_m, t[perm[k]].y_m));
+        }
+        let near: Vec<RobotPose> = t
+            .iter()
+            .map(|p| RobotPose {
+                x_m: p.x_m + 0.003,
+                ..*p
+            })
+            .collect();
+        assert_eq!(matched_target(&near, &t), t);
     }
 
     #[test]

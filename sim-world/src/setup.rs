@@ -92,6 +92,10 @@ pub struct ConvergenceSpec {
     pub hold_s: f64,
     /// Stop the run once converged (else run for the whole duration).
     pub stop_when_converged: bool,
+    /// Identical robots (the controller's free assignment): every measure
+    /// pairs the robots with the places that fit them best
+    /// ([`crate::metrics::matched_target`]), not by id.
+    pub unlabelled: bool,
 }
 
 impl Default for ConvergenceSpec {
@@ -101,6 +105,7 @@ impl Default for ConvergenceSpec {
             heading_error_deg: 1.0,
             hold_s: 2.0,
             stop_when_converged: true,
+            unlabelled: false,
         }
     }
 }

@@ -6,7 +6,10 @@
 use protocol::{CameraPose, Intrinsics, LandmarkId, RobotPose, RobotState, WorldState};
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{distance_error_percent, heading_error_deg, rigid_error_percent};
+use crate::metrics::{
+    distance_error_percent, heading_error_deg, matched_target, rematched_target,
+    rigid_error_percent,
+};
 use crate::motion::CameraRig;
 use crate::setup::{SetupError, WorldSetup};
 use crate::world::{World, WorldConfig};
@@ -78,6 +81,7 @@ pub struct Simulation {
     frame: u64,
     next_frame_s: f64,
     holding_since: Option<f64>,
+    matched_at_s: f64,
     converged_at: Option<f64>,
     formation_error: f64,
     heading_error: f64,
@@ -119,6 +123,7 @@ impl Simulation {
             frame: 0,
             next_frame_s: 0.0,
             holding_since: None,
+            matched_at_s: f64::NAN,
             converged_at: None,
             formation_error: f64::NAN,
             heading_error: f64::NAN,
@@ -172,6 +177,15 @@ impl Simulation {
     /// run ends here (time limit, or converged when it stops at that).
     pub fn check_end(&mut self) -> bool {
         let t = self.time_s();
+        if self.setup.convergence.unlabelled {
+            // The full search every half second, kept up in between.
+            if !(t - self.matched_at_s < 0.5) {
+                self.target = matched_target(&self.poses, &self.target);
+                self.matched_at_s = t;
+            } else {
+                self.target = rematched_target(&self.poses, &self.target);
+            }
+        }
         self.formation_error = rigid_error_percent(&self.poses, &self.target);
         self.heading_error = heading_error_deg(&self.poses, &self.target);
         self.record_headings(t);

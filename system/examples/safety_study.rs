@@ -5,7 +5,8 @@
 //! ```text
 //! cargo run --release -p system --example safety_study -- \
 //!     [--family triangle|square|line|circle|grid|star|random|all] \
-//!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each]
+//!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each] \
+//!     [--assignment fixed|free]
 //! ```
 //!
 //! `--starts A-B` runs the study's starts `A .. B` (`system::study::family`,
@@ -18,6 +19,7 @@
 
 use std::process::ExitCode;
 
+use controller_node::config::AssignmentMode;
 use system::study::{self, Comparison, Family, FORMS};
 
 struct Args {
@@ -26,6 +28,7 @@ struct Args {
     safety: String,
     bound: f64,
     each: bool,
+    free: bool,
 }
 
 fn names() -> Vec<&'static str> {
@@ -39,6 +42,7 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
         safety: String::new(),
         bound: 1.5,
         each: false,
+        free: false,
     };
     while let Some(flag) = it.next() {
         if flag == "--each" {
@@ -64,6 +68,13 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
                 a.starts = x..y;
             }
             "--safety" => a.safety = value.replace(';', "\n"),
+            "--assignment" => {
+                a.free = match value.as_str() {
+                    "fixed" => false,
+                    "free" => true,
+                    _ => return Err(format!("--assignment {value}: give fixed or free")),
+                }
+            }
             "--bound" => {
                 a.bound = value
                     .parse()
@@ -75,11 +86,18 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
     Ok(a)
 }
 
-fn run(starts: &[(u64, Family)], safety: &str) -> Result<Vec<(Family, Comparison)>, String> {
+fn run(
+    starts: &[(u64, Family)],
+    safety: &str,
+    free: bool,
+) -> Result<Vec<(Family, Comparison)>, String> {
     starts
         .iter()
         .map(|&(k, f)| {
-            let scn = study::random_start(f, 1000 + k, safety).map_err(|e| e.to_string())?;
+            let mut scn = study::random_start(f, 1000 + k, safety).map_err(|e| e.to_string())?;
+            if free {
+                scn.controller.assignment = AssignmentMode::Free;
+            }
             Ok((f, study::compare(&scn).map_err(|e| e.to_string())?))
         })
         .collect()
@@ -126,7 +144,7 @@ fn main() -> ExitCode {
     let parts: Vec<Result<Vec<(Family, Comparison)>, String>> = std::thread::scope(|s| {
         let handles: Vec<_> = starts
             .chunks(chunk)
-            .map(|c| s.spawn(|| run(c, &args.safety)))
+            .map(|c| s.spawn(|| run(c, &args.safety, args.free)))
             .collect();
         handles
             .into_iter()

@@ -16,8 +16,8 @@ use std::path::{Path, PathBuf};
 use camera_node::step::{Occlusion, Virtual};
 use camera_node::{MarkerGeometry, VirtualCamera, VirtualCameraConfig};
 use controller_node::config::{
-    ControllerFile, ControllerSettings, FilterSection, ModeName, RectificationSection,
-    SafetySection,
+    AssignmentSection, ControllerFile, ControllerSettings, FilterSection, ModeName,
+    RectificationSection, SafetySection,
 };
 use controller_node::safety::check_formation;
 use protocol::{ImageObservations, RobotId, Role};
@@ -186,6 +186,10 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             }
         },
         occlusion: scn.controller.occlusion.clone(),
+        assignment: AssignmentSection {
+            mode: scn.controller.assignment,
+            ..AssignmentSection::default()
+        },
         filter: {
             let f = &scn.controller.filter;
             FilterSection {

@@ -14,8 +14,8 @@ use std::f64::consts::PI;
 
 use camera_node::step::Occlusion;
 use controller_node::config::{
-    FilterSection, GainsSection, LimitsSection, MethodName, OcclusionSection, SafetySection,
-    SwitchingSection,
+    AssignmentMode, FilterSection, GainsSection, LimitsSection, MethodName, OcclusionSection,
+    SafetySection, SwitchingSection,
 };
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
@@ -280,6 +280,11 @@ impl Default for MarkerSpec {
 pub struct ControllerSpec {
     /// Rectification route.
     pub method: MethodName,
+    /// `"fixed"` (each robot its own place, the paper's) or `"free"`
+    /// (identical robots: places re-assigned to the least sum of squared
+    /// distances; the world's measures then pair robots and places the
+    /// same way, `[convergence] unlabelled`).
+    pub assignment: AssignmentMode,
     /// Gains.
     pub gains: GainsSection,
     /// Limits applied by the controller (the agents clamp too).
@@ -676,7 +681,11 @@ impl Scenario {
             },
             chassis: Chassis::KHEPERA_III,
             world: self.world.clone(),
-            convergence: self.convergence.clone(),
+            convergence: ConvergenceSpec {
+                unlabelled: self.convergence.unlabelled
+                    || self.controller.assignment == AssignmentMode::Free,
+                ..self.convergence.clone()
+            },
         })
     }
 

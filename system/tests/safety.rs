@@ -4,6 +4,7 @@
 //! same seeds. Ground truth from the simulated world: it counts every new
 //! contact of two robots' discs itself.
 
+use controller_node::config::AssignmentMode;
 use system::study::{self, Comparison, Family, Form};
 use system::Scenario;
 
@@ -225,4 +226,68 @@ fn random_starts_converge_without_a_collision() {
     // Measured: median 1.096x, 90th percentile 1.576x, worst 1.668x.
     assert!(r.median <= 1.2, "median {:.3}", r.median);
     assert!(r.worst <= 2.4, "worst {:.3}", r.worst);
+}
+
+/// Free assignment (`[controller] assignment = "free"`, identical robots):
+/// on the same 21 study starts as the fixed runs above, every run
+/// converges without a contact, and faster: the median time against the
+/// fixed assignment's on the same seed is under the 0.8x. The
+/// world's measures pair robots and places the same way (unlabelled).
+#[test]
+fn free_assignment_converges_sooner_without_a_collision() {
+    let mut ratios = Vec::new();
+    let mut contacts = 0;
+    let mut never = Vec::new();
+    for k in 0..21u64 {
+        let fixed = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+        let mut free = fixed.clone();
+        free.controller.assignment = AssignmentMode::Free;
+        assert!(free.world_setup().expect("world").convergence.unlabelled);
+        let a = system::run_local(&free).expect("runs").summary.ground_truth;
+        let b = system::run_local(&fixed)
+            .expect("runs")
+            .summary
+            .ground_truth;
+        contacts += a.collisions;
+        match (a.convergence_time_s, b.convergence_time_s) {
+            (Some(x), Some(y)) => ratios.push(x / y),
+            (None, _) => never.push(free.name.clone()),
+            _ => {}
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    eprintln!(
+        "free against fixed, {} runs: median {median:.3}, best {:.3}, worst {:.3}; contacts {contacts}; not converged {never:?}",
+        ratios.len(),
+        ratios[0],
+        ratios[ratios.len() - 1]
+    );
+    assert_eq!(contacts, 0);
+    assert_eq!(never, Vec::<String>::new());
+    assert!(median <= 0.8, "median {median:.3}");
+}
+
+/// fig6 with each robot missing from a frame with probability 0.3
+/// (`camera.dropout`): it used to enter step 2 on a frame that saw part of
+/// the team, whose fit put those robots within the bound while the others
+/// were not, and ended at 0.605 %, never converged. Step 2 now waits for a
+/// frame that sees every robot not given up. Measured (seeds 6, 11, 12):
+/// converged at 90.4, 82.1, 80.1 s, 0.212 / 0.223 / 0.228 %, no contact.
+#[test]
+fn fig6_with_lost_detections_converges() {
+    for seed in [6, 11, 12] {
+        let mut scn = shipped("fig6");
+        scn.camera.dropout = 0.3;
+        scn.seed = seed;
+        let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+        eprintln!(
+            "fig6, dropout 0.3, seed {seed}: converged {} at {:?} s, {:.3} %, {} contacts",
+            g.converged, g.convergence_time_s, g.final_formation_error_percent, g.collisions
+        );
+        assert!(g.converged, "seed {seed}: {g:?}");
+        assert_eq!(g.collisions, 0);
+        assert!(g.final_formation_error_percent < 0.45, "{g:?}");
+        assert!(g.convergence_time_s.expect("converged") < 150.0, "{g:?}");
+    }
 }
