@@ -108,7 +108,8 @@ build() {
 # `integration` binary of `tests`: every test that starts the system's
 # processes) are most of the time, and their timed systems mostly wait on
 # the clock: they use under half of two cores. So every other test binary
-# runs beside them, at a lower priority (nice 10: the scheduler serves the
+# runs beside them, at a lower priority (nice 10, and the other binaries
+# nice 19: the scheduler serves the
 # process tests first whenever they have work, and their timing bounds see
 # the machine they would see alone), and the doc-tests after both. Inside
 # the integration binary the lockstep and in-process systems run beside the
@@ -120,14 +121,16 @@ run_tests() {
     [ "$t" = integration ] || targets+=(--test "$t")
   done < <(awk -F'\t' '{ split($2, w, " "); if (w[2] == "test") print w[3] }' "$log_dir/names" | sort -u)
   local cargo_test=(cargo test --release --workspace --all-features --locked)
-  nice -n 10 "${cargo_test[@]}" --lib --bins "${targets[@]}" >"$log_dir/unit.log" 2>&1 &
+  # Lowest priority: the in-process studies (system's safety test, about
+  # 200 s of CPU) must not take time from the process tests' timed systems.
+  nice -n 19 "${cargo_test[@]}" --lib --bins "${targets[@]}" >"$log_dir/unit.log" 2>&1 &
   unit_pid=$!
   # Many threads: each test takes its lane's lock first (tests/src/lib.rs),
   # so with every test started, each lane always has its next one waiting.
   "${cargo_test[@]}" --test integration -- --test-threads 64 2>&1 |
     tee "$log_dir/integration.log" || rc=$?
   wait "$unit_pid" || rc_unit=$?
-  echo "== the other test binaries (beside the process tests, nice 10)"
+  echo "== the other test binaries (beside the process tests, nice 19)"
   cat "$log_dir/unit.log"
   "${cargo_test[@]}" --doc 2>&1 | tee "$log_dir/doc.log" || rc_doc=$?
   cat "$log_dir/unit.log" "$log_dir/integration.log" "$log_dir/doc.log" >"$log_dir/test.log"

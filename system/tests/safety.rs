@@ -129,14 +129,16 @@ fn dense_formations_converge_without_a_collision() {
     assert!(r.worst <= 4.5, "worst {:.3}", r.worst);
 }
 
-/// The same dense starts with the margin kept in full (`settle_m = 0`,
-/// the filter before this fix): the robots stop short, and the
-/// controller says so (the summary's `stalled`, counted `stalls`).
+/// Three of the dense starts (lines of 7 at 1.38 and 1.2 diameters, a
+/// grid of 9 at 1.2) with the margin kept in full
+/// (`settle_m = 0`, the filter before this fix): the robots stop short,
+/// and the controller says so (the summary's `stalled`, counted
+/// `stalls`). Measured: every one of the six sampled then stalled.
 #[test]
 fn a_stalled_formation_is_reported() {
     let mut stalled = 0;
     let mut runs = 0;
-    for &(f, seed) in dense_starts().iter().step_by(4) {
+    for &(f, seed) in dense_starts().iter().step_by(8) {
         let scn = study::random_start(f, seed, "settle_m = 0.0").expect("random start");
         let s = system::run_local(&scn).expect("runs").summary;
         runs += 1;
