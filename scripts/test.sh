@@ -108,10 +108,10 @@ build() {
 # `integration` binary of `tests`: every test that starts the system's
 # processes) are most of the time, and their timed systems mostly wait on
 # the clock: they use under half of two cores. So every other test binary
-# runs beside them, at a lower priority (nice 10, and the other binaries
-# nice 19: the scheduler serves the
+# runs beside them at the lowest priority (nice 19; the lockstep lane
+# inside the process tests at nice 10): the scheduler serves the
 # process tests first whenever they have work, and their timing bounds see
-# the machine they would see alone), and the doc-tests after both. Inside
+# the machine they would see alone. The doc-tests run after both. Inside
 # the integration binary the lockstep and in-process systems run beside the
 # timed ones the same way (`tests::lockstep_systems`).
 run_tests() {
