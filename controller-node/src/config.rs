@@ -28,6 +28,11 @@
 //! [assignment]                    # optional
 //! mode = "fixed"                  # or "free": identical robots, places re-assigned
 //! hysteresis = 0.1                # free: a new assignment must lower the cost by this
+//!
+//! [geofence]                      # optional: a robot seen outside is stopped
+//! enabled = true
+//! margin_m = 0.2                  # past the landmark rectangle, or:
+//! arena_m = [-0.2, 1.0, -0.2, 1.0]  # [x_min, x_max, y_min, y_max]
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -353,6 +358,66 @@ pub struct ControllerFile {
     /// `[assignment]`.
     #[serde(skip_serializing_if = "is_default")]
     pub assignment: AssignmentSection,
+    /// `[geofence]`.
+    #[serde(skip_serializing_if = "is_default")]
+    pub geofence: GeofenceSection,
+}
+
+/// `[geofence]`: a robot the controller sees outside the arena is stopped
+/// and reported `out-of-arena` until it is seen inside again. Independent
+/// of the safety filter's boundary (`[safety] boundary`), which steers
+/// robots away from the edge; this one stops them past it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeofenceSection {
+    /// On (default off).
+    pub enabled: bool,
+    /// The arena `[x_min, x_max, y_min, y_max]` on the floor frame
+    /// (metres when the landmarks' size is known); default `[safety]
+    /// arena_m` when given, else the landmark rectangle grown by
+    /// `margin_m` on every side.
+    pub arena_m: Option<[f64; 4]>,
+    /// How far past the landmark rectangle a robot may go (default 0.2).
+    pub margin_m: Option<f64>,
+}
+
+/// The default [`GeofenceSection::margin_m`].
+pub const DEFAULT_GEOFENCE_MARGIN_M: f64 = 0.2;
+
+impl GeofenceSection {
+    /// The arena, when on; `safety_arena` is `[safety] arena_m`, `size` the
+    /// landmark rectangle's.
+    fn arena(
+        &self,
+        safety_arena: Option<[f64; 4]>,
+        size: [f64; 2],
+    ) -> Result<Option<[f64; 4]>, ConfigError> {
+        if !self.enabled {
+            return Ok(None);
+        }
+        let margin = self.margin_m.unwrap_or(DEFAULT_GEOFENCE_MARGIN_M);
+        if !(margin >= 0.0 && margin.is_finite()) {
+            return Err(ConfigError::Invalid {
+                field: "geofence.margin_m",
+                problem: format!("{margin}: give zero or a positive distance, e.g. 0.2"),
+            });
+        }
+        let [w, h] = size;
+        let arena =
+            self.arena_m
+                .or(safety_arena)
+                .unwrap_or([-margin, w + margin, -margin, h + margin]);
+        let [x0, x1, y0, y1] = arena;
+        if !(arena.iter().all(|v| v.is_finite()) && x0 < x1 && y0 < y1) {
+            return Err(ConfigError::Invalid {
+                field: "geofence.arena_m",
+                problem: format!(
+                    "{arena:?}: give [x_min, x_max, y_min, y_max], finite, each minimum below its maximum"
+                ),
+            });
+        }
+        Ok(Some(arena))
+    }
 }
 
 fn is_default<T: Default + PartialEq>(s: &T) -> bool {
@@ -549,6 +614,11 @@ impl ControllerFile {
             }
         }
         let safety = self.safety_config(metric, r.size_m, &limits)?;
+        let geofence = self.geofence.arena(
+            self.safety.arena_m,
+            r.size_m
+                .unwrap_or([1.0, 1.0 / r.aspect_ratio.unwrap_or(1.0)]),
+        )?;
         let hold_s = self.occlusion.hold_s;
         if !(hold_s >= 0.0 && hold_s.is_finite()) {
             return Err(ConfigError::Invalid {
@@ -566,6 +636,7 @@ impl ControllerFile {
                     stall_s: positive("switching.stall_s", s.stall_s, "e.g. 20 (seconds)")?,
                 },
                 heading_pair: s.heading_pair.map(|[a, b]| (a, b)),
+                geofence,
                 filter: self.filter.config(&limits, safety.as_ref())?,
                 safety,
                 hold_s,
@@ -691,6 +762,47 @@ mod tests {
                 method: RectangleMethod::Stratified
             }
         ));
+    }
+
+    /// The geofence: off by default; on, the landmark rectangle grown by
+    /// its margin, or `[safety] arena_m`, or its own arena; a bad one names
+    /// its field.
+    #[test]
+    fn the_geofence_is_the_landmarks_with_a_margin_or_its_arena() {
+        let size = "[rectification]\nsize_m = [1.2, 0.6]\n";
+        let fence = |extra: &str| {
+            ControllerFile::parse(&format!("{size}{extra}"))
+                .unwrap()
+                .validate()
+                .map(|s| s.control.geofence)
+                .map_err(|e| e.to_string())
+        };
+        assert_eq!(fence(""), Ok(None));
+        assert_eq!(
+            fence("[geofence]\nenabled = true\n"),
+            Ok(Some([-0.2, 1.4, -0.2, 0.8]))
+        );
+        assert_eq!(
+            fence("[geofence]\nenabled = true\nmargin_m = 0.0\n"),
+            Ok(Some([0.0, 1.2, 0.0, 0.6]))
+        );
+        assert_eq!(
+            fence("[safety]\narena_m = [0.0, 2.0, 0.0, 1.0]\n[geofence]\nenabled = true\n"),
+            Ok(Some([0.0, 2.0, 0.0, 1.0]))
+        );
+        assert_eq!(
+            fence("[geofence]\nenabled = true\narena_m = [-1.0, 1.0, -1.0, 1.0]\n"),
+            Ok(Some([-1.0, 1.0, -1.0, 1.0]))
+        );
+        for (bad, field) in [
+            ("margin_m = -0.1", "geofence.margin_m"),
+            ("margin_m = nan", "geofence.margin_m"),
+            ("arena_m = [1.0, 0.0, 0.0, 1.0]", "geofence.arena_m"),
+            ("arena_m = [0.0, inf, 0.0, 1.0]", "geofence.arena_m"),
+        ] {
+            let e = fence(&format!("[geofence]\nenabled = true\n{bad}\n")).unwrap_err();
+            assert!(e.starts_with(field), "{bad}: {e}");
+        }
     }
 
     /// The filter is on when metres are known, off (not an error) when

@@ -146,6 +146,12 @@ pub struct ControlConfig {
     /// ([`crate::filter`]); `None`: every frame on its own (the paper).
     /// It needs the frames' capture times ([`FormationController::update_at`]).
     pub filter: Option<FilterConfig>,
+    /// The geofence `[x_min, x_max, y_min, y_max]` on the rectified floor
+    /// frame: a robot seen outside it is stopped
+    /// ([`CommandStatus::OutOfArena`]) until it is seen inside again, an
+    /// obstacle to the safety filter where it stands. Independent of the
+    /// filter's boundary. `None`: no geofence.
+    pub geofence: Option<[f64; 4]>,
 }
 
 /// The step of the control law.
@@ -617,7 +623,14 @@ impl FormationController {
                 Some((p, heading)) => {
                     self.seen_point[i] = p;
                     self.seen_heading[i] = heading;
-                    self.seen_status[i] = CommandStatus::Active;
+                    self.seen_status[i] = match self.config.geofence {
+                        Some([x0, x1, y0, y1])
+                            if !(p.x >= x0 && p.x <= x1 && p.y >= y0 && p.y <= y1) =>
+                        {
+                            CommandStatus::OutOfArena
+                        }
+                        _ => CommandStatus::Active,
+                    };
                     self.placed[i] = true;
                     self.last_seen_s[i] = self.now_s;
                 }
@@ -748,7 +761,9 @@ impl FormationController {
             for (i, cmd) in out.commands.iter().enumerate() {
                 let seen = self.seen[i] != NOT_SEEN;
                 let placed = match self.seen_status[i] {
-                    CommandStatus::Active | CommandStatus::NoHeading => true,
+                    CommandStatus::Active
+                    | CommandStatus::NoHeading
+                    | CommandStatus::OutOfArena => true,
                     // Offline: where it was measured in this frame.
                     CommandStatus::Offline => self.last_seen_s[i] == self.now_s,
                     _ => false,

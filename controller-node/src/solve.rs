@@ -82,6 +82,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::Offline => "offline",
         CommandStatus::Deadlock => "deadlock",
         CommandStatus::Predicted => "predicted",
+        CommandStatus::OutOfArena => "out-of-arena",
     }
 }
 

@@ -464,3 +464,38 @@ fn an_offline_robot_is_an_obstacle() {
     assert!(free > 0.015, "{free}");
     assert!(blocked.abs() < 0.2 * free, "{blocked} vs {free}");
 }
+
+/// The geofence: a robot seen outside it is stopped and reported
+/// out-of-arena, whatever the law asks, while the others are driven; seen
+/// inside again, it is driven again.
+#[test]
+fn a_robot_seen_outside_the_geofence_is_stopped() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let target = shape(&[(-0.1, 0.0), (0.1, 0.0), (0.0, 0.2)], (0.4, 0.4), 0.0);
+    let tgt = Target::new(&observe(&cam, &target, SIDE, SIDE), &m).expect("target");
+    let config = ControlConfig {
+        geofence: Some([0.0, 0.6, 0.0, 0.8]),
+        ..ControlConfig::default()
+    };
+    let mut ctl = FormationController::new(config, m, tgt);
+    let frame = |x2: f64| [(1, 0.1, 0.4, 0.3), (2, x2, 0.3, 1.0), (3, 0.3, 0.6, -0.5)];
+    // Robot 2 at x = 0.65, 5 cm past the fence.
+    let out = ctl
+        .update_at(&observe(&cam, &frame(0.65), SIDE, SIDE), 1.0)
+        .expect("usable");
+    let c2 = &out.commands[1];
+    assert_eq!(c2.status, CommandStatus::OutOfArena);
+    assert_eq!((c2.linear, c2.angular), (0.0, 0.0));
+    for c in [&out.commands[0], &out.commands[2]] {
+        assert_eq!(c.status, CommandStatus::Active);
+        assert!(c.linear.abs() + c.angular.abs() > 1e-3, "{c:?}");
+    }
+    // Back inside, 5 cm from the fence: driven.
+    let out = ctl
+        .update_at(&observe(&cam, &frame(0.55), SIDE, SIDE), 1.1)
+        .expect("usable");
+    let c2 = &out.commands[1];
+    assert_eq!(c2.status, CommandStatus::Active);
+    assert!(c2.linear.abs() + c2.angular.abs() > 1e-3, "{c2:?}");
+}

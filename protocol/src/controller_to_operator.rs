@@ -6,7 +6,7 @@ use crate::codec::{DecodeError, Message};
 use crate::observation::RobotId;
 
 /// Why a robot got the command it got (on the wire: the discriminant,
-/// 0..=5 in this order).
+/// 0..=8 in this order).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "kebab-case")]
@@ -30,6 +30,9 @@ pub enum CommandState {
     /// Not seen for less than the controller's `hold_s`: its place is
     /// predicted from its commands and it keeps its last command.
     Predicted,
+    /// Seen outside the geofence (the controller's `[geofence]`): stopped
+    /// until it is seen inside again.
+    OutOfArena,
 }
 
 /// One robot's line of the status.

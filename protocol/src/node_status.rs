@@ -115,12 +115,24 @@ pub struct AgentDetail {
     pub wrong_robot: u64,
     /// Stops because commands stopped coming or expired.
     pub watchdog_stops: u64,
+    /// Refused: stamped too far ahead of the robot's clock (the
+    /// controller's clock and the robot's disagree).
+    pub ahead: u64,
+    /// The last command's stamp minus the robot's UNIX clock at its
+    /// arrival, microseconds (the clocks' offset less the latency); `None`
+    /// before any command.
+    pub clock_offset_us: Option<i64>,
 }
 
 impl AgentDetail {
     /// Every refused command.
     pub fn rejections(&self) -> u64 {
-        self.stale + self.out_of_order + self.sequence_jumps + self.invalid + self.wrong_robot
+        self.stale
+            + self.ahead
+            + self.out_of_order
+            + self.sequence_jumps
+            + self.invalid
+            + self.wrong_robot
     }
 }
 

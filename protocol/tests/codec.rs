@@ -215,6 +215,8 @@ fn agent_status() -> NodeStatus {
             invalid: 0,
             wrong_robot: 0,
             watchdog_stops: 2,
+            ahead: 0,
+            clock_offset_us: Some(-1500),
         }),
         problem: None,
         final_report: true,
@@ -244,8 +246,12 @@ fn node_status_layout_matches_protocol_md() {
         0,
         0,
         2, // accepted, stale, out_of_order, sequence_jumps, invalid, wrong_robot, watchdog_stops
-        0, // problem: none
-        1, // final_report
+        0, // ahead
+        1,
+        0xb7,
+        0x17, // clock_offset_us: Some(-1500), zigzag 2999 as a varint
+        0,    // problem: none
+        1,    // final_report
     ];
     assert_eq!(bytes, want);
     assert_documented(&bytes);
@@ -270,6 +276,7 @@ fn node_status_role_and_detail_must_agree() {
         CommandState::Offline,
         CommandState::Deadlock,
         CommandState::Predicted,
+        CommandState::OutOfArena,
     ];
     for (code, state) in states.into_iter().enumerate() {
         assert_eq!(
@@ -280,6 +287,10 @@ fn node_status_role_and_detail_must_agree() {
     assert_eq!(
         serde_json::to_string(&CommandState::NoHeading).expect("json"),
         "\"no-heading\""
+    );
+    assert_eq!(
+        serde_json::to_string(&CommandState::OutOfArena).expect("json"),
+        "\"out-of-arena\""
     );
 }
 

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use protocol::transport::{run_node, shutdown_signal, ConnectArgs};
 use protocol::Role;
+use zenoh::handlers::RingChannel;
 
 use crate::recording::decode_any;
 
@@ -114,13 +115,22 @@ fn natural(id: &str) -> (u64, &str) {
     (id.parse().unwrap_or(u64::MAX), id)
 }
 
-/// `rendezvous echo`: every message on a key, decoded.
+/// How many messages `echo` and `hz` hold for a reader that falls behind
+/// (then the oldest go).
+const READER_RING: usize = 4096;
+
+/// `rendezvous echo`: every message on a key, decoded (a reader that falls
+/// more than [`READER_RING`] messages behind loses the oldest: it never
+/// holds up the system).
 pub fn echo(o: EchoOptions) -> Result<()> {
     run_node(&o.connect, |session, keys| async move {
         let key = full_key(keys.namespace(), &o.key)?;
         let prefix = format!("{}/", keys.namespace());
+        // A ring: a reader that falls behind (a paused pager) loses the
+        // oldest messages here and never holds up the publishers.
         let sub = session
             .declare_subscriber(&key)
+            .with(RingChannel::new(READER_RING))
             .await
             .map_err(|e| anyhow!("subscribe {key}: {e}"))?;
         let stop = until_stopped(o.duration_s);
@@ -204,6 +214,7 @@ pub fn hz(o: HzOptions) -> Result<()> {
         let key = full_key(keys.namespace(), &o.key)?;
         let sub = session
             .declare_subscriber(&key)
+            .with(RingChannel::new(READER_RING))
             .await
             .map_err(|e| anyhow!("subscribe {key}: {e}"))
             .context("hz")?;

@@ -76,9 +76,19 @@ impl ViewArgs {
 pub struct ReplayOptions {
     /// The recording.
     pub recording: PathBuf,
-    /// Only these roles' topics: camera, world, controller, robot, node, target.
+    /// Only these roles' topics: camera, world, controller (its status and
+    /// the robots' commands), robot (the robots' actuation), node, target.
+    /// Without it, every role's but the commands and the target.
     #[arg(long, value_delimiter = ',')]
     pub only: Option<Vec<String>>,
+    /// With the robots' commands and the target too (they move robots).
+    #[arg(long)]
+    pub commands: bool,
+    /// Replay even where agents are alive (a replay into a live system
+    /// drives its robots: the recorded camera drives its controller, the
+    /// recorded commands its agents).
+    #[arg(long)]
+    pub into_live_agents: bool,
     /// As fast as possible instead of with the recorded timing.
     #[arg(long)]
     pub fast: bool,
@@ -233,8 +243,47 @@ pub fn record(o: RecordOptions) -> Result<()> {
     })
 }
 
-/// The roles `--only` knows, as the first chunk of a relative key.
+/// The roles `--only` knows: the first chunk of a relative key, except
+/// the robots' commands (`robot/<id>/cmd_vel`), the controller's.
 pub const REPLAY_ROLES: [&str; 6] = ["camera", "world", "controller", "robot", "node", "target"];
+
+/// The role a relative key belongs to for `--only`.
+fn replay_role(key: &str) -> &str {
+    let mut chunks = key.split('/');
+    match (chunks.next(), chunks.next(), chunks.next(), chunks.next()) {
+        (Some("robot"), Some(_), Some("cmd_vel"), None) => "controller",
+        (Some(first), ..) => first,
+        _ => "",
+    }
+}
+
+/// Whether a relative key moves robots when republished: the commands and
+/// the target.
+fn moves_robots(key: &str) -> bool {
+    key == "target" || (replay_role(key) == "controller" && key.ends_with("/cmd_vel"))
+}
+
+/// The robots whose agents are alive in `keys`' namespace now (a
+/// liveliness query, answered within a second).
+async fn live_agents(session: &zenoh::Session, keys: &Keys) -> Result<Vec<String>> {
+    let replies = session
+        .liveliness()
+        .get(keys.all_alive(protocol::Role::Agent))
+        .timeout(Duration::from_secs(1))
+        .await
+        .map_err(|e| anyhow!("query live agents: {e}"))?;
+    let mut alive = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some((_, id)) = keys.alive_of(sample.key_expr().as_str()) {
+                alive.push(id.to_string());
+            }
+        }
+    }
+    alive.sort();
+    alive.dedup();
+    Ok(alive)
+}
 
 /// Republishes a recording; returns the number of messages sent.
 pub fn replay(o: ReplayOptions) -> Result<u64> {
@@ -253,18 +302,20 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
             );
         }
     }
+    // Commands and targets only when asked for by name.
     let wanted = |key: &str| match &o.only {
-        None => true,
-        Some(only) => only
-            .iter()
-            .any(|r| key.split('/').next() == Some(r.as_str())),
+        None => o.commands || !moves_robots(key),
+        Some(only) => only.iter().any(|r| replay_role(key) == r.as_str()),
     };
     let messages: Vec<(String, u64, Vec<u8>)> = rec
         .raw("")
         .filter(|(k, _)| wanted(k))
         .map(|(k, m)| (k.to_string(), m.log_time_ns, m.data.clone()))
         .collect();
-    anyhow::ensure!(!messages.is_empty(), "nothing to replay (check --only)");
+    anyhow::ensure!(
+        !messages.is_empty(),
+        "nothing to replay (check --only; the commands and the target need --commands or --only controller,target)"
+    );
     let fast = o.fast;
     anyhow::ensure!(
         o.speed > 0.0 && o.speed.is_finite(),
@@ -273,7 +324,18 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
     let speed = o.speed;
     let wait = Duration::from_secs_f64(o.wait_readers_s.max(0.0));
     let exit_with_parent = o.exit_with_parent;
+    let into_live_agents = o.into_live_agents;
     protocol::transport::run_node(&o.connect, |session, keys: Keys| async move {
+        if !into_live_agents {
+            let alive = live_agents(&session, &keys).await?;
+            anyhow::ensure!(
+                alive.is_empty(),
+                "agents are alive in namespace {} (robots {}): a replay into a live system drives its robots; \
+                 stop the agents, use another --namespace, or give --into-live-agents",
+                keys.namespace(),
+                alive.join(", ")
+            );
+        }
         let mut publishers = std::collections::HashMap::new();
         for (k, _, _) in &messages {
             if !publishers.contains_key(k) {

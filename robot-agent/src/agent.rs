@@ -1,15 +1,23 @@
 //! The agent's state machine: command validation, clamping and the watchdog.
 //!
+//! Two clocks ([`Clocks`]): the UNIX clock, only to judge a command's stamp
+//! (set by the controller's machine), and a monotonic clock for everything
+//! that stops the robot, so a clock step (NTP) neither keeps a robot
+//! driving nor stops it early.
+//!
 //! A command is accepted when it is for this robot, every number is finite,
 //! its validity is positive, it is not already stale on arrival
-//! (`now - stamp > valid_for`) nor stamped further ahead of this robot's
-//! clock than its validity (`stamp - now > valid_for`: the controller's
-//! clock and the robot's disagree, and the staleness check would mean
-//! nothing), and its sequence number is above the last accepted one. An
-//! accepted command is applied until it expires (`stamp + valid_for`, and
-//! never later than `valid_for` after its arrival) or until the watchdog
-//! timeout passes without a newer one, whichever comes first; then the
-//! robot is stopped. After a watchdog
+//! (`unix - stamp > valid_for`) nor stamped more than
+//! [`AgentConfig::max_clock_ahead_s`] (1 s by default) ahead of this robot's
+//! UNIX clock (the controller's clock and the robot's disagree, and the
+//! staleness check would mean nothing), and its sequence number is above
+//! the last accepted one. The stamp minus the robot's clock at arrival is
+//! kept ([`Agent::clock_offset_s`]: the clocks' offset plus the latency). An
+//! accepted command is applied until it expires (what is left of its
+//! validity on arrival, never more than `valid_for`, counted on the
+//! monotonic clock from its arrival) or until the watchdog timeout passes
+//! without a newer one, whichever comes first; then the robot is stopped.
+//! After a watchdog
 //! stop the sequence history is forgotten, so a restarted controller (whose
 //! numbering starts again) is obeyed.
 //!
@@ -34,6 +42,28 @@ pub const MAX_SEQUENCE_JUMP: u64 = 1000;
 /// Default watchdog timeout, seconds.
 pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 
+/// Default [`AgentConfig::max_clock_ahead_s`], seconds.
+pub const DEFAULT_MAX_CLOCK_AHEAD_S: f64 = 1.0;
+
+/// The times a command arrives at, or a tick happens at, seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clocks {
+    /// The UNIX clock (wall time, may step): compared with stamps only.
+    pub unix_s: f64,
+    /// A monotonic clock (any origin): the watchdog and the expiry.
+    pub mono_s: f64,
+}
+
+impl Clocks {
+    /// Both clocks at `t` (lockstep, where the commands' stamps are the time).
+    pub fn same(t: f64) -> Self {
+        Self {
+            unix_s: t,
+            mono_s: t,
+        }
+    }
+}
+
 /// An agent's configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AgentConfig {
@@ -47,6 +77,9 @@ pub struct AgentConfig {
     pub max_angular_radps: Option<f64>,
     /// Stop when no valid command arrived for this long, seconds.
     pub watchdog_timeout_s: f64,
+    /// Refuse a command stamped more than this ahead of the robot's UNIX
+    /// clock, seconds.
+    pub max_clock_ahead_s: f64,
 }
 
 impl AgentConfig {
@@ -58,6 +91,7 @@ impl AgentConfig {
             max_linear_mps: Some(0.03),
             max_angular_radps: None,
             watchdog_timeout_s: DEFAULT_WATCHDOG_S,
+            max_clock_ahead_s: DEFAULT_MAX_CLOCK_AHEAD_S,
         }
     }
 }
@@ -108,6 +142,14 @@ impl AgentConfig {
                 why: "must be at most 10 s: a robot that heard nothing for longer is stopped",
             });
         }
+        positive("max_clock_ahead_s", self.max_clock_ahead_s)?;
+        if self.max_clock_ahead_s > MAX_WATCHDOG_S {
+            return Err(ConfigError {
+                field: "max_clock_ahead_s",
+                value: self.max_clock_ahead_s,
+                why: "must be at most 10 s: clocks further apart make the staleness check meaningless",
+            });
+        }
         positive("drive.wheel_base_m", self.drive.wheel_base_m)?;
         positive("drive.wheel_radius_m", self.drive.wheel_radius_m)?;
         positive("drive.max_wheel_radps", self.drive.max_wheel_radps)
@@ -141,16 +183,17 @@ pub enum Rejection {
         /// Its validity.
         valid_for_s: f64,
     },
-    /// It is stamped further ahead of this robot's clock than its validity:
-    /// the two clocks disagree (counted with the stale ones).
-    #[error("command {sequence} is stamped {ahead_s:.3} s ahead of this robot's clock (valid for {valid_for_s:.3} s): the controller's clock and the robot's disagree; synchronise them (NTP, chrony)")]
+    /// It is stamped more than [`AgentConfig::max_clock_ahead_s`] ahead of
+    /// this robot's clock: the two clocks disagree (counted in
+    /// [`AgentCounters::ahead`]).
+    #[error("command {sequence} is stamped {ahead_s:.3} s ahead of this robot's clock (at most {max_ahead_s:.3} s taken): the controller's clock and the robot's disagree; synchronise them (NTP, chrony)")]
     Ahead {
         /// Its sequence number.
         sequence: u64,
         /// How far ahead of the robot's clock it is stamped.
         ahead_s: f64,
-        /// Its validity.
-        valid_for_s: f64,
+        /// The most taken.
+        max_ahead_s: f64,
     },
     /// Its sequence number is not above the last accepted one.
     #[error("command {sequence} is out of order (last accepted {last})")]
@@ -180,9 +223,11 @@ pub struct AgentCounters {
     pub wrong_robot: u64,
     /// Refused: non-finite or invalid.
     pub invalid: u64,
-    /// Refused: stale on arrival, or stamped ahead of the robot's clock by
-    /// more than its validity ([`Rejection::Ahead`]).
+    /// Refused: stale on arrival.
     pub stale: u64,
+    /// Refused: stamped too far ahead of the robot's clock
+    /// ([`Rejection::Ahead`]).
+    pub ahead: u64,
     /// Refused: out of order.
     pub out_of_order: u64,
     /// Refused: sequence jumped too far ahead.
@@ -194,6 +239,7 @@ pub struct AgentCounters {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Active {
     wheels: WheelSpeeds,
+    // Both on the monotonic clock.
     received_s: f64,
     expires_s: f64,
 }
@@ -205,6 +251,7 @@ pub struct Agent {
     last_sequence: Option<u64>,
     active: Option<Active>,
     counters: AgentCounters,
+    clock_offset_s: Option<f64>,
 }
 
 impl Agent {
@@ -215,6 +262,7 @@ impl Agent {
             last_sequence: None,
             active: None,
             counters: AgentCounters::default(),
+            clock_offset_s: None,
         }
     }
 
@@ -226,6 +274,13 @@ impl Agent {
     /// Its counters.
     pub fn counters(&self) -> AgentCounters {
         self.counters
+    }
+
+    /// The last command's stamp minus this robot's UNIX clock at its
+    /// arrival, seconds (the controller's clock ahead of the robot's, less
+    /// the latency); `None` before any command.
+    pub fn clock_offset_s(&self) -> Option<f64> {
+        self.clock_offset_s
     }
 
     /// True while a valid command is being applied.
@@ -249,24 +304,36 @@ impl Agent {
         (v * k, omega * k)
     }
 
-    /// Takes a command received at `now_s`.
+    /// Takes a command received at `now_s` on a clock that is both the
+    /// UNIX and the monotonic one ([`Clocks::same`]).
     pub fn on_command(&mut self, cmd: &VelocityCommand, now_s: f64) -> Result<(), Rejection> {
-        let result = self.check(cmd, now_s);
+        self.on_command_at(cmd, Clocks::same(now_s))
+    }
+
+    /// Takes a command received at `now`.
+    pub fn on_command_at(&mut self, cmd: &VelocityCommand, now: Clocks) -> Result<(), Rejection> {
+        let result = self.check(cmd, now.unix_s);
+        if result.is_ok() || matches!(result, Err(Rejection::Ahead { .. })) {
+            self.clock_offset_s = Some(cmd.stamp_s - now.unix_s);
+        }
         match result {
             Ok(()) => {
                 let (v, w) = self.clamp(cmd.linear_mps, cmd.angular_radps);
+                // What is left of its validity, never more than all of it,
+                // counted from its arrival on the monotonic clock.
+                let left = (cmd.stamp_s + cmd.valid_for_s - now.unix_s).min(cmd.valid_for_s);
                 self.active = Some(Active {
                     wheels: self.config.drive.wheels(v, w),
-                    received_s: now_s,
-                    // Never valid for longer than its validity from now.
-                    expires_s: (cmd.stamp_s + cmd.valid_for_s).min(now_s + cmd.valid_for_s),
+                    received_s: now.mono_s,
+                    expires_s: now.mono_s + left,
                 });
                 self.last_sequence = Some(cmd.sequence);
                 self.counters.accepted += 1;
             }
             Err(Rejection::WrongRobot { .. }) => self.counters.wrong_robot += 1,
             Err(Rejection::Invalid { .. }) => self.counters.invalid += 1,
-            Err(Rejection::Stale { .. } | Rejection::Ahead { .. }) => self.counters.stale += 1,
+            Err(Rejection::Stale { .. }) => self.counters.stale += 1,
+            Err(Rejection::Ahead { .. }) => self.counters.ahead += 1,
             Err(Rejection::OutOfOrder { .. }) => self.counters.out_of_order += 1,
             Err(Rejection::SequenceJump { .. }) => self.counters.sequence_jumps += 1,
         }
@@ -301,11 +368,11 @@ impl Agent {
                 valid_for_s: cmd.valid_for_s,
             });
         }
-        if -age_s > cmd.valid_for_s {
+        if -age_s > self.config.max_clock_ahead_s {
             return Err(Rejection::Ahead {
                 sequence: cmd.sequence,
                 ahead_s: -age_s,
-                valid_for_s: cmd.valid_for_s,
+                max_ahead_s: self.config.max_clock_ahead_s,
             });
         }
         if let Some(last) = self.last_sequence {
@@ -325,8 +392,8 @@ impl Agent {
         Ok(())
     }
 
-    /// The wheel speeds to apply at `now_s`: the active command's, or a stop
-    /// when it expired or the watchdog timed out.
+    /// The wheel speeds to apply at `now_s` on the monotonic clock: the
+    /// active command's, or a stop when it expired or the watchdog timed out.
     pub fn tick(&mut self, now_s: f64) -> WheelSpeeds {
         match self.active {
             Some(a)
@@ -345,7 +412,7 @@ impl Agent {
         }
     }
 
-    /// [`Agent::tick`] and hand the result to `driver`.
+    /// [`Agent::tick`] at `now_s` (monotonic) and hand the result to `driver`.
     pub fn drive<D: RobotDriver>(
         &mut self,
         now_s: f64,

@@ -2,7 +2,9 @@
 //! robot. Pure state machine ([`agent`]), the node's pure step ([`step`]:
 //! commands and ticks in, wheel speeds out) and, with the `node` feature,
 //! its Zenoh shell ([`node`]); drivers behind a trait ([`driver`]); the
-//! differential-drive model is in [`drive`].
+//! differential-drive model is in [`drive`]; a serial robot's port and its
+//! stop guard, a process that stops the robot if the agent dies, are
+//! `serial_link` and `guard` (feature `node`).
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -13,13 +15,17 @@ pub mod agent;
 pub mod drive;
 pub mod driver;
 #[cfg(feature = "node")]
+pub mod guard;
+#[cfg(feature = "node")]
 pub mod node;
 pub mod serial;
 #[cfg(feature = "node")]
 pub mod serial_link;
 pub mod step;
 
-pub use agent::{Agent, AgentConfig, AgentCounters, ConfigError, Rejection, MAX_WATCHDOG_S};
+pub use agent::{
+    Agent, AgentConfig, AgentCounters, Clocks, ConfigError, Rejection, MAX_WATCHDOG_S,
+};
 pub use drive::DiffDrive;
 pub use driver::{DriverError, RobotDriver, SimDriver};
 pub use step::{AgentMode, AgentNode};

@@ -79,6 +79,11 @@ struct Cli {
     /// Stop when no valid command arrived for this long, milliseconds.
     #[arg(long, default_value_t = 250.0)]
     watchdog_ms: f64,
+    /// Refuse commands stamped more than this ahead of this machine's
+    /// clock, milliseconds (the controller's clock and the robot's
+    /// disagree; the status reports the offset measured).
+    #[arg(long, default_value_t = 1000.0)]
+    max_clock_ahead_ms: f64,
     /// Largest linear speed, m/s (the paper's Khepera III cap: 0.03).
     #[arg(long)]
     max_linear_mps: Option<f64>,
@@ -193,6 +198,10 @@ fn output(cli: &Cli, id: u32) -> Result<Output> {
             Output::Serial {
                 port: port.replace("{id}", &id.to_string()),
                 profile: profile(cli)?,
+                // This binary is the port's stop guard.
+                guard: Some(std::env::current_exe().map_err(|e| {
+                    anyhow::anyhow!("--driver serial: the stop guard is this binary, but its path is unknown: {e}")
+                })?),
             }
         }
         Driver::Ros2Bridge | Driver::RmwZenoh => {
@@ -244,6 +253,12 @@ fn check_flags(cli: &Cli) -> Result<()> {
         positive("--max-angular-radps", v)?;
     }
     positive("--watchdog-ms", cli.watchdog_ms)?;
+    positive("--max-clock-ahead-ms", cli.max_clock_ahead_ms)?;
+    ensure!(
+        cli.max_clock_ahead_ms <= 10_000.0,
+        "--max-clock-ahead-ms {}: at most 10000 ms; synchronise the clocks (NTP, chrony) instead",
+        cli.max_clock_ahead_ms
+    );
     ensure!(
         cli.watchdog_ms <= robot_agent::MAX_WATCHDOG_S * 1000.0,
         "--watchdog-ms {}: at most {} ms; a robot that heard nothing for longer must stop",
@@ -279,6 +294,7 @@ fn run(cli: Cli) -> Result<()> {
                 max_linear_mps: cli.max_linear_mps,
                 max_angular_radps: cli.max_angular_radps,
                 watchdog_timeout_s: cli.watchdog_ms / 1000.0,
+                max_clock_ahead_s: cli.max_clock_ahead_ms / 1000.0,
             };
             config
                 .validate()
@@ -307,6 +323,10 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some(robot_agent::guard::SUBCOMMAND) {
+        return robot_agent::guard::serve(&args[2..]);
+    }
     protocol::transport::exit_code(run(Cli::parse()))
 }
 
@@ -386,7 +406,7 @@ mod tests {
         let e = output(&["--driver", "can-bus"]).unwrap_err();
         assert!(e.contains("invalid value"), "{e}");
         // Serial: a port and a protocol or a profile.
-        let Output::Serial { port, profile } = output(&[
+        let Output::Serial { port, profile, .. } = output(&[
             "--driver",
             "serial",
             "--port",
@@ -477,6 +497,13 @@ mod tests {
             (&["--watchdog-ms", "10001"][..], "--watchdog-ms"),
             (&["--tick-ms", "0"][..], "--tick-ms"),
             (&["--tick-ms", "300"][..], "--tick-ms"),
+            (&["--max-clock-ahead-ms", "NaN"][..], "--max-clock-ahead-ms"),
+            (&["--max-clock-ahead-ms", "inf"][..], "--max-clock-ahead-ms"),
+            (&["--max-clock-ahead-ms=-1"][..], "--max-clock-ahead-ms"),
+            (
+                &["--max-clock-ahead-ms", "20000"][..],
+                "--max-clock-ahead-ms",
+            ),
         ] {
             let e = check(args).expect_err(flag);
             assert!(e.contains(flag), "{args:?}: {e}");

@@ -23,7 +23,7 @@ use zenoh::handlers::RingChannel;
 use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
-use crate::agent::AgentConfig;
+use crate::agent::{AgentConfig, Clocks};
 use crate::drive::DiffDrive;
 use crate::serial::RobotProfile;
 use crate::serial_link::{LinkState, SerialLink};
@@ -68,6 +68,10 @@ pub enum Output {
         port: String,
         /// The robot.
         profile: RobotProfile,
+        /// The `robot-agent` binary, to run as the port's stop guard
+        /// ([`crate::guard`]); `None` for none (then a robot whose agent is
+        /// killed keeps driving).
+        guard: Option<std::path::PathBuf>,
     },
 }
 
@@ -240,8 +244,12 @@ pub async fn run(
                 rmw: rmw_zenoh.then_some((0, gid)),
             }
         }
-        Output::Serial { port, profile } => Sink::Serial {
-            link: SerialLink::start(port.clone(), profile.clone())
+        Output::Serial {
+            port,
+            profile,
+            guard,
+        } => Sink::Serial {
+            link: SerialLink::start(port.clone(), profile.clone(), guard.clone())
                 .map_err(|e| anyhow!("serial link thread for {port}: {e}"))?,
             profile: profile.clone(),
         },
@@ -283,6 +291,9 @@ pub async fn run(
     ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
     let mut status_ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
+    // The watchdog's clock: monotonic, from the agent's start.
+    let origin = std::time::Instant::now();
+    let mono_s = move || origin.elapsed().as_secs_f64();
     info!(robot = id, "agent up");
     // Every way out of the loop, its errors included, goes through the
     // final stop below.
@@ -293,11 +304,11 @@ pub async fn run(
                 sample = commands.recv_async() => {
                     let Ok(sample) = sample else { break };
                     match decode_sample::<VelocityCommand>(&sample) {
-                        Ok(cmd) => node.on_command(&cmd, unix_time_s()),
+                        Ok(cmd) => node.on_command(&cmd, Clocks { unix_s: unix_time_s(), mono_s: mono_s() }),
                         Err(e) => { node.on_invalid(); warn!(robot = id, "dropped command: {e}"); None }
                     }
                 }
-                _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(unix_time_s())),
+                _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(mono_s())),
                 changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
                     let state = match changed {
                         Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),

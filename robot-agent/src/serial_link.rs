@@ -5,13 +5,26 @@
 //! not answer in time, a reply that is not the acknowledgement, or a port
 //! that fails or disappears is reported ([`LinkState`]) and the port closed;
 //! the next command reopens it (at most every [`REOPEN_PERIOD`]).
+//!
+//! Replies are matched to their command: whatever the robot sent before a
+//! command is written (a second acknowledgement, one that came after its
+//! command's timeout, a banner) is read out and dropped first
+//! ([`LinkState::stale_bytes`]), so only what answers this command counts.
+//!
+//! With a guard program, every open of the port starts a stop guard
+//! ([`crate::guard`]) holding it, released when the port closes or the
+//! robot was stopped at the end; if this process dies instead, the guard
+//! stops the robot.
 
 use std::io::{Read, Write};
+use std::os::fd::{AsRawFd, BorrowedFd};
+use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
+use crate::guard::Guard;
 use crate::serial::{check_reply, RobotProfile};
 
 /// How often a closed port is tried again.
@@ -30,6 +43,11 @@ pub struct LinkState {
     pub failures: u64,
     /// Times the port was opened.
     pub opens: u64,
+    /// The process id of the stop guard holding the port now.
+    pub guard_pid: Option<u32>,
+    /// Bytes that were waiting before a command was written (they answer
+    /// no command now) and were dropped.
+    pub stale_bytes: u64,
 }
 
 enum Request {
@@ -46,13 +64,19 @@ pub struct SerialLink {
 
 impl SerialLink {
     /// Starts the thread of the robot on `path`; the port opens with the
-    /// first command. An error when no thread can be started.
-    pub fn start(path: String, profile: RobotProfile) -> std::io::Result<Self> {
+    /// first command, each open with a stop guard run from `guard` (the
+    /// `robot-agent` binary) when given. An error when no thread can be
+    /// started.
+    pub fn start(
+        path: String,
+        profile: RobotProfile,
+        guard: Option<PathBuf>,
+    ) -> std::io::Result<Self> {
         let (requests, rx) = mpsc::channel();
         let (tx, state) = watch::channel(LinkState::default());
         let thread = std::thread::Builder::new()
             .name(format!("serial {path}"))
-            .spawn(move || Port::new(path, profile, tx).serve(rx))?;
+            .spawn(move || Port::new(path, profile, tx, guard).serve(rx))?;
         Ok(Self {
             requests,
             state,
@@ -98,10 +122,20 @@ struct Port {
     last_open: Option<Instant>,
     state: watch::Sender<LinkState>,
     buffer: Vec<u8>,
+    guard_program: Option<PathBuf>,
+    guard: Option<Guard>,
+    // The link is ending: a port that fails now is not reopened, and its
+    // guard is left to stop the robot rather than released.
+    ending: bool,
 }
 
 impl Port {
-    fn new(path: String, profile: RobotProfile, state: watch::Sender<LinkState>) -> Self {
+    fn new(
+        path: String,
+        profile: RobotProfile,
+        state: watch::Sender<LinkState>,
+        guard_program: Option<PathBuf>,
+    ) -> Self {
         Self {
             path,
             profile,
@@ -109,7 +143,22 @@ impl Port {
             last_open: None,
             state,
             buffer: Vec::with_capacity(64),
+            guard_program,
+            guard: None,
+            ending: false,
         }
+    }
+
+    /// Closes the port; its guard released (the port is ours again), or
+    /// when the link ends on a failure, left to stop the robot.
+    fn close(&mut self) {
+        self.port = None;
+        if let Some(g) = self.guard.take() {
+            if !self.ending {
+                g.release();
+            }
+        }
+        self.state.send_modify(|s| s.guard_pid = None);
     }
 
     fn serve(mut self, requests: mpsc::Receiver<Request>) {
@@ -138,9 +187,17 @@ impl Port {
         // included if that failed): a robot not known to stand gets the
         // stop command, once, before the port closes. (Like the real
         // firmware, the robot has no command timeout of its own.)
+        self.ending = true;
         if !standing {
             let command = self.profile.stop_command();
-            let _ = self.exchange(&command);
+            standing = self.exchange(&command).is_ok();
+        }
+        // A robot that stands needs no guard; one that does not answer its
+        // stop keeps it (the guard tries once more as it exits).
+        if standing {
+            if let Some(g) = self.guard.take() {
+                g.release();
+            }
         }
     }
 
@@ -161,7 +218,7 @@ impl Port {
         });
         if result.is_err() {
             // Whatever went wrong, start again from a fresh port.
-            self.port = None;
+            self.close();
         }
         result
     }
@@ -185,17 +242,65 @@ impl Port {
             .stop_bits(serialport::StopBits::One)
             .flow_control(serialport::FlowControl::None)
             .timeout(Duration::from_millis(self.profile.reply_timeout_ms))
-            .open()
+            .open_native()
             .map_err(|e| format!("{}: cannot open: {e}", self.path))?;
-        let _ = port.clear(serialport::ClearBuffer::All);
-        self.port = Some(port);
+        let _ = serialport::SerialPort::clear(&port, serialport::ClearBuffer::All);
+        if let Some(program) = &self.guard_program {
+            // No robot is driven without its guard.
+            #[allow(unsafe_code)]
+            // SAFETY: the descriptor is `port`'s own, open until `port` is
+            // dropped below this borrow, which only duplicates it.
+            let borrowed = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
+            let guard = borrowed
+                .try_clone_to_owned()
+                .and_then(|fd| Guard::spawn(program, fd, &self.path, &self.profile))
+                .map_err(|e| {
+                    format!(
+                        "{}: cannot start its stop guard {}: {e}",
+                        self.path,
+                        program.display()
+                    )
+                })?;
+            let pid = guard.pid();
+            self.guard = Some(guard);
+            self.state.send_modify(|s| s.guard_pid = Some(pid));
+        }
+        self.port = Some(Box::new(port));
         self.buffer.clear();
         self.state.send_modify(|s| s.opens += 1);
         Ok(())
     }
 
+    /// Reads out and drops what the robot sent before this command.
+    fn drain(&mut self) -> Result<(), String> {
+        let mut stale = std::mem::take(&mut self.buffer).len() as u64;
+        let path = &self.path;
+        let port = self.port.as_mut().expect("opened");
+        let mut chunk = [0u8; 64];
+        loop {
+            let waiting = port
+                .bytes_to_read()
+                .map_err(|e| format!("{path}: cannot poll the input: {e}"))?;
+            if waiting == 0 {
+                break;
+            }
+            let n = port
+                .read(&mut chunk[..(waiting as usize).min(64)])
+                .map_err(|e| format!("{path}: read failed: {e}"))?;
+            if n == 0 {
+                return Err(format!("{path}: the port closed"));
+            }
+            stale += n as u64;
+        }
+        if stale > 0 {
+            self.state.send_modify(|s| s.stale_bytes += stale);
+        }
+        Ok(())
+    }
+
     fn try_exchange(&mut self, command: &str) -> Result<(), String> {
         self.open()?;
+        self.drain()?;
         let path = self.path.clone();
         let port = self.port.as_mut().expect("opened");
         port.write_all(command.as_bytes())

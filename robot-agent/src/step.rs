@@ -15,7 +15,7 @@ use protocol::{
     WheelSpeeds,
 };
 
-use crate::agent::{Agent, AgentConfig};
+use crate::agent::{Agent, AgentConfig, Clocks};
 
 /// The agent's clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,22 +69,23 @@ impl AgentNode {
         }
     }
 
-    /// A command received at `now_s` (real time: the shell's UNIX clock;
-    /// lockstep: ignored, the command's stamp is the time). Lockstep
-    /// answers with the wheel speeds to apply for the command's frame.
-    pub fn on_command(&mut self, cmd: &VelocityCommand, now_s: f64) -> Option<Actuation> {
+    /// A command received at `now` (real time: the shell's UNIX and
+    /// monotonic clocks; lockstep: ignored, the command's stamp is the
+    /// time). Lockstep answers with the wheel speeds to apply for the
+    /// command's frame.
+    pub fn on_command(&mut self, cmd: &VelocityCommand, now: Clocks) -> Option<Actuation> {
         self.counters.received += 1;
         let now = match self.mode {
-            AgentMode::Lockstep => cmd.stamp_s,
-            AgentMode::Realtime => now_s,
+            AgentMode::Lockstep => Clocks::same(cmd.stamp_s),
+            AgentMode::Realtime => now,
         };
-        if let Err(r) = self.agent.on_command(cmd, now) {
+        if let Err(r) = self.agent.on_command_at(cmd, now) {
             self.counters.dropped += 1;
             self.problem = Some(r.to_string());
         }
         match self.mode {
             AgentMode::Lockstep => {
-                let wheels = self.agent.tick(now);
+                let wheels = self.agent.tick(now.mono_s);
                 Some(self.actuation(wheels, Some(cmd.frame)))
             }
             AgentMode::Realtime => None,
@@ -97,8 +98,8 @@ impl AgentNode {
         self.counters.invalid += 1;
     }
 
-    /// Real time: the wheel speeds to apply now (a stop once the command
-    /// expired or the watchdog fired).
+    /// Real time: the wheel speeds to apply at `now_s` on the monotonic
+    /// clock (a stop once the command expired or the watchdog fired).
     pub fn on_timer(&mut self, now_s: f64) -> Actuation {
         let wheels = self.agent.tick(now_s);
         self.actuation(wheels, None)
@@ -142,6 +143,11 @@ impl AgentNode {
             invalid: c.invalid,
             wrong_robot: c.wrong_robot,
             watchdog_stops: c.watchdog_stops,
+            ahead: c.ahead,
+            clock_offset_us: self
+                .agent
+                .clock_offset_s()
+                .map(|s| (s * 1e6).round().clamp(-1e15, 1e15) as i64),
         }
     }
 
@@ -180,7 +186,7 @@ mod tests {
     fn lockstep_answers_every_command_with_its_frame() {
         let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Lockstep);
         let first = a
-            .on_command(&cmd(1, 10, 1.0, 0.02), 99.0)
+            .on_command(&cmd(1, 10, 1.0, 0.02), Clocks::same(99.0))
             .expect("an answer");
         assert_eq!(
             (first.robot_id, first.sequence, first.frame),
@@ -190,7 +196,7 @@ mod tests {
         assert!(speed > 0.0 && (speed - first.wheels.right_radps).abs() < 1e-12);
         // Out of order: refused, the last command still applies.
         let second = a
-            .on_command(&cmd(1, 11, 1.1, 0.01), 99.0)
+            .on_command(&cmd(1, 11, 1.1, 0.01), Clocks::same(99.0))
             .expect("an answer");
         assert_eq!((second.sequence, second.frame), (2, Some(11)));
         assert_eq!(second.wheels, first.wheels);
@@ -205,10 +211,14 @@ mod tests {
     #[test]
     fn realtime_timer_drives_and_the_watchdog_stops() {
         let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Realtime);
-        assert_eq!(a.on_command(&cmd(1, 0, 100.0, 0.02), 100.0), None);
+        assert_eq!(
+            a.on_command(&cmd(1, 0, 100.0, 0.02), Clocks::same(100.0)),
+            None
+        );
         assert_ne!(a.on_timer(100.1).wheels, WheelSpeeds::STOP);
         assert_eq!(a.on_timer(100.3).wheels, WheelSpeeds::STOP);
         assert_eq!(a.detail().watchdog_stops, 1);
+        assert_eq!(a.detail().clock_offset_us, Some(0));
         let st = a.status(true);
         assert_eq!(
             (st.role, st.id.as_str(), st.final_report),

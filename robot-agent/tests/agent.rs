@@ -6,7 +6,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use protocol::{VelocityCommand, WheelSpeeds};
-use robot_agent::{Agent, AgentConfig, DiffDrive, Rejection, SimDriver};
+use robot_agent::{Agent, AgentConfig, Clocks, DiffDrive, Rejection, SimDriver};
 
 fn cmd(sequence: u64, stamp_s: f64, v: f64, w: f64) -> VelocityCommand {
     VelocityCommand {
@@ -121,31 +121,72 @@ fn bad_commands_never_reach_the_driver() {
     );
 }
 
-/// A command stamped ahead of the robot's clock by more than its validity
-/// (a skewed clock: the staleness check would mean nothing) is refused and
-/// counted, with the fix in its message; one just within is taken, and runs
-/// no longer than its validity after its arrival.
+/// A command stamped more than 1 s (the default `max_clock_ahead_s`)
+/// ahead of the robot's clock (a skewed clock: the staleness check would
+/// mean nothing) is refused and counted, with the fix in its message; one
+/// within is taken, runs no longer than its validity after its arrival, and
+/// the offset is reported.
 #[test]
 fn commands_from_a_clock_ahead_are_refused() {
     let mut config = AgentConfig::khepera(7);
     config.watchdog_timeout_s = 10.0;
     let mut agent = Agent::new(config);
-    // 10 s ahead, valid for 0.5 s.
-    let refused = agent.on_command(&cmd(1, 110.0, 0.02, 0.0), 100.0);
-    let Err(r @ Rejection::Ahead { .. }) = refused else {
-        panic!("{refused:?}")
-    };
-    assert!(r.to_string().contains("10.000 s ahead"), "{r}");
-    assert!(r.to_string().contains("synchronise"), "{r}");
-    assert_eq!(agent.tick(100.0), WheelSpeeds::STOP);
-    assert_eq!((agent.counters().stale, agent.counters().accepted), (1, 0));
-    // 0.4 s ahead: taken, and stopped 0.5 s after its arrival (not at its
-    // stamp's expiry, 0.9 s after).
+    for (sequence, ahead) in [(1, 10.0), (2, 1.2)] {
+        // Valid for 0.5 s.
+        let refused = agent.on_command(&cmd(sequence, 100.0 + ahead, 0.02, 0.0), 100.0);
+        let Err(r @ Rejection::Ahead { .. }) = refused else {
+            panic!("{refused:?}")
+        };
+        assert!(
+            r.to_string().contains(&format!("{ahead:.3} s ahead")),
+            "{r}"
+        );
+        assert!(r.to_string().contains("synchronise"), "{r}");
+        assert_eq!(agent.tick(100.0), WheelSpeeds::STOP);
+        assert!((agent.clock_offset_s().unwrap() - ahead).abs() < 1e-9);
+    }
+    let c = agent.counters();
+    assert_eq!((c.ahead, c.stale, c.accepted), (2, 0, 0));
+    // 0.4 and 0.9 s ahead: taken, and stopped 0.5 s after its arrival (not
+    // at its stamp's expiry, 0.9 or 1.4 s after).
+    for (sequence, ahead, at) in [(3, 0.4, 100.0), (4, 0.9, 101.0)] {
+        agent
+            .on_command(&cmd(sequence, at + ahead, 0.02, 0.0), at)
+            .expect("within the tolerance");
+        assert!((agent.clock_offset_s().unwrap() - ahead).abs() < 1e-9);
+        assert_ne!(agent.tick(at + 0.49), WheelSpeeds::STOP);
+        assert_eq!(agent.tick(at + 0.51), WheelSpeeds::STOP);
+    }
+}
+
+/// The watchdog and the expiry run on the monotonic clock from the
+/// command's arrival: a UNIX clock stepped back 10 s (NTP) after a command
+/// neither keeps the robot driving nor lets a stale stamp through; a clock
+/// stepped forward does not stop it early.
+#[test]
+fn a_clock_step_neither_keeps_a_robot_driving_nor_stops_it_early() {
+    let mut agent = Agent::new(AgentConfig::khepera(7));
+    let at = |unix_s, mono_s| Clocks { unix_s, mono_s };
     agent
-        .on_command(&cmd(2, 100.4, 0.02, 0.0), 100.0)
-        .expect("within its validity");
-    assert_ne!(agent.tick(100.49), WheelSpeeds::STOP);
-    assert_eq!(agent.tick(100.51), WheelSpeeds::STOP);
+        .on_command_at(&cmd(1, 1000.0, 0.02, 0.0), at(1000.0, 5.0))
+        .expect("valid");
+    // The UNIX clock steps back 10 s; the monotonic one goes on.
+    assert_ne!(agent.tick(5.2), WheelSpeeds::STOP);
+    assert_eq!(agent.tick(5.26), WheelSpeeds::STOP, "watchdog, 250 ms");
+    assert_eq!(agent.counters().watchdog_stops, 1);
+    // The controller's clock stepped too: its next command agrees with the
+    // robot's clock again.
+    agent
+        .on_command_at(&cmd(2, 990.3, 0.02, 0.0), at(990.3, 5.3))
+        .expect("the clocks agree");
+    // A step forward of 30 s on the robot's UNIX clock alone: the command
+    // already running keeps running until its own validity on the
+    // monotonic clock.
+    assert_ne!(agent.tick(5.5), WheelSpeeds::STOP);
+    // A command stamped before the step, arriving after it, is stale.
+    let stale = agent.on_command_at(&cmd(3, 990.4, 0.02, 0.0), at(1020.4, 5.4));
+    assert!(matches!(stale, Err(Rejection::Stale { .. })), "{stale:?}");
+    assert_eq!(agent.tick(5.56), WheelSpeeds::STOP, "watchdog of command 2");
 }
 
 #[test]

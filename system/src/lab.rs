@@ -37,6 +37,10 @@ pub const LAB_PORT: u16 = 7447;
 /// The manifest's file name in a lab folder.
 pub const MANIFEST: &str = "lab.toml";
 
+/// How long the lab's router waits for a client that does not read before
+/// it closes that client's session, microseconds (Zenoh's default: 5 s).
+pub const ROUTER_WAIT_BEFORE_CLOSE_US: i64 = 500_000;
+
 /// Why a lab cannot be made or read.
 #[derive(Debug, Error)]
 pub enum LabError {
@@ -482,19 +486,27 @@ impl Lab {
     }
 
     /// The router's Zenoh configuration: TLS on every interface at the
-    /// router's port, mutual TLS against the lab's CA, the ACL.
+    /// router's port, mutual TLS against the lab's CA, the ACL; a client
+    /// that stops reading (a paused `rendezvous echo | less`) is cut off
+    /// after [`ROUTER_WAIT_BEFORE_CLOSE_US`] instead of Zenoh's 5 s, so a
+    /// lockstep run's blocking messages do not wait on it again and again.
     pub fn router_config(&self) -> Result<String, LabError> {
         let (_, port) = router_host_port(&self.manifest.router)?;
         let config = json!({
             "mode": "router",
             "listen": { "endpoints": [format!("tls/0.0.0.0:{port}")] },
             "scouting": { "multicast": { "enabled": false } },
-            "transport": { "link": { "tls": {
-                "root_ca_certificate_base64": b64(&self.ca.cert_pem),
-                "listen_certificate_base64": b64(&self.router.cert_pem),
-                "listen_private_key_base64": b64(&self.router.key_pem),
-                "enable_mtls": true,
-            } } },
+            "transport": { "link": {
+                "tls": {
+                    "root_ca_certificate_base64": b64(&self.ca.cert_pem),
+                    "listen_certificate_base64": b64(&self.router.cert_pem),
+                    "listen_private_key_base64": b64(&self.router.key_pem),
+                    "enable_mtls": true,
+                },
+                "tx": { "queue": { "congestion_control": { "block": {
+                    "wait_before_close": ROUTER_WAIT_BEFORE_CLOSE_US,
+                } } } },
+            } },
             "access_control": acl(&self.manifest)?,
         });
         Ok(header("router", &self.manifest) + &pretty(&config))
@@ -752,5 +764,15 @@ mod tests {
         let body: String = cfg.lines().filter(|l| !l.starts_with("//")).collect();
         let v: Value = serde_json::from_str(&body).unwrap();
         assert_eq!(v["connect"]["endpoints"][0], "tls/192.168.1.10:7447");
+        // The router cuts a client that stops reading after 500 ms (Zenoh
+        // itself reads the file in tests/tests/lab.rs).
+        let router = get("router.json5").unwrap();
+        let body: String = router.lines().filter(|l| !l.starts_with("//")).collect();
+        let v: Value = serde_json::from_str(&body).unwrap();
+        assert_eq!(
+            v["transport"]["link"]["tx"]["queue"]["congestion_control"]["block"]
+                ["wait_before_close"],
+            500_000
+        );
     }
 }

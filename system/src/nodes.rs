@@ -113,6 +113,7 @@ impl AgentSettings {
             max_linear_mps: self.max_linear_mps,
             max_angular_radps: self.max_angular_radps,
             watchdog_timeout_s: self.watchdog_ms / 1000.0,
+            max_clock_ahead_s: robot_agent::agent::DEFAULT_MAX_CLOCK_AHEAD_S,
         }
     }
 }
@@ -190,6 +191,7 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             mode: scn.controller.assignment,
             ..AssignmentSection::default()
         },
+        geofence: scn.controller.geofence.clone(),
         filter: {
             let f = &scn.controller.filter;
             FilterSection {

@@ -15,7 +15,7 @@
 use camera_node::step::{CameraNode, WorldCamera};
 use controller_node::step::{ControllerNode, NodeConfig, TargetError};
 use protocol::{CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage};
-use robot_agent::{AgentMode, AgentNode};
+use robot_agent::{AgentMode, AgentNode, Clocks};
 use serde::Serialize;
 use sim_world::{WorldMode, WorldNode};
 use thiserror::Error;
@@ -176,7 +176,7 @@ pub fn run_local_keeping<C: WorldCamera>(
                     let Some(agent) = agent_of.get(&cmd.robot_id).map(|&i| &mut agents[i]) else {
                         continue;
                     };
-                    if let Some(actuation) = agent.on_command(cmd, cmd.stamp_s) {
+                    if let Some(actuation) = agent.on_command(cmd, Clocks::same(cmd.stamp_s)) {
                         world.on_actuation(cmd.robot_id, &actuation, t);
                     }
                 }

@@ -14,8 +14,8 @@ use std::f64::consts::PI;
 
 use camera_node::step::Occlusion;
 use controller_node::config::{
-    AssignmentMode, FilterSection, GainsSection, LimitsSection, MethodName, OcclusionSection,
-    SafetySection, SwitchingSection,
+    AssignmentMode, FilterSection, GainsSection, GeofenceSection, LimitsSection, MethodName,
+    OcclusionSection, SafetySection, SwitchingSection,
 };
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
@@ -300,6 +300,9 @@ pub struct ControllerSpec {
     /// `[controller.filter]`: temporal filtering of the measurements (on
     /// by default; the speed caps it predicts with are the agents').
     pub filter: FilterSection,
+    /// `[controller.geofence]`: a robot seen outside the arena is stopped
+    /// (off by default).
+    pub geofence: GeofenceSection,
 }
 
 /// `[agent]`.

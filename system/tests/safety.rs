@@ -293,3 +293,120 @@ fn fig6_with_lost_detections_converges() {
         assert!(g.convergence_time_s.expect("converged") < 150.0, "{g:?}");
     }
 }
+
+/// The geofence, against the world's ground truth: fig5 with a fence
+/// that only one robot's path crosses (half way between where it goes
+/// farthest along an axis and where the others ever go). The robot is
+/// stopped by the command that answers the first frame seeing it past the
+/// fence, and gets no farther than one frame's travel past it; without the
+/// fence it goes on.
+#[test]
+fn a_robot_crossing_the_geofence_is_stopped() {
+    let mut scn = shipped("fig5");
+    assert_eq!(
+        scn.landmarks.origin,
+        [0.0, 0.0],
+        "the floor frame is the world's"
+    );
+    let free = system::runner::run_local(&scn).expect("runs");
+    // The robot, axis and direction in which one robot goes farthest
+    // past where it starts and where every other robot ever is: the fence
+    // half way there is crossed by it alone.
+    let ids: Vec<u32> = free.trajectory[0].poses.iter().map(|p| p.id).collect();
+    let reach = |id: u32, axis: usize, sign: f64| {
+        free.trajectory
+            .iter()
+            .map(|s| {
+                let p = s.poses.iter().find(|p| p.id == id).unwrap();
+                sign * [p.x_m, p.y_m][axis]
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let (robot, axis, sign, edge, room) = ids
+        .iter()
+        .flat_map(|&id| [(id, 0, 1.0), (id, 0, -1.0), (id, 1, 1.0), (id, 1, -1.0)])
+        .map(|(id, axis, sign)| {
+            let p0 = free.trajectory[0]
+                .poses
+                .iter()
+                .find(|p| p.id == id)
+                .unwrap();
+            let start = sign * [p0.x_m, p0.y_m][axis];
+            let others = ids
+                .iter()
+                .filter(|&&o| o != id)
+                .map(|&o| reach(o, axis, sign))
+                .fold(start, f64::max);
+            let r = reach(id, axis, sign);
+            (id, axis, sign, sign * (others + r) / 2.0, r - others)
+        })
+        .max_by(|a, b| a.4.total_cmp(&b.4))
+        .unwrap();
+    assert!(room > 0.04, "no robot goes 4 cm past the others: {room}");
+    eprintln!(
+        "robot {robot}: axis {axis}, direction {sign}, fence at {edge:.3} m ({room:.3} m of room); {} samples, converged {}",
+        free.trajectory.len(),
+        free.summary.converged()
+    );
+    let mut fence = [-10.0, 10.0, -10.0, 10.0];
+    fence[2 * axis + usize::from(sign > 0.0)] = edge;
+    scn.controller.geofence = controller_node::config::GeofenceSection {
+        enabled: true,
+        arena_m: Some(fence),
+        margin_m: None,
+    };
+    let fenced = system::runner::run_local(&scn).expect("runs");
+    // How far past the fence the robot is in a sample (negative: inside).
+    let past = |s: &system::runner::Sample| {
+        let p = s.poses.iter().find(|p| p.id == robot).unwrap();
+        sign * ([p.x_m, p.y_m][axis] - edge)
+    };
+    let crossed = fenced
+        .trajectory
+        .iter()
+        .position(|s| past(s) > 0.0)
+        .unwrap_or_else(|| {
+            let p = fenced
+                .trajectory
+                .iter()
+                .map(past)
+                .fold(f64::NEG_INFINITY, f64::max);
+            panic!(
+                "the robot never reaches the fence: at most {p} m past it, {} samples",
+                fenced.trajectory.len()
+            )
+        });
+    let t_cross = fenced.trajectory[crossed].t_s;
+    let commanded = |s: &system::runner::Sample| {
+        let &(_, v, w) = s.commands.iter().find(|c| c.0 == robot).unwrap();
+        v.abs() + w.abs() > 0.0
+    };
+    let stopped = fenced.trajectory[crossed..]
+        .iter()
+        .find(|s| !commanded(s))
+        .map(|s| s.t_s - t_cross)
+        .expect("stopped");
+    let worst = fenced.trajectory[crossed..]
+        .iter()
+        .map(past)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let free_past = free
+        .trajectory
+        .iter()
+        .map(past)
+        .fold(f64::NEG_INFINITY, f64::max);
+    eprintln!(
+        "robot {robot}: crossed at {t_cross:.2} s, stopped {stopped:.2} s later, at most {:.1} mm past the fence (without it {:.0} mm)",
+        worst * 1e3,
+        free_past * 1e3
+    );
+    // Measured: stopped by the command answering the first frame that
+    // sees it past (0 s), 0.3 mm past. Bounds: one frame (0.1 s), and one
+    // frame's travel at the agents' 3 cm/s (3 mm).
+    assert!(stopped <= 0.1 + 1e-9, "{stopped} s");
+    assert!(worst < 0.003, "{worst} m past the fence");
+    assert!(
+        free_past > 0.02,
+        "without the fence it goes on: {free_past} m"
+    );
+}

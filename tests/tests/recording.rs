@@ -270,6 +270,93 @@ fn a_recorded_run_has_every_message_its_nodes_counted() {
     // Replay the camera's points into a fresh controller: it answers every
     // frame with exactly the recorded commands.
     replay_into_fresh_controller(dir, &raw_by_topic);
+    replay_never_drives_robots_by_default(dir, &raw_by_topic);
+}
+
+/// `rendezvous replay` leaves the commands and the target out unless asked
+/// (`--commands`), and refuses a namespace where an agent is alive unless
+/// told `--into-live-agents`, before it publishes anything.
+fn replay_never_drives_robots_by_default(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>) {
+    let dir = temp_dir("replay-safe");
+    let namespace = format!("test/{}", unique("replay-safe"));
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let replay = |extra: &[&str], log: &str| -> (bool, String) {
+        let mut args = vec![
+            "replay".to_string(),
+            s(&run.join("run.mcap")),
+            "--fast".into(),
+        ];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        args.extend(client_args(&endpoint, &namespace));
+        let log = dir.join(log);
+        let mut p = Guard::spawn("replay", "rendezvous", &args, &log).unwrap();
+        let status = p
+            .wait_for_exit(Duration::from_secs(120))
+            .expect("replay ends");
+        (
+            status.success(),
+            std::fs::read_to_string(&log).unwrap_or_default(),
+        )
+    };
+    runtime.block_on(async {
+        let session = client_connect(&endpoint, &namespace).open().await.unwrap();
+        let sub = session
+            .declare_subscriber(format!("{namespace}/**"))
+            .with(zenoh::handlers::FifoChannel::new(1_000_000))
+            .await
+            .unwrap();
+        // Counts by relative key of what arrived within 3 s of the last one.
+        let drain = || async {
+            let mut got: BTreeMap<String, usize> = BTreeMap::new();
+            while let Ok(Ok(sample)) =
+                tokio::time::timeout(Duration::from_secs(3), sub.recv_async()).await
+            {
+                let key = sample.key_expr().as_str();
+                let rel = key.strip_prefix(&format!("{namespace}/")).unwrap_or(key);
+                *got.entry(rel.to_string()).or_default() += 1;
+            }
+            got
+        };
+        let moving = |k: &str| k == "target" || k.ends_with("/cmd_vel");
+        // By default: everything but the commands and the target.
+        let (ok, log) = replay(&[], "default.log");
+        assert!(ok, "{log}");
+        let got = drain().await;
+        assert!(got.keys().all(|k| !moving(k)), "{got:?}");
+        assert_eq!(
+            got.get("camera/cam0/points").copied(),
+            recorded.get("camera/cam0/points").map(|m| m.len()),
+            "{got:?}"
+        );
+        // An agent alive in the namespace: refused, with the way out.
+        let token = session
+            .liveliness()
+            .declare_token(format!("{namespace}/alive/agent/7"))
+            .await
+            .unwrap();
+        let (ok, log) = replay(&["--commands"], "live.log");
+        assert!(!ok, "replayed into a live agent: {log}");
+        assert!(
+            log.contains("agents are alive")
+                && log.contains("(robots 7)")
+                && log.contains("--into-live-agents"),
+            "{log}"
+        );
+        assert!(drain().await.is_empty(), "published before refusing");
+        // Asked for both: the commands and the target too.
+        let (ok, log) = replay(&["--commands", "--into-live-agents"], "asked.log");
+        assert!(ok, "{log}");
+        let got = drain().await;
+        for (key, msgs) in recorded.iter().filter(|(k, _)| moving(k)) {
+            assert_eq!(got.get(*key).copied(), Some(msgs.len()), "{key}: {got:?}");
+        }
+        drop(token);
+        let _ = session.close().await;
+    });
 }
 
 fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>) {

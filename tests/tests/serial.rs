@@ -230,8 +230,11 @@ where
         Duration::from_secs(240),
     );
     eprintln!(
-        "{protocol}: converged at {} s, final formation error {} %",
-        summary["convergence_time_s"], summary["final_formation_error_percent"]
+        "{protocol}: converged at {} s, final formation error {} %, controller frame errors {} ({})",
+        summary["convergence_time_s"],
+        summary["final_formation_error_percent"],
+        summary["nodes"]["controller-0"]["detail"]["controller"]["frame_errors"],
+        summary["nodes"]["controller-0"]["problem"]
     );
     // Every agent stops its robot when it is stopped (SIGTERM).
     for (id, agent) in &mut agents {
@@ -358,14 +361,132 @@ fn a_serial_link_that_ends_without_its_stop_stops_the_robot() {
     let dir = temp_dir("serial-drop");
     for (speeds, want_stop) in [((300, -300), true), ((0, 0), false)] {
         let link = dir.join(format!("tty-{}", speeds.0));
-        let (mut master, _slave) = open_pty(&link);
-        let lines: Arc<Mutex<Vec<String>>> = Arc::default();
+        let firmware = Recorder::answering(&link);
+        let profile = RobotProfile::epuck();
+        let serial = SerialLink::start(link.to_string_lossy().into_owned(), profile, None).unwrap();
+        serial.send(speeds);
+        let mut state = serial.state();
+        let until = Instant::now() + Duration::from_secs(10);
+        while state.borrow_and_update().acknowledged < 1 {
+            assert!(
+                Instant::now() < until,
+                "no acknowledgement: {:?}",
+                firmware.lines()
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        // Dropped without `request_stop`: the thread's own end.
+        drop(serial);
+        let seen = firmware.stop();
+        let speed_line = format!("D,{},{}", speeds.0, speeds.1);
+        if want_stop {
+            assert_eq!(seen, vec![speed_line, "S".to_string()], "moving robot");
+        } else {
+            assert_eq!(seen, vec![speed_line], "a standing robot gets no stop");
+        }
+    }
+}
+
+/// Replies are matched to their command: a robot that acknowledged its
+/// first command twice (a retransmission) and then goes silent does not
+/// have the second command acknowledged by the leftover `d`; the leftover
+/// bytes are counted.
+#[test]
+fn a_leftover_acknowledgement_does_not_answer_the_next_command() {
+    use robot_agent::serial::RobotProfile;
+    use robot_agent::serial_link::SerialLink;
+
+    let dir = temp_dir("serial-leftover");
+    let link = dir.join("tty");
+    // The first command acknowledged twice, the second time after a
+    // pause; then silent.
+    let firmware = Recorder::start(&link, |n, _| match n {
+        0 => vec![
+            (Duration::ZERO, b"d\r\n".to_vec()),
+            (Duration::from_millis(20), b"d\r\n".to_vec()),
+        ],
+        _ => Vec::new(),
+    });
+    let serial = SerialLink::start(
+        link.to_string_lossy().into_owned(),
+        RobotProfile::epuck(),
+        None,
+    )
+    .expect("link");
+    let mut state = serial.state();
+    type State = robot_agent::serial_link::LinkState;
+    let wait = |state: &mut tokio::sync::watch::Receiver<State>,
+                what: &str,
+                done: &dyn Fn(&State) -> bool| {
+        let until = Instant::now() + Duration::from_secs(10);
+        loop {
+            let s = state.borrow_and_update().clone();
+            if done(&s) {
+                return s;
+            }
+            assert!(Instant::now() < until, "{what}: {s:?}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    serial.send((300, 300));
+    wait(&mut state, "first acknowledged", &|s| s.acknowledged == 1);
+    // The second acknowledgement is in by now.
+    std::thread::sleep(Duration::from_millis(60));
+    serial.send((200, 200));
+    let s = wait(&mut state, "second answered or failed", &|s| {
+        s.acknowledged + s.failures >= 2
+    });
+    drop(serial);
+    let seen = firmware.stop();
+    assert_eq!(
+        (s.acknowledged, s.failures, s.up),
+        (1, 1, false),
+        "the silent robot's second command counted as acknowledged: {s:?}"
+    );
+    assert!(
+        s.problem.as_deref().is_some_and(|p| p.contains("no reply")),
+        "{s:?}"
+    );
+    // The first reply's "\n" and the whole second one.
+    assert_eq!(s.stale_bytes, 4, "the leftover \\n d\\r\\n: {s:?}");
+    assert_eq!(&seen[..2], ["D,300,300", "D,200,200"], "{seen:?}");
+}
+
+/// What a fake firmware writes back to the `n`th line (from 0): each
+/// reply after its pause.
+type Replies = fn(usize, &str) -> Vec<(Duration, Vec<u8>)>;
+
+/// A fake e-puck on a pseudo-terminal: it records every line it gets with
+/// the time it came, and answers by its rule.
+struct Recorder {
+    lines: Arc<Mutex<Vec<(Instant, String)>>>,
+    quit: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Recorder {
+    /// One that answers every line at once with its lower-case letter
+    /// (`d`, `s`), as the firmware does.
+    fn answering(link: &Path) -> Self {
+        Self::start(link, |_, line| match line.chars().next() {
+            Some(c) => vec![(
+                Duration::ZERO,
+                format!("{}\r\n", c.to_ascii_lowercase()).into_bytes(),
+            )],
+            None => Vec::new(),
+        })
+    }
+
+    fn start(link: &Path, replies: Replies) -> Self {
+        let (mut master, slave) = open_pty(link);
+        let lines: Arc<Mutex<Vec<(Instant, String)>>> = Arc::default();
         let quit = Arc::new(AtomicBool::new(false));
-        let fake = {
+        let thread = {
             let (lines, quit) = (lines.clone(), quit.clone());
             std::thread::spawn(move || {
+                let _slave = slave;
                 let mut pending = Vec::new();
-                let until = Instant::now() + Duration::from_secs(20);
+                let until = Instant::now() + Duration::from_secs(120);
                 while !quit.load(Ordering::SeqCst) && Instant::now() < until {
                     let mut chunk = [0u8; 64];
                     match master.read(&mut chunk) {
@@ -375,32 +496,193 @@ fn a_serial_link_that_ends_without_its_stop_stops_the_robot() {
                     while let Some(end) = pending.iter().position(|&b| b == b'\r') {
                         let line: Vec<u8> = pending.drain(..=end).collect();
                         let line = String::from_utf8_lossy(&line[..end]).into_owned();
-                        let answer = format!("{}\r\n", line[..1].to_ascii_lowercase());
-                        let _ = master.write_all(answer.as_bytes());
-                        lines.lock().unwrap().push(line);
+                        let n = lines.lock().unwrap().len();
+                        lines.lock().unwrap().push((Instant::now(), line.clone()));
+                        for (pause, bytes) in replies(n, &line) {
+                            std::thread::sleep(pause);
+                            let _ = master.write_all(&bytes);
+                        }
                     }
                 }
             })
         };
-        let profile = RobotProfile::epuck();
-        let serial = SerialLink::start(link.to_string_lossy().into_owned(), profile).unwrap();
-        serial.send(speeds);
-        let mut state = serial.state();
-        let until = Instant::now() + Duration::from_secs(10);
-        while state.borrow_and_update().acknowledged < 1 {
-            assert!(Instant::now() < until, "no acknowledgement: {:?}", lines);
-            std::thread::sleep(Duration::from_millis(5));
+        Self {
+            lines,
+            quit,
+            thread: Some(thread),
         }
-        // Dropped without `request_stop`: the thread's own end.
-        drop(serial);
-        quit.store(true, Ordering::SeqCst);
-        fake.join().unwrap();
-        let seen = lines.lock().unwrap().clone();
-        let speed_line = format!("D,{},{}", speeds.0, speeds.1);
-        if want_stop {
-            assert_eq!(seen, vec![speed_line, "S".to_string()], "moving robot");
-        } else {
-            assert_eq!(seen, vec![speed_line], "a standing robot gets no stop");
+    }
+
+    fn lines(&self) -> Vec<(Instant, String)> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Stops the firmware: the lines it got.
+    fn stop(mut self) -> Vec<String> {
+        self.halt();
+        self.lines().into_iter().map(|(_, l)| l).collect()
+    }
+
+    fn halt(&mut self) {
+        self.quit.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
         }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.halt();
+    }
+}
+
+/// A line that stops an e-puck.
+fn is_stop(line: &str) -> bool {
+    line == "S" || line == "D,0,0"
+}
+
+/// Processes whose command line holds `needle`.
+fn processes_with(needle: &str) -> Vec<u32> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+        if String::from_utf8_lossy(&cmdline).contains(needle) {
+            found.push(pid);
+        }
+    }
+    found
+}
+
+/// Fault rows of the agent's end, measured at the firmware: an e-puck
+/// driven by `robot-agent --driver serial` (while the test keeps sending
+/// commands, as a controller would) is stopped when its agent gets SIGTERM
+/// (the agent's own stop) and when it gets SIGKILL (its stop guard's: the
+/// firmware has no command timeout, so without the guard it would drive
+/// on). Each within 500 ms of the signal; nothing drives the robot after;
+/// the guard exits.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn an_agent_killed_or_terminated_leaves_its_serial_robot_stopped() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("serial-kill");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let ns = unique("serial-kill");
+    let keys = Keys::new(&ns).expect("keys");
+    let session = client_connect(&endpoint, &ns)
+        .open()
+        .await
+        .expect("session");
+    let commands = session
+        .declare_publisher(keys.cmd_vel(1))
+        .await
+        .expect("publisher");
+    let scn = scenario("fig5");
+    let agent = agent_commands(&scn, &endpoint, &ns, 1.0, &dir)
+        .into_iter()
+        .find(|c| agent_id(c) == 1)
+        .expect("agent 1");
+    let mut sequence = 0;
+    let mut send = || {
+        sequence += 1;
+        let cmd = protocol::VelocityCommand {
+            robot_id: 1,
+            sequence,
+            frame: sequence,
+            stamp_s: protocol::transport::unix_time_s(),
+            valid_for_s: 0.5,
+            linear_mps: 0.02,
+            angular_radps: 0.1,
+        };
+        commands.put(encode(&cmd)).wait().expect("put");
+    };
+    for (signal, guard_acts) in [
+        (nix::sys::signal::Signal::SIGTERM, false),
+        (nix::sys::signal::Signal::SIGKILL, true),
+    ] {
+        let link = dir.join(format!("epuck-{signal}.tty"));
+        let firmware = Recorder::answering(&link);
+        let port = link.display().to_string();
+        let extra = [
+            "--port".into(),
+            port.clone(),
+            "--protocol".into(),
+            "epuck".into(),
+        ];
+        let args = with_driver(&agent.args, "serial", &extra);
+        let log = dir.join(format!("agent-{signal}.log"));
+        let mut process = Guard::spawn("agent-1", agent.program, &args, &log).expect("agent");
+        // Driving: the firmware has taken moving commands.
+        let until = Instant::now() + Duration::from_secs(30);
+        while firmware
+            .lines()
+            .iter()
+            .filter(|(_, l)| l.starts_with("D,") && !is_stop(l))
+            .count()
+            < 10
+        {
+            assert!(
+                Instant::now() < until,
+                "{signal}: the robot never drove: {:?}\n{}",
+                firmware.lines(),
+                std::fs::read_to_string(&log).unwrap_or_default()
+            );
+            send();
+            tokio::time::sleep(Duration::from_millis(33)).await;
+        }
+        let guard_pids = processes_with(&port);
+        assert!(
+            guard_pids.iter().any(|&p| p != process.child.id()),
+            "{signal}: no stop guard runs for {port}"
+        );
+        let signalled = Instant::now();
+        process.signal(signal);
+        // The controller goes on sending for a second.
+        while signalled.elapsed() < Duration::from_secs(1) {
+            send();
+            tokio::time::sleep(Duration::from_millis(33)).await;
+        }
+        let lines = firmware.lines();
+        let after: Vec<&(Instant, String)> =
+            lines.iter().filter(|(t, _)| *t >= signalled).collect();
+        let stopped = after
+            .iter()
+            .find(|(_, l)| is_stop(l))
+            .map(|(t, _)| t.duration_since(signalled));
+        eprintln!("{signal}: stopped {stopped:?} after the signal; lines after: {after:?}");
+        let stopped = stopped.unwrap_or_else(|| {
+            panic!(
+                "{signal}: the robot was never stopped: {after:?}\n{}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            )
+        });
+        assert!(
+            stopped < Duration::from_millis(500),
+            "{signal}: {stopped:?}"
+        );
+        let last = &lines.last().expect("lines").1;
+        assert!(is_stop(last), "{signal}: driven after its stop: {after:?}");
+        // The guard is gone, released or done.
+        let until = Instant::now() + Duration::from_secs(5);
+        while !processes_with(&port).is_empty() {
+            assert!(
+                Instant::now() < until,
+                "{signal}: the stop guard outlives its agent"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        assert_eq!(
+            text.contains("serial-guard"),
+            guard_acts,
+            "{signal}: whether the guard stopped the robot:\n{text}"
+        );
+        if guard_acts {
+            assert!(text.contains("acknowledged"), "{text}");
+        }
+        let _ = process.wait_for_exit(Duration::from_secs(5));
     }
 }
