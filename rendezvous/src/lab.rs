@@ -1,4 +1,4 @@
-//! `rendezvous lab init` and `rendezvous lab add-robot`: the files of a lab
+//! `rendezvous lab init`, `add-robot` and `remove-robot`: the files of a lab
 //! LAN deployment (see `system::lab` for what they hold), written with
 //! private keys readable by their owner only (0600, folders 0700).
 
@@ -22,6 +22,10 @@ pub enum LabCommand {
     /// Adds a robot to a lab (its agent's certificate and configuration;
     /// the router's access control gains it: restart the router).
     AddRobot(AddRobotOptions),
+    /// Removes a robot from a lab: its subject leaves the router's access
+    /// control (its certificate, still signed by the CA, is then denied
+    /// every key: restart the router) and its files are deleted.
+    RemoveRobot(AddRobotOptions),
 }
 
 /// `rendezvous lab init`.
@@ -47,10 +51,10 @@ pub struct InitOptions {
     pub force: bool,
 }
 
-/// `rendezvous lab add-robot`.
+/// `rendezvous lab add-robot` and `remove-robot`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct AddRobotOptions {
-    /// The new robot's id.
+    /// The robot's id.
     pub id: RobotId,
     /// The lab folder.
     #[arg(long, default_value = "lab")]
@@ -89,6 +93,14 @@ pub fn lab(command: LabCommand) -> Result<()> {
                 o.lab
                     .join(format!("clients/agent-{}.json5", o.id))
                     .display()
+            );
+            Ok(())
+        }
+        LabCommand::RemoveRobot(o) => {
+            remove_robot(&o.lab, o.id)?;
+            println!(
+                "robot {} removed: restart the router (its access control changed); its agent is denied from then on",
+                o.id
             );
             Ok(())
         }
@@ -152,6 +164,23 @@ pub fn add_robot(dir: &Path, id: RobotId) -> Result<Lab> {
     let mut lab = load(dir)?;
     lab.add_robot(id)?;
     write(dir, &lab.files()?)?;
+    Ok(lab)
+}
+
+/// Removes robot `id` from the lab in `dir`: the files rewritten, its own
+/// deleted.
+pub fn remove_robot(dir: &Path, id: RobotId) -> Result<Lab> {
+    let mut lab = load(dir)?;
+    let gone = lab.remove_robot(id)?;
+    write(dir, &lab.files()?)?;
+    for path in gone {
+        let p = dir.join(&path);
+        match fs::remove_file(&p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e).with_context(|| format!("cannot remove {}", p.display())),
+        }
+    }
     Ok(lab)
 }
 

@@ -3,7 +3,8 @@
 //! ([`crate::serial::RobotProfile::speed_command`]) and reads the robot's
 //! acknowledgement within the profile's reply timeout. A robot that does
 //! not answer in time, a reply that is not the acknowledgement, or a port
-//! that fails or disappears is reported ([`LinkState`]) and the port closed;
+//! that fails or disappears is reported ([`LinkState`]), sent the stop
+//! command once without waiting (it may still hear), and the port closed;
 //! the next command reopens it (at most every [`REOPEN_PERIOD`]).
 //!
 //! Replies are matched to their command: whatever the robot sent before a
@@ -217,6 +218,15 @@ impl Port {
             }
         });
         if result.is_err() {
+            // The robot may still hear what it no longer answers (the
+            // firmware has no command timeout): the stop command goes out
+            // once, unacknowledged, before the port closes.
+            let stop = self.profile.stop_command();
+            if command != stop {
+                if let Some(port) = self.port.as_mut() {
+                    let _ = port.write_all(stop.as_bytes()).and_then(|()| port.flush());
+                }
+            }
             // Whatever went wrong, start again from a fresh port.
             self.close();
         }

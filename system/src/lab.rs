@@ -53,6 +53,9 @@ pub enum LabError {
     /// The lab already has this robot.
     #[error("the lab already has robot {0}")]
     RobotExists(RobotId),
+    /// The lab has no such robot.
+    #[error("the lab has no robot {0}")]
+    NoSuchRobot(RobotId),
     /// The router endpoint is not `tls/HOST:PORT`.
     #[error("router endpoint `{0}`: expected tls/HOST:PORT, e.g. tls/192.168.1.10:7447")]
     RouterEndpoint(String),
@@ -355,7 +358,8 @@ fn validity(params: &mut CertificateParams, m: &Manifest) -> Result<(), LabError
 /// rebuilt from its key alone (`lab add-robot`).
 fn ca_params(m: &Manifest) -> Result<CertificateParams, LabError> {
     let mut ca = CertificateParams::new(Vec::<String>::new())?;
-    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    // It signs the lab's leaves and nothing that could sign others.
+    ca.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
     ca.key_usages = vec![
         KeyUsagePurpose::KeyCertSign,
         KeyUsagePurpose::CrlSign,
@@ -434,6 +438,24 @@ impl Lab {
         Ok(())
     }
 
+    /// Removes robot `id`: its subject leaves the access control (a client
+    /// with its certificate, still signed by the CA, may connect but is
+    /// denied every key: the ACL's default is deny) and its credentials
+    /// leave the lab. The paths of its files, to delete.
+    pub fn remove_robot(&mut self, id: RobotId) -> Result<Vec<String>, LabError> {
+        if !self.manifest.robots.contains(&id) {
+            return Err(LabError::NoSuchRobot(id));
+        }
+        self.manifest.robots.retain(|&r| r != id);
+        let name = Node::Agent(id).name();
+        self.nodes.remove(&name);
+        Ok(vec![
+            format!("certs/{name}.pem"),
+            format!("keys/{name}.key"),
+            format!("clients/{name}.json5"),
+        ])
+    }
+
     fn issuer(&self) -> Result<Issuer<'static, KeyPair>, LabError> {
         let key = KeyPair::from_pem(&self.ca.key_pem).map_err(|e| LabError::File {
             file: "ca/ca.key".into(),
@@ -471,10 +493,8 @@ impl Lab {
         params
             .distinguished_name
             .push(DnType::OrganizationName, "rendezvous");
-        params.key_usages = vec![
-            KeyUsagePurpose::DigitalSignature,
-            KeyUsagePurpose::KeyEncipherment,
-        ];
+        // ECDSA keys sign; they never encipher keys (RFC 5480, section 3).
+        params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
         params.extended_key_usages = vec![usage];
         params.use_authority_key_identifier_extension = true;
         validity(&mut params, &self.manifest)?;
@@ -750,6 +770,32 @@ mod tests {
         assert_eq!(back.ca, lab.ca);
         back.add_robot(5).unwrap();
         assert!(matches!(back.add_robot(5), Err(LabError::RobotExists(5))));
+        // Removed: no subject, no rule, no files; the others keep theirs.
+        let mut gone = back.clone();
+        assert_eq!(
+            gone.remove_robot(2).unwrap(),
+            vec![
+                "certs/agent-2.pem",
+                "keys/agent-2.key",
+                "clients/agent-2.json5"
+            ]
+        );
+        assert!(matches!(
+            gone.remove_robot(2),
+            Err(LabError::NoSuchRobot(2))
+        ));
+        let left = gone.files().unwrap();
+        assert!(left.iter().all(|f| !f.path.contains("agent-2")));
+        let router = &left
+            .iter()
+            .find(|f| f.path == "router.json5")
+            .unwrap()
+            .contents;
+        assert!(
+            !router.contains("agent-2") && !router.contains("robot/2/"),
+            "{router}"
+        );
+        assert!(router.contains("agent-1") && router.contains("robot/1/"));
         let after = back.files().unwrap();
         let get = |p: &str| after.iter().find(|f| f.path == p).map(|f| &f.contents);
         assert!(get("clients/agent-5.json5").is_some());

@@ -490,6 +490,26 @@ fn lab_init_refuses_bad_input_and_keeps_keys_private() {
     assert!(router.contains("rendezvous/robot/3/cmd_vel"));
     let e = fail(&["lab", "add-robot", "3", "--lab", &out]);
     assert!(e.contains("already has robot 3"), "{e}");
+    // Removed again: out of the access control, its files gone, the
+    // others' kept; a second removal is refused.
+    run_to_end(
+        "rendezvous",
+        &args(&["lab", "remove-robot", "2", "--lab", &out]),
+        Duration::from_secs(30),
+    );
+    let router = std::fs::read_to_string(lab.join("router.json5")).unwrap();
+    assert!(!router.contains("robot/2/") && !router.contains("agent-2"));
+    assert!(router.contains("rendezvous/robot/3/cmd_vel"));
+    for f in [
+        "certs/agent-2.pem",
+        "keys/agent-2.key",
+        "clients/agent-2.json5",
+    ] {
+        assert!(!lab.join(f).exists(), "{f} left behind");
+    }
+    assert!(lab.join("keys/agent-1.key").exists());
+    let e = fail(&["lab", "remove-robot", "2", "--lab", &out]);
+    assert!(e.contains("has no robot 2"), "{e}");
     let e = fail(&["lab", "add-robot", "4", "--lab", &s(&dir.join("nowhere"))]);
     assert!(e.contains("is not a lab"), "{e}");
 
@@ -521,6 +541,25 @@ fn lab_init_refuses_bad_input_and_keeps_keys_private() {
             && text.contains("TLS Web Client Authentication"),
         "{text}"
     );
+    // The CA signs leaves only (path length 0); the ECDSA leaves claim
+    // only the key usage ECDSA has (no key encipherment).
+    let ext = |file: &str, ext: &str| {
+        let out = std::process::Command::new("openssl")
+            .args(["x509", "-noout", "-ext", ext, "-in"])
+            .arg(lab.join(file))
+            .output()
+            .expect("openssl x509");
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    let ca_basic = ext("ca/ca.pem", "basicConstraints");
+    assert!(ca_basic.contains("CA:TRUE, pathlen:0"), "{ca_basic}");
+    for leaf in ["certs/agent-3.pem", "certs/router.pem"] {
+        let usage = ext(leaf, "keyUsage");
+        assert!(
+            usage.contains("Digital Signature") && !usage.contains("Key Encipherment"),
+            "{leaf}: {usage}"
+        );
+    }
     let x509 = std::process::Command::new("openssl")
         .args(["x509", "-noout", "-ext", "subjectAltName", "-in"])
         .arg(lab.join("certs/router.pem"))

@@ -334,7 +334,12 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
                 reported.is_some(),
                 "the agent never reported the silent robot"
             );
-            assert!(stopped.is_some(), "robot 1 was not stopped while silent");
+            // The link sends the stop command once when a reply does not
+            // come (the robot may still hear): stopped within a reply
+            // timeout and a frame, not only once the controller sees it
+            // offline (0.66 s before that).
+            let stopped = stopped.expect("robot 1 was not stopped while silent");
+            assert!(stopped < Duration::from_millis(500), "{stopped:?}");
             // Robot 2 unplugged and plugged back.
             firmwares[1].1.reopen.store(true, Ordering::Relaxed);
             let f2 = firmwares[1].1.clone();
