@@ -173,7 +173,7 @@ fn firmware(
 
 /// fig5 in real time through serial robots of kind `robot`; `during` runs
 /// while the system is up (with the test's session and keys).
-async fn run_fig5<F, Fut>(robot: Robot, protocol: &str, during: F)
+async fn run_fig5<F, Fut>(robot: Robot, protocol: &str, reply_timeout_ms: Option<u64>, during: F)
 where
     F: FnOnce(zenoh::Session, Keys, Arc<Vec<(u32, Arc<Firmware>)>>) -> Fut,
     Fut: std::future::Future<Output = ()>,
@@ -214,7 +214,32 @@ where
     for cmd in agent_commands(&scn, &endpoint, &ns, 4.0, &dir) {
         let id = agent_id(&cmd);
         let port = dir.join(format!("robot{id}.tty")).display().to_string();
-        let extra = ["--port".into(), port, "--protocol".into(), protocol.into()];
+        let extra = match reply_timeout_ms {
+            None => vec!["--port".into(), port, "--protocol".into(), protocol.into()],
+            Some(ms) => {
+                // The shipped profile with another reply timeout.
+                let shipped = std::fs::read_to_string(format!(
+                    "{}/../config/robots/{protocol}.toml",
+                    env!("CARGO_MANIFEST_DIR")
+                ))
+                .expect("shipped profile");
+                let text: String = shipped
+                    .lines()
+                    .map(|l| match l.starts_with("reply_timeout_ms") {
+                        true => format!("reply_timeout_ms = {ms}\n"),
+                        false => format!("{l}\n"),
+                    })
+                    .collect();
+                let file = dir.join(format!("{protocol}-{id}.toml"));
+                std::fs::write(&file, text).expect("profile");
+                vec![
+                    "--port".into(),
+                    port,
+                    "--profile".into(),
+                    file.display().to_string(),
+                ]
+            }
+        };
         let args = with_driver(&cmd.args, "serial", &extra);
         let log = dir.join(format!("{}.log", cmd.name));
         agents.push((
@@ -270,7 +295,13 @@ where
 #[allow(clippy::await_holding_lock)]
 async fn fig5_converges_through_e_pucks_on_serial_ports() {
     let _serial = one_system_at_a_time();
-    run_fig5(Robot::Epuck, "epuck", |_, _, _| async {}).await;
+    // 300 ms for a reply, not the shipped 100: on the 2-core CI machine,
+    // beside the other test lanes, this test's process (the fake firmware)
+    // was measured stalling over 100 ms at once for all four robots,
+    // which a 100 ms timeout reports as four silent robots again and again
+    // (fig5 then did not converge in one fresh-clone run). The Khepera
+    // test keeps the shipped 100 ms: it measures that report.
+    run_fig5(Robot::Epuck, "epuck", Some(300), |_, _, _| async {}).await;
 }
 
 /// Khepera IIIs; robot 1 stops answering for 1 s, robot 2's port goes away
@@ -282,6 +313,7 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
     run_fig5(
         Robot::Khepera3,
         "khepera3",
+        None,
         |session, keys, firmwares| async move {
             let status = session
                 .declare_subscriber(keys.node_status(protocol::Role::Agent, "1"))
