@@ -285,10 +285,13 @@ fn replay_never_drives_robots_by_default(run: &Path, recorded: &BTreeMap<&str, V
         .build()
         .unwrap();
     let replay = |extra: &[&str], log: &str| -> (bool, String) {
+        // The keys nobody here reads wait 3 s for a reader, then go anyway.
         let mut args = vec![
             "replay".to_string(),
             s(&run.join("run.mcap")),
             "--fast".into(),
+            "--wait-readers-s".into(),
+            "3".into(),
         ];
         args.extend(extra.iter().map(|a| a.to_string()));
         args.extend(client_args(&endpoint, &namespace));
@@ -304,17 +307,34 @@ fn replay_never_drives_robots_by_default(run: &Path, recorded: &BTreeMap<&str, V
     };
     runtime.block_on(async {
         let session = client_connect(&endpoint, &namespace).open().await.unwrap();
-        let sub = session
-            .declare_subscriber(format!("{namespace}/**"))
-            .with(zenoh::handlers::FifoChannel::new(1_000_000))
-            .await
-            .unwrap();
-        // Counts by relative key of what arrived within 3 s of the last one.
+        // Only the keys that tell (this process shares the machine with
+        // the timed tests: the whole namespace at --fast is a burst).
+        let subscribe = |key: String| {
+            let session = session.clone();
+            async move {
+                session
+                    .declare_subscriber(key)
+                    .with(zenoh::handlers::FifoChannel::new(100_000))
+                    .await
+                    .unwrap()
+            }
+        };
+        let subs = [
+            subscribe(format!("{namespace}/robot/*/cmd_vel")).await,
+            subscribe(format!("{namespace}/target")).await,
+            subscribe(format!("{namespace}/camera/*/points")).await,
+        ];
+        // Counts by relative key of what arrived until 3 s without any.
         let drain = || async {
             let mut got: BTreeMap<String, usize> = BTreeMap::new();
-            while let Ok(Ok(sample)) =
-                tokio::time::timeout(Duration::from_secs(3), sub.recv_async()).await
-            {
+            loop {
+                let sample = tokio::select! {
+                    s = subs[0].recv_async() => s,
+                    s = subs[1].recv_async() => s,
+                    s = subs[2].recv_async() => s,
+                    _ = tokio::time::sleep(Duration::from_secs(3)) => break,
+                };
+                let Ok(sample) = sample else { break };
                 let key = sample.key_expr().as_str();
                 let rel = key.strip_prefix(&format!("{namespace}/")).unwrap_or(key);
                 *got.entry(rel.to_string()).or_default() += 1;
