@@ -409,6 +409,7 @@ pub struct FormationController {
     best_error: f64,
     best_at_s: f64,
     place_of: Vec<usize>,
+    estopped: bool,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -446,8 +447,35 @@ impl FormationController {
             best_error: f64::NAN,
             best_at_s: f64::NAN,
             place_of: (0..n).collect(),
+            estopped: false,
             target,
         }
+    }
+
+    /// The operator's emergency stop: while latched every command is a
+    /// stop ([`CommandStatus::EStopped`]), the filter predicts the robots
+    /// standing, and no stall is counted. The law keeps estimating.
+    pub fn set_estopped(&mut self, estopped: bool) {
+        self.estopped = estopped;
+    }
+
+    /// Whether the emergency stop is latched.
+    pub fn estopped(&self) -> bool {
+        self.estopped
+    }
+
+    /// Every command a stop, while the emergency stop is latched.
+    fn apply_estop(&mut self) {
+        if !self.estopped {
+            return;
+        }
+        for cmd in &mut self.output.commands {
+            cmd.linear = 0.0;
+            cmd.angular = 0.0;
+            cmd.status = CommandStatus::EStopped;
+            cmd.held_by = None;
+        }
+        self.best_error = f64::NAN;
     }
 
     /// The safety filter in force.
@@ -474,8 +502,10 @@ impl FormationController {
     /// law restarts in step 1. Offline marks are kept.
     pub fn set_target(&mut self, target: Target) {
         let offline: Vec<RobotId> = self.offline_robots().collect();
+        let estopped = self.estopped;
         *self = Self::new(self.config, self.mode, target);
         self.set_offline(&offline);
+        self.estopped = estopped;
     }
 
     /// Marks the robots whose agents are down: they are left out of the
@@ -528,6 +558,8 @@ impl FormationController {
                 CommandStatus::Halted,
             ));
         }
+        self.apply_estop();
+        let out = &mut self.output;
         if let Some(f) = &mut self.robot_filter {
             if self.now_s.is_finite() {
                 for (i, c) in out.commands.iter().enumerate() {
@@ -821,6 +853,8 @@ impl FormationController {
                 }
             }
         }
+        self.apply_estop();
+        let out = &mut self.output;
         // What a robot hidden from the next frames keeps: its last command
         // while it was seen and driven.
         for (i, cmd) in out.commands.iter().enumerate() {

@@ -11,6 +11,9 @@
 //!   [`TargetImage`] put there.
 //! - The node declares itself alive once every robot's agent listens (or
 //!   after `READERS_WAIT`), which is what a lockstep world waits for.
+//! - The emergency stop on `<ns>/estop` (subscribed before the latches
+//!   are asked, so a controller started while it is latched starts
+//!   latched); its own latch answers on `<ns>/estop/latch/controller/0`.
 //! - On shutdown, every robot gets a stop.
 
 use std::collections::BTreeMap;
@@ -19,10 +22,12 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use protocol::transport::{
-    command_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
-    READERS_WAIT, STATUS_PERIOD,
+    command_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s,
+    wait_matched, Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{encode, Counters, ImagePoints, Keys, RobotId, Role, TargetImage, VelocityCommand};
+use protocol::{
+    encode, Counters, EmergencyStop, ImagePoints, Keys, RobotId, Role, TargetImage, VelocityCommand,
+};
 use tokio::time::{interval, Instant};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
@@ -99,6 +104,19 @@ pub async fn run(
         .history(true)
         .await
         .map_err(|e| anyhow!("watch agents: {e}"))?;
+    let estops = session
+        .declare_subscriber(keys.estop())
+        .await
+        .map_err(|e| anyhow!("subscribe the emergency stop: {e}"))?;
+    let latch_key = keys.estop_latch(Role::Controller, "0");
+    let latch_queries = session
+        .declare_queryable(latch_key.clone())
+        .await
+        .map_err(|e| anyhow!("queryable of the emergency-stop latch: {e}"))?;
+    if let Some(stop) = latched_estop(session, keys, LATCH_QUERY_WAIT).await? {
+        warn!(reason = %stop.reason, "the emergency stop is latched: every robot is commanded to stop");
+        node.on_estop(&stop);
+    }
     let status_pub = status_publisher(session, keys.controller_status()).await?;
     let node_pub = status_publisher(session, keys.node_status(Role::Controller, "0")).await?;
     let mut publishers = BTreeMap::new();
@@ -143,6 +161,33 @@ pub async fn run(
                         Err(e) => warn!("refused new target: {e}"),
                     },
                     Err(e) => { node.on_invalid(); warn!("dropped target message: {e}"); }
+                }
+            }
+            sample = estops.recv_async() => {
+                let Ok(sample) = sample else { break };
+                match decode_sample::<EmergencyStop>(&sample) {
+                    Ok(stop) => {
+                        if stop.engaged {
+                            warn!(reason = %stop.reason, "emergency stop: every robot is commanded to stop");
+                        }
+                        if stop.engaged && clock == CommandClock::Realtime {
+                            // At once, not at the next frame (lockstep
+                            // answers frames only).
+                            let stops = node.stop_all(unix_time_s());
+                            send(session, keys, delivery, &mut publishers, &stops).await?;
+                        }
+                        if !stop.engaged {
+                            info!(reason = %stop.reason, "emergency stop released");
+                        }
+                        node.on_estop(&stop);
+                    }
+                    Err(e) => { node.on_invalid(); warn!("dropped emergency-stop message: {e}"); }
+                }
+            }
+            query = latch_queries.recv_async() => {
+                let Ok(query) = query else { break };
+                if let Err(e) = query.reply(latch_key.clone(), encode(node.latch())).await {
+                    warn!("latch query: {e}");
                 }
             }
             query = target_queries.recv_async() => {

@@ -83,6 +83,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::Deadlock => "deadlock",
         CommandStatus::Predicted => "predicted",
         CommandStatus::OutOfArena => "out-of-arena",
+        CommandStatus::EStopped => "e-stopped",
     }
 }
 

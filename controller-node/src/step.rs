@@ -11,13 +11,15 @@
 //!   old one kept).
 //! - [`ControllerNode::on_agent`]: an agent's liveliness; a robot whose
 //!   agent was alive and is gone is offline and left out of the formation.
+//! - [`ControllerNode::on_estop`]: the operator's emergency stop; while it
+//!   is latched every command is a stop and the status says `estopped`.
 //! - [`ControllerNode::stop_all`]: a stop for every robot (shutdown).
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use protocol::{
-    ControllerDetail, ControllerStatus, Counters, ImagePoints, NodeDetail, NodeStatus, RobotId,
-    RobotStatus, Role, TargetImage, VelocityCommand,
+    ControllerDetail, ControllerStatus, Counters, EmergencyStop, ImagePoints, NodeDetail,
+    NodeStatus, RobotId, RobotStatus, Role, TargetImage, VelocityCommand,
 };
 use thiserror::Error;
 
@@ -120,6 +122,7 @@ pub struct ControllerNode {
     counters: Counters,
     detail: ControllerDetail,
     problem: Option<String>,
+    latch: EmergencyStop,
 }
 
 impl ControllerNode {
@@ -135,7 +138,22 @@ impl ControllerNode {
             counters: Counters::default(),
             detail: ControllerDetail::default(),
             problem: None,
+            latch: EmergencyStop::never_engaged(),
         })
+    }
+
+    /// The operator's emergency stop, engaged or released: from the next
+    /// frame every command is a stop, or the law drives again.
+    pub fn on_estop(&mut self, stop: &EmergencyStop) {
+        self.counters.received += 1;
+        self.latch = stop.clone();
+        self.controller.set_estopped(stop.engaged);
+    }
+
+    /// The last emergency stop or resume applied: the answer to a latch
+    /// query.
+    pub fn latch(&self) -> &EmergencyStop {
+        &self.latch
     }
 
     /// The target robots, in the target's order.
@@ -237,6 +255,7 @@ impl ControllerNode {
             robots,
             error,
             stalled_s: out.stalled_s,
+            estopped: self.controller.estopped(),
             counters: self.counters,
         };
         (commands, status)
@@ -249,6 +268,7 @@ impl ControllerNode {
         match controller_for(&target, &self.config.settings) {
             Ok(mut c) => {
                 c.set_offline(&self.offline);
+                c.set_estopped(self.controller.estopped());
                 self.controller = c;
                 self.config.target = target;
                 Ok(())

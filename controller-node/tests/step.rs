@@ -1,6 +1,7 @@
 //! The controller node's pure step on the example observation files: one
 //! command per target robot per frame, sequence numbers per robot, offline
-//! agents, a refused target that keeps the old one, stops on shutdown.
+//! agents, a refused target that keeps the old one, the emergency stop,
+//! stops on shutdown.
 
 use controller_node::config::ControllerFile;
 use controller_node::step::{ControllerNode, NodeConfig, SHUTDOWN_FRAME};
@@ -124,4 +125,53 @@ fn frames_get_one_command_per_robot_with_rising_sequences() {
         panic!("a controller detail");
     };
     assert_eq!((d.frames, d.frame_errors, d.offline_agents), (6, 1, 1));
+}
+
+/// The emergency stop: while latched every command is a stop, every robot
+/// is `e-stopped` and the status says `estopped`, a new target keeps the
+/// latch; after the resume the law drives again.
+#[test]
+fn the_emergency_stop_stops_every_command_until_resumed() {
+    let mut n = node();
+    let (driven, _) = n.on_frame(&frame(1), 7.0);
+    assert!(driven.iter().any(|c| c.linear_mps != 0.0));
+    let stop = protocol::EmergencyStop {
+        engaged: true,
+        stamp_s: 7.0,
+        reason: "test".into(),
+    };
+    n.on_estop(&stop);
+    assert_eq!(n.latch(), &stop);
+    for k in 2..=4 {
+        let (commands, status) = n.on_frame(&frame(k), 7.0);
+        assert!(status.estopped);
+        assert_eq!(commands.len(), 4);
+        assert!(commands
+            .iter()
+            .all(|c| c.linear_mps == 0.0 && c.angular_radps == 0.0));
+        assert!(status
+            .robots
+            .iter()
+            .all(|r| r.status == CommandState::EStopped && r.linear_mps == 0.0));
+        // The law keeps estimating.
+        assert!(status.formation_error_percent.is_some());
+        assert_eq!(status.stalled_s, None);
+    }
+    n.on_target(TargetImage {
+        observations: observations("target.json"),
+        layout: None,
+    })
+    .expect("the same target");
+    assert!(n.on_frame(&frame(5), 7.0).1.estopped);
+    n.on_estop(&protocol::EmergencyStop {
+        engaged: false,
+        ..stop
+    });
+    let (commands, status) = n.on_frame(&frame(6), 7.0);
+    assert!(!status.estopped);
+    assert!(status
+        .robots
+        .iter()
+        .all(|r| r.status == CommandState::Active));
+    assert!(commands.iter().any(|c| c.linear_mps != 0.0));
 }

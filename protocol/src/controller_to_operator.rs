@@ -6,7 +6,7 @@ use crate::codec::{DecodeError, Message};
 use crate::observation::RobotId;
 
 /// Why a robot got the command it got (on the wire: the discriminant,
-/// 0..=8 in this order).
+/// 0..=9 in this order).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "kebab-case")]
@@ -33,6 +33,8 @@ pub enum CommandState {
     /// Seen outside the geofence (the controller's `[geofence]`): stopped
     /// until it is seen inside again.
     OutOfArena,
+    /// The operator's emergency stop is latched: stopped until a resume.
+    EStopped,
 }
 
 /// One robot's line of the status.
@@ -116,6 +118,9 @@ pub struct ControllerStatus {
     /// this long, seconds (at least the controller's `switching.stall_s`);
     /// the robots held back say by whom in `robots[].held_by`.
     pub stalled_s: Option<f64>,
+    /// The operator's emergency stop is latched: every robot is commanded
+    /// to stop (and every agent holds its robot stopped) until a resume.
+    pub estopped: bool,
     /// Message counters.
     pub counters: Counters,
 }

@@ -9,6 +9,8 @@
 //! | `<ns>/world/state` | [`crate::WorldState`] |
 //! | `<ns>/controller/status` | [`crate::ControllerStatus`] |
 //! | `<ns>/target` | [`crate::TargetImage`] (queryable, and put to replace) |
+//! | `<ns>/estop` | [`crate::EmergencyStop`] (the operator's latched stop) |
+//! | `<ns>/estop/latch/<role>/<id>` | [`crate::EmergencyStop`] (queryable: the node's latch) |
 //! | `<ns>/alive/<role>/<id>` | liveliness tokens |
 //! | `<ns>/node/<role>/<id>/status` | [`crate::NodeStatus`] |
 
@@ -21,6 +23,9 @@ use crate::observation::RobotId;
 
 /// The default namespace.
 pub const DEFAULT_NAMESPACE: &str = "rendezvous";
+
+/// The id prefix of an operator's console token ([`Keys::console`]).
+pub const CONSOLE_PREFIX: &str = "console-";
 
 /// A namespace that is not usable as a key prefix.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
@@ -162,6 +167,28 @@ impl Keys {
         format!("{}/target", self.ns)
     }
 
+    /// `<ns>/estop`: the operator's emergency stop.
+    pub fn estop(&self) -> String {
+        format!("{}/estop", self.ns)
+    }
+
+    /// `<ns>/estop/latch/<role>/<id>`: a node's latch, answered to queries.
+    pub fn estop_latch(&self, role: Role, id: &str) -> String {
+        format!("{}/estop/latch/{role}/{id}", self.ns)
+    }
+
+    /// Every node's latch.
+    pub fn all_estop_latches(&self) -> String {
+        format!("{}/estop/latch/**", self.ns)
+    }
+
+    /// `<ns>/alive/operator/console-<id>`: an operator's console (the
+    /// launcher, the live view), which agents with `require_operator`
+    /// need alive.
+    pub fn console(&self, id: &str) -> String {
+        self.alive(Role::Operator, &format!("{CONSOLE_PREFIX}{id}"))
+    }
+
     /// `<ns>/alive/<role>/<id>`.
     pub fn alive(&self, role: Role, id: &str) -> String {
         format!("{}/alive/{role}/{id}", self.ns)
@@ -229,6 +256,17 @@ mod tests {
         assert_eq!(k.world_state(), "lab/run-1/world/state");
         assert_eq!(k.controller_status(), "lab/run-1/controller/status");
         assert_eq!(k.target(), "lab/run-1/target");
+        assert_eq!(k.estop(), "lab/run-1/estop");
+        assert_eq!(
+            k.estop_latch(Role::Agent, "3"),
+            "lab/run-1/estop/latch/agent/3"
+        );
+        assert_eq!(k.all_estop_latches(), "lab/run-1/estop/latch/**");
+        assert_eq!(k.console("ab12"), "lab/run-1/alive/operator/console-ab12");
+        assert_eq!(
+            k.alive_of(&k.console("ab12")),
+            Some((Role::Operator, "console-ab12"))
+        );
         assert_eq!(k.alive(Role::Agent, "3"), "lab/run-1/alive/agent/3");
         assert_eq!(k.all_alive(Role::Agent), "lab/run-1/alive/agent/*");
         assert_eq!(k.robot_of("lab/run-1/robot/17/actuation"), Some(17));

@@ -5,6 +5,7 @@
 //! commands), `agent_to_world` (actuation, simulation only),
 //! `agent_to_ros2` (a ROS 2 robot's Twist on its own Zenoh key),
 //! `world_to_camera` (ground truth), `operator_to_controller` (the target),
+//! `operator_to_agent` (the latched emergency stop),
 //! `controller_to_operator` (status), `node_status` (every node's counters).
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
@@ -21,6 +22,7 @@ pub mod controller_to_operator;
 pub mod keys;
 pub mod node_status;
 pub mod observation;
+pub mod operator_to_agent;
 pub mod operator_to_controller;
 #[cfg(feature = "node")]
 pub mod transport;
@@ -40,5 +42,6 @@ pub use observation::{
     ImageObservations, ImageSize, LandmarkId, LandmarkObservation, ObservationError, PixelPoint,
     RobotId, RobotObservation,
 };
+pub use operator_to_agent::EmergencyStop;
 pub use operator_to_controller::{LandmarkLayout, TargetImage};
 pub use world_to_camera::{CameraPose, Intrinsics, RobotPose, RobotState, WorldState};

@@ -122,6 +122,10 @@ pub struct AgentDetail {
     /// arrival, microseconds (the clocks' offset less the latency); `None`
     /// before any command.
     pub clock_offset_us: Option<i64>,
+    /// The operator's emergency stop (or, with `require_operator`, the
+    /// loss of every operator console) holds the robot stopped until a
+    /// resume.
+    pub estopped: bool,
 }
 
 impl AgentDetail {

@@ -238,6 +238,52 @@ pub async fn data_publisher(
     .await
 }
 
+/// The emergency stop's publisher: express, real-time priority, and it
+/// blocks rather than drop (in either clock: a stop must arrive).
+pub async fn estop_publisher(session: &Session, keys: &Keys) -> Result<Publisher<'static>> {
+    publisher(
+        session,
+        keys.estop(),
+        true,
+        Priority::RealTime,
+        CongestionControl::Block,
+    )
+    .await
+}
+
+/// How long a starting node waits for the latches' answers.
+pub const LATCH_QUERY_WAIT: Duration = Duration::from_millis(500);
+
+/// Asks every node's emergency-stop latch (`<ns>/estop/latch/**`) for at
+/// most `limit`: an engaged answer if any (a node started while the stop
+/// is latched starts stopped), else `None`. Answers that do not decode are
+/// skipped (and logged).
+pub async fn latched_estop(
+    session: &Session,
+    keys: &Keys,
+    limit: Duration,
+) -> Result<Option<crate::EmergencyStop>> {
+    // Other sessions' latches only (this node's own is not served yet),
+    // and each answer as it comes (not consolidated until the end).
+    let replies = session
+        .get(keys.all_estop_latches())
+        .allowed_destination(zenoh::sample::Locality::Remote)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(limit)
+        .await
+        .map_err(zerr("query the emergency-stop latches"))?;
+    let until = tokio::time::Instant::now() + limit + Duration::from_millis(200);
+    while let Ok(Ok(reply)) = tokio::time::timeout_at(until, replies.recv_async()).await {
+        let Ok(sample) = reply.result() else { continue };
+        match decode_sample::<crate::EmergencyStop>(sample) {
+            Ok(stop) if stop.engaged => return Ok(Some(stop)),
+            Ok(_) => {}
+            Err(e) => tracing::warn!(key = %sample.key_expr(), "dropped a latch answer: {e}"),
+        }
+    }
+    Ok(None)
+}
+
 /// A publisher for status reports: default priority, never blocking.
 pub async fn status_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
     publisher(session, key, false, Priority::Data, CongestionControl::Drop).await

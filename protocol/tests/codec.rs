@@ -3,10 +3,10 @@
 
 use protocol::{
     decode, encode, Actuation, AgentDetail, CameraPose, CommandState, ControllerStatus, Counters,
-    DecodeError, ImageObservations, ImagePoints, ImageSize, Intrinsics, LandmarkLayout,
-    LandmarkObservation, Message, NodeDetail, NodeStatus, PixelPoint, RobotObservation, RobotPose,
-    RobotState, RobotStatus, Role, TargetImage, VelocityCommand, WheelSpeeds, WorldDetail,
-    WorldState, PROTOCOL_VERSION,
+    DecodeError, EmergencyStop, ImageObservations, ImagePoints, ImageSize, Intrinsics,
+    LandmarkLayout, LandmarkObservation, Message, NodeDetail, NodeStatus, PixelPoint,
+    RobotObservation, RobotPose, RobotState, RobotStatus, Role, TargetImage, VelocityCommand,
+    WheelSpeeds, WorldDetail, WorldState, PROTOCOL_VERSION,
 };
 
 fn command() -> VelocityCommand {
@@ -156,6 +156,7 @@ fn every_message_round_trips_strictly() {
         offline: vec![],
         error: None,
         stalled_s: Some(21.5),
+        estopped: true,
         counters: Counters {
             received: 5,
             invalid: 1,
@@ -217,6 +218,7 @@ fn agent_status() -> NodeStatus {
             watchdog_stops: 2,
             ahead: 0,
             clock_offset_us: Some(-1500),
+            estopped: false,
         }),
         problem: None,
         final_report: true,
@@ -250,6 +252,7 @@ fn node_status_layout_matches_protocol_md() {
         1,
         0xb7,
         0x17, // clock_offset_us: Some(-1500), zigzag 2999 as a varint
+        0,    // estopped: false
         0,    // problem: none
         1,    // final_report
     ];
@@ -277,6 +280,7 @@ fn node_status_role_and_detail_must_agree() {
         CommandState::Deadlock,
         CommandState::Predicted,
         CommandState::OutOfArena,
+        CommandState::EStopped,
     ];
     for (code, state) in states.into_iter().enumerate() {
         assert_eq!(
@@ -292,6 +296,40 @@ fn node_status_role_and_detail_must_agree() {
         serde_json::to_string(&CommandState::OutOfArena).expect("json"),
         "\"out-of-arena\""
     );
+    assert_eq!(
+        serde_json::to_string(&CommandState::EStopped).expect("json"),
+        "\"e-stopped\""
+    );
+}
+
+/// The emergency stop's layout (docs/PROTOCOL.md): engaged, the stamp, the
+/// reason; a non-finite stamp or an over-long reason is refused.
+#[test]
+fn emergency_stop_layout_and_refusals() {
+    let stop = EmergencyStop {
+        engaged: true,
+        stamp_s: 1.5,
+        reason: "op".into(),
+    };
+    let bytes = encode(&stop);
+    let mut want = vec![PROTOCOL_VERSION, 9, 1];
+    want.extend(1.5f64.to_le_bytes());
+    want.extend([2, b'o', b'p']);
+    assert_eq!(bytes, want);
+    assert_documented(&bytes);
+    assert_eq!(decode::<EmergencyStop>(&bytes), Ok(stop.clone()));
+    let mut nan = stop.clone();
+    nan.stamp_s = f64::NAN;
+    assert_eq!(
+        decode::<EmergencyStop>(&encode(&nan)),
+        Err(DecodeError::NonFinite("EmergencyStop"))
+    );
+    let mut long = stop;
+    long.reason = "x".repeat(protocol::operator_to_agent::MAX_ESTOP_REASON + 1);
+    assert!(matches!(
+        decode::<EmergencyStop>(&encode(&long)),
+        Err(DecodeError::Invalid { .. })
+    ));
 }
 
 #[test]

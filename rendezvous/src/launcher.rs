@@ -4,7 +4,10 @@
 //! spawns every node with `--exit-with-parent` (each child's standard input
 //! is a pipe from here: if this process dies, even by SIGKILL, the pipes
 //! close and the nodes stop their robots and exit), shows progress on one
-//! line, and tears everything down at the end. Each node's settings and
+//! line, and tears everything down at the end. It is an operator's
+//! console (its liveliness token, which `--require-operator` agents
+//! need), and Enter on its standard input latches the emergency stop of
+//! every robot (`r` and Enter releases it). Each node's settings and
 //! command line come from `system::nodes`; the summary is assembled from
 //! the nodes' typed final reports (`system::summary`).
 
@@ -123,6 +126,32 @@ pub struct UpOptions {
     /// certificates, through its router (`--connect`, default: the lab's).
     #[arg(long, value_name = "DIR")]
     pub lab: Option<PathBuf>,
+    /// Ignore standard input (without it, Enter latches the emergency stop
+    /// of every robot and `r` Enter releases it).
+    #[arg(long)]
+    pub no_keys: bool,
+}
+
+/// Lines typed on standard input, read on a thread of their own (the
+/// channel closes at its end).
+fn stdin_lines() -> tokio::sync::mpsc::UnboundedReceiver<String> {
+    let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::stdin().lock().lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// A typed line's emergency stop: `r` or `resume` releases, anything else
+/// (Enter alone) latches.
+fn key_engages(line: &str) -> bool {
+    !matches!(line.trim(), "r" | "R" | "resume")
 }
 
 struct Node {
@@ -436,6 +465,19 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         .history(true)
         .await
         .map_err(|e| anyhow!("{e}"))?;
+    // An operator's console while the run lasts.
+    let _console = observer
+        .liveliness()
+        .declare_token(keys.console(&observer.zid().to_string()))
+        .await
+        .map_err(|e| anyhow!("the console's liveliness token: {e}"))?;
+    let mut key_lines = (!opt.no_keys).then(stdin_lines);
+    if key_lines.is_some() && std::io::stdin().is_terminal() {
+        eprintln!(
+            "Enter: emergency stop of every robot (latched); r Enter: resume; Ctrl-C: end the run"
+        );
+    }
+    let mut estopped = false;
     let mut reports: BTreeMap<String, NodeStatus> = BTreeMap::new();
     let mut alive: std::collections::BTreeSet<(Role, String)> = Default::default();
     let mut world_seen = false;
@@ -485,6 +527,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
             _ = tokio::time::sleep_until(deadline) => { failures.push(format!("timed out after {limit:.0} s")); break; }
             s = status_sub.recv_async() => if let Ok(s) = s {
                 if let Ok(st) = decode_sample::<ControllerStatus>(&s) {
+                    estopped = st.estopped;
                     step = st.step;
                     err = st.formation_error_percent.unwrap_or(f64::NAN);
                     stall = stall_note(&st);
@@ -502,9 +545,22 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
                     if s.kind() == SampleKind::Put { alive.insert((role, id.to_string())); } else { alive.remove(&(role, id.to_string())); }
                 }
             },
+            line = async { key_lines.as_mut().expect("guarded").recv().await }, if key_lines.is_some() => match line {
+                None => key_lines = None,
+                Some(line) => {
+                    let engage = key_engages(&line);
+                    let reason = if engage { "Enter in rendezvous up" } else { "r in rendezvous up" };
+                    match crate::estop::send(&observer, &keys, engage, reason).await {
+                        Ok(()) if engage => eprintln!("\nEMERGENCY STOP: every robot stopped and held (r Enter, or `rendezvous resume`, releases it)"),
+                        Ok(()) => eprintln!("\nemergency stop released"),
+                        Err(e) => eprintln!("\nthe emergency stop could not be sent: {e:#}"),
+                    }
+                }
+            },
             _ = ticker.tick() => {
                 let agents = alive.iter().filter(|(r, _)| *r == Role::Agent).count();
-                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {agents}/{n_agents}{stall}", scn.name);
+                let held = if estopped { "  E-STOPPED" } else { "" };
+                let line = format!("[{}] t = {sim_t:7.1} s  step {step}  formation error {err:7.3}%  robots alive {agents}/{n_agents}{held}{stall}", scn.name);
                 if tty { eprint!("\r{line}   "); } else { eprintln!("{line}"); }
             }
             _ = sleep(Duration::from_millis(50)) => {}

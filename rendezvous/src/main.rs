@@ -2,8 +2,9 @@
 //! with every node as its own OS process around an embedded Zenoh router
 //! (a TLS one with access control under `--secure`); `lab` writes a lab
 //! LAN's certificates and configurations; `router` runs a router for a lab
-//! LAN.
+//! LAN; `stop` and `resume` latch and release the emergency stop.
 
+mod estop;
 mod inspect;
 mod lab;
 mod launcher;
@@ -88,6 +89,12 @@ enum Command {
     },
     /// The noise sweep (over processes, or `--in-process`): final distance error against sigma.
     Sweep(sweep::SweepOptions),
+    /// The emergency stop: every robot stops at once and stays stopped,
+    /// whatever the controller sends, until `rendezvous resume`. Exits 2
+    /// when an alive agent or the controller did not confirm.
+    Stop(estop::EstopOptions),
+    /// Releases the emergency stop: the robots follow the controller again.
+    Resume(estop::EstopOptions),
     /// The alive nodes of a system, by role and id (from liveliness).
     Nodes(inspect::NodesOptions),
     /// Prints every message on a key, decoded (one line each; `--json`).
@@ -164,6 +171,8 @@ fn main() -> ExitCode {
         } => plot_command(&recording, &out, scenario.as_deref()).map(|_| true),
         Command::Sweep(o) => sweep::sweep(o),
         Command::Lab(c) => lab::lab(c).map(|_| true),
+        Command::Stop(o) => estop::estop(o, true),
+        Command::Resume(o) => estop::estop(o, false),
         Command::Nodes(o) => inspect::nodes(o).map(|_| true),
         Command::Echo(o) => inspect::echo(o).map(|_| true),
         Command::Hz(o) => inspect::hz(o).map(|_| true),

@@ -302,10 +302,15 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
             );
         }
     }
-    // Commands and targets only when asked for by name.
-    let wanted = |key: &str| match &o.only {
-        None => o.commands || !moves_robots(key),
-        Some(only) => only.iter().any(|r| replay_role(key) == r.as_str()),
+    // Commands and targets only when asked for by name; the emergency
+    // stop never (a replayed resume would release the robots of a live
+    // lab).
+    let wanted = |key: &str| {
+        key.split('/').next() != Some("estop")
+            && match &o.only {
+                None => o.commands || !moves_robots(key),
+                Some(only) => only.iter().any(|r| replay_role(key) == r.as_str()),
+            }
     };
     let messages: Vec<(String, u64, Vec<u8>)> = rec
         .raw("")

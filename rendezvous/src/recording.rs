@@ -19,8 +19,8 @@ use std::io::{BufWriter, Seek, Write};
 
 use anyhow::{Context, Result};
 use protocol::{
-    decode, Actuation, CameraImage, ControllerStatus, DecodeError, ImagePoints, NodeStatus,
-    TargetImage, VelocityCommand, WorldState,
+    decode, Actuation, CameraImage, ControllerStatus, DecodeError, EmergencyStop, ImagePoints,
+    NodeStatus, TargetImage, VelocityCommand, WorldState,
 };
 use serde_json::Value;
 
@@ -41,6 +41,7 @@ pub fn schema(name: &str) -> Option<Value> {
         "TargetImage" => schemars::schema_for!(TargetImage),
         "ControllerStatus" => schemars::schema_for!(ControllerStatus),
         "NodeStatus" => schemars::schema_for!(NodeStatus),
+        "EmergencyStop" => schemars::schema_for!(EmergencyStop),
         _ => return None,
     };
     serde_json::to_value(s).ok()
@@ -65,6 +66,8 @@ pub enum AnyMessage {
     Node(NodeStatus),
     /// A camera's pixels.
     Image(CameraImage),
+    /// The operator's emergency stop (or a latch's answer).
+    Estop(EmergencyStop),
 }
 
 impl AnyMessage {
@@ -78,6 +81,7 @@ impl AnyMessage {
             5 => Self::Target(decode(bytes)?),
             6 => Self::Status(decode(bytes)?),
             8 => Self::Image(decode(bytes)?),
+            9 => Self::Estop(decode(bytes)?),
             // 7, or any other kind: let the codec name the problem.
             _ => Self::Node(decode(bytes)?),
         })
@@ -94,6 +98,7 @@ impl AnyMessage {
             Self::Status(_) => "ControllerStatus",
             Self::Node(_) => "NodeStatus",
             Self::Image(_) => "CameraImage",
+            Self::Estop(_) => "EmergencyStop",
         }
     }
 
@@ -110,6 +115,7 @@ impl AnyMessage {
             Self::Target(m) => json(m),
             Self::Status(m) => json(m),
             Self::Node(m) => json(m),
+            Self::Estop(m) => json(m),
             // The pixels are left out: their size stands for them.
             Self::Image(m) => serde_json::json!({
                 "camera_id": m.camera_id,
@@ -131,6 +137,7 @@ impl AnyMessage {
             Self::World(m) => Some(m.time_s),
             Self::Status(m) => Some(m.capture_time_s),
             Self::Image(m) => Some(m.capture_time_s),
+            Self::Estop(m) => Some(m.stamp_s),
             Self::Actuation(_) | Self::Target(_) | Self::Node(_) => None,
         }
     }

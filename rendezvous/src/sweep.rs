@@ -232,6 +232,7 @@ fn one_run(o: &SweepOptions, run: &SweepRun, out: &std::path::Path) -> Result<Ru
         view_port: 8765,
         secure: false,
         lab: None,
+        no_keys: true,
     };
     let (ok, dir) = protocol::transport::block_on(up_run(opt))?;
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)?;

@@ -66,14 +66,7 @@ struct Stats {
 /// Serves the live view until told to stop.
 pub fn view(mut o: ViewOptions) -> Result<()> {
     if let Some(lab) = &o.lab {
-        let file = lab.join("clients").join("operator.json5");
-        anyhow::ensure!(
-            file.is_file(),
-            "--lab {}: no {} (make the lab with `rendezvous lab init`)",
-            lab.display(),
-            file.display()
-        );
-        o.connect.zenoh_config = Some(file);
+        o.connect.zenoh_config = Some(crate::estop::operator_config(lab)?);
     }
     anyhow::ensure!(
         o.max_hz >= 0.0 && o.max_hz.is_finite(),
@@ -132,6 +125,13 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
             subscribers.push(sub);
         }
         drop(tx);
+        // An operator's console: agents with `--require-operator` drive
+        // only while one is alive.
+        let _console = session
+            .liveliness()
+            .declare_token(keys.console(&session.zid().to_string()))
+            .await
+            .map_err(|e| anyhow!("the console's liveliness token: {e}"))?;
         let mut vis = Visualizer::new(options);
         let mut channels: std::collections::HashMap<String, Arc<foxglove::RawChannel>> =
             std::collections::HashMap::new();

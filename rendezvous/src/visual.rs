@@ -131,6 +131,8 @@ pub struct ControllerPlot {
     pub robots: usize,
     /// Target robots not seen.
     pub missing: usize,
+    /// The operator's emergency stop is latched (every robot stopped).
+    pub estopped: bool,
 }
 
 /// One robot's command, from each controller status.
@@ -849,6 +851,20 @@ impl Visualizer {
                 ..Default::default()
             });
         }
+        if let Some(s) = self.status.as_ref().filter(|s| s.estopped) {
+            texts.push(TextAnnotation {
+                timestamp: timestamp(t),
+                position: Some(Point2 { x: 12.0, y: 32.0 }),
+                text: format!(
+                    "EMERGENCY STOP latched (frame {}): rendezvous resume",
+                    s.frame
+                ),
+                font_size: 28.0,
+                text_color: rgba(plotters::style::RGBColor(255, 255, 255), 1.0),
+                background_color: rgba(plotters::style::RGBColor(200, 0, 0), 0.85),
+                ..Default::default()
+            });
+        }
         if let Some(s) = &self.status {
             for r in &s.robots {
                 let Some([u, v]) = r.desired_px else { continue };
@@ -959,6 +975,7 @@ impl Visualizer {
             rotation_rad: s.rotation,
             robots: s.robots.len(),
             missing: s.missing.len(),
+            estopped: s.estopped,
         };
         self.json(PLOT_CONTROLLER.to_string(), "ControllerPlot", &plot, t, out);
         // Each robot's command, from the status (one message a frame, not
@@ -1255,6 +1272,7 @@ mod tests {
             offline: vec![],
             error: None,
             stalled_s: None,
+            estopped: true,
             counters: protocol::Counters::default(),
         };
         let out = v.on_message(&AnyMessage::Status(status), 5, false);
@@ -1267,6 +1285,17 @@ mod tests {
         .unwrap();
         assert_eq!(plot["formation_error_percent"], 4.0);
         assert_eq!(plot["distance_error_percent"], 3.0);
+        assert_eq!(plot["estopped"], true);
+        let AnyMessage::Points(p) = points(10) else {
+            unreachable!()
+        };
+        let texts = v.annotations(&p, 6).texts;
+        assert!(
+            texts
+                .iter()
+                .any(|x| x.text.starts_with("EMERGENCY STOP latched")),
+            "{texts:?}"
+        );
         let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
         let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
         let robot = scene.entities.iter().find(|e| e.id == "robot/2").unwrap();

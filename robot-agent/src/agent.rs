@@ -21,6 +21,13 @@
 //! stop the sequence history is forgotten, so a restarted controller (whose
 //! numbering starts again) is obeyed.
 //!
+//! Holds: while the operator's emergency stop is latched
+//! ([`Agent::set_estop`]), or, with [`AgentConfig::require_operator`],
+//! while no operator console is alive or after the last one was lost
+//! ([`Agent::set_operator`]), every tick is a stop whatever the commands
+//! say. Commands are still checked and counted meanwhile; only a resume
+//! releases the latch, and the robot then follows the next valid command.
+//!
 //! A command whose sequence jumps more than [`MAX_SEQUENCE_JUMP`] past the
 //! last accepted one is refused: the controller being followed numbers its
 //! commands one by one, and any gap long enough to skip that many has
@@ -80,6 +87,9 @@ pub struct AgentConfig {
     /// Refuse a command stamped more than this ahead of the robot's UNIX
     /// clock, seconds.
     pub max_clock_ahead_s: f64,
+    /// Hold the robot stopped while no operator console is alive, and
+    /// latch the stop when the last one goes (a dead-man option).
+    pub require_operator: bool,
 }
 
 impl AgentConfig {
@@ -92,6 +102,7 @@ impl AgentConfig {
             max_angular_radps: None,
             watchdog_timeout_s: DEFAULT_WATCHDOG_S,
             max_clock_ahead_s: DEFAULT_MAX_CLOCK_AHEAD_S,
+            require_operator: false,
         }
     }
 }
@@ -234,6 +245,31 @@ pub struct AgentCounters {
     pub sequence_jumps: u64,
     /// Times the robot was stopped because commands stopped coming or expired.
     pub watchdog_stops: u64,
+    /// Times the emergency stop (or the loss of the operator) latched.
+    pub estops: u64,
+}
+
+/// Why the robot is held stopped whatever the commands say.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Hold {
+    /// The operator's emergency stop is latched (its reason).
+    Estop(String),
+    /// `require_operator`: the last operator console went away; latched
+    /// until a resume while a console is alive.
+    OperatorLost,
+    /// `require_operator`: no operator console is alive yet.
+    NoOperator,
+}
+
+impl std::fmt::Display for Hold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Hold::Estop(why) if why.is_empty() => f.write_str("emergency stop latched; `rendezvous resume` releases it"),
+            Hold::Estop(why) => write!(f, "emergency stop latched ({why}); `rendezvous resume` releases it"),
+            Hold::OperatorLost => f.write_str("the operator's console went away (require_operator): stopped until an operator is back and `rendezvous resume`"),
+            Hold::NoOperator => f.write_str("no operator console is alive (require_operator): held stopped until one is"),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -252,6 +288,9 @@ pub struct Agent {
     active: Option<Active>,
     counters: AgentCounters,
     clock_offset_s: Option<f64>,
+    estop: Option<String>,
+    operator_lost: bool,
+    operator_present: bool,
 }
 
 impl Agent {
@@ -263,7 +302,63 @@ impl Agent {
             active: None,
             counters: AgentCounters::default(),
             clock_offset_s: None,
+            estop: None,
+            operator_lost: false,
+            operator_present: false,
         }
+    }
+
+    /// What holds the robot stopped, if anything (the emergency stop
+    /// first).
+    pub fn hold(&self) -> Option<Hold> {
+        if let Some(why) = &self.estop {
+            Some(Hold::Estop(why.clone()))
+        } else if !self.config.require_operator {
+            None
+        } else if self.operator_lost {
+            Some(Hold::OperatorLost)
+        } else if !self.operator_present {
+            Some(Hold::NoOperator)
+        } else {
+            None
+        }
+    }
+
+    /// The operator's emergency stop: engaged (latched, with its reason;
+    /// the active command is forgotten) or released. A release also clears
+    /// a lost operator's latch if a console is alive again. True when the
+    /// robot is still held after it.
+    pub fn set_estop(&mut self, engaged: Option<&str>) -> bool {
+        match engaged {
+            Some(why) => {
+                if self.estop.is_none() {
+                    self.counters.estops += 1;
+                }
+                self.estop = Some(why.to_string());
+                self.forget();
+            }
+            None => {
+                self.estop = None;
+                if self.operator_present {
+                    self.operator_lost = false;
+                }
+            }
+        }
+        self.hold().is_some()
+    }
+
+    /// Whether an operator console is alive (`require_operator`): the
+    /// first one releases the hold of an agent that never had one; losing
+    /// the last latches the stop.
+    pub fn set_operator(&mut self, present: bool) {
+        if self.operator_present && !present && self.config.require_operator {
+            if !self.operator_lost && self.estop.is_none() {
+                self.counters.estops += 1;
+            }
+            self.operator_lost = true;
+            self.forget();
+        }
+        self.operator_present = present;
     }
 
     /// Its configuration.
@@ -285,7 +380,7 @@ impl Agent {
 
     /// True while a valid command is being applied.
     pub fn is_moving(&self) -> bool {
-        self.active.is_some_and(|a| a.wheels != WheelSpeeds::STOP)
+        self.hold().is_none() && self.active.is_some_and(|a| a.wheels != WheelSpeeds::STOP)
     }
 
     /// Clamps `(v, omega)` to the configured limits with one common factor.
@@ -395,6 +490,15 @@ impl Agent {
     /// The wheel speeds to apply at `now_s` on the monotonic clock: the
     /// active command's, or a stop when it expired or the watchdog timed out.
     pub fn tick(&mut self, now_s: f64) -> WheelSpeeds {
+        let wheels = self.tick_command(now_s);
+        if self.hold().is_some() {
+            WheelSpeeds::STOP
+        } else {
+            wheels
+        }
+    }
+
+    fn tick_command(&mut self, now_s: f64) -> WheelSpeeds {
         match self.active {
             Some(a)
                 if now_s - a.received_s <= self.config.watchdog_timeout_s

@@ -93,6 +93,11 @@ struct Cli {
     /// Control tick in real time, milliseconds.
     #[arg(long, default_value_t = 20)]
     tick_ms: u64,
+    /// A dead-man option: hold the robot stopped while no operator console
+    /// (`rendezvous up`, `rendezvous view`) is alive, and latch the stop
+    /// when the last one goes (released by `rendezvous resume`).
+    #[arg(long)]
+    require_operator: bool,
     /// Exit (stopping the robot) when standard input closes (the launcher died).
     #[arg(long)]
     exit_with_parent: bool,
@@ -295,6 +300,7 @@ fn run(cli: Cli) -> Result<()> {
                 max_angular_radps: cli.max_angular_radps,
                 watchdog_timeout_s: cli.watchdog_ms / 1000.0,
                 max_clock_ahead_s: cli.max_clock_ahead_ms / 1000.0,
+                require_operator: cli.require_operator,
             };
             config
                 .validate()

@@ -6,21 +6,30 @@
 //! attachment; [`protocol::agent_to_ros2`]), always with the async API, so
 //! the runtime's workers never block. What the agent does with each
 //! command and tick is all in [`crate::step`].
+//!
+//! The emergency stop: the agent subscribes to `<ns>/estop` first, then
+//! asks every latch (`<ns>/estop/latch/**`) and starts latched if any
+//! answer is engaged; it answers for its own latch
+//! (`<ns>/estop/latch/agent/<id>`). An engaged stop is sent to the robot
+//! at once, not at the next tick. With `require_operator` it watches the
+//! operator consoles' tokens (`<ns>/alive/operator/console-*`).
 
 use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use protocol::agent_to_ros2::{encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist};
+use protocol::keys::CONSOLE_PREFIX;
 use protocol::transport::{
-    data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
-    READERS_WAIT, STATUS_PERIOD,
+    data_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s, wait_matched,
+    Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{Actuation, Counters, Keys, Role, VelocityCommand};
+use protocol::{encode, Actuation, Counters, EmergencyStop, Keys, Role, VelocityCommand};
 use tokio::time::{interval, MissedTickBehavior};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::pubsub::Publisher;
+use zenoh::sample::SampleKind;
 use zenoh::Session;
 
 use crate::agent::{AgentConfig, Clocks};
@@ -264,6 +273,34 @@ pub async fn run(
         .await
         .map_err(|e| anyhow!("subscribe commands: {e}"))?;
     let status = status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await?;
+    // The emergency stop: its key first, then the latches, so that no
+    // stop falls between the two.
+    let estops = session
+        .declare_subscriber(keys.estop())
+        .await
+        .map_err(|e| anyhow!("subscribe the emergency stop: {e}"))?;
+    let latch_key = keys.estop_latch(Role::Agent, &id.to_string());
+    let latch_queries = session
+        .declare_queryable(latch_key.clone())
+        .await
+        .map_err(|e| anyhow!("queryable of the emergency-stop latch: {e}"))?;
+    let operators = if config.require_operator {
+        Some(
+            session
+                .liveliness()
+                .declare_subscriber(keys.all_alive(Role::Operator))
+                .history(true)
+                .await
+                .map_err(|e| anyhow!("watch the operator consoles: {e}"))?,
+        )
+    } else {
+        None
+    };
+    let mut consoles = std::collections::BTreeSet::<String>::new();
+    if let Some(stop) = latched_estop(session, keys, LATCH_QUERY_WAIT).await? {
+        warn!(robot = id, reason = %stop.reason, "the emergency stop is latched: starting stopped");
+        node.on_estop(&stop);
+    }
     if let Some(p) = sink.publisher() {
         if !wait_matched(p, READERS_WAIT).await {
             warn!(
@@ -309,6 +346,51 @@ pub async fn run(
                     }
                 }
                 _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(mono_s())),
+                sample = estops.recv_async() => {
+                    let Ok(sample) = sample else { break };
+                    match decode_sample::<EmergencyStop>(&sample) {
+                        Ok(stop) => {
+                            let out = node.on_estop(&stop);
+                            if let Some(a) = &out {
+                                // At once, before anything else.
+                                sink.send(a, &drive).await?;
+                            }
+                            if stop.engaged {
+                                warn!(robot = id, reason = %stop.reason, "emergency stop: robot stopped, latched");
+                            } else {
+                                info!(robot = id, reason = %stop.reason, held = node.agent().hold().map(|h| h.to_string()), "emergency stop released");
+                            }
+                            put(&status, &node.status(false)).await?;
+                            None
+                        }
+                        Err(e) => { node.on_invalid(); warn!(robot = id, "dropped emergency-stop message: {e}"); None }
+                    }
+                }
+                query = latch_queries.recv_async() => {
+                    let Ok(query) = query else { break };
+                    if let Err(e) = query.reply(latch_key.clone(), encode(node.latch())).await {
+                        warn!(robot = id, "latch query: {e}");
+                    }
+                    None
+                }
+                sample = async { operators.as_ref().expect("guarded").recv_async().await }, if operators.is_some() => {
+                    let Ok(sample) = sample else { break };
+                    if let Some((Role::Operator, who)) = keys.alive_of(sample.key_expr().as_str()) {
+                        if who.starts_with(CONSOLE_PREFIX) {
+                            if sample.kind() == SampleKind::Put {
+                                consoles.insert(who.to_string());
+                            } else {
+                                consoles.remove(who);
+                            }
+                        }
+                    }
+                    let out = node.on_operator(!consoles.is_empty());
+                    if out.is_some() {
+                        warn!(robot = id, "the operator's console went away: robot stopped, latched (require_operator)");
+                    }
+                    put(&status, &node.status(false)).await?;
+                    out
+                }
                 changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
                     let state = match changed {
                         Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),

@@ -9,10 +9,15 @@
 //! - Real time: commands only update the agent; [`AgentNode::on_timer`]
 //!   drives the robot on the shell's own timer, so the watchdog stops it
 //!   when commands stop coming.
+//! - Either clock: [`AgentNode::on_estop`] takes the operator's emergency
+//!   stop (real time answers an engaged one with a stop to send at once),
+//!   [`AgentNode::on_operator`] the operator consoles' liveliness
+//!   (`require_operator`); [`AgentNode::latch`] is what the node answers
+//!   to a latch query.
 
 use protocol::{
-    Actuation, AgentDetail, Counters, NodeDetail, NodeStatus, RobotId, Role, VelocityCommand,
-    WheelSpeeds,
+    Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId, Role,
+    VelocityCommand, WheelSpeeds,
 };
 
 use crate::agent::{Agent, AgentConfig, Clocks};
@@ -34,6 +39,7 @@ pub struct AgentNode {
     sequence: u64,
     counters: Counters,
     problem: Option<String>,
+    latch: EmergencyStop,
 }
 
 impl AgentNode {
@@ -45,7 +51,36 @@ impl AgentNode {
             sequence: 0,
             counters: Counters::default(),
             problem: None,
+            latch: EmergencyStop::never_engaged(),
         }
+    }
+
+    /// The operator's emergency stop: latched or released. Real time
+    /// answers an engaged one with a stop to send at once (lockstep's next
+    /// answer is a stop anyway).
+    pub fn on_estop(&mut self, stop: &EmergencyStop) -> Option<Actuation> {
+        self.counters.received += 1;
+        self.latch = stop.clone();
+        let held = self
+            .agent
+            .set_estop(stop.engaged.then_some(stop.reason.as_str()));
+        (held && self.mode == AgentMode::Realtime).then(|| self.actuation(WheelSpeeds::STOP, None))
+    }
+
+    /// Whether an operator console is alive (`require_operator`); a loss
+    /// is answered, in real time, with a stop to send at once.
+    pub fn on_operator(&mut self, present: bool) -> Option<Actuation> {
+        let was = self.agent.hold();
+        self.agent.set_operator(present);
+        let now = self.agent.hold();
+        (now.is_some() && now != was && self.mode == AgentMode::Realtime)
+            .then(|| self.actuation(WheelSpeeds::STOP, None))
+    }
+
+    /// The last emergency stop or resume applied: the answer to a latch
+    /// query.
+    pub fn latch(&self) -> &EmergencyStop {
+        &self.latch
     }
 
     /// Its robot.
@@ -148,6 +183,7 @@ impl AgentNode {
                 .agent
                 .clock_offset_s()
                 .map(|s| (s * 1e6).round().clamp(-1e15, 1e15) as i64),
+            estopped: self.agent.hold().is_some(),
         }
     }
 
@@ -158,7 +194,11 @@ impl AgentNode {
             id: self.robot().to_string(),
             counters: self.counters,
             detail: NodeDetail::Agent(self.detail()),
-            problem: self.problem.clone(),
+            problem: match (self.agent.hold(), &self.problem) {
+                (Some(h), Some(p)) => Some(format!("{h}; {p}")),
+                (Some(h), None) => Some(h.to_string()),
+                (None, p) => p.clone(),
+            },
             final_report,
         }
     }
@@ -204,6 +244,91 @@ mod tests {
         assert_eq!(a.counters().dropped, 1);
         assert_eq!(a.counters().sent, 2);
         assert_eq!(a.halt().wheels, WheelSpeeds::STOP);
+    }
+
+    fn estop(engaged: bool) -> EmergencyStop {
+        EmergencyStop {
+            engaged,
+            stamp_s: 0.0,
+            reason: "test".into(),
+        }
+    }
+
+    /// The latched stop: an engaged one is answered with a stop at once,
+    /// every tick stops while commands keep coming (still checked and
+    /// counted), the latch answers engaged; after the resume the next
+    /// valid command drives.
+    #[test]
+    fn the_latched_stop_holds_until_resumed() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Realtime);
+        a.on_command(&cmd(1, 0, 100.0, 0.02), Clocks::same(100.0));
+        assert_ne!(a.on_timer(100.02).wheels, WheelSpeeds::STOP);
+        let now = a.on_estop(&estop(true)).expect("a stop at once");
+        assert_eq!(now.wheels, WheelSpeeds::STOP);
+        assert!(a.latch().engaged);
+        for k in 2..20u64 {
+            let t = 100.0 + k as f64 * 0.03;
+            a.on_command(&cmd(k, 0, t, 0.02), Clocks::same(t));
+            assert_eq!(a.on_timer(t + 0.01).wheels, WheelSpeeds::STOP, "{k}");
+        }
+        assert_eq!(a.detail().accepted, 19);
+        assert!(a.detail().estopped);
+        let problem = a.status(false).problem.expect("the hold is reported");
+        assert!(
+            problem.contains("emergency stop latched (test)"),
+            "{problem}"
+        );
+        assert_eq!(a.on_estop(&estop(false)), None);
+        assert!(!a.detail().estopped);
+        // The last command taken during the latch (0.57 s, fresh) drives.
+        assert_ne!(a.on_timer(100.6).wheels, WheelSpeeds::STOP);
+        // A second stop forgets it; two engaged stops in a row are one
+        // latch; after the resume only a new command drives.
+        a.on_estop(&estop(true));
+        a.on_estop(&estop(true));
+        assert_eq!(a.agent().counters().estops, 2);
+        a.on_estop(&estop(false));
+        assert_eq!(a.on_timer(100.61).wheels, WheelSpeeds::STOP);
+        a.on_command(&cmd(20, 0, 100.65, 0.02), Clocks::same(100.65));
+        assert_ne!(a.on_timer(100.66).wheels, WheelSpeeds::STOP);
+        assert_eq!(a.status(false).problem, None);
+    }
+
+    /// `require_operator`: held until a console is alive, latched when the
+    /// last one goes (a console's return does not release it), released by
+    /// a resume only while one is alive.
+    #[test]
+    fn require_operator_holds_without_a_console_and_latches_on_its_loss() {
+        let mut config = AgentConfig::khepera(3);
+        config.require_operator = true;
+        let mut a = AgentNode::new(config, AgentMode::Realtime);
+        let drive = |a: &mut AgentNode, k: u64| {
+            let t = 100.0 + k as f64 * 0.03;
+            a.on_command(&cmd(k, 0, t, 0.02), Clocks::same(t));
+            a.on_timer(t + 0.01).wheels != WheelSpeeds::STOP
+        };
+        assert!(!drive(&mut a, 1), "no console yet");
+        assert_eq!(a.on_operator(true), None);
+        assert!(drive(&mut a, 2));
+        let stop = a.on_operator(false).expect("a stop at once");
+        assert_eq!(stop.wheels, WheelSpeeds::STOP);
+        assert!(!drive(&mut a, 3));
+        a.on_operator(true);
+        assert!(
+            !drive(&mut a, 4),
+            "latched, not released by the console's return"
+        );
+        a.on_operator(false);
+        a.on_estop(&estop(false));
+        assert!(
+            !drive(&mut a, 5),
+            "a resume without a console is no release"
+        );
+        a.on_operator(true);
+        assert!(!drive(&mut a, 6));
+        a.on_estop(&estop(false));
+        assert!(drive(&mut a, 7));
+        assert_eq!(a.agent().counters().estops, 1);
     }
 
     /// Real time: commands answer nothing; the timer drives, and stops the

@@ -186,6 +186,9 @@ pub struct Access {
     pub watch: Vec<String>,
     /// The queryables it declares (and answers).
     pub queryable: Vec<String>,
+    /// The queries that may reach its queryables (a query's key may be
+    /// wider than the queryable's: `<ns>/estop/latch/**`).
+    pub asked: Vec<String>,
     /// What it queries.
     pub query: Vec<String>,
 }
@@ -200,11 +203,12 @@ pub fn access(node: Node, keys: &Keys) -> Access {
                 keys.controller_status(),
                 keys.node_status(Role::Controller, "0"),
             ],
-            subscribe: vec![keys.all_camera_points(), keys.target()],
+            subscribe: vec![keys.all_camera_points(), keys.target(), keys.estop()],
             token: vec![keys.alive(Role::Controller, "0")],
             watch: vec![keys.all_alive(Role::Agent)],
-            queryable: vec![keys.target()],
-            query: vec![],
+            queryable: vec![keys.target(), keys.estop_latch(Role::Controller, "0")],
+            asked: vec![keys.target(), keys.all_estop_latches()],
+            query: vec![keys.all_estop_latches()],
         },
         Node::Camera => Access {
             publish: vec![
@@ -224,11 +228,14 @@ pub fn access(node: Node, keys: &Keys) -> Access {
             watch: vec![format!("{ns}/alive/**")],
             ..Access::default()
         },
+        // The target and the emergency stop are the operator's alone.
         Node::Operator => Access {
-            publish: vec![keys.target()],
+            publish: vec![keys.target(), keys.estop()],
             subscribe: vec![keys.everything()],
+            // Its consoles (`up`, `view`): `alive/operator/console-<zid>`.
+            token: vec![keys.all_alive(Role::Operator)],
             watch: vec![format!("{ns}/alive/**")],
-            query: vec![keys.target()],
+            query: vec![keys.target(), keys.all_estop_latches()],
             ..Access::default()
         },
         Node::Recorder => Access {
@@ -241,9 +248,13 @@ pub fn access(node: Node, keys: &Keys) -> Access {
                 keys.actuation(id),
                 keys.node_status(Role::Agent, &id.to_string()),
             ],
-            subscribe: vec![keys.cmd_vel(id)],
+            subscribe: vec![keys.cmd_vel(id), keys.estop()],
             token: vec![keys.alive(Role::Agent, &id.to_string())],
-            ..Access::default()
+            // The operator's consoles (`--require-operator`).
+            watch: vec![keys.all_alive(Role::Operator)],
+            queryable: vec![keys.estop_latch(Role::Agent, &id.to_string())],
+            asked: vec![keys.all_estop_latches()],
+            query: vec![keys.all_estop_latches()],
         },
     }
 }
@@ -312,7 +323,7 @@ pub fn acl(manifest: &Manifest) -> Result<Value, LabError> {
             "ingress",
             &a.queryable,
         );
-        rule("asked", &["query"], "egress", &a.queryable);
+        rule("asked", &["query"], "egress", &a.asked);
         rule("query", &["query"], "ingress", &a.query);
         rule(
             "answers",
@@ -697,7 +708,8 @@ mod tests {
     }
 
     /// Each agent may take only its own robot's commands and put only its
-    /// own actuation; nobody but the controller puts commands.
+    /// own actuation; nobody but the controller puts commands, nobody but
+    /// the operator the emergency stop.
     #[test]
     fn the_acl_gives_each_agent_its_own_robot_only() {
         let m = manifest(vec![1, 2]);
@@ -712,26 +724,38 @@ mod tests {
                 .map(|k| k.as_str().unwrap().to_string())
                 .collect()
         };
-        assert_eq!(keys_of("agent-2-subscribe"), vec!["lab1/robot/2/cmd_vel"]);
+        assert_eq!(
+            keys_of("agent-2-subscribe"),
+            vec!["lab1/robot/2/cmd_vel", "lab1/estop"]
+        );
+        assert_eq!(
+            keys_of("agent-2-queryable"),
+            vec!["lab1/estop/latch/agent/2"]
+        );
         assert_eq!(
             keys_of("agent-2-put"),
             vec!["lab1/robot/2/actuation", "lab1/node/agent/2/status"]
         );
         assert_eq!(keys_of("agent-2-token"), vec!["lab1/alive/agent/2"]);
-        let cmd_putters: Vec<&str> = rules
-            .iter()
-            .filter(|r| {
-                r["flows"][0] == "ingress"
-                    && r["messages"].as_array().unwrap().iter().any(|m| m == "put")
-                    && r["key_exprs"]
-                        .as_array()
-                        .unwrap()
-                        .iter()
-                        .any(|k| k.as_str().unwrap().contains("cmd_vel"))
-            })
-            .map(|r| r["id"].as_str().unwrap())
-            .collect();
-        assert_eq!(cmd_putters, vec!["controller-put"]);
+        // The rules that let a node put on a key that `key` accepts.
+        let putters = |key: fn(&str) -> bool| -> Vec<&str> {
+            rules
+                .iter()
+                .filter(|r| {
+                    r["flows"][0] == "ingress"
+                        && r["messages"].as_array().unwrap().iter().any(|m| m == "put")
+                        && r["key_exprs"]
+                            .as_array()
+                            .unwrap()
+                            .iter()
+                            .any(|k| key(k.as_str().unwrap()))
+                })
+                .map(|r| r["id"].as_str().unwrap())
+                .collect()
+        };
+        assert_eq!(putters(|k| k.contains("cmd_vel")), vec!["controller-put"]);
+        // The emergency stop is the operator's alone.
+        assert_eq!(putters(|k| k.ends_with("/estop")), vec!["operator-put"]);
         assert_eq!(acl["default_permission"], "deny");
         // One subject per node, by common name; every rule id unique.
         assert_eq!(acl["subjects"].as_array().unwrap().len(), 7);

@@ -102,6 +102,8 @@ pub struct AgentSettings {
     pub max_linear_mps: Option<f64>,
     /// Largest |omega|, rad/s.
     pub max_angular_radps: Option<f64>,
+    /// Held stopped without an operator console (`[agent] require_operator`).
+    pub require_operator: bool,
 }
 
 impl AgentSettings {
@@ -114,6 +116,7 @@ impl AgentSettings {
             max_angular_radps: self.max_angular_radps,
             watchdog_timeout_s: self.watchdog_ms / 1000.0,
             max_clock_ahead_s: robot_agent::agent::DEFAULT_MAX_CLOCK_AHEAD_S,
+            require_operator: self.require_operator,
         }
     }
 }
@@ -242,6 +245,7 @@ impl NodeSettings {
                     watchdog_ms: scn.agent.watchdog_ms,
                     max_linear_mps: scn.agent.max_linear_mps,
                     max_angular_radps: scn.agent.max_angular_radps,
+                    require_operator: scn.agent.require_operator,
                 })
                 .collect(),
             base_station: scn.agent.base_station,
@@ -447,6 +451,9 @@ impl NodeSettings {
                 }
                 if let Some(v) = a.max_angular_radps {
                     args.extend(strings(["--max-angular-radps", &v.to_string()]));
+                }
+                if a.require_operator {
+                    args.push("--require-operator".into());
                 }
                 push(name, Role::Agent, "robot-agent", args);
             }

@@ -123,7 +123,15 @@ pub fn run_local_keeping<C: WorldCamera>(
     let mut agents: Vec<AgentNode> = settings
         .agents
         .iter()
-        .map(|a| AgentNode::new(a.config(), AgentMode::Lockstep))
+        // One process has no operator console to lose: `require_operator`
+        // is for the agents' processes.
+        .map(|a| {
+            let config = robot_agent::AgentConfig {
+                require_operator: false,
+                ..a.config()
+            };
+            AgentNode::new(config, AgentMode::Lockstep)
+        })
         .collect();
     let agent_of: std::collections::HashMap<RobotId, usize> = agents
         .iter()

@@ -321,6 +321,12 @@ pub struct AgentSpec {
     /// base station serves robots that share a radio or a serial link.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub base_station: bool,
+    /// A dead-man option (`robot-agent --require-operator`): every robot
+    /// is held stopped while no operator console (`rendezvous up`,
+    /// `rendezvous view`) is alive, and the stop latches when the last one
+    /// goes, until `rendezvous resume`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub require_operator: bool,
 }
 
 impl Default for AgentSpec {
@@ -332,6 +338,7 @@ impl Default for AgentSpec {
             max_linear_mps: Some(0.03),
             max_angular_radps: None,
             base_station: false,
+            require_operator: false,
         }
     }
 }

@@ -701,3 +701,64 @@ pub async fn start_recorder(
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(recorder)
 }
+
+/// What arrived on a key, each with the time it came.
+pub type Arrivals<M> = std::sync::Arc<std::sync::Mutex<Vec<(Instant, M)>>>;
+
+/// Every message of type `M` on `key` (a wildcard is fine), with its
+/// arrival time, for as long as the returned subscriber lives; samples
+/// that do not decode are skipped.
+pub async fn record_arrivals<M: protocol::Message + Send + 'static>(
+    session: &zenoh::Session,
+    key: String,
+) -> (zenoh::pubsub::Subscriber<()>, Arrivals<M>) {
+    let seen: Arrivals<M> = Default::default();
+    let sink = seen.clone();
+    let subscriber = session
+        .declare_subscriber(key.clone())
+        .callback(move |s| {
+            if let Ok(m) = protocol::transport::decode_sample::<M>(&s) {
+                sink.lock().unwrap().push((Instant::now(), m));
+            }
+        })
+        .await
+        .unwrap_or_else(|e| panic!("subscribe {key}: {e}"));
+    (subscriber, seen)
+}
+
+/// A controller's commands as the fault tests send them: to each of
+/// `robots`, 0.02 m/s and `angular_radps`, valid 0.5 s, stamped with the
+/// UNIX clock, 30 times a second, until the task is aborted.
+pub fn send_commands(
+    session: zenoh::Session,
+    keys: protocol::Keys,
+    robots: Vec<u32>,
+    angular_radps: f64,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut publishers = Vec::new();
+        for &id in &robots {
+            publishers.push(
+                session
+                    .declare_publisher(keys.cmd_vel(id))
+                    .await
+                    .expect("publisher"),
+            );
+        }
+        for sequence in 1.. {
+            for (&id, p) in robots.iter().zip(&publishers) {
+                let cmd = protocol::VelocityCommand {
+                    robot_id: id,
+                    sequence,
+                    frame: sequence,
+                    stamp_s: protocol::transport::unix_time_s(),
+                    valid_for_s: 0.5,
+                    linear_mps: 0.02,
+                    angular_radps,
+                };
+                let _ = p.put(protocol::encode(&cmd)).await;
+            }
+            tokio::time::sleep(Duration::from_millis(33)).await;
+        }
+    })
+}

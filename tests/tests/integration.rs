@@ -20,6 +20,7 @@
 mod base_station;
 mod config_files;
 mod controller_node;
+mod estop;
 mod foxglove;
 mod lab;
 mod orphans;

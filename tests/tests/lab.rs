@@ -17,8 +17,8 @@ use protocol::{Actuation, Keys, RobotPose, TargetImage, VelocityCommand, WheelSp
 use serde_json::Value;
 use system::run_local;
 use tests::{
-    free_port, one_system_at_a_time, read_summary, run_dir, run_status, run_to_end, scenario,
-    scenario_path, temp_dir, unique, wait_for_port, Guard,
+    free_port, one_system_at_a_time, read_summary, record_arrivals, run_dir, run_status,
+    run_to_end, scenario, scenario_path, send_commands, temp_dir, unique, wait_for_port, Guard,
 };
 
 fn s(p: &Path) -> String {
@@ -75,6 +75,31 @@ fn lab_init(dir: &Path, namespace: &str, port: u16, robots: &str) {
         ]),
         Duration::from_secs(30),
     );
+}
+
+/// The lab's router on `port`, logging every access-control decision to
+/// `log`, once it listens; with its endpoint.
+fn lab_router(lab: &Path, port: u16, log: &Path) -> (Guard, String) {
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let router = Guard::spawn_env(
+        "router",
+        "rendezvous",
+        &args(&[
+            "router",
+            "--config",
+            &s(&lab.join("router.json5")),
+            "--listen",
+            &endpoint,
+        ]),
+        &[(
+            "RUST_LOG",
+            "warn,zenoh::net::routing::interceptor::access_control=trace",
+        )],
+        log,
+    )
+    .expect("router starts");
+    wait_for_port(port, Duration::from_secs(20)).expect("router listens");
+    (router, endpoint)
 }
 
 /// A session with node `name`'s client configuration of `lab`.
@@ -153,25 +178,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     let port = free_port();
     lab_init(&lab, &ns, port, "1,2,3,4");
     let router_log = dir.join("router.log");
-    let endpoint = format!("tls/127.0.0.1:{port}");
-    let mut router = Guard::spawn_env(
-        "router",
-        "rendezvous",
-        &args(&[
-            "router",
-            "--config",
-            &s(&lab.join("router.json5")),
-            "--listen",
-            &endpoint,
-        ]),
-        &[(
-            "RUST_LOG",
-            "warn,zenoh::net::routing::interceptor::access_control=trace",
-        )],
-        &router_log,
-    )
-    .expect("router starts");
-    wait_for_port(port, Duration::from_secs(20)).expect("router listens");
+    let (mut router, endpoint) = lab_router(&lab, port, &router_log);
 
     // No client certificate: refused at the handshake.
     let operator_cfg = std::fs::read_to_string(lab.join("clients/operator.json5")).expect("cfg");
@@ -226,6 +233,11 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         })
     };
 
+    let forged_estop = protocol::EmergencyStop {
+        engaged: true,
+        stamp_s: 0.0,
+        reason: "forged".into(),
+    };
     let runs = dir.join("runs");
     let mut up = Guard::spawn(
         "up",
@@ -280,6 +292,12 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
                 .put(keys.target(), forged_target.clone())
                 .await
                 .expect("put");
+            // The emergency stop is the operator's: an agent's would
+            // freeze the run (it would not converge).
+            agent2
+                .put(keys.estop(), encode(&forged_estop))
+                .await
+                .expect("put");
             if let Some(w) = &last_world {
                 let mut w = w.clone();
                 w.tick = u64::MAX / 2;
@@ -314,6 +332,8 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
                 }
             } else if key == keys.target() {
                 targets_seen += 1;
+            } else if key == keys.estop() {
+                forged_seen += 1;
             } else if key == keys.world_state() {
                 if let Ok(w) = decode_sample::<WorldState>(&sample) {
                     if w.tick == u64::MAX / 2 {
@@ -403,6 +423,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         keys.target(),
         keys.world_state(),
         keys.actuation(1),
+        keys.estop(),
     ] {
         let denials = log
             .lines()
@@ -858,5 +879,181 @@ async fn a_tls_link_busy_both_ways_loses_nothing() {
         ),
         (N, N),
         "(commands at agent 1, actuations at the world) of {N} each: a link closed"
+    );
+}
+
+/// The emergency stop in a lab: agent 2's certificate may not put it (the
+/// router denies it and robot 1 drives on), the operator's may
+/// (`rendezvous stop --lab`: robot 1 stops at once while the controller's
+/// commands go on); agent 2 started during the latch asks agent 1's latch
+/// through the router and starts stopped; `rendezvous resume --lab`
+/// releases both.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn in_a_lab_only_the_operator_stops_and_resumes() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("lab-estop");
+    let lab = dir.join("lab");
+    let ns = unique("lab-estop");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    lab_init(&lab, &ns, port, "1,2");
+    let router_log = dir.join("router.log");
+    let (mut router, endpoint) = lab_router(&lab, port, &router_log);
+    // The robots' actuation, as the recorder sees it.
+    let recorder = open_as(&lab, "recorder", &ns).await.expect("recorder");
+    let (_actuation, seen) = record_arrivals::<Actuation>(&recorder, keys.all_actuation()).await;
+    // The controller's commands at 30 Hz, with its own certificate.
+    let controller = open_as(&lab, "controller", &ns)
+        .await
+        .expect("controller's certificate");
+    let sender = send_commands(controller, keys.clone(), vec![1, 2], 0.1);
+    let agent = |id: u32| {
+        let connection = system::nodes::Connection {
+            endpoint: endpoint.clone(),
+            namespace: ns.clone(),
+            exit_with_parent: true,
+            lab: Some(lab.clone()),
+        };
+        let mut a = args(&["--id", &id.to_string(), "--driver", "sim"]);
+        a.extend(connection.args(&format!("agent-{id}")));
+        Guard::spawn(
+            &format!("agent-{id}"),
+            "robot-agent",
+            &a,
+            &dir.join(format!("agent-{id}.log")),
+        )
+        .expect("agent starts")
+    };
+    let moving_since = |id: u32, from: Instant| {
+        seen.lock()
+            .unwrap()
+            .iter()
+            .filter(|(t, a)| *t >= from && a.robot_id == id && a.wheels != WheelSpeeds::STOP)
+            .count()
+    };
+    let logs = || {
+        ["agent-1.log", "agent-2.log"]
+            .iter()
+            .map(|f| std::fs::read_to_string(dir.join(f)).unwrap_or_default())
+            .collect::<Vec<_>>()
+            .join("\n---\n")
+    };
+    let _agent1 = agent(1);
+    let start = Instant::now();
+    while moving_since(1, start) < 10 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "robot 1 never drove:\n{}",
+            logs()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // Agent 2's certificate: denied; robot 1 drives on.
+    let agent2 = open_as(&lab, "agent-2", &ns).await.expect("agent-2");
+    let forged = agent2
+        .declare_publisher(keys.estop())
+        .await
+        .expect("publisher");
+    let forged_at = Instant::now();
+    for _ in 0..10 {
+        forged
+            .put(encode(&protocol::EmergencyStop {
+                engaged: true,
+                stamp_s: 0.0,
+                reason: "forged".into(),
+            }))
+            .await
+            .expect("put");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(
+        moving_since(1, forged_at) >= 15,
+        "agent 2's stop reached agent 1:\n{}",
+        logs()
+    );
+    let stopped_at = |from: Instant| {
+        seen.lock()
+            .unwrap()
+            .iter()
+            .find(|(t, a)| *t >= from && a.robot_id == 1 && a.wheels == WheelSpeeds::STOP)
+            .map(|(t, _)| *t)
+    };
+    assert_eq!(
+        stopped_at(forged_at),
+        None,
+        "robot 1 stopped on a forged stop"
+    );
+
+    // The operator's: latched, confirmed.
+    let operator = |verb: &'static str| {
+        let a = args(&[
+            verb,
+            "--lab",
+            &s(&lab),
+            "--connect",
+            &endpoint,
+            "--namespace",
+            &ns,
+        ]);
+        tokio::task::spawn_blocking(move || run_status("rendezvous", &a, Duration::from_secs(30)))
+    };
+    let asked = Instant::now();
+    let (status, _, stderr) = operator("stop").await.expect("rendezvous stop");
+    assert!(status.success(), "{status}: {stderr}\n{}", logs());
+    assert!(stderr.contains("agent/1: latched"), "{stderr}");
+    let stop = stopped_at(asked).expect("robot 1 stopped");
+    eprintln!(
+        "lab e-stop: robot 1 stopped {:?} after `rendezvous stop` started",
+        stop.duration_since(asked)
+    );
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(
+        moving_since(1, stop + Duration::from_millis(50)),
+        0,
+        "robot 1 drove while latched"
+    );
+    // Agent 2 starts during the latch: stopped, though commanded.
+    let _agent2 = agent(2);
+    let started = Instant::now();
+    while seen
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(t, a)| *t >= started && a.robot_id == 2)
+        .count()
+        < 30
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "agent 2 never ticked:\n{}",
+            logs()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(moving_since(2, started), 0, "robot 2 drove while latched");
+    assert!(logs().contains("starting stopped"), "{}", logs());
+
+    let (status, _, stderr) = operator("resume").await.expect("rendezvous resume");
+    assert!(status.success(), "{status}: {stderr}");
+    let resumed = Instant::now();
+    while moving_since(1, resumed) < 5 || moving_since(2, resumed) < 5 {
+        assert!(
+            resumed.elapsed() < Duration::from_secs(10),
+            "the robots did not drive after the resume:\n{}",
+            logs()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    sender.abort();
+    let _ = agent2.close().await;
+    let _ = recorder.close().await;
+    router.signal(nix::sys::signal::Signal::SIGTERM);
+    let _ = router.wait_for_exit(Duration::from_secs(10));
+    let log = std::fs::read_to_string(&router_log).expect("router log");
+    assert!(
+        log.lines()
+            .any(|l| l.contains("unauthorized") && l.contains("Put") && l.contains(&keys.estop())),
+        "the router logged no denial of agent 2's stop"
     );
 }

@@ -542,12 +542,18 @@ fn nodes_echo_and_hz_show_a_live_run() {
             })
             .collect();
         seen.sort();
-        if seen == want {
+        // The launcher is an operator's console (one token of its own).
+        let consoles = seen
+            .iter()
+            .filter(|(role, id)| role == "operator" && id.starts_with("console-"))
+            .count();
+        seen.retain(|(role, id)| !(role == "operator" && id.starts_with("console-")));
+        if seen == want && consoles == 1 {
             break;
         }
         assert!(
             Instant::now() < until,
-            "nodes listed {seen:?}; {}",
+            "nodes listed {seen:?} and {consoles} consoles; {}",
             std::fs::read_to_string(dir.join("up.log")).unwrap_or_default()
         );
         std::thread::sleep(Duration::from_millis(500));

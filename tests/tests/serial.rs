@@ -495,7 +495,7 @@ type Replies = fn(usize, &str) -> Vec<(Duration, Vec<u8>)>;
 
 /// A fake e-puck on a pseudo-terminal: it records every line it gets with
 /// the time it came, and answers by its rule.
-struct Recorder {
+pub(crate) struct Recorder {
     lines: Arc<Mutex<Vec<(Instant, String)>>>,
     quit: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -504,7 +504,7 @@ struct Recorder {
 impl Recorder {
     /// One that answers every line at once with its lower-case letter
     /// (`d`, `s`), as the firmware does.
-    fn answering(link: &Path) -> Self {
+    pub(crate) fn answering(link: &Path) -> Self {
         Self::start(link, |_, line| match line.chars().next() {
             Some(c) => vec![(
                 Duration::ZERO,
@@ -550,7 +550,7 @@ impl Recorder {
         }
     }
 
-    fn lines(&self) -> Vec<(Instant, String)> {
+    pub(crate) fn lines(&self) -> Vec<(Instant, String)> {
         self.lines.lock().unwrap().clone()
     }
 
@@ -575,7 +575,7 @@ impl Drop for Recorder {
 }
 
 /// A line that stops an e-puck.
-fn is_stop(line: &str) -> bool {
+pub(crate) fn is_stop(line: &str) -> bool {
     line == "S" || line == "D,0,0"
 }
 
