@@ -11,15 +11,18 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use base64::Engine;
-use protocol::codec::encode;
+use protocol::codec::{decode, encode};
 use protocol::transport::{decode_sample, wait_matched, ConnectArgs};
-use protocol::{Actuation, Keys, RobotPose, TargetImage, VelocityCommand, WheelSpeeds, WorldState};
+use protocol::{
+    Actuation, Keys, RobotPose, Role, TargetImage, VelocityCommand, WheelSpeeds, WorldState,
+};
 use serde_json::Value;
 use system::run_local;
 use tests::{
     free_port, one_system_at_a_time, read_summary, record_arrivals, run_dir, run_status,
     run_to_end, scenario, scenario_path, send_commands, temp_dir, unique, wait_for_port, Guard,
 };
+use zenoh::Wait;
 
 fn s(p: &Path) -> String {
     p.display().to_string()
@@ -161,8 +164,12 @@ fn a_secure_run_ends_where_the_plain_run_ends() {
 
 /// A lab's router refuses clients without the lab's certificates, and the
 /// access control keeps every certificate to its own keys: agent 2's
-/// certificate cannot command robot 1 or put `target` or `world/state`,
-/// the controller's cannot put robot 1's actuation. The run, attacked
+/// certificate cannot command robot 1 (nor every robot by a wildcard put),
+/// put `target`, `world/state` or the emergency stop, declare robot 1's or
+/// the controller's liveliness (an operator sees neither), answer the
+/// target query (a get mid-run has the controller's answer alone) or hear
+/// robot 1's commands; the controller's cannot put robot 1's actuation.
+/// The run, attacked
 /// throughout, ends exactly where the in-process run ends; a recorder
 /// (allowed to read everything) saw none of the forged messages; the
 /// router's log names the denials.
@@ -233,6 +240,58 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         })
     };
 
+    // Agent 2's certificate claiming the others' liveliness, serving the
+    // target and listening to robot 1's commands: none of it crosses the
+    // router. An operator sees no token before the run.
+    let operator = open_as(&lab, "operator", &ns).await.expect("operator");
+    let mut fake_tokens = Vec::new();
+    for key in [
+        keys.alive(Role::Agent, "1"),
+        keys.alive(Role::Controller, "0"),
+    ] {
+        fake_tokens.push(
+            agent2
+                .liveliness()
+                .declare_token(key)
+                .await
+                .expect("a token (denied at the router)"),
+        );
+    }
+    let _fake_target = {
+        let forged = forged_target.clone();
+        let key = keys.target();
+        agent2
+            .declare_queryable(keys.target())
+            .callback(move |q| {
+                let _ = q.reply(key.clone(), forged.clone()).wait();
+            })
+            .await
+            .expect("a queryable (denied at the router)")
+    };
+    // Through the router only (agent 2's own puts on the key are local).
+    let eavesdrop = agent2
+        .declare_subscriber(keys.cmd_vel(1))
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .with(zenoh::handlers::RingChannel::new(16))
+        .await
+        .expect("a subscriber (denied at the router)");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let replies = operator
+        .liveliness()
+        .get(format!("{ns}/alive/**"))
+        .await
+        .expect("liveliness query");
+    let mut tokens = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            tokens.push(sample.key_expr().to_string());
+        }
+    }
+    assert!(
+        tokens.is_empty(),
+        "the operator sees forged tokens: {tokens:?}"
+    );
+    let mut target_replies: Option<Vec<Vec<u8>>> = None;
     let forged_estop = protocol::EmergencyStop {
         engaged: true,
         stamp_s: 0.0,
@@ -292,6 +351,8 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
                 .put(keys.target(), forged_target.clone())
                 .await
                 .expect("put");
+            // A wildcard put over every robot's keys.
+            let _ = agent2.put(format!("{ns}/robot/**"), encode(&cmd)).await;
             // The emergency stop is the operator's: an agent's would
             // freeze the run (it would not converge).
             agent2
@@ -330,6 +391,8 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
                         legit_cmd += 1;
                     }
                 }
+            } else if key.contains('*') {
+                forged_seen += 1;
             } else if key == keys.target() {
                 targets_seen += 1;
             } else if key == keys.estop() {
@@ -354,6 +417,18 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
                 }
             }
         }
+        // Mid-run, the operator asks for the target: the controller's
+        // answer alone, not agent 2's.
+        if target_replies.is_none() && legit_state > 50 {
+            let replies = operator.get(keys.target()).await.expect("target query");
+            let mut got = Vec::new();
+            while let Ok(reply) = replies.recv_async().await {
+                if let Ok(sample) = reply.result() {
+                    got.push(sample.payload().to_bytes().into_owned());
+                }
+            }
+            target_replies = Some(got);
+        }
         tokio::time::sleep(Duration::from_millis(2)).await;
     };
     assert!(
@@ -369,6 +444,23 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         "the recorder saw too little of the real run: {legit_cmd} commands, \
          {legit_state} world states, {legit_act} actuations"
     );
+    let target_replies = target_replies.expect("the target was asked mid-run");
+    assert_eq!(target_replies.len(), 1, "replies to the target query");
+    assert_ne!(
+        target_replies[0], forged_target,
+        "agent 2 answered the target query"
+    );
+    assert!(
+        decode::<TargetImage>(&target_replies[0]).is_ok(),
+        "the controller's target"
+    );
+    let mut overheard = 0;
+    while let Ok(Some(_)) = eavesdrop.try_recv() {
+        overheard += 1;
+    }
+    assert_eq!(overheard, 0, "agent 2 received robot 1's commands");
+    drop(fake_tokens);
+    let _ = operator.close().await;
     // The attacked run ends where the in-process run ends.
     assert_same_end(&read_summary(&runs), "fig5");
 
