@@ -33,18 +33,6 @@ pub struct EstopOptions {
     pub connect: ConnectArgs,
 }
 
-/// The lab's operator client configuration, or a clear error.
-pub fn operator_config(lab: &std::path::Path) -> Result<PathBuf> {
-    let file = lab.join("clients").join("operator.json5");
-    anyhow::ensure!(
-        file.is_file(),
-        "--lab {}: no {} (make the lab with `rendezvous lab init`)",
-        lab.display(),
-        file.display()
-    );
-    Ok(file)
-}
-
 /// The default reason: `rendezvous stop by USER on HOST`.
 fn default_reason(engaged: bool) -> String {
     let user = std::env::var("USER").unwrap_or_else(|_| "someone".into());
@@ -116,7 +104,7 @@ async fn alive(session: &Session, keys: &Keys) -> Result<Vec<String>> {
 /// alive agent and the controller confirmed within `--wait-ms`.
 pub fn estop(mut o: EstopOptions, engaged: bool) -> Result<bool> {
     if let Some(lab) = &o.lab {
-        o.connect.zenoh_config = Some(operator_config(lab)?);
+        o.connect.zenoh_config = Some(crate::lab::operator_config(lab)?);
     }
     let reason = o.reason.clone().unwrap_or_else(|| default_reason(engaged));
     protocol::transport::run_node(&o.connect, |session, keys| async move {

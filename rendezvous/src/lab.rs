@@ -233,3 +233,16 @@ fn mkdir(dir: &Path) -> Result<()> {
 pub fn client_config(dir: &Path, name: &str) -> PathBuf {
     dir.join("clients").join(format!("{name}.json5"))
 }
+
+/// The lab's operator client configuration (`--lab DIR` of the operator's
+/// tools), or an error that says how to make it.
+pub fn operator_config(lab: &Path) -> anyhow::Result<PathBuf> {
+    let file = client_config(lab, "operator");
+    anyhow::ensure!(
+        file.is_file(),
+        "--lab {}: no {} (make the lab with `rendezvous lab init`)",
+        lab.display(),
+        file.display()
+    );
+    Ok(file)
+}

@@ -66,7 +66,7 @@ struct Stats {
 /// Serves the live view until told to stop.
 pub fn view(mut o: ViewOptions) -> Result<()> {
     if let Some(lab) = &o.lab {
-        o.connect.zenoh_config = Some(crate::estop::operator_config(lab)?);
+        o.connect.zenoh_config = Some(crate::lab::operator_config(lab)?);
     }
     anyhow::ensure!(
         o.max_hz >= 0.0 && o.max_hz.is_finite(),
