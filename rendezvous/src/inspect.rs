@@ -20,6 +20,10 @@ pub struct NodesOptions {
     /// How long to collect the answers, milliseconds.
     #[arg(long, default_value_t = 1000)]
     pub wait_ms: u64,
+    /// Join a lab LAN with its read-only observer's credentials
+    /// (`<lab>/clients/observer.json5`).
+    #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
+    pub lab: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -38,6 +42,10 @@ pub struct EchoOptions {
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// Join a lab LAN with its read-only observer's credentials
+    /// (`<lab>/clients/observer.json5`).
+    #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
+    pub lab: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -53,8 +61,20 @@ pub struct HzOptions {
     /// Stop after this many seconds (then print the whole run's figures).
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// Join a lab LAN with its read-only observer's credentials
+    /// (`<lab>/clients/observer.json5`).
+    #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
+    pub lab: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub connect: ConnectArgs,
+}
+
+/// `--lab DIR`: the lab's observer credentials.
+fn as_observer(lab: &Option<std::path::PathBuf>, connect: &mut ConnectArgs) -> Result<()> {
+    if let Some(lab) = lab {
+        connect.zenoh_config = Some(crate::lab::observer_config(lab)?);
+    }
+    Ok(())
 }
 
 /// A key relative to the namespace, checked.
@@ -82,7 +102,8 @@ async fn until_stopped(duration_s: Option<f64>) {
 }
 
 /// `rendezvous nodes`: the alive nodes by role and id.
-pub fn nodes(o: NodesOptions) -> Result<()> {
+pub fn nodes(mut o: NodesOptions) -> Result<()> {
+    as_observer(&o.lab, &mut o.connect)?;
     let wait = Duration::from_millis(o.wait_ms);
     run_node(&o.connect, |session, keys| async move {
         let replies = session
@@ -122,7 +143,8 @@ const READER_RING: usize = 4096;
 /// `rendezvous echo`: every message on a key, decoded (a reader that falls
 /// more than [`READER_RING`] messages behind loses the oldest: it never
 /// holds up the system).
-pub fn echo(o: EchoOptions) -> Result<()> {
+pub fn echo(mut o: EchoOptions) -> Result<()> {
+    as_observer(&o.lab, &mut o.connect)?;
     run_node(&o.connect, |session, keys| async move {
         let key = full_key(keys.namespace(), &o.key)?;
         let prefix = format!("{}/", keys.namespace());
@@ -205,7 +227,8 @@ fn print_rate(label: &str, r: Option<Rate>) {
 }
 
 /// `rendezvous hz`: the rate of a key, per window and over the whole run.
-pub fn hz(o: HzOptions) -> Result<()> {
+pub fn hz(mut o: HzOptions) -> Result<()> {
+    as_observer(&o.lab, &mut o.connect)?;
     anyhow::ensure!(
         o.window_s > 0.0 && o.window_s.is_finite(),
         "--window-s must be positive"

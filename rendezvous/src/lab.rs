@@ -237,10 +237,26 @@ pub fn client_config(dir: &Path, name: &str) -> PathBuf {
 /// The lab's operator client configuration (`--lab DIR` of the operator's
 /// tools), or an error that says how to make it.
 pub fn operator_config(lab: &Path) -> anyhow::Result<PathBuf> {
-    let file = client_config(lab, "operator");
+    identity_config(lab, "operator", "rendezvous lab init")
+}
+
+/// The lab's read-only observer client configuration (`--lab DIR` of
+/// `nodes`, `echo`, `hz`; `view --observer`).
+pub fn observer_config(lab: &Path) -> anyhow::Result<PathBuf> {
+    // A lab made before the observer gains its files with any `lab
+    // add-robot` (or `lab init --force`, a new CA).
+    identity_config(
+        lab,
+        "observer",
+        "rendezvous lab init; a lab made before the observer gets its files from `rendezvous lab add-robot`",
+    )
+}
+
+fn identity_config(lab: &Path, name: &str, how: &str) -> anyhow::Result<PathBuf> {
+    let file = client_config(lab, name);
     anyhow::ensure!(
         file.is_file(),
-        "--lab {}: no {} (make the lab with `rendezvous lab init`)",
+        "--lab {}: no {} ({how})",
         lab.display(),
         file.display()
     );

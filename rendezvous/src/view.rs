@@ -40,6 +40,11 @@ pub struct ViewOptions {
     /// (`<lab>/clients/operator.json5`).
     #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
     pub lab: Option<PathBuf>,
+    /// With `--lab`: the lab's read-only observer credentials instead
+    /// (`<lab>/clients/observer.json5`); the view is then no operator's
+    /// console (agents with `--require-operator` do not drive for it).
+    #[arg(long, requires = "lab")]
+    pub observer: bool,
     /// Messages per second at most on each channel (a lockstep run makes
     /// hundreds of frames a second; a screen shows 60); 0 for all.
     #[arg(long, default_value_t = 60.0)]
@@ -66,7 +71,10 @@ struct Stats {
 /// Serves the live view until told to stop.
 pub fn view(mut o: ViewOptions) -> Result<()> {
     if let Some(lab) = &o.lab {
-        o.connect.zenoh_config = Some(crate::lab::operator_config(lab)?);
+        o.connect.zenoh_config = Some(match o.observer {
+            true => crate::lab::observer_config(lab)?,
+            false => crate::lab::operator_config(lab)?,
+        });
     }
     anyhow::ensure!(
         o.max_hz >= 0.0 && o.max_hz.is_finite(),
@@ -127,11 +135,16 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
         drop(tx);
         // An operator's console: agents with `--require-operator` drive
         // only while one is alive.
-        let _console = session
-            .liveliness()
-            .declare_token(keys.console(&session.zid().to_string()))
-            .await
-            .map_err(|e| anyhow!("the console's liveliness token: {e}"))?;
+        let _console = match o.observer {
+            true => None,
+            false => Some(
+                session
+                    .liveliness()
+                    .declare_token(keys.console(&session.zid().to_string()))
+                    .await
+                    .map_err(|e| anyhow!("the console's liveliness token: {e}"))?,
+            ),
+        };
         let mut vis = Visualizer::new(options);
         let mut channels: std::collections::HashMap<String, Arc<foxglove::RawChannel>> =
             std::collections::HashMap::new();

@@ -101,8 +101,27 @@ struct Cli {
     /// Exit (stopping the robot) when standard input closes (the launcher died).
     #[arg(long)]
     exit_with_parent: bool,
+    /// For the fault table's tests only: robot ID's loop panics after N
+    /// commands (`ID:N`), as a bug would.
+    #[arg(long, hide = true, value_parser = parse_injected_panic)]
+    inject_panic: Option<node::InjectedPanic>,
     #[command(flatten)]
     connect: ConnectArgs,
+}
+
+/// `ID:N` of `--inject-panic`.
+fn parse_injected_panic(text: &str) -> Result<node::InjectedPanic, String> {
+    let (robot, after) = text
+        .split_once(':')
+        .ok_or_else(|| format!("{text:?}: write ID:N (robot ID panics after N commands)"))?;
+    Ok(node::InjectedPanic {
+        robot: robot
+            .parse()
+            .map_err(|_| format!("{robot:?} is not a robot id"))?,
+        after_commands: after
+            .parse()
+            .map_err(|_| format!("{after:?} is not a number of commands"))?,
+    })
 }
 
 /// Robot ids of a base station.
@@ -315,12 +334,14 @@ fn run(cli: Cli) -> Result<()> {
         Clock::Lockstep => AgentClock::Lockstep,
     };
     let exit_with_parent = cli.exit_with_parent;
+    let inject = cli.inject_panic;
     protocol::transport::run_node(&cli.connect, |session, keys| async move {
         node::run_all(
             &session,
             &keys,
             robots,
             clock,
+            inject,
             shutdown_requested(exit_with_parent),
         )
         .await
@@ -328,12 +349,52 @@ fn run(cli: Cli) -> Result<()> {
     })
 }
 
+/// The threads printing panics' backtraces, joined before the process ends.
+static BACKTRACES: std::sync::Mutex<Vec<std::thread::JoinHandle<()>>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// A panic is reported at once, and its backtrace (when `RUST_BACKTRACE`
+/// asks for one) resolved and printed by another thread: resolving the
+/// symbols takes about 200 ms, and the unwinding that stops the robot
+/// (its sink's drop guard) waits for the hook.
+fn report_panics_at_once() {
+    std::panic::set_hook(Box::new(|info| {
+        let thread = std::thread::current();
+        let message = info.payload_as_str().unwrap_or("(no message)");
+        let location = info.location().map(|l| l.to_string()).unwrap_or_default();
+        eprintln!(
+            "thread '{}' panicked at {location}:\n{message}",
+            thread.name().unwrap_or("?")
+        );
+        let backtrace = std::backtrace::Backtrace::capture();
+        if backtrace.status() == std::backtrace::BacktraceStatus::Captured {
+            if let Ok(t) = std::thread::Builder::new()
+                .name("panic backtrace".into())
+                // Resolved before taking the standard error's lock, which
+                // the agent's own logging needs meanwhile.
+                .spawn(move || {
+                    let text = backtrace.to_string();
+                    eprintln!("stack backtrace of that panic:\n{text}");
+                })
+            {
+                BACKTRACES.lock().unwrap_or_else(|e| e.into_inner()).push(t);
+            }
+        }
+    }));
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some(robot_agent::guard::SUBCOMMAND) {
         return robot_agent::guard::serve(&args[2..]);
     }
-    protocol::transport::exit_code(run(Cli::parse()))
+    report_panics_at_once();
+    let code = protocol::transport::exit_code(run(Cli::parse()));
+    let printing = std::mem::take(&mut *BACKTRACES.lock().unwrap_or_else(|e| e.into_inner()));
+    for t in printing {
+        let _ = t.join();
+    }
+    code
 }
 
 #[cfg(test)]

@@ -24,9 +24,12 @@ use protocol::transport::{
     data_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s, wait_matched,
     Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
 };
-use protocol::{encode, Actuation, Counters, EmergencyStop, Keys, Role, VelocityCommand};
+use protocol::{
+    encode, Actuation, AgentDetail, Counters, EmergencyStop, Keys, NodeDetail, NodeStatus, Role,
+    VelocityCommand,
+};
 use tokio::time::{interval, MissedTickBehavior};
-use tracing::{info, warn};
+use tracing::{error, info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::pubsub::Publisher;
 use zenoh::sample::SampleKind;
@@ -110,25 +113,67 @@ impl Sink {
                 link.send(profile.units(a.wheels));
                 Ok(())
             }
-            Sink::Ros2 {
-                publisher,
-                stamped,
-                rmw,
-            } => {
-                let (v, w) = drive.body(a.wheels);
-                let twist = Twist::planar(v, w);
-                let now_ns = (unix_time_s() * 1e9) as i64;
-                let bytes = if *stamped {
-                    encode_twist_stamped(Time::from_unix_ns(now_ns), "", &twist)
-                } else {
-                    encode_twist(&twist)
+            Sink::Ros2 { .. } => {
+                let (bytes, attachment) = self.twist(a, drive);
+                let Sink::Ros2 { publisher, .. } = self else {
+                    unreachable!("matched above")
                 };
                 let mut put = publisher.put(bytes);
-                if let Some((sequence, gid)) = rmw {
-                    *sequence += 1;
-                    put = put.attachment(rmw_attachment(*sequence, now_ns, *gid).to_vec());
+                if let Some(attachment) = attachment {
+                    put = put.attachment(attachment);
                 }
                 put.await.map_err(|e| anyhow!("put twist: {e}"))
+            }
+        }
+    }
+
+    /// A ROS 2 robot's message for `a`, with rmw_zenoh's attachment (its
+    /// sequence number advanced) when it has one.
+    fn twist(&mut self, a: &Actuation, drive: &DiffDrive) -> (Vec<u8>, Option<Vec<u8>>) {
+        let Sink::Ros2 { stamped, rmw, .. } = self else {
+            return (Vec::new(), None);
+        };
+        let (v, w) = drive.body(a.wheels);
+        let twist = Twist::planar(v, w);
+        let now_ns = (unix_time_s() * 1e9) as i64;
+        let bytes = if *stamped {
+            encode_twist_stamped(Time::from_unix_ns(now_ns), "", &twist)
+        } else {
+            encode_twist(&twist)
+        };
+        let attachment = rmw.as_mut().map(|(sequence, gid)| {
+            *sequence += 1;
+            rmw_attachment(*sequence, now_ns, *gid).to_vec()
+        });
+        (bytes, attachment)
+    }
+
+    /// The stop at once, from synchronous code (a drop while unwinding):
+    /// put without awaiting for the world or a ROS 2 robot, handed to the
+    /// serial link's thread for a serial robot.
+    fn stop_now(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
+        use zenoh::Wait;
+        match self {
+            Sink::Sim(p) => p
+                .put(encode(a))
+                .wait()
+                .map_err(|e| anyhow!("put the stop: {e}")),
+            // Sent by the link's thread; not awaited (the link's drop then
+            // waits for its thread).
+            Sink::Serial { link, .. } => link
+                .request_stop()
+                .map(|_| ())
+                .ok_or_else(|| anyhow!("the serial link thread is gone")),
+            Sink::Ros2 { .. } => {
+                let (bytes, attachment) = self.twist(a, drive);
+                let Sink::Ros2 { publisher, .. } = self else {
+                    unreachable!("matched above")
+                };
+                let mut put = publisher.put(bytes);
+                if let Some(attachment) = attachment {
+                    put = put.attachment(attachment);
+                }
+                put.wait().map_err(|e| anyhow!("put the stop twist: {e}"))
             }
         }
     }
@@ -163,60 +208,164 @@ impl Sink {
     }
 }
 
+/// A fault to inject, for the fault table's tests (`robot-agent
+/// --inject-panic ID:N`, hidden): robot `robot`'s task panics once it has
+/// received `after_commands` commands, as a bug in its loop would.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InjectedPanic {
+    /// The robot whose task panics.
+    pub robot: u32,
+    /// After this many commands received.
+    pub after_commands: u64,
+}
+
 /// Runs one agent per `(config, output)` in this process until `shutdown`
 /// resolves (a base station: each robot with its own subscriber, watchdog,
 /// sequence numbers, liveliness token and status, on one session); every
-/// robot is stopped first. The first error, once all have ended.
+/// robot is stopped first. One robot's loop that ends on its own (its
+/// error, a panic) stops that robot (its final stop, or its sink's drop
+/// guard), reports it (its final status names the failure, its liveliness
+/// goes) and leaves the others running; the failures are the error once
+/// all have ended.
 pub async fn run_all(
     session: &Session,
     keys: &Keys,
     robots: Vec<(AgentConfig, Output)>,
     clock: AgentClock,
+    inject: Option<InjectedPanic>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Vec<Counters>> {
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let mut agents = tokio::task::JoinSet::new();
-    for (i, (config, output)) in robots.into_iter().enumerate() {
+    let mut task_robot = std::collections::HashMap::new();
+    let total = robots.len();
+    for (config, output) in robots {
+        let id = config.robot_id;
         let (session, keys, mut stopped) = (session.clone(), keys.clone(), stopped.clone());
-        agents.spawn(async move {
+        let inject = inject.filter(|p| p.robot == id);
+        let task = agents.spawn(async move {
             let shutdown = async move {
                 let _ = stopped.wait_for(|s| *s).await;
             };
             (
-                i,
-                run(&session, &keys, config, clock, output, shutdown).await,
+                id,
+                run(&session, &keys, config, clock, output, inject, shutdown).await,
             )
         });
+        task_robot.insert(task.id(), id);
     }
     drop(stopped);
     tokio::pin!(shutdown);
     let mut results = Vec::new();
-    let mut failed = None;
+    let mut failed = Vec::new();
     loop {
         tokio::select! {
             _ = &mut shutdown, if !*stop.borrow() => { let _ = stop.send(true); }
             done = agents.join_next() => match done {
-                // One robot's loop ended (its link failed, or its task
-                // panicked): stop the rest, and wait for every one of them
-                // to stop its robot (returning here would drop their tasks
-                // before their final stop).
-                Some(Ok(r)) => {
-                    let _ = stop.send(true);
-                    results.push(r);
+                Some(Ok((id, Ok(counters)))) => results.push((id, counters)),
+                Some(Ok((id, Err(e)))) => {
+                    error!(robot = id, "the robot's agent ended: {e:#}; its robot was stopped, the others go on");
+                    failed.push(format!("robot {id}: {e:#}"));
                 }
                 Some(Err(e)) => {
-                    let _ = stop.send(true);
-                    failed.get_or_insert_with(|| anyhow!("an agent task failed: {e}"));
+                    let id = task_robot.get(&e.id()).copied().unwrap_or_default();
+                    let why = match e.try_into_panic() {
+                        Ok(panic) => format!("its task panicked: {}", panic_text(&*panic)),
+                        Err(e) => format!("its task failed: {e}"),
+                    };
+                    error!(robot = id, "the robot's agent failed, {why}; its robot was stopped, the others go on");
+                    report_failed(session, keys, id, &why).await;
+                    failed.push(format!("robot {id}: {why}"));
                 }
                 None => break,
             },
         }
     }
-    if let Some(e) = failed {
-        return Err(e);
+    if !failed.is_empty() {
+        return Err(anyhow!(
+            "{} of {total} robots' agents failed (each robot was stopped): {}",
+            failed.len(),
+            failed.join("; ")
+        ));
     }
     results.sort_by_key(|(i, _)| *i);
-    results.into_iter().map(|(_, r)| r).collect()
+    Ok(results.into_iter().map(|(_, r)| r).collect())
+}
+
+/// A panic's message.
+fn panic_text(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into())
+}
+
+/// The final status of a robot whose task is gone (its own went with it).
+async fn report_failed(session: &Session, keys: &Keys, id: u32, why: &str) {
+    let status = NodeStatus {
+        role: Role::Agent,
+        id: id.to_string(),
+        counters: Counters::default(),
+        detail: NodeDetail::Agent(AgentDetail::default()),
+        problem: Some(format!("the agent failed ({why}); robot stopped")),
+        final_report: true,
+    };
+    match status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await {
+        Ok(p) => {
+            if let Err(e) = put(&p, &status).await {
+                warn!(robot = id, "final status: {e}");
+            }
+        }
+        Err(e) => warn!(robot = id, "final status: {e}"),
+    }
+}
+
+/// A robot's sink that stops the robot when it is dropped without its
+/// final stop (its task unwinding from a panic, or dropped): the stop put
+/// at once for the world or a ROS 2 robot, the serial link's own stop as
+/// its thread ends.
+struct Guarded {
+    sink: Sink,
+    drive: DiffDrive,
+    last: Option<Actuation>,
+    halted: bool,
+}
+
+impl Guarded {
+    async fn send(&mut self, a: &Actuation) -> Result<()> {
+        self.last = Some(*a);
+        self.sink.send(a, &self.drive).await
+    }
+
+    async fn halt(&mut self, a: &Actuation) -> Result<()> {
+        self.halted = true;
+        self.sink.halt(a, &self.drive).await
+    }
+}
+
+impl Drop for Guarded {
+    fn drop(&mut self) {
+        let Some(last) = self.last.filter(|_| !self.halted) else {
+            return;
+        };
+        let stop = Actuation {
+            sequence: last.sequence + 1,
+            frame: None,
+            wheels: protocol::WheelSpeeds::STOP,
+            ..last
+        };
+        match self.sink.stop_now(&stop, &self.drive) {
+            Ok(()) => error!(
+                robot = stop.robot_id,
+                "the agent's loop ended without its final stop: the robot's stop sent"
+            ),
+            Err(e) => error!(
+                robot = stop.robot_id,
+                "the agent's loop ended without its final stop, and the stop failed: {e}"
+            ),
+        }
+    }
 }
 
 /// Runs the agent until `shutdown` resolves; the robot is stopped first.
@@ -226,6 +375,7 @@ pub async fn run(
     config: AgentConfig,
     clock: AgentClock,
     output: Output,
+    inject: Option<InjectedPanic>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
     let id = config.robot_id;
@@ -235,7 +385,7 @@ pub async fn run(
     };
     let drive = config.drive;
     let mut node = AgentNode::new(config, mode);
-    let mut sink = match &output {
+    let sink = match &output {
         Output::Sim => Sink::Sim(data_publisher(session, keys.actuation(id), delivery).await?),
         Output::Ros2 {
             key,
@@ -263,7 +413,13 @@ pub async fn run(
             profile: profile.clone(),
         },
     };
-    let mut link_state: Option<tokio::sync::watch::Receiver<LinkState>> = match &sink {
+    let mut sink = Guarded {
+        sink,
+        drive,
+        last: None,
+        halted: false,
+    };
+    let mut link_state: Option<tokio::sync::watch::Receiver<LinkState>> = match &sink.sink {
         Sink::Serial { link, .. } => Some(link.state()),
         _ => None,
     };
@@ -301,7 +457,7 @@ pub async fn run(
         warn!(robot = id, reason = %stop.reason, "the emergency stop is latched: starting stopped");
         node.on_estop(&stop);
     }
-    if let Some(p) = sink.publisher() {
+    if let Some(p) = sink.sink.publisher() {
         if !wait_matched(p, READERS_WAIT).await {
             warn!(
                 robot = id,
@@ -353,7 +509,7 @@ pub async fn run(
                             let out = node.on_estop(&stop);
                             if let Some(a) = &out {
                                 // At once, before anything else.
-                                sink.send(a, &drive).await?;
+                                sink.send(a).await?;
                             }
                             if stop.engaged {
                                 warn!(robot = id, reason = %stop.reason, "emergency stop: robot stopped, latched");
@@ -421,14 +577,23 @@ pub async fn run(
                 _ = status_ticker.tick() => { put(&status, &node.status(false)).await?; None }
             };
             if let Some(a) = out {
-                sink.send(&a, &drive).await?;
+                sink.send(&a).await?;
+            }
+            if let Some(p) = inject {
+                let received = node.counters().received;
+                if received >= p.after_commands {
+                    panic!("injected (--inject-panic {id}:{}) after {received} commands", p.after_commands);
+                }
             }
         }
         Ok(())
     }
     .await;
     // Stop the robot before anything else.
-    let halted = sink.halt(&node.halt(), &drive).await;
+    if let Err(e) = &ended {
+        node.on_driver_error(format!("the agent ended: {e:#}"));
+    }
+    let halted = sink.halt(&node.halt()).await;
     drop(token);
     let reported = put(&status, &node.status(true)).await;
     ended?;

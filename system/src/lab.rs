@@ -116,6 +116,7 @@ impl Manifest {
             Node::World,
             Node::Operator,
             Node::Recorder,
+            Node::Observer,
         ];
         out.extend(self.robots.iter().map(|&r| Node::Agent(r)));
         out
@@ -149,12 +150,16 @@ pub enum Node {
     Operator,
     /// `rendezvous record`.
     Recorder,
+    /// Read-only tools: `view --observer`, `nodes`, `echo`, `hz` (it may
+    /// not put the target or the stop, nor count as an operator's console).
+    Observer,
     /// One robot's agent.
     Agent(RobotId),
 }
 
 impl Node {
-    /// The name: `controller`, `camera`, `world`, `operator`, `recorder`, `agent-N`.
+    /// The name: `controller`, `camera`, `world`, `operator`, `recorder`,
+    /// `observer`, `agent-N`.
     pub fn name(self) -> String {
         match self {
             Node::Controller => "controller".into(),
@@ -162,6 +167,7 @@ impl Node {
             Node::World => "world".into(),
             Node::Operator => "operator".into(),
             Node::Recorder => "recorder".into(),
+            Node::Observer => "observer".into(),
             Node::Agent(id) => format!("agent-{id}"),
         }
     }
@@ -241,6 +247,14 @@ pub fn access(node: Node, keys: &Keys) -> Access {
         Node::Recorder => Access {
             subscribe: vec![keys.everything()],
             token: vec![keys.alive(Role::Operator, "recorder")],
+            ..Access::default()
+        },
+        // Reads everything, asks the target and the latches (to draw
+        // them); puts nothing, declares no token.
+        Node::Observer => Access {
+            subscribe: vec![keys.everything()],
+            watch: vec![format!("{ns}/alive/**")],
+            query: vec![keys.target(), keys.all_estop_latches()],
             ..Access::default()
         },
         Node::Agent(id) => Access {
@@ -624,17 +638,30 @@ impl Lab {
             key_pem: get("keys/router.key")?,
         };
         let mut nodes = BTreeMap::new();
+        let mut missing = Vec::new();
         for node in manifest.nodes() {
             let name = node.name();
+            let cert = format!("certs/{name}.pem");
+            if node == Node::Observer && read(&cert).is_err() {
+                // A lab made before the observer identity: issued below.
+                missing.push(node);
+                continue;
+            }
+            let mut get = |path: &str| {
+                read(path).map_err(|reason| LabError::File {
+                    file: path.to_string(),
+                    reason,
+                })
+            };
             nodes.insert(
                 name.clone(),
                 Credentials {
-                    cert_pem: get(&format!("certs/{name}.pem"))?,
+                    cert_pem: get(&cert)?,
                     key_pem: get(&format!("keys/{name}.key"))?,
                 },
             );
         }
-        let lab = Lab {
+        let mut lab = Lab {
             manifest,
             ca,
             router,
@@ -642,6 +669,10 @@ impl Lab {
         };
         // The CA key must still parse: add-robot signs with it.
         lab.issuer()?;
+        for node in missing {
+            let c = lab.issue(node)?;
+            lab.nodes.insert(node.name(), c);
+        }
         Ok(lab)
     }
 }
@@ -757,8 +788,37 @@ mod tests {
         // The emergency stop is the operator's alone.
         assert_eq!(putters(|k| k.ends_with("/estop")), vec!["operator-put"]);
         assert_eq!(acl["default_permission"], "deny");
+        // The observer reads: it subscribes, watches and asks, and may
+        // put, declare and answer nothing.
+        let observer: Vec<&str> = acl["policies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["id"] == "observer")
+            .unwrap()["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            observer,
+            [
+                "observer-subscribe",
+                "observer-receive",
+                "observer-watch",
+                "observer-see-tokens",
+                "observer-query",
+                "observer-answers"
+            ]
+        );
+        assert_eq!(keys_of("observer-subscribe"), vec!["lab1/**"]);
+        assert_eq!(
+            keys_of("observer-query"),
+            vec!["lab1/target", "lab1/estop/latch/**"]
+        );
         // One subject per node, by common name; every rule id unique.
-        assert_eq!(acl["subjects"].as_array().unwrap().len(), 7);
+        assert_eq!(acl["subjects"].as_array().unwrap().len(), 8);
         let mut ids: Vec<&str> = rules.iter().map(|r| r["id"].as_str().unwrap()).collect();
         let n = ids.len();
         ids.sort();
@@ -792,6 +852,21 @@ mod tests {
         let mut back = Lab::load(|p| map.get(p).cloned().ok_or("missing".into())).unwrap();
         assert_eq!(back.manifest, lab.manifest);
         assert_eq!(back.ca, lab.ca);
+        assert_eq!(back.nodes, lab.nodes);
+        // A lab made before the observer identity loads, and issues one
+        // (written out with the lab's next files).
+        let older: BTreeMap<String, String> = map
+            .iter()
+            .filter(|(p, _)| !p.contains("observer"))
+            .map(|(p, c)| (p.clone(), c.clone()))
+            .collect();
+        let older = Lab::load(|p| older.get(p).cloned().ok_or("missing".into())).unwrap();
+        assert!(older.nodes.contains_key("observer"));
+        assert!(older
+            .files()
+            .unwrap()
+            .iter()
+            .any(|f| f.path == "clients/observer.json5"));
         back.add_robot(5).unwrap();
         assert!(matches!(back.add_robot(5), Err(LabError::RobotExists(5))));
         // Removed: no subject, no rule, no files; the others keep theirs.

@@ -21,6 +21,7 @@ mod base_station;
 mod config_files;
 mod controller_node;
 mod estop;
+mod faults;
 mod foxglove;
 mod lab;
 mod orphans;

@@ -83,17 +83,26 @@ fn lab_init(dir: &Path, namespace: &str, port: u16, robots: &str) {
 /// The lab's router on `port`, logging every access-control decision to
 /// `log`, once it listens; with its endpoint.
 fn lab_router(lab: &Path, port: u16, log: &Path) -> (Guard, String) {
+    lab_router_also_on(lab, port, log, &[])
+}
+
+/// [`lab_router`], listening on the `extra` endpoints too.
+fn lab_router_also_on(lab: &Path, port: u16, log: &Path, extra: &[String]) -> (Guard, String) {
     let endpoint = format!("tls/127.0.0.1:{port}");
+    let mut listen = vec![
+        "router".to_string(),
+        "--config".into(),
+        s(&lab.join("router.json5")),
+        "--listen".into(),
+        endpoint.clone(),
+    ];
+    for e in extra {
+        listen.extend(["--listen".to_string(), e.clone()]);
+    }
     let router = Guard::spawn_env(
         "router",
         "rendezvous",
-        &args(&[
-            "router",
-            "--config",
-            &s(&lab.join("router.json5")),
-            "--listen",
-            &endpoint,
-        ]),
+        &listen,
         &[(
             "RUST_LOG",
             "warn,zenoh::net::routing::interceptor::access_control=trace",
@@ -115,6 +124,46 @@ async fn open_as(lab: &Path, name: &str, namespace: &str) -> anyhow::Result<zeno
     }
     .open()
     .await
+}
+
+/// Not a test of its own: the stalled reader of
+/// [`in_a_lab_an_unauthorised_client_moves_no_robot`], run as its own
+/// process (`STALLED_READER_LAB`, `STALLED_READER_NS`) so that its blocked
+/// callback holds only that process's threads. A recorder's certificate
+/// subscribes to the whole namespace with a callback that never returns,
+/// as a paused `rendezvous echo ... | less` did before its ring.
+#[tokio::test(flavor = "multi_thread")]
+#[ignore = "a helper process of in_a_lab_an_unauthorised_client_moves_no_robot"]
+async fn stalled_reader_process() {
+    let (Ok(config), Ok(ns)) = (
+        std::env::var("STALLED_READER_CONFIG"),
+        std::env::var("STALLED_READER_NS"),
+    ) else {
+        return;
+    };
+    let session = ConnectArgs {
+        zenoh_config: Some(config.into()),
+        namespace: ns.clone(),
+        connect_timeout_ms: 3000,
+        ..ConnectArgs::default()
+    }
+    .open()
+    .await
+    .expect("the recorder's certificate");
+    let keys = Keys::new(&ns).expect("namespace");
+    let _stuck = session
+        .declare_subscriber(keys.everything())
+        .callback(|sample| {
+            eprintln!("stalled on {}", sample.key_expr());
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+        })
+        .await
+        .expect("subscribe");
+    eprintln!("subscribed");
+    // Until the test kills this process.
+    tokio::time::sleep(Duration::from_secs(900)).await;
 }
 
 /// `up --secure`: fig5 runs through the run's own TLS router, every node
@@ -170,7 +219,9 @@ fn a_secure_run_ends_where_the_plain_run_ends() {
 /// target query (a get mid-run has the controller's answer alone) or hear
 /// robot 1's commands; the controller's cannot put robot 1's actuation.
 /// The run, attacked
-/// throughout, ends exactly where the in-process run ends; a recorder
+/// throughout and beside a reader that stopped reading (a recorder's
+/// certificate whose callback never returns), ends exactly where the
+/// in-process run ends with no lockstep frame timed out; a recorder
 /// (allowed to read everything) saw none of the forged messages; the
 /// router's log names the denials.
 // The lock only keeps other process tests off the two cores while this runs.
@@ -185,7 +236,17 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     let port = free_port();
     lab_init(&lab, &ns, port, "1,2,3,4");
     let router_log = dir.join("router.log");
-    let (mut router, endpoint) = lab_router(&lab, port, &router_log);
+    // A second listener whose sockets have a 4 KiB send buffer: a slow
+    // link (on loopback the kernel's buffers would take megabytes, the
+    // whole run, before the router's queue filled).
+    let slow_port = free_port();
+    let slow_endpoint = format!("tls/127.0.0.1:{slow_port}");
+    let (mut router, endpoint) = lab_router_also_on(
+        &lab,
+        port,
+        &router_log,
+        &[format!("{slow_endpoint}#so_sndbuf=4096")],
+    );
 
     // No client certificate: refused at the handshake.
     let operator_cfg = std::fs::read_to_string(lab.join("clients/operator.json5")).expect("cfg");
@@ -291,6 +352,56 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         tokens.is_empty(),
         "the operator sees forged tokens: {tokens:?}"
     );
+    // A recorder that stops reading, in its own process, on the slow
+    // link: the lab's router cuts it after 500 ms (`wait_before_close`)
+    // rather than hold the lockstep run (Zenoh's default is 5 s, longer
+    // than the world's 2 s wait for a frame's answers, again at each
+    // reconnection).
+    let stalled_log = dir.join("stalled-reader.log");
+    // The recorder's configuration, through the slow listener.
+    let recorder_cfg = std::fs::read_to_string(lab.join("clients/recorder.json5")).expect("cfg");
+    let body: String = recorder_cfg
+        .lines()
+        .filter(|l| !l.starts_with("//"))
+        .collect();
+    let mut v: Value = serde_json::from_str(&body).expect("json");
+    v["connect"]["endpoints"] = serde_json::json!([slow_endpoint]);
+    let stalled_cfg = dir.join("stalled-reader.json5");
+    std::fs::write(&stalled_cfg, v.to_string()).expect("write");
+    let stalled_cfg = s(&stalled_cfg);
+    let _stalled = Guard::spawn_env(
+        "stalled reader",
+        &std::env::current_exe()
+            .expect("this test binary")
+            .display()
+            .to_string(),
+        &args(&[
+            "--exact",
+            "lab::stalled_reader_process",
+            "--ignored",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ]),
+        &[
+            ("STALLED_READER_CONFIG", stalled_cfg.as_str()),
+            ("STALLED_READER_NS", ns.as_str()),
+        ],
+        &stalled_log,
+    )
+    .expect("the stalled reader starts");
+    let until = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(&stalled_log)
+        .unwrap_or_default()
+        .contains("subscribed")
+    {
+        assert!(
+            Instant::now() < until,
+            "the stalled reader never subscribed: {}",
+            std::fs::read_to_string(&stalled_log).unwrap_or_default()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     let mut target_replies: Option<Vec<Vec<u8>>> = None;
     let forged_estop = protocol::EmergencyStop {
         engaged: true,
@@ -298,6 +409,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
         reason: "forged".into(),
     };
     let runs = dir.join("runs");
+    let run_started = Instant::now();
     let mut up = Guard::spawn(
         "up",
         "rendezvous",
@@ -461,8 +573,21 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     assert_eq!(overheard, 0, "agent 2 received robot 1's commands");
     drop(fake_tokens);
     let _ = operator.close().await;
-    // The attacked run ends where the in-process run ends.
-    assert_same_end(&read_summary(&runs), "fig5");
+    // The attacked run, beside a reader that stopped reading, ends where
+    // the in-process run ends, no lockstep frame timed out.
+    let summary = read_summary(&runs);
+    assert_same_end(&summary, "fig5");
+    assert_eq!(summary["lockstep_timeouts"].as_u64(), Some(0), "{summary}");
+    let stalled = std::fs::read_to_string(&stalled_log).unwrap_or_default();
+    assert!(
+        stalled.contains("stalled on"),
+        "the reader got nothing: {stalled}"
+    );
+    eprintln!(
+        "the attacked lab run beside a stalled reader: {} cycles in {:.1} s",
+        summary["cycles"],
+        run_started.elapsed().as_secs_f64()
+    );
 
     // The same session may do what its certificate allows: agent 2's own
     // actuation reaches the recorder (the denials above are the ACL's).
@@ -510,6 +635,12 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     router.signal(nix::sys::signal::Signal::SIGTERM);
     let _ = router.wait_for_exit(Duration::from_secs(10));
     let log = std::fs::read_to_string(&router_log).expect("router log");
+    // The router cut the reader that stopped reading.
+    assert!(
+        log.contains("Unable to push non droppable network message")
+            && log.contains("Closing transport"),
+        "the stalled reader was never cut off"
+    );
     for key in [
         keys.cmd_vel(1),
         keys.target(),
@@ -1076,6 +1207,57 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         None,
         "robot 1 stopped on a forged stop"
     );
+    // The read-only observer: `rendezvous nodes --lab` (its credentials)
+    // sees the agent; its stop is denied too, and its console token does
+    // not make it an operator.
+    let nodes = args(&[
+        "nodes",
+        "--lab",
+        &s(&lab),
+        "--connect",
+        &endpoint,
+        "--namespace",
+        &ns,
+    ]);
+    let (status, listed, stderr) = tokio::task::spawn_blocking(move || {
+        run_status("rendezvous", &nodes, Duration::from_secs(30))
+    })
+    .await
+    .expect("rendezvous nodes");
+    assert!(status.success(), "{status}: {stderr}");
+    assert!(
+        listed
+            .lines()
+            .any(|l| l.starts_with("agent") && l.trim_end().ends_with(" 1")),
+        "{listed}"
+    );
+    let observer = open_as(&lab, "observer", &ns).await.expect("observer");
+    let _console = observer
+        .liveliness()
+        .declare_token(keys.console("observer"))
+        .await
+        .expect("a token (denied at the router)");
+    let observer_stop = observer
+        .declare_publisher(keys.estop())
+        .await
+        .expect("publisher");
+    let observed_at = Instant::now();
+    for _ in 0..10 {
+        observer_stop
+            .put(encode(&protocol::EmergencyStop {
+                engaged: true,
+                stamp_s: 0.0,
+                reason: "an observer's".into(),
+            }))
+            .await
+            .expect("put");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert_eq!(
+        stopped_at(observed_at),
+        None,
+        "robot 1 stopped on an observer's stop"
+    );
 
     // The operator's: latched, confirmed.
     let operator = |verb: &'static str| {
@@ -1139,6 +1321,7 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
     }
     sender.abort();
     let _ = agent2.close().await;
+    let _ = observer.close().await;
     let _ = recorder.close().await;
     router.signal(nix::sys::signal::Signal::SIGTERM);
     let _ = router.wait_for_exit(Duration::from_secs(10));
@@ -1147,5 +1330,19 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         log.lines()
             .any(|l| l.contains("unauthorized") && l.contains("Put") && l.contains(&keys.estop())),
         "the router logged no denial of agent 2's stop"
+    );
+    for who in ["agent-2", "observer"] {
+        assert!(
+            log.lines().any(|l| l.contains("unauthorized")
+                && l.contains(&format!("CertCommonName({who})"))
+                && l.contains(&keys.estop())),
+            "the router logged no denial of the {who}'s stop"
+        );
+    }
+    assert!(
+        log.lines().any(|l| l.contains("unauthorized")
+            && l.contains("CertCommonName(observer)")
+            && l.contains(&keys.console("observer"))),
+        "the router logged no denial of the observer's console token"
     );
 }

@@ -125,22 +125,29 @@ fn realtime_run_converges() {
 
 /// A system started node by node, as on a LAN: a router and clients, each
 /// node with the command line `rendezvous up` gives it.
-struct System {
+pub(crate) struct System {
     files: NodeFiles,
-    endpoint: String,
-    namespace: String,
-    _router: Guard,
+    pub(crate) endpoint: String,
+    pub(crate) namespace: String,
+    pub(crate) router: Guard,
     world: Guard,
-    camera: Guard,
+    pub(crate) camera: Guard,
+    camera_command: NodeCommand,
     controller_command: NodeCommand,
-    controller: Option<Guard>,
+    pub(crate) controller: Option<Guard>,
     agents: Vec<(u32, Guard)>,
     /// Last, so the nodes stop before their directory goes.
-    dir: tests::Scratch,
+    pub(crate) dir: tests::Scratch,
 }
 
 impl System {
     fn start(name: &str, clock: Clock, speed: f64) -> Result<Self> {
+        Self::start_with(name, clock, speed, true)
+    }
+
+    /// The system, with its simulated agents or (`agents` false) without:
+    /// the test brings its own.
+    pub(crate) fn start_with(name: &str, clock: Clock, speed: f64, agents: bool) -> Result<Self> {
         let dir = temp_dir("system");
         let namespace = format!("test/{}", unique(name));
         let (router, endpoint) = start_router(&dir)?;
@@ -164,13 +171,19 @@ impl System {
         };
         let mut world = None;
         let mut camera = None;
+        let mut camera_command = None;
         let mut controller_command = None;
+        let with_agents = agents;
         let mut agents = Vec::new();
         for c in &commands {
             match c.role {
                 protocol::Role::World => world = Some(spawn(c)?),
-                protocol::Role::Camera => camera = Some(spawn(c)?),
+                protocol::Role::Camera => {
+                    camera = Some(spawn(c)?);
+                    camera_command = Some(c.clone());
+                }
                 protocol::Role::Controller => controller_command = Some(c.clone()),
+                _ if !with_agents => {}
                 _ => {
                     let id = c.name.trim_start_matches("agent-").parse()?;
                     agents.push((id, spawn(c)?));
@@ -182,9 +195,10 @@ impl System {
             files,
             endpoint,
             namespace,
-            _router: router,
+            router,
             world: world.ok_or_else(|| anyhow!("no world command"))?,
             camera: camera.ok_or_else(|| anyhow!("no camera command"))?,
+            camera_command: camera_command.ok_or_else(|| anyhow!("no camera command"))?,
             controller_command: controller_command
                 .ok_or_else(|| anyhow!("no controller command"))?,
             controller: None,
@@ -194,7 +208,20 @@ impl System {
         Ok(sys)
     }
 
-    fn start_controller(&mut self) -> Result<()> {
+    /// A new camera process in place of the old one.
+    pub(crate) fn restart_camera(&mut self) -> Result<()> {
+        let n = std::fs::read_dir(&self.dir)?.count();
+        let c = &self.camera_command;
+        self.camera = Guard::spawn(
+            "camera",
+            c.program,
+            &c.args,
+            &self.dir.join(format!("camera-{n}.log")),
+        )?;
+        Ok(())
+    }
+
+    pub(crate) fn start_controller(&mut self) -> Result<()> {
         let n = std::fs::read_dir(&self.dir)?.count();
         let c = &self.controller_command;
         self.controller = Some(Guard::spawn(
@@ -206,11 +233,11 @@ impl System {
         Ok(())
     }
 
-    async fn observer(&self) -> Result<zenoh::Session> {
+    pub(crate) async fn observer(&self) -> Result<zenoh::Session> {
         client_connect(&self.endpoint, &self.namespace).open().await
     }
 
-    fn keys(&self) -> Keys {
+    pub(crate) fn keys(&self) -> Keys {
         Keys::new(&self.namespace).expect("namespace")
     }
 
@@ -222,7 +249,7 @@ impl System {
         )?)?)
     }
 
-    fn log(&self, name: &str) -> String {
+    pub(crate) fn log(&self, name: &str) -> String {
         std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
     }
 }
