@@ -29,7 +29,7 @@ use std::path::Path;
 use std::process::{Child, ChildStdin, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::serial::{check_reply, RobotProfile};
+use crate::serial::{check_reply, next_reply_line, RobotProfile};
 
 /// The guard's first argument on the agent's command line.
 pub const SUBCOMMAND: &str = "serial-guard";
@@ -169,14 +169,8 @@ fn stop(
     let until = Instant::now() + Duration::from_millis(timeout_ms);
     let mut buffer = Vec::new();
     loop {
-        while let Some(end) = buffer.iter().position(|&b| b == b'\n' || b == b'\r') {
-            let line: Vec<u8> = buffer.drain(..=end).collect();
-            let line = String::from_utf8_lossy(&line[..line.len() - 1]).into_owned();
-            let line = line.trim();
-            if line.is_empty() || !line.starts_with(|c: char| c.is_ascii_lowercase()) {
-                continue;
-            }
-            return Ok(check_reply(command, line).map_err(|e| e.to_string()));
+        if let Some(line) = next_reply_line(&mut buffer) {
+            return Ok(check_reply(command, &line).map_err(|e| e.to_string()));
         }
         let left = until.saturating_duration_since(Instant::now());
         if left.is_zero() || buffer.len() > 4096 {

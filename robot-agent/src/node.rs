@@ -107,31 +107,33 @@ enum Sink {
 
 impl Sink {
     async fn send(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
+        if let Some(twist) = self.twist_put(a, drive) {
+            return twist.await.map_err(|e| anyhow!("put twist: {e}"));
+        }
         match self {
             Sink::Sim(p) => put(p, a).await,
             Sink::Serial { link, profile } => {
                 link.send(profile.units(a.wheels));
                 Ok(())
             }
-            Sink::Ros2 { .. } => {
-                let (bytes, attachment) = self.twist(a, drive);
-                let Sink::Ros2 { publisher, .. } = self else {
-                    unreachable!("matched above")
-                };
-                let mut put = publisher.put(bytes);
-                if let Some(attachment) = attachment {
-                    put = put.attachment(attachment);
-                }
-                put.await.map_err(|e| anyhow!("put twist: {e}"))
-            }
+            Sink::Ros2 { .. } => unreachable!("put above"),
         }
     }
 
-    /// A ROS 2 robot's message for `a`, with rmw_zenoh's attachment (its
-    /// sequence number advanced) when it has one.
-    fn twist(&mut self, a: &Actuation, drive: &DiffDrive) -> (Vec<u8>, Option<Vec<u8>>) {
-        let Sink::Ros2 { stamped, rmw, .. } = self else {
-            return (Vec::new(), None);
+    /// A ROS 2 robot's put of `a` (with rmw_zenoh's attachment, its
+    /// sequence number advanced, when it has one); `None` for another sink.
+    fn twist_put(
+        &mut self,
+        a: &Actuation,
+        drive: &DiffDrive,
+    ) -> Option<zenoh::pubsub::PublisherPutBuilder<'_>> {
+        let Sink::Ros2 {
+            publisher,
+            stamped,
+            rmw,
+        } = self
+        else {
+            return None;
         };
         let (v, w) = drive.body(a.wheels);
         let twist = Twist::planar(v, w);
@@ -141,11 +143,12 @@ impl Sink {
         } else {
             encode_twist(&twist)
         };
-        let attachment = rmw.as_mut().map(|(sequence, gid)| {
+        let mut put = publisher.put(bytes);
+        if let Some((sequence, gid)) = rmw {
             *sequence += 1;
-            rmw_attachment(*sequence, now_ns, *gid).to_vec()
-        });
-        (bytes, attachment)
+            put = put.attachment(rmw_attachment(*sequence, now_ns, *gid).to_vec());
+        }
+        Some(put)
     }
 
     /// The stop at once, from synchronous code (a drop while unwinding):
@@ -153,6 +156,9 @@ impl Sink {
     /// serial link's thread for a serial robot.
     fn stop_now(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
         use zenoh::Wait;
+        if let Some(twist) = self.twist_put(a, drive) {
+            return twist.wait().map_err(|e| anyhow!("put the stop twist: {e}"));
+        }
         match self {
             Sink::Sim(p) => p
                 .put(encode(a))
@@ -164,17 +170,7 @@ impl Sink {
                 .request_stop()
                 .map(|_| ())
                 .ok_or_else(|| anyhow!("the serial link thread is gone")),
-            Sink::Ros2 { .. } => {
-                let (bytes, attachment) = self.twist(a, drive);
-                let Sink::Ros2 { publisher, .. } = self else {
-                    unreachable!("matched above")
-                };
-                let mut put = publisher.put(bytes);
-                if let Some(attachment) = attachment {
-                    put = put.attachment(attachment);
-                }
-                put.wait().map_err(|e| anyhow!("put the stop twist: {e}"))
-            }
+            Sink::Ros2 { .. } => unreachable!("put above"),
         }
     }
 

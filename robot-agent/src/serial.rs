@@ -220,9 +220,36 @@ pub fn check_reply(command: &str, reply: &str) -> Result<(), ReplyError> {
     }
 }
 
+/// The next reply line waiting in `buffer` (up to `\n` or `\r`, taken
+/// out of it, trimmed), past empty lines, banners ("WELCOME to the SerCom
+/// protocol ...") and noise: lines that do not start with a lower-case
+/// letter. `None` while no whole reply line has arrived.
+pub fn next_reply_line(buffer: &mut Vec<u8>) -> Option<String> {
+    while let Some(end) = buffer.iter().position(|&b| b == b'\n' || b == b'\r') {
+        let line: Vec<u8> = buffer.drain(..=end).collect();
+        let line = String::from_utf8_lossy(&line[..end]).trim().to_string();
+        if line.starts_with(|c: char| c.is_ascii_lowercase()) {
+            return Some(line);
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reply_lines_skip_banners_and_wait_for_their_end() {
+        let mut buffer = b"\r\nWELCOME to the SerCom protocol\r\n d,1 \r\ns".to_vec();
+        assert_eq!(next_reply_line(&mut buffer).as_deref(), Some("d,1"));
+        // The rest of the line after "d,1 \r" ("\n") and a partial "s".
+        assert_eq!(next_reply_line(&mut buffer), None);
+        assert_eq!(buffer, b"s");
+        buffer.extend_from_slice(b"\n");
+        assert_eq!(next_reply_line(&mut buffer).as_deref(), Some("s"));
+        assert!(buffer.is_empty());
+    }
 
     #[test]
     fn khepera_units_and_commands() {

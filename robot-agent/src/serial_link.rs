@@ -5,7 +5,9 @@
 //! not answer in time, a reply that is not the acknowledgement, or a port
 //! that fails or disappears is reported ([`LinkState`]), sent the stop
 //! command once without waiting (it may still hear), and the port closed;
-//! the next command reopens it (at most every [`REOPEN_PERIOD`]).
+//! the next command reopens it (at most every [`REOPEN_PERIOD`]) and is
+//! preceded by the stop command: a robot that did not answer is driven
+//! again only once it acknowledges a stop.
 //!
 //! Replies are matched to their command: whatever the robot sent before a
 //! command is written (a second acknowledgement, one that came after its
@@ -26,7 +28,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 use crate::guard::Guard;
-use crate::serial::{check_reply, RobotProfile};
+use crate::serial::{check_reply, next_reply_line, RobotProfile};
 
 /// How often a closed port is tried again.
 pub const REOPEN_PERIOD: Duration = Duration::from_millis(500);
@@ -128,6 +130,9 @@ struct Port {
     // The link is ending: a port that fails now is not reopened, and its
     // guard is left to stop the robot rather than released.
     ending: bool,
+    // The last exchange failed: no speed is sent before a stop is
+    // acknowledged.
+    unanswered: bool,
 }
 
 impl Port {
@@ -147,6 +152,7 @@ impl Port {
             guard_program,
             guard: None,
             ending: false,
+            unanswered: false,
         }
     }
 
@@ -172,6 +178,16 @@ impl Port {
             }
             match request {
                 Request::Speeds(units) => {
+                    if self.unanswered {
+                        // The robot did not answer last (it may still
+                        // hear): the stop first, and it is driven again
+                        // only once it acknowledges that.
+                        let stop = self.profile.stop_command();
+                        if self.exchange(&stop).is_err() {
+                            standing = false;
+                            continue;
+                        }
+                    }
                     let command = self.profile.speed_command(units);
                     let acknowledged = self.exchange(&command).is_ok();
                     standing = acknowledged && units == (0, 0);
@@ -205,6 +221,7 @@ impl Port {
     /// Writes `command` and waits for its acknowledgement.
     fn exchange(&mut self, command: &str) -> Result<(), String> {
         let result = self.try_exchange(command);
+        self.unanswered = result.is_err();
         self.state.send_modify(|s| match &result {
             Ok(()) => {
                 s.up = true;
@@ -318,16 +335,8 @@ impl Port {
             .map_err(|e| format!("{path}: write failed: {e}"))?;
         let deadline = Instant::now() + Duration::from_millis(self.profile.reply_timeout_ms);
         loop {
-            // One line: up to '\n' or '\r', empty lines skipped.
-            if let Some(end) = self.buffer.iter().position(|&b| b == b'\n' || b == b'\r') {
-                let line: Vec<u8> = self.buffer.drain(..=end).collect();
-                let line = String::from_utf8_lossy(&line[..line.len() - 1]).into_owned();
-                let line = line.trim();
-                if line.is_empty() || !line.starts_with(|c: char| c.is_ascii_lowercase()) {
-                    // A banner ("WELCOME to the SerCom protocol ...") or noise.
-                    continue;
-                }
-                return check_reply(command, line).map_err(|e| format!("{path}: {e}"));
+            if let Some(line) = next_reply_line(&mut self.buffer) {
+                return check_reply(command, &line).map_err(|e| format!("{path}: {e}"));
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {

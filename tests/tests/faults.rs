@@ -101,11 +101,14 @@ fn stop_delays(
         .collect()
 }
 
-fn check(delays: &[(u32, Duration)], what: &str) {
+/// 1.5 s after `fault`: every one of `robots` stopped within the bound.
+async fn stopped_after(robots: &[(u32, &Recorder)], fault: Instant, what: &str) {
+    tokio::time::sleep_until((fault + Duration::from_millis(1500)).into()).await;
+    let delays = stop_delays(robots, fault, Instant::now(), what);
     eprintln!("{what}: stopped after {delays:?}");
     for (id, d) in delays {
         assert!(
-            *d <= BOUND,
+            d <= BOUND,
             "{what}: robot {id} stopped {d:?} after the fault (bound {BOUND:?})"
         );
     }
@@ -282,11 +285,7 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
         .as_ref()
         .expect("controller")
         .signal(Signal::SIGKILL);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    check(
-        &stop_delays(&others, fault, Instant::now(), "controller SIGKILL"),
-        "controller SIGKILL",
-    );
+    stopped_after(&others, fault, "controller SIGKILL").await;
     let restart = Instant::now();
     sys.start_controller().expect("controller restarts");
     until_driving(
@@ -302,11 +301,7 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
     // The camera killed, then restarted.
     let fault = Instant::now();
     sys.camera.signal(Signal::SIGKILL);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    check(
-        &stop_delays(&others, fault, Instant::now(), "camera SIGKILL"),
-        "camera SIGKILL",
-    );
+    stopped_after(&others, fault, "camera SIGKILL").await;
     let restart = Instant::now();
     sys.restart_camera().expect("camera restarts");
     until_driving(
@@ -322,11 +317,7 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
     // The router killed: nothing reaches anyone.
     let fault = Instant::now();
     sys.router.signal(Signal::SIGKILL);
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    check(
-        &stop_delays(&others, fault, Instant::now(), "router SIGKILL"),
-        "router SIGKILL",
-    );
+    stopped_after(&others, fault, "router SIGKILL").await;
 
     // The base station ends with robot 2's failure, every robot stopped.
     base.signal(Signal::SIGTERM);

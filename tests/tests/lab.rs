@@ -114,6 +114,24 @@ fn lab_router_also_on(lab: &Path, port: u16, log: &Path, extra: &[String]) -> (G
     (router, endpoint)
 }
 
+/// Ten engaged emergency stops on `publisher`, 50 ms apart; when the
+/// first went.
+async fn put_stops(publisher: &zenoh::pubsub::Publisher<'_>, reason: &str) -> Instant {
+    let first = Instant::now();
+    for _ in 0..10 {
+        publisher
+            .put(encode(&protocol::EmergencyStop {
+                engaged: true,
+                stamp_s: 0.0,
+                reason: reason.into(),
+            }))
+            .await
+            .expect("put");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    first
+}
+
 /// A session with node `name`'s client configuration of `lab`.
 async fn open_as(lab: &Path, name: &str, namespace: &str) -> anyhow::Result<zenoh::Session> {
     ConnectArgs {
@@ -1178,18 +1196,7 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         .declare_publisher(keys.estop())
         .await
         .expect("publisher");
-    let forged_at = Instant::now();
-    for _ in 0..10 {
-        forged
-            .put(encode(&protocol::EmergencyStop {
-                engaged: true,
-                stamp_s: 0.0,
-                reason: "forged".into(),
-            }))
-            .await
-            .expect("put");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let forged_at = put_stops(&forged, "forged").await;
     assert!(
         moving_since(1, forged_at) >= 15,
         "agent 2's stop reached agent 1:\n{}",
@@ -1241,18 +1248,7 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         .declare_publisher(keys.estop())
         .await
         .expect("publisher");
-    let observed_at = Instant::now();
-    for _ in 0..10 {
-        observer_stop
-            .put(encode(&protocol::EmergencyStop {
-                engaged: true,
-                stamp_s: 0.0,
-                reason: "an observer's".into(),
-            }))
-            .await
-            .expect("put");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let observed_at = put_stops(&observer_stop, "an observer's").await;
     assert_eq!(
         stopped_at(observed_at),
         None,

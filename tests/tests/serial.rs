@@ -300,7 +300,8 @@ async fn fig5_converges_through_e_pucks_on_serial_ports() {
     // was measured stalling over 100 ms at once for all four robots,
     // which a 100 ms timeout reports as four silent robots again and again
     // (fig5 then did not converge in one fresh-clone run). The Khepera
-    // test keeps the shipped 100 ms: it measures that report.
+    // test has the same 300 ms since a fresh-clone run of 2026-12-19 saw
+    // the same there.
     run_fig5(Robot::Epuck, "epuck", Some(300), |_, _, _| async {}).await;
 }
 
@@ -310,10 +311,15 @@ async fn fig5_converges_through_e_pucks_on_serial_ports() {
 #[allow(clippy::await_holding_lock)]
 async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
     let _serial = one_system_at_a_time();
+    // 300 ms for a reply, not the shipped 100: this test's process (the
+    // fake firmware) was measured stalling over 100 ms for all four robots
+    // at once beside the other CI lanes (four robots reported silent at
+    // the same instants, four times; fig5 ended at 0.54 %, unconverged,
+    // in the fresh-clone run of 2026-12-19).
     run_fig5(
         Robot::Khepera3,
         "khepera3",
-        None,
+        Some(300),
         |session, keys, firmwares| async move {
             let status = session
                 .declare_subscriber(keys.node_status(protocol::Role::Agent, "1"))
@@ -340,6 +346,7 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
             // The agent reports the robot lost, and robot 1 is stopped.
             let mut reported = None;
             let mut stopped = None;
+            let mut driven_again = None;
             while silent_from.elapsed() < Duration::from_secs(1) {
                 if let Ok(Some(sample)) = status.try_recv() {
                     let st: NodeStatus = decode_sample(&sample).expect("status");
@@ -356,6 +363,11 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
                     let r1 = w.robots.iter().find(|r| r.pose.id == 1).expect("robot 1");
                     if r1.linear_mps == 0.0 && r1.angular_radps == 0.0 {
                         stopped.get_or_insert(silent_from.elapsed());
+                    } else if let Some(at) = stopped {
+                        // A frame to take the stop in.
+                        if silent_from.elapsed() > at + Duration::from_millis(100) {
+                            driven_again.get_or_insert(silent_from.elapsed());
+                        }
                     }
                 }
                 tokio::time::sleep(Duration::from_millis(5)).await;
@@ -372,6 +384,11 @@ async fn fig5_converges_through_khepera_iiis_that_go_silent_and_unplugged() {
             // offline (0.66 s before that).
             let stopped = stopped.expect("robot 1 was not stopped while silent");
             assert!(stopped < Duration::from_millis(500), "{stopped:?}");
+            // Nor driven again while it does not answer.
+            assert_eq!(
+                driven_again, None,
+                "robot 1 driven again while silent (stopped after {stopped:?})"
+            );
             // Robot 2 unplugged and plugged back.
             firmwares[1].1.reopen.store(true, Ordering::Relaxed);
             let f2 = firmwares[1].1.clone();
