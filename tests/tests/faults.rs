@@ -101,6 +101,32 @@ fn stop_delays(
         .collect()
 }
 
+/// One robot's failure leaves the others driving (each takes 10 moving
+/// commands from 1 s after `since`) and the base station running.
+async fn drive_on(
+    others: &[(u32, &Recorder)],
+    since: Instant,
+    base: &mut Guard,
+    log: &Path,
+    what: &str,
+) {
+    let text = || std::fs::read_to_string(log).unwrap_or_default();
+    until_driving(
+        others,
+        since + Duration::from_millis(1000),
+        10,
+        Duration::from_secs(10),
+        what,
+        &text,
+    )
+    .await;
+    assert!(
+        base.child.try_wait().expect("wait").is_none(),
+        "{what}: the base station ended: {}",
+        text()
+    );
+}
+
 /// 1.5 s after `fault`: every one of `robots` stopped within the bound.
 async fn stopped_after(robots: &[(u32, &Recorder)], fault: Instant, what: &str) {
     tokio::time::sleep_until((fault + Duration::from_millis(1500)).into()).await;
@@ -200,20 +226,7 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
     // would take 250.
     assert!(panic_delay <= Duration::from_millis(100), "{panic_delay:?}");
     let others: Vec<(u32, &Recorder)> = robots.iter().filter(|(id, _)| *id != 2).copied().collect();
-    until_driving(
-        &others,
-        stop + Duration::from_millis(1000),
-        10,
-        Duration::from_secs(10),
-        "after robot 2's panic",
-        &|| text(&log),
-    )
-    .await;
-    assert!(
-        base.child.try_wait().expect("wait").is_none(),
-        "the base station ended: {}",
-        text(&log)
-    );
+    drive_on(&others, stop, &mut base, &log, "after robot 2's panic").await;
     assert!(
         two.lines()
             .iter()
@@ -264,20 +277,14 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
         .filter(|(id, _)| *id != 2)
         .map(|(id, r)| (*id, r))
         .collect();
-    until_driving(
+    drive_on(
         &others,
-        Instant::now() + Duration::from_millis(1000),
-        10,
-        Duration::from_secs(10),
+        Instant::now(),
+        &mut base,
+        &log,
         "after robot 3's port failed",
-        &|| text(&log),
     )
     .await;
-    assert!(
-        base.child.try_wait().expect("wait").is_none(),
-        "the base station ended: {}",
-        text(&log)
-    );
 
     // The controller killed, then restarted.
     let fault = Instant::now();

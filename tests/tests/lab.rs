@@ -132,6 +132,15 @@ async fn put_stops(publisher: &zenoh::pubsub::Publisher<'_>, reason: &str) -> In
     first
 }
 
+/// Node `name`'s client configuration of `lab`, as JSON (its comment
+/// lines dropped), to edit.
+fn client_json(lab: &Path, name: &str) -> Value {
+    let text = std::fs::read_to_string(lab.join("clients").join(format!("{name}.json5")))
+        .expect("client configuration");
+    let body: String = text.lines().filter(|l| !l.starts_with("//")).collect();
+    serde_json::from_str(&body).expect("json")
+}
+
 /// A session with node `name`'s client configuration of `lab`.
 async fn open_as(lab: &Path, name: &str, namespace: &str) -> anyhow::Result<zenoh::Session> {
     ConnectArgs {
@@ -267,12 +276,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     );
 
     // No client certificate: refused at the handshake.
-    let operator_cfg = std::fs::read_to_string(lab.join("clients/operator.json5")).expect("cfg");
-    let body: String = operator_cfg
-        .lines()
-        .filter(|l| !l.starts_with("//"))
-        .collect();
-    let mut v: Value = serde_json::from_str(&body).expect("json");
+    let mut v = client_json(&lab, "operator");
     let tls = v["transport"]["link"]["tls"].as_object_mut().expect("tls");
     tls.remove("connect_certificate_base64");
     tls.remove("connect_private_key_base64");
@@ -377,12 +381,7 @@ async fn in_a_lab_an_unauthorised_client_moves_no_robot() {
     // reconnection).
     let stalled_log = dir.join("stalled-reader.log");
     // The recorder's configuration, through the slow listener.
-    let recorder_cfg = std::fs::read_to_string(lab.join("clients/recorder.json5")).expect("cfg");
-    let body: String = recorder_cfg
-        .lines()
-        .filter(|l| !l.starts_with("//"))
-        .collect();
-    let mut v: Value = serde_json::from_str(&body).expect("json");
+    let mut v = client_json(&lab, "recorder");
     v["connect"]["endpoints"] = serde_json::json!([slow_endpoint]);
     let stalled_cfg = dir.join("stalled-reader.json5");
     std::fs::write(&stalled_cfg, v.to_string()).expect("write");
