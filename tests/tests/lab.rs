@@ -1216,20 +1216,21 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
     // The read-only observer: `rendezvous nodes --lab` (its credentials)
     // sees the agent; its stop is denied too, and its console token does
     // not make it an operator.
-    let nodes = args(&[
-        "nodes",
-        "--lab",
-        &s(&lab),
-        "--connect",
-        &endpoint,
-        "--namespace",
-        &ns,
-    ]);
-    let (status, listed, stderr) = tokio::task::spawn_blocking(move || {
-        run_status("rendezvous", &nodes, Duration::from_secs(30))
-    })
-    .await
-    .expect("rendezvous nodes");
+    // `rendezvous VERB --lab` (stop and resume with the operator's
+    // credentials, nodes with the observer's).
+    let operator = |verb: &'static str| {
+        let a = args(&[
+            verb,
+            "--lab",
+            &s(&lab),
+            "--connect",
+            &endpoint,
+            "--namespace",
+            &ns,
+        ]);
+        tokio::task::spawn_blocking(move || run_status("rendezvous", &a, Duration::from_secs(30)))
+    };
+    let (status, listed, stderr) = operator("nodes").await.expect("rendezvous nodes");
     assert!(status.success(), "{status}: {stderr}");
     assert!(
         listed
@@ -1255,18 +1256,6 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
     );
 
     // The operator's: latched, confirmed.
-    let operator = |verb: &'static str| {
-        let a = args(&[
-            verb,
-            "--lab",
-            &s(&lab),
-            "--connect",
-            &endpoint,
-            "--namespace",
-            &ns,
-        ]);
-        tokio::task::spawn_blocking(move || run_status("rendezvous", &a, Duration::from_secs(30)))
-    };
     let asked = Instant::now();
     let (status, _, stderr) = operator("stop").await.expect("rendezvous stop");
     assert!(status.success(), "{status}: {stderr}\n{}", logs());
