@@ -29,6 +29,9 @@ for crate in protocol sim-world controller-node camera-node robot-agent; do
   forbid "$crate (no default features)" "$(deps "$crate" --no-default-features)" zenoh tokio
 done
 forbid system "$(deps system)" zenoh tokio
+# The pure libraries above the nodes: the lab's credentials and the views.
+forbid lab "$(deps lab)" zenoh tokio sim-world controller-node camera-node robot-agent system
+forbid viewing "$(deps viewing)" zenoh tokio controller-node camera-node robot-agent system
 forbid sim-world "$(deps sim-world)" controller-node camera-node robot-agent system
 for crate in controller-node camera-node robot-agent; do
   others=()

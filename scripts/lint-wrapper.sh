@@ -142,7 +142,7 @@ fi
 # build unifies; `scripts/check-layers.sh` holds the dependency graph of
 # this configuration with `cargo tree`.)
 case $crate in
-  protocol | sim_world | controller_node | camera_node | robot_agent | system)
+  protocol | sim_world | controller_node | camera_node | robot_agent | system | lab)
     if ((linted_as_built)) && [[ " ${args[*]} " == *" --crate-type lib "* ]]; then
       manifest=${CARGO_MANIFEST_DIR:-.}/Cargo.toml
       # The optional dependencies: `name = { ... optional = true ... }`.

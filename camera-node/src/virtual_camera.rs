@@ -7,7 +7,6 @@
 //! detector reports. All randomness comes from the camera's own seeded
 //! generator, so the same seed gives bit-identical observations.
 
-use nalgebra::{Matrix3, Vector3};
 use protocol::{
     CameraPose, ImageObservations, Intrinsics, LandmarkId, LandmarkObservation, PixelPoint,
     RobotObservation, RobotPose,
@@ -65,23 +64,8 @@ impl FrameTiming {
     }
 }
 
-/// Projects a world point to pixels; `None` behind the camera (or on its
-/// focal plane) or outside the image.
-pub fn project(pose: &CameraPose, intrinsics: &Intrinsics, world: [f64; 3]) -> Option<PixelPoint> {
-    let r = Matrix3::from_row_slice(&pose.world_to_camera.concat());
-    let c = Vector3::from(pose.position_m);
-    let xc = r * (Vector3::from(world) - c);
-    if !(xc.z > 1e-9) {
-        return None;
-    }
-    let (x, y) = (xc.x / xc.z, xc.y / xc.z);
-    let d = 1.0 + intrinsics.radial_k1 * (x * x + y * y);
-    let p = PixelPoint::new(
-        intrinsics.focal_px * x * d + intrinsics.principal_point[0],
-        intrinsics.focal_px * y * d + intrinsics.principal_point[1],
-    );
-    intrinsics.image_size.contains(p).then_some(p)
-}
+/// The pinhole projection (one model for the whole system).
+pub use protocol::camera_model::project;
 
 /// The virtual camera: a seeded detector model.
 #[derive(Debug, Clone)]

@@ -7,6 +7,7 @@
 //! `world_to_camera` (ground truth), `operator_to_controller` (the target),
 //! `operator_to_agent` (the latched emergency stop),
 //! `controller_to_operator` (status), `node_status` (every node's counters).
+//! [`camera_model`] projects through a camera's pose and back.
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
@@ -14,6 +15,7 @@
 
 pub mod agent_to_ros2;
 pub mod agent_to_world;
+pub mod camera_model;
 pub mod camera_to_controller;
 pub mod camera_to_operator;
 pub mod codec;

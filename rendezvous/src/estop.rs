@@ -104,7 +104,7 @@ async fn alive(session: &Session, keys: &Keys) -> Result<Vec<String>> {
 /// alive agent and the controller confirmed within `--wait-ms`.
 pub fn estop(mut o: EstopOptions, engaged: bool) -> Result<bool> {
     if let Some(lab) = &o.lab {
-        o.connect.zenoh_config = Some(crate::lab::operator_config(lab)?);
+        o.connect.zenoh_config = Some(crate::lab_folder::operator_config(lab)?);
     }
     let reason = o.reason.clone().unwrap_or_else(|| default_reason(engaged));
     protocol::transport::run_node(&o.connect, |session, keys| async move {

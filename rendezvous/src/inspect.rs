@@ -12,7 +12,7 @@ use protocol::transport::{run_node, shutdown_signal, ConnectArgs};
 use protocol::Role;
 use zenoh::handlers::RingChannel;
 
-use crate::recording::decode_any;
+use viewing::message::decode_any;
 
 /// `rendezvous nodes`.
 #[derive(Debug, Clone, clap::Args)]
@@ -72,7 +72,7 @@ pub struct HzOptions {
 /// `--lab DIR`: the lab's observer credentials.
 fn as_observer(lab: &Option<std::path::PathBuf>, connect: &mut ConnectArgs) -> Result<()> {
     if let Some(lab) = lab {
-        connect.zenoh_config = Some(crate::lab::observer_config(lab)?);
+        connect.zenoh_config = Some(crate::lab_folder::observer_config(lab)?);
     }
     Ok(())
 }

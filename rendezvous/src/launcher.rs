@@ -268,7 +268,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
 
     // The router.
     let real_lab = match &opt.lab {
-        Some(dir) => Some(crate::lab::load(dir)?),
+        Some(dir) => Some(crate::lab_folder::load(dir)?),
         None => None,
     };
     let namespace = match (&real_lab, &opt.namespace) {
@@ -321,7 +321,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
                 .context("a free port for the TLS router")?
                 .port();
             let ep = format!("tls/127.0.0.1:{port}");
-            crate::lab::init(&secure_lab, &namespace, &ep, &scn.robots.ids, 2, false)
+            crate::lab_folder::init(&secure_lab, &namespace, &ep, &scn.robots.ids, 2, false)
                 .context("the run's lab")?;
             let args = ConnectArgs {
                 zenoh_config: Some(secure_lab.join("router.json5")),
@@ -357,7 +357,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
         None => ConnectArgs {
             zenoh_config: lab_dir
                 .as_ref()
-                .map(|d| crate::lab::client_config(d, "operator")),
+                .map(|d| crate::lab_folder::client_config(d, "operator")),
             mode: Some(Mode::Client),
             connect: vec![endpoint.clone()],
             namespace: namespace.clone(),
@@ -644,11 +644,11 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     if !opt.no_record && recording.exists() {
         let drawn = std::fs::read(&recording)
             .map_err(anyhow::Error::from)
-            .and_then(|b| crate::recording::read(&b))
+            .and_then(|b| viewing::recording::read(&b))
             .and_then(|rec| {
                 let target = scn.target_poses();
-                let series = crate::plot::Series::from_recording(&rec, Some(&target));
-                crate::plot::plot_series(&series, &run_dir.join("figures"))
+                let series = viewing::plot::Series::from_recording(&rec, Some(&target));
+                viewing::plot::plot_series(&series, &run_dir.join("figures"))
             });
         match drawn {
             Ok(files) => run.figures = Some(files.len()),

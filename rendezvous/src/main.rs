@@ -6,17 +6,14 @@
 
 mod estop;
 mod inspect;
-mod lab;
+mod lab_folder;
 mod launcher;
 mod local;
-mod plot;
 mod record;
-mod recording;
 mod sweep;
 mod view;
 #[cfg(feature = "opencv")]
 mod vision;
-mod visual;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -24,6 +21,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use protocol::transport::{init_logging, shutdown_signal, ConnectArgs, Mode};
+use viewing::{plot, recording};
 
 /// Vision-based formation control of ground robots from one uncalibrated camera.
 #[derive(Debug, Parser)]
@@ -103,7 +101,7 @@ enum Command {
     Hz(inspect::HzOptions),
     /// A lab LAN's certificates, access control and configurations.
     #[command(subcommand)]
-    Lab(lab::LabCommand),
+    Lab(lab_folder::LabCommand),
     /// Runs a Zenoh router for a lab LAN: every node is a client of it.
     Router {
         /// Endpoint to listen on (repeatable); overrides the file's. Without
@@ -170,7 +168,7 @@ fn main() -> ExitCode {
             scenario,
         } => plot_command(&recording, &out, scenario.as_deref()).map(|_| true),
         Command::Sweep(o) => sweep::sweep(o),
-        Command::Lab(c) => lab::lab(c).map(|_| true),
+        Command::Lab(c) => lab_folder::lab(c).map(|_| true),
         Command::Stop(o) => estop::estop(o, true),
         Command::Resume(o) => estop::estop(o, false),
         Command::Nodes(o) => inspect::nodes(o).map(|_| true),

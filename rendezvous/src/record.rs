@@ -16,8 +16,8 @@ use protocol::transport::{shutdown_requested, ConnectArgs, Delivery};
 use protocol::{Keys, Role};
 use zenoh::handlers::FifoChannel;
 
-use crate::recording::{read, McapRecorder};
-use crate::visual::Visualizer;
+use viewing::recording::{read, McapRecorder};
+use viewing::visual::Visualizer;
 
 /// `rendezvous record`.
 #[derive(Debug, Clone, clap::Args)]
@@ -54,7 +54,7 @@ pub struct ViewArgs {
 
 impl ViewArgs {
     /// The visualizer's options; refuses a negative or non-finite rate.
-    pub fn options(&self) -> Result<crate::visual::Options> {
+    pub fn options(&self) -> Result<viewing::visual::Options> {
         anyhow::ensure!(
             self.image_hz.is_finite() && self.image_hz >= 0.0,
             "--image-hz must be 0 or more (0: no images)"
@@ -63,10 +63,10 @@ impl ViewArgs {
             self.robot_radius_m.is_finite() && self.robot_radius_m > 0.0,
             "--robot-radius-m must be positive"
         );
-        Ok(crate::visual::Options {
+        Ok(viewing::visual::Options {
             image_hz: self.image_hz,
             robot_radius_m: self.robot_radius_m,
-            ..crate::visual::Options::default()
+            ..viewing::visual::Options::default()
         })
     }
 }
@@ -132,8 +132,8 @@ fn writer(
     rx: std::sync::mpsc::Receiver<ToWriter>,
     backlog: std::sync::Arc<std::sync::atomic::AtomicUsize>,
 ) -> Result<(
-    crate::recording::RecordCounts,
-    Option<crate::visual::Counts>,
+    viewing::recording::RecordCounts,
+    Option<viewing::visual::Counts>,
 )> {
     use std::sync::atomic::Ordering;
     for m in rx {

@@ -14,7 +14,7 @@ use serde_json::Value;
 use system::sweep::{parse_range, sweep_in_process, variant, SweepLevel};
 
 use crate::launcher::{up_run, UpOptions};
-use crate::plot::{plot_sweep, SweepRow};
+use viewing::plot::{plot_sweep, SweepRow};
 
 /// `rendezvous sweep`.
 #[derive(Debug, Clone, clap::Args)]

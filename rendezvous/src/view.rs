@@ -19,8 +19,8 @@ use anyhow::{anyhow, Context as _, Result};
 use protocol::transport::{shutdown_requested, ConnectArgs};
 
 use crate::record::{now_ns, ViewArgs};
-use crate::recording::AnyMessage;
-use crate::visual::Visualizer;
+use viewing::message::AnyMessage;
+use viewing::visual::Visualizer;
 
 /// Samples waiting between Zenoh and the view; more are dropped.
 const QUEUE: usize = 4096;
@@ -72,15 +72,15 @@ struct Stats {
 pub fn view(mut o: ViewOptions) -> Result<()> {
     if let Some(lab) = &o.lab {
         o.connect.zenoh_config = Some(match o.observer {
-            true => crate::lab::observer_config(lab)?,
-            false => crate::lab::operator_config(lab)?,
+            true => crate::lab_folder::observer_config(lab)?,
+            false => crate::lab_folder::operator_config(lab)?,
         });
     }
     anyhow::ensure!(
         o.max_hz >= 0.0 && o.max_hz.is_finite(),
         "--max-hz must be 0 or more (0: every message)"
     );
-    let options = crate::visual::Options {
+    let options = viewing::visual::Options {
         max_hz: o.max_hz,
         ..o.view.options()?
     };

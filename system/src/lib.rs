@@ -4,13 +4,12 @@
 //! takes ([`target`]), the in-process loop over the nodes' pure steps
 //! ([`runner`]), run summaries from the nodes' typed reports
 //! ([`summary`]), the noise sweep ([`sweep`]), the collision-avoidance
-//! study over seeded random starts ([`study`]) and a lab's certificates,
-//! access control and Zenoh configurations ([`lab`]).
+//! study over seeded random starts ([`study`]). A lab's certificates,
+//! access control and Zenoh configurations are the `lab` crate's.
 //!
 //! It depends on the node crates' pure cores only (no zenoh, no tokio):
 //! the in-process run and a run over processes go through the same steps.
 
-pub mod lab;
 pub mod nodes;
 pub mod runner;
 pub mod scenario;

@@ -35,6 +35,8 @@ pub fn binaries() -> &'static Path {
             "robot-agent",
             "sim-world",
             "system",
+            "viewing",
+            "lab",
             "rendezvous",
         ];
         let sources: [(&str, &[&str]); 5] = [

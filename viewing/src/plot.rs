@@ -24,27 +24,10 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use protocol::{ControllerStatus, ImagePoints, RobotId, WorldState};
 
+use crate::palette::{colour, PALETTE};
 use crate::recording::Recording;
 
-/// Robots' colours, by rank.
-const PALETTE: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
-
 const SIZE: (u32, u32) = (900, 700);
-
-pub(crate) fn colour(rank: usize) -> RGBColor {
-    PALETTE[rank % PALETTE.len()]
-}
 
 fn font() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();

@@ -1,5 +1,5 @@
 //! `rendezvous lab init`, `add-robot` and `remove-robot`: the files of a lab
-//! LAN deployment (see `system::lab` for what they hold), written with
+//! LAN deployment (see the `lab` crate for what they hold), written with
 //! private keys readable by their owner only (0600, folders 0700).
 
 use std::fs;
@@ -8,9 +8,9 @@ use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use lab::{Lab, LabFile, Manifest, LAB_PORT, MANIFEST};
 use protocol::keys::DEFAULT_NAMESPACE;
 use protocol::RobotId;
-use system::lab::{Lab, LabFile, Manifest, LAB_PORT, MANIFEST};
 
 /// `rendezvous lab ...`.
 #[derive(Debug, clap::Subcommand)]

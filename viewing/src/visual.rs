@@ -34,10 +34,11 @@ use foxglove::messages::{
 };
 use foxglove::{Encode, Schema};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3 as V3};
-use protocol::{CameraPose, ControllerStatus, ImagePoints, Intrinsics, RobotId, WorldState};
+use protocol::camera_model::pixel_to_floor;
+use protocol::{CameraPose, ControllerStatus, ImagePoints, RobotId, WorldState};
 use serde::Serialize;
 
-use crate::recording::AnyMessage;
+use crate::message::AnyMessage;
 
 /// The floor scene's topic.
 pub const SCENE: &str = "/floor/scene";
@@ -284,34 +285,6 @@ fn camera_to_floor(pose: &CameraPose) -> Rotation3<f64> {
     Rotation3::from_matrix_unchecked(r.transpose())
 }
 
-/// Where the ray through pixel `(u, v)` of the true camera meets the floor
-/// (`z = 0`), and the ray's direction on the floor frame. The radial
-/// distortion is inverted by fixed-point iteration.
-pub fn pixel_to_floor(
-    pose: &CameraPose,
-    k: &Intrinsics,
-    u: f64,
-    v: f64,
-) -> (Option<[f64; 2]>, V3<f64>) {
-    let (xd, yd) = (
-        (u - k.principal_point[0]) / k.focal_px,
-        (v - k.principal_point[1]) / k.focal_px,
-    );
-    let (mut x, mut y) = (xd, yd);
-    for _ in 0..20 {
-        let d = 1.0 + k.radial_k1 * (x * x + y * y);
-        x = xd / d;
-        y = yd / d;
-    }
-    let dir = camera_to_floor(pose) * V3::new(x, y, 1.0);
-    let c = V3::from(pose.position_m);
-    let hit = (dir.z < -1e-9).then(|| {
-        let t = -c.z / dir.z;
-        [c.x + t * dir.x, c.y + t * dir.y]
-    });
-    (hit, dir)
-}
-
 impl Visualizer {
     /// A view with nothing seen yet.
     pub fn new(options: Options) -> Self {
@@ -363,7 +336,7 @@ impl Visualizer {
     }
 
     fn colour(&self, id: RobotId) -> plotters::style::RGBColor {
-        crate::plot::colour(self.ranks.get(&id).copied().unwrap_or(0))
+        crate::palette::colour(self.ranks.get(&id).copied().unwrap_or(0))
     }
 
     fn proto<M: Encode>(&mut self, topic: &str, m: &M, t: u64, out: &mut Vec<Output>) {
@@ -1045,7 +1018,7 @@ fn camera_entity(w: &WorldState, t: u64) -> SceneEntity {
             match hit {
                 Some(p) => p3(p[0], p[1], 0.0),
                 None => {
-                    let d = dir.normalize() * 3.0;
+                    let d = V3::from(dir).normalize() * 3.0;
                     p3(c[0] + d.x, c[1] + d.y, c[2] + d.z)
                 }
             }
@@ -1095,58 +1068,6 @@ mod tests {
         CameraImage, ImageFormat, ImageObservations, ImageSize, LandmarkObservation, PixelPoint,
         RobotObservation,
     };
-
-    /// A camera 2.5 m up, tilted 30 degrees about x, with distortion.
-    fn camera() -> (CameraPose, Intrinsics) {
-        let t = 30f64.to_radians();
-        // Looking down (+z of the camera is -z of the world), then tilted.
-        let down = Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
-        let tilt = Matrix3::new(1.0, 0.0, 0.0, 0.0, t.cos(), -t.sin(), 0.0, t.sin(), t.cos());
-        let r = tilt * down;
-        let rows = [
-            [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
-            [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
-            [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
-        ];
-        (
-            CameraPose {
-                position_m: [1.0, -0.5, 2.5],
-                world_to_camera: rows,
-            },
-            Intrinsics {
-                focal_px: 800.0,
-                principal_point: [640.0, 480.0],
-                image_size: ImageSize::new(1280, 960),
-                radial_k1: -0.08,
-            },
-        )
-    }
-
-    #[test]
-    fn a_pixel_goes_back_to_the_floor_point_the_camera_projected() {
-        let (pose, k) = camera();
-        for (u, v) in [
-            (100.0, 100.0),
-            (640.0, 480.0),
-            (1200.0, 900.0),
-            (300.0, 800.0),
-        ] {
-            let (floor, _) = pixel_to_floor(&pose, &k, u, v);
-            let p = floor.expect("on the floor");
-            let px = camera_node::virtual_camera::project(&pose, &k, [p[0], p[1], 0.0])
-                .expect("in view");
-            assert!(
-                (px.u - u).abs() < 1e-6 && (px.v - v).abs() < 1e-6,
-                "({u}, {v}) -> {p:?} -> {px:?}"
-            );
-        }
-        // Above the horizon: no floor point.
-        let level = CameraPose {
-            position_m: [0.0, 0.0, 1.0],
-            world_to_camera: [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
-        };
-        assert!(pixel_to_floor(&level, &k, 640.0, 100.0).0.is_none());
-    }
 
     #[test]
     fn the_camera_transform_turns_its_optical_axis_onto_the_floor_frame() {
