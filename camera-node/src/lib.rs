@@ -3,9 +3,11 @@
 //! detector produces; the marker configuration and geometry ([`markers`],
 //! no OpenCV); with the `opencv` feature, the real camera path ([`vision`]:
 //! capture, ArUco detection, rendered frames, printable sheets); the
-//! world-driven camera's pure step ([`step`]); and, with the `node`
+//! world-driven camera's pure step ([`step`]); a frame's JPEG and its
+//! image message ([`jpeg`]); and, with the `node`
 //! feature, the node loops over Zenoh ([`node`]).
 
+pub mod jpeg;
 pub mod markers;
 #[cfg(feature = "node")]
 pub mod node;

@@ -72,18 +72,7 @@ pub async fn run_world_camera<C: WorldCamera>(
                         if images_due.as_mut().is_some_and(|d| d.due()) {
                             let jpeg = tokio::task::block_in_place(|| node.camera_mut().jpeg(images.jpeg_quality));
                             match jpeg {
-                                Some(Ok(crate::step::Jpeg { width, height, data })) => {
-                                    let image = protocol::CameraImage {
-                                        camera_id: camera_id.to_string(),
-                                        frame: msg.frame,
-                                        capture_time_s: msg.capture_time_s,
-                                        width,
-                                        height,
-                                        format: protocol::ImageFormat::Jpeg,
-                                        data,
-                                    };
-                                    put(&image_pub, &image).await?;
-                                }
+                                Some(Ok(jpeg)) => put(&image_pub, &jpeg.into_image(&msg)).await?,
                                 Some(Err(e)) => warn!("image not encoded: {e}"),
                                 None => images_due = None,
                             }
@@ -226,7 +215,7 @@ mod opencv_nodes {
             f64,
             DetectionStats,
             Duration,
-            Option<crate::step::Jpeg>,
+            Option<crate::jpeg::Jpeg>,
         ),
         Lost(String),
         Back,
@@ -400,17 +389,8 @@ mod opencv_nodes {
                         frame += 1;
                         put(&points, &msg).await?;
                         counters.sent += 1;
-                        if let Some(crate::step::Jpeg { width, height, data }) = jpeg {
-                            let image = protocol::CameraImage {
-                                camera_id: camera_id.to_string(),
-                                frame: msg.frame,
-                                capture_time_s: stamp,
-                                width,
-                                height,
-                                format: protocol::ImageFormat::Jpeg,
-                                data,
-                            };
-                            put(&image_pub, &image).await?;
+                        if let Some(jpeg) = jpeg {
+                            put(&image_pub, &jpeg.into_image(&msg)).await?;
                         }
                     }
                     Some(Event::Lost(why)) => {

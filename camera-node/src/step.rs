@@ -14,6 +14,7 @@ use protocol::{
 };
 use serde::{Deserialize, Serialize};
 
+pub use crate::jpeg::Jpeg;
 use crate::virtual_camera::VirtualCamera;
 
 /// A camera that turns the world's ground truth into one frame's
@@ -34,17 +35,6 @@ pub trait WorldCamera {
         let _ = quality;
         None
     }
-}
-
-/// A frame's pixels as JPEG.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Jpeg {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// The JPEG file's bytes.
-    pub data: Vec<u8>,
 }
 
 /// A robot hidden from the camera from `from_s` to `to_s` (world time,

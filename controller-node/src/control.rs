@@ -22,6 +22,7 @@ use crate::formation::{
     RobotHomography,
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
+pub use crate::kinematics::{drive, Limits};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
 use serde::{Deserialize, Serialize};
@@ -41,34 +42,6 @@ impl Default for Gains {
     /// facing the wrong way.
     fn default() -> Self {
         Self { k_v: 0.1, k_w: 1.0 }
-    }
-}
-
-/// Velocity limits. `None` means no limit on that quantity.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Limits {
-    /// Largest |v|, rectified units per second (m/s when the size is known).
-    pub max_linear: Option<f64>,
-    /// Largest |omega|, rad/s.
-    pub max_angular: Option<f64>,
-}
-
-impl Limits {
-    /// Scales `(v, omega)` by one common factor so that both are within the
-    /// limits: the path's curvature `omega / v` is kept.
-    pub fn saturate(&self, v: f64, omega: f64) -> (f64, f64) {
-        let mut k: f64 = 1.0;
-        if let Some(m) = self.max_linear {
-            if v.abs() > m {
-                k = k.min(m / v.abs());
-            }
-        }
-        if let Some(m) = self.max_angular {
-            if omega.abs() > m {
-                k = k.min(m / omega.abs());
-            }
-        }
-        (v * k, omega * k)
     }
 }
 
@@ -600,7 +573,27 @@ impl FormationController {
         }
     }
 
+    /// One frame through the pipeline: estimate (rectify, measure and
+    /// filter the robots), fit and switch, the law, the safety filter,
+    /// the emergency stop; then the commands go back to the filter's
+    /// prediction, and the output's report is written.
     fn update_inner(&mut self, obs: &ImageObservations) -> Result<(), GeometryError> {
+        let rect = self.estimate(obs)?;
+        let fit = self.fit_and_place()?;
+        let radius = rms_radius(&self.targets);
+        let (pair, psi) = self.switch_step(radius);
+        self.law(&rect, psi);
+        self.keep_apart(&fit);
+        self.apply_estop();
+        self.remember_commands();
+        self.report(fit, radius, pair);
+        Ok(())
+    }
+
+    /// The estimate of one frame: the landmarks (filtered) rectify the
+    /// image, and each robot seen is matched to its target, measured on
+    /// the rectified floor (filtered) and classified (`seen_status`).
+    fn estimate(&mut self, obs: &ImageObservations) -> Result<Rectification, GeometryError> {
         if obs.image_size.width == 0 || obs.image_size.height == 0 {
             return Err(ObservationError::EmptyImage {
                 width: obs.image_size.width,
@@ -672,7 +665,13 @@ impl FormationController {
                 self.seen_status[i] = CommandStatus::Offline;
             }
         }
+        Ok(rect)
+    }
 
+    /// The robots' homography of the robots seen now (re-assigned to
+    /// their places first, where the assignment is free), and each one's
+    /// desired point under it (`desired`).
+    fn fit_and_place(&mut self) -> Result<RobotHomography, GeometryError> {
         let mut fit = self.fit()?;
         if let (Some(hysteresis), Step::Reach) = (self.config.assignment, self.step) {
             if self.reassign(&fit, hysteresis) {
@@ -680,15 +679,22 @@ impl FormationController {
             }
         }
         self.desired.clear();
-        let mut max_rho: f64 = 0.0;
-        for (p, t) in self.current.iter().zip(&self.targets) {
-            let d = fit.desired_point(*t);
-            max_rho = max_rho.max(p.distance(d));
-            self.desired.push(d);
+        for t in &self.targets {
+            self.desired.push(fit.desired_point(*t));
         }
-        let radius = rms_radius(&self.targets);
+        Ok(fit)
+    }
 
-        // Step switching with hysteresis.
+    /// Step switching with hysteresis, and step 2's reference pair among
+    /// the common robots with headings, with the pair's direction now and
+    /// in the target.
+    #[allow(clippy::type_complexity)]
+    fn switch_step(&mut self, radius: f64) -> (Option<(usize, usize)>, Option<(f64, f64)>) {
+        let max_rho = self
+            .current
+            .iter()
+            .zip(&self.desired)
+            .fold(0.0f64, |m, (p, d)| m.max(p.distance(*d)));
         let sw = self.config.switching;
         // Step 2 only on a frame that sees every robot but those given up
         // (offline, or not seen for longer than hold_s): a fit over a
@@ -705,8 +711,6 @@ impl FormationController {
             Step::Align if max_rho > sw.exit_fraction * radius => Step::Reach,
             s => s,
         };
-
-        // Step 2's reference pair among the common robots with headings.
         let pair = match self.step {
             Step::Align => self.reference_pair(),
             Step::Reach => None,
@@ -722,7 +726,13 @@ impl FormationController {
                 direction_angle(tb.x - ta.x, tb.y - ta.y),
             )
         });
+        (pair, psi)
+    }
 
+    /// The two-step law (eq. 16-20), saturated: one command per target
+    /// robot, in target order. A robot hidden a short while keeps its
+    /// command; one seen but not usable is stopped with the reason.
+    fn law(&mut self, rect: &Rectification, psi: Option<(f64, f64)>) {
         let gains = self.config.gains;
         let limits = self.config.limits;
         let step = self.step;
@@ -782,82 +792,98 @@ impl FormationController {
             }
             out.commands.push(cmd);
         }
-        // Step 2 turns robots in place (v = 0): nothing can collide, and
-        // the filter (which sees a point ahead of each robot) would only
-        // trade turning for driving.
-        if let (Some(filter), Step::Reach) = (&mut self.safety, step) {
-            // Every robot with a place on the floor: driven ones are
-            // filtered, stopped ones are obstacles.
-            self.bodies.clear();
-            self.body_of.clear();
-            for (i, cmd) in out.commands.iter().enumerate() {
-                let seen = self.seen[i] != NOT_SEEN;
-                let placed = match self.seen_status[i] {
-                    CommandStatus::Active
-                    | CommandStatus::NoHeading
-                    | CommandStatus::OutOfArena => true,
-                    // Offline: where it was measured in this frame.
-                    CommandStatus::Offline => self.last_seen_s[i] == self.now_s,
-                    _ => false,
-                };
-                // A robot not seen now (hidden, out of view) is where its
-                // commands since it was last seen took it (predicted), or
-                // stands where it was last seen (stopped), an obstacle.
-                if (seen && placed) || (!seen && self.placed[i]) {
-                    let (mut p, mut heading) = (self.seen_point[i], self.seen_heading[i]);
-                    let predicted = match (&mut self.robot_filter, seen, filtering) {
-                        (Some(f), false, true) => f.predicted(i, self.now_s),
-                        _ => None,
-                    };
-                    if let Some(e) = predicted {
-                        p = e.point;
-                        heading = e.heading;
-                    } else if cmd.status == CommandStatus::Predicted {
-                        if let Some(phi) = heading {
-                            let dt = self.now_s - self.last_seen_s[i];
-                            let (q, phi1) = drive(p, phi, cmd.linear, cmd.angular, dt);
-                            p = q;
-                            heading = Some(phi1);
-                        }
-                    }
-                    // Its place under this frame's fit, seen now or not
-                    // (the barriers fade as two robots settle in theirs).
-                    let goal = fit.desired_point(self.target.robots[self.place_of[i]].point);
-                    self.bodies.push(Body {
-                        x: p.x,
-                        y: p.y,
-                        heading,
-                        linear: cmd.linear,
-                        angular: cmd.angular,
-                        moving: matches!(
-                            cmd.status,
-                            CommandStatus::Active | CommandStatus::Predicted
-                        ),
-                        to_go_m: p.distance(goal),
-                        goal: goal.is_finite().then_some([goal.x, goal.y]),
-                    });
-                    self.body_of.push(i);
+    }
+
+    /// The safety filter over the law's commands in step 1 (step 2 turns
+    /// robots in place, v = 0: nothing can collide, and the filter, which
+    /// sees a point ahead of each robot, would only trade turning for
+    /// driving).
+    fn keep_apart(&mut self, fit: &RobotHomography) {
+        if self.step != Step::Reach || self.safety.is_none() {
+            return;
+        }
+        self.collect_bodies(fit);
+        let Some(filter) = &mut self.safety else {
+            return;
+        };
+        let limits = self.config.limits;
+        let filtered = filter.apply(&self.bodies);
+        for (f, &i) in filtered.iter().zip(&self.body_of) {
+            let cmd = &mut self.output.commands[i];
+            if matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted) {
+                let (v, w) = limits.saturate(f.linear, f.angular);
+                cmd.linear = v;
+                cmd.angular = w;
+                if f.deadlock {
+                    cmd.status = CommandStatus::Deadlock;
                 }
-            }
-            let filtered = filter.apply(&self.bodies);
-            for (f, &i) in filtered.iter().zip(&self.body_of) {
-                let cmd = &mut out.commands[i];
-                if matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted) {
-                    let (v, w) = limits.saturate(f.linear, f.angular);
-                    cmd.linear = v;
-                    cmd.angular = w;
-                    if f.deadlock {
-                        cmd.status = CommandStatus::Deadlock;
-                    }
-                    cmd.held_by = f.held_by.map(|k| self.target.robots[self.body_of[k]].id);
-                }
+                cmd.held_by = f.held_by.map(|k| self.target.robots[self.body_of[k]].id);
             }
         }
-        self.apply_estop();
-        let out = &mut self.output;
-        // What a robot hidden from the next frames keeps: its last command
-        // while it was seen and driven.
-        for (i, cmd) in out.commands.iter().enumerate() {
+    }
+
+    /// The safety filter's bodies: every robot with a place on the floor
+    /// (driven ones are filtered, stopped ones are obstacles), each with
+    /// its place under this frame's fit.
+    fn collect_bodies(&mut self, fit: &RobotHomography) {
+        let filtering = self.now_s.is_finite();
+        self.bodies.clear();
+        self.body_of.clear();
+        for (i, cmd) in self.output.commands.iter().enumerate() {
+            let seen = self.seen[i] != NOT_SEEN;
+            let placed = match self.seen_status[i] {
+                CommandStatus::Active | CommandStatus::NoHeading | CommandStatus::OutOfArena => {
+                    true
+                }
+                // Offline: where it was measured in this frame.
+                CommandStatus::Offline => self.last_seen_s[i] == self.now_s,
+                _ => false,
+            };
+            // A robot not seen now (hidden, out of view) is where its
+            // commands since it was last seen took it (predicted), or
+            // stands where it was last seen (stopped), an obstacle.
+            if !((seen && placed) || (!seen && self.placed[i])) {
+                continue;
+            }
+            let (mut p, mut heading) = (self.seen_point[i], self.seen_heading[i]);
+            let predicted = match (&mut self.robot_filter, seen, filtering) {
+                (Some(f), false, true) => f.predicted(i, self.now_s),
+                _ => None,
+            };
+            if let Some(e) = predicted {
+                p = e.point;
+                heading = e.heading;
+            } else if cmd.status == CommandStatus::Predicted {
+                if let Some(phi) = heading {
+                    let dt = self.now_s - self.last_seen_s[i];
+                    let (q, phi1) = drive(p, phi, cmd.linear, cmd.angular, dt);
+                    p = q;
+                    heading = Some(phi1);
+                }
+            }
+            // Its place under this frame's fit, seen now or not (the
+            // barriers fade as two robots settle in theirs).
+            let goal = fit.desired_point(self.target.robots[self.place_of[i]].point);
+            self.bodies.push(Body {
+                x: p.x,
+                y: p.y,
+                heading,
+                linear: cmd.linear,
+                angular: cmd.angular,
+                moving: matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted),
+                to_go_m: p.distance(goal),
+                goal: goal.is_finite().then_some([goal.x, goal.y]),
+            });
+            self.body_of.push(i);
+        }
+    }
+
+    /// The commands back to the filter's prediction, and what a robot
+    /// hidden from the next frames keeps: its last command while it was
+    /// seen and driven.
+    fn remember_commands(&mut self) {
+        let filtering = self.now_s.is_finite();
+        for (i, cmd) in self.output.commands.iter().enumerate() {
             if let (Some(f), true) = (&mut self.robot_filter, filtering) {
                 f.commanded(i, self.now_s, cmd.linear, cmd.angular);
             }
@@ -870,11 +896,18 @@ impl FormationController {
                 _ => self.last_command[i] = None,
             }
         }
+    }
+
+    /// The output's report of the frame: step, homographies, formation
+    /// error, the stall test (step 1's error not falling for `stall_s`)
+    /// and step 2's reference pair.
+    fn report(&mut self, fit: RobotHomography, radius: f64, pair: Option<(usize, usize)>) {
+        let step = self.step;
+        let out = &mut self.output;
         out.step = Some(step);
         out.homography = Some(fit);
         out.target_homography = Some(fit.target_homography());
         out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
-        // The stall test: step 1's error not falling for stall_s.
         let e = out.formation_error_percent;
         out.stalled_s = None;
         if step == Step::Reach && e.is_finite() && self.now_s.is_finite() {
@@ -890,7 +923,6 @@ impl FormationController {
             self.best_error = f64::NAN;
         }
         out.heading_pair = pair.map(|(j, k)| (self.target.robots[j].id, self.target.robots[k].id));
-        Ok(())
     }
 
     /// The robots' homography of the robots seen now, each to its place.
@@ -1015,28 +1047,4 @@ fn held_or(
         }
         None => RobotCommand::stop(id, step, otherwise),
     }
-}
-
-/// Where a unicycle at `p` with heading `phi` (from `+y`, counter-clockwise)
-/// is after `dt` at constant `(v, omega)`: the exact arc.
-pub fn drive(p: RectifiedPoint, phi: f64, v: f64, omega: f64, dt: f64) -> (RectifiedPoint, f64) {
-    if !(dt > 0.0) {
-        return (p, phi);
-    }
-    let phi1 = phi + omega * dt;
-    if omega.abs() < 1e-9 {
-        let (s, c) = phi.sin_cos();
-        return (
-            RectifiedPoint::new(p.x - v * dt * s, p.y + v * dt * c),
-            phi1,
-        );
-    }
-    let r = v / omega;
-    (
-        RectifiedPoint::new(
-            p.x + r * (phi1.cos() - phi.cos()),
-            p.y + r * (phi1.sin() - phi.sin()),
-        ),
-        wrap_angle(phi1),
-    )
 }

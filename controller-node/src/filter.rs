@@ -16,7 +16,7 @@
 //!   `(x, y, phi)` in the floor frame (fixed on the floor: the landmarks
 //!   define it). Prediction is the unicycle (eq. 13) driven by the command
 //!   the controller itself sent, saturated as the agents saturate it, over
-//!   the exact arc ([`crate::control::drive`]). Process covariance per
+//!   the exact arc ([`crate::kinematics::drive`]). Process covariance per
 //!   prediction of length `dt` with command `(v, omega)`:
 //!   `Q = diag(q_p, q_p, q_h)`, `q_p = (f |v| dt)^2 + w_p^2 dt`,
 //!   `q_h = (f |omega| dt)^2 + w_h^2 dt` (`f = motion_fraction`, the error
@@ -37,8 +37,8 @@
 use nalgebra::{Matrix2x3, Matrix3, Matrix3x4, Vector3};
 use protocol::{LandmarkId, LandmarkObservation, PixelPoint};
 
-use crate::control::drive;
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint};
+use crate::kinematics::drive;
 use crate::rectify::Rectification;
 
 /// The filters' settings.
@@ -139,7 +139,7 @@ impl FilterConfig {
     /// `(v, omega)` as the agents execute it: scaled by one factor so both
     /// are within the caps.
     fn executed(&self, v: f64, w: f64) -> (f64, f64) {
-        crate::control::Limits {
+        crate::kinematics::Limits {
             max_linear: self.max_linear,
             max_angular: self.max_angular,
         }

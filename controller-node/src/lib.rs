@@ -5,7 +5,8 @@
 //! Pipeline per image: [`rectify`] the pixel points onto the floor frame,
 //! fit the robots' homography ([`formation`]), derive the target homography
 //! and each robot's desired point, and apply the two-step control law
-//! ([`control`]).
+//! ([`control`]: estimate with [`filter`], law, [`safety`], commands), with
+//! the robots' [`kinematics`] below both.
 //!
 //! The node is a pure step ([`step`]: a frame in, commands and status out)
 //! and, with the `node` feature, a thin Zenoh shell ([`node`]).
@@ -16,6 +17,7 @@ pub mod error;
 pub mod filter;
 pub mod formation;
 pub mod geometry;
+pub mod kinematics;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod rectify;

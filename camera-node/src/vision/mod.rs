@@ -63,7 +63,7 @@ pub enum VisionError {
 }
 
 /// A frame as JPEG bytes at `quality` (1-100), with its width and height.
-pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<crate::step::Jpeg, VisionError> {
+pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<crate::jpeg::Jpeg, VisionError> {
     use opencv::core::{MatTraitConst, Vector, VectorToVec};
     let mut buf = Vector::<u8>::new();
     let params = Vector::<i32>::from_slice(&[opencv::imgcodecs::IMWRITE_JPEG_QUALITY, quality]);
@@ -73,7 +73,7 @@ pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<crate::step::Jpeg, Vis
             "JPEG encoding refused the frame",
         )));
     }
-    Ok(crate::step::Jpeg {
+    Ok(crate::jpeg::Jpeg {
         width: frame.cols() as u32,
         height: frame.rows() as u32,
         data: buf.to_vec(),
