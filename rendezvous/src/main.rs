@@ -226,4 +226,49 @@ mod tests {
         use clap::CommandFactory;
         super::Cli::command().debug_assert();
     }
+
+    /// The recorder's and the live view's command lines, as `up` builds
+    /// them (`system::nodes`), parse with this binary's own command line
+    /// into what was meant: plain, and with a lab's files.
+    #[test]
+    fn the_command_lines_system_builds_for_this_binary_parse() {
+        use super::{Cli, Command};
+        use clap::Parser;
+        use std::path::{Path, PathBuf};
+        use system::nodes::{recorder_command, view_command, Connection};
+        for lab in [None, Some(PathBuf::from("/labs/lab one"))] {
+            let c = Connection {
+                endpoint: "tls/127.0.0.1:7447".into(),
+                namespace: "rendezvous/t1".into(),
+                exit_with_parent: true,
+                lab: lab.clone(),
+            };
+            let parse = |args: &[String]| {
+                Cli::try_parse_from(
+                    std::iter::once("rendezvous".to_string()).chain(args.iter().cloned()),
+                )
+                .unwrap_or_else(|e| panic!("{args:?}: {e}"))
+                .command
+            };
+            let rec = recorder_command(Path::new("/runs/r 1/run.mcap"), 0.05, &c);
+            let Command::Record(r) = parse(&rec.args) else {
+                panic!("not a record command: {:?}", rec.args);
+            };
+            assert_eq!(r.out, Path::new("/runs/r 1/run.mcap"));
+            assert_eq!(r.view.robot_radius_m, 0.05);
+            assert_eq!(r.connect.connect, vec!["tls/127.0.0.1:7447".to_string()]);
+            assert_eq!(r.connect.namespace, "rendezvous/t1");
+            assert!(r.exit_with_parent);
+            let want = lab.as_ref().map(|l| l.join("clients/recorder.json5"));
+            assert_eq!(r.connect.zenoh_config, want);
+            let view = view_command(8766, 0.07, &c);
+            let Command::View(v) = parse(&view.args) else {
+                panic!("not a view command: {:?}", view.args);
+            };
+            assert_eq!((v.port, v.view.robot_radius_m), (8766, 0.07));
+            assert!(v.exit_with_parent);
+            let want = lab.as_ref().map(|l| l.join("clients/operator.json5"));
+            assert_eq!(v.connect.zenoh_config, want);
+        }
+    }
 }

@@ -582,6 +582,36 @@ impl Connection {
     }
 }
 
+/// `rendezvous record`: the recorder of a run, writing `out` (MCAP), the
+/// robots drawn at `robot_radius_m`, connected as `recorder`.
+pub fn recorder_command(out: &Path, robot_radius_m: f64, connection: &Connection) -> NodeCommand {
+    let mut args = strings(["record", "--out"]);
+    args.push(path(out));
+    args.extend(strings(["--robot-radius-m", &robot_radius_m.to_string()]));
+    args.extend(connection.args("recorder"));
+    NodeCommand {
+        name: "recorder".into(),
+        role: Role::Operator,
+        program: "rendezvous",
+        args,
+    }
+}
+
+/// `rendezvous view`: the live view of a run on 127.0.0.1:`port`, the
+/// robots drawn at `robot_radius_m`, connected as the `operator` (it is
+/// an operator's console).
+pub fn view_command(port: u16, robot_radius_m: f64, connection: &Connection) -> NodeCommand {
+    let mut args = strings(["view", "--port", &port.to_string()]);
+    args.extend(strings(["--robot-radius-m", &robot_radius_m.to_string()]));
+    args.extend(connection.args("operator"));
+    NodeCommand {
+        name: "view".into(),
+        role: Role::Operator,
+        program: "rendezvous",
+        args,
+    }
+}
+
 /// How a run's nodes are started.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Launch {

@@ -683,12 +683,9 @@ pub async fn start_recorder(
     file: &Path,
     log: &Path,
 ) -> Result<Guard> {
-    let mut args = vec![
-        "record".to_string(),
-        "--out".into(),
-        file.display().to_string(),
-    ];
-    args.extend(client_args(endpoint, namespace));
+    // The launcher's recorder command (`system::nodes`), connected as
+    // the tests' clients are; the robots drawn at the default size.
+    let args = system::nodes::recorder_command(file, 0.0625, &connection(endpoint, namespace)).args;
     let keys = protocol::Keys::new(namespace)?;
     let token = session
         .liveliness()

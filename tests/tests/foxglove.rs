@@ -656,16 +656,22 @@ struct Received {
     server_info: Option<Value>,
 }
 
-/// Reads the socket until `until`, or until it has been quiet for 3 s
-/// after the first message data: answers every advertisement of a wanted
-/// channel with a subscription and decodes what arrives.
-async fn client_loop(ws: &mut Ws, wanted: &[&str], until: Instant) -> Received {
+/// Reads the socket until `until`, until it has been quiet for 3 s after
+/// the first message data, or once it holds `enough_scenes` scenes:
+/// answers every advertisement of a wanted channel with a subscription
+/// and decodes what arrives.
+async fn client_loop(
+    ws: &mut Ws,
+    wanted: &[&str],
+    until: Instant,
+    enough_scenes: usize,
+) -> Received {
     let mut channels: BTreeMap<u64, Channel> = BTreeMap::new();
     // subscription id -> channel id
     let mut subs: BTreeMap<u32, u64> = BTreeMap::new();
     let mut out = Received::default();
     let mut next_sub = 1u32;
-    loop {
+    while out.scenes.len() < enough_scenes {
         let mut left = until.saturating_duration_since(Instant::now());
         if !out.scenes.is_empty() {
             left = left.min(Duration::from_secs(3));
@@ -779,6 +785,7 @@ async fn the_live_view_serves_what_the_run_publishes() {
         &mut ws,
         &["/floor/scene", "/floor/tf", "/plot/"],
         Instant::now() + Duration::from_secs(90),
+        usize::MAX,
     )
     .await;
     let status = tokio::task::spawn_blocking(move || up.wait_for_exit(Duration::from_secs(120)))
@@ -893,12 +900,14 @@ async fn killing_the_viewer_and_the_recorder_mid_run_changes_nothing() {
         .unwrap();
 
     let (mut up, runs) = spawn_up(&dir, "fig6", &endpoint, &ns, &[]);
-    // The client is subscribed and receiving until the run is a quarter
-    // in (fig6 has about 750 frames); then both die.
+    // The client is subscribed and receives the run's first scenes (the
+    // processes may take seconds to start on a loaded machine); the run
+    // goes on to a quarter in (fig6 has about 750 frames); then both die.
     let received = client_loop(
         &mut ws,
         &["/floor/scene", "/camera/", "/plot/"],
-        Instant::now() + Duration::from_secs(1),
+        Instant::now() + Duration::from_secs(60),
+        5,
     )
     .await;
     let until = Instant::now() + Duration::from_secs(120);

@@ -857,7 +857,7 @@ fn lab_init_refuses_bad_input_and_keeps_keys_private() {
 
 /// A shell running `line` in `cwd`, with the release binaries first on
 /// the PATH and `scp HOST:` copying into the folder `../HOST` (each robot
-/// of the README is a folder next to the laptop's).
+/// of docs/LAB.md is a folder next to the laptop's).
 fn shell(line: &str, cwd: &Path, env: &[(&str, String)], log: &Path) -> std::process::Child {
     let path = format!(
         "{}:{}",
@@ -897,22 +897,22 @@ fn finish(child: &mut std::process::Child, limit: Duration) -> std::process::Exi
     }
 }
 
-/// The README's "Deploying on a lab LAN" block, run as written: the lab
+/// The "Deploying on a lab LAN" block of docs/LAB.md, run as written: the lab
 /// made by `lab init`, the router from its generated configuration, the
 /// rest of the system through the lab (waiting for the robots), each
 /// robot's agent from the one file copied to it, `nodes` seeing all four,
 /// and the run converging where the in-process run converges. Substituted: 127.0.0.1 for the laptop's
 /// address, a free port for 7447, a folder per robot.
 #[test]
-fn the_readme_lab_commands_work_as_written() {
+fn the_documented_lab_commands_work_as_written() {
     let _serial = one_system_at_a_time();
-    let readme = std::fs::read_to_string(tests::workspace().join("README.md")).expect("README.md");
-    let block = readme
+    let doc = std::fs::read_to_string(tests::workspace().join("docs/LAB.md")).expect("docs/LAB.md");
+    let block = doc
         .split("<!-- lab-commands -->")
         .nth(1)
         .and_then(|rest| rest.split("```sh\n").nth(1))
         .and_then(|rest| rest.split("\n```").next())
-        .expect("the README's lab-commands block");
+        .expect("the lab-commands block of docs/LAB.md");
     let port = free_port();
     let root = temp_dir("readme-lab");
     let laptop = root.join("laptop");
