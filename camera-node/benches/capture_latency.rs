@@ -6,6 +6,7 @@
 //! unix socket and takes `receive time - capture_time_s` (detection,
 //! encoding, two hops through the router).
 
+use protocol::transport::ZenohContext;
 use std::time::Duration;
 
 use anyhow::Result;
@@ -52,7 +53,7 @@ fn main() -> Result<()> {
         let sub = observer
             .declare_subscriber(keys.camera_points("cam0"))
             .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+            .zenoh_context("zenoh")?;
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let node_keys = keys.clone();
         let node = tokio::spawn(async move {
@@ -80,7 +81,7 @@ fn main() -> Result<()> {
         while latency_ms.len() < 300 + warmup {
             let sample = tokio::time::timeout(Duration::from_secs(10), sub.recv_async())
                 .await?
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+                .zenoh_context("zenoh")?;
             let now = unix_time_s();
             let msg: ImagePoints = decode_sample(&sample)?;
             assert_eq!(msg.observations.robots.len(), 4);

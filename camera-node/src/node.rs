@@ -5,9 +5,10 @@
 //! detects markers and publishes each frame stamped with its capture time;
 //! a lost camera is reported and reopened.
 
+use protocol::transport::ZenohContext;
 use std::future::Future;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use protocol::transport::{
     data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
     READERS_WAIT, STATUS_PERIOD,
@@ -36,7 +37,7 @@ pub async fn run_world_camera<C: WorldCamera>(
         .declare_subscriber(keys.world_state())
         .with(RingChannel::new(1))
         .await
-        .map_err(|e| anyhow!("subscribe world state: {e}"))?;
+        .zenoh_context("subscribe world state")?;
     let points = data_publisher(session, keys.camera_points(camera_id), delivery).await?;
     let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
     // Pixels for whoever watches: dropped under congestion, never waited for.
@@ -49,7 +50,7 @@ pub async fn run_world_camera<C: WorldCamera>(
         .liveliness()
         .declare_token(keys.alive(Role::Camera, camera_id))
         .await
-        .map_err(|e| anyhow!("liveliness: {e}"))?;
+        .zenoh_context("liveliness")?;
     let mut node = CameraNode::new(camera_id, camera);
     let mut ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
@@ -349,7 +350,7 @@ mod opencv_nodes {
             .liveliness()
             .declare_token(keys.alive(Role::Camera, camera_id))
             .await
-            .map_err(|e| anyhow!("liveliness: {e}"))?;
+            .zenoh_context("liveliness")?;
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, mut rx) = tokio::sync::mpsc::channel(2);
         let thread = {
@@ -433,7 +434,7 @@ mod opencv_nodes {
         // The thread notices `stop` within a read timeout.
         let _ = tokio::task::spawn_blocking(move || thread.join()).await;
         match failure {
-            Some(f) => Err(anyhow!(f)),
+            Some(f) => Err(anyhow::anyhow!(f)),
             None => Ok(counters),
         }
     }

@@ -5,11 +5,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use controller_node::config::{ControllerFile, ControllerSettings};
-use controller_node::node::{self, CommandClock, NodeConfig};
+use controller_node::node::{self, NodeConfig};
 use controller_node::solve::solve;
 use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use protocol::Clock;
 use protocol::{ImageObservations, TargetImage};
 
 /// Homography-based formation control from an uncalibrated camera.
@@ -18,12 +19,6 @@ use protocol::{ImageObservations, TargetImage};
 struct Cli {
     #[command(subcommand)]
     command: Command,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Clock {
-    Realtime,
-    Lockstep,
 }
 
 #[derive(Debug, Subcommand)]
@@ -162,10 +157,6 @@ fn run(cli: Cli) -> Result<()> {
                     layout: None,
                 },
                 command_valid_s: command_valid_ms / 1000.0,
-            };
-            let clock = match clock {
-                Clock::Realtime => CommandClock::Realtime,
-                Clock::Lockstep => CommandClock::Lockstep,
             };
             protocol::transport::run_node(&connect, |session, keys| async move {
                 node::run(

@@ -16,11 +16,12 @@
 //!   latched); its own latch answers on `<ns>/estop/latch/controller/0`.
 //! - On shutdown, every robot gets a stop.
 
+use protocol::transport::ZenohContext;
 use std::collections::BTreeMap;
 use std::future::Future;
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use protocol::transport::{
     command_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s,
     wait_matched, Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
@@ -38,14 +39,10 @@ use zenoh::Session;
 use crate::step::ControllerNode;
 pub use crate::step::NodeConfig;
 
-/// Which clock stamps the commands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CommandClock {
-    /// The system clock (UNIX seconds) at issue.
-    Realtime,
-    /// The frame's capture time (simulated seconds, lockstep).
-    Lockstep,
-}
+/// Which clock stamps the commands: real time, the system clock (UNIX
+/// seconds) at issue; lockstep, the frame's capture time (simulated
+/// seconds).
+pub use protocol::Clock;
 
 /// How many unanswered frames a lockstep controller keeps (real time keeps
 /// one, the newest). A lockstep world sends one frame at a time; a replay
@@ -77,42 +74,42 @@ pub async fn run(
     session: &Session,
     keys: &Keys,
     config: NodeConfig,
-    clock: CommandClock,
+    clock: Clock,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
     let (delivery, backlog) = match clock {
-        CommandClock::Realtime => (Delivery::Latest, 1),
-        CommandClock::Lockstep => (Delivery::Every, LOCKSTEP_BACKLOG),
+        Clock::Realtime => (Delivery::Latest, 1),
+        Clock::Lockstep => (Delivery::Every, LOCKSTEP_BACKLOG),
     };
     let mut node = ControllerNode::new(config)?;
     let points = session
         .declare_subscriber(keys.all_camera_points())
         .with(RingChannel::new(backlog))
         .await
-        .map_err(|e| anyhow!("subscribe points: {e}"))?;
+        .zenoh_context("subscribe points")?;
     let target_puts = session
         .declare_subscriber(keys.target())
         .await
-        .map_err(|e| anyhow!("subscribe target: {e}"))?;
+        .zenoh_context("subscribe target")?;
     let target_queries = session
         .declare_queryable(keys.target())
         .await
-        .map_err(|e| anyhow!("queryable target: {e}"))?;
+        .zenoh_context("queryable target")?;
     let agents = session
         .liveliness()
         .declare_subscriber(keys.all_alive(Role::Agent))
         .history(true)
         .await
-        .map_err(|e| anyhow!("watch agents: {e}"))?;
+        .zenoh_context("watch agents")?;
     let estops = session
         .declare_subscriber(keys.estop())
         .await
-        .map_err(|e| anyhow!("subscribe the emergency stop: {e}"))?;
+        .zenoh_context("subscribe the emergency stop")?;
     let latch_key = keys.estop_latch(Role::Controller, "0");
     let latch_queries = session
         .declare_queryable(latch_key.clone())
         .await
-        .map_err(|e| anyhow!("queryable of the emergency-stop latch: {e}"))?;
+        .zenoh_context("queryable of the emergency-stop latch")?;
     if let Some(stop) = latched_estop(session, keys, LATCH_QUERY_WAIT).await? {
         warn!(reason = %stop.reason, "the emergency stop is latched: every robot is commanded to stop");
         node.on_estop(&stop);
@@ -146,8 +143,8 @@ pub async fn run(
                     Err(e) => { node.on_invalid(); warn!("dropped image points: {e}"); continue; }
                 };
                 let stamp = match clock {
-                    CommandClock::Realtime => unix_time_s(),
-                    CommandClock::Lockstep => frame.capture_time_s,
+                    Clock::Realtime => unix_time_s(),
+                    Clock::Lockstep => frame.capture_time_s,
                 };
                 let (commands, status) = node.on_frame(&frame, stamp);
                 send(session, keys, delivery, &mut publishers, &commands).await?;
@@ -170,7 +167,7 @@ pub async fn run(
                         if stop.engaged {
                             warn!(reason = %stop.reason, "emergency stop: every robot is commanded to stop");
                         }
-                        if stop.engaged && clock == CommandClock::Realtime {
+                        if stop.engaged && clock == Clock::Realtime {
                             // At once, not at the next frame (lockstep
                             // answers frames only).
                             let stops = node.stop_all(unix_time_s());
@@ -215,7 +212,7 @@ pub async fn run(
                     if !all {
                         warn!("not every robot's agent listens to its commands; declaring alive anyway");
                     }
-                    token = Some(session.liveliness().declare_token(keys.alive(Role::Controller, "0")).await.map_err(|e| anyhow!("liveliness: {e}"))?);
+                    token = Some(session.liveliness().declare_token(keys.alive(Role::Controller, "0")).await.zenoh_context("liveliness")?);
                 }
             }
             _ = ticker.tick() => put(&node_pub, &node.status(false)).await?,

@@ -7,7 +7,8 @@
 //! `world_to_camera` (ground truth), `operator_to_controller` (the target),
 //! `operator_to_agent` (the latched emergency stop),
 //! `controller_to_operator` (status), `node_status` (every node's counters).
-//! [`camera_model`] projects through a camera's pose and back.
+//! [`camera_model`] projects through a camera's pose and back; [`clock`]
+//! is a run's clock, lockstep or real time.
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
@@ -18,6 +19,7 @@ pub mod agent_to_world;
 pub mod camera_model;
 pub mod camera_to_controller;
 pub mod camera_to_operator;
+pub mod clock;
 pub mod codec;
 pub mod controller_to_agent;
 pub mod controller_to_operator;
@@ -33,6 +35,7 @@ pub mod world_to_camera;
 pub use agent_to_world::{Actuation, WheelSpeeds};
 pub use camera_to_controller::ImagePoints;
 pub use camera_to_operator::{CameraImage, ImageFormat};
+pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use controller_to_agent::VelocityCommand;
 pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};

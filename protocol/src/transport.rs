@@ -99,7 +99,7 @@ impl ConnectArgs {
     pub fn zenoh_config(&self) -> Result<zenoh::Config> {
         let mut config = match &self.zenoh_config {
             Some(path) => zenoh::Config::from_file(path)
-                .map_err(|e| anyhow!("--config {}: {e}", path.display()))?,
+                .zenoh_context(format_args!("--config {}", path.display()))?,
             None => {
                 let mut c = zenoh::Config::default();
                 c.insert_json5("scouting/multicast/enabled", "false")
@@ -294,7 +294,7 @@ pub async fn put<M: Message>(publisher: &Publisher<'_>, message: &M) -> Result<(
     publisher
         .put(encode(message))
         .await
-        .map_err(|e| anyhow!("put {}: {e}", M::NAME))
+        .zenoh_context(format_args!("put {}", M::NAME))
 }
 
 /// Decodes a sample's payload, strictly.
@@ -423,13 +423,35 @@ where
     })
 }
 
-/// Maps a binary's result to its exit code, printing the error chain.
+/// Maps a binary's result to its exit code, printing the error chain:
+/// 0 when it did its work, 1 on an error.
 pub fn exit_code(result: Result<()>) -> std::process::ExitCode {
+    run_exit_code(result.map(|()| true))
+}
+
+/// The exit code of a run that can end without reaching its goal (a
+/// world or a scenario that did not converge): 0 when it reached it, 2
+/// when it ran to its end without, 1 on an error (printed with its chain).
+pub fn run_exit_code(result: Result<bool>) -> std::process::ExitCode {
     match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(true) => std::process::ExitCode::SUCCESS,
+        Ok(false) => std::process::ExitCode::from(2),
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Zenoh's results as anyhow's, saying what failed: Zenoh's error is a
+/// boxed `dyn Error`, which anyhow's `Context` does not take.
+pub trait ZenohContext<T> {
+    /// The error as `what: <Zenoh's message>`.
+    fn zenoh_context(self, what: impl std::fmt::Display) -> Result<T>;
+}
+
+impl<T> ZenohContext<T> for zenoh::Result<T> {
+    fn zenoh_context(self, what: impl std::fmt::Display) -> Result<T> {
+        self.map_err(|e| anyhow!("{what}: {e}"))
     }
 }

@@ -6,11 +6,12 @@
 //! agent and the controller confirm, and say who did not. In a lab only
 //! the operator's certificate may (`--lab`: its credentials).
 
+use protocol::transport::ZenohContext;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{anyhow, Context as _, Result};
+use anyhow::{Context as _, Result};
 use protocol::transport::{decode_sample, estop_publisher, unix_time_s, ConnectArgs};
 use protocol::{EmergencyStop, Keys, Role};
 use zenoh::Session;
@@ -62,7 +63,7 @@ async fn latches(session: &Session, keys: &Keys) -> Result<BTreeMap<String, Emer
         .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(Duration::from_millis(500))
         .await
-        .map_err(|e| anyhow!("query the latches: {e}"))?;
+        .zenoh_context("query the latches")?;
     let mut out = BTreeMap::new();
     while let Ok(reply) = replies.recv_async().await {
         let Ok(sample) = reply.result() else { continue };
@@ -86,7 +87,7 @@ async fn alive(session: &Session, keys: &Keys) -> Result<Vec<String>> {
             .get(keys.all_alive(role))
             .timeout(Duration::from_millis(500))
             .await
-            .map_err(|e| anyhow!("liveliness query: {e}"))?;
+            .zenoh_context("liveliness query")?;
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(sample) = reply.result() {
                 if let Some((role, id)) = keys.alive_of(sample.key_expr().as_str()) {

@@ -5,9 +5,10 @@
 //! and gaps). Keys are relative to the namespace (`controller/status`,
 //! `robot/*/cmd_vel`, `world/state`); all take the usual connection flags.
 
+use protocol::transport::ZenohContext;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Context, Result};
+use anyhow::{Context, Result};
 use protocol::transport::{run_node, shutdown_signal, ConnectArgs};
 use protocol::Role;
 use zenoh::handlers::RingChannel;
@@ -111,7 +112,7 @@ pub fn nodes(mut o: NodesOptions) -> Result<()> {
             .get(format!("{}/alive/**", keys.namespace()))
             .timeout(wait)
             .await
-            .map_err(|e| anyhow!("liveliness query: {e}"))?;
+            .zenoh_context("liveliness query")?;
         let mut alive: Vec<(Role, String)> = Vec::new();
         while let Ok(reply) = replies.recv_async().await {
             if let Ok(sample) = reply.result() {
@@ -154,14 +155,14 @@ pub fn echo(mut o: EchoOptions) -> Result<()> {
             .declare_subscriber(&key)
             .with(RingChannel::new(READER_RING))
             .await
-            .map_err(|e| anyhow!("subscribe {key}: {e}"))?;
+            .zenoh_context(format_args!("subscribe {key}"))?;
         let stop = until_stopped(o.duration_s);
         tokio::pin!(stop);
         let (mut shown, mut undecodable) = (0u64, 0u64);
         while o.count.is_none_or(|c| shown < c) {
             let sample = tokio::select! {
                 _ = &mut stop => break,
-                s = sub.recv_async() => s.map_err(|e| anyhow!("{e}"))?,
+                s = sub.recv_async() => s.zenoh_context("zenoh")?,
             };
             let at = sample.key_expr().as_str();
             let rel = at.strip_prefix(&prefix).unwrap_or(at);
@@ -239,7 +240,7 @@ pub fn hz(mut o: HzOptions) -> Result<()> {
             .declare_subscriber(&key)
             .with(RingChannel::new(READER_RING))
             .await
-            .map_err(|e| anyhow!("subscribe {key}: {e}"))
+            .zenoh_context(format_args!("subscribe {key}"))
             .context("hz")?;
         let stop = until_stopped(o.duration_s);
         tokio::pin!(stop);
@@ -255,7 +256,7 @@ pub fn hz(mut o: HzOptions) -> Result<()> {
                     recent.clear();
                 }
                 s = sub.recv_async() => {
-                    s.map_err(|e| anyhow!("{e}"))?;
+                    s.zenoh_context("zenoh")?;
                     let t = start.elapsed().as_secs_f64();
                     all.push(t);
                     recent.push(t);

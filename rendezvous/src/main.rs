@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use protocol::transport::{init_logging, shutdown_signal, ConnectArgs, Mode};
 use viewing::{plot, recording};
 
@@ -35,23 +35,7 @@ struct Cli {
 const ROUTER_LISTEN: &str = "tcp/127.0.0.1:7447";
 
 /// The clock of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Clock {
-    /// Wall clock (times --speed).
-    Realtime,
-    /// Deterministic: the world steps when every agent has answered.
-    Lockstep,
-}
-
-impl Clock {
-    /// The system's clock of the same name.
-    pub fn as_system(self) -> system::nodes::Clock {
-        match self {
-            Clock::Realtime => system::nodes::Clock::Realtime,
-            Clock::Lockstep => system::nodes::Clock::Lockstep,
-        }
-    }
-}
+pub use protocol::Clock;
 
 #[derive(Debug, Subcommand)]
 enum Command {
@@ -207,14 +191,7 @@ fn main() -> ExitCode {
             Ok(true)
         }),
     };
-    match result {
-        Ok(true) => ExitCode::SUCCESS,
-        Ok(false) => ExitCode::from(2),
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    protocol::transport::run_exit_code(result)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! closed standard input. Replay republishes the raw wire bytes of the
 //! chosen keys with their recorded spacing (or as fast as possible).
 
+use protocol::transport::ZenohContext;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -174,12 +175,12 @@ pub fn record(o: RecordOptions) -> Result<()> {
             .declare_subscriber(keys.everything())
             .with(FifoChannel::new(65536))
             .await
-            .map_err(|e| anyhow!("subscribe: {e}"))?;
+            .zenoh_context("subscribe")?;
         let _token = session
             .liveliness()
             .declare_token(keys.alive(Role::Operator, "recorder"))
             .await
-            .map_err(|e| anyhow!("liveliness: {e}"))?;
+            .zenoh_context("liveliness")?;
         let stop = shutdown_requested(exit_with_parent);
         tokio::pin!(stop);
         let limit = async {
@@ -271,7 +272,7 @@ async fn live_agents(session: &zenoh::Session, keys: &Keys) -> Result<Vec<String
         .get(keys.all_alive(protocol::Role::Agent))
         .timeout(Duration::from_secs(1))
         .await
-        .map_err(|e| anyhow!("query live agents: {e}"))?;
+        .zenoh_context("query live agents")?;
     let mut alive = Vec::new();
     while let Ok(reply) = replies.recv_async().await {
         if let Ok(sample) = reply.result() {
@@ -375,7 +376,7 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
             publishers[k]
                 .put(data.clone())
                 .await
-                .map_err(|e| anyhow!("put {k}: {e}"))?;
+                .zenoh_context(format_args!("put {k}"))?;
             sent += 1;
         }
         eprintln!("replayed {sent} messages");

@@ -10,6 +10,7 @@
 //! and the server drops the oldest messages of a slow client. It says
 //! what it dropped every 10 s and when it stops.
 
+use protocol::transport::ZenohContext;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -129,7 +130,7 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
                     }
                 })
                 .await
-                .map_err(|e| anyhow!("subscribe {key}: {e}"))?;
+                .zenoh_context(format_args!("subscribe {key}"))?;
             subscribers.push(sub);
         }
         drop(tx);
@@ -142,7 +143,7 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
                     .liveliness()
                     .declare_token(keys.console(&session.zid().to_string()))
                     .await
-                    .map_err(|e| anyhow!("the console's liveliness token: {e}"))?,
+                    .zenoh_context("the console's liveliness token")?,
             ),
         };
         let mut vis = Visualizer::new(options);

@@ -6,6 +6,7 @@ use std::time::Duration;
 use anyhow::{ensure, Result};
 use clap::{Parser, ValueEnum};
 use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use protocol::Clock;
 use robot_agent::node::{self, AgentClock, Output};
 use robot_agent::{AgentConfig, DiffDrive};
 
@@ -21,12 +22,6 @@ enum Driver {
     RmwZenoh,
     /// A serial lab robot (Khepera III, e-puck) on `--port`.
     Serial,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Clock {
-    Realtime,
-    Lockstep,
 }
 
 /// Applies velocity commands to one robot safely: validation, limits,

@@ -14,6 +14,7 @@
 //! at once, not at the next tick. With `require_operator` it watches the
 //! operator consoles' tokens (`<ns>/alive/operator/console-*`).
 
+use protocol::transport::ZenohContext;
 use std::future::Future;
 use std::time::Duration;
 
@@ -39,7 +40,7 @@ use crate::agent::{AgentConfig, Clocks};
 use crate::drive::DiffDrive;
 use crate::serial::RobotProfile;
 use crate::serial_link::{LinkState, SerialLink};
-use crate::step::{AgentMode, AgentNode};
+use crate::step::{AgentNode, Clock};
 
 /// The agent's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,7 +109,7 @@ enum Sink {
 impl Sink {
     async fn send(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
         if let Some(twist) = self.twist_put(a, drive) {
-            return twist.await.map_err(|e| anyhow!("put twist: {e}"));
+            return twist.await.zenoh_context("put twist");
         }
         match self {
             Sink::Sim(p) => put(p, a).await,
@@ -157,13 +158,10 @@ impl Sink {
     fn stop_now(&mut self, a: &Actuation, drive: &DiffDrive) -> Result<()> {
         use zenoh::Wait;
         if let Some(twist) = self.twist_put(a, drive) {
-            return twist.wait().map_err(|e| anyhow!("put the stop twist: {e}"));
+            return twist.wait().zenoh_context("put the stop twist");
         }
         match self {
-            Sink::Sim(p) => p
-                .put(encode(a))
-                .wait()
-                .map_err(|e| anyhow!("put the stop: {e}")),
+            Sink::Sim(p) => p.put(encode(a)).wait().zenoh_context("put the stop"),
             // Sent by the link's thread; not awaited (the link's drop then
             // waits for its thread).
             Sink::Serial { link, .. } => link
@@ -376,8 +374,8 @@ pub async fn run(
 ) -> Result<Counters> {
     let id = config.robot_id;
     let (mode, delivery, tick) = match clock {
-        AgentClock::Realtime { tick } => (AgentMode::Realtime, Delivery::Latest, Some(tick)),
-        AgentClock::Lockstep => (AgentMode::Lockstep, Delivery::Every, None),
+        AgentClock::Realtime { tick } => (Clock::Realtime, Delivery::Latest, Some(tick)),
+        AgentClock::Lockstep => (Clock::Lockstep, Delivery::Every, None),
     };
     let drive = config.drive;
     let mut node = AgentNode::new(config, mode);
@@ -423,19 +421,19 @@ pub async fn run(
         .declare_subscriber(keys.cmd_vel(id))
         .with(RingChannel::new(1))
         .await
-        .map_err(|e| anyhow!("subscribe commands: {e}"))?;
+        .zenoh_context("subscribe commands")?;
     let status = status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await?;
     // The emergency stop: its key first, then the latches, so that no
     // stop falls between the two.
     let estops = session
         .declare_subscriber(keys.estop())
         .await
-        .map_err(|e| anyhow!("subscribe the emergency stop: {e}"))?;
+        .zenoh_context("subscribe the emergency stop")?;
     let latch_key = keys.estop_latch(Role::Agent, &id.to_string());
     let latch_queries = session
         .declare_queryable(latch_key.clone())
         .await
-        .map_err(|e| anyhow!("queryable of the emergency-stop latch: {e}"))?;
+        .zenoh_context("queryable of the emergency-stop latch")?;
     let operators = if config.require_operator {
         Some(
             session
@@ -443,7 +441,7 @@ pub async fn run(
                 .declare_subscriber(keys.all_alive(Role::Operator))
                 .history(true)
                 .await
-                .map_err(|e| anyhow!("watch the operator consoles: {e}"))?,
+                .zenoh_context("watch the operator consoles")?,
         )
     } else {
         None
@@ -468,7 +466,7 @@ pub async fn run(
             .liveliness()
             .declare_token(alive.clone())
             .await
-            .map_err(|e| anyhow!("liveliness: {e}"))
+            .zenoh_context("liveliness")
     };
     // A serial robot is alive once it has answered.
     let mut token = match link_state {

@@ -22,20 +22,15 @@ use protocol::{
 
 use crate::agent::{Agent, AgentConfig, Clocks};
 
-/// The agent's clock.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum AgentMode {
-    /// Simulated time carried by the commands; one answer per command.
-    Lockstep,
-    /// The shell's clock and timer.
-    Realtime,
-}
+/// The node's clock (lockstep: simulated time carried by the messages,
+/// one answer per message; real time: the shell's clock).
+pub use protocol::Clock;
 
 /// One robot's agent node.
 #[derive(Debug, Clone)]
 pub struct AgentNode {
     agent: Agent,
-    mode: AgentMode,
+    mode: Clock,
     sequence: u64,
     counters: Counters,
     problem: Option<String>,
@@ -44,7 +39,7 @@ pub struct AgentNode {
 
 impl AgentNode {
     /// A stopped agent.
-    pub fn new(config: AgentConfig, mode: AgentMode) -> Self {
+    pub fn new(config: AgentConfig, mode: Clock) -> Self {
         Self {
             agent: Agent::new(config),
             mode,
@@ -64,7 +59,7 @@ impl AgentNode {
         let held = self
             .agent
             .set_estop(stop.engaged.then_some(stop.reason.as_str()));
-        (held && self.mode == AgentMode::Realtime).then(|| self.actuation(WheelSpeeds::STOP, None))
+        (held && self.mode == Clock::Realtime).then(|| self.actuation(WheelSpeeds::STOP, None))
     }
 
     /// Whether an operator console is alive (`require_operator`); a loss
@@ -73,7 +68,7 @@ impl AgentNode {
         let was = self.agent.hold();
         self.agent.set_operator(present);
         let now = self.agent.hold();
-        (now.is_some() && now != was && self.mode == AgentMode::Realtime)
+        (now.is_some() && now != was && self.mode == Clock::Realtime)
             .then(|| self.actuation(WheelSpeeds::STOP, None))
     }
 
@@ -111,19 +106,19 @@ impl AgentNode {
     pub fn on_command(&mut self, cmd: &VelocityCommand, now: Clocks) -> Option<Actuation> {
         self.counters.received += 1;
         let now = match self.mode {
-            AgentMode::Lockstep => Clocks::same(cmd.stamp_s),
-            AgentMode::Realtime => now,
+            Clock::Lockstep => Clocks::same(cmd.stamp_s),
+            Clock::Realtime => now,
         };
         if let Err(r) = self.agent.on_command_at(cmd, now) {
             self.counters.dropped += 1;
             self.problem = Some(r.to_string());
         }
         match self.mode {
-            AgentMode::Lockstep => {
+            Clock::Lockstep => {
                 let wheels = self.agent.tick(now.mono_s);
                 Some(self.actuation(wheels, Some(cmd.frame)))
             }
-            AgentMode::Realtime => None,
+            Clock::Realtime => None,
         }
     }
 
@@ -224,7 +219,7 @@ mod tests {
     /// its frame, with the wheel speeds the agent applies.
     #[test]
     fn lockstep_answers_every_command_with_its_frame() {
-        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Lockstep);
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Lockstep);
         let first = a
             .on_command(&cmd(1, 10, 1.0, 0.02), Clocks::same(99.0))
             .expect("an answer");
@@ -260,7 +255,7 @@ mod tests {
     /// valid command drives.
     #[test]
     fn the_latched_stop_holds_until_resumed() {
-        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Realtime);
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime);
         a.on_command(&cmd(1, 0, 100.0, 0.02), Clocks::same(100.0));
         assert_ne!(a.on_timer(100.02).wheels, WheelSpeeds::STOP);
         let now = a.on_estop(&estop(true)).expect("a stop at once");
@@ -301,7 +296,7 @@ mod tests {
     fn require_operator_holds_without_a_console_and_latches_on_its_loss() {
         let mut config = AgentConfig::khepera(3);
         config.require_operator = true;
-        let mut a = AgentNode::new(config, AgentMode::Realtime);
+        let mut a = AgentNode::new(config, Clock::Realtime);
         let drive = |a: &mut AgentNode, k: u64| {
             let t = 100.0 + k as f64 * 0.03;
             a.on_command(&cmd(k, 0, t, 0.02), Clocks::same(t));
@@ -335,7 +330,7 @@ mod tests {
     /// robot once the watchdog (250 ms) passes without a command.
     #[test]
     fn realtime_timer_drives_and_the_watchdog_stops() {
-        let mut a = AgentNode::new(AgentConfig::khepera(3), AgentMode::Realtime);
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime);
         assert_eq!(
             a.on_command(&cmd(1, 0, 100.0, 0.02), Clocks::same(100.0)),
             None

@@ -7,16 +7,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{ensure, Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use protocol::Clock;
 use sim_world::node::{self, WorldClock};
 use sim_world::setup::WorldSetup;
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum Clock {
-    Realtime,
-    Lockstep,
-}
 
 /// Simulated world of unicycle robots and a flying uncalibrated camera.
 #[derive(Debug, Parser)]
@@ -103,14 +98,7 @@ fn run(cli: Cli) -> Result<bool> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(true) => ExitCode::SUCCESS,
-        Ok(false) => ExitCode::from(2),
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    protocol::transport::run_exit_code(run(Cli::parse()))
 }
 
 #[cfg(test)]

@@ -8,10 +8,11 @@
 //!   where the in-process runner ends.
 //! - Real time: the world steps on the wall clock (times a speed factor).
 
+use protocol::transport::ZenohContext;
 use std::future::Future;
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{bail, Result};
 use protocol::transport::{
     data_publisher, decode_sample, put, status_publisher, wait_matched, Delivery,
 };
@@ -24,7 +25,7 @@ use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::setup::WorldSetup;
-use crate::step::{ActuationOutcome, WorldMode, WorldNode, WorldReport};
+use crate::step::{ActuationOutcome, Clock, WorldNode, WorldReport};
 
 /// How the world keeps time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,8 +92,8 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> Result<WorldReport> {
     let (mode, delivery) = match clock {
-        WorldClock::Lockstep { .. } => (WorldMode::Lockstep, Delivery::Every),
-        WorldClock::Realtime { .. } => (WorldMode::Realtime, Delivery::Latest),
+        WorldClock::Lockstep { .. } => (Clock::Lockstep, Delivery::Every),
+        WorldClock::Realtime { .. } => (Clock::Realtime, Delivery::Latest),
     };
     let mut world = WorldNode::new(setup, mode)?;
     let state_pub = data_publisher(session, keys.world_state(), delivery).await?;
@@ -100,18 +101,18 @@ pub async fn run(
     let actuation: Fifo = session
         .declare_subscriber(keys.all_actuation())
         .await
-        .map_err(|e| anyhow!("subscribe actuation: {e}"))?;
+        .zenoh_context("subscribe actuation")?;
     let alive: Fifo = session
         .liveliness()
         .declare_subscriber(format!("{}/alive/**", keys.namespace()))
         .history(true)
         .await
-        .map_err(|e| anyhow!("watch liveliness: {e}"))?;
+        .zenoh_context("watch liveliness")?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive(Role::World, "0"))
         .await
-        .map_err(|e| anyhow!("liveliness: {e}"))?;
+        .zenoh_context("liveliness")?;
     let epoch = Instant::now();
     tokio::pin!(shutdown);
 

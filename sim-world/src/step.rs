@@ -40,14 +40,9 @@ pub struct WorldReport {
 /// In real time, wheel speeds older than this are treated as a stop, seconds.
 pub const ACTUATION_TIMEOUT_S: f64 = 0.5;
 
-/// How the world keeps time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WorldMode {
-    /// Deterministic: each frame's answers are waited for.
-    Lockstep,
-    /// The caller's clock: the latest actuation applies.
-    Realtime,
-}
+/// The node's clock (lockstep: simulated time carried by the messages,
+/// one answer per message; real time: the shell's clock).
+pub use protocol::Clock;
 
 /// What became of one actuation message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,7 +68,7 @@ struct OpenFrame {
 #[derive(Debug, Clone)]
 pub struct WorldNode {
     sim: Simulation,
-    mode: WorldMode,
+    mode: Clock,
     robots: Vec<RobotId>,
     index: HashMap<RobotId, usize>,
     /// Applied wheel speeds and when they were received (real time).
@@ -89,7 +84,7 @@ pub struct WorldNode {
 
 impl WorldNode {
     /// A world at t = 0.
-    pub fn new(setup: &WorldSetup, mode: WorldMode) -> Result<Self, SetupError> {
+    pub fn new(setup: &WorldSetup, mode: Clock) -> Result<Self, SetupError> {
         let sim = Simulation::new(setup)?;
         let robots: Vec<RobotId> = sim.poses().iter().map(|p| p.id).collect();
         Ok(Self {
@@ -165,7 +160,7 @@ impl WorldNode {
     /// The ground truth of the camera frame due now, if one is: publish it.
     pub fn begin_frame(&mut self) -> Option<WorldState> {
         let frame = self.sim.take_frame()?;
-        let lockstep = self.mode == WorldMode::Lockstep;
+        let lockstep = self.mode == Clock::Lockstep;
         if lockstep {
             self.open.push_back(OpenFrame {
                 tick: frame.tick,
@@ -197,11 +192,11 @@ impl WorldNode {
             return ActuationOutcome::UnknownRobot;
         };
         match self.mode {
-            WorldMode::Realtime => {
+            Clock::Realtime => {
                 self.wheels[i] = (a.wheels, now_s);
                 ActuationOutcome::Taken
             }
-            WorldMode::Lockstep => {
+            Clock::Lockstep => {
                 let open = self
                     .open
                     .iter_mut()
@@ -264,7 +259,7 @@ impl WorldNode {
             }
         }
         for (i, (w, at)) in self.wheels.iter().enumerate() {
-            let fresh = self.mode == WorldMode::Lockstep || now_s - at <= ACTUATION_TIMEOUT_S;
+            let fresh = self.mode == Clock::Lockstep || now_s - at <= ACTUATION_TIMEOUT_S;
             let w = if fresh { *w } else { WheelSpeeds::STOP };
             self.sim.world_mut().set_wheels_at(i, w);
         }
@@ -367,7 +362,7 @@ mod tests {
     /// counted, and moves nobody.
     #[test]
     fn actuation_naming_another_robot_is_refused() {
-        let mut w = WorldNode::new(&setup(0.0), WorldMode::Realtime).expect("setup");
+        let mut w = WorldNode::new(&setup(0.0), Clock::Realtime).expect("setup");
         assert_eq!(
             w.on_actuation(1, &forward(2, None), 0.0),
             ActuationOutcome::Mismatched
@@ -389,7 +384,7 @@ mod tests {
     /// frame; a robot whose agent died is not waited for and is stopped.
     #[test]
     fn lockstep_waits_for_live_agents_and_stops_the_silent() {
-        let mut w = WorldNode::new(&setup(0.0), WorldMode::Lockstep).expect("setup");
+        let mut w = WorldNode::new(&setup(0.0), Clock::Lockstep).expect("setup");
         alive(&mut w);
         assert!(w.missing_nodes().is_empty());
         assert!(!w.finished());
@@ -417,7 +412,7 @@ mod tests {
     /// With camera latency, a frame's answers apply `latency_s` after it.
     #[test]
     fn answers_apply_after_the_camera_latency() {
-        let mut w = WorldNode::new(&setup(0.05), WorldMode::Lockstep).expect("setup");
+        let mut w = WorldNode::new(&setup(0.05), Clock::Lockstep).expect("setup");
         alive(&mut w);
         w.begin_frame().expect("frame 0");
         w.on_actuation(1, &forward(1, Some(0)), 0.0);
@@ -434,7 +429,7 @@ mod tests {
     /// Real time: wheel speeds older than the actuation timeout are a stop.
     #[test]
     fn stale_actuation_is_a_stop_in_real_time() {
-        let mut w = WorldNode::new(&setup(0.0), WorldMode::Realtime).expect("setup");
+        let mut w = WorldNode::new(&setup(0.0), Clock::Realtime).expect("setup");
         w.on_actuation(1, &forward(1, None), 0.0);
         w.step(0.1);
         let y = w.simulation().poses()[0].y_m;

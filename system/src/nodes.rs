@@ -28,23 +28,7 @@ use crate::scenario::{CameraMode, Scenario, ScenarioError};
 use crate::target::marker;
 
 /// The clock of a run, as every node's `--clock` spells it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Clock {
-    /// Deterministic: the world steps when every agent has answered.
-    Lockstep,
-    /// Wall clock (times the speed).
-    Realtime,
-}
-
-impl Clock {
-    /// The flag value.
-    pub fn as_arg(self) -> &'static str {
-        match self {
-            Clock::Lockstep => "lockstep",
-            Clock::Realtime => "realtime",
-        }
-    }
-}
+pub use protocol::Clock;
 
 /// The virtual camera's settings.
 #[derive(Debug, Clone, PartialEq)]

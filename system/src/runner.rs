@@ -14,10 +14,11 @@
 
 use camera_node::step::{CameraNode, WorldCamera};
 use controller_node::step::{ControllerNode, NodeConfig, TargetError};
+use protocol::Clock;
 use protocol::{CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage};
-use robot_agent::{AgentMode, AgentNode, Clocks};
+use robot_agent::{AgentNode, Clocks};
 use serde::Serialize;
-use sim_world::{WorldMode, WorldNode};
+use sim_world::WorldNode;
 use thiserror::Error;
 
 use crate::nodes::NodeSettings;
@@ -110,7 +111,7 @@ pub fn run_local_keeping<C: WorldCamera>(
 ) -> Result<(RunResult, C), RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
     let mut world =
-        WorldNode::new(&settings.world, WorldMode::Lockstep).map_err(ScenarioError::from)?;
+        WorldNode::new(&settings.world, Clock::Lockstep).map_err(ScenarioError::from)?;
     let mut camera = CameraNode::new("cam0", camera);
     let mut controller = ControllerNode::new(NodeConfig {
         settings: settings.controller_settings()?,
@@ -130,7 +131,7 @@ pub fn run_local_keeping<C: WorldCamera>(
                 require_operator: false,
                 ..a.config()
             };
-            AgentNode::new(config, AgentMode::Lockstep)
+            AgentNode::new(config, Clock::Lockstep)
         })
         .collect();
     let agent_of: std::collections::HashMap<RobotId, usize> = agents

@@ -20,6 +20,7 @@
 //!     every channel: cycles/s of the run, messages and bytes per second
 //!     served.
 
+use protocol::transport::ZenohContext;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
@@ -180,7 +181,7 @@ async fn frame_latency(
         .receiver
         .declare_subscriber(format!("{namespace}/robot/*/cmd_vel"))
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
 
     // Ping-pong baseline through the same router (plain links only: the
     // lab's access control has no ping key).
@@ -194,11 +195,11 @@ async fn frame_latency(
             .camera
             .declare_subscriber(format!("{namespace}/pong"))
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .zenoh_context("zenoh")?;
         let echo_sub = echo
             .declare_subscriber(format!("{namespace}/ping"))
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .zenoh_context("zenoh")?;
         let pong = command_publisher(&echo, format!("{namespace}/pong"), Delivery::Latest).await?;
         echo_task = Some(tokio::spawn(async move {
             while let Ok(s) = echo_sub.recv_async().await {
@@ -223,7 +224,7 @@ async fn frame_latency(
             observations: observations.clone(),
         };
         let t0 = Instant::now();
-        points.put(encode(&msg)).await.map_err(|e| anyhow!("{e}"))?;
+        points.put(encode(&msg)).await.zenoh_context("zenoh")?;
         let mut got = 0;
         // Real-time commands drop on congestion: a frame whose six commands
         // are not all in within 200 ms counts as lost.
@@ -247,11 +248,11 @@ async fn frame_latency(
         let frame_time = t0.elapsed().as_secs_f64() * 1e6;
         if let Some((ping, pong_sub)) = &pinger {
             let t1 = Instant::now();
-            ping.put(vec![0u8; 64]).await.map_err(|e| anyhow!("{e}"))?;
+            ping.put(vec![0u8; 64]).await.zenoh_context("zenoh")?;
             tokio::time::timeout(Duration::from_secs(5), pong_sub.recv_async())
                 .await
                 .context("pong")?
-                .map_err(|e| anyhow!("{e}"))?;
+                .zenoh_context("zenoh")?;
             if k >= 50 {
                 ping_lat.push(t1.elapsed().as_secs_f64() * 1e6);
             }
@@ -547,7 +548,7 @@ async fn realtime_base_station(n: usize, fps: f64, seconds: f64) -> Result<()> {
     let commands = receiver
         .declare_subscriber(format!("{namespace}/robot/*/cmd_vel"))
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
     // Every agent of the base station alive (at most 60 s).
     let mut agents = 0;
     let until = Instant::now() + Duration::from_secs(60);
@@ -557,7 +558,7 @@ async fn realtime_base_station(n: usize, fps: f64, seconds: f64) -> Result<()> {
             .liveliness()
             .get(keys.all_alive(protocol::Role::Agent))
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .zenoh_context("zenoh")?;
         agents = 0;
         while let Ok(r) = alive.recv_async().await {
             agents += usize::from(r.result().is_ok());
@@ -583,11 +584,11 @@ async fn realtime_base_station(n: usize, fps: f64, seconds: f64) -> Result<()> {
                     observations: observations.clone(),
                 };
                 sent[k] = Some(Instant::now());
-                points.put(encode(&msg)).await.map_err(|e| anyhow!("{e}"))?;
+                points.put(encode(&msg)).await.zenoh_context("zenoh")?;
                 k += 1;
             }
             s = commands.recv_async() => {
-                let s = s.map_err(|e| anyhow!("{e}"))?;
+                let s = s.zenoh_context("zenoh")?;
                 let c: protocol::VelocityCommand = protocol::transport::decode_sample(&s)?;
                 let f = c.frame as usize;
                 if let Some(Some(t0)) = sent.get(f) {

@@ -2,6 +2,7 @@
 //! once per test run), children that are killed when dropped, unique
 //! namespaces and private router sockets, and bounded waits.
 
+use protocol::transport::ZenohContext;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -566,7 +567,7 @@ pub async fn next_world_state(
     let sample = tokio::time::timeout(limit, states.recv_async())
         .await
         .map_err(|_| anyhow::anyhow!("no world state within {limit:?}"))?
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
     Ok((protocol::transport::decode_sample(&sample)?, Instant::now()))
 }
 
@@ -692,12 +693,12 @@ pub async fn start_recorder(
         .declare_subscriber(keys.alive(protocol::Role::Operator, "recorder"))
         .history(true)
         .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
     let recorder = Guard::spawn("recorder", "rendezvous", &args, log)?;
     tokio::time::timeout(Duration::from_secs(30), token.recv_async())
         .await
         .context("the recorder never came up")?
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
     Ok(recorder)
 }
 

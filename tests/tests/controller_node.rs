@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use controller_node::config::ControllerFile;
-use controller_node::node::{run, CommandClock, NodeConfig};
+use controller_node::node::{run, Clock, NodeConfig};
 use protocol::transport::{decode_sample, ConnectArgs, Mode};
 use protocol::{
     decode, encode, ControllerStatus, ImageObservations, ImagePoints, Keys, TargetImage,
@@ -62,15 +62,9 @@ async fn malformed_input_is_dropped_and_valid_frames_are_answered() {
     let node = {
         let keys = keys.clone();
         tokio::spawn(async move {
-            run(
-                &node_session,
-                &keys,
-                config,
-                CommandClock::Lockstep,
-                async {
-                    let _ = stop_rx.await;
-                },
-            )
+            run(&node_session, &keys, config, Clock::Lockstep, async {
+                let _ = stop_rx.await;
+            })
             .await
         })
     };

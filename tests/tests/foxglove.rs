@@ -711,6 +711,26 @@ async fn client_loop(
                                 .unwrap();
                         }
                     }
+                    // The SDK's server (0.30.3) sends an advertisement
+                    // before it records the channel as advertised to this
+                    // client, and refuses a subscription arriving in
+                    // between ("Unknown channel ID: N"): subscribe again,
+                    // as a robust client would.
+                    Some("status") => {
+                        let text = v["message"].as_str().unwrap_or("");
+                        if let Some(id) = text
+                            .strip_prefix("Unknown channel ID: ")
+                            .and_then(|n| n.trim().parse::<u64>().ok())
+                        {
+                            if let Some((&sub, _)) = subs.iter().find(|(_, &c)| c == id) {
+                                tokio::time::sleep(Duration::from_millis(20)).await;
+                                let m = serde_json::json!({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": id}]});
+                                ws.send(WsMessage::Text(m.to_string().into()))
+                                    .await
+                                    .unwrap();
+                            }
+                        }
+                    }
                     _ => {}
                 }
             }

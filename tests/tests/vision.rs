@@ -5,6 +5,7 @@
 //! when the stream is back.
 #![cfg(feature = "opencv")]
 
+use protocol::transport::ZenohContext;
 use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::Path;
@@ -231,7 +232,7 @@ async fn next<T: protocol::codec::Message>(
     let sample = tokio::time::timeout(limit, sub.recv_async())
         .await
         .map_err(|_| anyhow!("nothing within {limit:?}"))?
-        .map_err(|e| anyhow!("{e}"))?;
+        .zenoh_context("zenoh")?;
     Ok(decode_sample(&sample)?)
 }
 

@@ -210,7 +210,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let connection = router.connection();
     let session = router.session().await?;
     let launch = Launch {
-        clock: opt.clock.as_system(),
+        clock: opt.clock,
         speed: opt.speed,
         connection: connection.clone(),
     };
@@ -239,7 +239,7 @@ pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
     let _ = session.close().await;
     router.close().await;
 
-    let clock = opt.clock.as_system().as_arg();
+    let clock = opt.clock.as_arg();
     let mut summary = RunSummary::new(
         &run.files.world_report,
         run.with_world,

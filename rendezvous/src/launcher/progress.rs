@@ -5,11 +5,12 @@
 //! node exits, the world leaves a subset run, the time is up or Ctrl-C
 //! comes; Enter on standard input latches the emergency stop meanwhile.
 
+use protocol::transport::ZenohContext;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::IsTerminal;
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use protocol::transport::decode_sample;
 use protocol::{ControllerStatus, Keys, NodeStatus, Role, WorldState};
 use tokio::time::{interval, sleep, Instant};
@@ -117,10 +118,7 @@ impl Watch {
     /// Subscribes through `session` and declares the console.
     pub async fn open(session: &Session, keys: &Keys) -> Result<Self> {
         let sub = |key: String| async move {
-            session
-                .declare_subscriber(key)
-                .await
-                .map_err(|e| anyhow!("{e}"))
+            session.declare_subscriber(key).await.zenoh_context("zenoh")
         };
         Ok(Self {
             status: sub(keys.controller_status()).await?,
@@ -131,12 +129,12 @@ impl Watch {
                 .declare_subscriber(format!("{}/alive/**", keys.namespace()))
                 .history(true)
                 .await
-                .map_err(|e| anyhow!("{e}"))?,
+                .zenoh_context("zenoh")?,
             _console: session
                 .liveliness()
                 .declare_token(keys.console(&session.zid().to_string()))
                 .await
-                .map_err(|e| anyhow!("the console's liveliness token: {e}"))?,
+                .zenoh_context("the console's liveliness token")?,
         })
     }
 

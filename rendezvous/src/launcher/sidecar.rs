@@ -4,11 +4,12 @@
 //! view (its death ends nothing). Also the nodes' child processes: each
 //! started with its log, torn down with SIGTERM, then SIGKILL.
 
+use protocol::transport::ZenohContext;
 use std::path::Path;
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use protocol::{Keys, Role};
@@ -72,7 +73,7 @@ impl Sidecar {
             .declare_subscriber(keys.alive(Role::Operator, &cmd.name))
             .history(true)
             .await
-            .map_err(|e| anyhow!("{e}"))?;
+            .zenoh_context("zenoh")?;
         let me = Self::start(exe, cmd, logs, Duration::from_secs(20))?;
         match tokio::time::timeout(Duration::from_secs(30), watch.recv_async()).await {
             Ok(Ok(_)) => Ok(me),
