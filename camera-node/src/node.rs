@@ -162,27 +162,9 @@ mod opencv_nodes {
     use std::time::{Duration, Instant};
 
     use super::*;
-    use crate::step::DetectionTotals;
+    use crate::step::{CaptureInput, CaptureNode, CapturedFrame};
     use crate::vision::capture::{FrameSource, Grab, SourceSpec};
-    use crate::vision::detect::{DetectionStats, Detector};
-    use protocol::{ImageObservations, ImagePoints, NodeDetail, NodeStatus};
-
-    fn report(
-        camera_id: &str,
-        counters: Counters,
-        detail: protocol::CameraDetail,
-        problem: Option<String>,
-        final_report: bool,
-    ) -> NodeStatus {
-        NodeStatus {
-            role: Role::Camera,
-            id: camera_id.to_string(),
-            counters,
-            detail: NodeDetail::Camera(detail),
-            problem,
-            final_report,
-        }
-    }
+    use crate::vision::detect::Detector;
 
     /// How the capture loop paces and recovers.
     #[derive(Debug, Clone, Copy, PartialEq)]
@@ -209,21 +191,6 @@ mod opencv_nodes {
         }
     }
 
-    /// What the capture thread tells the node.
-    enum Event {
-        Frame(
-            ImageObservations,
-            f64,
-            DetectionStats,
-            Duration,
-            Option<crate::jpeg::Jpeg>,
-        ),
-        Lost(String),
-        Back,
-        End,
-        Failed(String),
-    }
-
     /// The capture thread: grab, stamp, detect, hand over; reopen a lost
     /// live source every `retry` until `stop`.
     fn capture_thread(
@@ -231,7 +198,7 @@ mod opencv_nodes {
         mut detector: Detector,
         options: CaptureOptions,
         stop: Arc<AtomicBool>,
-        tx: tokio::sync::mpsc::Sender<Event>,
+        tx: tokio::sync::mpsc::Sender<CaptureInput>,
     ) {
         let sleep_until_stop = |d: Duration| {
             let until = Instant::now() + d;
@@ -251,20 +218,20 @@ mod opencv_nodes {
                     Ok(s) => {
                         if lost {
                             lost = false;
-                            let _ = tx.blocking_send(Event::Back);
+                            let _ = tx.blocking_send(CaptureInput::Back);
                         }
                         source.insert(s)
                     }
                     Err(e) if spec.is_live() => {
                         if !lost {
                             lost = true;
-                            let _ = tx.blocking_send(Event::Lost(e.to_string()));
+                            let _ = tx.blocking_send(CaptureInput::Lost(e.to_string()));
                         }
                         sleep_until_stop(options.retry);
                         continue;
                     }
                     Err(e) => {
-                        let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                        let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
                         return;
                     }
                 },
@@ -301,27 +268,33 @@ mod opencv_nodes {
                                 false => None,
                             };
                             // Newest first: a full queue drops this frame.
-                            let _ = tx.try_send(Event::Frame(obs, stamp, stats, took, jpeg));
+                            let _ = tx.try_send(CaptureInput::Frame(CapturedFrame {
+                                observations: obs,
+                                capture_time_s: stamp,
+                                stats,
+                                detect: took,
+                                jpeg,
+                            }));
                         }
                         Err(e) => {
-                            let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                            let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
                             return;
                         }
                     }
                 }
                 Ok(Grab::End) if options.repeat => source = None,
                 Ok(Grab::End) => {
-                    let _ = tx.blocking_send(Event::End);
+                    let _ = tx.blocking_send(CaptureInput::End);
                     return;
                 }
                 Err(e) if spec.is_live() => {
                     source = None;
                     lost = true;
-                    let _ = tx.blocking_send(Event::Lost(e.to_string()));
+                    let _ = tx.blocking_send(CaptureInput::Lost(e.to_string()));
                     sleep_until_stop(options.retry);
                 }
                 Err(e) => {
-                    let _ = tx.blocking_send(Event::Failed(e.to_string()));
+                    let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
                     return;
                 }
             }
@@ -360,82 +333,54 @@ mod opencv_nodes {
                 .name("capture".into())
                 .spawn(move || capture_thread(spec, detector, options, stop, tx))?
         };
-        let mut counters = Counters::default();
-        let mut totals = DetectionTotals::default();
-        let mut lost_count = 0u64;
-        let mut problem: Option<String> = None;
-        let mut failure: Option<String> = None;
-        let mut frame = 0u64;
+        let mut node = CaptureNode::new(camera_id);
         let mut ticker = interval(STATUS_PERIOD);
-        let extra = |t: &DetectionTotals, lost: u64| protocol::CameraDetail {
-            camera_lost: lost,
-            ..t.detail()
-        };
         tokio::pin!(shutdown);
         info!(camera = camera_id, source = %spec, "capture camera up");
-        loop {
+        let done = loop {
             tokio::select! {
-                _ = &mut shutdown => break,
-                event = rx.recv() => match event {
-                    Some(Event::Frame(observations, stamp, stats, took, jpeg)) => {
-                        counters.received += 1;
-                        totals.add(stats, took);
-                        tracing::debug!(frame, detect_us = took.as_micros() as u64, markers = stats.markers, "frame detected");
-                        let msg = ImagePoints {
-                            camera_id: camera_id.to_string(),
-                            frame,
-                            capture_time_s: stamp,
-                            observations,
-                        };
-                        frame += 1;
-                        put(&points, &msg).await?;
-                        counters.sent += 1;
-                        if let Some(jpeg) = jpeg {
-                            put(&image_pub, &jpeg.into_image(&msg)).await?;
-                        }
+                _ = &mut shutdown => break Ok(()),
+                input = rx.recv() => {
+                    let input = input.unwrap_or(CaptureInput::End);
+                    log_input(camera_id, &input);
+                    let out = node.on_input(input);
+                    if let Some(p) = &out.points {
+                        put(&points, p).await?;
                     }
-                    Some(Event::Lost(why)) => {
-                        lost_count += 1;
-                        warn!(camera = camera_id, "camera lost, retrying: {why}");
-                        problem = Some(format!("camera lost: {why}"));
-                        put(&status, &report(camera_id, counters, extra(&totals, lost_count), problem.clone(), false)).await?;
+                    if let Some(i) = &out.image {
+                        put(&image_pub, i).await?;
                     }
-                    Some(Event::Back) => {
-                        info!(camera = camera_id, "camera back");
-                        problem = None;
-                        put(&status, &report(camera_id, counters, extra(&totals, lost_count), None, false)).await?;
+                    if let Some(s) = &out.status {
+                        put(&status, s).await?;
                     }
-                    Some(Event::End) | None => {
-                        info!(camera = camera_id, "end of the source");
-                        break;
+                    if let Some(done) = out.done {
+                        break done;
                     }
-                    Some(Event::Failed(why)) => {
-                        problem = Some(why.clone());
-                        failure = Some(why);
-                        break;
-                    }
-                },
-                _ = ticker.tick() => put(&status, &report(camera_id, counters, extra(&totals, lost_count), problem.clone(), false)).await?,
+                }
+                _ = ticker.tick() => put(&status, &node.status(false)).await?,
             }
-        }
+        };
         stop.store(true, Ordering::Relaxed);
         drop(rx);
-        put(
-            &status,
-            &report(
-                camera_id,
-                counters,
-                extra(&totals, lost_count),
-                problem,
-                true,
-            ),
-        )
-        .await?;
+        put(&status, &node.status(true)).await?;
         // The thread notices `stop` within a read timeout.
         let _ = tokio::task::spawn_blocking(move || thread.join()).await;
-        match failure {
-            Some(f) => Err(anyhow::anyhow!(f)),
-            None => Ok(counters),
+        done.map_err(|f| anyhow::anyhow!(f))?;
+        Ok(node.counters())
+    }
+
+    /// The shell's log line for what the capture thread said.
+    fn log_input(camera_id: &str, input: &CaptureInput) {
+        match input {
+            CaptureInput::Frame(f) => tracing::debug!(
+                detect_us = f.detect.as_micros() as u64,
+                markers = f.stats.markers,
+                "frame detected"
+            ),
+            CaptureInput::Lost(why) => warn!(camera = camera_id, "camera lost, retrying: {why}"),
+            CaptureInput::Back => info!(camera = camera_id, "camera back"),
+            CaptureInput::End => info!(camera = camera_id, "end of the source"),
+            CaptureInput::Failed(why) => warn!(camera = camera_id, "camera failed: {why}"),
         }
     }
 }

@@ -368,6 +368,232 @@ mod rendered {
     }
 }
 
+#[cfg(feature = "opencv")]
+pub use self::capture::*;
+
+/// The capture camera's pure step: the frames the capture thread detected
+/// (or its news of a lost, recovered, ended or failed source) in, the
+/// messages to publish out. The frame numbering, the counters, the
+/// detection totals and the lost-camera state live here; the shell only
+/// runs the thread, logs and publishes.
+#[cfg(feature = "opencv")]
+mod capture {
+    use std::time::Duration;
+
+    use protocol::CameraImage;
+
+    use super::*;
+    use crate::vision::detect::DetectionStats;
+
+    /// One detected frame, as the capture thread hands it over.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct CapturedFrame {
+        /// What the detector saw.
+        pub observations: ImageObservations,
+        /// When the frame was grabbed (UNIX seconds).
+        pub capture_time_s: f64,
+        /// The detector's counts for it.
+        pub stats: DetectionStats,
+        /// How long the detection took.
+        pub detect: Duration,
+        /// Its pixels, when an image was due.
+        pub jpeg: Option<Jpeg>,
+    }
+
+    /// What the capture camera's step takes.
+    #[derive(Debug, Clone, PartialEq)]
+    pub enum CaptureInput {
+        /// A detected frame.
+        Frame(CapturedFrame),
+        /// A live source was lost (why); it is being reopened.
+        Lost(String),
+        /// The lost source is back.
+        Back,
+        /// A file or folder source ended.
+        End,
+        /// The source or the detector failed for good (why).
+        Failed(String),
+    }
+
+    /// What one input makes the capture camera publish.
+    #[derive(Debug, Clone, Default, PartialEq)]
+    pub struct CaptureOutput {
+        /// The frame's image points.
+        pub points: Option<ImagePoints>,
+        /// Its pixels, for the operator.
+        pub image: Option<CameraImage>,
+        /// A status report due now (the camera lost or back).
+        pub status: Option<NodeStatus>,
+        /// The node is done: cleanly (the source ended) or with this failure.
+        pub done: Option<Result<(), String>>,
+    }
+
+    /// The capture camera node.
+    #[derive(Debug, Clone)]
+    pub struct CaptureNode {
+        camera_id: String,
+        counters: Counters,
+        totals: DetectionTotals,
+        lost: u64,
+        problem: Option<String>,
+        frame: u64,
+    }
+
+    impl CaptureNode {
+        /// A camera publishing as `camera_id`, its first frame numbered 0.
+        pub fn new(camera_id: &str) -> Self {
+            Self {
+                camera_id: camera_id.to_string(),
+                counters: Counters::default(),
+                totals: DetectionTotals::default(),
+                lost: 0,
+                problem: None,
+                frame: 0,
+            }
+        }
+
+        /// Takes one input.
+        pub fn on_input(&mut self, input: CaptureInput) -> CaptureOutput {
+            let mut out = CaptureOutput::default();
+            match input {
+                CaptureInput::Frame(f) => {
+                    self.counters.received += 1;
+                    self.totals.add(f.stats, f.detect);
+                    let points = ImagePoints {
+                        camera_id: self.camera_id.clone(),
+                        frame: self.frame,
+                        capture_time_s: f.capture_time_s,
+                        observations: f.observations,
+                    };
+                    self.frame += 1;
+                    self.counters.sent += 1;
+                    out.image = f.jpeg.map(|j| j.into_image(&points));
+                    out.points = Some(points);
+                }
+                CaptureInput::Lost(why) => {
+                    self.lost += 1;
+                    self.problem = Some(format!("camera lost: {why}"));
+                    out.status = Some(self.status(false));
+                }
+                CaptureInput::Back => {
+                    self.problem = None;
+                    out.status = Some(self.status(false));
+                }
+                CaptureInput::End => out.done = Some(Ok(())),
+                CaptureInput::Failed(why) => {
+                    self.problem = Some(why.clone());
+                    out.done = Some(Err(why));
+                }
+            }
+            out
+        }
+
+        /// The node's status (`final_report` for the last one).
+        pub fn status(&self, final_report: bool) -> NodeStatus {
+            NodeStatus {
+                role: Role::Camera,
+                id: self.camera_id.clone(),
+                counters: self.counters,
+                detail: NodeDetail::Camera(CameraDetail {
+                    camera_lost: self.lost,
+                    ..self.totals.detail()
+                }),
+                problem: self.problem.clone(),
+                final_report,
+            }
+        }
+
+        /// The message counters.
+        pub fn counters(&self) -> Counters {
+            self.counters
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use protocol::{ImageFormat, ImageSize};
+
+        fn frame(t: f64, markers: u32, jpeg: bool) -> CaptureInput {
+            CaptureInput::Frame(CapturedFrame {
+                observations: ImageObservations {
+                    image_size: ImageSize::new(640, 480),
+                    robots: vec![],
+                    landmarks: vec![],
+                },
+                capture_time_s: t,
+                stats: DetectionStats {
+                    markers,
+                    unknown: 1,
+                    duplicates: 0,
+                },
+                detect: Duration::from_micros(300 * u64::from(markers)),
+                jpeg: jpeg.then(|| Jpeg {
+                    width: 640,
+                    height: 480,
+                    data: vec![0xff, 0xd8],
+                }),
+            })
+        }
+
+        fn detail(s: &NodeStatus) -> CameraDetail {
+            match &s.detail {
+                NodeDetail::Camera(d) => *d,
+                other => panic!("not a camera's detail: {other:?}"),
+            }
+        }
+
+        #[test]
+        fn frames_are_numbered_counted_and_their_image_is_theirs() {
+            let mut node = CaptureNode::new("cam3");
+            let a = node.on_input(frame(10.0, 2, false));
+            let b = node.on_input(frame(10.1, 4, true));
+            let (pa, pb) = (a.points.unwrap(), b.points.unwrap());
+            assert_eq!((pa.frame, pb.frame), (0, 1));
+            assert_eq!((pa.camera_id.as_str(), pb.capture_time_s), ("cam3", 10.1));
+            assert!(a.image.is_none());
+            let image = b.image.unwrap();
+            assert_eq!((image.frame, image.capture_time_s), (1, 10.1));
+            assert_eq!((image.format, image.data.len()), (ImageFormat::Jpeg, 2));
+            let s = node.status(false);
+            assert_eq!((s.counters.received, s.counters.sent), (2, 2));
+            let d = detail(&s);
+            // 2 + 4 markers; (600 + 1200) / 2 us.
+            assert_eq!((d.frames_detected, d.markers, d.unknown_markers), (2, 6, 2));
+            assert_eq!(d.detect_us_mean, 900);
+            assert!(a.status.is_none() && a.done.is_none());
+        }
+
+        #[test]
+        fn a_lost_camera_is_reported_counted_and_cleared_when_back() {
+            let mut node = CaptureNode::new("cam0");
+            let lost = node.on_input(CaptureInput::Lost("no signal".into()));
+            let s = lost.status.expect("reported at once");
+            assert_eq!(s.problem.as_deref(), Some("camera lost: no signal"));
+            assert_eq!(detail(&s).camera_lost, 1);
+            assert!(lost.points.is_none());
+            node.on_input(CaptureInput::Back);
+            node.on_input(CaptureInput::Lost("again".into()));
+            let back = node.on_input(CaptureInput::Back).status.unwrap();
+            assert_eq!((back.problem.clone(), detail(&back).camera_lost), (None, 2));
+            // Numbering goes on across the loss.
+            node.on_input(frame(1.0, 1, false));
+            assert_eq!(node.on_input(frame(1.1, 1, false)).points.unwrap().frame, 1);
+        }
+
+        #[test]
+        fn the_end_is_clean_and_a_failure_is_the_last_reports_problem() {
+            let mut node = CaptureNode::new("cam0");
+            assert_eq!(node.on_input(CaptureInput::End).done, Some(Ok(())));
+            let out = node.on_input(CaptureInput::Failed("detector: bad frame".into()));
+            assert_eq!(out.done, Some(Err("detector: bad frame".into())));
+            let last = node.status(true);
+            assert!(last.final_report);
+            assert_eq!(last.problem.as_deref(), Some("detector: bad frame"));
+        }
+    }
+}
+
 #[cfg(test)]
 mod occlusion_tests {
     use super::Occlusion;

@@ -40,7 +40,7 @@ use crate::agent::{AgentConfig, Clocks};
 use crate::drive::DiffDrive;
 use crate::serial::RobotProfile;
 use crate::serial_link::{LinkState, SerialLink};
-use crate::step::{AgentNode, Clock};
+use crate::step::{AgentNode, Clock, LinkChange};
 
 /// The agent's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -469,9 +469,12 @@ pub async fn run(
             .zenoh_context("liveliness")
     };
     // A serial robot is alive once it has answered.
-    let mut token = match link_state {
-        Some(_) => None,
-        None => Some(declare().await?),
+    if link_state.is_some() {
+        node = node.behind_link();
+    }
+    let mut token = match node.online() {
+        true => Some(declare().await?),
+        false => None,
     };
     // Lockstep never ticks: the timer is there but disabled below.
     let mut ticker = interval(tick.unwrap_or(Duration::from_secs(3600)));
@@ -549,22 +552,22 @@ pub async fn run(
                             LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
                         }
                     };
-                    match (state.up, token.is_some()) {
-                        (true, false) => {
+                    let change = node.on_link(state.up, state.problem.clone());
+                    match change {
+                        LinkChange::Online => {
                             token = Some(declare().await?);
-                            node.set_driver_problem(None);
-                            put(&status, &node.status(false)).await?;
                             info!(robot = id, "robot answers");
                         }
-                        (false, true) | (false, false) if node.driver_problem() != state.problem.as_deref() => {
+                        LinkChange::Offline => {
                             if let Some(t) = token.take() {
                                 let _ = t.undeclare().await;
-                                warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
                             }
-                            node.set_driver_problem(state.problem.clone());
-                            put(&status, &node.status(false)).await?;
+                            warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
                         }
-                        _ => {}
+                        LinkChange::Problem | LinkChange::Unchanged => {}
+                    }
+                    if change != LinkChange::Unchanged {
+                        put(&status, &node.status(false)).await?;
                     }
                     None
                 }

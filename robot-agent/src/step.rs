@@ -35,6 +35,23 @@ pub struct AgentNode {
     counters: Counters,
     problem: Option<String>,
     latch: EmergencyStop,
+    online: bool,
+}
+
+/// What a change of the robot's link (a serial robot's answers) means
+/// for the agent: alive (its liveliness token declared) only while the
+/// robot answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkChange {
+    /// The robot answers again: declare the agent alive; a status is due.
+    Online,
+    /// It stopped answering: withdraw the agent (the controller sees it
+    /// offline); a status is due.
+    Offline,
+    /// Still not answering, for another reason: a status is due.
+    Problem,
+    /// Nothing new.
+    Unchanged,
 }
 
 impl AgentNode {
@@ -47,6 +64,40 @@ impl AgentNode {
             counters: Counters::default(),
             problem: None,
             latch: EmergencyStop::never_engaged(),
+            online: true,
+        }
+    }
+
+    /// An agent whose robot is behind a link that must answer first (a
+    /// serial robot): not alive until it does ([`AgentNode::on_link`]).
+    pub fn behind_link(mut self) -> Self {
+        self.online = false;
+        self
+    }
+
+    /// Whether the agent is alive: its robot answers (always, without a link).
+    pub fn online(&self) -> bool {
+        self.online
+    }
+
+    /// The link's state: `up` when the robot acknowledged the last
+    /// command, else why not (`problem`, shown in the status).
+    pub fn on_link(&mut self, up: bool, problem: Option<String>) -> LinkChange {
+        match (up, self.online) {
+            (true, false) => {
+                self.online = true;
+                self.problem = None;
+                LinkChange::Online
+            }
+            (false, was_online) if self.problem != problem => {
+                self.online = false;
+                self.problem = problem;
+                match was_online {
+                    true => LinkChange::Offline,
+                    false => LinkChange::Problem,
+                }
+            }
+            _ => LinkChange::Unchanged,
         }
     }
 
@@ -213,6 +264,37 @@ mod tests {
             linear_mps: v,
             angular_radps: 0.0,
         }
+    }
+
+    /// A serial robot's agent is alive only while the robot answers: it
+    /// goes online at the first acknowledgement, offline (withdrawn, the
+    /// reason in the status) when one fails, and a new reason while down
+    /// is a status, not a second withdrawal.
+    #[test]
+    fn the_link_decides_when_the_agent_is_alive() {
+        let plain = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime);
+        assert!(plain.online());
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime).behind_link();
+        assert!(!a.online());
+        assert_eq!(a.on_link(false, None), LinkChange::Unchanged);
+        assert_eq!(
+            a.on_link(false, Some("port /dev/ttyUSB0: no such file".into())),
+            LinkChange::Problem
+        );
+        assert_eq!(a.on_link(true, None), LinkChange::Online);
+        assert!(a.online() && a.driver_problem().is_none());
+        assert_eq!(a.on_link(true, None), LinkChange::Unchanged);
+        let silent = Some("no reply within 300 ms".to_string());
+        assert_eq!(a.on_link(false, silent.clone()), LinkChange::Offline);
+        assert_eq!(a.driver_problem(), silent.as_deref());
+        assert_eq!(a.status(false).problem, silent);
+        assert_eq!(a.on_link(false, silent), LinkChange::Unchanged);
+        assert_eq!(
+            a.on_link(false, Some("port closed".into())),
+            LinkChange::Problem
+        );
+        assert!(!a.online());
+        assert_eq!(a.on_link(true, None), LinkChange::Online);
     }
 
     /// Lockstep: every command, accepted or not, is answered once, naming
