@@ -428,30 +428,59 @@ pub fn fig5_lockstep_run() -> &'static Path {
     })
 }
 
-/// Runs `rendezvous up SCENARIO --runs-dir RUNS EXTRA...` (lockstep unless
-/// EXTRA says otherwise) to its end, at most 300 s; a
-/// failed run fails the test with its log (`RUNS/up.log`). Returns the run
-/// directory.
+/// A `rendezvous up SCENARIO --runs-dir RUNS EXTRA...` a test started
+/// (lockstep unless EXTRA says otherwise), its output in `RUNS/up.log`.
+pub struct Up {
+    /// The process.
+    pub guard: Guard,
+    /// Its runs directory (one run directory in it).
+    pub runs: PathBuf,
+    /// Its log.
+    pub log: PathBuf,
+}
+
+impl Up {
+    /// Starts it.
+    pub fn start(scenario: &Path, runs: &Path, extra: &[&str]) -> Self {
+        std::fs::create_dir_all(runs).expect("runs directory");
+        let log = runs.join("up.log");
+        let mut args: Vec<String> = vec![
+            "up".into(),
+            scenario.display().to_string(),
+            "--runs-dir".into(),
+            runs.display().to_string(),
+        ];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let guard =
+            Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("rendezvous starts");
+        Self {
+            guard,
+            runs: runs.to_path_buf(),
+            log,
+        }
+    }
+
+    /// Waits for its end (at most `limit`); a failed run fails the test
+    /// with its log. Its summary.
+    pub fn finish(mut self, limit: Duration) -> serde_json::Value {
+        let status = self.guard.wait_for_exit(limit).expect("rendezvous ends");
+        assert!(
+            status.success(),
+            "{status}; {}",
+            std::fs::read_to_string(&self.log).unwrap_or_default()
+        );
+        read_summary(&self.runs)
+    }
+}
+
+/// Runs `rendezvous up` ([`Up`]) to its end, at most `limit`; its summary.
+pub fn run_up(scenario: &Path, runs: &Path, extra: &[&str], limit: Duration) -> serde_json::Value {
+    Up::start(scenario, runs, extra).finish(limit)
+}
+
+/// [`run_up`] for at most 300 s; the run directory.
 pub fn up_to_end(scenario: &Path, runs: &Path, extra: &[&str]) -> PathBuf {
-    std::fs::create_dir_all(runs).expect("runs directory");
-    let log = runs.join("up.log");
-    let mut args: Vec<String> = vec![
-        "up".into(),
-        scenario.display().to_string(),
-        "--runs-dir".into(),
-        runs.display().to_string(),
-    ];
-    args.extend(extra.iter().map(|a| a.to_string()));
-    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("rendezvous starts");
-    let status = up
-        .wait_for_exit(Duration::from_secs(300))
-        .expect("rendezvous ends");
-    assert!(
-        status.success(),
-        "{}: {status}; {}",
-        scenario.display(),
-        std::fs::read_to_string(&log).unwrap_or_default()
-    );
+    run_up(scenario, runs, extra, Duration::from_secs(300));
     run_dir(runs)
 }
 

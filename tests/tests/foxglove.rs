@@ -603,20 +603,10 @@ fn spawn_up(
     extra: &[&str],
 ) -> (Guard, std::path::PathBuf) {
     let runs = dir.join("runs");
-    let mut args = vec![
-        "up".to_string(),
-        s(&scenario_path(scenario)),
-        "--runs-dir".into(),
-        s(&runs),
-        "--connect".into(),
-        endpoint.to_string(),
-        "--namespace".into(),
-        ns.to_string(),
-        "--no-record".into(),
-    ];
-    args.extend(extra.iter().map(|a| a.to_string()));
-    let up = Guard::spawn("rendezvous", "rendezvous", &args, &dir.join("up.log")).expect("up");
-    (up, runs)
+    let mut args = vec!["--connect", endpoint, "--namespace", ns, "--no-record"];
+    args.extend_from_slice(extra);
+    let up = tests::Up::start(&scenario_path(scenario), &runs, &args);
+    (up.guard, runs)
 }
 
 type Ws =

@@ -93,29 +93,12 @@ fn lockstep_over_processes_matches_run_local() {
 fn realtime_run_converges() {
     let _serial = one_system_at_a_time();
     let runs = temp_dir("runs");
-    let log = runs.join("rendezvous.log");
-    let args = [
-        "up".into(),
-        s(&scenario_path("fig5")),
-        "--clock".into(),
-        "realtime".into(),
-        "--speed".into(),
-        "4".into(),
-        "--runs-dir".into(),
-        s(&runs),
-        "--timeout-s".into(),
-        "150".into(),
-    ];
-    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("rendezvous starts");
-    let status = up
-        .wait_for_exit(Duration::from_secs(200))
-        .expect("rendezvous ends");
-    assert!(
-        status.success(),
-        "{status}; {}",
-        std::fs::read_to_string(&log).unwrap_or_default()
+    let summary = tests::run_up(
+        &scenario_path("fig5"),
+        &runs,
+        &["--clock", "realtime", "--speed", "4", "--timeout-s", "150"],
+        Duration::from_secs(200),
     );
-    let summary = read_summary(&runs);
     assert_eq!(summary["converged"], Value::Bool(true));
     assert!(
         f(&summary, "final_formation_error_percent") < 0.5,

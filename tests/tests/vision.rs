@@ -53,21 +53,13 @@ fn rendered_fig5_converges_over_processes() {
     let _lockstep = lockstep_systems();
     opencv_binaries();
     let runs = temp_dir("runs");
-    let log = runs.join("rendezvous.log");
-    let args = [
-        "up".into(),
-        s(&scenario_path("fig5-rendered")),
-        "--runs-dir".into(),
-        s(&runs),
-        "--timeout-s".into(),
-        "300".into(),
-    ];
-    let mut up = Guard::spawn("rendezvous", "rendezvous", &args, &log).expect("starts");
-    let status = up.wait_for_exit(Duration::from_secs(400)).expect("ends");
-    let text = std::fs::read_to_string(&log).unwrap_or_default();
-    assert!(status.success(), "{status}; {text}");
+    let summary: Value = tests::run_up(
+        &scenario_path("fig5-rendered"),
+        &runs,
+        &["--timeout-s", "300"],
+        Duration::from_secs(400),
+    );
     let dir = tests::run_dir(&runs);
-    let summary: Value = tests::read_summary(&runs);
     assert_eq!(summary["converged"], Value::Bool(true), "{summary}");
     let err = summary["final_formation_error_percent"].as_f64().unwrap();
     assert!(err < 0.5, "formation error {err} %");
