@@ -5,16 +5,14 @@
 //! detects markers and publishes each frame stamped with its capture time;
 //! a lost camera is reported and reopened.
 
-use protocol::transport::ZenohContext;
 use std::future::Future;
 
 use anyhow::Result;
+use protocol::shell::NodeShell;
 use protocol::transport::{
-    data_publisher, decode_sample, put, status_publisher, unix_time_s, wait_matched, Delivery,
-    READERS_WAIT, STATUS_PERIOD,
+    data_publisher, decode_sample, put, unix_time_s, Delivery, ZenohContext, READERS_WAIT,
 };
 use protocol::{Counters, Keys, Role, WorldState};
-use tokio::time::interval;
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::Session;
@@ -39,20 +37,14 @@ pub async fn run_world_camera<C: WorldCamera>(
         .await
         .zenoh_context("subscribe world state")?;
     let points = data_publisher(session, keys.camera_points(camera_id), delivery).await?;
-    let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
+    let mut shell = NodeShell::open(session, keys, Role::Camera, camera_id).await?;
     // Pixels for whoever watches: dropped under congestion, never waited for.
     let image_pub = data_publisher(session, keys.camera_image(camera_id), Delivery::Latest).await?;
     let mut images_due = images.period();
-    if !wait_matched(&points, READERS_WAIT).await {
+    if !shell.alive_after_readers(&[&points], READERS_WAIT).await? {
         warn!("no controller listens to the image points yet");
     }
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::Camera, camera_id))
-        .await
-        .zenoh_context("liveliness")?;
     let mut node = CameraNode::new(camera_id, camera);
-    let mut ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
     info!(camera = camera_id, kind = node.camera().kind(), "camera up");
     loop {
@@ -82,10 +74,10 @@ pub async fn run_world_camera<C: WorldCamera>(
                     None => warn!(frame = state.tick, "frame dropped: {}", node.problem().unwrap_or("")),
                 }
             }
-            _ = ticker.tick() => put(&status, &node.status(false)).await?,
+            _ = shell.tick() => shell.report(&node.status(false)).await?,
         }
     }
-    put(&status, &node.status(true)).await?;
+    shell.finish(&node.status(true)).await?;
     Ok(node.counters())
 }
 
@@ -318,12 +310,8 @@ mod opencv_nodes {
             data_publisher(session, keys.camera_points(camera_id), Delivery::Latest).await?;
         let image_pub =
             data_publisher(session, keys.camera_image(camera_id), Delivery::Latest).await?;
-        let status = status_publisher(session, keys.node_status(Role::Camera, camera_id)).await?;
-        let _token = session
-            .liveliness()
-            .declare_token(keys.alive(Role::Camera, camera_id))
-            .await
-            .zenoh_context("liveliness")?;
+        let mut shell = NodeShell::open(session, keys, Role::Camera, camera_id).await?;
+        shell.declare_alive().await?;
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, mut rx) = tokio::sync::mpsc::channel(2);
         let thread = {
@@ -334,7 +322,6 @@ mod opencv_nodes {
                 .spawn(move || capture_thread(spec, detector, options, stop, tx))?
         };
         let mut node = CaptureNode::new(camera_id);
-        let mut ticker = interval(STATUS_PERIOD);
         tokio::pin!(shutdown);
         info!(camera = camera_id, source = %spec, "capture camera up");
         let done = loop {
@@ -351,18 +338,18 @@ mod opencv_nodes {
                         put(&image_pub, i).await?;
                     }
                     if let Some(s) = &out.status {
-                        put(&status, s).await?;
+                        shell.report(s).await?;
                     }
                     if let Some(done) = out.done {
                         break done;
                     }
                 }
-                _ = ticker.tick() => put(&status, &node.status(false)).await?,
+                _ = shell.tick() => shell.report(&node.status(false)).await?,
             }
         };
         stop.store(true, Ordering::Relaxed);
         drop(rx);
-        put(&status, &node.status(true)).await?;
+        shell.finish(&node.status(true)).await?;
         // The thread notices `stop` within a read timeout.
         let _ = tokio::task::spawn_blocking(move || thread.join()).await;
         done.map_err(|f| anyhow::anyhow!(f))?;

@@ -16,20 +16,18 @@
 //!   latched); its own latch answers on `<ns>/estop/latch/controller/0`.
 //! - On shutdown, every robot gets a stop.
 
-use protocol::transport::ZenohContext;
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::time::Duration;
 
 use anyhow::Result;
+use protocol::shell::{NodeShell, ShellTick};
 use protocol::transport::{
-    command_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s,
-    wait_matched, Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
+    command_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s, Delivery,
+    ZenohContext, LATCH_QUERY_WAIT, READERS_WAIT,
 };
 use protocol::{
     encode, Counters, EmergencyStop, ImagePoints, Keys, RobotId, Role, TargetImage, VelocityCommand,
 };
-use tokio::time::{interval, Instant};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::pubsub::Publisher;
@@ -115,7 +113,8 @@ pub async fn run(
         node.on_estop(&stop);
     }
     let status_pub = status_publisher(session, keys.controller_status()).await?;
-    let node_pub = status_publisher(session, keys.node_status(Role::Controller, "0")).await?;
+    let mut shell = NodeShell::open(session, keys, Role::Controller, "0").await?;
+    shell.watch_readers(READERS_WAIT);
     let mut publishers = BTreeMap::new();
     for id in node.robots() {
         publishers.insert(
@@ -123,10 +122,6 @@ pub async fn run(
             command_publisher(session, keys.cmd_vel(id), delivery).await?,
         );
     }
-    let ready_by = Instant::now() + READERS_WAIT;
-    let mut token = None;
-    let mut ready_check = interval(Duration::from_millis(20));
-    let mut ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
     info!(
         namespace = keys.namespace(),
@@ -203,26 +198,21 @@ pub async fn run(
                     }
                 }
             }
-            _ = ready_check.tick(), if token.is_none() => {
-                let mut all = true;
-                for p in publishers.values() {
-                    all &= wait_matched(p, Duration::ZERO).await;
-                }
-                if all || Instant::now() >= ready_by {
-                    if !all {
+            tick = shell.tick() => match tick {
+                ShellTick::Status => shell.report(&node.status(false)).await?,
+                ShellTick::Readers => {
+                    if let Some(false) = shell.alive_once_matched(publishers.values()).await? {
                         warn!("not every robot's agent listens to its commands; declaring alive anyway");
                     }
-                    token = Some(session.liveliness().declare_token(keys.alive(Role::Controller, "0")).await.zenoh_context("liveliness")?);
                 }
-            }
-            _ = ticker.tick() => put(&node_pub, &node.status(false)).await?,
+            },
         }
     }
     let stops = node.stop_all(unix_time_s());
     if let Err(e) = send(session, keys, delivery, &mut publishers, &stops).await {
         warn!("stops on shutdown: {e}");
     }
-    put(&node_pub, &node.status(true)).await?;
+    shell.finish(&node.status(true)).await?;
     info!(counters = ?node.counters(), "controller down");
     Ok(node.counters())
 }

@@ -12,7 +12,8 @@
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
-//! and QoS; without it this crate knows nothing about Zenoh.
+//! and QoS, and [`shell`] is the scaffolding every node's loop shares;
+//! without it this crate knows nothing about Zenoh.
 
 pub mod agent_to_ros2;
 pub mod agent_to_world;
@@ -28,6 +29,8 @@ pub mod node_status;
 pub mod observation;
 pub mod operator_to_agent;
 pub mod operator_to_controller;
+#[cfg(feature = "node")]
+pub mod shell;
 #[cfg(feature = "node")]
 pub mod transport;
 pub mod world_to_camera;

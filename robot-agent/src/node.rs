@@ -21,9 +21,10 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use protocol::agent_to_ros2::{encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist};
 use protocol::keys::CONSOLE_PREFIX;
+use protocol::shell::NodeShell;
 use protocol::transport::{
     data_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s, wait_matched,
-    Delivery, LATCH_QUERY_WAIT, READERS_WAIT, STATUS_PERIOD,
+    Delivery, LATCH_QUERY_WAIT, READERS_WAIT,
 };
 use protocol::{
     encode, Actuation, AgentDetail, Counters, EmergencyStop, Keys, NodeDetail, NodeStatus, Role,
@@ -422,7 +423,7 @@ pub async fn run(
         .with(RingChannel::new(1))
         .await
         .zenoh_context("subscribe commands")?;
-    let status = status_publisher(session, keys.node_status(Role::Agent, &id.to_string())).await?;
+    let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
     // The emergency stop: its key first, then the latches, so that no
     // stop falls between the two.
     let estops = session
@@ -460,26 +461,16 @@ pub async fn run(
             );
         }
     }
-    let alive = keys.alive(Role::Agent, &id.to_string());
-    let declare = || async {
-        session
-            .liveliness()
-            .declare_token(alive.clone())
-            .await
-            .zenoh_context("liveliness")
-    };
     // A serial robot is alive once it has answered.
     if link_state.is_some() {
         node = node.behind_link();
     }
-    let mut token = match node.online() {
-        true => Some(declare().await?),
-        false => None,
-    };
+    if node.online() {
+        shell.declare_alive().await?;
+    }
     // Lockstep never ticks: the timer is there but disabled below.
     let mut ticker = interval(tick.unwrap_or(Duration::from_secs(3600)));
     ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    let mut status_ticker = interval(STATUS_PERIOD);
     tokio::pin!(shutdown);
     // The watchdog's clock: monotonic, from the agent's start.
     let origin = std::time::Instant::now();
@@ -513,7 +504,7 @@ pub async fn run(
                             } else {
                                 info!(robot = id, reason = %stop.reason, held = node.agent().hold().map(|h| h.to_string()), "emergency stop released");
                             }
-                            put(&status, &node.status(false)).await?;
+                            shell.report(&node.status(false)).await?;
                             None
                         }
                         Err(e) => { node.on_invalid(); warn!(robot = id, "dropped emergency-stop message: {e}"); None }
@@ -541,7 +532,7 @@ pub async fn run(
                     if out.is_some() {
                         warn!(robot = id, "the operator's console went away: robot stopped, latched (require_operator)");
                     }
-                    put(&status, &node.status(false)).await?;
+                    shell.report(&node.status(false)).await?;
                     out
                 }
                 changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
@@ -555,23 +546,21 @@ pub async fn run(
                     let change = node.on_link(state.up, state.problem.clone());
                     match change {
                         LinkChange::Online => {
-                            token = Some(declare().await?);
+                            shell.declare_alive().await?;
                             info!(robot = id, "robot answers");
                         }
                         LinkChange::Offline => {
-                            if let Some(t) = token.take() {
-                                let _ = t.undeclare().await;
-                            }
+                            shell.withdraw().await;
                             warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
                         }
                         LinkChange::Problem | LinkChange::Unchanged => {}
                     }
                     if change != LinkChange::Unchanged {
-                        put(&status, &node.status(false)).await?;
+                        shell.report(&node.status(false)).await?;
                     }
                     None
                 }
-                _ = status_ticker.tick() => { put(&status, &node.status(false)).await?; None }
+                _ = shell.tick() => { shell.report(&node.status(false)).await?; None }
             };
             if let Some(a) = out {
                 sink.send(&a).await?;
@@ -591,8 +580,8 @@ pub async fn run(
         node.on_driver_error(format!("the agent ended: {e:#}"));
     }
     let halted = sink.halt(&node.halt()).await;
-    drop(token);
-    let reported = put(&status, &node.status(true)).await;
+    shell.withdraw().await;
+    let reported = shell.finish(&node.status(true)).await;
     ended?;
     halted?;
     reported?;

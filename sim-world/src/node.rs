@@ -8,13 +8,13 @@
 //!   where the in-process runner ends.
 //! - Real time: the world steps on the wall clock (times a speed factor).
 
-use protocol::transport::ZenohContext;
 use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{bail, Result};
+use protocol::shell::NodeShell;
 use protocol::transport::{
-    data_publisher, decode_sample, put, status_publisher, wait_matched, Delivery,
+    data_publisher, decode_sample, put, wait_matched, Delivery, ZenohContext,
 };
 use protocol::{Actuation, Keys, Role};
 use tokio::time::{interval, sleep_until, Instant, MissedTickBehavior};
@@ -97,7 +97,7 @@ pub async fn run(
     };
     let mut world = WorldNode::new(setup, mode)?;
     let state_pub = data_publisher(session, keys.world_state(), delivery).await?;
-    let status_pub = status_publisher(session, keys.node_status(Role::World, "0")).await?;
+    let mut shell = NodeShell::open(session, keys, Role::World, "0").await?;
     let actuation: Fifo = session
         .declare_subscriber(keys.all_actuation())
         .await
@@ -108,11 +108,7 @@ pub async fn run(
         .history(true)
         .await
         .zenoh_context("watch liveliness")?;
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive(Role::World, "0"))
-        .await
-        .zenoh_context("liveliness")?;
+    shell.declare_alive().await?;
     let epoch = Instant::now();
     tokio::pin!(shutdown);
 
@@ -183,7 +179,7 @@ pub async fn run(
         world.step(epoch.elapsed().as_secs_f64());
     }
     let status = world.status(None, true);
-    put(&status_pub, &status).await?;
+    shell.finish(&status).await?;
     Ok(WorldReport {
         ground_truth: world.ground_truth(),
         status,
