@@ -17,23 +17,9 @@ use std::collections::BTreeMap;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use protocol::{LandmarkId, PixelPoint, RobotId};
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 /// A camera-configuration problem: the field and what to do about it.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum CameraConfigError {
-    /// The TOML does not parse or has unknown keys or wrong types.
-    #[error("{0}")]
-    Syntax(String),
-    /// A value is out of range.
-    #[error("{field}: {problem}")]
-    Invalid {
-        /// Dotted path of the field, e.g. `markers.robot_size_m`.
-        field: &'static str,
-        /// What is wrong and how to fix it.
-        problem: String,
-    },
-}
+pub type CameraConfigError = protocol::ConfigError;
 
 /// The ArUco dictionaries a lab is likely to print.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -36,7 +36,6 @@
 //! ```
 
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 pub use crate::control::AssignmentMode;
 use crate::control::{ControlConfig, Gains, Limits, Switching};
@@ -46,20 +45,7 @@ use crate::safety::SafetyConfig;
 use protocol::{LandmarkId, RobotId};
 
 /// A configuration problem: the field and what to do about it.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ConfigError {
-    /// The TOML does not parse or has unknown keys or wrong types.
-    #[error("{0}")]
-    Syntax(String),
-    /// A value is out of range.
-    #[error("{field}: {problem}")]
-    Invalid {
-        /// Dotted path of the field, e.g. `gains.k_v`.
-        field: &'static str,
-        /// What is wrong and how to fix it.
-        problem: String,
-    },
-}
+pub use protocol::ConfigError;
 
 /// How images are rectified.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -8,7 +8,8 @@
 //! `operator_to_agent` (the latched emergency stop),
 //! `controller_to_operator` (status), `node_status` (every node's counters).
 //! [`camera_model`] projects through a camera's pose and back; [`clock`]
-//! is a run's clock, lockstep or real time.
+//! is a run's clock, lockstep or real time; [`config_error`] the one shape
+//! of a configuration problem.
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
@@ -22,6 +23,7 @@ pub mod camera_to_controller;
 pub mod camera_to_operator;
 pub mod clock;
 pub mod codec;
+pub mod config_error;
 pub mod controller_to_agent;
 pub mod controller_to_operator;
 pub mod keys;
@@ -40,6 +42,7 @@ pub use camera_to_controller::ImagePoints;
 pub use camera_to_operator::{CameraImage, ImageFormat};
 pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
+pub use config_error::ConfigError;
 pub use controller_to_agent::VelocityCommand;
 pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};
 pub use keys::{Keys, Role};

@@ -63,21 +63,8 @@ pub struct RobotProfile {
     pub reply_timeout_ms: u64,
 }
 
-/// Why a profile cannot be used.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ProfileError {
-    /// Not TOML of this shape.
-    #[error("robot profile: {0}")]
-    Syntax(String),
-    /// A value out of range.
-    #[error("robot profile: {field}: {problem}")]
-    Invalid {
-        /// The key.
-        field: &'static str,
-        /// What is wrong.
-        problem: String,
-    },
-}
+/// Why a robot profile cannot be used.
+pub type ProfileError = protocol::ConfigError;
 
 /// The longest reply timeout a profile may set, milliseconds.
 pub const MAX_REPLY_TIMEOUT_MS: u64 = 10_000;

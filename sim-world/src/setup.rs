@@ -8,26 +8,12 @@
 
 use protocol::{LandmarkId, RobotPose};
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 use crate::motion::{Aim, FocalSchedule, IntrinsicsSpec, Motion};
 use crate::world::Chassis;
 
 /// A setup problem, naming the field.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum SetupError {
-    /// The file does not parse, or has an unknown field or a wrong type.
-    #[error("{0}")]
-    Syntax(String),
-    /// A value is out of range or inconsistent.
-    #[error("{field}: {problem}")]
-    Invalid {
-        /// Dotted field, e.g. `camera.fps`.
-        field: &'static str,
-        /// What is wrong and how to fix it.
-        problem: String,
-    },
-}
+pub type SetupError = protocol::ConfigError;
 
 fn invalid(field: &'static str, problem: impl Into<String>) -> SetupError {
     SetupError::Invalid {

@@ -244,7 +244,7 @@ impl NodeSettings {
                 .map(|p| (p.id, [p.x_m, p.y_m]))
                 .collect();
             check_formation(&safety, &places).map_err(|e| ScenarioError::Invalid {
-                key: "target",
+                field: "target",
                 problem: e.to_string(),
             })?;
         }
@@ -256,7 +256,7 @@ impl NodeSettings {
         self.controller
             .validate()
             .map_err(|e| ScenarioError::Invalid {
-                key: "controller",
+                field: "controller",
                 problem: e.to_string(),
             })
     }

@@ -110,8 +110,7 @@ pub fn run_local_keeping<C: WorldCamera>(
     camera: C,
 ) -> Result<(RunResult, C), RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
-    let mut world =
-        WorldNode::new(&settings.world, Clock::Lockstep).map_err(ScenarioError::from)?;
+    let mut world = WorldNode::new(&settings.world, Clock::Lockstep)?;
     let mut camera = CameraNode::new("cam0", camera);
     let mut controller = ControllerNode::new(NodeConfig {
         settings: settings.controller_settings()?,

@@ -22,44 +22,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sim_world::motion::{Aim, IntrinsicsSpec, Motion};
-use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec, SetupError};
+use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec};
 use sim_world::world::Chassis;
 use sim_world::{ConvergenceSpec, WorldSetup, WorldSpec};
-use thiserror::Error;
 
 /// A scenario problem, naming the key.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum ScenarioError {
-    /// The TOML does not parse, or has an unknown key or a wrong type.
-    #[error("{0}")]
-    Syntax(String),
-    /// A value is out of range or inconsistent.
-    #[error("{key}: {problem}")]
-    Invalid {
-        /// Dotted key, e.g. `camera.fps`.
-        key: &'static str,
-        /// What is wrong and how to fix it.
-        problem: String,
-    },
-}
-
-impl From<SetupError> for ScenarioError {
-    fn from(e: SetupError) -> Self {
-        match e {
-            SetupError::Syntax(s) => ScenarioError::Syntax(s),
-            SetupError::Invalid { field, problem } => ScenarioError::Invalid {
-                key: field,
-                problem,
-            },
-        }
-    }
-}
+pub type ScenarioError = protocol::ConfigError;
 
 fn invalid(key: &'static str, problem: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        key,
-        problem: problem.into(),
-    }
+    ScenarioError::invalid(key, problem)
 }
 
 /// A seeded random layout.

@@ -135,7 +135,7 @@ fn bad_scenarios_name_the_key() {
         matches!(
             e,
             ScenarioError::Invalid {
-                key: "robots.random",
+                field: "robots.random",
                 ..
             }
         ),

@@ -222,9 +222,10 @@ async fn a_panic_and_the_controller_camera_and_router_killed_leave_every_serial_
     };
     let panic_delay = stop - last_move;
     eprintln!("robot 2's panic: stopped {panic_delay:?} after the last command it drove on");
-    // Measured 22 ms (the link's stop as the task unwinds); the watchdog
-    // would take 250.
-    assert!(panic_delay <= Duration::from_millis(100), "{panic_delay:?}");
+    // Measured 10 to 22 ms alone (the link's stop as the task unwinds),
+    // 124 ms once with the whole suite beside it; the watchdog would take
+    // 250 ms and more.
+    assert!(panic_delay <= Duration::from_millis(200), "{panic_delay:?}");
     let others: Vec<(u32, &Recorder)> = robots.iter().filter(|(id, _)| *id != 2).copied().collect();
     drive_on(&others, stop, &mut base, &log, "after robot 2's panic").await;
     assert!(
