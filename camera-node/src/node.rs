@@ -9,15 +9,16 @@ use std::future::Future;
 
 use anyhow::Result;
 use protocol::shell::NodeShell;
+use protocol::step::Step;
 use protocol::transport::{
-    data_publisher, decode_sample, put, unix_time_s, Delivery, ZenohContext, READERS_WAIT,
+    data_publisher, decoded, now_since, put, Delivery, ZenohContext, READERS_WAIT,
 };
-use protocol::{Counters, Keys, Role, WorldState};
+use protocol::{Counters, Keys, Role};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::Session;
 
-pub use crate::step::{CameraNode, Virtual, WorldCamera};
+pub use crate::step::{CameraInput, CameraNode, Virtual, WorldCamera};
 use crate::virtual_camera::VirtualCamera;
 
 /// Runs a world-driven camera until `shutdown` resolves. `delivery` is
@@ -46,36 +47,33 @@ pub async fn run_world_camera<C: WorldCamera>(
     }
     let mut node = CameraNode::new(camera_id, camera);
     tokio::pin!(shutdown);
+    let origin = std::time::Instant::now();
     info!(camera = camera_id, kind = node.camera().kind(), "camera up");
     loop {
-        tokio::select! {
+        let input = tokio::select! {
             _ = &mut shutdown => break,
-            sample = states.recv_async() => {
-                let Ok(sample) = sample else { break };
-                let state: WorldState = match decode_sample(&sample) {
-                    Ok(s) => s,
-                    Err(e) => { node.on_invalid(); warn!("dropped world state: {e}"); continue; }
-                };
-                // Rendering and detection take milliseconds of CPU: keep
-                // them off the runtime's other tasks.
-                let frame = tokio::task::block_in_place(|| node.on_world_state(&state, unix_time_s()));
-                match frame {
-                    Some(msg) => {
-                        put(&points, &msg).await?;
-                        if images_due.as_mut().is_some_and(|d| d.due()) {
-                            let jpeg = tokio::task::block_in_place(|| node.camera_mut().jpeg(images.jpeg_quality));
-                            match jpeg {
-                                Some(Ok(jpeg)) => put(&image_pub, &jpeg.into_image(&msg)).await?,
-                                Some(Err(e)) => warn!("image not encoded: {e}"),
-                                None => images_due = None,
-                            }
-                        }
-                    }
-                    None => warn!(frame = state.tick, "frame dropped: {}", node.problem().unwrap_or("")),
+            s = states.recv_async() => match s {
+                Ok(s) => decoded(&s, |w| CameraInput::World(Box::new(w)), CameraInput::Invalid),
+                Err(_) => break,
+            },
+            _ = shell.tick() => CameraInput::Status,
+        };
+        // Rendering and detection take milliseconds of CPU: keep them off
+        // the runtime's other tasks.
+        let out = tokio::task::block_in_place(|| node.step(now_since(origin), input));
+        for msg in &out.messages {
+            put(&points, msg).await?;
+            if images_due.as_mut().is_some_and(|d| d.due()) {
+                let jpeg =
+                    tokio::task::block_in_place(|| node.camera_mut().jpeg(images.jpeg_quality));
+                match jpeg {
+                    Some(Ok(jpeg)) => put(&image_pub, &jpeg.into_image(msg)).await?,
+                    Some(Err(e)) => warn!("image not encoded: {e}"),
+                    None => images_due = None,
                 }
             }
-            _ = shell.tick() => shell.report(&node.status(false)).await?,
         }
+        shell.carry(out).await?;
     }
     shell.finish(&node.status(true)).await?;
     Ok(node.counters())
@@ -154,9 +152,11 @@ mod opencv_nodes {
     use std::time::{Duration, Instant};
 
     use super::*;
-    use crate::step::{CaptureInput, CaptureNode, CapturedFrame};
+    use crate::step::{CaptureInput, CaptureMessage, CaptureNode, CapturedFrame};
     use crate::vision::capture::{FrameSource, Grab, SourceSpec};
     use crate::vision::detect::Detector;
+    use protocol::step::Now;
+    use protocol::transport::unix_time_s;
 
     /// How the capture loop paces and recovers.
     #[derive(Debug, Clone, Copy, PartialEq)]
@@ -183,113 +183,150 @@ mod opencv_nodes {
         }
     }
 
-    /// The capture thread: grab, stamp, detect, hand over; reopen a lost
-    /// live source every `retry` until `stop`.
-    fn capture_thread(
+    /// The capture thread's state: grab, stamp, detect, hand over; reopen
+    /// a lost live source every `retry` until `stop`.
+    struct Capture {
         spec: SourceSpec,
-        mut detector: Detector,
+        detector: Detector,
         options: CaptureOptions,
         stop: Arc<AtomicBool>,
         tx: tokio::sync::mpsc::Sender<CaptureInput>,
-    ) {
-        let sleep_until_stop = |d: Duration| {
+        source: Option<FrameSource>,
+        lost: bool,
+        next_due: Instant,
+        images_due: Option<RateLimit>,
+    }
+
+    impl Capture {
+        /// The thread's body.
+        fn run(mut self) {
+            while !self.stop.load(Ordering::Relaxed) {
+                match self.open() {
+                    Some(true) => {}
+                    Some(false) => continue,
+                    None => return,
+                }
+                self.pace();
+                if !self.grab() {
+                    return;
+                }
+            }
+        }
+
+        fn say(&self, input: CaptureInput) {
+            let _ = self.tx.blocking_send(input);
+        }
+
+        fn sleep_until_stop(&self, d: Duration) {
             let until = Instant::now() + d;
-            while Instant::now() < until && !stop.load(Ordering::Relaxed) {
+            while Instant::now() < until && !self.stop.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(20).min(d));
             }
-        };
-        let mut source: Option<FrameSource> = None;
-        let mut lost = false;
-        let period = options.file_fps.map(|f| Duration::from_secs_f64(1.0 / f));
-        let mut next_due = Instant::now();
-        let mut images_due = options.images.period();
-        while !stop.load(Ordering::Relaxed) {
-            let src = match &mut source {
-                Some(s) => s,
-                None => match FrameSource::open(&spec) {
-                    Ok(s) => {
-                        if lost {
-                            lost = false;
-                            let _ = tx.blocking_send(CaptureInput::Back);
-                        }
-                        source.insert(s)
-                    }
-                    Err(e) if spec.is_live() => {
-                        if !lost {
-                            lost = true;
-                            let _ = tx.blocking_send(CaptureInput::Lost(e.to_string()));
-                        }
-                        sleep_until_stop(options.retry);
-                        continue;
-                    }
-                    Err(e) => {
-                        let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
-                        return;
-                    }
-                },
-            };
-            if !spec.is_live() {
-                if let Some(p) = period {
-                    let now = Instant::now();
-                    if next_due > now {
-                        sleep_until_stop(next_due - now);
-                    }
-                    next_due = next_due.max(now) + p;
-                }
+        }
+
+        /// The source open: `Some(true)`, or `Some(false)` to try again
+        /// (a live source, after `retry`), or `None` when it failed for good.
+        fn open(&mut self) -> Option<bool> {
+            if self.source.is_some() {
+                return Some(true);
             }
-            match src.grab() {
-                Ok(Grab::Frame(frame)) => {
-                    let stamp = unix_time_s();
-                    let t0 = Instant::now();
-                    match detector.detect(&frame) {
-                        Ok((obs, stats)) => {
-                            let took = t0.elapsed();
-                            // The pixels, now and then, after the detection.
-                            let due = images_due.as_mut().is_some_and(|d| d.due());
-                            let jpeg = match due {
-                                true => match crate::vision::encode_jpeg(
-                                    &frame,
-                                    options.images.jpeg_quality,
-                                ) {
-                                    Ok(j) => Some(j),
-                                    Err(e) => {
-                                        tracing::warn!("image not encoded: {e}");
-                                        None
-                                    }
-                                },
-                                false => None,
-                            };
-                            // Newest first: a full queue drops this frame.
-                            let _ = tx.try_send(CaptureInput::Frame(CapturedFrame {
-                                observations: obs,
-                                capture_time_s: stamp,
-                                stats,
-                                detect: took,
-                                jpeg,
-                            }));
-                        }
-                        Err(e) => {
-                            let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
-                            return;
-                        }
+            match FrameSource::open(&self.spec) {
+                Ok(s) => {
+                    if std::mem::take(&mut self.lost) {
+                        self.say(CaptureInput::Back);
                     }
+                    self.source = Some(s);
+                    Some(true)
                 }
-                Ok(Grab::End) if options.repeat => source = None,
-                Ok(Grab::End) => {
-                    let _ = tx.blocking_send(CaptureInput::End);
-                    return;
-                }
-                Err(e) if spec.is_live() => {
-                    source = None;
-                    lost = true;
-                    let _ = tx.blocking_send(CaptureInput::Lost(e.to_string()));
-                    sleep_until_stop(options.retry);
+                Err(e) if self.spec.is_live() => {
+                    if !std::mem::replace(&mut self.lost, true) {
+                        self.say(CaptureInput::Lost(e.to_string()));
+                    }
+                    self.sleep_until_stop(self.options.retry);
+                    Some(false)
                 }
                 Err(e) => {
-                    let _ = tx.blocking_send(CaptureInput::Failed(e.to_string()));
-                    return;
+                    self.say(CaptureInput::Failed(e.to_string()));
+                    None
                 }
             }
+        }
+
+        /// Files and folders: wait for the next frame's time.
+        fn pace(&mut self) {
+            let period = self
+                .options
+                .file_fps
+                .map(|f| Duration::from_secs_f64(1.0 / f));
+            if let (false, Some(p)) = (self.spec.is_live(), period) {
+                let now = Instant::now();
+                if self.next_due > now {
+                    self.sleep_until_stop(self.next_due - now);
+                }
+                self.next_due = self.next_due.max(now) + p;
+            }
+        }
+
+        /// One frame grabbed and handed over; `false` once the thread is done.
+        fn grab(&mut self) -> bool {
+            let Some(src) = self.source.as_mut() else {
+                return true;
+            };
+            match src.grab() {
+                Ok(Grab::Frame(frame)) => match self.detect(&frame) {
+                    Ok(f) => {
+                        // Newest first: a full queue drops this frame.
+                        let _ = self.tx.try_send(CaptureInput::Frame(f));
+                        true
+                    }
+                    Err(e) => {
+                        self.say(CaptureInput::Failed(e));
+                        false
+                    }
+                },
+                Ok(Grab::End) if self.options.repeat => {
+                    self.source = None;
+                    true
+                }
+                Ok(Grab::End) => {
+                    self.say(CaptureInput::End);
+                    false
+                }
+                Err(e) if self.spec.is_live() => {
+                    self.source = None;
+                    self.lost = true;
+                    self.say(CaptureInput::Lost(e.to_string()));
+                    self.sleep_until_stop(self.options.retry);
+                    true
+                }
+                Err(e) => {
+                    self.say(CaptureInput::Failed(e.to_string()));
+                    false
+                }
+            }
+        }
+
+        /// A grabbed frame stamped and detected, with its pixels when due.
+        fn detect(&mut self, frame: &opencv::core::Mat) -> Result<CapturedFrame, String> {
+            let stamp = unix_time_s();
+            let t0 = Instant::now();
+            let (observations, stats) = self.detector.detect(frame).map_err(|e| e.to_string())?;
+            let detect = t0.elapsed();
+            // The pixels, now and then, after the detection.
+            let due = self.images_due.as_mut().is_some_and(|d| d.due());
+            let jpeg = match due {
+                true => crate::vision::encode_jpeg(frame, self.options.images.jpeg_quality)
+                    .map_err(|e| tracing::warn!("image not encoded: {e}"))
+                    .ok(),
+                false => None,
+            };
+            Ok(CapturedFrame {
+                observations,
+                capture_time_s: stamp,
+                stats,
+                detect,
+                jpeg,
+            })
         }
     }
 
@@ -319,32 +356,46 @@ mod opencv_nodes {
             let spec = spec.clone();
             std::thread::Builder::new()
                 .name("capture".into())
-                .spawn(move || capture_thread(spec, detector, options, stop, tx))?
+                .spawn(move || {
+                    Capture {
+                        spec,
+                        detector,
+                        options,
+                        stop,
+                        tx,
+                        source: None,
+                        lost: false,
+                        next_due: Instant::now(),
+                        images_due: options.images.period(),
+                    }
+                    .run()
+                })?
         };
         let mut node = CaptureNode::new(camera_id);
         tokio::pin!(shutdown);
         info!(camera = camera_id, source = %spec, "capture camera up");
         let done = loop {
-            tokio::select! {
+            let input = tokio::select! {
                 _ = &mut shutdown => break Ok(()),
-                input = rx.recv() => {
-                    let input = input.unwrap_or(CaptureInput::End);
-                    log_input(camera_id, &input);
-                    let out = node.on_input(input);
-                    if let Some(p) = &out.points {
-                        put(&points, p).await?;
-                    }
-                    if let Some(i) = &out.image {
-                        put(&image_pub, i).await?;
-                    }
-                    if let Some(s) = &out.status {
-                        shell.report(s).await?;
-                    }
-                    if let Some(done) = out.done {
-                        break done;
-                    }
+                input = rx.recv() => input.unwrap_or(CaptureInput::End),
+                _ = shell.tick() => CaptureInput::Status,
+            };
+            if let CaptureInput::Frame(f) = &input {
+                tracing::debug!(
+                    detect_us = f.detect.as_micros() as u64,
+                    markers = f.stats.markers,
+                    "frame detected"
+                );
+            }
+            let out = node.step(Now::default(), input);
+            for m in &out.messages {
+                match m {
+                    CaptureMessage::Points(p) => put(&points, p).await?,
+                    CaptureMessage::Image(i) => put(&image_pub, i).await?,
                 }
-                _ = shell.tick() => shell.report(&node.status(false)).await?,
+            }
+            if let Some(done) = shell.carry(out).await? {
+                break done;
             }
         };
         stop.store(true, Ordering::Relaxed);
@@ -354,20 +405,5 @@ mod opencv_nodes {
         let _ = tokio::task::spawn_blocking(move || thread.join()).await;
         done.map_err(|f| anyhow::anyhow!(f))?;
         Ok(node.counters())
-    }
-
-    /// The shell's log line for what the capture thread said.
-    fn log_input(camera_id: &str, input: &CaptureInput) {
-        match input {
-            CaptureInput::Frame(f) => tracing::debug!(
-                detect_us = f.detect.as_micros() as u64,
-                markers = f.stats.markers,
-                "frame detected"
-            ),
-            CaptureInput::Lost(why) => warn!(camera = camera_id, "camera lost, retrying: {why}"),
-            CaptureInput::Back => info!(camera = camera_id, "camera back"),
-            CaptureInput::End => info!(camera = camera_id, "end of the source"),
-            CaptureInput::Failed(why) => warn!(camera = camera_id, "camera failed: {why}"),
-        }
     }
 }

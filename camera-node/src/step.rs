@@ -2,12 +2,16 @@
 //! image points out, without a network or a clock. The Zenoh shell
 //! ([`crate::node`], feature `node`) receives the world state, calls
 //! [`CameraNode::on_world_state`] and publishes; the in-process runner
-//! (`system::runner`) calls the very same method.
+//! (`system::runner`) calls the very same method, both through the one
+//! step shape ([`protocol::Step`]: a [`CameraInput`] and the time in, the
+//! frame to publish and the status when due out; the capture camera's
+//! `CaptureNode` takes a `CaptureInput` the same way).
 //!
 //! Frames are numbered by the world's tick, so that a lockstep world can
 //! match answers to frames, and stamped with the world's time in lockstep
 //! (the caller's UNIX time in real time).
 
+use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
     CameraDetail, Counters, ImageObservations, ImagePoints, NodeDetail, NodeStatus, RobotId,
     RobotPose, Role, WorldState,
@@ -136,6 +140,48 @@ pub struct CameraNode<C> {
     camera: C,
     counters: Counters,
     problem: Option<String>,
+}
+
+/// What a world-driven camera's step takes ([`Step`] for [`CameraNode`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraInput {
+    /// The world's ground truth of a frame.
+    World(Box<WorldState>),
+    /// A message that did not decode (what and why, for the log).
+    Invalid(String),
+    /// The periodic status is due.
+    Status,
+}
+
+impl<C: WorldCamera> Step for CameraNode<C> {
+    type Input = CameraInput;
+    type Message = ImagePoints;
+
+    /// One input at `now` (`now.unix_s` stamps real-time frames).
+    fn step(&mut self, now: Now, input: CameraInput) -> Outputs<ImagePoints> {
+        match input {
+            CameraInput::World(state) => match self.on_world_state(&state, now.unix_s) {
+                Some(points) => Outputs::messages([points]),
+                None => Outputs::none().log(
+                    Level::Warn,
+                    format!(
+                        "frame {} dropped: {}",
+                        state.tick,
+                        self.problem().unwrap_or("")
+                    ),
+                ),
+            },
+            CameraInput::Invalid(why) => {
+                self.on_invalid();
+                Outputs::none().log(Level::Warn, why)
+            }
+            CameraInput::Status => Outputs::status(self.status(false)),
+        }
+    }
+
+    fn status(&self, final_report: bool) -> NodeStatus {
+        CameraNode::status(self, final_report)
+    }
 }
 
 impl<C: WorldCamera> CameraNode<C> {
@@ -413,6 +459,48 @@ mod capture {
         End,
         /// The source or the detector failed for good (why).
         Failed(String),
+        /// The periodic status is due.
+        Status,
+    }
+
+    /// What the capture camera publishes.
+    #[derive(Debug, Clone, PartialEq)]
+    pub enum CaptureMessage {
+        /// A frame's image points.
+        Points(ImagePoints),
+        /// A frame's pixels, for the operator.
+        Image(CameraImage),
+    }
+
+    impl Step for CaptureNode {
+        type Input = CaptureInput;
+        type Message = CaptureMessage;
+
+        /// One input (the frames carry their own capture time).
+        fn step(&mut self, _now: Now, input: CaptureInput) -> Outputs<CaptureMessage> {
+            let line = match &input {
+                CaptureInput::Frame(_) | CaptureInput::Status => None,
+                CaptureInput::Lost(why) => {
+                    Some((Level::Warn, format!("camera lost, retrying: {why}")))
+                }
+                CaptureInput::Back => Some((Level::Info, "camera back".to_string())),
+                CaptureInput::End => Some((Level::Info, "end of the source".to_string())),
+                CaptureInput::Failed(why) => Some((Level::Warn, format!("camera failed: {why}"))),
+            };
+            let o = self.on_input(input);
+            let mut out = Outputs::messages(o.points.map(CaptureMessage::Points));
+            out.messages.extend(o.image.map(CaptureMessage::Image));
+            out.status = o.status;
+            out.end = o.done;
+            match line {
+                Some((level, text)) => out.log(level, text),
+                None => out,
+            }
+        }
+
+        fn status(&self, final_report: bool) -> NodeStatus {
+            CaptureNode::status(self, final_report)
+        }
     }
 
     /// What one input makes the capture camera publish.
@@ -480,6 +568,7 @@ mod capture {
                     out.status = Some(self.status(false));
                 }
                 CaptureInput::End => out.done = Some(Ok(())),
+                CaptureInput::Status => out.status = Some(self.status(false)),
                 CaptureInput::Failed(why) => {
                     self.problem = Some(why.clone());
                     out.done = Some(Err(why));
@@ -590,6 +679,33 @@ mod capture {
             let last = node.status(true);
             assert!(last.final_report);
             assert_eq!(last.problem.as_deref(), Some("detector: bad frame"));
+        }
+
+        /// Through the one step: a frame with pixels is its points then
+        /// its image, a loss is its status and a warning, the end ends.
+        #[test]
+        fn the_step_hands_the_shell_what_to_publish() {
+            let mut node = CaptureNode::new("cam1");
+            let now = Now::same(0.0);
+            let out = node.step(now, frame(5.0, 1, true));
+            match out.messages.as_slice() {
+                [CaptureMessage::Points(p), CaptureMessage::Image(i)] => {
+                    assert_eq!((p.frame, i.frame, i.capture_time_s), (0, 0, 5.0));
+                }
+                other => panic!("{other:?}"),
+            }
+            assert!(out.log.is_empty() && out.end.is_none());
+            let lost = node.step(now, CaptureInput::Lost("unplugged".into()));
+            assert!(lost.messages.is_empty());
+            assert_eq!(lost.log[0].level, Level::Warn);
+            assert_eq!(lost.log[0].text, "camera lost, retrying: unplugged");
+            assert_eq!(lost.status.map(|s| detail(&s).camera_lost), Some(1));
+            let due = node
+                .step(now, CaptureInput::Status)
+                .status
+                .expect("the status");
+            assert!(!due.final_report);
+            assert_eq!(node.step(now, CaptureInput::End).end, Some(Ok(())));
         }
     }
 }

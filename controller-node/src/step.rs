@@ -14,11 +14,16 @@
 //! - [`ControllerNode::on_estop`]: the operator's emergency stop; while it
 //!   is latched every command is a stop and the status says `estopped`.
 //! - [`ControllerNode::stop_all`]: a stop for every robot (shutdown).
+//!
+//! The shell and the runner call them through the one step shape
+//! ([`protocol::Step`]: a [`ControllerInput`] and the time in, the
+//! [`ControllerMessage`]s to publish and the status when due out).
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
-    ControllerDetail, ControllerStatus, Counters, EmergencyStop, ImagePoints, NodeDetail,
+    Clock, ControllerDetail, ControllerStatus, Counters, EmergencyStop, ImagePoints, NodeDetail,
     NodeStatus, RobotId, RobotStatus, Role, TargetImage, VelocityCommand,
 };
 use thiserror::Error;
@@ -123,6 +128,110 @@ pub struct ControllerNode {
     detail: ControllerDetail,
     problem: Option<String>,
     latch: EmergencyStop,
+    clock: Clock,
+}
+
+/// What the controller's step takes ([`Step`] for [`ControllerNode`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerInput {
+    /// One camera frame's image points.
+    Frame(ImagePoints),
+    /// A new target image.
+    Target(TargetImage),
+    /// A message that did not decode (what and why, for the log).
+    Invalid(String),
+    /// Robot `id`'s agent came up (`alive`) or went away.
+    Agent {
+        /// The robot.
+        id: RobotId,
+        /// Its agent is alive.
+        alive: bool,
+    },
+    /// The operator's emergency stop, engaged or released.
+    EStop(EmergencyStop),
+    /// The periodic status is due.
+    Status,
+    /// The end: a stop for every robot, and the final status.
+    Shutdown,
+}
+
+/// What the controller publishes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerMessage {
+    /// A command, on its robot's key.
+    Command(VelocityCommand),
+    /// A frame's status (`<ns>/controller/status`).
+    Frame(Box<ControllerStatus>),
+}
+
+impl Step for ControllerNode {
+    type Input = ControllerInput;
+    type Message = ControllerMessage;
+
+    /// One input at `now`. A frame's commands are stamped with the
+    /// frame's capture time in lockstep and `now.unix_s` in real time; an
+    /// engaged stop is answered at once in real time with a stop to every
+    /// robot (lockstep answers frames only).
+    fn step(&mut self, now: Now, input: ControllerInput) -> Outputs<ControllerMessage> {
+        let commands = |c: Vec<VelocityCommand>| c.into_iter().map(ControllerMessage::Command);
+        match input {
+            ControllerInput::Frame(frame) => {
+                let stamp = match self.clock {
+                    Clock::Realtime => now.unix_s,
+                    Clock::Lockstep => frame.capture_time_s,
+                };
+                let (c, status) = self.on_frame(&frame, stamp);
+                let mut out = Outputs::messages(commands(c));
+                out.messages
+                    .push(ControllerMessage::Frame(Box::new(status)));
+                out
+            }
+            ControllerInput::Target(t) => match self.on_target(t) {
+                Ok(()) => Outputs::none().log(Level::Info, "target replaced"),
+                Err(e) => Outputs::none().log(Level::Warn, format!("refused new target: {e}")),
+            },
+            ControllerInput::Invalid(why) => {
+                self.on_invalid();
+                Outputs::none().log(Level::Warn, why)
+            }
+            ControllerInput::Agent { id, alive } => {
+                self.on_agent(id, alive);
+                match alive {
+                    true => Outputs::none(),
+                    false => {
+                        Outputs::none().log(Level::Warn, format!("robot {id}'s agent went offline"))
+                    }
+                }
+            }
+            ControllerInput::EStop(stop) => {
+                let mut out = Outputs::none();
+                if stop.engaged && self.clock == Clock::Realtime {
+                    out.messages.extend(commands(self.stop_all(now.unix_s)));
+                }
+                self.on_estop(&stop);
+                match stop.engaged {
+                    true => out.log(
+                        Level::Warn,
+                        format!(
+                            "emergency stop ({}): every robot is commanded to stop",
+                            stop.reason
+                        ),
+                    ),
+                    false => out.log(
+                        Level::Info,
+                        format!("emergency stop released ({})", stop.reason),
+                    ),
+                }
+            }
+            ControllerInput::Status => Outputs::status(self.status(false)),
+            ControllerInput::Shutdown => Outputs::messages(commands(self.stop_all(now.unix_s)))
+                .with_status(self.status(true)),
+        }
+    }
+
+    fn status(&self, final_report: bool) -> NodeStatus {
+        ControllerNode::status(self, final_report)
+    }
 }
 
 impl ControllerNode {
@@ -139,7 +248,16 @@ impl ControllerNode {
             detail: ControllerDetail::default(),
             problem: None,
             latch: EmergencyStop::never_engaged(),
+            clock: Clock::Lockstep,
         })
+    }
+
+    /// The same node on `clock` (default lockstep): which time stamps the
+    /// commands of [`Step::step`], and whether an engaged stop is answered
+    /// at once.
+    pub fn with_clock(mut self, clock: Clock) -> Self {
+        self.clock = clock;
+        self
     }
 
     /// The operator's emergency stop, engaged or released: from the next

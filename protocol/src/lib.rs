@@ -9,7 +9,8 @@
 //! `controller_to_operator` (status), `node_status` (every node's counters).
 //! [`camera_model`] projects through a camera's pose and back; [`clock`]
 //! is a run's clock, lockstep or real time; [`config_error`] the one shape
-//! of a configuration problem.
+//! of a configuration problem; [`step`] the one shape of a node's pure
+//! step (an input and the time in, its outputs back).
 //! [`observation`] holds the observation types also used in files. [`codec`]
 //! is the one encoder and decoder, [`keys`] the one key builder. With the
 //! `node` feature, [`transport`] opens Zenoh sessions with the shared flags
@@ -33,6 +34,7 @@ pub mod operator_to_agent;
 pub mod operator_to_controller;
 #[cfg(feature = "node")]
 pub mod shell;
+pub mod step;
 #[cfg(feature = "node")]
 pub mod transport;
 pub mod world_to_camera;
@@ -55,4 +57,5 @@ pub use observation::{
 };
 pub use operator_to_agent::EmergencyStop;
 pub use operator_to_controller::{LandmarkLayout, TargetImage};
+pub use step::{Now, Outputs, Step};
 pub use world_to_camera::{CameraPose, Intrinsics, RobotPose, RobotState, WorldState};

@@ -1,7 +1,8 @@
 //! The part of every node's loop that is not the node's own ([`NodeShell`]):
 //! its status publisher and the periodic status, its liveliness token
 //! (declared at once, or once its publishers reach their readers, or while
-//! its robot answers), and the final status before the token goes. Each
+//! its robot answers), the final status before the token goes, and what a
+//! step's [`Outputs`] ask of it besides its messages ([`NodeShell::carry`]). Each
 //! node's shell keeps what is particular to it: its subscriptions, its
 //! step's calls and its publications.
 
@@ -15,6 +16,7 @@ use zenoh::Session;
 
 use crate::keys::{Keys, Role};
 use crate::node_status::NodeStatus;
+use crate::step::{Level, Outputs};
 use crate::transport::{put, status_publisher, wait_matched, ZenohContext, STATUS_PERIOD};
 
 /// What [`NodeShell::tick`] says is due.
@@ -142,6 +144,28 @@ impl NodeShell {
                 ShellTick::Status
             }
         }
+    }
+
+    /// Carries out what a step's outputs ask of the shell, once the node's
+    /// own shell has published their messages: the log lines (with the
+    /// node's name), the liveliness declared or withdrawn, the status
+    /// published. The end, if any, is handed back.
+    pub async fn carry<M>(&mut self, out: Outputs<M>) -> Result<Option<Result<(), String>>> {
+        for line in &out.log {
+            match line.level {
+                Level::Info => tracing::info!(node = %self.alive_key, "{}", line.text),
+                Level::Warn => tracing::warn!(node = %self.alive_key, "{}", line.text),
+            }
+        }
+        match out.alive {
+            Some(true) => self.declare_alive().await?,
+            Some(false) => self.withdraw().await,
+            None => {}
+        }
+        if let Some(s) = &out.status {
+            self.report(s).await?;
+        }
+        Ok(out.end)
     }
 
     /// Publishes a status report.

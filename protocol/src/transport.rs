@@ -302,6 +302,29 @@ pub fn decode_sample<M: Message>(sample: &Sample) -> Result<M, DecodeError> {
     decode(&sample.payload().to_bytes())
 }
 
+/// A step's time ([`crate::step::Now`]) from the shell's clocks: the UNIX
+/// clock, and the monotonic one counted from `origin`.
+pub fn now_since(origin: std::time::Instant) -> crate::step::Now {
+    crate::step::Now {
+        unix_s: unix_time_s(),
+        mono_s: origin.elapsed().as_secs_f64(),
+    }
+}
+
+/// A sample as a step's input: `input(message)`, or `invalid(why)` when
+/// it does not decode (`why` names the message and the problem, e.g.
+/// `dropped VelocityCommand: ...`).
+pub fn decoded<M: Message, I>(
+    sample: &Sample,
+    input: impl FnOnce(M) -> I,
+    invalid: impl FnOnce(String) -> I,
+) -> I {
+    match decode_sample::<M>(sample) {
+        Ok(m) => input(m),
+        Err(e) => invalid(format!("dropped {}: {e}", M::NAME)),
+    }
+}
+
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`, zenoh at `warn`).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {

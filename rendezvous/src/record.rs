@@ -8,17 +8,16 @@
 //! closed standard input. Replay republishes the raw wire bytes of the
 //! chosen keys with their recorded spacing (or as fast as possible).
 
-use protocol::transport::ZenohContext;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{anyhow, Context, Result};
-use protocol::transport::{shutdown_requested, ConnectArgs, Delivery};
+use protocol::transport::{shutdown_requested, ConnectArgs, Delivery, ZenohContext};
 use protocol::{Keys, Role};
 use zenoh::handlers::FifoChannel;
 
-use viewing::recording::{read, McapRecorder};
-use viewing::visual::Visualizer;
+use viewing::recording::{read, McapRecorder, RecordCounts, Recording};
+use viewing::visual::{Counts as VisualCounts, Visualizer};
 
 /// `rendezvous record`.
 #[derive(Debug, Clone, clap::Args)]
@@ -132,10 +131,7 @@ fn writer(
     mut view: Option<Visualizer>,
     rx: std::sync::mpsc::Receiver<ToWriter>,
     backlog: std::sync::Arc<std::sync::atomic::AtomicUsize>,
-) -> Result<(
-    viewing::recording::RecordCounts,
-    Option<viewing::visual::Counts>,
-)> {
+) -> Result<(RecordCounts, Option<VisualCounts>)> {
     use std::sync::atomic::Ordering;
     for m in rx {
         let waiting = backlog.fetch_sub(1, Ordering::Relaxed);
@@ -152,6 +148,40 @@ fn writer(
         }
     }
     Ok((recorder.finish()?, view.map(|v| v.counts())))
+}
+
+/// What the recorder wrote, on stderr.
+fn say_written(out: &std::path::Path, counts: RecordCounts, view: Option<VisualCounts>) {
+    eprintln!(
+        "{}: {} messages, {} undecodable",
+        out.display(),
+        counts.messages,
+        counts.invalid
+    );
+    if let Some(v) = view {
+        eprintln!(
+            "{}: {} Foxglove messages, {} images drawn, {} images dropped under pressure",
+            out.display(),
+            counts.foxglove,
+            v.images,
+            v.images_dropped
+        );
+    }
+}
+
+/// The recording's stop: told to, or after `duration_s`.
+async fn stop_or_limit(exit_with_parent: bool, duration_s: Option<f64>) {
+    let stop = shutdown_requested(exit_with_parent);
+    let limit = async {
+        match duration_s {
+            Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
+            None => std::future::pending().await,
+        }
+    };
+    tokio::select! {
+        _ = stop => {}
+        _ = limit => {}
+    }
 }
 
 /// Runs the recorder until it is told to stop; prints what it wrote.
@@ -181,15 +211,8 @@ pub fn record(o: RecordOptions) -> Result<()> {
             .declare_token(keys.alive(Role::Operator, "recorder"))
             .await
             .zenoh_context("liveliness")?;
-        let stop = shutdown_requested(exit_with_parent);
+        let stop = stop_or_limit(exit_with_parent, duration);
         tokio::pin!(stop);
-        let limit = async {
-            match duration {
-                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
-                None => std::future::pending().await,
-            }
-        };
-        tokio::pin!(limit);
         let mut flush = tokio::time::interval(Duration::from_secs(1));
         let hand_over = |s: zenoh::sample::Sample| {
             let key = s.key_expr().as_str();
@@ -206,7 +229,6 @@ pub fn record(o: RecordOptions) -> Result<()> {
         loop {
             tokio::select! {
                 _ = &mut stop => break,
-                _ = &mut limit => break,
                 _ = flush.tick() => {
                     backlog.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     let _ = tx.send(ToWriter::Flush);
@@ -225,21 +247,7 @@ pub fn record(o: RecordOptions) -> Result<()> {
         let (counts, view) = tokio::task::spawn_blocking(move || thread.join())
             .await?
             .map_err(|_| anyhow!("the writer thread panicked"))??;
-        eprintln!(
-            "{}: {} messages, {} undecodable",
-            out.display(),
-            counts.messages,
-            counts.invalid
-        );
-        if let Some(v) = view {
-            eprintln!(
-                "{}: {} Foxglove messages, {} images drawn, {} images dropped under pressure",
-                out.display(),
-                counts.foxglove,
-                v.images,
-                v.images_dropped
-            );
-        }
+        say_written(&out, counts, view);
         Ok(())
     })
 }
@@ -286,14 +294,11 @@ async fn live_agents(session: &zenoh::Session, keys: &Keys) -> Result<Vec<String
     Ok(alive)
 }
 
-/// Republishes a recording; returns the number of messages sent.
-pub fn replay(o: ReplayOptions) -> Result<u64> {
-    let bytes =
-        std::fs::read(&o.recording).with_context(|| format!("read {}", o.recording.display()))?;
-    let rec = read(&bytes).with_context(|| format!("{}", o.recording.display()))?;
-    if let Some(t) = &rec.truncated {
-        tracing::warn!("recording cut off ({t}); replaying what it holds");
-    }
+/// The recording's messages a replay sends: `--only`'s roles, or all
+/// but the commands and the target (unless `--commands`); never the
+/// emergency stop (a replayed resume would release the robots of a live
+/// lab).
+fn selected(o: &ReplayOptions, rec: &Recording) -> Result<Vec<(String, u64, Vec<u8>)>> {
     if let Some(only) = &o.only {
         for r in only {
             anyhow::ensure!(
@@ -303,9 +308,6 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
             );
         }
     }
-    // Commands and targets only when asked for by name; the emergency
-    // stop never (a replayed resume would release the robots of a live
-    // lab).
     let wanted = |key: &str| {
         key.split('/').next() != Some("estop")
             && match &o.only {
@@ -322,6 +324,42 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
         !messages.is_empty(),
         "nothing to replay (check --only; the commands and the target need --commands or --only controller,target)"
     );
+    Ok(messages)
+}
+
+/// A publisher per key of `messages`, each waited for (at most `wait` in
+/// all) to reach a reader.
+async fn publishers_for(
+    session: &zenoh::Session,
+    keys: &Keys,
+    messages: &[(String, u64, Vec<u8>)],
+    wait: Duration,
+) -> Result<std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>>> {
+    let mut publishers = std::collections::HashMap::new();
+    for (k, _, _) in messages {
+        if !publishers.contains_key(k) {
+            let key = format!("{}/{k}", keys.namespace());
+            let p = protocol::transport::data_publisher(session, key, Delivery::Every).await?;
+            publishers.insert(k.clone(), p);
+        }
+    }
+    let deadline = tokio::time::Instant::now() + wait;
+    for p in publishers.values() {
+        let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+        protocol::transport::wait_matched(p, left).await;
+    }
+    Ok(publishers)
+}
+
+/// Republishes a recording; returns the number of messages sent.
+pub fn replay(o: ReplayOptions) -> Result<u64> {
+    let bytes =
+        std::fs::read(&o.recording).with_context(|| format!("read {}", o.recording.display()))?;
+    let rec = read(&bytes).with_context(|| format!("{}", o.recording.display()))?;
+    if let Some(t) = &rec.truncated {
+        tracing::warn!("recording cut off ({t}); replaying what it holds");
+    }
+    let messages = selected(&o, &rec)?;
     let fast = o.fast;
     anyhow::ensure!(
         o.speed > 0.0 && o.speed.is_finite(),
@@ -342,23 +380,7 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
                 alive.join(", ")
             );
         }
-        let mut publishers = std::collections::HashMap::new();
-        for (k, _, _) in &messages {
-            if !publishers.contains_key(k) {
-                let p = protocol::transport::data_publisher(
-                    &session,
-                    format!("{}/{k}", keys.namespace()),
-                    Delivery::Every,
-                )
-                .await?;
-                publishers.insert(k.clone(), p);
-            }
-        }
-        let deadline = tokio::time::Instant::now() + wait;
-        for p in publishers.values() {
-            let left = deadline.saturating_duration_since(tokio::time::Instant::now());
-            protocol::transport::wait_matched(p, left).await;
-        }
+        let publishers = publishers_for(&session, &keys, &messages, wait).await?;
         let start = tokio::time::Instant::now();
         let t0 = messages[0].1;
         let mut sent = 0u64;

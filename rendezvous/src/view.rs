@@ -10,14 +10,13 @@
 //! and the server drops the oldest messages of a slow client. It says
 //! what it dropped every 10 s and when it stops.
 
-use protocol::transport::ZenohContext;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{anyhow, Context as _, Result};
-use protocol::transport::{shutdown_requested, ConnectArgs};
+use protocol::transport::{shutdown_requested, ConnectArgs, ZenohContext};
 
 use crate::record::{now_ns, ViewArgs};
 use viewing::message::AnyMessage;
@@ -69,6 +68,139 @@ struct Stats {
     dropped: AtomicU64,
 }
 
+impl Stats {
+    /// Subscribes to what the view draws (not the commands, whose values
+    /// the status repeats, the actuation or node statuses: a subscriber
+    /// costs the router a copy of every message it matches). Zenoh's
+    /// callback only hands each sample on, with its arrival time; a full
+    /// queue drops it, counted.
+    async fn subscribe(
+        self: &Arc<Self>,
+        session: &zenoh::Session,
+        keys: &protocol::Keys,
+    ) -> Result<(Vec<zenoh::pubsub::Subscriber<()>>, Receiver)> {
+        let (tx, rx) = tokio::sync::mpsc::channel::<(Vec<u8>, u64)>(QUEUE);
+        let mut subscribers = Vec::new();
+        for key in [
+            keys.world_state(),
+            keys.all_camera_points(),
+            keys.all_camera_images(),
+            keys.controller_status(),
+        ] {
+            let (counting, tx) = (self.clone(), tx.clone());
+            let sub = session
+                .declare_subscriber(key.clone())
+                .callback(move |s| {
+                    counting.received.fetch_add(1, Ordering::Relaxed);
+                    let sample = (s.payload().to_bytes().into_owned(), now_ns());
+                    if tx.try_send(sample).is_err() {
+                        counting.dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .await
+                .zenoh_context(format_args!("subscribe {key}"))?;
+            subscribers.push(sub);
+        }
+        Ok((subscribers, rx))
+    }
+}
+
+/// The samples waiting for the view, with their arrival times.
+type Receiver = tokio::sync::mpsc::Receiver<(Vec<u8>, u64)>;
+
+/// The view's Foxglove channels, one per topic, made when first used.
+struct Channels {
+    ctx: Arc<foxglove::Context>,
+    channels: std::collections::HashMap<String, Arc<foxglove::RawChannel>>,
+    sinks_checked: std::time::Instant,
+}
+
+impl Channels {
+    /// Channels nobody subscribed to are not encoded (a new topic is, once,
+    /// so that it is advertised); looked at every 100 ms.
+    fn skip_unwanted(&mut self, vis: &mut Visualizer) {
+        if self.sinks_checked.elapsed() < Duration::from_millis(100) {
+            return;
+        }
+        self.sinks_checked = std::time::Instant::now();
+        vis.set_unwanted(
+            self.channels
+                .iter()
+                .filter(|(_, ch)| !ch.has_sinks())
+                .map(|(topic, _)| topic.clone())
+                .collect(),
+        );
+    }
+
+    /// One message's Foxglove messages logged on their channels.
+    fn log(&mut self, outs: Vec<viewing::visual::Output>) -> Result<()> {
+        for out in outs {
+            let ch = match self.channels.get(&out.topic) {
+                Some(ch) => ch.clone(),
+                None => {
+                    let ch = self
+                        .ctx
+                        .channel_builder(out.topic.clone())
+                        .message_encoding(out.encoding.clone())
+                        .schema(out.schema.clone())
+                        .build_raw()
+                        .map_err(|e| anyhow!("channel {}: {e}", out.topic))?;
+                    self.channels.insert(out.topic.clone(), ch.clone());
+                    ch
+                }
+            };
+            let meta = foxglove::PartialMetadata {
+                log_time: Some(out.log_time_ns),
+            };
+            ch.log_with_meta(&out.data, meta);
+        }
+        Ok(())
+    }
+}
+
+/// The view's report line.
+fn say(stats: &Stats, vis: &Visualizer, invalid: u64, clients: usize) {
+    let c = vis.counts();
+    eprintln!(
+        "view: {} messages received, {} dropped at the queue, {} undecodable, \
+         {} Foxglove messages, {} images, {} images dropped under pressure, {} clients",
+        stats.received.load(Ordering::Relaxed),
+        stats.dropped.load(Ordering::Relaxed),
+        invalid,
+        c.outputs,
+        c.images,
+        c.images_dropped,
+        clients
+    );
+}
+
+/// The WebSocket server on `--host`/`--port`, its port written to
+/// `--port-file`.
+async fn serve(
+    o: &ViewOptions,
+    ctx: &Arc<foxglove::Context>,
+    keys: &protocol::Keys,
+) -> Result<foxglove::WebSocketServerHandle> {
+    let server = foxglove::WebSocketServer::new()
+        .name(format!("rendezvous {}", keys.namespace()))
+        .context(ctx)
+        .bind(o.host.clone(), o.port)
+        .start()
+        .await
+        .map_err(|e| anyhow!("Foxglove WebSocket server on {}:{}: {e}", o.host, o.port))?;
+    let port = server.port();
+    eprintln!(
+        "view: serving {} on ws://{}:{port} (Foxglove: Open connection -> Foxglove WebSocket)",
+        keys.namespace(),
+        o.host
+    );
+    if let Some(f) = &o.port_file {
+        std::fs::write(f, port.to_string())
+            .with_context(|| format!("--port-file {}", f.display()))?;
+    }
+    Ok(server)
+}
+
 /// Serves the live view until told to stop.
 pub fn view(mut o: ViewOptions) -> Result<()> {
     if let Some(lab) = &o.lab {
@@ -85,55 +217,12 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
         max_hz: o.max_hz,
         ..o.view.options()?
     };
-    protocol::transport::run_node(&o.connect, |session, keys| async move {
+    let connect = o.connect.clone();
+    protocol::transport::run_node(&connect, |session, keys| async move {
         let ctx = foxglove::Context::new();
-        let server = foxglove::WebSocketServer::new()
-            .name(format!("rendezvous {}", keys.namespace()))
-            .context(&ctx)
-            .bind(o.host.clone(), o.port)
-            .start()
-            .await
-            .map_err(|e| anyhow!("Foxglove WebSocket server on {}:{}: {e}", o.host, o.port))?;
-        let port = server.port();
-        eprintln!(
-            "view: serving {} on ws://{}:{port} (Foxglove: Open connection -> Foxglove WebSocket)",
-            keys.namespace(),
-            o.host
-        );
-        if let Some(f) = &o.port_file {
-            std::fs::write(f, port.to_string())
-                .with_context(|| format!("--port-file {}", f.display()))?;
-        }
+        let server = serve(&o, &ctx, &keys).await?;
         let stats = Arc::new(Stats::default());
-        let (tx, mut rx) = tokio::sync::mpsc::channel::<(Vec<u8>, u64)>(QUEUE);
-        // Only what the view draws (not the commands, whose values the
-        // status repeats, the actuation or node statuses): a subscriber
-        // costs the router a copy of every message it matches.
-        let mut subscribers = Vec::new();
-        for key in [
-            keys.world_state(),
-            keys.all_camera_points(),
-            keys.all_camera_images(),
-            keys.controller_status(),
-        ] {
-            let counting = stats.clone();
-            let tx = tx.clone();
-            let sub = session
-                .declare_subscriber(key.clone())
-                .callback(move |s| {
-                    counting.received.fetch_add(1, Ordering::Relaxed);
-                    if tx
-                        .try_send((s.payload().to_bytes().into_owned(), now_ns()))
-                        .is_err()
-                    {
-                        counting.dropped.fetch_add(1, Ordering::Relaxed);
-                    }
-                })
-                .await
-                .zenoh_context(format_args!("subscribe {key}"))?;
-            subscribers.push(sub);
-        }
-        drop(tx);
+        let (subscribers, mut rx) = stats.subscribe(&session, &keys).await?;
         // An operator's console: agents with `--require-operator` drive
         // only while one is alive.
         let _console = match o.observer {
@@ -147,72 +236,37 @@ pub fn view(mut o: ViewOptions) -> Result<()> {
             ),
         };
         let mut vis = Visualizer::new(options);
-        let mut channels: std::collections::HashMap<String, Arc<foxglove::RawChannel>> =
-            std::collections::HashMap::new();
+        let mut channels = Channels {
+            ctx,
+            channels: Default::default(),
+            sinks_checked: std::time::Instant::now(),
+        };
         let mut invalid = 0u64;
-        let mut sinks_checked = std::time::Instant::now();
         let stop = shutdown_requested(o.exit_with_parent);
         tokio::pin!(stop);
         let mut report = tokio::time::interval(Duration::from_secs(10));
         report.tick().await;
-        let say = |vis: &Visualizer, invalid: u64| {
-            let c = vis.counts();
-            eprintln!(
-                "view: {} messages received, {} dropped at the queue, {} undecodable, \
-                 {} Foxglove messages, {} images, {} images dropped under pressure, {} clients",
-                stats.received.load(Ordering::Relaxed),
-                stats.dropped.load(Ordering::Relaxed),
-                invalid,
-                c.outputs,
-                c.images,
-                c.images_dropped,
-                server.client_count()
-            );
-        };
         loop {
-            tokio::select! {
+            let (bytes, t) = tokio::select! {
                 _ = &mut stop => break,
-                _ = report.tick() => say(&vis, invalid),
-                m = rx.recv() => {
-                    let Some((bytes, t)) = m else { break };
-                    let Ok(msg) = AnyMessage::decode(&bytes) else {
-                        invalid += 1;
-                        continue;
-                    };
-                    let pressure = rx.len() > PRESSURE;
-                    // Channels nobody subscribed to are not encoded (a new
-                    // topic is, once, so that it is advertised); looked at
-                    // every 100 ms.
-                    if sinks_checked.elapsed() >= Duration::from_millis(100) {
-                        sinks_checked = std::time::Instant::now();
-                        vis.set_unwanted(
-                            channels
-                                .iter()
-                                .filter(|(_, ch)| !ch.has_sinks())
-                                .map(|(topic, _)| topic.clone())
-                                .collect(),
-                        );
-                    }
-                    for out in vis.on_message(&msg, t, pressure) {
-                        let ch = match channels.get(&out.topic) {
-                            Some(ch) => ch.clone(),
-                            None => {
-                                let ch = ctx
-                                    .channel_builder(out.topic.clone())
-                                    .message_encoding(out.encoding.clone())
-                                    .schema(out.schema.clone())
-                                    .build_raw()
-                                    .map_err(|e| anyhow!("channel {}: {e}", out.topic))?;
-                                channels.insert(out.topic.clone(), ch.clone());
-                                ch
-                            }
-                        };
-                        ch.log_with_meta(&out.data, foxglove::PartialMetadata { log_time: Some(out.log_time_ns) });
-                    }
+                _ = report.tick() => {
+                    say(&stats, &vis, invalid, server.client_count());
+                    continue;
                 }
-            }
+                m = rx.recv() => match m {
+                    Some(m) => m,
+                    None => break,
+                },
+            };
+            let Ok(msg) = AnyMessage::decode(&bytes) else {
+                invalid += 1;
+                continue;
+            };
+            let pressure = rx.len() > PRESSURE;
+            channels.skip_unwanted(&mut vis);
+            channels.log(vis.on_message(&msg, t, pressure))?;
         }
-        say(&vis, invalid);
+        say(&stats, &vis, invalid, server.client_count());
         drop(subscribers);
         server.stop().wait().await;
         Ok(())

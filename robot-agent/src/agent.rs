@@ -52,24 +52,11 @@ pub const DEFAULT_WATCHDOG_S: f64 = 0.25;
 /// Default [`AgentConfig::max_clock_ahead_s`], seconds.
 pub const DEFAULT_MAX_CLOCK_AHEAD_S: f64 = 1.0;
 
-/// The times a command arrives at, or a tick happens at, seconds.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Clocks {
-    /// The UNIX clock (wall time, may step): compared with stamps only.
-    pub unix_s: f64,
-    /// A monotonic clock (any origin): the watchdog and the expiry.
-    pub mono_s: f64,
-}
-
-impl Clocks {
-    /// Both clocks at `t` (lockstep, where the commands' stamps are the time).
-    pub fn same(t: f64) -> Self {
-        Self {
-            unix_s: t,
-            mono_s: t,
-        }
-    }
-}
+/// The times a command arrives at, or a tick happens at, seconds: the
+/// UNIX clock (wall time, may step; compared with stamps only) and a
+/// monotonic clock (any origin; the watchdog and the expiry). Every
+/// node's step takes the same [`protocol::Now`].
+pub use protocol::step::Now as Clocks;
 
 /// An agent's configuration.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -28,4 +28,4 @@ pub use agent::{
 };
 pub use drive::DiffDrive;
 pub use driver::{DriverError, RobotDriver, SimDriver};
-pub use step::{AgentNode, Clock, LinkChange};
+pub use step::{AgentInput, AgentNode, Clock, LinkChange};

@@ -14,7 +14,6 @@
 //! at once, not at the next tick. With `require_operator` it watches the
 //! operator consoles' tokens (`<ns>/alive/operator/console-*`).
 
-use protocol::transport::ZenohContext;
 use std::future::Future;
 use std::time::Duration;
 
@@ -22,26 +21,25 @@ use anyhow::{anyhow, Result};
 use protocol::agent_to_ros2::{encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist};
 use protocol::keys::CONSOLE_PREFIX;
 use protocol::shell::NodeShell;
+use protocol::step::{Now, Step};
 use protocol::transport::{
-    data_publisher, decode_sample, latched_estop, put, status_publisher, unix_time_s, wait_matched,
-    Delivery, LATCH_QUERY_WAIT, READERS_WAIT,
+    data_publisher, decoded, latched_estop, now_since, put, status_publisher, unix_time_s,
+    wait_matched, Delivery, ZenohContext, LATCH_QUERY_WAIT, READERS_WAIT,
 };
-use protocol::{
-    encode, Actuation, AgentDetail, Counters, EmergencyStop, Keys, NodeDetail, NodeStatus, Role,
-    VelocityCommand,
-};
+use protocol::{encode, Actuation, AgentDetail, Counters, Keys, NodeDetail, NodeStatus, Role};
 use tokio::time::{interval, MissedTickBehavior};
 use tracing::{error, info, warn};
-use zenoh::handlers::RingChannel;
+use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::pubsub::Publisher;
-use zenoh::sample::SampleKind;
+use zenoh::query::Query;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
-use crate::agent::{AgentConfig, Clocks};
+use crate::agent::AgentConfig;
 use crate::drive::DiffDrive;
 use crate::serial::RobotProfile;
 use crate::serial_link::{LinkState, SerialLink};
-use crate::step::{AgentNode, Clock, LinkChange};
+use crate::step::{AgentInput, AgentNode, Clock};
 
 /// The agent's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -214,6 +212,18 @@ pub struct InjectedPanic {
     pub after_commands: u64,
 }
 
+impl InjectedPanic {
+    /// Panics once `received` commands reach the fault's count.
+    fn fire_after(self, received: u64) {
+        if received >= self.after_commands {
+            panic!(
+                "injected (--inject-panic {}:{}) after {received} commands",
+                self.robot, self.after_commands
+            );
+        }
+    }
+}
+
 /// Runs one agent per `(config, output)` in this process until `shutdown`
 /// resolves (a base station: each robot with its own subscriber, watchdog,
 /// sequence numbers, liveliness token and status, on one session); every
@@ -363,24 +373,16 @@ impl Drop for Guarded {
     }
 }
 
-/// Runs the agent until `shutdown` resolves; the robot is stopped first.
-pub async fn run(
+/// Opens the sink of `output` behind its drop guard.
+async fn open_sink(
     session: &Session,
     keys: &Keys,
-    config: AgentConfig,
-    clock: AgentClock,
-    output: Output,
-    inject: Option<InjectedPanic>,
-    shutdown: impl Future<Output = ()>,
-) -> Result<Counters> {
+    config: &AgentConfig,
+    output: &Output,
+    delivery: Delivery,
+) -> Result<Guarded> {
     let id = config.robot_id;
-    let (mode, delivery, tick) = match clock {
-        AgentClock::Realtime { tick } => (Clock::Realtime, Delivery::Latest, Some(tick)),
-        AgentClock::Lockstep => (Clock::Lockstep, Delivery::Every, None),
-    };
-    let drive = config.drive;
-    let mut node = AgentNode::new(config, mode);
-    let sink = match &output {
+    let sink = match output {
         Output::Sim => Sink::Sim(data_publisher(session, keys.actuation(id), delivery).await?),
         Output::Ros2 {
             key,
@@ -408,46 +410,163 @@ pub async fn run(
             profile: profile.clone(),
         },
     };
-    let mut sink = Guarded {
+    Ok(Guarded {
         sink,
-        drive,
+        drive: config.drive,
         last: None,
         halted: false,
-    };
-    let mut link_state: Option<tokio::sync::watch::Receiver<LinkState>> = match &sink.sink {
-        Sink::Serial { link, .. } => Some(link.state()),
-        _ => None,
-    };
-    let commands = session
-        .declare_subscriber(keys.cmd_vel(id))
-        .with(RingChannel::new(1))
-        .await
-        .zenoh_context("subscribe commands")?;
-    let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
-    // The emergency stop: its key first, then the latches, so that no
-    // stop falls between the two.
-    let estops = session
-        .declare_subscriber(keys.estop())
-        .await
-        .zenoh_context("subscribe the emergency stop")?;
-    let latch_key = keys.estop_latch(Role::Agent, &id.to_string());
-    let latch_queries = session
-        .declare_queryable(latch_key.clone())
-        .await
-        .zenoh_context("queryable of the emergency-stop latch")?;
-    let operators = if config.require_operator {
-        Some(
-            session
-                .liveliness()
-                .declare_subscriber(keys.all_alive(Role::Operator))
-                .history(true)
-                .await
-                .zenoh_context("watch the operator consoles")?,
-        )
-    } else {
-        None
-    };
-    let mut consoles = std::collections::BTreeSet::<String>::new();
+    })
+}
+
+/// What the agent's loop listens to.
+struct Inputs {
+    commands: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    estops: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    latch_key: String,
+    latch_queries: zenoh::query::Queryable<FifoChannelHandler<Query>>,
+    operators: Option<zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>>,
+    consoles: std::collections::BTreeSet<String>,
+    link: Option<tokio::sync::watch::Receiver<LinkState>>,
+    ticker: Option<tokio::time::Interval>,
+}
+
+/// One thing the loop got.
+enum Event {
+    /// Shutdown, or a channel closed.
+    End,
+    /// An input for the step.
+    Input(AgentInput),
+    /// A query for the latch, to answer.
+    Latch(Query),
+}
+
+impl Inputs {
+    /// The robot's commands (1-deep ring), the emergency stop (its key
+    /// first, then the latches, so that no stop falls between the two),
+    /// the latch's queryable, the operator consoles (`require_operator`),
+    /// the serial link's state, and the real-time control tick.
+    async fn open(
+        session: &Session,
+        keys: &Keys,
+        config: &AgentConfig,
+        sink: &Guarded,
+        tick: Option<Duration>,
+    ) -> Result<Self> {
+        let id = config.robot_id.to_string();
+        let commands = session
+            .declare_subscriber(keys.cmd_vel(config.robot_id))
+            .with(RingChannel::new(1))
+            .await
+            .zenoh_context("subscribe commands")?;
+        let estops = session
+            .declare_subscriber(keys.estop())
+            .await
+            .zenoh_context("subscribe the emergency stop")?;
+        let latch_key = keys.estop_latch(Role::Agent, &id);
+        let latch_queries = session
+            .declare_queryable(latch_key.clone())
+            .await
+            .zenoh_context("queryable of the emergency-stop latch")?;
+        let operators = match config.require_operator {
+            true => Some(
+                session
+                    .liveliness()
+                    .declare_subscriber(keys.all_alive(Role::Operator))
+                    .history(true)
+                    .await
+                    .zenoh_context("watch the operator consoles")?,
+            ),
+            false => None,
+        };
+        let ticker = tick.map(|t| {
+            let mut ticker = interval(t);
+            ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
+            ticker
+        });
+        Ok(Self {
+            commands,
+            estops,
+            latch_key,
+            latch_queries,
+            operators,
+            consoles: Default::default(),
+            link: match &sink.sink {
+                Sink::Serial { link, .. } => Some(link.state()),
+                _ => None,
+            },
+            ticker,
+        })
+    }
+
+    /// The next event.
+    async fn next(
+        &mut self,
+        keys: &Keys,
+        shell: &mut NodeShell,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    ) -> Event {
+        let invalid = AgentInput::Invalid;
+        let input = tokio::select! {
+            _ = shutdown.as_mut() => return Event::End,
+            s = self.commands.recv_async() => match s {
+                Ok(s) => decoded(&s, AgentInput::Command, invalid),
+                Err(_) => return Event::End,
+            },
+            _ = async { self.ticker.as_mut().expect("guarded").tick().await }, if self.ticker.is_some() => AgentInput::Timer,
+            s = self.estops.recv_async() => match s {
+                Ok(s) => decoded(&s, AgentInput::EStop, invalid),
+                Err(_) => return Event::End,
+            },
+            q = self.latch_queries.recv_async() => match q {
+                Ok(q) => return Event::Latch(q),
+                Err(_) => return Event::End,
+            },
+            s = async { self.operators.as_ref().expect("guarded").recv_async().await }, if self.operators.is_some() => match s {
+                Ok(s) => AgentInput::Operator(self.console(keys, &s)),
+                Err(_) => return Event::End,
+            },
+            changed = async { self.link.as_mut().expect("guarded").changed().await }, if self.link.is_some() => {
+                let state = match changed {
+                    Ok(()) => self.link.as_mut().expect("guarded").borrow_and_update().clone(),
+                    Err(_) => {
+                        self.link = None;
+                        LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
+                    }
+                };
+                AgentInput::Link { up: state.up, problem: state.problem }
+            },
+            _ = shell.tick() => AgentInput::Status,
+        };
+        Event::Input(input)
+    }
+
+    /// An operator console's token came or went: whether one is alive.
+    fn console(&mut self, keys: &Keys, sample: &Sample) -> bool {
+        if let Some((Role::Operator, who)) = keys.alive_of(sample.key_expr().as_str()) {
+            if who.starts_with(CONSOLE_PREFIX) {
+                if sample.kind() == SampleKind::Put {
+                    self.consoles.insert(who.to_string());
+                } else {
+                    self.consoles.remove(who);
+                }
+            }
+        }
+        !self.consoles.is_empty()
+    }
+}
+
+/// The agent's start: latched if a latch answers engaged, the wheel
+/// speeds' readers waited for, alive at once unless its robot is behind a
+/// link that must answer first.
+async fn start(
+    session: &Session,
+    keys: &Keys,
+    node: &mut AgentNode,
+    shell: &mut NodeShell,
+    sink: &Guarded,
+    inputs: &Inputs,
+) -> Result<()> {
+    let id = node.robot();
     if let Some(stop) = latched_estop(session, keys, LATCH_QUERY_WAIT).await? {
         warn!(robot = id, reason = %stop.reason, "the emergency stop is latched: starting stopped");
         node.on_estop(&stop);
@@ -456,135 +575,98 @@ pub async fn run(
         if !wait_matched(p, READERS_WAIT).await {
             warn!(
                 robot = id,
-                ?output,
                 "nothing listens to the robot's wheel speeds yet"
             );
         }
     }
-    // A serial robot is alive once it has answered.
-    if link_state.is_some() {
-        node = node.behind_link();
+    if inputs.link.is_some() {
+        *node = node.clone().behind_link();
     }
     if node.online() {
         shell.declare_alive().await?;
     }
-    // Lockstep never ticks: the timer is there but disabled below.
-    let mut ticker = interval(tick.unwrap_or(Duration::from_secs(3600)));
-    ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    Ok(())
+}
+
+/// The agent's end, whatever ended its loop (`ended`): the robot's stop
+/// (acknowledged, for a serial robot), the liveliness withdrawn, the final
+/// status; the loop's error first, then the stop's, then the report's.
+async fn halt(
+    node: &mut AgentNode,
+    sink: &mut Guarded,
+    mut shell: NodeShell,
+    now: Now,
+    ended: Result<()>,
+) -> Result<()> {
+    let error = ended.as_ref().err().map(|e| format!("{e:#}"));
+    let mut out = node.step(now, AgentInput::Halt { error });
+    let halted = match out.messages.pop() {
+        Some(stop) => sink.halt(&stop).await,
+        None => Ok(()),
+    };
+    shell.withdraw().await;
+    let reported = match out.status.take() {
+        Some(last) => shell.finish(&last).await,
+        None => Ok(()),
+    };
+    ended?;
+    halted?;
+    reported
+}
+
+/// Runs the agent until `shutdown` resolves; the robot is stopped first.
+pub async fn run(
+    session: &Session,
+    keys: &Keys,
+    config: AgentConfig,
+    clock: AgentClock,
+    output: Output,
+    inject: Option<InjectedPanic>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Counters> {
+    let id = config.robot_id;
+    let (mode, delivery, tick) = match clock {
+        AgentClock::Realtime { tick } => (Clock::Realtime, Delivery::Latest, Some(tick)),
+        AgentClock::Lockstep => (Clock::Lockstep, Delivery::Every, None),
+    };
+    let mut sink = open_sink(session, keys, &config, &output, delivery).await?;
+    let mut inputs = Inputs::open(session, keys, &config, &sink, tick).await?;
+    let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
+    let mut node = AgentNode::new(config, mode);
+    start(session, keys, &mut node, &mut shell, &sink, &inputs).await?;
     tokio::pin!(shutdown);
     // The watchdog's clock: monotonic, from the agent's start.
     let origin = std::time::Instant::now();
-    let mono_s = move || origin.elapsed().as_secs_f64();
-    info!(robot = id, "agent up");
+    let now = move || now_since(origin);
+    info!(robot = id, ?output, "agent up");
     // Every way out of the loop, its errors included, goes through the
     // final stop below.
     let ended: Result<()> = async {
         loop {
-            let out = tokio::select! {
-                _ = &mut shutdown => break,
-                sample = commands.recv_async() => {
-                    let Ok(sample) = sample else { break };
-                    match decode_sample::<VelocityCommand>(&sample) {
-                        Ok(cmd) => node.on_command(&cmd, Clocks { unix_s: unix_time_s(), mono_s: mono_s() }),
-                        Err(e) => { node.on_invalid(); warn!(robot = id, "dropped command: {e}"); None }
-                    }
-                }
-                _ = ticker.tick(), if tick.is_some() => Some(node.on_timer(mono_s())),
-                sample = estops.recv_async() => {
-                    let Ok(sample) = sample else { break };
-                    match decode_sample::<EmergencyStop>(&sample) {
-                        Ok(stop) => {
-                            let out = node.on_estop(&stop);
-                            if let Some(a) = &out {
-                                // At once, before anything else.
-                                sink.send(a).await?;
-                            }
-                            if stop.engaged {
-                                warn!(robot = id, reason = %stop.reason, "emergency stop: robot stopped, latched");
-                            } else {
-                                info!(robot = id, reason = %stop.reason, held = node.agent().hold().map(|h| h.to_string()), "emergency stop released");
-                            }
-                            shell.report(&node.status(false)).await?;
-                            None
-                        }
-                        Err(e) => { node.on_invalid(); warn!(robot = id, "dropped emergency-stop message: {e}"); None }
-                    }
-                }
-                query = latch_queries.recv_async() => {
-                    let Ok(query) = query else { break };
-                    if let Err(e) = query.reply(latch_key.clone(), encode(node.latch())).await {
+            let input = match inputs.next(keys, &mut shell, &mut shutdown).await {
+                Event::End => return Ok(()),
+                Event::Input(i) => i,
+                Event::Latch(query) => {
+                    let latch = encode(node.latch());
+                    if let Err(e) = query.reply(inputs.latch_key.clone(), latch).await {
                         warn!(robot = id, "latch query: {e}");
                     }
-                    None
+                    continue;
                 }
-                sample = async { operators.as_ref().expect("guarded").recv_async().await }, if operators.is_some() => {
-                    let Ok(sample) = sample else { break };
-                    if let Some((Role::Operator, who)) = keys.alive_of(sample.key_expr().as_str()) {
-                        if who.starts_with(CONSOLE_PREFIX) {
-                            if sample.kind() == SampleKind::Put {
-                                consoles.insert(who.to_string());
-                            } else {
-                                consoles.remove(who);
-                            }
-                        }
-                    }
-                    let out = node.on_operator(!consoles.is_empty());
-                    if out.is_some() {
-                        warn!(robot = id, "the operator's console went away: robot stopped, latched (require_operator)");
-                    }
-                    shell.report(&node.status(false)).await?;
-                    out
-                }
-                changed = async { link_state.as_mut().expect("guarded").changed().await }, if link_state.is_some() => {
-                    let state = match changed {
-                        Ok(()) => link_state.as_mut().expect("guarded").borrow_and_update().clone(),
-                        Err(_) => {
-                            link_state = None;
-                            LinkState { problem: Some("the serial link thread ended".into()), ..LinkState::default() }
-                        }
-                    };
-                    let change = node.on_link(state.up, state.problem.clone());
-                    match change {
-                        LinkChange::Online => {
-                            shell.declare_alive().await?;
-                            info!(robot = id, "robot answers");
-                        }
-                        LinkChange::Offline => {
-                            shell.withdraw().await;
-                            warn!(robot = id, problem = ?state.problem, "robot lost: offline until it answers");
-                        }
-                        LinkChange::Problem | LinkChange::Unchanged => {}
-                    }
-                    if change != LinkChange::Unchanged {
-                        shell.report(&node.status(false)).await?;
-                    }
-                    None
-                }
-                _ = shell.tick() => { shell.report(&node.status(false)).await?; None }
             };
-            if let Some(a) = out {
-                sink.send(&a).await?;
+            let out = node.step(now(), input);
+            for a in &out.messages {
+                sink.send(a).await?;
             }
+            shell.carry(out).await?;
             if let Some(p) = inject {
-                let received = node.counters().received;
-                if received >= p.after_commands {
-                    panic!("injected (--inject-panic {id}:{}) after {received} commands", p.after_commands);
-                }
+                p.fire_after(node.counters().received);
             }
         }
-        Ok(())
     }
     .await;
     // Stop the robot before anything else.
-    if let Err(e) = &ended {
-        node.on_driver_error(format!("the agent ended: {e:#}"));
-    }
-    let halted = sink.halt(&node.halt()).await;
-    shell.withdraw().await;
-    let reported = shell.finish(&node.status(true)).await;
-    ended?;
-    halted?;
-    reported?;
+    halt(&mut node, &mut sink, shell, now(), ended).await?;
     info!(robot = id, "agent down, robot stopped");
     Ok(node.counters())
 }

@@ -15,6 +15,7 @@
 //!   (`require_operator`); [`AgentNode::latch`] is what the node answers
 //!   to a latch query.
 
+use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
     Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId, Role,
     VelocityCommand, WheelSpeeds,
@@ -52,6 +53,121 @@ pub enum LinkChange {
     Problem,
     /// Nothing new.
     Unchanged,
+}
+
+/// What an agent's step takes ([`Step`] for [`AgentNode`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AgentInput {
+    /// A command for its robot.
+    Command(VelocityCommand),
+    /// A message that did not decode (what and why, for the log).
+    Invalid(String),
+    /// Real time: the control tick (the wheel speeds to apply now).
+    Timer,
+    /// The operator's emergency stop, engaged or released.
+    EStop(EmergencyStop),
+    /// Whether an operator console is alive (`require_operator`).
+    Operator(bool),
+    /// The robot's link: `up` when it acknowledged its last command, else
+    /// why not.
+    Link {
+        /// The robot answers.
+        up: bool,
+        /// Why not, when it does not.
+        problem: Option<String>,
+    },
+    /// The periodic status is due.
+    Status,
+    /// The end: the robot's stop, and the final status; `error` is why
+    /// the loop ended, when it failed.
+    Halt {
+        /// The failure that ended the loop.
+        error: Option<String>,
+    },
+}
+
+impl Step for AgentNode {
+    type Input = AgentInput;
+    type Message = Actuation;
+
+    /// One input at `now` (the shell's UNIX and monotonic clocks; in
+    /// lockstep a command's stamp is the time). The wheel speeds to send
+    /// come first in the outputs; an engaged stop is one of them at once.
+    fn step(&mut self, now: Now, input: AgentInput) -> Outputs<Actuation> {
+        match input {
+            AgentInput::Command(cmd) => Outputs::messages(self.on_command(&cmd, now)),
+            AgentInput::Invalid(why) => {
+                self.on_invalid();
+                Outputs::none().log(Level::Warn, why)
+            }
+            AgentInput::Timer => Outputs::messages([self.on_timer(now.mono_s)]),
+            AgentInput::EStop(stop) => {
+                let out = Outputs::messages(self.on_estop(&stop));
+                let line = match (stop.engaged, self.agent.hold()) {
+                    (true, _) => {
+                        format!("emergency stop ({}): robot stopped, latched", stop.reason)
+                    }
+                    (false, None) => format!("emergency stop released ({})", stop.reason),
+                    (false, Some(h)) => {
+                        format!("emergency stop released ({}); still held: {h}", stop.reason)
+                    }
+                };
+                let level = if stop.engaged {
+                    Level::Warn
+                } else {
+                    Level::Info
+                };
+                out.log(level, line).with_status(self.status(false))
+            }
+            AgentInput::Operator(present) => {
+                let stop = self.on_operator(present);
+                let mut out = Outputs::none();
+                if stop.is_some() {
+                    out = out.log(
+                        Level::Warn,
+                        "the operator's console went away: robot stopped, latched (require_operator)",
+                    );
+                }
+                out.messages.extend(stop);
+                out.with_status(self.status(false))
+            }
+            AgentInput::Link { up, problem } => {
+                let why = problem.clone();
+                match self.on_link(up, problem) {
+                    LinkChange::Online => Outputs::none()
+                        .with_alive(true)
+                        .log(Level::Info, "robot answers")
+                        .with_status(self.status(false)),
+                    LinkChange::Offline => Outputs::none()
+                        .with_alive(false)
+                        .log(
+                            Level::Warn,
+                            format!(
+                                "robot lost: offline until it answers ({})",
+                                why.unwrap_or_default()
+                            ),
+                        )
+                        .with_status(self.status(false)),
+                    LinkChange::Problem => Outputs::status(self.status(false)),
+                    LinkChange::Unchanged => Outputs::none(),
+                }
+            }
+            AgentInput::Status => Outputs::status(self.status(false)),
+            AgentInput::Halt { error } => {
+                if let Some(e) = error {
+                    self.on_driver_error(format!("the agent ended: {e}"));
+                }
+                let stop = self.halt();
+                Outputs::messages([stop])
+                    .with_alive(false)
+                    .with_status(self.status(true))
+            }
+        }
+    }
+
+    fn status(&self, final_report: bool) -> NodeStatus {
+        AgentNode::status(self, final_report)
+    }
 }
 
 impl AgentNode {
@@ -295,6 +411,79 @@ mod tests {
         );
         assert!(!a.online());
         assert_eq!(a.on_link(true, None), LinkChange::Online);
+    }
+
+    /// Through the one step: a serial robot's agent is declared alive at
+    /// the first answer and withdrawn when it goes silent, each with its
+    /// status and a log line; an engaged stop is a stop to send at once
+    /// with its status; the halt is the stop, the withdrawal and the final
+    /// status naming the failure.
+    #[test]
+    fn the_step_hands_the_shell_what_to_do() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime).behind_link();
+        let now = Now::same(100.0);
+        let up = a.step(
+            now,
+            AgentInput::Link {
+                up: true,
+                problem: None,
+            },
+        );
+        assert_eq!((up.alive, up.messages.len()), (Some(true), 0));
+        assert_eq!(up.status.as_ref().map(|s| s.final_report), Some(false));
+        assert_eq!(up.log[0].text, "robot answers");
+        let same = a.step(
+            now,
+            AgentInput::Link {
+                up: true,
+                problem: None,
+            },
+        );
+        assert_eq!(same, Outputs::none());
+        let down = a.step(
+            now,
+            AgentInput::Link {
+                up: false,
+                problem: Some("no reply within 300 ms".into()),
+            },
+        );
+        assert_eq!(down.alive, Some(false));
+        assert_eq!(
+            down.status.and_then(|s| s.problem).as_deref(),
+            Some("no reply within 300 ms")
+        );
+        assert_eq!(down.log[0].level, Level::Warn);
+        a.step(now, AgentInput::Command(cmd(1, 0, 100.0, 0.02)));
+        let moving = a.step(Now::same(100.02), AgentInput::Timer);
+        assert_ne!(moving.messages[0].wheels, WheelSpeeds::STOP);
+        let stop = a.step(now, AgentInput::EStop(estop(true)));
+        assert_eq!(stop.messages.len(), 1);
+        assert_eq!(stop.messages[0].wheels, WheelSpeeds::STOP);
+        assert_eq!(stop.messages[0].sequence, moving.messages[0].sequence + 1);
+        assert!(stop.status.is_some() && stop.log[0].level == Level::Warn);
+        let bad = a.step(
+            now,
+            AgentInput::Invalid("dropped VelocityCommand: short".into()),
+        );
+        assert_eq!((bad.messages.len(), bad.log.len()), (0, 1));
+        assert_eq!(a.counters().invalid, 1);
+        let end = a.step(
+            now,
+            AgentInput::Halt {
+                error: Some("port closed".into()),
+            },
+        );
+        assert_eq!(end.messages[0].wheels, WheelSpeeds::STOP);
+        assert_eq!(end.alive, Some(false));
+        let last = end.status.expect("the final status");
+        assert!(last.final_report);
+        assert!(
+            last.problem
+                .as_deref()
+                .unwrap_or("")
+                .contains("the agent ended: port closed"),
+            "{last:?}"
+        );
     }
 
     /// Lockstep: every command, accepted or not, is answered once, naming

@@ -21,4 +21,4 @@ pub mod world;
 
 pub use setup::{ConvergenceSpec, SetupError, WorldSetup, WorldSpec};
 pub use simulation::GroundTruth;
-pub use step::{Clock, WorldNode, WorldReport};
+pub use step::{Advance, Clock, WorldInput, WorldNode, WorldReport};

@@ -13,19 +13,18 @@ use std::time::Duration;
 
 use anyhow::{bail, Result};
 use protocol::shell::NodeShell;
-use protocol::transport::{
-    data_publisher, decode_sample, put, wait_matched, Delivery, ZenohContext,
-};
-use protocol::{Actuation, Keys, Role};
+use protocol::step::{Now, Step};
+use protocol::transport::{data_publisher, decoded, put, wait_matched, Delivery, ZenohContext};
+use protocol::{Keys, Role};
 use tokio::time::{interval, sleep_until, Instant, MissedTickBehavior};
 use tracing::{info, warn};
 use zenoh::handlers::FifoChannelHandler;
-use zenoh::pubsub::Subscriber;
+use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::setup::WorldSetup;
-use crate::step::{ActuationOutcome, Clock, WorldNode, WorldReport};
+use crate::step::{Advance, Clock, WorldInput, WorldNode, WorldReport};
 
 /// How the world keeps time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,40 +43,182 @@ pub enum WorldClock {
 
 type Fifo = Subscriber<FifoChannelHandler<Sample>>;
 
-/// One message of interest to the world, handed to the step.
-fn handle(world: &mut WorldNode, keys: &Keys, sample: &Sample, clock: Instant) {
+/// One message of interest to the world, as the step's input.
+fn input(keys: &Keys, sample: &Sample) -> Option<WorldInput> {
     let key = sample.key_expr().as_str();
     if let Some((role, id)) = keys.alive_of(key) {
-        world.on_liveliness(role, id, sample.kind() == SampleKind::Put);
-        return;
+        let alive = sample.kind() == SampleKind::Put;
+        let id = id.to_string();
+        return Some(WorldInput::Liveliness { role, id, alive });
     }
-    let Some(robot) = keys.robot_of(key) else {
-        return;
-    };
-    match decode_sample::<Actuation>(sample) {
-        Ok(a) => {
-            if world.on_actuation(robot, &a, clock.elapsed().as_secs_f64())
-                == ActuationOutcome::Mismatched
-            {
-                warn!(
-                    robot,
-                    payload = a.robot_id,
-                    "refused actuation naming another robot than its key"
-                );
+    let robot = keys.robot_of(key)?;
+    Some(decoded(
+        sample,
+        |actuation| WorldInput::Actuation { robot, actuation },
+        WorldInput::Invalid,
+    ))
+}
+
+/// What the world listens to: the agents' wheel speeds and every node's
+/// liveliness.
+struct Inputs {
+    actuation: Fifo,
+    alive: Fifo,
+    epoch: Instant,
+}
+
+/// What waiting for messages ended with.
+enum Waited {
+    /// A message was taken.
+    Took,
+    /// The wait's time is up.
+    Timeout,
+    /// Shutdown, or a channel closed.
+    End,
+}
+
+impl Inputs {
+    async fn open(session: &Session, keys: &Keys) -> Result<Self> {
+        Ok(Self {
+            actuation: session
+                .declare_subscriber(keys.all_actuation())
+                .await
+                .zenoh_context("subscribe actuation")?,
+            alive: session
+                .liveliness()
+                .declare_subscriber(format!("{}/alive/**", keys.namespace()))
+                .history(true)
+                .await
+                .zenoh_context("watch liveliness")?,
+            epoch: Instant::now(),
+        })
+    }
+
+    /// The world's clock for the step (seconds since the world opened).
+    fn now_s(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+
+    /// Takes one message into the world, or waits until `until` / a tick
+    /// of `ticker` (whichever is given) or the shutdown.
+    async fn take(
+        &self,
+        keys: &Keys,
+        world: &mut WorldNode,
+        until: impl Future<Output = ()>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    ) -> Waited {
+        let sample = tokio::select! {
+            _ = shutdown.as_mut() => return Waited::End,
+            _ = until => return Waited::Timeout,
+            s = self.actuation.recv_async() => s,
+            s = self.alive.recv_async() => s,
+        };
+        let Ok(sample) = sample else {
+            return Waited::End;
+        };
+        if let Some(i) = input(keys, &sample) {
+            for line in world.step(Now::same(self.now_s()), i).log {
+                warn!("{}", line.text);
             }
         }
-        Err(e) => {
-            world.on_invalid();
-            warn!("dropped actuation: {e}");
-        }
+        Waited::Took
     }
 }
 
-/// The next actuation or liveliness sample, or `None` when a channel closed.
-async fn next(actuation: &Fifo, alive: &Fifo) -> Option<Sample> {
-    tokio::select! {
-        s = actuation.recv_async() => s.ok(),
-        s = alive.recv_async() => s.ok(),
+/// Start-up: every node of the loop alive and a camera subscribed, by
+/// `startup_timeout`.
+async fn start(
+    keys: &Keys,
+    world: &mut WorldNode,
+    inputs: &Inputs,
+    state_pub: &Publisher<'static>,
+    startup_timeout: Duration,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> Result<()> {
+    let deadline = Instant::now() + startup_timeout;
+    while !world.missing_nodes().is_empty() {
+        match inputs
+            .take(keys, world, sleep_until(deadline), shutdown)
+            .await
+        {
+            Waited::Took => {}
+            Waited::End => bail!("shut down before start"),
+            Waited::Timeout => bail!(
+                "start-up: nodes not alive after {startup_timeout:?}: {}",
+                world.missing_nodes().join(", ")
+            ),
+        }
+    }
+    if !wait_matched(
+        state_pub,
+        deadline.saturating_duration_since(Instant::now()),
+    )
+    .await
+    {
+        bail!("start-up: no camera subscribed to the world state");
+    }
+    Ok(())
+}
+
+/// The world's loop until it ends or `shutdown` resolves: in real time a
+/// step per tick (taking messages meanwhile), in lockstep as fast as the
+/// answers come; each step through the one tick driver.
+async fn drive(
+    keys: &Keys,
+    world: &mut WorldNode,
+    inputs: &Inputs,
+    state_pub: &Publisher<'static>,
+    clock: WorldClock,
+    dt_s: f64,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> Result<()> {
+    let (mut ticker, step_timeout) = match clock {
+        WorldClock::Lockstep { step_timeout } => (None, step_timeout),
+        WorldClock::Realtime { speed } => {
+            let mut t = interval(Duration::from_secs_f64(dt_s / speed));
+            t.set_missed_tick_behavior(MissedTickBehavior::Burst);
+            (Some(t), Duration::ZERO)
+        }
+    };
+    let mut answers_by = Instant::now();
+    loop {
+        // Real time: wait for the next step, taking messages meanwhile.
+        while let Some(t) = ticker.as_mut() {
+            let tick = async {
+                t.tick().await;
+            };
+            match inputs.take(keys, world, tick, shutdown).await {
+                Waited::Took => {}
+                Waited::Timeout => break,
+                Waited::End => return Ok(()),
+            }
+        }
+        // The one tick driver: the frame, its answers, the step.
+        loop {
+            match world.advance(inputs.now_s()) {
+                Advance::Finished => return Ok(()),
+                Advance::Frame(state) => {
+                    put(state_pub, state.as_ref()).await?;
+                    answers_by = Instant::now() + step_timeout;
+                }
+                Advance::Await => match inputs
+                    .take(keys, world, sleep_until(answers_by), shutdown)
+                    .await
+                {
+                    Waited::Took => {}
+                    Waited::Timeout => {
+                        world.on_answer_timeout();
+                        warn!(
+                            tick = world.awaited_tick(),
+                            "lockstep: not every agent answered in time; their robots stop"
+                        );
+                    }
+                    Waited::End => return Ok(()),
+                },
+                Advance::Stepped => break,
+            }
+        }
     }
 }
 
@@ -98,86 +239,30 @@ pub async fn run(
     let mut world = WorldNode::new(setup, mode)?;
     let state_pub = data_publisher(session, keys.world_state(), delivery).await?;
     let mut shell = NodeShell::open(session, keys, Role::World, "0").await?;
-    let actuation: Fifo = session
-        .declare_subscriber(keys.all_actuation())
-        .await
-        .zenoh_context("subscribe actuation")?;
-    let alive: Fifo = session
-        .liveliness()
-        .declare_subscriber(format!("{}/alive/**", keys.namespace()))
-        .history(true)
-        .await
-        .zenoh_context("watch liveliness")?;
+    let inputs = Inputs::open(session, keys).await?;
     shell.declare_alive().await?;
-    let epoch = Instant::now();
     tokio::pin!(shutdown);
-
-    // Start-up: every node of the loop must be there.
-    let deadline = Instant::now() + startup_timeout;
-    while !world.missing_nodes().is_empty() {
-        tokio::select! {
-            _ = &mut shutdown => bail!("shut down before start"),
-            _ = sleep_until(deadline) => bail!("start-up: nodes not alive after {startup_timeout:?}: {}", world.missing_nodes().join(", ")),
-            s = next(&actuation, &alive) => match s {
-                Some(s) => handle(&mut world, keys, &s, epoch),
-                None => bail!("subscriptions closed"),
-            },
-        }
-    }
-    if !wait_matched(
+    start(
+        keys,
+        &mut world,
+        &inputs,
         &state_pub,
-        deadline.saturating_duration_since(Instant::now()),
+        startup_timeout,
+        &mut shutdown,
     )
-    .await
-    {
-        bail!("start-up: no camera subscribed to the world state");
-    }
+    .await?;
     info!(robots = world.robots().len(), ?clock, "world running");
     let loop_started = Instant::now();
-    let (mut ticker, step_timeout) = match clock {
-        WorldClock::Lockstep { step_timeout } => (None, step_timeout),
-        WorldClock::Realtime { speed } => {
-            let mut t = interval(Duration::from_secs_f64(setup.dt_s / speed));
-            t.set_missed_tick_behavior(MissedTickBehavior::Burst);
-            (Some(t), Duration::ZERO)
-        }
-    };
-    'run: loop {
-        // Real time: wait for the next step, taking messages meanwhile.
-        while let Some(t) = ticker.as_mut() {
-            tokio::select! {
-                _ = &mut shutdown => break 'run,
-                _ = t.tick() => break,
-                s = next(&actuation, &alive) => match s {
-                    Some(s) => handle(&mut world, keys, &s, epoch),
-                    None => break 'run,
-                },
-            }
-        }
-        if world.finished() {
-            break;
-        }
-        if let Some(state) = world.begin_frame() {
-            put(&state_pub, &state).await?;
-        }
-        // Lockstep: the answers to the frame due now.
-        let wait_until = Instant::now() + step_timeout;
-        while world.awaiting() {
-            tokio::select! {
-                _ = &mut shutdown => break 'run,
-                _ = sleep_until(wait_until) => {
-                    world.on_answer_timeout();
-                    warn!(tick = world.awaited_tick(), "lockstep: not every agent answered in time; their robots stop");
-                    break;
-                }
-                s = next(&actuation, &alive) => match s {
-                    Some(s) => handle(&mut world, keys, &s, epoch),
-                    None => break 'run,
-                },
-            }
-        }
-        world.step(epoch.elapsed().as_secs_f64());
-    }
+    drive(
+        keys,
+        &mut world,
+        &inputs,
+        &state_pub,
+        clock,
+        setup.dt_s,
+        &mut shutdown,
+    )
+    .await?;
     let status = world.status(None, true);
     shell.finish(&status).await?;
     Ok(WorldReport {

@@ -15,9 +15,14 @@
 //!   not answer is stopped.
 //! - Real time: the latest wheel speeds of each robot apply, and wheel
 //!   speeds older than [`ACTUATION_TIMEOUT_S`] count as a stop.
+//!
+//! The loop's order (the end check, the frame, the answers, the step) is
+//! [`WorldNode::advance`], the one tick driver; messages go in through
+//! the one step shape ([`protocol::Step`] with a [`WorldInput`]).
 
 use std::collections::{BTreeSet, HashMap, VecDeque};
 
+use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
     Actuation, Counters, NodeDetail, NodeStatus, RobotId, Role, WheelSpeeds, WorldDetail,
     WorldState,
@@ -64,6 +69,96 @@ struct OpenFrame {
     answers: Vec<Option<WheelSpeeds>>,
 }
 
+/// What the world's loop does next ([`WorldNode::advance`], the one tick
+/// driver of the world's shell and of the in-process runner).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Advance {
+    /// The run is over (time limit, or converged when the setup stops).
+    Finished,
+    /// A camera frame is due: publish its ground truth, then advance again.
+    Frame(Box<WorldState>),
+    /// Lockstep: a live agent has not answered the frame due; take
+    /// messages until it has (then advance again), or give up
+    /// ([`WorldNode::on_answer_timeout`]).
+    Await,
+    /// The world stepped: in real time wait for the next tick, then advance.
+    Stepped,
+}
+
+/// Where a world's tick stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Next: the end check and the frame.
+    Ready,
+    /// The frame is out; the step waits for its answers.
+    Framed,
+    /// The answers timed out: step without them.
+    GaveUp,
+}
+
+/// What the world's step takes ([`Step`] for [`WorldNode`]; the frames
+/// come from [`WorldNode::advance`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum WorldInput {
+    /// A node's liveliness token appeared (`alive`) or went away.
+    Liveliness {
+        /// Its role.
+        role: Role,
+        /// Its id.
+        id: String,
+        /// Appeared.
+        alive: bool,
+    },
+    /// Wheel speeds on robot `robot`'s actuation key.
+    Actuation {
+        /// The robot of the key.
+        robot: RobotId,
+        /// The message.
+        actuation: Actuation,
+    },
+    /// A message that did not decode (what and why, for the log).
+    Invalid(String),
+    /// The periodic status is due.
+    Status,
+}
+
+impl Step for WorldNode {
+    type Input = WorldInput;
+    type Message = WorldState;
+
+    /// One input at `now` (`now.mono_s`: the caller's clock, used in real
+    /// time for the actuation timeout).
+    fn step(&mut self, now: Now, input: WorldInput) -> Outputs<WorldState> {
+        match input {
+            WorldInput::Liveliness { role, id, alive } => {
+                self.on_liveliness(role, &id, alive);
+                Outputs::none()
+            }
+            WorldInput::Actuation { robot, actuation } => {
+                match self.on_actuation(robot, &actuation, now.mono_s) {
+                    ActuationOutcome::Mismatched => Outputs::none().log(
+                        Level::Warn,
+                        format!(
+                            "refused actuation on robot {robot}'s key naming robot {}",
+                            actuation.robot_id
+                        ),
+                    ),
+                    _ => Outputs::none(),
+                }
+            }
+            WorldInput::Invalid(why) => {
+                self.on_invalid();
+                Outputs::none().log(Level::Warn, why)
+            }
+            WorldInput::Status => Outputs::status(self.status(None, false)),
+        }
+    }
+
+    fn status(&self, final_report: bool) -> NodeStatus {
+        WorldNode::status(self, None, final_report)
+    }
+}
+
 /// The world node's state.
 #[derive(Debug, Clone)]
 pub struct WorldNode {
@@ -80,6 +175,7 @@ pub struct WorldNode {
     counters: Counters,
     detail: WorldDetail,
     finished: bool,
+    phase: Phase,
 }
 
 impl WorldNode {
@@ -100,6 +196,7 @@ impl WorldNode {
             counters: Counters::default(),
             detail: WorldDetail::default(),
             finished: false,
+            phase: Phase::Ready,
         })
     }
 
@@ -239,6 +336,32 @@ impl WorldNode {
     /// answer are stopped at the next step.
     pub fn on_answer_timeout(&mut self) {
         self.detail.lockstep_timeouts += 1;
+        if self.phase == Phase::Framed {
+            self.phase = Phase::GaveUp;
+        }
+    }
+
+    /// The tick driver: what the loop does next, at `now_s` (the caller's
+    /// clock: real time, for the actuation timeout). In order: the end
+    /// check, the frame due (if any), the wait for its answers (lockstep),
+    /// the step. Both the world's shell and the in-process runner call
+    /// this until it says [`Advance::Stepped`] or [`Advance::Finished`].
+    pub fn advance(&mut self, now_s: f64) -> Advance {
+        if self.phase == Phase::Ready {
+            if self.finished() {
+                return Advance::Finished;
+            }
+            self.phase = Phase::Framed;
+            if let Some(state) = self.begin_frame() {
+                return Advance::Frame(Box::new(state));
+            }
+        }
+        if self.phase == Phase::Framed && self.awaiting() {
+            return Advance::Await;
+        }
+        self.phase = Phase::Ready;
+        self.step_time(now_s);
+        Advance::Stepped
     }
 
     /// The tick of the frame being waited for, if any.
@@ -248,7 +371,7 @@ impl WorldNode {
 
     /// Applies what is due and advances the world by one step. `now_s` is
     /// the caller's clock (real time: for the actuation timeout).
-    pub fn step(&mut self, now_s: f64) {
+    pub fn step_time(&mut self, now_s: f64) {
         let t = self.sim.time_s();
         while self.open.front().is_some_and(|f| f.due_s <= t + 1e-9) {
             let Some(f) = self.open.pop_front() else {
@@ -374,7 +497,7 @@ mod tests {
         assert_eq!(w.detail().actuation_mismatched, 1);
         assert_eq!(w.counters().dropped, 2);
         for _ in 0..10 {
-            w.step(0.0);
+            w.step_time(0.0);
         }
         let p = w.simulation().poses();
         assert_eq!((p[0].y_m, p[1].y_m), (0.5, 0.5), "nobody moved");
@@ -402,11 +525,76 @@ mod tests {
         assert!(w.awaiting(), "robot 2 has not answered");
         w.on_liveliness(Role::Agent, "2", false);
         assert!(!w.awaiting(), "a dead agent is not waited for");
-        w.step(0.0);
-        w.step(0.0);
+        w.step_time(0.0);
+        w.step_time(0.0);
         let p = w.simulation().poses();
         // Heading 0 drives along +y: robot 1 moved, robot 2 was stopped.
         assert!(p[0].y_m > 0.5 && p[1].y_m == 0.5, "{p:?}");
+    }
+
+    /// The tick driver's order: the frame, the wait while a live agent
+    /// owes an answer, the step; a timeout steps without the answer (the
+    /// silent robot stopped) and is counted; messages go through the step.
+    #[test]
+    fn the_tick_driver_frames_waits_and_steps() {
+        let mut w = WorldNode::new(&setup(0.0), Clock::Lockstep).expect("setup");
+        for (role, id) in [
+            (Role::Camera, "cam0"),
+            (Role::Controller, "0"),
+            (Role::Agent, "1"),
+            (Role::Agent, "2"),
+        ] {
+            let input = WorldInput::Liveliness {
+                role,
+                id: id.into(),
+                alive: true,
+            };
+            assert_eq!(w.step(Now::same(0.0), input), Outputs::none());
+        }
+        let Advance::Frame(state) = w.advance(0.0) else {
+            panic!("frame 0 first");
+        };
+        assert_eq!(state.tick, 0);
+        assert_eq!(w.advance(0.0), Advance::Await);
+        let answer = |robot| WorldInput::Actuation {
+            robot,
+            actuation: forward(robot, Some(0)),
+        };
+        w.step(Now::same(0.0), answer(1));
+        assert_eq!(w.advance(0.0), Advance::Await, "robot 2 owes its answer");
+        let wrong = w.step(
+            Now::same(0.0),
+            WorldInput::Actuation {
+                robot: 2,
+                actuation: forward(1, Some(0)),
+            },
+        );
+        assert_eq!(wrong.log[0].level, Level::Warn);
+        w.on_answer_timeout();
+        assert_eq!(w.advance(0.0), Advance::Stepped);
+        assert_eq!(w.detail().lockstep_timeouts, 1);
+        // The next frame is 10 steps after frame 0 (dt 10 ms, 10 Hz).
+        let mut steps = 1;
+        let next = loop {
+            match w.advance(0.0) {
+                Advance::Stepped => steps += 1,
+                other => break other,
+            }
+        };
+        assert_eq!(steps, 10);
+        assert!(
+            matches!(&next, Advance::Frame(f) if f.tick == 1),
+            "{next:?}"
+        );
+        let p = w.simulation().poses();
+        assert!(p[0].y_m > 0.5 && p[1].y_m == 0.5, "{p:?}");
+        let bad = w.step(
+            Now::same(0.0),
+            WorldInput::Invalid("dropped Actuation: short".into()),
+        );
+        assert_eq!(bad.log.len(), 1);
+        assert_eq!(w.counters().invalid, 1);
+        assert!(w.step(Now::same(0.0), WorldInput::Status).status.is_some());
     }
 
     /// With camera latency, a frame's answers apply `latency_s` after it.
@@ -419,10 +607,10 @@ mod tests {
         w.on_actuation(2, &forward(2, Some(0)), 0.0);
         for _ in 0..5 {
             assert!(!w.awaiting());
-            w.step(0.0);
+            w.step_time(0.0);
         }
         assert_eq!(w.simulation().poses()[0].y_m, 0.5, "not before 50 ms");
-        w.step(0.0);
+        w.step_time(0.0);
         assert!(w.simulation().poses()[0].y_m > 0.5, "moving from 50 ms on");
     }
 
@@ -431,12 +619,12 @@ mod tests {
     fn stale_actuation_is_a_stop_in_real_time() {
         let mut w = WorldNode::new(&setup(0.0), Clock::Realtime).expect("setup");
         w.on_actuation(1, &forward(1, None), 0.0);
-        w.step(0.1);
+        w.step_time(0.1);
         let y = w.simulation().poses()[0].y_m;
         assert!(y > 0.5);
-        w.step(ACTUATION_TIMEOUT_S - 0.01);
+        w.step_time(ACTUATION_TIMEOUT_S - 0.01);
         let y1 = w.simulation().poses()[0].y_m;
-        w.step(ACTUATION_TIMEOUT_S + 0.01);
+        w.step_time(ACTUATION_TIMEOUT_S + 0.01);
         assert!(y1 > y, "still fresh at the timeout's edge");
         assert_eq!(w.simulation().poses()[0].y_m, y1, "stopped once stale");
         assert_eq!(w.status(None, false).detail, NodeDetail::World(w.detail()));

@@ -12,13 +12,18 @@
 //! construction; a test checks it bit for bit. Deterministic: the same
 //! scenario gives bit-identical trajectories.
 
-use camera_node::step::{CameraNode, WorldCamera};
-use controller_node::step::{ControllerNode, NodeConfig, TargetError};
+use camera_node::step::{CameraInput, CameraNode, WorldCamera};
+use controller_node::step::{
+    ControllerInput, ControllerMessage, ControllerNode, NodeConfig, TargetError,
+};
+use protocol::step::{Now, Step};
 use protocol::Clock;
-use protocol::{CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage};
-use robot_agent::{AgentNode, Clocks};
+use protocol::{
+    CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage, WorldState,
+};
+use robot_agent::{AgentInput, AgentNode};
 use serde::Serialize;
-use sim_world::WorldNode;
+use sim_world::{Advance, WorldInput, WorldNode};
 use thiserror::Error;
 
 use crate::nodes::NodeSettings;
@@ -71,6 +76,26 @@ pub struct Sample {
     pub heading_error_deg: f64,
 }
 
+impl Sample {
+    /// The record of frame `state` at `t_s`, before the nodes answer it.
+    fn of(world: &WorldNode, t_s: f64, state: &WorldState) -> Self {
+        let sim = world.simulation();
+        Self {
+            t_s,
+            poses: sim.poses().to_vec(),
+            camera: state.camera,
+            focal_px: state.intrinsics.focal_px,
+            step: None,
+            homography: None,
+            target_homography: None,
+            commands: Vec::new(),
+            image_points: Vec::new(),
+            formation_error_percent: sim.formation_error_percent(),
+            heading_error_deg: sim.heading_error_deg(),
+        }
+    }
+}
+
 /// A run's outcome.
 #[derive(Debug, Clone)]
 pub struct RunResult {
@@ -110,105 +135,152 @@ pub fn run_local_keeping<C: WorldCamera>(
     camera: C,
 ) -> Result<(RunResult, C), RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
-    let mut world = WorldNode::new(&settings.world, Clock::Lockstep)?;
-    let mut camera = CameraNode::new("cam0", camera);
-    let mut controller = ControllerNode::new(NodeConfig {
-        settings: settings.controller_settings()?,
-        target: TargetImage {
-            observations: target.clone(),
-            layout: None,
-        },
-        command_valid_s: settings.command_valid_ms / 1000.0,
-    })?;
-    let mut agents: Vec<AgentNode> = settings
-        .agents
-        .iter()
-        // One process has no operator console to lose: `require_operator`
-        // is for the agents' processes.
-        .map(|a| {
-            let config = robot_agent::AgentConfig {
-                require_operator: false,
-                ..a.config()
-            };
-            AgentNode::new(config, Clock::Lockstep)
-        })
-        .collect();
-    let agent_of: std::collections::HashMap<RobotId, usize> = agents
-        .iter()
-        .enumerate()
-        .map(|(i, a)| (a.robot(), i))
-        .collect();
-    // Every node is alive from the start, as the world waits for at start-up.
-    world.on_liveliness(protocol::Role::Camera, camera.id(), true);
-    world.on_liveliness(protocol::Role::Controller, "0", true);
-    for a in &agents {
-        world.on_liveliness(protocol::Role::Agent, &a.robot().to_string(), true);
-        controller.on_agent(a.robot(), true);
-    }
+    let mut nodes = Nodes::new(&settings, target, camera)?;
     let mut trajectory: Vec<Sample> = Vec::new();
-
-    // The world node's shell loop, with function calls for messages.
-    while !world.finished() {
-        let t = world.simulation().time_s();
-        if let Some(state) = world.begin_frame() {
-            let sim = world.simulation();
-            let mut sample = Sample {
-                t_s: t,
-                poses: sim.poses().to_vec(),
-                camera: state.camera,
-                focal_px: state.intrinsics.focal_px,
-                step: None,
-                homography: None,
-                target_homography: None,
-                commands: Vec::new(),
-                image_points: Vec::new(),
-                formation_error_percent: sim.formation_error_percent(),
-                heading_error_deg: sim.heading_error_deg(),
-            };
-            // Lockstep frames carry the world's time; no clock is read.
-            if let Some(points) = camera.on_world_state(&state, state.time_s) {
-                sample.image_points = points
-                    .observations
-                    .robots
-                    .iter()
-                    .map(|r| (r.id, r.pixel.u, r.pixel.v))
-                    .collect();
-                let (commands, status) = controller.on_frame(&points, points.capture_time_s);
-                sample.step = (status.step > 0).then_some(status.step);
-                sample.homography = status.homography;
-                sample.target_homography = status.target_homography;
-                for cmd in &commands {
-                    sample
-                        .commands
-                        .push((cmd.robot_id, cmd.linear_mps, cmd.angular_radps));
-                    let Some(agent) = agent_of.get(&cmd.robot_id).map(|&i| &mut agents[i]) else {
-                        continue;
-                    };
-                    if let Some(actuation) = agent.on_command(cmd, Clocks::same(cmd.stamp_s)) {
-                        world.on_actuation(cmd.robot_id, &actuation, t);
-                    }
-                }
+    // The world's tick driver, as its shell runs it, with function calls
+    // for messages.
+    loop {
+        let t = nodes.world.simulation().time_s();
+        match nodes.world.advance(t) {
+            Advance::Finished => break,
+            Advance::Frame(state) => {
+                let mut sample = Sample::of(&nodes.world, t, &state);
+                nodes.deliver(state, &mut sample);
+                trajectory.push(sample);
             }
-            trajectory.push(sample);
+            // A frame the camera dropped is never answered: over processes
+            // the world would wait out its timeout, then stop the robots.
+            Advance::Await => nodes.world.on_answer_timeout(),
+            Advance::Stepped => {}
         }
-        // A frame the camera dropped is never answered: over processes the
-        // world would wait out its timeout, then stop the robots.
-        if world.awaiting() {
-            world.on_answer_timeout();
-        }
-        world.step(t);
     }
-    let mut reports = vec![
-        world.status(None, true),
-        camera.status(true),
-        controller.status(true),
-    ];
-    reports.extend(agents.iter().map(|a| a.status(true)));
+    let reports = nodes.reports();
     let result = RunResult {
-        summary: Summary::new(world.ground_truth(), &reports),
+        summary: Summary::new(nodes.world.ground_truth(), &reports),
         trajectory,
         target_image: target.clone(),
         reports,
     };
-    Ok((result, camera.into_camera()))
+    Ok((result, nodes.camera.into_camera()))
+}
+
+/// Every node of one run, in one process.
+struct Nodes<C> {
+    world: WorldNode,
+    camera: CameraNode<C>,
+    controller: ControllerNode,
+    agents: Vec<AgentNode>,
+    agent_of: std::collections::HashMap<RobotId, usize>,
+}
+
+impl<C: WorldCamera> Nodes<C> {
+    /// The nodes of `settings`, every one alive from the start (as the
+    /// world waits for at start-up).
+    fn new(
+        settings: &NodeSettings,
+        target: &ImageObservations,
+        camera: C,
+    ) -> Result<Self, RunError> {
+        let mut world = WorldNode::new(&settings.world, Clock::Lockstep)?;
+        let camera = CameraNode::new("cam0", camera);
+        let mut controller = ControllerNode::new(NodeConfig {
+            settings: settings.controller_settings()?,
+            target: TargetImage {
+                observations: target.clone(),
+                layout: None,
+            },
+            command_valid_s: settings.command_valid_ms / 1000.0,
+        })?;
+        let agents: Vec<AgentNode> = settings
+            .agents
+            .iter()
+            // One process has no operator console to lose:
+            // `require_operator` is for the agents' processes.
+            .map(|a| {
+                let config = robot_agent::AgentConfig {
+                    require_operator: false,
+                    ..a.config()
+                };
+                AgentNode::new(config, Clock::Lockstep)
+            })
+            .collect();
+        let agent_of = agents
+            .iter()
+            .enumerate()
+            .map(|(i, a)| (a.robot(), i))
+            .collect();
+        world.on_liveliness(protocol::Role::Camera, camera.id(), true);
+        world.on_liveliness(protocol::Role::Controller, "0", true);
+        for a in &agents {
+            world.on_liveliness(protocol::Role::Agent, &a.robot().to_string(), true);
+            controller.on_agent(a.robot(), true);
+        }
+        Ok(Self {
+            world,
+            camera,
+            controller,
+            agents,
+            agent_of,
+        })
+    }
+
+    /// One frame's trip, as a lockstep run over processes delivers it: the
+    /// camera, the controller, every agent, their wheel speeds to the
+    /// world. Lockstep messages carry their own time; no clock is read.
+    fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample) {
+        let now = Now::same(state.time_s);
+        let Some(points) = self
+            .camera
+            .step(now, CameraInput::World(state))
+            .messages
+            .pop()
+        else {
+            return;
+        };
+        sample.image_points = points
+            .observations
+            .robots
+            .iter()
+            .map(|r| (r.id, r.pixel.u, r.pixel.v))
+            .collect();
+        let now = Now::same(points.capture_time_s);
+        for m in self
+            .controller
+            .step(now, ControllerInput::Frame(points))
+            .messages
+        {
+            let cmd = match m {
+                ControllerMessage::Frame(status) => {
+                    sample.step = (status.step > 0).then_some(status.step);
+                    sample.homography = status.homography;
+                    sample.target_homography = status.target_homography;
+                    continue;
+                }
+                ControllerMessage::Command(cmd) => cmd,
+            };
+            sample
+                .commands
+                .push((cmd.robot_id, cmd.linear_mps, cmd.angular_radps));
+            let robot = cmd.robot_id;
+            let Some(&i) = self.agent_of.get(&robot) else {
+                continue;
+            };
+            let now = Now::same(cmd.stamp_s);
+            for actuation in self.agents[i].step(now, AgentInput::Command(cmd)).messages {
+                self.world
+                    .step(now, WorldInput::Actuation { robot, actuation });
+            }
+        }
+    }
+
+    /// Every node's final status, as the processes would publish it.
+    fn reports(&self) -> Vec<NodeStatus> {
+        let mut reports = vec![
+            self.world.status(None, true),
+            self.camera.status(true),
+            self.controller.status(true),
+        ];
+        reports.extend(self.agents.iter().map(|a| a.status(true)));
+        reports
+    }
 }
