@@ -7,6 +7,8 @@
 //! image message ([`jpeg`]); and, with the `node`
 //! feature, the node loops over Zenoh ([`node`]).
 
+#[cfg(feature = "node")]
+pub mod cli;
 pub mod jpeg;
 pub mod markers;
 #[cfg(feature = "node")]
@@ -15,6 +17,8 @@ pub mod step;
 pub mod virtual_camera;
 #[cfg(feature = "opencv")]
 pub mod vision;
+#[cfg(all(feature = "node", feature = "opencv"))]
+pub mod vision_cli;
 
 pub use markers::{CameraConfigError, CameraFile, Dictionary, MarkerConfig, MarkerRole};
 pub use virtual_camera::{

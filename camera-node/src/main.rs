@@ -8,61 +8,10 @@ use std::process::ExitCode;
 
 use anyhow::{ensure, Result};
 use camera_node::{node, MarkerGeometry, VirtualCamera, VirtualCameraConfig};
-use clap::{Parser, Subcommand};
-use protocol::transport::{init_logging, shutdown_requested, ConnectArgs, Delivery};
+use clap::Parser;
+use protocol::transport::{init_logging, shutdown_requested, Delivery};
 
-/// Camera node: observations of robots and floor landmarks from a camera.
-#[derive(Debug, Parser)]
-#[command(name = "camera-node", version, about)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// The virtual camera: projects the simulated world's ground truth.
-    Virtual {
-        /// Camera id in the key `<ns>/camera/<id>/points`.
-        #[arg(long, default_value = "cam0")]
-        camera_id: String,
-        /// Gaussian pixel noise, standard deviation in pixels.
-        #[arg(long, default_value_t = 0.0)]
-        noise_px: f64,
-        /// Per-detection dropout probability.
-        #[arg(long, default_value_t = 0.0)]
-        dropout: f64,
-        /// Seed of the noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Marker height above the floor, metres.
-        #[arg(long, default_value_t = 0.0)]
-        marker_height_m: f64,
-        /// Distance from a marker's centre to its front point, metres.
-        #[arg(long, default_value_t = 0.05)]
-        front_offset_m: f64,
-        /// Probability that a whole frame is lost (published with nothing detected).
-        #[arg(long, default_value_t = 0.0)]
-        frame_loss: f64,
-        /// Hide a robot for a while: ROBOT:FROM-TO in world seconds (repeatable).
-        #[arg(long, value_name = "ROBOT:FROM-TO")]
-        occlude: Vec<camera_node::step::Occlusion>,
-        /// Lockstep world: every frame must arrive (no dropping on congestion).
-        #[arg(long)]
-        lockstep: bool,
-        /// Exit when standard input closes (the launcher died).
-        #[arg(long)]
-        exit_with_parent: bool,
-        #[command(flatten)]
-        connect: ConnectArgs,
-    },
-    #[cfg(feature = "opencv")]
-    #[command(flatten)]
-    Vision(vision_cli::VisionCommand),
-}
-
-#[cfg(feature = "opencv")]
-mod vision_cli;
+use camera_node::cli::{Cli, Command};
 
 fn run(cli: Cli) -> Result<()> {
     init_logging();
@@ -122,7 +71,7 @@ fn run(cli: Cli) -> Result<()> {
             })
         }
         #[cfg(feature = "opencv")]
-        Command::Vision(v) => vision_cli::run(v),
+        Command::Vision(v) => camera_node::vision_cli::run(v),
     }
 }
 

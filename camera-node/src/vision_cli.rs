@@ -1,18 +1,19 @@
-//! The OpenCV subcommands of `camera-node`: `capture`, `rendered`, `detect`
-//! and `print-markers`. Argument parsing and file reading only; the work is
-//! in the library's `vision` and `node` modules.
+//! The OpenCV subcommands of `camera-node` (features `node` and
+//! `opencv`): `capture`, `rendered`, `detect` and `print-markers`.
+//! Argument parsing and file reading only; the work is in [`crate::vision`]
+//! and [`crate::node`].
 
 use std::path::PathBuf;
 use std::time::Duration;
 
+use crate::node::{self, CaptureOptions};
+use crate::step::Rendered;
+use crate::vision::capture::SourceSpec;
+use crate::vision::detect::Detector;
+use crate::vision::load_config;
+use crate::vision::render::{RenderOptions, Renderer};
+use crate::vision::sheets::{markers_for, write_sheets};
 use anyhow::{bail, ensure, Result};
-use camera_node::node::{self, CaptureOptions};
-use camera_node::step::Rendered;
-use camera_node::vision::capture::SourceSpec;
-use camera_node::vision::detect::Detector;
-use camera_node::vision::load_config;
-use camera_node::vision::render::{RenderOptions, Renderer};
-use camera_node::vision::sheets::{markers_for, write_sheets};
 use clap::Subcommand;
 use protocol::transport::{shutdown_requested, ConnectArgs, Delivery};
 
@@ -56,8 +57,10 @@ pub struct CaptureArgs {
     /// Exit when standard input closes (the launcher died).
     #[arg(long)]
     pub exit_with_parent: bool,
+    #[allow(missing_docs)] // flattened: its flags carry their own help
     #[command(flatten)]
     pub images: ImageArgs,
+    #[allow(missing_docs)] // flattened: its flags carry their own help
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -95,8 +98,10 @@ pub struct RenderedArgs {
     /// Exit when standard input closes (the launcher died).
     #[arg(long)]
     pub exit_with_parent: bool,
+    #[allow(missing_docs)] // flattened: its flags carry their own help
     #[command(flatten)]
     pub images: ImageArgs,
+    #[allow(missing_docs)] // flattened: its flags carry their own help
     #[command(flatten)]
     pub connect: ConnectArgs,
 }

@@ -11,6 +11,8 @@
 //! The node is a pure step ([`step`]: a frame in, commands and status out)
 //! and, with the `node` feature, a thin Zenoh shell ([`node`]).
 
+#[cfg(feature = "node")]
+pub mod cli;
 pub mod config;
 pub mod control;
 pub mod error;

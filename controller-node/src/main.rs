@@ -1,67 +1,18 @@
 //! `controller-node`: the controller's command line. `solve` applies the
 //! control core to observation files offline; `run` is the node over Zenoh.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use controller_node::config::{ControllerFile, ControllerSettings};
 use controller_node::node::{self, NodeConfig};
 use controller_node::solve::solve;
-use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
-use protocol::Clock;
+use protocol::transport::{init_logging, shutdown_requested};
 use protocol::{ImageObservations, TargetImage};
 
-/// Homography-based formation control from an uncalibrated camera.
-#[derive(Debug, Parser)]
-#[command(name = "controller-node", version, about)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// One controller step on a target and a current observation file; prints JSON.
-    Solve {
-        /// Target observation file (the reference image of the formation).
-        #[arg(long)]
-        target: PathBuf,
-        /// Current observation file.
-        #[arg(long)]
-        current: PathBuf,
-        /// Controller configuration (TOML, as `run --settings`); defaults when absent.
-        #[arg(long = "settings", value_name = "CONTROLLER.toml")]
-        config: Option<PathBuf>,
-        /// Override gains.k_v (1/s).
-        #[arg(long)]
-        kv: Option<f64>,
-        /// Override gains.k_w (1/s).
-        #[arg(long)]
-        kw: Option<f64>,
-    },
-    /// The controller node: image points and the target in, commands and status out.
-    Run {
-        /// Target observation file; replaceable at run time by a put on <ns>/target.
-        #[arg(long)]
-        target: PathBuf,
-        /// Controller configuration (TOML); defaults when absent.
-        #[arg(long)]
-        settings: Option<PathBuf>,
-        /// Which clock stamps the commands.
-        #[arg(long, value_enum, default_value = "realtime")]
-        clock: Clock,
-        /// How long a command stays valid, milliseconds.
-        #[arg(long, default_value_t = 500.0)]
-        command_valid_ms: f64,
-        /// Exit when standard input closes (the launcher died).
-        #[arg(long)]
-        exit_with_parent: bool,
-        #[command(flatten)]
-        connect: ConnectArgs,
-    },
-}
+use controller_node::cli::{Cli, Command};
 
 /// Reads an observation file, naming the file and the field on error.
 fn read_observations(path: &Path) -> Result<ImageObservations> {

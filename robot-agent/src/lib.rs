@@ -12,6 +12,8 @@
 //! passed in, never read.
 
 pub mod agent;
+#[cfg(feature = "node")]
+pub mod cli;
 pub mod drive;
 pub mod driver;
 #[cfg(feature = "node")]

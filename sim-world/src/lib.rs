@@ -10,6 +10,8 @@
 //! Everything but the shell is pure: time advances by the setup's step
 //! and all randomness is seeded, so runs are reproducible bit for bit.
 
+#[cfg(feature = "node")]
+pub mod cli;
 pub mod metrics;
 pub mod motion;
 #[cfg(feature = "node")]

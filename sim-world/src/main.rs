@@ -2,54 +2,17 @@
 //! setup (what `rendezvous up` writes into the run directory; see
 //! `sim_world::setup`); scenarios in one process are `rendezvous local`.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{ensure, Context, Result};
-use clap::{Parser, Subcommand};
-use protocol::transport::{init_logging, shutdown_requested, ConnectArgs};
+use clap::Parser;
+use protocol::transport::{init_logging, shutdown_requested};
 use protocol::Clock;
 use sim_world::node::{self, WorldClock};
 use sim_world::setup::WorldSetup;
 
-/// Simulated world of unicycle robots and a flying uncalibrated camera.
-#[derive(Debug, Parser)]
-#[command(name = "sim-world", version, about)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// The world node: publishes ground truth per camera frame, applies the agents' actuation.
-    Run {
-        /// The world's setup (JSON, as `rendezvous up` writes it: `world.json`).
-        #[arg(long)]
-        setup: PathBuf,
-        /// Lockstep (deterministic) or real time.
-        #[arg(long, value_enum, default_value = "lockstep")]
-        clock: Clock,
-        /// Real time only: simulated seconds per wall second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
-        /// Lockstep only: longest wait for the agents' answers to one frame, milliseconds.
-        #[arg(long, default_value_t = 2000)]
-        step_timeout_ms: u64,
-        /// Longest wait for the camera, the controller and every agent at start, milliseconds.
-        #[arg(long, default_value_t = 60_000)]
-        startup_timeout_ms: u64,
-        /// Write the run's report (JSON: ground truth and final status) here at the end.
-        #[arg(long)]
-        summary_out: Option<PathBuf>,
-        /// Exit when standard input closes (the launcher died).
-        #[arg(long)]
-        exit_with_parent: bool,
-        #[command(flatten)]
-        connect: ConnectArgs,
-    },
-}
+use sim_world::cli::{Cli, Command};
 
 fn run(cli: Cli) -> Result<bool> {
     let Command::Run {

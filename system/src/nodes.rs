@@ -635,3 +635,171 @@ impl NodeCommand {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{CommandFactory, Parser};
+
+    fn scenario(name: &str) -> Scenario {
+        let path = format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        Scenario::parse(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
+    }
+
+    /// `program args...` parsed by that binary's own parser.
+    fn parse<P: Parser>(c: &NodeCommand) -> P {
+        P::try_parse_from(std::iter::once(c.program.to_string()).chain(c.args.iter().cloned()))
+            .unwrap_or_else(|e| panic!("{} {:?}: {e}", c.program, c.args))
+    }
+
+    /// Every command line the launcher builds (both clocks, per-robot
+    /// agents and a base station, a lab or none, the virtual and the
+    /// rendered camera) parses with its binary's own clap parser, and says
+    /// what the settings say.
+    #[test]
+    fn every_node_command_line_parses_with_its_binarys_own_parser() {
+        let files = NodeFiles::in_dir(Path::new("/runs/run 1"));
+        let (mut parsed, mut expected) = (0, 0);
+        for (name, base_station, clock, lab) in [
+            ("fig5.toml", false, Clock::Lockstep, None),
+            (
+                "fig6.toml",
+                true,
+                Clock::Realtime,
+                Some(PathBuf::from("/labs/lab 1")),
+            ),
+            ("fig5-rendered.toml", false, Clock::Realtime, None),
+        ] {
+            let mut settings = NodeSettings::from_scenario(&scenario(name)).expect("settings");
+            settings.base_station = base_station;
+            expected += 3 + if base_station {
+                1
+            } else {
+                settings.agents.len()
+            };
+            let launch = Launch {
+                clock,
+                speed: 2.5,
+                connection: Connection {
+                    endpoint: "unixsock-stream//tmp/r 1.sock".into(),
+                    namespace: "rendezvous/t7".into(),
+                    exit_with_parent: true,
+                    lab: lab.clone(),
+                },
+            };
+            let config = |node: &str| {
+                lab.as_ref()
+                    .map(|l| l.join(format!("clients/{node}.json5")))
+            };
+            for c in settings.commands(&files, &launch, &NodeRole::ALL) {
+                match c.program {
+                    "sim-world" => {
+                        let sim_world::cli::Command::Run {
+                            setup,
+                            clock: k,
+                            speed,
+                            summary_out,
+                            exit_with_parent,
+                            connect,
+                            ..
+                        } = parse::<sim_world::cli::Cli>(&c).command;
+                        assert_eq!((setup, k, speed), (files.world.clone(), clock, 2.5));
+                        assert_eq!(summary_out, Some(files.world_report.clone()));
+                        assert!(exit_with_parent);
+                        assert_eq!(connect.namespace, "rendezvous/t7");
+                        assert_eq!(
+                            connect.connect,
+                            vec!["unixsock-stream//tmp/r 1.sock".to_string()]
+                        );
+                        assert_eq!(connect.zenoh_config, config("world"));
+                    }
+                    "controller-node" => {
+                        let controller_node::cli::Command::Run {
+                            target,
+                            settings: file,
+                            clock: k,
+                            command_valid_ms,
+                            connect,
+                            ..
+                        } = parse::<controller_node::cli::Cli>(&c).command
+                        else {
+                            panic!("not run: {:?}", c.args);
+                        };
+                        assert_eq!(
+                            (target, file, k),
+                            (files.target.clone(), Some(files.controller.clone()), clock)
+                        );
+                        assert_eq!(command_valid_ms, settings.command_valid_ms);
+                        assert_eq!(connect.zenoh_config, config("controller"));
+                    }
+                    "camera-node" => {
+                        let has_rendered = camera_node::cli::Cli::command()
+                            .find_subcommand("rendered")
+                            .is_some();
+                        match &settings.camera {
+                            CameraSettings::Virtual(v) => {
+                                let camera_node::cli::Command::Virtual {
+                                    noise_px,
+                                    dropout,
+                                    seed,
+                                    lockstep,
+                                    connect,
+                                    ..
+                                } = parse::<camera_node::cli::Cli>(&c).command
+                                else {
+                                    panic!("not virtual: {:?}", c.args);
+                                };
+                                assert_eq!(
+                                    (noise_px, dropout, seed),
+                                    (v.noise_px, v.dropout, v.seed)
+                                );
+                                assert_eq!(lockstep, clock == Clock::Lockstep);
+                                assert_eq!(connect.zenoh_config, config("camera"));
+                            }
+                            // The OpenCV build's subcommand (the test
+                            // command builds every feature).
+                            CameraSettings::Rendered(_) if !has_rendered => continue,
+                            CameraSettings::Rendered(r) => {
+                                let cli = parse::<camera_node::cli::Cli>(&c);
+                                assert!(
+                                    format!("{cli:?}")
+                                        .contains(&format!("blur_px: {:?}", r.blur_px)),
+                                    "{cli:?}"
+                                );
+                                assert!(
+                                    format!("{cli:?}").contains(&format!("{:?}", files.camera)),
+                                    "{cli:?}"
+                                );
+                            }
+                        }
+                    }
+                    "robot-agent" => {
+                        let cli = parse::<robot_agent::cli::Cli>(&c);
+                        let want: Vec<RobotId> = match base_station {
+                            true => settings.agents.iter().map(|a| a.id).collect(),
+                            false => vec![c
+                                .name
+                                .trim_start_matches("agent-")
+                                .parse()
+                                .expect("agent-<id>")],
+                        };
+                        assert_eq!(cli.robots(), want);
+                        let a = settings
+                            .agents
+                            .iter()
+                            .find(|a| a.id == want[0])
+                            .expect("its settings");
+                        assert_eq!((cli.clock, cli.watchdog_ms), (clock, a.watchdog_ms));
+                        assert_eq!(cli.max_linear_mps, a.max_linear_mps);
+                        assert_eq!(cli.require_operator, a.require_operator);
+                        assert_eq!(cli.connect.zenoh_config, config(&c.name));
+                    }
+                    other => panic!("unknown program {other}"),
+                }
+                parsed += 1;
+            }
+        }
+        assert_eq!(parsed, expected);
+    }
+}

@@ -1,0 +1,63 @@
+//! The `controller-node` command line (feature `node`): its flags and subcommands, in the
+//! library so that the launcher's tests (`system::nodes`) parse the
+//! command lines they build with the binary's own parser, no process
+//! spawned.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use protocol::transport::ConnectArgs;
+use protocol::Clock;
+
+/// Homography-based formation control from an uncalibrated camera.
+#[derive(Debug, Parser)]
+#[command(name = "controller-node", version, about)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// One controller step on a target and a current observation file; prints JSON.
+    Solve {
+        /// Target observation file (the reference image of the formation).
+        #[arg(long)]
+        target: PathBuf,
+        /// Current observation file.
+        #[arg(long)]
+        current: PathBuf,
+        /// Controller configuration (TOML, as `run --settings`); defaults when absent.
+        #[arg(long = "settings", value_name = "CONTROLLER.toml")]
+        config: Option<PathBuf>,
+        /// Override gains.k_v (1/s).
+        #[arg(long)]
+        kv: Option<f64>,
+        /// Override gains.k_w (1/s).
+        #[arg(long)]
+        kw: Option<f64>,
+    },
+    /// The controller node: image points and the target in, commands and status out.
+    Run {
+        /// Target observation file; replaceable at run time by a put on <ns>/target.
+        #[arg(long)]
+        target: PathBuf,
+        /// Controller configuration (TOML); defaults when absent.
+        #[arg(long)]
+        settings: Option<PathBuf>,
+        /// Which clock stamps the commands.
+        #[arg(long, value_enum, default_value = "realtime")]
+        clock: Clock,
+        /// How long a command stays valid, milliseconds.
+        #[arg(long, default_value_t = 500.0)]
+        command_valid_ms: f64,
+        /// Exit when standard input closes (the launcher died).
+        #[arg(long)]
+        exit_with_parent: bool,
+        #[allow(missing_docs)] // flattened: its flags carry their own help
+        #[command(flatten)]
+        connect: ConnectArgs,
+    },
+}

@@ -1,0 +1,168 @@
+//! The `robot-agent` command line (feature `node`): its flags and subcommands, in the
+//! library so that the launcher's tests (`system::nodes`) parse the
+//! command lines they build with the binary's own parser, no process
+//! spawned.
+
+use clap::{Parser, ValueEnum};
+use protocol::transport::ConnectArgs;
+use protocol::Clock;
+
+use crate::node;
+
+/// Where a robot's wheel speeds go.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Driver {
+    /// A simulated robot: wheel speeds are published for `sim-world`.
+    Sim,
+    /// A ROS 2 robot behind `zenoh-bridge-ros2dds`: a Twist (or
+    /// TwistStamped) on the bridge's key of `--topic`.
+    Ros2Bridge,
+    /// A ROS 2 robot running `rmw_zenoh` (rmw_zenoh_cpp 0.2.4 or later): a
+    /// Twist (or TwistStamped) with rmw_zenoh's attachment on its key.
+    RmwZenoh,
+    /// A serial lab robot (Khepera III, e-puck) on `--port`.
+    Serial,
+}
+
+/// Applies velocity commands to one robot safely: validation, limits,
+/// watchdog; or, as a base station (`--ids`), to several robots, each with
+/// its own.
+#[derive(Debug, Parser)]
+#[command(name = "robot-agent", version, about)]
+pub struct Cli {
+    /// The robot's id.
+    #[arg(long, required_unless_present = "ids", conflicts_with = "ids")]
+    pub id: Option<u32>,
+    /// A base station: one agent process for these robots (`1-20`,
+    /// `1,2,5-7`), each with its own watchdog, sequence numbers, liveliness
+    /// and status. With a ROS or serial driver, `{id}` in `--topic` or
+    /// `--port` is each robot's id.
+    #[arg(long, value_parser = parse_ids)]
+    pub ids: Option<Ids>,
+    /// Where wheel speeds go.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub driver: Driver,
+    /// The robot's ROS 2 velocity topic (ros2-bridge, rmw-zenoh), e.g.
+    /// `/robot1/cmd_vel`, `/diff_drive_controller/cmd_vel`, or for a base
+    /// station `/robot{id}/cmd_vel`.
+    #[arg(long)]
+    pub topic: Option<String>,
+    /// Send `geometry_msgs/msg/TwistStamped` (Jazzy's `diff_drive_controller`)
+    /// instead of `Twist`.
+    #[arg(long)]
+    pub stamped: bool,
+    /// The serial port (serial), e.g. `/dev/ttyUSB0`; `{id}` is the robot's
+    /// id (a base station).
+    #[arg(long)]
+    pub port: Option<String>,
+    /// The serial robot's protocol (serial): khepera3 or epuck.
+    #[arg(long)]
+    pub protocol: Option<crate::serial::SerialProtocol>,
+    /// A robot profile file (serial; default `config/robots/<protocol>.toml`
+    /// as shipped): geometry, speed unit, limits, baud, reply timeout.
+    #[arg(long)]
+    pub profile: Option<std::path::PathBuf>,
+    /// The bridge's `--namespace` (ros2-bridge).
+    #[arg(long, default_value = "/")]
+    pub ros_namespace: String,
+    /// The ROS domain id (rmw-zenoh; `ROS_DOMAIN_ID` is not read).
+    #[arg(long, default_value_t = 0)]
+    pub domain: u32,
+    /// Real time (own watchdog timer) or lockstep (time from the commands).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub clock: Clock,
+    /// Stop when no valid command arrived for this long, milliseconds.
+    #[arg(long, default_value_t = 250.0)]
+    pub watchdog_ms: f64,
+    /// Refuse commands stamped more than this ahead of this machine's
+    /// clock, milliseconds (the controller's clock and the robot's
+    /// disagree; the status reports the offset measured).
+    #[arg(long, default_value_t = 1000.0)]
+    pub max_clock_ahead_ms: f64,
+    /// Largest linear speed, m/s (the paper's Khepera III cap: 0.03).
+    #[arg(long)]
+    pub max_linear_mps: Option<f64>,
+    /// Largest angular speed, rad/s.
+    #[arg(long)]
+    pub max_angular_radps: Option<f64>,
+    /// Control tick in real time, milliseconds.
+    #[arg(long, default_value_t = 20)]
+    pub tick_ms: u64,
+    /// A dead-man option: hold the robot stopped while no operator console
+    /// (`rendezvous up`, `rendezvous view`) is alive, and latch the stop
+    /// when the last one goes (released by `rendezvous resume`).
+    #[arg(long)]
+    pub require_operator: bool,
+    /// Exit (stopping the robot) when standard input closes (the launcher died).
+    #[arg(long)]
+    pub exit_with_parent: bool,
+    /// For the fault table's tests only: robot ID's loop panics after N
+    /// commands (`ID:N`), as a bug would.
+    #[arg(long, hide = true, value_parser = parse_injected_panic)]
+    pub inject_panic: Option<node::InjectedPanic>,
+    #[allow(missing_docs)] // flattened: its flags carry their own help
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+/// `ID:N` of `--inject-panic`.
+pub fn parse_injected_panic(text: &str) -> Result<node::InjectedPanic, String> {
+    let (robot, after) = text
+        .split_once(':')
+        .ok_or_else(|| format!("{text:?}: write ID:N (robot ID panics after N commands)"))?;
+    Ok(node::InjectedPanic {
+        robot: robot
+            .parse()
+            .map_err(|_| format!("{robot:?} is not a robot id"))?,
+        after_commands: after
+            .parse()
+            .map_err(|_| format!("{after:?} is not a number of commands"))?,
+    })
+}
+
+/// Robot ids of a base station.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ids(pub Vec<u32>);
+
+/// `1-20`, `1,2,5-7`: distinct ids, in the order given.
+pub fn parse_ids(text: &str) -> Result<Ids, String> {
+    let mut ids = Vec::new();
+    for part in text.split(',') {
+        let part = part.trim();
+        let number = |s: &str| {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("{s:?} is not a robot id; write e.g. 1-20 or 1,2,5-7"))
+        };
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (number(a)?, number(b)?);
+                if b < a {
+                    return Err(format!("{part}: the range runs backwards"));
+                }
+                if b - a >= 10_000 {
+                    return Err(format!("{part}: more than 10000 robots"));
+                }
+                ids.extend(a..=b);
+            }
+            None => ids.push(number(part)?),
+        }
+    }
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("robot {} is listed twice", w[0]));
+    }
+    Ok(Ids(ids))
+}
+
+impl Cli {
+    /// The robots this process serves.
+    pub fn robots(&self) -> Vec<u32> {
+        match (&self.ids, self.id) {
+            (Some(ids), _) => ids.0.clone(),
+            (None, Some(id)) => vec![id],
+            (None, None) => Vec::new(),
+        }
+    }
+}
