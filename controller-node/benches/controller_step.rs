@@ -1,9 +1,11 @@
 //! One full controller step (rectify the landmarks and every robot, fit the
 //! robots' homography, the target homography, desired points and commands)
 //! for N = 4 to 16384 robots seen through a fixed tilted camera; and the
-//! collision-avoidance filter alone (`safety_filter`) at N = 6, 12, 100
-//! robots crowded on a grid (0.2 m apart: both rows of every neighbour in
-//! the QP);
+//! collision-avoidance filter alone at N = 6 to 200 robots crowded on a
+//! grid (0.2 m apart: both rows of every neighbour in the QP), by each way
+//! of solving its QP: one crowded frame again and again
+//! (`safety_filter`), and a run of 60 frames of the crowd driving to its
+//! places (`safety_run`, the warm start's case);
 //! and the step with and without the measurement filter
 //! (`measurement_filter`) at N = 6, 12, 100.
 
@@ -92,47 +94,119 @@ fn bench(c: &mut Criterion) {
 }
 
 fn bench_safety(c: &mut Criterion) {
-    use controller_node::safety::{Body, SafetyConfig, SafetyFilter};
+    use controller_node::safety::{QpMethod, SafetyConfig, SafetyFilter};
+    let config = SafetyConfig {
+        max_speed_mps: 0.03,
+        ..SafetyConfig::default()
+    };
+    let methods = [
+        ("whole", QpMethod::Whole),
+        ("groups", QpMethod::Groups),
+        ("dual-cold", QpMethod::Dual { warm: false }),
+        ("dual-warm", QpMethod::Dual { warm: true }),
+    ];
+    // One crowded frame, filtered again and again: the cold methods' cost
+    // per frame (the warm start would start from its own solution there).
     let mut group = c.benchmark_group("safety_filter");
-    for n in [6usize, 12, 24, 100] {
-        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
-        let side = (n as f64).sqrt().ceil() as usize;
-        // Each robot's place a random distance (0 to 1 m) away in a random
-        // direction: the per-pair distances are computed from the places.
-        let bodies: Vec<Body> = (0..n)
-            .map(|i| {
-                let (x, y) = (0.2 * (i % side) as f64, 0.2 * (i / side) as f64);
-                let (to_go, dir): (f64, f64) =
-                    (rng.random_range(0.0..1.0), rng.random_range(-3.0..3.0));
-                Body {
-                    x,
-                    y,
-                    heading: Some(rng.random_range(-3.0..3.0)),
-                    linear: 0.03,
-                    angular: rng.random_range(-0.5..0.5),
-                    moving: true,
-                    to_go_m: to_go,
-                    goal: Some([x + to_go * dir.cos(), y + to_go * dir.sin()]),
-                }
-            })
-            .collect();
-        let mut filter = SafetyFilter::new(SafetyConfig {
-            max_speed_mps: 0.03,
-            ..SafetyConfig::default()
-        })
-        .expect("valid");
-        let out = filter.apply(&bodies);
-        let changed = out
-            .iter()
-            .zip(&bodies)
-            .filter(|(o, b)| o.linear != b.linear)
-            .count();
-        assert!(changed > 0, "the set-up must make the filter work");
-        group.bench_with_input(BenchmarkId::from_parameter(n), &bodies, |b, bodies| {
-            b.iter(|| black_box(filter.apply(black_box(bodies)).len()))
-        });
+    for n in [6usize, 12, 24, 100, 200] {
+        let bodies = crowded(n);
+        for (name, method) in &methods[..3] {
+            let mut filter = SafetyFilter::new(config)
+                .expect("valid")
+                .with_method(*method);
+            let out = filter.apply(&bodies);
+            let changed = out
+                .iter()
+                .zip(&bodies)
+                .filter(|(o, b)| o.linear != b.linear)
+                .count();
+            assert!(changed > 0, "the set-up must make the filter work");
+            group.bench_with_input(BenchmarkId::new(*name, n), &bodies, |b, bodies| {
+                b.iter(|| black_box(filter.apply(black_box(bodies)).len()))
+            });
+        }
     }
     group.finish();
+    // A run: the crowd driving to its places for 60 frames of 50 ms, each
+    // frame filtered after the one before (the warm start's case), per
+    // frame.
+    let mut group = c.benchmark_group("safety_run");
+    for n in [6usize, 12, 24, 100, 200] {
+        let frames = crowd_run(config, n, 60);
+        for (name, method) in &methods {
+            group.throughput(Throughput::Elements(frames.len() as u64));
+            group.bench_with_input(BenchmarkId::new(*name, n), &frames, |b, frames| {
+                let mut filter = SafetyFilter::new(config)
+                    .expect("valid")
+                    .with_method(*method);
+                b.iter(|| {
+                    for f in frames {
+                        black_box(filter.apply(black_box(f)).len());
+                    }
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+/// `n` robots crowded on a grid 0.2 m apart, each with its place a random
+/// distance (0 to 1 m) away in a random direction (the per-pair
+/// distances come from the places), random headings, 0.03 m/s asked.
+fn crowded(n: usize) -> Vec<controller_node::safety::Body> {
+    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+    let side = (n as f64).sqrt().ceil() as usize;
+    (0..n)
+        .map(|i| {
+            let (x, y) = (0.2 * (i % side) as f64, 0.2 * (i / side) as f64);
+            let (to_go, dir): (f64, f64) =
+                (rng.random_range(0.0..1.0), rng.random_range(-3.0..3.0));
+            controller_node::safety::Body {
+                x,
+                y,
+                heading: Some(rng.random_range(-3.0..3.0)),
+                linear: 0.03,
+                angular: rng.random_range(-0.5..0.5),
+                moving: true,
+                to_go_m: to_go,
+                goal: Some([x + to_go * dir.cos(), y + to_go * dir.sin()]),
+            }
+        })
+        .collect()
+}
+
+/// The frames of the [`crowded`] robots driving to their places with a
+/// go-to-goal law through the filter, `frames` of 50 ms.
+fn crowd_run(
+    config: controller_node::safety::SafetyConfig,
+    n: usize,
+    frames: usize,
+) -> Vec<Vec<controller_node::safety::Body>> {
+    let mut filter = controller_node::safety::SafetyFilter::new(config).expect("valid");
+    let mut bodies = crowded(n);
+    let mut out = Vec::with_capacity(frames);
+    for _ in 0..frames {
+        for b in &mut bodies {
+            let goal = b.goal.expect("a place");
+            let (dx, dy) = (goal[0] - b.x, goal[1] - b.y);
+            let phi = b.heading.expect("a heading");
+            let alpha = ((-dx).atan2(dy) - phi + std::f64::consts::PI)
+                .rem_euclid(2.0 * std::f64::consts::PI)
+                - std::f64::consts::PI;
+            b.to_go_m = dx.hypot(dy);
+            b.linear = (0.5 * b.to_go_m).min(0.03) * alpha.cos().max(0.0);
+            b.angular = alpha;
+        }
+        out.push(bodies.clone());
+        let filtered = filter.apply(&bodies);
+        for (b, f) in bodies.iter_mut().zip(&filtered) {
+            let phi = b.heading.expect("a heading");
+            b.x += -phi.sin() * f.linear * 0.05;
+            b.y += phi.cos() * f.linear * 0.05;
+            b.heading = Some(phi + f.angular * 0.05);
+        }
+    }
+    out
 }
 
 #[allow(missing_docs)]

@@ -33,14 +33,27 @@
 //! keeps two robots side by side `2 d` further apart than their centres
 //! need (`d` here): a ring of robots 0.37 m apart becomes a wall another
 //! cannot pass (docs/SIMULATION.md measures both). Robots that do not move (stopped, no
-//! heading) are obstacles with `u = 0`. The QP is solved by Clarabel
-//! (interior point); when the law's velocities already satisfy every
-//! constraint they are the solution and are returned unchanged. Pair rows
-//! that cannot bind (`2 |p_i - p_j| (|u_i|max + |u_j|max) < gamma h^3`,
-//! likewise for the centres with `v_max`) are left out, which changes
-//! nothing in the solution. `u = 0` meets every row while the robots are
-//! apart, so the QP is always feasible; when it fails all the same, every
-//! robot stops.
+//! heading) are obstacles with `u = 0`. Pair rows that cannot bind
+//! (`2 |p_i - p_j| (|u_i|max + |u_j|max) < gamma h^3`, likewise for the
+//! centres with `v_max`) are left out, which changes nothing in the
+//! solution; pairs farther apart than the distance where no row can bind
+//! at all are not even looked at (the robots are swept in order of `x`).
+//! `u = 0` meets every row while the robots are apart, so the QP is
+//! always feasible.
+//!
+//! Solving it. Robots joined by pair rows, directly or through others, are
+//! a group; the cost is a sum over robots and no row spans two groups, so
+//! each group is a QP of its own, solved only when the law's velocities
+//! break one of its rows (otherwise they are the solution and pass
+//! unchanged). A group's QP is solved by the dual's coordinate ascent
+//! (Hildreth's method, over-relaxed), started from the last frame's
+//! multipliers; the small groups of a scenario converge in a few sweeps.
+//! A crowded group that has not converged within [`MAX_SWEEPS`] is solved
+//! exactly by a primal-dual active-set method from the multipliers the
+//! ascent reached (each guess of the binding rows one sparse LDL' of the
+//! KKT system, Clarabel's QDLDL). Only when neither settles does Clarabel's
+//! interior point solve the group (every method is the same QP:
+//! [`QpMethod`]); when that fails too, the group's robots stop.
 //!
 //! Dense formations. A formation whose neighbours stand closer than `Dc`
 //! or `Dp` could never be reached: the robots stopped a few centimetres
@@ -83,6 +96,8 @@
 //! fraction of the asked one for some frames; while it lasts, the law's
 //! velocity of that robot is turned clockwise by a fixed bias angle before
 //! filtering, so both robots of a symmetric pair veer the same way round.
+
+use std::collections::HashMap;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -384,11 +399,61 @@ pub struct Filtered {
     pub held_by: Option<usize>,
 }
 
-/// The filter, with each robot's deadlock count.
+/// How the filter solves its QP (the default, [`QpMethod::Dual`] warm, is
+/// the fastest; the others are kept to measure it against:
+/// `benches/controller_step.rs`). Every method solves the same QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpMethod {
+    /// One interior-point problem over every moving robot (the first
+    /// version).
+    Whole,
+    /// One interior-point problem per coupled group that needs one.
+    Groups,
+    /// Per coupled group, the dual's coordinate ascent (Hildreth's
+    /// method), the interior point only when it does not converge;
+    /// `warm`: started from the last frame's multipliers.
+    Dual {
+        /// Start from the last frame's multipliers.
+        warm: bool,
+    },
+}
+
+impl Default for QpMethod {
+    fn default() -> Self {
+        Self::Dual { warm: true }
+    }
+}
+
+/// How the last frame's QP was solved.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Groups of moving robots (robots joined by a pair row).
+    pub groups: usize,
+    /// Of them, the ones whose asked velocities broke a row (solved).
+    pub solved: usize,
+    /// Moving robots in the largest solved group.
+    pub largest: usize,
+    /// Sweeps of the dual's coordinate ascent, over every solved group.
+    pub sweeps: usize,
+    /// Linear solves of the active-set method (for groups the
+    /// coordinate ascent did not finish within its sweeps).
+    pub active_set_solves: usize,
+    /// Groups left to the interior point.
+    pub fallbacks: usize,
+    /// Rows with a positive multiplier (binding) at the solution (the
+    /// coordinate ascent's).
+    pub binding: usize,
+}
+
+/// The filter, with each robot's deadlock count and the last frame's
+/// multipliers (the warm start).
 #[derive(Debug, Clone)]
 pub struct SafetyFilter {
     config: SafetyConfig,
+    method: QpMethod,
     held: Vec<u32>,
+    warm: HashMap<RowKey, f64>,
+    stats: SolveStats,
     solves: u64,
     failures: u64,
 }
@@ -405,20 +470,48 @@ fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 
-/// One inequality row: `sum coeffs . u <= b`.
+/// A row's identity from frame to frame (its kind, then its robots'
+/// indices), for the warm start.
+type RowKey = (u8, u32, u32);
+
+/// Row kinds in a [`RowKey`].
+const POINTS: u8 = 0;
+const CENTRES: u8 = 1;
+const SIDE: u8 = 2; // + the side, 0..4
+const BOUND: u8 = 6; // + the bound, 0..4
+
+/// One inequality row: `sum coeffs . u <= b`, over variables `k`.
+#[derive(Debug, Clone, Copy)]
 struct Row {
     terms: [(usize, [f64; 2]); 2],
     n: usize,
     b: f64,
+    key: RowKey,
+}
+
+impl Row {
+    fn terms(&self) -> &[(usize, [f64; 2])] {
+        &self.terms[..self.n]
+    }
+
+    /// How far `u` (indexed by variable) breaks it (negative: met).
+    fn excess(&self, u: &[[f64; 2]]) -> f64 {
+        self.terms()
+            .iter()
+            .map(|(k, a)| dot(*a, u[*k]))
+            .sum::<f64>()
+            - self.b
+    }
 }
 
 /// The row `-2 a_i . u_i - 2 a_j . u_j <= b` of a pair, with the terms of
 /// the robots that have variables.
-fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64) -> Row {
+fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64, kind: u8) -> Row {
     let mut row = Row {
         terms: [(0, [0.0; 2]); 2],
         n: 0,
         b,
+        key: (kind, i as u32, j as u32),
     };
     for (k, a) in [(i, a[0]), (j, a[1])] {
         if var[k] != usize::MAX {
@@ -429,16 +522,53 @@ fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64) -> 
     row
 }
 
+/// A row of one variable.
+fn own_row(k: usize, a: [f64; 2], b: f64, key: RowKey) -> Row {
+    Row {
+        terms: [(k, a), (0, [0.0; 2])],
+        n: 1,
+        b,
+        key,
+    }
+}
+
+/// One frame's robots as the QP sees them.
+struct Frame {
+    /// Each robot's point ahead of its centre.
+    p: Vec<[f64; 2]>,
+    /// Each robot's centre.
+    centres: Vec<[f64; 2]>,
+    /// Each robot's heading (0 when unknown).
+    headings: Vec<f64>,
+    /// The point velocity asked of each robot (0 when it does not move).
+    asked: Vec<[f64; 2]>,
+    /// The law's command scaled into the bounds.
+    law: Vec<(f64, f64)>,
+    /// Each robot's variable (`usize::MAX`: it does not move).
+    var: Vec<usize>,
+    /// Each variable's robot.
+    robot: Vec<usize>,
+}
+
 impl SafetyFilter {
     /// A filter with `config`.
     pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
         config.validate()?;
         Ok(Self {
             config,
+            method: QpMethod::default(),
             held: Vec::new(),
+            warm: HashMap::new(),
+            stats: SolveStats::default(),
             solves: 0,
             failures: 0,
         })
+    }
+
+    /// The same filter solving its QP by `method`.
+    pub fn with_method(mut self, method: QpMethod) -> Self {
+        self.method = method;
+        self
     }
 
     /// Its settings.
@@ -446,38 +576,60 @@ impl SafetyFilter {
         &self.config
     }
 
-    /// QPs solved so far, and how many failed (every robot stopped).
+    /// QPs solved so far (one per coupled group that needed one), and how
+    /// many failed (the group's robots stopped).
     pub fn solves(&self) -> (u64, u64) {
         (self.solves, self.failures)
     }
 
+    /// How the last frame was solved.
+    pub fn last_stats(&self) -> SolveStats {
+        self.stats
+    }
+
     /// Filters the commands of `bodies` (the same robots in the same order
-    /// from frame to frame keep their deadlock counts).
+    /// from frame to frame keep their deadlock counts and warm start).
     pub fn apply(&mut self, bodies: &[Body]) -> Vec<Filtered> {
-        let c = self.config;
-        let d = c.projection_m;
         let n = bodies.len();
         if self.held.len() != n {
             self.held = vec![0; n];
+            self.warm.clear();
         }
-        // Points and asked velocities; variables only for moving robots.
-        let mut p = Vec::with_capacity(n);
-        let mut asked = Vec::with_capacity(n);
-        let mut var = vec![usize::MAX; n];
-        let mut m = 0;
-        let mut law = Vec::with_capacity(n);
+        let mut frame = self.frame(bodies);
+        let gave_way = give_way(&self.config, bodies, &frame.p, &frame.var, &mut frame.asked);
+        let rows = self.rows(bodies, &frame);
+        let weights = self.weights(bodies);
+        let (u, met) = self.solve_frame(&frame, &rows, &weights);
+        self.outputs(bodies, &frame, &u, &met, &gave_way)
+    }
+
+    /// Points, headings and asked velocities; variables only for moving
+    /// robots.
+    fn frame(&self, bodies: &[Body]) -> Frame {
+        let c = self.config;
+        let d = c.projection_m;
+        let n = bodies.len();
+        let mut f = Frame {
+            p: Vec::with_capacity(n),
+            centres: bodies.iter().map(|b| [b.x, b.y]).collect(),
+            headings: bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect(),
+            asked: Vec::with_capacity(n),
+            law: Vec::with_capacity(n),
+            var: vec![usize::MAX; n],
+            robot: Vec::new(),
+        };
         for (i, b) in bodies.iter().enumerate() {
             let (e, nn) = match b.heading {
                 Some(phi) => (dir(phi), normal(phi)),
                 None => ([0.0, 0.0], [0.0, 0.0]),
             };
-            p.push([b.x + d * e[0], b.y + d * e[1]]);
+            f.p.push([b.x + d * e[0], b.y + d * e[1]]);
             let moving = b.moving && b.heading.is_some();
             // What the robot will really do: the law's command scaled
             // into the speed bounds as an agent scales it (one factor,
             // curvature kept).
             let (v, w) = c.saturate(b.linear, b.angular);
-            law.push((v, w));
+            f.law.push((v, w));
             let mut u = if moving {
                 [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]]
             } else {
@@ -487,64 +639,175 @@ impl SafetyFilter {
                 let (s, co) = (-c.deadlock_bias_rad).sin_cos();
                 u = [co * u[0] - s * u[1], s * u[0] + co * u[1]];
             }
-            asked.push(u);
+            f.asked.push(u);
             if moving {
-                var[i] = m;
-                m += 1;
+                f.var[i] = f.robot.len();
+                f.robot.push(i);
             }
         }
-        let gave_way = give_way(&c, bodies, &p, &var, &mut asked);
-        let headings: Vec<f64> = bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect();
-        let centres: Vec<[f64; 2]> = bodies.iter().map(|b| [b.x, b.y]).collect();
-        let rows = self.rows(bodies, &p, &centres, &var, &asked, &headings);
-        let feasible = rows.iter().all(|r| {
-            let lhs: f64 = r.terms[..r.n]
-                .iter()
-                .map(|(k, a)| {
-                    let i = var.iter().position(|v| v == k).unwrap_or(0);
-                    dot(*a, asked[i])
-                })
-                .sum();
-            lhs <= r.b
-        });
-        let mut u = asked.clone();
-        if !feasible && m > 0 {
-            self.solves += 1;
-            let to_go = |b: &Body| {
-                if b.to_go_m.is_finite() {
-                    b.to_go_m.max(0.0)
+        f
+    }
+
+    /// Each robot's weight, `1 + k rho_i / max_j rho_j`.
+    fn weights(&self, bodies: &[Body]) -> Vec<f64> {
+        let to_go = |b: &Body| {
+            if b.to_go_m.is_finite() {
+                b.to_go_m.max(0.0)
+            } else {
+                0.0
+            }
+        };
+        let farthest = bodies.iter().map(to_go).fold(0.0, f64::max);
+        bodies
+            .iter()
+            .map(|b| {
+                if farthest > 0.0 {
+                    1.0 + self.config.priority_gain * to_go(b) / farthest
                 } else {
-                    0.0
+                    1.0
                 }
-            };
-            let farthest = bodies.iter().map(to_go).fold(0.0, f64::max);
-            let weights: Vec<f64> = bodies
-                .iter()
-                .map(|b| {
-                    if farthest > 0.0 {
-                        1.0 + c.priority_gain * to_go(b) / farthest
-                    } else {
-                        1.0
-                    }
-                })
-                .collect();
-            match solve(m, &var, &asked, &rows, &weights) {
-                Some(x) => {
-                    for (i, &k) in var.iter().enumerate() {
-                        if k != usize::MAX {
-                            u[i] = [x[2 * k], x[2 * k + 1]];
-                        }
-                    }
-                }
-                None => {
-                    self.failures += 1;
-                    u.iter_mut().for_each(|v| *v = [0.0, 0.0]);
-                }
+            })
+            .collect()
+    }
+
+    /// The filtered point velocity of every variable, and whether its
+    /// group met every row as asked (then the law's command passes as it
+    /// was).
+    ///
+    /// Robots joined by a pair row (directly or through others) are a
+    /// group; no row joins two groups, and the cost is a sum over robots,
+    /// so each group is a QP of its own, solved only when the asked
+    /// velocities break one of its rows. Pair rows are in the QP only
+    /// where they can bind ([`Self::pair_rows`]), so robots apart are in
+    /// groups apart however many there are on the floor.
+    fn solve_frame(
+        &mut self,
+        f: &Frame,
+        rows: &[Row],
+        weights: &[f64],
+    ) -> (Vec<[f64; 2]>, Vec<bool>) {
+        let m = f.robot.len();
+        let mut u: Vec<[f64; 2]> = f.robot.iter().map(|&i| f.asked[i]).collect();
+        let mut met = vec![true; m];
+        let mut sets = Sets::new(m);
+        for row in rows {
+            if self.method == QpMethod::Whole || row.n == 2 {
+                sets.join(row.terms[0].0, row.terms[row.n - 1].0);
             }
         }
-        let mut out = Vec::with_capacity(n);
+        if self.method == QpMethod::Whole {
+            (1..m).for_each(|k| sets.join(0, k));
+        }
+        // Each group's variables and rows, by its root.
+        let roots: Vec<usize> = (0..m).map(|k| sets.root(k)).collect();
+        let mut members = vec![Vec::new(); m];
+        let mut local = vec![usize::MAX; m];
+        for k in 0..m {
+            local[k] = members[roots[k]].len();
+            members[roots[k]].push(k);
+        }
+        let mut own = vec![Vec::new(); m];
+        let mut broken = vec![false; m];
+        for row in rows {
+            let r = roots[row.terms[0].0];
+            broken[r] |= row.excess(&u) > 0.0;
+            // In the group's own numbering of its variables.
+            let mut row = *row;
+            row.terms[..row.n].iter_mut().for_each(|t| t.0 = local[t.0]);
+            own[r].push(row);
+        }
+        let mut stats = SolveStats {
+            groups: members.iter().filter(|g| !g.is_empty()).count(),
+            ..SolveStats::default()
+        };
+        let mut warm = HashMap::new();
+        for root in (0..m).filter(|&r| broken[r]) {
+            let vars = &members[root];
+            let asked: Vec<[f64; 2]> = vars.iter().map(|&k| u[k]).collect();
+            let w: Vec<f64> = vars.iter().map(|&k| weights[f.robot[k]]).collect();
+            self.solves += 1;
+            stats.solved += 1;
+            stats.largest = stats.largest.max(vars.len());
+            let solution = self.solve_group(&asked, &w, &own[root], &mut stats, &mut warm);
+            if solution.is_none() {
+                self.failures += 1;
+            }
+            for (l, &k) in vars.iter().enumerate() {
+                met[k] = false;
+                u[k] = solution.as_ref().map_or([0.0, 0.0], |x| x[l]);
+            }
+        }
+        self.warm = warm;
+        self.stats = stats;
+        (u, met)
+    }
+
+    /// One group's QP by the filter's method; None when it fails (every
+    /// robot of the group stops). The multipliers found go to `warm`.
+    fn solve_group(
+        &self,
+        asked: &[[f64; 2]],
+        w: &[f64],
+        rows: &[Row],
+        stats: &mut SolveStats,
+        warm: &mut HashMap<RowKey, f64>,
+    ) -> Option<Vec<[f64; 2]>> {
+        let start = match self.method {
+            QpMethod::Whole | QpMethod::Groups => return interior_point(asked, w, rows),
+            QpMethod::Dual { warm: false } => None,
+            QpMethod::Dual { warm: true } => Some(&self.warm),
+        };
+        let lambda0: Vec<f64> = rows
+            .iter()
+            .map(|r| start.and_then(|s| s.get(&r.key)).copied().unwrap_or(0.0))
+            .collect();
+        // The coordinate ascent, and where it has not converged within
+        // its sweeps, the exact active-set solve from the multipliers it
+        // reached; the interior point when neither converges.
+        let solved = match dual_ascent(asked, w, rows, lambda0) {
+            Ok((solution, sweeps)) => {
+                stats.sweeps += sweeps;
+                Some(solution)
+            }
+            Err((lambda, sweeps)) => {
+                stats.sweeps += sweeps;
+                let (solved, solves) = active_set(asked, w, rows, &lambda);
+                stats.active_set_solves += solves;
+                solved
+            }
+        };
+        match solved {
+            Some((u, lambda)) => {
+                for (r, l) in rows.iter().zip(lambda) {
+                    if l > 0.0 {
+                        stats.binding += 1;
+                        warm.insert(r.key, l);
+                    }
+                }
+                Some(u)
+            }
+            None => {
+                stats.fallbacks += 1;
+                interior_point(asked, w, rows)
+            }
+        }
+    }
+
+    /// Back to `(v, omega)`, with the deadlock counts and blockers.
+    fn outputs(
+        &mut self,
+        bodies: &[Body],
+        f: &Frame,
+        u: &[[f64; 2]],
+        met: &[bool],
+        gave_way: &[bool],
+    ) -> Vec<Filtered> {
+        let c = self.config;
+        let d = c.projection_m;
+        let mut out = Vec::with_capacity(bodies.len());
         for (i, b) in bodies.iter().enumerate() {
-            if var[i] == usize::MAX {
+            let k = f.var[i];
+            if k == usize::MAX {
                 out.push(Filtered {
                     linear: b.linear,
                     angular: b.angular,
@@ -554,20 +817,18 @@ impl SafetyFilter {
                 self.held[i] = 0;
                 continue;
             }
-            let phi = b.heading.unwrap_or(0.0);
-            let (e, nn) = (dir(phi), normal(phi));
+            let (e, nn) = (dir(f.headings[i]), normal(f.headings[i]));
             // The law's own (unbiased) ask, for the deadlock test.
-            let (v, w) = law[i];
+            let (v, w) = f.law[i];
             let ask = [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]];
-            let (asked_speed, got_speed) = (dot(ask, ask).sqrt(), dot(u[i], u[i]).sqrt());
+            let (asked_speed, got_speed) = (dot(ask, ask).sqrt(), dot(u[k], u[k]).sqrt());
             let held_back = asked_speed > 0.05 * c.max_speed_mps
                 && got_speed < c.deadlock_fraction * asked_speed;
             self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
-            let (linear, angular) = if feasible && self.held[i] < c.deadlock_frames && !gave_way[i]
-            {
+            let (linear, angular) = if met[k] && self.held[i] < c.deadlock_frames && !gave_way[i] {
                 (v, w)
             } else {
-                (dot(e, u[i]), dot(nn, u[i]) / d)
+                (dot(e, u[k]), dot(nn, u[k]) / d)
             };
             out.push(Filtered {
                 linear,
@@ -598,26 +859,15 @@ impl SafetyFilter {
             .map(|(j, _)| j)
     }
 
-    fn rows(
-        &self,
-        bodies: &[Body],
-        p: &[[f64; 2]],
-        centres: &[[f64; 2]],
-        var: &[usize],
-        asked: &[[f64; 2]],
-        headings: &[f64],
-    ) -> Vec<Row> {
+    /// Each moving robot's turn bound: the configured one (else
+    /// [`FREE_TURN_RADPS`]) or, if more, what the law asks (the law's
+    /// ask always meets its own rows).
+    fn turn_bounds(&self, f: &Frame) -> Vec<f64> {
         let c = self.config;
-        let gamma = c.barrier_gain;
-        // Each moving robot's bounds: |v| = |e . u| <= v_max (the law's
-        // ask is scaled into it first) and |omega| = |n . u| / d <= w_i,
-        // the configured turn bound (else FREE_TURN_RADPS) or, if more,
-        // what the law asks. The law's ask always meets its own rows, and
-        // |u| <= sqrt(v_max^2 + (d w_i)^2) bounds what a pair row can see.
-        let turn: Vec<f64> = var
+        f.var
             .iter()
-            .zip(asked)
-            .zip(headings)
+            .zip(&f.asked)
+            .zip(&f.headings)
             .map(|((&k, u), phi)| {
                 if k == usize::MAX {
                     0.0
@@ -626,10 +876,19 @@ impl SafetyFilter {
                     c.max_turn_radps.unwrap_or(FREE_TURN_RADPS).max(asked_turn)
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// Every row of the frame: the pairs' (only those that can bind), the
+    /// arena's and the speed bounds.
+    fn rows(&self, bodies: &[Body], f: &Frame) -> Vec<Row> {
+        let c = self.config;
+        // |v| = |e . u| <= v_max and |omega| = |n . u| / d <= w_i, so
+        // |u| <= sqrt(v_max^2 + (d w_i)^2) bounds what a pair row can see.
+        let turn = self.turn_bounds(f);
         let reach: Vec<f64> = turn
             .iter()
-            .zip(var)
+            .zip(&f.var)
             .map(|(w, &k)| {
                 if k == usize::MAX {
                     0.0
@@ -639,22 +898,48 @@ impl SafetyFilter {
             })
             .collect();
         let mut rows = Vec::new();
-        let n = p.len();
-        for i in 0..n {
-            for j in i + 1..n {
-                let (vi, vj) = (var[i], var[j]);
+        self.pair_rows(bodies, f, &reach, &mut rows);
+        for (i, &k) in f.var.iter().enumerate() {
+            if k != usize::MAX {
+                self.own_rows(f, i, turn[i], &mut rows);
+            }
+        }
+        rows
+    }
+
+    /// The pairs' rows that can bind under the speed rows (or not faded
+    /// out). Only pairs whose centres are within the reach where a row can
+    /// bind at all ([`binding_reach`]) are looked at, found by sweeping
+    /// the robots in order of `x`.
+    fn pair_rows(&self, bodies: &[Body], f: &Frame, reach: &[f64], rows: &mut Vec<Row>) {
+        let c = self.config;
+        let gamma = c.barrier_gain;
+        let fastest = reach.iter().copied().fold(0.0, f64::max);
+        let widest = c.centre_distance().max(c.floor_distance()) + c.projection_m;
+        let cutoff = binding_reach(gamma, widest, 2.0 * fastest) + 2.0 * c.projection_m;
+        let mut order: Vec<usize> = (0..bodies.len()).collect();
+        order.sort_by(|&a, &b| f.centres[a][0].total_cmp(&f.centres[b][0]).then(a.cmp(&b)));
+        for (o, &a) in order.iter().enumerate() {
+            for &b in &order[o + 1..] {
+                if !(f.centres[b][0] - f.centres[a][0] <= cutoff) {
+                    break;
+                }
+                let (i, j) = (a.min(b), a.max(b));
+                let (vi, vj) = (f.var[i], f.var[j]);
                 if vi == usize::MAX && vj == usize::MAX {
                     continue;
                 }
+                if !((f.centres[i][1] - f.centres[j][1]).abs() <= cutoff) {
+                    continue;
+                }
                 let (dc_min, dp_min) = c.pair_distances(&bodies[i], &bodies[j]);
+                let (p, centres) = (&f.p, &f.centres);
                 let dp = [p[i][0] - p[j][0], p[i][1] - p[j][1]];
                 let dist2 = dot(dp, dp);
                 let h = dist2 - dp_min * dp_min;
                 let b = gamma * h * h * h;
-                // Left out when it cannot bind under the speed rows (or
-                // faded out).
                 if dp_min > 0.0 && 2.0 * dist2.sqrt() * (reach[i] + reach[j]) >= b {
-                    rows.push(pair_row(var, (i, j), [dp, [-dp[0], -dp[1]]], b));
+                    rows.push(pair_row(&f.var, (i, j), [dp, [-dp[0], -dp[1]]], b, POINTS));
                 }
                 // The centres, moving as v e = e (e . u) (a moving robot
                 // has a heading).
@@ -664,61 +949,297 @@ impl SafetyFilter {
                 let b = gamma * g * g * g;
                 if 4.0 * dist2.sqrt() * c.max_speed_mps >= b {
                     let along = |k: usize, sign: f64| {
-                        let e = dir(headings[k]);
+                        let e = dir(f.headings[k]);
                         let s = sign * dot(dc, e);
                         [s * e[0], s * e[1]]
                     };
-                    rows.push(pair_row(var, (i, j), [along(i, 1.0), along(j, -1.0)], b));
+                    let a = [along(i, 1.0), along(j, -1.0)];
+                    rows.push(pair_row(&f.var, (i, j), a, b, CENTRES));
                 }
             }
         }
-        for (i, &k) in var.iter().enumerate() {
-            if k == usize::MAX {
-                continue;
-            }
-            if let Some([x0, x1, y0, y1]) = c.arena_m {
-                let [x, y] = p[i];
-                let kb = c.boundary_gain * gamma;
-                // The robot's disc stays inside: its point (ahead of the
-                // centre) keeps a radius from every side.
-                let r = c.robot_radius_m;
-                for (a, dist) in [
-                    ([1.0, 0.0], x1 - r - x),
-                    ([-1.0, 0.0], x - x0 - r),
-                    ([0.0, 1.0], y1 - r - y),
-                    ([0.0, -1.0], y - y0 - r),
-                ] {
-                    // A robot already past a side is not pushed back by it.
-                    if dist >= 0.0 {
-                        rows.push(Row {
-                            terms: [(k, a), (0, [0.0; 2])],
-                            n: 1,
-                            b: kb * dist * dist * dist,
-                        });
-                    }
+    }
+
+    /// Robot `i`'s own rows: the arena's sides and its speed bounds.
+    fn own_rows(&self, f: &Frame, i: usize, turn: f64, rows: &mut Vec<Row>) {
+        let c = self.config;
+        let k = f.var[i];
+        let key = |kind: u8| (kind, i as u32, i as u32);
+        if let Some([x0, x1, y0, y1]) = c.arena_m {
+            let [x, y] = f.p[i];
+            let kb = c.boundary_gain * c.barrier_gain;
+            // The robot's disc stays inside: its point (ahead of the
+            // centre) keeps a radius from every side.
+            let r = c.robot_radius_m;
+            for (side, (a, dist)) in [
+                ([1.0, 0.0], x1 - r - x),
+                ([-1.0, 0.0], x - x0 - r),
+                ([0.0, 1.0], y1 - r - y),
+                ([0.0, -1.0], y - y0 - r),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                // A robot already past a side is not pushed back by it.
+                if dist >= 0.0 {
+                    let b = kb * dist * dist * dist;
+                    rows.push(own_row(k, a, b, key(SIDE + side as u8)));
                 }
             }
-            let phi = headings[i];
-            let (e, nn) = (dir(phi), normal(phi));
-            for (a, b) in [
-                (e, c.max_speed_mps),
-                ([-e[0], -e[1]], c.max_speed_mps),
-                (nn, c.projection_m * turn[i]),
-                ([-nn[0], -nn[1]], c.projection_m * turn[i]),
-            ] {
-                // A touch of slack: the law's own ask sits on these bounds
-                // after scaling.
-                rows.push(Row {
-                    terms: [(k, a), (0, [0.0; 2])],
-                    n: 1,
-                    b: b * (1.0 + 1e-9) + 1e-12,
-                });
-            }
         }
-        rows
+        let (e, nn) = (dir(f.headings[i]), normal(f.headings[i]));
+        for (bound, (a, b)) in [
+            (e, c.max_speed_mps),
+            ([-e[0], -e[1]], c.max_speed_mps),
+            (nn, c.projection_m * turn),
+            ([-nn[0], -nn[1]], c.projection_m * turn),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // A touch of slack: the law's own ask sits on these bounds
+            // after scaling.
+            let b = b * (1.0 + 1e-9) + 1e-12;
+            rows.push(own_row(k, a, b, key(BOUND + bound as u8)));
+        }
     }
 }
 
+/// The least centres' distance beyond which no pair row can bind: where
+/// `gamma (r^2 - widest^2)^3` exceeds `2 r speeds`, `speeds` the most two
+/// robots' velocities can add up to along the line between them (the
+/// barrier grows faster than the left side beyond it).
+fn binding_reach(gamma: f64, widest: f64, speeds: f64) -> f64 {
+    let excess = |r: f64| {
+        let h = r * r - widest * widest;
+        gamma * h * h * h - 2.0 * r * speeds
+    };
+    let (mut lo, mut hi) = (widest, widest + 1.0);
+    while excess(hi) <= 0.0 && hi.is_finite() {
+        hi *= 2.0;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if excess(mid) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// Disjoint sets of variables (union-find).
+struct Sets {
+    parent: Vec<usize>,
+}
+
+impl Sets {
+    fn new(m: usize) -> Self {
+        Self {
+            parent: (0..m).collect(),
+        }
+    }
+
+    /// The set's representative: its least member.
+    fn root(&mut self, mut k: usize) -> usize {
+        while self.parent[k] != k {
+            self.parent[k] = self.parent[self.parent[k]];
+            k = self.parent[k];
+        }
+        k
+    }
+
+    fn join(&mut self, a: usize, b: usize) {
+        let (a, b) = (self.root(a), self.root(b));
+        self.parent[a.max(b)] = a.min(b);
+    }
+}
+
+/// A group's solution: each variable's point velocity, each row's
+/// multiplier.
+type Solution = (Vec<[f64; 2]>, Vec<f64>);
+
+/// The over-relaxation of the coordinate ascent (each multiplier moves
+/// this far past the step that makes its row tight: 1.5 took the fewest
+/// sweeps in the crowded benchmark, against 1, 1.8 and 1.95).
+const OVER_RELAXATION: f64 = 1.5;
+
+/// Sweeps the coordinate ascent may take before the active-set method
+/// takes over (from 5, 20, 50 and 200, the fastest on the crowded
+/// benchmark at N = 100).
+pub const MAX_SWEEPS: usize = 20;
+
+/// The QP `min sum_k w_k |u_k - asked_k|^2` subject to `rows` by the
+/// dual's coordinate ascent (Hildreth's method): with multipliers
+/// `lambda >= 0`, `u = asked - sum_r lambda_r a_r / (2 w)`, and each row
+/// in turn takes the multiplier that makes it tight, or 0. Each update is
+/// the exact maximum of the dual along that coordinate, so from any start
+/// it converges to the QP's one solution; it stops when a sweep moves no
+/// velocity by more than 1e-12 m/s and every row is met within 1e-10.
+/// Returns the velocities, the multipliers and the sweeps taken, or the
+/// sweeps taken when it did not converge within [`MAX_SWEEPS`].
+fn dual_ascent(
+    asked: &[[f64; 2]],
+    w: &[f64],
+    rows: &[Row],
+    mut lambda: Vec<f64>,
+) -> Result<(Solution, usize), (Vec<f64>, usize)> {
+    let inv: Vec<f64> = w.iter().map(|w| 0.5 / w).collect();
+    let mut u = asked.to_vec();
+    for (r, &l) in rows.iter().zip(&lambda) {
+        for (k, a) in r.terms() {
+            u[*k][0] -= l * a[0] * inv[*k];
+            u[*k][1] -= l * a[1] * inv[*k];
+        }
+    }
+    let denominators: Vec<f64> = rows
+        .iter()
+        .map(|r| r.terms().iter().map(|(k, a)| dot(*a, *a) * inv[*k]).sum())
+        .collect();
+    for sweep in 1..=MAX_SWEEPS {
+        let mut moved: f64 = 0.0;
+        for ((r, l), den) in rows.iter().zip(lambda.iter_mut()).zip(&denominators) {
+            if !(*den > 0.0) {
+                continue;
+            }
+            let next = (*l + OVER_RELAXATION * r.excess(&u) / den).max(0.0);
+            let step = next - *l;
+            if step == 0.0 {
+                continue;
+            }
+            *l = next;
+            for (k, a) in r.terms() {
+                let (dx, dy) = (step * a[0] * inv[*k], step * a[1] * inv[*k]);
+                u[*k][0] -= dx;
+                u[*k][1] -= dy;
+                moved = moved.max(dx.abs()).max(dy.abs());
+            }
+        }
+        if moved <= 1e-12 {
+            let met = rows.iter().all(|r| r.excess(&u) <= 1e-10);
+            let finite = u.iter().all(|v| v[0].is_finite() && v[1].is_finite());
+            return if met && finite {
+                Ok(((u, lambda), sweep))
+            } else {
+                Err((lambda, sweep))
+            };
+        }
+    }
+    Err((lambda, MAX_SWEEPS))
+}
+
+/// A multiplier this large means rows that depend on each other (a
+/// robot's binding ones are at most about `w |u| / |a|`, well under 1e4).
+const DEPENDENT: f64 = 1e8;
+
+/// Linear solves the active-set method may take.
+const MAX_ACTIVE_SET_SOLVES: usize = 25;
+
+/// The same QP exactly by a primal-dual active-set method, from the
+/// multipliers `lambda` (their positive rows are the first guess of the
+/// binding ones): with the rows of the guess as equalities, the KKT
+/// system `[2W A'; A -eps] [u; lambda] = [2W asked; b]` is solved by a
+/// sparse LDL' (Clarabel's QDLDL), then the guess becomes its rows whose
+/// multiplier stayed positive and every other row the solution breaks,
+/// until it no longer changes: then every row is met and every multiplier
+/// is non-negative, which is the solution. Returns it and its
+/// multipliers (None when the guesses do not settle within
+/// [`MAX_ACTIVE_SET_SOLVES`]), and the solves taken.
+fn active_set(
+    asked: &[[f64; 2]],
+    w: &[f64],
+    rows: &[Row],
+    lambda: &[f64],
+) -> (Option<Solution>, usize) {
+    let mut active: Vec<bool> = lambda.iter().map(|&l| l > 0.0).collect();
+    for solves in 1..=MAX_ACTIVE_SET_SOLVES {
+        let guess: Vec<usize> = (0..rows.len()).filter(|&r| active[r]).collect();
+        let Some((u, multipliers)) = kkt_solve(asked, w, rows, &guess) else {
+            return (None, solves);
+        };
+        // A guess with rows that depend on each other (more rows on a
+        // robot than it has freedoms) has no unique multipliers: the
+        // factorisation's regularisation makes them huge. The method
+        // cannot go on from there; the interior point takes over.
+        if multipliers.iter().any(|l| !(l.abs() < DEPENDENT)) {
+            return (None, solves);
+        }
+        let mut full = vec![0.0; rows.len()];
+        let mut next = vec![false; rows.len()];
+        for (&r, &l) in guess.iter().zip(&multipliers) {
+            full[r] = l;
+            next[r] = l > -1e-10;
+        }
+        for (r, row) in rows.iter().enumerate() {
+            if !active[r] && row.excess(&u) > 1e-10 {
+                next[r] = true;
+            }
+        }
+        if next == active {
+            let met = rows.iter().all(|r| r.excess(&u) <= 1e-9);
+            let finite = u.iter().flatten().all(|v| v.is_finite());
+            return (
+                (met && finite).then(|| (u, full.into_iter().map(|l| l.max(0.0)).collect())),
+                solves,
+            );
+        }
+        active = next;
+    }
+    (None, MAX_ACTIVE_SET_SOLVES)
+}
+
+/// The equality-constrained QP of [`active_set`]: `rows[guess]` tight.
+fn kkt_solve(
+    asked: &[[f64; 2]],
+    w: &[f64],
+    rows: &[Row],
+    guess: &[usize],
+) -> Option<Solution> {
+    use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+    let nv = 2 * asked.len();
+    let n = nv + guess.len();
+    // The upper triangle by columns: the variables' diagonal, then each
+    // row's column (its coefficients over the variables, then -eps).
+    let mut colptr = Vec::with_capacity(n + 1);
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    colptr.push(0);
+    for k in 0..nv {
+        rowval.push(k);
+        nzval.push(2.0 * w[k / 2]);
+        colptr.push(rowval.len());
+    }
+    let mut rhs = Vec::with_capacity(n);
+    for (k, u) in asked.iter().enumerate() {
+        rhs.push(2.0 * w[k] * u[0]);
+        rhs.push(2.0 * w[k] * u[1]);
+    }
+    for (t, &r) in guess.iter().enumerate() {
+        let row = &rows[r];
+        let mut entries: Vec<(usize, f64)> = row
+            .terms()
+            .iter()
+            .flat_map(|(k, a)| [(2 * k, a[0]), (2 * k + 1, a[1])])
+            .filter(|e| e.1 != 0.0)
+            .collect();
+        entries.sort_by_key(|e| e.0);
+        for (i, v) in entries {
+            rowval.push(i);
+            nzval.push(v);
+        }
+        rowval.push(nv + t);
+        nzval.push(-1e-12);
+        colptr.push(rowval.len());
+        rhs.push(row.b);
+    }
+    let kkt = CscMatrix::new(n, n, colptr, rowval, nzval);
+    let signs: Vec<i8> = (0..n).map(|i| if i < nv { 1 } else { -1 }).collect();
+    let settings = QDLDLSettingsBuilder::default().Dsigns(signs).build().ok()?;
+    let mut ldl = QDLDLFactorisation::new(&kkt, Some(settings)).ok()?;
+    ldl.solve(&mut rhs);
+    let u = rhs[..nv].chunks(2).map(|c| [c[0], c[1]]).collect();
+    Some((u, rhs[nv..].to_vec()))
+}
 /// The give-way rule (module docs) on the asked point velocities `asked`
 /// of robots at points `p` (`var[i]`: `usize::MAX` when robot `i` does not
 /// move); tells which robots gave way.
@@ -779,33 +1300,25 @@ fn give_way(
     gave
 }
 
-/// The QP over `m` moving robots' velocities (variables `2k`, `2k + 1`).
-fn solve(
-    m: usize,
-    var: &[usize],
-    asked: &[[f64; 2]],
-    rows: &[Row],
-    weights: &[f64],
-) -> Option<Vec<f64>> {
-    let nv = 2 * m;
+/// The same QP by Clarabel's interior point (rows over variables
+/// `0..asked.len()`); None when it does not solve it.
+fn interior_point(asked: &[[f64; 2]], w: &[f64], rows: &[Row]) -> Option<Vec<[f64; 2]>> {
+    let nv = 2 * asked.len();
     // min sum w |u - u^|^2  =  1/2 u' (2W) u - 2 (W u^)' u + const
     let mut diag = vec![2.0; nv];
     let mut q = vec![0.0; nv];
-    for (i, &k) in var.iter().enumerate() {
-        if k != usize::MAX {
-            let w = weights[i];
-            diag[2 * k] = 2.0 * w;
-            diag[2 * k + 1] = 2.0 * w;
-            q[2 * k] = -2.0 * w * asked[i][0];
-            q[2 * k + 1] = -2.0 * w * asked[i][1];
-        }
+    for (k, (u, w)) in asked.iter().zip(w).enumerate() {
+        diag[2 * k] = 2.0 * w;
+        diag[2 * k + 1] = 2.0 * w;
+        q[2 * k] = -2.0 * w * u[0];
+        q[2 * k + 1] = -2.0 * w * u[1];
     }
     let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), diag);
     // A in compressed columns: gather each variable's entries.
     let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nv];
     let mut b = Vec::with_capacity(rows.len());
     for (r, row) in rows.iter().enumerate() {
-        for (k, a) in &row.terms[..row.n] {
+        for (k, a) in row.terms() {
             for (c, v) in a.iter().enumerate() {
                 if *v != 0.0 {
                     cols[2 * k + c].push((r, *v));
@@ -835,8 +1348,10 @@ fn solve(
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            let x = solver.solution.x.clone();
-            x.iter().all(|v| v.is_finite()).then_some(x)
+            let x = &solver.solution.x;
+            x.iter()
+                .all(|v| v.is_finite())
+                .then(|| x.chunks(2).map(|c| [c[0], c[1]]).collect())
         }
         _ => None,
     }
@@ -1389,5 +1904,149 @@ mod tests {
             ..SafetyConfig::default()
         };
         assert!(SafetyFilter::new(c).is_ok());
+    }
+
+    /// `n` robots crowded on a jittered grid (about 0.2 m apart: every
+    /// neighbour's rows in the QP), each with its place up to 1 m away, the
+    /// frames of their drive there with a go-to-goal law through `f`.
+    fn crowd_frames(f: &mut SafetyFilter, n: usize, seed: u64, frames: usize) -> Vec<Vec<Body>> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let side = (n as f64).sqrt().ceil() as usize;
+        let mut s: Vec<(f64, f64, f64)> = (0..n)
+            .map(|i| {
+                (
+                    0.2 * (i % side) as f64 + rng.random_range(-0.01..0.01),
+                    0.2 * (i / side) as f64 + rng.random_range(-0.01..0.01),
+                    rng.random_range(-3.1..3.1),
+                )
+            })
+            .collect();
+        let goals: Vec<(f64, f64)> = s
+            .iter()
+            .map(|&(x, y, _)| {
+                let (r, a): (f64, f64) = (rng.random_range(0.0..1.0), rng.random_range(-3.1..3.1));
+                (x + r * a.cos(), y + r * a.sin())
+            })
+            .collect();
+        let mut out = Vec::new();
+        for _ in 0..frames {
+            let bodies: Vec<Body> = s
+                .iter()
+                .zip(&goals)
+                .map(|(&st, &g)| go_to_goal(st, g, true, 1e-3))
+                .collect();
+            let filtered = f.apply(&bodies);
+            step_unicycles(&mut s, &filtered, 0.05);
+            out.push(bodies);
+        }
+        out
+    }
+
+    /// Every way of solving the QP finds what one interior-point problem
+    /// over every robot finds (Clarabel, a generic solver: the reference)
+    /// on crowds of 6 to 60 robots, frame after frame; the crowds are dense
+    /// enough for large groups and for the active-set method to be needed.
+    #[test]
+    fn every_method_finds_the_interior_points_solution() {
+        let c = SafetyConfig {
+            max_speed_mps: 0.05,
+            ..SafetyConfig::default()
+        };
+        let methods = [
+            QpMethod::Groups,
+            QpMethod::Dual { warm: false },
+            QpMethod::Dual { warm: true },
+        ];
+        let (mut largest, mut active_set, mut worst) = (0, 0, 0.0f64);
+        for (seed, n) in [(1u64, 6usize), (2, 12), (3, 24), (4, 60)] {
+            let mut driver = SafetyFilter::new(c).unwrap();
+            let frames = crowd_frames(&mut driver, n, seed, 30);
+            let mut reference = SafetyFilter::new(c).unwrap().with_method(QpMethod::Whole);
+            let mut others: Vec<SafetyFilter> = methods
+                .iter()
+                .map(|&m| SafetyFilter::new(c).unwrap().with_method(m))
+                .collect();
+            for bodies in &frames {
+                let want = reference.apply(bodies);
+                for f in &mut others {
+                    let got = f.apply(bodies);
+                    for (g, w) in got.iter().zip(&want) {
+                        // omega = n . u / d: 1/d = 50 times u's error.
+                        let e = (g.linear - w.linear)
+                            .abs()
+                            .max(c.projection_m * (g.angular - w.angular).abs());
+                        worst = worst.max(e);
+                        assert!(e < 1e-3, "{:?}, {n} robots: {g:?} against {w:?}", f.method);
+                        assert_eq!(g.deadlock, w.deadlock);
+                    }
+                    let st = f.last_stats();
+                    largest = largest.max(st.largest);
+                    active_set += st.active_set_solves;
+                }
+            }
+        }
+        assert!(largest >= 10, "no large group: a weak test");
+        assert!(
+            active_set > 0,
+            "the active-set method never ran: a weak test"
+        );
+        eprintln!("worst difference {worst:e} m/s, largest group {largest}, {active_set} active-set solves");
+    }
+
+    /// Two binding pairs far apart are two QPs of two robots, and a robot
+    /// alone is in none.
+    #[test]
+    fn pairs_far_apart_are_solved_apart() {
+        let c = SafetyConfig::default();
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        // Two head-on pairs 0.2 m apart (binding), 5 m from each other,
+        // and a robot driving alone.
+        let bodies = [
+            body(0.0, 0.0, -half_pi, 0.1),
+            body(0.2, 0.0, half_pi, 0.1),
+            body(5.0, 0.0, -half_pi, 0.1),
+            body(5.2, 0.0, half_pi, 0.1),
+            body(0.0, 5.0, 0.0, 0.1),
+        ];
+        for method in [QpMethod::Groups, QpMethod::Dual { warm: true }] {
+            let mut f = SafetyFilter::new(c).unwrap().with_method(method);
+            let out = f.apply(&bodies);
+            let st = f.last_stats();
+            // Three groups (the two pairs and the robot alone), two solved.
+            assert_eq!((st.groups, st.solved, st.largest), (3, 2, 2), "{method:?}");
+            assert_eq!((out[4].linear, out[4].angular), (0.1, 0.0));
+            // Each pair's solution is the same (the pairs are the same up
+            // to a shift), and brakes both robots.
+            for k in 0..2 {
+                assert!((out[k].linear - out[k + 2].linear).abs() < 1e-9);
+                assert!(out[k].linear < 0.1);
+            }
+        }
+        let mut whole = SafetyFilter::new(c).unwrap().with_method(QpMethod::Whole);
+        whole.apply(&bodies);
+        assert_eq!(whole.last_stats().largest, 5);
+    }
+
+    /// Beyond the binding reach no pair's row can bind, and just inside it
+    /// one can (by the row's own inequality, at the widest distance and
+    /// the fastest speeds).
+    #[test]
+    fn no_row_binds_beyond_the_binding_reach() {
+        for (gamma, widest, speeds) in [(1000.0, 0.17, 0.4), (10.0, 0.3, 4.0), (1e5, 0.15, 0.06)] {
+            let reach = binding_reach(gamma, widest, speeds);
+            let can_bind = |r: f64| {
+                let h = r * r - widest * widest;
+                2.0 * r * speeds >= gamma * h * h * h
+            };
+            assert!(
+                can_bind(reach * (1.0 - 1e-9)),
+                "{gamma} {widest} {speeds}: {reach}"
+            );
+            for k in 0..1000 {
+                let r = reach * (1.0 + 1e-9) + k as f64 * 0.01;
+                assert!(!can_bind(r), "binds at {r} beyond {reach}");
+            }
+        }
     }
 }
