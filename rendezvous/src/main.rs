@@ -14,6 +14,7 @@ mod sweep;
 mod view;
 #[cfg(feature = "opencv")]
 mod vision;
+mod ws_proxy;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

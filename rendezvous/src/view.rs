@@ -175,7 +175,9 @@ fn say(stats: &Stats, vis: &Visualizer, invalid: u64, clients: usize) {
 }
 
 /// The WebSocket server on `--host`/`--port`, its port written to
-/// `--port-file`.
+/// `--port-file`: the SDK's server on a loopback port of its own, behind
+/// the handshake proxy on the public one (every Foxglove client's
+/// subprotocol name: `crate::ws_proxy`).
 async fn serve(
     o: &ViewOptions,
     ctx: &Arc<foxglove::Context>,
@@ -184,11 +186,15 @@ async fn serve(
     let server = foxglove::WebSocketServer::new()
         .name(format!("rendezvous {}", keys.namespace()))
         .context(ctx)
-        .bind(o.host.clone(), o.port)
+        .bind("127.0.0.1", 0)
         .start()
         .await
-        .map_err(|e| anyhow!("Foxglove WebSocket server on {}:{}: {e}", o.host, o.port))?;
-    let port = server.port();
+        .map_err(|e| anyhow!("Foxglove WebSocket server on 127.0.0.1: {e}"))?;
+    let listener = tokio::net::TcpListener::bind((o.host.as_str(), o.port))
+        .await
+        .with_context(|| format!("the view's port {}:{} (--host, --port)", o.host, o.port))?;
+    let port = listener.local_addr()?.port();
+    tokio::spawn(crate::ws_proxy::serve(listener, server.port()));
     eprintln!(
         "view: serving {} on ws://{}:{port} (Foxglove: Open connection -> Foxglove WebSocket)",
         keys.namespace(),

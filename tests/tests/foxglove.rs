@@ -6,10 +6,12 @@
 //!   the transforms equal the world's ground truth, the image annotations
 //!   equal the camera's observations, the plots equal the controller's
 //!   status, and the desired points of the converged run lie on the robots;
-//! - the live view: a WebSocket client written here speaks the Foxglove
-//!   WebSocket protocol (ws-protocol v1; the SDK's server names it
-//!   `foxglove.sdk.v1`), subscribes to the scene, the transforms and the
-//!   plots, and receives exactly what the run published while it converges;
+//! - the live view: every subprotocol offer of Foxglove's clients gets a
+//!   session, and a WebSocket client written here that offers only the
+//!   protocol's old name (`foxglove.websocket.v1`, as Foxglove Studio and
+//!   older Lichtblick do) speaks the Foxglove WebSocket protocol,
+//!   subscribes to the scene, the transforms and the plots, and receives
+//!   exactly what the run published while it converges;
 //! - killing the viewer and the recorder mid-run changes nothing: the run
 //!   ends where the in-process run ends.
 
@@ -758,13 +760,36 @@ async fn the_live_view_serves_what_the_run_publishes() {
     let ns = unique("fox");
     let (_view, port) = start_view(&dir, &endpoint, &ns);
 
-    // A client offering only the protocol's old name is refused by the
-    // SDK's server (it negotiates `foxglove.sdk.v1` alone).
-    assert!(ws_connect(port, "foxglove.websocket.v1").await.is_err());
-    let (mut ws, chosen) = ws_connect(port, "foxglove.websocket.v1, foxglove.sdk.v1")
+    // Every subprotocol offer a Foxglove client makes gets a session,
+    // answered with a name it offered, and the session starts with the
+    // server's `serverInfo`.
+    for (offer, want) in [
+        ("foxglove.sdk.v1", "foxglove.sdk.v1"),
+        ("foxglove.sdk.v1.1", "foxglove.sdk.v1.1"),
+        ("foxglove.websocket.v1, foxglove.sdk.v1", "foxglove.sdk.v1"),
+        ("foxglove.sdk.v1, foxglove.sdk.v1.1", "foxglove.sdk.v1.1"),
+        ("foxglove.websocket.v1", "foxglove.websocket.v1"),
+    ] {
+        let (mut ws, chosen) = ws_connect(port, offer).await.expect(offer);
+        assert_eq!(chosen.as_deref(), Some(want), "{offer}");
+        let first = tokio::time::timeout(Duration::from_secs(10), ws.next())
+            .await
+            .expect("a first message within 10 s")
+            .expect("open")
+            .expect("a message");
+        let info: Value = serde_json::from_str(first.to_text().expect("text")).unwrap();
+        assert_eq!(info["op"], "serverInfo", "{offer}: {info}");
+    }
+    // A name the server does not speak is refused (HTTP 400).
+    assert!(ws_connect(port, "graphql-ws").await.is_err());
+    // The client that reads the run offers only the protocol's old name,
+    // as Foxglove Studio, Lichtblick up to 1.21 and `@foxglove/ws-protocol`
+    // clients do: the view's proxy maps it to the SDK's `foxglove.sdk.v1`
+    // (the same wire protocol) and answers with the client's own name.
+    let (mut ws, chosen) = ws_connect(port, "foxglove.websocket.v1")
         .await
         .expect("connects");
-    assert_eq!(chosen.as_deref(), Some("foxglove.sdk.v1"));
+    assert_eq!(chosen.as_deref(), Some("foxglove.websocket.v1"));
 
     // What the run publishes, seen by the test's own session.
     let session = client_connect(&endpoint, &ns)

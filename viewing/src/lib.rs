@@ -9,11 +9,14 @@
 //! - [`recording`]: MCAP files of everything under a namespace, written
 //!   and read;
 //! - [`plot`]: the paper's figure panels from a recording;
-//! - [`palette`]: the robots' colours, the same in all of them.
+//! - [`palette`]: the robots' colours, the same in all of them;
+//! - [`handshake`]: the WebSocket subprotocol names reconciled between
+//!   Foxglove clients and the SDK's server (the live view's proxy).
 //!
 //! Modules depend downwards only: `plot` -> `recording` -> `visual` ->
 //! `message`, and `palette` below `plot` and `visual`.
 
+pub mod handshake;
 pub mod message;
 pub mod palette;
 pub mod plot;
