@@ -1190,12 +1190,7 @@ fn active_set(
 }
 
 /// The equality-constrained QP of [`active_set`]: `rows[guess]` tight.
-fn kkt_solve(
-    asked: &[[f64; 2]],
-    w: &[f64],
-    rows: &[Row],
-    guess: &[usize],
-) -> Option<Solution> {
+fn kkt_solve(asked: &[[f64; 2]], w: &[f64], rows: &[Row], guess: &[usize]) -> Option<Solution> {
     use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
     let nv = 2 * asked.len();
     let n = nv + guess.len();
