@@ -690,10 +690,8 @@ impl SafetyFilter {
         let mut u: Vec<[f64; 2]> = f.robot.iter().map(|&i| f.asked[i]).collect();
         let mut met = vec![true; m];
         let mut sets = Sets::new(m);
-        for row in rows {
-            if self.method == QpMethod::Whole || row.n == 2 {
-                sets.join(row.terms[0].0, row.terms[row.n - 1].0);
-            }
+        for row in rows.iter().filter(|r| r.n == 2) {
+            sets.join(row.terms[0].0, row.terms[1].0);
         }
         if self.method == QpMethod::Whole {
             (1..m).for_each(|k| sets.join(0, k));
