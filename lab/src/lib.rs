@@ -15,8 +15,13 @@
 //! sends while it knows a subscriber: publishers may learn every
 //! subscription of the namespace).
 //!
+//! The live view (`rendezvous view --lab`) has a server certificate of its
+//! own (`certs/view.pem`, for `wss://`) and a token its clients present
+//! (`view-token`).
+//!
 //! Pure: the caller gives the time (certificate validity) and writes the
-//! files ([`Lab::files`]); randomness is the key generator's.
+//! files ([`Lab::files`]); randomness is the key generator's and the
+//! operating system's (the view's token).
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -73,6 +78,27 @@ pub enum LabError {
     /// The certificate library refused.
     #[error("certificate: {0}")]
     Certificate(#[from] rcgen::Error),
+    /// The operating system gave no random bytes.
+    #[error("random bytes for the view's token: {0}")]
+    Random(String),
+}
+
+/// The file of the live view's token in a lab folder.
+pub const VIEW_TOKEN: &str = "view-token";
+
+/// The bytes of the live view's token (64 hex digits).
+const TOKEN_BYTES: usize = 32;
+
+/// A fresh token for the live view: [`TOKEN_BYTES`] random bytes, in hex.
+fn new_token() -> Result<String, LabError> {
+    let mut bytes = [0u8; TOKEN_BYTES];
+    getrandom::fill(&mut bytes).map_err(|e| LabError::Random(e.to_string()))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Whether `token` has the form of a view token (64 hex digits).
+fn is_token(token: &str) -> bool {
+    token.len() == 2 * TOKEN_BYTES && token.bytes().all(|b| b.is_ascii_hexdigit())
 }
 
 /// What `lab init` was given, kept in `lab.toml`.
@@ -89,6 +115,11 @@ pub struct Manifest {
     pub valid_from_unix_s: i64,
     /// For this many days.
     pub valid_days: u32,
+    /// The names and addresses the live view is reached at, beyond the
+    /// router's host, `localhost` and `127.0.0.1` (the names of its
+    /// certificate).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub view_hosts: Vec<String>,
 }
 
 impl Manifest {
@@ -358,7 +389,7 @@ pub fn acl(manifest: &Manifest) -> Result<Value, LabError> {
 }
 
 /// A certificate and its private key, PEM.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Credentials {
     /// The certificate.
     pub cert_pem: String,
@@ -411,6 +442,10 @@ pub struct Lab {
     pub router: Credentials,
     /// Each node's, by name.
     pub nodes: BTreeMap<String, Credentials>,
+    /// The live view's server credentials (`wss://`).
+    pub view: Credentials,
+    /// The token the live view's clients present.
+    pub view_token: String,
 }
 
 /// One file of a lab folder.
@@ -436,15 +471,15 @@ impl Lab {
             key_pem: ca_key.serialize_pem(),
         };
         let mut lab = Lab {
-            router: Credentials {
-                cert_pem: String::new(),
-                key_pem: String::new(),
-            },
+            router: Credentials::default(),
             nodes: BTreeMap::new(),
             ca,
             manifest,
+            view: Credentials::default(),
+            view_token: new_token()?,
         };
         lab.router = lab.issue_router()?;
+        lab.view = lab.issue_view()?;
         for node in lab.manifest.nodes() {
             let c = lab.issue(node)?;
             lab.nodes.insert(node.name(), c);
@@ -489,15 +524,32 @@ impl Lab {
         Ok(Issuer::new(ca_params(&self.manifest)?, key))
     }
 
-    fn issue_router(&self) -> Result<Credentials, LabError> {
+    /// The router's host, `extra`, `localhost` and `127.0.0.1`, each once.
+    fn server_names(&self, extra: &[String]) -> Result<Vec<String>, LabError> {
         let (host, _) = router_host_port(&self.manifest.router)?;
         let mut names = vec![host];
-        for local in ["localhost", "127.0.0.1"] {
-            if !names.iter().any(|n| n == local) {
-                names.push(local.to_string());
+        for name in extra
+            .iter()
+            .map(String::as_str)
+            .chain(["localhost", "127.0.0.1"])
+        {
+            if !names.iter().any(|n| n == name) {
+                names.push(name.to_string());
             }
         }
+        Ok(names)
+    }
+
+    fn issue_router(&self) -> Result<Credentials, LabError> {
+        let names = self.server_names(&[])?;
         self.leaf("router", names, ExtendedKeyUsagePurpose::ServerAuth)
+    }
+
+    /// The live view's server certificate: the router's names and the
+    /// manifest's `view_hosts`.
+    fn issue_view(&self) -> Result<Credentials, LabError> {
+        let names = self.server_names(&self.manifest.view_hosts)?;
+        self.leaf("view", names, ExtendedKeyUsagePurpose::ServerAuth)
     }
 
     fn issue(&self, node: Node) -> Result<Credentials, LabError> {
@@ -598,6 +650,9 @@ impl Lab {
             file("certs/router.pem", &self.router.cert_pem, false),
             file("keys/router.key", &self.router.key_pem, true),
             file("router.json5", &self.router_config()?, true),
+            file("certs/view.pem", &self.view.cert_pem, false),
+            file("keys/view.key", &self.view.key_pem, true),
+            file(VIEW_TOKEN, &format!("{}\n", self.view_token), true),
         ];
         for node in self.manifest.nodes() {
             let name = node.name();
@@ -661,14 +716,41 @@ impl Lab {
                 },
             );
         }
+        // A lab made before the view's identity: issued below.
+        let view = match (read("certs/view.pem"), read("keys/view.key")) {
+            (Ok(cert_pem), Ok(key_pem)) => Some(Credentials { cert_pem, key_pem }),
+            _ => None,
+        };
+        let token = read(VIEW_TOKEN).ok().map(|t| t.trim().to_string());
+        if let Some(t) = &token {
+            if !is_token(t) {
+                return Err(LabError::File {
+                    file: VIEW_TOKEN.into(),
+                    reason: format!(
+                        "not a token ({} hex digits); delete the file and run `rendezvous lab add-robot` or `view --lab` again for a new one",
+                        2 * TOKEN_BYTES
+                    ),
+                });
+            }
+        }
         let mut lab = Lab {
             manifest,
             ca,
             router,
             nodes,
+            view: Credentials::default(),
+            view_token: String::new(),
         };
         // The CA key must still parse: add-robot signs with it.
         lab.issuer()?;
+        lab.view = match view {
+            Some(v) => v,
+            None => lab.issue_view()?,
+        };
+        lab.view_token = match token {
+            Some(t) => t,
+            None => new_token()?,
+        };
         for node in missing {
             let c = lab.issue(node)?;
             lab.nodes.insert(node.name(), c);
@@ -714,6 +796,7 @@ mod tests {
             robots,
             valid_from_unix_s: 1_797_000_000,
             valid_days: 3650,
+            view_hosts: vec!["operator-laptop.lab".into()],
         }
     }
 
@@ -826,6 +909,44 @@ mod tests {
         assert_eq!(ids.len(), n);
     }
 
+    /// The view's certificate is a server's, for the router's names and the
+    /// manifest's hosts, signed by the lab's CA; its token is 64 hex digits,
+    /// new in each lab, and a secret file.
+    #[test]
+    fn the_view_has_a_server_certificate_and_a_token() {
+        let lab = Lab::generate(manifest(vec![1])).unwrap();
+        let other = Lab::generate(manifest(vec![1])).unwrap();
+        assert!(is_token(&lab.view_token), "{}", lab.view_token);
+        assert_ne!(lab.view_token, other.view_token);
+        let files = lab.files().unwrap();
+        let token = files.iter().find(|f| f.path == VIEW_TOKEN).unwrap();
+        assert!(token.secret);
+        assert_eq!(token.contents, format!("{}\n", lab.view_token));
+        let der = base64::engine::general_purpose::STANDARD
+            .decode(
+                lab.view
+                    .cert_pem
+                    .lines()
+                    .filter(|l| !l.starts_with("-----"))
+                    .collect::<String>(),
+            )
+            .unwrap();
+        // The names, as DER strings (dNSName and iPAddress entries).
+        let has = |needle: &[u8]| der.windows(needle.len()).any(|w| w == needle);
+        for name in ["operator-laptop.lab", "localhost"] {
+            assert!(has(name.as_bytes()), "{name} missing from the certificate");
+        }
+        // The router's address and 127.0.0.1, as iPAddress entries
+        // (context tag 7, 4 bytes).
+        assert!(has(&[0x87, 4, 192, 168, 1, 10]));
+        assert!(has(&[0x87, 4, 127, 0, 0, 1]));
+        assert!(has(b"view"), "the common name");
+        // serverAuth (1.3.6.1.5.5.7.3.1), as the router's.
+        assert!(has(&[0x2b, 0x06, 0x01, 0x05, 0x05, 0x07, 0x03, 0x01]));
+        // Issued by the lab's CA: the CA's common name is the issuer.
+        assert!(has(b"rendezvous lab CA (lab1)"));
+    }
+
     #[test]
     fn a_lab_round_trips_through_its_files_and_adds_a_robot() {
         let lab = Lab::generate(manifest(vec![1, 2])).unwrap();
@@ -842,7 +963,9 @@ mod tests {
             assert!(names.contains(&want), "{want} missing from {names:?}");
         }
         for f in &files {
-            let private = f.contents.contains("PRIVATE KEY") || f.path.ends_with(".json5");
+            let private = f.contents.contains("PRIVATE KEY")
+                || f.path.ends_with(".json5")
+                || f.path == VIEW_TOKEN;
             assert_eq!(f.secret, private, "{}", f.path);
         }
         let map: BTreeMap<String, String> = files
@@ -862,6 +985,23 @@ mod tests {
             .collect();
         let older = Lab::load(|p| older.get(p).cloned().ok_or("missing".into())).unwrap();
         assert!(older.nodes.contains_key("observer"));
+        assert_eq!(back.view, lab.view);
+        assert_eq!(back.view_token, lab.view_token);
+        // A lab made before the view's identity loads, and issues one.
+        let older_still: BTreeMap<String, String> = map
+            .iter()
+            .filter(|(p, _)| !p.contains("view"))
+            .map(|(p, c)| (p.clone(), c.clone()))
+            .collect();
+        let issued = Lab::load(|p| older_still.get(p).cloned().ok_or("missing".into())).unwrap();
+        assert!(issued.view.cert_pem.contains("BEGIN CERTIFICATE"));
+        assert!(is_token(&issued.view_token));
+        assert_ne!(issued.view_token, lab.view_token);
+        // A damaged token is refused with the file's name.
+        let mut bad = map.clone();
+        bad.insert(VIEW_TOKEN.into(), "guess".into());
+        let e = Lab::load(|p| bad.get(p).cloned().ok_or("missing".into())).unwrap_err();
+        assert!(e.to_string().starts_with("view-token: not a token"), "{e}");
         assert!(older
             .files()
             .unwrap()

@@ -49,6 +49,11 @@ pub struct InitOptions {
     /// Replace an existing lab (a new CA: every node's files must be copied again).
     #[arg(long)]
     pub force: bool,
+    /// A name or address the live view (`rendezvous view --lab`) is reached
+    /// at, for its certificate, beyond the router's host, `localhost` and
+    /// `127.0.0.1` (repeat for several; e.g. the operator's laptop).
+    #[arg(long, value_name = "HOST")]
+    pub view_host: Vec<String>,
 }
 
 /// `rendezvous lab add-robot` and `remove-robot`.
@@ -68,10 +73,14 @@ pub fn lab(command: LabCommand) -> Result<()> {
             let router = o.router.clone().unwrap_or_else(default_router);
             init(
                 &o.out,
-                &o.namespace,
-                &router,
-                &o.robots,
-                o.valid_days,
+                &Manifest {
+                    namespace: o.namespace.clone(),
+                    router,
+                    robots: o.robots.clone(),
+                    valid_from_unix_s: 0,
+                    valid_days: o.valid_days,
+                    view_hosts: o.view_host.clone(),
+                },
                 o.force,
             )?;
             println!("lab written to {}", o.out.display());
@@ -117,15 +126,9 @@ fn default_router() -> String {
     format!("tls/{host}:{LAB_PORT}")
 }
 
-/// Writes a new lab in `out`.
-pub fn init(
-    out: &Path,
-    namespace: &str,
-    router: &str,
-    robots: &[RobotId],
-    valid_days: u32,
-    force: bool,
-) -> Result<Lab> {
+/// Writes a new lab in `out`, for what `manifest` says (its
+/// `valid_from_unix_s` is set here, from the clock).
+pub fn init(out: &Path, manifest: &Manifest, force: bool) -> Result<Lab> {
     if out.join(MANIFEST).exists() && !force {
         bail!(
             "{} already holds a lab ({MANIFEST}); `rendezvous lab add-robot N --lab {}` adds a robot, \
@@ -139,12 +142,9 @@ pub fn init(
         .map(|d| d.as_secs() as i64)
         .unwrap_or(0);
     let manifest = Manifest {
-        namespace: namespace.to_string(),
-        router: router.to_string(),
-        robots: robots.to_vec(),
         // A day back, for clocks a little behind.
         valid_from_unix_s: now - 86_400,
-        valid_days,
+        ..manifest.clone()
     };
     let lab = Lab::generate(manifest)?;
     if force {
@@ -227,6 +227,25 @@ fn mkdir(dir: &Path) -> Result<()> {
         .mode(0o700)
         .create(dir)
         .with_context(|| format!("cannot create the folder {}", dir.display()))
+}
+
+/// The live view's identity in the lab in `dir`: its server credentials
+/// and its clients' token. A lab made before the view had them gains
+/// them here, written to the folder.
+pub fn view_identity(dir: &Path) -> Result<(lab::Credentials, String)> {
+    let lab = load(dir)?;
+    let written = ["certs/view.pem", "keys/view.key", lab::VIEW_TOKEN]
+        .iter()
+        .all(|f| dir.join(f).is_file());
+    if !written {
+        write(dir, &lab.files()?)?;
+        eprintln!(
+            "lab {}: issued the view's certificate and token ({})",
+            dir.display(),
+            dir.join(lab::VIEW_TOKEN).display()
+        );
+    }
+    Ok((lab.view, lab.view_token))
 }
 
 /// The client configuration of node `name` in a lab folder.

@@ -4,6 +4,11 @@
 //! to the Foxglove app over its WebSocket protocol
 //! (`foxglove.websocket.v1`, the `foxglove` crate's server).
 //!
+//! With `--lab` it serves `wss://` with the lab's view certificate and
+//! admits only clients that present the lab's token; without, it binds
+//! this machine's loopback unless `--host` says otherwise. Either way a
+//! browser page of an unknown origin is refused (`crate::ws_proxy`).
+//!
 //! It is its own process and never holds the run up: Zenoh's callback
 //! only hands each sample to a bounded queue (a full queue drops the
 //! sample and counts it), images are skipped while the queue is behind,
@@ -30,9 +35,16 @@ const PRESSURE: usize = 256;
 /// `rendezvous view`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ViewOptions {
-    /// Address the WebSocket server listens on (`0.0.0.0` for the LAN).
-    #[arg(long, default_value = "127.0.0.1")]
-    pub host: String,
+    /// Address the WebSocket server listens on: `0.0.0.0` for the LAN.
+    /// Default: 127.0.0.1, or 0.0.0.0 with `--lab` (`wss://` and the lab's
+    /// token).
+    #[arg(long)]
+    pub host: Option<String>,
+    /// A browser origin allowed to connect, beyond this machine's pages
+    /// and the Foxglove app (`https://app.foxglove.dev`); `*` for any
+    /// (repeat for several).
+    #[arg(long, value_name = "ORIGIN")]
+    pub allow_origin: Vec<String>,
     /// Its port (Foxglove's default is 8765; 0 picks a free one).
     #[arg(long, default_value_t = 8765)]
     pub port: u16,
@@ -174,15 +186,61 @@ fn say(stats: &Stats, vis: &Visualizer, invalid: u64, clients: usize) {
     );
 }
 
+/// The door of `--lab` (`wss://`, the lab's token) or of a plain view,
+/// and the host it listens on: a plain view on anything but a loopback
+/// address is open to whoever reaches it, which is said.
+fn door(o: &ViewOptions) -> Result<(crate::ws_proxy::Door, String)> {
+    let gate = |token| viewing::handshake::Gate {
+        token,
+        origins: o.allow_origin.clone(),
+    };
+    match &o.lab {
+        Some(lab) => {
+            let (credentials, token) = crate::lab_folder::view_identity(lab)?;
+            let tls = crate::ws_proxy::tls(&credentials)
+                .with_context(|| format!("--lab {}", lab.display()))?;
+            let host = o.host.clone().unwrap_or_else(|| "0.0.0.0".into());
+            Ok((
+                crate::ws_proxy::Door {
+                    tls: Some(tls),
+                    gate: gate(Some(token)),
+                },
+                host,
+            ))
+        }
+        None => {
+            let host = o.host.clone().unwrap_or_else(|| "127.0.0.1".into());
+            let loopback = host == "localhost"
+                || host
+                    .parse::<std::net::IpAddr>()
+                    .is_ok_and(|ip| ip.is_loopback());
+            if !loopback {
+                eprintln!(
+                    "view: warning: serving on {host} without --lab: anyone who reaches this \
+                     machine can read the run (no TLS, no token); --lab LAB serves wss:// with the lab's token"
+                );
+            }
+            Ok((
+                crate::ws_proxy::Door {
+                    tls: None,
+                    gate: gate(None),
+                },
+                host,
+            ))
+        }
+    }
+}
+
 /// The WebSocket server on `--host`/`--port`, its port written to
 /// `--port-file`: the SDK's server on a loopback port of its own, behind
 /// the handshake proxy on the public one (every Foxglove client's
-/// subprotocol name: `crate::ws_proxy`).
+/// subprotocol name, TLS and the token in a lab: `crate::ws_proxy`).
 async fn serve(
     o: &ViewOptions,
     ctx: &Arc<foxglove::Context>,
     keys: &protocol::Keys,
 ) -> Result<foxglove::WebSocketServerHandle> {
+    let (door, host) = door(o)?;
     let server = foxglove::WebSocketServer::new()
         .name(format!("rendezvous {}", keys.namespace()))
         .context(ctx)
@@ -190,15 +248,25 @@ async fn serve(
         .start()
         .await
         .map_err(|e| anyhow!("Foxglove WebSocket server on 127.0.0.1: {e}"))?;
-    let listener = tokio::net::TcpListener::bind((o.host.as_str(), o.port))
+    let listener = tokio::net::TcpListener::bind((host.as_str(), o.port))
         .await
-        .with_context(|| format!("the view's port {}:{} (--host, --port)", o.host, o.port))?;
+        .with_context(|| format!("the view's port {host}:{} (--host, --port)", o.port))?;
     let port = listener.local_addr()?.port();
-    tokio::spawn(crate::ws_proxy::serve(listener, server.port()));
+    let url = match (&door.tls, &o.lab) {
+        (Some(_), Some(lab)) => format!(
+            "wss://{host}:{port}/?token=<{}> (trust the lab's ca/ca.pem)",
+            lab.join(lab::VIEW_TOKEN).display()
+        ),
+        _ => format!("ws://{host}:{port}"),
+    };
+    tokio::spawn(crate::ws_proxy::serve(
+        listener,
+        server.port(),
+        Arc::new(door),
+    ));
     eprintln!(
-        "view: serving {} on ws://{}:{port} (Foxglove: Open connection -> Foxglove WebSocket)",
+        "view: serving {} on {url} (Foxglove: Open connection -> Foxglove WebSocket)",
         keys.namespace(),
-        o.host
     );
     if let Some(f) = &o.port_file {
         std::fs::write(f, port.to_string())

@@ -19,8 +19,10 @@
 //!   stopped the robot, itself; the guard exits without writing;
 //! - the pipe closes without it (the agent is gone, whatever way): the guard
 //!   writes the robot's stop command on the port, waits for its
-//!   acknowledgement within the profile's reply timeout, says so on
-//!   standard error (the agent's log) and exits.
+//!   acknowledgement within the profile's reply timeout (past the
+//!   acknowledgements of the commands the agent sent just before it died,
+//!   still on their way), says so on standard error (the agent's log) and
+//!   exits.
 
 use std::io::{Read, Write};
 use std::os::fd::{AsFd, OwnedFd};
@@ -168,13 +170,29 @@ fn stop(
     port.flush()?;
     let until = Instant::now() + Duration::from_millis(timeout_ms);
     let mut buffer = Vec::new();
+    // The acknowledgements of commands the agent sent just before it died
+    // may still be on their way: skipped, and said, until the stop's own.
+    let mut stale = Vec::new();
     loop {
-        if let Some(line) = next_reply_line(&mut buffer) {
-            return Ok(check_reply(command, &line).map_err(|e| e.to_string()));
+        while let Some(line) = next_reply_line(&mut buffer) {
+            match check_reply(command, &line) {
+                Ok(()) => return Ok(Ok(())),
+                Err(e) if e.problem == "acknowledges another command" && stale.len() < 16 => {
+                    stale.push(line);
+                }
+                Err(e) => return Ok(Err(e.to_string())),
+            }
         }
         let left = until.saturating_duration_since(Instant::now());
         if left.is_zero() || buffer.len() > 4096 {
-            return Ok(Err(format!("no acknowledgement within {timeout_ms} ms")));
+            let skipped = if stale.is_empty() {
+                String::new()
+            } else {
+                format!(" (only the agent's earlier commands' {stale:?})")
+            };
+            return Ok(Err(format!(
+                "no acknowledgement within {timeout_ms} ms{skipped}"
+            )));
         }
         let ms = u16::try_from(left.as_millis().max(1)).unwrap_or(u16::MAX);
         let mut fds = [PollFd::new(port.as_fd(), PollFlags::POLLIN)];
@@ -192,5 +210,40 @@ fn stop(
             Err(nix::errno::Errno::EINTR) => {}
             Err(e) => return Err(e.into()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::net::UnixStream;
+
+    /// The port's end for [`stop`] and the firmware's end, as a socket pair.
+    fn port_pair() -> (std::fs::File, UnixStream) {
+        let (ours, firmware) = UnixStream::pair().expect("socket pair");
+        (std::fs::File::from(OwnedFd::from(ours)), firmware)
+    }
+
+    #[test]
+    fn the_stop_is_acknowledged_past_the_dead_agents_last_replies() {
+        let (port, mut firmware) = port_pair();
+        // The reply to the agent's last speed command is still on its way
+        // when the guard sends the stop; the robot acknowledges both.
+        firmware
+            .write_all(b"d\r\nd,135,176\r\ns\r\n")
+            .expect("write");
+        assert_eq!(stop(port, "S\r", 200).expect("port"), Ok(()));
+        let mut sent = [0u8; 2];
+        firmware.read_exact(&mut sent).expect("read");
+        assert_eq!(&sent, b"S\r");
+    }
+
+    #[test]
+    fn only_other_commands_acknowledged_is_no_acknowledgement() {
+        let (port, mut firmware) = port_pair();
+        firmware.write_all(b"d\r\n").expect("write");
+        let why = stop(port, "S\r", 100).expect("port").expect_err("no ack");
+        assert!(why.contains("no acknowledgement within 100 ms"), "{why}");
+        assert!(why.contains("\"d\""), "{why}");
     }
 }

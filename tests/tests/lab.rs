@@ -1330,3 +1330,207 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         "the router logged no denial of the observer's console token"
     );
 }
+
+// ---- the lab's live view ----------------------------------------------------
+
+type Wss =
+    tokio_tungstenite::WebSocketStream<tokio_rustls::client::TlsStream<tokio::net::TcpStream>>;
+
+/// A TLS client that trusts the CA of the lab in `lab` only.
+fn trusting(lab: &Path) -> tokio_rustls::TlsConnector {
+    use rustls::pki_types::pem::PemObject;
+    let mut roots = rustls::RootCertStore::empty();
+    let ca = std::fs::read(lab.join("ca/ca.pem")).expect("ca.pem");
+    for cert in rustls::pki_types::CertificateDer::pem_slice_iter(&ca) {
+        roots.add(cert.expect("a PEM certificate")).expect("a CA");
+    }
+    #[allow(deprecated)]
+    let provider = std::sync::Arc::new(rustls::crypto::ring::default_provider());
+    let config = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("TLS versions")
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    tokio_rustls::TlsConnector::from(std::sync::Arc::new(config))
+}
+
+/// A Foxglove client of the view on 127.0.0.2:`port` over TLS (server name
+/// `localhost`), asking for `path`, from a page of `origin` if given,
+/// offering the protocol's older name.
+async fn wss(
+    tls: &tokio_rustls::TlsConnector,
+    port: u16,
+    path: &str,
+    origin: Option<&str>,
+) -> anyhow::Result<Result<Wss, (u16, String)>> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::http::HeaderValue;
+    let tcp = tokio::net::TcpStream::connect(("127.0.0.2", port)).await?;
+    let name = rustls::pki_types::ServerName::try_from("localhost")?;
+    let stream = tls.connect(name, tcp).await?;
+    let mut req = format!("wss://localhost:{port}{path}").into_client_request()?;
+    let h = req.headers_mut();
+    h.insert(
+        "sec-websocket-protocol",
+        HeaderValue::from_static("foxglove.websocket.v1"),
+    );
+    if let Some(o) = origin {
+        h.insert("origin", HeaderValue::from_str(o)?);
+    }
+    match tokio_tungstenite::client_async(req, stream).await {
+        Ok((ws, resp)) => {
+            let chosen = resp.headers().get("sec-websocket-protocol");
+            anyhow::ensure!(
+                chosen.is_some_and(|v| v == "foxglove.websocket.v1"),
+                "answered {chosen:?}"
+            );
+            Ok(Ok(ws))
+        }
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+            let body = resp
+                .body()
+                .as_ref()
+                .map(|b| String::from_utf8_lossy(b).into_owned())
+                .unwrap_or_default();
+            Ok(Err((resp.status().as_u16(), body)))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// `view --lab`: `wss://` with the lab's view certificate (a client that
+/// trusts another lab's CA, or speaks plain `ws://`, gets no session); a
+/// client without the lab's token, with another token, or from a page of an
+/// unknown origin is refused with the reason before the Foxglove server
+/// sees it; with the token, a legacy-named client gets its session
+/// (`serverInfo` first).
+#[tokio::test(flavor = "multi_thread")]
+async fn the_labs_view_serves_wss_and_admits_only_the_labs_token() {
+    use futures_util::StreamExt;
+    use tokio_tungstenite::tungstenite::Message;
+    let dir = temp_dir("lab-view");
+    let (lab, other) = (dir.join("lab"), dir.join("other"));
+    let ns = unique("lab-view");
+    let port = free_port();
+    lab_init(&lab, &ns, port, "1");
+    lab_init(&other, &ns, port, "1");
+    let token = std::fs::read_to_string(lab.join("view-token")).expect("view-token");
+    let token = token.trim();
+    assert!(
+        token.len() == 64 && token.bytes().all(|b| b.is_ascii_hexdigit()),
+        "{token}"
+    );
+    assert_eq!(mode(&lab.join("view-token")), 0o600);
+    assert_eq!(mode(&lab.join("keys/view.key")), 0o600);
+    let other_token = std::fs::read_to_string(other.join("view-token")).expect("token");
+    assert_ne!(other_token.trim(), token);
+    let (_router, _) = lab_router(&lab, port, &dir.join("router.log"));
+    let port_file = dir.join("view.port");
+    let log = dir.join("view.log");
+    let _view = Guard::spawn(
+        "view",
+        "rendezvous",
+        &args(&[
+            "view",
+            "--lab",
+            &s(&lab),
+            "--namespace",
+            &ns,
+            "--host",
+            "127.0.0.2",
+            "--port",
+            "0",
+            "--port-file",
+            &s(&port_file),
+        ]),
+        &log,
+    )
+    .expect("view starts");
+    let until = Instant::now() + Duration::from_secs(30);
+    let view_port: u16 = loop {
+        if let Some(p) = std::fs::read_to_string(&port_file)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+        {
+            break p;
+        }
+        assert!(
+            Instant::now() < until,
+            "the view never served: {}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let tls = trusting(&lab);
+    // Refused, each with its status and reason.
+    for (path, origin, status, says) in [
+        ("/", None, 401, "view-token"),
+        ("/?token=00", None, 401, "not this lab's"),
+        (
+            &format!("/?token={}", other_token.trim()) as &str,
+            None,
+            401,
+            "not this lab's",
+        ),
+        (
+            &format!("/?token={token}"),
+            Some("https://evil.example"),
+            403,
+            "--allow-origin https://evil.example",
+        ),
+    ] {
+        let answer =
+            tokio::time::timeout(Duration::from_secs(10), wss(&tls, view_port, path, origin))
+                .await
+                .expect("answered in time")
+                .expect("a TLS session");
+        let Err((got, body)) = answer else {
+            panic!("{path} {origin:?}: admitted");
+        };
+        assert_eq!(got, status, "{path} {origin:?}: {body}");
+        assert!(body.contains(says), "{path} {origin:?}: {body}");
+    }
+    // Another lab's CA does not trust the view's certificate.
+    let refused = wss(
+        &trusting(&other),
+        view_port,
+        &format!("/?token={token}"),
+        None,
+    )
+    .await;
+    let Err(e) = refused else {
+        panic!("a certificate of another CA was trusted");
+    };
+    assert!(e.to_string().to_lowercase().contains("certificate"), "{e}");
+    // Plain WebSocket to the TLS port: no session.
+    let plain = tokio::time::timeout(
+        Duration::from_secs(10),
+        tokio_tungstenite::connect_async(format!("ws://127.0.0.2:{view_port}/?token={token}")),
+    )
+    .await
+    .expect("answered in time");
+    assert!(plain.is_err(), "plain ws:// got a session");
+    // The lab's token (in the URL; a page of the Foxglove app): a session.
+    for (path, origin) in [
+        (format!("/?token={token}"), None),
+        (format!("/?token={token}"), Some("https://app.foxglove.dev")),
+    ] {
+        let mut ws = wss(&tls, view_port, &path, origin)
+            .await
+            .expect("TLS")
+            .unwrap_or_else(|(status, body)| panic!("{origin:?}: refused {status}: {body}"));
+        let first = tokio::time::timeout(Duration::from_secs(10), ws.next())
+            .await
+            .expect("a first message in time")
+            .expect("a message")
+            .expect("a frame");
+        let Message::Text(t) = first else {
+            panic!("{first:?}")
+        };
+        let v: Value = serde_json::from_str(t.as_str()).expect("JSON");
+        assert_eq!(v["op"], "serverInfo", "{v}");
+        assert!(v["name"].as_str().unwrap_or("").contains(&ns), "{v}");
+    }
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(text.contains("wss://127.0.0.2:"), "{text}");
+}

@@ -13,6 +13,13 @@
 //! the client's own name; every other request and answer pass unchanged.
 //! `Sec-WebSocket-Accept` depends only on the client's key, so the
 //! handshake stays valid.
+//!
+//! The proxy also admits or refuses each client before the server sees it
+//! ([`admit`], [`Gate`]): a browser page of an origin the view does not
+//! know is refused (a page the operator happens to open must not read the
+//! run: cross-site WebSocket hijacking), and in a lab the client must
+//! present the lab's token, in the URL (`?token=`, what a Foxglove app's
+//! connection field can carry) or as `Authorization: Bearer`.
 
 /// The protocol's older name, which the SDK's server does not accept.
 pub const LEGACY: &str = "foxglove.websocket.v1";
@@ -26,6 +33,153 @@ pub const SDK_NAMES: [&str; 2] = [SDK_V1, "foxglove.sdk.v1.1"];
 /// The largest request or answer head the proxy reads, bytes (a browser's
 /// upgrade request is well under 4 KiB).
 pub const MAX_HEAD: usize = 16 * 1024;
+
+/// The origins a browser page may connect from by default, beyond pages
+/// served from this machine (`http(s)://localhost`, `127.0.0.1`, `[::1]`,
+/// any port): the Foxglove web app, and desktop apps' local pages.
+pub const DEFAULT_ORIGINS: [&str; 4] = [
+    "https://app.foxglove.dev",
+    "https://studio.foxglove.dev",
+    "file://",
+    "null",
+];
+
+/// Who the proxy lets through.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Gate {
+    /// The token a client must present; `None`: no token asked.
+    pub token: Option<String>,
+    /// The origins allowed besides [`DEFAULT_ORIGINS`] and this machine's
+    /// pages (`*`: every origin).
+    pub origins: Vec<String>,
+}
+
+/// Why a client was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Refusal {
+    /// The view asks for a token and the client presented none.
+    NoToken,
+    /// The token presented is not the lab's.
+    WrongToken,
+    /// A browser page of an origin the view does not allow.
+    Origin(String),
+}
+
+impl Refusal {
+    /// The HTTP status: 401 for a token, 403 for an origin.
+    pub fn status(&self) -> u16 {
+        match self {
+            Refusal::NoToken | Refusal::WrongToken => 401,
+            Refusal::Origin(_) => 403,
+        }
+    }
+
+    /// What the client is told, and the log says.
+    pub fn reason(&self) -> String {
+        match self {
+            Refusal::NoToken => "the view asks for its lab's token: connect to \
+                wss://HOST:PORT/?token=TOKEN, TOKEN the contents of the lab folder's view-token"
+                .into(),
+            Refusal::WrongToken => "the token is not this lab's (the lab folder's view-token)".into(),
+            Refusal::Origin(o) => format!(
+                "a page of origin {o} may not connect; `rendezvous view --allow-origin {o}` allows it"
+            ),
+        }
+    }
+
+    /// The whole HTTP answer, which closes the connection.
+    pub fn response(&self) -> String {
+        let (status, text) = match self.status() {
+            401 => (401, "Unauthorized"),
+            _ => (403, "Forbidden"),
+        };
+        let body = format!("{}\n", self.reason());
+        let challenge = match status {
+            401 => "WWW-Authenticate: Bearer realm=\"rendezvous view\"\r\n",
+            _ => "",
+        };
+        format!(
+            "HTTP/1.1 {status} {text}\r\nContent-Type: text/plain; charset=utf-8\r\n\
+             Content-Length: {}\r\n{challenge}Connection: close\r\n\r\n{body}",
+            body.len()
+        )
+    }
+}
+
+/// Admits the client of request `head`, or says why not: its `Origin`
+/// first (a client without one is no browser page), then its token.
+pub fn admit(head: &str, gate: &Gate) -> Result<(), Refusal> {
+    if let Some(origin) = header_value(head, "origin") {
+        if !origin_allowed(&origin, &gate.origins) {
+            return Err(Refusal::Origin(origin));
+        }
+    }
+    let Some(want) = &gate.token else {
+        return Ok(());
+    };
+    match presented_token(head) {
+        None => Err(Refusal::NoToken),
+        Some(t) if same(t.as_bytes(), want.as_bytes()) => Ok(()),
+        Some(_) => Err(Refusal::WrongToken),
+    }
+}
+
+/// Whether a page of `origin` may connect: this machine's pages, the
+/// defaults, `allowed` (exact, in any case, without a trailing `/`; `*`
+/// for all).
+pub fn origin_allowed(origin: &str, allowed: &[String]) -> bool {
+    let norm = |o: &str| o.trim().trim_end_matches('/').to_ascii_lowercase();
+    let origin = norm(origin);
+    let local = ["http://", "https://"].iter().any(|scheme| {
+        origin.strip_prefix(scheme).is_some_and(|rest| {
+            ["localhost", "127.0.0.1", "[::1]"].iter().any(|host| {
+                rest.strip_prefix(host)
+                    .is_some_and(|port| port.is_empty() || is_port(port))
+            })
+        })
+    });
+    local
+        || DEFAULT_ORIGINS.iter().any(|d| norm(d) == origin)
+        || allowed.iter().any(|a| a.trim() == "*" || norm(a) == origin)
+}
+
+/// `:` and digits.
+fn is_port(s: &str) -> bool {
+    s.strip_prefix(':')
+        .is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// The token a request presents: `token=` in the request line's query,
+/// else an `Authorization: Bearer` header.
+pub fn presented_token(head: &str) -> Option<String> {
+    let target = head.split("\r\n").next()?.split(' ').nth(1)?;
+    let from_query = target.split_once('?').and_then(|(_, query)| {
+        query
+            .split('&')
+            .find_map(|pair| pair.strip_prefix("token="))
+            .map(str::to_string)
+    });
+    from_query.or_else(|| {
+        let value = header_value(head, "authorization")?;
+        let (scheme, token) = value.split_once(' ')?;
+        scheme
+            .eq_ignore_ascii_case("bearer")
+            .then(|| token.trim().to_string())
+    })
+}
+
+/// The value of `head`'s first header called `name` (in any case).
+fn header_value(head: &str, name: &str) -> Option<String> {
+    head.split("\r\n")
+        .filter_map(header)
+        .find(|(n, _)| n.eq_ignore_ascii_case(name))
+        .map(|(_, v)| v.to_string())
+}
+
+/// Equal bytes, in a time that does not depend on where they differ.
+fn same(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
 
 /// A request head as passed on to the server.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -193,6 +347,123 @@ mod tests {
             subprotocols(head),
             vec!["x-other".to_string(), LEGACY.to_string()]
         );
+    }
+
+    fn with_headers(target: &str, headers: &[&str]) -> String {
+        let mut h = format!("GET {target} HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n");
+        for x in headers {
+            h.push_str(x);
+            h.push_str("\r\n");
+        }
+        h.push_str("\r\n");
+        h
+    }
+
+    /// The token in the URL or as a bearer, compared whole; none asked:
+    /// every client without an origin passes.
+    #[test]
+    fn the_token_is_read_from_the_url_or_the_authorization() {
+        let token = "ab".repeat(32);
+        let gate = Gate {
+            token: Some(token.clone()),
+            origins: vec![],
+        };
+        let url = format!("/?token={token}");
+        assert_eq!(admit(&with_headers(&url, &[]), &gate), Ok(()));
+        let both = format!("/live?x=1&token={token}&y=2");
+        assert_eq!(admit(&with_headers(&both, &[]), &gate), Ok(()));
+        let bearer = format!("Authorization: bearer {token}");
+        assert_eq!(admit(&with_headers("/", &[&bearer]), &gate), Ok(()));
+        assert_eq!(admit(&with_headers("/", &[]), &gate), Err(Refusal::NoToken));
+        let short = format!("/?token={}", &token[..63]);
+        assert_eq!(
+            admit(&with_headers(&short, &[]), &gate),
+            Err(Refusal::WrongToken)
+        );
+        let other = format!("/?token={}", "ac".repeat(32));
+        assert_eq!(
+            admit(&with_headers(&other, &[]), &gate),
+            Err(Refusal::WrongToken)
+        );
+        assert_eq!(
+            admit(&with_headers("/", &["Authorization: Basic abc"]), &gate),
+            Err(Refusal::NoToken)
+        );
+        let open = Gate {
+            token: None,
+            origins: vec![],
+        };
+        assert_eq!(admit(&with_headers("/", &[]), &open), Ok(()));
+    }
+
+    /// This machine's pages and the Foxglove app pass, an unknown site is
+    /// refused before its token is looked at, `--allow-origin` adds one.
+    #[test]
+    fn origins_are_checked_before_the_token() {
+        let open = Gate {
+            token: None,
+            origins: vec![],
+        };
+        for ok in [
+            "https://app.foxglove.dev",
+            "https://APP.foxglove.dev/",
+            "http://localhost:8080",
+            "http://127.0.0.1",
+            "https://[::1]:3000",
+            "file://",
+            "null",
+        ] {
+            let head = with_headers("/", &[&format!("Origin: {ok}")]);
+            assert_eq!(admit(&head, &open), Ok(()), "{ok}");
+        }
+        for bad in [
+            "https://evil.example",
+            "http://localhost.evil.example",
+            "http://127.0.0.1.nip.io",
+            "http://localhost:80x",
+            "https://app.foxglove.dev.evil.example",
+        ] {
+            let head = with_headers("/", &[&format!("Origin: {bad}")]);
+            let refusal = admit(&head, &open).unwrap_err();
+            assert_eq!(refusal, Refusal::Origin(bad.to_string()), "{bad}");
+            assert_eq!(refusal.status(), 403);
+            assert!(refusal.reason().contains(&format!("--allow-origin {bad}")));
+        }
+        let lab = Gate {
+            token: Some("00".repeat(32)),
+            origins: vec!["https://lichtblick.example/".into()],
+        };
+        let head = with_headers("/", &["Origin: https://evil.example"]);
+        assert!(matches!(admit(&head, &lab), Err(Refusal::Origin(_))));
+        let head = with_headers(
+            &format!("/?token={}", "00".repeat(32)),
+            &["Origin: https://lichtblick.example"],
+        );
+        assert_eq!(admit(&head, &lab), Ok(()));
+        let all = Gate {
+            token: None,
+            origins: vec!["*".into()],
+        };
+        let head = with_headers("/", &["Origin: https://evil.example"]);
+        assert_eq!(admit(&head, &all), Ok(()));
+    }
+
+    /// The refusal is a whole HTTP answer whose length is its body's.
+    #[test]
+    fn a_refusal_is_a_complete_http_answer() {
+        for r in [
+            Refusal::NoToken,
+            Refusal::WrongToken,
+            Refusal::Origin("https://x".into()),
+        ] {
+            let text = r.response();
+            let end = head_end(text.as_bytes()).unwrap();
+            let body = &text[end..];
+            assert!(text.starts_with(&format!("HTTP/1.1 {} ", r.status())));
+            assert!(text.contains(&format!("Content-Length: {}\r\n", body.len())));
+            assert_eq!(body, format!("{}\n", r.reason()));
+            assert_eq!(text.contains("WWW-Authenticate: Bearer"), r.status() == 401);
+        }
     }
 
     #[test]

@@ -76,8 +76,15 @@ impl Transport {
                     .context("a free port for the TLS router")?
                     .port();
                 let ep = format!("tls/127.0.0.1:{port}");
-                crate::lab_folder::init(dir, namespace, &ep, robots, 2, false)
-                    .context("the run's lab")?;
+                let manifest = lab::Manifest {
+                    namespace: namespace.to_string(),
+                    router: ep.clone(),
+                    robots: robots.to_vec(),
+                    valid_from_unix_s: 0,
+                    valid_days: 2,
+                    view_hosts: vec![],
+                };
+                crate::lab_folder::init(dir, &manifest, false).context("the run's lab")?;
                 let args = listen(&ep, Some(dir.join("router.json5")));
                 (ep, Some(args.open().await.context("embedded TLS router")?))
             }
