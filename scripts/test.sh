@@ -73,18 +73,23 @@ step() {
 
 # System packages the build and tests need besides Rust and a C toolchain:
 # OpenCV 4.6 with its contrib modules (ArUco) and clang for the opencv
-# crate's bindings.
+# crate's bindings; Node.js and the npm packages of the real Foxglove
+# client the view's tests run (tests/js).
 install() {
   local packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl)
   local missing=() p sudo_cmd=""
   for p in "${packages[@]}"; do
     dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
   done
+  # Node.js for the real Foxglove client of the live view's tests.
+  command -v node >/dev/null 2>&1 || missing+=(nodejs npm)
   if ((${#missing[@]})); then
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
     $sudo_cmd apt-get update -q || return
-    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}"
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}" || return
   fi
+  # That client: @foxglove/ws-protocol and ws, as locked (tests/js).
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
 }
 
 # The lint pass, the binaries the process tests spawn (tests/src/lib.rs)

@@ -632,6 +632,33 @@ async fn ws_connect(
     Ok((ws, chosen))
 }
 
+/// What `@foxglove/ws-protocol`'s client (tests/js/foxglove-client.mjs, run
+/// by Node.js) saw of the view at `url`, with its flags: its JSON line.
+/// Bounded by the script's own `seconds`.
+pub(crate) async fn ws_protocol_client(url: &str, seconds: u32, flags: &[&str]) -> Value {
+    let js = Path::new(env!("CARGO_MANIFEST_DIR")).join("js");
+    assert!(
+        js.join("node_modules/@foxglove/ws-protocol").is_dir(),
+        "the real Foxglove client is not installed: npm ci --prefix tests/js (scripts/test.sh does it)"
+    );
+    let mut cmd = std::process::Command::new("node");
+    cmd.arg(js.join("foxglove-client.mjs"))
+        .arg(url)
+        .arg(seconds.to_string())
+        .args(flags);
+    let out = tokio::task::spawn_blocking(move || cmd.output())
+        .await
+        .unwrap()
+        .expect("node runs (Node.js 18 or later)");
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| {
+        panic!(
+            "the client's line: {e}: {text}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
 /// A channel the server advertised.
 struct Channel {
     topic: String,
@@ -751,6 +778,47 @@ async fn client_loop(
     out
 }
 
+/// What `@foxglove/ws-protocol`'s client read of a fig5 run of `frames`
+/// frames: a session under its own name that began with `serverInfo`, the
+/// view's channels, nine in ten scenes, and a last controller plot (parsed
+/// by the client) equal to the controller's status of that frame.
+fn check_ws_protocol_client(
+    real: &Value,
+    ns: &str,
+    frames: usize,
+    statuses: &BTreeMap<u64, ControllerStatus>,
+) {
+    assert_eq!(real["ok"], true, "{real}");
+    assert_eq!(real["protocol"], "foxglove.websocket.v1", "{real}");
+    assert_eq!(real["firstOp"], "serverInfo", "{real}");
+    assert!(
+        real["serverInfo"]["name"]
+            .as_str()
+            .unwrap_or("")
+            .contains(ns),
+        "{}",
+        real["serverInfo"]
+    );
+    let topics: Vec<&str> = real["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c["topic"].as_str())
+        .collect();
+    for t in ["/floor/scene", "/floor/tf", "/plot/controller"] {
+        assert!(topics.contains(&t), "{t} not advertised: {topics:?}");
+    }
+    let scenes = real["messages"]["/floor/scene"].as_u64().unwrap_or(0) as usize;
+    eprintln!("ws-protocol client: {scenes} scenes of {frames} frames, topics {topics:?}");
+    assert!(scenes * 10 >= frames * 9, "{scenes} scenes of {frames}");
+    let plot = &real["json"]["/plot/controller"];
+    let st = &statuses[&plot["frame"].as_u64().expect("a frame")];
+    assert_eq!(
+        plot["formation_error_percent"].as_f64(),
+        st.formation_error_percent
+    );
+}
+
 #[tokio::test(flavor = "multi_thread")]
 #[allow(clippy::await_holding_lock)]
 async fn the_live_view_serves_what_the_run_publishes() {
@@ -808,6 +876,12 @@ async fn the_live_view_serves_what_the_run_publishes() {
         .await
         .unwrap();
 
+    // Beside it, Foxglove's own protocol library, a client written by
+    // others: it subscribes to every channel and reads until the run has
+    // been quiet for 3 s.
+    let url = format!("ws://127.0.0.1:{port}/");
+    let real = tokio::spawn(async move { ws_protocol_client(&url, 120, &["--quiet", "3"]).await });
+
     let (mut up, runs) = spawn_up(
         &dir,
         "fig5",
@@ -823,6 +897,7 @@ async fn the_live_view_serves_what_the_run_publishes() {
         usize::MAX,
     )
     .await;
+    let real = real.await.expect("the client's task");
     let status = tokio::task::spawn_blocking(move || up.wait_for_exit(Duration::from_secs(120)))
         .await
         .unwrap()
@@ -893,6 +968,7 @@ async fn the_live_view_serves_what_the_run_publishes() {
         );
     }
     assert!(received.robot_plots >= 4 * frames * 9 / 10);
+    check_ws_protocol_client(&real, &ns, frames, &statuses);
     let _ = session.close().await;
 }
 

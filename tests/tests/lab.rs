@@ -1531,6 +1531,28 @@ async fn the_labs_view_serves_wss_and_admits_only_the_labs_token() {
         assert_eq!(v["op"], "serverInfo", "{v}");
         assert!(v["name"].as_str().unwrap_or("").contains(&ns), "{v}");
     }
+    // Foxglove's own protocol library (Node.js's TLS, trusting the lab's
+    // CA): refused without the token, a session with it.
+    let ca = s(&lab.join("ca/ca.pem"));
+    let flags = ["--ca", &ca, "--servername", "localhost"];
+    let url = format!("wss://127.0.0.2:{view_port}/");
+    let refused = crate::foxglove::ws_protocol_client(&url, 20, &flags).await;
+    assert_eq!(refused["ok"], false, "{refused}");
+    assert_eq!(refused["status"], 401, "{refused}");
+    assert!(
+        refused["body"]
+            .as_str()
+            .unwrap_or("")
+            .contains("view-token"),
+        "{refused}"
+    );
+    let url = format!("wss://127.0.0.2:{view_port}/?token={token}");
+    let mut with_token = flags.to_vec();
+    with_token.extend(["--exit-on-info", "1"]);
+    let admitted = crate::foxglove::ws_protocol_client(&url, 20, &with_token).await;
+    assert_eq!(admitted["ok"], true, "{admitted}");
+    assert_eq!(admitted["protocol"], "foxglove.websocket.v1", "{admitted}");
+    assert_eq!(admitted["firstOp"], "serverInfo", "{admitted}");
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(text.contains("wss://127.0.0.2:"), "{text}");
 }
