@@ -78,6 +78,22 @@ pub enum LabError {
     /// The certificate library refused.
     #[error("certificate: {0}")]
     Certificate(#[from] rcgen::Error),
+    /// A base station is not a list of the lab's robots.
+    #[error("base station {name}: {reason}")]
+    BaseStation {
+        /// Its name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The ROS 2 topics do not make keys.
+    #[error("ros2 ({field}): {reason}")]
+    Ros2 {
+        /// The manifest's field.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
     /// The operating system gave no random bytes.
     #[error("random bytes for the view's token: {0}")]
     Random(String),
@@ -120,6 +136,76 @@ pub struct Manifest {
     /// certificate).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub view_hosts: Vec<String>,
+    /// Base stations: one agent process for several robots
+    /// (`robot-agent --ids`), each with one certificate.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub base_stations: Vec<BaseStation>,
+    /// The ROS 2 velocity topics of the robots, for agents with a ROS 2
+    /// driver (`--driver ros2-bridge` or `rmw-zenoh`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<Ros2Topics>,
+}
+
+/// A base station: its name (the certificate's common name is
+/// `base-<name>`) and its robots.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseStation {
+    /// Letters, digits, `-` and `_`.
+    pub name: String,
+    /// Its robots, each a robot of the lab.
+    pub robots: Vec<RobotId>,
+}
+
+/// How the agents reach their ROS 2 robots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ros2Link {
+    /// Through `zenoh-bridge-ros2dds` (`--driver ros2-bridge`).
+    Bridge,
+    /// To robots on `rmw_zenoh` (`--driver rmw-zenoh`).
+    RmwZenoh,
+}
+
+/// The robots' ROS 2 velocity topics, as the agents' flags give them.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Topics {
+    /// The bridge or rmw_zenoh.
+    pub link: Ros2Link,
+    /// The topic, `{id}` for the robot's id (`--topic`), e.g.
+    /// `/robot{id}/cmd_vel`.
+    pub topic: String,
+    /// The bridge's `--namespace` (`--ros-namespace`).
+    #[serde(default = "root_namespace")]
+    pub ros_namespace: String,
+    /// The ROS domain (`--domain`, rmw_zenoh).
+    #[serde(default)]
+    pub domain: u32,
+    /// `TwistStamped` (`--stamped`; rmw_zenoh's key names the type).
+    #[serde(default)]
+    pub stamped: bool,
+}
+
+fn root_namespace() -> String {
+    "/".into()
+}
+
+impl Ros2Topics {
+    /// The Zenoh key robot `id`'s commands go out on.
+    pub fn key(&self, id: RobotId) -> Result<String, LabError> {
+        let topic = self.topic.replace("{id}", &id.to_string());
+        let key = match self.link {
+            Ros2Link::Bridge => protocol::agent_to_ros2::bridge_key(&self.ros_namespace, &topic),
+            Ros2Link::RmwZenoh => {
+                protocol::agent_to_ros2::rmw_zenoh_key(self.domain, &topic, self.stamped)
+            }
+        };
+        key.map_err(|e| LabError::Ros2 {
+            field: "topic",
+            reason: e.to_string(),
+        })
+    }
 }
 
 impl Manifest {
@@ -136,6 +222,53 @@ impl Manifest {
                 return Err(LabError::DuplicateRobot(r));
             }
         }
+        let mut stations = std::collections::BTreeSet::new();
+        let mut placed = BTreeMap::new();
+        for b in &self.base_stations {
+            let bad = |reason: String| LabError::BaseStation {
+                name: b.name.clone(),
+                reason,
+            };
+            if b.name.is_empty()
+                || !b
+                    .name
+                    .bytes()
+                    .all(|c| c.is_ascii_alphanumeric() || c == b'-' || c == b'_')
+            {
+                return Err(bad(
+                    "a name of letters, digits, - and _ (e.g. rack1=1-20)".into()
+                ));
+            }
+            if !stations.insert(&b.name) {
+                return Err(bad("named twice".into()));
+            }
+            for &r in &b.robots {
+                if !seen.contains(&r) {
+                    return Err(bad(format!(
+                        "robot {r} is not a robot of the lab (--robots)"
+                    )));
+                }
+                if let Some(other) = placed.insert(r, &b.name) {
+                    return Err(bad(format!(
+                        "robot {r} is in base station {other} too (one process drives a robot)"
+                    )));
+                }
+            }
+        }
+        if let Some(ros2) = &self.ros2 {
+            if self.robots.len() > 1 && !ros2.topic.contains("{id}") {
+                return Err(LabError::Ros2 {
+                    field: "topic",
+                    reason: format!(
+                        "{}: the robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/cmd_vel",
+                        ros2.topic
+                    ),
+                });
+            }
+            for &r in &self.robots {
+                ros2.key(r)?;
+            }
+        }
         Ok(())
     }
 
@@ -148,8 +281,13 @@ impl Manifest {
             Node::Operator,
             Node::Recorder,
             Node::Observer,
+            Node::Replay,
         ];
+        if self.ros2.is_some() {
+            out.push(Node::Ros2);
+        }
         out.extend(self.robots.iter().map(|&r| Node::Agent(r)));
+        out.extend(self.base_stations.iter().cloned().map(Node::BaseStation));
         out
     }
 }
@@ -169,7 +307,7 @@ pub fn router_host_port(endpoint: &str) -> Result<(String, u16), LabError> {
 
 /// A node of a lab: the common name of its certificate and the file names
 /// of its credentials are [`Node::name`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Node {
     /// The controller.
     Controller,
@@ -184,14 +322,23 @@ pub enum Node {
     /// Read-only tools: `view --observer`, `nodes`, `echo`, `hz` (it may
     /// not put the target or the stop, nor count as an operator's console).
     Observer,
+    /// `rendezvous replay`: it may republish what a recording holds
+    /// except what moves robots (the commands, the target, the stop).
+    Replay,
+    /// The ROS 2 side (`zenoh-bridge-ros2dds`, or the robots' `rmw_zenoh`
+    /// sessions): it receives the agents' ROS 2 commands.
+    Ros2,
     /// One robot's agent.
     Agent(RobotId),
+    /// A base station: one agent process for several robots, with each
+    /// robot's agent's rights.
+    BaseStation(BaseStation),
 }
 
 impl Node {
     /// The name: `controller`, `camera`, `world`, `operator`, `recorder`,
-    /// `observer`, `agent-N`.
-    pub fn name(self) -> String {
+    /// `observer`, `replay`, `ros2`, `agent-N`, `base-NAME`.
+    pub fn name(&self) -> String {
         match self {
             Node::Controller => "controller".into(),
             Node::Camera => "camera".into(),
@@ -199,7 +346,10 @@ impl Node {
             Node::Operator => "operator".into(),
             Node::Recorder => "recorder".into(),
             Node::Observer => "observer".into(),
+            Node::Replay => "replay".into(),
+            Node::Ros2 => "ros2".into(),
             Node::Agent(id) => format!("agent-{id}"),
+            Node::BaseStation(b) => format!("base-{}", b.name),
         }
     }
 }
@@ -230,8 +380,87 @@ pub struct Access {
     pub query: Vec<String>,
 }
 
-/// The one table of who may do what in namespace `keys`.
-pub fn access(node: Node, keys: &Keys) -> Access {
+/// The one table of who may do what in the lab of `manifest`.
+pub fn access(node: &Node, manifest: &Manifest) -> Result<Access, LabError> {
+    let keys = Keys::new(&manifest.namespace)?;
+    let ros2_keys = |ids: &[RobotId]| -> Result<Vec<String>, LabError> {
+        match &manifest.ros2 {
+            Some(r) => ids.iter().map(|&id| r.key(id)).collect(),
+            None => Ok(vec![]),
+        }
+    };
+    Ok(match node {
+        Node::Agent(id) => {
+            let mut a = agent_access(*id, &keys);
+            a.publish.extend(ros2_keys(&[*id])?);
+            a
+        }
+        // The union of its robots' agents' rights.
+        Node::BaseStation(b) => {
+            let mut a = Access::default();
+            for &id in &b.robots {
+                a.extend(agent_access(id, &keys));
+            }
+            a.publish.extend(ros2_keys(&b.robots)?);
+            a.dedup();
+            a
+        }
+        Node::Ros2 => Access {
+            subscribe: ros2_keys(&manifest.robots)?,
+            ..Access::default()
+        },
+        other => node_access(other, &keys),
+    })
+}
+
+/// Robot `id`'s agent's rights in namespace `keys` (its ROS 2 keys aside).
+fn agent_access(id: RobotId, keys: &Keys) -> Access {
+    Access {
+        publish: vec![
+            keys.actuation(id),
+            keys.node_status(Role::Agent, &id.to_string()),
+        ],
+        subscribe: vec![keys.cmd_vel(id), keys.estop()],
+        token: vec![keys.alive(Role::Agent, &id.to_string())],
+        // The operator's consoles (`--require-operator`).
+        watch: vec![keys.all_alive(Role::Operator)],
+        queryable: vec![keys.estop_latch(Role::Agent, &id.to_string())],
+        asked: vec![keys.all_estop_latches()],
+        query: vec![keys.all_estop_latches()],
+    }
+}
+
+impl Access {
+    /// `other`'s rights added to these.
+    fn extend(&mut self, other: Access) {
+        self.publish.extend(other.publish);
+        self.subscribe.extend(other.subscribe);
+        self.token.extend(other.token);
+        self.watch.extend(other.watch);
+        self.queryable.extend(other.queryable);
+        self.asked.extend(other.asked);
+        self.query.extend(other.query);
+    }
+
+    /// Each key once, in its first place.
+    fn dedup(&mut self) {
+        for list in [
+            &mut self.publish,
+            &mut self.subscribe,
+            &mut self.token,
+            &mut self.watch,
+            &mut self.queryable,
+            &mut self.asked,
+            &mut self.query,
+        ] {
+            let mut seen = std::collections::BTreeSet::new();
+            list.retain(|k| seen.insert(k.clone()));
+        }
+    }
+}
+
+/// The rights of the nodes that are neither agents nor base stations.
+fn node_access(node: &Node, keys: &Keys) -> Access {
     let ns = keys.namespace();
     match node {
         Node::Controller => Access {
@@ -288,19 +517,22 @@ pub fn access(node: Node, keys: &Keys) -> Access {
             query: vec![keys.target(), keys.all_estop_latches()],
             ..Access::default()
         },
-        Node::Agent(id) => Access {
+        // What a recording holds, except what moves robots (the commands,
+        // the target, the stop); it asks which agents are alive before
+        // it starts.
+        Node::Replay => Access {
             publish: vec![
-                keys.actuation(id),
-                keys.node_status(Role::Agent, &id.to_string()),
+                keys.world_state(),
+                keys.all_camera_points(),
+                keys.all_camera_images(),
+                keys.controller_status(),
+                keys.all_node_status(),
+                keys.all_actuation(),
             ],
-            subscribe: vec![keys.cmd_vel(id), keys.estop()],
-            token: vec![keys.alive(Role::Agent, &id.to_string())],
-            // The operator's consoles (`--require-operator`).
-            watch: vec![keys.all_alive(Role::Operator)],
-            queryable: vec![keys.estop_latch(Role::Agent, &id.to_string())],
-            asked: vec![keys.all_estop_latches()],
-            query: vec![keys.all_estop_latches()],
+            watch: vec![keys.all_alive(Role::Agent)],
+            ..Access::default()
         },
+        Node::Agent(_) | Node::BaseStation(_) | Node::Ros2 => Access::default(),
     }
 }
 
@@ -313,7 +545,7 @@ pub fn acl(manifest: &Manifest) -> Result<Value, LabError> {
     let mut policies = Vec::new();
     for node in manifest.nodes() {
         let name = node.name();
-        let a = access(node, &keys);
+        let a = access(&node, manifest)?;
         let mut ids = Vec::new();
         let mut rule = |what: &str, messages: &[&str], flow: &str, key_exprs: &[String]| {
             if key_exprs.is_empty() {
@@ -335,11 +567,20 @@ pub fn acl(manifest: &Manifest) -> Result<Value, LabError> {
         // recorder's `<ns>/**`): a publisher may learn every subscription
         // of the namespace (key names only; its puts are still checked).
         if !a.publish.is_empty() {
+            // The namespace, and its keys outside it (a ROS 2 topic's).
+            let mut learn = vec![keys.everything()];
+            let inside = format!("{}/", keys.namespace());
+            learn.extend(
+                a.publish
+                    .iter()
+                    .filter(|k| !k.starts_with(&inside))
+                    .cloned(),
+            );
             rule(
                 "learn-subscribers",
                 &["declare_subscriber"],
                 "egress",
-                &[keys.everything()],
+                &learn,
             );
         }
         rule(
@@ -481,7 +722,7 @@ impl Lab {
         lab.router = lab.issue_router()?;
         lab.view = lab.issue_view()?;
         for node in lab.manifest.nodes() {
-            let c = lab.issue(node)?;
+            let c = lab.issue(&node)?;
             lab.nodes.insert(node.name(), c);
         }
         Ok(lab)
@@ -493,7 +734,7 @@ impl Lab {
             return Err(LabError::RobotExists(id));
         }
         self.manifest.robots.push(id);
-        let c = self.issue(Node::Agent(id))?;
+        let c = self.issue(&Node::Agent(id))?;
         self.nodes.insert(Node::Agent(id).name(), c);
         Ok(())
     }
@@ -552,7 +793,7 @@ impl Lab {
         self.leaf("view", names, ExtendedKeyUsagePurpose::ServerAuth)
     }
 
-    fn issue(&self, node: Node) -> Result<Credentials, LabError> {
+    fn issue(&self, node: &Node) -> Result<Credentials, LabError> {
         self.leaf(&node.name(), vec![], ExtendedKeyUsagePurpose::ClientAuth)
     }
 
@@ -611,7 +852,7 @@ impl Lab {
 
     /// The client configuration of `node`: connects to the router over
     /// TLS with its own certificate.
-    pub fn client_config(&self, node: Node) -> Result<String, LabError> {
+    pub fn client_config(&self, node: &Node) -> Result<String, LabError> {
         let name = node.name();
         let c = self.nodes.get(&name).ok_or_else(|| LabError::File {
             file: format!("certs/{name}.pem"),
@@ -661,7 +902,7 @@ impl Lab {
                 out.push(file(&format!("keys/{name}.key"), &c.key_pem, true));
                 out.push(file(
                     &format!("clients/{name}.json5"),
-                    &self.client_config(node)?,
+                    &self.client_config(&node)?,
                     true,
                 ));
             }
@@ -697,8 +938,9 @@ impl Lab {
         for node in manifest.nodes() {
             let name = node.name();
             let cert = format!("certs/{name}.pem");
-            if node == Node::Observer && read(&cert).is_err() {
-                // A lab made before the observer identity: issued below.
+            if !matches!(node, Node::Agent(_)) && read(&cert).is_err() {
+                // A lab made before this identity (the observer, the
+                // replay, ...): issued below.
                 missing.push(node);
                 continue;
             }
@@ -752,7 +994,7 @@ impl Lab {
             None => new_token()?,
         };
         for node in missing {
-            let c = lab.issue(node)?;
+            let c = lab.issue(&node)?;
             lab.nodes.insert(node.name(), c);
         }
         Ok(lab)
@@ -797,7 +1039,183 @@ mod tests {
             valid_from_unix_s: 1_797_000_000,
             valid_days: 3650,
             view_hosts: vec!["operator-laptop.lab".into()],
+            base_stations: vec![],
+            ros2: None,
         }
+    }
+
+    /// The key expressions of rule `id` of `acl`.
+    fn rule_keys(acl: &Value, id: &str) -> Vec<String> {
+        let rules = acl["rules"].as_array().unwrap();
+        let Some(r) = rules.iter().find(|r| r["id"] == id) else {
+            return vec![];
+        };
+        r["key_exprs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_str().unwrap().to_string())
+            .collect()
+    }
+
+    /// A base station has the union of its robots' agents' rights, each
+    /// key once, and nothing of the lab's other robots.
+    #[test]
+    fn a_base_station_has_its_robots_rights_and_no_others() {
+        let mut m = manifest(vec![1, 2, 3]);
+        m.base_stations = vec![BaseStation {
+            name: "rack1".into(),
+            robots: vec![1, 2],
+        }];
+        let lab = Lab::generate(m.clone()).unwrap();
+        assert!(lab.nodes.contains_key("base-rack1"));
+        assert!(lab
+            .files()
+            .unwrap()
+            .iter()
+            .any(|f| f.path == "clients/base-rack1.json5" && f.secret));
+        let acl = acl(&m).unwrap();
+        assert_eq!(
+            rule_keys(&acl, "base-rack1-subscribe"),
+            vec!["lab1/robot/1/cmd_vel", "lab1/estop", "lab1/robot/2/cmd_vel"]
+        );
+        assert_eq!(
+            rule_keys(&acl, "base-rack1-put"),
+            vec![
+                "lab1/robot/1/actuation",
+                "lab1/node/agent/1/status",
+                "lab1/robot/2/actuation",
+                "lab1/node/agent/2/status"
+            ]
+        );
+        assert_eq!(
+            rule_keys(&acl, "base-rack1-token"),
+            vec!["lab1/alive/agent/1", "lab1/alive/agent/2"]
+        );
+        assert_eq!(
+            rule_keys(&acl, "base-rack1-queryable"),
+            vec!["lab1/estop/latch/agent/1", "lab1/estop/latch/agent/2"]
+        );
+        let all: String = acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().starts_with("base-rack1-"))
+            .map(|r| r["key_exprs"].to_string())
+            .collect();
+        assert!(!all.contains("/3/"), "{all}");
+        // The manifest keeps it (TOML) and reads it back.
+        let text = toml::to_string(&m).unwrap();
+        assert_eq!(toml::from_str::<Manifest>(&text).unwrap(), m);
+        // Refused, with the reason.
+        for (stations, says) in [
+            (
+                vec![("rack1", vec![4])],
+                "robot 4 is not a robot of the lab",
+            ),
+            (
+                vec![("a", vec![1]), ("b", vec![1, 2])],
+                "robot 1 is in base station a too",
+            ),
+            (vec![("a", vec![1]), ("a", vec![2])], "named twice"),
+            (vec![("rack 1", vec![1])], "letters, digits"),
+        ] {
+            let mut bad = manifest(vec![1, 2, 3]);
+            bad.base_stations = stations
+                .into_iter()
+                .map(|(n, r)| BaseStation {
+                    name: n.into(),
+                    robots: r,
+                })
+                .collect();
+            let e = bad.validate().unwrap_err().to_string();
+            assert!(e.contains(says), "{e}");
+        }
+    }
+
+    /// With ROS 2 robots, each agent may put on its own robot's ROS 2 key
+    /// (the bridge's, or rmw_zenoh's with the type), the `ros2` identity
+    /// receives them all, and nobody else puts there.
+    #[test]
+    fn ros2_agents_may_put_on_their_robots_ros2_keys() {
+        let mut m = manifest(vec![1, 2]);
+        m.ros2 = Some(Ros2Topics {
+            link: Ros2Link::Bridge,
+            topic: "/robot{id}/cmd_vel".into(),
+            ros_namespace: "/".into(),
+            domain: 0,
+            stamped: false,
+        });
+        let acl = super::acl(&m).unwrap();
+        assert_eq!(
+            rule_keys(&acl, "agent-2-put"),
+            vec![
+                "lab1/robot/2/actuation",
+                "lab1/node/agent/2/status",
+                "robot2/cmd_vel"
+            ]
+        );
+        assert_eq!(
+            rule_keys(&acl, "ros2-subscribe"),
+            vec!["robot1/cmd_vel", "robot2/cmd_vel"]
+        );
+        assert!(rule_keys(&acl, "ros2-put").is_empty());
+        // The agent learns the ROS 2 side's subscription (outside the
+        // namespace), or its publisher would never send.
+        assert_eq!(
+            rule_keys(&acl, "agent-2-learn-subscribers"),
+            vec!["lab1/**", "robot2/cmd_vel"]
+        );
+        let putters: Vec<&str> = acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().ends_with("-put"))
+            .filter(|r| r["key_exprs"].to_string().contains("robot1/cmd_vel\""))
+            .map(|r| r["id"].as_str().unwrap())
+            .collect();
+        assert_eq!(putters, vec!["agent-1-put"]);
+        // rmw_zenoh: domain, topic, type and hash in the key.
+        m.ros2 = Some(Ros2Topics {
+            link: Ros2Link::RmwZenoh,
+            topic: "/robot{id}/cmd_vel".into(),
+            ros_namespace: "/".into(),
+            domain: 7,
+            stamped: true,
+        });
+        let acl = super::acl(&m).unwrap();
+        let put = rule_keys(&acl, "agent-1-put");
+        assert_eq!(
+            put[2],
+            protocol::agent_to_ros2::rmw_zenoh_key(7, "/robot1/cmd_vel", true).unwrap()
+        );
+        assert!(
+            put[2].starts_with("7/robot1/cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/"),
+            "{}",
+            put[2]
+        );
+        // One topic for several robots is refused.
+        m.ros2.as_mut().unwrap().topic = "/cmd_vel".into();
+        let e = m.validate().unwrap_err().to_string();
+        assert!(e.contains("put {id} in it"), "{e}");
+    }
+
+    /// The replay may republish what a recording holds except what moves
+    /// robots: the commands, the target and the stop.
+    #[test]
+    fn the_replay_may_not_move_robots() {
+        let acl = acl(&manifest(vec![1])).unwrap();
+        let put = rule_keys(&acl, "replay-put");
+        assert!(put.contains(&"lab1/camera/*/points".to_string()), "{put:?}");
+        assert!(put.contains(&"lab1/world/state".to_string()), "{put:?}");
+        for k in &put {
+            assert!(
+                !k.contains("cmd_vel") && !k.contains("target") && !k.contains("estop"),
+                "{k}"
+            );
+        }
+        assert_eq!(rule_keys(&acl, "replay-watch"), vec!["lab1/alive/agent/*"]);
+        assert!(rule_keys(&acl, "replay-token").is_empty());
     }
 
     #[test]
@@ -900,8 +1318,9 @@ mod tests {
             keys_of("observer-query"),
             vec!["lab1/target", "lab1/estop/latch/**"]
         );
-        // One subject per node, by common name; every rule id unique.
-        assert_eq!(acl["subjects"].as_array().unwrap().len(), 8);
+        // One subject per node, by common name (the six tools, the
+        // replay, two agents); every rule id unique.
+        assert_eq!(acl["subjects"].as_array().unwrap().len(), 9);
         let mut ids: Vec<&str> = rules.iter().map(|r| r["id"].as_str().unwrap()).collect();
         let n = ids.len();
         ids.sort();

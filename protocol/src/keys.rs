@@ -243,6 +243,39 @@ impl Keys {
     }
 }
 
+/// A list of robot ids as people write it, `1-20` or `1,2,5-7`: distinct
+/// ids, in the order given (a base station's robots).
+pub fn parse_robot_ids(text: &str) -> Result<Vec<RobotId>, String> {
+    let mut ids = Vec::new();
+    for part in text.split(',') {
+        let part = part.trim();
+        let number = |s: &str| {
+            s.trim()
+                .parse::<RobotId>()
+                .map_err(|_| format!("{s:?} is not a robot id; write e.g. 1-20 or 1,2,5-7"))
+        };
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (number(a)?, number(b)?);
+                if b < a {
+                    return Err(format!("{part}: the range runs backwards"));
+                }
+                if b - a >= 10_000 {
+                    return Err(format!("{part}: more than 10000 robots"));
+                }
+                ids.extend(a..=b);
+            }
+            None => ids.push(number(part)?),
+        }
+    }
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("robot {} is listed twice", w[0]));
+    }
+    Ok(ids)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

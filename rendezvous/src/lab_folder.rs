@@ -54,6 +54,68 @@ pub struct InitOptions {
     /// `127.0.0.1` (repeat for several; e.g. the operator's laptop).
     #[arg(long, value_name = "HOST")]
     pub view_host: Vec<String>,
+    /// A base station, `NAME=IDS` or `IDS` (`rack1=1-20`, `1,2,5-7`): one
+    /// agent process (`robot-agent --ids`) with one certificate,
+    /// `base-NAME`, and the rights of its robots' agents (repeat for
+    /// several; a bare `IDS` is its own name).
+    #[arg(long, value_name = "[NAME=]IDS", value_parser = parse_base_station)]
+    pub base_station: Vec<lab::BaseStation>,
+    /// The agents drive ROS 2 robots: through `zenoh-bridge-ros2dds`
+    /// (`bridge`) or on `rmw_zenoh` (`rmw-zenoh`); each agent may then put
+    /// on its robot's ROS 2 velocity key, and the `ros2` identity receive
+    /// them.
+    #[arg(long, value_name = "LINK", value_parser = ["bridge", "rmw-zenoh"], requires = "ros2_topic")]
+    pub ros2: Option<String>,
+    /// The ROS 2 velocity topic, `{id}` for the robot's id (the agents'
+    /// `--topic`), e.g. `/robot{id}/cmd_vel`.
+    #[arg(long, value_name = "TOPIC", requires = "ros2")]
+    pub ros2_topic: Option<String>,
+    /// The bridge's `--namespace` (the agents' `--ros-namespace`).
+    #[arg(long, default_value = "/", requires = "ros2")]
+    pub ros_namespace: String,
+    /// The ROS domain (rmw-zenoh; the agents' `--domain`).
+    #[arg(long, default_value_t = 0, requires = "ros2")]
+    pub domain: u32,
+    /// `TwistStamped` (the agents' `--stamped`).
+    #[arg(long, requires = "ros2")]
+    pub stamped: bool,
+}
+
+/// `NAME=IDS` or `IDS` of `--base-station`.
+fn parse_base_station(text: &str) -> Result<lab::BaseStation, String> {
+    let (name, ids) = match text.split_once('=') {
+        Some((name, ids)) => (name.trim().to_string(), ids),
+        None => (text.trim().replace(',', "_"), text),
+    };
+    Ok(lab::BaseStation {
+        name,
+        robots: protocol::keys::parse_robot_ids(ids)?,
+    })
+}
+
+impl InitOptions {
+    /// The manifest these flags give (its validity start is set by [`init`]).
+    fn manifest(&self) -> Manifest {
+        Manifest {
+            namespace: self.namespace.clone(),
+            router: self.router.clone().unwrap_or_else(default_router),
+            robots: self.robots.clone(),
+            valid_from_unix_s: 0,
+            valid_days: self.valid_days,
+            view_hosts: self.view_host.clone(),
+            base_stations: self.base_station.clone(),
+            ros2: self.ros2.as_ref().map(|link| lab::Ros2Topics {
+                link: match link.as_str() {
+                    "bridge" => lab::Ros2Link::Bridge,
+                    _ => lab::Ros2Link::RmwZenoh,
+                },
+                topic: self.ros2_topic.clone().unwrap_or_default(),
+                ros_namespace: self.ros_namespace.clone(),
+                domain: self.domain,
+                stamped: self.stamped,
+            }),
+        }
+    }
 }
 
 /// `rendezvous lab add-robot` and `remove-robot`.
@@ -70,19 +132,7 @@ pub struct AddRobotOptions {
 pub fn lab(command: LabCommand) -> Result<()> {
     match command {
         LabCommand::Init(o) => {
-            let router = o.router.clone().unwrap_or_else(default_router);
-            init(
-                &o.out,
-                &Manifest {
-                    namespace: o.namespace.clone(),
-                    router,
-                    robots: o.robots.clone(),
-                    valid_from_unix_s: 0,
-                    valid_days: o.valid_days,
-                    view_hosts: o.view_host.clone(),
-                },
-                o.force,
-            )?;
+            init(&o.out, &o.manifest(), o.force)?;
             println!("lab written to {}", o.out.display());
             println!(
                 "router: rendezvous router --config {}",

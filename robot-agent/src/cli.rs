@@ -124,36 +124,10 @@ pub fn parse_injected_panic(text: &str) -> Result<node::InjectedPanic, String> {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Ids(pub Vec<u32>);
 
-/// `1-20`, `1,2,5-7`: distinct ids, in the order given.
+/// `1-20`, `1,2,5-7`: distinct ids, in the order given
+/// ([`protocol::keys::parse_robot_ids`]).
 pub fn parse_ids(text: &str) -> Result<Ids, String> {
-    let mut ids = Vec::new();
-    for part in text.split(',') {
-        let part = part.trim();
-        let number = |s: &str| {
-            s.trim()
-                .parse::<u32>()
-                .map_err(|_| format!("{s:?} is not a robot id; write e.g. 1-20 or 1,2,5-7"))
-        };
-        match part.split_once('-') {
-            Some((a, b)) => {
-                let (a, b) = (number(a)?, number(b)?);
-                if b < a {
-                    return Err(format!("{part}: the range runs backwards"));
-                }
-                if b - a >= 10_000 {
-                    return Err(format!("{part}: more than 10000 robots"));
-                }
-                ids.extend(a..=b);
-            }
-            None => ids.push(number(part)?),
-        }
-    }
-    let mut sorted = ids.clone();
-    sorted.sort_unstable();
-    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
-        return Err(format!("robot {} is listed twice", w[0]));
-    }
-    Ok(Ids(ids))
+    protocol::keys::parse_robot_ids(text).map(Ids)
 }
 
 impl Cli {

@@ -1556,3 +1556,228 @@ async fn the_labs_view_serves_wss_and_admits_only_the_labs_token() {
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(text.contains("wss://127.0.0.2:"), "{text}");
 }
+
+// ---- base stations, ROS 2 robots and the replay in a lab -------------------
+
+/// What `robot-agent` as node `name` of `lab` is started with, beside
+/// `extra`.
+fn lab_agent(
+    lab: &Path,
+    name: &str,
+    ns: &str,
+    endpoint: &str,
+    extra: &[&str],
+    log: &Path,
+) -> Guard {
+    let connection = system::nodes::Connection {
+        endpoint: endpoint.to_string(),
+        namespace: ns.to_string(),
+        exit_with_parent: true,
+        lab: Some(lab.to_path_buf()),
+    };
+    let mut a = args(extra);
+    a.extend(connection.args(name));
+    Guard::spawn(name, "robot-agent", &a, log).expect("agent starts")
+}
+
+/// `lab init --base-station rack=1-2 --ros2 bridge --ros2-topic
+/// /robot{id}/cmd_vel`, through the lab's router: the base station drives
+/// robots 1 and 2 with its one certificate and cannot drive robot 3 (the
+/// router denies it robot 3's commands); robot 3's agent puts its ROS 2
+/// commands, which the `ros2` identity receives, and another agent's forged
+/// ROS 2 command does not arrive; the replay identity may put camera points
+/// and not commands.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn a_labs_base_station_ros2_robots_and_replay_have_their_rights_only() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("lab-more");
+    let lab = dir.join("lab");
+    let ns = unique("lab-more");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    run_to_end(
+        "rendezvous",
+        &args(&[
+            "lab",
+            "init",
+            "--robots",
+            "1,2,3",
+            "--router",
+            &format!("tls/127.0.0.1:{port}"),
+            "--namespace",
+            &ns,
+            "--out",
+            &s(&lab),
+            "--base-station",
+            "rack=1-2",
+            "--ros2",
+            "bridge",
+            "--ros2-topic",
+            "/robot{id}/cmd_vel",
+        ]),
+        Duration::from_secs(30),
+    );
+    for f in [
+        "clients/base-rack.json5",
+        "clients/ros2.json5",
+        "clients/replay.json5",
+    ] {
+        assert!(lab.join(f).is_file(), "{f}");
+        assert_eq!(mode(&lab.join(f)), 0o600, "{f}");
+    }
+    let (_router, endpoint) = lab_router(&lab, port, &dir.join("router.log"));
+    let recorder = open_as(&lab, "recorder", &ns).await.expect("recorder");
+    let (_actuation, seen) = record_arrivals::<Actuation>(&recorder, keys.all_actuation()).await;
+    // The camera points' samples, whatever they hold.
+    let points = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = points.clone();
+    let _points = recorder
+        .declare_subscriber(keys.all_camera_points())
+        .callback(move |_| {
+            counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .await
+        .expect("subscribe");
+    let (_cmds, cmds) = record_arrivals::<VelocityCommand>(&recorder, keys.all_cmd_vel()).await;
+    // The ROS 2 side: what arrives on robot 3's velocity key.
+    let ros2 = open_as(&lab, "ros2", &ns).await.expect("the ros2 identity");
+    let twists: std::sync::Arc<std::sync::Mutex<Vec<protocol::agent_to_ros2::Twist>>> =
+        Default::default();
+    let sink = twists.clone();
+    let _twist_sub = ros2
+        .declare_subscriber("robot3/cmd_vel")
+        .callback(move |s| {
+            let bytes = s.payload().to_bytes();
+            // A forged payload that is not CDR counts too.
+            let t = protocol::agent_to_ros2::decode_twist(&bytes).unwrap_or(
+                protocol::agent_to_ros2::Twist {
+                    linear: [f64::NAN; 3],
+                    angular: [f64::NAN; 3],
+                },
+            );
+            sink.lock().unwrap().push(t);
+        })
+        .await
+        .expect("subscribe");
+    let controller = open_as(&lab, "controller", &ns).await.expect("controller");
+    let sender = send_commands(controller, keys.clone(), vec![1, 2, 3], 0.1);
+    let _base = lab_agent(
+        &lab,
+        "base-rack",
+        &ns,
+        &endpoint,
+        &["--ids", "1-2", "--driver", "sim"],
+        &dir.join("base.log"),
+    );
+    let _ros = lab_agent(
+        &lab,
+        "agent-3",
+        &ns,
+        &endpoint,
+        &[
+            "--id",
+            "3",
+            "--driver",
+            "ros2-bridge",
+            "--topic",
+            "/robot{id}/cmd_vel",
+        ],
+        &dir.join("agent-3.log"),
+    );
+    // The base station's certificate for robot 3 (a simulated robot): denied
+    // its commands and its actuation (only a simulated robot's agent puts
+    // actuation, so robot 3's is this one's alone).
+    let _wrong = lab_agent(
+        &lab,
+        "base-rack",
+        &ns,
+        &endpoint,
+        &["--id", "3", "--driver", "sim"],
+        &dir.join("wrong.log"),
+    );
+    let driving = |id: u32| {
+        seen.lock()
+            .unwrap()
+            .iter()
+            .filter(|(_, a)| a.robot_id == id && a.wheels != WheelSpeeds::STOP)
+            .count()
+    };
+    let until = Instant::now() + Duration::from_secs(20);
+    while driving(1) < 10 || driving(2) < 10 || twists.lock().unwrap().len() < 10 {
+        assert!(
+            Instant::now() < until,
+            "robots 1, 2 drove {} and {} times, robot 3 got {} ROS 2 commands\n{}\n{}",
+            driving(1),
+            driving(2),
+            twists.lock().unwrap().len(),
+            std::fs::read_to_string(dir.join("base.log")).unwrap_or_default(),
+            std::fs::read_to_string(dir.join("agent-3.log")).unwrap_or_default()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // Robot 3's commands, as the agent sent them: 0.02 m/s, 0.1 rad/s.
+    for t in twists.lock().unwrap().iter().filter(|t| t.linear[0] != 0.0) {
+        assert!((t.linear[0] - 0.02).abs() < 1e-12, "{t:?}");
+        assert!((t.angular[2] - 0.1).abs() < 1e-12, "{t:?}");
+    }
+    // Another agent's forged ROS 2 command, the replay's forged command
+    // and its (allowed) camera points.
+    let agent1 = open_as(&lab, "agent-1", &ns).await.expect("agent-1");
+    let replay = open_as(&lab, "replay", &ns).await.expect("replay");
+    let forged_ros2 = agent1.declare_publisher("robot3/cmd_vel").await.unwrap();
+    let forged_cmd = replay.declare_publisher(keys.cmd_vel(3)).await.unwrap();
+    let camera = replay
+        .declare_publisher(keys.camera_points("cam0"))
+        .await
+        .unwrap();
+    let n_twists = twists.lock().unwrap().len();
+    sender.abort();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let quiet_twists = twists.lock().unwrap().len();
+    let controller_cmds = cmds.lock().unwrap().len();
+    for i in 0..20u64 {
+        let _ = forged_ros2.put(vec![0u8, 1, 0, 0, 0xde, 0xad]).await;
+        let cmd = VelocityCommand {
+            robot_id: 3,
+            sequence: 1_000_000 + i,
+            frame: 1_000_000 + i,
+            stamp_s: protocol::transport::unix_time_s(),
+            valid_for_s: 0.5,
+            linear_mps: 0.3,
+            angular_radps: 0.0,
+        };
+        let _ = forged_cmd.put(encode(&cmd)).await;
+        let _ = camera.put(vec![1u8, 2, 3]).await;
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert!(n_twists <= quiet_twists);
+    // Robot 3's agent stops putting once the commands stop (its watchdog
+    // stop), so what arrived after is its stop, never the forged bytes.
+    for t in twists.lock().unwrap()[quiet_twists..].iter() {
+        assert!(!t.linear[0].is_nan(), "a forged ROS 2 command arrived");
+    }
+    assert_eq!(
+        seen.lock()
+            .unwrap()
+            .iter()
+            .filter(|(_, a)| a.robot_id == 3)
+            .count(),
+        0,
+        "the base station's certificate drove robot 3"
+    );
+    assert_eq!(
+        cmds.lock().unwrap().len(),
+        controller_cmds,
+        "the replay's command arrived"
+    );
+    let points = points.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(points >= 15, "the replay's camera points: {points}");
+    let _ = (
+        recorder.close().await,
+        ros2.close().await,
+        agent1.close().await,
+    );
+    let _ = replay.close().await;
+}

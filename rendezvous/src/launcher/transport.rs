@@ -83,6 +83,8 @@ impl Transport {
                     valid_from_unix_s: 0,
                     valid_days: 2,
                     view_hosts: vec![],
+                    base_stations: vec![],
+                    ros2: None,
                 };
                 crate::lab_folder::init(dir, &manifest, false).context("the run's lab")?;
                 let args = listen(&ep, Some(dir.join("router.json5")));
