@@ -4,7 +4,9 @@
 //! its Zenoh shell ([`node`]); drivers behind a trait ([`driver`]); the
 //! differential-drive model is in [`drive`]; a serial robot's port and its
 //! stop guard, a process that stops the robot if the agent dies, are
-//! `serial_link` and `guard` (feature `node`).
+//! `serial_link` and `guard` (feature `node`); a serial robot's firmware
+//! emulated at its wire format is [`firmware`] (`firmware_node`, `robot-agent
+//! fake-firmware`, behind a pseudo-terminal).
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -16,6 +18,9 @@ pub mod agent;
 pub mod cli;
 pub mod drive;
 pub mod driver;
+pub mod firmware;
+#[cfg(feature = "node")]
+pub mod firmware_node;
 #[cfg(feature = "node")]
 pub mod guard;
 #[cfg(feature = "node")]

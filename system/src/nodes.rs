@@ -120,6 +120,9 @@ pub struct NodeSettings {
     pub agents: Vec<AgentSettings>,
     /// One agent process (a base station) for all the robots.
     pub base_station: bool,
+    /// The agents' serial driver to emulated firmware (`[agent] driver =
+    /// "serial-fake"`), with the robots' protocol; `None`: simulated robots.
+    pub serial_fake: Option<robot_agent::serial::SerialProtocol>,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -233,6 +236,14 @@ impl NodeSettings {
                 })
                 .collect(),
             base_station: scn.agent.base_station,
+            serial_fake: match scn.agent.driver {
+                crate::scenario::AgentDriver::Sim => None,
+                crate::scenario::AgentDriver::SerialFake => Some(
+                    scn.agent
+                        .protocol
+                        .unwrap_or(robot_agent::serial::SerialProtocol::Epuck),
+                ),
+            },
         };
         let controller = settings.controller_settings()?;
         // A formation the robots do not fit in is refused before anything
@@ -420,16 +431,24 @@ impl NodeSettings {
                 } else {
                     ("--id", a.id.to_string(), format!("agent-{}", a.id))
                 };
-                let mut args = strings([
-                    flag,
-                    &ids,
-                    "--driver",
-                    "sim",
+                let mut args = strings([flag, &ids]);
+                match self.serial_fake {
+                    None => args.extend(strings(["--driver", "sim"])),
+                    Some(protocol) => args.extend(strings([
+                        "--driver",
+                        "serial",
+                        "--port",
+                        &path(&files.serial_link("{id}")),
+                        "--protocol",
+                        protocol_name(protocol),
+                    ])),
+                }
+                args.extend(strings([
                     "--clock",
                     &clock,
                     "--watchdog-ms",
                     &a.watchdog_ms.to_string(),
-                ]);
+                ]));
                 if let Some(v) = a.max_linear_mps {
                     args.extend(strings(["--max-linear-mps", &v.to_string()]));
                 }
@@ -441,8 +460,43 @@ impl NodeSettings {
                 }
                 push(name, Role::Agent, "robot-agent", args);
             }
+            // Each emulated robot, with its agent's identity (it puts
+            // the robot's actuation, as the agent of a simulated robot).
+            if let Some(protocol) = self.serial_fake {
+                for a in &self.agents {
+                    let mut args = strings([
+                        FAKE_FIRMWARE,
+                        "--id",
+                        &a.id.to_string(),
+                        "--link",
+                        &path(&files.serial_link(&a.id.to_string())),
+                        "--protocol",
+                        protocol_name(protocol),
+                    ]);
+                    args.extend(launch.connection.args(&format!("agent-{}", a.id)));
+                    out.push(NodeCommand {
+                        name: format!("firmware-{}", a.id),
+                        role: Role::Agent,
+                        program: "robot-agent",
+                        args,
+                    });
+                }
+            }
         }
         out
+    }
+}
+
+/// `robot-agent fake-firmware` (`robot_agent::firmware_node::SUBCOMMAND`,
+/// a module of the agent's `node` feature, which this crate's library
+/// does not need).
+pub const FAKE_FIRMWARE: &str = "fake-firmware";
+
+/// A serial protocol's name on the agent's command line.
+fn protocol_name(p: robot_agent::serial::SerialProtocol) -> &'static str {
+    match p {
+        robot_agent::serial::SerialProtocol::Epuck => "epuck",
+        robot_agent::serial::SerialProtocol::Khepera3 => "khepera3",
     }
 }
 
@@ -475,6 +529,8 @@ pub struct NodeFiles {
     pub controller: PathBuf,
     /// `camera.toml` (rendered camera).
     pub camera: PathBuf,
+    /// The run's folder (the emulated serial robots' links).
+    pub dir: PathBuf,
 }
 
 impl NodeFiles {
@@ -486,7 +542,14 @@ impl NodeFiles {
             target: dir.join("target.json"),
             controller: dir.join("controller.toml"),
             camera: dir.join("camera.toml"),
+            dir: dir.to_path_buf(),
         }
+    }
+
+    /// Where emulated robot `id`'s serial port is linked (`{id}` for a
+    /// base station's pattern).
+    pub fn serial_link(&self, id: &str) -> PathBuf {
+        self.dir.join(format!("robot{id}.tty"))
     }
 }
 

@@ -298,6 +298,31 @@ pub struct AgentSpec {
     /// goes, until `rendezvous resume`.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub require_operator: bool,
+    /// Where the agents' wheel speeds go: `sim` (the simulated world) or
+    /// `serial-fake` (the real serial driver, to emulated robot firmware
+    /// on pseudo-terminals that moves the simulated robots; real time).
+    #[serde(skip_serializing_if = "AgentDriver::is_sim")]
+    pub driver: AgentDriver,
+    /// The `serial-fake` robots' protocol: `epuck` (default) or `khepera3`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<robot_agent::serial::SerialProtocol>,
+}
+
+/// `[agent] driver`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AgentDriver {
+    /// The agents drive the simulated robots directly.
+    #[default]
+    Sim,
+    /// The agents' serial driver, to `robot-agent fake-firmware` processes.
+    SerialFake,
+}
+
+impl AgentDriver {
+    fn is_sim(&self) -> bool {
+        *self == AgentDriver::Sim
+    }
 }
 
 impl Default for AgentSpec {
@@ -310,6 +335,8 @@ impl Default for AgentSpec {
             max_angular_radps: None,
             base_station: false,
             require_operator: false,
+            driver: AgentDriver::Sim,
+            protocol: None,
         }
     }
 }

@@ -741,3 +741,52 @@ async fn an_agent_killed_or_terminated_leaves_its_serial_robot_stopped() {
         let _ = process.wait_for_exit(Duration::from_secs(5));
     }
 }
+
+/// The hardware demo in one command: `rendezvous up
+/// scenarios/fig5-serial-fake.toml` starts an emulated e-puck firmware on a
+/// pseudo-terminal per robot and the serial agents on them (real time, as
+/// the launcher says), and the run converges with no collision; every agent
+/// drove its robot through the serial driver and stopped it, and every
+/// firmware understood every line and ended with its wheels stopped.
+#[test]
+fn the_serial_fake_scenario_runs_the_serial_path_in_one_command() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("serial-fake");
+    let runs = dir.join("runs");
+    let up = tests::Up::start(
+        &scenario_path("fig5-serial-fake"),
+        &runs,
+        &["--speed", "8", "--no-keys", "--no-record"],
+    );
+    let log = up.log.clone();
+    let summary = up.finish(Duration::from_secs(240));
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(text.contains("serial robots run in real time"), "{text}");
+    assert_eq!(summary["converged"], true, "{summary}");
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    assert_eq!(summary["clock"], "realtime", "{summary}");
+    let run = tests::run_dir(&runs);
+    let commands = std::fs::read_to_string(run.join("commands.txt")).expect("commands.txt");
+    for id in 1..=4 {
+        let agent = std::fs::read_to_string(run.join(format!("logs/agent-{id}.log"))).unwrap();
+        assert!(
+            agent.contains("Serial { port:") && agent.contains("protocol: Epuck"),
+            "agent {id}: {agent}"
+        );
+        assert!(agent.contains("robot stopped"), "agent {id}: {agent}");
+        let firmware =
+            std::fs::read_to_string(run.join(format!("logs/firmware-{id}.log"))).unwrap();
+        assert!(
+            firmware.contains(&format!(
+                "fake firmware of robot {id} down: wheels at 0 0 rad/s, 0 lines it did not understand"
+            )),
+            "firmware {id}: {firmware}"
+        );
+        assert!(
+            commands.contains(&format!("fake-firmware --id {id} --link")),
+            "{commands}"
+        );
+        // Its link is gone with it.
+        assert!(!run.join(format!("robot{id}.tty")).exists());
+    }
+}

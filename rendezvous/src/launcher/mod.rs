@@ -193,9 +193,18 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
 }
 
 /// [`up`], also returning the run directory.
-pub async fn up_run(opt: UpOptions) -> Result<(bool, PathBuf)> {
+pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     anyhow::ensure!(opt.speed > 0.0, "--speed must be positive");
     let run = RunDir::prepare(&opt)?;
+    if run.settings.serial_fake.is_some() && opt.clock == Clock::Lockstep {
+        // The serial driver's watchdog, replies and stop guard are the
+        // wall clock's (the agent refuses lockstep).
+        eprintln!(
+            "{}: serial robots run in real time (--clock realtime)",
+            run.scn.name
+        );
+        opt.clock = Clock::Realtime;
+    }
     let lab = opt
         .lab
         .as_deref()
