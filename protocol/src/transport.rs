@@ -205,7 +205,11 @@ async fn publisher(
         .map_err(zerr("declare publisher"))
 }
 
-/// A publisher for velocity commands: express, real-time priority.
+/// A publisher for velocity commands, real-time priority. In lockstep
+/// (`Every`) express: each command leaves at once, the cycle waits on it.
+/// In real time (`Latest`) batched: a frame's commands (one per robot, 100
+/// or 200 at once) leave in a few batches instead of as many writes, which
+/// overflowed the one-batch real-time queue and dropped commands.
 pub async fn command_publisher(
     session: &Session,
     key: String,
@@ -214,7 +218,7 @@ pub async fn command_publisher(
     publisher(
         session,
         key,
-        true,
+        matches!(delivery, Delivery::Every),
         Priority::RealTime,
         delivery.congestion(),
     )

@@ -11,7 +11,7 @@
 //!     for N = 6 (plain and `--secure`) and N = 100 robots, against the
 //!     in-process runner; each with one agent process per robot and with
 //!     one base station (`robot-agent --ids`).
-//! (c) Real time, 100 robots in one base station, a frame every 1/30 s:
+//! (c) Real time, 100 and 200 robots in one base station, a frame every 1/30 s:
 //!     frame to the last of the 100 commands, p50/p99, commands dropped.
 //! (d) `foxglove`: what watching costs. fig6 in lockstep (60 s) unrecorded
 //!     and recorded with the Foxglove channels, alternating; fig5-rendered
@@ -631,6 +631,7 @@ fn main() -> Result<()> {
     let run = |part: &str| asked.is_empty() || asked.iter().any(|a| a == part);
     if run("realtime") {
         block_on(realtime_base_station(100, 30.0, 20.0))?;
+        block_on(realtime_base_station(200, 30.0, 20.0))?;
     }
     if run("latency") {
         block_on(latency())?;
