@@ -496,6 +496,27 @@ pub fn summary_of(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The port a process writes to `file` once it serves (`--port-file`),
+/// waited for at most `limit`; its `log` in the failure.
+pub fn wait_for_port_file(file: &Path, log: &Path, limit: Duration) -> u16 {
+    let until = Instant::now() + limit;
+    loop {
+        if let Some(p) = std::fs::read_to_string(file)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+        {
+            return p;
+        }
+        assert!(
+            Instant::now() < until,
+            "it never served ({}): {}",
+            file.display(),
+            std::fs::read_to_string(log).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// A loopback TCP port free at the time of the call.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

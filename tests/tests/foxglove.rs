@@ -577,21 +577,8 @@ fn start_view(dir: &Path, endpoint: &str, ns: &str) -> (Guard, u16) {
     ];
     args.extend(client_args(endpoint, ns));
     let guard = Guard::spawn("view", "rendezvous", &args, &dir.join("view.log")).expect("view");
-    let until = Instant::now() + Duration::from_secs(30);
-    let port = loop {
-        if let Some(p) = std::fs::read_to_string(&port_file)
-            .ok()
-            .and_then(|t| t.trim().parse().ok())
-        {
-            break p;
-        }
-        assert!(
-            Instant::now() < until,
-            "the view never served: {}",
-            std::fs::read_to_string(dir.join("view.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let port =
+        tests::wait_for_port_file(&port_file, &dir.join("view.log"), Duration::from_secs(30));
     (guard, port)
 }
 

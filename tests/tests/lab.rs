@@ -1149,21 +1149,14 @@ async fn in_a_lab_only_the_operator_stops_and_resumes() {
         .expect("controller's certificate");
     let sender = send_commands(controller, keys.clone(), vec![1, 2], 0.1);
     let agent = |id: u32| {
-        let connection = system::nodes::Connection {
-            endpoint: endpoint.clone(),
-            namespace: ns.clone(),
-            exit_with_parent: true,
-            lab: Some(lab.clone()),
-        };
-        let mut a = args(&["--id", &id.to_string(), "--driver", "sim"]);
-        a.extend(connection.args(&format!("agent-{id}")));
-        Guard::spawn(
+        lab_agent(
+            &lab,
             &format!("agent-{id}"),
-            "robot-agent",
-            &a,
+            &ns,
+            &endpoint,
+            &["--id", &id.to_string(), "--driver", "sim"],
             &dir.join(format!("agent-{id}.log")),
         )
-        .expect("agent starts")
     };
     let moving_since = |id: u32, from: Instant| {
         seen.lock()
@@ -1446,21 +1439,7 @@ async fn the_labs_view_serves_wss_and_admits_only_the_labs_token() {
         &log,
     )
     .expect("view starts");
-    let until = Instant::now() + Duration::from_secs(30);
-    let view_port: u16 = loop {
-        if let Some(p) = std::fs::read_to_string(&port_file)
-            .ok()
-            .and_then(|t| t.trim().parse().ok())
-        {
-            break p;
-        }
-        assert!(
-            Instant::now() < until,
-            "the view never served: {}",
-            std::fs::read_to_string(&log).unwrap_or_default()
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    };
+    let view_port = tests::wait_for_port_file(&port_file, &log, Duration::from_secs(30));
     let tls = trusting(&lab);
     // Refused, each with its status and reason.
     for (path, origin, status, says) in [
