@@ -222,6 +222,30 @@ impl Manifest {
                 return Err(LabError::DuplicateRobot(r));
             }
         }
+        self.validate_base_stations(&seen)?;
+        if let Some(ros2) = &self.ros2 {
+            if self.robots.len() > 1 && !ros2.topic.contains("{id}") {
+                return Err(LabError::Ros2 {
+                    field: "topic",
+                    reason: format!(
+                        "{}: the robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/cmd_vel",
+                        ros2.topic
+                    ),
+                });
+            }
+            for &r in &self.robots {
+                ros2.key(r)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Each base station named once, of the lab's robots (`robots`), and
+    /// no robot in two.
+    fn validate_base_stations(
+        &self,
+        robots: &std::collections::BTreeSet<RobotId>,
+    ) -> Result<(), LabError> {
         let mut stations = std::collections::BTreeSet::new();
         let mut placed = BTreeMap::new();
         for b in &self.base_stations {
@@ -243,7 +267,7 @@ impl Manifest {
                 return Err(bad("named twice".into()));
             }
             for &r in &b.robots {
-                if !seen.contains(&r) {
+                if !robots.contains(&r) {
                     return Err(bad(format!(
                         "robot {r} is not a robot of the lab (--robots)"
                     )));
@@ -253,20 +277,6 @@ impl Manifest {
                         "robot {r} is in base station {other} too (one process drives a robot)"
                     )));
                 }
-            }
-        }
-        if let Some(ros2) = &self.ros2 {
-            if self.robots.len() > 1 && !ros2.topic.contains("{id}") {
-                return Err(LabError::Ros2 {
-                    field: "topic",
-                    reason: format!(
-                        "{}: the robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/cmd_vel",
-                        ros2.topic
-                    ),
-                });
-            }
-            for &r in &self.robots {
-                ros2.key(r)?;
             }
         }
         Ok(())
