@@ -236,6 +236,47 @@ fn a_secure_run_ends_where_the_plain_run_ends() {
     );
     assert_eq!(mode(&dir.join("lab/keys/agent-3.key")), 0o600);
     assert_eq!(mode(&dir.join("lab/clients/agent-3.json5")), 0o600);
+
+    // The same with one base station for the four robots: the run's lab
+    // gives it one certificate with their rights, and the run ends where
+    // the in-process run ends.
+    let runs = temp_dir("runs-base");
+    let text = std::fs::read_to_string(scenario_path("fig5")).expect("fig5");
+    let based = runs.join("fig5-base.toml");
+    std::fs::write(
+        &based,
+        text.replace("[agent]\n", "[agent]\nbase_station = true\n"),
+    )
+    .expect("scenario");
+    let out = run_to_end(
+        "rendezvous",
+        &args(&[
+            "up",
+            &s(&based),
+            "--secure",
+            "--no-record",
+            "--runs-dir",
+            &s(&runs),
+            "--timeout-s",
+            "240",
+        ]),
+        Duration::from_secs(300),
+    );
+    let summary: Value = serde_json::from_str(&out).expect("summary on stdout");
+    assert_same_end(&summary, "fig5");
+    let dir = run_dir(&runs);
+    let commands = std::fs::read_to_string(dir.join("commands.txt")).expect("commands");
+    let station = commands
+        .lines()
+        .find(|l| l.contains("robot-agent") && l.contains("--ids"))
+        .expect("the base station's command");
+    assert!(
+        station.contains(&format!(
+            "--config {}",
+            s(&dir.join("lab/clients/base-station.json5"))
+        )),
+        "{station}"
+    );
 }
 
 /// A lab's router refuses clients without the lab's certificates, and the

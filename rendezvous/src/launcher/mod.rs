@@ -214,7 +214,7 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     let keys = Keys::new(&namespace)?;
     check_lab(&opt, lab.as_ref(), &run)?;
     let router = Transport::choose(&opt, lab.as_ref(), &run)
-        .open(&namespace, &run.scn.robots.ids)
+        .open(&namespace, &run.scn.robots.ids, run.scn.agent.base_station)
         .await?;
     let connection = router.connection();
     let session = router.session().await?;

@@ -60,8 +60,14 @@ impl Transport {
     }
 
     /// Opens the router where the run embeds one (for `Tls`, after writing
-    /// its lab for `robots` in `namespace`).
-    pub async fn open(self, namespace: &str, robots: &[RobotId]) -> Result<Router> {
+    /// its lab for `robots` in `namespace`, with the base station that
+    /// serves them all when `base_station`).
+    pub async fn open(
+        self,
+        namespace: &str,
+        robots: &[RobotId],
+        base_station: bool,
+    ) -> Result<Router> {
         let listen = |ep: &str, config: Option<PathBuf>| ConnectArgs {
             zenoh_config: config,
             mode: Some(Mode::Router),
@@ -83,7 +89,13 @@ impl Transport {
                     valid_from_unix_s: 0,
                     valid_days: 2,
                     view_hosts: vec![],
-                    base_stations: vec![],
+                    base_stations: match base_station {
+                        true => vec![lab::BaseStation {
+                            name: station_name().to_string(),
+                            robots: robots.to_vec(),
+                        }],
+                        false => vec![],
+                    },
                     ros2: None,
                 };
                 crate::lab_folder::init(dir, &manifest, false).context("the run's lab")?;
@@ -186,14 +198,34 @@ pub(super) fn namespace(opt: &UpOptions, lab: Option<&Lab>, run: &RunDir) -> Res
 
 /// What a lab run refuses: a base station (one certificate per robot
 /// agent), and a scenario robot the lab has no certificate for.
+/// The name of the lab base station the launcher's base-station process
+/// runs as (its identity `base-<name>` is the process's node name,
+/// `system::nodes::BASE_STATION`).
+fn station_name() -> &'static str {
+    system::nodes::BASE_STATION
+        .strip_prefix("base-")
+        .unwrap_or(system::nodes::BASE_STATION)
+}
+
 pub(super) fn check_lab(opt: &UpOptions, lab: Option<&Lab>, run: &RunDir) -> Result<()> {
-    if run.scn.agent.base_station && (opt.secure || opt.lab.is_some()) {
-        bail!(
-            "[agent] base_station: the lab's access control has one certificate per robot agent, \
-             none for a base station yet; run it without --secure / --lab, or set base_station = false"
-        );
-    }
     let agents = run.roles.contains(&system::nodes::NodeRole::Agents);
+    if let (true, true, Some(lab)) = (run.scn.agent.base_station, agents, lab) {
+        let name = station_name();
+        let covers =
+            lab.manifest.base_stations.iter().any(|b| {
+                b.name == name && run.scn.robots.ids.iter().all(|id| b.robots.contains(id))
+            });
+        if !covers {
+            let ids: Vec<String> = run.scn.robots.ids.iter().map(|i| i.to_string()).collect();
+            bail!(
+                "[agent] base_station: the lab has no base station `{name}` for robots {}; make the lab with \
+                 `rendezvous lab init ... --base-station {name}={}` (its certificate is {})",
+                ids.join(","),
+                ids.join(","),
+                system::nodes::BASE_STATION
+            );
+        }
+    }
     if let (Some(lab), true) = (lab, agents) {
         if let Some(id) = run
             .scn
