@@ -1405,24 +1405,23 @@ mod tests {
         assert_eq!(back.manifest, lab.manifest);
         assert_eq!(back.ca, lab.ca);
         assert_eq!(back.nodes, lab.nodes);
+        // The lab read back without the files whose paths hold `word`.
+        let load_without = |word: &str| {
+            let files: BTreeMap<String, String> = map
+                .iter()
+                .filter(|(p, _)| !p.contains(word))
+                .map(|(p, c)| (p.clone(), c.clone()))
+                .collect();
+            Lab::load(|p| files.get(p).cloned().ok_or("missing".into())).unwrap()
+        };
         // A lab made before the observer identity loads, and issues one
         // (written out with the lab's next files).
-        let older: BTreeMap<String, String> = map
-            .iter()
-            .filter(|(p, _)| !p.contains("observer"))
-            .map(|(p, c)| (p.clone(), c.clone()))
-            .collect();
-        let older = Lab::load(|p| older.get(p).cloned().ok_or("missing".into())).unwrap();
+        let older = load_without("observer");
         assert!(older.nodes.contains_key("observer"));
         assert_eq!(back.view, lab.view);
         assert_eq!(back.view_token, lab.view_token);
         // A lab made before the view's identity loads, and issues one.
-        let older_still: BTreeMap<String, String> = map
-            .iter()
-            .filter(|(p, _)| !p.contains("view"))
-            .map(|(p, c)| (p.clone(), c.clone()))
-            .collect();
-        let issued = Lab::load(|p| older_still.get(p).cloned().ok_or("missing".into())).unwrap();
+        let issued = load_without("view");
         assert!(issued.view.cert_pem.contains("BEGIN CERTIFICATE"));
         assert!(is_token(&issued.view_token));
         assert_ne!(issued.view_token, lab.view_token);

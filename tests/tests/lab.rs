@@ -193,27 +193,33 @@ async fn stalled_reader_process() {
     tokio::time::sleep(Duration::from_secs(900)).await;
 }
 
+/// `rendezvous up SCENARIO --secure` unrecorded into `runs`, to its end;
+/// the summary it prints.
+fn secure_up(scenario: &Path, runs: &Path) -> Value {
+    let out = run_to_end(
+        "rendezvous",
+        &args(&[
+            "up",
+            &s(scenario),
+            "--secure",
+            "--no-record",
+            "--runs-dir",
+            &s(runs),
+            "--timeout-s",
+            "240",
+        ]),
+        Duration::from_secs(300),
+    );
+    serde_json::from_str(&out).expect("summary on stdout")
+}
+
 /// `up --secure`: fig5 runs through the run's own TLS router, every node
 /// with its own certificate, and ends where the in-process run ends.
 #[test]
 fn a_secure_run_ends_where_the_plain_run_ends() {
     let _serial = one_system_at_a_time();
     let runs = temp_dir("runs");
-    let out = run_to_end(
-        "rendezvous",
-        &args(&[
-            "up",
-            &s(&scenario_path("fig5")),
-            "--secure",
-            "--no-record",
-            "--runs-dir",
-            &s(&runs),
-            "--timeout-s",
-            "240",
-        ]),
-        Duration::from_secs(300),
-    );
-    let summary: Value = serde_json::from_str(&out).expect("summary on stdout");
+    let summary = secure_up(&scenario_path("fig5"), &runs);
     assert_same_end(&summary, "fig5");
     assert_eq!(summary["lockstep_timeouts"].as_u64(), Some(0));
     // Every node reported, each connected over TLS with its own file.
@@ -248,21 +254,7 @@ fn a_secure_run_ends_where_the_plain_run_ends() {
         text.replace("[agent]\n", "[agent]\nbase_station = true\n"),
     )
     .expect("scenario");
-    let out = run_to_end(
-        "rendezvous",
-        &args(&[
-            "up",
-            &s(&based),
-            "--secure",
-            "--no-record",
-            "--runs-dir",
-            &s(&runs),
-            "--timeout-s",
-            "240",
-        ]),
-        Duration::from_secs(300),
-    );
-    let summary: Value = serde_json::from_str(&out).expect("summary on stdout");
+    let summary = secure_up(&based, &runs);
     assert_same_end(&summary, "fig5");
     let dir = run_dir(&runs);
     let commands = std::fs::read_to_string(dir.join("commands.txt")).expect("commands");
