@@ -73,23 +73,41 @@ step() {
 
 # System packages the build and tests need besides Rust and a C toolchain:
 # OpenCV 4.6 with its contrib modules (ArUco) and clang for the opencv
-# crate's bindings; Node.js and the npm packages of the real Foxglove
-# client the view's tests run (tests/js).
+# crate's bindings; CMake for CycloneDDS (the real ROS 2 bridge's build,
+# tests/ros2dds-bridge); Node.js and the npm packages of the real Foxglove
+# client the view's tests run (tests/js); Python with venv for the
+# CycloneDDS robot of the ROS 2 test (tests/python).
 install() {
-  local packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl)
+  local packages=(libopencv-dev libopencv-contrib-dev clang libclang-dev openssl cmake)
   local missing=() p sudo_cmd=""
   for p in "${packages[@]}"; do
     dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p")
   done
   # Node.js for the real Foxglove client of the live view's tests.
   command -v node >/dev/null 2>&1 || missing+=(nodejs npm)
+  # Python 3 with venv and pip (Debian splits them off).
+  python3 -c 'import venv, ensurepip' >/dev/null 2>&1 || missing+=(python3 python3-venv)
   if ((${#missing[@]})); then
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
     $sudo_cmd apt-get update -q || return
     DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}" || return
   fi
   # That client: @foxglove/ws-protocol and ws, as locked (tests/js).
-  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error || return
+  # The ROS 2 robot's DDS layer: CycloneDDS's Python binding, pinned
+  # (tests/python/requirements.txt; its wheel bundles CycloneDDS).
+  [ -x tests/python/.venv/bin/python ] || python3 -m venv tests/python/.venv || return
+  tests/python/.venv/bin/pip install --quiet --disable-pip-version-check \
+    -r tests/python/requirements.txt
+}
+
+# The real zenoh-bridge-ros2dds the ROS 2 test runs (upstream's plugin in a
+# Zenoh runtime, tests/ros2dds-bridge): a project of its own, outside the
+# workspace (it builds CycloneDDS), into the same target/release. It is no
+# workspace crate, so the lint wrapper has nothing to do with it.
+bridge() {
+  env -u RUSTC_WORKSPACE_WRAPPER cargo build --release --locked \
+    --manifest-path tests/ros2dds-bridge/Cargo.toml --target-dir "${CARGO_TARGET_DIR:-target}"
 }
 
 # The lint pass, the binaries the process tests spawn (tests/src/lib.rs)
@@ -151,4 +169,5 @@ step layering bash scripts/check-layers.sh
 # their own (no default features: no zenoh, no tokio), inside the build.
 export RUSTC_WORKSPACE_WRAPPER="$PWD/scripts/lint-wrapper.sh"
 step "build + lint" build
+step "ROS 2 bridge" bridge
 step tests run_tests

@@ -185,6 +185,11 @@ pub struct Ros2Topics {
     /// `TwistStamped` (`--stamped`; rmw_zenoh's key names the type).
     #[serde(default)]
     pub stamped: bool,
+    /// The robots' `nav_msgs/Odometry` topic, `{id}` for the robot's id
+    /// (`--odom-topic`), e.g. `/robot{id}/odom`; `None` when the agents
+    /// read none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odom_topic: Option<String>,
 }
 
 fn root_namespace() -> String {
@@ -203,6 +208,25 @@ impl Ros2Topics {
         };
         key.map_err(|e| LabError::Ros2 {
             field: "topic",
+            reason: e.to_string(),
+        })
+    }
+
+    /// The Zenoh key expression robot `id`'s odometry comes back on, when
+    /// the agents read it.
+    pub fn odom_key(&self, id: RobotId) -> Result<Option<String>, LabError> {
+        let Some(topic) = &self.odom_topic else {
+            return Ok(None);
+        };
+        let topic = topic.replace("{id}", &id.to_string());
+        let key = match self.link {
+            Ros2Link::Bridge => protocol::agent_to_ros2::bridge_key(&self.ros_namespace, &topic),
+            Ros2Link::RmwZenoh => {
+                protocol::agent_to_ros2::rmw_zenoh_odometry_key(self.domain, &topic)
+            }
+        };
+        key.map(Some).map_err(|e| LabError::Ros2 {
+            field: "odom_topic",
             reason: e.to_string(),
         })
     }
@@ -233,8 +257,19 @@ impl Manifest {
                     ),
                 });
             }
+            if let Some(odom) = &ros2.odom_topic {
+                if self.robots.len() > 1 && !odom.contains("{id}") {
+                    return Err(LabError::Ros2 {
+                        field: "odom_topic",
+                        reason: format!(
+                            "{odom}: the robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/odom"
+                        ),
+                    });
+                }
+            }
             for &r in &self.robots {
                 ros2.key(r)?;
+                ros2.odom_key(r)?;
             }
         }
         Ok(())
@@ -399,10 +434,20 @@ pub fn access(node: &Node, manifest: &Manifest) -> Result<Access, LabError> {
             None => Ok(vec![]),
         }
     };
+    let odom_keys = |ids: &[RobotId]| -> Result<Vec<String>, LabError> {
+        let mut out = Vec::new();
+        if let Some(r) = &manifest.ros2 {
+            for &id in ids {
+                out.extend(r.odom_key(id)?);
+            }
+        }
+        Ok(out)
+    };
     Ok(match node {
         Node::Agent(id) => {
             let mut a = agent_access(*id, &keys);
             a.publish.extend(ros2_keys(&[*id])?);
+            a.subscribe.extend(odom_keys(&[*id])?);
             a
         }
         // The union of its robots' agents' rights.
@@ -412,11 +457,15 @@ pub fn access(node: &Node, manifest: &Manifest) -> Result<Access, LabError> {
                 a.extend(agent_access(id, &keys));
             }
             a.publish.extend(ros2_keys(&b.robots)?);
+            a.subscribe.extend(odom_keys(&b.robots)?);
             a.dedup();
             a
         }
+        // The bridge (or the rmw_zenoh robots): the commands in, the
+        // odometry out.
         Node::Ros2 => Access {
             subscribe: ros2_keys(&manifest.robots)?,
+            publish: odom_keys(&manifest.robots)?,
             ..Access::default()
         },
         other => node_access(other, &keys),
@@ -1155,6 +1204,7 @@ mod tests {
             ros_namespace: "/".into(),
             domain: 0,
             stamped: false,
+            odom_topic: None,
         });
         let acl = super::acl(&m).unwrap();
         assert_eq!(
@@ -1192,6 +1242,7 @@ mod tests {
             ros_namespace: "/".into(),
             domain: 7,
             stamped: true,
+            odom_topic: None,
         });
         let acl = super::acl(&m).unwrap();
         let put = rule_keys(&acl, "agent-1-put");
@@ -1208,6 +1259,40 @@ mod tests {
         m.ros2.as_mut().unwrap().topic = "/cmd_vel".into();
         let e = m.validate().unwrap_err().to_string();
         assert!(e.contains("put {id} in it"), "{e}");
+    }
+
+    /// With the odometry read back, each agent may subscribe to its own
+    /// robot's odometry key only, and the `ros2` identity put them.
+    #[test]
+    fn ros2_agents_may_read_their_own_robots_odometry() {
+        let mut m = manifest(vec![1, 2]);
+        m.ros2 = Some(Ros2Topics {
+            link: Ros2Link::Bridge,
+            topic: "/robot{id}/cmd_vel".into(),
+            ros_namespace: "/lab".into(),
+            domain: 0,
+            stamped: false,
+            odom_topic: Some("/robot{id}/odom".into()),
+        });
+        m.validate().unwrap();
+        let acl = super::acl(&m).unwrap();
+        let sub = rule_keys(&acl, "agent-2-subscribe");
+        assert!(sub.contains(&"lab/robot2/odom".to_string()), "{sub:?}");
+        assert!(!sub.iter().any(|k| k.contains("robot1")), "{sub:?}");
+        assert_eq!(
+            rule_keys(&acl, "ros2-put"),
+            vec!["lab/robot1/odom", "lab/robot2/odom"]
+        );
+        // rmw_zenoh: any type hash.
+        let ros2 = m.ros2.as_mut().unwrap();
+        ros2.link = Ros2Link::RmwZenoh;
+        assert_eq!(
+            ros2.odom_key(1).unwrap().as_deref(),
+            Some("0/robot1/odom/nav_msgs::msg::dds_::Odometry_/*")
+        );
+        ros2.odom_topic = Some("/odom".into());
+        let e = m.validate().unwrap_err().to_string();
+        assert!(e.contains("/odom") && e.contains("put {id} in it"), "{e}");
     }
 
     /// The replay may republish what a recording holds except what moves

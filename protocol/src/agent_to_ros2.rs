@@ -18,6 +18,9 @@
 //!   0.2.4, Kilted, Rolling): the sequence number as i64 LE (from 1), the
 //!   source time as i64 LE nanoseconds since the UNIX epoch, the GID length
 //!   `0x10`, the 16-byte publisher GID: 33 bytes.
+//! - Back from the robot: its `nav_msgs/msg/Odometry` ([`decode_odometry`]),
+//!   on the bridge's key of its topic, or on `rmw_zenoh`'s with any type
+//!   hash ([`rmw_zenoh_odometry_key`]).
 
 use thiserror::Error;
 
@@ -329,6 +332,109 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// `nav_msgs/msg/Odometry` as DDS names it.
+pub const ODOMETRY_TYPE: &str = "nav_msgs::msg::dds_::Odometry_";
+
+/// `nav_msgs/msg/Odometry`, without its covariances: the robot's pose in
+/// `frame_id` (its odometry frame) and its body velocity in
+/// `child_frame_id` (its base).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Odometry {
+    /// `header.stamp`.
+    pub stamp: Time,
+    /// `header.frame_id`, e.g. `odom`.
+    pub frame_id: String,
+    /// `child_frame_id`, e.g. `base_link`.
+    pub child_frame_id: String,
+    /// `pose.pose.position.{x, y, z}`, metres.
+    pub position: [f64; 3],
+    /// `pose.pose.orientation.{x, y, z, w}`.
+    pub orientation: [f64; 4],
+    /// `twist.twist`.
+    pub twist: Twist,
+}
+
+impl Odometry {
+    /// The heading about `z` (REP-103 yaw) of the orientation quaternion.
+    pub fn yaw(&self) -> f64 {
+        let [x, y, z, w] = self.orientation;
+        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+    }
+
+    /// The stamp in seconds since the UNIX epoch.
+    pub fn stamp_s(&self) -> f64 {
+        self.stamp.sec as f64 + self.stamp.nanosec as f64 * 1e-9
+    }
+}
+
+/// Parses a serialized Odometry: `Header` (stamp, frame id), the child
+/// frame id, `PoseWithCovariance` (position, orientation, 36 covariances),
+/// `TwistWithCovariance` (twist, 36 covariances).
+pub fn decode_odometry(bytes: &[u8]) -> Result<Odometry, Ros2Error> {
+    let mut r = Reader::new(bytes, "nav_msgs/msg/Odometry")?;
+    let sec = r.u32()? as i32;
+    let nanosec = r.u32()?;
+    let frame_id = r.string("header.frame_id")?;
+    let child_frame_id = r.string("child_frame_id")?;
+    let mut position = [0.0; 3];
+    for x in &mut position {
+        *x = r.f64()?;
+    }
+    let mut orientation = [0.0; 4];
+    for x in &mut orientation {
+        *x = r.f64()?;
+    }
+    for _ in 0..36 {
+        r.f64()?;
+    }
+    let twist = r.twist()?;
+    for _ in 0..36 {
+        r.f64()?;
+    }
+    r.end()?;
+    let odometry = Odometry {
+        stamp: Time { sec, nanosec },
+        frame_id,
+        child_frame_id,
+        position,
+        orientation,
+        twist,
+    };
+    let numbers = position
+        .iter()
+        .chain(&orientation)
+        .chain(&twist.linear)
+        .chain(&twist.angular);
+    if numbers.clone().any(|x| !x.is_finite()) {
+        return Err(r.error("a pose or velocity that is not a finite number".into()));
+    }
+    Ok(odometry)
+}
+
+/// The key expression of `rmw_zenoh`'s Odometry samples on ROS topic
+/// `topic` in domain `domain`, whatever its type hash (the last chunk,
+/// `*`: the hash of `nav_msgs/msg/Odometry` differs between distributions).
+pub fn rmw_zenoh_odometry_key(domain: u32, topic: &str) -> Result<String, Ros2Error> {
+    check_name("topic", topic)?;
+    Ok(format!(
+        "{domain}/{}/{ODOMETRY_TYPE}/*",
+        topic.trim_matches('/')
+    ))
+}
+
+impl<'a> Reader<'a> {
+    fn string(&mut self, what: &str) -> Result<String, Ros2Error> {
+        let n = self.u32()? as usize;
+        let raw = self.take_bytes(n)?;
+        let Some((&0, text)) = raw.split_last() else {
+            return Err(self.error(format!("{what} is not NUL-terminated")));
+        };
+        Ok(std::str::from_utf8(text)
+            .map_err(|_| self.error(format!("{what} is not UTF-8")))?
+            .to_string())
+    }
+}
+
 /// rmw_zenoh's attachment: `[sequence i64 LE][time ns i64 LE][0x10][gid]`.
 pub fn rmw_attachment(sequence: i64, source_time_ns: i64, gid: [u8; 16]) -> [u8; ATTACHMENT_LEN] {
     let mut a = [0u8; ATTACHMENT_LEN];
@@ -384,6 +490,74 @@ mod tests {
         assert_eq!(
             decode_twist_stamped(&b).unwrap(),
             (stamp, "base_link".to_string(), Twist::planar(0.5, 0.3))
+        );
+    }
+
+    /// An Odometry serialized by CycloneDDS's own Python binding
+    /// (`cyclonedds` 11.0.1, XCDR1, the types of tests/python/ros2_robot.py):
+    /// stamp 1766400000.25 s, frames `odom` and `robot1/base_link`,
+    /// position (0.5, -0.25, 0), yaw 0.6 rad, twist v 0.03, omega -0.2;
+    /// its runs of zero bytes written as counts.
+    fn cyclonedds_odometry() -> Vec<u8> {
+        let hex = |s: &str| {
+            let digits: Vec<u8> = s.bytes().filter(|c| c.is_ascii_hexdigit()).collect();
+            digits
+                .chunks(2)
+                .map(|d| u8::from_str_radix(std::str::from_utf8(d).unwrap(), 16).unwrap())
+                .collect::<Vec<u8>>()
+        };
+        let mut b = hex(
+            "000100000020496980b2e60e050000006f646f6d0000000011000000726f626f\
+             74312f626173655f6c696e6b0000000000000000000000000000e03f00000000\
+             0000d0bf",
+        );
+        b.extend([0; 24]);
+        b.extend(hex("33baba95cde9d23fba092fd41d92ee3f"));
+        b.extend([0; 288]);
+        b.extend(hex("b81e85eb51b89e3f"));
+        b.extend([0; 32]);
+        b.extend(hex("9a9999999999c9bf"));
+        b.extend([0; 288]);
+        b
+    }
+
+    #[test]
+    fn odometry_decodes_what_cyclonedds_serialized() {
+        let b = cyclonedds_odometry();
+        assert_eq!(b.len(), 732);
+        let o = decode_odometry(&b).unwrap();
+        assert_eq!(
+            o.stamp,
+            Time {
+                sec: 1_766_400_000,
+                nanosec: 250_000_000
+            }
+        );
+        assert_eq!(o.frame_id, "odom");
+        assert_eq!(o.child_frame_id, "robot1/base_link");
+        assert_eq!(o.position, [0.5, -0.25, 0.0]);
+        assert!((o.yaw() - 0.6).abs() < 1e-12, "{}", o.yaw());
+        assert_eq!(o.twist, Twist::planar(0.03, -0.2));
+        assert!((o.stamp_s() - 1_766_400_000.25).abs() < 1e-6);
+        // Truncated, or a stray byte: refused with the reason.
+        let e = decode_odometry(&b[..700]).unwrap_err().to_string();
+        assert!(e.contains("Odometry") && e.contains("truncated"), "{e}");
+        let mut long = b.clone();
+        long.push(0);
+        assert!(decode_odometry(&long)
+            .unwrap_err()
+            .to_string()
+            .contains("left over"));
+        // A NaN position.
+        let mut nan = b.clone();
+        nan[4 + 48..4 + 56].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(decode_odometry(&nan)
+            .unwrap_err()
+            .to_string()
+            .contains("finite"));
+        assert_eq!(
+            rmw_zenoh_odometry_key(0, "/robot1/odom").unwrap(),
+            "0/robot1/odom/nav_msgs::msg::dds_::Odometry_/*"
         );
     }
 

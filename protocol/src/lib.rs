@@ -49,7 +49,7 @@ pub use controller_to_agent::VelocityCommand;
 pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};
 pub use keys::{Keys, Role};
 pub use node_status::{
-    AgentDetail, CameraDetail, ControllerDetail, NodeDetail, NodeStatus, WorldDetail,
+    AgentDetail, CameraDetail, ControllerDetail, NodeDetail, NodeStatus, RobotOdometry, WorldDetail,
 };
 pub use observation::{
     ImageObservations, ImageSize, LandmarkId, LandmarkObservation, ObservationError, PixelPoint,

@@ -97,7 +97,7 @@ pub struct ControllerDetail {
 
 /// A robot agent's counts (the agent's own validation, see
 /// `robot_agent::agent`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct AgentDetail {
     /// Commands accepted.
@@ -126,6 +126,33 @@ pub struct AgentDetail {
     /// loss of every operator console) holds the robot stopped until a
     /// resume.
     pub estopped: bool,
+    /// The robot's own odometry, its latest message (a ROS 2 robot with
+    /// `--odom-topic`): `None` before any, or without.
+    pub odometry: Option<RobotOdometry>,
+    /// Odometry messages that did not decode (counted and dropped).
+    pub odometry_invalid: u64,
+}
+
+/// A robot's own report of its motion (`nav_msgs/msg/Odometry`): its pose
+/// in its odometry frame (where it started, as its wheels count it; not the
+/// camera's floor frame) and its measured body velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct RobotOdometry {
+    /// Position, metres, in the odometry frame.
+    pub x_m: f64,
+    /// Position, metres.
+    pub y_m: f64,
+    /// Heading about `z`, radians, from the orientation quaternion.
+    pub yaw_rad: f64,
+    /// Forward speed, m/s (`twist.linear.x`).
+    pub linear_mps: f64,
+    /// Turn rate, rad/s (`twist.angular.z`).
+    pub angular_radps: f64,
+    /// The message's own stamp, seconds since the UNIX epoch.
+    pub stamp_s: f64,
+    /// Messages received so far (decoded).
+    pub messages: u64,
 }
 
 impl AgentDetail {

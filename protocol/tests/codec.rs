@@ -219,6 +219,8 @@ fn agent_status() -> NodeStatus {
             ahead: 0,
             clock_offset_us: Some(-1500),
             estopped: false,
+            odometry: None,
+            odometry_invalid: 0,
         }),
         problem: None,
         final_report: true,
@@ -253,6 +255,8 @@ fn node_status_layout_matches_protocol_md() {
         0xb7,
         0x17, // clock_offset_us: Some(-1500), zigzag 2999 as a varint
         0,    // estopped: false
+        0,    // odometry: none
+        0,    // odometry_invalid
         0,    // problem: none
         1,    // final_report
     ];

@@ -18,7 +18,7 @@ pub enum LabCommand {
     /// Makes a lab: a CA, a certificate and key per node, the router's
     /// configuration (TLS, mutual TLS, access control) and one client
     /// configuration per node.
-    Init(InitOptions),
+    Init(Box<InitOptions>),
     /// Adds a robot to a lab (its agent's certificate and configuration;
     /// the router's access control gains it: restart the router).
     AddRobot(AddRobotOptions),
@@ -79,6 +79,11 @@ pub struct InitOptions {
     /// `TwistStamped` (the agents' `--stamped`).
     #[arg(long, requires = "ros2")]
     pub stamped: bool,
+    /// The robots' `nav_msgs/Odometry` topic, `{id}` for the robot's id
+    /// (the agents' `--odom-topic`), e.g. `/robot{id}/odom`: each agent may
+    /// then read its robot's, and the `ros2` identity put them.
+    #[arg(long, value_name = "TOPIC", requires = "ros2")]
+    pub ros2_odom_topic: Option<String>,
 }
 
 /// `NAME=IDS` or `IDS` of `--base-station`.
@@ -113,6 +118,7 @@ impl InitOptions {
                 ros_namespace: self.ros_namespace.clone(),
                 domain: self.domain,
                 stamped: self.stamped,
+                odom_topic: self.ros2_odom_topic.clone(),
             }),
         }
     }

@@ -62,6 +62,12 @@ pub struct Cli {
     /// as shipped): geometry, speed unit, limits, baud, reply timeout.
     #[arg(long)]
     pub profile: Option<std::path::PathBuf>,
+    /// The robot's ROS 2 odometry topic (`nav_msgs/msg/Odometry`;
+    /// ros2-bridge, rmw-zenoh), e.g. `/robot1/odom` or for a base station
+    /// `/robot{id}/odom`: its latest pose and speed go in the agent's
+    /// status, beside the camera's estimate in the controller's.
+    #[arg(long)]
+    pub odom_topic: Option<String>,
     /// The bridge's `--namespace` (ros2-bridge).
     #[arg(long, default_value = "/")]
     pub ros_namespace: String,

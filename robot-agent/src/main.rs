@@ -91,10 +91,29 @@ fn output(cli: &Cli, id: u32) -> Result<Output> {
                 protocol::agent_to_ros2::bridge_key(&cli.ros_namespace, topic)
             }
             .map_err(|e| anyhow::anyhow!("--topic / --ros-namespace: {e}"))?;
+            let odometry = match cli.odom_topic.as_deref() {
+                None => None,
+                Some(odom) => {
+                    ensure!(
+                        cli.ids.is_none() || odom.contains("{id}"),
+                        "--odom-topic {odom}: a base station's robots need a topic each; put {{id}} in it, e.g. /robot{{id}}/odom"
+                    );
+                    let odom = &odom.replace("{id}", &id.to_string());
+                    Some(
+                        if rmw_zenoh {
+                            protocol::agent_to_ros2::rmw_zenoh_odometry_key(cli.domain, odom)
+                        } else {
+                            protocol::agent_to_ros2::bridge_key(&cli.ros_namespace, odom)
+                        }
+                        .map_err(|e| anyhow::anyhow!("--odom-topic / --ros-namespace: {e}"))?,
+                    )
+                }
+            };
             Output::Ros2 {
                 key,
                 stamped: cli.stamped,
                 rmw_zenoh,
+                odometry,
             }
         }
     })
@@ -267,7 +286,8 @@ mod tests {
             Output::Ros2 {
                 key: "robot1/cmd_vel".into(),
                 stamped: false,
-                rmw_zenoh: false
+                rmw_zenoh: false,
+                odometry: None,
             }
         );
         assert_eq!(
@@ -278,14 +298,32 @@ mod tests {
                 "/cmd_vel",
                 "--ros-namespace",
                 "/lab/robot1",
-                "--stamped"
+                "--stamped",
+                "--odom-topic",
+                "/odom"
             ])
             .unwrap(),
             Output::Ros2 {
                 key: "lab/robot1/cmd_vel".into(),
                 stamped: true,
-                rmw_zenoh: false
+                rmw_zenoh: false,
+                odometry: Some("lab/robot1/odom".into()),
             }
+        );
+        let Output::Ros2 { odometry, .. } = output(&[
+            "--driver",
+            "rmw-zenoh",
+            "--topic",
+            "/robot1/cmd_vel",
+            "--odom-topic",
+            "/robot1/odom",
+        ])
+        .unwrap() else {
+            panic!("a ROS output")
+        };
+        assert_eq!(
+            odometry.as_deref(),
+            Some("0/robot1/odom/nav_msgs::msg::dds_::Odometry_/*")
         );
         let Output::Ros2 { key, rmw_zenoh, .. } = output(&[
             "--driver",
@@ -466,6 +504,8 @@ mod tests {
             "ros2-bridge",
             "--topic",
             "/robot{id}/cmd_vel",
+            "--odom-topic",
+            "/robot{id}/odom",
         ])
         .unwrap();
         assert_eq!(
@@ -473,8 +513,25 @@ mod tests {
             super::Output::Ros2 {
                 key: "robot2/cmd_vel".into(),
                 stamped: false,
-                rmw_zenoh: false
+                rmw_zenoh: false,
+                odometry: Some("robot2/odom".into()),
             }
+        );
+        let one_odometry = parse(&[
+            "--ids",
+            "1-2",
+            "--driver",
+            "ros2-bridge",
+            "--topic",
+            "/robot{id}/cmd_vel",
+            "--odom-topic",
+            "/odom",
+        ])
+        .unwrap();
+        let e = super::output(&one_odometry, 1).unwrap_err().to_string();
+        assert!(
+            e.contains("--odom-topic /odom") && e.contains("put {id} in it"),
+            "{e}"
         );
         let cli = parse(&[
             "--ids",

@@ -3,7 +3,8 @@
 //! the simulation (published as [`protocol::Actuation`] for the world), or
 //! a ROS 2 robot (a `geometry_msgs` Twist or TwistStamped on the robot's
 //! topic, through `zenoh-bridge-ros2dds` or to `rmw_zenoh` with its
-//! attachment; [`protocol::agent_to_ros2`]), always with the async API, so
+//! attachment; [`protocol::agent_to_ros2`]; its `nav_msgs/Odometry` read
+//! back into its status when asked), always with the async API, so
 //! the runtime's workers never block. What the agent does with each
 //! command and tick is all in [`crate::step`].
 //!
@@ -18,7 +19,9 @@ use std::future::Future;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use protocol::agent_to_ros2::{encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist};
+use protocol::agent_to_ros2::{
+    decode_odometry, encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist,
+};
 use protocol::keys::CONSOLE_PREFIX;
 use protocol::shell::NodeShell;
 use protocol::step::{Now, Step};
@@ -70,6 +73,9 @@ pub enum Output {
         /// With rmw_zenoh's attachment on every sample (a robot running
         /// `rmw_zenoh`; without it the bridge's plain samples).
         rmw_zenoh: bool,
+        /// The key expression of the robot's `nav_msgs/Odometry`, read
+        /// into its status; `None` for none.
+        odometry: Option<String>,
     },
     /// A serial lab robot (Khepera III, e-puck) on a port: its text
     /// commands in its units ([`crate::serial`]), each acknowledgement
@@ -388,6 +394,7 @@ async fn open_sink(
             key,
             stamped,
             rmw_zenoh,
+            ..
         } => {
             // A GID of this session's id and the robot: unique per publisher.
             let mut gid = session.zid().to_le_bytes();
@@ -427,6 +434,7 @@ struct Inputs {
     operators: Option<zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>>,
     consoles: std::collections::BTreeSet<String>,
     link: Option<tokio::sync::watch::Receiver<LinkState>>,
+    odometry: Option<zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>>,
     ticker: Option<tokio::time::Interval>,
 }
 
@@ -444,11 +452,13 @@ impl Inputs {
     /// The robot's commands (1-deep ring), the emergency stop (its key
     /// first, then the latches, so that no stop falls between the two),
     /// the latch's queryable, the operator consoles (`require_operator`),
-    /// the serial link's state, and the real-time control tick.
+    /// the serial link's state, the robot's odometry (latest wins), and
+    /// the real-time control tick.
     async fn open(
         session: &Session,
         keys: &Keys,
         config: &AgentConfig,
+        output: &Output,
         sink: &Guarded,
         tick: Option<Duration>,
     ) -> Result<Self> {
@@ -478,6 +488,19 @@ impl Inputs {
             ),
             false => None,
         };
+        let odometry = match output {
+            Output::Ros2 {
+                odometry: Some(key),
+                ..
+            } => Some(
+                session
+                    .declare_subscriber(key.clone())
+                    .with(RingChannel::new(1))
+                    .await
+                    .zenoh_context("subscribe the robot's odometry")?,
+            ),
+            _ => None,
+        };
         let ticker = tick.map(|t| {
             let mut ticker = interval(t);
             ticker.set_missed_tick_behavior(MissedTickBehavior::Skip);
@@ -494,6 +517,7 @@ impl Inputs {
                 Sink::Serial { link, .. } => Some(link.state()),
                 _ => None,
             },
+            odometry,
             ticker,
         })
     }
@@ -534,6 +558,12 @@ impl Inputs {
                     }
                 };
                 AgentInput::Link { up: state.up, problem: state.problem }
+            },
+            s = async { self.odometry.as_ref().expect("guarded").recv_async().await }, if self.odometry.is_some() => match s {
+                Ok(s) => AgentInput::Odometry(
+                    decode_odometry(&s.payload().to_bytes()).map_err(|e| e.to_string()),
+                ),
+                Err(_) => return Event::End,
             },
             _ = shell.tick() => AgentInput::Status,
         };
@@ -630,7 +660,7 @@ pub async fn run(
         AgentClock::Lockstep => (Clock::Lockstep, Delivery::Every, None),
     };
     let mut sink = open_sink(session, keys, &config, &output, delivery).await?;
-    let mut inputs = Inputs::open(session, keys, &config, &sink, tick).await?;
+    let mut inputs = Inputs::open(session, keys, &config, &output, &sink, tick).await?;
     let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
     let mut node = AgentNode::new(config, mode);
     start(session, keys, &mut node, &mut shell, &sink, &inputs).await?;

@@ -15,10 +15,11 @@
 //!   (`require_operator`); [`AgentNode::latch`] is what the node answers
 //!   to a latch query.
 
+use protocol::agent_to_ros2::Odometry;
 use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
-    Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId, Role,
-    VelocityCommand, WheelSpeeds,
+    Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId,
+    RobotOdometry, Role, VelocityCommand, WheelSpeeds,
 };
 
 use crate::agent::{Agent, AgentConfig, Clocks};
@@ -37,6 +38,8 @@ pub struct AgentNode {
     problem: Option<String>,
     latch: EmergencyStop,
     online: bool,
+    odometry: Option<RobotOdometry>,
+    odometry_invalid: u64,
 }
 
 /// What a change of the robot's link (a serial robot's answers) means
@@ -76,6 +79,9 @@ pub enum AgentInput {
         /// Why not, when it does not.
         problem: Option<String>,
     },
+    /// The robot's own odometry (a ROS 2 robot's `nav_msgs/Odometry`,
+    /// with `--odom-topic`), or why a message of it did not decode.
+    Odometry(Result<Odometry, String>),
     /// The periodic status is due.
     Status,
     /// The end: the robot's stop, and the final status; `error` is why
@@ -152,6 +158,22 @@ impl Step for AgentNode {
                     LinkChange::Unchanged => Outputs::none(),
                 }
             }
+            AgentInput::Odometry(Ok(o)) => {
+                self.on_odometry(&o);
+                Outputs::none()
+            }
+            AgentInput::Odometry(Err(why)) => {
+                self.odometry_invalid += 1;
+                // The first and every 100th: a robot that keeps sending
+                // bad odometry does not flood the log.
+                match self.odometry_invalid % 100 == 1 {
+                    true => Outputs::none().log(
+                        Level::Warn,
+                        format!("odometry dropped ({} so far): {why}", self.odometry_invalid),
+                    ),
+                    false => Outputs::none(),
+                }
+            }
             AgentInput::Status => Outputs::status(self.status(false)),
             AgentInput::Halt { error } => {
                 if let Some(e) = error {
@@ -181,7 +203,23 @@ impl AgentNode {
             problem: None,
             latch: EmergencyStop::never_engaged(),
             online: true,
+            odometry: None,
+            odometry_invalid: 0,
         }
+    }
+
+    /// The robot's latest odometry, for its status.
+    fn on_odometry(&mut self, o: &Odometry) {
+        let messages = self.odometry.map_or(0, |p| p.messages) + 1;
+        self.odometry = Some(RobotOdometry {
+            x_m: o.position[0],
+            y_m: o.position[1],
+            yaw_rad: o.yaw(),
+            linear_mps: o.twist.linear[0],
+            angular_radps: o.twist.angular[2],
+            stamp_s: o.stamp_s(),
+            messages,
+        });
     }
 
     /// An agent whose robot is behind a link that must answer first (a
@@ -346,6 +384,8 @@ impl AgentNode {
                 .clock_offset_s()
                 .map(|s| (s * 1e6).round().clamp(-1e15, 1e15) as i64),
             estopped: self.agent.hold().is_some(),
+            odometry: self.odometry,
+            odometry_invalid: self.odometry_invalid,
         }
     }
 
@@ -615,5 +655,45 @@ mod tests {
             (st.role, st.id.as_str(), st.final_report),
             (Role::Agent, "3", true)
         );
+    }
+
+    /// The robot's odometry reaches its status: the pose (yaw from the
+    /// quaternion), the speed and the count; a bad message is counted,
+    /// logged the first time, and changes nothing; no wheel speeds either
+    /// way.
+    #[test]
+    fn odometry_reaches_the_status_and_bad_odometry_is_counted() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime);
+        let now = Now {
+            unix_s: 100.0,
+            mono_s: 1.0,
+        };
+        assert_eq!(a.detail().odometry, None);
+        let half = std::f64::consts::FRAC_PI_4; // a quarter turn: yaw pi/2
+        let o = Odometry {
+            stamp: protocol::agent_to_ros2::Time {
+                sec: 99,
+                nanosec: 500_000_000,
+            },
+            position: [0.25, -0.5, 0.0],
+            orientation: [0.0, 0.0, half.sin(), half.cos()],
+            twist: protocol::agent_to_ros2::Twist::planar(0.02, 0.1),
+            ..Odometry::default()
+        };
+        let out = a.step(now, AgentInput::Odometry(Ok(o.clone())));
+        assert!(out.messages.is_empty() && out.log.is_empty());
+        a.step(now, AgentInput::Odometry(Ok(o)));
+        let got = a.detail().odometry.expect("odometry");
+        assert_eq!((got.x_m, got.y_m), (0.25, -0.5));
+        assert!((got.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!((got.linear_mps, got.angular_radps), (0.02, 0.1));
+        assert_eq!((got.stamp_s, got.messages), (99.5, 2));
+        let bad = a.step(now, AgentInput::Odometry(Err("truncated".into())));
+        assert!(bad.messages.is_empty());
+        assert_eq!(bad.log.len(), 1, "the first bad one is logged");
+        let again = a.step(now, AgentInput::Odometry(Err("truncated".into())));
+        assert!(again.log.is_empty(), "not every one");
+        assert_eq!(a.detail().odometry_invalid, 2);
+        assert_eq!(a.detail().odometry, Some(got), "kept");
     }
 }

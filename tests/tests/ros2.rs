@@ -302,3 +302,367 @@ async fn fig5_converges_through_ros2_robots() {
         f.abort();
     }
 }
+
+/// `nav_msgs/Odometry` by the CDR rules, read here by offsets (not with
+/// `protocol`'s decoder): the stamp (`int32`, `uint32`), two strings (a
+/// `uint32` length with the NUL, then the bytes; each length aligned to 4),
+/// then 8-aligned f64 from the body's start: position (3), orientation
+/// (4), 36 covariances, linear (3), angular (3), 36 covariances.
+/// `(stamp s, x, y, qz, qw, v, omega)`.
+fn odometry(bytes: &[u8]) -> Result<[f64; 7], String> {
+    let body = bytes.get(4..).ok_or("no header")?;
+    if bytes[..4] != [0x00, 0x01, 0x00, 0x00] {
+        return Err(format!("header {:02x?}", &bytes[..4]));
+    }
+    let u32_at = |at: usize| -> Result<u32, String> {
+        Ok(u32::from_le_bytes(
+            body.get(at..at + 4).ok_or("truncated")?.try_into().unwrap(),
+        ))
+    };
+    let sec = u32_at(0)? as f64;
+    let nanosec = u32_at(4)? as f64;
+    let mut at: usize = 8;
+    for _ in 0..2 {
+        at = at.next_multiple_of(4);
+        at += 4 + u32_at(at)? as usize;
+    }
+    let f64_at = |i: usize| -> Result<f64, String> {
+        let o = at.next_multiple_of(8) + 8 * i;
+        Ok(f64::from_le_bytes(
+            body.get(o..o + 8).ok_or("truncated")?.try_into().unwrap(),
+        ))
+    };
+    let expected = at.next_multiple_of(8) + 8 * (3 + 4 + 36 + 6 + 36);
+    if body.len() != expected {
+        return Err(format!("{} body bytes, want {expected}", body.len()));
+    }
+    Ok([
+        sec + nanosec * 1e-9,
+        f64_at(0)?,
+        f64_at(1)?,
+        f64_at(5)?,
+        f64_at(6)?,
+        f64_at(43)?,
+        f64_at(48)?,
+    ])
+}
+
+/// Per robot, filled by a task.
+type Shared<T> = Arc<Mutex<BTreeMap<u32, T>>>;
+
+/// What the CycloneDDS robot printed, a line each: its matches, then each
+/// command as CycloneDDS decoded it.
+#[derive(Debug, Default)]
+struct DdsRobotLog {
+    matched: std::collections::BTreeSet<u32>,
+    commands: BTreeMap<u32, Vec<(f64, f64)>>,
+    bad: Vec<String>,
+}
+
+/// The real peers of a ROS 2 robot: upstream's `zenoh-plugin-ros2dds`
+/// (the bridge, `tests/ros2dds-bridge`) and a ROS 2 robot's DDS layer
+/// written with CycloneDDS's Python binding (`tests/python/ros2_robot.py`),
+/// both on DDS confined to the loopback interface (no multicast, the one
+/// unicast peer 127.0.0.1) in a domain of this test's own. Four agents
+/// drive it with `--driver ros2-bridge` (robots 1 and 2 Twist, 3 and 4
+/// TwistStamped) and `--odom-topic`; the robot answers each command with
+/// its `nav_msgs/Odometry`, which the bridge carries back to Zenoh, where
+/// this test reads its twist (by offsets) into the simulated world's
+/// wheels. fig5 in real time converges through it; every command the
+/// agents published reached the robot through DDS unchanged; the agents'
+/// status reports the robot's odometry as it sent it; and each stopped
+/// agent's last message is a stop.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
+    use std::io::BufRead;
+    let _serial = one_system_at_a_time();
+    let bridge_binary = binaries().join("ros2dds-bridge");
+    let python = tests::workspace().join("tests/python/.venv/bin/python");
+    assert!(
+        bridge_binary.exists() && python.exists(),
+        "the bridge ({}) and the CycloneDDS robot's Python ({}) are built by \
+         scripts/test.sh's install and bridge steps",
+        bridge_binary.display(),
+        python.display()
+    );
+    let dir = temp_dir("ros2dds");
+    let (_router, endpoint) = start_router(&dir).expect("router");
+    let ns = unique("ros2dds");
+    let keys = Keys::new(&ns).expect("namespace");
+    let ros_ns = format!("/t{}", ns.replace('-', "_"));
+    // A domain of this test's own (0-232 are valid; others' tests keep to 0).
+    let domain = 100 + std::process::id() % 100;
+
+    // DDS on the loopback interface only: no multicast, the one peer.
+    let dds_xml = dir.join("cyclonedds.xml");
+    std::fs::write(
+        &dds_xml,
+        r#"<CycloneDDS><Domain Id="any">
+  <General><Interfaces><NetworkInterface name="lo"/></Interfaces><AllowMulticast>false</AllowMulticast></General>
+  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>
+    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
+</Domain></CycloneDDS>"#,
+    )
+    .expect("write the DDS settings");
+    let dds_uri = format!("file://{}", dds_xml.display());
+    let env = [
+        ("CYCLONEDDS_URI", dds_uri.as_str()),
+        ("ROS_DISTRO", "jazzy"),
+    ];
+
+    // The bridge: a client of the test's router, scouting off.
+    let bridge_config = dir.join("bridge.json5");
+    let config = serde_json::json!({
+        "mode": "client",
+        "connect": { "endpoints": [endpoint] },
+        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+        "plugins": { "ros2dds": {
+            "namespace": ros_ns,
+            "domain": domain,
+            "ros_automatic_discovery_range": "LOCALHOST",
+        } },
+    });
+    std::fs::write(&bridge_config, config.to_string()).expect("bridge config");
+    let _bridge = Guard::spawn_env(
+        "bridge",
+        "ros2dds-bridge",
+        &[bridge_config.display().to_string()],
+        &env,
+        &dir.join("bridge.log"),
+    )
+    .expect("the bridge starts");
+
+    // The robot, its lines read as they come.
+    let mut robot = std::process::Command::new(&python)
+        .arg(tests::workspace().join("tests/python/ros2_robot.py"))
+        .args(["--domain", &domain.to_string(), "--robots", "1,2,3,4"])
+        .args(["--stamped", "3,4"])
+        .envs(env)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(dir.join("robot.log")).expect("log"))
+        .spawn()
+        .expect("the CycloneDDS robot starts");
+    let log: Arc<Mutex<DdsRobotLog>> = Arc::default();
+    let out = robot.stdout.take().expect("stdout");
+    let reader = {
+        let log = log.clone();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(out).lines() {
+                let Ok(line) = line else { break };
+                let mut log = log.lock().unwrap();
+                match serde_json::from_str::<serde_json::Value>(&line) {
+                    Ok(v) if v["event"] == "cmd_matched" => {
+                        log.matched.insert(v["robot"].as_u64().unwrap_or(0) as u32);
+                    }
+                    Ok(v) if v["v"].is_f64() => {
+                        let id = v["robot"].as_u64().unwrap_or(0) as u32;
+                        let pair = (v["v"].as_f64().unwrap(), v["omega"].as_f64().unwrap());
+                        log.commands.entry(id).or_default().push(pair);
+                    }
+                    Ok(_) => {}
+                    Err(e) => log.bad.push(format!("{line}: {e}")),
+                }
+            }
+        })
+    };
+    // The bridge routes a topic once it discovered the robot's node: then
+    // DDS matches its writer with the robot's reader.
+    let until = Instant::now() + Duration::from_secs(60);
+    while log.lock().unwrap().matched.len() < 4 {
+        assert!(
+            Instant::now() < until,
+            "the bridge never matched the robot's readers ({:?}); bridge log: {}",
+            log.lock().unwrap().matched,
+            std::fs::read_to_string(dir.join("bridge.log")).unwrap_or_default()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    // What the agents publish, as the bridge's Zenoh subscriber gets it;
+    // and the robot's odometry back, driving the simulated world.
+    let session = client_connect(&endpoint, &ns)
+        .open()
+        .await
+        .expect("session");
+    let sent: Shared<Vec<(f64, f64)>> = Arc::default();
+    let odoms: Shared<Vec<[f64; 7]>> = Arc::default();
+    let bad: Arc<Mutex<Vec<String>>> = Arc::default();
+    let mut tasks = Vec::new();
+    for id in 1..=4u32 {
+        let stamped = id >= 3;
+        let commands = session
+            .declare_subscriber(format!("{}/robot{id}/cmd_vel", &ros_ns[1..]))
+            .await
+            .expect("subscribe");
+        let (sent, bad2) = (sent.clone(), bad.clone());
+        tasks.push(tokio::spawn(async move {
+            while let Ok(s) = commands.recv_async().await {
+                match body_velocity(&s.payload().to_bytes(), stamped) {
+                    Ok(pair) => sent.lock().unwrap().entry(id).or_default().push(pair),
+                    Err(e) => bad2
+                        .lock()
+                        .unwrap()
+                        .push(format!("robot {id} command: {e}")),
+                }
+            }
+        }));
+        let odom = session
+            .declare_subscriber(format!("{}/robot{id}/odom", &ros_ns[1..]))
+            .await
+            .expect("subscribe");
+        let world = session
+            .declare_publisher(keys.actuation(id))
+            .await
+            .expect("publisher");
+        let (odoms, bad2) = (odoms.clone(), bad.clone());
+        tasks.push(tokio::spawn(async move {
+            let mut sequence = 0;
+            while let Ok(s) = odom.recv_async().await {
+                match odometry(&s.payload().to_bytes()) {
+                    Ok(o) => {
+                        odoms.lock().unwrap().entry(id).or_default().push(o);
+                        sequence += 1;
+                        let a = Actuation {
+                            robot_id: id,
+                            sequence,
+                            frame: None,
+                            wheels: wheels(o[5], o[6]),
+                        };
+                        let _ = world.put(encode(&a)).await;
+                    }
+                    Err(e) => bad2
+                        .lock()
+                        .unwrap()
+                        .push(format!("robot {id} odometry: {e}")),
+                }
+            }
+        }));
+    }
+    // The agents' status, the last of each.
+    let statuses = session
+        .declare_subscriber(keys.all_node_status())
+        .await
+        .expect("subscribe");
+    let agent_status: Shared<protocol::NodeStatus> = Arc::default();
+    tasks.push({
+        let agent_status = agent_status.clone();
+        tokio::spawn(async move {
+            while let Ok(s) = statuses.recv_async().await {
+                if let Ok(st) = protocol::transport::decode_sample::<protocol::NodeStatus>(&s) {
+                    if st.role == protocol::Role::Agent {
+                        if let Ok(id) = st.id.parse() {
+                            agent_status.lock().unwrap().insert(id, st);
+                        }
+                    }
+                }
+            }
+        })
+    });
+
+    let runs = dir.join("runs");
+    let mut up = spawn_without_agents(
+        &scenario_path("fig5"),
+        &endpoint,
+        &ns,
+        4.0,
+        &runs,
+        &dir.join("up.log"),
+    )
+    .expect("up starts");
+    let mut agents = BTreeMap::new();
+    for cmd in agent_commands(&scenario("fig5"), &endpoint, &ns, 4.0, &dir) {
+        let id = agent_id(&cmd);
+        let mut extra = vec![
+            "--topic".to_string(),
+            format!("/robot{id}/cmd_vel"),
+            "--odom-topic".into(),
+            format!("/robot{id}/odom"),
+            "--ros-namespace".into(),
+            ros_ns.clone(),
+        ];
+        if id >= 3 {
+            extra.push("--stamped".into());
+        }
+        let args = with_driver(&cmd.args, "ros2-bridge", &extra);
+        let log = dir.join(format!("{}.log", cmd.name));
+        agents.insert(
+            id,
+            Guard::spawn(&cmd.name, cmd.program, &args, &log).expect("agent"),
+        );
+    }
+
+    let summary = converged_run(
+        &mut up,
+        &dir.join("up.log"),
+        &runs,
+        Duration::from_secs(240),
+    );
+    let formation = summary["final_formation_error_percent"]
+        .as_f64()
+        .expect("error");
+    eprintln!(
+        "through the real bridge: converged at {} s, final formation error {formation:.3} %",
+        summary["convergence_time_s"]
+    );
+    assert!(formation < 0.5, "{summary}");
+
+    // Every agent stopped (SIGTERM): each robot's last command is a stop.
+    for agent in agents.values() {
+        agent.signal(Signal::SIGTERM);
+    }
+    for (id, agent) in &mut agents {
+        let status = agent
+            .wait_for_exit(Duration::from_secs(10))
+            .unwrap_or_else(|e| panic!("agent {id}: {e}"));
+        assert!(status.success(), "agent {id}: {status}");
+    }
+    // The last commands through DDS, then the robot's end.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    drop(robot.stdin.take());
+    let _ = robot.kill();
+    let _ = robot.wait();
+    reader.join().expect("reader");
+    for t in tasks {
+        t.abort();
+    }
+
+    let log = log.lock().unwrap();
+    let sent = sent.lock().unwrap().clone();
+    let odoms = odoms.lock().unwrap().clone();
+    let agent_status = agent_status.lock().unwrap().clone();
+    assert!(log.bad.is_empty(), "{:?}", log.bad);
+    let bad = bad.lock().unwrap().clone();
+    assert!(bad.is_empty(), "{:?}", &bad[..bad.len().min(5)]);
+    for id in 1..=4u32 {
+        let got = log.commands.get(&id).cloned().unwrap_or_default();
+        let want = sent.get(&id).cloned().unwrap_or_default();
+        eprintln!(
+            "robot {id}: {} commands published, {} decoded by CycloneDDS, {} odometry messages back",
+            want.len(),
+            got.len(),
+            odoms.get(&id).map_or(0, Vec::len)
+        );
+        assert!(want.len() > 200, "robot {id}: only {} commands", want.len());
+        // Every command, in order and bit for bit.
+        assert_eq!(got, want, "robot {id}: what DDS delivered");
+        assert_eq!(got.last(), Some(&(0.0, 0.0)), "robot {id}'s last command");
+        // The agent's status carries the robot's odometry as the robot
+        // sent it (one of its messages, exactly), and counts it.
+        let st = &agent_status[&id];
+        let protocol::NodeDetail::Agent(detail) = st.detail else {
+            panic!("an agent's detail");
+        };
+        let o = detail.odometry.expect("the agent read odometry");
+        assert_eq!(detail.odometry_invalid, 0);
+        let sent_odoms = &odoms[&id];
+        let same = sent_odoms.iter().find(|m| (m[0] - o.stamp_s).abs() < 1e-6);
+        let m = same.unwrap_or_else(|| panic!("robot {id}: {o:?} is none of its messages"));
+        let yaw = 2.0 * m[3].atan2(m[4]);
+        assert_eq!((o.x_m, o.y_m), (m[1], m[2]), "robot {id}");
+        assert!((o.yaw_rad - yaw).abs() < 1e-9, "robot {id}: {o:?} {m:?}");
+        assert_eq!((o.linear_mps, o.angular_radps), (m[5], m[6]));
+        assert!(o.messages * 10 >= sent_odoms.len() as u64 * 9, "{o:?}");
+    }
+}
