@@ -93,21 +93,32 @@ install() {
     DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -q "${missing[@]}" || return
   fi
   # That client: @foxglove/ws-protocol and ws, as locked (tests/js).
-  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error || return
-  # The ROS 2 robot's DDS layer: CycloneDDS's Python binding, pinned
-  # (tests/python/requirements.txt; its wheel bundles CycloneDDS).
-  [ -x tests/python/.venv/bin/python ] || python3 -m venv tests/python/.venv || return
-  tests/python/.venv/bin/pip install --quiet --disable-pip-version-check \
-    -r tests/python/requirements.txt
+  npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
 }
 
-# The real zenoh-bridge-ros2dds the ROS 2 test runs (upstream's plugin in a
-# Zenoh runtime, tests/ros2dds-bridge): a project of its own, outside the
-# workspace (it builds CycloneDDS), into the same target/release. It is no
-# workspace crate, so the lint wrapper has nothing to do with it.
-bridge() {
-  env -u RUSTC_WORKSPACE_WRAPPER cargo build --release --locked \
-    --manifest-path tests/ros2dds-bridge/Cargo.toml --target-dir "${CARGO_TARGET_DIR:-target}"
+# The real ROS 2 peers the ROS 2 tests run: the real zenoh-bridge-ros2dds
+# (upstream's plugin, tests/ros2dds-bridge, a project of its own outside the
+# workspace since it builds CycloneDDS, in a target directory of its own)
+# and the CycloneDDS robots in their venv (tests/python), both then in
+# target/release: scripts/ros2-fake.sh. It builds beside the workspace's
+# build, at a lower priority: that build's critical path (the OpenCV
+# bindings' build script, then the last binaries) leaves a core idle for
+# minutes, which this fills. Its seconds are a row of their own.
+build_with_ros2_peers() {
+  local peers_pid rc=0 rc_peers=0 t0=$SECONDS
+  (
+    nice -n 10 bash scripts/ros2-fake.sh >"$log_dir/ros2-peers.log" 2>&1
+    echo "$((SECONDS - t0))" >"$log_dir/ros2-peers.seconds"
+  ) &
+  peers_pid=$!
+  build || rc=$?
+  wait "$peers_pid" || rc_peers=$?
+  rows+=("  of which ROS 2 peers, beside it|$(cat "$log_dir/ros2-peers.seconds" 2>/dev/null || echo '?')")
+  if ((rc_peers != 0)); then
+    echo "== the ROS 2 peers (scripts/ros2-fake.sh) failed:"
+    cat "$log_dir/ros2-peers.log"
+  fi
+  ((rc == 0 && rc_peers == 0))
 }
 
 # The lint pass, the binaries the process tests spawn (tests/src/lib.rs)
@@ -168,6 +179,5 @@ step layering bash scripts/check-layers.sh
 # without `opencv` (the README's build), and the pure cores' libraries on
 # their own (no default features: no zenoh, no tokio), inside the build.
 export RUSTC_WORKSPACE_WRAPPER="$PWD/scripts/lint-wrapper.sh"
-step "build + lint" build
-step "ROS 2 bridge" bridge
+step "build + lint, ROS 2 peers beside it" build_with_ros2_peers
 step tests run_tests

@@ -560,7 +560,11 @@ fn node_access(node: &Node, keys: &Keys) -> Access {
             // Its consoles (`up`, `view`): `alive/operator/console-<zid>`.
             token: vec![keys.all_alive(Role::Operator)],
             watch: vec![format!("{ns}/alive/**")],
-            query: vec![keys.target(), keys.all_estop_latches()],
+            query: vec![
+                keys.target(),
+                keys.all_estop_latches(),
+                ROUTER_METRICS.into(),
+            ],
             ..Access::default()
         },
         Node::Recorder => Access {
@@ -570,10 +574,15 @@ fn node_access(node: &Node, keys: &Keys) -> Access {
         },
         // Reads everything, asks the target and the latches (to draw
         // them); puts nothing, declares no token.
+        // ... and the router's metrics (the access control's denials).
         Node::Observer => Access {
             subscribe: vec![keys.everything()],
             watch: vec![format!("{ns}/alive/**")],
-            query: vec![keys.target(), keys.all_estop_latches()],
+            query: vec![
+                keys.target(),
+                keys.all_estop_latches(),
+                ROUTER_METRICS.into(),
+            ],
             ..Access::default()
         },
         // What a recording holds, except what moves robots (the commands,
@@ -594,6 +603,11 @@ fn node_access(node: &Node, keys: &Keys) -> Access {
         Node::Agent(_) | Node::BaseStation(_) | Node::Ros2 => Access::default(),
     }
 }
+
+/// The router's metrics in its admin space (Zenoh's `stats` feature):
+/// among them the messages its access control denied, per client
+/// certificate. The ACL lets only the operator and the observer ask.
+pub const ROUTER_METRICS: &str = "@/*/router/metrics";
 
 /// Zenoh's `access_control` section for the lab: default deny, one subject
 /// per node by certificate common name, its rules from [`access`].
@@ -883,7 +897,9 @@ impl Lab {
     }
 
     /// The router's Zenoh configuration: TLS on every interface at the
-    /// router's port, mutual TLS against the lab's CA, the ACL; a client
+    /// router's port, mutual TLS against the lab's CA, the ACL, its admin
+    /// space readable (only the operator and the observer may ask it, for
+    /// its metrics: [`ROUTER_METRICS`]); a client
     /// that stops reading (a paused `rendezvous echo | less`) is cut off
     /// after [`ROUTER_WAIT_BEFORE_CLOSE_US`] instead of Zenoh's 5 s, so a
     /// lockstep run's blocking messages do not wait on it again and again.
@@ -905,6 +921,7 @@ impl Lab {
                 } } } },
             } },
             "access_control": acl(&self.manifest)?,
+            "adminspace": { "enabled": true, "permissions": { "read": true, "write": false } },
         });
         Ok(header("router", &self.manifest) + &pretty(&config))
     }

@@ -105,6 +105,7 @@ async fn until_stopped(duration_s: Option<f64>) {
 /// `rendezvous nodes`: the alive nodes by role and id.
 pub fn nodes(mut o: NodesOptions) -> Result<()> {
     as_observer(&o.lab, &mut o.connect)?;
+    let with_lab = o.lab.is_some();
     let wait = Duration::from_millis(o.wait_ms);
     run_node(&o.connect, |session, keys| async move {
         let replies = session
@@ -128,8 +129,166 @@ pub fn nodes(mut o: NodesOptions) -> Result<()> {
             println!("{:<12} {id}", role.as_str());
         }
         eprintln!("{} node(s) alive under {}", alive.len(), keys.namespace());
+        if with_lab {
+            print_denials(&session, wait).await;
+        }
         Ok(())
     })
+}
+
+/// The lab router's access-control denials (its metrics; the router needs
+/// Zenoh's `stats`, which this build's routers have).
+async fn print_denials(session: &zenoh::Session, wait: Duration) {
+    let selector = format!(
+        "{}?compression=false;descriptors=false;per_link=false",
+        lab::ROUTER_METRICS
+    );
+    let replies = match session.get(selector).timeout(wait).await {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("the router's metrics: {e}");
+            return;
+        }
+    };
+    let mut text = None;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            text = Some(String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned());
+        }
+    }
+    let Some(text) = text else {
+        eprintln!(
+            "the router's metrics did not answer (a lab router of this version answers the observer)"
+        );
+        return;
+    };
+    let denied = denials(&text);
+    println!();
+    println!("denied by the lab's access control, since the router started:");
+    if denied.is_empty() {
+        println!("  nothing");
+    }
+    for d in &denied {
+        let how = if d.direction == "rx" {
+            "sent by it, dropped"
+        } else {
+            "not delivered to it"
+        };
+        println!(
+            "  {:<16} {:>8} {:<10} ({how})",
+            d.subject, d.count, d.message
+        );
+    }
+}
+
+/// Messages the lab router's access control denied, by the client's
+/// certificate (`subject`), the message type and the direction (`rx`: the
+/// client sent it; `tx`: the router would have sent it to the client).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Denial {
+    /// The client's certificate common name (`agent-2`), or its Zenoh id
+    /// when it has none.
+    pub subject: String,
+    /// `put`, `query`, `declare`, ...
+    pub message: String,
+    /// `rx` or `tx`, as the router sees it.
+    pub direction: String,
+    /// How many, since the router started.
+    pub count: u64,
+}
+
+/// The access-control denials in the router's metrics (OpenMetrics text,
+/// Zenoh 1.10's `stats`): the `_count` lines of the
+/// `zenoh_{rx,tx}_network_message_dropped_payload_bytes` histograms whose
+/// `reason` is `access-control`, summed per subject, message and
+/// direction. Lines it cannot read are skipped.
+pub fn denials(metrics: &str) -> Vec<Denial> {
+    let mut out: std::collections::BTreeMap<(String, String, String), u64> = Default::default();
+    for line in metrics.lines() {
+        let Some((name, labels, value)) = metric_line(line) else {
+            continue;
+        };
+        let direction = match name.strip_prefix("zenoh_") {
+            Some(n) if n.ends_with("_network_message_dropped_payload_bytes_count") => &n[..2],
+            _ => continue,
+        };
+        let label = |k: &str| labels.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
+        if label("reason").as_deref() != Some("access-control") {
+            continue;
+        }
+        let Ok(count) = value.parse::<f64>() else {
+            continue;
+        };
+        let subject = label("remote_cn")
+            .filter(|c| !c.is_empty())
+            .or_else(|| label("remote_zid"))
+            .unwrap_or_else(|| "(unknown)".into());
+        let key = (
+            subject,
+            label("message").unwrap_or_default(),
+            direction.to_string(),
+        );
+        *out.entry(key).or_default() += count as u64;
+    }
+    out.into_iter()
+        .filter(|(_, count)| *count > 0)
+        .map(|((subject, message, direction), count)| Denial {
+            subject,
+            message,
+            direction,
+            count,
+        })
+        .collect()
+}
+
+/// A metric's labels, names and values.
+type Labels = Vec<(String, String)>;
+
+/// `name{k="v",...} value`: the name, the labels (unescaped) and the value.
+fn metric_line(line: &str) -> Option<(&str, Labels, &str)> {
+    if line.starts_with('#') {
+        return None;
+    }
+    let (name, rest) = match line.find('{') {
+        Some(i) => (&line[..i], &line[i + 1..]),
+        None => {
+            let (name, value) = line.split_once(' ')?;
+            return Some((name, Vec::new(), value.split(' ').next()?));
+        }
+    };
+    let mut labels = Vec::new();
+    let mut chars = rest.char_indices();
+    let end = loop {
+        // `}` or `key="value"` then `,` or `}`.
+        let (i, c) = chars.next()?;
+        match c {
+            '}' => break i,
+            ',' | ' ' => continue,
+            _ => {
+                let start = i;
+                let eq = rest[start..].find("=\"")? + start;
+                let key = rest[start..eq].to_string();
+                for _ in start..eq + 1 {
+                    chars.next();
+                }
+                let mut value = String::new();
+                loop {
+                    let (_, c) = chars.next()?;
+                    match c {
+                        '"' => break,
+                        '\\' => match chars.next()?.1 {
+                            'n' => value.push('\n'),
+                            other => value.push(other),
+                        },
+                        other => value.push(other),
+                    }
+                }
+                labels.push((key, value));
+            }
+        }
+    };
+    let value = rest[end + 1..].trim().split(' ').next()?;
+    Some((name, labels, value))
 }
 
 /// Ids sort as numbers where they are numbers (agent 2 before agent 10).
@@ -280,6 +439,43 @@ mod tests {
         assert!((r.min_gap_s - 0.1).abs() < 1e-12 && (r.max_gap_s - 0.3).abs() < 1e-12);
         assert_eq!(rate(&[1.0]), None);
         assert_eq!(rate(&[]), None);
+    }
+
+    #[test]
+    fn denials_are_read_from_the_routers_metrics() {
+        // As Zenoh 1.10's stats encode them (labels abridged).
+        let text = concat!(
+            "# TYPE zenoh_rx_network_message_dropped_payload_bytes histogram\n",
+            "zenoh_rx_network_message_dropped_payload_bytes_count{local_id=\"a1\",remote_zid=\"b2\",remote_cn=\"agent-2\",priority=\"data\",message=\"put\",protocol=\"tls\",reason=\"access-control\"} 3\n",
+            "zenoh_rx_network_message_dropped_payload_bytes_sum{local_id=\"a1\",remote_cn=\"agent-2\",message=\"put\",reason=\"access-control\"} 162\n",
+            "zenoh_rx_network_message_dropped_payload_bytes_count{remote_cn=\"agent-2\",priority=\"real_time\",message=\"put\",reason=\"access-control\"} 2\n",
+            "zenoh_tx_network_message_dropped_payload_bytes_count{remote_zid=\"c3\",message=\"declare\",reason=\"access-control\"} 1\n",
+            "zenoh_tx_network_message_dropped_payload_bytes_count{remote_cn=\"camera\",message=\"put\",reason=\"congestion\"} 9\n",
+            "zenoh_rx_network_message_dropped_payload_bytes_count{remote_cn=\"we\\\"ird\",message=\"query\",reason=\"access-control\"} 0\n",
+            "garbage line\n",
+            "# EOF\n",
+        );
+        assert_eq!(
+            super::denials(text),
+            vec![
+                super::Denial {
+                    subject: "agent-2".into(),
+                    message: "put".into(),
+                    direction: "rx".into(),
+                    count: 5,
+                },
+                super::Denial {
+                    subject: "c3".into(),
+                    message: "declare".into(),
+                    direction: "tx".into(),
+                    count: 1,
+                },
+            ]
+        );
+        let (_, labels, value) =
+            super::metric_line("m{a=\"x\\\"y\",b=\"z\"} 4 1700000000").unwrap();
+        assert_eq!(labels[0], ("a".into(), "x\"y".into()));
+        assert_eq!((labels[1].1.as_str(), value), ("z", "4"));
     }
 
     #[test]

@@ -6,7 +6,9 @@
 //! stop guard, a process that stops the robot if the agent dies, are
 //! `serial_link` and `guard` (feature `node`); a serial robot's firmware
 //! emulated at its wire format is [`firmware`] (`firmware_node`, `robot-agent
-//! fake-firmware`, behind a pseudo-terminal).
+//! fake-firmware`, behind a pseudo-terminal); the simulated robots' wheels
+//! from ROS 2 robots' odometry, for the ROS 2 demo, are `ros2_fake_node`
+//! (`robot-agent fake-ros2-wheels`).
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -25,6 +27,8 @@ pub mod firmware_node;
 pub mod guard;
 #[cfg(feature = "node")]
 pub mod node;
+#[cfg(feature = "node")]
+pub mod ros2_fake_node;
 pub mod serial;
 #[cfg(feature = "node")]
 pub mod serial_link;

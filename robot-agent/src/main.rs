@@ -251,6 +251,9 @@ fn main() -> ExitCode {
     if args.get(1).map(String::as_str) == Some(robot_agent::firmware_node::SUBCOMMAND) {
         return robot_agent::firmware_node::serve(&args[2..]);
     }
+    if args.get(1).map(String::as_str) == Some(robot_agent::ros2_fake_node::SUBCOMMAND) {
+        return robot_agent::ros2_fake_node::serve(&args[2..]);
+    }
     report_panics_at_once();
     let code = protocol::transport::exit_code(run(Cli::parse()));
     let printing = std::mem::take(&mut *BACKTRACES.lock().unwrap_or_else(|e| e.into_inner()));

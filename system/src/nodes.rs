@@ -123,6 +123,9 @@ pub struct NodeSettings {
     /// The agents' serial driver to emulated firmware (`[agent] driver =
     /// "serial-fake"`), with the robots' protocol; `None`: simulated robots.
     pub serial_fake: Option<robot_agent::serial::SerialProtocol>,
+    /// The agents' ROS 2 bridge driver through the real bridge to
+    /// CycloneDDS robots (`[agent] driver = "ros2-fake"`).
+    pub ros2_fake: bool,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -236,8 +239,9 @@ impl NodeSettings {
                 })
                 .collect(),
             base_station: scn.agent.base_station,
+            ros2_fake: scn.agent.driver == crate::scenario::AgentDriver::Ros2Fake,
             serial_fake: match scn.agent.driver {
-                crate::scenario::AgentDriver::Sim => None,
+                crate::scenario::AgentDriver::Sim | crate::scenario::AgentDriver::Ros2Fake => None,
                 crate::scenario::AgentDriver::SerialFake => Some(
                     scn.agent
                         .protocol
@@ -311,6 +315,9 @@ impl NodeSettings {
         std::fs::write(&files.controller, controller)?;
         if let CameraSettings::Rendered(r) = &self.camera {
             std::fs::write(&files.camera, &r.camera_file)?;
+        }
+        if self.ros2_fake {
+            std::fs::write(files.dds_config(), LOOPBACK_DDS)?;
         }
         Ok(())
     }
@@ -433,6 +440,16 @@ impl NodeSettings {
                 };
                 let mut args = strings([flag, &ids]);
                 match self.serial_fake {
+                    None if self.ros2_fake => args.extend(strings([
+                        "--driver",
+                        "ros2-bridge",
+                        "--topic",
+                        ROS2_FAKE_CMD_VEL,
+                        "--odom-topic",
+                        ROS2_FAKE_ODOM,
+                        "--ros-namespace",
+                        &ros2_fake_namespace(&launch.connection.namespace),
+                    ])),
                     None => args.extend(strings(["--driver", "sim"])),
                     Some(protocol) => args.extend(strings([
                         "--driver",
@@ -482,9 +499,114 @@ impl NodeSettings {
                     });
                 }
             }
+            if self.ros2_fake {
+                out.extend(self.ros2_fake_commands(files, launch));
+            }
         }
         out
     }
+
+    /// The ROS 2 demo's peers (`[agent] driver = "ros2-fake"`): the real
+    /// bridge, a client of the run's router; the CycloneDDS robots (one
+    /// participant, a ROS 2 node per robot); and the simulated robots'
+    /// wheels from their odometry, with the first agent's identity. DDS on
+    /// the loopback interface only, in a domain of the run's namespace.
+    fn ros2_fake_commands(&self, files: &NodeFiles, launch: &Launch) -> Vec<NodeCommand> {
+        let c = &launch.connection;
+        let ns = ros2_fake_namespace(&c.namespace);
+        let domain = ros2_fake_domain(&c.namespace).to_string();
+        let ids: Vec<String> = self.agents.iter().map(|a| a.id.to_string()).collect();
+        let ids = ids.join(",");
+        let dds = path(&files.dds_config());
+        let mut bridge = strings([
+            "--connect",
+            &c.endpoint,
+            "--namespace",
+            &ns,
+            "--domain",
+            &domain,
+            "--dds-config",
+            &dds,
+        ]);
+        let mut robots = strings(["--domain", &domain, "--robots", &ids, "--dds-config", &dds]);
+        if c.exit_with_parent {
+            bridge.push("--exit-with-parent".into());
+            robots.push("--exit-with-parent".into());
+        }
+        let mut wheels = strings([
+            crate::nodes::FAKE_ROS2_WHEELS,
+            "--ids",
+            &ids,
+            "--ros-namespace",
+            &ns,
+            "--odom-topic",
+            ROS2_FAKE_ODOM,
+        ]);
+        let first = self.agents.first().map_or(0, |a| a.id);
+        wheels.extend(c.args(&format!("agent-{first}")));
+        vec![
+            NodeCommand {
+                name: "ros2-bridge".into(),
+                role: Role::Agent,
+                program: ROS2_BRIDGE,
+                args: bridge,
+            },
+            NodeCommand {
+                name: "ros2-robots".into(),
+                role: Role::Agent,
+                program: ROS2_FAKE_ROBOT,
+                args: robots,
+            },
+            NodeCommand {
+                name: "ros2-wheels".into(),
+                role: Role::Agent,
+                program: "robot-agent",
+                args: wheels,
+            },
+        ]
+    }
+}
+
+/// The real `zenoh-bridge-ros2dds` (`tests/ros2dds-bridge`, built by
+/// `scripts/ros2-fake.sh`).
+pub const ROS2_BRIDGE: &str = "ros2dds-bridge";
+/// The CycloneDDS robots (`tests/python/ros2_robot.py` in its venv, a
+/// wrapper written by `scripts/ros2-fake.sh`).
+pub const ROS2_FAKE_ROBOT: &str = "ros2-fake-robot";
+/// `robot-agent fake-ros2-wheels` (`robot_agent::ros2_fake_node::SUBCOMMAND`).
+pub const FAKE_ROS2_WHEELS: &str = "fake-ros2-wheels";
+/// The demo robots' velocity topic.
+pub const ROS2_FAKE_CMD_VEL: &str = "/robot{id}/cmd_vel";
+/// The demo robots' odometry topic.
+pub const ROS2_FAKE_ODOM: &str = "/robot{id}/odom";
+
+/// CycloneDDS on the loopback interface only: no multicast, the one
+/// unicast peer 127.0.0.1.
+pub const LOOPBACK_DDS: &str = r#"<CycloneDDS><Domain Id="any">
+  <General><Interfaces><NetworkInterface name="lo"/></Interfaces><AllowMulticast>false</AllowMulticast></General>
+  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex>
+    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
+</Domain></CycloneDDS>
+"#;
+
+/// The ROS namespace of the demo's bridge for Zenoh namespace `ns`: a ROS
+/// name (letters, digits, `_`; no segment starting with a digit).
+pub fn ros2_fake_namespace(ns: &str) -> String {
+    let body: String = ns
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("/rdv_{body}")
+}
+
+/// The demo's ROS domain for Zenoh namespace `ns`: 100 to 199 (away from
+/// the default 0 of a lab's real ROS 2 graph), the same for every node.
+pub fn ros2_fake_domain(ns: &str) -> u32 {
+    // FNV-1a: stable across builds and platforms.
+    let hash = ns.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    100 + (hash % 100) as u32
 }
 
 /// `robot-agent fake-firmware` (`robot_agent::firmware_node::SUBCOMMAND`,
@@ -544,6 +666,11 @@ impl NodeFiles {
             camera: dir.join("camera.toml"),
             dir: dir.to_path_buf(),
         }
+    }
+
+    /// CycloneDDS's configuration of the ROS 2 demo.
+    pub fn dds_config(&self) -> PathBuf {
+        self.dir.join("cyclonedds.xml")
     }
 
     /// Where emulated robot `id`'s serial port is linked (`{id}` for a

@@ -298,9 +298,12 @@ pub struct AgentSpec {
     /// goes, until `rendezvous resume`.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub require_operator: bool,
-    /// Where the agents' wheel speeds go: `sim` (the simulated world) or
+    /// Where the agents' wheel speeds go: `sim` (the simulated world),
     /// `serial-fake` (the real serial driver, to emulated robot firmware
-    /// on pseudo-terminals that moves the simulated robots; real time).
+    /// on pseudo-terminals that moves the simulated robots; real time) or
+    /// `ros2-fake` (the real ROS 2 bridge driver, through the real
+    /// `zenoh-bridge-ros2dds` to CycloneDDS robots whose odometry moves
+    /// the simulated robots; real time; `scripts/ros2-fake.sh` builds them).
     #[serde(skip_serializing_if = "AgentDriver::is_sim")]
     pub driver: AgentDriver,
     /// The `serial-fake` robots' protocol: `epuck` (default) or `khepera3`.
@@ -317,6 +320,10 @@ pub enum AgentDriver {
     Sim,
     /// The agents' serial driver, to `robot-agent fake-firmware` processes.
     SerialFake,
+    /// The agents' ROS 2 bridge driver, through `ros2dds-bridge` to
+    /// `ros2-fake-robot` (CycloneDDS) and back by `robot-agent
+    /// fake-ros2-wheels`.
+    Ros2Fake,
 }
 
 impl AgentDriver {

@@ -25,6 +25,13 @@ pub struct Summary {
     pub agent_rejections: u64,
     /// Watchdog stops.
     pub watchdog_stops: u64,
+    /// Odometry messages the agents read from their robots (ROS 2 robots
+    /// with `--odom-topic`), decoded.
+    #[serde(default)]
+    pub odometry_messages: u64,
+    /// Odometry messages that did not decode.
+    #[serde(default)]
+    pub odometry_invalid: u64,
     /// Frames the world published.
     pub frames: u64,
     /// Lockstep frames whose answers did not all come in time.
@@ -45,6 +52,8 @@ impl Summary {
             stalls: 0,
             agent_rejections: 0,
             watchdog_stops: 0,
+            odometry_messages: 0,
+            odometry_invalid: 0,
             frames: 0,
             lockstep_timeouts: 0,
             wall_time_s: None,
@@ -60,6 +69,8 @@ impl Summary {
                 (Role::Agent, NodeDetail::Agent(a)) => {
                     s.agent_rejections += a.rejections();
                     s.watchdog_stops += a.watchdog_stops;
+                    s.odometry_messages += a.odometry.map_or(0, |o| o.messages);
+                    s.odometry_invalid += a.odometry_invalid;
                 }
                 (Role::World, NodeDetail::World(w)) => {
                     s.frames += w.frames;

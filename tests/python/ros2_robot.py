@@ -20,14 +20,16 @@ Standard output, one JSON object a line: `{"event": "cmd_matched",
 "robot": N}` and `{"event": "odom_matched", "robot": N}` once DDS matched
 the bridge's writer and reader; then every command as decoded by CycloneDDS,
 `{"robot": N, "v": ..., "omega": ..., "twist": [6 numbers], "stamp": [sec,
-nanosec] or null, "frame_id": ... or null}`. It runs until standard input
-closes or it is terminated. DDS settings come from `CYCLONEDDS_URI` (the
-test confines them to the loopback interface).
+nanosec] or null, "frame_id": ... or null}`. It runs until it is
+terminated, or with `--exit-with-parent` until its standard input closes.
+DDS settings come from `--dds-config FILE.xml` or `CYCLONEDDS_URI` (the
+test and the `ros2-fake` demo confine them to the loopback interface).
 """
 
 import argparse
 import json
 import math
+import os
 import signal
 import sys
 import threading
@@ -250,7 +252,13 @@ def main():
     parser.add_argument("--domain", type=int, required=True, help="the ROS domain id")
     parser.add_argument("--robots", required=True, help="robot ids, e.g. 1,2,3,4")
     parser.add_argument("--stamped", default="", help="the robots that take TwistStamped")
+    parser.add_argument("--dds-config", help="CycloneDDS's XML configuration file")
+    parser.add_argument("--exit-with-parent", action="store_true",
+                        help="exit when standard input closes")
     args = parser.parse_args()
+    if args.dds_config:
+        # Read by CycloneDDS when the participant is created, below.
+        os.environ["CYCLONEDDS_URI"] = "file://" + os.path.abspath(args.dds_config)
     ids = [int(i) for i in args.robots.split(",") if i]
     stamped = {int(i) for i in args.stamped.split(",") if i}
 
@@ -286,8 +294,9 @@ def main():
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    # Standard input closing (the test died) ends it too.
-    threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+    if args.exit_with_parent:
+        # Standard input closing (the test or the launcher died) ends it.
+        threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
 
     waitset = WaitSet(participant)
     for r in robots:

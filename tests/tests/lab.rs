@@ -1793,3 +1793,93 @@ async fn a_labs_base_station_ros2_robots_and_replay_have_their_rights_only() {
     );
     let _ = replay.close().await;
 }
+
+/// The agent-2 row of `rendezvous nodes --lab`'s denials: how many puts
+/// of its the router's access control dropped (0 when none).
+fn denied_puts_of_agent_2(lab: &Path, ns: &str) -> u64 {
+    let out = run_to_end(
+        "rendezvous",
+        &args(&[
+            "nodes",
+            "--lab",
+            &s(lab),
+            "--namespace",
+            ns,
+            "--wait-ms",
+            "300",
+        ]),
+        Duration::from_secs(20),
+    );
+    assert!(out.contains("denied by the lab's access control"), "{out}");
+    out.lines()
+        .filter_map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (w.first() == Some(&"agent-2") && w.get(2) == Some(&"put"))
+                .then(|| w[1].parse::<u64>().ok())
+                .flatten()
+        })
+        .sum()
+}
+
+/// Denials counted: a put on robot 1's commands with agent 2's
+/// certificate is dropped by the router's access control, and `rendezvous
+/// nodes --lab` (the observer's credentials, reading the router's metrics
+/// in its admin space) counts it under `agent-2` within a second; a
+/// controller's certificate may not read those metrics.
+// The lock only keeps timed systems off the cores while this runs.
+#[allow(clippy::await_holding_lock)]
+#[tokio::test(flavor = "multi_thread")]
+async fn a_forged_put_is_counted_in_nodes() {
+    let _short = tests::short_processes();
+    let dir = temp_dir("lab-denials");
+    let lab = dir.join("lab");
+    let ns = unique("denials");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    lab_init(&lab, &ns, port, "1,2");
+    let (_router, _) = lab_router(&lab, port, &dir.join("router.log"));
+    let agent2 = open_as(&lab, "agent-2", &ns).await.expect("agent-2");
+    let before = denied_puts_of_agent_2(&lab, &ns);
+    let cmd = VelocityCommand {
+        robot_id: 1,
+        sequence: 1,
+        frame: 0,
+        stamp_s: 0.0,
+        valid_for_s: 1.0,
+        linear_mps: 0.01,
+        angular_radps: 0.0,
+    };
+    let forged = Instant::now();
+    for _ in 0..3 {
+        agent2
+            .put(keys.cmd_vel(1), encode(&cmd))
+            .await
+            .expect("put");
+    }
+    // The first `nodes` after the puts counts them (a `nodes` takes about
+    // half a second; a second look, should the first start too early).
+    let mut after = denied_puts_of_agent_2(&lab, &ns);
+    if after < before + 3 {
+        after = denied_puts_of_agent_2(&lab, &ns);
+    }
+    assert!(
+        after >= before + 3,
+        "the forged puts were not counted: {before} before, {after} after"
+    );
+    eprintln!(
+        "3 forged puts counted under agent-2 ({before} -> {after}) {:.2} s after they were sent",
+        forged.elapsed().as_secs_f64()
+    );
+    // The controller's certificate: no answer from the admin space.
+    let controller = open_as(&lab, "controller", &ns).await.expect("controller");
+    let replies = controller
+        .get("@/*/router/metrics")
+        .timeout(Duration::from_millis(500))
+        .await
+        .expect("query");
+    let mut answered = 0;
+    while let Ok(reply) = replies.recv_async().await {
+        answered += reply.result().is_ok() as u32;
+    }
+    assert_eq!(answered, 0, "a controller read the router's metrics");
+}

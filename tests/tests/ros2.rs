@@ -347,6 +347,22 @@ fn odometry(bytes: &[u8]) -> Result<[f64; 7], String> {
     ])
 }
 
+/// The real bridge's and the CycloneDDS robots' programs exist (built by
+/// `scripts/ros2-fake.sh`, a step of `scripts/test.sh`); the robots'.
+fn ros2_peers_built() -> std::path::PathBuf {
+    let (bridge, robots) = (
+        binaries().join("ros2dds-bridge"),
+        binaries().join("ros2-fake-robot"),
+    );
+    assert!(
+        bridge.exists() && robots.exists(),
+        "{} and {}: run `bash scripts/ros2-fake.sh` (scripts/test.sh does)",
+        bridge.display(),
+        robots.display()
+    );
+    robots
+}
+
 /// Per robot, filled by a task.
 type Shared<T> = Arc<Mutex<BTreeMap<u32, T>>>;
 
@@ -377,15 +393,7 @@ struct DdsRobotLog {
 async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
     use std::io::BufRead;
     let _serial = one_system_at_a_time();
-    let bridge_binary = binaries().join("ros2dds-bridge");
-    let python = tests::workspace().join("tests/python/.venv/bin/python");
-    assert!(
-        bridge_binary.exists() && python.exists(),
-        "the bridge ({}) and the CycloneDDS robot's Python ({}) are built by \
-         scripts/test.sh's install and bridge steps",
-        bridge_binary.display(),
-        python.display()
-    );
+    let robot_program = ros2_peers_built();
     let dir = temp_dir("ros2dds");
     let (_router, endpoint) = start_router(&dir).expect("router");
     let ns = unique("ros2dds");
@@ -405,40 +413,32 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
 </Domain></CycloneDDS>"#,
     )
     .expect("write the DDS settings");
-    let dds_uri = format!("file://{}", dds_xml.display());
-    let env = [
-        ("CYCLONEDDS_URI", dds_uri.as_str()),
-        ("ROS_DISTRO", "jazzy"),
-    ];
 
     // The bridge: a client of the test's router, scouting off.
-    let bridge_config = dir.join("bridge.json5");
-    let config = serde_json::json!({
-        "mode": "client",
-        "connect": { "endpoints": [endpoint] },
-        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-        "plugins": { "ros2dds": {
-            "namespace": ros_ns,
-            "domain": domain,
-            "ros_automatic_discovery_range": "LOCALHOST",
-        } },
-    });
-    std::fs::write(&bridge_config, config.to_string()).expect("bridge config");
-    let _bridge = Guard::spawn_env(
+    let _bridge = Guard::spawn(
         "bridge",
         "ros2dds-bridge",
-        &[bridge_config.display().to_string()],
-        &env,
+        &[
+            "--connect".into(),
+            endpoint.clone(),
+            "--namespace".into(),
+            ros_ns.clone(),
+            "--domain".into(),
+            domain.to_string(),
+            "--dds-config".into(),
+            dds_xml.display().to_string(),
+            "--exit-with-parent".into(),
+        ],
         &dir.join("bridge.log"),
     )
     .expect("the bridge starts");
 
     // The robot, its lines read as they come.
-    let mut robot = std::process::Command::new(&python)
-        .arg(tests::workspace().join("tests/python/ros2_robot.py"))
+    let mut robot = std::process::Command::new(&robot_program)
         .args(["--domain", &domain.to_string(), "--robots", "1,2,3,4"])
-        .args(["--stamped", "3,4"])
-        .envs(env)
+        .args(["--stamped", "3,4", "--exit-with-parent"])
+        .arg("--dds-config")
+        .arg(&dds_xml)
         .stdin(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())
         .stderr(std::fs::File::create(dir.join("robot.log")).expect("log"))
@@ -665,4 +665,58 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
         assert_eq!((o.linear_mps, o.angular_radps), (m[5], m[6]));
         assert!(o.messages * 10 >= sent_odoms.len() as u64 * 9, "{o:?}");
     }
+}
+
+/// The ROS 2 demo in one command: `rendezvous up
+/// scenarios/fig5-ros2-fake.toml` starts the real bridge, the CycloneDDS
+/// robots and their odometry's way back to the simulated world, and the
+/// ROS 2 bridge agents (real time, as the launcher says); the run converges
+/// with no collision, every agent drove its robot through the bridge and
+/// stopped it, and every robot's odometry reached its agent's status.
+#[test]
+fn the_ros2_fake_scenario_runs_the_real_bridge_path_in_one_command() {
+    ros2_peers_built();
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("ros2-fake");
+    let runs = dir.join("runs");
+    let up = tests::Up::start(
+        &scenario_path("fig5-ros2-fake"),
+        &runs,
+        &["--speed", "4", "--no-keys", "--no-record"],
+    );
+    let log = up.log.clone();
+    let summary = up.finish(Duration::from_secs(240));
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(text.contains("ROS 2 robots run in real time"), "{text}");
+    assert_eq!(summary["converged"], true, "{summary}");
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    let run = tests::run_dir(&runs);
+    let commands = std::fs::read_to_string(run.join("commands.txt")).expect("commands.txt");
+    assert!(commands.contains("ros2dds-bridge --connect"), "{commands}");
+    assert!(commands.contains("ros2-fake-robot --domain"), "{commands}");
+    assert!(
+        commands.contains("fake-ros2-wheels --ids 1,2,3,4"),
+        "{commands}"
+    );
+    let bridge = std::fs::read_to_string(run.join("logs/ros2-bridge.log")).unwrap();
+    for id in 1..=4 {
+        let agent = std::fs::read_to_string(run.join(format!("logs/agent-{id}.log"))).unwrap();
+        assert!(
+            agent.contains("Ros2 { key:") && agent.contains(&format!("/robot{id}/cmd_vel")),
+            "agent {id}: {agent}"
+        );
+        assert!(agent.contains("robot stopped"), "agent {id}: {agent}");
+        // The bridge routed the robot's both ways.
+        for route in [
+            format!("ROS:/robot{id}/cmd_vel) created"),
+            format!("ROS:/robot{id}/odom -> Zenoh:"),
+        ] {
+            assert!(bridge.contains(&route), "{route}: {bridge}");
+        }
+    }
+    // The agents read their robots' odometry all along (a message per
+    // command, about 50 a second a robot), none bad.
+    let odometry = summary["odometry_messages"].as_u64().unwrap_or(0);
+    assert!(odometry > 4 * 200, "{summary}");
+    assert_eq!(summary["odometry_invalid"], 0, "{summary}");
 }

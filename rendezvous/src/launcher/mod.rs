@@ -196,11 +196,16 @@ pub async fn up(opt: UpOptions) -> Result<bool> {
 pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     anyhow::ensure!(opt.speed > 0.0, "--speed must be positive");
     let run = RunDir::prepare(&opt)?;
-    if run.settings.serial_fake.is_some() && opt.clock == Clock::Lockstep {
-        // The serial driver's watchdog, replies and stop guard are the
-        // wall clock's (the agent refuses lockstep).
+    let hardware = match (&run.settings.serial_fake, run.settings.ros2_fake) {
+        (Some(_), _) => Some("serial"),
+        (None, true) => Some("ROS 2"),
+        (None, false) => None,
+    };
+    if let Some(kind) = hardware.filter(|_| opt.clock == Clock::Lockstep) {
+        // The serial and ROS 2 drivers' watchdogs, replies and stop guard
+        // are the wall clock's (the agent refuses lockstep).
         eprintln!(
-            "{}: serial robots run in real time (--clock realtime)",
+            "{}: {kind} robots run in real time (--clock realtime)",
             run.scn.name
         );
         opt.clock = Clock::Realtime;
@@ -213,6 +218,12 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     let namespace = namespace(&opt, lab.as_ref(), &run)?;
     let keys = Keys::new(&namespace)?;
     check_lab(&opt, lab.as_ref(), &run)?;
+    anyhow::ensure!(
+        !(run.settings.ros2_fake && (opt.secure || opt.lab.is_some())),
+        "{}: [agent] driver = \"ros2-fake\" runs on a plain router only (its bridge has no \
+         TLS here); run it without --secure / --lab",
+        run.scn.name
+    );
     let router = Transport::choose(&opt, lab.as_ref(), &run)
         .open(&namespace, &run.scn.robots.ids, run.scn.agent.base_station)
         .await?;
