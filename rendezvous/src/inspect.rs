@@ -140,7 +140,7 @@ pub fn nodes(mut o: NodesOptions) -> Result<()> {
 /// Zenoh's `stats`, which this build's routers have).
 async fn print_denials(session: &zenoh::Session, wait: Duration) {
     let selector = format!(
-        "{}?compression=false;descriptors=false;per_link=false",
+        "{}?compression=false;descriptors=false;per_link=false;disconnected=true",
         lab::ROUTER_METRICS
     );
     let replies = match session.get(selector).timeout(wait).await {
@@ -198,10 +198,12 @@ pub struct Denial {
 }
 
 /// The access-control denials in the router's metrics (OpenMetrics text,
-/// Zenoh 1.10's `stats`): the `_count` lines of the
-/// `zenoh_{rx,tx}_network_message_dropped_payload_bytes` histograms whose
-/// `reason` is `access-control`, summed per subject, message and
-/// direction. Lines it cannot read are skipped.
+/// Zenoh 1.10's `stats`, asked per transport and with the disconnected
+/// ones): the `_count` lines of the
+/// `zenoh_{rx,tx}_network_message_dropped_payload_per_transport_bytes`
+/// histograms whose `reason` is `access-control`, summed per subject
+/// (`remote_cn`), message and direction. The totals without a transport
+/// and lines it cannot read are skipped.
 pub fn denials(metrics: &str) -> Vec<Denial> {
     let mut out: std::collections::BTreeMap<(String, String, String), u64> = Default::default();
     for line in metrics.lines() {
@@ -209,7 +211,9 @@ pub fn denials(metrics: &str) -> Vec<Denial> {
             continue;
         };
         let direction = match name.strip_prefix("zenoh_") {
-            Some(n) if n.ends_with("_network_message_dropped_payload_bytes_count") => &n[..2],
+            Some(n) if n.ends_with("_network_message_dropped_payload_per_transport_bytes_count") => {
+                &n[..2]
+            }
             _ => continue,
         };
         let label = |k: &str| labels.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
@@ -445,13 +449,14 @@ mod tests {
     fn denials_are_read_from_the_routers_metrics() {
         // As Zenoh 1.10's stats encode them (labels abridged).
         let text = concat!(
-            "# TYPE zenoh_rx_network_message_dropped_payload_bytes histogram\n",
-            "zenoh_rx_network_message_dropped_payload_bytes_count{local_id=\"a1\",remote_zid=\"b2\",remote_cn=\"agent-2\",priority=\"data\",message=\"put\",protocol=\"tls\",reason=\"access-control\"} 3\n",
-            "zenoh_rx_network_message_dropped_payload_bytes_sum{local_id=\"a1\",remote_cn=\"agent-2\",message=\"put\",reason=\"access-control\"} 162\n",
-            "zenoh_rx_network_message_dropped_payload_bytes_count{remote_cn=\"agent-2\",priority=\"real_time\",message=\"put\",reason=\"access-control\"} 2\n",
-            "zenoh_tx_network_message_dropped_payload_bytes_count{remote_zid=\"c3\",message=\"declare\",reason=\"access-control\"} 1\n",
-            "zenoh_tx_network_message_dropped_payload_bytes_count{remote_cn=\"camera\",message=\"put\",reason=\"congestion\"} 9\n",
-            "zenoh_rx_network_message_dropped_payload_bytes_count{remote_cn=\"we\\\"ird\",message=\"query\",reason=\"access-control\"} 0\n",
+            "# TYPE zenoh_rx_network_message_dropped_payload_per_transport_bytes histogram\n",
+            "zenoh_rx_network_message_dropped_payload_per_transport_bytes_count{local_id=\"a1\",remote_zid=\"b2\",remote_cn=\"agent-2\",priority=\"data\",message=\"put\",protocol=\"tls\",reason=\"access-control\",disconnected=\"false\"} 3\n",
+            "zenoh_rx_network_message_dropped_payload_per_transport_bytes_sum{local_id=\"a1\",remote_cn=\"agent-2\",message=\"put\",reason=\"access-control\"} 162\n",
+            "zenoh_rx_network_message_dropped_payload_per_transport_bytes_count{remote_cn=\"agent-2\",priority=\"real_time\",message=\"put\",reason=\"access-control\",disconnected=\"true\"} 2\n",
+            "zenoh_rx_network_message_dropped_payload_bytes_count{local_id=\"a1\",priority=\"data\",message=\"put\",reason=\"access-control\"} 5\n",
+            "zenoh_tx_network_message_dropped_payload_per_transport_bytes_count{remote_zid=\"c3\",remote_cn=\"\",message=\"declare\",reason=\"access-control\"} 1\n",
+            "zenoh_tx_network_message_dropped_payload_per_transport_bytes_count{remote_cn=\"camera\",message=\"put\",reason=\"congestion\"} 9\n",
+            "zenoh_rx_network_message_dropped_payload_per_transport_bytes_count{remote_cn=\"we\\\"ird\",message=\"query\",reason=\"access-control\"} 0\n",
             "garbage line\n",
             "# EOF\n",
         );
