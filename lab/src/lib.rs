@@ -1426,9 +1426,25 @@ mod tests {
             ]
         );
         assert_eq!(keys_of("observer-subscribe"), vec!["lab1/**"]);
+        // ... and the router's metrics (the access control's denials),
+        // which the operator may ask too; no one else.
         assert_eq!(
             keys_of("observer-query"),
-            vec!["lab1/target", "lab1/estop/latch/**"]
+            vec!["lab1/target", "lab1/estop/latch/**", "@/*/router/metrics"]
+        );
+        let askers: Vec<&str> = rules
+            .iter()
+            .filter(|r| r["key_exprs"].to_string().contains("router/metrics"))
+            .map(|r| r["id"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            askers,
+            [
+                "operator-query",
+                "operator-answers",
+                "observer-query",
+                "observer-answers"
+            ]
         );
         // One subject per node, by common name (the six tools, the
         // replay, two agents); every rule id unique.

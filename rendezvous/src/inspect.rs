@@ -211,7 +211,9 @@ pub fn denials(metrics: &str) -> Vec<Denial> {
             continue;
         };
         let direction = match name.strip_prefix("zenoh_") {
-            Some(n) if n.ends_with("_network_message_dropped_payload_per_transport_bytes_count") => {
+            Some(n)
+                if n.ends_with("_network_message_dropped_payload_per_transport_bytes_count") =>
+            {
                 &n[..2]
             }
             _ => continue,
