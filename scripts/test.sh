@@ -100,25 +100,11 @@ install() {
 # (upstream's plugin, tests/ros2dds-bridge, a project of its own outside the
 # workspace since it builds CycloneDDS, in a target directory of its own)
 # and the CycloneDDS robots in their venv (tests/python), both then in
-# target/release: scripts/ros2-fake.sh. It builds beside the workspace's
-# build, at a lower priority: that build's critical path (the OpenCV
-# bindings' build script, then the last binaries) leaves a core idle for
-# minutes, which this fills. Its seconds are a row of their own.
-build_with_ros2_peers() {
-  local peers_pid rc=0 rc_peers=0 t0=$SECONDS
-  (
-    nice -n 10 bash scripts/ros2-fake.sh >"$log_dir/ros2-peers.log" 2>&1
-    echo "$((SECONDS - t0))" >"$log_dir/ros2-peers.seconds"
-  ) &
-  peers_pid=$!
-  build || rc=$?
-  wait "$peers_pid" || rc_peers=$?
-  rows+=("  of which ROS 2 peers, beside it|$(cat "$log_dir/ros2-peers.seconds" 2>/dev/null || echo '?')")
-  if ((rc_peers != 0)); then
-    echo "== the ROS 2 peers (scripts/ros2-fake.sh) failed:"
-    cat "$log_dir/ros2-peers.log"
-  fi
-  ((rc == 0 && rc_peers == 0))
+# target/release: scripts/ros2-fake.sh. After the workspace's build, not
+# beside it: beside it (at nice 10) the two took 960 s, one after the
+# other 590 + 307 s.
+ros2_peers() {
+  bash scripts/ros2-fake.sh
 }
 
 # The lint pass, the binaries the process tests spawn (tests/src/lib.rs)
@@ -179,5 +165,6 @@ step layering bash scripts/check-layers.sh
 # without `opencv` (the README's build), and the pure cores' libraries on
 # their own (no default features: no zenoh, no tokio), inside the build.
 export RUSTC_WORKSPACE_WRAPPER="$PWD/scripts/lint-wrapper.sh"
-step "build + lint, ROS 2 peers beside it" build_with_ros2_peers
+step "build + lint" build
+step "ROS 2 peers" ros2_peers
 step tests run_tests
