@@ -216,6 +216,7 @@ mod tests {
         use system::nodes::{recorder_command, view_command, Connection};
         for lab in [None, Some(PathBuf::from("/labs/lab one"))] {
             let c = Connection {
+                peer_links: false,
                 endpoint: "tls/127.0.0.1:7447".into(),
                 namespace: "rendezvous/t1".into(),
                 exit_with_parent: true,

@@ -231,6 +231,7 @@ fn one_run(o: &SweepOptions, run: &SweepRun, out: &std::path::Path) -> Result<Ru
         view: false,
         view_port: 8765,
         secure: false,
+        peer_links: false,
         lab: None,
         no_keys: true,
     };

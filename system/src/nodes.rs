@@ -730,6 +730,11 @@ pub struct Connection {
     /// A lab folder (`rendezvous lab init`): each node connects with its
     /// own client configuration, `<lab>/clients/<node>.json5`.
     pub lab: Option<PathBuf>,
+    /// The nodes link to one another directly (Zenoh peers listening on
+    /// loopback), the router kept for discovery: a message crosses one
+    /// socket instead of two. Same-machine runs only; never with a lab
+    /// (its access control is the router's).
+    pub peer_links: bool,
 }
 
 impl Connection {
@@ -741,9 +746,12 @@ impl Connection {
             a.push("--config".to_string());
             a.push(path(&lab.join("clients").join(format!("{node}.json5"))));
         }
+        // A peer listens where `ConnectArgs` puts it by default:
+        // tcp/127.0.0.1, a port of its own.
+        let mode = if self.peer_links { "peer" } else { "client" };
         a.extend(strings([
             "--mode",
-            "client",
+            mode,
             "--connect",
             &self.endpoint,
             "--namespace",
@@ -872,6 +880,7 @@ mod tests {
                 clock,
                 speed: 2.5,
                 connection: Connection {
+                    peer_links: false,
                     endpoint: "unixsock-stream//tmp/r 1.sock".into(),
                     namespace: "rendezvous/t7".into(),
                     exit_with_parent: true,

@@ -61,6 +61,7 @@ fn a_hidden_robot_keeps_its_command_for_hold_s_then_stops_then_resumes() {
         clock: system::nodes::Clock::Lockstep,
         speed: 1.0,
         connection: system::nodes::Connection {
+            peer_links: false,
             endpoint: "tcp/127.0.0.1:7447".into(),
             namespace: "t".into(),
             exit_with_parent: false,

@@ -8,7 +8,8 @@
 //!     The same latency through plain TCP and through TLS with mutual TLS
 //!     and the lab's access control (`rendezvous lab init`), on loopback.
 //! (b) Lockstep control cycles per second over processes (`rendezvous up`)
-//!     for N = 6 (plain and `--secure`) and N = 100 robots, against the
+//!     for N = 6 (plain, `--secure`, and unrecorded with and without
+//!     `--peer-links`) and N = 100 robots, against the
 //!     in-process runner; each with one agent process per robot and with
 //!     one base station (`robot-agent --ids`).
 //! (c) Real time, 100 and 200 robots in one base station, a frame every 1/30 s:
@@ -648,6 +649,15 @@ fn main() -> Result<()> {
     fig6.duration_s = 60.0;
     cycles(&fig6, &dir.join("fig6.toml"), &[])?;
     cycles(&fig6, &dir.join("fig6.toml"), &["--secure"])?;
+    // The nodes linked directly (the router kept for discovery), against
+    // the router's links, both unrecorded (a recorder is one more
+    // subscriber of everything, which a peer serves itself).
+    cycles(&fig6, &dir.join("fig6.toml"), &["--no-record"])?;
+    cycles(
+        &fig6,
+        &dir.join("fig6.toml"),
+        &["--no-record", "--peer-links"],
+    )?;
     cycles(&many_robots(100), &dir.join("n100.toml"), &[])?;
     // The same runs with one agent process for all the robots.
     fig6.agent.base_station = true;

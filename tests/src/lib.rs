@@ -231,6 +231,7 @@ impl Drop for Scratch {
 /// `endpoint`, in `namespace`, exiting with the test.
 pub fn connection(endpoint: &str, namespace: &str) -> system::nodes::Connection {
     system::nodes::Connection {
+        peer_links: false,
         endpoint: endpoint.to_string(),
         namespace: namespace.to_string(),
         exit_with_parent: true,

@@ -1582,6 +1582,7 @@ fn lab_agent(
     log: &Path,
 ) -> Guard {
     let connection = system::nodes::Connection {
+        peer_links: false,
         endpoint: endpoint.to_string(),
         namespace: ns.to_string(),
         exit_with_parent: true,

@@ -31,18 +31,33 @@ fn f(v: &Value, key: &str) -> f64 {
 /// fig5, fig6 and fixed-camera (50 ms camera latency, actuator lag, walls)
 /// over processes in lockstep end exactly where the in-process runner ends:
 /// the same seeds and the same node steps give bit-identical runs, so the
-/// numbers are equal, not close.
+/// numbers are equal, not close. fig6 also with `--peer-links` (the nodes
+/// linked to one another directly, the router kept for discovery).
 #[test]
 fn lockstep_over_processes_matches_run_local() {
     let _lockstep = lockstep_systems();
-    for name in ["fig5", "fig6", "fixed-camera"] {
+    for (name, extra) in [
+        ("fig5", &[][..]),
+        ("fig6", &[][..]),
+        ("fixed-camera", &[][..]),
+        ("fig6", &["--peer-links"][..]),
+    ] {
         let runs = temp_dir("runs");
+        let mut args = vec!["--timeout-s", "240"];
+        args.extend(extra);
         let distributed = tests::summary_of(&if name == "fig5" {
             // The suite's one fig5 run (the recording tests read it too).
             fig5_lockstep_run().to_path_buf()
         } else {
-            tests::up_to_end(&scenario_path(name), &runs, &["--timeout-s", "240"])
+            tests::up_to_end(&scenario_path(name), &runs, &args)
         });
+        if !extra.is_empty() {
+            let commands = std::fs::read_to_string(tests::run_dir(&runs).join("commands.txt"))
+                .expect("commands.txt");
+            // World, camera, controller, six agents and the recorder.
+            assert_eq!(commands.matches("--mode peer").count(), 10, "{commands}");
+            assert!(!commands.contains("--mode client"), "{commands}");
+        }
         let local = run_local(&scenario(name)).expect("runs").summary;
         let truth = &local.ground_truth;
         assert_eq!(distributed["converged"], Value::Bool(true), "{name}");

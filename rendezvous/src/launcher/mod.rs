@@ -86,6 +86,14 @@ pub struct UpOptions {
     /// its own certificate.
     #[arg(long, conflicts_with_all = ["lab", "connect"])]
     pub secure: bool,
+    /// The nodes link to one another directly (Zenoh peers on loopback),
+    /// the router kept for discovery: a message crosses one socket instead
+    /// of two (fig6 in lockstep about 1.25 times the cycles a second).
+    /// This machine's nodes only; not with `--secure` or `--lab`, whose
+    /// access control is the router's, and the router's loss no longer cuts
+    /// the nodes off from one another.
+    #[arg(long, conflicts_with_all = ["lab", "secure"])]
+    pub peer_links: bool,
     /// Run nodes of this lab (`rendezvous lab init`) with their
     /// certificates, through its router (`--connect`, default: the lab's).
     #[arg(long, value_name = "DIR")]
@@ -227,7 +235,8 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     let router = Transport::choose(&opt, lab.as_ref(), &run)
         .open(&namespace, &run.scn.robots.ids, run.scn.agent.base_station)
         .await?;
-    let connection = router.connection();
+    let mut connection = router.connection();
+    connection.peer_links = opt.peer_links;
     let session = router.session().await?;
     let launch = Launch {
         clock: opt.clock,

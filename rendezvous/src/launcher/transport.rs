@@ -143,6 +143,7 @@ impl Router {
             namespace: self.namespace.clone(),
             exit_with_parent: true,
             lab: self.lab_dir(),
+            peer_links: false,
         }
     }
 
