@@ -99,6 +99,53 @@ fn wheels(v: f64, omega: f64) -> WheelSpeeds {
     }
 }
 
+/// fig5's world, camera and controller (`rendezvous up --only`, real time
+/// at 4x, its runs in `dir/runs`), and its agents, each with the driver
+/// and the extra flags `flags(id)` gives.
+fn fig5_with_ros_agents(
+    dir: &std::path::Path,
+    endpoint: &str,
+    ns: &str,
+    flags: impl Fn(u32) -> (String, Vec<String>),
+) -> (Guard, BTreeMap<u32, Guard>) {
+    let up = spawn_without_agents(
+        &scenario_path("fig5"),
+        endpoint,
+        ns,
+        4.0,
+        &dir.join("runs"),
+        &dir.join("up.log"),
+    )
+    .expect("up starts");
+    let mut agents = BTreeMap::new();
+    for cmd in agent_commands(&scenario("fig5"), endpoint, ns, 4.0, dir) {
+        let id = agent_id(&cmd);
+        let (driver, extra) = flags(id);
+        let args = with_driver(&cmd.args, &driver, &extra);
+        let log = dir.join(format!("{}.log", cmd.name));
+        agents.insert(
+            id,
+            Guard::spawn(&cmd.name, cmd.program, &args, &log).expect("agent"),
+        );
+    }
+    (up, agents)
+}
+
+/// Waits for [`fig5_with_ros_agents`]'s run to end converged, with no
+/// collision and under 0.5 % formation error (`how`: for the message).
+fn fig5_converged(up: &mut Guard, dir: &std::path::Path, how: &str) {
+    let runs = dir.join("runs");
+    let summary = converged_run(up, &dir.join("up.log"), &runs, Duration::from_secs(240));
+    let formation = summary["final_formation_error_percent"]
+        .as_f64()
+        .expect("error");
+    eprintln!(
+        "{how}: converged at {} s, final formation error {formation:.3} %",
+        summary["convergence_time_s"]
+    );
+    assert!(formation < 0.5, "{summary}");
+}
+
 #[tokio::test(flavor = "multi_thread")]
 #[allow(clippy::await_holding_lock)]
 async fn fig5_converges_through_ros2_robots() {
@@ -206,19 +253,7 @@ async fn fig5_converges_through_ros2_robots() {
     }
 
     // World, camera and controller; the agents with their ROS drivers.
-    let runs = dir.join("runs");
-    let mut up = spawn_without_agents(
-        &scenario_path("fig5"),
-        &endpoint,
-        &ns,
-        4.0,
-        &runs,
-        &dir.join("up.log"),
-    )
-    .expect("up starts");
-    let mut agents = BTreeMap::new();
-    for cmd in agent_commands(&scenario("fig5"), &endpoint, &ns, 4.0, &dir) {
-        let id = agent_id(&cmd);
+    let (mut up, mut agents) = fig5_with_ros_agents(&dir, &endpoint, &ns, |id| {
         let (driver, stamped, _) = &drivers[&id];
         // The bridge's namespace is in its key; rmw_zenoh's key is the topic's.
         let mut extra = vec!["--topic".to_string()];
@@ -234,29 +269,11 @@ async fn fig5_converges_through_ros2_robots() {
         if *stamped {
             extra.push("--stamped".into());
         }
-        let args = with_driver(&cmd.args, driver, &extra);
-        let log = dir.join(format!("{}.log", cmd.name));
-        agents.insert(
-            id,
-            Guard::spawn(&cmd.name, cmd.program, &args, &log).expect("agent"),
-        );
-    }
+        (driver.to_string(), extra)
+    });
     assert!(binaries().join("robot-agent").exists());
 
-    let summary = converged_run(
-        &mut up,
-        &dir.join("up.log"),
-        &runs,
-        Duration::from_secs(240),
-    );
-    let formation = summary["final_formation_error_percent"]
-        .as_f64()
-        .expect("error");
-    eprintln!(
-        "converged at {} s, final formation error {formation:.3} %",
-        summary["convergence_time_s"]
-    );
-    assert!(formation < 0.5, "{summary}");
+    fig5_converged(&mut up, &dir, "through fake ROS 2 robots");
 
     // Agent 2 stopped (SIGTERM): its last message is a stop.
     agents[&2].signal(Signal::SIGTERM);
@@ -561,19 +578,7 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
         })
     });
 
-    let runs = dir.join("runs");
-    let mut up = spawn_without_agents(
-        &scenario_path("fig5"),
-        &endpoint,
-        &ns,
-        4.0,
-        &runs,
-        &dir.join("up.log"),
-    )
-    .expect("up starts");
-    let mut agents = BTreeMap::new();
-    for cmd in agent_commands(&scenario("fig5"), &endpoint, &ns, 4.0, &dir) {
-        let id = agent_id(&cmd);
+    let (mut up, mut agents) = fig5_with_ros_agents(&dir, &endpoint, &ns, |id| {
         let mut extra = vec![
             "--topic".to_string(),
             format!("/robot{id}/cmd_vel"),
@@ -585,28 +590,10 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
         if id >= 3 {
             extra.push("--stamped".into());
         }
-        let args = with_driver(&cmd.args, "ros2-bridge", &extra);
-        let log = dir.join(format!("{}.log", cmd.name));
-        agents.insert(
-            id,
-            Guard::spawn(&cmd.name, cmd.program, &args, &log).expect("agent"),
-        );
-    }
+        ("ros2-bridge".to_string(), extra)
+    });
 
-    let summary = converged_run(
-        &mut up,
-        &dir.join("up.log"),
-        &runs,
-        Duration::from_secs(240),
-    );
-    let formation = summary["final_formation_error_percent"]
-        .as_f64()
-        .expect("error");
-    eprintln!(
-        "through the real bridge: converged at {} s, final formation error {formation:.3} %",
-        summary["convergence_time_s"]
-    );
-    assert!(formation < 0.5, "{summary}");
+    fig5_converged(&mut up, &dir, "through the real bridge");
 
     // Every agent stopped (SIGTERM): each robot's last command is a stop.
     for agent in agents.values() {
