@@ -307,14 +307,7 @@ pub fn decode_twist_stamped(bytes: &[u8]) -> Result<(Time, String, Twist), Ros2E
     let mut r = Reader::new(bytes, "geometry_msgs/msg/TwistStamped")?;
     let sec = r.u32()? as i32;
     let nanosec = r.u32()?;
-    let n = r.u32()? as usize;
-    let raw = r.take_bytes(n)?;
-    let Some((&0, text)) = raw.split_last() else {
-        return Err(r.error("frame_id is not NUL-terminated".into()));
-    };
-    let frame_id = std::str::from_utf8(text)
-        .map_err(|_| r.error("frame_id is not UTF-8".into()))?
-        .to_string();
+    let frame_id = r.string("frame_id")?;
     let t = r.twist()?;
     r.end()?;
     Ok((Time { sec, nanosec }, frame_id, t))
