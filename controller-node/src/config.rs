@@ -29,6 +29,12 @@
 //! mode = "fixed"                  # or "free": identical robots, places re-assigned
 //! hysteresis = 0.1                # free: a new assignment must lower the cost by this
 //!
+//! [motion]                        # optional: the formation travels (crate::motion)
+//! kind = "circle"
+//! centre = [0.4, 0.4]
+//! radius_m = 0.2
+//! speed_mps = 0.02
+//!
 //! [geofence]                      # optional: a robot seen outside is stopped
 //! enabled = true
 //! margin_m = 0.2                  # past the landmark rectangle, or:
@@ -40,6 +46,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::control::AssignmentMode;
 use crate::control::{ControlConfig, Gains, Limits, Switching};
 use crate::filter::FilterConfig;
+use crate::motion::{MotionSection, TargetMotion};
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
 use crate::safety::SafetyConfig;
 use protocol::{LandmarkId, RobotId};
@@ -347,6 +354,10 @@ pub struct ControllerFile {
     /// `[geofence]`.
     #[serde(skip_serializing_if = "is_default")]
     pub geofence: GeofenceSection,
+    /// `[motion]`: the formation travels along a path once formed
+    /// ([`crate::motion`]); absent: it only forms (the paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSection>,
 }
 
 /// `[geofence]`: a robot the controller sees outside the arena is stopped
@@ -411,7 +422,7 @@ fn is_default<T: Default + PartialEq>(s: &T) -> bool {
 }
 
 /// A validated configuration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ControllerSettings {
     /// The control law's configuration.
     pub control: ControlConfig,
@@ -419,6 +430,8 @@ pub struct ControllerSettings {
     pub rectification: RectificationMode,
     /// True when rectified units are metres.
     pub metric: bool,
+    /// The formation's travel, when it has one.
+    pub motion: Option<TargetMotion>,
 }
 
 fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
@@ -644,7 +657,33 @@ impl ControllerFile {
             },
             rectification,
             metric,
+            motion: self.motion_config(metric)?,
         })
+    }
+
+    /// `[motion]` validated: it needs the landmark rectangle in metres.
+    fn motion_config(&self, metric: bool) -> Result<Option<TargetMotion>, ConfigError> {
+        let Some(m) = &self.motion else {
+            return Ok(None);
+        };
+        if !metric {
+            return Err(ConfigError::Invalid {
+                field: "motion",
+                problem: "a path is given in metres on the landmark frame: give \
+                          rectification.size_m (the landmark rectangle's size) with mode = \"landmarks\", \
+                          or remove [motion]"
+                    .into(),
+            });
+        }
+        if self.assignment.mode == AssignmentMode::Free {
+            return Err(ConfigError::Invalid {
+                field: "assignment.mode",
+                problem: "a travelling formation keeps each robot its own place: \
+                          use mode = \"fixed\" with [motion], or remove [motion]"
+                    .into(),
+            });
+        }
+        m.validate().map(Some)
     }
 }
 

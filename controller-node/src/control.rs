@@ -23,8 +23,13 @@ use crate::formation::{
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 pub use crate::kinematics::{drive, Limits};
+use crate::motion::{ReferencePose, TargetMotion, Tracking, TAB_DT_S};
+
+/// Where the motion's start velocity is read (seconds into the path).
+const TAB_START_S: f64 = TAB_DT_S / 2.0;
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
+pub use protocol::MotionPhase;
 use serde::{Deserialize, Serialize};
 
 /// Control gains.
@@ -168,6 +173,132 @@ pub fn step_two(
 /// unchanged.
 pub use protocol::CommandState as CommandStatus;
 
+/// Below this speed of its place (m/s) a tracked robot's point ahead
+/// aims along the robot's own heading, not the place's direction of travel.
+const TRACK_MIN_SPEED: f64 = 1e-3;
+
+/// The tracking law of a moving place (the virtual structure): the point
+/// `a = p + l h` ahead of the robot (`h` its heading's unit vector) is a
+/// single integrator that tracks `g = d + l t` (`t` the place's direction
+/// of travel, or `h` while the place stands), `u = g' + k (g - a)` with
+/// `g' = d' + l omega_t J t` (`omega_t = (d' x d'') / |d'|^2`, the turn
+/// of the place's direction), mapped to the unicycle as the Robotarium
+/// does: `v = u . h`, `omega = u . h_left / l`. So the robot's centre, not
+/// its point ahead, ends on the place, with no lag on a curve.
+pub fn track(
+    p: RectifiedPoint,
+    phi: f64,
+    d: RectifiedPoint,
+    (d_dot, d_ddot): ([f64; 2], [f64; 2]),
+    gain: f64,
+    lookahead: f64,
+) -> (f64, f64) {
+    let (s, c) = phi.sin_cos();
+    let h = [-s, c];
+    let left = [-c, -s];
+    let speed = d_dot[0].hypot(d_dot[1]);
+    let (t, turn) = if speed > TRACK_MIN_SPEED {
+        (
+            [d_dot[0] / speed, d_dot[1] / speed],
+            (d_dot[0] * d_ddot[1] - d_dot[1] * d_ddot[0]) / (speed * speed),
+        )
+    } else {
+        (h, 0.0)
+    };
+    let g_dot = [
+        d_dot[0] - lookahead * turn * t[1],
+        d_dot[1] + lookahead * turn * t[0],
+    ];
+    let u = [
+        g_dot[0] + gain * (d.x + lookahead * t[0] - p.x - lookahead * h[0]),
+        g_dot[1] + gain * (d.y + lookahead * t[1] - p.y - lookahead * h[1]),
+    ];
+    (
+        u[0] * h[0] + u[1] * h[1],
+        (u[0] * left[0] + u[1] * left[1]) / lookahead,
+    )
+}
+
+/// A travelling formation's state in one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionReport {
+    /// The phase.
+    pub phase: MotionPhase,
+    /// Seconds since the motion's start (negative before it).
+    pub path_time_s: f64,
+    /// The formation's reference then, on the landmark frame.
+    pub reference: ReferencePose,
+}
+
+/// The formation's travel: the path, its clock and this frame's
+/// reference on the current floor frame.
+#[derive(Debug, Clone)]
+struct Travel {
+    motion: TargetMotion,
+    // The first frame's time: the path's clock starts from it.
+    first_s: f64,
+    phase: MotionPhase,
+    // The target's floor frame onto the landmark frame.
+    to_landmarks: Option<RobotHomography>,
+    // The centroid of every target place.
+    target_centroid: RectifiedPoint,
+    // This frame: the formation's centre, velocity and turn rate on the
+    // current floor frame.
+    anchor: RectifiedPoint,
+    velocity: [f64; 2],
+    rate: f64,
+    acceleration: [f64; 2],
+    rate_dot: f64,
+    // Forming: the formation's velocity and turn rate as the motion
+    // starts, on the current floor frame.
+    start_velocity: [f64; 2],
+    start_rate: f64,
+}
+
+impl Travel {
+    /// The velocity and acceleration of the place now at `d`: with `q =
+    /// d - anchor`, `w = V + r J q` and `w' = V' + r' J q - r^2 q`.
+    fn place_motion(&self, d: RectifiedPoint) -> ([f64; 2], [f64; 2]) {
+        let q = [d.x - self.anchor.x, d.y - self.anchor.y];
+        let (r, r1) = (self.rate, self.rate_dot);
+        (
+            [self.velocity[0] - r * q[1], self.velocity[1] + r * q[0]],
+            [
+                self.acceleration[0] - r1 * q[1] - r * r * q[0],
+                self.acceleration[1] + r1 * q[0] - r * r * q[1],
+            ],
+        )
+    }
+
+    /// The direction the place now at `d` sets off in when the motion
+    /// starts (the paper's angle convention).
+    fn start_direction(&self, d: RectifiedPoint) -> Option<f64> {
+        let q = [d.x - self.anchor.x, d.y - self.anchor.y];
+        let w = [
+            self.start_velocity[0] - self.start_rate * q[1],
+            self.start_velocity[1] + self.start_rate * q[0],
+        ];
+        (w[0].hypot(w[1]) > TRACK_MIN_SPEED).then(|| direction_angle(w[0], w[1]))
+    }
+}
+
+/// The rigid map from the landmark frame onto the floor frame of `rect`
+/// (`desired_point` of a landmark-frame point gives its floor point); None
+/// without the four corners or for the parallel camera.
+fn floor_map(
+    mode: &RectificationMode,
+    rect: &Rectification,
+    landmarks: &[protocol::LandmarkObservation],
+) -> Option<RobotHomography> {
+    let RectificationMode::Rectangle { layout, .. } = mode else {
+        return None;
+    };
+    let pairs = layout.corners_on_floor(rect, landmarks)?;
+    let floor: Vec<RectifiedPoint> = pairs.iter().map(|p| p.0).collect();
+    let frame: Vec<RectifiedPoint> = pairs.iter().map(|p| p.1).collect();
+    fit_robot_homography(&floor, &frame).ok()
+}
+
 /// One robot's command and the law's diagnostics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotCommand {
@@ -230,6 +361,8 @@ pub struct TargetRobot {
 pub struct Target {
     robots: Vec<TargetRobot>,
     index: HashMap<RobotId, usize>,
+    // Its floor frame onto the landmark frame.
+    to_landmarks: Option<RobotHomography>,
     rectification: Rectification,
     image_size: ImageSize,
     default_pair: (usize, usize),
@@ -290,9 +423,20 @@ impl Target {
         } else {
             (0, 0)
         };
+        let to_landmarks = match mode {
+            RectificationMode::Rectangle { layout, .. } => layout
+                .corners_on_floor(&rectification, &obs.landmarks)
+                .and_then(|pairs| {
+                    let floor: Vec<RectifiedPoint> = pairs.iter().map(|p| p.0).collect();
+                    let frame: Vec<RectifiedPoint> = pairs.iter().map(|p| p.1).collect();
+                    fit_robot_homography(&frame, &floor).ok()
+                }),
+            RectificationMode::ParallelCamera { .. } => None,
+        };
         Ok(Self {
             robots,
             index,
+            to_landmarks,
             rectification,
             image_size: obs.image_size,
             default_pair,
@@ -344,6 +488,8 @@ pub struct ControlOutput {
     /// How long step 1 has made no progress, seconds, once that is at
     /// least [`Switching::stall_s`] (None: not stalled).
     pub stalled_s: Option<f64>,
+    /// A travelling formation's phase and reference (None: no motion).
+    pub motion: Option<MotionReport>,
 }
 
 /// The controller: the target, the step state and reusable buffers.
@@ -383,6 +529,9 @@ pub struct FormationController {
     best_at_s: f64,
     place_of: Vec<usize>,
     estopped: bool,
+    travel: Option<Travel>,
+    // This frame: the landmark frame onto the floor frame.
+    floor_map: Option<RobotHomography>,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -421,8 +570,39 @@ impl FormationController {
             best_at_s: f64::NAN,
             place_of: (0..n).collect(),
             estopped: false,
+            travel: None,
+            floor_map: None,
             target,
         }
+    }
+
+    /// The formation travels along `motion` ([`crate::motion`]): it forms
+    /// at the path's start, follows the path from `start_s` after the
+    /// first frame (the tracking law, [`track`]), and at its end forms
+    /// and aligns with the two steps. The path's clock is the frames'
+    /// capture times ([`FormationController::update_at`]).
+    pub fn with_motion(mut self, motion: Option<TargetMotion>) -> Self {
+        let pts: Vec<RectifiedPoint> = self.target.robots.iter().map(|r| r.point).collect();
+        let n = pts.len().max(1) as f64;
+        let target_centroid = RectifiedPoint::new(
+            pts.iter().map(|p| p.x).sum::<f64>() / n,
+            pts.iter().map(|p| p.y).sum::<f64>() / n,
+        );
+        self.travel = motion.map(|motion| Travel {
+            motion,
+            first_s: f64::NAN,
+            phase: MotionPhase::Forming,
+            to_landmarks: self.target.to_landmarks,
+            target_centroid,
+            anchor: RectifiedPoint::new(f64::NAN, f64::NAN),
+            velocity: [0.0, 0.0],
+            rate: 0.0,
+            acceleration: [0.0, 0.0],
+            rate_dot: 0.0,
+            start_velocity: [0.0, 0.0],
+            start_rate: 0.0,
+        });
+        self
     }
 
     /// The operator's emergency stop: while latched every command is a
@@ -476,7 +656,8 @@ impl FormationController {
     pub fn set_target(&mut self, target: Target) {
         let offline: Vec<RobotId> = self.offline_robots().collect();
         let estopped = self.estopped;
-        *self = Self::new(self.config, self.mode, target);
+        let motion = self.travel.take().map(|t| t.motion);
+        *self = Self::new(self.config, self.mode, target).with_motion(motion);
         self.set_offline(&offline);
         self.estopped = estopped;
     }
@@ -578,12 +759,13 @@ impl FormationController {
     /// the emergency stop; then the commands go back to the filter's
     /// prediction, and the output's report is written.
     fn update_inner(&mut self, obs: &ImageObservations) -> Result<(), GeometryError> {
+        self.output.motion = None;
         let rect = self.estimate(obs)?;
-        let fit = self.fit_and_place()?;
+        let (fit, placement) = self.fit_and_place()?;
         let radius = rms_radius(&self.targets);
         let (pair, psi) = self.switch_step(radius);
         self.law(&rect, psi);
-        self.keep_apart(&fit);
+        self.keep_apart(&placement);
         self.apply_estop();
         self.remember_commands();
         self.report(fit, radius, pair);
@@ -602,13 +784,21 @@ impl FormationController {
             .into());
         }
         let filtering = self.now_s.is_finite();
-        let rect = match (&mut self.landmark_filter, filtering) {
+        let travels = self.travel.is_some();
+        let (rect, map) = match (&mut self.landmark_filter, filtering) {
             (Some(f), true) => {
                 let landmarks = f.update(&obs.landmarks, self.now_s, self.config.hold_s);
-                self.mode.rectify(landmarks, obs.image_size)?
+                let rect = self.mode.rectify(landmarks, obs.image_size)?;
+                let map = travels.then(|| floor_map(&self.mode, &rect, landmarks));
+                (rect, map.flatten())
             }
-            _ => self.mode.rectify(&obs.landmarks, obs.image_size)?,
+            _ => {
+                let rect = self.mode.rectify(&obs.landmarks, obs.image_size)?;
+                let map = travels.then(|| floor_map(&self.mode, &rect, &obs.landmarks));
+                (rect, map.flatten())
+            }
         };
+        self.floor_map = map;
         let sigma_px = self
             .landmark_filter
             .as_ref()
@@ -671,18 +861,106 @@ impl FormationController {
     /// The robots' homography of the robots seen now (re-assigned to
     /// their places first, where the assignment is free), and each one's
     /// desired point under it (`desired`).
-    fn fit_and_place(&mut self) -> Result<RobotHomography, GeometryError> {
+    fn fit_and_place(&mut self) -> Result<(RobotHomography, RobotHomography), GeometryError> {
         let mut fit = self.fit()?;
         if let (Some(hysteresis), Step::Reach) = (self.config.assignment, self.step) {
             if self.reassign(&fit, hysteresis) {
                 fit = self.fit()?;
             }
         }
+        let placement = self.place_on_path(&fit).unwrap_or(fit);
         self.desired.clear();
         for t in &self.targets {
-            self.desired.push(fit.desired_point(*t));
+            self.desired.push(placement.desired_point(*t));
         }
-        Ok(fit)
+        Ok((fit, placement))
+    }
+
+    /// A travelling formation's places this frame: the target shape on
+    /// the path's reference pose, carried from the target's floor frame
+    /// through the landmark frame onto this frame's (a rigid map of the
+    /// target points, as the fit is). None without a motion, a clock or
+    /// the landmark frame (then the paper's fit places the robots).
+    fn place_on_path(&mut self, fit: &RobotHomography) -> Option<RobotHomography> {
+        let now = self.now_s;
+        let map = self.floor_map;
+        let travel = self.travel.as_mut()?;
+        if !now.is_finite() {
+            return None;
+        }
+        if travel.first_s.is_nan() {
+            travel.first_s = now;
+        }
+        let tau = now - travel.first_s - travel.motion.start_s;
+        let duration = travel.motion.duration_s();
+        travel.phase = if tau < 0.0 {
+            MotionPhase::Forming
+        } else if tau < duration {
+            MotionPhase::Moving
+        } else {
+            MotionPhase::Done
+        };
+        let r = travel.motion.pose(tau);
+        self.output.motion = Some(MotionReport {
+            phase: travel.phase,
+            path_time_s: tau,
+            reference: r,
+        });
+        if travel.phase == MotionPhase::Done {
+            // At the end the paper's own law, about the robots' centroid
+            // (already on the path's end): a common shift of the frame
+            // (the landmarks' noise) then moves no place.
+            return None;
+        }
+        let free = travel.motion.section.tracking == Tracking::FreeRotation;
+        let map = match (map, free) {
+            (Some(m), _) => m,
+            // Free places need only the frame's rotation, if that.
+            (None, true) => RobotHomography {
+                rotation: 0.0,
+                ..*fit
+            },
+            (None, false) => return None,
+        };
+        let (s, c) = map.rotation.sin_cos();
+        let turn = |v: [f64; 2]| [c * v[0] - s * v[1], s * v[0] + c * v[1]];
+        let anchor = match free {
+            true => fit.current_centroid,
+            false => map.desired_point(RectifiedPoint::new(r.centre[0], r.centre[1])),
+        };
+        travel.anchor = anchor;
+        travel.velocity = turn(r.velocity);
+        travel.acceleration = turn(r.acceleration);
+        travel.rate = r.rate;
+        travel.rate_dot = r.rate_dot;
+        if travel.phase == MotionPhase::Forming {
+            let s0 = travel.motion.pose(TAB_START_S);
+            travel.start_velocity = turn(s0.velocity);
+            travel.start_rate = s0.rate;
+        }
+        if free {
+            return Some(*fit);
+        }
+        let to_landmarks = travel.to_landmarks?;
+        Some(RobotHomography {
+            current_centroid: anchor,
+            target_centroid: travel.target_centroid,
+            rotation: map.rotation + r.rotation + to_landmarks.rotation,
+            ..*fit
+        })
+    }
+
+    /// The phase of a travelling formation, when it has one.
+    pub fn motion_phase(&self) -> Option<MotionPhase> {
+        self.travel.as_ref().map(|t| t.phase)
+    }
+
+    /// Step 2 and the stall test only once a travelling formation is at
+    /// its path's end.
+    fn settling(&self) -> bool {
+        self.travel
+            .as_ref()
+            .is_none_or(|t| t.phase == MotionPhase::Done)
     }
 
     /// Step switching with hysteresis, and step 2's reference pair among
@@ -707,7 +985,9 @@ impl FormationController {
             self.offline[i] || !hidden_briefly
         });
         self.step = match self.step {
-            Step::Reach if max_rho < sw.enter_fraction * radius && all_seen => Step::Align,
+            Step::Reach if max_rho < sw.enter_fraction * radius && all_seen && self.settling() => {
+                Step::Align
+            }
             Step::Align if max_rho > sw.exit_fraction * radius => Step::Reach,
             s => s,
         };
@@ -736,6 +1016,16 @@ impl FormationController {
         let gains = self.config.gains;
         let limits = self.config.limits;
         let step = self.step;
+        let moving = self
+            .travel
+            .as_ref()
+            .filter(|t| t.phase == MotionPhase::Moving && t.anchor.is_finite());
+        // Forming: a robot on its place turns to where it sets off.
+        let forming = self
+            .travel
+            .as_ref()
+            .filter(|t| t.phase == MotionPhase::Forming && t.anchor.is_finite());
+        let ready = self.config.switching.exit_fraction * rms_radius(&self.targets);
         let out = &mut self.output;
         out.commands.clear();
         let mut common = 0;
@@ -777,7 +1067,21 @@ impl FormationController {
                 let alpha = wrap_angle(psi_m - phi);
                 cmd.alpha = alpha;
                 let law = match (step, psi, t.heading) {
-                    (Step::Reach, _, _) => Some(step_one(rho, alpha, &gains)),
+                    (Step::Reach, _, _) => Some(match (moving, forming) {
+                        (Some(tr), _) => track(
+                            p,
+                            phi,
+                            d,
+                            tr.place_motion(d),
+                            tr.motion.gain_per_s,
+                            tr.motion.lookahead_m,
+                        ),
+                        (None, Some(tr)) if rho < ready => match tr.start_direction(d) {
+                            Some(go) => (0.0, -gains.k_w * wrap_angle(phi - go)),
+                            None => step_one(rho, alpha, &gains),
+                        },
+                        _ => step_one(rho, alpha, &gains),
+                    }),
                     (Step::Align, Some((psi_r, psi_rt)), Some(phi_t)) => {
                         Some(step_two(phi, psi_r, phi_t, psi_rt, &gains))
                     }
@@ -910,7 +1214,15 @@ impl FormationController {
         out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
         let e = out.formation_error_percent;
         out.stalled_s = None;
-        if step == Step::Reach && e.is_finite() && self.now_s.is_finite() {
+        let settling = self
+            .travel
+            .as_ref()
+            .is_none_or(|t| t.phase == MotionPhase::Done);
+        if !settling {
+            // Forming to wait for the start, or following the path: the
+            // error is not meant to fall.
+            self.best_error = f64::NAN;
+        } else if step == Step::Reach && e.is_finite() && self.now_s.is_finite() {
             if !(e >= STALL_PROGRESS * self.best_error) {
                 self.best_error = e;
                 self.best_at_s = self.now_s;

@@ -500,6 +500,29 @@ impl RectangleLayout {
         ]
     }
 
+    /// The four corners as `rect` puts them on the floor frame, each
+    /// paired with its place on the landmark frame (`c0` at the origin,
+    /// `x` toward `c1`, `y` toward `c3`); `None` when one is missing or
+    /// off the floor. For the four-point route the two coincide.
+    pub fn corners_on_floor(
+        &self,
+        rect: &Rectification,
+        landmarks: &[LandmarkObservation],
+    ) -> Option<[(RectifiedPoint, RectifiedPoint); 4]> {
+        let c = self.find(landmarks).ok()?;
+        let frame = [
+            (0.0, 0.0),
+            (self.width, 0.0),
+            (self.width, self.height),
+            (0.0, self.height),
+        ];
+        let mut out = [(RectifiedPoint::default(), RectifiedPoint::default()); 4];
+        for ((slot, p), (x, y)) in out.iter_mut().zip(c).zip(frame) {
+            *slot = (rect.rectify(p)?, RectifiedPoint::new(x, y));
+        }
+        Some(out)
+    }
+
     fn find(&self, landmarks: &[LandmarkObservation]) -> Result<[PixelPoint; 4], LandmarkProblem> {
         let mut out = [PixelPoint::new(0.0, 0.0); 4];
         for (slot, id) in out.iter_mut().zip(self.ids) {

@@ -23,14 +23,15 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
-    Clock, ControllerDetail, ControllerStatus, Counters, EmergencyStop, ImagePoints, NodeDetail,
-    NodeStatus, RobotId, RobotStatus, Role, TargetImage, VelocityCommand,
+    Clock, ControllerDetail, ControllerStatus, Counters, EmergencyStop, ImagePoints, MotionStatus,
+    NodeDetail, NodeStatus, RobotId, RobotStatus, Role, TargetImage, VelocityCommand,
 };
 use thiserror::Error;
 
 use crate::config::ControllerSettings;
 use crate::control::{CommandStatus, FormationController, Target};
 use crate::error::GeometryError;
+use crate::motion::{MotionInfeasible, TargetMotion};
 use crate::rectify::{RectangleLayout, RectificationMode};
 use crate::safety::{check_formation, Infeasible};
 
@@ -57,6 +58,9 @@ pub enum TargetError {
     /// The robots do not fit in the formation (the safety filter is on).
     #[error("target: {0}")]
     Infeasible(#[from] Infeasible),
+    /// The formation cannot follow its path within the robots' caps.
+    #[error("target: {0}")]
+    Motion(Box<MotionInfeasible>),
 }
 
 /// The rectification a target message asks for (its layout, or the configured one).
@@ -91,7 +95,40 @@ fn controller_for(
             .collect();
         check_formation(safety, &places)?;
     }
-    Ok(FormationController::new(settings.control, mode, t))
+    if let Some(m) = &settings.motion {
+        check_motion(m, &t, settings).map_err(|e| TargetError::Motion(Box::new(e)))?;
+    }
+    Ok(FormationController::new(settings.control, mode, t).with_motion(settings.motion.clone()))
+}
+
+/// A path the formation cannot follow is refused: its farthest place from
+/// the centre against the caps (the controller's limits, else the safety
+/// filter's speed bounds, which default to the agents' caps).
+fn check_motion(
+    motion: &TargetMotion,
+    target: &Target,
+    settings: &ControllerSettings,
+) -> Result<(), MotionInfeasible> {
+    let pts: Vec<[f64; 2]> = target
+        .robots()
+        .iter()
+        .map(|r| [r.point.x, r.point.y])
+        .collect();
+    let n = pts.len().max(1) as f64;
+    let c = [
+        pts.iter().map(|p| p[0]).sum::<f64>() / n,
+        pts.iter().map(|p| p[1]).sum::<f64>() / n,
+    ];
+    let reach = pts
+        .iter()
+        .fold(0.0f64, |m, p| m.max((p[0] - c[0]).hypot(p[1] - c[1])));
+    let limits = settings.control.limits;
+    let safety = settings.control.safety.as_ref();
+    motion.check(
+        reach,
+        limits.max_linear.or(safety.map(|s| s.max_speed_mps)),
+        limits.max_angular.or(safety.and_then(|s| s.max_turn_radps)),
+    )
 }
 
 /// The next command to `robot`: its sequence number goes up by one.
@@ -374,6 +411,12 @@ impl ControllerNode {
             error,
             stalled_s: out.stalled_s,
             estopped: self.controller.estopped(),
+            motion: out.motion.map(|m| MotionStatus {
+                phase: m.phase,
+                path_time_s: m.path_time_s,
+                centre_m: m.reference.centre,
+                rotation_rad: m.reference.rotation,
+            }),
             counters: self.counters,
         };
         (commands, status)

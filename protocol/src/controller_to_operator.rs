@@ -68,6 +68,34 @@ pub struct RobotStatus {
     pub held_by: Option<RobotId>,
 }
 
+/// Where a travelling formation is (the controller's `[motion]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "kebab-case")]
+pub enum MotionPhase {
+    /// Before the motion's start: forming at the path's start.
+    Forming,
+    /// Following the path.
+    Moving,
+    /// At the path's end: forming and aligning there.
+    Done,
+}
+
+/// A travelling formation's reference in one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct MotionStatus {
+    /// The phase.
+    pub phase: MotionPhase,
+    /// Seconds since the motion's start (negative before it).
+    pub path_time_s: f64,
+    /// The formation's reference centre on the landmark frame (`c0` at the
+    /// origin, `x` toward `c1`), metres.
+    pub centre_m: [f64; 2],
+    /// Its turn since the start, radians, counter-clockwise.
+    pub rotation_rad: f64,
+}
+
 /// Message counters of a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -121,6 +149,8 @@ pub struct ControllerStatus {
     /// The operator's emergency stop is latched: every robot is commanded
     /// to stop (and every agent holds its robot stopped) until a resume.
     pub estopped: bool,
+    /// A travelling formation's phase and reference (None: it only forms).
+    pub motion: Option<MotionStatus>,
     /// Message counters.
     pub counters: Counters,
 }

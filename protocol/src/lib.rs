@@ -46,7 +46,9 @@ pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
 pub use controller_to_agent::VelocityCommand;
-pub use controller_to_operator::{CommandState, ControllerStatus, Counters, RobotStatus};
+pub use controller_to_operator::{
+    CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, RobotStatus,
+};
 pub use keys::{Keys, Role};
 pub use node_status::{
     AgentDetail, CameraDetail, ControllerDetail, NodeDetail, NodeStatus, RobotOdometry, WorldDetail,

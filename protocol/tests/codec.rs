@@ -157,6 +157,12 @@ fn every_message_round_trips_strictly() {
         error: None,
         stalled_s: Some(21.5),
         estopped: true,
+        motion: Some(protocol::MotionStatus {
+            phase: protocol::MotionPhase::Moving,
+            path_time_s: 12.5,
+            centre_m: [0.5, 0.75],
+            rotation_rad: 0.4,
+        }),
         counters: Counters {
             received: 5,
             invalid: 1,

@@ -1,6 +1,7 @@
 //! The simulated world and nothing else: unicycle robots ([`world`]), the
 //! flying camera's motion and intrinsics ([`motion`]), the world node's
-//! setup ([`setup`]), ground-truth measures ([`metrics`]), the clockwork
+//! setup ([`setup`]), ground-truth measures ([`metrics`], and of a
+//! travelling formation [`travel`]), the clockwork
 //! ([`simulation`]) and the world node's pure step ([`step`]); with the
 //! `node` feature, its Zenoh shell ([`node`]). It knows the wire
 //! vocabulary (`protocol`) and no other node: the in-process loop that
@@ -19,6 +20,7 @@ pub mod node;
 pub mod setup;
 pub mod simulation;
 pub mod step;
+pub mod travel;
 pub mod world;
 
 pub use setup::{ConvergenceSpec, SetupError, WorldSetup, WorldSpec};

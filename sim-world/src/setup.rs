@@ -10,6 +10,7 @@ use protocol::{LandmarkId, RobotPose};
 use serde::{Deserialize, Serialize};
 
 use crate::motion::{Aim, FocalSchedule, IntrinsicsSpec, Motion};
+use crate::travel::TravelSpec;
 use crate::world::Chassis;
 
 /// A setup problem, naming the field.
@@ -139,6 +140,10 @@ pub struct WorldSetup {
     pub world: WorldSpec,
     /// What counts as converged.
     pub convergence: ConvergenceSpec,
+    /// A travelling formation's path, for its measures (and convergence
+    /// counts only after its end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub travel: Option<TravelSpec>,
 }
 
 impl WorldSetup {

@@ -12,6 +12,7 @@ use crate::metrics::{
 };
 use crate::motion::CameraRig;
 use crate::setup::{SetupError, WorldSetup};
+use crate::travel::{TravelMeter, TravelTruth};
 use crate::world::{World, WorldConfig};
 
 /// The window of [`GroundTruth::heading_jitter_deg`], seconds.
@@ -53,6 +54,9 @@ pub struct GroundTruth {
     pub sim_time_s: f64,
     /// Final true poses.
     pub final_poses: Vec<RobotPose>,
+    /// A travelling formation's measures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub travel: Option<TravelTruth>,
 }
 
 /// A camera frame that is due.
@@ -90,6 +94,7 @@ pub struct Simulation {
     // value per robot per time.
     jitter_times: std::collections::VecDeque<f64>,
     jitter_values: std::collections::VecDeque<f64>,
+    travel: Option<TravelMeter>,
 }
 
 impl Simulation {
@@ -130,6 +135,10 @@ impl Simulation {
             poses: initial,
             jitter_times: std::collections::VecDeque::new(),
             jitter_values: std::collections::VecDeque::new(),
+            travel: setup
+                .travel
+                .as_ref()
+                .map(|t| TravelMeter::new(t, setup.landmarks[0].1)),
         })
     }
 
@@ -190,7 +199,19 @@ impl Simulation {
         self.heading_error = heading_error_deg(&self.poses, &self.target);
         self.record_headings(t);
         let conv = &self.setup.convergence;
-        if self.formation_error < conv.formation_error_percent
+        // A travelling formation converges at its path's end, not on the way.
+        let mut settling = true;
+        if let Some(m) = &mut self.travel {
+            let n = self.poses.len().max(1) as f64;
+            let c = self
+                .poses
+                .iter()
+                .fold([0.0, 0.0], |a, p| [a[0] + p.x_m / n, a[1] + p.y_m / n]);
+            m.record(t, c, self.formation_error, conv.formation_error_percent);
+            settling = t >= m.end_s();
+        }
+        if settling
+            && self.formation_error < conv.formation_error_percent
             && self.heading_error < conv.heading_error_deg
         {
             let since = *self.holding_since.get_or_insert(t);
@@ -323,6 +344,7 @@ impl Simulation {
             wall_hits: self.world.wall_hits(),
             sim_time_s: self.time_s(),
             final_poses: self.poses.clone(),
+            travel: self.travel.as_ref().map(TravelMeter::truth),
         }
     }
 }

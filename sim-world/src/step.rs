@@ -462,6 +462,7 @@ mod tests {
             chassis: Chassis::KHEPERA_III,
             world: WorldSpec::default(),
             convergence: ConvergenceSpec::default(),
+            travel: None,
         }
     }
 

@@ -185,6 +185,7 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             ..AssignmentSection::default()
         },
         geofence: scn.controller.geofence.clone(),
+        motion: scn.target.motion.clone(),
         filter: {
             let f = &scn.controller.filter;
             FilterSection {
@@ -262,6 +263,23 @@ impl NodeSettings {
                 field: "target",
                 problem: e.to_string(),
             })?;
+        }
+        // A path the robots cannot keep up with, likewise.
+        if let Some(motion) = &controller.motion {
+            let poses = scn.target_poses();
+            let n = poses.len().max(1) as f64;
+            let (cx, cy) = poses
+                .iter()
+                .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n));
+            let reach = poses
+                .iter()
+                .fold(0.0f64, |m, p| m.max((p.x_m - cx).hypot(p.y_m - cy)));
+            motion
+                .check(reach, scn.agent.max_linear_mps, scn.agent.max_angular_radps)
+                .map_err(|e| ScenarioError::Invalid {
+                    field: "target.motion",
+                    problem: e.to_string(),
+                })?;
         }
         Ok(settings)
     }

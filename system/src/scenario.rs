@@ -17,12 +17,14 @@ use controller_node::config::{
     AssignmentMode, FilterSection, GainsSection, GeofenceSection, LimitsSection, MethodName,
     OcclusionSection, SafetySection, SwitchingSection,
 };
+use controller_node::motion::{MotionKind, MotionSection};
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sim_world::motion::{Aim, IntrinsicsSpec, Motion};
 use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec};
+use sim_world::travel::{ReferencePath, TravelSpec};
 use sim_world::world::Chassis;
 use sim_world::{ConvergenceSpec, WorldSetup, WorldSpec};
 
@@ -121,6 +123,11 @@ pub struct TargetSpec {
     /// The camera that takes the target image.
     #[serde(default)]
     pub camera: TargetCameraSpec,
+    /// `[target.motion]`: the formation travels along a path once formed
+    /// (the controller's `[motion]`, [`controller_node::motion`]), on the
+    /// landmark frame (the floor frame less `landmarks.origin`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionSection>,
 }
 
 /// `[landmarks]`.
@@ -701,6 +708,7 @@ impl Scenario {
                     || self.controller.assignment == AssignmentMode::Free,
                 ..self.convergence.clone()
             },
+            travel: self.target.motion.as_ref().map(travel_of),
         })
     }
 
@@ -720,6 +728,35 @@ impl Scenario {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+/// The world's ground truth of `[target.motion]` (its own arithmetic of
+/// the same path, `sim_world::travel`).
+fn travel_of(m: &MotionSection) -> TravelSpec {
+    let path = match m.kind {
+        MotionKind::Circle => ReferencePath::Circle {
+            centre: m.centre.unwrap_or_default(),
+            radius_m: m.radius_m.unwrap_or(f64::NAN),
+            speed_mps: m.speed_mps.unwrap_or(f64::NAN),
+            laps: m.laps.unwrap_or(1.0),
+            start_angle_rad: m.start_angle_rad,
+            clockwise: m.clockwise,
+        },
+        MotionKind::Lemniscate => ReferencePath::Lemniscate {
+            centre: m.centre.unwrap_or_default(),
+            half_width_m: m.radius_m.unwrap_or(f64::NAN),
+            speed_mps: m.speed_mps.unwrap_or(f64::NAN),
+            laps: m.laps.unwrap_or(1.0),
+        },
+        MotionKind::Leader => ReferencePath::Leader {
+            start: m.start.unwrap_or_default(),
+            profile: m.profile.clone().unwrap_or_default(),
+        },
+    };
+    TravelSpec {
+        path,
+        start_s: m.start_s,
+    }
 }
 
 #[cfg(test)]

@@ -315,6 +315,7 @@ mod tests {
             wall_hits: 0,
             sim_time_s: 0.0,
             final_poses: Vec::new(),
+            travel: None,
         }
     }
 

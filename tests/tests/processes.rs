@@ -29,7 +29,8 @@ fn f(v: &Value, key: &str) -> f64 {
 }
 
 /// fig5, fig6 and fixed-camera (50 ms camera latency, actuator lag, walls)
-/// over processes in lockstep end exactly where the in-process runner ends:
+/// over processes in lockstep end exactly where the in-process runner ends
+/// (a travelling formation too, with its measures):
 /// the same seeds and the same node steps give bit-identical runs, so the
 /// numbers are equal, not close. fig6 also with `--peer-links` (the nodes
 /// linked to one another directly, the router kept for discovery).
@@ -41,6 +42,8 @@ fn lockstep_over_processes_matches_run_local() {
         ("fig6", &[][..]),
         ("fixed-camera", &[][..]),
         ("fig6", &["--peer-links"][..]),
+        // A travelling formation: the path's clock is the frames'.
+        ("moving-circle", &[][..]),
     ] {
         let runs = temp_dir("runs");
         let mut args = vec!["--timeout-s", "240"];
@@ -84,6 +87,11 @@ fn lockstep_over_processes_matches_run_local() {
             serde_json::from_value(distributed["final_poses"].clone()).expect("poses");
         assert_eq!(poses.len(), scenario(name).robots.ids.len(), "{name}");
         assert_eq!(poses, truth.final_poses, "{name}");
+        assert_eq!(
+            distributed.get("travel").cloned().unwrap_or(Value::Null),
+            serde_json::to_value(&truth.travel).expect("json"),
+            "{name}"
+        );
         // Every frame reached the controller and every command an agent.
         let frames = distributed["frames"].as_u64().expect("frames");
         assert_eq!(frames, local.frames);

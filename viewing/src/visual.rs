@@ -1194,6 +1194,7 @@ mod tests {
             error: None,
             stalled_s: None,
             estopped: true,
+            motion: None,
             counters: protocol::Counters::default(),
         };
         let out = v.on_message(&AnyMessage::Status(status), 5, false);

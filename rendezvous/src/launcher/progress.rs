@@ -32,6 +32,7 @@ pub(super) struct Progress {
     step: u8,
     err: f64,
     stall: String,
+    motion: String,
     alive: BTreeSet<(Role, String)>,
     world_seen: bool,
     /// Every node's last report, by `<role>-<id>`.
@@ -54,6 +55,7 @@ impl Progress {
         self.step = st.step;
         self.err = st.formation_error_percent.unwrap_or(f64::NAN);
         self.stall = stall_note(st);
+        self.motion = motion_note(st);
     }
 
     fn on_report(&mut self, r: NodeStatus) {
@@ -79,9 +81,27 @@ impl Progress {
         let agents = self.alive.iter().filter(|(r, _)| *r == Role::Agent).count();
         let held = if self.estopped { "  E-STOPPED" } else { "" };
         format!(
-            "[{}] t = {:7.1} s  step {}  formation error {:7.3}%  robots alive {agents}/{}{held}{}",
-            self.name, self.sim_t, self.step, self.err, self.agents, self.stall
+            "[{}] t = {:7.1} s  step {}{}  formation error {:7.3}%  robots alive {agents}/{}{held}{}",
+            self.name, self.sim_t, self.step, self.motion, self.err, self.agents, self.stall
         )
+    }
+}
+
+/// The progress line's note of a travelling formation: its phase, the
+/// path's time and the centre it is bound for (empty without a motion).
+pub(crate) fn motion_note(st: &ControllerStatus) -> String {
+    let Some(m) = st.motion else {
+        return String::new();
+    };
+    let [x, y] = m.centre_m;
+    match m.phase {
+        protocol::MotionPhase::Forming => {
+            format!("  forming, moving off in {:.0} s", -m.path_time_s)
+        }
+        protocol::MotionPhase::Moving => {
+            format!("  moving {:.0} s, centre ({x:.3}, {y:.3}) m", m.path_time_s)
+        }
+        protocol::MotionPhase::Done => format!("  path done, centre ({x:.3}, {y:.3}) m"),
     }
 }
 
@@ -309,5 +329,31 @@ mod tests {
         assert!(!p.world_left());
         p.on_alive(Role::World, "0", false);
         assert!(p.world_left());
+    }
+
+    #[test]
+    fn the_progress_line_says_where_a_travelling_formation_is() {
+        let mut st: ControllerStatus = serde_json::from_value(serde_json::json!({
+            "frame": 1, "capture_time_s": 0.1, "step": 1, "homography": null,
+            "target_homography": null, "scale": null, "rotation": null,
+            "formation_error_percent": 0.25, "distance_error_percent": null,
+            "robots": [], "missing": [], "unknown": [], "offline": [], "error": null,
+            "stalled_s": null, "estopped": false,
+            "motion": {"phase": "moving", "path_time_s": 12.4, "centre_m": [0.5, 0.75], "rotation_rad": 0.0},
+            "counters": {"received": 0, "invalid": 0, "dropped": 0, "sent": 0}
+        }))
+        .expect("a status");
+        let mut p = Progress::new("moving-circle", 4);
+        p.on_status(&st);
+        assert_eq!(
+            p.line(),
+            "[moving-circle] t =     0.0 s  step 1  moving 12 s, centre (0.500, 0.750) m  \
+             formation error   0.250%  robots alive 0/4"
+        );
+        st.motion.as_mut().expect("motion").phase = protocol::MotionPhase::Forming;
+        st.motion.as_mut().expect("motion").path_time_s = -40.0;
+        assert_eq!(motion_note(&st), "  forming, moving off in 40 s");
+        st.motion = None;
+        assert_eq!(motion_note(&st), "");
     }
 }

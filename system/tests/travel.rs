@@ -1,0 +1,171 @@
+//! Formations that travel (`[target.motion]`), run in-process against the
+//! world's ground truth: the path is evaluated by the world with its own
+//! arithmetic (`sim_world::travel`), so a tracking error near zero is the
+//! controller's table and the robots agreeing with an independent path.
+//! Bounds are about twice the worst of seeds 1-10 (docs/SIMULATION.md,
+//! "Formations that travel").
+
+use std::path::PathBuf;
+
+use sim_world::travel::TravelTruth;
+use system::{run_local, Scenario, Summary};
+
+fn text(name: &str) -> String {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(format!("{name}.toml"));
+    std::fs::read_to_string(path).expect("scenario file")
+}
+
+fn run(text: &str, seed: u64, noise_px: f64) -> (Summary, TravelTruth) {
+    let mut scn = Scenario::parse(text).expect("valid scenario");
+    scn.seed = seed;
+    scn.camera.noise_px = noise_px;
+    let s = run_local(&scn).expect("runs").summary;
+    let t = s.ground_truth.travel.clone().expect("travel measures");
+    (s, t)
+}
+
+/// The issue's case: fig5's camera, four robots, once round a 0.5 m
+/// circle at 2 cm/s. Noise-free over ten random starts (worst measured:
+/// RMS formation error while moving 0.21 %, centre's tracking error 0.05
+/// cm RMS), then with 3 px of noise (1.28 %, 0.30 cm); zero contacts.
+#[test]
+fn moving_circle_tracks_its_path_over_random_starts() {
+    let t = text("moving-circle");
+    for seed in 1..=10 {
+        let (s, m) = run(&t, seed, 0.0);
+        let g = &s.ground_truth;
+        assert!(g.converged, "seed {seed}: {g:?}");
+        assert_eq!((g.collisions, g.wall_hits), (0, 0), "seed {seed}");
+        assert!(
+            m.moving_formation_error_rms_percent < 0.45,
+            "seed {seed}: {m:?}"
+        );
+        assert!(m.tracking_error_rms_m < 0.001, "seed {seed}: {m:?}");
+        assert!(m.tracking_error_max_m < 0.007, "seed {seed}: {m:?}");
+        // The motion: 100 s to form, then 2 pi 0.25 m at 0.02 m/s.
+        assert_eq!(m.motion_s[0], 100.0);
+        assert!((m.motion_s[1] - 100.0 - 78.539_816).abs() < 1e-5, "{m:?}");
+        // Converged at the path's end, not before it.
+        assert!(g.convergence_time_s.expect("converged") >= m.motion_s[1]);
+    }
+    for seed in 1..=10 {
+        let (s, m) = run(&t, seed, 3.0);
+        assert_eq!(s.ground_truth.collisions, 0, "seed {seed}");
+        assert!(
+            m.moving_formation_error_rms_percent < 2.6,
+            "seed {seed}: {m:?}"
+        );
+        assert!(m.tracking_error_rms_m < 0.006, "seed {seed}: {m:?}");
+    }
+}
+
+/// Six robots on a figure eight, turning with it, under the hand-held
+/// camera: back under 0.5 % within 30 s of the motion's end (measured:
+/// at once, the formation arrives formed), with the headings aligned.
+#[test]
+fn moving_lemniscate_reforms_at_its_end() {
+    let t = text("moving-lemniscate");
+    for seed in [21, 1, 2, 3, 4] {
+        let (s, m) = run(&t, seed, 0.0);
+        let g = &s.ground_truth;
+        assert!(g.converged, "seed {seed}: {g:?}");
+        assert!(g.final_heading_error_deg < 1.0, "seed {seed}: {g:?}");
+        assert_eq!(g.collisions, 0, "seed {seed}");
+        assert!(m.re_form_s.expect("re-formed") < 30.0, "seed {seed}: {m:?}");
+        assert!(
+            m.moving_formation_error_rms_percent < 0.35,
+            "seed {seed}: {m:?}"
+        );
+        assert!(m.tracking_error_rms_m < 0.0003, "seed {seed}: {m:?}");
+    }
+}
+
+/// The paper's free places carried along by the path's velocity
+/// (`tracking = "free-rotation"`) hold the shape but not the journey:
+/// the formation forms where the robots are (a median 8.6 cm off the path
+/// over seeds 1-10 of the figure eight), and where its fitted rotation
+/// lags the path's turn its displacement drifts off the path's (worst
+/// 3.15 cm against 0.11 cm, and 3.99 % RMS formation error against
+/// 0.16 %). Hence the virtual structure is the default.
+#[test]
+fn the_virtual_structure_keeps_the_path_and_free_rotation_does_not() {
+    let lem = text("moving-lemniscate");
+    let free = lem.replace(
+        "[target.motion]\n",
+        "[target.motion]\ntracking = \"free-rotation\"\n",
+    );
+    let (mut vs, mut fr): (Vec<TravelTruth>, Vec<TravelTruth>) = (Vec::new(), Vec::new());
+    for seed in 1..=10 {
+        vs.push(run(&lem, seed, 0.0).1);
+        fr.push(run(&free, seed, 0.0).1);
+    }
+    let worst = |v: &[TravelTruth], f: fn(&TravelTruth) -> f64| v.iter().map(f).fold(0.0, f64::max);
+    let mut off: Vec<f64> = fr.iter().map(|m| m.tracking_error_rms_m).collect();
+    off.sort_by(f64::total_cmp);
+    assert!(worst(&vs, |m| m.tracking_error_rms_m) < 0.001, "{vs:?}");
+    assert!(off[5] > 0.03, "{off:?}");
+    let drift = |v: &[TravelTruth]| worst(v, |m| m.displacement_error_rms_m);
+    assert!(
+        drift(&fr) > 5.0 * drift(&vs),
+        "{} {}",
+        drift(&fr),
+        drift(&vs)
+    );
+    let shape = |v: &[TravelTruth]| worst(v, |m| m.moving_formation_error_rms_percent);
+    assert!(
+        shape(&fr) > 5.0 * shape(&vs),
+        "{} {}",
+        shape(&fr),
+        shape(&vs)
+    );
+}
+
+/// A virtual leader's profile: straight, a left quarter turn of 0.2 m
+/// radius, straight; the formation turns with it and ends where the
+/// leader's arcs end (the world's own arithmetic).
+#[test]
+fn a_virtual_leader_is_followed() {
+    let t = text("moving-circle").replace(
+        "kind = \"circle\"\ncentre = [0.5, 0.5]\nradius_m = 0.25\nspeed_mps = 0.02\nheading = \"fixed\"\n",
+        "kind = \"leader\"\nstart = [0.3, 0.3, -1.5707963267948966]\n\
+         profile = [[30.0, 0.01, 0.0], [31.41592653589793, 0.01, 0.05], [20.0, 0.01, 0.0]]\n\
+         heading = \"tangent\"\n",
+    );
+    assert!(t.contains("\"leader\""));
+    let (s, m) = run(&t, 3, 0.0);
+    let g = &s.ground_truth;
+    assert!(g.converged, "{g:?}");
+    assert_eq!(g.collisions, 0);
+    assert!(m.tracking_error_rms_m < 0.002, "{m:?}");
+    // It ends at (0.8, 0.7): the robots' centroid there.
+    let n = g.final_poses.len() as f64;
+    let (x, y) = g
+        .final_poses
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n));
+    assert!(
+        (x - 0.8).abs() < 0.005 && (y - 0.7).abs() < 0.005,
+        "({x}, {y})"
+    );
+}
+
+/// A path the robots cannot follow is refused before anything runs, with
+/// where, what it asks and the cap: turning with its tangent the square's
+/// far corner (0.212 m out) would go 0.02 + 0.08 x 0.212 = 0.037 m/s.
+#[test]
+fn a_path_too_fast_for_the_robots_is_refused_with_the_numbers() {
+    let t = text("moving-circle").replace("heading = \"fixed\"", "heading = \"tangent\"");
+    let scn = Scenario::parse(&t).expect("parses");
+    let e = run_local(&scn).expect_err("refused").to_string();
+    assert!(e.starts_with("target.motion:"), "{e}");
+    assert!(e.contains("asks 0.0370 m/s, above 0.0270 m/s"), "{e}");
+    assert!(e.contains("max_linear_mps 0.0300"), "{e}");
+    assert!(e.contains("0.212 m from the formation's centre"), "{e}");
+    // A bad field is named.
+    let e = Scenario::parse(&text("moving-circle").replace("radius_m = 0.25", "radius_m = -1.0"))
+        .map(|s| run_local(&s).map(|_| ()))
+        .map_or_else(|e| e.to_string(), |r| r.expect_err("refused").to_string());
+    assert!(e.contains("motion.radius_m"), "{e}");
+}
