@@ -868,12 +868,56 @@ impl FormationController {
                 fit = self.fit()?;
             }
         }
-        let placement = self.place_on_path(&fit).unwrap_or(fit);
+        let placement = match self.place_on_path(&fit) {
+            Some(p) => p,
+            None => self.inside_arena(fit),
+        };
         self.desired.clear();
         for t in &self.targets {
             self.desired.push(placement.desired_point(*t));
         }
         Ok((fit, placement))
+    }
+
+    /// The paper's free places (`fit`) moved, where the safety filter has
+    /// an arena, by the least translation that puts every place where a
+    /// robot can stand: a robot radius, the filter's point ahead and its
+    /// clearance inside each side (centred on an axis the formation is
+    /// wider than). The fit leaves the formation's position free; without
+    /// this a place by a wall can be out of reach, its robot held at the
+    /// wall, and the others wait while the fit slides inward at a rate of
+    /// one robot in N (a tail of hundreds of seconds in large formations).
+    fn inside_arena(&self, mut fit: RobotHomography) -> RobotHomography {
+        let Some((s, [x0, x1, y0, y1])) =
+            self.config.safety.and_then(|s| s.arena_m.map(|a| (s, a)))
+        else {
+            return fit;
+        };
+        let m = s.robot_radius_m + s.projection_m + s.clearance_m;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for r in &self.target.robots {
+            let d = fit.desired_point(r.point);
+            lo = [lo[0].min(d.x), lo[1].min(d.y)];
+            hi = [hi[0].max(d.x), hi[1].max(d.y)];
+        }
+        let shift = |a: f64, b: f64, low: f64, high: f64| {
+            if !(a.is_finite() && b.is_finite()) {
+                0.0
+            } else if b - a > high - low {
+                (low + high - a - b) / 2.0
+            } else if a < low {
+                low - a
+            } else if b > high {
+                high - b
+            } else {
+                0.0
+            }
+        };
+        fit.current_centroid = RectifiedPoint::new(
+            fit.current_centroid.x + shift(lo[0], hi[0], x0 + m, x1 - m),
+            fit.current_centroid.y + shift(lo[1], hi[1], y0 + m, y1 - m),
+        );
+        fit
     }
 
     /// A travelling formation's places this frame: the target shape on

@@ -537,10 +537,10 @@ impl TargetMotion {
                 HeadingMode::Fixed => 0.0,
             };
             let speed = v + formation_turn * reach_m;
-            if speed > worst_v.0 {
+            if speed > worst_v.0 * (1.0 + 1e-9) {
                 worst_v = (speed, k, v);
             }
-            if turn > worst_w.0 {
+            if turn > worst_w.0 * (1.0 + 1e-9) {
                 worst_w = (turn, k);
             }
         }

@@ -6,7 +6,7 @@
 //! cargo run --release -p system --example safety_study -- \
 //!     [--family triangle|square|line|circle|grid|star|random|all] \
 //!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each] \
-//!     [--assignment fixed|free]
+//!     [--assignment fixed|free] [--write DIR]
 //! ```
 //!
 //! `--starts A-B` runs the study's starts `A .. B` (`system::study::family`,
@@ -16,6 +16,8 @@
 //! run. It prints, per form, the contacts both ways and the
 //! convergence-time ratios (median, 90th percentile, worst, runs above
 //! the bound), then the same over the dense starts and over all.
+//! `--write DIR` also writes each start as a scenario file
+//! (`DIR/<name>.toml`), to run one alone (`rendezvous local`, `up`).
 
 use std::process::ExitCode;
 
@@ -29,6 +31,7 @@ struct Args {
     bound: f64,
     each: bool,
     free: bool,
+    write: Option<std::path::PathBuf>,
 }
 
 fn names() -> Vec<&'static str> {
@@ -43,6 +46,7 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
         bound: 1.5,
         each: false,
         free: false,
+        write: None,
     };
     while let Some(flag) = it.next() {
         if flag == "--each" {
@@ -68,6 +72,7 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
                 a.starts = x..y;
             }
             "--safety" => a.safety = value.replace(';', "\n"),
+            "--write" => a.write = Some(value.into()),
             "--assignment" => {
                 a.free = match value.as_str() {
                     "fixed" => false,
@@ -90,6 +95,7 @@ fn run(
     starts: &[(u64, Family)],
     safety: &str,
     free: bool,
+    write: Option<&std::path::Path>,
 ) -> Result<Vec<(Family, Comparison)>, String> {
     starts
         .iter()
@@ -97,6 +103,11 @@ fn run(
             let mut scn = study::random_start(f, 1000 + k, safety).map_err(|e| e.to_string())?;
             if free {
                 scn.controller.assignment = AssignmentMode::Free;
+            }
+            if let Some(dir) = write {
+                let text = toml::to_string(&scn).map_err(|e| e.to_string())?;
+                let path = dir.join(format!("{}.toml", scn.name));
+                std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
             }
             Ok((f, study::compare(&scn).map_err(|e| e.to_string())?))
         })
@@ -144,7 +155,7 @@ fn main() -> ExitCode {
     let parts: Vec<Result<Vec<(Family, Comparison)>, String>> = std::thread::scope(|s| {
         let handles: Vec<_> = starts
             .chunks(chunk)
-            .map(|c| s.spawn(|| run(c, &args.safety, args.free)))
+            .map(|c| s.spawn(|| run(c, &args.safety, args.free, args.write.as_deref())))
             .collect();
         handles
             .into_iter()

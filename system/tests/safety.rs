@@ -84,10 +84,10 @@ fn dense_starts() -> Vec<(Family, u64)> {
 
 /// Dense formations arrive: 24 starts whose neighbours stand closer than
 /// the filter's full margin plus look-ahead (17 cm), without a contact.
-/// Measured: 23 of 24 converge (one line of 7 at 1.2 diameters still
-/// stalls at 3.3 %, see docs/SIMULATION.md); convergence time against the
-/// paper's law alone on the same seed median 1.269x, 90th percentile
-/// 1.993x, worst 2.761x. With the margin kept in full (`settle_m = 0`,
+/// Measured: 24 of 24 converge (one line of 7 at 1.2 diameters stalled at
+/// 3.3 % until the places were kept within the arena's reach,
+/// docs/SIMULATION.md); convergence time against the paper's law alone
+/// on the same seed median 1.268x, 90th percentile 2.003x, worst 2.685x. With the margin kept in full (`settle_m = 0`,
 /// the filter before the pair distances) every one sampled stalled
 /// (`a_stalled_formation_is_reported`).
 #[test]
@@ -123,7 +123,7 @@ fn dense_formations_converge_without_a_collision() {
         "{off_collisions}: the comparison must mean something"
     );
     assert_eq!(on_collisions, 0);
-    assert!(not_converged.len() <= 1, "{not_converged:?}");
+    assert_eq!(not_converged, Vec::<(&str, f64)>::new());
     // About twice the measured excess over 1.
     assert!(r.median <= 1.55, "median {:.3}", r.median);
     assert!(r.worst <= 4.5, "worst {:.3}", r.worst);
@@ -225,9 +225,38 @@ fn random_starts_converge_without_a_collision() {
     assert!(off_collisions >= 100, "{off_collisions}");
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
-    // Measured: median 1.096x, 90th percentile 1.576x, worst 1.668x.
+    // Measured: median 1.083x, 90th percentile 1.549x, worst 1.586x.
     assert!(r.median <= 1.2, "median {:.3}", r.median);
     assert!(r.worst <= 2.4, "worst {:.3}", r.worst);
+}
+
+/// Places by a wall are brought within reach: the fitted formation's
+/// position is free, and where a place lay within a robot's radius (plus
+/// the filter's point ahead and clearance) of the arena's side its robot
+/// was held at the wall while the others waited for the fit to slide
+/// inward, one robot in N at a time. Seven unseen starts of the study
+/// that did not converge in 600 s that way (18 to 22 robots, loose) now
+/// do, without a contact; each within twice its measured time (100.9,
+/// 102.8, 138.1, 163.5, 122.4, 95.0 and 95.0 s; the paper's law alone,
+/// which knows no arena, takes 287 to 592 s where it converges).
+#[test]
+fn places_by_a_wall_are_brought_within_reach() {
+    for (k, measured) in [
+        (430, 100.87),
+        (444, 102.80),
+        (461, 138.11),
+        (568, 163.50),
+        (589, 122.36),
+        (290, 95.03),
+        (411, 94.96),
+    ] {
+        let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+        let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+        assert!(g.converged, "{}: {g:?}", scn.name);
+        assert_eq!(g.collisions, 0, "{}", scn.name);
+        let t = g.convergence_time_s.expect("converged");
+        assert!(t < 2.0 * measured, "{}: {t:.2} s", scn.name);
+    }
 }
 
 /// Free assignment (`[controller] assignment = "free"`, identical robots):
