@@ -825,6 +825,18 @@ impl SafetyFilter {
             self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
             let (linear, angular) = if met[k] && self.held[i] < c.deadlock_frames && !gave_way[i] {
                 (v, w)
+            } else if self.held[i] >= c.deadlock_frames
+                && self.at_a_side(f.p[i])
+                && self.nobody_near(bodies, i)
+            {
+                // Held at the arena's side (a robot facing into a corner
+                // can turn neither way by its point's rows): it turns in
+                // place toward where the law would take it, which moves no
+                // part of its disc; then the law drives it away.
+                let angle = dot(nn, ask).atan2(dot(e, ask));
+                let most = self.turn_bound();
+                // One radian per second per radian to go.
+                (0.0, angle.clamp(-most, most))
             } else {
                 (dot(e, u[k]), dot(nn, u[k]) / d)
             };
@@ -840,6 +852,35 @@ impl SafetyFilter {
             });
         }
         out
+    }
+
+    /// A point within a centimetre of where the arena's rows hold it.
+    fn at_a_side(&self, [x, y]: [f64; 2]) -> bool {
+        let Some([x0, x1, y0, y1]) = self.config.arena_m else {
+            return false;
+        };
+        let r = self.config.robot_radius_m;
+        [x1 - r - x, x - x0 - r, y1 - r - y, y - y0 - r]
+            .iter()
+            .any(|&gap| gap < 0.01)
+    }
+
+    /// No other robot within one and a half of its pair's barrier
+    /// distance of robot `i`: what holds it is the arena alone.
+    fn nobody_near(&self, bodies: &[Body], i: usize) -> bool {
+        let a = &bodies[i];
+        bodies.iter().enumerate().all(|(j, b)| {
+            j == i || {
+                let (dc, _) = self.config.pair_distances(a, b);
+                (a.x - b.x).hypot(a.y - b.y) > 1.5 * dc
+            }
+        })
+    }
+
+    /// The fastest turn in place the filter gives: the configured bound,
+    /// else 1 rad/s.
+    fn turn_bound(&self) -> f64 {
+        self.config.max_turn_radps.unwrap_or(1.0)
     }
 
     /// The robot nearest to robot `i` in its barrier's terms: least
@@ -1353,6 +1394,61 @@ fn interior_point(asked: &[[f64; 2]], w: &[f64], rows: &[Row]) -> Option<Vec<[f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A robot at the arena's corner facing into it, its goal behind it
+    /// on the left: the point's rows forbid both turns and the law's
+    /// forward drive, so it is held; after `deadlock_frames` frames held
+    /// it turns in place toward where the law would take it (left), which
+    /// moves no part of its disc. Another robot near: no such turn.
+    #[test]
+    fn a_robot_facing_into_a_corner_turns_out_of_it() {
+        let c = SafetyConfig {
+            arena_m: Some([0.0, 1.0, 0.0, 1.0]),
+            ..SafetyConfig::default()
+        };
+        let phi = -std::f64::consts::FRAC_PI_4;
+        let (e, r, d) = (dir(phi), c.robot_radius_m, c.projection_m);
+        // The point ahead a millimetre inside its rows' limit on both sides.
+        let at = 1.0 - r - d * e[0] - 0.001;
+        let robot = Body {
+            x: at,
+            y: at,
+            heading: Some(phi),
+            linear: 0.03,
+            angular: 1.0,
+            moving: true,
+            to_go_m: 0.8,
+            goal: Some([0.2, 0.9]),
+        };
+        let mut f = SafetyFilter::new(c).expect("valid");
+        for frame in 1..c.deadlock_frames {
+            let out = f.apply(&[robot])[0];
+            assert!(
+                out.linear.abs() < 1e-3 && out.angular.abs() < 0.05,
+                "{frame}: {out:?}"
+            );
+        }
+        let out = f.apply(&[robot])[0];
+        assert_eq!(out.linear, 0.0, "{out:?}");
+        // The law's ask is 0.03 e + 0.02 n: 26.6 degrees left of e.
+        let ask = (d * 1.0f64).atan2(0.03);
+        assert!((out.angular - ask).abs() < 1e-9, "{out:?}");
+        // A second robot 0.15 m away: held, not turned by this rule.
+        let other = Body {
+            x: at - 0.15,
+            y: at,
+            moving: false,
+            ..robot
+        };
+        let mut f = SafetyFilter::new(c).expect("valid");
+        for _ in 0..=c.deadlock_frames {
+            let out = f.apply(&[robot, other])[0];
+            assert!(
+                !(out.linear == 0.0 && (out.angular - ask).abs() < 1e-9),
+                "{out:?}"
+            );
+        }
+    }
 
     fn body(x: f64, y: f64, heading: f64, v: f64) -> Body {
         Body {

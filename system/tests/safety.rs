@@ -259,6 +259,20 @@ fn places_by_a_wall_are_brought_within_reach() {
     }
 }
 
+/// A robot that starts in a corner of the arena facing into it turns out
+/// of it (the filter's rows on its point ahead forbid both turns; held
+/// there for `deadlock_frames`, it turns in place): random-19-circle-1759
+/// took 494 s while its place came round to it, now 107.4 s (the paper's
+/// law alone 92.1 s); bound twice that, no contact.
+#[test]
+fn a_robot_facing_into_a_corner_gets_out() {
+    let scn = study::random_start(study::family(759), 1759, "").expect("random start");
+    let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+    assert!(g.converged, "{g:?}");
+    assert_eq!(g.collisions, 0);
+    assert!(g.convergence_time_s.expect("converged") < 215.0, "{g:?}");
+}
+
 /// Free assignment (`[controller] assignment = "free"`, identical robots):
 /// on the same 21 study starts as the fixed runs above, every run
 /// converges without a contact, and faster: the median time against the
