@@ -412,6 +412,20 @@ fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>
             .with(zenoh::handlers::FifoChannel::new(100_000))
             .await
             .unwrap();
+        // The controller declares itself alive once its command publishers
+        // reach this reader; before that its first commands can go
+        // nowhere (a publisher that knows no subscriber yet sends
+        // nothing), and the replay waits only for its subscription.
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.alive(protocol::Role::Controller, "0"))
+            .history(true)
+            .await
+            .unwrap();
+        tokio::time::timeout(Duration::from_secs(30), alive.recv_async())
+            .await
+            .expect("the controller alive within 30 s")
+            .expect("a liveliness sample");
         // As fast as it goes: the replay waits for the controller's
         // subscription, and a lockstep controller answers every frame in
         // order however fast they come (a real-time one keeps the newest).
