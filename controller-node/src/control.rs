@@ -18,7 +18,7 @@ use protocol::{
 use crate::error::GeometryError;
 use crate::filter::{measure, FilterConfig, LandmarkFilter, RobotFilter};
 use crate::formation::{
-    fit_robot_homography, formation_error_percent, least_cost_assignment, rms_radius,
+    centroid, fit_robot_homography, formation_error_percent, least_cost_assignment, rms_radius,
     RobotHomography,
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
@@ -282,13 +282,16 @@ impl Travel {
     }
 }
 
-/// The rigid map from the landmark frame onto the floor frame of `rect`
-/// (`desired_point` of a landmark-frame point gives its floor point); None
-/// without the four corners or for the parallel camera.
-fn floor_map(
+/// The rigid map between the landmark frame and the floor frame of
+/// `rect`, fitted to the four corners: with `onto_floor` from the landmark
+/// frame onto the floor (`desired_point` of a landmark-frame point gives
+/// its floor point), else back. None without the four corners or for the
+/// parallel camera.
+fn landmark_map(
     mode: &RectificationMode,
     rect: &Rectification,
     landmarks: &[protocol::LandmarkObservation],
+    onto_floor: bool,
 ) -> Option<RobotHomography> {
     let RectificationMode::Rectangle { layout, .. } = mode else {
         return None;
@@ -296,7 +299,10 @@ fn floor_map(
     let pairs = layout.corners_on_floor(rect, landmarks)?;
     let floor: Vec<RectifiedPoint> = pairs.iter().map(|p| p.0).collect();
     let frame: Vec<RectifiedPoint> = pairs.iter().map(|p| p.1).collect();
-    fit_robot_homography(&floor, &frame).ok()
+    match onto_floor {
+        true => fit_robot_homography(&floor, &frame).ok(),
+        false => fit_robot_homography(&frame, &floor).ok(),
+    }
 }
 
 /// One robot's command and the law's diagnostics.
@@ -423,16 +429,7 @@ impl Target {
         } else {
             (0, 0)
         };
-        let to_landmarks = match mode {
-            RectificationMode::Rectangle { layout, .. } => layout
-                .corners_on_floor(&rectification, &obs.landmarks)
-                .and_then(|pairs| {
-                    let floor: Vec<RectifiedPoint> = pairs.iter().map(|p| p.0).collect();
-                    let frame: Vec<RectifiedPoint> = pairs.iter().map(|p| p.1).collect();
-                    fit_robot_homography(&frame, &floor).ok()
-                }),
-            RectificationMode::ParallelCamera { .. } => None,
-        };
+        let to_landmarks = landmark_map(mode, &rectification, &obs.landmarks, false);
         Ok(Self {
             robots,
             index,
@@ -583,11 +580,7 @@ impl FormationController {
     /// capture times ([`FormationController::update_at`]).
     pub fn with_motion(mut self, motion: Option<TargetMotion>) -> Self {
         let pts: Vec<RectifiedPoint> = self.target.robots.iter().map(|r| r.point).collect();
-        let n = pts.len().max(1) as f64;
-        let target_centroid = RectifiedPoint::new(
-            pts.iter().map(|p| p.x).sum::<f64>() / n,
-            pts.iter().map(|p| p.y).sum::<f64>() / n,
-        );
+        let target_centroid = centroid(&pts);
         self.travel = motion.map(|motion| Travel {
             motion,
             first_s: f64::NAN,
@@ -789,12 +782,12 @@ impl FormationController {
             (Some(f), true) => {
                 let landmarks = f.update(&obs.landmarks, self.now_s, self.config.hold_s);
                 let rect = self.mode.rectify(landmarks, obs.image_size)?;
-                let map = travels.then(|| floor_map(&self.mode, &rect, landmarks));
+                let map = travels.then(|| landmark_map(&self.mode, &rect, landmarks, true));
                 (rect, map.flatten())
             }
             _ => {
                 let rect = self.mode.rectify(&obs.landmarks, obs.image_size)?;
-                let map = travels.then(|| floor_map(&self.mode, &rect, &obs.landmarks));
+                let map = travels.then(|| landmark_map(&self.mode, &rect, &obs.landmarks, true));
                 (rect, map.flatten())
             }
         };

@@ -25,7 +25,8 @@ pub struct RobotHomography {
     pub target_centroid: RectifiedPoint,
 }
 
-fn centroid(points: &[RectifiedPoint]) -> RectifiedPoint {
+/// The centroid of `points` (NaN when there are none).
+pub fn centroid(points: &[RectifiedPoint]) -> RectifiedPoint {
     let n = points.len() as f64;
     let (sx, sy) = points
         .iter()

@@ -128,7 +128,8 @@ fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<Rob
     best.map_or(given, |(_, out)| out)
 }
 
-fn centroid(p: &[RobotPose]) -> (f64, f64) {
+/// The robots' centroid, metres.
+pub(crate) fn centroid(p: &[RobotPose]) -> (f64, f64) {
     let n = p.len() as f64;
     p.iter()
         .fold((0.0, 0.0), |a, q| (a.0 + q.x_m / n, a.1 + q.y_m / n))

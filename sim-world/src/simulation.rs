@@ -202,12 +202,13 @@ impl Simulation {
         // A travelling formation converges at its path's end, not on the way.
         let mut settling = true;
         if let Some(m) = &mut self.travel {
-            let n = self.poses.len().max(1) as f64;
-            let c = self
-                .poses
-                .iter()
-                .fold([0.0, 0.0], |a, p| [a[0] + p.x_m / n, a[1] + p.y_m / n]);
-            m.record(t, c, self.formation_error, conv.formation_error_percent);
+            let (x, y) = crate::metrics::centroid(&self.poses);
+            m.record(
+                t,
+                [x, y],
+                self.formation_error,
+                conv.formation_error_percent,
+            );
             settling = t >= m.end_s();
         }
         if settling
