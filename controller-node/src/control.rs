@@ -23,10 +23,7 @@ use crate::formation::{
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 pub use crate::kinematics::{drive, Limits};
-use crate::motion::{ReferencePose, TargetMotion, Tracking, TAB_DT_S};
-
-/// Where the motion's start velocity is read (seconds into the path).
-const TAB_START_S: f64 = TAB_DT_S / 2.0;
+use crate::motion::{ReferencePose, TargetMotion, Tracking};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
 pub use protocol::MotionPhase;
@@ -249,10 +246,11 @@ struct Travel {
     rate: f64,
     acceleration: [f64; 2],
     rate_dot: f64,
-    // Forming: the formation's velocity and turn rate as the motion
-    // starts, on the current floor frame.
-    start_velocity: [f64; 2],
-    start_rate: f64,
+    // Standing (forming before the start, or at a corner of a path):
+    // the formation's velocity and turn rate as it next sets off, on the
+    // current floor frame.
+    upcoming_velocity: [f64; 2],
+    upcoming_rate: f64,
 }
 
 impl Travel {
@@ -270,16 +268,21 @@ impl Travel {
         )
     }
 
-    /// The direction the place now at `d` sets off in when the motion
-    /// starts (the paper's angle convention).
-    fn start_direction(&self, d: RectifiedPoint) -> Option<f64> {
+    /// The direction the place now at `d` sets off in when the
+    /// formation next moves (the paper's angle convention).
+    fn upcoming_direction(&self, d: RectifiedPoint) -> Option<f64> {
         let q = [d.x - self.anchor.x, d.y - self.anchor.y];
         let w = [
-            self.start_velocity[0] - self.start_rate * q[1],
-            self.start_velocity[1] + self.start_rate * q[0],
+            self.upcoming_velocity[0] - self.upcoming_rate * q[1],
+            self.upcoming_velocity[1] + self.upcoming_rate * q[0],
         ];
         (w[0].hypot(w[1]) > TRACK_MIN_SPEED).then(|| direction_angle(w[0], w[1]))
     }
+}
+
+/// A place's velocity too small to give it a direction.
+fn is_standing(v: [f64; 2]) -> bool {
+    v[0].hypot(v[1]) <= TRACK_MIN_SPEED
 }
 
 /// The rigid map between the landmark frame and the floor frame of
@@ -592,8 +595,8 @@ impl FormationController {
             rate: 0.0,
             acceleration: [0.0, 0.0],
             rate_dot: 0.0,
-            start_velocity: [0.0, 0.0],
-            start_rate: 0.0,
+            upcoming_velocity: [0.0, 0.0],
+            upcoming_rate: 0.0,
         });
         self
     }
@@ -970,10 +973,18 @@ impl FormationController {
         travel.acceleration = turn(r.acceleration);
         travel.rate = r.rate;
         travel.rate_dot = r.rate_dot;
-        if travel.phase == MotionPhase::Forming {
-            let s0 = travel.motion.pose(TAB_START_S);
-            travel.start_velocity = turn(s0.velocity);
-            travel.start_rate = s0.rate;
+        let standing = r.velocity == [0.0, 0.0] && r.rate == 0.0;
+        if travel.phase == MotionPhase::Forming || standing {
+            // Only the directions count: the next motion scaled to a
+            // speed of 1 m/s at 0.1 m from its centre (a path's ramp
+            // sets off slowly).
+            let (v, w) = travel.motion.upcoming(tau).map_or(([0.0, 0.0], 0.0), |n| {
+                let scale = n.velocity[0].hypot(n.velocity[1]) + 0.1 * n.rate.abs();
+                let v = turn(n.velocity);
+                ([v[0] / scale, v[1] / scale], n.rate / scale)
+            });
+            travel.upcoming_velocity = v;
+            travel.upcoming_rate = w;
         }
         if free {
             return Some(*fit);
@@ -1105,6 +1116,16 @@ impl FormationController {
                 cmd.alpha = alpha;
                 let law = match (step, psi, t.heading) {
                     (Step::Reach, _, _) => Some(match (moving, forming) {
+                        // A place standing at a path's corner: its robot
+                        // turns to the next leg first.
+                        (Some(tr), _)
+                            if rho < ready
+                                && is_standing(tr.place_motion(d).0)
+                                && tr.upcoming_direction(d).is_some() =>
+                        {
+                            let go = tr.upcoming_direction(d).unwrap_or(phi);
+                            (0.0, -gains.k_w * wrap_angle(phi - go))
+                        }
                         (Some(tr), _) => track(
                             p,
                             phi,
@@ -1113,7 +1134,7 @@ impl FormationController {
                             tr.motion.gain_per_s,
                             tr.motion.lookahead_m,
                         ),
-                        (None, Some(tr)) if rho < ready => match tr.start_direction(d) {
+                        (None, Some(tr)) if rho < ready => match tr.upcoming_direction(d) {
                             Some(go) => (0.0, -gains.k_w * wrap_angle(phi - go)),
                             None => step_one(rho, alpha, &gains),
                         },

@@ -12,7 +12,7 @@
 //!
 //! ```toml
 //! [motion]                     # in the controller's file; [target.motion] in a scenario
-//! kind = "circle"              # or "lemniscate" (Gerono's figure eight), "leader"
+//! kind = "circle"              # or "lemniscate" (Gerono's figure eight), "leader", "path"
 //! centre = [0.5, 0.5]          # circle and lemniscate, landmark frame, m
 //! radius_m = 0.25              # circle: radius; lemniscate: half its width
 //! speed_mps = 0.02             # along the path
@@ -26,6 +26,11 @@
 //! lookahead_m = 0.05           # the point ahead that is tracked
 //! headroom = 0.1               # of the agents' caps kept for the feedback
 //! # kind = "leader": start = [x, y, heading from +y], profile = [[duration_s, v, omega], ...]
+//! # kind = "path": waypoints = [[x, y], ...], speed_mps, turn_rate_radps = 0.1, ramp_s = 5:
+//! #   straight legs at speed_mps; at each corner the centre stops while the
+//! #   formation (heading = "tangent") or each robot (heading = "fixed") turns to
+//! #   the next leg; every leg and turn speeds up and slows down over ramp_s;
+//! #   dwell_s = 4: it stands at each waypoint before it turns and sets off again
 //! ```
 //!
 //! Pure: the path is tabulated once ([`TAB_DT_S`]) and read by linear
@@ -41,6 +46,15 @@ use protocol::ConfigError;
 /// The table's time step, seconds.
 pub const TAB_DT_S: f64 = 0.02;
 
+/// A path's turn rate at its corners when not given, rad/s.
+pub const DEFAULT_TURN_RATE: f64 = 0.1;
+
+/// A path's ramp at each stop when not given, seconds.
+pub const DEFAULT_RAMP_S: f64 = 5.0;
+
+/// A path's stand at each waypoint when not given, seconds.
+pub const DEFAULT_DWELL_S: f64 = 4.0;
+
 /// Arc-length samples per lap of a lemniscate.
 const LEMNISCATE_SAMPLES: usize = 20_000;
 
@@ -55,6 +69,8 @@ pub enum MotionKind {
     Lemniscate,
     /// A virtual leader: a unicycle from `start` through `profile`.
     Leader,
+    /// Straight legs through `waypoints`, a stop to turn at each corner.
+    Path,
 }
 
 /// How the formation turns along the path.
@@ -114,6 +130,26 @@ pub struct MotionSection {
     /// Leader: `[duration_s, v_mps, omega_radps]` one after the other.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<Vec<[f64; 3]>>,
+    /// Path: the waypoints the centre goes through, landmark frame,
+    /// metres (the first is the start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waypoints: Option<Vec<[f64; 2]>>,
+    /// Path: how fast the formation (or, with a fixed heading, each
+    /// robot) turns at a corner while the centre stands, rad/s (default
+    /// [`DEFAULT_TURN_RATE`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turn_rate_radps: Option<f64>,
+    /// Path: seconds to speed up from a stop to `speed_mps` (and to
+    /// `turn_rate_radps`) and down again, smoothly (default
+    /// [`DEFAULT_RAMP_S`]; 0: at once). A unicycle cannot follow a place
+    /// whose velocity jumps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ramp_s: Option<f64>,
+    /// Path: seconds the formation stands still at each waypoint before
+    /// it turns and before it sets off again, while each robot turns in
+    /// place to where its place goes next (default [`DEFAULT_DWELL_S`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dwell_s: Option<f64>,
     /// `"tangent"` (default) or `"fixed"`.
     #[serde(default)]
     pub heading: HeadingMode,
@@ -265,6 +301,16 @@ impl MotionSection {
                 Ok(())
             }
         };
+        if self.kind != MotionKind::Path {
+            only(self.waypoints.is_some(), "motion.waypoints", "\"path\"")?;
+            only(
+                self.turn_rate_radps.is_some(),
+                "motion.turn_rate_radps",
+                "\"path\"",
+            )?;
+            only(self.ramp_s.is_some(), "motion.ramp_s", "\"path\"")?;
+            only(self.dwell_s.is_some(), "motion.dwell_s", "\"path\"")?;
+        }
         let table = match self.kind {
             MotionKind::Circle | MotionKind::Lemniscate => {
                 only(self.start.is_some(), "motion.start", "\"leader\"")?;
@@ -323,6 +369,61 @@ impl MotionSection {
                     }
                 }
                 leader_table(start, profile)
+            }
+            MotionKind::Path => {
+                for (present, field) in [
+                    (self.centre.is_some(), "motion.centre"),
+                    (self.radius_m.is_some(), "motion.radius_m"),
+                    (self.laps.is_some(), "motion.laps"),
+                    (self.clockwise, "motion.clockwise"),
+                    (self.start_angle_rad != 0.0, "motion.start_angle_rad"),
+                    (self.start.is_some(), "motion.start"),
+                    (self.profile.is_some(), "motion.profile"),
+                ] {
+                    only(present, field, "another kind")?;
+                }
+                let points = self.waypoints.as_deref().unwrap_or_default();
+                if points.len() < 2 {
+                    return Err(invalid(
+                        "motion.waypoints",
+                        "give two or more [x, y] points in metres (the first is the start)",
+                    ));
+                }
+                for (k, w) in points.iter().enumerate() {
+                    if !w.iter().all(|v| v.is_finite()) {
+                        return Err(invalid(
+                            "motion.waypoints",
+                            format!("point {k}: {w:?}: give finite numbers"),
+                        ));
+                    }
+                    if k > 0 && (w[0] - points[k - 1][0]).hypot(w[1] - points[k - 1][1]) < 1e-6 {
+                        return Err(invalid(
+                            "motion.waypoints",
+                            format!("points {} and {k} are the same: remove one", k - 1),
+                        ));
+                    }
+                }
+                let v = positive("motion.speed_mps", self.speed_mps, "e.g. 0.02")?;
+                let w = positive(
+                    "motion.turn_rate_radps",
+                    Some(self.turn_rate_radps.unwrap_or(DEFAULT_TURN_RATE)),
+                    "e.g. 0.1",
+                )?;
+                let ramp = self.ramp_s.unwrap_or(DEFAULT_RAMP_S);
+                if !(ramp >= 0.0 && ramp.is_finite()) {
+                    return Err(invalid(
+                        "motion.ramp_s",
+                        format!("{ramp}: give 0 or more seconds, e.g. 5"),
+                    ));
+                }
+                let dwell = self.dwell_s.unwrap_or(DEFAULT_DWELL_S);
+                if !(dwell >= 0.0 && dwell.is_finite()) {
+                    return Err(invalid(
+                        "motion.dwell_s",
+                        format!("{dwell}: give 0 or more seconds, e.g. 4"),
+                    ));
+                }
+                path_table(points, v, w, ramp, dwell)
             }
         };
         Ok(TargetMotion {
@@ -429,6 +530,117 @@ fn leader_table(start: [f64; 3], profile: &[[f64; 3]]) -> Vec<[f64; 3]> {
     out
 }
 
+/// How far along a piece of `amount` (a length or an angle) at cruise
+/// `c` with smooth ramps of `ramp` seconds (speed `c (1 - cos(pi t /
+/// ramp)) / 2` up, the mirror down; shorter ramps, and no cruise, on a
+/// piece too short for both) after `t` seconds; with the piece's
+/// duration.
+fn ramped(amount: f64, c: f64, ramp: f64, t: f64) -> (f64, f64) {
+    let ramp = ramp.min(amount / c);
+    let duration = amount / c + ramp;
+    // Covered over the first `t` of a ramp up.
+    let up = |t: f64| {
+        if ramp > 0.0 {
+            c / 2.0 * (t - ramp / PI * (PI * t / ramp).sin())
+        } else {
+            0.0
+        }
+    };
+    let t = t.clamp(0.0, duration);
+    let s = if t < ramp {
+        up(t)
+    } else if t <= duration - ramp {
+        c * ramp / 2.0 + c * (t - ramp)
+    } else {
+        amount - up(duration - t)
+    };
+    (s.clamp(0.0, amount), duration)
+}
+
+/// The table of a path through `points`: each leg at `v`, then a stop at
+/// the corner while the tangent turns to the next leg at `w` (the
+/// shorter way), every piece with ramps of `ramp` seconds.
+fn path_table(points: &[[f64; 2]], v: f64, w: f64, ramp: f64, dwell: f64) -> Vec<[f64; 3]> {
+    // Pieces: a leg turns by 0, a corner moves by 0.
+    struct Piece {
+        from: [f64; 2],
+        // The leg's length and direction, or the corner's angle.
+        length: f64,
+        unit: [f64; 2],
+        angle: f64,
+        turn: f64,
+        duration: f64,
+    }
+    let mut pieces: Vec<Piece> = Vec::new();
+    let mut angle = 0.0;
+    for k in 0..points.len() - 1 {
+        let (a, b) = (points[k], points[k + 1]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy);
+        let dir = dy.atan2(dx);
+        // Standing still for `dwell` (each robot turns in place to where
+        // its place goes next).
+        let stand = |angle| Piece {
+            from: a,
+            length: 0.0,
+            unit: [0.0, 0.0],
+            angle,
+            turn: 0.0,
+            duration: dwell,
+        };
+        if k == 0 {
+            angle = dir;
+        } else {
+            let turn = (dir - angle + PI).rem_euclid(TAU) - PI;
+            if turn != 0.0 {
+                pieces.push(stand(angle));
+                pieces.push(Piece {
+                    from: a,
+                    length: 0.0,
+                    unit: [0.0, 0.0],
+                    angle,
+                    turn,
+                    duration: ramped(turn.abs(), w, ramp, 0.0).1,
+                });
+            }
+            angle += turn;
+            pieces.push(stand(angle));
+        }
+        pieces.push(Piece {
+            from: a,
+            length: len,
+            unit: [dx / len, dy / len],
+            angle,
+            turn: 0.0,
+            duration: ramped(len, v, ramp, 0.0).1,
+        });
+    }
+    let duration: f64 = pieces.iter().map(|p| p.duration).sum();
+    let n = (duration / TAB_DT_S).ceil() as usize;
+    let mut out = Vec::with_capacity(n + 1);
+    let (mut j, mut piece_start) = (0, 0.0);
+    for k in 0..=n {
+        let t = (k as f64 * TAB_DT_S).min(duration);
+        while j + 1 < pieces.len() && t > piece_start + pieces[j].duration {
+            piece_start += pieces[j].duration;
+            j += 1;
+        }
+        let p = &pieces[j];
+        let (s, turn) = if p.length > 0.0 {
+            (ramped(p.length, v, ramp, t - piece_start).0, 0.0)
+        } else {
+            let a = ramped(p.turn.abs(), w, ramp, t - piece_start).0;
+            (0.0, a * p.turn.signum())
+        };
+        out.push([
+            p.from[0] + s * p.unit[0],
+            p.from[1] + s * p.unit[1],
+            p.angle + turn,
+        ]);
+    }
+    out
+}
+
 /// A unicycle (heading from `+y`) after `dt` at `(v, w)`.
 fn unicycle(x: f64, y: f64, phi: f64, v: f64, w: f64, dt: f64) -> (f64, f64, f64) {
     let phi1 = phi + w * dt;
@@ -512,6 +724,25 @@ impl TargetMotion {
             acceleration,
             rate_dot,
         }
+    }
+
+    /// Where the formation stands at `tau` (a path's corner, or before
+    /// the start), the reference as it next sets off (moves or, turning
+    /// with the tangent, turns): None once nothing moves any more.
+    pub fn upcoming(&self, tau: f64) -> Option<ReferencePose> {
+        let from = if tau > 0.0 {
+            (tau / TAB_DT_S).floor() as usize
+        } else {
+            0
+        };
+        let turns = self.section.heading == HeadingMode::Tangent;
+        let moves = |k: usize| {
+            let (a, b) = (&self.table[k], &self.table[k + 1]);
+            a[0] != b[0] || a[1] != b[1] || (turns && a[2] != b[2])
+        };
+        (from..self.table.len().saturating_sub(1))
+            .find(|&k| moves(k))
+            .map(|k| self.pose((k as f64 + 0.5) * TAB_DT_S))
     }
 
     /// Refuses a path the robots cannot keep up with. `reach_m` is the
@@ -606,6 +837,10 @@ mod tests {
             start_angle_rad: 0.0,
             start: None,
             profile: None,
+            waypoints: None,
+            turn_rate_radps: None,
+            ramp_s: None,
+            dwell_s: None,
             heading: HeadingMode::Tangent,
             tracking: Tracking::VirtualStructure,
             start_s: 10.0,
@@ -703,6 +938,117 @@ mod tests {
         let e = m.pose(100.0);
         assert!((e.centre[0] - 0.5).abs() < 1e-6 && (e.centre[1] - 0.4).abs() < 1e-6);
         assert!((e.rotation - FRAC_PI_2).abs() < 1e-6);
+    }
+
+    fn square_path(heading: HeadingMode) -> TargetMotion {
+        MotionSection {
+            // 20 cm along +x at 2 cm/s, a left quarter turn at 0.1 rad/s,
+            // 20 cm up.
+            waypoints: Some(vec![[0.2, 0.2], [0.4, 0.2], [0.4, 0.4]]),
+            turn_rate_radps: Some(0.1),
+            ramp_s: Some(0.0),
+            dwell_s: Some(0.0),
+            centre: None,
+            radius_m: None,
+            heading,
+            ..section(MotionKind::Path)
+        }
+        .validate()
+        .unwrap()
+    }
+
+    #[test]
+    fn a_path_stops_at_each_corner_to_turn() {
+        let m = square_path(HeadingMode::Tangent);
+        let quarter = FRAC_PI_2 / 0.1;
+        assert!((m.duration_s() - (20.0 + quarter)).abs() < TAB_DT_S);
+        let p = m.pose(5.0);
+        assert!((p.centre[0] - 0.3).abs() < 1e-9 && (p.centre[1] - 0.2).abs() < 1e-9);
+        assert!((p.velocity[0] - 0.02).abs() < 1e-9 && p.rotation.abs() < 1e-12);
+        // At the corner: standing, turning left at 0.1 rad/s.
+        let c = m.pose(10.0 + quarter / 2.0);
+        assert_eq!(c.velocity, [0.0, 0.0]);
+        assert!((c.rate - 0.1).abs() < 1e-6 && (c.rotation - FRAC_PI_2 / 2.0).abs() < 1e-3);
+        // Turning, it is under way: what comes next is the turn itself.
+        let next = m.upcoming(10.0 + quarter / 2.0).unwrap();
+        assert!((next.rate - 0.1).abs() < 1e-6);
+        let e = m.pose(1e3);
+        assert!((e.centre[0] - 0.4).abs() < 1e-9 && (e.centre[1] - 0.4).abs() < 1e-9);
+        assert!((e.rotation - FRAC_PI_2).abs() < 1e-9);
+        assert!(m.upcoming(1e3).is_none());
+        // Turning in place, the robot 0.2 m out moves at 0.02 m/s: within
+        // 0.027; at 0.3 m out, 0.03 is not.
+        assert!(m.check(0.2, Some(0.03), Some(1.0)).is_ok());
+        assert!(m.check(0.3, Some(0.03), Some(1.0)).is_err());
+        // A fixed heading: no turn of the formation, the same stops.
+        let f = square_path(HeadingMode::Fixed);
+        assert_eq!(f.duration_s(), m.duration_s());
+        assert_eq!(f.pose(10.0 + quarter / 2.0).rotation, 0.0);
+        // Standing at the corner (its robots turning), it knows where it
+        // goes next: up.
+        let next = f.upcoming(10.0 + quarter / 2.0).unwrap();
+        assert!(
+            next.velocity[0].abs() < 1e-9 && next.velocity[1] > 0.0,
+            "{next:?}"
+        );
+        assert!(f.check(0.3, Some(0.03), Some(1.0)).is_ok());
+        // The same point twice, or a single one, is refused by name.
+        let mut s = square_path(HeadingMode::Fixed).section;
+        s.waypoints = Some(vec![[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]]);
+        let e = s.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("motion.waypoints") && e.contains("points 0 and 1"),
+            "{e}"
+        );
+        s.waypoints = Some(vec![[0.0, 0.0]]);
+        assert!(s.validate().is_err());
+        s.waypoints = Some(vec![[0.0, 0.0], [1.0, 0.0]]);
+        s.ramp_s = Some(-1.0);
+        assert!(s
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("motion.ramp_s"));
+        s.ramp_s = None;
+        s.waypoints = None;
+        s.kind = MotionKind::Circle;
+        s.turn_rate_radps = Some(0.1);
+        assert!(s
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("motion.turn_rate_radps"));
+    }
+
+    #[test]
+    fn a_path_speeds_up_and_slows_down_smoothly() {
+        let mut s = square_path(HeadingMode::Tangent).section;
+        s.ramp_s = Some(5.0);
+        let m = s.validate().unwrap();
+        // Each piece one ramp longer: 10 + 5, 15.71 + 5, 10 + 5 seconds.
+        let quarter = FRAC_PI_2 / 0.1;
+        assert!((m.duration_s() - (35.0 + quarter)).abs() < TAB_DT_S);
+        // Standing 3 s before the turn and 3 s after it.
+        s.dwell_s = Some(3.0);
+        let d = s.validate().unwrap();
+        assert!((d.duration_s() - (41.0 + quarter)).abs() < TAB_DT_S);
+        assert_eq!(d.pose(16.0).rate, 0.0);
+        assert!(d.upcoming(16.0).unwrap().rate > 0.0);
+        assert_eq!(d.pose(18.0 + 5.0 + quarter + 1.0).rate, 0.0);
+        assert!(d.upcoming(18.0 + 5.0 + quarter + 1.0).unwrap().velocity[1] > 0.0);
+        // Half way up the first ramp: at half the speed, having covered
+        // c/2 (t - T/pi sin(pi t/T)) = 0.01 (2.5 - 5/pi) m.
+        let p = m.pose(2.5);
+        let want = 0.01 * (2.5 - 5.0 / PI);
+        assert!((p.centre[0] - 0.2 - want).abs() < 1e-5, "{:?}", p.centre);
+        assert!((p.velocity[0] - 0.01).abs() < 1e-4, "{:?}", p.velocity);
+        // Cruising at 0.02 m/s, at rest at the corner, then the turn's
+        // rate at its cruise.
+        assert!((m.pose(7.5).velocity[0] - 0.02).abs() < 1e-6);
+        assert!(m.pose(15.0).velocity[0].abs() < 1e-5);
+        assert!((m.pose(15.0 + 2.5 + quarter / 2.0).rate - 0.1).abs() < 1e-6);
+        let e = m.pose(1e3);
+        assert!((e.centre[1] - 0.4).abs() < 1e-9 && (e.rotation - FRAC_PI_2).abs() < 1e-9);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! measures of a run against it: the formation error while moving, the
 //! centre's tracking error, and the time to re-form after the motion.
 
-use std::f64::consts::TAU;
+use std::f64::consts::{PI, TAU};
 
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +47,98 @@ pub enum ReferencePath {
         /// Its profile.
         profile: Vec<[f64; 3]>,
     },
+    /// Straight legs through `waypoints` at `speed_mps`, standing at each
+    /// corner for the turn to the next leg (the smaller angle) at
+    /// `turn_rate_radps`.
+    Path {
+        /// The corners, the first the start.
+        waypoints: Vec<[f64; 2]>,
+        /// Speed along a leg.
+        speed_mps: f64,
+        /// Turn rate at a corner.
+        turn_rate_radps: f64,
+        /// Every leg and turn speeds up from rest over this (speed
+        /// `c (1 - cos(pi t / ramp)) / 2`) and down again; shorter ramps
+        /// where a piece is too short for both at cruise.
+        ramp_s: f64,
+        /// It stands this long at each waypoint before it turns and
+        /// before it sets off again.
+        dwell_s: f64,
+    },
+}
+
+/// A piece of `amount` at cruise `c` with ramps of `ramp`: its duration,
+/// and its speed at `t`.
+fn ramp_piece(amount: f64, c: f64, ramp: f64) -> (f64, impl Fn(f64) -> f64) {
+    let ramp = ramp.min(amount / c);
+    let duration = amount / c + ramp;
+    let speed = move |t: f64| {
+        let edge = t.min(duration - t);
+        if edge < 0.0 {
+            0.0
+        } else if edge < ramp {
+            c * (1.0 - (PI * edge / ramp).cos()) / 2.0
+        } else {
+            c
+        }
+    };
+    (duration, speed)
+}
+
+/// How far a piece has gone at `t`: its speed integrated by Simpson's
+/// rule.
+fn covered(speed: impl Fn(f64) -> f64, t: f64) -> f64 {
+    if t <= 0.0 {
+        return 0.0;
+    }
+    let m = 200;
+    let h = t / m as f64;
+    (0..=m)
+        .map(|k| {
+            let w = if k == 0 || k == m {
+                1.0
+            } else if k % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            w * speed(k as f64 * h)
+        })
+        .sum::<f64>()
+        * h
+        / 3.0
+}
+
+/// The legs of a path: `(start, end, seconds standing before it)`.
+fn legs(
+    waypoints: &[[f64; 2]],
+    turn_rate: f64,
+    ramp: f64,
+    dwell: f64,
+) -> Vec<([f64; 2], [f64; 2], f64)> {
+    waypoints
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| {
+            let stand = if k == 0 {
+                0.0
+            } else {
+                // The angle between the two legs' directions, by the dot
+                // and cross products: in [0, pi].
+                let (a, b, c) = (waypoints[k - 1], w[0], w[1]);
+                let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+                let angle = (u[0] * v[1] - u[1] * v[0])
+                    .atan2(u[0] * v[0] + u[1] * v[1])
+                    .abs();
+                if angle > 0.0 {
+                    dwell + ramp_piece(angle, turn_rate, ramp).0 + dwell
+                } else {
+                    dwell
+                }
+            };
+            (w[0], w[1], stand)
+        })
+        .collect()
 }
 
 /// A travelling formation's path and when it starts (seconds of
@@ -154,6 +246,22 @@ impl Reference {
             ReferencePath::Leader { profile, .. } => {
                 (profile.iter().map(|p| p[0]).sum(), Vec::new())
             }
+            ReferencePath::Path {
+                waypoints,
+                speed_mps,
+                turn_rate_radps,
+                ramp_s,
+                dwell_s,
+            } => (
+                legs(waypoints, *turn_rate_radps, *ramp_s, *dwell_s)
+                    .iter()
+                    .map(|(a, b, stand)| {
+                        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                        stand + ramp_piece(len, *speed_mps, *ramp_s).0
+                    })
+                    .sum(),
+                Vec::new(),
+            ),
         };
         Self {
             path: path.clone(),
@@ -225,6 +333,34 @@ impl Reference {
                     }
                 }
                 [x, y]
+            }
+            ReferencePath::Path {
+                waypoints,
+                speed_mps,
+                turn_rate_radps,
+                ramp_s,
+                dwell_s,
+            } => {
+                let mut left = tau;
+                let mut at = waypoints[0];
+                for (a, b, stand) in legs(waypoints, *turn_rate_radps, *ramp_s, *dwell_s) {
+                    left -= stand;
+                    if left <= 0.0 {
+                        return a;
+                    }
+                    let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+                    let (duration, speed) = ramp_piece(len, *speed_mps, *ramp_s);
+                    let s = covered(speed, left.min(duration)).min(len);
+                    at = [
+                        a[0] + (b[0] - a[0]) * s / len,
+                        a[1] + (b[1] - a[1]) * s / len,
+                    ];
+                    left -= duration;
+                    if left <= 0.0 {
+                        break;
+                    }
+                }
+                at
             }
         }
     }
@@ -314,7 +450,6 @@ impl TravelMeter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::PI;
 
     #[test]
     fn a_circle_by_hand() {
@@ -354,6 +489,54 @@ mod tests {
         }
         let end = r.centre_at(d);
         assert!(end[0].abs() < 1e-6 && end[1].abs() < 1e-6, "{end:?}");
+    }
+
+    #[test]
+    fn a_path_by_hand() {
+        // 10 cm up at 1 cm/s, a right angle at 0.1 rad/s (15.7 s), 20 cm
+        // along +x, then back (a half turn, 31.4 s).
+        let r = Reference::new(&ReferencePath::Path {
+            waypoints: vec![[0.0, 0.0], [0.0, 0.1], [0.2, 0.1], [0.1, 0.1]],
+            speed_mps: 0.01,
+            turn_rate_radps: 0.1,
+            ramp_s: 0.0,
+            dwell_s: 0.0,
+        });
+        let quarter = PI / 2.0 / 0.1;
+        assert!((r.duration_s() - (10.0 + quarter + 20.0 + 2.0 * quarter + 10.0)).abs() < 1e-9);
+        let p = r.centre_at(5.0);
+        assert!(p[0] == 0.0 && (p[1] - 0.05).abs() < 1e-12, "{p:?}");
+        // Standing at the corner while the formation turns.
+        assert_eq!(r.centre_at(10.0 + quarter / 2.0), [0.0, 0.1]);
+        let p = r.centre_at(10.0 + quarter + 5.0);
+        assert!(
+            (p[0] - 0.05).abs() < 1e-12 && (p[1] - 0.1).abs() < 1e-12,
+            "{p:?}"
+        );
+        let e = r.centre_at(1e3);
+        assert!(
+            (e[0] - 0.1).abs() < 1e-12 && (e[1] - 0.1).abs() < 1e-12,
+            "{e:?}"
+        );
+        // Ramps of 4 s: every piece 4 s longer, and the first ramp covers
+        // c T / 2 = 2 cm (the mean of the raised cosine).
+        let r = Reference::new(&ReferencePath::Path {
+            waypoints: vec![[0.0, 0.0], [0.0, 0.1], [0.2, 0.1]],
+            speed_mps: 0.01,
+            turn_rate_radps: 0.1,
+            ramp_s: 4.0,
+            dwell_s: 2.0,
+        });
+        // And 2 s standing before and after the turn.
+        assert!((r.duration_s() - (14.0 + 2.0 + quarter + 4.0 + 2.0 + 24.0)).abs() < 1e-9);
+        let p = r.centre_at(4.0);
+        assert!(p[0].abs() < 1e-12 && (p[1] - 0.02).abs() < 1e-9, "{p:?}");
+        assert_eq!(r.centre_at(16.0 + quarter / 2.0), [0.0, 0.1]);
+        let p = r.centre_at(14.0 + 2.0 + quarter + 4.0 + 2.0 + 4.0);
+        assert!(
+            (p[0] - 0.02).abs() < 1e-9 && (p[1] - 0.1).abs() < 1e-12,
+            "{p:?}"
+        );
     }
 
     #[test]

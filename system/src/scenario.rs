@@ -752,6 +752,17 @@ fn travel_of(m: &MotionSection) -> TravelSpec {
             start: m.start.unwrap_or_default(),
             profile: m.profile.clone().unwrap_or_default(),
         },
+        MotionKind::Path => ReferencePath::Path {
+            waypoints: m.waypoints.clone().unwrap_or_default(),
+            speed_mps: m.speed_mps.unwrap_or(f64::NAN),
+            turn_rate_radps: m
+                .turn_rate_radps
+                .unwrap_or(controller_node::motion::DEFAULT_TURN_RATE),
+            ramp_s: m.ramp_s.unwrap_or(controller_node::motion::DEFAULT_RAMP_S),
+            dwell_s: m
+                .dwell_s
+                .unwrap_or(controller_node::motion::DEFAULT_DWELL_S),
+        },
     };
     TravelSpec {
         path,

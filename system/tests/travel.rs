@@ -169,3 +169,61 @@ fn a_path_too_fast_for_the_robots_is_refused_with_the_numbers() {
         .map_or_else(|e| e.to_string(), |r| r.expect_err("refused").to_string());
     assert!(e.contains("motion.radius_m"), "{e}");
 }
+
+/// Waypoints (`kind = "path"`, `scenarios/moving-square.toml`): four legs
+/// of 0.4 m, and at each corner the centre stands while the formation
+/// turns a quarter (heading "tangent"; with "fixed" only the robots turn),
+/// every leg and turn ramped up and down over 5 s, with 4 s standing at
+/// each waypoint for the robots to turn in place to where their places go
+/// next. Seeds 1-10 noise-free, both headings (worst measured: RMS
+/// formation error while moving 0.18 %, largest 1.39 % as the motion
+/// starts; centre's tracking error RMS 0.03 cm, largest 0.20 cm); with 3
+/// px of noise the RMS stays under 3.7 %.
+#[test]
+fn a_path_through_waypoints_stops_and_turns_at_its_corners() {
+    let tangent = text("moving-square");
+    let fixed = tangent.replace("heading = \"tangent\"", "heading = \"fixed\"");
+    assert_ne!(tangent, fixed);
+    for t in [&tangent, &fixed] {
+        for seed in 1..=10 {
+            let (s, m) = run(t, seed, 0.0);
+            let g = &s.ground_truth;
+            assert!(g.converged, "seed {seed}: {g:?}");
+            assert_eq!((g.collisions, g.wall_hits), (0, 0), "seed {seed}");
+            assert!(
+                m.moving_formation_error_rms_percent < 0.4,
+                "seed {seed}: {m:?}"
+            );
+            assert!(
+                m.moving_formation_error_max_percent < 2.8,
+                "seed {seed}: {m:?}"
+            );
+            assert!(m.tracking_error_rms_m < 0.0006, "seed {seed}: {m:?}");
+            assert!(m.tracking_error_max_m < 0.004, "seed {seed}: {m:?}");
+            // 100 s to form; four legs of 20 s + 5 s of ramps; three
+            // corners of 4 + (15.71 + 5) + 4 s.
+            let want = 100.0 + 4.0 * 25.0 + 3.0 * (8.0 + 5.0 + std::f64::consts::FRAC_PI_2 / 0.1);
+            assert!((m.motion_s[1] - want).abs() < 1e-6, "{m:?}");
+            // The formation ends where the path does, the square's
+            // centre back at (0.3, 0.3).
+            let n = g.final_poses.len() as f64;
+            let (x, y) = g
+                .final_poses
+                .iter()
+                .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n));
+            assert!(
+                (x - 0.3).abs() < 0.003 && (y - 0.3).abs() < 0.003,
+                "seed {seed}: ({x}, {y})"
+            );
+        }
+    }
+    for seed in 1..=10 {
+        let (s, m) = run(&tangent, seed, 3.0);
+        assert_eq!(s.ground_truth.collisions, 0, "seed {seed}");
+        assert!(
+            m.moving_formation_error_rms_percent < 7.5,
+            "seed {seed}: {m:?}"
+        );
+        assert!(m.tracking_error_rms_m < 0.007, "seed {seed}: {m:?}");
+    }
+}
