@@ -35,6 +35,9 @@
 //! radius_m = 0.2
 //! speed_mps = 0.02
 //!
+//! [start]                         # optional: drive the robots to start poses (crate::start)
+//! poses = [{ id = 1, pose = [0.2, 0.2, 0.0] }]   # landmark frame, m; heading from +y, rad
+//!
 //! [geofence]                      # optional: a robot seen outside is stopped
 //! enabled = true
 //! margin_m = 0.2                  # past the landmark rectangle, or:
@@ -49,6 +52,7 @@ use crate::filter::FilterConfig;
 use crate::motion::{MotionSection, TargetMotion};
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
 use crate::safety::SafetyConfig;
+use crate::start::{StartPoses, StartSection};
 use protocol::{LandmarkId, RobotId};
 
 /// A configuration problem: the field and what to do about it.
@@ -358,6 +362,10 @@ pub struct ControllerFile {
     /// ([`crate::motion`]); absent: it only forms (the paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionSection>,
+    /// `[start]`: the controller only drives the robots to these start
+    /// poses and holds them there ([`crate::start`]); absent: a trial.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartSection>,
 }
 
 /// `[geofence]`: a robot the controller sees outside the arena is stopped
@@ -432,6 +440,9 @@ pub struct ControllerSettings {
     pub metric: bool,
     /// The formation's travel, when it has one.
     pub motion: Option<TargetMotion>,
+    /// Start poses: the controller drives the robots there instead of a
+    /// trial.
+    pub start: Option<StartPoses>,
 }
 
 fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
@@ -625,6 +636,7 @@ impl ControllerFile {
                 problem: format!("must be zero or a positive number of seconds, got {hold_s}"),
             });
         }
+        let start = self.start_config(metric, safety.as_ref())?;
         Ok(ControllerSettings {
             control: ControlConfig {
                 gains,
@@ -658,7 +670,33 @@ impl ControllerFile {
             rectification,
             metric,
             motion: self.motion_config(metric)?,
+            start,
         })
+    }
+
+    /// `[start]` validated: metres on the landmark frame, no two poses
+    /// closer than two robot radii and the clearance.
+    fn start_config(
+        &self,
+        metric: bool,
+        safety: Option<&SafetyConfig>,
+    ) -> Result<Option<StartPoses>, ConfigError> {
+        let Some(s) = &self.start else {
+            return Ok(None);
+        };
+        if !metric {
+            return Err(ConfigError::Invalid {
+                field: "start",
+                problem: "start poses are given in metres on the landmark frame: give \
+                          rectification.size_m (the landmark rectangle's size) with mode = \"landmarks\", \
+                          or remove [start]"
+                    .into(),
+            });
+        }
+        let d = SafetyConfig::default();
+        let radius = self.safety.robot_radius_m.unwrap_or(d.robot_radius_m);
+        let clearance = safety.map_or(d.clearance_m, |c| c.clearance_m);
+        s.validate(2.0 * radius + clearance).map(Some)
     }
 
     /// `[motion]` validated: it needs the landmark rectangle in metres.

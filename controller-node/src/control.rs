@@ -26,7 +26,9 @@ pub use crate::kinematics::{drive, Limits};
 use crate::motion::{ReferencePose, TargetMotion, Tracking};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
+use crate::start::StartPoses;
 pub use protocol::MotionPhase;
+pub use protocol::PositioningStatus;
 use serde::{Deserialize, Serialize};
 
 /// Control gains.
@@ -490,6 +492,82 @@ pub struct ControlOutput {
     pub stalled_s: Option<f64>,
     /// A travelling formation's phase and reference (None: no motion).
     pub motion: Option<MotionReport>,
+    /// Driving the robots to their start poses (None: a trial).
+    pub positioning: Option<PositioningStatus>,
+}
+
+/// The robots on their way to their start poses ([`crate::start`]).
+#[derive(Debug, Clone)]
+struct Positioning {
+    // Per target robot: its pose on the landmark frame, if it has one.
+    goals: Vec<Option<[f64; 3]>>,
+    tolerance_m: f64,
+    tolerance_rad: f64,
+    done: bool,
+    // Per target robot, the deadlock breaker: its least distance to go
+    // so far and since when, its detour (a point aside and until when)
+    // and how many it has had.
+    best_m: Vec<f64>,
+    best_at_s: Vec<f64>,
+    detour: Vec<Option<(RectifiedPoint, f64)>>,
+    detours: Vec<u32>,
+}
+
+/// A robot on its way to its start pose that has come no closer by
+/// [`PROGRESS_M`] for this long gets a detour, seconds.
+const STUCK_S: f64 = 8.0;
+/// What counts as coming closer, metres.
+const PROGRESS_M: f64 = 0.01;
+/// How far aside the detour's point is, metres ...
+const DETOUR_M: f64 = 0.25;
+/// ... and how long it may take, seconds.
+const DETOUR_S: f64 = 12.0;
+
+impl Positioning {
+    /// Where robot `i` at `p` heads now for its goal at `goal` at `now`
+    /// (both on this frame's floor): the goal, or a detour's point.
+    /// The Robotarium's deadlock breaker: a robot held for [`STUCK_S`]
+    /// goes [`DETOUR_M`] aside of its line to the goal, left and right in
+    /// turn, then on.
+    fn heading_for(
+        &mut self,
+        i: usize,
+        p: RectifiedPoint,
+        goal: RectifiedPoint,
+        now: f64,
+    ) -> RectifiedPoint {
+        let to_go = p.distance(goal);
+        if !now.is_finite() || to_go <= self.tolerance_m {
+            self.detour[i] = None;
+            self.best_m[i] = to_go;
+            self.best_at_s[i] = now;
+            return goal;
+        }
+        if let Some((aside, until)) = self.detour[i] {
+            if p.distance(aside) > 0.03 && now < until {
+                return aside;
+            }
+            self.detour[i] = None;
+            self.best_m[i] = to_go;
+            self.best_at_s[i] = now;
+        }
+        if !(to_go > self.best_m[i] - PROGRESS_M) || self.best_at_s[i].is_nan() {
+            self.best_m[i] = to_go;
+            self.best_at_s[i] = now;
+        } else if now - self.best_at_s[i] >= STUCK_S {
+            let side = if self.detours[i].is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
+            self.detours[i] += 1;
+            let (dx, dy) = ((goal.x - p.x) / to_go, (goal.y - p.y) / to_go);
+            let aside = RectifiedPoint::new(p.x - side * DETOUR_M * dy, p.y + side * DETOUR_M * dx);
+            self.detour[i] = Some((aside, now + DETOUR_S));
+            return aside;
+        }
+        goal
+    }
 }
 
 /// The controller: the target, the step state and reusable buffers.
@@ -532,6 +610,7 @@ pub struct FormationController {
     travel: Option<Travel>,
     // This frame: the landmark frame onto the floor frame.
     floor_map: Option<RobotHomography>,
+    start: Option<Positioning>,
 }
 
 const NOT_SEEN: usize = usize::MAX;
@@ -572,8 +651,33 @@ impl FormationController {
             estopped: false,
             travel: None,
             floor_map: None,
+            start: None,
             target,
         }
+    }
+
+    /// Instead of a trial, the robots are driven to `start`'s poses and
+    /// held there once every one is within both tolerances
+    /// ([`crate::start`]): each goes to its point with step 1's law (a
+    /// robot without a pose holds still), through the safety filter, and
+    /// turns in place to its heading once within the position tolerance.
+    pub fn with_start(mut self, start: Option<StartPoses>) -> Self {
+        self.start = start.map(|s| Positioning {
+            goals: self
+                .target
+                .robots
+                .iter()
+                .map(|r| s.poses.get(&r.id).copied())
+                .collect(),
+            tolerance_m: s.position_tolerance_m,
+            tolerance_rad: s.heading_tolerance_rad,
+            done: false,
+            best_m: vec![f64::INFINITY; self.target.robots.len()],
+            best_at_s: vec![f64::NAN; self.target.robots.len()],
+            detour: vec![None; self.target.robots.len()],
+            detours: vec![0; self.target.robots.len()],
+        });
+        self
     }
 
     /// The formation travels along `motion` ([`crate::motion`]): it forms
@@ -780,7 +884,7 @@ impl FormationController {
             .into());
         }
         let filtering = self.now_s.is_finite();
-        let travels = self.travel.is_some();
+        let travels = self.travel.is_some() || self.start.is_some();
         let (rect, map) = match (&mut self.landmark_filter, filtering) {
             (Some(f), true) => {
                 let landmarks = f.update(&obs.landmarks, self.now_s, self.config.hold_s);
@@ -871,6 +975,25 @@ impl FormationController {
         self.desired.clear();
         for t in &self.targets {
             self.desired.push(placement.desired_point(*t));
+        }
+        if let Some(pos) = &mut self.start {
+            // Each robot's start point (or its detour's), on this frame's
+            // floor; a robot without one (or a frame without the landmark
+            // frame) stays.
+            let mut c = 0;
+            for i in 0..self.target.robots.len() {
+                if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
+                    let p = self.seen_point[i];
+                    self.desired[c] = match (pos.goals[i], self.floor_map) {
+                        (Some(g), Some(map)) if !pos.done => {
+                            let goal = map.desired_point(RectifiedPoint::new(g[0], g[1]));
+                            pos.heading_for(i, p, goal, self.now_s)
+                        }
+                        _ => p,
+                    };
+                    c += 1;
+                }
+            }
         }
         Ok((fit, placement))
     }
@@ -1006,9 +1129,11 @@ impl FormationController {
     /// Step 2 and the stall test only once a travelling formation is at
     /// its path's end.
     fn settling(&self) -> bool {
-        self.travel
-            .as_ref()
-            .is_none_or(|t| t.phase == MotionPhase::Done)
+        self.start.is_none()
+            && self
+                .travel
+                .as_ref()
+                .is_none_or(|t| t.phase == MotionPhase::Done)
     }
 
     /// Step switching with hysteresis, and step 2's reference pair among
@@ -1074,8 +1199,12 @@ impl FormationController {
             .as_ref()
             .filter(|t| t.phase == MotionPhase::Forming && t.anchor.is_finite());
         let ready = self.config.switching.exit_fraction * rms_radius(&self.targets);
+        let floor_map = self.floor_map;
         let out = &mut self.output;
         out.commands.clear();
+        // Start poses: how far the worst robot is, and how many are not
+        // yet within both tolerances.
+        let (mut worst_m, mut worst_rad, mut remaining) = (0.0f64, 0.0f64, 0u32);
         let mut common = 0;
         let hold = self.config.hold_s;
         for (i, robot) in self.target.robots.iter().enumerate() {
@@ -1084,6 +1213,12 @@ impl FormationController {
                 id: robot.id,
                 ..self.target.robots[self.place_of[i]]
             };
+            let goal = self.start.as_ref().and_then(|s| s.goals[i]);
+            if goal.is_some()
+                && (self.seen[i] == NOT_SEEN || self.seen_status[i] != CommandStatus::Active)
+            {
+                remaining += 1;
+            }
             if self.seen[i] == NOT_SEEN {
                 // Hidden a short while: it keeps its command.
                 out.commands.push(held_or(
@@ -1111,10 +1246,39 @@ impl FormationController {
             cmd.desired = d;
             cmd.desired_pixel = desired_pixel;
             cmd.position = Some((p, self.seen_heading[i]));
+            if goal.is_some() && self.seen_heading[i].is_none() {
+                remaining += 1;
+            }
             if let Some(phi) = self.seen_heading[i] {
                 let alpha = wrap_angle(psi_m - phi);
                 cmd.alpha = alpha;
+                let positioning = self.start.as_ref().map(|s| {
+                    let (Some(g), Some(map)) = (goal, floor_map) else {
+                        return (0.0, 0.0);
+                    };
+                    // The start heading on this frame's floor: the
+                    // direction of a step along it, mapped.
+                    let (sin, cos) = g[2].sin_cos();
+                    let a = map.desired_point(RectifiedPoint::new(g[0], g[1]));
+                    let b =
+                        map.desired_point(RectifiedPoint::new(g[0] - 0.1 * sin, g[1] + 0.1 * cos));
+                    let off = wrap_angle(phi - direction_angle(b.x - a.x, b.y - a.y));
+                    worst_m = worst_m.max(rho);
+                    worst_rad = worst_rad.max(off.abs());
+                    let placed = rho <= s.tolerance_m && off.abs() <= s.tolerance_rad;
+                    if !placed {
+                        remaining += 1;
+                    }
+                    if s.done {
+                        (0.0, 0.0)
+                    } else if rho > s.tolerance_m {
+                        step_one(rho, alpha, &gains)
+                    } else {
+                        (0.0, -gains.k_w * off)
+                    }
+                });
                 let law = match (step, psi, t.heading) {
+                    _ if positioning.is_some() => positioning,
                     (Step::Reach, _, _) => Some(match (moving, forming) {
                         // A place standing at a path's corner: its robot
                         // turns to the next leg first.
@@ -1154,6 +1318,15 @@ impl FormationController {
             }
             out.commands.push(cmd);
         }
+        out.positioning = self.start.as_mut().map(|s| {
+            s.done |= remaining == 0;
+            PositioningStatus {
+                done: s.done,
+                remaining,
+                worst_distance_m: worst_m,
+                worst_heading_deg: worst_rad.to_degrees(),
+            }
+        });
     }
 
     /// The safety filter over the law's commands in step 1 (step 2 turns
@@ -1170,8 +1343,14 @@ impl FormationController {
         };
         let limits = self.config.limits;
         let filtered = filter.apply(&self.bodies);
+        let positioning = self.start.is_some();
         for (f, &i) in filtered.iter().zip(&self.body_of) {
             let cmd = &mut self.output.commands[i];
+            // On the way to start poses, a robot turning in place (or
+            // placed) keeps its command: its disc does not move.
+            if positioning && cmd.linear == 0.0 {
+                continue;
+            }
             if matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted) {
                 let (v, w) = limits.saturate(f.linear, f.angular);
                 cmd.linear = v;
@@ -1224,15 +1403,24 @@ impl FormationController {
                 }
             }
             // Its place under this frame's fit, seen now or not (the
-            // barriers fade as two robots settle in theirs).
-            let goal = fit.desired_point(self.target.robots[self.place_of[i]].point);
+            // barriers fade as two robots settle in theirs); on the way
+            // to start poses, its start point (none: where it is).
+            let goal = match &self.start {
+                None => fit.desired_point(self.target.robots[self.place_of[i]].point),
+                Some(s) => match (s.goals[i], self.floor_map) {
+                    (Some(g), Some(map)) => map.desired_point(RectifiedPoint::new(g[0], g[1])),
+                    _ => p,
+                },
+            };
+            let turning_in_place = self.start.is_some() && cmd.linear == 0.0;
             self.bodies.push(Body {
                 x: p.x,
                 y: p.y,
                 heading,
                 linear: cmd.linear,
                 angular: cmd.angular,
-                moving: matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted),
+                moving: matches!(cmd.status, CommandStatus::Active | CommandStatus::Predicted)
+                    && !turning_in_place,
                 to_go_m: p.distance(goal),
                 goal: goal.is_finite().then_some([goal.x, goal.y]),
             });
@@ -1265,6 +1453,7 @@ impl FormationController {
     /// and step 2's reference pair.
     fn report(&mut self, fit: RobotHomography, radius: f64, pair: Option<(usize, usize)>) {
         let step = self.step;
+        let settling = self.settling();
         let out = &mut self.output;
         out.step = Some(step);
         out.homography = Some(fit);
@@ -1272,10 +1461,6 @@ impl FormationController {
         out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
         let e = out.formation_error_percent;
         out.stalled_s = None;
-        let settling = self
-            .travel
-            .as_ref()
-            .is_none_or(|t| t.phase == MotionPhase::Done);
         if !settling {
             // Forming to wait for the start, or following the path: the
             // error is not meant to fall.
@@ -1416,5 +1601,49 @@ fn held_or(
             cmd
         }
         None => RobotCommand::stop(id, step, otherwise),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_robot_held_on_its_way_to_its_start_pose_goes_aside_left_then_right() {
+        let mut p = Positioning {
+            goals: vec![Some([0.0, 0.0, 0.0])],
+            tolerance_m: 0.01,
+            tolerance_rad: 0.03,
+            done: false,
+            best_m: vec![f64::INFINITY],
+            best_at_s: vec![f64::NAN],
+            detour: vec![None],
+            detours: vec![0],
+        };
+        let goal = RectifiedPoint::new(0.0, 0.0);
+        // Held 0.5 m short on +x of its goal: no progress for 8 s.
+        let at = RectifiedPoint::new(0.5, 0.0);
+        assert_eq!(p.heading_for(0, at, goal, 0.0), goal);
+        assert_eq!(p.heading_for(0, at, goal, 7.9), goal);
+        // Then 0.25 m to the left of its way (toward -x): -y.
+        let a = p.heading_for(0, at, goal, 8.0);
+        assert!(
+            (a.x - 0.5).abs() < 1e-12 && (a.y + 0.25).abs() < 1e-12,
+            "{a:?}"
+        );
+        assert_eq!(p.heading_for(0, at, goal, 12.0), a);
+        // The detour times out after 12 s; held again 8 s: the right.
+        assert_eq!(p.heading_for(0, at, goal, 20.0), goal);
+        let b = p.heading_for(0, at, goal, 28.0);
+        assert!(
+            (b.x - 0.5).abs() < 1e-12 && (b.y - 0.25).abs() < 1e-12,
+            "{b:?}"
+        );
+        // Reached (within 3 cm of it): back to the goal; progress resets the clock.
+        let near = RectifiedPoint::new(0.49, 0.24);
+        assert_eq!(p.heading_for(0, near, goal, 29.0), goal);
+        let closer = RectifiedPoint::new(0.3, 0.0);
+        assert_eq!(p.heading_for(0, closer, goal, 36.0), goal);
+        assert_eq!(p.heading_for(0, closer, goal, 43.0), goal);
     }
 }

@@ -26,4 +26,5 @@ pub mod node;
 pub mod rectify;
 pub mod safety;
 pub mod solve;
+pub mod start;
 pub mod step;

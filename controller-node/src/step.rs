@@ -98,7 +98,9 @@ fn controller_for(
     if let Some(m) = &settings.motion {
         check_motion(m, &t, settings).map_err(|e| TargetError::Motion(Box::new(e)))?;
     }
-    Ok(FormationController::new(settings.control, mode, t).with_motion(settings.motion.clone()))
+    Ok(FormationController::new(settings.control, mode, t)
+        .with_motion(settings.motion.clone())
+        .with_start(settings.start.clone()))
 }
 
 /// A path the formation cannot follow is refused: its farthest place from
@@ -417,6 +419,7 @@ impl ControllerNode {
                 centre_m: m.reference.centre,
                 rotation_rad: m.reference.rotation,
             }),
+            positioning: out.positioning,
             counters: self.counters,
         };
         (commands, status)

@@ -96,6 +96,22 @@ pub struct MotionStatus {
     pub rotation_rad: f64,
 }
 
+/// Robots driven to their start poses before a trial (the controller's
+/// `[start]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct PositioningStatus {
+    /// Every robot with a start pose is within both tolerances (latched:
+    /// from then on each is held still).
+    pub done: bool,
+    /// How many robots are not yet within both tolerances.
+    pub remaining: u32,
+    /// The largest distance of a robot seen from its start pose, metres.
+    pub worst_distance_m: f64,
+    /// The largest heading error of a robot seen, degrees.
+    pub worst_heading_deg: f64,
+}
+
 /// Message counters of a node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -151,6 +167,8 @@ pub struct ControllerStatus {
     pub estopped: bool,
     /// A travelling formation's phase and reference (None: it only forms).
     pub motion: Option<MotionStatus>,
+    /// Driving the robots to their start poses (None: a trial).
+    pub positioning: Option<PositioningStatus>,
     /// Message counters.
     pub counters: Counters,
 }

@@ -47,7 +47,8 @@ pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
 pub use controller_to_agent::VelocityCommand;
 pub use controller_to_operator::{
-    CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, RobotStatus,
+    CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,
+    RobotStatus,
 };
 pub use keys::{Keys, Role};
 pub use node_status::{

@@ -163,6 +163,12 @@ fn every_message_round_trips_strictly() {
             centre_m: [0.5, 0.75],
             rotation_rad: 0.4,
         }),
+        positioning: Some(protocol::PositioningStatus {
+            done: false,
+            remaining: 2,
+            worst_distance_m: 0.12,
+            worst_heading_deg: 35.0,
+        }),
         counters: Counters {
             received: 5,
             invalid: 1,

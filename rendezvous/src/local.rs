@@ -18,14 +18,24 @@ pub struct LocalOptions {
     /// Also write the trajectory (one JSON object per camera frame, one per line) here.
     #[arg(long)]
     pub trajectory: Option<PathBuf>,
+    /// Not the trial: drive the robots from `[robots] poses` (or `random`)
+    /// to `[robots] start`, and end once every one is within 2 cm and 5
+    /// degrees of its pose (as `rendezvous start`).
+    #[arg(long)]
+    pub start: bool,
 }
 
 /// Runs it; true when it converged.
 pub fn local(o: &LocalOptions) -> Result<bool> {
     let text = std::fs::read_to_string(&o.scenario)
         .with_context(|| format!("read {}", o.scenario.display()))?;
-    let scn =
+    let mut scn =
         Scenario::parse(&text).with_context(|| format!("scenario {}", o.scenario.display()))?;
+    if o.start {
+        scn = scn
+            .for_positioning()
+            .with_context(|| format!("scenario {}", o.scenario.display()))?;
+    }
     let started = Instant::now();
     let (mut result, extra) = match scn.camera.mode {
         CameraMode::Virtual => (system::run_local(&scn)?, None),

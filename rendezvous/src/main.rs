@@ -42,6 +42,11 @@ pub use protocol::Clock;
 enum Command {
     /// Runs a scenario over processes: world, camera, controller, one agent per robot.
     Up(launcher::UpOptions),
+    /// Before a trial: drives the robots over processes to the scenario's
+    /// `[robots] start` poses through the safety filter (the simulated
+    /// world from `[robots] poses` or `random`), and ends once every one
+    /// is within 2 cm and 5 degrees of its pose. Takes `up`'s options.
+    Start(launcher::UpOptions),
     /// The target formation from a photo or a camera (needs the opencv build).
     #[command(subcommand)]
     Target(TargetCommand),
@@ -144,6 +149,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<bool> = match cli.command {
         Command::Up(options) => protocol::transport::block_on(launcher::up(options)),
+        Command::Start(mut options) => {
+            options.positioning = true;
+            protocol::transport::block_on(launcher::up(options))
+        }
         Command::Record(o) => record::record(o).map(|_| true),
         Command::Replay(o) => record::replay(o).map(|_| true),
         Command::View(o) => view::view(o).map(|_| true),

@@ -218,6 +218,7 @@ fn over_processes(
 fn one_run(o: &SweepOptions, run: &SweepRun, out: &std::path::Path) -> Result<RunResult> {
     let opt = UpOptions {
         scenario: run.scenario.clone(),
+        positioning: false,
         clock: crate::Clock::Lockstep,
         speed: 1.0,
         connect: None,

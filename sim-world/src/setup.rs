@@ -144,6 +144,21 @@ pub struct WorldSetup {
     /// counts only after its end).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub travel: Option<TravelSpec>,
+    /// Not a trial: the robots are driven to `target`'s poses themselves
+    /// (absolute, on the floor), and the run converges once every robot
+    /// is within these bounds of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub positioning: Option<PositioningSpec>,
+}
+
+/// When a positioning run has arrived.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PositioningSpec {
+    /// Every robot's centre within this of its pose, metres ...
+    pub position_m: f64,
+    /// ... and its heading within this, degrees.
+    pub heading_deg: f64,
 }
 
 impl WorldSetup {

@@ -57,6 +57,37 @@ pub struct GroundTruth {
     /// A travelling formation's measures.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub travel: Option<TravelTruth>,
+    /// A positioning run's end: how far the robots are from their start
+    /// poses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub positioning: Option<PositioningTruth>,
+}
+
+/// Where the robots of a positioning run ended against their poses.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PositioningTruth {
+    /// The largest distance of a robot's centre from its pose, metres.
+    pub worst_distance_m: f64,
+    /// The largest heading error, degrees.
+    pub worst_heading_deg: f64,
+}
+
+/// Each robot against its own pose (absolute, not up to a similarity):
+/// the largest distance and the largest heading error in degrees.
+pub fn pose_errors(poses: &[RobotPose], target: &[RobotPose]) -> PositioningTruth {
+    let (mut d, mut h) = (0.0f64, 0.0f64);
+    for (p, q) in poses.iter().zip(target) {
+        d = d.max((p.x_m - q.x_m).hypot(p.y_m - q.y_m));
+        h = h.max(
+            crate::metrics::wrap_angle(p.heading_rad - q.heading_rad)
+                .abs()
+                .to_degrees(),
+        );
+    }
+    PositioningTruth {
+        worst_distance_m: d,
+        worst_heading_deg: h,
+    }
 }
 
 /// A camera frame that is due.
@@ -211,10 +242,18 @@ impl Simulation {
             );
             settling = t >= m.end_s();
         }
-        if settling
-            && self.formation_error < conv.formation_error_percent
-            && self.heading_error < conv.heading_error_deg
-        {
+        let arrived = match self.setup.positioning {
+            Some(p) => {
+                let e = pose_errors(&self.poses, &self.target);
+                e.worst_distance_m < p.position_m && e.worst_heading_deg < p.heading_deg
+            }
+            None => {
+                settling
+                    && self.formation_error < conv.formation_error_percent
+                    && self.heading_error < conv.heading_error_deg
+            }
+        };
+        if arrived {
             let since = *self.holding_since.get_or_insert(t);
             if self.converged_at.is_none() && t - since >= conv.hold_s - 1e-9 {
                 self.converged_at = Some(since);
@@ -330,9 +369,20 @@ impl Simulation {
         let formation = rigid_error_percent(&self.poses, &self.target);
         let heading = heading_error_deg(&self.poses, &self.target);
         // A run that goes on after converging must also end within the bounds.
+        let positioning = self
+            .setup
+            .positioning
+            .map(|p| (p, pose_errors(&self.poses, &self.target)));
         let converged = self.converged_at.is_some()
             && (conv.stop_when_converged
-                || (formation < conv.formation_error_percent && heading < conv.heading_error_deg));
+                || match positioning {
+                    Some((p, e)) => {
+                        e.worst_distance_m < p.position_m && e.worst_heading_deg < p.heading_deg
+                    }
+                    None => {
+                        formation < conv.formation_error_percent && heading < conv.heading_error_deg
+                    }
+                });
         GroundTruth {
             scenario: self.setup.name.clone(),
             converged,
@@ -346,6 +396,7 @@ impl Simulation {
             sim_time_s: self.time_s(),
             final_poses: self.poses.clone(),
             travel: self.travel.as_ref().map(TravelMeter::truth),
+            positioning: positioning.map(|(_, e)| e),
         }
     }
 }

@@ -463,6 +463,7 @@ mod tests {
             world: WorldSpec::default(),
             convergence: ConvergenceSpec::default(),
             travel: None,
+            positioning: None,
         }
     }
 

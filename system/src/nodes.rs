@@ -20,6 +20,7 @@ use controller_node::config::{
     RectificationSection, SafetySection,
 };
 use controller_node::safety::check_formation;
+use controller_node::start::{StartPose, StartSection};
 use protocol::{ImageObservations, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
 use sim_world::WorldSetup;
@@ -185,7 +186,24 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             ..AssignmentSection::default()
         },
         geofence: scn.controller.geofence.clone(),
-        motion: scn.target.motion.clone(),
+        // A positioning run only drives the robots to their start poses.
+        motion: scn.target.motion.clone().filter(|_| !scn.positioning),
+        start: scn
+            .robots
+            .start
+            .as_ref()
+            .filter(|_| scn.positioning)
+            .map(|start| StartSection {
+                poses: scn
+                    .robots
+                    .ids
+                    .iter()
+                    .zip(start)
+                    .map(|(&id, &pose)| StartPose { id, pose })
+                    .collect(),
+                position_tolerance_m: None,
+                heading_tolerance_deg: None,
+            }),
         filter: {
             let f = &scn.controller.filter;
             FilterSection {

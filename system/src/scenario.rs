@@ -26,7 +26,7 @@ use sim_world::motion::{Aim, IntrinsicsSpec, Motion};
 use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec};
 use sim_world::travel::{ReferencePath, TravelSpec};
 use sim_world::world::Chassis;
-use sim_world::{ConvergenceSpec, WorldSetup, WorldSpec};
+use sim_world::{ConvergenceSpec, PositioningSpec, WorldSetup, WorldSpec};
 
 /// A scenario problem, naming the key.
 pub type ScenarioError = protocol::ConfigError;
@@ -60,6 +60,13 @@ pub struct RobotsSpec {
     /// Or a seeded random layout.
     #[serde(default)]
     pub random: Option<RandomLayout>,
+    /// Start poses, `[x, y, heading]` per robot on the landmark frame
+    /// (metres from landmark `c0`, radians from `+y`): a trial starts
+    /// there (the simulated world places the robots there), and
+    /// `rendezvous start` drives the robots there from `poses` or
+    /// `random` (real robots: from wherever they are).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Vec<[f64; 3]>>,
 }
 
 /// A target formation's shape.
@@ -395,7 +402,18 @@ pub struct Scenario {
     /// `[convergence]`.
     #[serde(default)]
     pub convergence: ConvergenceSpec,
+    /// Not a trial: the robots are driven from `robots.poses` (or
+    /// `random`) to `robots.start` (`rendezvous start`), and the run ends
+    /// once every one is there ([`POSITIONED_M`], [`POSITIONED_DEG`]).
+    #[serde(skip)]
+    pub positioning: bool,
 }
+
+/// A positioning run ends when every robot is this close to its start
+/// pose (the world's ground truth), metres ...
+pub const POSITIONED_M: f64 = 0.02;
+/// ... and its heading this close, degrees.
+pub const POSITIONED_DEG: f64 = 5.0;
 
 fn default_dt() -> f64 {
     0.01
@@ -492,6 +510,42 @@ impl Scenario {
                 ))
             }
         }
+        if let Some(start) = &self.robots.start {
+            if start.len() != n {
+                return Err(invalid(
+                    "robots.start",
+                    format!(
+                        "{} poses for {n} ids; give one [x, y, heading] per id (landmark frame)",
+                        start.len()
+                    ),
+                ));
+            }
+            if start.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(invalid("robots.start", "values must be finite"));
+            }
+            let across = 2.0 * self.world.robot_radius_m;
+            for (a, p) in start.iter().enumerate() {
+                for (b, q) in start.iter().enumerate().skip(a + 1) {
+                    let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+                    if d < across {
+                        return Err(invalid(
+                            "robots.start",
+                            format!(
+                                "robots {} and {} would stand {d:.3} m apart, closer than their \
+                                 diameter {across:.3} m: move them apart",
+                                self.robots.ids[a], self.robots.ids[b]
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        if self.positioning && self.robots.start.is_none() {
+            return Err(invalid(
+                "robots.start",
+                "missing: give the start poses to drive the robots to, one [x, y, heading] per id",
+            ));
+        }
         let t = &self.target;
         match t.shape {
             Shape::Custom => match &t.points {
@@ -575,8 +629,39 @@ impl Scenario {
         Ok(())
     }
 
-    /// The robots' initial poses.
+    /// This scenario as a positioning run (`rendezvous start`): the
+    /// robots from `robots.poses` (or `random`) to `robots.start`.
+    pub fn for_positioning(mut self) -> Result<Self, ScenarioError> {
+        self.positioning = true;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// The robots' start poses on the floor (`robots.start` shifted by
+    /// the landmarks' origin), when given.
+    pub fn start_poses(&self) -> Option<Vec<RobotPose>> {
+        let [x0, y0] = self.landmarks.origin;
+        self.robots.start.as_ref().map(|start| {
+            self.robots
+                .ids
+                .iter()
+                .zip(start)
+                .map(|(&id, q)| RobotPose {
+                    id,
+                    x_m: x0 + q[0],
+                    y_m: y0 + q[1],
+                    heading_rad: q[2],
+                })
+                .collect()
+        })
+    }
+
+    /// The robots' initial poses: a trial's at `robots.start` when given,
+    /// else (and in a positioning run) `robots.poses` or `random`.
     pub fn initial_poses(&self) -> Result<Vec<RobotPose>, ScenarioError> {
+        if let (Some(start), false) = (self.start_poses(), self.positioning) {
+            return Ok(start);
+        }
         let ids = &self.robots.ids;
         if let Some(p) = &self.robots.poses {
             return Ok(ids
@@ -692,7 +777,10 @@ impl Scenario {
             duration_s: self.duration_s,
             dt_s: self.dt_s,
             robots: self.initial_poses()?,
-            target: self.target_poses(),
+            target: match (self.positioning, self.start_poses()) {
+                (true, Some(start)) => start,
+                _ => self.target_poses(),
+            },
             landmarks: self.landmark_positions(),
             camera: CameraRigSpec {
                 fps: self.camera.fps,
@@ -708,7 +796,14 @@ impl Scenario {
                     || self.controller.assignment == AssignmentMode::Free,
                 ..self.convergence.clone()
             },
-            travel: self.target.motion.as_ref().map(travel_of),
+            travel: match self.positioning {
+                true => None,
+                false => self.target.motion.as_ref().map(travel_of),
+            },
+            positioning: self.positioning.then_some(PositioningSpec {
+                position_m: POSITIONED_M,
+                heading_deg: POSITIONED_DEG,
+            }),
         })
     }
 

@@ -316,6 +316,7 @@ mod tests {
             sim_time_s: 0.0,
             final_poses: Vec::new(),
             travel: None,
+            positioning: None,
         }
     }
 

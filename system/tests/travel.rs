@@ -227,3 +227,118 @@ fn a_path_through_waypoints_stops_and_turns_at_its_corners() {
         assert!(m.tracking_error_rms_m < 0.007, "seed {seed}: {m:?}");
     }
 }
+
+/// The robots' centres and headings against `scn`'s start poses on the
+/// floor (`robots.start` plus the landmarks' origin), by hand: the
+/// largest distance (m) and heading error (degrees).
+fn off_start(scn: &Scenario, poses: &[protocol::RobotPose]) -> (f64, f64) {
+    let start = scn.robots.start.as_ref().expect("start poses");
+    let [x0, y0] = scn.landmarks.origin;
+    let (mut d, mut h) = (0.0f64, 0.0f64);
+    for (id, q) in scn.robots.ids.iter().zip(start) {
+        let p = poses.iter().find(|p| p.id == *id).expect("every robot");
+        d = d.max((p.x_m - x0 - q[0]).hypot(p.y_m - y0 - q[1]));
+        let e = (p.heading_rad - q[2])
+            .sin()
+            .atan2((p.heading_rad - q[2]).cos());
+        h = h.max(e.abs().to_degrees());
+    }
+    (d, h)
+}
+
+/// Start poses (`[robots] start`, `rendezvous start`): from random
+/// placements to four poses in a line 0.2 m apart, and six to a 3 x 2
+/// grid 0.2 m apart (Khepera III, 0.13 m across), through the safety
+/// filter, its deadlock breaker and the positioning's detours; the run
+/// ends once the world has every robot within 2 cm and 5 degrees, held
+/// for 2 s. Measured: every one of 30 starts each, within 1.0 cm and 1.8
+/// degrees, zero contacts; the slowest 152 s (four) and 127 s (six, where
+/// one start of 30 was still turning at 300 s and the test gives 400 s).
+#[test]
+fn start_poses_are_reached_from_random_placements() {
+    let line = text("start-poses");
+    let grid = line
+        .replace("ids = [1, 2, 3, 4]", "ids = [1, 2, 3, 4, 5, 6]")
+        .replace(
+            "start = [[0.2, 0.2, -1.5707963], [0.2, 0.4, -1.5707963], [0.2, 0.6, -1.5707963], [0.2, 0.8, -1.5707963]]",
+            "start = [[0.3, 0.3, 0.0], [0.5, 0.3, 0.0], [0.7, 0.3, 0.0], [0.3, 0.5, 3.14159], [0.5, 0.5, 3.14159], [0.7, 0.5, 3.14159]]",
+        )
+        .replace("shape = \"square\"", "shape = \"circle\"")
+        .replace("min_spacing_m = 0.25", "min_spacing_m = 0.22")
+        .replace("duration_s = 300.0\n", "duration_s = 400.0\n");
+    assert!(grid.contains("[0.7, 0.5, 3.14159]") && grid.contains("duration_s = 400.0"));
+    for (t, seeds) in [(&line, 1..=20), (&grid, 1..=10)] {
+        for seed in seeds {
+            let mut scn = Scenario::parse(t)
+                .expect("valid")
+                .for_positioning()
+                .expect("positions");
+            scn.seed = seed;
+            let before = scn.initial_poses().expect("placed");
+            let (d0, _) = off_start(&scn, &before);
+            assert!(d0 > 0.1, "seed {seed}: starts {d0} m from its poses");
+            let s = run_local(&scn).expect("runs").summary;
+            let g = &s.ground_truth;
+            assert!(g.converged, "seed {seed}: {g:?}");
+            assert_eq!((g.collisions, g.wall_hits), (0, 0), "seed {seed}");
+            let (d, h) = off_start(&scn, &g.final_poses);
+            assert!(d < 0.02 && h < 5.0, "seed {seed}: {d} m, {h} deg");
+            let p = g.positioning.expect("the positioning's measures");
+            assert!((p.worst_distance_m - d).abs() < 1e-9, "{p:?} against {d}");
+        }
+    }
+}
+
+/// A trial with `[robots] start` begins at its start poses (the simulated
+/// world places the robots there) and forms as any other; start poses
+/// two robots cannot both stand on, or as many as the robots not, are
+/// refused by name.
+#[test]
+fn a_trial_begins_at_its_start_poses_and_bad_ones_are_refused() {
+    let t = text("start-poses");
+    let scn = Scenario::parse(&t).expect("valid");
+    let r = run_local(&scn).expect("runs");
+    let (d, h) = off_start(&scn, &r.trajectory[0].poses);
+    assert!(d < 1e-12 && h < 1e-9, "{d} {h}");
+    assert!(
+        r.summary.ground_truth.converged,
+        "{:?}",
+        r.summary.ground_truth
+    );
+    assert!(r.summary.ground_truth.positioning.is_none());
+    // 0.1 m apart: the two robots (0.13 m across) would overlap.
+    let overlap = t.replace("[0.2, 0.4, -1.5707963]", "[0.2, 0.3, -1.5707963]");
+    let e = Scenario::parse(&overlap).expect_err("refused").to_string();
+    assert!(
+        e.contains("robots.start") && e.contains("robots 1 and 2 would stand 0.100 m apart"),
+        "{e}"
+    );
+    // 0.135 m apart: they fit, but not with the safety filter's clearance
+    // (2 x 0.065 + 0.01 m): the controller refuses to drive them there.
+    let close = t.replace("[0.2, 0.4, -1.5707963]", "[0.2, 0.335, -1.5707963]");
+    let scn = Scenario::parse(&close)
+        .expect("parses")
+        .for_positioning()
+        .expect("valid");
+    let e = run_local(&scn)
+        .map(|_| ())
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        e.contains("start.poses")
+            && e.contains("robots 1 and 2 are 0.135 m apart, closer than 0.140 m"),
+        "{e}"
+    );
+    let three = t.replace(", [0.2, 0.8, -1.5707963]]", "]");
+    let e = Scenario::parse(&three).expect_err("refused").to_string();
+    assert!(
+        e.contains("robots.start") && e.contains("3 poses for 4 ids"),
+        "{e}"
+    );
+    let none = text("fig5");
+    let e = Scenario::parse(&none)
+        .expect("valid")
+        .for_positioning()
+        .expect_err("refused");
+    assert!(e.to_string().contains("robots.start"), "{e}");
+}

@@ -443,10 +443,16 @@ pub struct Up {
 impl Up {
     /// Starts it.
     pub fn start(scenario: &Path, runs: &Path, extra: &[&str]) -> Self {
+        Self::start_as("up", scenario, runs, extra)
+    }
+
+    /// Starts `rendezvous <command>` (`up`, or `start`: the way to the
+    /// start poses) the same way.
+    pub fn start_as(command: &str, scenario: &Path, runs: &Path, extra: &[&str]) -> Self {
         std::fs::create_dir_all(runs).expect("runs directory");
         let log = runs.join("up.log");
         let mut args: Vec<String> = vec![
-            "up".into(),
+            command.into(),
             scenario.display().to_string(),
             "--runs-dir".into(),
             runs.display().to_string(),

@@ -44,13 +44,21 @@ fn lockstep_over_processes_matches_run_local() {
         ("fig6", &["--peer-links"][..]),
         // A travelling formation: the path's clock is the frames'.
         ("moving-circle", &[][..]),
+        // The way to the start poses (`rendezvous start`).
+        ("start-poses", &["start"][..]),
     ] {
+        let positioning = extra == ["start"];
+        let extra = if positioning { &[][..] } else { extra };
         let runs = temp_dir("runs");
         let mut args = vec!["--timeout-s", "240"];
         args.extend(extra);
         let distributed = tests::summary_of(&if name == "fig5" {
             // The suite's one fig5 run (the recording tests read it too).
             fig5_lockstep_run().to_path_buf()
+        } else if positioning {
+            tests::Up::start_as("start", &scenario_path(name), &runs, &args)
+                .finish(std::time::Duration::from_secs(300));
+            tests::run_dir(&runs)
         } else {
             tests::up_to_end(&scenario_path(name), &runs, &args)
         });
@@ -61,7 +69,11 @@ fn lockstep_over_processes_matches_run_local() {
             assert_eq!(commands.matches("--mode peer").count(), 10, "{commands}");
             assert!(!commands.contains("--mode client"), "{commands}");
         }
-        let local = run_local(&scenario(name)).expect("runs").summary;
+        let scn = match positioning {
+            true => scenario(name).for_positioning().expect("start poses"),
+            false => scenario(name),
+        };
+        let local = run_local(&scn).expect("runs").summary;
         let truth = &local.ground_truth;
         assert_eq!(distributed["converged"], Value::Bool(true), "{name}");
         assert_eq!(
@@ -92,6 +104,15 @@ fn lockstep_over_processes_matches_run_local() {
             serde_json::to_value(&truth.travel).expect("json"),
             "{name}"
         );
+        assert_eq!(
+            distributed
+                .get("positioning")
+                .cloned()
+                .unwrap_or(Value::Null),
+            serde_json::to_value(truth.positioning).expect("json"),
+            "{name}"
+        );
+        assert_eq!(truth.positioning.is_some(), positioning, "{name}");
         // Every frame reached the controller and every command an agent.
         let frames = distributed["frames"].as_u64().expect("frames");
         assert_eq!(frames, local.frames);

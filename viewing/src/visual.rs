@@ -1195,6 +1195,7 @@ mod tests {
             stalled_s: None,
             estopped: true,
             motion: None,
+            positioning: None,
             counters: protocol::Counters::default(),
         };
         let out = v.on_message(&AnyMessage::Status(status), 5, false);

@@ -43,6 +43,10 @@ use transport::{check_lab, namespace, Transport};
 pub struct UpOptions {
     /// Scenario file (TOML), e.g. scenarios/fig5.toml.
     pub scenario: PathBuf,
+    /// `rendezvous start`: drive the robots to `[robots] start` instead of
+    /// the trial.
+    #[arg(skip)]
+    pub positioning: bool,
     /// Lockstep (reproducible, as fast as the machine allows) or real time.
     #[arg(long, value_enum, default_value = "lockstep")]
     pub clock: Clock,

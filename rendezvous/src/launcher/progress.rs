@@ -88,8 +88,20 @@ impl Progress {
 }
 
 /// The progress line's note of a travelling formation: its phase, the
-/// path's time and the centre it is bound for (empty without a motion).
+/// path's time and the centre it is bound for; or of the way to the start
+/// poses (empty without either).
 pub(crate) fn motion_note(st: &ControllerStatus) -> String {
+    if let Some(p) = st.positioning {
+        return match p.done {
+            true => "  at the start poses".into(),
+            false => format!(
+                "  to the start poses: {} to go, worst {:.1} cm, {:.0} deg",
+                p.remaining,
+                100.0 * p.worst_distance_m,
+                p.worst_heading_deg
+            ),
+        };
+    }
     let Some(m) = st.motion else {
         return String::new();
     };
@@ -355,5 +367,17 @@ mod tests {
         assert_eq!(motion_note(&st), "  forming, moving off in 40 s");
         st.motion = None;
         assert_eq!(motion_note(&st), "");
+        st.positioning = Some(protocol::PositioningStatus {
+            done: false,
+            remaining: 2,
+            worst_distance_m: 0.0321,
+            worst_heading_deg: 40.2,
+        });
+        assert_eq!(
+            motion_note(&st),
+            "  to the start poses: 2 to go, worst 3.2 cm, 40 deg"
+        );
+        st.positioning.as_mut().expect("positioning").done = true;
+        assert_eq!(motion_note(&st), "  at the start poses");
     }
 }

@@ -46,8 +46,13 @@ impl RunDir {
     pub fn prepare(opt: &UpOptions) -> Result<Self> {
         let text = std::fs::read_to_string(&opt.scenario)
             .with_context(|| format!("cannot read {}", opt.scenario.display()))?;
-        let scn = Scenario::parse(&text)
+        let mut scn = Scenario::parse(&text)
             .with_context(|| format!("scenario {}", opt.scenario.display()))?;
+        if opt.positioning {
+            scn = scn
+                .for_positioning()
+                .with_context(|| format!("scenario {}", opt.scenario.display()))?;
+        }
         let roles = roles(&opt.only)?;
         let number = RUNS.fetch_add(1, Ordering::Relaxed);
         let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%S%.3fZ").to_string();
