@@ -177,6 +177,9 @@ pub struct Visualizer {
     paths: BTreeMap<RobotId, VecDeque<[f64; 2]>>,
     last_path_time: Option<f64>,
     last_paths_time: Option<f64>,
+    // A travelling formation's reference centre so far, on the landmark
+    // frame (from the controller's status), one point per 2 mm.
+    reference: VecDeque<[f64; 2]>,
     // Frame number -> reception time of its points, for latencies.
     frames: VecDeque<(u64, u64)>,
     last_image_ns: Option<u64>,
@@ -188,6 +191,9 @@ pub struct Visualizer {
     schemas: HashMap<&'static str, Schema>,
     counts: Counts,
 }
+
+/// The reference trail's spacing, metres.
+const REFERENCE_STEP_M: f64 = 0.002;
 
 fn timestamp(ns: u64) -> Option<Timestamp> {
     Some(Timestamp::new(
@@ -313,6 +319,7 @@ impl Visualizer {
             paths: BTreeMap::new(),
             last_path_time: None,
             last_paths_time: None,
+            reference: VecDeque::new(),
             frames: VecDeque::new(),
             last_image_ns: None,
             image_encoding_failed: false,
@@ -529,6 +536,7 @@ impl Visualizer {
         if let Some(d) = self.desired_entity(t) {
             entities.push(d);
         }
+        entities.extend(self.reference_entity(w, t));
         let scene = SceneUpdate {
             deletions: Vec::new(),
             entities,
@@ -643,6 +651,51 @@ impl Visualizer {
                 .collect(),
             ..Default::default()
         }
+    }
+
+    /// A travelling formation's reference so far (a white trail) and now
+    /// (a ring), on the world's floor: the landmark frame's points
+    /// shifted by the first landmark's floor position (the scenario's
+    /// `c0`). None without a motion.
+    fn reference_entity(&self, w: &WorldState, t: u64) -> Option<SceneEntity> {
+        let now = self.status.as_ref()?.motion?.centre_m;
+        let [x0, y0] = w.landmarks.first().map_or([0.0, 0.0], |l| l.1);
+        let mut trail: Vec<Point3> = self
+            .reference
+            .iter()
+            .map(|p| p3(x0 + p[0], y0 + p[1], 0.0025))
+            .collect();
+        trail.push(p3(x0 + now[0], y0 + now[1], 0.0025));
+        let ring: Vec<Point3> = (0..=24)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 24.0;
+                p3(
+                    x0 + now[0] + 0.02 * a.cos(),
+                    y0 + now[1] + 0.02 * a.sin(),
+                    0.0025,
+                )
+            })
+            .collect();
+        Some(SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: FLOOR_FRAME.into(),
+            id: "reference".into(),
+            lines: vec![
+                line(
+                    foxglove::messages::line_primitive::Type::LineStrip,
+                    1.0,
+                    trail,
+                    grey(1.0, 0.6),
+                ),
+                line(
+                    foxglove::messages::line_primitive::Type::LineStrip,
+                    1.5,
+                    ring,
+                    grey(1.0, 0.9),
+                ),
+            ],
+            ..Default::default()
+        })
     }
 
     /// The desired points on the floor: from the world's true camera in a
@@ -939,6 +992,17 @@ impl Visualizer {
             self.rank(r.id);
         }
         self.status = Some(s.clone());
+        if let Some(m) = s.motion {
+            let far = self.reference.back().is_none_or(|q| {
+                (q[0] - m.centre_m[0]).hypot(q[1] - m.centre_m[1]) >= REFERENCE_STEP_M
+            });
+            if far {
+                self.reference.push_back(m.centre_m);
+                while self.reference.len() > self.options.path_points.max(2) {
+                    self.reference.pop_front();
+                }
+            }
+        }
         let plot = ControllerPlot {
             frame: s.frame,
             step: s.step,
@@ -1227,6 +1291,62 @@ mod tests {
         let desired = scene.entities.iter().find(|e| e.id == "desired").unwrap();
         let d = desired.cylinders[0].pose.unwrap().position.unwrap();
         assert_eq!((d.x, d.y), (0.7, 0.4));
+    }
+
+    #[test]
+    fn a_travelling_formations_reference_is_drawn_on_the_floor() {
+        let mut v = Visualizer::new(Options::default());
+        let mut status: ControllerStatus = serde_json::from_value(serde_json::json!({
+            "frame": 1, "capture_time_s": 0.1, "step": 1, "homography": null,
+            "target_homography": null, "scale": null, "rotation": null,
+            "formation_error_percent": null, "distance_error_percent": null,
+            "robots": [], "missing": [], "unknown": [], "offline": [], "error": null,
+            "stalled_s": null, "estopped": false,
+            "motion": {"phase": "moving", "path_time_s": 1.0, "centre_m": [0.5, 0.25], "rotation_rad": 0.0},
+            "positioning": null,
+            "counters": {"received": 0, "invalid": 0, "dropped": 0, "sent": 0}
+        }))
+        .expect("a status");
+        v.on_message(&AnyMessage::Status(status.clone()), 1, false);
+        // 1 mm on: not a new trail point; 1 cm on: one.
+        status.motion.as_mut().unwrap().centre_m = [0.501, 0.25];
+        v.on_message(&AnyMessage::Status(status.clone()), 2, false);
+        status.motion.as_mut().unwrap().centre_m = [0.51, 0.25];
+        v.on_message(&AnyMessage::Status(status), 3, false);
+        let world = WorldState {
+            tick: 0,
+            time_s: 0.0,
+            robots: Vec::new(),
+            camera: CameraPose {
+                position_m: [0.0, 0.0, 3.0],
+                world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+            },
+            intrinsics: protocol::Intrinsics {
+                focal_px: 1000.0,
+                principal_point: [640.0, 480.0],
+                image_size: protocol::ImageSize::new(1280, 960),
+                radial_k1: 0.0,
+            },
+            // c0 at (1, 2) on the floor.
+            landmarks: vec![(100, [1.0, 2.0]), (101, [2.0, 2.0])],
+            lockstep: true,
+        };
+        let out = v.on_message(&AnyMessage::World(world), 4, false);
+        let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
+        let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
+        let r = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "reference")
+            .expect("the reference");
+        let trail: Vec<(f64, f64)> = r.lines[0].points.iter().map(|p| (p.x, p.y)).collect();
+        assert_eq!(trail, vec![(1.5, 2.25), (1.51, 2.25), (1.51, 2.25)]);
+        // The ring: 2 cm about the reference now.
+        let q = r.lines[1].points[6];
+        assert!(
+            (q.x - 1.51).abs() < 1e-12 && (q.y - 2.27).abs() < 1e-12,
+            "{q:?}"
+        );
     }
 
     #[test]

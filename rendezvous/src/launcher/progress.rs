@@ -33,6 +33,9 @@ pub(super) struct Progress {
     err: f64,
     stall: String,
     motion: String,
+    /// The controller has every robot at its start pose (`rendezvous
+    /// start`).
+    positioned: bool,
     alive: BTreeSet<(Role, String)>,
     world_seen: bool,
     /// Every node's last report, by `<role>-<id>`.
@@ -56,6 +59,7 @@ impl Progress {
         self.err = st.formation_error_percent.unwrap_or(f64::NAN);
         self.stall = stall_note(st);
         self.motion = motion_note(st);
+        self.positioned |= st.positioning.is_some_and(|p| p.done);
     }
 
     fn on_report(&mut self, r: NodeStatus) {
@@ -233,9 +237,15 @@ pub(super) async fn supervise(
             }
             break;
         }
-        // A subset run ends when the world it served has left.
+        // A subset run ends when the world it served has left, and a run
+        // to the start poses without a world (real robots) once the
+        // controller has them all there (the world ends its own).
         if !how.with_world && progress.world_left() {
             eprintln!("the world left; stopping");
+            break;
+        }
+        if !how.with_world && progress.positioned {
+            eprintln!("every robot is at its start pose; stopping");
             break;
         }
         tokio::select! {
@@ -377,7 +387,11 @@ mod tests {
             motion_note(&st),
             "  to the start poses: 2 to go, worst 3.2 cm, 40 deg"
         );
+        p.on_status(&st);
+        assert!(!p.positioned);
         st.positioning.as_mut().expect("positioning").done = true;
         assert_eq!(motion_note(&st), "  at the start poses");
+        p.on_status(&st);
+        assert!(p.positioned);
     }
 }
