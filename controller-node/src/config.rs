@@ -425,6 +425,21 @@ impl GeofenceSection {
     }
 }
 
+/// A section given on the landmark frame in metres (`[motion]`,
+/// `[start]`) needs the landmark rectangle's size.
+fn in_metres(metric: bool, section: &'static str, what: &str) -> Result<(), ConfigError> {
+    if metric {
+        return Ok(());
+    }
+    Err(ConfigError::Invalid {
+        field: section,
+        problem: format!(
+            "{what} given in metres on the landmark frame: give rectification.size_m \
+             (the landmark rectangle's size) with mode = \"landmarks\", or remove [{section}]"
+        ),
+    })
+}
+
 fn is_default<T: Default + PartialEq>(s: &T) -> bool {
     *s == T::default()
 }
@@ -684,15 +699,7 @@ impl ControllerFile {
         let Some(s) = &self.start else {
             return Ok(None);
         };
-        if !metric {
-            return Err(ConfigError::Invalid {
-                field: "start",
-                problem: "start poses are given in metres on the landmark frame: give \
-                          rectification.size_m (the landmark rectangle's size) with mode = \"landmarks\", \
-                          or remove [start]"
-                    .into(),
-            });
-        }
+        in_metres(metric, "start", "start poses are")?;
         let d = SafetyConfig::default();
         let radius = self.safety.robot_radius_m.unwrap_or(d.robot_radius_m);
         let clearance = safety.map_or(d.clearance_m, |c| c.clearance_m);
@@ -704,15 +711,7 @@ impl ControllerFile {
         let Some(m) = &self.motion else {
             return Ok(None);
         };
-        if !metric {
-            return Err(ConfigError::Invalid {
-                field: "motion",
-                problem: "a path is given in metres on the landmark frame: give \
-                          rectification.size_m (the landmark rectangle's size) with mode = \"landmarks\", \
-                          or remove [motion]"
-                    .into(),
-            });
-        }
+        in_metres(metric, "motion", "a path is")?;
         if self.assignment.mode == AssignmentMode::Free {
             return Err(ConfigError::Invalid {
                 field: "assignment.mode",

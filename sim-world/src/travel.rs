@@ -91,7 +91,12 @@ fn covered(speed: impl Fn(f64) -> f64, t: f64) -> f64 {
     if t <= 0.0 {
         return 0.0;
     }
-    let m = 200;
+    simpson(speed, t, 200)
+}
+
+/// The integral of `f` over `[0, t]` by Simpson's rule on `m` (even)
+/// intervals.
+fn simpson(f: impl Fn(f64) -> f64, t: f64, m: usize) -> f64 {
     let h = t / m as f64;
     (0..=m)
         .map(|k| {
@@ -102,7 +107,7 @@ fn covered(speed: impl Fn(f64) -> f64, t: f64) -> f64 {
             } else {
                 2.0
             };
-            w * speed(k as f64 * h)
+            w * f(k as f64 * h)
         })
         .sum::<f64>()
         * h
@@ -189,11 +194,23 @@ pub struct Reference {
     duration_s: f64,
     // The lemniscate: its parameter u every LEMNISCATE_DT_S.
     u_table: Vec<f64>,
+    // A path: its legs, each with the time standing before it.
+    legs: Vec<([f64; 2], [f64; 2], f64)>,
 }
 
 impl Reference {
     /// Prepares `path`.
     pub fn new(path: &ReferencePath) -> Self {
+        let path_legs = match path {
+            ReferencePath::Path {
+                waypoints,
+                turn_rate_radps,
+                ramp_s,
+                dwell_s,
+                ..
+            } => legs(waypoints, *turn_rate_radps, *ramp_s, *dwell_s),
+            _ => Vec::new(),
+        };
         let (duration_s, u_table) = match path {
             ReferencePath::Circle {
                 radius_m,
@@ -211,21 +228,7 @@ impl Reference {
                 // du/dt = v / |f'(u)|.
                 let speed_u = |u: f64| a * (u.cos().powi(2) + (2.0 * u).cos().powi(2)).sqrt();
                 let m = 4000;
-                let h = TAU / m as f64;
-                let lap: f64 = (0..=m)
-                    .map(|k| {
-                        let w = if k == 0 || k == m {
-                            1.0
-                        } else if k % 2 == 1 {
-                            4.0
-                        } else {
-                            2.0
-                        };
-                        w * speed_u(k as f64 * h)
-                    })
-                    .sum::<f64>()
-                    * h
-                    / 3.0;
+                let lap = simpson(speed_u, TAU, m);
                 let duration = laps * lap / v;
                 let f = |u: f64| v / speed_u(u);
                 let n = (duration / LEMNISCATE_DT_S).ceil() as usize + 1;
@@ -247,13 +250,9 @@ impl Reference {
                 (profile.iter().map(|p| p[0]).sum(), Vec::new())
             }
             ReferencePath::Path {
-                waypoints,
-                speed_mps,
-                turn_rate_radps,
-                ramp_s,
-                dwell_s,
+                speed_mps, ramp_s, ..
             } => (
-                legs(waypoints, *turn_rate_radps, *ramp_s, *dwell_s)
+                path_legs
                     .iter()
                     .map(|(a, b, stand)| {
                         let len = (b[0] - a[0]).hypot(b[1] - a[1]);
@@ -267,6 +266,7 @@ impl Reference {
             path: path.clone(),
             duration_s,
             u_table,
+            legs: path_legs,
         }
     }
 
@@ -337,13 +337,12 @@ impl Reference {
             ReferencePath::Path {
                 waypoints,
                 speed_mps,
-                turn_rate_radps,
                 ramp_s,
-                dwell_s,
+                ..
             } => {
                 let mut left = tau;
                 let mut at = waypoints[0];
-                for (a, b, stand) in legs(waypoints, *turn_rate_radps, *ramp_s, *dwell_s) {
+                for &(a, b, stand) in &self.legs {
                     left -= stand;
                     if left <= 0.0 {
                         return a;

@@ -17,6 +17,14 @@ fn text(name: &str) -> String {
     std::fs::read_to_string(path).expect("scenario file")
 }
 
+/// The robots' centroid, by hand.
+fn centroid(poses: &[protocol::RobotPose]) -> (f64, f64) {
+    let n = poses.len() as f64;
+    poses
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n))
+}
+
 fn run(text: &str, seed: u64, noise_px: f64) -> (Summary, TravelTruth) {
     let mut scn = Scenario::parse(text).expect("valid scenario");
     scn.seed = seed;
@@ -140,11 +148,7 @@ fn a_virtual_leader_is_followed() {
     assert_eq!(g.collisions, 0);
     assert!(m.tracking_error_rms_m < 0.002, "{m:?}");
     // It ends at (0.8, 0.7): the robots' centroid there.
-    let n = g.final_poses.len() as f64;
-    let (x, y) = g
-        .final_poses
-        .iter()
-        .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n));
+    let (x, y) = centroid(&g.final_poses);
     assert!(
         (x - 0.8).abs() < 0.005 && (y - 0.7).abs() < 0.005,
         "({x}, {y})"
@@ -206,11 +210,7 @@ fn a_path_through_waypoints_stops_and_turns_at_its_corners() {
             assert!((m.motion_s[1] - want).abs() < 1e-6, "{m:?}");
             // The formation ends where the path does, the square's
             // centre back at (0.3, 0.3).
-            let n = g.final_poses.len() as f64;
-            let (x, y) = g
-                .final_poses
-                .iter()
-                .fold((0.0, 0.0), |(x, y), p| (x + p.x_m / n, y + p.y_m / n));
+            let (x, y) = centroid(&g.final_poses);
             assert!(
                 (x - 0.3).abs() < 0.003 && (y - 0.3).abs() < 0.003,
                 "seed {seed}: ({x}, {y})"
