@@ -511,7 +511,13 @@ struct Positioning {
     best_at_s: Vec<f64>,
     detour: Vec<Option<(RectifiedPoint, f64)>>,
     detours: Vec<u32>,
+    // Per target robot: within reach of its point, turning in place.
+    turning: Vec<bool>,
 }
+
+/// A robot on its way to its start pose drives until this fraction of
+/// the position tolerance, then turns in place.
+const TURN_FRACTION: f64 = 0.25;
 
 /// A robot on its way to its start pose that has come no closer by
 /// [`PROGRESS_M`] for this long gets a detour, seconds.
@@ -676,6 +682,7 @@ impl FormationController {
             best_at_s: vec![f64::NAN; self.target.robots.len()],
             detour: vec![None; self.target.robots.len()],
             detours: vec![0; self.target.robots.len()],
+            turning: vec![false; self.target.robots.len()],
         });
         self
     }
@@ -1252,7 +1259,7 @@ impl FormationController {
             if let Some(phi) = self.seen_heading[i] {
                 let alpha = wrap_angle(psi_m - phi);
                 cmd.alpha = alpha;
-                let positioning = self.start.as_ref().map(|s| {
+                let positioning = self.start.as_mut().map(|s| {
                     let (Some(g), Some(map)) = (goal, floor_map) else {
                         return (0.0, 0.0);
                     };
@@ -1269,12 +1276,20 @@ impl FormationController {
                     if !placed {
                         remaining += 1;
                     }
+                    // It drives on to a quarter of the tolerance (placed
+                    // neighbours a tolerance off would narrow a dense
+                    // pose's gap), then turns, and drives again only once
+                    // past the tolerance.
+                    s.turning[i] = match s.turning[i] {
+                        false => rho <= TURN_FRACTION * s.tolerance_m,
+                        true => rho <= s.tolerance_m,
+                    };
                     if s.done {
                         (0.0, 0.0)
-                    } else if rho > s.tolerance_m {
-                        step_one(rho, alpha, &gains)
-                    } else {
+                    } else if s.turning[i] {
                         (0.0, -gains.k_w * off)
+                    } else {
+                        step_one(rho, alpha, &gains)
                     }
                 });
                 let law = match (step, psi, t.heading) {
@@ -1619,6 +1634,7 @@ mod tests {
             best_at_s: vec![f64::NAN],
             detour: vec![None],
             detours: vec![0],
+            turning: vec![false],
         };
         let goal = RectifiedPoint::new(0.0, 0.0);
         // Held 0.5 m short on +x of its goal: no progress for 8 s.

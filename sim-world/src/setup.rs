@@ -146,7 +146,7 @@ pub struct WorldSetup {
     pub travel: Option<TravelSpec>,
     /// Not a trial: the robots are driven to `target`'s poses themselves
     /// (absolute, on the floor), and the run converges once every robot
-    /// is within these bounds of its own.
+    /// is within these bounds of its own, at rest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub positioning: Option<PositioningSpec>,
 }

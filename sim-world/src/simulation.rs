@@ -63,6 +63,11 @@ pub struct GroundTruth {
     pub positioning: Option<PositioningTruth>,
 }
 
+/// A robot slower than this is at rest, m/s ...
+const AT_REST_MPS: f64 = 1e-4;
+/// ... and turning slower than this, rad/s.
+const AT_REST_RADPS: f64 = 1e-3;
+
 /// Where the robots of a positioning run ended against their poses.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PositioningTruth {
@@ -244,8 +249,15 @@ impl Simulation {
         }
         let arrived = match self.setup.positioning {
             Some(p) => {
+                // There, and at rest: the controller has finished (its
+                // own tolerances are tighter), so the end measures its
+                // result, not the bounds.
                 let e = pose_errors(&self.poses, &self.target);
-                e.worst_distance_m < p.position_m && e.worst_heading_deg < p.heading_deg
+                let still = self
+                    .world
+                    .velocities()
+                    .all(|(v, w)| v.abs() < AT_REST_MPS && w.abs() < AT_REST_RADPS);
+                still && e.worst_distance_m < p.position_m && e.worst_heading_deg < p.heading_deg
             }
             None => {
                 settling

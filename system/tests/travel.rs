@@ -250,10 +250,10 @@ fn off_start(scn: &Scenario, poses: &[protocol::RobotPose]) -> (f64, f64) {
 /// placements to four poses in a line 0.2 m apart, and six to a 3 x 2
 /// grid 0.2 m apart (Khepera III, 0.13 m across), through the safety
 /// filter, its deadlock breaker and the positioning's detours; the run
-/// ends once the world has every robot within 2 cm and 5 degrees, held
-/// for 2 s. Measured: every one of 30 starts each, within 1.0 cm and 1.8
-/// degrees, zero contacts; the slowest 152 s (four) and 127 s (six, where
-/// one start of 30 was still turning at 300 s and the test gives 400 s).
+/// ends once the world has every robot within 2 cm and 5 degrees and at
+/// rest (the controller done), held for 2 s. Measured over 30 starts
+/// each: all there, within 0.25 cm and 1.8 degrees (four) and 0.99 cm
+/// and 1.8 degrees (six), zero contacts, the slowest 168 s and 143 s.
 #[test]
 fn start_poses_are_reached_from_random_placements() {
     let line = text("start-poses");
@@ -282,7 +282,7 @@ fn start_poses_are_reached_from_random_placements() {
             assert!(g.converged, "seed {seed}: {g:?}");
             assert_eq!((g.collisions, g.wall_hits), (0, 0), "seed {seed}");
             let (d, h) = off_start(&scn, &g.final_poses);
-            assert!(d < 0.02 && h < 5.0, "seed {seed}: {d} m, {h} deg");
+            assert!(d < 0.02 && h < 3.6, "seed {seed}: {d} m, {h} deg");
             let p = g.positioning.expect("the positioning's measures");
             assert!((p.worst_distance_m - d).abs() < 1e-9, "{p:?} against {d}");
         }
