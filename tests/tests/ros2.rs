@@ -632,8 +632,23 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
             odoms.get(&id).map_or(0, Vec::len)
         );
         assert!(want.len() > 200, "robot {id}: only {} commands", want.len());
-        // Every command, in order and bit for bit.
-        assert_eq!(got, want, "robot {id}: what DDS delivered");
+        // The commands in order and bit for bit: what DDS delivered is
+        // what was sent, less at most a few. A command is published drop
+        // on congestion (a fresher one follows within a frame, and the
+        // agent's watchdog stops a robot left without one), so a loaded
+        // machine may drop one: 1 of 983 once, in a CI run.
+        let mut rest = want.iter();
+        let in_order = got.iter().all(|g| rest.any(|w| w == g));
+        assert!(
+            in_order,
+            "robot {id}: DDS delivered what was not sent, or out of order"
+        );
+        assert!(
+            got.len() * 100 >= want.len() * 99,
+            "robot {id}: {} of {} commands delivered",
+            got.len(),
+            want.len()
+        );
         assert_eq!(got.last(), Some(&(0.0, 0.0)), "robot {id}'s last command");
         // The agent's status carries the robot's odometry as the robot
         // sent it (one of its messages, exactly), and counts it.
