@@ -1292,17 +1292,16 @@ impl FormationController {
                         step_one(rho, alpha, &gains)
                     }
                 });
+                // A place standing at a path's corner: its robot turns to
+                // the next leg first.
+                let corner = moving
+                    .filter(|tr| rho < ready && is_standing(tr.place_motion(d).0))
+                    .and_then(|tr| tr.upcoming_direction(d));
                 let law = match (step, psi, t.heading) {
                     _ if positioning.is_some() => positioning,
                     (Step::Reach, _, _) => Some(match (moving, forming) {
-                        // A place standing at a path's corner: its robot
-                        // turns to the next leg first.
-                        (Some(tr), _)
-                            if rho < ready
-                                && is_standing(tr.place_motion(d).0)
-                                && tr.upcoming_direction(d).is_some() =>
-                        {
-                            let go = tr.upcoming_direction(d).unwrap_or(phi);
+                        (Some(_), _) if corner.is_some() => {
+                            let go = corner.unwrap_or(phi);
                             (0.0, -gains.k_w * wrap_angle(phi - go))
                         }
                         (Some(tr), _) => track(
