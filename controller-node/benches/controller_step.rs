@@ -168,6 +168,7 @@ fn crowded(n: usize) -> Vec<controller_node::safety::Body> {
                 linear: 0.03,
                 angular: rng.random_range(-0.5..0.5),
                 moving: true,
+                drift: [0.0, 0.0],
                 to_go_m: to_go,
                 goal: Some([x + to_go * dir.cos(), y + to_go * dir.sin()]),
             }

@@ -38,6 +38,9 @@
 //! [start]                         # optional: drive the robots to start poses (crate::start)
 //! poses = [{ id = 1, pose = [0.2, 0.2, 0.0] }]   # landmark frame, m; heading from +y, rad
 //!
+//! [leader]                        # optional: robot 1 is driven by a person (crate::leader)
+//! robot = 1
+//!
 //! [geofence]                      # optional: a robot seen outside is stopped
 //! enabled = true
 //! margin_m = 0.2                  # past the landmark rectangle, or:
@@ -49,6 +52,7 @@ use serde::{Deserialize, Serialize};
 pub use crate::control::AssignmentMode;
 use crate::control::{ControlConfig, Gains, Limits, Switching};
 use crate::filter::FilterConfig;
+use crate::leader::{Leader, LeaderSection};
 use crate::motion::{MotionSection, TargetMotion};
 use crate::rectify::{Orientation, RectangleLayout, RectangleMethod, RectificationMode};
 use crate::safety::SafetyConfig;
@@ -366,6 +370,10 @@ pub struct ControllerFile {
     /// poses and holds them there ([`crate::start`]); absent: a trial.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start: Option<StartSection>,
+    /// `[leader]`: one robot of the formation is driven by a person or
+    /// another program, the others follow it ([`crate::leader`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<LeaderSection>,
 }
 
 /// `[geofence]`: a robot the controller sees outside the arena is stopped
@@ -458,6 +466,8 @@ pub struct ControllerSettings {
     /// Start poses: the controller drives the robots there instead of a
     /// trial.
     pub start: Option<StartPoses>,
+    /// The formation's leader, when it has one.
+    pub leader: Option<Leader>,
 }
 
 fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
@@ -686,7 +696,34 @@ impl ControllerFile {
             metric,
             motion: self.motion_config(metric)?,
             start,
+            leader: self.leader_config()?,
         })
+    }
+
+    /// `[leader]` validated: not with a path (the formation follows one
+    /// or the other) nor with the free assignment (the followers keep
+    /// their own places).
+    fn leader_config(&self) -> Result<Option<Leader>, ConfigError> {
+        let Some(l) = &self.leader else {
+            return Ok(None);
+        };
+        if self.motion.is_some() {
+            return Err(ConfigError::Invalid {
+                field: "leader",
+                problem: "the formation follows either a path ([motion]) or a leader robot \
+                          ([leader]): remove one of them"
+                    .into(),
+            });
+        }
+        if self.assignment.mode == AssignmentMode::Free {
+            return Err(ConfigError::Invalid {
+                field: "assignment.mode",
+                problem: "the followers of a leader keep their own places: use mode = \"fixed\" \
+                          with [leader], or remove [leader]"
+                    .into(),
+            });
+        }
+        l.validate().map(Some)
     }
 
     /// `[start]` validated: metres on the landmark frame, no two poses

@@ -18,11 +18,12 @@ use protocol::{
 use crate::error::GeometryError;
 use crate::filter::{measure, FilterConfig, LandmarkFilter, RobotFilter};
 use crate::formation::{
-    centroid, fit_robot_homography, formation_error_percent, least_cost_assignment, rms_radius,
-    RobotHomography,
+    centroid, fit_robot_homography, fit_robot_homography_weighted, formation_error_percent,
+    least_cost_assignment, rms_radius, RobotHomography,
 };
 use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHomography};
 pub use crate::kinematics::{drive, Limits};
+use crate::leader::{Leader, LeaderTrack};
 use crate::motion::{ReferencePose, TargetMotion, Tracking};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
@@ -504,13 +505,7 @@ struct Positioning {
     tolerance_m: f64,
     tolerance_rad: f64,
     done: bool,
-    // Per target robot, the deadlock breaker: its least distance to go
-    // so far and since when, its detour (a point aside and until when)
-    // and how many it has had.
-    best_m: Vec<f64>,
-    best_at_s: Vec<f64>,
-    detour: Vec<Option<(RectifiedPoint, f64)>>,
-    detours: Vec<u32>,
+    detours: Detours,
     // Per target robot: within reach of its point, turning in place.
     turning: Vec<bool>,
 }
@@ -529,21 +524,44 @@ const DETOUR_M: f64 = 0.25;
 /// ... and how long it may take, seconds.
 const DETOUR_S: f64 = 12.0;
 
-impl Positioning {
+/// The deadlock breaker of robots driven to points (start poses, a
+/// leader's followers): per target robot, its least distance to go so far
+/// and since when, its detour (a point aside and until when) and how many
+/// it has had.
+#[derive(Debug, Clone)]
+struct Detours {
+    best_m: Vec<f64>,
+    best_at_s: Vec<f64>,
+    detour: Vec<Option<(RectifiedPoint, f64)>>,
+    detours: Vec<u32>,
+}
+
+impl Detours {
+    /// None yet, for `n` robots.
+    fn new(n: usize) -> Self {
+        Self {
+            best_m: vec![f64::INFINITY; n],
+            best_at_s: vec![f64::NAN; n],
+            detour: vec![None; n],
+            detours: vec![0; n],
+        }
+    }
+
     /// Where robot `i` at `p` heads now for its goal at `goal` at `now`
     /// (both on this frame's floor): the goal, or a detour's point.
     /// The Robotarium's deadlock breaker: a robot held for [`STUCK_S`]
     /// goes [`DETOUR_M`] aside of its line to the goal, left and right in
-    /// turn, then on.
+    /// turn, then on. Within `tolerance_m` of its goal it is there.
     fn heading_for(
         &mut self,
         i: usize,
         p: RectifiedPoint,
         goal: RectifiedPoint,
         now: f64,
+        tolerance_m: f64,
     ) -> RectifiedPoint {
         let to_go = p.distance(goal);
-        if !now.is_finite() || to_go <= self.tolerance_m {
+        if !now.is_finite() || to_go <= tolerance_m {
             self.detour[i] = None;
             self.best_m[i] = to_go;
             self.best_at_s[i] = now;
@@ -617,7 +635,30 @@ pub struct FormationController {
     // This frame: the landmark frame onto the floor frame.
     floor_map: Option<RobotHomography>,
     start: Option<Positioning>,
+    leader: Option<LeaderState>,
+    weights: Vec<f64>,
 }
+
+/// A leader robot's state ([`crate::leader`]).
+#[derive(Debug, Clone)]
+struct LeaderState {
+    config: Leader,
+    // Its index among the target robots (None: not in the target).
+    index: Option<usize>,
+    track: LeaderTrack,
+    // This frame: its velocity (the followers' places') on the floor
+    // frame, and its speed along its heading.
+    velocity: [f64; 2],
+    speed: f64,
+    // The followers' deadlock breaker: one held behind the leader (the
+    // fit cannot slide its place away, as it does without a leader) goes
+    // aside.
+    detours: Detours,
+}
+
+/// A leader's follower this close to its place is there (no detour):
+/// above a tracking lag, metres.
+const FOLLOWER_THERE_M: f64 = 0.05;
 
 const NOT_SEEN: usize = usize::MAX;
 
@@ -658,8 +699,65 @@ impl FormationController {
             travel: None,
             floor_map: None,
             start: None,
+            leader: None,
+            weights: Vec::with_capacity(n),
             target,
         }
+    }
+
+    /// One robot of the formation is its leader ([`crate::leader`]): the
+    /// controller never commands it ([`CommandStatus::Leader`]), pins the
+    /// fit to it, has the followers track their places with its velocity
+    /// as feedforward, and keeps them clear of it as of an obstacle it
+    /// cannot command.
+    pub fn with_leader(mut self, leader: Option<Leader>) -> Self {
+        self.leader = leader.map(|config| LeaderState {
+            index: self.target.index.get(&config.robot).copied(),
+            track: LeaderTrack::new(config.window_s),
+            config,
+            velocity: [0.0, 0.0],
+            speed: 0.0,
+            detours: Detours::new(self.target.robots.len()),
+        });
+        self
+    }
+
+    /// The leader's track, with this frame's measurement on the landmark
+    /// frame (the floor frame where there is none), and the velocity it
+    /// gives on this frame's floor.
+    fn follow_leader(&mut self) {
+        let now = self.now_s;
+        let map = self.floor_map;
+        let Some(l) = self.leader.as_mut() else {
+            return;
+        };
+        let Some(i) = l.index else {
+            return;
+        };
+        let (s, c) = map.map_or(0.0, |m| m.rotation).sin_cos();
+        if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
+            let p = self.seen_point[i];
+            // On the landmark frame: t = c' + R(-theta) (p - c).
+            let q = match map {
+                Some(m) => {
+                    let d = [p.x - m.current_centroid.x, p.y - m.current_centroid.y];
+                    [
+                        m.target_centroid.x + c * d[0] + s * d[1],
+                        m.target_centroid.y - s * d[0] + c * d[1],
+                    ]
+                }
+                None => [p.x, p.y],
+            };
+            l.track.push(now, q);
+        } else if !(now - self.last_seen_s[i] <= l.config.window_s) {
+            l.track.clear();
+        }
+        let v = l.track.feedforward();
+        l.velocity = [c * v[0] - s * v[1], s * v[0] + c * v[1]];
+        l.speed = self.seen_heading[i].map_or(0.0, |phi| {
+            let (sp, cp) = phi.sin_cos();
+            -sp * l.velocity[0] + cp * l.velocity[1]
+        });
     }
 
     /// Instead of a trial, the robots are driven to `start`'s poses and
@@ -678,10 +776,7 @@ impl FormationController {
             tolerance_m: s.position_tolerance_m,
             tolerance_rad: s.heading_tolerance_rad,
             done: false,
-            best_m: vec![f64::INFINITY; self.target.robots.len()],
-            best_at_s: vec![f64::NAN; self.target.robots.len()],
-            detour: vec![None; self.target.robots.len()],
-            detours: vec![0; self.target.robots.len()],
+            detours: Detours::new(self.target.robots.len()),
             turning: vec![false; self.target.robots.len()],
         });
         self
@@ -868,6 +963,7 @@ impl FormationController {
     fn update_inner(&mut self, obs: &ImageObservations) -> Result<(), GeometryError> {
         self.output.motion = None;
         let rect = self.estimate(obs)?;
+        self.follow_leader();
         let (fit, placement) = self.fit_and_place()?;
         let radius = rms_radius(&self.targets);
         let (pair, psi) = self.switch_step(radius);
@@ -891,7 +987,7 @@ impl FormationController {
             .into());
         }
         let filtering = self.now_s.is_finite();
-        let travels = self.travel.is_some() || self.start.is_some();
+        let travels = self.travel.is_some() || self.start.is_some() || self.leader.is_some();
         let (rect, map) = match (&mut self.landmark_filter, filtering) {
             (Some(f), true) => {
                 let landmarks = f.update(&obs.landmarks, self.now_s, self.config.hold_s);
@@ -977,11 +1073,27 @@ impl FormationController {
         }
         let placement = match self.place_on_path(&fit) {
             Some(p) => p,
+            // The leader decides where the formation stands.
+            None if self.leader.is_some() => fit,
             None => self.inside_arena(fit),
         };
         self.desired.clear();
         for t in &self.targets {
             self.desired.push(placement.desired_point(*t));
+        }
+        if let Some(l) = &mut self.leader {
+            // A follower held away from its place goes aside.
+            let mut c = 0;
+            for i in 0..self.target.robots.len() {
+                if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
+                    if Some(i) != l.index {
+                        let (p, d) = (self.seen_point[i], self.desired[c]);
+                        self.desired[c] =
+                            l.detours.heading_for(i, p, d, self.now_s, FOLLOWER_THERE_M);
+                    }
+                    c += 1;
+                }
+            }
         }
         if let Some(pos) = &mut self.start {
             // Each robot's start point (or its detour's), on this frame's
@@ -994,7 +1106,8 @@ impl FormationController {
                     self.desired[c] = match (pos.goals[i], self.floor_map) {
                         (Some(g), Some(map)) if !pos.done => {
                             let goal = map.desired_point(RectifiedPoint::new(g[0], g[1]));
-                            pos.heading_for(i, p, goal, self.now_s)
+                            let tol = pos.tolerance_m;
+                            pos.detours.heading_for(i, p, goal, self.now_s, tol)
                         }
                         _ => p,
                     };
@@ -1141,6 +1254,10 @@ impl FormationController {
                 .travel
                 .as_ref()
                 .is_none_or(|t| t.phase == MotionPhase::Done)
+            && self
+                .leader
+                .as_ref()
+                .is_none_or(|l| l.track.settled(self.now_s))
     }
 
     /// Step switching with hysteresis, and step 2's reference pair among
@@ -1186,6 +1303,18 @@ impl FormationController {
                 direction_angle(tb.x - ta.x, tb.y - ta.y),
             )
         });
+        // With a leader the followers align with it: its heading and its
+        // target heading stand for the pair's direction (the formation's
+        // rotation is the leader's own).
+        let leading = self.leader.as_ref().and_then(|l| l.index).and_then(|i| {
+            let seen = self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active;
+            let t = self.target.robots[self.place_of[i]].heading?;
+            Some((self.seen_heading[i].filter(|_| seen)?, t))
+        });
+        let psi = match (self.step, self.leader.is_some()) {
+            (Step::Align, true) => leading,
+            _ => psi,
+        };
         (pair, psi)
     }
 
@@ -1207,6 +1336,12 @@ impl FormationController {
             .filter(|t| t.phase == MotionPhase::Forming && t.anchor.is_finite());
         let ready = self.config.switching.exit_fraction * rms_radius(&self.targets);
         let floor_map = self.floor_map;
+        // A leader: its index, and the followers' places' velocity.
+        let leader = self
+            .leader
+            .as_ref()
+            .and_then(|l| Some((l.index?, l.velocity, l.config)));
+        let follow = leader.filter(|(_, v, _)| !is_standing(*v));
         let out = &mut self.output;
         out.commands.clear();
         // Start poses: how far the worst robot is, and how many are not
@@ -1226,6 +1361,12 @@ impl FormationController {
             {
                 remaining += 1;
             }
+            let is_leader = leader.is_some_and(|(l, _, _)| l == i);
+            if is_leader && self.seen[i] == NOT_SEEN {
+                out.commands
+                    .push(RobotCommand::stop(t.id, step, CommandStatus::Leader));
+                continue;
+            }
             if self.seen[i] == NOT_SEEN {
                 // Hidden a short while: it keeps its command.
                 out.commands.push(held_or(
@@ -1238,8 +1379,11 @@ impl FormationController {
                 continue;
             }
             if self.seen_status[i] != CommandStatus::Active {
-                out.commands
-                    .push(RobotCommand::stop(t.id, step, self.seen_status[i]));
+                let status = match is_leader {
+                    true => CommandStatus::Leader,
+                    false => self.seen_status[i],
+                };
+                out.commands.push(RobotCommand::stop(t.id, step, status));
                 continue;
             }
             let p = self.seen_point[i];
@@ -1253,6 +1397,12 @@ impl FormationController {
             cmd.desired = d;
             cmd.desired_pixel = desired_pixel;
             cmd.position = Some((p, self.seen_heading[i]));
+            if is_leader {
+                // Never commanded: a person or another program drives it.
+                cmd.status = CommandStatus::Leader;
+                out.commands.push(cmd);
+                continue;
+            }
             if goal.is_some() && self.seen_heading[i].is_none() {
                 remaining += 1;
             }
@@ -1299,6 +1449,10 @@ impl FormationController {
                     .and_then(|tr| tr.upcoming_direction(d));
                 let law = match (step, psi, t.heading) {
                     _ if positioning.is_some() => positioning,
+                    // A follower: its place moves with the leader.
+                    (Step::Reach, _, _) if follow.is_some() => follow.map(|(_, v, l)| {
+                        track(p, phi, d, (v, [0.0, 0.0]), l.gain_per_s, l.lookahead_m)
+                    }),
                     (Step::Reach, _, _) => Some(match (moving, forming) {
                         (Some(_), _) if corner.is_some() => {
                             let go = corner.unwrap_or(phi);
@@ -1427,7 +1581,12 @@ impl FormationController {
                 },
             };
             let turning_in_place = self.start.is_some() && cmd.linear == 0.0;
+            let drift = match &self.leader {
+                Some(l) if l.index == Some(i) => l.velocity,
+                _ => [0.0, 0.0],
+            };
             self.bodies.push(Body {
+                drift,
                 x: p.x,
                 y: p.y,
                 heading,
@@ -1449,7 +1608,13 @@ impl FormationController {
         let filtering = self.now_s.is_finite();
         for (i, cmd) in self.output.commands.iter().enumerate() {
             if let (Some(f), true) = (&mut self.robot_filter, filtering) {
-                f.commanded(i, self.now_s, cmd.linear, cmd.angular);
+                // The leader's own command is not ours: its estimated
+                // speed along its heading.
+                let v = match &self.leader {
+                    Some(l) if l.index == Some(i) => l.speed,
+                    _ => cmd.linear,
+                };
+                f.commanded(i, self.now_s, v, cmd.angular);
             }
             match cmd.status {
                 CommandStatus::Active | CommandStatus::Deadlock => {
@@ -1498,14 +1663,26 @@ impl FormationController {
     fn fit(&mut self) -> Result<RobotHomography, GeometryError> {
         self.current.clear();
         self.targets.clear();
+        self.weights.clear();
+        let leader = self
+            .leader
+            .as_ref()
+            .and_then(|l| Some((l.index?, l.config.weight)));
         for i in 0..self.target.robots.len() {
             if self.seen[i] != NOT_SEEN && self.seen_status[i] == CommandStatus::Active {
                 self.current.push(self.seen_point[i]);
                 self.targets
                     .push(self.target.robots[self.place_of[i]].point);
+                self.weights.push(match leader {
+                    Some((l, w)) if l == i => w,
+                    _ => 1.0,
+                });
             }
         }
-        fit_robot_homography(&self.current, &self.targets)
+        match leader {
+            Some(_) => fit_robot_homography_weighted(&self.current, &self.targets, &self.weights),
+            None => fit_robot_homography(&self.current, &self.targets),
+        }
     }
 
     /// Free assignment: the places of the robots seen now re-assigned
@@ -1629,36 +1806,33 @@ mod tests {
             tolerance_m: 0.01,
             tolerance_rad: 0.03,
             done: false,
-            best_m: vec![f64::INFINITY],
-            best_at_s: vec![f64::NAN],
-            detour: vec![None],
-            detours: vec![0],
+            detours: Detours::new(1),
             turning: vec![false],
         };
         let goal = RectifiedPoint::new(0.0, 0.0);
         // Held 0.5 m short on +x of its goal: no progress for 8 s.
         let at = RectifiedPoint::new(0.5, 0.0);
-        assert_eq!(p.heading_for(0, at, goal, 0.0), goal);
-        assert_eq!(p.heading_for(0, at, goal, 7.9), goal);
+        assert_eq!(p.detours.heading_for(0, at, goal, 0.0, 0.01), goal);
+        assert_eq!(p.detours.heading_for(0, at, goal, 7.9, 0.01), goal);
         // Then 0.25 m to the left of its way (toward -x): -y.
-        let a = p.heading_for(0, at, goal, 8.0);
+        let a = p.detours.heading_for(0, at, goal, 8.0, 0.01);
         assert!(
             (a.x - 0.5).abs() < 1e-12 && (a.y + 0.25).abs() < 1e-12,
             "{a:?}"
         );
-        assert_eq!(p.heading_for(0, at, goal, 12.0), a);
+        assert_eq!(p.detours.heading_for(0, at, goal, 12.0, 0.01), a);
         // The detour times out after 12 s; held again 8 s: the right.
-        assert_eq!(p.heading_for(0, at, goal, 20.0), goal);
-        let b = p.heading_for(0, at, goal, 28.0);
+        assert_eq!(p.detours.heading_for(0, at, goal, 20.0, 0.01), goal);
+        let b = p.detours.heading_for(0, at, goal, 28.0, 0.01);
         assert!(
             (b.x - 0.5).abs() < 1e-12 && (b.y - 0.25).abs() < 1e-12,
             "{b:?}"
         );
         // Reached (within 3 cm of it): back to the goal; progress resets the clock.
         let near = RectifiedPoint::new(0.49, 0.24);
-        assert_eq!(p.heading_for(0, near, goal, 29.0), goal);
+        assert_eq!(p.detours.heading_for(0, near, goal, 29.0, 0.01), goal);
         let closer = RectifiedPoint::new(0.3, 0.0);
-        assert_eq!(p.heading_for(0, closer, goal, 36.0), goal);
-        assert_eq!(p.heading_for(0, closer, goal, 43.0), goal);
+        assert_eq!(p.detours.heading_for(0, closer, goal, 36.0, 0.01), goal);
+        assert_eq!(p.detours.heading_for(0, closer, goal, 43.0, 0.01), goal);
     }
 }

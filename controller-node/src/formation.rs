@@ -49,6 +49,31 @@ pub fn fit_robot_homography(
     current: &[RectifiedPoint],
     target: &[RectifiedPoint],
 ) -> Result<RobotHomography, GeometryError> {
+    fit_weighted(current, target, |_| 1.0)
+}
+
+/// [`fit_robot_homography`] with a weight per pair (`weights[i] > 0`):
+/// the weighted centroids and sums. A leader robot's weight far above
+/// the others' pins the fit to it: its desired point is where it is, and
+/// the others fix only the rotation about it ([`crate::leader`]). Equal
+/// weights give the unweighted fit exactly.
+pub fn fit_robot_homography_weighted(
+    current: &[RectifiedPoint],
+    target: &[RectifiedPoint],
+    weights: &[f64],
+) -> Result<RobotHomography, GeometryError> {
+    assert_eq!(current.len(), weights.len(), "weights are paired by index");
+    if !weights.iter().all(|w| *w > 0.0 && w.is_finite()) {
+        return Err(GeometryError::NonFinite("robot weight"));
+    }
+    fit_weighted(current, target, |i| weights[i])
+}
+
+fn fit_weighted(
+    current: &[RectifiedPoint],
+    target: &[RectifiedPoint],
+    weight: impl Fn(usize) -> f64,
+) -> Result<RobotHomography, GeometryError> {
     assert_eq!(current.len(), target.len(), "points are paired by index");
     let n = current.len();
     if n < 2 {
@@ -57,28 +82,40 @@ pub fn fit_robot_homography(
     if !current.iter().chain(target).all(RectifiedPoint::is_finite) {
         return Err(GeometryError::NonFinite("rectified robot point"));
     }
-    let c = centroid(current);
-    let ct = centroid(target);
-    let (mut sqq, mut sa, mut sb, mut stt) = (0.0, 0.0, 0.0, 0.0);
+    let weighted_centroid = |points: &[RectifiedPoint]| {
+        let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for (i, p) in points.iter().enumerate() {
+            let w = weight(i);
+            sw += w;
+            sx += w * p.x;
+            sy += w * p.y;
+        }
+        RectifiedPoint::new(sx / sw, sy / sw)
+    };
+    let c = weighted_centroid(current);
+    let ct = weighted_centroid(target);
+    let (mut sqq, mut sa, mut sb, mut stt, mut sw) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut extent: f64 = 0.0;
-    for (p, t) in current.iter().zip(target) {
+    for (i, (p, t)) in current.iter().zip(target).enumerate() {
+        let w = weight(i);
         let (qx, qy) = (p.x - c.x, p.y - c.y);
         let (tx, ty) = (t.x - ct.x, t.y - ct.y);
-        sqq += qx * qx + qy * qy;
-        stt += tx * tx + ty * ty;
-        sa += qx * tx + qy * ty;
-        sb += qy * tx - qx * ty;
+        sw += w;
+        sqq += w * (qx * qx + qy * qy);
+        stt += w * (tx * tx + ty * ty);
+        sa += w * (qx * tx + qy * ty);
+        sb += w * (qy * tx - qx * ty);
         extent = extent.max(p.x.abs()).max(p.y.abs());
     }
     // Spread below rounding of the coordinates themselves: one point.
-    let floor = (f64::EPSILON * extent.max(f64::MIN_POSITIVE)).powi(2) * n as f64;
+    let floor = (f64::EPSILON * extent.max(f64::MIN_POSITIVE)).powi(2) * sw;
     if !(sqq > floor) {
         return Err(GeometryError::DegenerateRobotSet);
     }
     let target_extent = target
         .iter()
         .fold(0.0_f64, |m, t| m.max(t.x.abs()).max(t.y.abs()));
-    if !(stt > (f64::EPSILON * target_extent.max(f64::MIN_POSITIVE)).powi(2) * n as f64) {
+    if !(stt > (f64::EPSILON * target_extent.max(f64::MIN_POSITIVE)).powi(2) * sw) {
         return Err(GeometryError::DegenerateTarget);
     }
     let h11 = sa / sqq;
@@ -86,13 +123,13 @@ pub fn fit_robot_homography(
     let h13 = ct.x - (h11 * c.x + h12 * c.y);
     let h23 = ct.y - (-h12 * c.x + h11 * c.y);
     let h = SimilarityHomography { h11, h12, h13, h23 };
-    // Residual of the centred fit: sum |t - A q|^2 = stt - (sa^2 + sb^2) / sqq.
+    // Residual of the centred fit: sum w |t - A q|^2 = stt - (sa^2 + sb^2) / sqq.
     let residual = (stt - (sa * sa + sb * sb) / sqq).max(0.0);
     Ok(RobotHomography {
         h,
         scale: h.scale(),
         rotation: h.rotation(),
-        residual_rms: (residual / n as f64).sqrt(),
+        residual_rms: (residual / sw).sqrt(),
         current_centroid: c,
         target_centroid: ct,
     })

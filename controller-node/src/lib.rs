@@ -20,6 +20,7 @@ pub mod filter;
 pub mod formation;
 pub mod geometry;
 pub mod kinematics;
+pub mod leader;
 pub mod motion;
 #[cfg(feature = "node")]
 pub mod node;

@@ -376,8 +376,12 @@ pub struct Body {
     pub linear: f64,
     /// The law's angular speed, rad/s.
     pub angular: f64,
-    /// It is driven (false: an obstacle that does not move).
+    /// It is driven (false: an obstacle the filter cannot command).
     pub moving: bool,
+    /// An obstacle's own velocity, m/s (a leader robot driven by a
+    /// person, [`crate::leader`]): the rows with it count its motion.
+    /// Zero for one that stands; ignored for a driven robot.
+    pub drift: [f64; 2],
     /// Its distance to its desired point, metres (not finite: 0).
     pub to_go_m: f64,
     /// Its desired point on the floor, metres, if it has one now.
@@ -522,6 +526,31 @@ fn pair_row(var: &[usize], (i, j): (usize, usize), a: [[f64; 2]; 2], b: f64, kin
     row
 }
 
+/// A pair row's bound with an obstacle's drift moved to its side: the row
+/// is `sum -2 a_k . u_k <= b` over both, so an obstacle `k` moving at
+/// `asked[k]` adds `2 a_k . asked[k]`. Never below zero: standing still
+/// keeps every row met (the filter slows a robot to keep clear of a
+/// leader closing in on it, but cannot make it flee one driven at it).
+fn drifted(
+    var: &[usize],
+    asked: &[[f64; 2]],
+    (i, j): (usize, usize),
+    a: [[f64; 2]; 2],
+    b: f64,
+) -> f64 {
+    let mut out = b;
+    for (k, a) in [(i, a[0]), (j, a[1])] {
+        if var[k] == usize::MAX {
+            out += 2.0 * dot(a, asked[k]);
+        }
+    }
+    if out == b {
+        b
+    } else {
+        out.max(0.0)
+    }
+}
+
 /// A row of one variable.
 fn own_row(k: usize, a: [f64; 2], b: f64, key: RowKey) -> Row {
     Row {
@@ -630,8 +659,11 @@ impl SafetyFilter {
             // curvature kept).
             let (v, w) = c.saturate(b.linear, b.angular);
             f.law.push((v, w));
+            // An obstacle moves at its own drift (zero when it stands).
             let mut u = if moving {
                 [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]]
+            } else if b.drift.iter().all(|x| x.is_finite()) {
+                b.drift
             } else {
                 [0.0, 0.0]
             };
@@ -928,9 +960,11 @@ impl SafetyFilter {
         let reach: Vec<f64> = turn
             .iter()
             .zip(&f.var)
-            .map(|(w, &k)| {
+            .zip(&f.asked)
+            .map(|((w, &k), u)| {
                 if k == usize::MAX {
-                    0.0
+                    // An obstacle: its drift.
+                    u[0].hypot(u[1])
                 } else {
                     c.max_speed_mps.hypot(c.projection_m * w)
                 }
@@ -978,7 +1012,9 @@ impl SafetyFilter {
                 let h = dist2 - dp_min * dp_min;
                 let b = gamma * h * h * h;
                 if dp_min > 0.0 && 2.0 * dist2.sqrt() * (reach[i] + reach[j]) >= b {
-                    rows.push(pair_row(&f.var, (i, j), [dp, [-dp[0], -dp[1]]], b, POINTS));
+                    let a = [dp, [-dp[0], -dp[1]]];
+                    let b = drifted(&f.var, &f.asked, (i, j), a, b);
+                    rows.push(pair_row(&f.var, (i, j), a, b, POINTS));
                 }
                 // The centres, moving as v e = e (e . u) (a moving robot
                 // has a heading).
@@ -993,7 +1029,10 @@ impl SafetyFilter {
                         [s * e[0], s * e[1]]
                     };
                     let a = [along(i, 1.0), along(j, -1.0)];
-                    rows.push(pair_row(&f.var, (i, j), a, b, CENTRES));
+                    // An obstacle's centre drifts as its point does.
+                    let d = [[dc[0], dc[1]], [-dc[0], -dc[1]]];
+                    let drift = drifted(&f.var, &f.asked, (i, j), d, b) - b;
+                    rows.push(pair_row(&f.var, (i, j), a, b + drift, CENTRES));
                 }
             }
         }
@@ -1417,6 +1456,7 @@ mod tests {
             linear: 0.03,
             angular: 1.0,
             moving: true,
+            drift: [0.0, 0.0],
             to_go_m: 0.8,
             goal: Some([0.2, 0.9]),
         };
@@ -1438,6 +1478,7 @@ mod tests {
             x: at - 0.15,
             y: at,
             moving: false,
+            drift: [0.0, 0.0],
             ..robot
         };
         let mut f = SafetyFilter::new(c).expect("valid");
@@ -1458,6 +1499,7 @@ mod tests {
             linear: v,
             angular: 0.0,
             moving: true,
+            drift: [0.0, 0.0],
             to_go_m: 0.0,
             goal: None,
         }
@@ -1577,6 +1619,7 @@ mod tests {
             linear: (0.5 * rho).min(0.1) * alpha.cos().max(0.0),
             angular: if rho > still { alpha } else { 0.0 },
             moving: true,
+            drift: [0.0, 0.0],
             to_go_m: rho,
             goal: tell.then_some([gx, gy]),
         }
@@ -1634,6 +1677,7 @@ mod tests {
             linear: 0.0,
             angular: 0.0,
             moving: true,
+            drift: [0.0, 0.0],
             to_go_m: to_go,
             goal,
         };
@@ -1851,6 +1895,7 @@ mod tests {
                             linear: if k >= 2 { -v } else { v },
                             angular: 1.5 * alpha,
                             moving: true,
+                            drift: [0.0, 0.0],
                             to_go_m: dx.hypot(dy),
                             goal: None,
                         }

@@ -84,6 +84,7 @@ fn status_name(s: CommandStatus) -> &'static str {
         CommandStatus::Predicted => "predicted",
         CommandStatus::OutOfArena => "out-of-arena",
         CommandStatus::EStopped => "e-stopped",
+        CommandStatus::Leader => "leader",
     }
 }
 

@@ -61,6 +61,9 @@ pub enum TargetError {
     /// The formation cannot follow its path within the robots' caps.
     #[error("target: {0}")]
     Motion(Box<MotionInfeasible>),
+    /// The configured leader is not a robot of the target formation.
+    #[error("target: leader.robot = {0} is not a robot of the target image; give one of its robots' ids, or remove [leader]")]
+    LeaderNotInTarget(RobotId),
 }
 
 /// The rectification a target message asks for (its layout, or the configured one).
@@ -98,9 +101,15 @@ fn controller_for(
     if let Some(m) = &settings.motion {
         check_motion(m, &t, settings).map_err(|e| TargetError::Motion(Box::new(e)))?;
     }
+    if let Some(l) = &settings.leader {
+        if !t.robots().iter().any(|r| r.id == l.robot) {
+            return Err(TargetError::LeaderNotInTarget(l.robot));
+        }
+    }
     Ok(FormationController::new(settings.control, mode, t)
         .with_motion(settings.motion.clone())
-        .with_start(settings.start.clone()))
+        .with_start(settings.start.clone())
+        .with_leader(settings.leader))
 }
 
 /// A path the formation cannot follow is refused: its farthest place from
@@ -356,13 +365,16 @@ impl ControllerNode {
         let mut commands = Vec::with_capacity(out.commands.len());
         let mut robots = Vec::with_capacity(out.commands.len());
         for c in &out.commands {
-            commands.push(next_command(
-                &mut self.sequence,
-                &mut self.counters,
-                self.config.command_valid_s,
-                (c.id, frame.frame, stamp_s),
-                (c.linear, c.angular),
-            ));
+            // The leader is driven by someone else: it gets nothing.
+            if c.status != CommandStatus::Leader {
+                commands.push(next_command(
+                    &mut self.sequence,
+                    &mut self.counters,
+                    self.config.command_valid_s,
+                    (c.id, frame.frame, stamp_s),
+                    (c.linear, c.angular),
+                ));
+            }
             robots.push(RobotStatus {
                 id: c.id,
                 status: c.status,

@@ -6,7 +6,7 @@ use crate::codec::{DecodeError, Message};
 use crate::observation::RobotId;
 
 /// Why a robot got the command it got (on the wire: the discriminant,
-/// 0..=9 in this order).
+/// 0..=10 in this order).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "kebab-case")]
@@ -35,6 +35,9 @@ pub enum CommandState {
     OutOfArena,
     /// The operator's emergency stop is latched: stopped until a resume.
     EStopped,
+    /// The formation's leader (the controller's `[leader]`): a person or
+    /// another program drives it; the controller never commands it.
+    Leader,
 }
 
 /// One robot's line of the status.

@@ -297,6 +297,7 @@ fn node_status_role_and_detail_must_agree() {
         CommandState::Predicted,
         CommandState::OutOfArena,
         CommandState::EStopped,
+        CommandState::Leader,
     ];
     for (code, state) in states.into_iter().enumerate() {
         assert_eq!(

@@ -11,6 +11,7 @@ mod launcher;
 mod local;
 mod record;
 mod sweep;
+mod teleop;
 mod view;
 #[cfg(feature = "opencv")]
 mod vision;
@@ -83,6 +84,9 @@ enum Command {
     Stop(estop::EstopOptions),
     /// Releases the emergency stop: the robots follow the controller again.
     Resume(estop::EstopOptions),
+    /// Drives one robot (a formation's leader) from the keyboard or a ROS 2
+    /// Twist topic.
+    Teleop(teleop::TeleopOptions),
     /// The alive nodes of a system, by role and id (from liveliness).
     Nodes(inspect::NodesOptions),
     /// Prints every message on a key, decoded (one line each; `--json`).
@@ -165,6 +169,7 @@ fn main() -> ExitCode {
         Command::Lab(c) => lab_folder::lab(c).map(|_| true),
         Command::Stop(o) => estop::estop(o, true),
         Command::Resume(o) => estop::estop(o, false),
+        Command::Teleop(o) => teleop::teleop(o),
         Command::Nodes(o) => inspect::nodes(o).map(|_| true),
         Command::Echo(o) => inspect::echo(o).map(|_| true),
         Command::Hz(o) => inspect::hz(o).map(|_| true),

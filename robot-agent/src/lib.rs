@@ -33,6 +33,7 @@ pub mod serial;
 #[cfg(feature = "node")]
 pub mod serial_link;
 pub mod step;
+pub mod teleop;
 
 pub use agent::{
     Agent, AgentConfig, AgentCounters, Clocks, ConfigError, Rejection, MAX_WATCHDOG_S,

@@ -1,7 +1,7 @@
 //! The simulated world and nothing else: unicycle robots ([`world`]), the
 //! flying camera's motion and intrinsics ([`motion`]), the world node's
 //! setup ([`setup`]), ground-truth measures ([`metrics`], and of a
-//! travelling formation [`travel`]), the clockwork
+//! travelling formation [`travel`], of a leader's followers [`leader`]), the clockwork
 //! ([`simulation`]) and the world node's pure step ([`step`]); with the
 //! `node` feature, its Zenoh shell ([`node`]). It knows the wire
 //! vocabulary (`protocol`) and no other node: the in-process loop that
@@ -13,6 +13,7 @@
 
 #[cfg(feature = "node")]
 pub mod cli;
+pub mod leader;
 pub mod metrics;
 pub mod motion;
 #[cfg(feature = "node")]

@@ -149,6 +149,10 @@ pub struct WorldSetup {
     /// is within these bounds of its own, at rest.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub positioning: Option<PositioningSpec>,
+    /// A leader robot's id (driven by a person or a script, not by the
+    /// controller), for its followers' measures ([`crate::leader`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<protocol::RobotId>,
 }
 
 /// When a positioning run has arrived.
@@ -193,6 +197,14 @@ impl WorldSetup {
         ids.dedup();
         if ids.len() != self.robots.len() {
             return Err(invalid("robots", "robot ids must be distinct"));
+        }
+        if let Some(l) = self.leader {
+            if !self.robots.iter().any(|r| r.id == l) {
+                return Err(invalid(
+                    "leader",
+                    format!("robot {l} is not one of the robots; give one of their ids"),
+                ));
+            }
         }
         let finite =
             |p: &RobotPose| p.x_m.is_finite() && p.y_m.is_finite() && p.heading_rad.is_finite();

@@ -6,6 +6,7 @@
 use protocol::{CameraPose, Intrinsics, LandmarkId, RobotPose, RobotState, WorldState};
 use serde::{Deserialize, Serialize};
 
+use crate::leader::{LeaderMeter, LeaderTruth};
 use crate::metrics::{
     distance_error_percent, heading_error_deg, matched_target, rematched_target,
     rigid_error_percent,
@@ -61,6 +62,9 @@ pub struct GroundTruth {
     /// poses.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub positioning: Option<PositioningTruth>,
+    /// A leader robot's followers' measures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<LeaderTruth>,
 }
 
 /// A robot slower than this is at rest, m/s ...
@@ -131,6 +135,7 @@ pub struct Simulation {
     jitter_times: std::collections::VecDeque<f64>,
     jitter_values: std::collections::VecDeque<f64>,
     travel: Option<TravelMeter>,
+    leader: Option<LeaderMeter>,
 }
 
 impl Simulation {
@@ -168,13 +173,17 @@ impl Simulation {
             converged_at: None,
             formation_error: f64::NAN,
             heading_error: f64::NAN,
-            poses: initial,
             jitter_times: std::collections::VecDeque::new(),
             jitter_values: std::collections::VecDeque::new(),
             travel: setup
                 .travel
                 .as_ref()
                 .map(|t| TravelMeter::new(t, setup.landmarks[0].1)),
+            leader: setup
+                .leader
+                .and_then(|l| initial.iter().position(|r| r.id == l))
+                .map(|i| LeaderMeter::new(i, &initial)),
+            poses: initial,
         })
     }
 
@@ -246,6 +255,9 @@ impl Simulation {
                 conv.formation_error_percent,
             );
             settling = t >= m.end_s();
+        }
+        if let Some(m) = &mut self.leader {
+            m.record(t, &self.poses, &self.target);
         }
         let arrived = match self.setup.positioning {
             Some(p) => {
@@ -409,6 +421,7 @@ impl Simulation {
             final_poses: self.poses.clone(),
             travel: self.travel.as_ref().map(TravelMeter::truth),
             positioning: positioning.map(|(_, e)| e),
+            leader: self.leader.as_ref().map(LeaderMeter::truth),
         }
     }
 }

@@ -464,6 +464,7 @@ mod tests {
             convergence: ConvergenceSpec::default(),
             travel: None,
             positioning: None,
+            leader: None,
         }
     }
 

@@ -19,6 +19,7 @@ use controller_node::config::{
     AssignmentSection, ControllerFile, ControllerSettings, FilterSection, ModeName,
     RectificationSection, SafetySection,
 };
+use controller_node::leader::LeaderSection;
 use controller_node::safety::check_formation;
 use controller_node::start::{StartPose, StartSection};
 use protocol::{ImageObservations, RobotId, Role};
@@ -188,6 +189,18 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
         geofence: scn.controller.geofence.clone(),
         // A positioning run only drives the robots to their start poses.
         motion: scn.target.motion.clone().filter(|_| !scn.positioning),
+        // ... the leader too.
+        leader: scn
+            .target
+            .leader
+            .filter(|_| !scn.positioning)
+            .map(|robot| LeaderSection {
+                robot,
+                weight: None,
+                window_s: None,
+                gain_per_s: None,
+                lookahead_m: None,
+            }),
         start: scn
             .robots
             .start

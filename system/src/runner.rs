@@ -21,6 +21,7 @@ use protocol::Clock;
 use protocol::{
     CameraPose, ImageObservations, NodeStatus, RobotId, RobotPose, TargetImage, WorldState,
 };
+use robot_agent::teleop::{Teleop, TeleopConfig, TeleopScript};
 use robot_agent::{AgentInput, AgentNode};
 use serde::Serialize;
 use sim_world::{Advance, WorldInput, WorldNode};
@@ -136,6 +137,7 @@ pub fn run_local_keeping<C: WorldCamera>(
 ) -> Result<(RunResult, C), RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
     let mut nodes = Nodes::new(&settings, target, camera)?;
+    nodes.teleop = scripted_teleop(scn, &settings, &nodes.agent_of);
     let mut trajectory: Vec<Sample> = Vec::new();
     // The world's tick driver, as its shell runs it, with function calls
     // for messages.
@@ -171,6 +173,26 @@ struct Nodes<C> {
     controller: ControllerNode,
     agents: Vec<AgentNode>,
     agent_of: std::collections::HashMap<RobotId, usize>,
+    // The scripted person at the leader's keys, and its agent.
+    teleop: Option<(Teleop, TeleopScript, usize)>,
+}
+
+/// The scripted teleop of a scenario with a leader and `[teleop]` keys:
+/// its commands go to the leader's agent, valid as long as the
+/// controller's.
+fn scripted_teleop(
+    scn: &Scenario,
+    settings: &NodeSettings,
+    agent_of: &std::collections::HashMap<RobotId, usize>,
+) -> Option<(Teleop, TeleopScript, usize)> {
+    let (robot, spec) = (scn.target.leader?, scn.teleop.as_ref()?);
+    let script = TeleopScript::new(&spec.keys).ok()?;
+    let config = TeleopConfig {
+        linear_step_mps: spec.linear_step_mps,
+        angular_step_radps: spec.angular_step_radps,
+        ..TeleopConfig::new(robot, settings.command_valid_ms / 1000.0)
+    };
+    Some((Teleop::new(config), script, *agent_of.get(&robot)?))
 }
 
 impl<C: WorldCamera> Nodes<C> {
@@ -221,6 +243,7 @@ impl<C: WorldCamera> Nodes<C> {
             controller,
             agents,
             agent_of,
+            teleop: None,
         })
     }
 
@@ -229,6 +252,19 @@ impl<C: WorldCamera> Nodes<C> {
     /// world. Lockstep messages carry their own time; no clock is read.
     fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample) {
         let now = Now::same(state.time_s);
+        // The person at the leader's keys, one command per frame.
+        if let Some((teleop, script, i)) = &mut self.teleop {
+            script.play(state.time_s, teleop);
+            let cmd = teleop.command_for(state.time_s, state.tick);
+            let robot = cmd.robot_id;
+            sample
+                .commands
+                .push((robot, cmd.linear_mps, cmd.angular_radps));
+            for actuation in self.agents[*i].step(now, AgentInput::Command(cmd)).messages {
+                self.world
+                    .step(now, WorldInput::Actuation { robot, actuation });
+            }
+        }
         let Some(points) = self
             .camera
             .step(now, CameraInput::World(state))

@@ -21,6 +21,7 @@ use controller_node::motion::{MotionKind, MotionSection};
 use protocol::{LandmarkId, RobotId, RobotPose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use robot_agent::teleop::{Key, TeleopScript};
 use serde::{Deserialize, Serialize};
 use sim_world::motion::{Aim, IntrinsicsSpec, Motion};
 use sim_world::setup::{check_non_negative, check_positive, CameraRigSpec};
@@ -135,6 +136,37 @@ pub struct TargetSpec {
     /// landmark frame (the floor frame less `landmarks.origin`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motion: Option<MotionSection>,
+    /// A leader robot's id: driven by a person or a program (in a
+    /// simulated run, `[teleop]`'s keys), never by the controller; the
+    /// others keep their places around it (the controller's `[leader]`,
+    /// [`controller_node::leader`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leader: Option<RobotId>,
+}
+
+/// `[teleop]`: the keys a scripted person presses to drive the leader
+/// (`target.leader`), a test's stand-in for `rendezvous teleop`
+/// ([`robot_agent::teleop`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopSpec {
+    /// `[time_s, key]` in order: key one of "up", "down", "left",
+    /// "right", "stop".
+    pub keys: Vec<(f64, Key)>,
+    /// Linear step per key, m/s (default 0.01).
+    #[serde(default = "default_linear_step")]
+    pub linear_step_mps: f64,
+    /// Turn-rate step per key, rad/s (default 0.05).
+    #[serde(default = "default_angular_step")]
+    pub angular_step_radps: f64,
+}
+
+fn default_linear_step() -> f64 {
+    robot_agent::teleop::DEFAULT_LINEAR_STEP_MPS
+}
+
+fn default_angular_step() -> f64 {
+    robot_agent::teleop::DEFAULT_ANGULAR_STEP_RADPS
 }
 
 /// `[landmarks]`.
@@ -402,6 +434,9 @@ pub struct Scenario {
     /// `[convergence]`.
     #[serde(default)]
     pub convergence: ConvergenceSpec,
+    /// `[teleop]`: the scripted keys that drive `target.leader`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teleop: Option<TeleopSpec>,
     /// Not a trial: the robots are driven from `robots.poses` (or
     /// `random`) to `robots.start` (`rendezvous start`), and the run ends
     /// once every one is there ([`POSITIONED_M`], [`POSITIONED_DEG`]).
@@ -539,6 +574,35 @@ impl Scenario {
                     }
                 }
             }
+        }
+        match (self.target.leader, &self.teleop) {
+            (Some(l), _) if !self.robots.ids.contains(&l) => {
+                return Err(invalid(
+                    "target.leader",
+                    format!("robot {l} is not in robots.ids; give one of their ids"),
+                ))
+            }
+            (Some(_), _) if self.target.motion.is_some() => {
+                return Err(invalid(
+                    "target.leader",
+                    "the formation follows either a path ([target.motion]) or a leader robot: \
+                     remove one of them",
+                ))
+            }
+            (None, Some(_)) => {
+                return Err(invalid(
+                    "teleop",
+                    "the keys drive the leader: give target.leader, or remove [teleop]",
+                ))
+            }
+            (_, Some(t)) => {
+                check_positive("teleop.linear_step_mps", t.linear_step_mps)?;
+                check_positive("teleop.angular_step_radps", t.angular_step_radps)?;
+                if let Err(e) = TeleopScript::new(&t.keys) {
+                    return Err(invalid("teleop.keys", e.to_string()));
+                }
+            }
+            _ => {}
         }
         if self.positioning && self.robots.start.is_none() {
             return Err(invalid(
@@ -804,6 +868,7 @@ impl Scenario {
                 position_m: POSITIONED_M,
                 heading_deg: POSITIONED_DEG,
             }),
+            leader: self.target.leader.filter(|_| !self.positioning),
         })
     }
 

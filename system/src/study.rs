@@ -317,6 +317,7 @@ mod tests {
             final_poses: Vec::new(),
             travel: None,
             positioning: None,
+            leader: None,
         }
     }
 

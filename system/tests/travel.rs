@@ -342,3 +342,97 @@ fn a_trial_begins_at_its_start_poses_and_bad_ones_are_refused() {
         .expect_err("refused");
     assert!(e.to_string().contains("robots.start"), "{e}");
 }
+
+/// Followers placed at random (seeded), clear of the leader and of each
+/// other by 0.2 m, facing anywhere.
+fn followers_at_random(scn: &mut Scenario, rng: &mut rand_chacha::ChaCha8Rng) {
+    use rand::Rng;
+    let mut poses = scn.robots.poses.clone().expect("the leader's pose");
+    poses.truncate(1);
+    while poses.len() < scn.robots.ids.len() {
+        let p = [
+            rng.random_range(0.1..0.9),
+            rng.random_range(0.1..0.9),
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        ];
+        if poses
+            .iter()
+            .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) >= 0.2)
+        {
+            poses.push(p);
+        }
+    }
+    scn.robots.poses = Some(poses);
+}
+
+/// The leader mode (`[target] leader`): robot 1 is driven by scripted
+/// teleop keys only (straight 0.2 m, a left arc of 0.4 m radius through
+/// 1 rad, 0.1 m straight: its end by hand), the followers start anywhere,
+/// form around it and keep their places while it drives. Over 20 random
+/// follower placements, noise-free and with 3 px of noise: the
+/// followers' RMS spacing error (the world's, about the leader) at most
+/// the 3 cm, zero contacts, and noise-free the formation ends
+/// formed and aligned.
+#[test]
+fn followers_keep_their_places_around_a_leader_driven_by_keys() {
+    use rand::SeedableRng;
+    let base = Scenario::parse(&text("leader")).expect("valid scenario");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(27);
+    // The leader's end by hand: from (0.3, 0.35) facing +x.
+    let (s1, c1) = 1f64.sin_cos();
+    let end = [0.5 + 0.4 * s1 + 0.1 * c1, 0.75 - 0.4 * c1 + 0.1 * s1];
+    let (mut worst_rms, mut worst_max) = ([0.0f64; 2], [0.0f64; 2]);
+    for trial in 0..20 {
+        let mut scn = base.clone();
+        followers_at_random(&mut scn, &mut rng);
+        for (k, noise_px) in [0.0, 3.0].into_iter().enumerate() {
+            let mut scn = scn.clone();
+            scn.camera.noise_px = noise_px;
+            scn.seed = trial;
+            let g = run_local(&scn).expect("runs").summary.ground_truth;
+            let l = g.leader.clone().expect("leader measures");
+            let at = (trial, noise_px, &l);
+            assert_eq!((g.collisions, g.wall_hits), (0, 0), "{at:?}");
+            assert!((l.leader_travel_m - 0.7).abs() < 1e-3, "{at:?}");
+            let p = &g.final_poses[0];
+            assert!(
+                (p.x_m - end[0]).hypot(p.y_m - end[1]) < 1e-3,
+                "{at:?}: the leader at {p:?}, by hand {end:?}"
+            );
+            assert!(l.led_s[0] > 80.0 && l.led_s[0] < 80.5, "{at:?}");
+            // Measured worst: 0.59 cm noise-free, 1.42 cm at 3 px.
+            let bound = if noise_px == 0.0 { 0.012 } else { 0.03 };
+            assert!(l.spacing_error_rms_m < bound, "{at:?}");
+            if noise_px == 0.0 {
+                assert!(g.converged, "{at:?}: {g:?}");
+            }
+            worst_rms[k] = worst_rms[k].max(l.spacing_error_rms_m);
+            worst_max[k] = worst_max[k].max(l.spacing_error_max_m);
+        }
+    }
+    eprintln!("worst spacing RMS {worst_rms:?} m, largest {worst_max:?} m");
+}
+
+/// A leader is a robot of the team, not with a path; keys need a leader.
+#[test]
+fn a_leader_with_a_path_or_keys_without_a_leader_are_refused() {
+    let t = text("leader");
+    let bad = |from: &str, to: &str, field: &str| {
+        let e = Scenario::parse(&t.replace(from, to))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(field), "{e}");
+    };
+    bad("leader = 1", "leader = 9", "target.leader");
+    bad("leader = 1\n", "", "teleop");
+    bad(
+        "leader = 1\n",
+        "leader = 1\n[target.motion]\nkind = \"circle\"\ncentre = [0.5, 0.5]\nradius_m = 0.2\nspeed_mps = 0.02\n",
+        "target.leader",
+    );
+    bad(
+        "[80.0, \"up\"], [80.0",
+        "[80.0, \"up\"], [70.0",
+        "teleop.keys",
+    );
+}

@@ -29,4 +29,5 @@ mod processes;
 mod recording;
 mod ros2;
 mod serial;
+mod teleop;
 mod vision;
