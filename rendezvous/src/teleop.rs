@@ -12,6 +12,14 @@
 //!   the velocity; one older than `--twist-timeout-ms` stops the robot
 //!   (a ROS 2 teleop publishes while keys are held).
 //!
+//! - **A script** (`--script FILE`, the scenario's `[teleop]` section as
+//!   a file: `keys = [[time_s, key], ...]`): the keys at their times, a
+//!   simulated run's stand-in for the person. The launcher runs it for a
+//!   scenario with a leader and `[teleop]`. With `--clock lockstep` the
+//!   times are the world's and it answers every world frame with one
+//!   command for it (as the in-process runner does, so both runs end at
+//!   the same poses); in real time they count from its start.
+//!
 //! The velocity goes out on the robot's command key at `--rate-hz`, each
 //! command valid for `--valid-ms`: the agent keeps its watchdog, so a
 //! teleop that dies leaves the robot stopped within that time. On quitting
@@ -23,7 +31,7 @@ use std::time::Duration;
 use anyhow::{Context as _, Result};
 use protocol::transport::{command_publisher, put, unix_time_s, ConnectArgs, Delivery};
 use protocol::RobotId;
-use robot_agent::teleop::{Key, Teleop, TeleopConfig};
+use robot_agent::teleop::{Key, Teleop, TeleopConfig, TeleopScript};
 use tokio::sync::mpsc;
 
 /// `rendezvous teleop`.
@@ -55,8 +63,19 @@ pub struct TeleopOptions {
     #[arg(long, default_value_t = robot_agent::teleop::DEFAULT_RATE_HZ)]
     pub rate_hz: f64,
     /// How long each command is valid, milliseconds.
-    #[arg(long, default_value_t = 250)]
-    pub valid_ms: u64,
+    #[arg(long, default_value_t = 250.0)]
+    pub valid_ms: f64,
+    /// Play the keys of this file (TOML: `keys = [[time_s, "up"], ...]`,
+    /// optional `linear_step_mps`, `angular_step_radps`) instead of reading
+    /// them.
+    #[arg(long, value_name = "FILE", conflicts_with = "twist_key")]
+    pub script: Option<std::path::PathBuf>,
+    /// A script's clock: `lockstep` answers each world frame at its time.
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub clock: protocol::Clock,
+    /// Exit when standard input closes (the launcher died).
+    #[arg(long)]
+    pub exit_with_parent: bool,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -152,12 +171,34 @@ fn read_keys(tx: mpsc::UnboundedSender<Input>) {
     });
 }
 
+/// Where the velocity comes from.
+enum Source {
+    /// Keys on standard input (a terminal in raw mode, or a pipe).
+    Keys,
+    /// A ROS 2 `Twist` key.
+    Twist(String),
+    /// A script, on the world's clock (lockstep) or its own.
+    Script(TeleopScript, protocol::Clock),
+}
+
+/// The script file: the scenario's `[teleop]`.
+fn read_script(path: &std::path::Path) -> Result<(TeleopScript, system::scenario::TeleopSpec)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let spec: system::scenario::TeleopSpec =
+        toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    let script = TeleopScript::new(&spec.keys).with_context(|| format!("{}", path.display()))?;
+    Ok((script, spec))
+}
+
 /// `rendezvous teleop`: true when it quit cleanly (a stop sent).
 pub fn teleop(o: TeleopOptions) -> Result<bool> {
     if !(o.rate_hz > 0.0 && o.rate_hz.is_finite()) {
         anyhow::bail!("--rate-hz {}: give a positive rate, e.g. 20", o.rate_hz);
     }
-    let valid_s = o.valid_ms as f64 / 1000.0;
+    let valid_s = o.valid_ms / 1000.0;
+    if !(valid_s > 0.0 && valid_s.is_finite()) {
+        anyhow::bail!("--valid-ms {}: give a positive time, e.g. 250", o.valid_ms);
+    }
     if 1.0 / o.rate_hz >= valid_s {
         anyhow::bail!(
             "--rate-hz {} sends a command every {:.0} ms, not within --valid-ms {}: \
@@ -167,88 +208,164 @@ pub fn teleop(o: TeleopOptions) -> Result<bool> {
             o.valid_ms
         );
     }
-    let config = TeleopConfig {
+    let mut config = TeleopConfig {
         linear_step_mps: o.linear_step_mps,
         angular_step_radps: o.angular_step_radps,
         max_linear_mps: o.max_linear_mps,
         max_angular_radps: o.max_angular_radps,
         ..TeleopConfig::new(o.robot, valid_s)
     };
-    let mut teleop = Teleop::new(config);
-    let (tx, mut rx) = mpsc::unbounded_channel();
-    let twist = o.twist_key.clone();
-    let _raw = match &twist {
-        None => {
+    let source = match (&o.script, &o.twist_key) {
+        (Some(path), _) => {
+            let (script, spec) = read_script(path)?;
+            config.linear_step_mps = spec.linear_step_mps;
+            config.angular_step_radps = spec.angular_step_radps;
+            Source::Script(script, o.clock)
+        }
+        (None, Some(key)) => Source::Twist(key.clone()),
+        (None, None) => Source::Keys,
+    };
+    let (tx, rx) = mpsc::unbounded_channel();
+    let _raw = match source {
+        Source::Keys => {
             let raw = RawMode::new();
             read_keys(tx.clone());
             raw
         }
-        Some(_) => RawMode(None),
+        _ => RawMode(None),
     };
-    protocol::transport::run_node(&o.connect, |session, keys| async move {
-        let publisher = command_publisher(&session, keys.cmd_vel(o.robot), Delivery::Latest)
-            .await
-            .context("the command publisher")?;
-        let _subscriber = match &twist {
-            Some(key) => {
-                let tx = tx.clone();
-                Some(
-                    session
-                        .declare_subscriber(key.clone())
-                        .callback(move |s| {
-                            match protocol::agent_to_ros2::decode_twist(&s.payload().to_bytes()) {
-                                Ok(t) => {
-                                    let _ = tx.send(Input::Twist(t.linear[0], t.angular[2]));
-                                }
-                                Err(e) => tracing::warn!("a Twist that does not decode: {e}"),
-                            }
-                        })
-                        .await
-                        .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))?,
-                )
+    let connect = o.connect.clone();
+    protocol::transport::run_node(&connect, |session, keys| async move {
+        drive(&o, Teleop::new(config), source, (tx, rx), (&session, &keys)).await
+    })
+}
+
+/// The teleop's loop until its input ends or it is told to stop; then a
+/// stop.
+async fn drive(
+    o: &TeleopOptions,
+    mut teleop: Teleop,
+    mut source: Source,
+    (tx, mut rx): (mpsc::UnboundedSender<Input>, mpsc::UnboundedReceiver<Input>),
+    (session, keys): (&zenoh::Session, &protocol::Keys),
+) -> Result<bool> {
+    let lockstep = matches!(source, Source::Script(_, protocol::Clock::Lockstep));
+    let delivery = if lockstep {
+        Delivery::Every
+    } else {
+        Delivery::Latest
+    };
+    let publisher = command_publisher(session, keys.cmd_vel(o.robot), delivery)
+        .await
+        .context("the command publisher")?;
+    let _twists = match &source {
+        Source::Twist(key) => Some(twist_subscriber(session, key, tx.clone()).await?),
+        _ => None,
+    };
+    let frames = match lockstep {
+        true => Some(
+            session
+                .declare_subscriber(keys.world_state())
+                .await
+                .map_err(|e| anyhow::anyhow!("subscribe the world's frames: {e}"))?,
+        ),
+        false => None,
+    };
+    match &source {
+        Source::Twist(key) => eprintln!("teleop of robot {}: the velocity from {key}", o.robot),
+        Source::Script(..) => eprintln!("teleop of robot {}: a script of keys", o.robot),
+        Source::Keys => eprintln!(
+            "teleop of robot {}: arrows or w/x (speed), a/d (turn), space (stop), q (quit)",
+            o.robot
+        ),
+    }
+    let stop = protocol::transport::shutdown_requested(o.exit_with_parent);
+    tokio::pin!(stop);
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / o.rate_hz));
+    let timeout = Duration::from_millis(o.twist_timeout_ms);
+    let started = tokio::time::Instant::now();
+    let mut last_twist: Option<tokio::time::Instant> = None;
+    let mut shown = (f64::NAN, f64::NAN);
+    loop {
+        tokio::select! {
+            _ = &mut stop => break,
+            input = rx.recv() => match input {
+                Some(Input::Key(k)) => teleop.key(k),
+                Some(Input::Twist(v, w)) => {
+                    teleop.set(v, w);
+                    last_twist = Some(tokio::time::Instant::now());
+                }
+                Some(Input::Quit) | None => break,
+            },
+            sample = next_frame(frames.as_ref()) => {
+                // Lockstep: one command per world frame, at its time.
+                let Some(sample) = sample else { break };
+                let Ok(state) = protocol::transport::decode_sample::<protocol::WorldState>(&sample) else {
+                    continue;
+                };
+                if let Source::Script(script, _) = &mut source {
+                    script.play(state.time_s, &mut teleop);
+                }
+                put(&publisher, &teleop.command_for(state.time_s, state.tick)).await?;
             }
-            None => None,
-        };
-        match &twist {
-            Some(key) => eprintln!("teleop of robot {}: the velocity from {key}", o.robot),
-            None => eprintln!(
-                "teleop of robot {}: arrows or w/x (speed), a/d (turn), space (stop), q (quit)",
-                o.robot
-            ),
-        }
-        let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / o.rate_hz));
-        let timeout = Duration::from_millis(o.twist_timeout_ms);
-        let mut last_twist: Option<tokio::time::Instant> = None;
-        let mut shown = (f64::NAN, f64::NAN);
-        loop {
-            tokio::select! {
-                input = rx.recv() => match input {
-                    Some(Input::Key(k)) => teleop.key(k),
-                    Some(Input::Twist(v, w)) => {
-                        teleop.set(v, w);
-                        last_twist = Some(tokio::time::Instant::now());
+            _ = tick.tick(), if !lockstep => {
+                match &mut source {
+                    Source::Script(script, _) => {
+                        script.play(started.elapsed().as_secs_f64(), &mut teleop)
                     }
-                    Some(Input::Quit) | None => break,
-                },
-                _ = tick.tick() => {
-                    if last_twist.is_some_and(|t| t.elapsed() > timeout) {
+                    _ if last_twist.is_some_and(|t| t.elapsed() > timeout) => {
                         teleop.set(0.0, 0.0);
                         last_twist = None;
                     }
-                    put(&publisher, &teleop.command(unix_time_s())).await?;
+                    _ => {}
                 }
-                _ = protocol::transport::shutdown_signal() => break,
-            }
-            let now = teleop.velocity();
-            if now != shown {
-                eprint!("\rv = {:+.3} m/s, omega = {:+.3} rad/s   ", now.0, now.1);
-                shown = now;
+                put(&publisher, &teleop.command(unix_time_s())).await?;
             }
         }
+        let now = teleop.velocity();
+        if now != shown && matches!(source, Source::Keys) {
+            eprint!("\rv = {:+.3} m/s, omega = {:+.3} rad/s   ", now.0, now.1);
+            shown = now;
+        }
+    }
+    if !lockstep {
         put(&publisher, &teleop.stop(unix_time_s())).await?;
-        eprintln!("\nteleop of robot {}: stopped", o.robot);
-        Ok(true)
-    })
+    }
+    eprintln!("\nteleop of robot {}: stopped", o.robot);
+    Ok(true)
+}
+
+/// The next world frame (never, without a subscriber; None once it
+/// closes).
+async fn next_frame(
+    frames: Option<
+        &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    >,
+) -> Option<zenoh::sample::Sample> {
+    match frames {
+        Some(f) => f.recv_async().await.ok(),
+        None => std::future::pending().await,
+    }
+}
+
+/// The `Twist`s on `key`, decoded, into the loop.
+async fn twist_subscriber(
+    session: &zenoh::Session,
+    key: &str,
+    tx: mpsc::UnboundedSender<Input>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(key.to_string())
+        .callback(
+            move |s| match protocol::agent_to_ros2::decode_twist(&s.payload().to_bytes()) {
+                Ok(t) => {
+                    let _ = tx.send(Input::Twist(t.linear[0], t.angular[2]));
+                }
+                Err(e) => tracing::warn!("a Twist that does not decode: {e}"),
+            },
+        )
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribe {key}: {e}"))
 }
 
 #[cfg(test)]

@@ -129,7 +129,7 @@ fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<Rob
 }
 
 /// The robots' centroid, metres.
-pub(crate) fn centroid(p: &[RobotPose]) -> (f64, f64) {
+pub fn centroid(p: &[RobotPose]) -> (f64, f64) {
     let n = p.len() as f64;
     p.iter()
         .fold((0.0, 0.0), |a, q| (a.0 + q.x_m / n, a.1 + q.y_m / n))

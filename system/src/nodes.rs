@@ -128,6 +128,9 @@ pub struct NodeSettings {
     /// The agents' ROS 2 bridge driver through the real bridge to
     /// CycloneDDS robots (`[agent] driver = "ros2-fake"`).
     pub ros2_fake: bool,
+    /// The scripted person at a leader's keys (`[target] leader` with
+    /// `[teleop]`): the leader and the keys (`rendezvous teleop --script`).
+    pub teleop: Option<(RobotId, crate::scenario::TeleopSpec)>,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -272,6 +275,11 @@ impl NodeSettings {
                 .collect(),
             base_station: scn.agent.base_station,
             ros2_fake: scn.agent.driver == crate::scenario::AgentDriver::Ros2Fake,
+            teleop: scn
+                .target
+                .leader
+                .zip(scn.teleop.clone())
+                .filter(|_| !scn.positioning),
             serial_fake: match scn.agent.driver {
                 crate::scenario::AgentDriver::Sim | crate::scenario::AgentDriver::Ros2Fake => None,
                 crate::scenario::AgentDriver::SerialFake => Some(
@@ -368,6 +376,10 @@ impl NodeSettings {
         if self.ros2_fake {
             std::fs::write(files.dds_config(), LOOPBACK_DDS)?;
         }
+        if let Some((_, spec)) = &self.teleop {
+            let text = toml::to_string(spec).map_err(std::io::Error::other)?;
+            std::fs::write(files.teleop(), text)?;
+        }
         Ok(())
     }
 
@@ -389,6 +401,27 @@ impl NodeSettings {
                 args,
             });
         };
+        // The scripted person first: listening before the world's first
+        // frame, it answers every one (a real lab's person runs
+        // `rendezvous teleop` instead).
+        if let (Some((robot, _)), true) = (&self.teleop, roles.contains(&NodeRole::World)) {
+            push(
+                "teleop".into(),
+                Role::Operator,
+                "rendezvous",
+                strings([
+                    "teleop",
+                    "--robot",
+                    &robot.to_string(),
+                    "--script",
+                    &path(&files.teleop()),
+                    "--clock",
+                    &clock,
+                    "--valid-ms",
+                    &self.command_valid_ms.to_string(),
+                ]),
+            );
+        }
         if roles.contains(&NodeRole::World) {
             push(
                 "world".into(),
@@ -715,6 +748,11 @@ impl NodeFiles {
             camera: dir.join("camera.toml"),
             dir: dir.to_path_buf(),
         }
+    }
+
+    /// `teleop.toml`: a scripted person's keys (`rendezvous teleop --script`).
+    pub fn teleop(&self) -> PathBuf {
+        self.dir.join("teleop.toml")
     }
 
     /// CycloneDDS's configuration of the ROS 2 demo.

@@ -30,7 +30,8 @@ fn f(v: &Value, key: &str) -> f64 {
 
 /// fig5, fig6 and fixed-camera (50 ms camera latency, actuator lag, walls)
 /// over processes in lockstep end exactly where the in-process runner ends
-/// (a travelling formation too, with its measures):
+/// (a travelling formation too, with its measures, and a leader driven by
+/// a scripted teleop process):
 /// the same seeds and the same node steps give bit-identical runs, so the
 /// numbers are equal, not close. fig6 also with `--peer-links` (the nodes
 /// linked to one another directly, the router kept for discovery).
@@ -46,6 +47,9 @@ fn lockstep_over_processes_matches_run_local() {
         ("moving-circle", &[][..]),
         // The way to the start poses (`rendezvous start`).
         ("start-poses", &["start"][..]),
+        // A leader driven by the scripted person (`rendezvous teleop
+        // --script`, answering each frame), followed.
+        ("leader", &[][..]),
     ] {
         let positioning = extra == ["start"];
         let extra = if positioning { &[][..] } else { extra };

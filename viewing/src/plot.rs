@@ -11,7 +11,13 @@
 //!   controller's image estimate, and the ground truth when the world is
 //!   recorded), the switch to step 2 marked;
 //! - (f) `f-noise-sweep`: final distance error against pixel noise (from a
-//!   sweep table, [`plot_sweep`]).
+//!   sweep table, [`plot_sweep`]);
+//! - (g) `g-travel`: a formation that travels, from the world's ground
+//!   truth: the robots' centroid's distance from the path's reference
+//!   centre (the controller's `motion`, on the landmark frame) and, with a
+//!   leader (the robot whose state is `leader`), the followers' spacing
+//!   error about it ([`sim_world::leader::spacing_error_m`]); the
+//!   motion's start and end marked. Only for a run that travels.
 //!
 //! Times are seconds from the first frame. A robot has the same colour in
 //! every panel (by its rank among the ids).
@@ -62,6 +68,8 @@ pub struct Series {
     /// Ground-truth formation error per world state (percent), when the
     /// target poses are known.
     pub true_error: Vec<(f64, f64)>,
+    /// The target poses, when known.
+    pub target: Vec<protocol::RobotPose>,
 }
 
 impl Series {
@@ -133,7 +141,67 @@ impl Series {
             status,
             image_size,
             true_error,
+            target: target.map(<[_]>::to_vec).unwrap_or_default(),
         }
+    }
+
+    /// Panel (g)'s rows, `(t_s, centre off the path m, spacing error m)`:
+    /// one per controller status with a motion or a leader, against the
+    /// world state of its capture time (the nearest within half a frame
+    /// of 10 Hz).
+    pub fn travel(&self) -> Vec<(f64, Option<f64>, Option<f64>)> {
+        let t0 = self.t0();
+        let mut out = Vec::new();
+        for st in &self.status {
+            let leader = st
+                .robots
+                .iter()
+                .find(|r| r.status == protocol::CommandState::Leader)
+                .map(|r| r.id);
+            if st.motion.is_none() && leader.is_none() {
+                continue;
+            }
+            let i = self
+                .world
+                .partition_point(|w| w.time_s < st.capture_time_s - 1e-9);
+            let Some(w) = [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| self.world.get(k))
+                .min_by(|a, b| {
+                    let d = |w: &WorldState| (w.time_s - st.capture_time_s).abs();
+                    d(a).total_cmp(&d(b))
+                })
+                .filter(|w| (w.time_s - st.capture_time_s).abs() <= 0.05)
+            else {
+                continue;
+            };
+            let poses: Vec<protocol::RobotPose> = w.robots.iter().map(|r| r.pose).collect();
+            let off_path = st
+                .motion
+                .filter(|m| m.phase == protocol::MotionPhase::Moving)
+                .and_then(|m| {
+                    let c = landmark_to_floor(w, m.centre_m)?;
+                    let (x, y) = sim_world::metrics::centroid(&poses);
+                    Some((x - c[0]).hypot(y - c[1]))
+                });
+            let spacing = leader.and_then(|id| {
+                let k = poses.iter().position(|p| p.id == id)?;
+                let target = self.target_in_order(&poses)?;
+                Some(sim_world::leader::spacing_error_m(&poses, &target, k))
+            });
+            out.push((st.capture_time_s - t0, off_path, spacing));
+        }
+        out
+    }
+
+    /// The target poses in the order of `poses` (by id), if every robot
+    /// has one.
+    fn target_in_order(&self, poses: &[protocol::RobotPose]) -> Option<Vec<protocol::RobotPose>> {
+        poses
+            .iter()
+            .map(|p| self.target.iter().find(|t| t.id == p.id).copied())
+            .collect()
     }
 
     fn rank(&self, id: RobotId) -> usize {
@@ -515,6 +583,106 @@ fn formation_error<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series
     Ok(())
 }
 
+/// A point `q` of the landmark frame (`c0` at the origin, `x` toward
+/// `c1`) on the floor of `w`, from its first two landmarks.
+fn landmark_to_floor(w: &WorldState, q: [f64; 2]) -> Option<[f64; 2]> {
+    let (c0, c1) = (w.landmarks.first()?.1, w.landmarks.get(1)?.1);
+    let (dx, dy) = (c1[0] - c0[0], c1[1] - c0[1]);
+    let l = dx.hypot(dy);
+    if !(l > 0.0) {
+        return None;
+    }
+    let (c, s) = (dx / l, dy / l);
+    Some([c0[0] + c * q[0] - s * q[1], c0[1] + s * q[0] + c * q[1]])
+}
+
+fn travel<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let rows = s.travel();
+    let cm = |v: Option<f64>| v.map(|x| 100.0 * x);
+    let off: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|(t, o, _)| cm(*o).map(|v| (*t, v)))
+        .collect();
+    let spacing: Vec<(f64, f64)> = rows
+        .iter()
+        .filter_map(|(t, _, e)| cm(*e).map(|v| (*t, v)))
+        .collect();
+    let (x0, x1) = span(rows.iter().map(|r| r.0), 0.0);
+    let (_, y1) = span(off.iter().chain(&spacing).map(|p| p.1).chain([0.0]), 0.1);
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption("(g) A formation that travels", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x0..x1, 0.0..y1.max(0.1)));
+    t!(chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("ground truth (cm)")
+        .draw());
+    for (series, colour, label) in [
+        (off, PALETTE[0], "centroid off the path"),
+        (
+            spacing,
+            PALETTE[3],
+            "followers' spacing error about the leader",
+        ),
+    ] {
+        if series.is_empty() {
+            continue;
+        }
+        t!(chart
+            .draw_series(LineSeries::new(series, colour.stroke_width(2)))
+            .map(|a| a.label(label).legend(move |(x, y)| PathElement::new(
+                vec![(x, y), (x + 20, y)],
+                colour.stroke_width(2)
+            ))));
+    }
+    let t0 = s.t0();
+    let moving = || {
+        s.status
+            .iter()
+            .filter(|st| {
+                st.motion
+                    .is_some_and(|m| m.phase == protocol::MotionPhase::Moving)
+            })
+            .map(|st| st.capture_time_s - t0)
+    };
+    for (t, what) in [
+        (moving().next(), "moving from"),
+        (moving().next_back(), "moving until"),
+    ] {
+        if let Some(t) = t {
+            t!(chart
+                .draw_series(DashedLineSeries::new(
+                    [(t, 0.0), (t, y1.max(0.1))],
+                    6,
+                    4,
+                    BLACK.stroke_width(1)
+                ))
+                .map(|a| a
+                    .label(format!("{what} {t:.1} s"))
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK))));
+        }
+    }
+    t!(legend(&mut chart, SeriesLabelPosition::UpperRight, 15));
+    t!(root.present());
+    Ok(())
+}
+
+fn csv_g(s: &Series) -> String {
+    let mut out = String::from(
+        "t_s,centroid_off_path_m,spacing_error_m
+",
+    );
+    let f = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+    for (t, o, e) in s.travel() {
+        let _ = writeln!(out, "{t},{},{}", f(o), f(e));
+    }
+    out
+}
+
 /// The CSV of each panel.
 fn csv_a(s: &Series) -> String {
     let mut out = String::from("t_s,robot,x_m,y_m,heading_rad,camera_x_m,camera_y_m,camera_z_m\n");
@@ -647,7 +815,8 @@ fn write_panel(
     Ok(vec![png_path, svg_path, csv_path])
 }
 
-/// Writes panels (a)-(e) of a recording into `dir`; returns the files.
+/// Writes panels (a)-(e), and (g) for a run that travels, of a recording
+/// into `dir`; returns the files.
 pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
     font()?;
     std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
@@ -674,6 +843,9 @@ pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
         panel!("c-homography", csv_c(s), homography);
         panel!("d-velocities", csv_d(s), velocities);
         panel!("e-formation-error", csv_e(s), formation_error);
+    }
+    if !s.world.is_empty() && !s.travel().is_empty() {
+        panel!("g-travel", csv_g(s), travel);
     }
     if files.is_empty() {
         bail!("the recording holds no world state, image points or controller status to plot");
@@ -819,5 +991,90 @@ mod tests {
         // Robots not in the world are left out; an empty set stays empty.
         assert_eq!(formation_order(&w, &[2, 4, 9]), vec![2, 4]);
         assert!(formation_order(&world(&[]), &[1, 2]).is_empty());
+    }
+
+    fn status(t: f64, leader: Option<RobotId>, centre: Option<[f64; 2]>) -> ControllerStatus {
+        let robot = |id: RobotId| protocol::RobotStatus {
+            id,
+            status: if Some(id) == leader {
+                protocol::CommandState::Leader
+            } else {
+                protocol::CommandState::Active
+            },
+            linear_mps: 0.0,
+            angular_radps: 0.0,
+            rho: None,
+            alpha: None,
+            desired_px: None,
+            desired_floor: None,
+            floor: None,
+            heading_rad: None,
+            held_by: None,
+        };
+        ControllerStatus {
+            frame: 1,
+            capture_time_s: t,
+            step: 1,
+            homography: None,
+            target_homography: None,
+            scale: None,
+            rotation: None,
+            formation_error_percent: None,
+            distance_error_percent: None,
+            robots: vec![robot(1), robot(2), robot(3)],
+            missing: vec![],
+            unknown: vec![],
+            offline: vec![],
+            error: None,
+            stalled_s: None,
+            estopped: false,
+            motion: centre.map(|c| protocol::MotionStatus {
+                phase: protocol::MotionPhase::Moving,
+                path_time_s: t,
+                centre_m: c,
+                rotation_rad: 0.0,
+            }),
+            positioning: None,
+            counters: protocol::Counters::default(),
+        }
+    }
+
+    /// Panel (g) by hand: landmarks c0 at (1, 2), c1 straight up (+y), so
+    /// the landmark frame's (0.1, 0) is the floor's (1, 2.1); the robots'
+    /// centroid 3 cm beside it. A leader 1 with followers 2 and 3 whose
+    /// offsets are the target's but one 4 cm long: its spacing error,
+    /// the best rotation about the leader being none, is sqrt(0.04^2 / 2).
+    #[test]
+    fn the_travel_panel_measures_the_path_and_the_spacing() {
+        let pose = |id, x_m, y_m| RobotPose {
+            id,
+            x_m,
+            y_m,
+            heading_rad: 0.0,
+        };
+        let mut w = world(&[(1, 0.97, 2.1), (2, 1.17, 2.1), (3, 0.77, 2.1)]);
+        // Followers at +0.2 and -0.2 along x: the target's offsets are
+        // +0.2 and -0.16 (the second 4 cm longer).
+        w.landmarks = vec![(100, [1.0, 2.0]), (101, [1.0, 3.0])];
+        w.time_s = 5.0;
+        let s = Series {
+            robots: vec![1, 2, 3],
+            world: vec![w],
+            status: vec![
+                status(5.0, None, Some([0.1, 0.0])),
+                status(5.0, Some(1), None),
+                status(5.0, None, None),
+            ],
+            target: vec![pose(1, 0.0, 0.0), pose(2, 0.2, 0.0), pose(3, -0.16, 0.0)],
+            ..Series::default()
+        };
+        let rows = s.travel();
+        assert_eq!(rows.len(), 2, "{rows:?}");
+        let off = rows[0].1.expect("off the path");
+        assert!((off - 0.03).abs() < 1e-12, "{off}");
+        assert_eq!(rows[0].2, None);
+        let e = rows[1].2.expect("spacing");
+        assert!((e - (0.04f64 * 0.04 / 2.0).sqrt()).abs() < 1e-12, "{e}");
+        assert!(csv_g(&s).starts_with("t_s,centroid_off_path_m,spacing_error_m\n"));
     }
 }
