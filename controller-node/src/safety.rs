@@ -286,9 +286,18 @@ impl SafetyConfig {
         let floor = self.floor_distance();
         let mut dc = self.centre_distance();
         if let (Some(ga), Some(gb)) = (a.goal, b.goal) {
-            let s = (ga[0] - gb[0]).hypot(ga[1] - gb[1]);
-            if s.is_finite() {
-                dc = dc.min(s - self.clearance_m / 2.0).max(floor);
+            let (dx, dy) = (ga[0] - gb[0], ga[1] - gb[1]);
+            let bound = dc + self.clearance_m / 2.0;
+            let far = dx * dx + dy * dy;
+            if far.is_finite() && far >= bound * bound {
+                // The places are farther apart than the distance kept:
+                // their distance would not lower it (no square root).
+                dc = dc.max(floor);
+            } else {
+                let s = dx.hypot(dy);
+                if s.is_finite() {
+                    dc = dc.min(s - self.clearance_m / 2.0).max(floor);
+                }
             }
         }
         let to_go = |b: &Body| {
@@ -730,6 +739,15 @@ impl SafetyFilter {
         }
         // Each group's variables and rows, by its root.
         let roots: Vec<usize> = (0..m).map(|k| sets.root(k)).collect();
+        if !rows.iter().any(|r| r.excess(&u) > 0.0) {
+            // The asked velocities meet every row (most frames): no QP.
+            self.warm = HashMap::new();
+            self.stats = SolveStats {
+                groups: (0..m).filter(|&k| roots[k] == k).count(),
+                ..SolveStats::default()
+            };
+            return (u, met);
+        }
         let mut members = vec![Vec::new(); m];
         let mut local = vec![usize::MAX; m];
         for k in 0..m {
@@ -1338,39 +1356,58 @@ fn give_way(
     // The pairs are judged on the asks before the rule (the law's, turned
     // by the deadlock bias where it acts).
     let law = asked.to_vec();
-    for i in 0..n {
-        for j in i + 1..n {
-            if var[i] == usize::MAX || var[j] == usize::MAX {
-                continue;
-            }
-            // The first of the pair on ties, so the rule is deterministic.
-            let (first, other) = if to_go(&bodies[i]) >= to_go(&bodies[j]) {
-                (i, j)
-            } else {
-                (j, i)
-            };
-            let r = [p[other][0] - p[first][0], p[other][1] - p[first][1]];
-            let dist = dot(r, r).sqrt();
-            let (_, dp) = c.pair_distances(&bodies[i], &bodies[j]);
-            let reach = if dp > 0.0 { dp + c.give_way_m } else { 0.0 };
-            let du = [law[other][0] - law[first][0], law[other][1] - law[first][1]];
-            if dist >= reach || dist == 0.0 || dot(r, du) >= 0.0 {
-                continue; // apart, or not closing
-            }
-            let line = [r[0] / dist, r[1] / dist];
-            let tangent = [-line[1], line[0]];
-            let slide = dot(law[first], tangent);
-            let along = dot(asked[other], tangent);
-            if slide * along > 0.0 && slide.abs() >= SLIDING * dot(law[first], line).abs() {
-                asked[other] = [
-                    asked[other][0] - along * tangent[0],
-                    asked[other][1] - along * tangent[1],
-                ];
-                gave[other] = true;
-            }
+    for (i, j) in closing_candidates(c, p, var) {
+        // The first of the pair on ties, so the rule is deterministic.
+        let (first, other) = if to_go(&bodies[i]) >= to_go(&bodies[j]) {
+            (i, j)
+        } else {
+            (j, i)
+        };
+        let r = [p[other][0] - p[first][0], p[other][1] - p[first][1]];
+        let dist = dot(r, r).sqrt();
+        let (_, dp) = c.pair_distances(&bodies[i], &bodies[j]);
+        let reach = if dp > 0.0 { dp + c.give_way_m } else { 0.0 };
+        let du = [law[other][0] - law[first][0], law[other][1] - law[first][1]];
+        if dist >= reach || dist == 0.0 || dot(r, du) >= 0.0 {
+            continue; // apart, or not closing
+        }
+        let line = [r[0] / dist, r[1] / dist];
+        let tangent = [-line[1], line[0]];
+        let slide = dot(law[first], tangent);
+        let along = dot(asked[other], tangent);
+        if slide * along > 0.0 && slide.abs() >= SLIDING * dot(law[first], line).abs() {
+            asked[other] = [
+                asked[other][0] - along * tangent[0],
+                asked[other][1] - along * tangent[1],
+            ];
+            gave[other] = true;
         }
     }
     gave
+}
+
+/// The pairs of moving robots whose points are near enough for the
+/// give-way rule (within the widest points' distance a pair can keep plus
+/// `give_way_m`: [`SafetyConfig::pair_distances`] never exceeds it),
+/// found by sweeping the points in order of `x`, in the order `(i, j)`
+/// that the rule judges them (each ruling changes the next).
+fn closing_candidates(c: &SafetyConfig, p: &[[f64; 2]], var: &[usize]) -> Vec<(usize, usize)> {
+    let limit = c.centre_distance().max(c.floor_distance()) + c.projection_m + c.give_way_m;
+    let mut order: Vec<usize> = (0..p.len()).filter(|&k| var[k] != usize::MAX).collect();
+    order.sort_by(|&a, &b| p[a][0].total_cmp(&p[b][0]).then(a.cmp(&b)));
+    let mut pairs = Vec::new();
+    for (o, &a) in order.iter().enumerate() {
+        for &b in &order[o + 1..] {
+            if !(p[b][0] - p[a][0] < limit) {
+                break;
+            }
+            if (p[a][1] - p[b][1]).abs() < limit {
+                pairs.push((a.min(b), a.max(b)));
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs
 }
 
 /// The same QP by Clarabel's interior point (rows over variables

@@ -1,11 +1,14 @@
 //! `rendezvous record` and `rendezvous replay`: the Zenoh side of
 //! recordings (the file side is [`crate::recording`]).
 //!
-//! The recorder subscribes to everything under the namespace, writes each
-//! sample as it arrives, flushes a chunk every second, declares
+//! The recorder ([`LiveRecording`]) subscribes to everything under the
+//! namespace with a callback that only copies each sample into a channel;
+//! a writer thread takes what has arrived every 5 ms, writes it, draws the
+//! Foxglove channels, and flushes a chunk every second. It declares
 //! `alive/operator/recorder` once subscribed (the launcher starts the nodes
-//! after it), and finishes the file on SIGINT, SIGTERM, `--duration-s` or a
-//! closed standard input. Replay republishes the raw wire bytes of the
+//! after it), and `rendezvous record` finishes the file on SIGINT, SIGTERM,
+//! `--duration-s` or a closed standard input. `rendezvous up` runs it on
+//! its embedded router's own session. Replay republishes the raw wire bytes of the
 //! chosen keys with their recorded spacing (or as fast as possible).
 
 use std::path::PathBuf;
@@ -14,7 +17,6 @@ use std::time::Duration;
 use anyhow::{anyhow, Context, Result};
 use protocol::transport::{shutdown_requested, ConnectArgs, Delivery, ZenohContext};
 use protocol::{Keys, Role};
-use zenoh::handlers::FifoChannel;
 
 use viewing::recording::{read, McapRecorder, RecordCounts, Recording};
 use viewing::visual::{Counts as VisualCounts, Visualizer};
@@ -37,6 +39,9 @@ pub struct RecordOptions {
     pub connect: ConnectArgs,
 }
 
+/// Drawn camera images per second, unless told otherwise.
+pub const DEFAULT_IMAGE_HZ: f64 = 5.0;
+
 /// What the Foxglove channels draw (recorder and live view).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ViewArgs {
@@ -45,7 +50,7 @@ pub struct ViewArgs {
     #[arg(long)]
     pub no_foxglove: bool,
     /// Drawn camera images per second at most; 0 for none.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = DEFAULT_IMAGE_HZ)]
     pub image_hz: f64,
     /// The robots' radius in the floor scene, metres.
     #[arg(long, default_value_t = 0.0625)]
@@ -113,60 +118,292 @@ pub(crate) fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
-/// What the receiving loop hands the writer thread.
+/// What the subscriber's callback hands the writer thread.
 enum ToWriter {
     Message(String, Vec<u8>, u64),
-    Flush,
+    /// The recording is over: finish the file.
+    End,
 }
 
 /// Messages waiting for the writer above which it stops drawing images.
 const PRESSURE_BACKLOG: usize = 256;
 
-/// The writer thread: owns the file, so that no write or flush runs on the
-/// async runtime's workers, and draws the Foxglove channels (so that an
-/// image never holds up reception); returns the counts when the channel
-/// closes.
-fn writer(
-    mut recorder: McapRecorder<std::io::BufWriter<std::fs::File>>,
-    mut view: Option<Visualizer>,
-    rx: std::sync::mpsc::Receiver<ToWriter>,
-    backlog: std::sync::Arc<std::sync::atomic::AtomicUsize>,
-) -> Result<(RecordCounts, Option<VisualCounts>)> {
-    use std::sync::atomic::Ordering;
-    for m in rx {
-        let waiting = backlog.fetch_sub(1, Ordering::Relaxed);
-        match m {
-            ToWriter::Message(topic, bytes, t) => {
-                let decoded = recorder.record(&topic, &bytes, t)?;
-                if let (Some(view), Some(m)) = (&mut view, decoded) {
-                    for out in view.on_message(&m, t, waiting > PRESSURE_BACKLOG) {
-                        recorder.record_foxglove(&out)?;
-                    }
-                }
-            }
-            ToWriter::Flush => recorder.flush()?,
-        }
-    }
-    Ok((recorder.finish()?, view.map(|v| v.counts())))
+/// Wire bytes waiting for the writer above which a message is dropped
+/// (and counted) rather than held: a writer that falls far behind never
+/// takes the machine's memory.
+const BACKLOG_LIMIT_BYTES: usize = 256 << 20;
+
+/// What the callback and the writer share: messages and bytes waiting,
+/// messages dropped at [`BACKLOG_LIMIT_BYTES`].
+#[derive(Debug, Default)]
+struct Backlog {
+    messages: std::sync::atomic::AtomicUsize,
+    bytes: std::sync::atomic::AtomicUsize,
+    dropped: std::sync::atomic::AtomicU64,
 }
 
-/// What the recorder wrote, on stderr.
-fn say_written(out: &std::path::Path, counts: RecordCounts, view: Option<VisualCounts>) {
-    eprintln!(
-        "{}: {} messages, {} undecodable",
+/// How long the writer sleeps between taking what has arrived: the
+/// receive path never wakes it (a send to a receiver that is not waiting
+/// is a push, no system call), so a message costs the receiving thread
+/// one copy and one push.
+const BATCH_PERIOD: Duration = Duration::from_millis(5);
+
+/// How often the writer closes a chunk (what a crash can lose).
+const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+
+/// Wire bytes held for drawing at the end, at most (above it the writer
+/// draws the held messages and draws live from then on).
+const DEFER_LIMIT_BYTES: usize = 64 << 20;
+
+/// When the writer draws the Foxglove channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Drawing {
+    /// As the messages arrive (a live recording, `rendezvous record`).
+    Live,
+    /// After the run, from the messages as received (a lockstep run, whose
+    /// cycle waits on every wake-up: drawing beside it cost fig6 about a
+    /// fifth of its cycles even at idle priority); the same channels, and
+    /// no image dropped under pressure.
+    AtTheEnd,
+}
+
+/// Messages held for drawing at the end: each one's wire bytes and
+/// reception time, and their bytes in all.
+type Held = (Vec<(Vec<u8>, u64)>, usize);
+
+/// The Foxglove side of the writer: the visualizer and, when drawing at
+/// the end, the messages held for it.
+struct Draw {
+    view: Visualizer,
+    held: Option<Held>,
+}
+
+impl Draw {
+    /// Draws one decoded message into `recorder`.
+    fn draw(
+        view: &mut Visualizer,
+        recorder: &mut McapRecorder<std::io::BufWriter<std::fs::File>>,
+        m: &viewing::message::AnyMessage,
+        t: u64,
+        pressure: bool,
+    ) -> Result<()> {
+        for out in view.on_message(m, t, pressure) {
+            recorder.record_foxglove(&out)?;
+        }
+        Ok(())
+    }
+
+    /// Draws every held message, in the order received.
+    fn draw_held(
+        &mut self,
+        recorder: &mut McapRecorder<std::io::BufWriter<std::fs::File>>,
+    ) -> Result<()> {
+        let Some((held, _)) = self.held.take() else {
+            return Ok(());
+        };
+        for (bytes, t) in held {
+            if let Ok(m) = viewing::message::AnyMessage::decode(&bytes) {
+                Self::draw(&mut self.view, recorder, &m, t, false)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One recorded message (its wire bytes and decoding).
+    fn on(
+        &mut self,
+        recorder: &mut McapRecorder<std::io::BufWriter<std::fs::File>>,
+        (bytes, m): (Vec<u8>, &viewing::message::AnyMessage),
+        t: u64,
+        pressure: bool,
+    ) -> Result<()> {
+        match &mut self.held {
+            Some((held, size)) if *size + bytes.len() <= DEFER_LIMIT_BYTES => {
+                *size += bytes.len();
+                held.push((bytes, t));
+                Ok(())
+            }
+            Some(_) => {
+                self.draw_held(recorder)?;
+                Self::draw(&mut self.view, recorder, m, t, pressure)
+            }
+            None => Self::draw(&mut self.view, recorder, m, t, pressure),
+        }
+    }
+}
+
+/// The writer thread: owns the file, so that no write or flush runs on a
+/// receiving thread, and draws the Foxglove channels (so that an image
+/// never holds up reception); takes what has arrived every
+/// [`BATCH_PERIOD`] and returns the counts at [`ToWriter::End`].
+fn writer(
+    mut recorder: McapRecorder<std::io::BufWriter<std::fs::File>>,
+    view: Option<(Visualizer, Drawing)>,
+    rx: std::sync::mpsc::Receiver<ToWriter>,
+    backlog: std::sync::Arc<Backlog>,
+) -> Result<(RecordCounts, Option<VisualCounts>)> {
+    use std::sync::atomic::Ordering;
+    use std::sync::mpsc::TryRecvError;
+    background_priority();
+    let mut draw = view.map(|(view, when)| Draw {
+        view,
+        held: (when == Drawing::AtTheEnd).then(|| (Vec::new(), 0)),
+    });
+    let mut flushed = std::time::Instant::now();
+    'taking: loop {
+        loop {
+            match rx.try_recv() {
+                Ok(ToWriter::Message(topic, bytes, t)) => {
+                    let waiting = backlog.messages.fetch_sub(1, Ordering::Relaxed);
+                    backlog.bytes.fetch_sub(bytes.len(), Ordering::Relaxed);
+                    let decoded = recorder.record(&topic, &bytes, t)?;
+                    if let (Some(draw), Some(m)) = (&mut draw, decoded) {
+                        draw.on(&mut recorder, (bytes, &m), t, waiting > PRESSURE_BACKLOG)?;
+                    }
+                }
+                Ok(ToWriter::End) | Err(TryRecvError::Disconnected) => break 'taking,
+                Err(TryRecvError::Empty) => break,
+            }
+        }
+        if flushed.elapsed() >= FLUSH_PERIOD {
+            recorder.flush()?;
+            flushed = std::time::Instant::now();
+        }
+        std::thread::sleep(BATCH_PERIOD);
+    }
+    if let Some(draw) = &mut draw {
+        draw.draw_held(&mut recorder)?;
+    }
+    Ok((recorder.finish()?, draw.map(|d| d.view.counts())))
+}
+
+/// Puts the calling thread in Linux's `SCHED_IDLE` class: it runs on
+/// what the run's own threads leave of the CPU and never preempts them (a
+/// lockstep run leaves most of it: its cycle waits on wake-ups, not on
+/// work). Where the class is refused the thread keeps its priority.
+fn background_priority() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler reads `param` (a valid, initialised
+    // struct) and changes only the calling thread (pid 0).
+    #[allow(unsafe_code)]
+    let refused = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0;
+    if refused {
+        tracing::debug!("the writer thread keeps its priority (SCHED_IDLE refused)");
+    }
+}
+
+/// A recording under way on a session: every sample under the namespace,
+/// handed by the subscriber's callback (on the thread that received it)
+/// to the writer thread. The launcher runs one on its embedded router's
+/// own session, where a message reaches it without crossing a socket;
+/// `rendezvous record` runs one as a client.
+pub(crate) struct LiveRecording {
+    sub: zenoh::pubsub::Subscriber<()>,
+    tx: std::sync::mpsc::Sender<ToWriter>,
+    thread: std::thread::JoinHandle<Result<(RecordCounts, Option<VisualCounts>)>>,
+    token: zenoh::liveliness::LivelinessToken,
+    backlog: std::sync::Arc<Backlog>,
+    out: PathBuf,
+}
+
+impl LiveRecording {
+    /// Creates `out`, subscribes, and declares `alive/operator/recorder`.
+    pub async fn start(
+        session: &zenoh::Session,
+        keys: &Keys,
+        out: &std::path::Path,
+        view: Option<(Visualizer, Drawing)>,
+    ) -> Result<Self> {
+        let recorder = McapRecorder::create(out)?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let backlog = std::sync::Arc::new(Backlog::default());
+        let waiting = backlog.clone();
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || writer(recorder, view, rx, waiting))?;
+        let prefix = format!("{}/", keys.namespace());
+        let to_writer = tx.clone();
+        let queue = backlog.clone();
+        let sub = session
+            .declare_subscriber(keys.everything())
+            .callback(move |s: zenoh::sample::Sample| {
+                use std::sync::atomic::Ordering::Relaxed;
+                let t = now_ns();
+                let len = s.payload().len();
+                if queue.bytes.fetch_add(len, Relaxed) + len > BACKLOG_LIMIT_BYTES {
+                    queue.bytes.fetch_sub(len, Relaxed);
+                    queue.dropped.fetch_add(1, Relaxed);
+                    return;
+                }
+                let key = s.key_expr().as_str();
+                let topic = key.strip_prefix(&prefix).unwrap_or(key).to_string();
+                queue.messages.fetch_add(1, Relaxed);
+                // A closed channel means the writer failed; its error is
+                // reported when the recording finishes.
+                let _ = to_writer.send(ToWriter::Message(
+                    topic,
+                    s.payload().to_bytes().into_owned(),
+                    t,
+                ));
+            })
+            .await
+            .zenoh_context("subscribe")?;
+        let token = session
+            .liveliness()
+            .declare_token(keys.alive(Role::Operator, "recorder"))
+            .await
+            .zenoh_context("liveliness")?;
+        tracing::info!(file = %out.display(), "recording");
+        Ok(Self {
+            sub,
+            tx,
+            thread,
+            token,
+            backlog,
+            out: out.to_path_buf(),
+        })
+    }
+
+    /// Stops subscribing, lets the writer take what has arrived, finishes
+    /// the file; what was written, as `rendezvous record` prints it.
+    pub async fn finish(self) -> Result<String> {
+        let _ = self.token.undeclare().await;
+        let _ = self.sub.undeclare().await;
+        let _ = self.tx.send(ToWriter::End);
+        let thread = self.thread;
+        let (counts, view) = tokio::task::spawn_blocking(move || thread.join())
+            .await?
+            .map_err(|_| anyhow!("the writer thread panicked"))??;
+        let dropped = self
+            .backlog
+            .dropped
+            .load(std::sync::atomic::Ordering::Relaxed);
+        Ok(written(&self.out, (counts, dropped), view))
+    }
+}
+
+/// What the recorder wrote, as lines.
+fn written(
+    out: &std::path::Path,
+    (counts, dropped): (RecordCounts, u64),
+    view: Option<VisualCounts>,
+) -> String {
+    let mut text = format!(
+        "{}: {} messages, {} undecodable, {dropped} dropped behind the writer\n",
         out.display(),
         counts.messages,
         counts.invalid
     );
     if let Some(v) = view {
-        eprintln!(
-            "{}: {} Foxglove messages, {} images drawn, {} images dropped under pressure",
+        text.push_str(&format!(
+            "{}: {} Foxglove messages, {} images drawn, {} images dropped under pressure\n",
             out.display(),
             counts.foxglove,
             v.images,
             v.images_dropped
-        );
+        ));
     }
+    text
 }
 
 /// The recording's stop: told to, or after `duration_s`.
@@ -190,64 +427,16 @@ pub fn record(o: RecordOptions) -> Result<()> {
     let exit_with_parent = o.exit_with_parent;
     let duration = o.duration_s;
     let view = (!o.view.no_foxglove)
-        .then(|| o.view.options().map(Visualizer::new))
+        .then(|| {
+            o.view
+                .options()
+                .map(|v| (Visualizer::new(v), Drawing::Live))
+        })
         .transpose()?;
     protocol::transport::run_node(&o.connect, |session, keys| async move {
-        let recorder = McapRecorder::create(&out)?;
-        let (tx, rx) = std::sync::mpsc::channel();
-        let backlog = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
-        let waiting = backlog.clone();
-        let thread = std::thread::Builder::new()
-            .name("mcap-writer".into())
-            .spawn(move || writer(recorder, view, rx, waiting))?;
-        let prefix = format!("{}/", keys.namespace());
-        let sub = session
-            .declare_subscriber(keys.everything())
-            .with(FifoChannel::new(65536))
-            .await
-            .zenoh_context("subscribe")?;
-        let _token = session
-            .liveliness()
-            .declare_token(keys.alive(Role::Operator, "recorder"))
-            .await
-            .zenoh_context("liveliness")?;
-        let stop = stop_or_limit(exit_with_parent, duration);
-        tokio::pin!(stop);
-        let mut flush = tokio::time::interval(Duration::from_secs(1));
-        let hand_over = |s: zenoh::sample::Sample| {
-            let key = s.key_expr().as_str();
-            let topic = key.strip_prefix(&prefix).unwrap_or(key).to_string();
-            // A closed channel means the writer failed; its error is reported at the end.
-            backlog.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            let _ = tx.send(ToWriter::Message(
-                topic,
-                s.payload().to_bytes().into_owned(),
-                now_ns(),
-            ));
-        };
-        tracing::info!(file = %out.display(), "recording");
-        loop {
-            tokio::select! {
-                _ = &mut stop => break,
-                _ = flush.tick() => {
-                    backlog.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let _ = tx.send(ToWriter::Flush);
-                }
-                s = sub.recv_async() => {
-                    let Ok(s) = s else { break };
-                    hand_over(s);
-                }
-            }
-        }
-        // Whatever arrived meanwhile.
-        while let Ok(Some(s)) = sub.try_recv() {
-            hand_over(s);
-        }
-        drop(tx);
-        let (counts, view) = tokio::task::spawn_blocking(move || thread.join())
-            .await?
-            .map_err(|_| anyhow!("the writer thread panicked"))??;
-        say_written(&out, counts, view);
+        let recording = LiveRecording::start(&session, &keys, &out, view).await?;
+        stop_or_limit(exit_with_parent, duration).await;
+        eprint!("{}", recording.finish().await?);
         Ok(())
     })
 }

@@ -246,12 +246,13 @@ struct Rec {
     data: Vec<u8>,
 }
 
+/// Every message of a recording, in log-time order.
 fn read_mcap(bytes: &[u8]) -> Vec<Rec> {
-    mcap::MessageStream::new(bytes)
+    let mut all: Vec<(u64, Rec)> = mcap::MessageStream::new(bytes)
         .expect("MCAP")
         .map(|m| {
             let m = m.expect("a finished recording reads to its end");
-            Rec {
+            let rec = Rec {
                 topic: m.channel.topic.clone(),
                 encoding: m.channel.message_encoding.clone(),
                 schema: m
@@ -260,9 +261,16 @@ fn read_mcap(bytes: &[u8]) -> Vec<Rec> {
                     .as_ref()
                     .map(|s| (s.name.clone(), s.encoding.clone(), s.data.to_vec())),
                 data: m.data.to_vec(),
-            }
+            };
+            (m.log_time, rec)
         })
-        .collect()
+        .collect();
+    // In log-time order, as Foxglove plays a recording (a lockstep run's
+    // recorder draws its Foxglove channels after the run, at the end of
+    // the file, each at its cause's time; a stable sort keeps a cause
+    // before what was drawn from it).
+    all.sort_by_key(|(t, _)| *t);
+    all.into_iter().map(|(_, r)| r).collect()
 }
 
 #[test]

@@ -69,8 +69,10 @@ fn lockstep_over_processes_matches_run_local() {
         if !extra.is_empty() {
             let commands = std::fs::read_to_string(tests::run_dir(&runs).join("commands.txt"))
                 .expect("commands.txt");
-            // World, camera, controller, six agents and the recorder.
-            assert_eq!(commands.matches("--mode peer").count(), 10, "{commands}");
+            // World, camera, controller and six agents (the recorder is
+            // the router's own session).
+            assert_eq!(commands.matches("--mode peer").count(), 9, "{commands}");
+            assert!(commands.contains("# recorded by the router"), "{commands}");
             assert!(!commands.contains("--mode client"), "{commands}");
         }
         let scn = match positioning {

@@ -106,6 +106,23 @@ impl AnyMessage {
         }
     }
 
+    /// The message as JSON text ([`Self::json`]'s value, written straight
+    /// from the message without building the value first; the same keys
+    /// and numbers, in the fields' order).
+    pub fn json_bytes(&self) -> serde_json::Result<Vec<u8>> {
+        match self {
+            Self::Points(m) => serde_json::to_vec(m),
+            Self::Command(m) => serde_json::to_vec(m),
+            Self::Actuation(m) => serde_json::to_vec(m),
+            Self::World(m) => serde_json::to_vec(m),
+            Self::Target(m) => serde_json::to_vec(m),
+            Self::Status(m) => serde_json::to_vec(m),
+            Self::Node(m) => serde_json::to_vec(m),
+            Self::Estop(m) => serde_json::to_vec(m),
+            Self::Image(_) => serde_json::to_vec(&self.json()),
+        }
+    }
+
     /// The message's own time (seconds), where it carries one.
     pub fn own_time_s(&self) -> Option<f64> {
         match self {

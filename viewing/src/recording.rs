@@ -163,7 +163,7 @@ impl<W: Write + Seek> McapRecorder<W> {
                     .filter(|t| *t > 1.0e9) // UNIX seconds, not simulated time
                     .map(|t| (t * 1e9) as u64)
                     .unwrap_or(log_time_ns);
-                let text = serde_json::to_vec(&m.json())?;
+                let text = m.json_bytes()?;
                 self.writer
                     .write_to_known_channel(&header(json_id, publish), &text)?;
                 self.writer
@@ -337,6 +337,24 @@ mod tests {
             }),
             problem: None,
             final_report: false,
+        }
+    }
+
+    #[test]
+    fn the_json_text_is_the_json_value() {
+        let command = protocol::VelocityCommand {
+            robot_id: 3,
+            sequence: 7,
+            frame: 5,
+            stamp_s: 1.25,
+            valid_for_s: 0.25,
+            linear_mps: -0.012_345_678_9,
+            angular_radps: 0.1,
+        };
+        for bytes in [encode(&status(42)), encode(&command)] {
+            let m = AnyMessage::decode(&bytes).unwrap();
+            let text: Value = serde_json::from_slice(&m.json_bytes().unwrap()).unwrap();
+            assert_eq!(text, m.json());
         }
     }
 

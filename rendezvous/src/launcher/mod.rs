@@ -138,9 +138,19 @@ fn time_limit_s(opt: &UpOptions, run: &RunDir) -> f64 {
 /// The recording's file name in the run directory.
 const RECORDING: &str = "run.mcap";
 
+/// The run's recorder: on the embedded router's own session (a message
+/// reaches it without crossing a socket or waking another process), or,
+/// with a router elsewhere, `rendezvous record` as a client.
+enum Recorder {
+    /// In this process, its counts written to `logs/recorder.log` at the end.
+    InRouter(crate::record::LiveRecording, PathBuf),
+    /// Its own process.
+    Process(Sidecar),
+}
+
 /// The recorder (unless `--no-record`) and the live view (`--view`).
 struct Sidecars {
-    recorder: Option<Sidecar>,
+    recorder: Option<Recorder>,
     viewer: Option<Sidecar>,
 }
 
@@ -150,7 +160,7 @@ impl Sidecars {
     async fn start(
         opt: &UpOptions,
         run: &RunDir,
-        connection: &Connection,
+        (connection, in_router): (&Connection, bool),
         (session, keys): (&Session, &Keys),
         lines: &mut String,
     ) -> Result<Self> {
@@ -161,11 +171,30 @@ impl Sidecars {
             recorder: None,
             viewer: None,
         };
-        if !opt.no_record {
+        if !opt.no_record && in_router {
+            let view = crate::record::ViewArgs {
+                no_foxglove: false,
+                image_hz: crate::record::DEFAULT_IMAGE_HZ,
+                robot_radius_m: radius,
+            }
+            .options()
+            .map(viewing::visual::Visualizer::new)?;
+            let file = run.dir.join(RECORDING);
+            let drawing = match opt.clock {
+                Clock::Lockstep => crate::record::Drawing::AtTheEnd,
+                Clock::Realtime => crate::record::Drawing::Live,
+            };
+            let recording =
+                crate::record::LiveRecording::start(session, keys, &file, Some((view, drawing)))
+                    .await?;
+            lines.push_str(&format!("# recorded by the router: {}\n", file.display()));
+            me.recorder = Some(Recorder::InRouter(recording, run.logs.join("recorder.log")));
+        } else if !opt.no_record {
             let cmd = recorder_command(&run.dir.join(RECORDING), radius, connection);
             add_line(lines, &cmd, exe_dir);
-            me.recorder =
-                Some(Sidecar::start_recorder(&exe, &cmd, &run.logs, session, keys).await?);
+            me.recorder = Some(Recorder::Process(
+                Sidecar::start_recorder(&exe, &cmd, &run.logs, session, keys).await?,
+            ));
         }
         if opt.view {
             let cmd = view_command(opt.view_port, radius, connection);
@@ -190,11 +219,17 @@ impl Sidecars {
         if let Some(v) = self.viewer {
             let _ = v.stop().await;
         }
-        if let Some(r) = self.recorder {
-            if let Err(failure) = r.stop().await {
-                outcome.failures.push(failure);
-            }
-        }
+        let failure = match self.recorder {
+            None => None,
+            Some(Recorder::Process(r)) => r.stop().await.err(),
+            Some(Recorder::InRouter(r, log)) => match r.finish().await {
+                Ok(text) => std::fs::write(&log, text)
+                    .err()
+                    .map(|e| format!("cannot write {}: {e}", log.display())),
+                Err(e) => Some(format!("the recorder: {e:#}")),
+            },
+        };
+        outcome.failures.extend(failure);
     }
 }
 
@@ -250,7 +285,14 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
     let plan = run.settings.commands(&run.files, &launch, &run.roles);
     let bins = bin_dir(&opt.bin_dir)?;
     let mut lines = String::new();
-    let sidecars = Sidecars::start(&opt, &run, &connection, (&session, &keys), &mut lines).await?;
+    let sidecars = Sidecars::start(
+        &opt,
+        &run,
+        (&connection, router.embedded()),
+        (&session, &keys),
+        &mut lines,
+    )
+    .await?;
     let mut nodes = start_nodes(&plan, &bins, &run.logs, &mut lines).await?;
     std::fs::write(run.dir.join("commands.txt"), lines)?;
     eprintln!("run directory {}", run.dir.display());

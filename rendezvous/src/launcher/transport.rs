@@ -147,6 +147,12 @@ impl Router {
         }
     }
 
+    /// Whether the router runs in this process (its session is the
+    /// router's own).
+    pub fn embedded(&self) -> bool {
+        self.embedded.is_some()
+    }
+
     /// The launcher's own session: the embedded router's, or a client of
     /// the external one (with the operator's certificate in a lab).
     pub async fn session(&self) -> Result<Session> {
