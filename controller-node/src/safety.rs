@@ -469,6 +469,10 @@ pub struct SafetyFilter {
     stats: SolveStats,
     solves: u64,
     failures: u64,
+    /// The last pair cutoff worked out, by the fastest reach it was for
+    /// (the reach is the same frame after frame; the bisection is not
+    /// redone).
+    cutoff: Option<(f64, f64)>,
 }
 
 fn dir(phi: f64) -> [f64; 2] {
@@ -576,8 +580,10 @@ struct Frame {
     p: Vec<[f64; 2]>,
     /// Each robot's centre.
     centres: Vec<[f64; 2]>,
-    /// Each robot's heading (0 when unknown).
-    headings: Vec<f64>,
+    /// Each robot's heading direction and its normal ([`dir`] and
+    /// [`normal`] of its heading, 0 when unknown), worked out once a
+    /// frame.
+    axes: Vec<([f64; 2], [f64; 2])>,
     /// The point velocity asked of each robot (0 when it does not move).
     asked: Vec<[f64; 2]>,
     /// The law's command scaled into the bounds.
@@ -600,6 +606,7 @@ impl SafetyFilter {
             stats: SolveStats::default(),
             solves: 0,
             failures: 0,
+            cutoff: None,
         })
     }
 
@@ -650,7 +657,13 @@ impl SafetyFilter {
         let mut f = Frame {
             p: Vec::with_capacity(n),
             centres: bodies.iter().map(|b| [b.x, b.y]).collect(),
-            headings: bodies.iter().map(|b| b.heading.unwrap_or(0.0)).collect(),
+            axes: bodies
+                .iter()
+                .map(|b| {
+                    let phi = b.heading.unwrap_or(0.0);
+                    (dir(phi), normal(phi))
+                })
+                .collect(),
             asked: Vec::with_capacity(n),
             law: Vec::with_capacity(n),
             var: vec![usize::MAX; n],
@@ -658,7 +671,7 @@ impl SafetyFilter {
         };
         for (i, b) in bodies.iter().enumerate() {
             let (e, nn) = match b.heading {
-                Some(phi) => (dir(phi), normal(phi)),
+                Some(_) => f.axes[i],
                 None => ([0.0, 0.0], [0.0, 0.0]),
             };
             f.p.push([b.x + d * e[0], b.y + d * e[1]]);
@@ -812,7 +825,12 @@ impl SafetyFilter {
         // The coordinate ascent, and where it has not converged within
         // its sweeps, the exact active-set solve from the multipliers it
         // reached; the interior point when neither converges.
-        let solved = match dual_ascent(asked, w, rows, lambda0) {
+        let sweeps = if rows.len() <= DENSE_KKT_ROWS {
+            SMALL_GROUP_SWEEPS
+        } else {
+            MAX_SWEEPS
+        };
+        let solved = match dual_ascent(asked, w, rows, (lambda0, sweeps)) {
             Ok((solution, sweeps)) => {
                 stats.sweeps += sweeps;
                 Some(solution)
@@ -865,7 +883,7 @@ impl SafetyFilter {
                 self.held[i] = 0;
                 continue;
             }
-            let (e, nn) = (dir(f.headings[i]), normal(f.headings[i]));
+            let (e, nn) = f.axes[i];
             // The law's own (unbiased) ask, for the deadlock test.
             let (v, w) = f.law[i];
             let ask = [v * e[0] + d * w * nn[0], v * e[1] + d * w * nn[1]];
@@ -956,12 +974,12 @@ impl SafetyFilter {
         f.var
             .iter()
             .zip(&f.asked)
-            .zip(&f.headings)
-            .map(|((&k, u), phi)| {
+            .zip(&f.axes)
+            .map(|((&k, u), (_, nn))| {
                 if k == usize::MAX {
                     0.0
                 } else {
-                    let asked_turn = dot(normal(*phi), *u).abs() / c.projection_m;
+                    let asked_turn = dot(*nn, *u).abs() / c.projection_m;
                     c.max_turn_radps.unwrap_or(FREE_TURN_RADPS).max(asked_turn)
                 }
             })
@@ -970,7 +988,7 @@ impl SafetyFilter {
 
     /// Every row of the frame: the pairs' (only those that can bind), the
     /// arena's and the speed bounds.
-    fn rows(&self, bodies: &[Body], f: &Frame) -> Vec<Row> {
+    fn rows(&mut self, bodies: &[Body], f: &Frame) -> Vec<Row> {
         let c = self.config;
         // |v| = |e . u| <= v_max and |omega| = |n . u| / d <= w_i, so
         // |u| <= sqrt(v_max^2 + (d w_i)^2) bounds what a pair row can see.
@@ -988,7 +1006,9 @@ impl SafetyFilter {
                 }
             })
             .collect();
-        let mut rows = Vec::new();
+        // Each moving robot's bounds (4) and sides (up to 4), and room
+        // for its pairs' rows.
+        let mut rows = Vec::with_capacity(12 * f.robot.len());
         self.pair_rows(bodies, f, &reach, &mut rows);
         for (i, &k) in f.var.iter().enumerate() {
             if k != usize::MAX {
@@ -1002,12 +1022,19 @@ impl SafetyFilter {
     /// out). Only pairs whose centres are within the reach where a row can
     /// bind at all ([`binding_reach`]) are looked at, found by sweeping
     /// the robots in order of `x`.
-    fn pair_rows(&self, bodies: &[Body], f: &Frame, reach: &[f64], rows: &mut Vec<Row>) {
+    fn pair_rows(&mut self, bodies: &[Body], f: &Frame, reach: &[f64], rows: &mut Vec<Row>) {
         let c = self.config;
         let gamma = c.barrier_gain;
         let fastest = reach.iter().copied().fold(0.0, f64::max);
-        let widest = c.centre_distance().max(c.floor_distance()) + c.projection_m;
-        let cutoff = binding_reach(gamma, widest, 2.0 * fastest) + 2.0 * c.projection_m;
+        let cutoff = match self.cutoff {
+            Some((reach, cutoff)) if reach == fastest => cutoff,
+            _ => {
+                let widest = c.centre_distance().max(c.floor_distance()) + c.projection_m;
+                let cutoff = binding_reach(gamma, widest, 2.0 * fastest) + 2.0 * c.projection_m;
+                self.cutoff = Some((fastest, cutoff));
+                cutoff
+            }
+        };
         let mut order: Vec<usize> = (0..bodies.len()).collect();
         order.sort_by(|&a, &b| f.centres[a][0].total_cmp(&f.centres[b][0]).then(a.cmp(&b)));
         for (o, &a) in order.iter().enumerate() {
@@ -1042,7 +1069,7 @@ impl SafetyFilter {
                 let b = gamma * g * g * g;
                 if 4.0 * dist2.sqrt() * c.max_speed_mps >= b {
                     let along = |k: usize, sign: f64| {
-                        let e = dir(f.headings[k]);
+                        let e = f.axes[k].0;
                         let s = sign * dot(dc, e);
                         [s * e[0], s * e[1]]
                     };
@@ -1083,7 +1110,7 @@ impl SafetyFilter {
                 }
             }
         }
-        let (e, nn) = (dir(f.headings[i]), normal(f.headings[i]));
+        let (e, nn) = f.axes[i];
         for (bound, (a, b)) in [
             (e, c.max_speed_mps),
             ([-e[0], -e[1]], c.max_speed_mps),
@@ -1166,6 +1193,10 @@ const OVER_RELAXATION: f64 = 1.5;
 /// benchmark at N = 100).
 pub const MAX_SWEEPS: usize = 20;
 
+/// The same for a group of at most [`DENSE_KKT_ROWS`] rows, whose exact
+/// solve (dense) costs about what a few sweeps do.
+pub const SMALL_GROUP_SWEEPS: usize = 4;
+
 /// The QP `min sum_k w_k |u_k - asked_k|^2` subject to `rows` by the
 /// dual's coordinate ascent (Hildreth's method): with multipliers
 /// `lambda >= 0`, `u = asked - sum_r lambda_r a_r / (2 w)`, and each row
@@ -1174,12 +1205,12 @@ pub const MAX_SWEEPS: usize = 20;
 /// it converges to the QP's one solution; it stops when a sweep moves no
 /// velocity by more than 1e-12 m/s and every row is met within 1e-10.
 /// Returns the velocities, the multipliers and the sweeps taken, or the
-/// sweeps taken when it did not converge within [`MAX_SWEEPS`].
+/// sweeps taken when it did not converge within `max_sweeps`.
 fn dual_ascent(
     asked: &[[f64; 2]],
     w: &[f64],
     rows: &[Row],
-    mut lambda: Vec<f64>,
+    (mut lambda, max_sweeps): (Vec<f64>, usize),
 ) -> Result<(Solution, usize), (Vec<f64>, usize)> {
     let inv: Vec<f64> = w.iter().map(|w| 0.5 / w).collect();
     let mut u = asked.to_vec();
@@ -1193,7 +1224,7 @@ fn dual_ascent(
         .iter()
         .map(|r| r.terms().iter().map(|(k, a)| dot(*a, *a) * inv[*k]).sum())
         .collect();
-    for sweep in 1..=MAX_SWEEPS {
+    for sweep in 1..=max_sweeps {
         let mut moved: f64 = 0.0;
         for ((r, l), den) in rows.iter().zip(lambda.iter_mut()).zip(&denominators) {
             if !(*den > 0.0) {
@@ -1222,7 +1253,7 @@ fn dual_ascent(
             };
         }
     }
-    Err((lambda, MAX_SWEEPS))
+    Err((lambda, max_sweeps))
 }
 
 /// A multiplier this large means rows that depend on each other (a
@@ -1285,8 +1316,64 @@ fn active_set(
     (None, MAX_ACTIVE_SET_SOLVES)
 }
 
+/// Tight rows up to which [`kkt_solve`] eliminates the velocities and
+/// solves for the multipliers densely (a few robots' groups: a sparse
+/// factorisation's set-up costs more than the whole dense solve there).
+const DENSE_KKT_ROWS: usize = 24;
+
+/// The regularisation of the multipliers' diagonal (the KKT system's
+/// `-eps` block), which keeps rows that depend on each other solvable:
+/// their multipliers then come out huge ([`DEPENDENT`]).
+const KKT_EPS: f64 = 1e-12;
+
 /// The equality-constrained QP of [`active_set`]: `rows[guess]` tight.
+/// With `H = 2 W` and the tight rows `A u = b`, the KKT system `[H A';
+/// A -eps I] [u; y] = [H u^; b]`; small guesses by its Schur complement
+/// `(A H^-1 A' + eps I) y = A u^ - b`, `u = u^ - H^-1 A' y` (dense
+/// Cholesky), larger ones by a sparse LDL' of the whole system.
 fn kkt_solve(asked: &[[f64; 2]], w: &[f64], rows: &[Row], guess: &[usize]) -> Option<Solution> {
+    if guess.len() <= DENSE_KKT_ROWS {
+        return kkt_dense(asked, w, rows, guess);
+    }
+    kkt_sparse(asked, w, rows, guess)
+}
+
+/// [`kkt_solve`] by the Schur complement, densely.
+fn kkt_dense(asked: &[[f64; 2]], w: &[f64], rows: &[Row], guess: &[usize]) -> Option<Solution> {
+    let s = guess.len();
+    let h_inv = |k: usize| 1.0 / (2.0 * w[k]);
+    let mut m = nalgebra::DMatrix::<f64>::zeros(s, s);
+    let mut rhs = nalgebra::DVector::<f64>::zeros(s);
+    for (a, &ra) in guess.iter().enumerate() {
+        let row_a = &rows[ra];
+        rhs[a] = row_a.excess(asked);
+        for (b, &rb) in guess.iter().enumerate().skip(a) {
+            let mut v = if a == b { KKT_EPS } else { 0.0 };
+            for (ka, ca) in row_a.terms() {
+                for (kb, cb) in rows[rb].terms() {
+                    if ka == kb {
+                        v += h_inv(*ka) * dot(*ca, *cb);
+                    }
+                }
+            }
+            m[(a, b)] = v;
+            m[(b, a)] = v;
+        }
+    }
+    let y = m.cholesky()?.solve(&rhs);
+    let mut u = asked.to_vec();
+    for (t, &r) in guess.iter().enumerate() {
+        for (k, c) in rows[r].terms() {
+            let h = h_inv(*k) * y[t];
+            u[*k][0] -= h * c[0];
+            u[*k][1] -= h * c[1];
+        }
+    }
+    Some((u, y.iter().copied().collect()))
+}
+
+/// [`kkt_solve`] by a sparse LDL' of the whole KKT system.
+fn kkt_sparse(asked: &[[f64; 2]], w: &[f64], rows: &[Row], guess: &[usize]) -> Option<Solution> {
     use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
     let nv = 2 * asked.len();
     let n = nv + guess.len();
@@ -1319,7 +1406,7 @@ fn kkt_solve(asked: &[[f64; 2]], w: &[f64], rows: &[Row], guess: &[usize]) -> Op
             nzval.push(v);
         }
         rowval.push(nv + t);
-        nzval.push(-1e-12);
+        nzval.push(-KKT_EPS);
         colptr.push(rowval.len());
         rhs.push(row.b);
     }
@@ -2118,6 +2205,73 @@ mod tests {
     /// over every robot finds (Clarabel, a generic solver: the reference)
     /// on crowds of 6 to 60 robots, frame after frame; the crowds are dense
     /// enough for large groups and for the active-set method to be needed.
+    #[test]
+    fn the_dense_and_the_sparse_kkt_solves_agree() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+        let (mut worst, mut worst_y) = (0.0f64, 0.0f64);
+        for _ in 0..200 {
+            let n = rng.random_range(2..8usize);
+            let asked: Vec<[f64; 2]> = (0..n)
+                .map(|_| [rng.random_range(-0.1..0.1), rng.random_range(-0.1..0.1)])
+                .collect();
+            let w: Vec<f64> = (0..n).map(|_| rng.random_range(1.0..101.0)).collect();
+            // Rows on one robot or two, fewer than the freedoms.
+            let rows: Vec<Row> = (0..rng.random_range(1..n + 1))
+                .map(|r| {
+                    let i = rng.random_range(0..n);
+                    let j = (i + rng.random_range(1..n)) % n;
+                    let mut a = || [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                    let (ai, aj) = (a(), a());
+                    Row {
+                        terms: [(i, ai), (j, aj)],
+                        n: 1 + r % 2,
+                        b: rng.random_range(-0.01..0.01),
+                        key: (0, r as u32, 0),
+                    }
+                })
+                .collect();
+            let guess: Vec<usize> = (0..rows.len()).collect();
+            let (Some(d), Some(s)) = (
+                kkt_dense(&asked, &w, &rows, &guess),
+                kkt_sparse(&asked, &w, &rows, &guess),
+            ) else {
+                panic!("both solve");
+            };
+            if s.1.iter().any(|l| !(l.abs() < 1e4)) {
+                continue; // rows that depend on each other: no unique answer
+            }
+            // The KKT conditions by hand at the dense solution: each
+            // tight row holds, and 2 W (u - u^) + A' y = 0.
+            for row in &rows {
+                assert!(row.excess(&d.0).abs() < 1e-9, "{}", row.excess(&d.0));
+            }
+            let mut grad: Vec<[f64; 2]> = (0..n)
+                .map(|k| {
+                    let g = |c: usize| 2.0 * w[k] * (d.0[k][c] - asked[k][c]);
+                    [g(0), g(1)]
+                })
+                .collect();
+            for (row, y) in rows.iter().zip(&d.1) {
+                for (k, a) in row.terms() {
+                    grad[*k][0] += a[0] * y;
+                    grad[*k][1] += a[1] * y;
+                }
+            }
+            for g in grad.iter().flatten() {
+                assert!(g.abs() < 1e-9, "stationarity {g}");
+            }
+            for (a, b) in d.0.iter().flatten().zip(s.0.iter().flatten()) {
+                worst = worst.max((a - b).abs());
+            }
+            for (a, b) in d.1.iter().zip(&s.1) {
+                worst_y = worst_y.max((a - b).abs() / a.abs().max(1.0));
+            }
+        }
+        // Measured 2.2e-8 m/s and 2.5e-6 (ill-conditioned draws).
+        assert!(worst < 5e-8 && worst_y < 5e-6, "{worst} m/s, {worst_y}");
+    }
+
     #[test]
     fn every_method_finds_the_interior_points_solution() {
         let c = SafetyConfig {

@@ -242,6 +242,10 @@ pub fn teleop(o: TeleopOptions) -> Result<bool> {
 
 /// The teleop's loop until its input ends or it is told to stop; then a
 /// stop.
+/// The teleop's liveliness name (`alive/operator/teleop`), declared once
+/// it is subscribed to what it answers.
+pub const TELEOP_TOKEN: &str = "teleop";
+
 async fn drive(
     o: &TeleopOptions,
     mut teleop: Teleop,
@@ -271,6 +275,12 @@ async fn drive(
         ),
         false => None,
     };
+    // Listening (the launcher starts the world once it sees this).
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive(protocol::Role::Operator, TELEOP_TOKEN))
+        .await
+        .map_err(|e| anyhow::anyhow!("declare the teleop's liveliness: {e}"))?;
     match &source {
         Source::Twist(key) => eprintln!("teleop of robot {}: the velocity from {key}", o.robot),
         Source::Script(..) => eprintln!("teleop of robot {}: a script of keys", o.robot),

@@ -293,7 +293,7 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
         &mut lines,
     )
     .await?;
-    let mut nodes = start_nodes(&plan, &bins, &run.logs, &mut lines).await?;
+    let mut nodes = start_nodes(&plan, (&bins, &run.logs), (&session, &keys), &mut lines).await?;
     std::fs::write(run.dir.join("commands.txt"), lines)?;
     eprintln!("run directory {}", run.dir.display());
 

@@ -114,15 +114,29 @@ pub(super) struct Node {
 
 /// Starts every command of `plan` from `bins`, adding each one's line to
 /// `lines`; on a missing binary, stops those started and says how to
-/// build it.
+/// build it. A scripted teleop (`teleop`, the first of the plan) is
+/// waited for (at most 30 s, its liveliness on `session`) before the
+/// others start: in lockstep it answers the world's first frame.
 pub(super) async fn start_nodes(
     plan: &[NodeCommand],
-    bins: &Path,
-    logs: &Path,
+    (bins, logs): (&Path, &Path),
+    (session, keys): (&Session, &Keys),
     lines: &mut String,
 ) -> Result<Vec<Node>> {
     let mut nodes: Vec<Node> = Vec::new();
     for cmd in plan {
+        let waited = cmd.role == Role::Operator && cmd.name == crate::teleop::TELEOP_TOKEN;
+        let watch = match waited {
+            true => Some(
+                session
+                    .liveliness()
+                    .declare_subscriber(keys.alive(Role::Operator, &cmd.name))
+                    .history(true)
+                    .await
+                    .zenoh_context("zenoh")?,
+            ),
+            false => None,
+        };
         let path = bins.join(cmd.program);
         if !path.exists() {
             teardown(&mut nodes).await;
@@ -139,6 +153,13 @@ pub(super) async fn start_nodes(
             role: cmd.role,
             child,
         });
+        if let Some(watch) = watch {
+            let up = tokio::time::timeout(Duration::from_secs(30), watch.recv_async()).await;
+            if !matches!(up, Ok(Ok(_))) {
+                teardown(&mut nodes).await;
+                bail!("the {0} did not come up (see logs/{0}.log)", cmd.name);
+            }
+        }
     }
     Ok(nodes)
 }
