@@ -25,33 +25,7 @@ fn fig6() -> Scenario {
 /// A hundred robots on a 20 m square driving to a circle, 20 s (the
 /// distributed bench's 100-robot run).
 fn hundred() -> Scenario {
-    let ids: Vec<String> = (1..=100).map(|i| i.to_string()).collect();
-    let text = format!(
-        r#"
-name = "bench-100"
-duration_s = 20.0
-dt_s = 0.01
-seed = 1
-[robots]
-ids = [{ids}]
-random = {{ area = [[0.5, 0.5], [19.5, 19.5]], min_spacing_m = 0.5 }}
-[target]
-shape = "circle"
-size_m = 15.0
-centre = [10.0, 10.0]
-[landmarks]
-size_m = [20.0, 20.0]
-[camera]
-fps = 10.0
-motion = {{ kind = "static", position = [10.0, 9.0, 30.0] }}
-aim = {{ kind = "look-at", point = [10.0, 10.0, 0.0] }}
-intrinsics = {{ focal_mm = 4.0 }}
-[convergence]
-stop_when_converged = false
-"#,
-        ids = ids.join(", ")
-    );
-    Scenario::parse(&text).expect("bench scenario")
+    Scenario::spread_team(100, 20.0, 0.5, 20.0)
 }
 
 /// `scn` with the safety filter and the measurement filter off.

@@ -9,33 +9,7 @@ use system::{run_local, Scenario};
 
 /// A scenario with `n` robots on a 40 m square seen from 60 m above.
 fn scenario(n: usize) -> Scenario {
-    let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
-    let text = format!(
-        r#"
-name = "bench-{n}"
-duration_s = 10.0
-dt_s = 0.01
-seed = 1
-[robots]
-ids = [{ids}]
-random = {{ area = [[0.5, 0.5], [39.5, 39.5]], min_spacing_m = 0.4 }}
-[target]
-shape = "circle"
-size_m = 30.0
-centre = [20.0, 20.0]
-[landmarks]
-size_m = [40.0, 40.0]
-[camera]
-fps = 10.0
-motion = {{ kind = "static", position = [20.0, 19.0, 60.0] }}
-aim = {{ kind = "look-at", point = [20.0, 20.0, 0.0] }}
-intrinsics = {{ focal_mm = 4.0 }}
-[convergence]
-stop_when_converged = false
-"#,
-        ids = ids.join(", ")
-    );
-    Scenario::parse(&text).expect("bench scenario")
+    Scenario::spread_team(n, 40.0, 0.4, 10.0)
 }
 
 fn bench(c: &mut Criterion) {

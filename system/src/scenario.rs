@@ -478,6 +478,45 @@ pub(crate) fn along_perimeter(vertices: &[(f64, f64)], n: usize) -> Vec<(f64, f6
 }
 
 impl Scenario {
+    /// A team of `n` robots spread at random over a `side_m` square (at
+    /// least `min_spacing_m` apart, half a metre from the sides) driving
+    /// to a circle three quarters of its side across, seen by a static
+    /// camera 1.5 sides above, for `duration_s` whether or not it
+    /// converges: the benchmarks' large teams.
+    pub fn spread_team(n: usize, side_m: f64, min_spacing_m: f64, duration_s: f64) -> Self {
+        let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
+        let (c, far) = (side_m / 2.0, side_m - 0.5);
+        let text = format!(
+            r#"
+name = "bench-{n}"
+duration_s = {duration_s:?}
+dt_s = 0.01
+seed = 1
+[robots]
+ids = [{ids}]
+random = {{ area = [[0.5, 0.5], [{far:?}, {far:?}]], min_spacing_m = {min_spacing_m:?} }}
+[target]
+shape = "circle"
+size_m = {size:?}
+centre = [{c:?}, {c:?}]
+[landmarks]
+size_m = [{side_m:?}, {side_m:?}]
+[camera]
+fps = 10.0
+motion = {{ kind = "static", position = [{c:?}, {y:?}, {h:?}] }}
+aim = {{ kind = "look-at", point = [{c:?}, {c:?}, 0.0] }}
+intrinsics = {{ focal_mm = 4.0 }}
+[convergence]
+stop_when_converged = false
+"#,
+            ids = ids.join(", "),
+            size = 0.75 * side_m,
+            y = c - 1.0,
+            h = 1.5 * side_m,
+        );
+        Self::parse(&text).expect("a spread team's scenario is valid")
+    }
+
     /// Parses and validates TOML text.
     pub fn parse(text: &str) -> Result<Self, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Syntax(e.to_string()))?;

@@ -349,33 +349,7 @@ async fn latency() -> Result<()> {
 }
 
 fn many_robots(n: usize) -> Scenario {
-    let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
-    let text = format!(
-        r#"
-name = "bench-{n}"
-duration_s = 20.0
-dt_s = 0.01
-seed = 1
-[robots]
-ids = [{}]
-random = {{ area = [[0.5, 0.5], [19.5, 19.5]], min_spacing_m = 0.5 }}
-[target]
-shape = "circle"
-size_m = 15.0
-centre = [10.0, 10.0]
-[landmarks]
-size_m = [20.0, 20.0]
-[camera]
-fps = 10.0
-motion = {{ kind = "static", position = [10.0, 9.0, 30.0] }}
-aim = {{ kind = "look-at", point = [10.0, 10.0, 0.0] }}
-intrinsics = {{ focal_mm = 4.0 }}
-[convergence]
-stop_when_converged = false
-"#,
-        ids.join(", ")
-    );
-    Scenario::parse(&text).expect("bench scenario")
+    Scenario::spread_team(n, 20.0, 0.5, 20.0)
 }
 
 /// `rendezvous up FILE EXTRA...` to its end: frames and the loop's wall
