@@ -8,6 +8,9 @@
 //! ([`control`]: estimate with [`filter`], law, [`safety`], commands), with
 //! the robots' [`kinematics`] below both.
 //!
+//! Several cameras with partial views, each a control unit: [`multicam`]
+//! (the unit's vectors and the camera graph's conditions).
+//!
 //! The node is a pure step ([`step`]: a frame in, commands and status out)
 //! and, with the `node` feature, a thin Zenoh shell ([`node`]).
 
@@ -22,6 +25,7 @@ pub mod geometry;
 pub mod kinematics;
 pub mod leader;
 pub mod motion;
+pub mod multicam;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod rectify;

@@ -496,6 +496,7 @@ const POINTS: u8 = 0;
 const CENTRES: u8 = 1;
 const SIDE: u8 = 2; // + the side, 0..4
 const BOUND: u8 = 6; // + the bound, 0..4
+const CENTRE_SIDE: u8 = 10; // + the side, 0..4
 
 /// One inequality row: `sum coeffs . u <= b`, over variables `k`.
 #[derive(Debug, Clone, Copy)]
@@ -1089,24 +1090,36 @@ impl SafetyFilter {
         let k = f.var[i];
         let key = |kind: u8| (kind, i as u32, i as u32);
         if let Some([x0, x1, y0, y1]) = c.arena_m {
-            let [x, y] = f.p[i];
             let kb = c.boundary_gain * c.barrier_gain;
-            // The robot's disc stays inside: its point (ahead of the
-            // centre) keeps a radius from every side.
             let r = c.robot_radius_m;
-            for (side, (a, dist)) in [
-                ([1.0, 0.0], x1 - r - x),
-                ([-1.0, 0.0], x - x0 - r),
-                ([0.0, 1.0], y1 - r - y),
-                ([0.0, -1.0], y - y0 - r),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                // A robot already past a side is not pushed back by it.
+            // Each side's outward normal and how far `[x, y]` is from
+            // where a disc centred there would touch it.
+            let sides = |[x, y]: [f64; 2]| {
+                [
+                    ([1.0, 0.0], x1 - r - x),
+                    ([-1.0, 0.0], x - x0 - r),
+                    ([0.0, 1.0], y1 - r - y),
+                    ([0.0, -1.0], y - y0 - r),
+                ]
+            };
+            // The robot's disc stays inside: its point (ahead of the
+            // centre) keeps a radius from every side; a robot already past
+            // a side is not pushed back by it.
+            for (side, (a, dist)) in sides(f.p[i]).into_iter().enumerate() {
                 if dist >= 0.0 {
                     let b = kb * dist * dist * dist;
                     rows.push(own_row(k, a, b, key(SIDE + side as u8)));
+                }
+            }
+            // And its centre, which moves as `e (e . u)`: backing toward a
+            // side moves the point away from it but the centre (and the
+            // disc's rear) into it. Only where such a row can bind.
+            let e = f.axes[i].0;
+            for (side, (a, dist)) in sides(f.centres[i]).into_iter().enumerate() {
+                let (b, s) = (kb * dist * dist * dist, dot(a, e));
+                if dist >= 0.0 && b <= c.max_speed_mps && s.abs() > 1e-9 {
+                    let row = [s * e[0], s * e[1]];
+                    rows.push(own_row(k, row, b, key(CENTRE_SIDE + side as u8)));
                 }
             }
         }
@@ -1627,6 +1640,43 @@ mod tests {
             to_go_m: 0.0,
             goal: None,
         }
+    }
+
+    /// A robot backing toward a side, its centre 5 mm from where its disc
+    /// touches it: its point (2 cm ahead, away from the side) is 25 mm
+    /// off, so the point's row alone lets it back at 400 x 0.025^3 =
+    /// 6.25 mm/s; the centre's row holds it to 400 x 0.005^3 = 0.05 mm/s
+    /// (boundary gain 0.4 x barrier gain 1000). Without it a robot
+    /// backed into a wall, the world held it there, and the measurement
+    /// filter, predicting from its commands, placed it away from the wall
+    /// (study start random-24-grid-1116: another robot came within 12.99
+    /// cm of it, a contact). Facing the side, the point's row is the
+    /// tighter one.
+    #[test]
+    fn a_robot_backing_to_a_side_keeps_its_centre_off_it() {
+        let c = SafetyConfig {
+            arena_m: Some([0.0, 2.0, 0.0, 2.0]),
+            ..SafetyConfig::default()
+        };
+        let y = 2.0 - c.robot_radius_m - 0.005;
+        // Heading pi: e = (0, -1), away from the top side; v < 0 backs up.
+        let mut f = SafetyFilter::new(c).unwrap();
+        let out = f.apply(&[body(1.0, y, std::f64::consts::PI, -0.03)]);
+        let kb = c.boundary_gain * c.barrier_gain;
+        assert!(
+            (out[0].linear + kb * 0.005f64.powi(3)).abs() < 1e-9,
+            "{out:?}"
+        );
+        assert!(out[0].angular.abs() < 1e-9, "{out:?}");
+        // Facing it (heading 0, e = (0, 1)), driving at it from 25 mm:
+        // its point is 5 mm off the side and its row binds, as before.
+        let y = 2.0 - c.robot_radius_m - 0.025;
+        let mut f = SafetyFilter::new(c).unwrap();
+        let out = f.apply(&[body(1.0, y, 0.0, 0.03)]);
+        assert!(
+            (out[0].linear - kb * 0.005f64.powi(3)).abs() < 1e-9,
+            "{out:?}"
+        );
     }
 
     /// Far apart, the law's commands pass unchanged.

@@ -8,7 +8,8 @@
 //! emulated at its wire format is [`firmware`] (`firmware_node`, `robot-agent
 //! fake-firmware`, behind a pseudo-terminal); the simulated robots' wheels
 //! from ROS 2 robots' odometry, for the ROS 2 demo, are `ros2_fake_node`
-//! (`robot-agent fake-ros2-wheels`).
+//! (`robot-agent fake-ros2-wheels`); the sum of several cameras' control
+//! units' motion vectors and the law that drives by it is [`combine`].
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -18,6 +19,7 @@
 pub mod agent;
 #[cfg(feature = "node")]
 pub mod cli;
+pub mod combine;
 pub mod drive;
 pub mod driver;
 pub mod firmware;

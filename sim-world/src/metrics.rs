@@ -53,11 +53,12 @@ fn rigid_fit(current: &[RobotPose], target: &[RobotPose]) -> ((f64, f64), (f64, 
 
 /// Unlabelled robots: `target`'s places re-paired with `current` (each
 /// robot keeps its id) to the least sum of squared distances after the
-/// best rigid alignment. From the current pairing and from 12 rotations of
-/// the places about the robots' centroid, alternately the Hungarian
-/// method (`pathfinding`'s Kuhn-Munkres on distances in micrometres
-/// squared) and the rigid alignment, until the pairing holds (at most 10
-/// rounds); the least final error wins.
+/// best rigid alignment. Alternately the Hungarian method
+/// (`pathfinding`'s Kuhn-Munkres on distances in micrometres squared) and
+/// the rigid alignment, until the pairing holds (at most 10 rounds), from
+/// the current pairing and from the best few of [`search_starts`]
+/// rotations of the places about the robots' centroid (each start
+/// scored by one pairing and its alignment); the least final error wins.
 pub fn matched_target(current: &[RobotPose], target: &[RobotPose]) -> Vec<RobotPose> {
     matched(current, target, true)
 }
@@ -68,6 +69,40 @@ pub fn rematched_target(current: &[RobotPose], target: &[RobotPose]) -> Vec<Robo
     matched(current, target, false)
 }
 
+/// How many rotations of the places the full search starts from: one
+/// every `d / (2 r)` radians (`d` the nearest two places' distance, `r`
+/// the farthest place's from their centroid), so that one start lies
+/// within `d / (4 r)` of any rotation and moves no place by more than a
+/// quarter of `d`: each place is then nearer its own robot than any
+/// other, and that start's first pairing is already right. At least 12,
+/// at most 720. (Twelve alone missed a square of 21 robots turned by 0.2
+/// rad, 16 cm apart: 4.1 % where the right pairing gives 0.)
+pub fn search_starts(target: &[RobotPose]) -> usize {
+    let t = centroid(target);
+    let r = target
+        .iter()
+        .map(|q| (q.x_m - t.0).hypot(q.y_m - t.1))
+        .fold(0.0, f64::max);
+    let mut d = f64::INFINITY;
+    for (k, a) in target.iter().enumerate() {
+        for b in &target[k + 1..] {
+            let e = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
+            if e > 0.0 {
+                d = d.min(e);
+            }
+        }
+    }
+    let k = (2.0 * TAU * r / d).ceil();
+    if k.is_finite() {
+        (k as usize).clamp(12, 720)
+    } else {
+        12
+    }
+}
+
+/// How many of the scored starts are followed to their own pairing.
+const FOLLOWED_STARTS: usize = 3;
+
 fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<RobotPose> {
     let n = current.len().min(target.len());
     let given: Vec<RobotPose> = target[..n].to_vec();
@@ -76,41 +111,35 @@ fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<Rob
     }
     let c = centroid(&current[..n]);
     let t = centroid(&given);
-    // Each start: where every place lies on the floor.
-    let mut starts: Vec<Option<(f64, f64)>> = vec![None];
-    if global {
-        starts.extend((0..12).map(|k| Some((std::f64::consts::TAU * k as f64 / 12.0).sin_cos())));
-    }
-    let mut best: Option<(f64, Vec<RobotPose>)> = None;
-    for start in starts {
-        let mut out = given.clone();
-        let mut turn = start;
+    // One pairing: the places under the rotation `(sin, cos)` that takes
+    // the places' centroid `tt` to `cc`, paired by the Hungarian method.
+    let pair = |(cc, tt, cs, sn): ((f64, f64), (f64, f64), f64, f64)| -> Vec<RobotPose> {
+        let placed: Vec<(f64, f64)> = given
+            .iter()
+            .map(|q| {
+                let (qx, qy) = (q.x_m - tt.0, q.y_m - tt.1);
+                (cc.0 + cs * qx - sn * qy, cc.1 + sn * qx + cs * qy)
+            })
+            .collect();
+        let weights = pathfinding::matrix::Matrix::from_fn(n, n, |(r, k)| {
+            let d2 =
+                (current[r].x_m - placed[k].0).powi(2) + (current[r].y_m - placed[k].1).powi(2);
+            (d2 * 1e12).round() as i64
+        });
+        let (_, cols) = pathfinding::kuhn_munkres::kuhn_munkres_min(&weights);
+        cols.iter()
+            .enumerate()
+            .map(|(r, &k)| RobotPose {
+                id: given[r].id,
+                ..given[k]
+            })
+            .collect()
+    };
+    // A pairing followed, the alignment and the pairing in turn, until
+    // it holds.
+    let follow = |mut out: Vec<RobotPose>| -> (f64, Vec<RobotPose>) {
         for _ in 0..10 {
-            let (cc, tt, cs, sn) = match turn.take() {
-                Some((sn, cs)) => (c, t, cs, sn),
-                None => rigid_fit(&current[..n], &out),
-            };
-            let placed: Vec<(f64, f64)> = given
-                .iter()
-                .map(|q| {
-                    let (qx, qy) = (q.x_m - tt.0, q.y_m - tt.1);
-                    (cc.0 + cs * qx - sn * qy, cc.1 + sn * qx + cs * qy)
-                })
-                .collect();
-            let weights = pathfinding::matrix::Matrix::from_fn(n, n, |(r, k)| {
-                let d2 =
-                    (current[r].x_m - placed[k].0).powi(2) + (current[r].y_m - placed[k].1).powi(2);
-                (d2 * 1e12).round() as i64
-            });
-            let (_, cols) = pathfinding::kuhn_munkres::kuhn_munkres_min(&weights);
-            let next: Vec<RobotPose> = cols
-                .iter()
-                .enumerate()
-                .map(|(r, &k)| RobotPose {
-                    id: given[r].id,
-                    ..given[k]
-                })
-                .collect();
+            let next = pair(rigid_fit(&current[..n], &out));
             let same = next
                 .iter()
                 .zip(&out)
@@ -120,12 +149,27 @@ fn matched(current: &[RobotPose], target: &[RobotPose], global: bool) -> Vec<Rob
                 break;
             }
         }
-        let e = rigid_error_percent(&current[..n], &out);
-        if best.as_ref().is_none_or(|(b, _)| e < *b) {
-            best = Some((e, out));
+        (rigid_error_percent(&current[..n], &out), out)
+    };
+    let mut best = follow(given.clone());
+    if global {
+        let k = search_starts(&given);
+        let mut scored: Vec<(f64, Vec<RobotPose>)> = (0..k)
+            .map(|j| {
+                let (sn, cs) = (TAU * j as f64 / k as f64).sin_cos();
+                let out = pair((c, t, cs, sn));
+                (rigid_error_percent(&current[..n], &out), out)
+            })
+            .collect();
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (_, out) in scored.into_iter().take(FOLLOWED_STARTS) {
+            let f = follow(out);
+            if f.0 < best.0 {
+                best = f;
+            }
         }
     }
-    best.map_or(given, |(_, out)| out)
+    best.1
 }
 
 /// The robots' centroid, metres.
@@ -231,6 +275,61 @@ mod tests {
             })
             .collect();
         assert_eq!(matched_target(&near, &t), t);
+    }
+
+    /// A square outline of 21 places (1.2 m a side, the study's square
+    /// family), turned by 0.1 to 1.3 rad and shuffled: the full search
+    /// finds the exact pairing at every angle. Twelve starts alone ended
+    /// at 4.098 % at 0.2, 0.26, 0.3 and 1.3 rad (an independent
+    /// replica of the old search in numpy/scipy, `linear_sum_assignment`).
+    /// The number of starts by hand: nearest places 0.1616 m apart (the
+    /// two about a corner), the farthest 0.8466 m from the centroid, so
+    /// `ceil(4 pi 0.8466 / 0.1616)` = 66; a unit square of four: 12 (the
+    /// floor; `4 pi 0.7071` is 8.9).
+    #[test]
+    fn the_full_search_pairs_a_turned_square_of_21() {
+        let side = 1.2;
+        let t: Vec<RobotPose> = (0..21)
+            .map(|k| {
+                let s = k as f64 * 4.0 * side / 21.0;
+                let (e, u) = ((s / side).floor() as usize, s % side);
+                let (x, y) = [(u, 0.0), (side, u), (side - u, side), (0.0, side - u)][e];
+                RobotPose {
+                    id: k as u32 + 1,
+                    x_m: x,
+                    y_m: y,
+                    heading_rad: 0.0,
+                }
+            })
+            .collect();
+        assert_eq!(search_starts(&t), 66);
+        let unit: Vec<RobotPose> = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+            .iter()
+            .map(|&(x, y)| pose(x, y, 0.0))
+            .collect();
+        assert_eq!(search_starts(&unit), 12);
+        for (j, a) in [0.1f64, 0.2, 0.26, 0.3, 0.4, 0.7, 1.0, 1.3]
+            .into_iter()
+            .enumerate()
+        {
+            // A shuffle: k -> (5 k + j) mod 21 (5 is prime to 21).
+            let perm: Vec<usize> = (0..21).map(|k| (5 * k + j) % 21).collect();
+            let current: Vec<RobotPose> = perm
+                .iter()
+                .enumerate()
+                .map(|(k, &p)| RobotPose {
+                    id: k as u32 + 1,
+                    x_m: 3.0 + a.cos() * t[p].x_m - a.sin() * t[p].y_m,
+                    y_m: 1.0 + a.sin() * t[p].x_m + a.cos() * t[p].y_m,
+                    heading_rad: a,
+                })
+                .collect();
+            let m = matched_target(&current, &t);
+            assert!(rigid_error_percent(&current, &m) < 1e-9, "{a} rad");
+            for (k, q) in m.iter().enumerate() {
+                assert_eq!((q.x_m, q.y_m), (t[perm[k]].x_m, t[perm[k]].y_m), "{a} rad");
+            }
+        }
     }
 
     #[test]

@@ -232,12 +232,17 @@ impl Simulation {
     pub fn check_end(&mut self) -> bool {
         let t = self.time_s();
         if self.setup.convergence.unlabelled {
-            // The full search every half second, kept up in between.
-            if !(t - self.matched_at_s < 0.5) {
+            // Kept up from the current pairing every step; the full search
+            // every half second while the formation is not within the
+            // bound (a pairing within it is the right one: another is off
+            // by about a spacing).
+            self.target = rematched_target(&self.poses, &self.target);
+            if !(t - self.matched_at_s < 0.5)
+                && !(rigid_error_percent(&self.poses, &self.target)
+                    < self.setup.convergence.formation_error_percent)
+            {
                 self.target = matched_target(&self.poses, &self.target);
                 self.matched_at_s = t;
-            } else {
-                self.target = rematched_target(&self.poses, &self.target);
             }
         }
         self.formation_error = rigid_error_percent(&self.poses, &self.target);

@@ -55,11 +55,12 @@ fn sigkill_of_rendezvous_leaves_no_orphan() {
         runs.display().to_string(),
     ];
     let up = Guard::spawn("rendezvous", "rendezvous", &args, &runs.join("up.log")).expect("starts");
-    // Wait for the recorder, the world, camera, controller and four agents.
+    // Wait for the world, camera, controller and four agents (the
+    // recorder is a thread of the launcher's own router).
     let until = Instant::now() + Duration::from_secs(30);
     let kids = loop {
         let k = children(up.pid());
-        if k.len() == 8 {
+        if k.len() == 7 {
             break k;
         }
         assert!(

@@ -1,0 +1,229 @@
+//! Two cameras with partial views, closed loop, in-process (issue 26's
+//! first case, T-RO 2015 section V: S1 = {1, 2, 3}, S2 = {2, 3, 4}): each
+//! unit (`controller_node::multicam::unit_motions`) sees its three robots
+//! on a floor frame of its own (a rigid motion of the ground, as two
+//! cameras' rectified images are), each robot sums its units' vectors and
+//! drives by the paper's law (`robot_agent::combine`), unicycles
+//! integrated here. Checked against the ground truth: every pairwise
+//! distance of the team ends at the template's (an independent measure:
+//! no fit), and the Lyapunov function `V = sum_j V_j` never grows.
+
+use std::collections::BTreeMap;
+
+use controller_node::geometry::RectifiedPoint;
+use controller_node::multicam::{unit_motions, CameraGraph, SeenRobot};
+use rand::{Rng, SeedableRng};
+use robot_agent::combine::{Combiner, MotionGains, UnitVector};
+
+const DT: f64 = 0.01;
+const GAINS: MotionGains = MotionGains { k_v: 0.5, k_w: 2.0 };
+
+/// One camera's floor frame: a rotation and a shift of the ground.
+struct Frame {
+    turn: f64,
+    shift: (f64, f64),
+}
+
+impl Frame {
+    fn see(&self, id: u32, p: (f64, f64, f64)) -> SeenRobot {
+        let (s, c) = self.turn.sin_cos();
+        SeenRobot {
+            id,
+            point: RectifiedPoint::new(
+                self.shift.0 + c * p.0 - s * p.1,
+                self.shift.1 + s * p.0 + c * p.1,
+            ),
+            heading: p.2 + self.turn,
+        }
+    }
+}
+
+/// The run's result: the worst pairwise distance error at the end
+/// (metres), the largest step up of V (relative), V at the start and at
+/// the end, and the time V first fell under 1e-8 of its start.
+struct Run {
+    worst_distance_m: f64,
+    worst_rise: f64,
+    v0: f64,
+    v_end: f64,
+    settled_s: Option<f64>,
+    poses: Vec<(f64, f64, f64)>,
+}
+
+fn run(
+    template: &[(u32, f64, f64)],
+    views: &[(u32, Vec<u32>, Frame)],
+    start: &[(f64, f64, f64)],
+    duration_s: f64,
+) -> Run {
+    let shape: BTreeMap<u32, RectifiedPoint> = template
+        .iter()
+        .map(|&(id, x, y)| (id, RectifiedPoint::new(x, y)))
+        .collect();
+    let mut poses = start.to_vec();
+    let mut combiners = vec![Combiner::default(); template.len()];
+    let (mut worst_rise, mut last_v, mut v0, mut settled_s) = (0.0f64, f64::NAN, f64::NAN, None);
+    let steps = (duration_s / DT).round() as usize;
+    for step in 0..=steps {
+        let t = step as f64 * DT;
+        let mut v = 0.0;
+        for (camera, sees, frame) in views {
+            let seen: Vec<SeenRobot> = sees
+                .iter()
+                .map(|&id| frame.see(id, poses[(id - 1) as usize]))
+                .collect();
+            let u = unit_motions(&seen, &shape).expect("the unit places its robots");
+            v += u.cost;
+            for m in u.motions {
+                combiners[(m.id - 1) as usize].receive(UnitVector {
+                    camera: *camera,
+                    stamp_s: t,
+                    ahead: m.ahead,
+                    left: m.left,
+                });
+            }
+        }
+        if step == 0 {
+            v0 = v;
+        } else {
+            worst_rise = worst_rise.max((v - last_v) / v0);
+        }
+        if settled_s.is_none() && v < 1e-8 * v0 {
+            settled_s = Some(t);
+        }
+        last_v = v;
+        for (k, p) in poses.iter_mut().enumerate() {
+            // No fresh vector: no command (the agent's watchdog stops it).
+            let (lin, ang) = combiners[k].command(t, 0.05, GAINS).unwrap_or((0.0, 0.0));
+            p.0 += lin * p.2.cos() * DT;
+            p.1 += lin * p.2.sin() * DT;
+            p.2 += ang * DT;
+        }
+    }
+    let mut worst_distance_m = 0.0f64;
+    for (a, &(_, ax, ay)) in template.iter().enumerate() {
+        for (b, &(_, bx, by)) in template.iter().enumerate().skip(a + 1) {
+            let want = (ax - bx).hypot(ay - by);
+            let got = (poses[a].0 - poses[b].0).hypot(poses[a].1 - poses[b].1);
+            worst_distance_m = worst_distance_m.max((want - got).abs());
+        }
+    }
+    Run {
+        worst_distance_m,
+        worst_rise,
+        v0,
+        v_end: last_v,
+        settled_s,
+        poses,
+    }
+}
+
+/// The two views of the paper's first case, each on a floor frame of its
+/// own (turned and shifted differently: the vectors, in each robot's own
+/// frame, do not depend on it).
+fn two_views() -> Vec<(u32, Vec<u32>, Frame)> {
+    vec![
+        (
+            0,
+            vec![1, 2, 3],
+            Frame {
+                turn: 0.4,
+                shift: (1.0, -2.0),
+            },
+        ),
+        (
+            1,
+            vec![2, 3, 4],
+            Frame {
+                turn: -1.9,
+                shift: (-0.5, 3.0),
+            },
+        ),
+    ]
+}
+
+/// The paper's first case meets Corollary 1 (a tree, two robots shared,
+/// none in three views): it converges from any start. To a square and to
+/// a T, from 20 seeded random starts each (2 m by 2 m, any headings,
+/// starts at least 0.2 m apart), 240 s at 10 ms steps. Measured: every
+/// pairwise distance ends within 2.1e-13 m (square) and 7.4e-8 m (T) of
+/// the template's; V's worst step up 9e-28 of V(0) (round-off: it never
+/// grew); V under 1e-8 of its start by 70.8 s (square) and 136.1 s (T),
+/// the slowest start. Bounds: 2e-7 m, 1e-12 of V(0), V under 1e-8 V(0)
+/// at the end.
+#[test]
+fn two_cameras_sharing_two_robots_form_a_square_and_a_t() {
+    let square = [(1, 0.0, 0.0), (2, 0.5, 0.0), (3, 0.5, 0.5), (4, 0.0, 0.5)];
+    let tee = [(1, 0.0, 0.6), (2, 0.3, 0.6), (3, 0.6, 0.6), (4, 0.3, 0.0)];
+    let g = CameraGraph::new(two_views().into_iter().map(|(c, s, _)| (c, s)));
+    let c = g.conditions(&[1, 2, 3, 4]);
+    assert!(c.globally_convergent(), "{c:?}");
+    for (name, template) in [("square", square), ("T", tee)] {
+        let (mut worst, mut rise, mut slowest) = (0.0f64, 0.0f64, 0.0f64);
+        for seed in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut start: Vec<(f64, f64, f64)> = Vec::new();
+            while start.len() < 4 {
+                let p = (
+                    rng.random_range(0.0..2.0),
+                    rng.random_range(0.0..2.0),
+                    rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                );
+                if start.iter().all(|q| (p.0 - q.0).hypot(p.1 - q.1) >= 0.2) {
+                    start.push(p);
+                }
+            }
+            let r = run(&template, &two_views(), &start, 240.0);
+            assert!(
+                r.v0 > 0.0 && r.v_end < 1e-8 * r.v0,
+                "{name} seed {seed}: V {} -> {}",
+                r.v0,
+                r.v_end
+            );
+            worst = worst.max(r.worst_distance_m);
+            rise = rise.max(r.worst_rise);
+            slowest = slowest.max(r.settled_s.unwrap_or(f64::INFINITY));
+        }
+        eprintln!(
+            "{name}: worst end distance error {worst:.2e} m, V's worst step up {rise:.2e} of V(0), V under 1e-8 V(0) by {slowest:.1} s"
+        );
+        assert!(worst < 2e-7, "{name}: {worst}");
+        assert!(
+            rise < 1e-12,
+            "{name}: V grew by {rise} of its start in one step"
+        );
+    }
+}
+
+/// A robot no unit sees is never driven (no vector, no command); the
+/// others still form their part: with camera 1 gone, robot 4 stays where
+/// it is and robots 1 to 3 take the template's shape among themselves.
+#[test]
+fn a_robot_no_camera_sees_is_not_driven() {
+    let square = [(1, 0.0, 0.0), (2, 0.5, 0.0), (3, 0.5, 0.5), (4, 0.0, 0.5)];
+    let mut views = two_views();
+    views.truncate(1);
+    let start = [
+        (0.2, 0.1, 0.3),
+        (1.4, 0.3, 2.0),
+        (1.1, 1.5, -1.0),
+        (0.3, 1.2, 0.5),
+    ];
+    let g = CameraGraph::new(views.iter().map(|(c, s, _)| (*c, s.clone())));
+    assert_eq!(g.conditions(&[1, 2, 3, 4]).uncovered, vec![4]);
+    // Robot 4 unseen: its pose, integrated from no command, is unchanged,
+    // and V (camera 0's alone) still goes to zero.
+    let r = run(&square, &views, &start, 120.0);
+    assert!(r.v_end < 1e-6 * r.v0, "{} -> {}", r.v0, r.v_end);
+    assert_eq!(r.poses[3], start[3]);
+    for (a, b) in [(0, 1), (1, 2), (0, 2)] {
+        let want = (square[a].1 - square[b].1).hypot(square[a].2 - square[b].2);
+        let got = (r.poses[a].0 - r.poses[b].0).hypot(r.poses[a].1 - r.poses[b].1);
+        assert!(
+            (want - got).abs() < 1e-3,
+            "robots {} and {}: {got} m, want {want}",
+            a + 1,
+            b + 1
+        );
+    }
+}
