@@ -25,7 +25,7 @@ fn fig6() -> Scenario {
 /// A hundred robots on a 20 m square driving to a circle, 20 s (the
 /// distributed bench's 100-robot run).
 fn hundred() -> Scenario {
-    Scenario::spread_team(100, 20.0, 0.5, 20.0)
+    Scenario::spread_team(100, 20.0, 0.5, 20.0).expect("a valid spread team")
 }
 
 /// `scn` with the safety filter and the measurement filter off.

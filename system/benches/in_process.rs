@@ -9,7 +9,7 @@ use system::{run_local, Scenario};
 
 /// A scenario with `n` robots on a 40 m square seen from 60 m above.
 fn scenario(n: usize) -> Scenario {
-    Scenario::spread_team(n, 40.0, 0.4, 10.0)
+    Scenario::spread_team(n, 40.0, 0.4, 10.0).expect("a valid spread team")
 }
 
 fn bench(c: &mut Criterion) {

@@ -482,8 +482,14 @@ impl Scenario {
     /// least `min_spacing_m` apart, half a metre from the sides) driving
     /// to a circle three quarters of its side across, seen by a static
     /// camera 1.5 sides above, for `duration_s` whether or not it
-    /// converges: the benchmarks' large teams.
-    pub fn spread_team(n: usize, side_m: f64, min_spacing_m: f64, duration_s: f64) -> Self {
+    /// converges: the benchmarks' large teams. Settings the scenario's
+    /// own validation refuses come back as its error, not a panic.
+    pub fn spread_team(
+        n: usize,
+        side_m: f64,
+        min_spacing_m: f64,
+        duration_s: f64,
+    ) -> Result<Self, ScenarioError> {
         let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
         let (c, far) = (side_m / 2.0, side_m - 0.5);
         let text = format!(
@@ -514,7 +520,7 @@ stop_when_converged = false
             y = c - 1.0,
             h = 1.5 * side_m,
         );
-        Self::parse(&text).expect("a spread team's scenario is valid")
+        Self::parse(&text)
     }
 
     /// Parses and validates TOML text.

@@ -349,7 +349,7 @@ async fn latency() -> Result<()> {
 }
 
 fn many_robots(n: usize) -> Scenario {
-    Scenario::spread_team(n, 20.0, 0.5, 20.0)
+    Scenario::spread_team(n, 20.0, 0.5, 20.0).expect("a valid spread team")
 }
 
 /// `rendezvous up FILE EXTRA...` to its end: frames and the loop's wall
