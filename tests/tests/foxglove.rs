@@ -25,6 +25,7 @@ use nix::sys::signal::Signal;
 use prost_reflect::{
     DescriptorPool, DynamicMessage, MessageDescriptor, ReflectMessage, Value as PV,
 };
+use protocol::camera_model::{pixel_to_floor, project};
 use protocol::transport::decode_sample;
 use protocol::{decode, ControllerStatus, ImagePoints, RobotPose, VelocityCommand, WorldState};
 use serde_json::Value;
@@ -275,14 +276,14 @@ fn read_mcap(bytes: &[u8]) -> Vec<Rec> {
 
 #[test]
 fn a_recording_shows_the_floor_the_image_and_the_errors_in_foxglove() {
-    check_recording("fig5", "png", 0.006);
+    check_recording("fig5", "png", 0.0025);
 }
 
 /// The rendered camera's own pixels: JPEG frames on `/camera/image`.
 #[cfg(feature = "opencv")]
 #[test]
 fn a_rendered_recording_has_the_cameras_own_frames() {
-    check_recording("fig5-rendered", "jpeg", 0.006);
+    check_recording("fig5-rendered", "jpeg", 0.0025);
 }
 
 /// Runs `scenario` recorded (lockstep) and checks every Foxglove channel
@@ -311,12 +312,13 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
     let mut last_points: Option<ImagePoints> = None;
     let mut last_status: Option<ControllerStatus> = None;
     let mut statuses: Vec<ControllerStatus> = Vec::new();
+    let mut statuses_by_frame: BTreeMap<u64, ControllerStatus> = BTreeMap::new();
     let mut commands = 0usize;
     let (mut robots_checked, mut annotations_checked, mut desired_checked) = (0, 0, 0);
+    let mut floor_desired_checked = 0usize;
     let mut plots: Vec<Value> = Vec::new();
     let mut robot_plots = 0usize;
     let mut plots_by_robot: BTreeMap<u32, Value> = BTreeMap::new();
-    let mut last_desired: Vec<[f64; 2]> = Vec::new();
     let mut images = 0usize;
     let (mut n_world, mut n_points) = (0usize, 0usize);
     for m in &messages {
@@ -335,6 +337,7 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
             "raw/controller/status" => {
                 let st: ControllerStatus = decode(&m.data).unwrap();
                 statuses.push(st.clone());
+                statuses_by_frame.insert(st.frame, st.clone());
                 last_status = Some(st);
             }
             t if t.starts_with("raw/robot/") && t.ends_with("/cmd_vel") => {
@@ -390,13 +393,30 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
                             .map(msg)
                             .find(|l| list(field(l, "points")).len() == 4)
                             .expect("the formation outline");
-                        last_desired = list(field(&outline, "points"))
+                        let drawn: Vec<[f64; 2]> = list(field(&outline, "points"))
                             .into_iter()
                             .map(|p| {
                                 let p = msg(p);
                                 [at(&p, &["x"]), at(&p, &["y"])]
                             })
                             .collect();
+                        // Each is where the true camera of the frame the
+                        // status answers sees its desired pixel (projected
+                        // forward: the view casts backward), whatever
+                        // camera the world has moved to since.
+                        let frame: u64 = metadata(&e)["frame"].parse().unwrap();
+                        let st = &statuses_by_frame[&frame];
+                        let w = &worlds[&frame];
+                        let pixels: Vec<[f64; 2]> =
+                            st.robots.iter().filter_map(|r| r.desired_px).collect();
+                        assert_eq!(drawn.len(), pixels.len());
+                        for (d, px) in drawn.iter().zip(&pixels) {
+                            let seen = project(&w.camera, &w.intrinsics, [d[0], d[1], 0.0])
+                                .expect("a drawn desired point in the image");
+                            let off = (seen.u - px[0]).hypot(seen.v - px[1]);
+                            assert!(off < 1e-6, "frame {}: {off} px", st.frame);
+                        }
+                        floor_desired_checked += 1;
                     }
                 }
             }
@@ -461,6 +481,12 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
         desired_checked > 3 * n_points,
         "{desired_checked} of {n_points}"
     );
+    // Every scene after the first status has the desired points (a
+    // status answers a frame whose world state came before it).
+    assert!(
+        floor_desired_checked + 2 >= n_world,
+        "{floor_desired_checked} of {n_world}"
+    );
     for (p, st) in plots.iter().zip(&statuses) {
         assert_eq!(p["frame"].as_u64(), Some(st.frame));
         assert_eq!(
@@ -513,10 +539,24 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
             assert!(plots[0].get(path).is_some(), "{r}");
         }
     }
-    // The converged run: the desired points (the controller's desired
-    // pixels through the true camera) lie on the robots.
+    // The converged run: the desired points of its last frame (the
+    // controller's desired pixels through that frame's true camera) lie on
+    // the robots. (The last scene may carry the frame before: the last
+    // status can reach the router after the last world state.)
     let final_poses: Vec<RobotPose> =
         serde_json::from_value(summary["final_poses"].clone()).unwrap();
+    let st = last_status.as_ref().expect("a status");
+    let w = &worlds[&st.frame];
+    let last_desired: Vec<[f64; 2]> = st
+        .robots
+        .iter()
+        .filter_map(|r| r.desired_px)
+        .map(|[u, v]| {
+            pixel_to_floor(&w.camera, &w.intrinsics, u, v)
+                .0
+                .expect("on the floor")
+        })
+        .collect();
     assert_eq!(last_desired.len(), final_poses.len());
     let worst = last_desired
         .iter()

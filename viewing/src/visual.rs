@@ -35,7 +35,7 @@ use foxglove::messages::{
 use foxglove::{Encode, Schema};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3 as V3};
 use protocol::camera_model::pixel_to_floor;
-use protocol::{CameraPose, ControllerStatus, ImagePoints, RobotId, WorldState};
+use protocol::{CameraPose, ControllerStatus, ImagePoints, Intrinsics, RobotId, WorldState};
 use serde::Serialize;
 
 use crate::message::AnyMessage;
@@ -182,6 +182,10 @@ pub struct Visualizer {
     reference: VecDeque<[f64; 2]>,
     // Frame number -> reception time of its points, for latencies.
     frames: VecDeque<(u64, u64)>,
+    // World tick -> the true camera then, the latest last: the controller's
+    // desired pixels of a frame are cast through the camera that took it
+    // (its status can arrive after the next world state).
+    cameras: VecDeque<(u64, CameraPose, Intrinsics)>,
     last_image_ns: Option<u64>,
     image_encoding_failed: bool,
     camera_pixels: bool,
@@ -191,6 +195,10 @@ pub struct Visualizer {
     schemas: HashMap<&'static str, Schema>,
     counts: Counts,
 }
+
+/// World states whose camera is kept for casting desired pixels: a status
+/// answers one of the last few frames.
+const CAMERAS_KEPT: usize = 64;
 
 /// The reference trail's spacing, metres.
 const REFERENCE_STEP_M: f64 = 0.002;
@@ -321,6 +329,7 @@ impl Visualizer {
             last_paths_time: None,
             reference: VecDeque::new(),
             frames: VecDeque::new(),
+            cameras: VecDeque::new(),
             last_image_ns: None,
             image_encoding_failed: false,
             camera_pixels: false,
@@ -532,6 +541,14 @@ impl Visualizer {
             self.last_paths_time = Some(w.time_s);
             entities.push(self.paths_entity(t));
         }
+        if self.cameras.back().is_some_and(|(tick, ..)| *tick > w.tick) {
+            // A new run (ticks start again).
+            self.cameras.clear();
+        }
+        self.cameras.push_back((w.tick, w.camera, w.intrinsics));
+        while self.cameras.len() > CAMERAS_KEPT {
+            self.cameras.pop_front();
+        }
         self.world = Some(w.clone());
         if let Some(d) = self.desired_entity(t) {
             entities.push(d);
@@ -698,19 +715,34 @@ impl Visualizer {
         })
     }
 
-    /// The desired points on the floor: from the world's true camera in a
-    /// simulation, else from the controller's floor frame.
+    /// The desired points on the floor: in a simulation, the controller's
+    /// desired pixels cast through the world's true camera of the frame
+    /// they answer (none while that camera is unknown: a cast through
+    /// another frame's camera would move them with the camera); else the
+    /// controller's floor frame.
     fn desired_points(&self) -> Vec<(RobotId, [f64; 2])> {
         let Some(s) = &self.status else {
             return Vec::new();
         };
+        let camera = match &self.world {
+            Some(_) => match self
+                .cameras
+                .iter()
+                .rev()
+                .find(|(tick, ..)| *tick == s.frame)
+            {
+                Some((_, pose, k)) => Some((pose, k)),
+                None => return Vec::new(),
+            },
+            None => None,
+        };
         s.robots
             .iter()
             .filter_map(|r| {
-                let p = match &self.world {
-                    Some(w) => {
+                let p = match camera {
+                    Some((pose, k)) => {
                         let [u, v] = r.desired_px?;
-                        pixel_to_floor(&w.camera, &w.intrinsics, u, v).0?
+                        pixel_to_floor(pose, k, u, v).0?
                     }
                     None => r.desired_floor?,
                 };
@@ -750,10 +782,13 @@ impl Visualizer {
                 grey(1.0, 0.5),
             ));
         }
+        let frame = self.status.as_ref().map_or(0, |s| s.frame);
         Some(SceneEntity {
             timestamp: timestamp(t),
             frame_id: FLOOR_FRAME.into(),
             id: "desired".into(),
+            // The camera frame whose status they are.
+            metadata: vec![kv("frame", frame)],
             cylinders: discs,
             lines,
             ..Default::default()
@@ -1313,25 +1348,7 @@ mod tests {
         v.on_message(&AnyMessage::Status(status.clone()), 2, false);
         status.motion.as_mut().unwrap().centre_m = [0.51, 0.25];
         v.on_message(&AnyMessage::Status(status), 3, false);
-        let world = WorldState {
-            tick: 0,
-            time_s: 0.0,
-            robots: Vec::new(),
-            camera: CameraPose {
-                position_m: [0.0, 0.0, 3.0],
-                world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
-            },
-            intrinsics: protocol::Intrinsics {
-                focal_px: 1000.0,
-                principal_point: [640.0, 480.0],
-                image_size: protocol::ImageSize::new(1280, 960),
-                radial_k1: 0.0,
-            },
-            // c0 at (1, 2) on the floor.
-            landmarks: vec![(100, [1.0, 2.0]), (101, [2.0, 2.0])],
-            lockstep: true,
-        };
-        let out = v.on_message(&AnyMessage::World(world), 4, false);
+        let out = v.on_message(&AnyMessage::World(looking_down(0, 0.0)), 4, false);
         let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
         let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
         let r = scene
@@ -1347,6 +1364,88 @@ mod tests {
             (q.x - 1.51).abs() < 1e-12 && (q.y - 2.27).abs() < 1e-12,
             "{q:?}"
         );
+    }
+
+    /// The world at `tick`: a camera 3 m above `(x, 0)` looking straight
+    /// down (image x along floor x, image y along floor -y), f = 1000 px,
+    /// principal point (640, 480); landmark c0 at (1, 2) on the floor.
+    fn looking_down(tick: u64, x: f64) -> WorldState {
+        WorldState {
+            tick,
+            time_s: tick as f64 * 0.1,
+            robots: Vec::new(),
+            camera: CameraPose {
+                position_m: [x, 0.0, 3.0],
+                world_to_camera: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+            },
+            intrinsics: protocol::Intrinsics {
+                focal_px: 1000.0,
+                principal_point: [640.0, 480.0],
+                image_size: protocol::ImageSize::new(1280, 960),
+                radial_k1: 0.0,
+            },
+            landmarks: vec![(100, [1.0, 2.0]), (101, [2.0, 2.0])],
+            lockstep: true,
+        }
+    }
+
+    /// The desired entity's discs' centres in a drawn scene, if any.
+    fn desired_in(out: &[Output]) -> Option<Vec<(f64, f64)>> {
+        let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
+        let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
+        let d = scene.entities.iter().find(|e| e.id == "desired")?;
+        assert_eq!(d.metadata[0].key, "frame");
+        Some(
+            d.cylinders
+                .iter()
+                .map(|c| {
+                    let p = c.pose.unwrap().position.unwrap();
+                    (p.x, p.y)
+                })
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn desired_pixels_are_cast_through_the_camera_of_their_frame() {
+        let mut v = Visualizer::new(Options::default());
+        v.on_message(&AnyMessage::World(looking_down(10, 0.0)), 1, false);
+        // Frame 10's status arrives after frame 11's world state: the
+        // camera has moved 0.5 m meanwhile.
+        v.on_message(&AnyMessage::World(looking_down(11, 0.5)), 2, false);
+        let status = |frame: u64| -> ControllerStatus {
+            serde_json::from_value(serde_json::json!({
+                "frame": frame, "capture_time_s": frame as f64 * 0.1, "step": 2,
+                "homography": null, "target_homography": null, "scale": null,
+                "rotation": null, "formation_error_percent": null,
+                "distance_error_percent": null,
+                "robots": [{"id": 4, "status": "active", "linear_mps": 0.0,
+                    "angular_radps": 0.0, "rho": null, "alpha": null,
+                    "desired_px": [740.0, 430.0], "desired_floor": [9.0, 9.0],
+                    "floor": null, "heading_rad": null, "held_by": null}],
+                "missing": [], "unknown": [], "offline": [], "error": null,
+                "stalled_s": null, "estopped": false, "motion": null,
+                "positioning": null,
+                "counters": {"received": 0, "invalid": 0, "dropped": 0, "sent": 0}
+            }))
+            .expect("a status")
+        };
+        v.on_message(&AnyMessage::Status(status(10)), 3, false);
+        let out = v.on_message(&AnyMessage::World(looking_down(12, 1.0)), 4, false);
+        // By hand, through frame 10's camera (above the origin): 100 px
+        // right and 50 px up at 3 m and 1000 px is (0.3, 0.15); through
+        // the camera now it would be (1.3, 0.15).
+        let d = desired_in(&out).expect("the desired points");
+        assert_eq!(d.len(), 1);
+        assert!(
+            (d[0].0 - 0.3).abs() < 1e-12 && (d[0].1 - 0.15).abs() < 1e-12,
+            "{d:?}"
+        );
+        // A status for a frame whose camera was never seen draws none
+        // (neither through another camera nor from the controller's floor).
+        v.on_message(&AnyMessage::Status(status(99)), 5, false);
+        let out = v.on_message(&AnyMessage::World(looking_down(13, 1.5)), 6, false);
+        assert_eq!(desired_in(&out), None);
     }
 
     #[test]
