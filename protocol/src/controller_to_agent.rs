@@ -92,3 +92,79 @@ impl Message for VelocityCommand {
         )
     }
 }
+
+/// One control unit's motion vector for one robot (several cameras with
+/// partial views, Aranda et al., IEEE T-RO 31(4), 2015): where the unit
+/// wants the robot to go, in the robot's own frame. The robot sums the
+/// fresh vectors of the units that see it and drives by the paper's law
+/// (`robot_agent::combine`). The fixed-size fields come first, so that
+/// firmware reads them at fixed offsets (docs/PROTOCOL.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct UnitMotion {
+    /// The robot it is for.
+    #[serde(with = "le_u32")]
+    #[cfg_attr(feature = "schema", schemars(with = "u32"))]
+    pub robot_id: RobotId,
+    /// The unit's camera frame it answers.
+    #[serde(with = "le_u64")]
+    #[cfg_attr(feature = "schema", schemars(with = "u64"))]
+    pub frame: u64,
+    /// When the frame was taken, seconds on the system's clock (UNIX time
+    /// in real time; simulated time in lockstep).
+    pub stamp_s: f64,
+    /// How long after `stamp_s` it may be summed, seconds.
+    pub valid_for_s: f64,
+    /// The vector's component along the robot's heading, metres
+    /// (rectified units without a metric layout).
+    pub ahead_m: f64,
+    /// Its component to the robot's left.
+    pub left_m: f64,
+    /// The unit's camera (also the key's last chunk).
+    pub camera_id: String,
+    /// Scale-free mode (Aranda et al., IEEE TCST 2019): the image
+    /// distances, pixels, from this robot to its nearest neighbours in
+    /// the unit's view, for the robot to rescale the units' vectors by;
+    /// empty otherwise.
+    pub neighbour_px: Vec<f64>,
+}
+
+/// The most neighbour distances a [`UnitMotion`] carries.
+pub const MAX_NEIGHBOUR_DISTANCES: usize = 8;
+
+impl Message for UnitMotion {
+    const KIND: u8 = 10;
+    const NAME: &'static str = "UnitMotion";
+    fn validate(&self) -> Result<(), DecodeError> {
+        all_finite(
+            "UnitMotion",
+            [self.stamp_s, self.valid_for_s, self.ahead_m, self.left_m]
+                .into_iter()
+                .chain(self.neighbour_px.iter().copied()),
+        )?;
+        let invalid = |reason: &str| DecodeError::Invalid {
+            message: "UnitMotion",
+            reason: reason.to_string(),
+        };
+        if !(self.valid_for_s > 0.0) {
+            return Err(invalid("valid_for_s must be positive"));
+        }
+        if self.camera_id.is_empty()
+            || !self
+                .camera_id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+        {
+            return Err(invalid(
+                "camera_id must be a key chunk (letters, digits, `-`, `_`, `.`)",
+            ));
+        }
+        if self.neighbour_px.len() > MAX_NEIGHBOUR_DISTANCES {
+            return Err(invalid("at most 8 neighbour distances"));
+        }
+        if self.neighbour_px.iter().any(|d| !(*d > 0.0)) {
+            return Err(invalid("neighbour distances must be positive"));
+        }
+        Ok(())
+    }
+}

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | `<ns>/camera/<cam>/points` | [`crate::ImagePoints`] |
 //! | `<ns>/robot/<id>/cmd_vel` | [`crate::VelocityCommand`] |
+//! | `<ns>/robot/<id>/motion/<cam>` | [`crate::UnitMotion`] (one camera's control unit) |
 //! | `<ns>/robot/<id>/actuation` | [`crate::Actuation`] |
 //! | `<ns>/world/state` | [`crate::WorldState`] |
 //! | `<ns>/controller/status` | [`crate::ControllerStatus`] |
@@ -140,6 +141,25 @@ impl Keys {
     /// `<ns>/robot/<id>/cmd_vel`.
     pub fn cmd_vel(&self, robot: RobotId) -> String {
         format!("{}/robot/{robot}/cmd_vel", self.ns)
+    }
+
+    /// `<ns>/robot/<id>/motion/<cam>`: the motion vector of the control
+    /// unit of camera `cam` for robot `id`.
+    pub fn unit_motion(&self, robot: RobotId, camera: &str) -> String {
+        format!("{}/robot/{robot}/motion/{camera}", self.ns)
+    }
+
+    /// Every unit's motion vectors for robot `id`.
+    pub fn all_unit_motions(&self, robot: RobotId) -> String {
+        format!("{}/robot/{robot}/motion/*", self.ns)
+    }
+
+    /// The camera of a [`Keys::unit_motion`] key of this namespace.
+    pub fn motion_camera<'k>(&self, key: &'k str) -> Option<&'k str> {
+        let rest = key.strip_prefix(&self.ns)?.strip_prefix("/robot/")?;
+        let (_robot, rest) = rest.split_once('/')?;
+        let camera = rest.strip_prefix("motion/")?;
+        valid_chunk(camera).then_some(camera)
     }
 
     /// `<ns>/robot/<id>/actuation`.
@@ -286,6 +306,17 @@ mod tests {
         assert_eq!(k.camera_points("cam0"), "lab/run-1/camera/cam0/points");
         assert_eq!(k.cmd_vel(3), "lab/run-1/robot/3/cmd_vel");
         assert_eq!(k.actuation(3), "lab/run-1/robot/3/actuation");
+        assert_eq!(k.unit_motion(3, "cam1"), "lab/run-1/robot/3/motion/cam1");
+        assert_eq!(k.all_unit_motions(3), "lab/run-1/robot/3/motion/*");
+        assert_eq!(k.motion_camera(&k.unit_motion(3, "cam1")), Some("cam1"));
+        for bad in [
+            "lab/run-1/robot/3/motion/",
+            "lab/run-1/robot/3/motion/a/b",
+            "lab/run-2/robot/3/motion/cam1",
+            "lab/run-1/robot/3/cmd_vel",
+        ] {
+            assert_eq!(k.motion_camera(bad), None, "{bad}");
+        }
         assert_eq!(k.world_state(), "lab/run-1/world/state");
         assert_eq!(k.controller_status(), "lab/run-1/controller/status");
         assert_eq!(k.target(), "lab/run-1/target");

@@ -2,7 +2,7 @@
 //!
 //! Files are named for who talks to whom, so the list shows the topology:
 //! `camera_to_controller` (image points), `controller_to_agent` (velocity
-//! commands), `agent_to_world` (actuation, simulation only),
+//! commands, and a camera's control unit's motion vectors), `agent_to_world` (actuation, simulation only),
 //! `agent_to_ros2` (a ROS 2 robot's Twist on its own Zenoh key),
 //! `world_to_camera` (ground truth), `operator_to_controller` (the target),
 //! `operator_to_agent` (the latched emergency stop),
@@ -45,7 +45,7 @@ pub use camera_to_operator::{CameraImage, ImageFormat};
 pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
-pub use controller_to_agent::VelocityCommand;
+pub use controller_to_agent::{UnitMotion, VelocityCommand};
 pub use controller_to_operator::{
     CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,
     RobotStatus,

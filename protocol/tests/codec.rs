@@ -178,6 +178,16 @@ fn every_message_round_trips_strictly() {
     });
     round_trip(&agent_status());
     round_trip(&camera_image());
+    round_trip(&protocol::UnitMotion {
+        robot_id: 7,
+        frame: 12,
+        stamp_s: 1.25,
+        valid_for_s: 0.3,
+        ahead_m: -0.5,
+        left_m: 0.0,
+        camera_id: "uav-2".into(),
+        neighbour_px: vec![],
+    });
 }
 
 fn camera_image() -> protocol::CameraImage {
@@ -454,4 +464,64 @@ fn image_points_layout_matches_protocol_md() {
     };
     let bytes = encode(&p);
     assert_documented(&bytes);
+}
+
+/// A control unit's motion vector: the fixed head (u32 robot id, u64
+/// frame, four f64) at fixed offsets, then the camera id and the
+/// neighbour distances (varint lengths), as docs/PROTOCOL.md shows; a
+/// non-positive validity, a camera id that is no key chunk, a non-finite
+/// or non-positive distance, or too many distances are refused.
+#[test]
+fn unit_motion_layout_and_refusals() {
+    use protocol::UnitMotion;
+    let m = UnitMotion {
+        robot_id: 3,
+        frame: 41,
+        stamp_s: 12.5,
+        valid_for_s: 0.5,
+        ahead_m: 0.25,
+        left_m: -0.125,
+        camera_id: "cam1".into(),
+        neighbour_px: vec![80.0],
+    };
+    let bytes = encode(&m);
+    let mut want = vec![PROTOCOL_VERSION, 10];
+    want.extend_from_slice(&3u32.to_le_bytes());
+    want.extend_from_slice(&41u64.to_le_bytes());
+    for x in [12.5f64, 0.5, 0.25, -0.125] {
+        want.extend_from_slice(&x.to_le_bytes());
+    }
+    want.extend_from_slice(&[4, b'c', b'a', b'm', b'1', 1]);
+    want.extend_from_slice(&80f64.to_le_bytes());
+    assert_eq!(bytes, want);
+    assert_eq!(bytes.len(), 2 + 4 + 8 + 32 + 5 + 1 + 8);
+    assert_documented(&bytes);
+    assert_eq!(decode::<UnitMotion>(&bytes), Ok(m.clone()));
+    let refused = |f: &dyn Fn(&mut UnitMotion)| {
+        let mut bad = m.clone();
+        f(&mut bad);
+        decode::<UnitMotion>(&encode(&bad))
+    };
+    assert_eq!(
+        refused(&|b| b.ahead_m = f64::NAN),
+        Err(DecodeError::NonFinite("UnitMotion"))
+    );
+    assert_eq!(
+        refused(&|b| b.neighbour_px[0] = f64::INFINITY),
+        Err(DecodeError::NonFinite("UnitMotion"))
+    );
+    for f in [
+        &|b: &mut UnitMotion| b.valid_for_s = 0.0,
+        &|b: &mut UnitMotion| b.camera_id = "cam/1".into(),
+        &|b: &mut UnitMotion| b.camera_id = String::new(),
+        &|b: &mut UnitMotion| b.neighbour_px = vec![0.0],
+        &|b: &mut UnitMotion| b.neighbour_px = vec![1.0; 9],
+    ] as [&dyn Fn(&mut UnitMotion); 5]
+    {
+        assert!(
+            matches!(refused(f), Err(DecodeError::Invalid { .. })),
+            "{:?}",
+            refused(f)
+        );
+    }
 }

@@ -442,23 +442,31 @@ pub fn record(o: RecordOptions) -> Result<()> {
 }
 
 /// The roles `--only` knows: the first chunk of a relative key, except
-/// the robots' commands (`robot/<id>/cmd_vel`), the controller's.
+/// the robots' commands (`robot/<id>/cmd_vel`) and the control units'
+/// motion vectors (`robot/<id>/motion/<cam>`), the controller's.
 pub const REPLAY_ROLES: [&str; 6] = ["camera", "world", "controller", "robot", "node", "target"];
 
 /// The role a relative key belongs to for `--only`.
 fn replay_role(key: &str) -> &str {
-    let mut chunks = key.split('/');
-    match (chunks.next(), chunks.next(), chunks.next(), chunks.next()) {
-        (Some("robot"), Some(_), Some("cmd_vel"), None) => "controller",
-        (Some(first), ..) => first,
-        _ => "",
+    if drives_a_robot(key) {
+        return "controller";
     }
+    key.split('/').next().unwrap_or("")
 }
 
-/// Whether a relative key moves robots when republished: the commands and
-/// the target.
+/// `robot/<id>/cmd_vel` or `robot/<id>/motion/<cam>`.
+fn drives_a_robot(key: &str) -> bool {
+    let chunks: Vec<&str> = key.split('/').collect();
+    matches!(
+        chunks.as_slice(),
+        ["robot", _, "cmd_vel"] | ["robot", _, "motion", _]
+    )
+}
+
+/// Whether a relative key moves robots when republished: the commands,
+/// the units' motion vectors and the target.
 fn moves_robots(key: &str) -> bool {
-    key == "target" || (replay_role(key) == "controller" && key.ends_with("/cmd_vel"))
+    key == "target" || drives_a_robot(key)
 }
 
 /// The robots whose agents are alive in `keys`' namespace now (a
@@ -593,4 +601,31 @@ pub fn replay(o: ReplayOptions) -> Result<u64> {
         eprintln!("replayed {sent} messages");
         Ok(sent)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The commands and the units' motion vectors are the controller's and
+    /// move robots; the robots' other keys are the robots'.
+    #[test]
+    fn what_drives_a_robot_is_the_controllers() {
+        for key in ["robot/3/cmd_vel", "robot/3/motion/cam1"] {
+            assert_eq!(replay_role(key), "controller", "{key}");
+            assert!(moves_robots(key), "{key}");
+        }
+        for key in [
+            "robot/3/actuation",
+            "robot/3/motion",
+            "robot/3/motion/a/b",
+            "robot/3/cmd_vel/x",
+        ] {
+            assert_eq!(replay_role(key), "robot", "{key}");
+            assert!(!moves_robots(key), "{key}");
+        }
+        assert!(moves_robots("target"));
+        assert_eq!(replay_role("world/state"), "world");
+        assert!(!moves_robots("world/state"));
+    }
 }

@@ -38,6 +38,7 @@
 use protocol::{RobotId, VelocityCommand, WheelSpeeds};
 use thiserror::Error;
 
+use crate::combine::MotionGains;
 use crate::drive::DiffDrive;
 use crate::driver::{DriverError, RobotDriver};
 
@@ -77,6 +78,9 @@ pub struct AgentConfig {
     /// Hold the robot stopped while no operator console is alive, and
     /// latch the stop when the last one goes (a dead-man option).
     pub require_operator: bool,
+    /// Several cameras: the gains of the law that drives by the sum of
+    /// the control units' motion vectors ([`crate::combine`]).
+    pub motion_gains: MotionGains,
 }
 
 impl AgentConfig {
@@ -90,6 +94,7 @@ impl AgentConfig {
             watchdog_timeout_s: DEFAULT_WATCHDOG_S,
             max_clock_ahead_s: DEFAULT_MAX_CLOCK_AHEAD_S,
             require_operator: false,
+            motion_gains: MotionGains::default(),
         }
     }
 }
@@ -148,6 +153,8 @@ impl AgentConfig {
                 why: "must be at most 10 s: clocks further apart make the staleness check meaningless",
             });
         }
+        positive("motion_gains.k_v", self.motion_gains.k_v)?;
+        positive("motion_gains.k_w", self.motion_gains.k_w)?;
         positive("drive.wheel_base_m", self.drive.wheel_base_m)?;
         positive("drive.wheel_radius_m", self.drive.wheel_radius_m)?;
         positive("drive.max_wheel_radps", self.drive.max_wheel_radps)

@@ -91,6 +91,14 @@ pub struct Cli {
     /// Largest angular speed, rad/s.
     #[arg(long)]
     pub max_angular_radps: Option<f64>,
+    /// Several cameras: the law's `k_v`, 1/s, by which the robot turns the
+    /// sum of the control units' motion vectors into its speed
+    /// (`robot/<id>/motion/<cam>`, docs/PROTOCOL.md).
+    #[arg(long, default_value_t = 0.1)]
+    pub motion_k_v: f64,
+    /// Several cameras: the law's `k_w`, 1/s.
+    #[arg(long, default_value_t = 1.0)]
+    pub motion_k_w: f64,
     /// Control tick in real time, milliseconds.
     #[arg(long, default_value_t = 20)]
     pub tick_ms: u64,

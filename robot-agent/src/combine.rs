@@ -14,18 +14,27 @@
 //! (The paper writes `v = -k_v sign(cos alpha_m) rho_m` and `omega =
 //! k_w (alpha_d - alpha_m)` with `alpha_m` the heading less the vector's
 //! image angle, measured the other way: the same law.) The law does not
-//! control the final heading. A vector older than its validity is
+//! control the final heading. A vector older than its own validity is
 //! dropped; with none fresh the robot gets no command (the agent's
-//! watchdog then stops it, as for a missing command). Pure: time is
+//! watchdog then stops it, as for a missing command). [`Combiner::command`]
+//! is the sum as one [`VelocityCommand`] of the agent's own numbering,
+//! valid while every vector in it is, which the agent applies through its
+//! usual caps, watchdog and stop rules (`crate::step`). Pure: time is
 //! passed in.
 
+use protocol::{RobotId, VelocityCommand};
+
 /// One unit's vector for this robot.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct UnitVector {
     /// The unit's camera.
-    pub camera: u32,
+    pub camera: String,
+    /// The unit's frame it answers.
+    pub frame: u64,
     /// When the unit's frame was taken, seconds on the agent's clock.
     pub stamp_s: f64,
+    /// How long after `stamp_s` it counts, seconds.
+    pub valid_for_s: f64,
     /// Metres ahead of the robot.
     pub ahead: f64,
     /// Metres to its left.
@@ -41,6 +50,28 @@ pub struct MotionGains {
     pub k_w: f64,
 }
 
+impl Default for MotionGains {
+    /// The single-camera controller's default gains.
+    fn default() -> Self {
+        Self { k_v: 0.1, k_w: 1.0 }
+    }
+}
+
+/// The sum of the fresh vectors, as [`Combiner::sum`] gives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sum {
+    /// `[ahead, left]`, metres.
+    pub vector: [f64; 2],
+    /// How many units' vectors.
+    pub units: usize,
+    /// The oldest stamp among them.
+    pub oldest_s: f64,
+    /// When the first of them runs out.
+    pub expires_s: f64,
+    /// The newest frame among them.
+    pub frame: u64,
+}
+
 /// The vectors a robot has, the newest of each unit.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Combiner {
@@ -51,7 +82,12 @@ impl Combiner {
     /// A unit's vector: it replaces that unit's older one; an older or
     /// non-finite one is ignored (told by `false`).
     pub fn receive(&mut self, v: UnitVector) -> bool {
-        if !(v.stamp_s.is_finite() && v.ahead.is_finite() && v.left.is_finite()) {
+        if !(v.stamp_s.is_finite()
+            && v.valid_for_s > 0.0
+            && v.valid_for_s.is_finite()
+            && v.ahead.is_finite()
+            && v.left.is_finite())
+        {
             return false;
         }
         match self.latest.iter_mut().find(|u| u.camera == v.camera) {
@@ -67,26 +103,58 @@ impl Combiner {
         }
     }
 
-    /// The sum of the vectors not older than `valid_s` at `now_s` (the
-    /// older ones dropped), with how many were summed; `None` when none is
-    /// fresh.
-    pub fn sum(&mut self, now_s: f64, valid_s: f64) -> Option<([f64; 2], usize)> {
+    /// The sum at `now_s` of the vectors still valid (the others
+    /// dropped); `None` when none is.
+    pub fn sum(&mut self, now_s: f64) -> Option<Sum> {
+        // Neither too old nor from too far ahead (a unit whose clock runs
+        // ahead; the agent refuses its commands too).
         self.latest
-            .retain(|u| now_s - u.stamp_s <= valid_s && u.stamp_s <= now_s + valid_s);
-        if self.latest.is_empty() {
-            return None;
+            .retain(|u| (now_s - u.stamp_s).abs() <= u.valid_for_s);
+        let first = self.latest.first()?;
+        let mut s = Sum {
+            vector: [0.0, 0.0],
+            units: 0,
+            oldest_s: first.stamp_s,
+            expires_s: first.stamp_s + first.valid_for_s,
+            frame: first.frame,
+        };
+        for u in &self.latest {
+            s.vector = [s.vector[0] + u.ahead, s.vector[1] + u.left];
+            s.units += 1;
+            s.oldest_s = s.oldest_s.min(u.stamp_s);
+            s.expires_s = s.expires_s.min(u.stamp_s + u.valid_for_s);
+            s.frame = s.frame.max(u.frame);
         }
-        let s = self
-            .latest
-            .iter()
-            .fold([0.0, 0.0], |a, u| [a[0] + u.ahead, a[1] + u.left]);
-        Some((s, self.latest.len()))
+        Some(s)
     }
 
     /// The command `(v, omega)` at `now_s` by the law (5), or `None` with
     /// no fresh vector.
-    pub fn command(&mut self, now_s: f64, valid_s: f64, gains: MotionGains) -> Option<(f64, f64)> {
-        self.sum(now_s, valid_s).map(|(m, _)| law(m, gains))
+    pub fn law_at(&mut self, now_s: f64, gains: MotionGains) -> Option<(f64, f64)> {
+        self.sum(now_s).map(|s| law(s.vector, gains))
+    }
+
+    /// The sum at `now_s` as robot `robot`'s command number `sequence`:
+    /// stamped with its oldest vector's stamp and valid until the first
+    /// of them runs out; `None` with no fresh vector.
+    pub fn command(
+        &mut self,
+        robot: RobotId,
+        sequence: u64,
+        now_s: f64,
+        gains: MotionGains,
+    ) -> Option<VelocityCommand> {
+        let s = self.sum(now_s)?;
+        let (v, w) = law(s.vector, gains);
+        Some(VelocityCommand {
+            robot_id: robot,
+            sequence,
+            frame: s.frame,
+            stamp_s: s.oldest_s,
+            valid_for_s: s.expires_s - s.oldest_s,
+            linear_mps: v,
+            angular_radps: w,
+        })
     }
 }
 
@@ -129,10 +197,12 @@ mod tests {
 
     const G: MotionGains = MotionGains { k_v: 0.5, k_w: 2.0 };
 
-    fn unit(camera: u32, stamp_s: f64, ahead: f64, left: f64) -> UnitVector {
+    fn unit(camera: &str, stamp_s: f64, ahead: f64, left: f64) -> UnitVector {
         UnitVector {
-            camera,
+            camera: camera.into(),
+            frame: (stamp_s * 10.0).round() as u64,
             stamp_s,
+            valid_for_s: 0.5,
             ahead,
             left,
         }
@@ -166,18 +236,49 @@ mod tests {
     #[test]
     fn fresh_vectors_sum_and_stale_ones_drop() {
         let mut c = Combiner::default();
-        assert!(c.receive(unit(0, 1.0, 0.1, 0.0)));
-        assert!(c.receive(unit(1, 1.1, 0.0, 0.2)));
-        assert_eq!(c.sum(1.2, 0.5), Some(([0.1, 0.2], 2)));
-        assert!(c.receive(unit(0, 1.3, 0.3, 0.0)));
-        assert!(!c.receive(unit(0, 1.2, 9.0, 9.0)));
-        assert!(!c.receive(unit(1, 1.4, f64::NAN, 0.0)));
-        assert_eq!(c.sum(1.4, 0.5), Some(([0.3, 0.2], 2)));
-        // At 1.65 unit 1's vector (1.1) is 0.55 s old: dropped.
-        assert_eq!(c.sum(1.65, 0.5), Some(([0.3, 0.0], 1)));
-        let (v, w) = c.command(1.65, 0.5, G).unwrap();
+        assert!(c.receive(unit("a", 1.0, 0.1, 0.0)));
+        assert!(c.receive(unit("b", 1.1, 0.0, 0.2)));
+        let s = c.sum(1.2).unwrap();
+        assert_eq!((s.vector, s.units), ([0.1, 0.2], 2));
+        assert!(c.receive(unit("a", 1.3, 0.3, 0.0)));
+        assert!(!c.receive(unit("a", 1.2, 9.0, 9.0)));
+        assert!(!c.receive(unit("b", 1.4, f64::NAN, 0.0)));
+        assert!(!c.receive(UnitVector {
+            valid_for_s: 0.0,
+            ..unit("c", 1.4, 0.1, 0.0)
+        }));
+        let s = c.sum(1.4).unwrap();
+        assert_eq!((s.vector, s.units), ([0.3, 0.2], 2));
+        // At 1.65 unit b's vector (1.1) is 0.55 s old: dropped.
+        let s = c.sum(1.65).unwrap();
+        assert_eq!((s.vector, s.units), ([0.3, 0.0], 1));
+        let (v, w) = c.law_at(1.65, G).unwrap();
         assert!((v - 0.15).abs() < 1e-12 && w.abs() < 1e-12);
-        assert_eq!(c.command(2.0, 0.5, G), None);
-        assert_eq!(c.sum(2.0, 0.5), None);
+        assert_eq!(c.law_at(2.0, G), None);
+        assert_eq!(c.sum(2.0), None);
+    }
+
+    /// The sum as a command: stamped with the oldest vector, valid until
+    /// the first runs out, the newest frame; by hand, a at 1.0 s (valid
+    /// 0.5) and b at 1.2 s (valid 0.1): stamp 1.0, valid until 1.3, so
+    /// 0.3 s; 0.2 ahead + 0.2 left: v = 0.5 x 0.2828 = 0.1414, omega = 2 x
+    /// pi/4.
+    #[test]
+    fn the_sum_is_one_command_valid_while_all_its_vectors_are() {
+        let mut c = Combiner::default();
+        c.receive(unit("a", 1.0, 0.2, 0.0));
+        c.receive(UnitVector {
+            valid_for_s: 0.1,
+            ..unit("b", 1.2, 0.0, 0.2)
+        });
+        let cmd = c.command(4, 17, 1.25, G).unwrap();
+        assert_eq!((cmd.robot_id, cmd.sequence, cmd.frame), (4, 17, 12));
+        assert_eq!(cmd.stamp_s, 1.0);
+        assert!((cmd.valid_for_s - 0.3).abs() < 1e-12);
+        assert!((cmd.linear_mps - 0.141_421_356).abs() < 1e-9);
+        assert!((cmd.angular_radps - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // At 1.31 b has run out: a alone, valid until 1.5.
+        let cmd = c.command(4, 18, 1.31, G).unwrap();
+        assert!((cmd.valid_for_s - 0.5).abs() < 1e-12 && cmd.angular_radps.abs() < 1e-12);
     }
 }

@@ -180,6 +180,10 @@ fn run(cli: Cli) -> Result<()> {
                 watchdog_timeout_s: cli.watchdog_ms / 1000.0,
                 max_clock_ahead_s: cli.max_clock_ahead_ms / 1000.0,
                 require_operator: cli.require_operator,
+                motion_gains: robot_agent::combine::MotionGains {
+                    k_v: cli.motion_k_v,
+                    k_w: cli.motion_k_w,
+                },
             };
             config
                 .validate()

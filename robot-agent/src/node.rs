@@ -425,9 +425,14 @@ async fn open_sink(
     })
 }
 
+/// Motion vectors held per robot between two reads of the loop: more than
+/// the units that see one robot.
+const MOTION_RING: usize = 16;
+
 /// What the agent's loop listens to.
 struct Inputs {
     commands: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    motions: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
     estops: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
     latch_key: String,
     latch_queries: zenoh::query::Queryable<FifoChannelHandler<Query>>,
@@ -449,7 +454,8 @@ enum Event {
 }
 
 impl Inputs {
-    /// The robot's commands (1-deep ring), the emergency stop (its key
+    /// The robot's commands (1-deep ring), the units' motion vectors
+    /// ([`MOTION_RING`]), the emergency stop (its key
     /// first, then the latches, so that no stop falls between the two),
     /// the latch's queryable, the operator consoles (`require_operator`),
     /// the serial link's state, the robot's odometry (latest wins), and
@@ -468,6 +474,14 @@ impl Inputs {
             .with(RingChannel::new(1))
             .await
             .zenoh_context("subscribe commands")?;
+        // Several cameras' control units: one vector each per frame, so a
+        // ring deep enough for every unit's (the step keeps the newest of
+        // each).
+        let motions = session
+            .declare_subscriber(keys.all_unit_motions(config.robot_id))
+            .with(RingChannel::new(MOTION_RING))
+            .await
+            .zenoh_context("subscribe the units' motion vectors")?;
         let estops = session
             .declare_subscriber(keys.estop())
             .await
@@ -508,6 +522,7 @@ impl Inputs {
         });
         Ok(Self {
             commands,
+            motions,
             estops,
             latch_key,
             latch_queries,
@@ -534,6 +549,16 @@ impl Inputs {
             _ = shutdown.as_mut() => return Event::End,
             s = self.commands.recv_async() => match s {
                 Ok(s) => decoded(&s, AgentInput::Command, invalid),
+                Err(_) => return Event::End,
+            },
+            s = self.motions.recv_async() => match s {
+                Ok(s) => match keys.motion_camera(s.key_expr().as_str()) {
+                    Some(camera) => {
+                        let camera = camera.to_string();
+                        decoded(&s, |motion| AgentInput::Motion { camera, motion }, invalid)
+                    }
+                    None => invalid(format!("dropped a motion vector on {}", s.key_expr())),
+                },
                 Err(_) => return Event::End,
             },
             _ = async { self.ticker.as_mut().expect("guarded").tick().await }, if self.ticker.is_some() => AgentInput::Timer,

@@ -9,6 +9,12 @@
 //! - Real time: commands only update the agent; [`AgentNode::on_timer`]
 //!   drives the robot on the shell's own timer, so the watchdog stops it
 //!   when commands stop coming.
+//! - Several cameras' control units: [`AgentNode::on_motion`] sums the
+//!   units' fresh motion vectors ([`crate::combine`]) into one command of
+//!   the agent's own numbering, applied as a received command is (the
+//!   same caps, staleness, watchdog and stops). In lockstep each vector is
+//!   answered like a command, so the world steps on the first unit's
+//!   answer of a frame: several units per robot need real time.
 //! - Either clock: [`AgentNode::on_estop`] takes the operator's emergency
 //!   stop (real time answers an engaged one with a stop to send at once),
 //!   [`AgentNode::on_operator`] the operator consoles' liveliness
@@ -19,10 +25,11 @@ use protocol::agent_to_ros2::Odometry;
 use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
     Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId,
-    RobotOdometry, Role, VelocityCommand, WheelSpeeds,
+    RobotOdometry, Role, UnitMotion, VelocityCommand, WheelSpeeds,
 };
 
 use crate::agent::{Agent, AgentConfig, Clocks};
+use crate::combine::{Combiner, UnitVector};
 
 /// The node's clock (lockstep: simulated time carried by the messages,
 /// one answer per message; real time: the shell's clock).
@@ -40,6 +47,8 @@ pub struct AgentNode {
     online: bool,
     odometry: Option<RobotOdometry>,
     odometry_invalid: u64,
+    combiner: Combiner,
+    motion_sequence: u64,
 }
 
 /// What a change of the robot's link (a serial robot's answers) means
@@ -63,6 +72,14 @@ pub enum LinkChange {
 pub enum AgentInput {
     /// A command for its robot.
     Command(VelocityCommand),
+    /// A camera's control unit's motion vector, with the camera its key
+    /// names.
+    Motion {
+        /// The key's camera.
+        camera: String,
+        /// The vector.
+        motion: UnitMotion,
+    },
     /// A message that did not decode (what and why, for the log).
     Invalid(String),
     /// Real time: the control tick (the wheel speeds to apply now).
@@ -102,6 +119,10 @@ impl Step for AgentNode {
     fn step(&mut self, now: Now, input: AgentInput) -> Outputs<Actuation> {
         match input {
             AgentInput::Command(cmd) => Outputs::messages(self.on_command(&cmd, now)),
+            AgentInput::Motion { camera, motion } => match self.on_motion(&camera, &motion, now) {
+                Ok(answer) => Outputs::messages(answer),
+                Err((answer, why)) => Outputs::messages(answer).log(Level::Warn, why),
+            },
             AgentInput::Invalid(why) => {
                 self.on_invalid();
                 Outputs::none().log(Level::Warn, why)
@@ -205,6 +226,8 @@ impl AgentNode {
             online: true,
             odometry: None,
             odometry_invalid: 0,
+            combiner: Combiner::default(),
+            motion_sequence: 0,
         }
     }
 
@@ -324,6 +347,84 @@ impl AgentNode {
                 Some(self.actuation(wheels, Some(cmd.frame)))
             }
             Clock::Realtime => None,
+        }
+    }
+
+    /// A control unit's motion vector received at `now`, its key naming
+    /// `camera`: summed with the other units' fresh vectors and applied
+    /// as one command (the module docs). Lockstep
+    /// answers with the wheel speeds for the vector's frame. A vector for
+    /// another robot, from another camera than its key's, or older than
+    /// its unit's last is dropped (`Err`, with why, and in lockstep the
+    /// answer still due).
+    #[allow(clippy::type_complexity)]
+    pub fn on_motion(
+        &mut self,
+        camera: &str,
+        m: &UnitMotion,
+        now: Clocks,
+    ) -> Result<Option<Actuation>, (Option<Actuation>, String)> {
+        self.counters.received += 1;
+        let now = match self.mode {
+            Clock::Lockstep => Clocks::same(m.stamp_s),
+            Clock::Realtime => now,
+        };
+        let refused = if m.robot_id != self.robot() {
+            Some(format!(
+                "a motion vector for robot {} dropped (this is robot {})",
+                m.robot_id,
+                self.robot()
+            ))
+        } else if m.camera_id != camera {
+            Some(format!(
+                "a motion vector from camera {} on camera {camera}'s key dropped",
+                m.camera_id
+            ))
+        } else if !self.combiner.receive(UnitVector {
+            camera: m.camera_id.clone(),
+            frame: m.frame,
+            stamp_s: m.stamp_s,
+            valid_for_s: m.valid_for_s,
+            ahead: m.ahead_m,
+            left: m.left_m,
+        }) {
+            Some(format!(
+                "camera {camera}'s motion vector of frame {} dropped (not newer than its last)",
+                m.frame
+            ))
+        } else {
+            None
+        };
+        if refused.is_none() {
+            self.motion_sequence += 1;
+            match self.combiner.command(
+                self.robot(),
+                self.motion_sequence,
+                now.unix_s,
+                self.agent.config().motion_gains,
+            ) {
+                Some(cmd) => {
+                    if let Err(r) = self.agent.on_command_at(&cmd, now) {
+                        self.counters.dropped += 1;
+                        self.problem = Some(r.to_string());
+                    }
+                }
+                // Stale on arrival: nothing fresh to drive by.
+                None => self.counters.dropped += 1,
+            }
+        } else {
+            self.counters.dropped += 1;
+        }
+        let answer = match self.mode {
+            Clock::Lockstep => {
+                let wheels = self.agent.tick(now.mono_s);
+                Some(self.actuation(wheels, Some(m.frame)))
+            }
+            Clock::Realtime => None,
+        };
+        match refused {
+            None => Ok(answer),
+            Some(why) => Err((answer, why)),
         }
     }
 
@@ -695,5 +796,104 @@ mod tests {
         assert!(again.log.is_empty(), "not every one");
         assert_eq!(a.detail().odometry_invalid, 2);
         assert_eq!(a.detail().odometry, Some(got), "kept");
+    }
+
+    fn motion(camera: &str, robot: RobotId, frame: u64, ahead: f64, left: f64) -> UnitMotion {
+        UnitMotion {
+            robot_id: robot,
+            frame,
+            stamp_s: 100.0,
+            valid_for_s: 0.5,
+            ahead_m: ahead,
+            left_m: left,
+            camera_id: camera.into(),
+            neighbour_px: vec![],
+        }
+    }
+
+    fn from_key(camera: &str, motion: UnitMotion) -> AgentInput {
+        AgentInput::Motion {
+            camera: camera.into(),
+            motion,
+        }
+    }
+
+    /// Several cameras' units: the vectors for this robot sum and drive it
+    /// by the law through the agent's own rules. By hand, with k_v = 0.1
+    /// and k_w = 1: 0.1 m + 0.05 m ahead is v = 0.015 m/s, both wheels
+    /// 0.015 / 0.0205 = 0.73171 rad/s; unit 0 then 0.05 ahead and 0.1 to
+    /// the left: the sum 0.1 ahead, 0.1 left, v = 0.1 x 0.14142, omega =
+    /// pi/4, wheels (v -+ omega 0.0442) / 0.0205. A vector for another
+    /// robot or on another camera's key is dropped and logged; the
+    /// watchdog (250 ms) stops the robot when no vector comes.
+    #[test]
+    fn the_units_vectors_sum_and_drive_by_the_law() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime);
+        let now = Now {
+            unix_s: 100.0,
+            mono_s: 1.0,
+        };
+        for (cam, ahead) in [("cam0", 0.1), ("cam1", 0.05)] {
+            let out = a.step(now, from_key(cam, motion(cam, 3, 1, ahead, 0.0)));
+            assert!(out.messages.is_empty() && out.log.is_empty(), "{out:?}");
+        }
+        let w = a.on_timer(1.01).wheels;
+        assert!((w.left_radps - 0.731_707).abs() < 1e-5, "{w:?}");
+        assert!((w.right_radps - w.left_radps).abs() < 1e-12, "{w:?}");
+        let later = Now {
+            unix_s: 100.05,
+            mono_s: 1.05,
+        };
+        let turn = UnitMotion {
+            stamp_s: 100.05,
+            ..motion("cam0", 3, 2, 0.05, 0.1)
+        };
+        a.step(later, from_key("cam0", turn));
+        let (v, omega) = (0.1 * 0.02f64.sqrt(), std::f64::consts::FRAC_PI_4);
+        let w = a.on_timer(1.06).wheels;
+        let half_base = 0.0884 / 2.0;
+        assert!(
+            (w.left_radps - (v - omega * half_base) / 0.0205).abs() < 1e-9
+                && (w.right_radps - (v + omega * half_base) / 0.0205).abs() < 1e-9,
+            "{w:?}"
+        );
+        let before = a.counters();
+        for (key, m) in [
+            ("cam0", motion("cam0", 4, 3, 0.1, 0.0)),
+            ("cam1", motion("cam0", 3, 3, 0.1, 0.0)),
+            ("cam1", motion("cam1", 3, 0, 0.1, 0.0)),
+        ] {
+            let out = a.step(later, from_key(key, m));
+            assert!(out.messages.is_empty());
+            assert_eq!(out.log.len(), 1, "dropped and said: {out:?}");
+        }
+        assert_eq!(a.counters().dropped, before.dropped + 3);
+        assert_eq!(
+            a.on_timer(1.07).wheels,
+            w,
+            "the dropped ones changed nothing"
+        );
+        assert_eq!(a.on_timer(1.35).wheels, WheelSpeeds::STOP, "the watchdog");
+    }
+
+    /// In lockstep a vector is answered at once with the wheel speeds for
+    /// its frame (time: its stamp), a dropped one too (the world is
+    /// waiting for it): with the robot's last command.
+    #[test]
+    fn in_lockstep_each_vector_is_answered_for_its_frame() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Lockstep);
+        let out = a.step(
+            Now::same(0.0),
+            from_key("cam0", motion("cam0", 3, 7, 0.1, 0.0)),
+        );
+        assert_eq!(out.messages.len(), 1);
+        assert_eq!(out.messages[0].frame, Some(7));
+        assert!((out.messages[0].wheels.left_radps - 0.01 / 0.0205).abs() < 1e-9);
+        let out = a.step(
+            Now::same(0.0),
+            from_key("cam1", motion("cam0", 3, 8, 0.1, 0.0)),
+        );
+        assert_eq!((out.messages.len(), out.log.len()), (1, 1));
+        assert_eq!(out.messages[0].frame, Some(8));
     }
 }

@@ -103,6 +103,7 @@ impl AgentSettings {
             watchdog_timeout_s: self.watchdog_ms / 1000.0,
             max_clock_ahead_s: robot_agent::agent::DEFAULT_MAX_CLOCK_AHEAD_S,
             require_operator: self.require_operator,
+            motion_gains: robot_agent::combine::MotionGains::default(),
         }
     }
 }

@@ -76,8 +76,10 @@ fn run(
             v += u.cost;
             for m in u.motions {
                 combiners[(m.id - 1) as usize].receive(UnitVector {
-                    camera: *camera,
+                    camera: camera.to_string(),
+                    frame: step as u64,
                     stamp_s: t,
+                    valid_for_s: 0.05,
                     ahead: m.ahead,
                     left: m.left,
                 });
@@ -94,7 +96,7 @@ fn run(
         last_v = v;
         for (k, p) in poses.iter_mut().enumerate() {
             // No fresh vector: no command (the agent's watchdog stops it).
-            let (lin, ang) = combiners[k].command(t, 0.05, GAINS).unwrap_or((0.0, 0.0));
+            let (lin, ang) = combiners[k].law_at(t, GAINS).unwrap_or((0.0, 0.0));
             p.0 += lin * p.2.cos() * DT;
             p.1 += lin * p.2.sin() * DT;
             p.2 += ang * DT;

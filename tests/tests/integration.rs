@@ -30,4 +30,5 @@ mod recording;
 mod ros2;
 mod serial;
 mod teleop;
+mod units;
 mod vision;

@@ -4,7 +4,7 @@
 
 use protocol::{
     decode, Actuation, CameraImage, ControllerStatus, DecodeError, EmergencyStop, ImagePoints,
-    NodeStatus, TargetImage, VelocityCommand, WorldState,
+    NodeStatus, TargetImage, UnitMotion, VelocityCommand, WorldState,
 };
 use serde_json::Value;
 
@@ -19,6 +19,7 @@ pub fn schema(name: &str) -> Option<Value> {
         "ControllerStatus" => schemars::schema_for!(ControllerStatus),
         "NodeStatus" => schemars::schema_for!(NodeStatus),
         "EmergencyStop" => schemars::schema_for!(EmergencyStop),
+        "UnitMotion" => schemars::schema_for!(UnitMotion),
         _ => return None,
     };
     serde_json::to_value(s).ok()
@@ -45,6 +46,8 @@ pub enum AnyMessage {
     Image(CameraImage),
     /// The operator's emergency stop (or a latch's answer).
     Estop(EmergencyStop),
+    /// A camera's control unit's motion vector for a robot.
+    Motion(UnitMotion),
 }
 
 impl AnyMessage {
@@ -59,6 +62,7 @@ impl AnyMessage {
             6 => Self::Status(decode(bytes)?),
             8 => Self::Image(decode(bytes)?),
             9 => Self::Estop(decode(bytes)?),
+            10 => Self::Motion(decode(bytes)?),
             // 7, or any other kind: let the codec name the problem.
             _ => Self::Node(decode(bytes)?),
         })
@@ -76,6 +80,7 @@ impl AnyMessage {
             Self::Node(_) => "NodeStatus",
             Self::Image(_) => "CameraImage",
             Self::Estop(_) => "EmergencyStop",
+            Self::Motion(_) => "UnitMotion",
         }
     }
 
@@ -93,6 +98,7 @@ impl AnyMessage {
             Self::Status(m) => json(m),
             Self::Node(m) => json(m),
             Self::Estop(m) => json(m),
+            Self::Motion(m) => json(m),
             // The pixels are left out: their size stands for them.
             Self::Image(m) => serde_json::json!({
                 "camera_id": m.camera_id,
@@ -119,6 +125,7 @@ impl AnyMessage {
             Self::Status(m) => serde_json::to_vec(m),
             Self::Node(m) => serde_json::to_vec(m),
             Self::Estop(m) => serde_json::to_vec(m),
+            Self::Motion(m) => serde_json::to_vec(m),
             Self::Image(_) => serde_json::to_vec(&self.json()),
         }
     }
@@ -132,6 +139,7 @@ impl AnyMessage {
             Self::Status(m) => Some(m.capture_time_s),
             Self::Image(m) => Some(m.capture_time_s),
             Self::Estop(m) => Some(m.stamp_s),
+            Self::Motion(m) => Some(m.stamp_s),
             Self::Actuation(_) | Self::Target(_) | Self::Node(_) => None,
         }
     }
