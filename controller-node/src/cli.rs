@@ -50,9 +50,17 @@ pub enum Command {
         /// Which clock stamps the commands.
         #[arg(long, value_enum, default_value = "realtime")]
         clock: Clock,
-        /// How long a command stays valid, milliseconds.
+        /// How long a command stays valid, milliseconds (with `--camera`:
+        /// how long a motion vector counts).
         #[arg(long, default_value_t = 500.0)]
         command_valid_ms: f64,
+        /// Run the control unit of this camera only (several cameras with
+        /// partial views, T-RO 2015): its frames in, each robot's motion
+        /// vector out on `robot/<id>/motion/<ID>`; the robots' agents sum
+        /// the units' vectors. The settings' landmarks must be this
+        /// camera's, with their size (`rectification.size_m`).
+        #[arg(long, value_name = "ID")]
+        camera: Option<String>,
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,

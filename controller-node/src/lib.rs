@@ -9,10 +9,12 @@
 //! the robots' [`kinematics`] below both.
 //!
 //! Several cameras with partial views, each a control unit: [`multicam`]
-//! (the unit's vectors and the camera graph's conditions).
+//! (the unit's vectors and the camera graph's conditions) and [`unit`]
+//! (one camera's unit as a pure step: its frame in, its vectors out).
 //!
 //! The node is a pure step ([`step`]: a frame in, commands and status out)
-//! and, with the `node` feature, a thin Zenoh shell ([`node`]).
+//! and, with the `node` feature, a thin Zenoh shell ([`node`]; a camera's
+//! control unit's, `unit_node`).
 
 #[cfg(feature = "node")]
 pub mod cli;
@@ -33,3 +35,6 @@ pub mod safety;
 pub mod solve;
 pub mod start;
 pub mod step;
+pub mod unit;
+#[cfg(feature = "node")]
+pub mod unit_node;

@@ -79,11 +79,27 @@ fn run(cli: Cli) -> Result<()> {
             settings,
             clock,
             command_valid_ms,
+            camera,
             exit_with_parent,
             connect,
         } => {
             init_logging();
             let settings = read_settings(settings.as_deref(), None, None)?;
+            anyhow::ensure!(
+                command_valid_ms > 0.0,
+                "--command-valid-ms must be positive"
+            );
+            if let Some(camera) = camera {
+                return run_unit(
+                    camera,
+                    &target,
+                    &settings,
+                    command_valid_ms / 1000.0,
+                    clock,
+                    exit_with_parent,
+                    &connect,
+                );
+            }
             match settings.control.safety {
                 Some(s) => tracing::info!(
                     "safety filter on: robots {:.3} m in radius, {:.3} m apart at least",
@@ -97,10 +113,6 @@ fn run(cli: Cli) -> Result<()> {
                 None => tracing::info!("safety filter off ([safety] enabled = false)"),
             }
             let observations = read_observations(&target)?;
-            anyhow::ensure!(
-                command_valid_ms > 0.0,
-                "--command-valid-ms must be positive"
-            );
             let config = NodeConfig {
                 settings,
                 target: TargetImage {
@@ -122,6 +134,48 @@ fn run(cli: Cli) -> Result<()> {
             })
         }
     }
+}
+
+/// `run --camera ID`: that camera's control unit.
+fn run_unit(
+    camera: String,
+    target: &Path,
+    settings: &controller_node::config::ControllerSettings,
+    valid_for_s: f64,
+    clock: protocol::Clock,
+    exit_with_parent: bool,
+    connect: &protocol::transport::ConnectArgs,
+) -> Result<()> {
+    anyhow::ensure!(
+        protocol::Keys::new(&camera).is_ok() && !camera.contains('/'),
+        "--camera {camera}: use letters, digits, `-`, `_` or `.`"
+    );
+    anyhow::ensure!(
+        settings.metric,
+        "--camera {camera}: a control unit places robots in metres; give the landmarks' size (rectification.size_m) in --settings"
+    );
+    let observations = read_observations(target)?;
+    let target = controller_node::control::Target::new(&observations, &settings.rectification)
+        .with_context(|| format!("target {}", target.display()))?;
+    let unit = controller_node::unit::ControlUnit::new(
+        controller_node::unit::UnitConfig {
+            camera,
+            rectification: settings.rectification,
+            valid_for_s,
+        },
+        &target,
+    );
+    protocol::transport::run_node(connect, |session, keys| async move {
+        controller_node::unit_node::run(
+            &session,
+            &keys,
+            unit,
+            clock,
+            shutdown_requested(exit_with_parent),
+        )
+        .await
+        .map(|_| ())
+    })
 }
 
 fn main() -> ExitCode {

@@ -16,10 +16,11 @@
 //!   no robot in three views) each checked and named.
 //!
 //! The robot's side (summing the vectors of the units that see it and the
-//! law (5) of the paper) is `robot_agent::combine`. Not yet here: the
-//! units as processes, their message, the cameras' own motion (the
-//! paper's Algorithm 1) and the scale-free variant (IEEE TCST 27(4),
-//! 2019).
+//! law (5) of the paper) is `robot_agent::combine`; a unit as a node's
+//! pure step (a frame in, the wire's `UnitMotion`s out) is
+//! [`crate::unit`]. Not yet here: the units as processes, the cameras'
+//! own motion (the paper's Algorithm 1) and the scale-free variant (IEEE
+//! TCST 27(4), 2019).
 
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -229,3 +229,195 @@ fn a_robot_no_camera_sees_is_not_driven() {
         );
     }
 }
+
+/// A camera straight down from `height` m above `(x, y)`, turned `turn`
+/// about the vertical; 800 px focal length, 1280 x 960.
+fn down(x: f64, y: f64, height: f64, turn: f64) -> (protocol::CameraPose, protocol::Intrinsics) {
+    let (s, c) = turn.sin_cos();
+    (
+        protocol::CameraPose {
+            position_m: [x, y, height],
+            // diag(1, -1, -1) Rz(turn)^T, rows.
+            world_to_camera: [[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]],
+        },
+        protocol::Intrinsics {
+            focal_px: 800.0,
+            principal_point: [640.0, 480.0],
+            image_size: protocol::ImageSize::new(1280, 960),
+            radial_k1: 0.0,
+        },
+    )
+}
+
+/// The rectangle of landmarks `first..first + 4` with corner `c0` at
+/// `origin`, `width` by `height`, counter-clockwise seen from above.
+fn landmarks(first: u32, origin: [f64; 2], width: f64, height: f64) -> Vec<(u32, [f64; 2])> {
+    let [x, y] = origin;
+    vec![
+        (first, [x, y]),
+        (first + 1, [x + width, y]),
+        (first + 2, [x + width, y + height]),
+        (first + 3, [x, y + height]),
+    ]
+}
+
+/// The whole pipeline of two units with partial views, in-process: two
+/// virtual cameras (different poses, each with landmarks of its own)
+/// see S1 = {1, 2, 3} and S2 = {2, 3, 4}; each unit
+/// (`controller_node::unit::ControlUnit`) rectifies its frame, places its
+/// robots on the target formation (rectified from a target image) and
+/// sends the wire vectors; each robot's real agent step
+/// (`robot_agent::step::AgentNode`, real time on the simulated clock)
+/// sums them and drives by the gains of the test above through its caps
+/// (0.03 m/s) and watchdog; unicycles
+/// integrated here from the wheel speeds. Checked against the ground
+/// truth: every pairwise distance ends at the target's (a 0.3 m square),
+/// from ten random starts.
+#[test]
+fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
+    use controller_node::control::Target;
+    use controller_node::rectify::{RectangleLayout, RectangleMethod, RectificationMode};
+    use controller_node::unit::{ControlUnit, UnitConfig};
+    use protocol::{ImagePoints, RobotPose, Step as _};
+    use robot_agent::agent::AgentConfig;
+    use robot_agent::step::{AgentInput, AgentNode};
+    use robot_agent::DiffDrive;
+
+    let square = [
+        (1, 0.35, 0.35),
+        (2, 0.65, 0.35),
+        (3, 0.65, 0.65),
+        (4, 0.35, 0.65),
+    ];
+    let mode = |first: u32, w: f64, h: f64| RectificationMode::Rectangle {
+        layout: RectangleLayout {
+            ids: [first, first + 1, first + 2, first + 3],
+            width: w,
+            height: h,
+        },
+        method: RectangleMethod::FourPoint,
+    };
+    let views = [
+        (
+            "a",
+            down(0.4, 0.45, 2.5, 0.0),
+            landmarks(100, [0.0, 0.0], 1.0, 1.0),
+            mode(100, 1.0, 1.0),
+            vec![1, 2, 3],
+        ),
+        (
+            "b",
+            down(0.6, 0.55, 2.2, 0.7),
+            landmarks(200, [0.2, 0.1], 1.0, 0.8),
+            mode(200, 1.0, 0.8),
+            vec![2, 3, 4],
+        ),
+    ];
+    // The target image: the square seen by camera a.
+    let target_poses: Vec<RobotPose> = square
+        .iter()
+        .map(|&(id, x, y)| RobotPose {
+            id,
+            x_m: x,
+            y_m: y,
+            heading_rad: 0.0,
+        })
+        .collect();
+    let (pose_a, k_a) = &views[0].1;
+    let target_obs = camera_node::virtual_camera::VirtualCamera::new(Default::default(), 0)
+        .observe(pose_a, k_a, &target_poses, &views[0].2);
+    let target = Target::new(&target_obs, &views[0].3).expect("the target rectifies");
+    let drive = DiffDrive::KHEPERA_III;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(26);
+    let mut worst = 0.0f64;
+    for start in 0..10 {
+        let mut units: Vec<ControlUnit> = views
+            .iter()
+            .map(|(cam, _, _, mode, _)| {
+                ControlUnit::new(
+                    UnitConfig {
+                        camera: cam.to_string(),
+                        rectification: *mode,
+                        valid_for_s: 0.3,
+                    },
+                    &target,
+                )
+            })
+            .collect();
+        let mut cameras: Vec<_> = (0..2)
+            .map(|i| camera_node::virtual_camera::VirtualCamera::new(Default::default(), i))
+            .collect();
+        let mut agents: Vec<AgentNode> = (1..=4)
+            .map(|id| {
+                let config = AgentConfig {
+                    motion_gains: GAINS,
+                    ..AgentConfig::khepera(id)
+                };
+                AgentNode::new(config, protocol::Clock::Realtime)
+            })
+            .collect();
+        let mut poses: Vec<RobotPose> = (1..=4)
+            .map(|id| RobotPose {
+                id,
+                x_m: rng.random_range(0.3..0.7),
+                y_m: rng.random_range(0.3..0.7),
+                heading_rad: rng.random_range(-3.1..3.1),
+            })
+            .collect();
+        let (dt, frame_every) = (0.02, 5);
+        for step in 0..(240.0 / dt) as u64 {
+            let t = step as f64 * dt;
+            let now = protocol::Now::same(t);
+            if step % frame_every == 0 {
+                for (i, (cam, (pose, k), marks, _, sees)) in views.iter().enumerate() {
+                    let in_view: Vec<RobotPose> = poses
+                        .iter()
+                        .filter(|p| sees.contains(&p.id))
+                        .copied()
+                        .collect();
+                    let points = ImagePoints {
+                        camera_id: cam.to_string(),
+                        frame: step,
+                        capture_time_s: t,
+                        observations: cameras[i].observe(pose, k, &in_view, marks),
+                    };
+                    let frame = units[i]
+                        .on_points(&points)
+                        .expect("the unit places its robots");
+                    assert_eq!(frame.motions.len(), 3);
+                    for m in frame.motions {
+                        let agent = &mut agents[(m.robot_id - 1) as usize];
+                        let out = agent.step(
+                            now,
+                            AgentInput::Motion {
+                                camera: cam.to_string(),
+                                motion: m,
+                            },
+                        );
+                        assert!(out.log.is_empty(), "{:?}", out.log);
+                    }
+                }
+            }
+            for (a, p) in agents.iter_mut().zip(poses.iter_mut()) {
+                let w = a.on_timer(t).wheels;
+                let r = drive.wheel_radius_m;
+                let v = r * (w.left_radps + w.right_radps) / 2.0;
+                let omega = r * (w.right_radps - w.left_radps) / drive.wheel_base_m;
+                // The world's heading: the robot moves along heading + pi/2.
+                p.x_m -= v * p.heading_rad.sin() * dt;
+                p.y_m += v * p.heading_rad.cos() * dt;
+                p.heading_rad += omega * dt;
+            }
+        }
+        for a in 0..4 {
+            for b in a + 1..4 {
+                let want = (square[a].1 - square[b].1).hypot(square[a].2 - square[b].2);
+                let got = (poses[a].x_m - poses[b].x_m).hypot(poses[a].y_m - poses[b].y_m);
+                worst = worst.max((want - got).abs());
+            }
+        }
+        // Noise-free: 4.4e-14 m measured (floating point).
+        assert!(worst < 1e-10, "start {start}: {worst} m, {poses:?}");
+    }
+    eprintln!("two units through cameras and agents: worst distance error {worst:.2e} m");
+}

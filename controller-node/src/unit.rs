@@ -1,0 +1,411 @@
+//! One camera's control unit as a node's pure step (several cameras with
+//! partial views, Aranda et al., IEEE T-RO 31(4), 2015): a frame of its
+//! camera in, one [`UnitMotion`] per robot it sees out.
+//!
+//! Per frame: the unit rectifies its image with its own landmarks (its
+//! [`RectificationMode`]; metric, so that its floor and the template share
+//! their scale), takes each robot's point and its heading from its front
+//! point (from the frame's `+x` axis, counter-clockwise), places the
+//! robots by [`unit_motions`] (the least-squares rotation of the
+//! template's points of the robots seen onto them) and gives each robot
+//! its vector in the robot's own frame, stamped with the frame's capture
+//! time and valid for [`UnitConfig::valid_for_s`]. A robot seen without a
+//! front point gets no vector (its frame is unknown: it is listed, and
+//! the agent's watchdog stops it if no other unit drives it); the
+//! template is the target formation ([`Target`]), metric.
+//!
+//! The robot's side (the sum and the law) is `robot_agent::combine`.
+
+use std::collections::BTreeMap;
+
+use protocol::{
+    ControllerDetail, Counters, ImagePoints, NodeDetail, NodeStatus, RobotId, Role, UnitMotion,
+};
+use thiserror::Error;
+
+use crate::control::Target;
+use crate::error::LandmarkProblem;
+use crate::geometry::RectifiedPoint;
+use crate::multicam::{unit_motions, SeenRobot, UnitError, UnitOutput};
+use crate::rectify::RectificationMode;
+
+/// A unit's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitConfig {
+    /// Its camera: the frames it takes (`camera/<id>/points`) and the
+    /// vectors' key (`robot/<r>/motion/<id>`).
+    pub camera: String,
+    /// How its camera's image is rectified (its own landmarks).
+    pub rectification: RectificationMode,
+    /// How long a vector counts after its frame was taken, seconds.
+    pub valid_for_s: f64,
+}
+
+/// Why a frame gave no vectors.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum UnitFrameError {
+    /// The frame is another camera's.
+    #[error("a frame of camera {got} reached the unit of camera {want}")]
+    OtherCamera {
+        /// Its camera.
+        got: String,
+        /// The unit's.
+        want: String,
+    },
+    /// The frame is not newer than the last one.
+    #[error("frame {got} is not newer than frame {last}")]
+    OutOfOrder {
+        /// Its number.
+        got: u64,
+        /// The last one taken.
+        last: u64,
+    },
+    /// The unit's landmarks do not rectify the image.
+    #[error("the unit's landmarks: {0}")]
+    Landmarks(#[from] LandmarkProblem),
+    /// The robots seen cannot be placed.
+    #[error(transparent)]
+    Unit(#[from] UnitError),
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitFrame {
+    /// One vector per robot seen with its heading and in the template.
+    pub motions: Vec<UnitMotion>,
+    /// The unit's placement (desired points on its frame, the rotation,
+    /// its cost `V_j`).
+    pub output: UnitOutput,
+    /// The robots it saw (with or without a heading), in the order seen.
+    pub seen: Vec<RobotId>,
+    /// Those seen without a front point: placed, not driven.
+    pub no_heading: Vec<RobotId>,
+}
+
+/// One camera's control unit.
+#[derive(Debug, Clone)]
+pub struct ControlUnit {
+    config: UnitConfig,
+    template: BTreeMap<RobotId, RectifiedPoint>,
+    last_frame: Option<u64>,
+    counters: Counters,
+    frames: u64,
+    frame_errors: u64,
+    problem: Option<String>,
+}
+
+impl ControlUnit {
+    /// A unit placing its robots on `target`'s formation.
+    pub fn new(config: UnitConfig, target: &Target) -> Self {
+        Self {
+            config,
+            template: target.robots().iter().map(|r| (r.id, r.point)).collect(),
+            last_frame: None,
+            counters: Counters::default(),
+            frames: 0,
+            frame_errors: 0,
+            problem: None,
+        }
+    }
+
+    /// Its settings.
+    pub fn config(&self) -> &UnitConfig {
+        &self.config
+    }
+
+    /// Frames received, refused, and vectors sent.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// One frame of its camera: the vectors to send (module docs).
+    pub fn on_points(&mut self, p: &ImagePoints) -> Result<UnitFrame, UnitFrameError> {
+        self.counters.received += 1;
+        let out = self.frame(p);
+        match &out {
+            Ok(f) => {
+                self.counters.sent += f.motions.len() as u64;
+                self.frames += 1;
+                self.problem = None;
+            }
+            Err(e) => {
+                self.counters.dropped += 1;
+                if !matches!(
+                    e,
+                    UnitFrameError::OtherCamera { .. } | UnitFrameError::OutOfOrder { .. }
+                ) {
+                    self.frame_errors += 1;
+                }
+                self.problem = Some(e.to_string());
+            }
+        }
+        out
+    }
+
+    /// A message that did not decode.
+    pub fn on_invalid(&mut self) {
+        self.counters.received += 1;
+        self.counters.invalid += 1;
+    }
+
+    /// Its status (`node/controller/<camera>/status`): the counters, the
+    /// frames placed and those it could not use, why the last one failed.
+    pub fn status(&self, final_report: bool) -> NodeStatus {
+        NodeStatus {
+            role: Role::Controller,
+            id: self.config.camera.clone(),
+            counters: self.counters,
+            detail: NodeDetail::Controller(ControllerDetail {
+                frames: self.frames,
+                frame_errors: self.frame_errors,
+                offline_agents: 0,
+                stalls: 0,
+                stalled: false,
+            }),
+            problem: self.problem.clone(),
+            final_report,
+        }
+    }
+
+    fn frame(&mut self, p: &ImagePoints) -> Result<UnitFrame, UnitFrameError> {
+        if p.camera_id != self.config.camera {
+            return Err(UnitFrameError::OtherCamera {
+                got: p.camera_id.clone(),
+                want: self.config.camera.clone(),
+            });
+        }
+        if let Some(last) = self.last_frame.filter(|l| p.frame <= *l) {
+            return Err(UnitFrameError::OutOfOrder { got: p.frame, last });
+        }
+        self.last_frame = Some(p.frame);
+        let obs = &p.observations;
+        let rect = self
+            .config
+            .rectification
+            .rectify(&obs.landmarks, obs.image_size)?;
+        let mut seen = Vec::new();
+        let mut placed = Vec::new();
+        let mut no_heading = Vec::new();
+        for r in &obs.robots {
+            seen.push(r.id);
+            let Some(point) = rect.rectify(r.pixel) else {
+                continue;
+            };
+            let heading = r.front.and_then(|f| rect.rectify(f)).and_then(|f| {
+                let (dx, dy) = (f.x - point.x, f.y - point.y);
+                (dx != 0.0 || dy != 0.0).then(|| dy.atan2(dx))
+            });
+            match heading {
+                Some(heading) => placed.push(SeenRobot {
+                    id: r.id,
+                    point,
+                    heading,
+                }),
+                None => no_heading.push((r.id, point)),
+            }
+        }
+        // The robots without a heading still place the others (they are
+        // part of the view's formation); they get no vector.
+        let mut all = placed.clone();
+        all.extend(no_heading.iter().map(|&(id, point)| SeenRobot {
+            id,
+            point,
+            heading: 0.0,
+        }));
+        let output = unit_motions(&all, &self.template)?;
+        let motions = output
+            .motions
+            .iter()
+            .filter(|m| placed.iter().any(|s| s.id == m.id))
+            .map(|m| UnitMotion {
+                robot_id: m.id,
+                frame: p.frame,
+                stamp_s: p.capture_time_s,
+                valid_for_s: self.config.valid_for_s,
+                ahead_m: m.ahead,
+                left_m: m.left,
+                camera_id: self.config.camera.clone(),
+                neighbour_px: Vec::new(),
+            })
+            .collect();
+        Ok(UnitFrame {
+            motions,
+            output,
+            seen,
+            no_heading: no_heading.into_iter().map(|(id, _)| id).collect(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rectify::{RectangleLayout, RectangleMethod};
+    use protocol::{
+        ImageObservations, ImageSize, LandmarkObservation, PixelPoint, RobotObservation,
+    };
+
+    /// Landmarks 0..4 at pixels (100, 100), (300, 100), (300, 300),
+    /// (100, 300) on a 1 m square: the rectified point of pixel (u, v) is
+    /// ((u - 100) / 200, (v - 100) / 200).
+    fn frame(robots: Vec<RobotObservation>) -> ImageObservations {
+        ImageObservations {
+            image_size: ImageSize::new(400, 400),
+            robots,
+            landmarks: [
+                (100.0, 100.0),
+                (300.0, 100.0),
+                (300.0, 300.0),
+                (100.0, 300.0),
+            ]
+            .iter()
+            .enumerate()
+            .map(|(i, &(u, v))| LandmarkObservation {
+                id: i as u32,
+                pixel: PixelPoint::new(u, v),
+            })
+            .collect(),
+        }
+    }
+
+    fn robot(id: RobotId, at: (f64, f64), front: Option<(f64, f64)>) -> RobotObservation {
+        RobotObservation {
+            id,
+            pixel: PixelPoint::new(at.0, at.1),
+            front: front.map(|f| PixelPoint::new(f.0, f.1)),
+        }
+    }
+
+    fn unit() -> ControlUnit {
+        let mode = RectificationMode::Rectangle {
+            layout: RectangleLayout {
+                ids: [0, 1, 2, 3],
+                width: 1.0,
+                height: 1.0,
+            },
+            method: RectangleMethod::FourPoint,
+        };
+        // The template: robot 1 at (0.2, 0.2), robot 2 at (0.6, 0.2).
+        let target = Target::new(
+            &frame(vec![
+                robot(1, (140.0, 140.0), None),
+                robot(2, (220.0, 140.0), None),
+            ]),
+            &mode,
+        )
+        .unwrap();
+        ControlUnit::new(
+            UnitConfig {
+                camera: "cam1".into(),
+                rectification: mode,
+                valid_for_s: 0.4,
+            },
+            &target,
+        )
+    }
+
+    fn points(camera: &str, frame_no: u64, obs: ImageObservations) -> ImagePoints {
+        ImagePoints {
+            camera_id: camera.into(),
+            frame: frame_no,
+            capture_time_s: 12.5,
+            observations: obs,
+        }
+    }
+
+    /// By hand: robot 1 at (0.2, 0.5) heading +x, robot 2 at (0.6, 0.7)
+    /// heading +y; the template's (0.2, 0.2), (0.6, 0.2) about its
+    /// centroid are (-0.2, 0), (0.2, 0), the robots' about theirs (0.4,
+    /// 0.6) are (-0.2, -0.1), (0.2, 0.1): the rotation atan2(0.04, 0.08) =
+    /// 0.46365, robot 1's place (0.4 - 0.2 cos, 0.6 - 0.2 sin) = (0.221115,
+    /// 0.510557): its vector (0.021115, 0.010557), ahead and left as it
+    /// faces +x; robot 2's the opposite, which facing +y is 0.010557 back
+    /// and 0.021115 to the left. Robot 3, not in the template and without
+    /// a front point, is seen and gets nothing.
+    #[test]
+    fn a_frame_gives_each_robot_its_vector_in_its_own_frame() {
+        let mut u = unit();
+        let f = u
+            .on_points(&points(
+                "cam1",
+                7,
+                frame(vec![
+                    robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+                    robot(2, (220.0, 240.0), Some((220.0, 250.0))),
+                    robot(3, (250.0, 250.0), None),
+                ]),
+            ))
+            .unwrap();
+        assert_eq!(f.seen, vec![1, 2, 3]);
+        assert_eq!(f.no_heading, vec![3]);
+        assert!((f.output.rotation - 0.463_647_609).abs() < 1e-9);
+        let m: Vec<(RobotId, f64, f64)> = f
+            .motions
+            .iter()
+            .map(|m| (m.robot_id, m.ahead_m, m.left_m))
+            .collect();
+        let want = [(1, 0.021_115, 0.010_557), (2, -0.010_557, 0.021_115)];
+        assert_eq!(m.len(), 2);
+        for ((id, a, l), (wid, wa, wl)) in m.iter().zip(want) {
+            assert_eq!(*id, wid);
+            assert!((a - wa).abs() < 1e-6 && (l - wl).abs() < 1e-6, "{m:?}");
+        }
+        let first = &f.motions[0];
+        assert_eq!(
+            (
+                first.frame,
+                first.stamp_s,
+                first.valid_for_s,
+                first.camera_id.as_str()
+            ),
+            (7, 12.5, 0.4, "cam1")
+        );
+        assert_eq!((u.counters().received, u.counters().sent), (1, 2));
+    }
+
+    /// Another camera's frame, a frame not newer than the last, a frame
+    /// without the unit's landmarks, or one robot of the template in view:
+    /// no vectors, each said and counted.
+    #[test]
+    fn frames_it_cannot_use_are_refused_by_name() {
+        let mut u = unit();
+        let two = || {
+            frame(vec![
+                robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+                robot(2, (220.0, 240.0), Some((220.0, 250.0))),
+            ])
+        };
+        assert!(matches!(
+            u.on_points(&points("cam2", 1, two())),
+            Err(UnitFrameError::OtherCamera { .. })
+        ));
+        u.on_points(&points("cam1", 5, two())).unwrap();
+        assert_eq!(
+            u.on_points(&points("cam1", 5, two())),
+            Err(UnitFrameError::OutOfOrder { got: 5, last: 5 })
+        );
+        let mut blind = two();
+        blind.landmarks.pop();
+        assert!(matches!(
+            u.on_points(&points("cam1", 6, blind)),
+            Err(UnitFrameError::Landmarks(LandmarkProblem::Missing(3)))
+        ));
+        let one = frame(vec![robot(1, (140.0, 200.0), Some((150.0, 200.0)))]);
+        assert_eq!(
+            u.on_points(&points("cam1", 7, one)),
+            Err(UnitFrameError::Unit(UnitError::TooFewRobots(1)))
+        );
+        assert_eq!((u.counters().received, u.counters().dropped), (5, 4));
+        let st = u.status(false);
+        assert_eq!((st.role, st.id.as_str()), (Role::Controller, "cam1"));
+        let NodeDetail::Controller(d) = st.detail else {
+            unreachable!()
+        };
+        // The other camera's and the repeated frame are not frame errors.
+        assert_eq!((d.frames, d.frame_errors), (1, 2));
+        assert_eq!(
+            st.problem.as_deref(),
+            Some("a control unit needs two robots of the formation in view, it sees 1")
+        );
+    }
+}
