@@ -150,6 +150,12 @@ fn run_unit(
         protocol::Keys::new(&camera).is_ok() && !camera.contains('/'),
         "--camera {camera}: use letters, digits, `-`, `_` or `.`"
     );
+    // Its liveliness and status are `controller/<camera>`: `0` is the
+    // centralised controller's.
+    anyhow::ensure!(
+        camera != "0",
+        "--camera 0: `controller/0` is the centralised controller's name; give the camera another id (e.g. cam0)"
+    );
     anyhow::ensure!(
         settings.metric,
         "--camera {camera}: a control unit places robots in metres; give the landmarks' size (rectification.size_m) in --settings"
