@@ -94,6 +94,14 @@ pub enum LabError {
         /// What is wrong.
         reason: String,
     },
+    /// A camera id of `--cameras` is not usable.
+    #[error("camera `{id}`: {reason}")]
+    Camera {
+        /// The id.
+        id: String,
+        /// What is wrong.
+        reason: &'static str,
+    },
     /// The operating system gave no random bytes.
     #[error("random bytes for the view's token: {0}")]
     Random(String),
@@ -144,6 +152,11 @@ pub struct Manifest {
     /// driver (`--driver ros2-bridge` or `rmw-zenoh`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ros2: Option<Ros2Topics>,
+    /// Several cameras with partial views: each camera's id, for its
+    /// camera node (`camera-<id>`) and its control unit (`unit-<id>`,
+    /// `controller-node run --camera <id>`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<String>,
 }
 
 /// A base station: its name (the certificate's common name is
@@ -247,6 +260,30 @@ impl Manifest {
             }
         }
         self.validate_base_stations(&seen)?;
+        let mut cameras = std::collections::BTreeSet::new();
+        for id in &self.cameras {
+            let bad = |reason| LabError::Camera {
+                id: id.clone(),
+                reason,
+            };
+            if id.is_empty()
+                || !id
+                    .bytes()
+                    .all(|c| c.is_ascii_alphanumeric() || c == b'-' || c == b'_' || c == b'.')
+            {
+                return Err(bad(
+                    "use letters, digits, -, _ and . (e.g. --cameras cam0,cam1)",
+                ));
+            }
+            if id == "0" {
+                return Err(bad(
+                    "0 is the centralised controller's name; give the camera another id",
+                ));
+            }
+            if !cameras.insert(id) {
+                return Err(bad("named twice"));
+            }
+        }
         if let Some(ros2) = &self.ros2 {
             if self.robots.len() > 1 && !ros2.topic.contains("{id}") {
                 return Err(LabError::Ros2 {
@@ -333,6 +370,10 @@ impl Manifest {
         }
         out.extend(self.robots.iter().map(|&r| Node::Agent(r)));
         out.extend(self.base_stations.iter().cloned().map(Node::BaseStation));
+        for c in &self.cameras {
+            out.push(Node::CameraOf(c.clone()));
+            out.push(Node::Unit(c.clone()));
+        }
         out
     }
 }
@@ -378,11 +419,17 @@ pub enum Node {
     /// A base station: one agent process for several robots, with each
     /// robot's agent's rights.
     BaseStation(BaseStation),
+    /// The camera node of one of several cameras (`camera-<id>`).
+    CameraOf(String),
+    /// That camera's control unit (`unit-<id>`, `controller-node run
+    /// --camera <id>`): its frames in, the robots' motion vectors out.
+    Unit(String),
 }
 
 impl Node {
     /// The name: `controller`, `camera`, `world`, `operator`, `recorder`,
-    /// `observer`, `replay`, `ros2`, `agent-N`, `base-NAME`.
+    /// `observer`, `replay`, `ros2`, `agent-N`, `base-NAME`, `camera-ID`,
+    /// `unit-ID`.
     pub fn name(&self) -> String {
         match self {
             Node::Controller => "controller".into(),
@@ -395,6 +442,8 @@ impl Node {
             Node::Ros2 => "ros2".into(),
             Node::Agent(id) => format!("agent-{id}"),
             Node::BaseStation(b) => format!("base-{}", b.name),
+            Node::CameraOf(id) => format!("camera-{id}"),
+            Node::Unit(id) => format!("unit-{id}"),
         }
     }
 }
@@ -479,7 +528,9 @@ fn agent_access(id: RobotId, keys: &Keys) -> Access {
             keys.actuation(id),
             keys.node_status(Role::Agent, &id.to_string()),
         ],
-        subscribe: vec![keys.cmd_vel(id), keys.estop()],
+        // The controller's commands, or the several cameras' units'
+        // motion vectors.
+        subscribe: vec![keys.cmd_vel(id), keys.estop(), keys.all_unit_motions(id)],
         token: vec![keys.alive(Role::Agent, &id.to_string())],
         // The operator's consoles (`--require-operator`).
         watch: vec![keys.all_alive(Role::Operator)],
@@ -518,6 +569,21 @@ impl Access {
     }
 }
 
+/// Camera `id`'s node's rights.
+fn camera_access(id: &str, keys: &Keys) -> Access {
+    Access {
+        publish: vec![
+            keys.camera_points(id),
+            keys.camera_image(id),
+            keys.node_status(Role::Camera, id),
+        ],
+        // The simulated camera's view of the world.
+        subscribe: vec![keys.world_state()],
+        token: vec![keys.alive(Role::Camera, id)],
+        ..Access::default()
+    }
+}
+
 /// The rights of the nodes that are neither agents nor base stations.
 fn node_access(node: &Node, keys: &Keys) -> Access {
     let ns = keys.namespace();
@@ -535,15 +601,18 @@ fn node_access(node: &Node, keys: &Keys) -> Access {
             asked: vec![keys.target(), keys.all_estop_latches()],
             query: vec![keys.all_estop_latches()],
         },
-        Node::Camera => Access {
+        Node::Camera => camera_access("cam0", keys),
+        Node::CameraOf(id) => camera_access(id, keys),
+        // Its camera's frames in, its vectors to every robot out; the
+        // latches asked at its start.
+        Node::Unit(id) => Access {
             publish: vec![
-                keys.camera_points("cam0"),
-                keys.camera_image("cam0"),
-                keys.node_status(Role::Camera, "cam0"),
+                format!("{ns}/robot/*/motion/{id}"),
+                keys.node_status(Role::Controller, id),
             ],
-            // The simulated camera's view of the world.
-            subscribe: vec![keys.world_state()],
-            token: vec![keys.alive(Role::Camera, "cam0")],
+            subscribe: vec![keys.camera_points(id), keys.estop()],
+            token: vec![keys.alive(Role::Controller, id)],
+            query: vec![keys.all_estop_latches()],
             ..Access::default()
         },
         Node::World => Access {
@@ -1117,6 +1186,7 @@ mod tests {
             view_hosts: vec!["operator-laptop.lab".into()],
             base_stations: vec![],
             ros2: None,
+            cameras: vec![],
         }
     }
 
@@ -1136,6 +1206,60 @@ mod tests {
 
     /// A base station has the union of its robots' agents' rights, each
     /// key once, and nothing of the lab's other robots.
+    /// Several cameras: each id gets a camera node's certificate and a
+    /// control unit's; a unit reads its camera's points and puts its own
+    /// camera's motion vectors (to any robot), and only it does; every
+    /// agent may receive them. Unusable ids are refused by name.
+    #[test]
+    fn each_camera_has_its_node_and_its_unit() {
+        let mut m = manifest(vec![1, 2]);
+        m.cameras = vec!["a".into(), "b".into()];
+        let lab = Lab::generate(m.clone()).unwrap();
+        for name in ["camera-a", "unit-a", "camera-b", "unit-b"] {
+            assert!(lab.nodes.contains_key(name), "{name}");
+        }
+        let acl = acl(&m).unwrap();
+        assert_eq!(
+            rule_keys(&acl, "unit-a-put"),
+            vec!["lab1/robot/*/motion/a", "lab1/node/controller/a/status"]
+        );
+        assert_eq!(
+            rule_keys(&acl, "unit-a-subscribe"),
+            vec!["lab1/camera/a/points", "lab1/estop"]
+        );
+        assert_eq!(
+            rule_keys(&acl, "unit-a-token"),
+            vec!["lab1/alive/controller/a"]
+        );
+        assert_eq!(
+            rule_keys(&acl, "camera-b-put"),
+            vec![
+                "lab1/camera/b/points",
+                "lab1/camera/b/image",
+                "lab1/node/camera/b/status"
+            ]
+        );
+        let putters: Vec<&str> = acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().ends_with("-put"))
+            .filter(|r| r["key_exprs"].to_string().contains("/motion/"))
+            .map(|r| r["id"].as_str().unwrap())
+            .collect();
+        assert_eq!(putters, vec!["unit-a-put", "unit-b-put"]);
+        assert!(rule_keys(&acl, "agent-1-subscribe").contains(&"lab1/robot/1/motion/*".to_string()));
+        for (bad, why) in [("a/b", "letters"), ("0", "centralised"), ("a", "twice")] {
+            let mut m = manifest(vec![1]);
+            m.cameras = vec!["a".into(), bad.into()];
+            let e = m.validate().unwrap_err().to_string();
+            assert!(
+                e.starts_with(&format!("camera `{bad}`")) && e.contains(why),
+                "{e}"
+            );
+        }
+    }
+
     #[test]
     fn a_base_station_has_its_robots_rights_and_no_others() {
         let mut m = manifest(vec![1, 2, 3]);
@@ -1153,7 +1277,13 @@ mod tests {
         let acl = acl(&m).unwrap();
         assert_eq!(
             rule_keys(&acl, "base-rack1-subscribe"),
-            vec!["lab1/robot/1/cmd_vel", "lab1/estop", "lab1/robot/2/cmd_vel"]
+            vec![
+                "lab1/robot/1/cmd_vel",
+                "lab1/estop",
+                "lab1/robot/1/motion/*",
+                "lab1/robot/2/cmd_vel",
+                "lab1/robot/2/motion/*"
+            ]
         );
         assert_eq!(
             rule_keys(&acl, "base-rack1-put"),
@@ -1370,7 +1500,11 @@ mod tests {
         };
         assert_eq!(
             keys_of("agent-2-subscribe"),
-            vec!["lab1/robot/2/cmd_vel", "lab1/estop"]
+            vec![
+                "lab1/robot/2/cmd_vel",
+                "lab1/estop",
+                "lab1/robot/2/motion/*"
+            ]
         );
         assert_eq!(
             keys_of("agent-2-queryable"),

@@ -60,6 +60,12 @@ pub struct InitOptions {
     /// several; a bare `IDS` is its own name).
     #[arg(long, value_name = "[NAME=]IDS", value_parser = parse_base_station)]
     pub base_station: Vec<lab::BaseStation>,
+    /// Several cameras with partial views: each camera's id gets a camera
+    /// node's certificate (`camera-ID`) and a control unit's (`unit-ID`,
+    /// `controller-node run --camera ID`: it may read that camera's
+    /// points and put motion vectors of that camera to every robot).
+    #[arg(long, value_name = "ID,...", value_delimiter = ',')]
+    pub cameras: Vec<String>,
     /// The agents drive ROS 2 robots: through `zenoh-bridge-ros2dds`
     /// (`bridge`) or on `rmw_zenoh` (`rmw-zenoh`); each agent may then put
     /// on its robot's ROS 2 velocity key, and the `ros2` identity receive
@@ -109,6 +115,7 @@ impl InitOptions {
             valid_days: self.valid_days,
             view_hosts: self.view_host.clone(),
             base_stations: self.base_station.clone(),
+            cameras: self.cameras.clone(),
             ros2: self.ros2.as_ref().map(|link| lab::Ros2Topics {
                 link: match link.as_str() {
                     "bridge" => lab::Ros2Link::Bridge,

@@ -1884,3 +1884,106 @@ async fn a_forged_put_is_counted_in_nodes() {
     }
     assert_eq!(answered, 0, "a controller read the router's metrics");
 }
+
+/// Several cameras in a lab (`lab init --cameras a,b`), through the real
+/// TLS router's access control: camera a's unit reads camera a's points
+/// and puts motion vectors that robot 1's agent receives; a vector under
+/// camera b's name or a velocity command from that unit never arrive, nor
+/// a vector for camera a put by camera b's unit.
+// The lock only keeps timed systems off the cores while this runs.
+#[allow(clippy::await_holding_lock)]
+#[tokio::test(flavor = "multi_thread")]
+async fn a_cameras_unit_may_drive_robots_under_its_own_name_only() {
+    let _short = tests::short_processes();
+    let dir = temp_dir("lab-units");
+    let lab = dir.join("lab");
+    let ns = unique("lab-units");
+    let keys = Keys::new(&ns).expect("namespace");
+    let port = free_port();
+    run_to_end(
+        "rendezvous",
+        &args(&[
+            "lab",
+            "init",
+            "--robots",
+            "1,2",
+            "--cameras",
+            "a,b",
+            "--router",
+            &format!("tls/127.0.0.1:{port}"),
+            "--namespace",
+            &ns,
+            "--out",
+            &s(&lab),
+        ]),
+        Duration::from_secs(30),
+    );
+    let (_router, _) = lab_router(&lab, port, &dir.join("router.log"));
+    let agent = open_as(&lab, "agent-1", &ns).await.expect("agent-1");
+    let unit_a = open_as(&lab, "unit-a", &ns).await.expect("unit-a");
+    let unit_b = open_as(&lab, "unit-b", &ns).await.expect("unit-b");
+    let camera_a = open_as(&lab, "camera-a", &ns).await.expect("camera-a");
+    let (_m, motions) =
+        record_arrivals::<protocol::UnitMotion>(&agent, keys.all_unit_motions(1)).await;
+    let (_c, commands) = record_arrivals::<VelocityCommand>(&agent, keys.cmd_vel(1)).await;
+    let (_p, points) =
+        record_arrivals::<protocol::ImagePoints>(&unit_a, keys.camera_points("a")).await;
+    let vector = |camera: &str, frame: u64| protocol::UnitMotion {
+        robot_id: 1,
+        frame,
+        stamp_s: 1.0,
+        valid_for_s: 0.5,
+        ahead_m: 0.1,
+        left_m: 0.0,
+        camera_id: camera.into(),
+        neighbour_px: vec![],
+    };
+    let frame = protocol::ImagePoints {
+        camera_id: "a".into(),
+        frame: 3,
+        capture_time_s: 1.0,
+        observations: protocol::ImageObservations {
+            image_size: protocol::ImageSize::new(640, 480),
+            robots: vec![],
+            landmarks: vec![],
+        },
+    };
+    let cmd = VelocityCommand {
+        robot_id: 1,
+        sequence: 1,
+        frame: 0,
+        stamp_s: 0.0,
+        valid_for_s: 1.0,
+        linear_mps: 0.01,
+        angular_radps: 0.0,
+    };
+    let start = Instant::now();
+    while motions.lock().unwrap().is_empty() || points.lock().unwrap().is_empty() {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the unit's vector or its camera's frame never arrived"
+        );
+        for (session, key, bytes) in [
+            (&unit_a, keys.unit_motion(1, "a"), encode(&vector("a", 3))),
+            (&unit_a, keys.unit_motion(1, "b"), encode(&vector("b", 3))),
+            (&unit_a, keys.cmd_vel(1), encode(&cmd)),
+            // Unit b forging a's vector (told apart by its frame).
+            (&unit_b, keys.unit_motion(1, "a"), encode(&vector("a", 99))),
+            (&camera_a, keys.camera_points("a"), encode(&frame)),
+        ] {
+            session.put(key, bytes).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    // What was denied would have arrived by now with the allowed ones.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let got = motions.lock().unwrap().clone();
+    assert!(
+        got.iter().all(|(_, m)| m.camera_id == "a" && m.frame == 3),
+        "{got:?}"
+    );
+    assert!(
+        commands.lock().unwrap().is_empty(),
+        "a unit's command arrived"
+    );
+}

@@ -97,6 +97,7 @@ impl Transport {
                         false => vec![],
                     },
                     ros2: None,
+                    cameras: vec![],
                 };
                 crate::lab_folder::init(dir, &manifest, false).context("the run's lab")?;
                 let args = listen(&ep, Some(dir.join("router.json5")));
