@@ -18,9 +18,9 @@
 //! The robot's side (summing the vectors of the units that see it and the
 //! law (5) of the paper) is `robot_agent::combine`; a unit as a node's
 //! pure step (a frame in, the wire's `UnitMotion`s out) is
-//! [`crate::unit`]. Not yet here: the units as processes, the cameras'
-//! own motion (the paper's Algorithm 1) and the scale-free variant (IEEE
-//! TCST 27(4), 2019).
+//! [`crate::unit`], and its process `controller-node run --camera ID`
+//! (`unit_node`). Not yet here: the cameras' own motion (the paper's
+//! Algorithm 1) and the scale-free variant (IEEE TCST 27(4), 2019).
 
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -102,6 +102,10 @@ enum Command {
         /// either: tcp/127.0.0.1:7447, this machine only.
         #[arg(long, value_name = "ENDPOINT")]
         listen: Vec<String>,
+        /// Another router to join (repeatable), e.g. a drone's router
+        /// joining the laptop's: the nodes of either reach the other's.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
         /// Zenoh configuration file (JSON5), e.g. config/router.json5.
         #[arg(long = "config")]
         zenoh_config: Option<PathBuf>,
@@ -184,6 +188,7 @@ fn main() -> ExitCode {
         Command::Local(o) => local::local(&o),
         Command::Router {
             listen,
+            connect,
             zenoh_config,
         } => protocol::transport::block_on(async {
             // A flag overrides the file; a default never does.
@@ -196,6 +201,7 @@ fn main() -> ExitCode {
                 zenoh_config,
                 mode: Some(Mode::Router),
                 listen,
+                connect,
                 ..ConnectArgs::default()
             };
             let session = args.open().await?;

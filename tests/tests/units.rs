@@ -12,6 +12,7 @@
 //!   least-squares rotation on the floor, the vector turned into the
 //!   robot's frame); nothing while the emergency stop is engaged.
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use protocol::{
@@ -193,6 +194,111 @@ fn expected(poses: &[RobotPose], template: &[(u32, f64, f64)]) -> Vec<(u32, f64,
         .collect()
 }
 
+fn unix_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+fn at(id: u32, x: f64, y: f64, heading_rad: f64) -> RobotPose {
+    RobotPose {
+        id,
+        x_m: x,
+        y_m: y,
+        heading_rad,
+    }
+}
+
+/// One camera of a test: looking straight down, turned about the
+/// vertical, 800 px focal length, 1280 x 960; its own four landmarks.
+struct View {
+    id: &'static str,
+    pose: CameraPose,
+    k: Intrinsics,
+    landmarks: Vec<(u32, [f64; 2])>,
+    camera: camera_node::virtual_camera::VirtualCamera,
+}
+
+impl View {
+    /// Camera `id` at `position`, turned `turn`; landmarks `first` to
+    /// `first` + 3 on a 1 m square with its corner `c0` at `origin`,
+    /// counter-clockwise seen from above.
+    fn new(id: &'static str, position: [f64; 3], turn: f64, first: u32, origin: [f64; 2]) -> Self {
+        let (s, c) = turn.sin_cos();
+        let [x, y] = origin;
+        View {
+            id,
+            pose: CameraPose {
+                position_m: position,
+                // diag(1, -1, -1) Rz(turn)^T, rows.
+                world_to_camera: [[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]],
+            },
+            k: Intrinsics {
+                focal_px: 800.0,
+                principal_point: [640.0, 480.0],
+                image_size: protocol::ImageSize::new(1280, 960),
+                radial_k1: 0.0,
+            },
+            landmarks: vec![
+                (first, [x, y]),
+                (first + 1, [x + 1.0, y]),
+                (first + 2, [x + 1.0, y + 1.0]),
+                (first + 3, [x, y + 1.0]),
+            ],
+            camera: camera_node::virtual_camera::VirtualCamera::new(Default::default(), 1),
+        }
+    }
+
+    /// Its unit's files in `dir` (the formation `template` as this camera
+    /// sees it, the settings with its landmarks, 1 m square) and command
+    /// line, a client of `endpoint` in `ns`.
+    fn unit_args(
+        &mut self,
+        dir: &Path,
+        template: &[(u32, f64, f64)],
+        endpoint: &str,
+        ns: &str,
+    ) -> Vec<String> {
+        let poses: Vec<RobotPose> = template
+            .iter()
+            .map(|&(id, x, y)| at(id, x, y, 0.0))
+            .collect();
+        let target = dir.join(format!("target-{}.json", self.id));
+        let obs = self
+            .camera
+            .observe(&self.pose, &self.k, &poses, &self.landmarks);
+        std::fs::write(&target, serde_json::to_string(&obs).unwrap()).unwrap();
+        let settings = dir.join(format!("unit-{}.toml", self.id));
+        let ids: Vec<String> = self.landmarks.iter().map(|l| l.0.to_string()).collect();
+        std::fs::write(
+            &settings,
+            format!(
+                "[rectification]\nmode = \"landmarks\"\nlandmark_ids = [{}]\nsize_m = [1.0, 1.0]\n",
+                ids.join(", ")
+            ),
+        )
+        .unwrap();
+        let mut args: Vec<String> = vec!["run".into(), "--camera".into(), self.id.into()];
+        args.extend(["--target".into(), target.display().to_string()]);
+        args.extend(["--settings".into(), settings.display().to_string()]);
+        args.extend(client_args(endpoint, ns));
+        args
+    }
+
+    /// Its frame number `frame` of the robots `poses`, stamped now.
+    fn frame(&mut self, frame: u64, poses: &[RobotPose]) -> ImagePoints {
+        ImagePoints {
+            camera_id: self.id.into(),
+            frame,
+            capture_time_s: unix_now(),
+            observations: self
+                .camera
+                .observe(&self.pose, &self.k, poses, &self.landmarks),
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread")]
 #[allow(clippy::await_holding_lock)]
 async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
@@ -205,56 +311,11 @@ async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
         .open()
         .await
         .expect("session");
-    // A camera 2.5 m above (0.5, 0.45), looking down, turned 0.3 rad.
-    let (s, c) = 0.3f64.sin_cos();
-    let pose = CameraPose {
-        position_m: [0.5, 0.45, 2.5],
-        world_to_camera: [[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]],
-    };
-    let k = Intrinsics {
-        focal_px: 800.0,
-        principal_point: [640.0, 480.0],
-        image_size: protocol::ImageSize::new(1280, 960),
-        radial_k1: 0.0,
-    };
-    let landmarks = [
-        (100, [0.0, 0.0]),
-        (101, [1.0, 0.0]),
-        (102, [1.0, 1.0]),
-        (103, [0.0, 1.0]),
-    ];
-    let mut camera = camera_node::virtual_camera::VirtualCamera::new(Default::default(), 1);
+    let mut view = View::new("a", [0.5, 0.45, 2.5], 0.3, 100, [0.0, 0.0]);
     let template = [(1, 0.3, 0.3), (2, 0.7, 0.3), (3, 0.5, 0.65)];
-    let at = |id: u32, x: f64, y: f64, h: f64| RobotPose {
-        id,
-        x_m: x,
-        y_m: y,
-        heading_rad: h,
-    };
-    let target: Vec<RobotPose> = template
-        .iter()
-        .map(|&(id, x, y)| at(id, x, y, 0.0))
-        .collect();
-    std::fs::write(
-        dir.join("target.json"),
-        serde_json::to_string(&camera.observe(&pose, &k, &target, &landmarks)).unwrap(),
-    )
-    .unwrap();
-    std::fs::write(
-        dir.join("unit.toml"),
-        "[rectification]\nmode = \"landmarks\"\nlandmark_ids = [100, 101, 102, 103]\nsize_m = [1.0, 1.0]\n",
-    )
-    .unwrap();
     let (_vectors, vectors) =
         record_arrivals::<UnitMotion>(&session, format!("{ns}/robot/*/motion/a")).await;
-    let mut args: Vec<String> = ["run", "--camera", "a", "--target"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    args.push(dir.join("target.json").display().to_string());
-    args.push("--settings".into());
-    args.push(dir.join("unit.toml").display().to_string());
-    args.extend(client_args(&endpoint, &ns));
+    let args = view.unit_args(&dir, &template, &endpoint, &ns);
     let log = dir.join("unit.log");
     let _unit = Guard::spawn("unit-a", "controller-node", &args, &log).expect("the unit");
     let now = [
@@ -263,38 +324,26 @@ async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
         at(3, 0.7, 0.75, 2.9),
     ];
     let want = expected(&now, &template);
-    let frames = |from: u64, to: u64| {
-        let (session, keys) = (session.clone(), keys.clone());
-        let mut camera = camera.clone();
-        async move {
-            for frame in from..to {
-                let p = ImagePoints {
-                    camera_id: "a".into(),
-                    frame,
-                    capture_time_s: std::time::SystemTime::now()
-                        .duration_since(std::time::UNIX_EPOCH)
-                        .unwrap()
-                        .as_secs_f64(),
-                    observations: camera.observe(&pose, &k, &now, &landmarks),
-                };
-                session
-                    .put(keys.camera_points("a"), encode(&p))
-                    .await
-                    .expect("put");
-                tokio::time::sleep(Duration::from_millis(50)).await;
-            }
+    let mut next = 0;
+    let mut frames = async |view: &mut View, n: u64| {
+        for _ in 0..n {
+            let p = view.frame(next, &now);
+            next += 1;
+            session
+                .put(keys.camera_points("a"), encode(&p))
+                .await
+                .expect("put");
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
     };
     let start = Instant::now();
-    let mut next = 0;
     while vectors.lock().unwrap().len() < 3 * 5 {
         assert!(
             start.elapsed() < Duration::from_secs(30),
             "no vectors: {}",
             std::fs::read_to_string(&log).unwrap_or_default()
         );
-        frames(next, next + 5).await;
-        next += 5;
+        frames(&mut view, 5).await;
     }
     for (id, ahead, left) in &want {
         let got = vectors
@@ -326,7 +375,7 @@ async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
         .expect("put the stop");
     tokio::time::sleep(Duration::from_millis(200)).await;
     let stopped_at = Instant::now();
-    frames(next, next + 10).await;
+    frames(&mut view, 10).await;
     let after = vectors
         .lock()
         .unwrap()
@@ -334,4 +383,164 @@ async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
         .filter(|(t, _)| *t >= stopped_at)
         .count();
     assert_eq!(after, 0, "vectors sent under the emergency stop");
+}
+
+/// Two machines, one camera each (T-RO 2015's first case, S1 = {1, 2, 3},
+/// S2 = {2, 3, 4}): the laptop's router on 127.0.0.1 with camera a's unit
+/// and robot 2's agent, a drone's router on 127.0.0.2 (`rendezvous router
+/// --connect`, joining the laptop's) with camera b's frames and unit.
+/// Robot 2, seen by both, is driven by the sum of the two units' vectors
+/// (b's crossing the routers' link), each computed here from the ground
+/// truth of its own view: by the law with the agent's default gains, its
+/// wheels turn as computed here.
+#[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)]
+async fn two_routers_two_units_one_robot_driven_by_their_sum() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("two-routers");
+    let (port_a, port_b) = (tests::free_port(), tests::free_port());
+    let (laptop, drone) = (
+        format!("tcp/127.0.0.1:{port_a}"),
+        format!("tcp/127.0.0.2:{port_b}"),
+    );
+    let router = |name: &str, extra: &[&str]| {
+        let mut args = vec!["router".to_string()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        Guard::spawn(name, "rendezvous", &args, &dir.join(format!("{name}.log"))).expect(name)
+    };
+    let _laptop = router("router-laptop", &["--listen", &laptop]);
+    tests::wait_for_port(port_a, Duration::from_secs(20)).expect("the laptop's router");
+    let _drone = router("router-drone", &["--listen", &drone, "--connect", &laptop]);
+    let until = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.2", port_b)).is_err() {
+        assert!(Instant::now() < until, "the drone's router never listened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ns = unique("two-routers");
+    let keys = Keys::new(&ns).expect("keys");
+    let on_laptop = client_connect(&laptop, &ns).open().await.expect("laptop");
+    let on_drone = client_connect(&drone, &ns).open().await.expect("drone");
+    let square = [
+        (1, 0.35, 0.35),
+        (2, 0.65, 0.35),
+        (3, 0.65, 0.65),
+        (4, 0.35, 0.65),
+    ];
+    let mut a = View::new("a", [0.4, 0.45, 2.5], 0.0, 100, [0.0, 0.0]);
+    let mut b = View::new("b", [0.6, 0.55, 2.2], 0.7, 200, [0.1, 0.1]);
+    let unit_a = a.unit_args(&dir, &square, &laptop, &ns);
+    let unit_b = b.unit_args(&dir, &square, &drone, &ns);
+    let _ua = Guard::spawn(
+        "unit-a",
+        "controller-node",
+        &unit_a,
+        &dir.join("unit-a.log"),
+    )
+    .expect("unit a");
+    let _ub = Guard::spawn(
+        "unit-b",
+        "controller-node",
+        &unit_b,
+        &dir.join("unit-b.log"),
+    )
+    .expect("unit b");
+    let scn = scenario("fig5");
+    let agents = agent_commands(&scn, &laptop, &ns, 1.0, &dir);
+    let agent = agents.iter().find(|c| agent_id(c) == 2).expect("agent 2");
+    let log = dir.join("agent-2.log");
+    let _agent = Guard::spawn("agent-2", "robot-agent", &agent.args, &log).expect("agent 2");
+    let (_act, actuation) = record_arrivals::<Actuation>(&on_laptop, keys.actuation(2)).await;
+    let (_vec, vectors) = record_arrivals::<UnitMotion>(&on_laptop, keys.all_unit_motions(2)).await;
+    // Near the square, so that the law stays under fig5's 3 cm/s.
+    let now = [
+        at(1, 0.33, 0.38, 0.3),
+        at(2, 0.7, 0.33, 2.0),
+        at(3, 0.62, 0.68, -1.0),
+        at(4, 0.36, 0.6, 2.5),
+    ];
+    let in_view = |ids: [u32; 3]| -> (Vec<RobotPose>, Vec<(u32, f64, f64)>) {
+        (
+            now.iter()
+                .filter(|p| ids.contains(&p.id))
+                .copied()
+                .collect(),
+            square
+                .iter()
+                .filter(|t| ids.contains(&t.0))
+                .copied()
+                .collect(),
+        )
+    };
+    let ((pa, ta), (pb, tb)) = (in_view([1, 2, 3]), in_view([2, 3, 4]));
+    let of_2 = |v: Vec<(u32, f64, f64)>| v.into_iter().find(|m| m.0 == 2).unwrap();
+    let (ma, mb) = (of_2(expected(&pa, &ta)), of_2(expected(&pb, &tb)));
+    let (ahead, left) = (ma.1 + mb.1, ma.2 + mb.2);
+    // The law (k_v = 0.1, k_w = 1): forwards when the sum is ahead, else
+    // backwards, turning toward it or away; a Khepera III's wheels.
+    let alpha = left.atan2(ahead);
+    let (sign, alpha_d) = match alpha.abs() <= std::f64::consts::FRAC_PI_2 {
+        true => (1.0, 0.0),
+        false => (-1.0, std::f64::consts::PI * alpha.signum()),
+    };
+    let (v, omega) = (0.1 * sign * ahead.hypot(left), alpha - alpha_d);
+    assert!(v.abs() < 0.03, "{v}");
+    let want = WheelSpeeds {
+        left_radps: (v - omega * 0.0442) / 0.0205,
+        right_radps: (v + omega * 0.0442) / 0.0205,
+    };
+    let near = |w: &WheelSpeeds| {
+        (w.left_radps - want.left_radps).abs() < 1e-6
+            && (w.right_radps - want.right_radps).abs() < 1e-6
+    };
+    let start = Instant::now();
+    let mut frame = 0;
+    while actuation
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(_, x)| near(&x.wheels))
+        .count()
+        < 10
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "robot 2 not driven by the sum {want:?}: last {:?}, vectors {:?}\n{}",
+            actuation.lock().unwrap().last(),
+            vectors
+                .lock()
+                .unwrap()
+                .iter()
+                .rev()
+                .take(2)
+                .collect::<Vec<_>>(),
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
+        let fa = a.frame(frame, &pa);
+        let fb = b.frame(frame, &pb);
+        frame += 1;
+        on_laptop
+            .put(keys.camera_points("a"), encode(&fa))
+            .await
+            .expect("put a");
+        on_drone
+            .put(keys.camera_points("b"), encode(&fb))
+            .await
+            .expect("put b");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // Both units' vectors reached the laptop, each as computed here.
+    for (camera, m) in [("a", ma), ("b", mb)] {
+        let got = vectors
+            .lock()
+            .unwrap()
+            .iter()
+            .rev()
+            .find(|(_, x)| x.camera_id == camera)
+            .map(|(_, x)| x.clone())
+            .expect("a vector of each unit");
+        assert!(
+            (got.ahead_m - m.1).abs() < 1e-9 && (got.left_m - m.2).abs() < 1e-9,
+            "unit {camera}: {got:?}, want {m:?}"
+        );
+    }
 }
