@@ -62,22 +62,27 @@ fn mode(p: &Path) -> u32 {
 }
 
 fn lab_init(dir: &Path, namespace: &str, port: u16, robots: &str) {
-    run_to_end(
-        "rendezvous",
-        &args(&[
-            "lab",
-            "init",
-            "--robots",
-            robots,
-            "--router",
-            &format!("tls/127.0.0.1:{port}"),
-            "--namespace",
-            namespace,
-            "--out",
-            &s(dir),
-        ]),
-        Duration::from_secs(30),
-    );
+    lab_init_with(dir, namespace, port, robots, &[]);
+}
+
+/// [`lab_init`] with `extra` flags.
+fn lab_init_with(dir: &Path, namespace: &str, port: u16, robots: &str, extra: &[&str]) {
+    let router = format!("tls/127.0.0.1:{port}");
+    let dir = s(dir);
+    let mut flags = vec![
+        "lab",
+        "init",
+        "--robots",
+        robots,
+        "--router",
+        &router,
+        "--namespace",
+        namespace,
+        "--out",
+        &dir,
+    ];
+    flags.extend_from_slice(extra);
+    run_to_end("rendezvous", &args(&flags), Duration::from_secs(30));
 }
 
 /// The lab's router on `port`, logging every access-control decision to
@@ -1900,24 +1905,7 @@ async fn a_cameras_unit_may_drive_robots_under_its_own_name_only() {
     let ns = unique("lab-units");
     let keys = Keys::new(&ns).expect("namespace");
     let port = free_port();
-    run_to_end(
-        "rendezvous",
-        &args(&[
-            "lab",
-            "init",
-            "--robots",
-            "1,2",
-            "--cameras",
-            "a,b",
-            "--router",
-            &format!("tls/127.0.0.1:{port}"),
-            "--namespace",
-            &ns,
-            "--out",
-            &s(&lab),
-        ]),
-        Duration::from_secs(30),
-    );
+    lab_init_with(&lab, &ns, port, "1,2", &["--cameras", "a,b"]);
     let (_router, _) = lab_router(&lab, port, &dir.join("router.log"));
     let agent = open_as(&lab, "agent-1", &ns).await.expect("agent-1");
     let unit_a = open_as(&lab, "unit-a", &ns).await.expect("unit-a");
