@@ -119,10 +119,14 @@ impl Step for AgentNode {
     fn step(&mut self, now: Now, input: AgentInput) -> Outputs<Actuation> {
         match input {
             AgentInput::Command(cmd) => Outputs::messages(self.on_command(&cmd, now)),
-            AgentInput::Motion { camera, motion } => match self.on_motion(&camera, &motion, now) {
-                Ok(answer) => Outputs::messages(answer),
-                Err((answer, why)) => Outputs::messages(answer).log(Level::Warn, why),
-            },
+            AgentInput::Motion { camera, motion } => {
+                let (answer, dropped) = self.on_motion(&camera, &motion, now);
+                let out = Outputs::messages(answer);
+                match dropped {
+                    Some(why) => out.log(Level::Warn, why),
+                    None => out,
+                }
+            }
             AgentInput::Invalid(why) => {
                 self.on_invalid();
                 Outputs::none().log(Level::Warn, why)
@@ -355,15 +359,14 @@ impl AgentNode {
     /// as one command (the module docs). Lockstep
     /// answers with the wheel speeds for the vector's frame. A vector for
     /// another robot, from another camera than its key's, or older than
-    /// its unit's last is dropped (`Err`, with why, and in lockstep the
-    /// answer still due).
-    #[allow(clippy::type_complexity)]
+    /// its unit's last is dropped: why, beside the answer (in lockstep
+    /// still due).
     pub fn on_motion(
         &mut self,
         camera: &str,
         m: &UnitMotion,
         now: Clocks,
-    ) -> Result<Option<Actuation>, (Option<Actuation>, String)> {
+    ) -> (Option<Actuation>, Option<String>) {
         self.counters.received += 1;
         let now = match self.mode {
             Clock::Lockstep => Clocks::same(m.stamp_s),
@@ -422,10 +425,7 @@ impl AgentNode {
             }
             Clock::Realtime => None,
         };
-        match refused {
-            None => Ok(answer),
-            Some(why) => Err((answer, why)),
-        }
+        (answer, refused)
     }
 
     /// A message that did not decode.

@@ -43,6 +43,20 @@ fn vector(camera: &str, frame: u64, ahead: f64, left: f64) -> UnitMotion {
     }
 }
 
+/// A Khepera III's wheel speeds (base 0.0884 m, radius 0.0205 m) for
+/// `(v, omega)`: `(v -+ omega 0.0442) / 0.0205`.
+fn khepera_wheels(v: f64, omega: f64) -> WheelSpeeds {
+    WheelSpeeds {
+        left_radps: (v - omega * 0.0442) / 0.0205,
+        right_radps: (v + omega * 0.0442) / 0.0205,
+    }
+}
+
+/// Both wheels within `tol` rad/s.
+fn close(a: &WheelSpeeds, b: &WheelSpeeds, tol: f64) -> bool {
+    (a.left_radps - b.left_radps).abs() < tol && (a.right_radps - b.right_radps).abs() < tol
+}
+
 #[tokio::test(flavor = "multi_thread")]
 #[allow(clippy::await_holding_lock)]
 async fn an_agent_drives_by_the_sum_of_the_units_vectors_and_stops_without_them() {
@@ -86,15 +100,8 @@ async fn an_agent_drives_by_the_sum_of_the_units_vectors_and_stops_without_them(
     // (0.1, 0.1) is rho = 0.14142 at 45 degrees: v = 0.014142 m/s (under
     // fig5's 0.03 cap), omega = pi/4; a Khepera III's wheels (base 0.0884
     // m, radius 0.0205 m) turn at (v -+ omega 0.0442) / 0.0205.
-    let (v, omega) = (0.1 * 0.02f64.sqrt(), std::f64::consts::FRAC_PI_4);
-    let want = WheelSpeeds {
-        left_radps: (v - omega * 0.0442) / 0.0205,
-        right_radps: (v + omega * 0.0442) / 0.0205,
-    };
-    let near = |w: &WheelSpeeds| {
-        (w.left_radps - want.left_radps).abs() < 1e-9
-            && (w.right_radps - want.right_radps).abs() < 1e-9
-    };
+    let want = khepera_wheels(0.1 * 0.02f64.sqrt(), std::f64::consts::FRAC_PI_4);
+    let near = |w: &WheelSpeeds| close(w, &want, 1e-9);
     let start = Instant::now();
     loop {
         let driven = actuation
@@ -484,14 +491,8 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
     };
     let (v, omega) = (0.1 * sign * ahead.hypot(left), alpha - alpha_d);
     assert!(v.abs() < 0.03, "{v}");
-    let want = WheelSpeeds {
-        left_radps: (v - omega * 0.0442) / 0.0205,
-        right_radps: (v + omega * 0.0442) / 0.0205,
-    };
-    let near = |w: &WheelSpeeds| {
-        (w.left_radps - want.left_radps).abs() < 1e-6
-            && (w.right_radps - want.right_radps).abs() < 1e-6
-    };
+    let want = khepera_wheels(v, omega);
+    let near = |w: &WheelSpeeds| close(w, &want, 1e-6);
     let start = Instant::now();
     let mut frame = 0;
     while actuation
