@@ -638,17 +638,13 @@ async fn fig5_converges_through_the_real_bridge_and_a_cyclonedds_robot() {
         // agent's watchdog stops a robot left without one), so a loaded
         // machine may drop one: 1 of 983 once, in a CI run. The drop is
         // per subscriber, so this test's own record of what was published
-        // may miss one the bridge got (978 recorded, 977 delivered, one
-        // of them not recorded, once in a CI run): those are counted, at
-        // most 1 %, and the others must come in order.
-        let mut next = 0;
-        let mut unrecorded = 0;
-        for g in &got {
-            match want[next..].iter().position(|w| w == g) {
-                Some(i) => next += i + 1,
-                None => unrecorded += 1,
-            }
-        }
+        // may miss one the bridge got (978 recorded, 977 delivered; 981
+        // recorded, 982 delivered, in CI runs). So the two sequences are
+        // matched as a whole (their longest common subsequence, not a
+        // greedy search, which a repeated value such as a stop sends far
+        // ahead): all but 1 % of what DDS delivered was sent, in order.
+        let common = longest_common_subsequence(&got, &want);
+        let unrecorded = got.len() - common;
         assert!(
             unrecorded * 100 <= got.len(),
             "robot {id}: DDS delivered {unrecorded} of {} commands that were not sent, or out of order",
@@ -732,4 +728,34 @@ fn the_ros2_fake_scenario_runs_the_real_bridge_path_in_one_command() {
     let odometry = summary["odometry_messages"].as_u64().unwrap_or(0);
     assert!(odometry > 4 * 200, "{summary}");
     assert_eq!(summary["odometry_invalid"], 0, "{summary}");
+}
+
+/// The length of the longest common subsequence of `a` and `b` (the
+/// textbook dynamic programme, two rows).
+fn longest_common_subsequence<T: PartialEq>(a: &[T], b: &[T]) -> usize {
+    let mut prev = vec![0usize; b.len() + 1];
+    let mut row = vec![0usize; b.len() + 1];
+    for x in a {
+        for (j, y) in b.iter().enumerate() {
+            row[j + 1] = if x == y {
+                prev[j] + 1
+            } else {
+                row[j].max(prev[j + 1])
+            };
+        }
+        std::mem::swap(&mut prev, &mut row);
+    }
+    prev[b.len()]
+}
+
+#[test]
+fn the_longest_common_subsequence_by_hand() {
+    // One value missing from each side, and a repeated value (the stops)
+    // at both ends, which a greedy match would skip to.
+    let sent = [0, 1, 2, 3, 4, 5, 0, 0];
+    let got = [0, 1, 9, 2, 4, 5, 0, 0];
+    assert_eq!(longest_common_subsequence(&got, &sent), 7);
+    assert_eq!(longest_common_subsequence(&sent, &sent), 8);
+    assert_eq!(longest_common_subsequence::<i32>(&[], &sent), 0);
+    assert_eq!(longest_common_subsequence(&[3, 2, 1], &[1, 2, 3]), 1);
 }
