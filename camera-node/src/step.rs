@@ -220,6 +220,16 @@ impl<C: WorldCamera> CameraNode<C> {
     /// status). `now_unix_s` stamps real-time frames.
     pub fn on_world_state(&mut self, state: &WorldState, now_unix_s: f64) -> Option<ImagePoints> {
         self.counters.received += 1;
+        // With several cameras, this one's view of the world.
+        let state = match state.seen_by(&self.id) {
+            Ok(own) => own,
+            Err(e) => {
+                self.counters.dropped += 1;
+                self.problem = Some(e.to_string());
+                return None;
+            }
+        };
+        let state = state.as_ref();
         match self.camera.observe(state) {
             Ok(observations) => {
                 self.counters.sent += 1;

@@ -412,6 +412,7 @@ fn an_oversize_world_state_is_refused_and_counted() {
         },
         landmarks: LANDMARKS.to_vec(),
         lockstep: true,
+        views: vec![],
     };
     assert!(node.on_world_state(&state, 0.0).is_none());
     let detail = |n: &CameraNode<Rendered>| match n.status(false).detail {

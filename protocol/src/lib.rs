@@ -61,4 +61,6 @@ pub use observation::{
 pub use operator_to_agent::EmergencyStop;
 pub use operator_to_controller::{LandmarkLayout, TargetImage};
 pub use step::{Now, Outputs, Step};
-pub use world_to_camera::{CameraPose, Intrinsics, RobotPose, RobotState, WorldState};
+pub use world_to_camera::{
+    CameraPose, CameraView, Intrinsics, RobotPose, RobotState, UnknownCamera, WorldState,
+};

@@ -1,6 +1,7 @@
 //! World -> camera (and anyone watching): the simulated world's ground truth
-//! each tick: robot poses and velocities, the camera's pose and intrinsics,
-//! the landmarks' floor positions.
+//! each tick: robot poses and velocities, the camera's pose and intrinsics
+//! (each camera's, in a scenario with several), the landmarks' floor
+//! positions.
 
 use serde::{Deserialize, Serialize};
 
@@ -79,6 +80,61 @@ pub struct WorldState {
     pub landmarks: Vec<(LandmarkId, [f64; 2])>,
     /// True when the world waits for every agent's answer before stepping.
     pub lockstep: bool,
+    /// A scenario with several cameras (`[[cameras]]`): every camera, by
+    /// id, the first one also in `camera` and `intrinsics`. Empty for one
+    /// camera. A camera node takes its own ([`WorldState::seen_by`]).
+    pub views: Vec<CameraView>,
+}
+
+/// One camera of several: its id (`camera/<id>/points`), pose and
+/// intrinsics at the tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct CameraView {
+    /// The camera's id.
+    pub id: String,
+    /// Its pose.
+    pub camera: CameraPose,
+    /// Its intrinsics.
+    pub intrinsics: Intrinsics,
+}
+
+/// A camera node's id is none of the world's cameras.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("camera {id} is none of the world's cameras ({known}); start it with one of their ids")]
+pub struct UnknownCamera {
+    /// The node's id.
+    pub id: String,
+    /// The world's, comma-separated.
+    pub known: String,
+}
+
+impl WorldState {
+    /// The state as camera `id` sees it: with several cameras, its own
+    /// pose and intrinsics in `camera` and `intrinsics` (and `views` kept);
+    /// with one, the state unchanged whatever the id.
+    pub fn seen_by(&self, id: &str) -> Result<std::borrow::Cow<'_, WorldState>, UnknownCamera> {
+        if self.views.is_empty() {
+            return Ok(std::borrow::Cow::Borrowed(self));
+        }
+        let view = self
+            .views
+            .iter()
+            .find(|v| v.id == id)
+            .ok_or_else(|| UnknownCamera {
+                id: id.to_string(),
+                known: self
+                    .views
+                    .iter()
+                    .map(|v| v.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
+        let mut own = self.clone();
+        own.camera = view.camera;
+        own.intrinsics = view.intrinsics;
+        Ok(std::borrow::Cow::Owned(own))
+    }
 }
 
 impl Message for WorldState {
@@ -106,12 +162,25 @@ impl Message for WorldState {
             self.intrinsics.radial_k1,
         ];
         let lms = self.landmarks.iter().flat_map(|(_, p)| *p);
+        let views = self.views.iter().flat_map(|v| {
+            v.camera
+                .position_m
+                .into_iter()
+                .chain(v.camera.world_to_camera.into_iter().flatten())
+                .chain([
+                    v.intrinsics.focal_px,
+                    v.intrinsics.principal_point[0],
+                    v.intrinsics.principal_point[1],
+                    v.intrinsics.radial_k1,
+                ])
+        });
         all_finite(
             "WorldState",
             robots
                 .chain(cam)
                 .chain(intr)
                 .chain(lms)
+                .chain(views)
                 .chain([self.time_s]),
         )
     }

@@ -71,6 +71,7 @@ fn world_state() -> WorldState {
         },
         landmarks: vec![(100, [0.0, 0.0])],
         lockstep: true,
+        views: vec![],
     }
 }
 

@@ -24,6 +24,6 @@ pub mod step;
 pub mod travel;
 pub mod world;
 
-pub use setup::{ConvergenceSpec, PositioningSpec, SetupError, WorldSetup, WorldSpec};
+pub use setup::{ConvergenceSpec, NamedCamera, PositioningSpec, SetupError, WorldSetup, WorldSpec};
 pub use simulation::GroundTruth;
 pub use step::{Advance, Clock, WorldInput, WorldNode, WorldReport};

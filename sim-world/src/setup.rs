@@ -153,6 +153,29 @@ pub struct WorldSetup {
     /// controller), for its followers' measures ([`crate::leader`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leader: Option<protocol::RobotId>,
+    /// Several cameras (a scenario's `[[cameras]]`): every camera, the
+    /// first one `camera`'s path with its id; each frame carries each
+    /// one's pose ([`protocol::WorldState::views`]). Empty: one camera.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<NamedCamera>,
+    /// The further cameras' own landmarks, beside `landmarks`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_landmarks: Vec<(LandmarkId, [f64; 2])>,
+}
+
+/// One camera of several: its id and its path (the frame schedule is the
+/// first camera's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedCamera {
+    /// The camera's id (`camera/<id>/points`).
+    pub id: String,
+    /// The path.
+    pub motion: Motion,
+    /// Where it looks.
+    pub aim: Aim,
+    /// Its intrinsics over time.
+    pub intrinsics: IntrinsicsSpec,
 }
 
 /// When a positioning run has arrived.
@@ -197,6 +220,37 @@ impl WorldSetup {
         ids.dedup();
         if ids.len() != self.robots.len() {
             return Err(invalid("robots", "robot ids must be distinct"));
+        }
+        let mut camera_ids: Vec<&str> = self.cameras.iter().map(|c| c.id.as_str()).collect();
+        camera_ids.sort_unstable();
+        camera_ids.dedup();
+        if camera_ids.len() != self.cameras.len() {
+            return Err(invalid("cameras", "camera ids must be distinct"));
+        }
+        if let Some(c) = self.cameras.iter().find(|c| {
+            c.id.is_empty()
+                || c.id == "0"
+                || protocol::Keys::new(&c.id).is_err()
+                || c.id.contains('/')
+        }) {
+            return Err(invalid(
+                "cameras",
+                format!(
+                    "camera id {:?}: use letters, digits, `-`, `_` or `.` (and not `0`, the centralised controller's)",
+                    c.id
+                ),
+            ));
+        }
+        let mut landmark_ids: Vec<LandmarkId> = self
+            .landmarks
+            .iter()
+            .chain(&self.more_landmarks)
+            .map(|l| l.0)
+            .collect();
+        landmark_ids.sort_unstable();
+        landmark_ids.dedup();
+        if landmark_ids.len() != 4 + self.more_landmarks.len() {
+            return Err(invalid("landmarks", "landmark ids must be distinct"));
         }
         if let Some(l) = self.leader {
             if !self.robots.iter().any(|r| r.id == l) {

@@ -3,7 +3,7 @@
 //! [`crate::step::WorldNode`] wraps it with the world node's message
 //! handling; who computes the commands is not its affair.
 
-use protocol::{CameraPose, Intrinsics, LandmarkId, RobotPose, RobotState, WorldState};
+use protocol::{CameraPose, CameraView, Intrinsics, LandmarkId, RobotPose, RobotState, WorldState};
 use serde::{Deserialize, Serialize};
 
 use crate::leader::{LeaderMeter, LeaderTruth};
@@ -118,6 +118,8 @@ pub struct Simulation {
     setup: WorldSetup,
     world: World,
     rig: CameraRig,
+    // Several cameras: each one's id and path.
+    views: Vec<(String, CameraRig)>,
     target: Vec<RobotPose>,
     landmarks: [(LandmarkId, [f64; 2]); 4],
     step: u64,
@@ -158,7 +160,16 @@ impl Simulation {
             setup.camera.aim.clone(),
             setup.camera.intrinsics.clone(),
         );
+        let views = setup
+            .cameras
+            .iter()
+            .map(|c| {
+                let rig = CameraRig::new(c.motion.clone(), c.aim.clone(), c.intrinsics.clone());
+                (c.id.clone(), rig)
+            })
+            .collect();
         Ok(Self {
+            views,
             target: setup.target.clone(),
             landmarks: setup.landmarks,
             steps: (setup.duration_s / setup.dt_s).round() as u64,
@@ -387,8 +398,22 @@ impl Simulation {
                 .collect(),
             camera: frame.camera,
             intrinsics: frame.intrinsics,
-            landmarks: self.landmarks.to_vec(),
+            landmarks: self
+                .landmarks
+                .iter()
+                .chain(&self.setup.more_landmarks)
+                .copied()
+                .collect(),
             lockstep,
+            views: self
+                .views
+                .iter()
+                .map(|(id, rig)| CameraView {
+                    id: id.clone(),
+                    camera: rig.pose(frame.time_s),
+                    intrinsics: rig.intrinsics(frame.time_s),
+                })
+                .collect(),
         }
     }
 

@@ -170,8 +170,9 @@ pub struct WorldNode {
     wheels: Vec<(WheelSpeeds, f64)>,
     open: VecDeque<OpenFrame>,
     alive_agents: BTreeSet<RobotId>,
-    camera_alive: bool,
-    controller_alive: bool,
+    // The cameras' and controllers' ids alive.
+    alive_cameras: BTreeSet<String>,
+    alive_controllers: BTreeSet<String>,
     counters: Counters,
     detail: WorldDetail,
     finished: bool,
@@ -191,8 +192,8 @@ impl WorldNode {
             mode,
             open: VecDeque::new(),
             alive_agents: BTreeSet::new(),
-            camera_alive: false,
-            controller_alive: false,
+            alive_cameras: BTreeSet::new(),
+            alive_controllers: BTreeSet::new(),
             counters: Counters::default(),
             detail: WorldDetail::default(),
             finished: false,
@@ -222,8 +223,17 @@ impl WorldNode {
                     }
                 }
             }
-            Role::Camera => self.camera_alive = alive,
-            Role::Controller => self.controller_alive = alive,
+            Role::Camera | Role::Controller => {
+                let set = match role {
+                    Role::Camera => &mut self.alive_cameras,
+                    _ => &mut self.alive_controllers,
+                };
+                if alive {
+                    set.insert(id.to_string());
+                } else {
+                    set.remove(id);
+                }
+            }
             Role::World | Role::Operator => {}
         }
     }
@@ -231,11 +241,26 @@ impl WorldNode {
     /// The nodes the loop still lacks before it can start (empty: start).
     pub fn missing_nodes(&self) -> Vec<String> {
         let mut out = Vec::new();
-        if !self.camera_alive {
-            out.push("camera".to_string());
+        // Several cameras: each one and its control unit (named by the
+        // camera's id); one camera: any camera and any controller.
+        let cameras = &self.sim.setup().cameras;
+        if cameras.is_empty() {
+            if self.alive_cameras.is_empty() {
+                out.push("camera".to_string());
+            }
+            if self.alive_controllers.is_empty() {
+                out.push("controller".to_string());
+            }
         }
-        if !self.controller_alive {
-            out.push("controller".to_string());
+        for c in cameras {
+            if !self.alive_cameras.contains(&c.id) {
+                out.push(format!("camera {}", c.id));
+            }
+        }
+        for c in cameras {
+            if !self.alive_controllers.contains(&c.id) {
+                out.push(format!("unit {}", c.id));
+            }
         }
         for r in &self.robots {
             if !self.alive_agents.contains(r) {
@@ -421,7 +446,7 @@ impl WorldNode {
 mod tests {
     use super::*;
     use crate::motion::{Aim, IntrinsicsSpec, Motion};
-    use crate::setup::{CameraRigSpec, ConvergenceSpec, WorldSpec};
+    use crate::setup::{CameraRigSpec, ConvergenceSpec, NamedCamera, WorldSpec};
     use crate::world::Chassis;
     use protocol::RobotPose;
 
@@ -465,6 +490,8 @@ mod tests {
             travel: None,
             positioning: None,
             leader: None,
+            cameras: vec![],
+            more_landmarks: vec![],
         }
     }
 
@@ -482,6 +509,63 @@ mod tests {
         w.on_liveliness(Role::Controller, "0", true);
         w.on_liveliness(Role::Agent, "1", true);
         w.on_liveliness(Role::Agent, "2", true);
+    }
+
+    /// Several cameras: each frame carries each camera's pose where its
+    /// own path puts it, and every landmark; the world waits for each
+    /// camera and its unit by name.
+    #[test]
+    fn several_cameras_each_have_their_view_and_are_waited_for() {
+        let mut setup = setup(0.0);
+        let at = |x: f64| NamedCamera {
+            id: if x < 0.5 {
+                "left".into()
+            } else {
+                "right".into()
+            },
+            motion: serde_json::from_str(&format!(
+                r#"{{"kind": "static", "position": [{x}, 0.4, 2.0]}}"#
+            ))
+            .expect("motion"),
+            aim: serde_json::from_str(&format!(
+                r#"{{"kind": "look-at", "point": [{x}, 0.5, 0.0]}}"#
+            ))
+            .expect("aim"),
+            intrinsics: IntrinsicsSpec::default(),
+        };
+        setup.cameras = vec![at(0.25), at(0.75)];
+        setup.more_landmarks = vec![(110, [2.0, 0.0])];
+        let mut w = WorldNode::new(&setup, Clock::Realtime).expect("setup");
+        alive(&mut w);
+        assert_eq!(
+            w.missing_nodes(),
+            ["camera left", "camera right", "unit left", "unit right"]
+        );
+        for id in ["left", "right"] {
+            w.on_liveliness(Role::Camera, id, true);
+            w.on_liveliness(Role::Controller, id, true);
+        }
+        assert!(w.missing_nodes().is_empty());
+        let state = w.begin_frame().expect("frame 0");
+        let ids: Vec<&str> = state.views.iter().map(|v| v.id.as_str()).collect();
+        assert_eq!(ids, ["left", "right"]);
+        for (v, x) in state.views.iter().zip([0.25, 0.75]) {
+            assert_eq!(v.camera.position_m, [x, 0.4, 2.0]);
+            // The optical axis (the third row) points at (x, 0.5, 0).
+            let axis = v.camera.world_to_camera[2];
+            let norm = (0.01f64 + 4.0).sqrt();
+            for (a, b) in axis.iter().zip([0.0, 0.1 / norm, -2.0 / norm]) {
+                assert!((a - b).abs() < 1e-12, "{axis:?}");
+            }
+        }
+        assert_eq!(state.landmarks.len(), 5);
+        assert_eq!(state.landmarks[4], (110, [2.0, 0.0]));
+        let right = state.seen_by("right").expect("a camera of the world");
+        assert_eq!(right.camera.position_m, [0.75, 0.4, 2.0]);
+        assert!(state.seen_by("cam9").is_err());
+        // Two cameras of one id are refused.
+        setup.cameras[1].id = "left".into();
+        assert!(WorldNode::new(&setup, Clock::Realtime).is_err());
     }
 
     /// The robot is the key's: a payload naming another is refused and

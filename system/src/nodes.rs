@@ -132,6 +132,10 @@ pub struct NodeSettings {
     /// The scripted person at a leader's keys (`[target] leader` with
     /// `[teleop]`): the leader and the keys (`rendezvous teleop --script`).
     pub teleop: Option<(RobotId, crate::scenario::TeleopSpec)>,
+    /// Several cameras (`[[cameras]]`): each camera's id and its control
+    /// unit's file (its own landmarks); then a camera node and a unit per
+    /// camera replace the camera and the controller. Empty: one camera.
+    pub units: Vec<(String, ControllerFile)>,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -257,10 +261,22 @@ impl NodeSettings {
                 })
             }
         };
+        let controller_file = controller_file(scn);
+        let units = scn
+            .unit_landmarks()
+            .into_iter()
+            .map(|(id, l)| {
+                let mut file = controller_file.clone();
+                file.rectification.landmark_ids = l.ids;
+                file.rectification.size_m = Some(l.size_m);
+                (id, file)
+            })
+            .collect();
         let settings = Self {
+            units,
             world: scn.world_setup()?,
             camera,
-            controller: controller_file(scn),
+            controller: controller_file,
             command_valid_ms: scn.agent.command_valid_ms,
             agents: scn
                 .robots
@@ -324,6 +340,14 @@ impl NodeSettings {
         Ok(settings)
     }
 
+    /// The camera's noise seed.
+    fn camera_seed(&self) -> u64 {
+        match &self.camera {
+            CameraSettings::Virtual(v) => v.seed,
+            CameraSettings::Rendered(r) => r.seed,
+        }
+    }
+
     /// The controller's validated settings.
     pub fn controller_settings(&self) -> Result<ControllerSettings, ScenarioError> {
         self.controller
@@ -371,6 +395,10 @@ impl NodeSettings {
         std::fs::write(&files.target, json(target)?)?;
         let controller = toml::to_string(&self.controller).map_err(std::io::Error::other)?;
         std::fs::write(&files.controller, controller)?;
+        for (id, file) in &self.units {
+            let text = toml::to_string(file).map_err(std::io::Error::other)?;
+            std::fs::write(files.unit(id), text)?;
+        }
         if let CameraSettings::Rendered(r) = &self.camera {
             std::fs::write(&files.camera, &r.camera_file)?;
         }
@@ -486,9 +514,42 @@ impl NodeSettings {
             if launch.clock == Clock::Lockstep {
                 a.push("--lockstep".into());
             }
-            push("camera".into(), Role::Camera, "camera-node", a);
+            if self.units.is_empty() {
+                push("camera".into(), Role::Camera, "camera-node", a.clone());
+            }
+            // Several cameras: one node each, its noise its own.
+            for (k, (id, _)) in self.units.iter().enumerate() {
+                let mut a = a.clone();
+                a.extend(strings(["--camera-id", id]));
+                if let Some(i) = a.iter().position(|x| x == "--seed") {
+                    a[i + 1] = (self.camera_seed() + k as u64).to_string();
+                }
+                push(format!("camera-{id}"), Role::Camera, "camera-node", a);
+            }
         }
         if roles.contains(&NodeRole::Controller) {
+            for (id, _) in &self.units {
+                push(
+                    format!("unit-{id}"),
+                    Role::Controller,
+                    "controller-node",
+                    strings([
+                        "run",
+                        "--camera",
+                        id,
+                        "--target",
+                        &path(&files.target),
+                        "--settings",
+                        &path(&files.unit(id)),
+                        "--clock",
+                        &clock,
+                        "--command-valid-ms",
+                        &self.command_valid_ms.to_string(),
+                    ]),
+                );
+            }
+        }
+        if roles.contains(&NodeRole::Controller) && self.units.is_empty() {
             push(
                 "controller".into(),
                 Role::Controller,
@@ -751,6 +812,11 @@ impl NodeFiles {
         }
     }
 
+    /// `controller-<id>.toml`: camera `id`'s control unit's settings.
+    pub fn unit(&self, id: &str) -> PathBuf {
+        self.dir.join(format!("controller-{id}.toml"))
+    }
+
     /// `teleop.toml`: a scripted person's keys (`rendezvous teleop --script`).
     pub fn teleop(&self) -> PathBuf {
         self.dir.join("teleop.toml")
@@ -937,6 +1003,116 @@ mod tests {
     fn parse<P: Parser>(c: &NodeCommand) -> P {
         P::try_parse_from(std::iter::once(c.program.to_string()).chain(c.args.iter().cloned()))
             .unwrap_or_else(|e| panic!("{} {:?}: {e}", c.program, c.args))
+    }
+
+    /// Several cameras: a camera node and a control unit per camera, each
+    /// by its id, the cameras' noise seeds their own, each unit's file
+    /// with its camera's landmarks; no centralised controller, no camera
+    /// without an id. The lines parse with the binaries' own parsers.
+    #[test]
+    fn several_cameras_have_a_camera_node_and_a_unit_each() {
+        let scn = scenario("two-cameras.toml");
+        let settings = NodeSettings::from_scenario(&scn).expect("settings");
+        let ids: Vec<&str> = settings.units.iter().map(|(id, _)| id.as_str()).collect();
+        assert_eq!(ids, ["left", "right"]);
+        assert_eq!(
+            settings.units[0].1.rectification.landmark_ids,
+            [100, 101, 102, 103]
+        );
+        assert_eq!(
+            settings.units[1].1.rectification.landmark_ids,
+            [110, 111, 112, 113]
+        );
+        assert_eq!(settings.units[1].1.rectification.size_m, Some([0.5, 0.8]));
+        let files = NodeFiles::in_dir(Path::new("/runs/run 2"));
+        let launch = Launch {
+            clock: Clock::Realtime,
+            speed: 1.0,
+            connection: Connection {
+                peer_links: false,
+                endpoint: "tcp/127.0.0.1:7447".into(),
+                namespace: "rendezvous/t8".into(),
+                exit_with_parent: true,
+                lab: None,
+            },
+        };
+        let plan = settings.commands(&files, &launch, &NodeRole::ALL);
+        let names: Vec<&str> = plan.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "world",
+                "camera-left",
+                "camera-right",
+                "unit-left",
+                "unit-right",
+                "agent-1",
+                "agent-2",
+                "agent-3",
+                "agent-4"
+            ]
+        );
+        let mut seeds = Vec::new();
+        for c in &plan {
+            match c.program {
+                "camera-node" => {
+                    let camera_node::cli::Command::Virtual {
+                        camera_id, seed, ..
+                    } = parse::<camera_node::cli::Cli>(c).command
+                    else {
+                        panic!("not virtual: {:?}", c.args);
+                    };
+                    assert_eq!(c.name, format!("camera-{camera_id}"));
+                    seeds.push(seed);
+                }
+                "controller-node" => {
+                    let controller_node::cli::Command::Run {
+                        camera,
+                        settings: file,
+                        ..
+                    } = parse::<controller_node::cli::Cli>(c).command
+                    else {
+                        panic!("not run: {:?}", c.args);
+                    };
+                    let camera = camera.expect("a unit");
+                    assert_eq!(c.name, format!("unit-{camera}"));
+                    assert_eq!(file, Some(files.unit(&camera)));
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(seeds, [scn.seed, scn.seed + 1]);
+        // The world knows both cameras and both sets of landmarks.
+        let ids: Vec<&str> = settings
+            .world
+            .cameras
+            .iter()
+            .map(|c| c.id.as_str())
+            .collect();
+        assert_eq!(ids, ["left", "right"]);
+        let more: Vec<u32> = settings.world.more_landmarks.iter().map(|l| l.0).collect();
+        assert_eq!(more, [110, 111, 112, 113]);
+        // What several cameras do not do yet is refused by name.
+        let text = std::fs::read_to_string(format!(
+            "{}/../scenarios/two-cameras.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        for (extra, field) in [
+            ("[camera]\nmode = \"rendered\"", "camera.mode"),
+            ("[agent]\nbase_station = true", "agent.base_station"),
+        ] {
+            let (section, line) = extra.split_once('\n').unwrap();
+            let changed =
+                text.replacen(&format!("{section}\n"), &format!("{section}\n{line}\n"), 1);
+            let e = Scenario::parse(&changed).expect_err(field).to_string();
+            assert!(e.contains(field) && e.contains("several cameras"), "{e}");
+        }
+        let same = text.replace("id = \"right\"", "id = \"left\"");
+        let e = Scenario::parse(&same)
+            .expect_err("one id twice")
+            .to_string();
+        assert!(e.contains("cameras.id"), "{e}");
     }
 
     /// Every command line the launcher builds (both clocks, per-robot

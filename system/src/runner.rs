@@ -48,6 +48,10 @@ pub enum RunError {
     /// camera (the OpenCV build's `rendezvous local`).
     #[error("camera.mode = \"rendered\" needs the OpenCV build's rendered camera (`rendezvous local` built with --all-features); remove camera.mode to project the ground truth")]
     RenderedNeedsCamera,
+    /// The scenario has several cameras (`[[cameras]]`), which run over
+    /// processes only.
+    #[error("[[cameras]]: several cameras run over processes only, in real time (`rendezvous up SCENARIO --clock realtime`); the in-process run has one camera and one controller")]
+    SeveralCameras,
 }
 
 /// One camera frame's record.
@@ -135,6 +139,9 @@ pub fn run_local_keeping<C: WorldCamera>(
     target: &ImageObservations,
     camera: C,
 ) -> Result<(RunResult, C), RunError> {
+    if !scn.cameras.is_empty() {
+        return Err(RunError::SeveralCameras);
+    }
     let settings = NodeSettings::from_scenario(scn)?;
     let mut nodes = Nodes::new(&settings, target, camera)?;
     nodes.teleop = scripted_teleop(scn, &settings, &nodes.agent_of);

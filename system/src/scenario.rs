@@ -191,6 +191,10 @@ fn default_landmark_ids() -> [LandmarkId; 4] {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// Its id (`camera/<id>/points`); with several cameras, also its
+    /// control unit's.
+    #[serde(default = "default_camera_id")]
+    pub id: String,
     /// Frames per second.
     #[serde(default = "default_fps")]
     pub fps: f64,
@@ -226,6 +230,31 @@ pub struct CameraSpec {
     /// `occlusions = [{ robot = 2, from_s = 30.0, to_s = 32.0 }]`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub occlusions: Vec<Occlusion>,
+}
+
+fn default_camera_id() -> String {
+    "cam0".to_string()
+}
+
+/// `[[cameras]]`: a further camera of a run with several (T-RO 2015),
+/// each with its own control unit. It shares `[camera]`'s frame rate,
+/// detector and mode; its field of view is its image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FurtherCameraSpec {
+    /// Its id (`camera/<id>/points`, its unit's `robot/<r>/motion/<id>`).
+    pub id: String,
+    /// Its path.
+    pub motion: Motion,
+    /// Where it looks.
+    pub aim: Aim,
+    /// Its intrinsics over time.
+    #[serde(default)]
+    pub intrinsics: IntrinsicsSpec,
+    /// The four landmarks its unit rectifies with; `[landmarks]` when
+    /// absent (shared, where both cameras see them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landmarks: Option<LandmarksSpec>,
 }
 
 /// How the simulated camera makes its observations.
@@ -419,6 +448,11 @@ pub struct Scenario {
     pub landmarks: LandmarksSpec,
     /// `[camera]`.
     pub camera: CameraSpec,
+    /// `[[cameras]]`: further cameras; with any, every camera (the first
+    /// `[camera]`, with `[landmarks]`) has a control unit of its own and
+    /// the robots sum the units' vectors (T-RO 2015).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cameras: Vec<FurtherCameraSpec>,
     /// `[marker]`.
     #[serde(default)]
     pub marker: MarkerSpec,
@@ -728,6 +762,7 @@ stop_when_converged = false
                 "the rendered camera hides robots behind each other by itself; occlusion windows are for the virtual camera",
             ));
         }
+        self.validate_cameras()?;
         check_non_negative("marker.height_m", self.marker.height_m)?;
         check_positive("marker.front_offset_m", self.marker.front_offset_m)?;
         check_positive("agent.watchdog_ms", self.agent.watchdog_ms)?;
@@ -735,6 +770,85 @@ stop_when_converged = false
         // The world's part: time, camera path and intrinsics, physics,
         // convergence (the same checks as the world node's).
         self.world_setup()?.validate()?;
+        Ok(())
+    }
+
+    /// `[[cameras]]`: ids distinct from each other and from `[camera]`'s,
+    /// each set of landmarks four distinct ids, a landmark in two sets at
+    /// one place; what several cameras do not do yet refused by name.
+    fn validate_cameras(&self) -> Result<(), ScenarioError> {
+        if self.cameras.is_empty() {
+            return Ok(());
+        }
+        if self.cameras.iter().any(|c| c.id == self.camera.id) {
+            return Err(invalid(
+                "cameras.id",
+                format!(
+                    "{} is also [camera]'s id; give each camera its own",
+                    self.camera.id
+                ),
+            ));
+        }
+        let mut placed: Vec<(LandmarkId, [f64; 2])> = self.landmark_positions().to_vec();
+        for c in &self.cameras {
+            let Some(l) = &c.landmarks else { continue };
+            check_positive("cameras.landmarks.size_m", l.size_m[0])?;
+            check_positive("cameras.landmarks.size_m", l.size_m[1])?;
+            let mut ids = l.ids.to_vec();
+            ids.sort_unstable();
+            ids.dedup();
+            if ids.len() != 4 {
+                return Err(invalid(
+                    "cameras.landmarks.ids",
+                    format!("camera {}: the four ids must differ", c.id),
+                ));
+            }
+            for (id, p) in corners(l) {
+                match placed.iter().find(|q| q.0 == id) {
+                    Some(q) if q.1 != p => {
+                        return Err(invalid(
+                            "cameras.landmarks",
+                            format!(
+                                "camera {}: landmark {id} at {p:?} is elsewhere ({:?}) in another set; give a set its own ids",
+                                c.id, q.1
+                            ),
+                        ))
+                    }
+                    Some(_) => {}
+                    None => placed.push((id, p)),
+                }
+            }
+        }
+        let refuse = |field: &'static str, what: &str| {
+            Err(invalid(
+                field,
+                format!("{what} with several cameras is not supported yet; remove [[cameras]] or this setting"),
+            ))
+        };
+        if self.camera.mode == CameraMode::Rendered {
+            return refuse("camera.mode", "the rendered camera");
+        }
+        if !self.camera.occlusions.is_empty() {
+            return refuse("camera.occlusions", "occlusion windows");
+        }
+        if self.positioning {
+            return refuse("robots.start", "a positioning run (`rendezvous start`)");
+        }
+        if self.target.motion.is_some() {
+            return refuse("target.motion", "a travelling formation");
+        }
+        if self.target.leader.is_some() {
+            return refuse("target.leader", "a leader");
+        }
+        if self.agent.base_station {
+            return refuse("agent.base_station", "a base station");
+        }
+        if self.agent.driver != AgentDriver::Sim {
+            return refuse("agent.driver", "a robot driver other than `sim`");
+        }
+        if self.controller.assignment == AssignmentMode::Free {
+            return refuse("controller.assignment", "free assignment");
+        }
         Ok(())
     }
 
@@ -914,22 +1028,88 @@ stop_when_converged = false
                 heading_deg: POSITIONED_DEG,
             }),
             leader: self.target.leader.filter(|_| !self.positioning),
+            cameras: self.camera_units(),
+            more_landmarks: self.more_landmark_positions(),
         })
+    }
+
+    /// Several cameras: every camera as the world moves it, the first
+    /// `[camera]`'s; empty for one camera.
+    pub fn camera_units(&self) -> Vec<sim_world::NamedCamera> {
+        if self.cameras.is_empty() {
+            return vec![];
+        }
+        let first = sim_world::NamedCamera {
+            id: self.camera.id.clone(),
+            motion: self.camera.motion.clone(),
+            aim: self.camera.aim.clone(),
+            intrinsics: self.camera.intrinsics.clone(),
+        };
+        std::iter::once(first)
+            .chain(self.cameras.iter().map(|c| sim_world::NamedCamera {
+                id: c.id.clone(),
+                motion: c.motion.clone(),
+                aim: c.aim.clone(),
+                intrinsics: c.intrinsics.clone(),
+            }))
+            .collect()
+    }
+
+    /// Each camera's id and the landmarks its unit rectifies with (the
+    /// first camera's `[landmarks]`); empty for one camera.
+    pub fn unit_landmarks(&self) -> Vec<(String, LandmarksSpec)> {
+        if self.cameras.is_empty() {
+            return vec![];
+        }
+        std::iter::once((self.camera.id.clone(), self.landmarks.clone()))
+            .chain(self.cameras.iter().map(|c| {
+                let l = c
+                    .landmarks
+                    .clone()
+                    .unwrap_or_else(|| self.landmarks.clone());
+                (c.id.clone(), l)
+            }))
+            .collect()
+    }
+
+    /// The further cameras' own landmarks on the floor (those not
+    /// `[landmarks]`'s), each once.
+    pub fn more_landmark_positions(&self) -> Vec<(LandmarkId, [f64; 2])> {
+        let mut out: Vec<(LandmarkId, [f64; 2])> = Vec::new();
+        let main = self.landmarks.ids;
+        for c in &self.cameras {
+            if let Some(l) = c.landmarks.as_ref().filter(|l| l.ids != main) {
+                for p in corners(l) {
+                    if !out.iter().any(|q| q.0 == p.0) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// The landmarks on the floor, `(id, [x, y])`, counter-clockwise.
     pub fn landmark_positions(&self) -> [(LandmarkId, [f64; 2]); 4] {
-        let [w, h] = self.landmarks.size_m;
-        let [x, y] = self.landmarks.origin;
-        let ids = self.landmarks.ids;
-        [
-            (ids[0], [x, y]),
-            (ids[1], [x + w, y]),
-            (ids[2], [x + w, y + h]),
-            (ids[3], [x, y + h]),
-        ]
+        corners(&self.landmarks)
     }
 }
+
+/// A landmark rectangle's corners on the floor, `(id, [x, y])`,
+/// counter-clockwise.
+pub fn corners(l: &LandmarksSpec) -> [(LandmarkId, [f64; 2]); 4] {
+    let [w, h] = l.size_m;
+    let [x, y] = l.origin;
+    let ids = l.ids;
+    [
+        (ids[0], [x, y]),
+        (ids[1], [x + w, y]),
+        (ids[2], [x + w, y + h]),
+        (ids[3], [x, y + h]),
+    ]
+}
+
+impl Scenario {}
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0

@@ -56,7 +56,11 @@ pub fn target_view(scn: &Scenario) -> TargetView {
         camera: rig.pose(tc.time_s),
         intrinsics: rig.intrinsics(tc.time_s),
         robots: scn.target_poses(),
-        landmarks: scn.landmark_positions().to_vec(),
+        landmarks: scn
+            .landmark_positions()
+            .into_iter()
+            .chain(scn.more_landmark_positions())
+            .collect(),
     }
 }
 
@@ -92,7 +96,11 @@ pub fn check_target_image(scn: &Scenario, obs: &ImageObservations) -> Result<(),
             Some(_) => {}
         }
     }
-    for (id, _) in scn.landmark_positions() {
+    for (id, _) in scn
+        .landmark_positions()
+        .into_iter()
+        .chain(scn.more_landmark_positions())
+    {
         if obs.landmark(id).is_none() {
             return Err(TargetNotVisible(format!("landmark {id}")));
         }

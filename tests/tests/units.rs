@@ -545,3 +545,113 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
         );
     }
 }
+
+/// The shipped two-camera scenario (T-RO 2015's first case: 4 robots, a
+/// fixed and a hand-held camera, each seeing part of the floor, one unit
+/// each) as `rendezvous up` runs it, every camera and unit its own
+/// process: the team reaches its square by the ground truth (every
+/// pairwise distance against the template's, an independent measure: no
+/// fit), without a contact; and, read back from the run's recording, each
+/// unit drove only robots its camera had in its image at that frame (the
+/// world's ground truth projected through that camera's own view).
+#[test]
+fn two_cameras_with_partial_views_bring_the_team_to_its_square_over_processes() {
+    use protocol::camera_model::project;
+    use protocol::{decode, WorldState};
+    let _serial = one_system_at_a_time();
+    let runs = temp_dir("runs");
+    let summary = tests::run_up(
+        &tests::scenario_path("two-cameras"),
+        &runs,
+        &["--clock", "realtime", "--speed", "3", "--timeout-s", "150"],
+        Duration::from_secs(200),
+    );
+    let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
+    assert_eq!(
+        summary["converged"],
+        serde_json::Value::Bool(true),
+        "{summary}"
+    );
+    assert!(f("final_formation_error_percent") < 0.5, "{summary}");
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    // Pairwise distances against the template's.
+    let scn = scenario("two-cameras");
+    let target = scn.target_poses();
+    let end: Vec<(f64, f64)> = target
+        .iter()
+        .map(|t| {
+            let p = summary["final_poses"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|p| p["id"] == t.id)
+                .expect("every robot's final pose");
+            (p["x_m"].as_f64().unwrap(), p["y_m"].as_f64().unwrap())
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for i in 0..target.len() {
+        for j in i + 1..target.len() {
+            let want = (target[i].x_m - target[j].x_m).hypot(target[i].y_m - target[j].y_m);
+            let got = (end[i].0 - end[j].0).hypot(end[i].1 - end[j].1);
+            worst = worst.max((got - want).abs());
+        }
+    }
+    eprintln!("worst pairwise distance error {:.2} mm", worst * 1e3);
+    assert!(worst < 0.004, "{worst} m");
+    // Each unit's vectors against what its camera could see.
+    let nodes = &summary["nodes"];
+    for unit in ["controller-left", "controller-right"] {
+        let sent = nodes[unit]["counters"]["sent"].as_u64().unwrap_or(0);
+        assert!(sent > 100, "{unit} sent {sent} vectors");
+    }
+    let dir = tests::run_dir(&runs);
+    let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
+    let mut states: std::collections::BTreeMap<u64, WorldState> = Default::default();
+    let mut motions: Vec<UnitMotion> = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).expect("MCAP") {
+        let m = m.expect("a whole recording");
+        let Some(key) = m.channel.topic.strip_prefix("raw/") else {
+            continue;
+        };
+        if key == "world/state" {
+            let w: WorldState = decode(&m.data).expect("a world state");
+            states.insert(w.tick, w);
+        } else if key.starts_with("robot/") && key.contains("/motion/") {
+            motions.push(decode(&m.data).expect("a motion vector"));
+        }
+    }
+    let h = scn.marker.height_m;
+    let mut checked = std::collections::BTreeMap::<(String, u32), usize>::new();
+    for v in &motions {
+        let Some(w) = states.get(&v.frame) else {
+            continue;
+        };
+        let own = w.seen_by(&v.camera_id).expect("a camera of the world");
+        let r = w
+            .robots
+            .iter()
+            .find(|r| r.pose.id == v.robot_id)
+            .expect("a robot of the world");
+        assert!(
+            project(&own.camera, &own.intrinsics, [r.pose.x_m, r.pose.y_m, h]).is_some(),
+            "frame {}: camera {} drove robot {}, outside its image",
+            v.frame,
+            v.camera_id,
+            v.robot_id
+        );
+        *checked
+            .entry((v.camera_id.clone(), v.robot_id))
+            .or_default() += 1;
+    }
+    eprintln!("vectors checked against their camera's image: {checked:?}");
+    assert!(checked.values().sum::<usize>() > 500, "{checked:?}");
+    // At the start the left camera sees {1, 2, 3} and the right {2, 3, 4}:
+    // both drove their shared robots.
+    for key in [("left", 2), ("left", 3), ("right", 2), ("right", 3)] {
+        assert!(
+            checked.contains_key(&(key.0.to_string(), key.1)),
+            "{key:?}: {checked:?}"
+        );
+    }
+}

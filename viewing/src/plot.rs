@@ -978,6 +978,7 @@ mod tests {
             },
             landmarks: Vec::new(),
             lockstep: true,
+            views: vec![],
         }
     }
 

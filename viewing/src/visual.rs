@@ -1386,6 +1386,7 @@ mod tests {
             },
             landmarks: vec![(100, [1.0, 2.0]), (101, [2.0, 2.0])],
             lockstep: true,
+            views: vec![],
         }
     }
 
