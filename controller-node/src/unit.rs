@@ -20,6 +20,7 @@ use std::collections::BTreeMap;
 
 use protocol::{
     ControllerDetail, Counters, ImagePoints, NodeDetail, NodeStatus, RobotId, Role, UnitMotion,
+    UnitStatus,
 };
 use thiserror::Error;
 
@@ -80,6 +81,27 @@ pub struct UnitFrame {
     pub seen: Vec<RobotId>,
     /// Those seen without a front point: placed, not driven.
     pub no_heading: Vec<RobotId>,
+}
+
+impl UnitFrame {
+    /// What the unit says of this frame (`unit/<cam>/status`): the robots
+    /// seen and driven, ascending, and its cost `V_j`.
+    pub fn status(&self, p: &ImagePoints) -> UnitStatus {
+        let mut seen = self.seen.clone();
+        seen.sort_unstable();
+        seen.dedup();
+        let mut driven: Vec<RobotId> = self.motions.iter().map(|m| m.robot_id).collect();
+        driven.sort_unstable();
+        driven.dedup();
+        UnitStatus {
+            camera_id: p.camera_id.clone(),
+            frame: p.frame,
+            stamp_s: p.capture_time_s,
+            seen,
+            driven,
+            cost_m2: self.output.cost,
+        }
+    }
 }
 
 /// One camera's control unit.

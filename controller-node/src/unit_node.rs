@@ -7,6 +7,8 @@
 //!   time (the newest wins) and a [`LOCKSTEP_BACKLOG`]-deep one in lockstep.
 //! - Vectors on `<ns>/robot/<r>/motion/<ID>`, with the commands' QoS (a
 //!   publisher declared for each robot the first time it is seen).
+//! - Its view of each frame it used (the robots seen and driven, its cost
+//!   `V_j`) on `<ns>/unit/<ID>/status`, newest wins.
 //! - Alive as `controller/<ID>`; its status on
 //!   `<ns>/node/controller/<ID>/status` every period and at the end.
 //! - While the operator's emergency stop is engaged it sends nothing (the
@@ -21,7 +23,8 @@ use std::future::Future;
 use anyhow::Result;
 use protocol::shell::{NodeShell, ShellTick};
 use protocol::transport::{
-    command_publisher, decode_sample, latched_estop, put, Delivery, ZenohContext, LATCH_QUERY_WAIT,
+    command_publisher, decode_sample, latched_estop, put, status_publisher, Delivery, ZenohContext,
+    LATCH_QUERY_WAIT,
 };
 use protocol::{Counters, EmergencyStop, ImagePoints, Keys, RobotId, Role};
 use tracing::{info, warn};
@@ -62,6 +65,7 @@ pub async fn run(
         warn!("the emergency stop is latched: no vectors until it is released");
     }
     let mut publishers: BTreeMap<RobotId, Publisher<'static>> = BTreeMap::new();
+    let views = status_publisher(session, keys.unit_status(&camera)).await?;
     let mut shell = NodeShell::open(session, keys, Role::Controller, &camera).await?;
     shell.declare_alive().await?;
     tokio::pin!(shutdown);
@@ -72,7 +76,13 @@ pub async fn run(
             s = points.recv_async() => {
                 let Ok(s) = s else { break };
                 let frame = match decode_sample::<ImagePoints>(&s) {
-                    Ok(p) => unit.on_points(&p),
+                    Ok(p) => {
+                        let f = unit.on_points(&p);
+                        if let Ok(f) = &f {
+                            put(&views, &f.status(&p)).await?;
+                        }
+                        f
+                    }
                     Err(e) => {
                         unit.on_invalid();
                         warn!("dropped ImagePoints: {e}");

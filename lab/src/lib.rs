@@ -609,6 +609,7 @@ fn node_access(node: &Node, keys: &Keys) -> Access {
             publish: vec![
                 format!("{ns}/robot/*/motion/{id}"),
                 keys.node_status(Role::Controller, id),
+                keys.unit_status(id),
             ],
             subscribe: vec![keys.camera_points(id), keys.estop()],
             token: vec![keys.alive(Role::Controller, id)],
@@ -1221,7 +1222,11 @@ mod tests {
         let acl = acl(&m).unwrap();
         assert_eq!(
             rule_keys(&acl, "unit-a-put"),
-            vec!["lab1/robot/*/motion/a", "lab1/node/controller/a/status"]
+            vec![
+                "lab1/robot/*/motion/a",
+                "lab1/node/controller/a/status",
+                "lab1/unit/a/status"
+            ]
         );
         assert_eq!(
             rule_keys(&acl, "unit-a-subscribe"),

@@ -168,3 +168,51 @@ impl Message for UnitMotion {
         Ok(())
     }
 }
+
+/// A control unit's view of one frame (several cameras): the robots it
+/// saw and those it sent a vector, and its cost. The launcher builds the
+/// camera graph (`controller_node::multicam::CameraGraph`) from the last
+/// one of each unit. Published once per frame the unit used, on
+/// `unit/<cam>/status`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct UnitStatus {
+    /// The unit's camera (also the key's chunk).
+    pub camera_id: String,
+    /// The frame.
+    pub frame: u64,
+    /// When it was taken, seconds (as [`UnitMotion::stamp_s`]).
+    pub stamp_s: f64,
+    /// The robots in its image, ascending.
+    pub seen: Vec<RobotId>,
+    /// Those it sent a vector (seen with a heading, in the template),
+    /// ascending.
+    pub driven: Vec<RobotId>,
+    /// Its Lyapunov term `V_j = 1/2 sum |p_d - p|^2` over the robots it
+    /// placed, square metres.
+    pub cost_m2: f64,
+}
+
+impl Message for UnitStatus {
+    const KIND: u8 = 11;
+    const NAME: &'static str = "UnitStatus";
+    fn validate(&self) -> Result<(), DecodeError> {
+        all_finite("UnitStatus", [self.stamp_s, self.cost_m2])?;
+        let invalid = |reason: &str| DecodeError::Invalid {
+            message: "UnitStatus",
+            reason: reason.to_string(),
+        };
+        if !crate::keys::valid_chunk(&self.camera_id) {
+            return Err(invalid(
+                "camera_id must be a key chunk (letters, digits, `-`, `_`, `.`)",
+            ));
+        }
+        if !(self.cost_m2 >= 0.0) {
+            return Err(invalid("cost_m2 must be zero or positive"));
+        }
+        if self.driven.iter().any(|r| !self.seen.contains(r)) {
+            return Err(invalid("a driven robot must be one seen"));
+        }
+        Ok(())
+    }
+}

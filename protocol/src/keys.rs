@@ -6,6 +6,7 @@
 //! | `<ns>/camera/<cam>/points` | [`crate::ImagePoints`] |
 //! | `<ns>/robot/<id>/cmd_vel` | [`crate::VelocityCommand`] |
 //! | `<ns>/robot/<id>/motion/<cam>` | [`crate::UnitMotion`] (one camera's control unit) |
+//! | `<ns>/unit/<cam>/status` | [`crate::UnitStatus`] (that unit, each frame it used) |
 //! | `<ns>/robot/<id>/actuation` | [`crate::Actuation`] |
 //! | `<ns>/world/state` | [`crate::WorldState`] |
 //! | `<ns>/controller/status` | [`crate::ControllerStatus`] |
@@ -90,7 +91,7 @@ pub struct Keys {
     ns: String,
 }
 
-fn valid_chunk(c: &str) -> bool {
+pub(crate) fn valid_chunk(c: &str) -> bool {
     !c.is_empty()
         && c.chars()
             .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' || ch == '.')
@@ -152,6 +153,17 @@ impl Keys {
     /// Every unit's motion vectors for robot `id`.
     pub fn all_unit_motions(&self, robot: RobotId) -> String {
         format!("{}/robot/{robot}/motion/*", self.ns)
+    }
+
+    /// `<ns>/unit/<cam>/status`: camera `cam`'s control unit's view of
+    /// each frame.
+    pub fn unit_status(&self, camera: &str) -> String {
+        format!("{}/unit/{camera}/status", self.ns)
+    }
+
+    /// Every unit's [`Keys::unit_status`].
+    pub fn all_unit_status(&self) -> String {
+        format!("{}/unit/*/status", self.ns)
     }
 
     /// The camera of a [`Keys::unit_motion`] key of this namespace.

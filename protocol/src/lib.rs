@@ -45,7 +45,7 @@ pub use camera_to_operator::{CameraImage, ImageFormat};
 pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
-pub use controller_to_agent::{UnitMotion, VelocityCommand};
+pub use controller_to_agent::{UnitMotion, UnitStatus, VelocityCommand};
 pub use controller_to_operator::{
     CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,
     RobotStatus,

@@ -526,3 +526,45 @@ fn unit_motion_layout_and_refusals() {
         );
     }
 }
+
+/// A unit's view of a frame, byte by byte as docs/PROTOCOL.md shows it:
+/// varints for the frame and the ids, the camera id as a length and its
+/// bytes; a driven robot not seen, a negative cost and a camera id that is
+/// no key chunk are refused.
+#[test]
+fn unit_status_layout_matches_protocol_md() {
+    use protocol::UnitStatus;
+    let m = UnitStatus {
+        camera_id: "a".into(),
+        frame: 5,
+        stamp_s: 0.5,
+        seen: vec![2, 3],
+        driven: vec![2],
+        cost_m2: 0.25,
+    };
+    let bytes = encode(&m);
+    let mut want = vec![PROTOCOL_VERSION, 11, 1, b'a', 5];
+    want.extend_from_slice(&0.5f64.to_le_bytes());
+    want.extend_from_slice(&[2, 2, 3, 1, 2]);
+    want.extend_from_slice(&0.25f64.to_le_bytes());
+    assert_eq!(bytes, want);
+    assert_documented(&bytes);
+    assert_eq!(decode::<UnitStatus>(&bytes), Ok(m.clone()));
+    for f in [
+        &|b: &mut UnitStatus| b.driven = vec![4],
+        &|b: &mut UnitStatus| b.cost_m2 = -1.0,
+        &|b: &mut UnitStatus| b.camera_id = "a/b".into(),
+    ] as [&dyn Fn(&mut UnitStatus); 3]
+    {
+        let mut bad = m.clone();
+        f(&mut bad);
+        let got = decode::<UnitStatus>(&encode(&bad));
+        assert!(matches!(got, Err(DecodeError::Invalid { .. })), "{got:?}");
+    }
+    let mut bad = m.clone();
+    bad.cost_m2 = f64::NAN;
+    assert_eq!(
+        decode::<UnitStatus>(&encode(&bad)),
+        Err(DecodeError::NonFinite("UnitStatus"))
+    );
+}

@@ -4,12 +4,14 @@
 //! takes ([`target`]), the in-process loop over the nodes' pure steps
 //! ([`runner`]), run summaries from the nodes' typed reports
 //! ([`summary`]), the noise sweep ([`sweep`]), the collision-avoidance
-//! study over seeded random starts ([`study`]). A lab's certificates,
+//! study over seeded random starts ([`study`]), the camera graph of a run
+//! with several cameras ([`cameras`]). A lab's certificates,
 //! access control and Zenoh configurations are the `lab` crate's.
 //!
 //! It depends on the node crates' pure cores only (no zenoh, no tokio):
 //! the in-process run and a run over processes go through the same steps.
 
+pub mod cameras;
 pub mod nodes;
 pub mod runner;
 pub mod scenario;

@@ -599,6 +599,22 @@ fn two_cameras_with_partial_views_bring_the_team_to_its_square_over_processes() 
     }
     eprintln!("worst pairwise distance error {:.2} mm", worst * 1e3);
     assert!(worst < 0.004, "{worst} m");
+    // The camera graph at the end, from the units' own views
+    // (`unit/<cam>/status`), against the ground truth's: the final poses
+    // projected through each camera's last view.
+    let cams = &summary["cameras"];
+    assert_eq!(cams["connected"], true, "{cams}");
+    assert_eq!(cams["covered"], true, "{cams}");
+    // The two views together cover the floor: no robot is ever left
+    // out. The overlap may hold fewer than two robots for a while (29 of
+    // 1,133 views once): the run says so, and goes on.
+    assert_eq!(cams["uncovered_views"], 0, "{cams}");
+    eprintln!(
+        "camera graph not connected in {} of {} views",
+        cams["disconnected"], cams["views"]
+    );
+    assert!(cams["views"].as_u64().unwrap_or(0) > 100, "{cams}");
+    assert!(cams["cost_m2"].as_f64().unwrap_or(1.0) < 1e-4, "{cams}");
     // Each unit's vectors against what its camera could see.
     let nodes = &summary["nodes"];
     for unit in ["controller-left", "controller-right"] {
@@ -645,6 +661,23 @@ fn two_cameras_with_partial_views_bring_the_team_to_its_square_over_processes() 
             .or_default() += 1;
     }
     eprintln!("vectors checked against their camera's image: {checked:?}");
+    // The units' last views are what their cameras saw of the final poses.
+    let last = states.values().next_back().expect("a world state");
+    for id in ["left", "right"] {
+        let own = last.seen_by(id).expect("a camera of the world");
+        let want: Vec<u32> = summary["final_poses"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| {
+                let (x, y) = (p["x_m"].as_f64().unwrap(), p["y_m"].as_f64().unwrap());
+                project(&own.camera, &own.intrinsics, [x, y, h]).is_some()
+            })
+            .map(|p| p["id"].as_u64().unwrap() as u32)
+            .collect();
+        let got: Vec<u32> = serde_json::from_value(cams["seen"][id].clone()).expect("ids");
+        assert_eq!(got, want, "camera {id}: {cams}");
+    }
     assert!(checked.values().sum::<usize>() > 500, "{checked:?}");
     // At the start the left camera sees {1, 2, 3} and the right {2, 3, 4}:
     // both drove their shared robots.

@@ -4,7 +4,7 @@
 
 use protocol::{
     decode, Actuation, CameraImage, ControllerStatus, DecodeError, EmergencyStop, ImagePoints,
-    NodeStatus, TargetImage, UnitMotion, VelocityCommand, WorldState,
+    NodeStatus, TargetImage, UnitMotion, UnitStatus, VelocityCommand, WorldState,
 };
 use serde_json::Value;
 
@@ -20,6 +20,7 @@ pub fn schema(name: &str) -> Option<Value> {
         "NodeStatus" => schemars::schema_for!(NodeStatus),
         "EmergencyStop" => schemars::schema_for!(EmergencyStop),
         "UnitMotion" => schemars::schema_for!(UnitMotion),
+        "UnitStatus" => schemars::schema_for!(UnitStatus),
         _ => return None,
     };
     serde_json::to_value(s).ok()
@@ -48,6 +49,8 @@ pub enum AnyMessage {
     Estop(EmergencyStop),
     /// A camera's control unit's motion vector for a robot.
     Motion(UnitMotion),
+    /// A camera's control unit's view of a frame.
+    Unit(UnitStatus),
 }
 
 impl AnyMessage {
@@ -63,6 +66,7 @@ impl AnyMessage {
             8 => Self::Image(decode(bytes)?),
             9 => Self::Estop(decode(bytes)?),
             10 => Self::Motion(decode(bytes)?),
+            11 => Self::Unit(decode(bytes)?),
             // 7, or any other kind: let the codec name the problem.
             _ => Self::Node(decode(bytes)?),
         })
@@ -81,6 +85,7 @@ impl AnyMessage {
             Self::Image(_) => "CameraImage",
             Self::Estop(_) => "EmergencyStop",
             Self::Motion(_) => "UnitMotion",
+            Self::Unit(_) => "UnitStatus",
         }
     }
 
@@ -99,6 +104,7 @@ impl AnyMessage {
             Self::Node(m) => json(m),
             Self::Estop(m) => json(m),
             Self::Motion(m) => json(m),
+            Self::Unit(m) => json(m),
             // The pixels are left out: their size stands for them.
             Self::Image(m) => serde_json::json!({
                 "camera_id": m.camera_id,
@@ -126,6 +132,7 @@ impl AnyMessage {
             Self::Node(m) => serde_json::to_vec(m),
             Self::Estop(m) => serde_json::to_vec(m),
             Self::Motion(m) => serde_json::to_vec(m),
+            Self::Unit(m) => serde_json::to_vec(m),
             Self::Image(_) => serde_json::to_vec(&self.json()),
         }
     }
@@ -140,6 +147,7 @@ impl AnyMessage {
             Self::Image(m) => Some(m.capture_time_s),
             Self::Estop(m) => Some(m.stamp_s),
             Self::Motion(m) => Some(m.stamp_s),
+            Self::Unit(m) => Some(m.stamp_s),
             Self::Actuation(_) | Self::Target(_) | Self::Node(_) => None,
         }
     }

@@ -309,6 +309,18 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
 
     let watch = Watch::open(&session, &keys).await?;
     let mut progress = Progress::new(&run.scn.name, run.scn.robots.ids.len());
+    if !run.settings.units.is_empty() {
+        let ids: Vec<String> = run
+            .settings
+            .units
+            .iter()
+            .map(|(id, _)| id.clone())
+            .collect();
+        progress.cameras = Some(system::cameras::CamerasWatch::new(
+            &run.scn.robots.ids,
+            &ids,
+        ));
+    }
     let how = Supervision {
         session: &session,
         keys: &keys,
@@ -333,6 +345,18 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
         clock,
         namespace,
     );
+    summary.cameras = progress.cameras.map(|c| c.summary());
+    if let Some(c) = summary.cameras.as_ref() {
+        if c.disconnected > 0 || c.uncovered_views > 0 {
+            eprintln!(
+                "the camera graph was not connected in {} of {} views, a robot uncovered in {} (robots {:?}); see `cameras` in summary.json",
+                c.disconnected,
+                c.views,
+                c.uncovered_views,
+                c.ever_uncovered.keys().collect::<Vec<_>>()
+            );
+        }
+    }
     let recording = run.dir.join(RECORDING);
     if !opt.no_record && recording.exists() {
         summary.draw_figures(&recording, &run.scn, &run.dir);

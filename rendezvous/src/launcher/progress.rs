@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 use protocol::transport::decode_sample;
-use protocol::{ControllerStatus, Keys, NodeStatus, Role, WorldState};
+use protocol::{ControllerStatus, Keys, NodeStatus, Role, UnitStatus, WorldState};
 use tokio::time::{interval, sleep, Instant};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::liveliness::LivelinessToken;
@@ -40,6 +40,8 @@ pub(super) struct Progress {
     world_seen: bool,
     /// Every node's last report, by `<role>-<id>`.
     pub reports: BTreeMap<String, NodeStatus>,
+    /// Several cameras: the units' views and the camera graph.
+    pub cameras: Option<system::cameras::CamerasWatch>,
 }
 
 impl Progress {
@@ -146,6 +148,7 @@ pub(super) struct Watch {
     status: Sub,
     world: Sub,
     nodes: Sub,
+    units: Sub,
     alive: Sub,
     _console: LivelinessToken,
 }
@@ -160,6 +163,7 @@ impl Watch {
             status: sub(keys.controller_status()).await?,
             world: sub(keys.world_state()).await?,
             nodes: sub(keys.all_node_status()).await?,
+            units: sub(keys.all_unit_status()).await?,
             alive: session
                 .liveliness()
                 .declare_subscriber(format!("{}/alive/**", keys.namespace()))
@@ -262,6 +266,11 @@ pub(super) async fn supervise(
             },
             s = watch.nodes.recv_async() => if let Ok(Ok(r)) = s.map(|s| decode_sample::<NodeStatus>(&s)) {
                 progress.on_report(r);
+            },
+            s = watch.units.recv_async() => if let Ok(Ok(v)) = s.map(|s| decode_sample::<UnitStatus>(&s)) {
+                if let Some(c) = progress.cameras.as_mut() {
+                    c.on_view(v);
+                }
             },
             s = watch.alive.recv_async() => if let Ok(s) = s {
                 if let Some((role, id)) = how.keys.alive_of(s.key_expr().as_str()) {

@@ -35,6 +35,10 @@ pub struct RunSummary {
     pub figures: Option<usize>,
     /// Why the figures could not be drawn.
     pub figure_error: Option<String>,
+    /// Several cameras: the camera graph at the end and how often its
+    /// conditions failed over the run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cameras: Option<system::cameras::CamerasSummary>,
 }
 
 impl RunSummary {
@@ -76,6 +80,7 @@ impl RunSummary {
             interrupted: outcome.interrupted,
             figures: None,
             figure_error: None,
+            cameras: None,
         }
     }
 

@@ -1,0 +1,182 @@
+//! Several cameras' run, as the launcher watches it: each control unit's
+//! view of each frame ([`UnitStatus`]: the robots it saw, its cost `V_j`)
+//! in, the camera graph `G_c` and the paper's conditions out
+//! ([`CamerasSummary`], the summary's `cameras`). After each view the
+//! graph of the latest view of every unit is checked: a run where it came
+//! apart, or left a robot uncovered, says how often and who.
+
+use std::collections::BTreeMap;
+
+use controller_node::multicam::{CameraGraph, GraphConditions};
+use protocol::{RobotId, UnitStatus};
+use serde::{Deserialize, Serialize};
+
+/// What the summary says of the cameras.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CamerasSummary {
+    /// Each unit's last view: the robots its camera saw.
+    pub seen: BTreeMap<String, Vec<RobotId>>,
+    /// The graph's links: two cameras and the robots they share (two or
+    /// more).
+    pub links: Vec<(String, String, Vec<RobotId>)>,
+    /// Every camera linked to every other (Proposition 1).
+    pub connected: bool,
+    /// Every robot seen by some camera (Proposition 1).
+    pub covered: bool,
+    /// The robots no camera saw at the end.
+    pub uncovered: Vec<RobotId>,
+    /// A tree (Corollary 1).
+    pub tree: bool,
+    /// Linked cameras share exactly two robots, others none (Corollary 1).
+    pub exactly_two_shared: bool,
+    /// No robot in three views (Corollary 1).
+    pub no_triple_overlap: bool,
+    /// `V = sum_j V_j` of the units' last views, square metres.
+    pub cost_m2: f64,
+    /// Views received.
+    pub views: u64,
+    /// Of them, how many left the graph not connected ...
+    pub disconnected: u64,
+    /// ... or a robot uncovered.
+    pub uncovered_views: u64,
+    /// Each robot uncovered at some point, with how many views.
+    pub ever_uncovered: BTreeMap<RobotId, u64>,
+}
+
+/// The cameras' run so far.
+#[derive(Debug, Clone, Default)]
+pub struct CamerasWatch {
+    team: Vec<RobotId>,
+    cameras: Vec<String>,
+    last: BTreeMap<String, UnitStatus>,
+    views: u64,
+    disconnected: u64,
+    uncovered_views: u64,
+    ever_uncovered: BTreeMap<RobotId, u64>,
+}
+
+impl CamerasWatch {
+    /// A run of `team` under `cameras` (the scenario's, by id).
+    pub fn new(team: &[RobotId], cameras: &[String]) -> Self {
+        Self {
+            team: team.to_vec(),
+            cameras: cameras.to_vec(),
+            ..Self::default()
+        }
+    }
+
+    /// One unit's view of a frame; a camera not of the run is ignored.
+    pub fn on_view(&mut self, v: UnitStatus) {
+        if !self.cameras.contains(&v.camera_id) {
+            return;
+        }
+        self.last.insert(v.camera_id.clone(), v);
+        // Counted once every unit has said something.
+        if self.last.len() < self.cameras.len() {
+            return;
+        }
+        self.views += 1;
+        let c = self.conditions();
+        if !c.connected() {
+            self.disconnected += 1;
+        }
+        if !c.covered() {
+            self.uncovered_views += 1;
+        }
+        for r in c.uncovered {
+            *self.ever_uncovered.entry(r).or_default() += 1;
+        }
+    }
+
+    fn conditions(&self) -> GraphConditions {
+        let graph = CameraGraph::new(self.cameras.iter().enumerate().map(|(i, id)| {
+            let seen = self
+                .last
+                .get(id)
+                .map(|v| v.seen.clone())
+                .unwrap_or_default();
+            (i as u32, seen)
+        }));
+        graph.conditions(&self.team)
+    }
+
+    /// The summary now (the cameras without a view yet see nothing).
+    pub fn summary(&self) -> CamerasSummary {
+        let c = self.conditions();
+        let name = |i: u32| self.cameras[i as usize].clone();
+        CamerasSummary {
+            seen: self
+                .cameras
+                .iter()
+                .map(|id| {
+                    let seen = self
+                        .last
+                        .get(id)
+                        .map(|v| v.seen.clone())
+                        .unwrap_or_default();
+                    (id.clone(), seen)
+                })
+                .collect(),
+            links: c
+                .links
+                .iter()
+                .map(|(a, b, shared)| (name(*a), name(*b), shared.clone()))
+                .collect(),
+            connected: c.connected(),
+            covered: c.covered(),
+            uncovered: c.uncovered.clone(),
+            tree: c.tree(),
+            exactly_two_shared: c.not_two.is_empty(),
+            no_triple_overlap: c.in_three.is_empty(),
+            cost_m2: self.last.values().map(|v| v.cost_m2).sum(),
+            views: self.views,
+            disconnected: self.disconnected,
+            uncovered_views: self.uncovered_views,
+            ever_uncovered: self.ever_uncovered.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(camera: &str, frame: u64, seen: &[RobotId], cost: f64) -> UnitStatus {
+        UnitStatus {
+            camera_id: camera.into(),
+            frame,
+            stamp_s: frame as f64 * 0.1,
+            seen: seen.to_vec(),
+            driven: seen.to_vec(),
+            cost_m2: cost,
+        }
+    }
+
+    /// The paper's first case by hand: S1 = {1, 2, 3}, S2 = {2, 3, 4} is
+    /// a tree of one link sharing exactly {2, 3}; then robot 4 leaves
+    /// camera b and robots 2 and 3 leave camera a: b sees {2, 3} only,
+    /// a sees {1}: not connected, 4 uncovered, counted.
+    #[test]
+    fn the_graph_of_the_units_last_views_by_hand() {
+        let cams = ["a".to_string(), "b".to_string()];
+        let mut w = CamerasWatch::new(&[1, 2, 3, 4], &cams);
+        w.on_view(view("a", 1, &[1, 2, 3], 0.5));
+        assert_eq!(w.summary().views, 0, "not counted before every unit spoke");
+        w.on_view(view("b", 1, &[2, 3, 4], 0.25));
+        w.on_view(view("z", 1, &[1, 2, 3, 4], 9.0));
+        let s = w.summary();
+        assert_eq!(s.links, vec![("a".into(), "b".into(), vec![2, 3])]);
+        assert!(s.connected && s.covered && s.tree && s.exactly_two_shared && s.no_triple_overlap);
+        assert_eq!(s.cost_m2, 0.75);
+        assert_eq!((s.views, s.disconnected, s.uncovered_views), (1, 0, 0));
+        w.on_view(view("b", 2, &[2, 3], 0.1));
+        w.on_view(view("a", 2, &[1], 0.0));
+        let s = w.summary();
+        assert!(!s.connected && !s.covered && !s.tree);
+        assert_eq!(s.uncovered, [4]);
+        assert_eq!(s.seen["a"], [1]);
+        assert_eq!((s.views, s.disconnected, s.uncovered_views), (3, 1, 2));
+        assert_eq!(s.ever_uncovered, BTreeMap::from([(4, 2)]));
+        assert!((s.cost_m2 - 0.1).abs() < 1e-15);
+    }
+}
