@@ -149,12 +149,7 @@ impl Message for UnitMotion {
         if !(self.valid_for_s > 0.0) {
             return Err(invalid("valid_for_s must be positive"));
         }
-        if self.camera_id.is_empty()
-            || !self
-                .camera_id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
-        {
+        if !crate::keys::valid_chunk(&self.camera_id) {
             return Err(invalid(
                 "camera_id must be a key chunk (letters, digits, `-`, `_`, `.`)",
             ));
