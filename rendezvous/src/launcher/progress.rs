@@ -86,6 +86,27 @@ impl Progress {
     pub fn line(&self) -> String {
         let agents = self.alive.iter().filter(|(r, _)| *r == Role::Agent).count();
         let held = if self.estopped { "  E-STOPPED" } else { "" };
+        // Several cameras: no controller status; the units' graph and cost.
+        if let Some(c) = self.cameras.as_ref().map(|c| c.summary()) {
+            let seen: Vec<String> = c
+                .seen
+                .iter()
+                .map(|(id, robots)| format!("{id} {robots:?}"))
+                .collect();
+            let graph = match (c.connected, c.covered) {
+                (true, true) => "connected, covered".to_string(),
+                _ if !c.covered => format!("robots {:?} uncovered", c.uncovered),
+                _ => "NOT connected".to_string(),
+            };
+            return format!(
+                "[{}] t = {:7.1} s  V = {:.2e} m^2  {}  ({graph})  robots alive {agents}/{}{held}",
+                self.name,
+                self.sim_t,
+                c.cost_m2,
+                seen.join("  "),
+                self.agents
+            );
+        }
         format!(
             "[{}] t = {:7.1} s  step {}{}  formation error {:7.3}%  robots alive {agents}/{}{held}{}",
             self.name, self.sim_t, self.step, self.motion, self.err, self.agents, self.stall
@@ -360,6 +381,35 @@ mod tests {
         assert!(!p.world_left());
         p.on_alive(Role::World, "0", false);
         assert!(p.world_left());
+    }
+
+    /// Several cameras: the line shows each unit's robots, the graph's
+    /// state and `V`, not the centralised controller's step.
+    #[test]
+    fn the_progress_line_of_several_cameras_shows_the_graph() {
+        let mut p = Progress::new("two-cameras", 4);
+        let cams = ["left".to_string(), "right".to_string()];
+        p.cameras = Some(system::cameras::CamerasWatch::new(&[1, 2, 3, 4], &cams));
+        let view = |camera: &str, seen: Vec<u32>, cost: f64| UnitStatus {
+            camera_id: camera.into(),
+            frame: 1,
+            stamp_s: 0.1,
+            driven: seen.clone(),
+            seen,
+            cost_m2: cost,
+        };
+        let c = p.cameras.as_mut().expect("cameras");
+        c.on_view(view("left", vec![1, 2, 3], 0.001));
+        c.on_view(view("right", vec![2, 3, 4], 0.0005));
+        p.sim_t = 5.0;
+        assert_eq!(
+            p.line(),
+            "[two-cameras] t =     5.0 s  V = 1.50e-3 m^2  left [1, 2, 3]  right [2, 3, 4]  \
+             (connected, covered)  robots alive 0/4"
+        );
+        let c = p.cameras.as_mut().expect("cameras");
+        c.on_view(view("right", vec![3], 0.0));
+        assert!(p.line().contains("(robots [4] uncovered)"), "{}", p.line());
     }
 
     #[test]
