@@ -147,7 +147,7 @@ fn run_unit(
     connect: &protocol::transport::ConnectArgs,
 ) -> Result<()> {
     anyhow::ensure!(
-        protocol::Keys::new(&camera).is_ok() && !camera.contains('/'),
+        protocol::keys::valid_chunk(&camera),
         "--camera {camera}: use letters, digits, `-`, `_` or `.`"
     );
     // Its liveliness and status are `controller/<camera>`: `0` is the

@@ -91,7 +91,9 @@ pub struct Keys {
     ns: String,
 }
 
-pub(crate) fn valid_chunk(c: &str) -> bool {
+/// One chunk of a key (a robot's, a camera's or a node's id): letters,
+/// digits, `-`, `_` or `.`, not empty.
+pub fn valid_chunk(c: &str) -> bool {
     !c.is_empty()
         && c.chars()
             .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_' || ch == '.')

@@ -227,12 +227,11 @@ impl WorldSetup {
         if camera_ids.len() != self.cameras.len() {
             return Err(invalid("cameras", "camera ids must be distinct"));
         }
-        if let Some(c) = self.cameras.iter().find(|c| {
-            c.id.is_empty()
-                || c.id == "0"
-                || protocol::Keys::new(&c.id).is_err()
-                || c.id.contains('/')
-        }) {
+        if let Some(c) = self
+            .cameras
+            .iter()
+            .find(|c| c.id == "0" || !protocol::keys::valid_chunk(&c.id))
+        {
             return Err(invalid(
                 "cameras",
                 format!(
