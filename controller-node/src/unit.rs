@@ -104,6 +104,27 @@ impl UnitFrame {
     }
 }
 
+/// What the unit says of frame `p` (`unit/<cam>/status`), given what it
+/// made of it: [`UnitFrame::status`] for a frame it used; for a frame of
+/// its camera it could not use (a landmark unseen, too few robots), a
+/// view that saw and drove nobody, cost 0, so that in lockstep no agent
+/// waits for its vectors; nothing for another camera's frame or one out
+/// of order (not its frame to speak of).
+pub fn view_of(p: &ImagePoints, made: &Result<UnitFrame, UnitFrameError>) -> Option<UnitStatus> {
+    match made {
+        Ok(f) => Some(f.status(p)),
+        Err(UnitFrameError::OtherCamera { .. } | UnitFrameError::OutOfOrder { .. }) => None,
+        Err(_) => Some(UnitStatus {
+            camera_id: p.camera_id.clone(),
+            frame: p.frame,
+            stamp_s: p.capture_time_s,
+            seen: Vec::new(),
+            driven: Vec::new(),
+            cost_m2: 0.0,
+        }),
+    }
+}
+
 /// One camera's control unit.
 #[derive(Debug, Clone)]
 pub struct ControlUnit {

@@ -7,8 +7,10 @@
 //!   time (the newest wins) and a [`LOCKSTEP_BACKLOG`]-deep one in lockstep.
 //! - Vectors on `<ns>/robot/<r>/motion/<ID>`, with the commands' QoS (a
 //!   publisher declared for each robot the first time it is seen).
-//! - Its view of each frame it used (the robots seen and driven, its cost
-//!   `V_j`) on `<ns>/unit/<ID>/status`, newest wins.
+//! - Its view of each frame of its camera (the robots seen and driven, its
+//!   cost `V_j`; nobody for a frame it could not use) on
+//!   `<ns>/unit/<ID>/status`, newest wins in real time, every one in
+//!   lockstep (the agents answer a frame once every unit's view came).
 //! - Alive as `controller/<ID>`; its status on
 //!   `<ns>/node/controller/<ID>/status` every period and at the end.
 //! - While the operator's emergency stop is engaged it sends nothing (the
@@ -65,7 +67,12 @@ pub async fn run(
         warn!("the emergency stop is latched: no vectors until it is released");
     }
     let mut publishers: BTreeMap<RobotId, Publisher<'static>> = BTreeMap::new();
-    let views = status_publisher(session, keys.unit_status(&camera)).await?;
+    // In lockstep the agents wait for every view: sent as reliably as
+    // the vectors.
+    let views = match clock {
+        Clock::Realtime => status_publisher(session, keys.unit_status(&camera)).await?,
+        Clock::Lockstep => command_publisher(session, keys.unit_status(&camera), delivery).await?,
+    };
     let mut shell = NodeShell::open(session, keys, Role::Controller, &camera).await?;
     shell.declare_alive().await?;
     tokio::pin!(shutdown);
@@ -78,8 +85,8 @@ pub async fn run(
                 let frame = match decode_sample::<ImagePoints>(&s) {
                     Ok(p) => {
                         let f = unit.on_points(&p);
-                        if let Ok(f) = &f {
-                            put(&views, &f.status(&p)).await?;
+                        if let Some(view) = crate::unit::view_of(&p, &f) {
+                            put(&views, &view).await?;
                         }
                         f
                     }

@@ -168,6 +168,15 @@ impl Keys {
         format!("{}/unit/*/status", self.ns)
     }
 
+    /// The camera of a [`Keys::unit_status`] key of this namespace.
+    pub fn unit_status_camera<'k>(&self, key: &'k str) -> Option<&'k str> {
+        let camera = key
+            .strip_prefix(&self.ns)?
+            .strip_prefix("/unit/")?
+            .strip_suffix("/status")?;
+        valid_chunk(camera).then_some(camera)
+    }
+
     /// The camera of a [`Keys::unit_motion`] key of this namespace.
     pub fn motion_camera<'k>(&self, key: &'k str) -> Option<&'k str> {
         let rest = key.strip_prefix(&self.ns)?.strip_prefix("/robot/")?;

@@ -1,7 +1,9 @@
 //! `rendezvous local`: one scenario in one process. The virtual camera
 //! projects the ground truth; a rendered scenario (OpenCV build) renders and
 //! detects every frame. Either way the world, camera, controller and agents
-//! are the node steps the processes run (`system::runner`).
+//! are the node steps the processes run (`system::runner`); several cameras
+//! (`[[cameras]]`) are a virtual camera and a control unit each
+//! (`system::several`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -51,6 +53,10 @@ pub fn local(o: &LocalOptions) -> Result<bool> {
         std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     let mut v = serde_json::to_value(&result.summary)?;
+    // Several cameras: the camera graph and V(t), as `up` writes them.
+    if let Some(cameras) = &result.cameras {
+        v["cameras"] = serde_json::to_value(cameras)?;
+    }
     if let Some(missing) = extra {
         v["frames_with_missed_markers"] = missing.iter().filter(|m| **m > 0).count().into();
         v["missed_markers"] = missing.iter().sum::<u32>().into();

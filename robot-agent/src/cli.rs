@@ -99,6 +99,12 @@ pub struct Cli {
     /// Several cameras: the law's `k_w`, 1/s.
     #[arg(long, default_value_t = 1.0)]
     pub motion_k_w: f64,
+    /// Lockstep with several cameras: the control units (camera ids,
+    /// comma-separated) that answer every frame; the agent answers a frame
+    /// once each one's view of it came (`unit/<cam>/status`) and each that
+    /// drove this robot sent its vector.
+    #[arg(long, value_delimiter = ',')]
+    pub lockstep_units: Vec<String>,
     /// Control tick in real time, milliseconds.
     #[arg(long, default_value_t = 20)]
     pub tick_ms: u64,

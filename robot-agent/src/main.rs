@@ -195,7 +195,9 @@ fn run(cli: Cli) -> Result<()> {
         Clock::Realtime => AgentClock::Realtime {
             tick: Duration::from_millis(cli.tick_ms),
         },
-        Clock::Lockstep => AgentClock::Lockstep,
+        Clock::Lockstep => AgentClock::Lockstep {
+            units: cli.lockstep_units.clone(),
+        },
     };
     let exit_with_parent = cli.exit_with_parent;
     let inject = cli.inject_panic;

@@ -26,10 +26,12 @@ use protocol::keys::CONSOLE_PREFIX;
 use protocol::shell::NodeShell;
 use protocol::step::{Now, Step};
 use protocol::transport::{
-    data_publisher, decoded, latched_estop, now_since, put, status_publisher, unix_time_s,
-    wait_matched, Delivery, ZenohContext, LATCH_QUERY_WAIT, READERS_WAIT,
+    data_publisher, decode_sample, decoded, latched_estop, now_since, put, status_publisher,
+    unix_time_s, wait_matched, Delivery, ZenohContext, LATCH_QUERY_WAIT, READERS_WAIT,
 };
-use protocol::{encode, Actuation, AgentDetail, Counters, Keys, NodeDetail, NodeStatus, Role};
+use protocol::{
+    encode, Actuation, AgentDetail, Counters, Keys, NodeDetail, NodeStatus, Role, UnitStatus,
+};
 use tokio::time::{interval, MissedTickBehavior};
 use tracing::{error, info, warn};
 use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
@@ -45,15 +47,20 @@ use crate::serial_link::{LinkState, SerialLink};
 use crate::step::{AgentInput, AgentNode, Clock};
 
 /// The agent's clock.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum AgentClock {
     /// Wall clock, ticking every `tick`.
     Realtime {
         /// Control tick.
         tick: Duration,
     },
-    /// Simulated time carried by the commands.
-    Lockstep,
+    /// Simulated time carried by the commands (or the units' vectors).
+    Lockstep {
+        /// Several cameras: the control units that answer every frame;
+        /// a frame is answered once each one's view of it came
+        /// (`unit/<cam>/status`). Empty: one answer per message.
+        units: Vec<String>,
+    },
 }
 
 /// Where the agent's wheel speeds go.
@@ -254,6 +261,7 @@ pub async fn run_all(
         let id = config.robot_id;
         let (session, keys, mut stopped) = (session.clone(), keys.clone(), stopped.clone());
         let inject = inject.filter(|p| p.robot == id);
+        let clock = clock.clone();
         let task = agents.spawn(async move {
             let shutdown = async move {
                 let _ = stopped.wait_for(|s| *s).await;
@@ -433,6 +441,8 @@ const MOTION_RING: usize = 16;
 struct Inputs {
     commands: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
     motions: zenoh::pubsub::Subscriber<RingChannelHandler<Sample>>,
+    // Lockstep with several units: their views of each frame, every one.
+    views: Option<zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>>,
     estops: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
     latch_key: String,
     latch_queries: zenoh::query::Queryable<FifoChannelHandler<Query>>,
@@ -523,6 +533,7 @@ impl Inputs {
         Ok(Self {
             commands,
             motions,
+            views: None,
             estops,
             latch_key,
             latch_queries,
@@ -558,6 +569,20 @@ impl Inputs {
                         decoded(&s, |motion| AgentInput::Motion { camera, motion }, invalid)
                     }
                     None => invalid(format!("dropped a motion vector on {}", s.key_expr())),
+                },
+                Err(_) => return Event::End,
+            },
+            s = async { self.views.as_ref().expect("guarded").recv_async().await }, if self.views.is_some() => match s {
+                Ok(s) => match keys.unit_status_camera(s.key_expr().as_str()) {
+                    Some(camera) => {
+                        let camera = camera.to_string();
+                        match decode_sample::<UnitStatus>(&s) {
+                            Ok(v) if v.camera_id == camera => AgentInput::UnitView(v),
+                            Ok(v) => invalid(format!("dropped a view of camera {} on camera {camera}'s key", v.camera_id)),
+                            Err(e) => invalid(format!("dropped UnitStatus: {e}")),
+                        }
+                    }
+                    None => invalid(format!("dropped a unit's view on {}", s.key_expr())),
                 },
                 Err(_) => return Event::End,
             },
@@ -682,12 +707,24 @@ pub async fn run(
     let id = config.robot_id;
     let (mode, delivery, tick) = match clock {
         AgentClock::Realtime { tick } => (Clock::Realtime, Delivery::Latest, Some(tick)),
-        AgentClock::Lockstep => (Clock::Lockstep, Delivery::Every, None),
+        AgentClock::Lockstep { .. } => (Clock::Lockstep, Delivery::Every, None),
+    };
+    let units = match &clock {
+        AgentClock::Lockstep { units } => units.clone(),
+        AgentClock::Realtime { .. } => Vec::new(),
     };
     let mut sink = open_sink(session, keys, &config, &output, delivery).await?;
     let mut inputs = Inputs::open(session, keys, &config, &output, &sink, tick).await?;
+    if !units.is_empty() {
+        inputs.views = Some(
+            session
+                .declare_subscriber(keys.all_unit_status())
+                .await
+                .zenoh_context("subscribe the units' views")?,
+        );
+    }
     let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
-    let mut node = AgentNode::new(config, mode);
+    let mut node = AgentNode::new(config, mode).with_lockstep_units(units);
     start(session, keys, &mut node, &mut shell, &sink, &inputs).await?;
     tokio::pin!(shutdown);
     // The watchdog's clock: monotonic, from the agent's start.

@@ -12,9 +12,13 @@
 //! - Several cameras' control units: [`AgentNode::on_motion`] sums the
 //!   units' fresh motion vectors ([`crate::combine`]) into one command of
 //!   the agent's own numbering, applied as a received command is (the
-//!   same caps, staleness, watchdog and stops). In lockstep each vector is
-//!   answered like a command, so the world steps on the first unit's
-//!   answer of a frame: several units per robot need real time.
+//!   same caps, staleness, watchdog and stops). In lockstep, an agent told
+//!   its units ([`AgentNode::with_lockstep_units`]) answers frame k once
+//!   every one of them has said what it did with k (its [`UnitStatus`],
+//!   `AgentInput::UnitView`) and each that drove this robot sent its
+//!   vector of k: whatever the order they came in, the answer is the law
+//!   of the sum of them all. Without units named, each vector is answered
+//!   at once, like a command (one unit per robot).
 //! - Either clock: [`AgentNode::on_estop`] takes the operator's emergency
 //!   stop (real time answers an engaged one with a stop to send at once),
 //!   [`AgentNode::on_operator`] the operator consoles' liveliness
@@ -25,7 +29,7 @@ use protocol::agent_to_ros2::Odometry;
 use protocol::step::{Level, Now, Outputs, Step};
 use protocol::{
     Actuation, AgentDetail, Counters, EmergencyStop, NodeDetail, NodeStatus, RobotId,
-    RobotOdometry, Role, UnitMotion, VelocityCommand, WheelSpeeds,
+    RobotOdometry, Role, UnitMotion, UnitStatus, VelocityCommand, WheelSpeeds,
 };
 
 use crate::agent::{Agent, AgentConfig, Clocks};
@@ -49,7 +53,27 @@ pub struct AgentNode {
     odometry_invalid: u64,
     combiner: Combiner,
     motion_sequence: u64,
+    // Lockstep with several units: the units that answer every frame, and
+    // what came of each frame not answered yet.
+    lockstep_units: Vec<String>,
+    waiting: std::collections::BTreeMap<u64, FrameWait>,
+    answered_up_to: Option<u64>,
 }
+
+/// Lockstep with several units: what came of one frame so far.
+#[derive(Debug, Clone, Default)]
+struct FrameWait {
+    /// Each unit's view came: whether it drove this robot.
+    views: std::collections::BTreeMap<String, bool>,
+    /// The units whose vector of this frame came.
+    vectors: std::collections::BTreeSet<String>,
+    /// The frame's time.
+    stamp_s: f64,
+}
+
+/// Frames an agent waits on at most (older ones are forgotten: the world
+/// gave up on them).
+const MAX_WAITING_FRAMES: usize = 64;
 
 /// What a change of the robot's link (a serial robot's answers) means
 /// for the agent: alive (its liveliness token declared) only while the
@@ -80,6 +104,9 @@ pub enum AgentInput {
         /// The vector.
         motion: UnitMotion,
     },
+    /// A camera's control unit's view of a frame (`unit/<cam>/status`):
+    /// lockstep with several units answers a frame once every unit's came.
+    UnitView(UnitStatus),
     /// A message that did not decode (what and why, for the log).
     Invalid(String),
     /// Real time: the control tick (the wheel speeds to apply now).
@@ -127,6 +154,7 @@ impl Step for AgentNode {
                     None => out,
                 }
             }
+            AgentInput::UnitView(view) => Outputs::messages(self.on_unit_view(&view)),
             AgentInput::Invalid(why) => {
                 self.on_invalid();
                 Outputs::none().log(Level::Warn, why)
@@ -232,7 +260,64 @@ impl AgentNode {
             odometry_invalid: 0,
             combiner: Combiner::default(),
             motion_sequence: 0,
+            lockstep_units: Vec::new(),
+            waiting: Default::default(),
+            answered_up_to: None,
         }
+    }
+
+    /// Lockstep with several cameras' units: these units answer every
+    /// frame (each with its view, and a vector when it drove this robot),
+    /// and the agent answers a frame once they all did (module docs).
+    pub fn with_lockstep_units(mut self, units: Vec<String>) -> Self {
+        self.lockstep_units = units;
+        self
+    }
+
+    /// Lockstep with units named: a unit's view of a frame; the answer to
+    /// that frame when it was the last thing the frame waited for. A view
+    /// of a unit not named, or of a frame already answered, is ignored.
+    pub fn on_unit_view(&mut self, view: &UnitStatus) -> Option<Actuation> {
+        if self.mode != Clock::Lockstep || !self.lockstep_units.contains(&view.camera_id) {
+            return None;
+        }
+        let robot = self.robot();
+        let w = self.wait_for(view.frame, view.stamp_s)?;
+        w.views
+            .insert(view.camera_id.clone(), view.driven.contains(&robot));
+        self.answer_if_complete(view.frame)
+    }
+
+    // The record of frame `frame`, unless it was answered (or forgotten).
+    fn wait_for(&mut self, frame: u64, stamp_s: f64) -> Option<&mut FrameWait> {
+        if self.answered_up_to.is_some_and(|a| frame <= a) {
+            return None;
+        }
+        while self.waiting.len() >= MAX_WAITING_FRAMES && !self.waiting.contains_key(&frame) {
+            self.waiting.pop_first();
+        }
+        let w = self.waiting.entry(frame).or_default();
+        w.stamp_s = stamp_s;
+        Some(w)
+    }
+
+    // Frame `frame`'s answer, once every named unit's view came and each
+    // that drove this robot sent its vector; older frames are forgotten.
+    fn answer_if_complete(&mut self, frame: u64) -> Option<Actuation> {
+        let w = self.waiting.get(&frame)?;
+        let complete = self.lockstep_units.iter().all(|u| match w.views.get(u) {
+            Some(true) => w.vectors.contains(u),
+            Some(false) => true,
+            None => false,
+        });
+        if !complete {
+            return None;
+        }
+        let stamp_s = w.stamp_s;
+        self.waiting = self.waiting.split_off(&(frame + 1));
+        self.answered_up_to = Some(frame);
+        let wheels = self.agent.tick(stamp_s);
+        Some(self.actuation(wheels, Some(frame)))
     }
 
     /// The robot's latest odometry, for its status.
@@ -419,6 +504,17 @@ impl AgentNode {
             self.counters.dropped += 1;
         }
         let answer = match self.mode {
+            // Several units: the frame is answered once all of them spoke.
+            Clock::Lockstep if !self.lockstep_units.is_empty() => {
+                let accepted = refused.is_none();
+                match self.wait_for(m.frame, m.stamp_s) {
+                    Some(w) if accepted => {
+                        w.vectors.insert(camera.to_string());
+                        self.answer_if_complete(m.frame)
+                    }
+                    _ => None,
+                }
+            }
             Clock::Lockstep => {
                 let wheels = self.agent.tick(now.mono_s);
                 Some(self.actuation(wheels, Some(m.frame)))
@@ -895,5 +991,89 @@ mod tests {
         );
         assert_eq!((out.messages.len(), out.log.len()), (1, 1));
         assert_eq!(out.messages[0].frame, Some(8));
+    }
+
+    fn view(camera: &str, frame: u64, driven: &[RobotId]) -> AgentInput {
+        AgentInput::UnitView(UnitStatus {
+            camera_id: camera.into(),
+            frame,
+            stamp_s: 100.0 + 0.1 * frame as f64,
+            seen: driven.to_vec(),
+            driven: driven.to_vec(),
+            cost_m2: 0.0,
+        })
+    }
+
+    /// Lockstep with units a and b named: a frame is answered once both
+    /// views came and each unit that drove the robot sent its vector,
+    /// whatever the order. By hand (k_v = 0.1): frame 5, a drives it
+    /// 0.1 m ahead, b does not see it: both wheels 0.01 / 0.0205 rad/s,
+    /// answered on the last of the three messages. Frame 6, both drive
+    /// it (0.1 and 0.05 ahead): 0.015 / 0.0205, on the last of four. A
+    /// view of a frame answered, of a unit not named, or a forged vector
+    /// (camera b's key, naming a) answers nothing.
+    #[test]
+    fn in_lockstep_with_units_a_frame_is_answered_once_every_unit_spoke() {
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Lockstep)
+            .with_lockstep_units(vec!["a".into(), "b".into()]);
+        let t = Now::same(100.0);
+        // Camera `key`'s key, a vector naming `camera`, stamped with its
+        // frame's time.
+        let at = |key: &str, camera: &str, frame: u64, ahead: f64| {
+            let stamp_s = 100.0 + 0.1 * frame as f64;
+            from_key(
+                key,
+                UnitMotion {
+                    stamp_s,
+                    ..motion(camera, 3, frame, ahead, 0.0)
+                },
+            )
+        };
+        let answers = |a: &mut AgentNode, inputs: Vec<AgentInput>| -> Vec<Vec<Actuation>> {
+            inputs.into_iter().map(|i| a.step(t, i).messages).collect()
+        };
+        let got = answers(
+            &mut a,
+            vec![
+                view("b", 5, &[1, 2]),
+                at("a", "a", 5, 0.1),
+                view("z", 5, &[3]),
+                view("a", 5, &[3, 4]),
+            ],
+        );
+        assert!(got[..3].iter().all(Vec::is_empty), "{got:?}");
+        assert_eq!(got[3].len(), 1);
+        assert_eq!(got[3][0].frame, Some(5));
+        assert!((got[3][0].wheels.left_radps - 0.01 / 0.0205).abs() < 1e-9);
+        assert_eq!(got[3][0].wheels.left_radps, got[3][0].wheels.right_radps);
+        let got = answers(
+            &mut a,
+            vec![
+                view("a", 6, &[3]),
+                at("b", "b", 6, 0.05),
+                view("b", 6, &[3]),
+                view("a", 5, &[3]),
+                at("b", "a", 6, 0.3),
+                at("a", "a", 6, 0.1),
+            ],
+        );
+        assert!(got[..5].iter().all(Vec::is_empty), "{got:?}");
+        assert_eq!(got[5].len(), 1);
+        assert_eq!(got[5][0].frame, Some(6));
+        assert!((got[5][0].wheels.left_radps - 0.015 / 0.0205).abs() < 1e-9);
+        // Frame 7: unit b said nothing (its camera made no frame): no
+        // answer, the world gives up on it; frame 8 is answered alone.
+        let got = answers(
+            &mut a,
+            vec![
+                view("a", 7, &[]),
+                view("a", 8, &[]),
+                view("b", 8, &[]),
+                view("b", 7, &[]),
+            ],
+        );
+        assert!(got[0].is_empty() && got[1].is_empty() && got[3].is_empty());
+        assert_eq!(got[2].len(), 1);
+        assert_eq!(got[2][0].frame, Some(8));
     }
 }

@@ -1,5 +1,6 @@
 //! The simulated world and nothing else: unicycle robots ([`world`]), the
-//! flying camera's motion and intrinsics ([`motion`]), the world node's
+//! flying camera's motion and intrinsics ([`motion`]; with several
+//! cameras, drones that keep their robots in view, [`keep`]), the world node's
 //! setup ([`setup`]), ground-truth measures ([`metrics`], and of a
 //! travelling formation [`travel`], of a leader's followers [`leader`]), the clockwork
 //! ([`simulation`]) and the world node's pure step ([`step`]); with the
@@ -13,6 +14,7 @@
 
 #[cfg(feature = "node")]
 pub mod cli;
+pub mod keep;
 pub mod leader;
 pub mod metrics;
 pub mod motion;

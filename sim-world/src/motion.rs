@@ -74,6 +74,25 @@ pub enum Motion {
         /// `[t_s, x, y, z]`, times increasing.
         points: Vec<[f64; 4]>,
     },
+    /// Several cameras (T-RO 2015, Algorithm 1): a drone that keeps its
+    /// robots in view, starting at `position`. From the first frame on it
+    /// keeps, for each camera it shares two or more robots with, two of
+    /// them, and every robot only it sees; it flies toward their centroid
+    /// and climbs or descends so that the farthest of them stays
+    /// `image_radius_px` from its image's centre, never under
+    /// `min_height_m` ([`crate::keep`]). It looks straight down (`aim =
+    /// { kind = "explicit", ... }` with no tilt).
+    KeepShared {
+        /// Where it starts, metres.
+        position: [f64; 3],
+        /// The lowest it flies, metres.
+        min_height_m: f64,
+        /// Where in its image the farthest kept robot stays: pixels from
+        /// the centre.
+        image_radius_px: f64,
+        /// How fast it closes on its place, 1/s.
+        gain_per_s: f64,
+    },
 }
 
 /// Where the camera looks.
@@ -254,6 +273,8 @@ pub struct CameraRig {
     aim: Aim,
     intrinsics: IntrinsicsSpec,
     wander: Option<Wander>,
+    // A keep-shared camera's position now (the world moves it).
+    held: Vector3<f64>,
 }
 
 fn catmull_rom(points: &[[f64; 4]], t: f64) -> Vector3<f64> {
@@ -303,11 +324,41 @@ impl CameraRig {
             Motion::HandHeld { seed, .. } => Some(Wander::new(*seed)),
             _ => None,
         };
+        let held = match &motion {
+            Motion::KeepShared { position, .. } => Vector3::from(*position),
+            _ => Vector3::zeros(),
+        };
         Self {
             motion,
             aim,
             intrinsics,
             wander,
+            held,
+        }
+    }
+
+    /// A keep-shared camera's settings, `None` for the other paths.
+    pub fn keeping(&self) -> Option<crate::keep::Keeping> {
+        match self.motion {
+            Motion::KeepShared {
+                min_height_m,
+                image_radius_px,
+                gain_per_s,
+                ..
+            } => Some(crate::keep::Keeping {
+                min_height_m,
+                image_radius_px,
+                gain_per_s,
+            }),
+            _ => None,
+        }
+    }
+
+    /// Moves a keep-shared camera to `p` (ignored for the other paths,
+    /// which are functions of time).
+    pub fn hold_at(&mut self, p: [f64; 3]) {
+        if matches!(self.motion, Motion::KeepShared { .. }) {
+            self.held = Vector3::from(p);
         }
     }
 
@@ -356,6 +407,7 @@ impl CameraRig {
                     + *amplitude_m * Vector3::new(w.at(0, t), w.at(1, t), w.at(2, t))
             }
             Motion::Waypoints { points } => catmull_rom(points, t),
+            Motion::KeepShared { .. } => self.held,
         }
     }
 

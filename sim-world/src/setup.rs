@@ -176,6 +176,10 @@ pub struct NamedCamera {
     pub aim: Aim,
     /// Its intrinsics over time.
     pub intrinsics: IntrinsicsSpec,
+    /// Floor points a keep-shared camera keeps in view beside its robots:
+    /// its unit's landmarks, without which it cannot rectify its image.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub keep_in_view: Vec<[f64; 2]>,
 }
 
 /// When a positioning run has arrived.
@@ -239,6 +243,39 @@ impl WorldSetup {
                     c.id
                 ),
             ));
+        }
+        // Keep-shared drones (T-RO 2015, Algorithm 1): several cameras,
+        // looking straight down.
+        let keeping = self
+            .cameras
+            .iter()
+            .map(|c| (c.id.as_str(), &c.motion, &c.aim));
+        let first = std::iter::once(("the first", &self.camera.motion, &self.camera.aim));
+        for (id, motion, aim) in first.chain(keeping) {
+            let Motion::KeepShared {
+                min_height_m,
+                image_radius_px,
+                gain_per_s,
+                ..
+            } = motion
+            else {
+                continue;
+            };
+            if self.cameras.is_empty() {
+                return Err(invalid(
+                    "camera.motion",
+                    "kind = \"keep-shared\" keeps the robots a camera shares with others: it needs [[cameras]]; give the one camera another path (e.g. static)",
+                ));
+            }
+            check_positive("motion.min_height_m", *min_height_m)?;
+            check_positive("motion.image_radius_px", *image_radius_px)?;
+            check_positive("motion.gain_per_s", *gain_per_s)?;
+            if !matches!(aim, Aim::Explicit { tilt_rad, .. } if *tilt_rad == 0.0) {
+                return Err(invalid(
+                    "cameras.aim",
+                    format!("camera {id}: a keep-shared camera looks straight down; give aim = {{ kind = \"explicit\", yaw_rad = 0.0, tilt_rad = 0.0, roll_rad = ... }}"),
+                ));
+            }
         }
         let mut landmark_ids: Vec<LandmarkId> = self
             .landmarks

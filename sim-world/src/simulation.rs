@@ -138,6 +138,9 @@ pub struct Simulation {
     jitter_values: std::collections::VecDeque<f64>,
     travel: Option<TravelMeter>,
     leader: Option<LeaderMeter>,
+    // Keep-shared cameras (`views`' indices): each one's kept robots,
+    // chosen at the first step.
+    kept: Option<Vec<Vec<usize>>>,
 }
 
 impl Simulation {
@@ -195,6 +198,7 @@ impl Simulation {
                 .and_then(|l| initial.iter().position(|r| r.id == l))
                 .map(|i| LeaderMeter::new(i, &initial)),
             poses: initial,
+            kept: None,
         })
     }
 
@@ -375,10 +379,75 @@ impl Simulation {
 
     /// Advances the world by one step.
     pub fn step(&mut self) {
+        self.keep_robots_in_view();
         self.world.step();
         self.step += 1;
         self.poses.clear();
         self.poses.extend(self.world.poses());
+    }
+
+    /// Keep-shared cameras ([`crate::keep`]): at the first step, what each
+    /// camera sees (the robots' floor points projected through it) fixes
+    /// which robots each keeps; every step each keeping camera moves one
+    /// step to keep them, and its own landmarks, in view.
+    fn keep_robots_in_view(&mut self) {
+        if !self.views.iter().any(|(_, rig)| rig.keeping().is_some()) {
+            return;
+        }
+        let t = self.time_s();
+        let floor: Vec<[f64; 2]> = self.poses.iter().map(|p| [p.x_m, p.y_m]).collect();
+        let kept = self.kept.get_or_insert_with(|| {
+            let seen: Vec<Vec<usize>> = self
+                .views
+                .iter()
+                .map(|(_, rig)| {
+                    let (pose, k) = (rig.pose(t), rig.intrinsics(t));
+                    (0..floor.len())
+                        .filter(|&i| {
+                            protocol::camera_model::project(
+                                &pose,
+                                &k,
+                                [floor[i][0], floor[i][1], 0.0],
+                            )
+                            .is_some()
+                        })
+                        .collect()
+                })
+                .collect();
+            let ground: Vec<[f64; 2]> = self
+                .views
+                .iter()
+                .map(|(_, rig)| {
+                    let p = rig.position(t);
+                    [p.x, p.y]
+                })
+                .collect();
+            crate::keep::kept_sets(&seen, &ground, &floor)
+        });
+        for (j, (_, rig)) in self.views.iter_mut().enumerate() {
+            let Some(keeping) = rig.keeping() else {
+                continue;
+            };
+            // Its robots, and its own landmarks (its unit rectifies by them).
+            let points: Vec<[f64; 2]> = kept[j]
+                .iter()
+                .map(|&i| floor[i])
+                .chain(self.setup.cameras[j].keep_in_view.iter().copied())
+                .collect();
+            let p = rig.position(t);
+            let next = crate::keep::keep_step(
+                [p.x, p.y, p.z],
+                &points,
+                &keeping,
+                rig.intrinsics(t).focal_px,
+                self.setup.dt_s,
+            );
+            rig.hold_at(next);
+            // The first camera is also the frames' `camera`.
+            if j == 0 {
+                self.rig.hold_at(next);
+            }
+        }
     }
 
     /// The ground truth message for a frame.

@@ -532,6 +532,7 @@ mod tests {
             ))
             .expect("aim"),
             intrinsics: IntrinsicsSpec::default(),
+            keep_in_view: vec![],
         };
         setup.cameras = vec![at(0.25), at(0.75)];
         setup.more_landmarks = vec![(110, [2.0, 0.0])];

@@ -41,6 +41,27 @@ pub struct CamerasSummary {
     pub uncovered_views: u64,
     /// Each robot uncovered at some point, with how many views.
     pub ever_uncovered: BTreeMap<RobotId, u64>,
+    /// The run over time: `V(t)` and the graph's state, at most one
+    /// sample a second, and one more whenever the graph's state changed
+    /// (the figure panels `V(t)` and the graph over time).
+    #[serde(default)]
+    pub timeline: Vec<CamerasSample>,
+}
+
+/// One moment of [`CamerasSummary::timeline`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CamerasSample {
+    /// Seconds since the first complete view (the units' stamps).
+    pub t_s: f64,
+    /// `V = sum_j V_j`, square metres.
+    pub cost_m2: f64,
+    /// The graph was connected.
+    pub connected: bool,
+    /// Every robot was seen.
+    pub covered: bool,
+    /// Its links: two cameras' indices in the run's order and how many
+    /// robots they share.
+    pub links: Vec<(u32, u32, u32)>,
 }
 
 /// The cameras' run so far.
@@ -53,7 +74,12 @@ pub struct CamerasWatch {
     disconnected: u64,
     uncovered_views: u64,
     ever_uncovered: BTreeMap<RobotId, u64>,
+    first_stamp_s: Option<f64>,
+    timeline: Vec<CamerasSample>,
 }
+
+/// The timeline's spacing, seconds.
+const TIMELINE_EVERY_S: f64 = 1.0;
 
 impl CamerasWatch {
     /// A run of `team` under `cameras` (the scenario's, by id).
@@ -70,6 +96,7 @@ impl CamerasWatch {
         if !self.cameras.contains(&v.camera_id) {
             return;
         }
+        let stamp_s = v.stamp_s;
         self.last.insert(v.camera_id.clone(), v);
         // Counted once every unit has said something.
         if self.last.len() < self.cameras.len() {
@@ -83,8 +110,28 @@ impl CamerasWatch {
         if !c.covered() {
             self.uncovered_views += 1;
         }
-        for r in c.uncovered {
-            *self.ever_uncovered.entry(r).or_default() += 1;
+        for r in &c.uncovered {
+            *self.ever_uncovered.entry(*r).or_default() += 1;
+        }
+        let t0 = *self.first_stamp_s.get_or_insert(stamp_s);
+        let sample = CamerasSample {
+            t_s: stamp_s - t0,
+            cost_m2: self.last.values().map(|v| v.cost_m2).sum(),
+            connected: c.connected(),
+            covered: c.covered(),
+            links: c
+                .links
+                .iter()
+                .map(|(a, b, shared)| (*a, *b, shared.len() as u32))
+                .collect(),
+        };
+        let due = self.timeline.last().is_none_or(|l| {
+            sample.t_s - l.t_s >= TIMELINE_EVERY_S - 1e-9
+                || (l.connected, l.covered, &l.links)
+                    != (sample.connected, sample.covered, &sample.links)
+        });
+        if due {
+            self.timeline.push(sample);
         }
     }
 
@@ -133,6 +180,7 @@ impl CamerasWatch {
             disconnected: self.disconnected,
             uncovered_views: self.uncovered_views,
             ever_uncovered: self.ever_uncovered.clone(),
+            timeline: self.timeline.clone(),
         }
     }
 }
@@ -178,5 +226,43 @@ mod tests {
         assert_eq!((s.views, s.disconnected, s.uncovered_views), (3, 1, 2));
         assert_eq!(s.ever_uncovered, BTreeMap::from([(4, 2)]));
         assert!((s.cost_m2 - 0.1).abs() < 1e-15);
+        // The timeline: the first complete view, then each change of the
+        // graph (4 uncovered, then the link gone), stamps 0.1 s apart.
+        type Moment = (f64, f64, bool, bool, Vec<(u32, u32, u32)>);
+        let t: Vec<Moment> = s
+            .timeline
+            .iter()
+            .map(|x| {
+                let t = (x.t_s * 1e9).round() / 1e9;
+                let v = (x.cost_m2 * 1e9).round() / 1e9;
+                (t, v, x.connected, x.covered, x.links.clone())
+            })
+            .collect();
+        assert_eq!(
+            t,
+            vec![
+                (0.0, 0.75, true, true, vec![(0, 1, 2)]),
+                (0.1, 0.6, true, false, vec![(0, 1, 2)]),
+                (0.1, 0.1, false, false, vec![]),
+            ]
+        );
+    }
+
+    /// The timeline keeps one sample a second while nothing changes.
+    #[test]
+    fn the_timeline_samples_once_a_second() {
+        let cams = ["a".to_string(), "b".to_string()];
+        let mut w = CamerasWatch::new(&[1, 2, 3, 4], &cams);
+        for frame in 0..=25 {
+            w.on_view(view("a", frame, &[1, 2, 3], 0.5));
+            w.on_view(view("b", frame, &[2, 3, 4], 0.25));
+        }
+        let t: Vec<f64> = w
+            .summary()
+            .timeline
+            .iter()
+            .map(|x| (x.t_s * 1e6).round() / 1e6)
+            .collect();
+        assert_eq!(t, vec![0.0, 1.0, 2.0]);
     }
 }

@@ -5,7 +5,8 @@
 //! ([`runner`]), run summaries from the nodes' typed reports
 //! ([`summary`]), the noise sweep ([`sweep`]), the collision-avoidance
 //! study over seeded random starts ([`study`]), the camera graph of a run
-//! with several cameras ([`cameras`]). A lab's certificates,
+//! with several cameras ([`cameras`]) and its in-process run
+//! ([`several`]). A lab's certificates,
 //! access control and Zenoh configurations are the `lab` crate's.
 //!
 //! It depends on the node crates' pure cores only (no zenoh, no tokio):
@@ -15,6 +16,7 @@ pub mod cameras;
 pub mod nodes;
 pub mod runner;
 pub mod scenario;
+pub mod several;
 pub mod study;
 pub mod summary;
 pub mod sweep;

@@ -369,6 +369,25 @@ impl NodeSettings {
             .map(|c| Virtual::with_occlusions(c, occlusions))
     }
 
+    /// Camera `k` of several (`[[cameras]]`, `k` = 0 for `[camera]`): the
+    /// virtual camera as its node runs it, its noise seeded with the
+    /// scenario's seed plus `k` (as `rendezvous up` starts it).
+    pub fn virtual_world_camera_seeded(&self, k: u64) -> Option<Virtual> {
+        let CameraSettings::Virtual(v) = &self.camera else {
+            return None;
+        };
+        let camera = VirtualCamera::new(
+            VirtualCameraConfig {
+                noise_sigma_px: v.noise_px,
+                dropout_probability: v.dropout,
+                frame_loss_probability: v.frame_loss,
+                marker: v.marker,
+            },
+            v.seed + k,
+        );
+        Some(Virtual::with_occlusions(camera, v.occlusions.clone()))
+    }
+
     /// The virtual camera these settings describe (none for the rendered one).
     pub fn virtual_camera(&self) -> Option<VirtualCamera> {
         match &self.camera {
@@ -618,6 +637,12 @@ impl NodeSettings {
                 }
                 if a.require_operator {
                     args.push("--require-operator".into());
+                }
+                // Several cameras in lockstep: the units each frame waits
+                // for.
+                if launch.clock == Clock::Lockstep && !self.units.is_empty() {
+                    let units: Vec<&str> = self.units.iter().map(|(id, _)| id.as_str()).collect();
+                    args.extend(strings(["--lockstep-units", &units.join(",")]));
                 }
                 push(name, Role::Agent, "robot-agent", args);
             }
@@ -1082,6 +1107,21 @@ mod tests {
             }
         }
         assert_eq!(seeds, [scn.seed, scn.seed + 1]);
+        // Real time: the agents wait for no unit. Lockstep: each agent
+        // waits for both units' views of every frame.
+        let units_of = |plan: &[NodeCommand]| -> Vec<Vec<String>> {
+            plan.iter()
+                .filter(|c| c.program == "robot-agent")
+                .map(|c| parse::<robot_agent::cli::Cli>(c).lockstep_units)
+                .collect()
+        };
+        assert!(units_of(&plan).iter().all(Vec::is_empty));
+        let lockstep = Launch {
+            clock: Clock::Lockstep,
+            ..launch
+        };
+        let plan = settings.commands(&files, &lockstep, &NodeRole::ALL);
+        assert_eq!(units_of(&plan), vec![vec!["left", "right"]; 4]);
         // The world knows both cameras and both sets of landmarks.
         let ids: Vec<&str> = settings
             .world

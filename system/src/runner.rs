@@ -10,7 +10,8 @@
 //!
 //! So a lockstep run over processes ends where this run ends, by
 //! construction; a test checks it bit for bit. Deterministic: the same
-//! scenario gives bit-identical trajectories.
+//! scenario gives bit-identical trajectories. A scenario with several
+//! cameras runs in [`crate::several`].
 
 use camera_node::step::{CameraInput, CameraNode, WorldCamera};
 use controller_node::step::{
@@ -48,9 +49,10 @@ pub enum RunError {
     /// camera (the OpenCV build's `rendezvous local`).
     #[error("camera.mode = \"rendered\" needs the OpenCV build's rendered camera (`rendezvous local` built with --all-features); remove camera.mode to project the ground truth")]
     RenderedNeedsCamera,
-    /// The scenario has several cameras (`[[cameras]]`), which run over
-    /// processes only.
-    #[error("[[cameras]]: several cameras run over processes only, in real time (`rendezvous up SCENARIO --clock realtime`); the in-process run has one camera and one controller")]
+    /// The scenario has several cameras (`[[cameras]]`) and a camera of
+    /// its own was handed in: several cameras run in-process with the
+    /// virtual camera only ([`run_local`]).
+    #[error("[[cameras]]: several cameras run in-process with the virtual camera (`rendezvous local SCENARIO`), one per camera; this run was handed one camera")]
     SeveralCameras,
 }
 
@@ -83,7 +85,7 @@ pub struct Sample {
 
 impl Sample {
     /// The record of frame `state` at `t_s`, before the nodes answer it.
-    fn of(world: &WorldNode, t_s: f64, state: &WorldState) -> Self {
+    pub(crate) fn of(world: &WorldNode, t_s: f64, state: &WorldState) -> Self {
         let sim = world.simulation();
         Self {
             t_s,
@@ -112,11 +114,17 @@ pub struct RunResult {
     pub target_image: ImageObservations,
     /// Every node's final status, as the processes would publish it.
     pub reports: Vec<NodeStatus>,
+    /// Several cameras: the camera graph over the run and `V(t)` (as
+    /// `rendezvous up` writes it to the summary's `cameras`).
+    pub cameras: Option<crate::cameras::CamerasSummary>,
 }
 
 /// Runs a scenario in-process with the virtual camera.
 pub fn run_local(scn: &Scenario) -> Result<RunResult, RunError> {
     let settings = NodeSettings::from_scenario(scn)?;
+    if !settings.units.is_empty() {
+        return crate::several::run_several(&settings, &target_image(scn)?);
+    }
     let camera = settings
         .virtual_world_camera()
         .ok_or(RunError::RenderedNeedsCamera)?;
@@ -169,6 +177,7 @@ pub fn run_local_keeping<C: WorldCamera>(
         trajectory,
         target_image: target.clone(),
         reports,
+        cameras: None,
     };
     Ok((result, nodes.camera.into_camera()))
 }

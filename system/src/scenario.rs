@@ -1039,11 +1039,14 @@ stop_when_converged = false
         if self.cameras.is_empty() {
             return vec![];
         }
+        // A keep-shared drone keeps its unit's landmarks in view too.
+        let marks = |l: &LandmarksSpec| corners(l).iter().map(|c| c.1).collect::<Vec<_>>();
         let first = sim_world::NamedCamera {
             id: self.camera.id.clone(),
             motion: self.camera.motion.clone(),
             aim: self.camera.aim.clone(),
             intrinsics: self.camera.intrinsics.clone(),
+            keep_in_view: marks(&self.landmarks),
         };
         std::iter::once(first)
             .chain(self.cameras.iter().map(|c| sim_world::NamedCamera {
@@ -1051,6 +1054,7 @@ stop_when_converged = false
                 motion: c.motion.clone(),
                 aim: c.aim.clone(),
                 intrinsics: c.intrinsics.clone(),
+                keep_in_view: marks(c.landmarks.as_ref().unwrap_or(&self.landmarks)),
             }))
             .collect()
     }

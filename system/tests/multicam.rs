@@ -421,3 +421,172 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
     }
     eprintln!("two units through cameras and agents: worst distance error {worst:.2e} m");
 }
+
+/// The shipped scenarios of the paper's first case (a fixed and a
+/// hand-held camera, S1 = {1, 2, 3}, S2 = {2, 3, 4} at the start, to a
+/// square and to a T) in-process (`run_local`: a virtual camera and a
+/// control unit per camera, the agents' real steps, lockstep), against
+/// the world's ground truth: both converge (0.5 %) without a contact,
+/// every pairwise distance ends near the template's, the camera graph
+/// ends connected and covered with V near zero, and the run is
+/// deterministic. Measured: square 56.4 s, worst distance error 1.7 mm;
+/// T 80.3 s, 2.2 mm (bounds 3.5 and 4.5 mm).
+#[test]
+fn the_two_camera_scenarios_converge_in_process() {
+    for (name, bound_m) in [("two-cameras", 3.5e-3), ("two-cameras-t", 4.5e-3)] {
+        let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let scn = system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario"))
+            .expect("parses");
+        let r = system::run_local(&scn).expect("runs");
+        let g = &r.summary.ground_truth;
+        assert!(g.converged, "{name}: {g:?}");
+        assert_eq!(g.collisions, 0, "{name}");
+        assert_eq!(r.summary.lockstep_timeouts, 0, "{name}");
+        let target = scn.target_poses();
+        let mut worst = 0.0f64;
+        for (i, a) in target.iter().enumerate() {
+            for b in &target[i + 1..] {
+                let (pa, pb) = (
+                    g.final_poses.iter().find(|p| p.id == a.id).expect("pose"),
+                    g.final_poses.iter().find(|p| p.id == b.id).expect("pose"),
+                );
+                let want = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
+                let got = (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m);
+                worst = worst.max((want - got).abs());
+            }
+        }
+        let cams = r.cameras.as_ref().expect("the camera graph");
+        eprintln!(
+            "{name}: converged at {:?} s, worst distance error {:.2} mm, {} of {} views not connected",
+            g.convergence_time_s,
+            worst * 1e3,
+            cams.disconnected,
+            cams.views
+        );
+        assert!(worst < bound_m, "{name}: {worst} m");
+        assert!(cams.connected && cams.covered, "{name}: {cams:?}");
+        assert!(cams.cost_m2 < 1e-4, "{name}: V = {}", cams.cost_m2);
+        assert!(!cams.timeline.is_empty() && cams.timeline[0].cost_m2 > 100.0 * cams.cost_m2);
+        let again = system::run_local(&scn).expect("runs");
+        assert_eq!(
+            again.summary.ground_truth.final_poses, g.final_poses,
+            "{name}: deterministic"
+        );
+    }
+}
+
+/// Issue 26's noise goal, where one camera can see the whole team: with
+/// sigma = 1 px in every camera, the two-camera square
+/// (`scenarios/two-cameras.toml`) ends no farther from its formation than
+/// 1.5 times the same team seen whole by one camera above it (the
+/// centralised controller of the seed paper), over the same 10 seeds,
+/// 200 s each without stopping at convergence. Ground truth: the world's
+/// formation error at the end. Measured: median 0.035 % (two cameras)
+/// against 0.199 % (one camera), 0.18 times.
+#[test]
+fn with_one_pixel_of_noise_two_cameras_end_within_1_5_times_one_cameras_error() {
+    use sim_world::motion::{Aim, Motion};
+    let path = format!(
+        "{}/../scenarios/two-cameras.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut two =
+        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    two.camera.noise_px = 1.0;
+    two.duration_s = 200.0;
+    two.convergence.stop_when_converged = false;
+    // The same team, floor and landmarks, seen whole from 1.8 m.
+    let mut one = two.clone();
+    one.cameras.clear();
+    one.camera.motion = Motion::Static {
+        position: [0.5, 0.45, 1.8],
+    };
+    one.camera.aim = Aim::LookAt {
+        point: [0.5, 0.5, 0.0],
+        roll_rad: std::f64::consts::FRAC_PI_2,
+        roll_wobble_rad: 0.0,
+        tilt_wobble_rad: 0.0,
+        wobble_period_s: 1.0,
+    };
+    let median = |scn: &system::Scenario| -> f64 {
+        let mut e: Vec<f64> = (1..=10)
+            .map(|seed| {
+                let mut s = scn.clone();
+                s.seed = seed;
+                let g = system::run_local(&s).expect("runs").summary.ground_truth;
+                assert!(g.converged, "seed {seed}: {g:?}");
+                g.final_formation_error_percent
+            })
+            .collect();
+        e.sort_by(f64::total_cmp);
+        (e[4] + e[5]) / 2.0
+    };
+    let (e2, e1) = (median(&two), median(&one));
+    eprintln!(
+        "sigma 1 px: two cameras {e2:.3} %, one camera {e1:.3} %: {:.2} times",
+        e2 / e1
+    );
+    assert!(e2 <= 1.5 * e1, "{e2} % against {e1} %");
+}
+
+/// Twelve robots to a circle 2 m across under three drones in a row that
+/// keep their robots in view (`scenarios/three-cameras-circle.toml`,
+/// T-RO 2015 Algorithm 1 as the world flies it), in-process, against the
+/// ground truth: it converges, no robot is ever left unseen and the
+/// graph never comes apart, every pairwise distance ends near the
+/// template's, and the drones moved (each its own way, none under its
+/// lowest height). No unit runs the safety filter: contacts are counted,
+/// not bounded. Measured (seed 312): converged (0.5 %, held 2 s) at
+/// 59.5 s, worst distance error 13.4 mm over 2 m (bound 25 mm), 2
+/// contacts; the left drone climbed from 1.9 m to 3.3 m.
+#[test]
+fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
+    let path = format!(
+        "{}/../scenarios/three-cameras-circle.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let scn =
+        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let r = system::run_local(&scn).expect("runs");
+    let g = &r.summary.ground_truth;
+    assert!(g.converged, "{g:?}");
+    let cams = r.cameras.as_ref().expect("the camera graph");
+    assert_eq!(
+        (cams.disconnected, cams.uncovered_views),
+        (0, 0),
+        "{cams:?}"
+    );
+    assert!(cams.views > 1000, "{cams:?}");
+    let target = scn.target_poses();
+    let mut worst = 0.0f64;
+    for (i, a) in target.iter().enumerate() {
+        for b in &target[i + 1..] {
+            let (pa, pb) = (
+                g.final_poses.iter().find(|p| p.id == a.id).expect("pose"),
+                g.final_poses.iter().find(|p| p.id == b.id).expect("pose"),
+            );
+            let want = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
+            let got = (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m);
+            worst = worst.max((want - got).abs());
+        }
+    }
+    // The first drone's path, from the frames' own camera.
+    let (first, last) = (
+        r.trajectory.first().expect("frames").camera.position_m,
+        r.trajectory.last().expect("frames").camera.position_m,
+    );
+    eprintln!(
+        "three drones: converged at {:?} s, worst distance error {:.2} mm, {} contacts; the left drone from {first:?} to {last:?}",
+        g.convergence_time_s,
+        worst * 1e3,
+        g.collisions
+    );
+    assert!(worst < 0.025, "{worst} m");
+    let moved = (first[0] - last[0])
+        .hypot(first[1] - last[1])
+        .hypot(first[2] - last[2]);
+    assert!(
+        moved > 0.05 && last[2] >= 1.0 - 1e-9,
+        "{first:?} -> {last:?}"
+    );
+}

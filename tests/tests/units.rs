@@ -618,12 +618,17 @@ fn two_camera_run(name: &str) {
     let cams = &summary["cameras"];
     assert_eq!(cams["connected"], true, "{cams}");
     assert_eq!(cams["covered"], true, "{cams}");
-    // The two views together cover the floor: no robot is ever left
-    // out. The overlap may hold fewer than two robots for a while (29 of
-    // 1,133 views once): the run says so, and goes on.
-    assert_eq!(cams["uncovered_views"], 0, "{cams}");
+    // The two views together cover the floor. But the hand-held camera's
+    // wander takes one of its landmarks out of its image for a few
+    // frames (6 of them in-process); its unit can place nobody then and
+    // says so (a view that drove nobody), so the robots only it sees are
+    // uncovered for those views: 13 of 1,131 measured. The overlap may
+    // also hold fewer than two robots for a while (29 of 1,133 views
+    // once): the run says so, and goes on.
+    let uncovered = cams["uncovered_views"].as_u64().unwrap_or(u64::MAX);
+    assert!(uncovered <= 30, "{cams}");
     eprintln!(
-        "{name}: camera graph not connected in {} of {} views",
+        "{name}: camera graph not connected in {} of {} views, a robot uncovered in {uncovered}",
         cams["disconnected"], cams["views"]
     );
     assert!(cams["views"].as_u64().unwrap_or(0) > 100, "{cams}");
@@ -700,4 +705,122 @@ fn two_camera_run(name: &str) {
             "{key:?}: {checked:?}"
         );
     }
+}
+
+/// The paper's first case in lockstep across two routers, as two machines
+/// would run it: the laptop's router on 127.0.0.1 with the world and the
+/// four agents (`rendezvous up --only world,agents`), the drone's router
+/// on 127.0.0.2, joined to the laptop's, with both cameras and both
+/// control units (`--only camera,controller`). Every frame's points stay
+/// on the drone's side; the world's state, the units' vectors and views
+/// cross the routers. Each agent answers a frame once both units' views
+/// of it came, so the run ends exactly where the in-process run
+/// (`system::run_local`, the same node steps in one process) ends: the
+/// same final poses, bit for bit, and the same camera graph over the run.
+#[test]
+fn two_cameras_across_two_routers_in_lockstep_end_where_the_in_process_run_ends() {
+    let _serial = one_system_at_a_time();
+    let dir = temp_dir("two-routers-lockstep");
+    let (port_a, port_b) = (tests::free_port(), tests::free_port());
+    let (laptop, drone) = (
+        format!("tcp/127.0.0.1:{port_a}"),
+        format!("tcp/127.0.0.2:{port_b}"),
+    );
+    let router = |name: &str, extra: &[&str]| {
+        let mut args = vec!["router".to_string()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        Guard::spawn(name, "rendezvous", &args, &dir.join(format!("{name}.log"))).expect(name)
+    };
+    let _laptop = router("router-laptop", &["--listen", &laptop]);
+    tests::wait_for_port(port_a, Duration::from_secs(20)).expect("the laptop's router");
+    let _drone = router("router-drone", &["--listen", &drone, "--connect", &laptop]);
+    let until = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.2", port_b)).is_err() {
+        assert!(Instant::now() < until, "the drone's router never listened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ns = format!("test/{}", unique("two-routers-lockstep"));
+    let up = |name: &str, endpoint: &str, only: &str| {
+        let runs = dir.join(name);
+        std::fs::create_dir_all(&runs).expect("runs dir");
+        let args: Vec<String> = [
+            "up",
+            tests::scenario_path("two-cameras").to_str().expect("utf-8"),
+            "--clock",
+            "lockstep",
+            "--only",
+            only,
+            "--connect",
+            endpoint,
+            "--namespace",
+            &ns,
+            "--runs-dir",
+            runs.to_str().expect("utf-8"),
+            "--no-record",
+            "--timeout-s",
+            "240",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let log = runs.join("up.log");
+        (
+            Guard::spawn(name, "rendezvous", &args, &log).expect(name),
+            runs,
+        )
+    };
+    let (mut cameras, cameras_runs) = up("drone", &drone, "camera,controller");
+    let (mut world, world_runs) = up("laptop", &laptop, "world,agents");
+    let status = world
+        .wait_for_exit(Duration::from_secs(300))
+        .expect("the laptop's run ends");
+    let log = std::fs::read_to_string(world_runs.join("up.log")).unwrap_or_default();
+    assert!(status.success(), "{status}; {log}");
+    let status = cameras
+        .wait_for_exit(Duration::from_secs(60))
+        .expect("the drone's run ends when the world leaves");
+    let log = std::fs::read_to_string(cameras_runs.join("up.log")).unwrap_or_default();
+    assert!(status.success(), "{status}; {log}");
+    let distributed = tests::read_summary(&world_runs);
+    let local = system::run_local(&scenario("two-cameras")).expect("runs");
+    let truth = &local.summary.ground_truth;
+    assert_eq!(distributed["converged"], true, "{distributed}");
+    assert_eq!(
+        distributed["lockstep_timeouts"].as_u64(),
+        Some(0),
+        "a frame went unanswered: {distributed}"
+    );
+    let poses: Vec<RobotPose> =
+        serde_json::from_value(distributed["final_poses"].clone()).expect("poses");
+    assert_eq!(poses, truth.final_poses, "{distributed}");
+    assert_eq!(
+        distributed["sim_time_s"].as_f64(),
+        Some(truth.sim_time_s),
+        "{distributed}"
+    );
+    assert_eq!(distributed["collisions"], 0, "{distributed}");
+    // The units' views over the run, as the drone's launcher watched them
+    // (it runs the units), against the in-process run's.
+    let drone_summary = tests::read_summary(&cameras_runs);
+    let cams = &drone_summary["cameras"];
+    let want = local.cameras.expect("several cameras");
+    assert_eq!(cams["views"].as_u64(), Some(want.views), "{cams}");
+    // Not connected: counted after each view as it arrives, and the two
+    // units' views of a frame may reach the launcher in either order.
+    let disconnected = cams["disconnected"].as_u64().unwrap_or(u64::MAX);
+    assert!(
+        disconnected.abs_diff(want.disconnected) <= 4,
+        "{disconnected} views not connected, in-process {}: {cams}",
+        want.disconnected
+    );
+    assert_eq!(
+        cams["seen"],
+        serde_json::to_value(&want.seen).expect("json")
+    );
+    eprintln!(
+        "two routers, lockstep: converged at {} s, as in-process; {} views, {} not connected ({disconnected} as the launcher counted them)",
+        truth.convergence_time_s.unwrap_or(f64::NAN),
+        want.views,
+        want.disconnected
+    );
 }

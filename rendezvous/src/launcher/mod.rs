@@ -248,16 +248,6 @@ pub async fn up_run(mut opt: UpOptions) -> Result<(bool, PathBuf)> {
         (None, true) => Some("ROS 2"),
         (None, false) => None,
     };
-    if !run.settings.units.is_empty() && opt.clock == Clock::Lockstep {
-        // A robot's agent cannot tell when every unit that sees it has
-        // sent its vector for a frame, so a lockstep world would step on
-        // the first one.
-        eprintln!(
-            "{}: several cameras run in real time (--clock realtime)",
-            run.scn.name
-        );
-        opt.clock = Clock::Realtime;
-    }
     if let Some(kind) = hardware.filter(|_| opt.clock == Clock::Lockstep) {
         // The serial and ROS 2 drivers' watchdogs, replies and stop guard
         // are the wall clock's (the agent refuses lockstep).
