@@ -171,6 +171,14 @@ fn run_unit(
         },
         &target,
     );
+    // The safety filter on what its camera sees, predicting the agents'
+    // law by their default gains.
+    let unit = match settings.control.safety {
+        Some(safety) => unit
+            .with_safety(safety, protocol::MotionGains::default())
+            .context("[safety]")?,
+        None => unit,
+    };
     protocol::transport::run_node(connect, |session, keys| async move {
         controller_node::unit_node::run(
             &session,

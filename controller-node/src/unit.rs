@@ -19,8 +19,8 @@
 use std::collections::BTreeMap;
 
 use protocol::{
-    ControllerDetail, Counters, ImagePoints, NodeDetail, NodeStatus, RobotId, Role, UnitMotion,
-    UnitStatus,
+    law, law_inverse, ControllerDetail, Counters, ImagePoints, MotionGains, NodeDetail, NodeStatus,
+    RobotId, Role, UnitMotion, UnitStatus,
 };
 use thiserror::Error;
 
@@ -29,6 +29,7 @@ use crate::error::LandmarkProblem;
 use crate::geometry::RectifiedPoint;
 use crate::multicam::{unit_motions, SeenRobot, UnitError, UnitOutput};
 use crate::rectify::RectificationMode;
+use crate::safety::{Body, SafetyConfig, SafetyError, SafetyFilter};
 
 /// A unit's settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -135,6 +136,12 @@ pub struct ControlUnit {
     frames: u64,
     frame_errors: u64,
     problem: Option<String>,
+    // The safety filter on the robots its camera sees, and the agents' law
+    // gains it predicts their motion by.
+    safety: Option<(SafetyFilter, MotionGains)>,
+    filtered: u64,
+    // The other units' last views: the robots each drove, and when.
+    peers: BTreeMap<String, (f64, Vec<RobotId>)>,
 }
 
 impl ControlUnit {
@@ -148,7 +155,60 @@ impl ControlUnit {
             frames: 0,
             frame_errors: 0,
             problem: None,
+            safety: None,
+            filtered: 0,
+            peers: BTreeMap::new(),
         }
+    }
+
+    /// Another unit's view of a frame (`unit/<cam>/status`): which robots
+    /// it drives, so that the safety filter counts a shared robot's other
+    /// vectors. Its own views are ignored.
+    pub fn on_peer_view(&mut self, v: &UnitStatus) {
+        if v.camera_id != self.config.camera {
+            self.peers
+                .insert(v.camera_id.clone(), (v.stamp_s, v.driven.clone()));
+        }
+    }
+
+    // How many units drive robot `id` at `now_s`: this one and the others
+    // whose last view (newer than a vector's validity) drove it.
+    fn drivers(&self, id: RobotId, now_s: f64) -> f64 {
+        let others = self
+            .peers
+            .values()
+            .filter(|(t, driven)| now_s - t <= self.config.valid_for_s && driven.contains(&id))
+            .count();
+        (1 + others) as f64
+    }
+
+    /// The same unit running the safety filter ([`crate::safety`]) on the
+    /// robots its camera sees, in its own floor frame: each driven robot's
+    /// vector is what the agents' law (`gains`, theirs) makes of it; the
+    /// robots seen without a heading are obstacles; the arena's walls are
+    /// left out (its floor is its own landmarks' frame). A vector the filter
+    /// changed is replaced by one the law turns into the filtered command
+    /// ([`protocol::law_inverse`]). What a shared robot does is the law
+    /// of the sum of its units' vectors, which no one unit knows: each
+    /// unit filters as if its vector were the robot's whole command (not a
+    /// guarantee; docs/SIMULATION.md counts the contacts).
+    pub fn with_safety(
+        mut self,
+        config: SafetyConfig,
+        gains: MotionGains,
+    ) -> Result<Self, SafetyError> {
+        // Its floor is its own landmarks' frame, not the arena's: no walls.
+        let config = SafetyConfig {
+            arena_m: None,
+            ..config
+        };
+        self.safety = Some((SafetyFilter::new(config)?, gains));
+        Ok(self)
+    }
+
+    /// Vectors the safety filter changed so far.
+    pub fn filtered(&self) -> u64 {
+        self.filtered
     }
 
     /// Its settings.
@@ -210,6 +270,80 @@ impl ControlUnit {
         }
     }
 
+    // The safety filter's vectors for the robots whose vector it changed
+    // (`all`: the first `driven` with a heading, then those without).
+    fn filter(
+        &mut self,
+        all: &[SeenRobot],
+        driven: usize,
+        output: &UnitOutput,
+        now_s: f64,
+    ) -> BTreeMap<RobotId, [f64; 2]> {
+        if self.safety.is_none() {
+            return BTreeMap::new();
+        }
+        let shares: BTreeMap<RobotId, f64> = all
+            .iter()
+            .map(|r| (r.id, self.drivers(r.id, now_s)))
+            .collect();
+        let Some((filter, gains)) = self.safety.as_mut() else {
+            return BTreeMap::new();
+        };
+        let placed: BTreeMap<RobotId, ([f64; 2], RectifiedPoint)> = output
+            .motions
+            .iter()
+            .zip(&output.desired)
+            .map(|(m, d)| (m.id, ([m.ahead, m.left], *d)))
+            .collect();
+        // In id order, so that each robot keeps its place in the filter
+        // from frame to frame.
+        let mut order: Vec<usize> = (0..all.len()).collect();
+        order.sort_by_key(|&k| all[k].id);
+        let bodies: Vec<Body> = order
+            .iter()
+            .map(|&k| {
+                let r = &all[k];
+                let plan = placed.get(&r.id);
+                // A robot n units drive moves by the sum of n vectors:
+                // taken as n times this one's.
+                let n = shares[&r.id];
+                let command = plan
+                    .filter(|_| k < driven)
+                    .map(|(m, _)| law([n * m[0], n * m[1]], *gains));
+                let (linear, angular) = command.unwrap_or((0.0, 0.0));
+                let goal = plan.map(|(_, d)| [d.x, d.y]);
+                Body {
+                    x: r.point.x,
+                    y: r.point.y,
+                    // The filter's headings are from +y.
+                    heading: (k < driven).then_some(r.heading - std::f64::consts::FRAC_PI_2),
+                    linear,
+                    angular,
+                    moving: command.is_some(),
+                    drift: [0.0, 0.0],
+                    to_go_m: goal.map_or(0.0, |g| (g[0] - r.point.x).hypot(g[1] - r.point.y)),
+                    goal,
+                }
+            })
+            .collect();
+        let out = filter.apply(&bodies);
+        let mut changed = BTreeMap::new();
+        for ((&k, b), f) in order.iter().zip(&bodies).zip(out) {
+            if !b.moving {
+                continue;
+            }
+            let (v, w) = filter.config().saturate(b.linear, b.angular);
+            if (f.linear - v).abs() > 1e-12 || (f.angular - w).abs() > 1e-12 {
+                // This unit's share of the filtered command.
+                let n = shares[&all[k].id];
+                let m = law_inverse(f.linear, f.angular, *gains);
+                changed.insert(all[k].id, [m[0] / n, m[1] / n]);
+            }
+        }
+        self.filtered += changed.len() as u64;
+        changed
+    }
+
     fn frame(&mut self, p: &ImagePoints) -> Result<UnitFrame, UnitFrameError> {
         if p.camera_id != self.config.camera {
             return Err(UnitFrameError::OtherCamera {
@@ -256,19 +390,23 @@ impl ControlUnit {
             heading: 0.0,
         }));
         let output = unit_motions(&all, &self.template)?;
+        let safe = self.filter(&all, placed.len(), &output, p.capture_time_s);
         let motions = output
             .motions
             .iter()
             .filter(|m| placed.iter().any(|s| s.id == m.id))
-            .map(|m| UnitMotion {
-                robot_id: m.id,
-                frame: p.frame,
-                stamp_s: p.capture_time_s,
-                valid_for_s: self.config.valid_for_s,
-                ahead_m: m.ahead,
-                left_m: m.left,
-                camera_id: self.config.camera.clone(),
-                neighbour_px: Vec::new(),
+            .map(|m| {
+                let [ahead, left] = safe.get(&m.id).copied().unwrap_or([m.ahead, m.left]);
+                UnitMotion {
+                    robot_id: m.id,
+                    frame: p.frame,
+                    stamp_s: p.capture_time_s,
+                    valid_for_s: self.config.valid_for_s,
+                    ahead_m: ahead,
+                    left_m: left,
+                    camera_id: self.config.camera.clone(),
+                    neighbour_px: Vec::new(),
+                }
             })
             .collect();
         Ok(UnitFrame {
@@ -404,6 +542,83 @@ mod tests {
             (7, 12.5, 0.4, "cam1")
         );
         assert_eq!((u.counters().received, u.counters().sent), (1, 2));
+    }
+
+    /// The unit's safety filter: robots 1 and 2, 0.15 m apart (rims
+    /// 2 cm apart) and facing each other, must cross to reach the
+    /// triangle (the template has 1 on the right of 2): unfiltered, robot
+    /// 1's vector drives it at robot 2 at the agents' cap; filtered, the
+    /// law of its vector closes on robot 2 slower, and the filter says it
+    /// changed vectors. Robot 3, far from both, keeps its vector. Told by
+    /// another unit's view that robot 1 is shared, the unit sends its
+    /// share of the filtered command, half: twice that still closes slower.
+    #[test]
+    fn the_units_safety_filter_brakes_two_robots_closing_in() {
+        let mode = RectificationMode::Rectangle {
+            layout: RectangleLayout {
+                ids: [0, 1, 2, 3],
+                width: 1.0,
+                height: 1.0,
+            },
+            method: RectangleMethod::FourPoint,
+        };
+        let px = |x: f64, y: f64| (100.0 + 200.0 * x, 100.0 + 200.0 * y);
+        let target = Target::new(
+            &frame(vec![
+                robot(1, px(0.6, 0.2), None),
+                robot(2, px(0.2, 0.2), None),
+                robot(3, px(0.4, 0.6), None),
+            ]),
+            &mode,
+        )
+        .unwrap();
+        let now = || {
+            frame(vec![
+                robot(1, px(0.45, 0.5), Some(px(0.5, 0.5))),
+                robot(2, px(0.6, 0.5), Some(px(0.55, 0.5))),
+                robot(3, px(0.5, 0.9), Some(px(0.5, 0.95))),
+            ])
+        };
+        let config = UnitConfig {
+            camera: "cam1".into(),
+            rectification: mode,
+            valid_for_s: 0.4,
+        };
+        let gains = MotionGains::default();
+        let safety = SafetyConfig::default();
+        let vectors = |u: &mut ControlUnit| -> BTreeMap<RobotId, [f64; 2]> {
+            let f = u.on_points(&points("cam1", 1, now())).unwrap();
+            f.motions
+                .iter()
+                .map(|m| (m.robot_id, [m.ahead_m, m.left_m]))
+                .collect()
+        };
+        let free = vectors(&mut ControlUnit::new(config.clone(), &target));
+        let mut guarded = ControlUnit::new(config.clone(), &target)
+            .with_safety(safety, gains)
+            .unwrap();
+        let safe = vectors(&mut guarded);
+        let (v_free, _) = safety.saturate(law(free[&1], gains).0, law(free[&1], gains).1);
+        let (v_safe, _) = law(safe[&1], gains);
+        assert!(v_free > 0.02, "robot 1 heads for robot 2: {v_free}");
+        assert!(v_safe < 0.5 * v_free, "braked: {v_safe} against {v_free}");
+        assert!(guarded.filtered() >= 2, "{}", guarded.filtered());
+        assert_eq!(safe[&3], free[&3], "robot 3 is left alone");
+        // Shared with unit cam2: this unit's share is half.
+        let mut shared = ControlUnit::new(config, &target)
+            .with_safety(safety, gains)
+            .unwrap();
+        shared.on_peer_view(&UnitStatus {
+            camera_id: "cam2".into(),
+            frame: 0,
+            stamp_s: 12.4,
+            seen: vec![1],
+            driven: vec![1],
+            cost_m2: 0.0,
+        });
+        let half = vectors(&mut shared);
+        let (v_half, _) = law([2.0 * half[&1][0], 2.0 * half[&1][1]], gains);
+        assert!(v_half < 0.5 * v_free, "{v_half}");
     }
 
     /// Another camera's frame, a frame not newer than the last, a frame

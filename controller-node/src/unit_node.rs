@@ -13,6 +13,8 @@
 //!   lockstep (the agents answer a frame once every unit's view came).
 //! - Alive as `controller/<ID>`; its status on
 //!   `<ns>/node/controller/<ID>/status` every period and at the end.
+//! - The other units' views on `<ns>/unit/*/status`: which robots each
+//!   drives, for its safety filter (a shared robot moves by the sum).
 //! - While the operator's emergency stop is engaged it sends nothing (the
 //!   agents hold their robots whatever they get).
 //! - Nothing to send on shutdown: the vectors run out (`valid_for_s`) and
@@ -28,7 +30,7 @@ use protocol::transport::{
     command_publisher, decode_sample, latched_estop, put, status_publisher, Delivery, ZenohContext,
     LATCH_QUERY_WAIT,
 };
-use protocol::{Counters, EmergencyStop, ImagePoints, Keys, RobotId, Role};
+use protocol::{Counters, EmergencyStop, ImagePoints, Keys, RobotId, Role, UnitStatus};
 use tracing::{info, warn};
 use zenoh::handlers::{FifoChannelHandler, RingChannel, RingChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -56,6 +58,12 @@ pub async fn run(
         .with(RingChannel::new(backlog))
         .await
         .zenoh_context("subscribe the camera's points")?;
+    // The other units' views: which robots they drive (the safety
+    // filter's count of a shared robot's vectors).
+    let peers: Subscriber<FifoChannelHandler<Sample>> = session
+        .declare_subscriber(keys.all_unit_status())
+        .await
+        .zenoh_context("subscribe the other units' views")?;
     let estops: Subscriber<FifoChannelHandler<Sample>> = session
         .declare_subscriber(keys.estop())
         .await
@@ -115,6 +123,21 @@ pub async fn run(
                     }
                     Ok(_) => {}
                     Err(e) => warn!("frame not used: {e}"),
+                }
+            }
+            s = peers.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = keys.unit_status_camera(s.key_expr().as_str()).map(str::to_string);
+                match decode_sample::<UnitStatus>(&s) {
+                    Ok(v) if key.as_deref() == Some(v.camera_id.as_str()) => unit.on_peer_view(&v),
+                    Ok(v) => {
+                        unit.on_invalid();
+                        warn!("dropped a view of camera {} on {}", v.camera_id, s.key_expr());
+                    }
+                    Err(e) => {
+                        unit.on_invalid();
+                        warn!("dropped UnitStatus: {e}");
+                    }
                 }
             }
             s = estops.recv_async() => {

@@ -93,6 +93,78 @@ impl Message for VelocityCommand {
     }
 }
 
+/// The gains of the law (5) a robot drives by with several cameras'
+/// vectors ([`law`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionGains {
+    /// `k_v`, 1/s.
+    pub k_v: f64,
+    /// `k_w`, 1/s.
+    pub k_w: f64,
+}
+
+impl Default for MotionGains {
+    /// The single-camera controller's default gains.
+    fn default() -> Self {
+        Self { k_v: 0.1, k_w: 1.0 }
+    }
+}
+
+/// The paper's law (5) for a summed vector `[ahead, left]`, metres:
+/// `(v, omega)` in m/s and rad/s: `v = k_v sign(cos alpha) rho`, `omega =
+/// k_w (alpha - alpha_d)` with `alpha` the vector's angle from the
+/// robot's heading and `alpha_d` 0 ahead, pi behind (it may drive
+/// backwards). What an agent does with the sum of its units' vectors
+/// (`robot_agent::combine`), and what a unit's safety filter predicts.
+pub fn law(m: [f64; 2], g: MotionGains) -> (f64, f64) {
+    let rho = m[0].hypot(m[1]);
+    if rho == 0.0 {
+        return (0.0, 0.0);
+    }
+    let alpha = m[1].atan2(m[0]);
+    // sign(cos alpha), exactly 0 for a vector square to the heading (whose
+    // cosine in floating point is not).
+    let side = alpha.abs().total_cmp(&std::f64::consts::FRAC_PI_2);
+    let sign = match side {
+        std::cmp::Ordering::Less => 1.0,
+        std::cmp::Ordering::Greater => -1.0,
+        std::cmp::Ordering::Equal => 0.0,
+    };
+    let alpha_d = if alpha.abs() <= std::f64::consts::FRAC_PI_2 {
+        0.0
+    } else {
+        std::f64::consts::PI
+    };
+    (g.k_v * sign * rho, g.k_w * wrap(alpha - alpha_d))
+}
+
+fn wrap(a: f64) -> f64 {
+    let r = a.rem_euclid(std::f64::consts::TAU);
+    if r > std::f64::consts::PI {
+        r - std::f64::consts::TAU
+    } else {
+        r
+    }
+}
+
+/// A vector that [`law`] turns into `(v, omega)`, for a unit whose
+/// safety filter changed what its vector would do: the angle `omega /
+/// k_w` (within a quarter turn) ahead when `v >= 0`, behind otherwise, at
+/// length `|v| / k_v`. A turn on the spot (`v = 0`) gets a vector of
+/// 0.1 mm (the law cannot turn without one); beyond a quarter turn the
+/// turn is capped there.
+pub fn law_inverse(v: f64, omega: f64, g: MotionGains) -> [f64; 2] {
+    let q = std::f64::consts::FRAC_PI_2 * (1.0 - 1e-9);
+    let beta = (omega / g.k_w).clamp(-q, q);
+    let alpha = if v >= 0.0 {
+        beta
+    } else {
+        beta + std::f64::consts::PI
+    };
+    let rho = (v.abs() / g.k_v).max(1e-4);
+    [rho * alpha.cos(), rho * alpha.sin()]
+}
+
 /// One control unit's motion vector for one robot (several cameras with
 /// partial views, Aranda et al., IEEE T-RO 31(4), 2015): where the unit
 /// wants the robot to go, in the robot's own frame. The robot sums the
@@ -209,5 +281,34 @@ impl Message for UnitStatus {
             return Err(invalid("a driven robot must be one seen"));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inverse by hand, through the law: k_v = 0.1, k_w = 1. Ahead at
+    /// 0.02 m/s turning 0.3 rad/s: the vector 0.2 m at 0.3 rad; backwards
+    /// at 0.01 m/s turning -0.5: 0.1 m at pi - 0.5; a turn on the spot:
+    /// 0.1 mm, so 1e-5 m/s. The law gives each command back.
+    #[test]
+    fn the_laws_inverse_gives_the_command_back() {
+        let g = MotionGains { k_v: 0.1, k_w: 1.0 };
+        let m = law_inverse(0.02, 0.3, g);
+        assert!(
+            (m[0] - 0.2 * 0.3f64.cos()).abs() < 1e-15 && (m[1] - 0.2 * 0.3f64.sin()).abs() < 1e-15
+        );
+        for (v, w) in [(0.02, 0.3), (-0.01, -0.5), (0.03, 0.0), (-0.02, 1.2)] {
+            let (v2, w2) = law(law_inverse(v, w, g), g);
+            assert!(
+                (v2 - v).abs() < 1e-15 && (w2 - w).abs() < 1e-12,
+                "{v} {w}: {v2} {w2}"
+            );
+        }
+        let m = law_inverse(-0.01, -0.5, g);
+        assert!((m[1].atan2(m[0]) - (std::f64::consts::PI - 0.5)).abs() < 1e-12);
+        let (v, w) = law(law_inverse(0.0, 0.4, g), g);
+        assert!((v - 1e-5).abs() < 1e-15 && (w - 0.4).abs() < 1e-12);
     }
 }

@@ -45,7 +45,9 @@ pub use camera_to_operator::{CameraImage, ImageFormat};
 pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
-pub use controller_to_agent::{UnitMotion, UnitStatus, VelocityCommand};
+pub use controller_to_agent::{
+    law, law_inverse, MotionGains, UnitMotion, UnitStatus, VelocityCommand,
+};
 pub use controller_to_operator::{
     CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,
     RobotStatus,

@@ -41,21 +41,7 @@ pub struct UnitVector {
     pub left: f64,
 }
 
-/// The law's gains.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MotionGains {
-    /// `k_v`, 1/s.
-    pub k_v: f64,
-    /// `k_w`, 1/s.
-    pub k_w: f64,
-}
-
-impl Default for MotionGains {
-    /// The single-camera controller's default gains.
-    fn default() -> Self {
-        Self { k_v: 0.1, k_w: 1.0 }
-    }
-}
+pub use protocol::controller_to_agent::{law, MotionGains};
 
 /// The sum of the fresh vectors, as [`Combiner::sum`] gives it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,39 +141,6 @@ impl Combiner {
             linear_mps: v,
             angular_radps: w,
         })
-    }
-}
-
-/// The paper's law (5) for a summed vector `[ahead, left]`, metres:
-/// `(v, omega)` in m/s and rad/s (module docs).
-pub fn law(m: [f64; 2], g: MotionGains) -> (f64, f64) {
-    let rho = m[0].hypot(m[1]);
-    if rho == 0.0 {
-        return (0.0, 0.0);
-    }
-    let alpha = m[1].atan2(m[0]);
-    // sign(cos alpha), exactly 0 for a vector square to the heading (whose
-    // cosine in floating point is not).
-    let side = alpha.abs().total_cmp(&std::f64::consts::FRAC_PI_2);
-    let sign = match side {
-        std::cmp::Ordering::Less => 1.0,
-        std::cmp::Ordering::Greater => -1.0,
-        std::cmp::Ordering::Equal => 0.0,
-    };
-    let alpha_d = if alpha.abs() <= std::f64::consts::FRAC_PI_2 {
-        0.0
-    } else {
-        std::f64::consts::PI
-    };
-    (g.k_v * sign * rho, g.k_w * wrap(alpha - alpha_d))
-}
-
-fn wrap(a: f64) -> f64 {
-    let r = a.rem_euclid(std::f64::consts::TAU);
-    if r > std::f64::consts::PI {
-        r - std::f64::consts::TAU
-    } else {
-        r
     }
 }
 

@@ -88,6 +88,11 @@ impl Units {
     fn new(settings: &NodeSettings, target: &ImageObservations) -> Result<Self, RunError> {
         let mut world = WorldNode::new(&settings.world, Clock::Lockstep)?;
         let valid_for_s = settings.command_valid_ms / 1000.0;
+        let gains = settings
+            .agents
+            .first()
+            .map(|a| a.config().motion_gains)
+            .unwrap_or_default();
         let mut cameras = Vec::new();
         let mut units = Vec::new();
         for (k, (id, file)) in settings.units.iter().enumerate() {
@@ -103,14 +108,26 @@ impl Units {
             })?;
             let target = Target::new(target, &unit_settings.rectification)
                 .map_err(|e| RunError::Target(e.into()))?;
-            units.push(ControlUnit::new(
+            let unit = ControlUnit::new(
                 UnitConfig {
                     camera: id.clone(),
                     rectification: unit_settings.rectification,
                     valid_for_s,
                 },
                 &target,
-            ));
+            );
+            // The safety filter on what its camera sees, predicting the
+            // agents' law by their gains.
+            let unit = match unit_settings.control.safety {
+                Some(safety) => unit.with_safety(safety, gains).map_err(|e| {
+                    RunError::Scenario(crate::scenario::ScenarioError::Invalid {
+                        field: "safety",
+                        problem: e.to_string(),
+                    })
+                })?,
+                None => unit,
+            };
+            units.push(unit);
             world.on_liveliness(Role::Camera, id, true);
             world.on_liveliness(Role::Controller, id, true);
         }
@@ -174,6 +191,13 @@ impl Units {
                     .entry(m.robot_id)
                     .or_default()
                     .push((points.camera_id.clone(), m));
+            }
+        }
+        // Each unit hears the others' views (over processes: on
+        // `unit/*/status`), for its next frame.
+        for unit in &mut self.units {
+            for view in &views {
+                unit.on_peer_view(view);
             }
         }
         // Each agent answers once every unit's view and each vector for

@@ -429,11 +429,12 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
 /// the world's ground truth: both converge (0.5 %) without a contact,
 /// every pairwise distance ends near the template's, the camera graph
 /// ends connected and covered with V near zero, and the run is
-/// deterministic. Measured: square 56.4 s, worst distance error 1.7 mm;
-/// T 80.3 s, 2.2 mm (bounds 3.5 and 4.5 mm).
+/// deterministic. Each unit runs the safety filter on what its camera
+/// sees. Measured: square 89.6 s, worst distance error 2.8 mm (56.4 s and
+/// 1.7 mm without the filter); T 80.3 s, 2.2 mm (bounds 6 and 4.5 mm).
 #[test]
 fn the_two_camera_scenarios_converge_in_process() {
-    for (name, bound_m) in [("two-cameras", 3.5e-3), ("two-cameras-t", 4.5e-3)] {
+    for (name, bound_m) in [("two-cameras", 6e-3), ("two-cameras-t", 4.5e-3)] {
         let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
         let scn = system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario"))
             .expect("parses");
@@ -535,10 +536,12 @@ fn with_one_pixel_of_noise_two_cameras_end_within_1_5_times_one_cameras_error() 
 /// ground truth: it converges, no robot is ever left unseen and the
 /// graph never comes apart, every pairwise distance ends near the
 /// template's, and the drones moved (each its own way, none under its
-/// lowest height). No unit runs the safety filter: contacts are counted,
-/// not bounded. Measured (seed 312): converged (0.5 %, held 2 s) at
-/// 59.5 s, worst distance error 13.4 mm over 2 m (bound 25 mm), 2
-/// contacts; the left drone climbed from 1.9 m to 3.3 m.
+/// lowest height). Each unit's safety filter guards only what its camera
+/// sees, and a shared robot moves by the sum of its units' vectors, which
+/// no unit knows: contacts are counted, not bounded. Measured (seed 312):
+/// converged (0.5 %, held 2 s) at 65.5 s, worst distance error 11.3 mm
+/// over 2 m (bound 25 mm), 1 contact; the left drone climbed from 1.9 m
+/// to 3.5 m.
 #[test]
 fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
     let path = format!(
@@ -588,5 +591,143 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
     assert!(
         moved > 0.05 && last[2] >= 1.0 - 1e-9,
         "{first:?} -> {last:?}"
+    );
+}
+
+/// A random several-camera start: `2 + k % 4` keep-shared drones in a row
+/// 0.9 m apart (each with its own landmarks under it), 8 to 40 robots
+/// (three to ten per drone) spread at random over the row's floor, to
+/// a grid of 2 to 4 rows along the row. The target image is one high
+/// picture of everything. The filter is on unless `filtered` is false.
+fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system::Scenario) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + k);
+    let cameras = 2 + (k % 4) as usize;
+    let n = rng.random_range((3 * cameras).max(8)..=(10 * cameras).min(40));
+    let xs: Vec<f64> = (0..cameras).map(|j| 0.6 + 0.9 * j as f64).collect();
+    let (first, last) = (xs[0], xs[cameras - 1]);
+    let width = last - first + 0.6;
+    let rows = if n <= 16 {
+        2
+    } else if n <= 27 {
+        3
+    } else {
+        4
+    };
+    let cols = n.div_ceil(rows);
+    let points: Vec<String> = (0..n)
+        .map(|i| {
+            let (r, c) = (i / cols, i % cols);
+            let x = first - 0.3 + width * c as f64 / (cols - 1) as f64;
+            let y = 0.75 - 0.15 * (rows - 1) as f64 + 0.3 * r as f64;
+            format!("[{x:.4}, {y:.4}, 0.0]")
+        })
+        .collect();
+    let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
+    let centre = (first + last) / 2.0;
+    let drone = |x: f64| {
+        format!(
+            "motion = {{ kind = \"keep-shared\", position = [{x}, 0.75, 1.9], min_height_m = 1.0, image_radius_px = 400.0, gain_per_s = 0.2 }}\n\
+             aim = {{ kind = \"explicit\", yaw_rad = 0.0, tilt_rad = 0.0, roll_rad = 1.5707963267948966 }}\n\
+             intrinsics = {{ focal_mm = 4.0 }}\n"
+        )
+    };
+    // Each drone's landmarks, keys and values (a table's lines, or an
+    // inline table's entries).
+    let marks = |j: usize, x: f64, sep: &str| {
+        let a = 100 + 10 * j;
+        [
+            format!("ids = [{a}, {}, {}, {}]", a + 1, a + 2, a + 3),
+            "size_m = [0.6, 1.0]".to_string(),
+            format!("origin = [{:.3}, 0.25]", x - 0.3),
+        ]
+        .join(sep)
+    };
+    let mut text = format!(
+        "name = \"study-{k}\"\nduration_s = 600.0\ndt_s = 0.01\nseed = {k}\n\n\
+         [robots]\nids = [{}]\nrandom = {{ area = [[{:.2}, 0.2], [{:.2}, 1.3]], min_spacing_m = 0.22 }}\n\n\
+         [target]\nshape = \"custom\"\ncentre = [0.0, 0.0]\npoints = [{}]\n\n\
+         [target.camera]\nmotion = {{ kind = \"static\", position = [{centre}, 0.75, {:.3}] }}\n\
+         aim = {{ kind = \"look-at\", point = [{centre}, 0.75, 0.0] }}\nintrinsics = {{ focal_mm = 4.0 }}\n\n\
+         [landmarks]\n{}\n\n[camera]\nid = \"c0\"\nfps = 10.0\n{}\n",
+        ids.join(", "),
+        first - 0.4,
+        last + 0.4,
+        points.join(", "),
+        (width + 1.2) / 1.1,
+        marks(0, first, "\n"),
+        drone(first),
+    );
+    for (j, &x) in xs.iter().enumerate().skip(1) {
+        text += &format!(
+            "[[cameras]]\nid = \"c{j}\"\n{}landmarks = {{ {} }}\n\n",
+            drone(x),
+            marks(j, x, ", ")
+        );
+    }
+    text += &format!(
+        "[convergence]\nheading_error_deg = 180.0\n\n[world]\nboundary = [[-3.0, -3.0], [{:.2}, 4.5]]\n\n[agent]\nmax_linear_mps = 0.03\n",
+        last + 3.0
+    );
+    if !filtered {
+        text += "\n[controller.safety]\nenabled = false\n";
+    }
+    let scn = system::Scenario::parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    (cameras, n, scn)
+}
+
+/// The several-camera method from random starts (2 to 5 keep-shared
+/// drones in a row, 8 to 40 robots, a grid along the row), in-process,
+/// against the ground truth: with the units' safety filter off, every
+/// start converges (0.5 %); contacts and robots left unseen for a while
+/// are counted. Measured over these 8 starts: all converged, median
+/// 87.1 s, slowest 139.7 s, 133 contacts (dense random starts, robots
+/// driving through each other), no robot unseen. `STUDY_STARTS=100`
+/// runs the issue's study (22 s): all 100 converged, median 87.9 s,
+/// slowest 186.7 s, 1,902 contacts, a robot unseen for a while in 5.
+/// `STUDY_FILTERED=1` turns the units' filter on (docs/SIMULATION.md).
+#[test]
+fn random_several_camera_starts_converge_without_the_filter() {
+    let mut contacts = 0;
+    let starts: u64 = std::env::var("STUDY_STARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let filtered = std::env::var("STUDY_FILTERED").is_ok();
+    let (mut failed, mut uncovered, mut times) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..starts {
+        let (cameras, n, scn) = random_several_camera_start(k, filtered);
+        let r = system::run_local(&scn).expect("runs");
+        let g = &r.summary.ground_truth;
+        let cams = r.cameras.as_ref().expect("the camera graph");
+        eprintln!(
+            "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.2} %), {} contacts, {} wall hits, {} of {} views not connected, {} uncovered",
+            g.converged,
+            g.convergence_time_s,
+            g.final_formation_error_percent,
+            g.collisions,
+            g.wall_hits,
+            cams.disconnected,
+            cams.views,
+            cams.uncovered_views
+        );
+        if !g.converged {
+            failed.push(k);
+        }
+        if cams.uncovered_views > 0 {
+            uncovered.push(k);
+        }
+        times.extend(g.convergence_time_s);
+        contacts += g.collisions;
+    }
+    times.sort_by(f64::total_cmp);
+    eprintln!(
+        "{starts} starts: {} converged, median {:.1} s, slowest {:.1} s; {contacts} contacts; a robot unseen for a while in starts {uncovered:?}",
+        times.len(),
+        times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+        times.last().copied().unwrap_or(f64::NAN)
+    );
+    assert!(
+        failed.is_empty(),
+        "not converged, or a robot unseen: {failed:?}"
     );
 }
