@@ -731,3 +731,41 @@ fn random_several_camera_starts_converge_without_the_filter() {
         "not converged, or a robot unseen: {failed:?}"
     );
 }
+
+/// The paper's 40-robot, five-camera case (`scenarios/five-cameras-grid.toml`):
+/// five keep-shared drones on a ring over a team going to a grid of 5 by
+/// 8, in-process, against the ground truth. At the start the camera
+/// graph is a cycle (each drone shares robots with its two neighbours on
+/// the ring only); the run converges with no robot unseen. The units'
+/// filter is off in that scenario (on, it holds the team back): contacts
+/// are counted. Measured: a 5-cycle at the start, converged at 92.0 s,
+/// 82 contacts; at the end every drone sees all 40 robots.
+#[test]
+fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {
+    let path = format!(
+        "{}/../scenarios/five-cameras-grid.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let scn =
+        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let r = system::run_local(&scn).expect("runs");
+    let g = &r.summary.ground_truth;
+    let cams = r.cameras.as_ref().expect("the camera graph");
+    eprintln!(
+        "five drones: converged {} at {:?} s, {} contacts; links at the start {:?}",
+        g.converged, g.convergence_time_s, g.collisions, cams.timeline[0].links
+    );
+    assert!(g.converged, "{g:?}");
+    assert_eq!(cams.uncovered_views, 0, "{cams:?}");
+    let start: Vec<(u32, u32)> = cams.timeline[0]
+        .links
+        .iter()
+        .map(|&(a, b, _)| (a, b))
+        .collect();
+    assert_eq!(
+        start,
+        vec![(0, 1), (0, 4), (1, 2), (2, 3), (3, 4)],
+        "a cycle"
+    );
+    assert!(cams.timeline[0].links.iter().all(|&(_, _, n)| n >= 2));
+}

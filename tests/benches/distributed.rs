@@ -14,6 +14,10 @@
 //!     one base station (`robot-agent --ids`).
 //! (c) Real time, 100 and 200 robots in one base station, a frame every 1/30 s:
 //!     frame to the last of the 100 commands, p50/p99, commands dropped.
+//! (e) `cameras`: lockstep cycles per second over processes of the
+//!     40-robot, five-drone scenario (`five-cameras-grid.toml`: the world,
+//!     five camera nodes, five control units, 40 agents), unrecorded and
+//!     recorded, against the in-process runner.
 //! (d) `foxglove`: what watching costs. fig6 in lockstep (60 s) unrecorded
 //!     and recorded with the Foxglove channels, alternating; fig5-rendered
 //!     likewise (its camera's JPEG frames included); fig6 with the live
@@ -599,7 +603,7 @@ fn main() -> Result<()> {
     let _ = binaries();
     // `cargo bench -p tests --bench distributed -- realtime` (or `latency`,
     // `lockstep`) runs one part; no name runs them all.
-    let parts = ["realtime", "latency", "lockstep", "foxglove"];
+    let parts = ["realtime", "latency", "lockstep", "foxglove", "cameras"];
     let asked: Vec<String> = std::env::args()
         .filter(|a| parts.contains(&a.as_str()))
         .collect();
@@ -613,6 +617,14 @@ fn main() -> Result<()> {
     }
     if run("foxglove") {
         block_on(foxglove_costs())?;
+    }
+    if run("cameras") {
+        // Several cameras (issue 26's goal: 20 cycles/s or more): 40
+        // robots, five drones and their units, each its own process.
+        let dir = temp_dir("bench-cameras");
+        let grid = scenario("five-cameras-grid");
+        cycles(&grid, &dir.join("five-cameras-grid.toml"), &["--no-record"])?;
+        cycles(&grid, &dir.join("five-cameras-grid.toml"), &[])?;
     }
     if !run("lockstep") {
         return Ok(());
