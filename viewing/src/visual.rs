@@ -11,7 +11,7 @@
 //!
 //! | topic | schema | from |
 //! |---|---|---|
-//! | `/floor/scene` | `foxglove.SceneUpdate` | world state (robots, landmarks, camera frustum; the paths once per world second), controller status (desired points, target formation) |
+//! | `/floor/scene` | `foxglove.SceneUpdate` | world state (robots, landmarks, the camera's frustum and footprint, and with several cameras each one's as `camera/<id>`; the paths once per world second), controller status (desired points, target formation) |
 //! | `/floor/tf` | `foxglove.FrameTransforms` | `floor` -> `camera`, `floor` -> `robot/N` |
 //! | `/camera/image` | `foxglove.CompressedImage` | the camera's own JPEG frames (`camera/<id>/image`: rendered or real camera), else a PNG drawn from the observations (rate-limited) |
 //! | `/camera/annotations` | `foxglove.ImageAnnotations` | detected points, front points, landmark outline, desired pixels |
@@ -530,7 +530,17 @@ impl Visualizer {
             })
             .collect();
         entities.push(self.landmark_entity(&w.landmarks, t));
-        entities.push(camera_entity(w, t));
+        entities.push(camera_entity(&w.camera, &w.intrinsics, "camera", t));
+        // Several cameras: each further one's footprint too (the first is
+        // `camera` above).
+        for v in w.views.iter().skip(1) {
+            entities.push(camera_entity(
+                &v.camera,
+                &v.intrinsics,
+                &format!("camera/{}", v.id),
+                t,
+            ));
+        }
         // The paths grow with the run: sent once per second of world time
         // (an entity stays until replaced), not with every frame.
         let paths_due = match self.last_paths_time {
@@ -1104,16 +1114,17 @@ fn kv(key: &str, value: impl std::fmt::Display) -> foxglove::messages::KeyValueP
     }
 }
 
-/// The camera: its centre and the rays through the image's corners to the
-/// floor (or 3 m along them where they miss it), on the floor frame.
-fn camera_entity(w: &WorldState, t: u64) -> SceneEntity {
-    let c = w.camera.position_m;
-    let size = w.intrinsics.image_size;
+/// A camera (entity `id`): its centre and the rays through the image's
+/// corners to the floor (or 3 m along them where they miss it), and its
+/// footprint, the corners' outline on the floor, on the floor frame.
+fn camera_entity(camera: &CameraPose, intrinsics: &Intrinsics, id: &str, t: u64) -> SceneEntity {
+    let c = camera.position_m;
+    let size = intrinsics.image_size;
     let (wd, ht) = (f64::from(size.width), f64::from(size.height));
     let corners: Vec<Point3> = [(0.0, 0.0), (wd, 0.0), (wd, ht), (0.0, ht)]
         .iter()
         .map(|&(u, v)| {
-            let (hit, dir) = pixel_to_floor(&w.camera, &w.intrinsics, u, v);
+            let (hit, dir) = pixel_to_floor(camera, intrinsics, u, v);
             match hit {
                 Some(p) => p3(p[0], p[1], 0.0),
                 None => {
@@ -1132,7 +1143,7 @@ fn camera_entity(w: &WorldState, t: u64) -> SceneEntity {
     SceneEntity {
         timestamp: timestamp(t),
         frame_id: FLOOR_FRAME.into(),
-        id: "camera".into(),
+        id: id.into(),
         spheres: vec![SpherePrimitive {
             pose: pose(c[0], c[1], c[2], yaw(0.0)),
             size: Some(Vector3 {
@@ -1387,6 +1398,59 @@ mod tests {
             landmarks: vec![(100, [1.0, 2.0]), (101, [2.0, 2.0])],
             lockstep: true,
             views: vec![],
+        }
+    }
+
+    /// Several cameras: each further camera's footprint is drawn as its
+    /// own entity (`camera/<id>`), the first stays `camera`. By hand, the
+    /// camera 3 m above (2, 0) looking straight down with f = 1000 px and
+    /// a 1280 x 960 image sees x in 2 -+ 0.64 * 3 and y in -+ 0.48 * 3.
+    #[test]
+    fn each_camera_of_several_has_its_footprint() {
+        let mut w = looking_down(1, 0.0);
+        let right = looking_down(1, 2.0);
+        w.views = vec![
+            protocol::CameraView {
+                id: "left".into(),
+                camera: w.camera,
+                intrinsics: w.intrinsics,
+            },
+            protocol::CameraView {
+                id: "right".into(),
+                camera: right.camera,
+                intrinsics: right.intrinsics,
+            },
+        ];
+        let mut v = Visualizer::new(Options::default());
+        let out = v.on_message(&AnyMessage::World(w), 1, false);
+        let scene = out.iter().find(|o| o.topic == SCENE).expect("a scene");
+        let scene = <SceneUpdate as foxglove::Decode>::decode(&mut scene.data.as_slice()).unwrap();
+        let ids: Vec<&str> = scene
+            .entities
+            .iter()
+            .filter(|e| e.id.starts_with("camera"))
+            .map(|e| e.id.as_str())
+            .collect();
+        assert_eq!(ids, ["camera", "camera/right"]);
+        let e = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "camera/right")
+            .unwrap();
+        let outline: Vec<(f64, f64)> = e.lines[1].points.iter().map(|p| (p.x, p.y)).collect();
+        let (dx, dy) = (0.64 * 3.0, 0.48 * 3.0);
+        let want = [
+            (2.0 - dx, dy),
+            (2.0 + dx, dy),
+            (2.0 + dx, -dy),
+            (2.0 - dx, -dy),
+        ];
+        assert_eq!(outline.len(), 4);
+        for (g, w) in outline.iter().zip(want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-9 && (g.1 - w.1).abs() < 1e-9,
+                "{outline:?}"
+            );
         }
     }
 
