@@ -457,15 +457,20 @@ mod tests {
         }
     }
 
-    fn unit() -> ControlUnit {
-        let mode = RectificationMode::Rectangle {
+    /// Landmarks 0..4 on a 1 m square, by four points.
+    fn square_metre() -> RectificationMode {
+        RectificationMode::Rectangle {
             layout: RectangleLayout {
                 ids: [0, 1, 2, 3],
                 width: 1.0,
                 height: 1.0,
             },
             method: RectangleMethod::FourPoint,
-        };
+        }
+    }
+
+    fn unit() -> ControlUnit {
+        let mode = square_metre();
         // The template: robot 1 at (0.2, 0.2), robot 2 at (0.6, 0.2).
         let target = Target::new(
             &frame(vec![
@@ -554,14 +559,7 @@ mod tests {
     /// share of the filtered command, half: twice that still closes slower.
     #[test]
     fn the_units_safety_filter_brakes_two_robots_closing_in() {
-        let mode = RectificationMode::Rectangle {
-            layout: RectangleLayout {
-                ids: [0, 1, 2, 3],
-                width: 1.0,
-                height: 1.0,
-            },
-            method: RectangleMethod::FourPoint,
-        };
+        let mode = square_metre();
         let px = |x: f64, y: f64| (100.0 + 200.0 * x, 100.0 + 200.0 * y);
         let target = Target::new(
             &frame(vec![

@@ -83,6 +83,16 @@ pub struct Sample {
     pub heading_error_deg: f64,
 }
 
+/// A frame's robots' image points `(id, u, v)`, for its sample.
+pub(crate) fn image_points(points: &protocol::ImagePoints) -> Vec<(RobotId, f64, f64)> {
+    points
+        .observations
+        .robots
+        .iter()
+        .map(|r| (r.id, r.pixel.u, r.pixel.v))
+        .collect()
+}
+
 impl Sample {
     /// The record of frame `state` at `t_s`, before the nodes answer it.
     pub(crate) fn of(world: &WorldNode, t_s: f64, state: &WorldState) -> Self {
@@ -153,24 +163,7 @@ pub fn run_local_keeping<C: WorldCamera>(
     let settings = NodeSettings::from_scenario(scn)?;
     let mut nodes = Nodes::new(&settings, target, camera)?;
     nodes.teleop = scripted_teleop(scn, &settings, &nodes.agent_of);
-    let mut trajectory: Vec<Sample> = Vec::new();
-    // The world's tick driver, as its shell runs it, with function calls
-    // for messages.
-    loop {
-        let t = nodes.world.simulation().time_s();
-        match nodes.world.advance(t) {
-            Advance::Finished => break,
-            Advance::Frame(state) => {
-                let mut sample = Sample::of(&nodes.world, t, &state);
-                nodes.deliver(state, &mut sample);
-                trajectory.push(sample);
-            }
-            // A frame the camera dropped is never answered: over processes
-            // the world would wait out its timeout, then stop the robots.
-            Advance::Await => nodes.world.on_answer_timeout(),
-            Advance::Stepped => {}
-        }
-    }
+    let trajectory = drive(&mut nodes);
     let reports = nodes.reports();
     let result = RunResult {
         summary: Summary::new(nodes.world.ground_truth(), &reports),
@@ -180,6 +173,63 @@ pub fn run_local_keeping<C: WorldCamera>(
         cameras: None,
     };
     Ok((result, nodes.camera.into_camera()))
+}
+
+/// The nodes of an in-process run, as the world's tick driver ([`drive`])
+/// sees them.
+pub(crate) trait Lockstep {
+    /// The world.
+    fn world(&mut self) -> &mut WorldNode;
+    /// One frame's trip through the other nodes, back to the world.
+    fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample);
+}
+
+/// The world's tick driver, as its shell runs it, with function calls for
+/// messages: one sample per frame. A frame not answered (a camera that
+/// made none) is given up on: over processes the world would wait out its
+/// timeout, then stop the robots that did not answer.
+pub(crate) fn drive(nodes: &mut impl Lockstep) -> Vec<Sample> {
+    let mut trajectory = Vec::new();
+    loop {
+        let t = nodes.world().simulation().time_s();
+        match nodes.world().advance(t) {
+            Advance::Finished => break,
+            Advance::Frame(state) => {
+                let mut sample = Sample::of(nodes.world(), t, &state);
+                nodes.deliver(state, &mut sample);
+                trajectory.push(sample);
+            }
+            Advance::Await => nodes.world().on_answer_timeout(),
+            Advance::Stepped => {}
+        }
+    }
+    trajectory
+}
+
+impl<C: WorldCamera> Lockstep for Nodes<C> {
+    fn world(&mut self) -> &mut WorldNode {
+        &mut self.world
+    }
+
+    fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample) {
+        Nodes::deliver(self, state, sample)
+    }
+}
+
+/// Every robot's agent, in lockstep. One process has no operator console
+/// to lose: `require_operator` is for the agents' processes.
+pub(crate) fn lockstep_agents(settings: &NodeSettings) -> Vec<AgentNode> {
+    settings
+        .agents
+        .iter()
+        .map(|a| {
+            let config = robot_agent::AgentConfig {
+                require_operator: false,
+                ..a.config()
+            };
+            AgentNode::new(config, Clock::Lockstep)
+        })
+        .collect()
 }
 
 /// Every node of one run, in one process.
@@ -229,19 +279,7 @@ impl<C: WorldCamera> Nodes<C> {
             },
             command_valid_s: settings.command_valid_ms / 1000.0,
         })?;
-        let agents: Vec<AgentNode> = settings
-            .agents
-            .iter()
-            // One process has no operator console to lose:
-            // `require_operator` is for the agents' processes.
-            .map(|a| {
-                let config = robot_agent::AgentConfig {
-                    require_operator: false,
-                    ..a.config()
-                };
-                AgentNode::new(config, Clock::Lockstep)
-            })
-            .collect();
+        let agents = lockstep_agents(settings);
         let agent_of = agents
             .iter()
             .enumerate()
@@ -289,12 +327,7 @@ impl<C: WorldCamera> Nodes<C> {
         else {
             return;
         };
-        sample.image_points = points
-            .observations
-            .robots
-            .iter()
-            .map(|r| (r.id, r.pixel.u, r.pixel.v))
-            .collect();
+        sample.image_points = image_points(&points);
         let now = Now::same(points.capture_time_s);
         for m in self
             .controller

@@ -31,11 +31,11 @@ use protocol::{
     Clock, ImageObservations, NodeStatus, RobotId, Role, UnitMotion, UnitStatus, WorldState,
 };
 use robot_agent::{AgentInput, AgentNode};
-use sim_world::{Advance, WorldInput, WorldNode};
+use sim_world::{WorldInput, WorldNode};
 
 use crate::cameras::CamerasWatch;
 use crate::nodes::NodeSettings;
-use crate::runner::{RunError, RunResult, Sample};
+use crate::runner::{drive, image_points, lockstep_agents, Lockstep, RunError, RunResult, Sample};
 use crate::summary::Summary;
 
 /// Runs `scn`, a scenario with several cameras, against `target` (the
@@ -45,22 +45,7 @@ pub(crate) fn run_several(
     target: &ImageObservations,
 ) -> Result<RunResult, RunError> {
     let mut nodes = Units::new(settings, target)?;
-    let mut trajectory: Vec<Sample> = Vec::new();
-    loop {
-        let t = nodes.world.simulation().time_s();
-        match nodes.world.advance(t) {
-            Advance::Finished => break,
-            Advance::Frame(state) => {
-                let mut sample = Sample::of(&nodes.world, t, &state);
-                nodes.deliver(*state, &mut sample);
-                trajectory.push(sample);
-            }
-            // A camera made no frame (its unit no view): the agents do not
-            // answer, and the world stops them.
-            Advance::Await => nodes.world.on_answer_timeout(),
-            Advance::Stepped => {}
-        }
-    }
+    let trajectory = drive(&mut nodes);
     let reports = nodes.reports();
     let mut summary = Summary::new(nodes.world.ground_truth(), &reports);
     // Each unit's frames are its own: the summary's cycles are the
@@ -132,16 +117,9 @@ impl Units {
             world.on_liveliness(Role::Controller, id, true);
         }
         let ids: Vec<String> = settings.units.iter().map(|(id, _)| id.clone()).collect();
-        let agents: Vec<AgentNode> = settings
-            .agents
-            .iter()
-            .map(|a| {
-                let config = robot_agent::AgentConfig {
-                    require_operator: false,
-                    ..a.config()
-                };
-                AgentNode::new(config, Clock::Lockstep).with_lockstep_units(ids.clone())
-            })
+        let agents: Vec<AgentNode> = lockstep_agents(settings)
+            .into_iter()
+            .map(|a| a.with_lockstep_units(ids.clone()))
             .collect();
         for a in &agents {
             world.on_liveliness(Role::Agent, &a.robot().to_string(), true);
@@ -158,11 +136,10 @@ impl Units {
 
     /// One frame's trip (module docs). Lockstep messages carry their own
     /// time; no clock is read.
-    fn deliver(&mut self, state: WorldState, sample: &mut Sample) {
+    fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample) {
         let now = Now::same(state.time_s);
         let mut vectors: BTreeMap<RobotId, Vec<(String, UnitMotion)>> = BTreeMap::new();
         let mut views: Vec<UnitStatus> = Vec::new();
-        let state = Box::new(state);
         for (k, (camera, unit)) in self.cameras.iter_mut().zip(&mut self.units).enumerate() {
             let Some(points) = camera
                 .step(now, CameraInput::World(state.clone()))
@@ -172,12 +149,7 @@ impl Units {
                 continue;
             };
             if k == 0 {
-                sample.image_points = points
-                    .observations
-                    .robots
-                    .iter()
-                    .map(|r| (r.id, r.pixel.u, r.pixel.v))
-                    .collect();
+                sample.image_points = image_points(&points);
             }
             // A frame the unit cannot use sends no vector, and a view
             // that drove nobody (as over processes).
@@ -232,5 +204,15 @@ impl Units {
         reports.extend(self.units.iter().map(|u| u.status(true)));
         reports.extend(self.agents.iter().map(|a| a.status(true)));
         reports
+    }
+}
+
+impl Lockstep for Units {
+    fn world(&mut self) -> &mut WorldNode {
+        &mut self.world
+    }
+
+    fn deliver(&mut self, state: Box<WorldState>, sample: &mut Sample) {
+        Units::deliver(self, state, sample)
     }
 }

@@ -444,18 +444,7 @@ fn the_two_camera_scenarios_converge_in_process() {
         assert_eq!(g.collisions, 0, "{name}");
         assert_eq!(r.summary.lockstep_timeouts, 0, "{name}");
         let target = scn.target_poses();
-        let mut worst = 0.0f64;
-        for (i, a) in target.iter().enumerate() {
-            for b in &target[i + 1..] {
-                let (pa, pb) = (
-                    g.final_poses.iter().find(|p| p.id == a.id).expect("pose"),
-                    g.final_poses.iter().find(|p| p.id == b.id).expect("pose"),
-                );
-                let want = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
-                let got = (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m);
-                worst = worst.max((want - got).abs());
-            }
-        }
+        let worst = worst_distance_error(&target, &g.final_poses);
         let cams = r.cameras.as_ref().expect("the camera graph");
         eprintln!(
             "{name}: converged at {:?} s, worst distance error {:.2} mm, {} of {} views not connected",
@@ -561,18 +550,7 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
     );
     assert!(cams.views > 1000, "{cams:?}");
     let target = scn.target_poses();
-    let mut worst = 0.0f64;
-    for (i, a) in target.iter().enumerate() {
-        for b in &target[i + 1..] {
-            let (pa, pb) = (
-                g.final_poses.iter().find(|p| p.id == a.id).expect("pose"),
-                g.final_poses.iter().find(|p| p.id == b.id).expect("pose"),
-            );
-            let want = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
-            let got = (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m);
-            worst = worst.max((want - got).abs());
-        }
-    }
+    let worst = worst_distance_error(&target, &g.final_poses);
     // The first drone's path, from the frames' own camera.
     let (first, last) = (
         r.trajectory.first().expect("frames").camera.position_m,
@@ -768,4 +746,26 @@ fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {
         "a cycle"
     );
     assert!(cams.timeline[0].links.iter().all(|&(_, _, n)| n >= 2));
+}
+
+/// The worst difference between a pairwise distance of `target` and the
+/// same pair's in `poses` (matched by id), metres: the formation's own
+/// measure, no fit.
+fn worst_distance_error(target: &[protocol::RobotPose], poses: &[protocol::RobotPose]) -> f64 {
+    let at = |id| {
+        poses
+            .iter()
+            .find(|p| p.id == id)
+            .expect("every robot's pose")
+    };
+    let mut worst = 0.0f64;
+    for (i, a) in target.iter().enumerate() {
+        for b in &target[i + 1..] {
+            let (pa, pb) = (at(a.id), at(b.id));
+            let want = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
+            let got = (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m);
+            worst = worst.max((want - got).abs());
+        }
+    }
+    worst
 }

@@ -408,24 +408,7 @@ async fn a_control_unit_sends_each_robot_it_sees_its_vector() {
 async fn two_routers_two_units_one_robot_driven_by_their_sum() {
     let _serial = one_system_at_a_time();
     let dir = temp_dir("two-routers");
-    let (port_a, port_b) = (tests::free_port(), tests::free_port());
-    let (laptop, drone) = (
-        format!("tcp/127.0.0.1:{port_a}"),
-        format!("tcp/127.0.0.2:{port_b}"),
-    );
-    let router = |name: &str, extra: &[&str]| {
-        let mut args = vec!["router".to_string()];
-        args.extend(extra.iter().map(|s| s.to_string()));
-        Guard::spawn(name, "rendezvous", &args, &dir.join(format!("{name}.log"))).expect(name)
-    };
-    let _laptop = router("router-laptop", &["--listen", &laptop]);
-    tests::wait_for_port(port_a, Duration::from_secs(20)).expect("the laptop's router");
-    let _drone = router("router-drone", &["--listen", &drone, "--connect", &laptop]);
-    let until = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.2", port_b)).is_err() {
-        assert!(Instant::now() < until, "the drone's router never listened");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_routers, laptop, drone) = two_routers(&dir);
     let ns = unique("two-routers");
     let keys = Keys::new(&ns).expect("keys");
     let on_laptop = client_connect(&laptop, &ns).open().await.expect("laptop");
@@ -721,24 +704,7 @@ fn two_camera_run(name: &str) {
 fn two_cameras_across_two_routers_in_lockstep_end_where_the_in_process_run_ends() {
     let _serial = one_system_at_a_time();
     let dir = temp_dir("two-routers-lockstep");
-    let (port_a, port_b) = (tests::free_port(), tests::free_port());
-    let (laptop, drone) = (
-        format!("tcp/127.0.0.1:{port_a}"),
-        format!("tcp/127.0.0.2:{port_b}"),
-    );
-    let router = |name: &str, extra: &[&str]| {
-        let mut args = vec!["router".to_string()];
-        args.extend(extra.iter().map(|s| s.to_string()));
-        Guard::spawn(name, "rendezvous", &args, &dir.join(format!("{name}.log"))).expect(name)
-    };
-    let _laptop = router("router-laptop", &["--listen", &laptop]);
-    tests::wait_for_port(port_a, Duration::from_secs(20)).expect("the laptop's router");
-    let _drone = router("router-drone", &["--listen", &drone, "--connect", &laptop]);
-    let until = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.2", port_b)).is_err() {
-        assert!(Instant::now() < until, "the drone's router never listened");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (_routers, laptop, drone) = two_routers(&dir);
     let ns = format!("test/{}", unique("two-routers-lockstep"));
     let up = |name: &str, endpoint: &str, only: &str| {
         let runs = dir.join(name);
@@ -823,4 +789,29 @@ fn two_cameras_across_two_routers_in_lockstep_end_where_the_in_process_run_ends(
         want.views,
         want.disconnected
     );
+}
+
+/// A laptop's router on 127.0.0.1 and a drone's on 127.0.0.2 joined to
+/// it (`rendezvous router --connect`), as two machines of a lab would run
+/// them: the routers (kept while they are needed) and their endpoints.
+fn two_routers(dir: &Path) -> ([Guard; 2], String, String) {
+    let (port_a, port_b) = (tests::free_port(), tests::free_port());
+    let (laptop, drone) = (
+        format!("tcp/127.0.0.1:{port_a}"),
+        format!("tcp/127.0.0.2:{port_b}"),
+    );
+    let router = |name: &str, extra: &[&str]| {
+        let mut args = vec!["router".to_string()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        Guard::spawn(name, "rendezvous", &args, &dir.join(format!("{name}.log"))).expect(name)
+    };
+    let on_laptop = router("router-laptop", &["--listen", &laptop]);
+    tests::wait_for_port(port_a, Duration::from_secs(20)).expect("the laptop's router");
+    let on_drone = router("router-drone", &["--listen", &drone, "--connect", &laptop]);
+    let until = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.2", port_b)).is_err() {
+        assert!(Instant::now() < until, "the drone's router never listened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    ([on_laptop, on_drone], laptop, drone)
 }
