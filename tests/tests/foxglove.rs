@@ -304,6 +304,22 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
     let recorder_log = std::fs::read_to_string(dir.join("logs/recorder.log")).unwrap();
     let messages = read_mcap(&std::fs::read(dir.join("run.mcap")).unwrap());
 
+    // Every status and world state of the file, by frame.
+    let mut all_statuses: BTreeMap<u64, ControllerStatus> = BTreeMap::new();
+    let mut all_worlds: BTreeMap<u64, WorldState> = BTreeMap::new();
+    for m in &messages {
+        match m.topic.as_str() {
+            "raw/controller/status" => {
+                let st: ControllerStatus = decode(&m.data).unwrap();
+                all_statuses.insert(st.frame, st);
+            }
+            "raw/world/state" => {
+                let w: WorldState = decode(&m.data).unwrap();
+                all_worlds.insert(w.tick, w);
+            }
+            _ => {}
+        }
+    }
     let mut descriptors: BTreeMap<String, MessageDescriptor> = BTreeMap::new();
     let mut validators: BTreeMap<String, jsonschema::Validator> = BTreeMap::new();
     let mut counts: BTreeMap<String, usize> = BTreeMap::new();
@@ -312,7 +328,6 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
     let mut last_points: Option<ImagePoints> = None;
     let mut last_status: Option<ControllerStatus> = None;
     let mut statuses: Vec<ControllerStatus> = Vec::new();
-    let mut statuses_by_frame: BTreeMap<u64, ControllerStatus> = BTreeMap::new();
     let mut commands = 0usize;
     let (mut robots_checked, mut annotations_checked, mut desired_checked) = (0, 0, 0);
     let mut floor_desired_checked = 0usize;
@@ -337,7 +352,6 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
             "raw/controller/status" => {
                 let st: ControllerStatus = decode(&m.data).unwrap();
                 statuses.push(st.clone());
-                statuses_by_frame.insert(st.frame, st.clone());
                 last_status = Some(st);
             }
             t if t.starts_with("raw/robot/") && t.ends_with("/cmd_vel") => {
@@ -405,8 +419,16 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
                         // forward: the view casts backward), whatever
                         // camera the world has moved to since.
                         let frame: u64 = metadata(&e)["frame"].parse().unwrap();
-                        let st = &statuses_by_frame[&frame];
-                        let w = &worlds[&frame];
+                        // Looked up in the whole file: in log-time order a
+                        // late status (it came after a later frame's world
+                        // state, under load) can sort after a scene the
+                        // recorder drew from it.
+                        let st = all_statuses.get(&frame).unwrap_or_else(|| {
+                            panic!("the desired points of frame {frame}, whose status is not in the recording")
+                        });
+                        let w = all_worlds.get(&frame).unwrap_or_else(|| {
+                            panic!("the desired points of frame {frame}, whose world state is not in the recording")
+                        });
                         let pixels: Vec<[f64; 2]> =
                             st.robots.iter().filter_map(|r| r.desired_px).collect();
                         assert_eq!(drawn.len(), pixels.len());
