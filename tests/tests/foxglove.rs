@@ -463,13 +463,35 @@ fn check_recording(scenario: &str, format: &str, desired_m: f64) {
                 }
                 let n_robots = c.keys().filter(|k| k.0 == "robot").count();
                 assert_eq!(n_robots, p.observations.robots.len());
-                if let Some(st) = &last_status {
-                    for r in &st.robots {
-                        if let Some(d) = r.desired_px {
-                            assert_eq!(c[&("desired".to_string(), r.id.to_string())], d);
-                            desired_checked += 1;
-                        }
-                    }
+                if last_status.is_some() {
+                    // The desired pixels drawn are a recent status's: in
+                    // log-time order a late status can sort after the
+                    // annotation drawn from the one before it, so any of
+                    // the last few frames' statuses may be the one.
+                    let drawn = |st: &ControllerStatus| {
+                        st.robots.iter().all(|r| match r.desired_px {
+                            Some(d) => {
+                                c.get(&("desired".to_string(), r.id.to_string())) == Some(&d)
+                            }
+                            None => true,
+                        })
+                    };
+                    let from = all_statuses
+                        .range(p.frame.saturating_sub(5)..=p.frame)
+                        .rev()
+                        .map(|(_, st)| st)
+                        .find(|st| drawn(st))
+                        .unwrap_or_else(|| {
+                            panic!(
+                                "frame {}: the desired pixels drawn are no recent status's",
+                                p.frame
+                            )
+                        });
+                    desired_checked += from
+                        .robots
+                        .iter()
+                        .filter(|r| r.desired_px.is_some())
+                        .count();
                 }
                 annotations_checked += 1;
             }
