@@ -25,7 +25,7 @@ forbid() { # crate, what, list...
   done
 }
 
-for crate in protocol sim-world controller-node camera-node robot-agent; do
+for crate in protocol safety sim-world controller-node camera-node robot-agent; do
   forbid "$crate (no default features)" "$(deps "$crate" --no-default-features)" zenoh tokio
 done
 forbid system "$(deps system)" zenoh tokio
@@ -33,6 +33,8 @@ forbid system "$(deps system)" zenoh tokio
 forbid lab "$(deps lab)" zenoh tokio sim-world controller-node camera-node robot-agent system
 forbid viewing "$(deps viewing)" zenoh tokio controller-node camera-node robot-agent system
 forbid sim-world "$(deps sim-world)" controller-node camera-node robot-agent system
+# The safety filter, shared by the controller and the agents: pure, no node.
+forbid safety "$(deps safety)" zenoh tokio protocol sim-world controller-node camera-node robot-agent system
 for crate in controller-node camera-node robot-agent; do
   others=()
   for o in controller-node camera-node robot-agent sim-world system; do

@@ -31,7 +31,8 @@ pub mod multicam;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod rectify;
-pub mod safety;
+/// The safety filter (the `safety` crate, shared with the agents).
+pub use ::safety;
 pub mod solve;
 pub mod start;
 pub mod step;

@@ -172,7 +172,8 @@ fn run_unit(
         &target,
     );
     // The safety filter on what its camera sees, predicting the agents'
-    // law by their default gains.
+    // law by their default gains; each vector tells of its robot's
+    // neighbours, for the agents' own filter.
     let unit = match settings.control.safety {
         Some(safety) => unit
             .with_safety(safety, protocol::MotionGains::default())

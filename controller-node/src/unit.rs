@@ -14,13 +14,23 @@
 //! the agent's watchdog stops it if no other unit drives it); the
 //! template is the target formation ([`Target`]), metric.
 //!
+//! With the safety filter on ([`ControlUnit::with_safety`]) the unit runs
+//! it on the robots its camera sees (it steers them round each other and
+//! has the ones with less to go give way, as the centralised controller's
+//! does; module docs of [`crate::safety`]), and each vector also lists the
+//! robots the unit saw near its robot, in that robot's frame, with their
+//! headings and their places ([`protocol::Neighbour`]). The guarantee is
+//! the agent's: it runs the filter again on its own whole command (the
+//! law of the sum of its units' vectors, which no unit knows), each
+//! neighbour an obstacle (`robot_agent::avoid`).
+//!
 //! The robot's side (the sum and the law) is `robot_agent::combine`.
 
 use std::collections::BTreeMap;
 
 use protocol::{
-    law, law_inverse, ControllerDetail, Counters, ImagePoints, MotionGains, NodeDetail, NodeStatus,
-    RobotId, Role, UnitMotion, UnitStatus,
+    law, law_inverse, ControllerDetail, Counters, ImagePoints, MotionGains, Neighbour, NodeDetail,
+    NodeStatus, RobotId, Role, UnitMotion, UnitStatus, MAX_NEIGHBOURS,
 };
 use thiserror::Error;
 
@@ -142,7 +152,29 @@ pub struct ControlUnit {
     filtered: u64,
     // The other units' last views: the robots each drove, and when.
     peers: BTreeMap<String, (f64, Vec<RobotId>)>,
+    // With the safety filter on: how far from a robot the others it is
+    // told of may be, metres.
+    neighbour_reach_m: Option<f64>,
+    // The last frame's robots held back by its filter, and by whom.
+    held: Vec<(RobotId, RobotId)>,
+    // The stall test: its cost's best, since when, and the stalls so far.
+    best_cost: f64,
+    best_at_s: f64,
+    stalled_since_s: Option<f64>,
+    stalls: u64,
 }
+
+/// A unit has stalled when its cost `V_j` has not fallen below this
+/// fraction of its best for [`UNIT_STALL_S`] while some robot it drives is
+/// farther than [`UNIT_STALL_FAR_M`] from its place (as the centralised
+/// controller's stall test, `crate::control::STALL_PROGRESS`).
+pub const UNIT_STALL_PROGRESS: f64 = 0.9;
+
+/// How long without progress makes a stall, seconds.
+pub const UNIT_STALL_S: f64 = 20.0;
+
+/// A robot this far from its place, metres, is not there yet.
+pub const UNIT_STALL_FAR_M: f64 = 0.02;
 
 impl ControlUnit {
     /// A unit placing its robots on `target`'s formation.
@@ -158,6 +190,12 @@ impl ControlUnit {
             safety: None,
             filtered: 0,
             peers: BTreeMap::new(),
+            neighbour_reach_m: None,
+            held: Vec::new(),
+            best_cost: f64::NAN,
+            best_at_s: f64::NAN,
+            stalled_since_s: None,
+            stalls: 0,
         }
     }
 
@@ -191,7 +229,10 @@ impl ControlUnit {
     /// ([`protocol::law_inverse`]). What a shared robot does is the law
     /// of the sum of its units' vectors, which no one unit knows: each
     /// unit filters as if its vector were the robot's whole command (not a
-    /// guarantee; docs/SIMULATION.md counts the contacts).
+    /// guarantee: the agents' filter is, `robot_agent::avoid`). Each
+    /// vector then lists the robots seen within
+    /// [`SafetyConfig::neighbour_reach_m`] of its robot (over the vector's
+    /// validity), nearest first, at most [`MAX_NEIGHBOURS`].
     pub fn with_safety(
         mut self,
         config: SafetyConfig,
@@ -202,6 +243,7 @@ impl ControlUnit {
             arena_m: None,
             ..config
         };
+        self.neighbour_reach_m = Some(config.neighbour_reach_m(self.config.valid_for_s));
         self.safety = Some((SafetyFilter::new(config)?, gains));
         Ok(self)
     }
@@ -230,6 +272,7 @@ impl ControlUnit {
                 self.counters.sent += f.motions.len() as u64;
                 self.frames += 1;
                 self.problem = None;
+                self.stall_test(f, p.capture_time_s);
             }
             Err(e) => {
                 self.counters.dropped += 1;
@@ -262,8 +305,8 @@ impl ControlUnit {
                 frames: self.frames,
                 frame_errors: self.frame_errors,
                 offline_agents: 0,
-                stalls: 0,
-                stalled: false,
+                stalls: self.stalls,
+                stalled: self.stalled_since_s.is_some(),
             }),
             problem: self.problem.clone(),
             final_report,
@@ -328,9 +371,13 @@ impl ControlUnit {
             .collect();
         let out = filter.apply(&bodies);
         let mut changed = BTreeMap::new();
+        self.held.clear();
         for ((&k, b), f) in order.iter().zip(&bodies).zip(out) {
             if !b.moving {
                 continue;
+            }
+            if let Some(by) = f.held_by {
+                self.held.push((all[k].id, all[order[by]].id));
             }
             let (v, w) = filter.config().saturate(b.linear, b.angular);
             if (f.linear - v).abs() > 1e-12 || (f.angular - w).abs() > 1e-12 {
@@ -342,6 +389,93 @@ impl ControlUnit {
         }
         self.filtered += changed.len() as u64;
         changed
+    }
+
+    // The stall test of a frame it used (the constants' docs): while
+    // stalled, its status's problem says since when and who holds whom.
+    fn stall_test(&mut self, f: &UnitFrame, now_s: f64) {
+        let cost = f.output.cost;
+        let far = f
+            .output
+            .motions
+            .iter()
+            .any(|m| m.ahead.hypot(m.left) > UNIT_STALL_FAR_M);
+        if !far || !cost.is_finite() || !now_s.is_finite() {
+            self.best_cost = f64::NAN;
+            self.stalled_since_s = None;
+            return;
+        }
+        if !(cost >= UNIT_STALL_PROGRESS * self.best_cost) {
+            self.best_cost = cost;
+            self.best_at_s = now_s;
+        }
+        if now_s - self.best_at_s < UNIT_STALL_S {
+            self.stalled_since_s = None;
+            return;
+        }
+        if self.stalled_since_s.is_none() {
+            self.stalls += 1;
+            self.stalled_since_s = Some(self.best_at_s);
+        }
+        let held: Vec<String> = self
+            .held
+            .iter()
+            .map(|(r, by)| format!("robot {r} held by robot {by}"))
+            .collect();
+        self.problem = Some(format!(
+            "stalled: V = {cost:.4} m^2 has not fallen below {UNIT_STALL_PROGRESS} of its best for {:.0} s{}",
+            now_s - self.best_at_s,
+            if held.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", held.join(", "))
+            }
+        ));
+    }
+
+    // Robot `all[i]`'s neighbours in its own frame (module docs).
+    fn neighbours(
+        &self,
+        all: &[SeenRobot],
+        driven: usize,
+        i: usize,
+        goals: &BTreeMap<RobotId, RectifiedPoint>,
+    ) -> Vec<Neighbour> {
+        let Some(reach) = self.neighbour_reach_m else {
+            return Vec::new();
+        };
+        let me = &all[i];
+        let (hs, hc) = me.heading.sin_cos();
+        let local = |x: f64, y: f64| {
+            let (dx, dy) = (x - me.point.x, y - me.point.y);
+            [dx * hc + dy * hs, -dx * hs + dy * hc]
+        };
+        let mut near: Vec<(f64, Neighbour)> = all
+            .iter()
+            .enumerate()
+            .filter(|&(k, r)| k != i && r.id != me.id)
+            .filter_map(|(k, r)| {
+                let d = (r.point.x - me.point.x).hypot(r.point.y - me.point.y);
+                let [ahead_m, left_m] = local(r.point.x, r.point.y);
+                (d <= reach).then(|| {
+                    (
+                        d,
+                        Neighbour {
+                            robot_id: r.id,
+                            ahead_m,
+                            left_m,
+                            heading_rad: (k < driven).then(|| wrap(r.heading - me.heading)),
+                            goal_m: goals.get(&r.id).map(|g| local(g.x, g.y)),
+                        },
+                    )
+                })
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.robot_id.cmp(&b.1.robot_id)));
+        near.into_iter()
+            .take(MAX_NEIGHBOURS)
+            .map(|(_, n)| n)
+            .collect()
     }
 
     fn frame(&mut self, p: &ImagePoints) -> Result<UnitFrame, UnitFrameError> {
@@ -391,12 +525,19 @@ impl ControlUnit {
         }));
         let output = unit_motions(&all, &self.template)?;
         let safe = self.filter(&all, placed.len(), &output, p.capture_time_s);
+        let goals: BTreeMap<RobotId, RectifiedPoint> = output
+            .motions
+            .iter()
+            .zip(&output.desired)
+            .map(|(m, d)| (m.id, *d))
+            .collect();
         let motions = output
             .motions
             .iter()
-            .filter(|m| placed.iter().any(|s| s.id == m.id))
-            .map(|m| {
+            .filter_map(|m| Some((m, placed.iter().position(|s| s.id == m.id)?)))
+            .map(|(m, i)| {
                 let [ahead, left] = safe.get(&m.id).copied().unwrap_or([m.ahead, m.left]);
+                let neighbours = self.neighbours(&all, placed.len(), i, &goals);
                 UnitMotion {
                     robot_id: m.id,
                     frame: p.frame,
@@ -406,6 +547,7 @@ impl ControlUnit {
                     left_m: left,
                     camera_id: self.config.camera.clone(),
                     neighbour_px: Vec::new(),
+                    neighbours,
                 }
             })
             .collect();
@@ -415,6 +557,16 @@ impl ControlUnit {
             seen,
             no_heading: no_heading.into_iter().map(|(id, _)| id).collect(),
         })
+    }
+}
+
+// An angle in (-pi, pi].
+fn wrap(a: f64) -> f64 {
+    let r = a.rem_euclid(std::f64::consts::TAU);
+    if r > std::f64::consts::PI {
+        r - std::f64::consts::TAU
+    } else {
+        r
     }
 }
 
@@ -549,6 +701,36 @@ mod tests {
         assert_eq!((u.counters().received, u.counters().sent), (1, 2));
     }
 
+    /// Robots 1 and 2, 0.15 m apart and facing each other, that must
+    /// cross to reach their places (the template has 1 on the right of
+    /// 2), robot 3 0.4 m off, and (`far`) robot 4 without a front point
+    /// 1.45 m off: the template, the frame, a unit's settings.
+    fn crossing(far: bool) -> (Target, ImageObservations, UnitConfig) {
+        let mode = square_metre();
+        let px = |x: f64, y: f64| (100.0 + 200.0 * x, 100.0 + 200.0 * y);
+        let mut template = vec![
+            robot(1, px(0.6, 0.2), None),
+            robot(2, px(0.2, 0.2), None),
+            robot(3, px(0.4, 0.6), None),
+        ];
+        let mut now = vec![
+            robot(1, px(0.45, 0.5), Some(px(0.5, 0.5))),
+            robot(2, px(0.6, 0.5), Some(px(0.55, 0.5))),
+            robot(3, px(0.5, 0.9), Some(px(0.5, 0.95))),
+        ];
+        if far {
+            template.push(robot(4, px(1.4, 1.4), None));
+            now.push(robot(4, px(1.5, 1.5), None));
+        }
+        let target = Target::new(&frame(template), &mode).unwrap();
+        let config = UnitConfig {
+            camera: "cam1".into(),
+            rectification: mode,
+            valid_for_s: 0.4,
+        };
+        (target, frame(now), config)
+    }
+
     /// The unit's safety filter: robots 1 and 2, 0.15 m apart (rims
     /// 2 cm apart) and facing each other, must cross to reach the
     /// triangle (the template has 1 on the right of 2): unfiltered, robot
@@ -559,29 +741,8 @@ mod tests {
     /// share of the filtered command, half: twice that still closes slower.
     #[test]
     fn the_units_safety_filter_brakes_two_robots_closing_in() {
-        let mode = square_metre();
-        let px = |x: f64, y: f64| (100.0 + 200.0 * x, 100.0 + 200.0 * y);
-        let target = Target::new(
-            &frame(vec![
-                robot(1, px(0.6, 0.2), None),
-                robot(2, px(0.2, 0.2), None),
-                robot(3, px(0.4, 0.6), None),
-            ]),
-            &mode,
-        )
-        .unwrap();
-        let now = || {
-            frame(vec![
-                robot(1, px(0.45, 0.5), Some(px(0.5, 0.5))),
-                robot(2, px(0.6, 0.5), Some(px(0.55, 0.5))),
-                robot(3, px(0.5, 0.9), Some(px(0.5, 0.95))),
-            ])
-        };
-        let config = UnitConfig {
-            camera: "cam1".into(),
-            rectification: mode,
-            valid_for_s: 0.4,
-        };
+        let (target, now, config) = crossing(false);
+        let now = || now.clone();
         let gains = MotionGains::default();
         let safety = SafetyConfig::default();
         let vectors = |u: &mut ControlUnit| -> BTreeMap<RobotId, [f64; 2]> {
@@ -617,6 +778,119 @@ mod tests {
         let half = vectors(&mut shared);
         let (v_half, _) = law([2.0 * half[&1][0], 2.0 * half[&1][1]], gains);
         assert!(v_half < 0.5 * v_free, "{v_half}");
+    }
+
+    /// With the safety filter on, each vector lists the robots near its
+    /// robot in the robot's frame, by hand: robot 1 at (0.45, 0.5) facing
+    /// +x, robot 2 at (0.6, 0.5) facing -x, robot 3 at (0.5, 0.9) facing
+    /// +y, robot 4 at (1.5, 1.5) without a front point. Robot 1's
+    /// neighbours are 2 (0.15 m ahead, heading pi from its own) then 3
+    /// (0.05 ahead, 0.4 to the left, a quarter turn), nearest first;
+    /// robot 4 (1.45 m away) is beyond the reach. Robot 2's neighbour 1
+    /// is 0.15 ahead too. A neighbour's place is where its vector before
+    /// the filter takes it, in this robot's frame. Without the filter no
+    /// vector has neighbours.
+    #[test]
+    fn with_the_filter_each_vector_lists_its_robots_neighbours() {
+        let (target, now, config) = crossing(true);
+        let now = || now.clone();
+        let safety = SafetyConfig::default();
+        let reach = safety.neighbour_reach_m(0.4);
+        assert!(reach > 0.41 && reach < 1.45, "{reach}");
+        let mut plain = ControlUnit::new(config.clone(), &target);
+        let f = plain.on_points(&points("cam1", 1, now())).unwrap();
+        assert!(f.motions.iter().all(|m| m.neighbours.is_empty()));
+        let free: BTreeMap<RobotId, UnitMotion> =
+            f.motions.into_iter().map(|m| (m.robot_id, m)).collect();
+        let mut u = ControlUnit::new(config, &target)
+            .with_safety(safety, MotionGains::default())
+            .unwrap();
+        let f = u.on_points(&points("cam1", 1, now())).unwrap();
+        let m: BTreeMap<RobotId, &UnitMotion> = f.motions.iter().map(|m| (m.robot_id, m)).collect();
+        assert_eq!(m.len(), 3, "robot 4 has no front point: no vector");
+        let n1 = &m[&1].neighbours;
+        assert_eq!(n1.iter().map(|n| n.robot_id).collect::<Vec<_>>(), [2, 3]);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(
+            close(n1[0].ahead_m, 0.15) && close(n1[0].left_m, 0.0),
+            "{n1:?}"
+        );
+        assert!(close(
+            n1[0].heading_rad.unwrap().abs(),
+            std::f64::consts::PI
+        ));
+        assert!(
+            close(n1[1].ahead_m, 0.05) && close(n1[1].left_m, 0.4),
+            "{n1:?}"
+        );
+        assert!(close(
+            n1[1].heading_rad.unwrap(),
+            std::f64::consts::FRAC_PI_2
+        ));
+        // Robot 2's place in robot 1's frame: robot 2 (0.15 ahead, facing
+        // back) plus its vector before the filter, turned by pi.
+        let g = n1[0].goal_m.unwrap();
+        let v2 = &free[&2];
+        assert!(
+            close(g[0], 0.15 - v2.ahead_m) && close(g[1], -v2.left_m),
+            "{g:?}"
+        );
+        let n2 = &m[&2].neighbours;
+        assert_eq!(n2[0].robot_id, 1);
+        assert!(
+            close(n2[0].ahead_m, 0.15) && close(n2[0].left_m, 0.0),
+            "{n2:?}"
+        );
+        // Robot 3: 1 and 2 (0.40 and 0.41 m away), not 4 (1.1 m).
+        let n3: Vec<RobotId> = m[&3].neighbours.iter().map(|n| n.robot_id).collect();
+        assert_eq!(n3, [1, 2]);
+        let bad = SafetyConfig {
+            robot_radius_m: -1.0,
+            ..safety
+        };
+        assert!(ControlUnit::new(u.config().clone(), &target)
+            .with_safety(bad, MotionGains::default())
+            .is_err());
+    }
+
+    /// The stall test: the same frame every second (robot 1 0.024 m from
+    /// its place, more than the 2 cm that count as there): its cost never
+    /// falls, so at 20 s the unit has stalled (one stall, the status says
+    /// so and why); it stays one stall while it lasts; once the robots are
+    /// at their places it is no stall, whatever the cost does.
+    #[test]
+    fn a_unit_whose_cost_stops_falling_says_it_stalled() {
+        let mut u = unit();
+        let away = || {
+            frame(vec![
+                robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+                robot(2, (220.0, 240.0), Some((220.0, 250.0))),
+            ])
+        };
+        let at = |u: &mut ControlUnit, k: u64, obs: ImageObservations| {
+            let mut p = points("cam1", k + 1, obs);
+            p.capture_time_s = k as f64;
+            u.on_points(&p).unwrap();
+            match u.status(false).detail {
+                NodeDetail::Controller(c) => (c.stalled, c.stalls),
+                d => panic!("{d:?}"),
+            }
+        };
+        for k in 0..20 {
+            assert_eq!(at(&mut u, k, away()), (false, 0), "{k} s");
+        }
+        assert_eq!(at(&mut u, 20, away()), (true, 1));
+        let problem = u.status(false).problem.unwrap();
+        assert!(problem.starts_with("stalled: V = "), "{problem}");
+        assert!(problem.contains("for 20 s"), "{problem}");
+        assert_eq!(at(&mut u, 25, away()), (true, 1));
+        // In formation (0.4 m apart, as the template): nothing to do.
+        let placed = frame(vec![
+            robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+            robot(2, (220.0, 200.0), Some((230.0, 200.0))),
+        ]);
+        assert_eq!(at(&mut u, 26, placed), (false, 1));
+        assert_eq!(u.status(false).problem, None);
     }
 
     /// Another camera's frame, a frame not newer than the last, a frame

@@ -199,10 +199,39 @@ pub struct UnitMotion {
     /// the unit's view, for the robot to rescale the units' vectors by;
     /// empty otherwise.
     pub neighbour_px: Vec<f64>,
+    /// The robots near this one in the unit's view, for the agent's
+    /// safety filter (`robot_agent::avoid`), nearest first; empty when
+    /// the unit's safety filter is off.
+    pub neighbours: Vec<Neighbour>,
 }
 
 /// The most neighbour distances a [`UnitMotion`] carries.
 pub const MAX_NEIGHBOUR_DISTANCES: usize = 8;
+
+/// The most neighbours a [`UnitMotion`] carries.
+pub const MAX_NEIGHBOURS: usize = 24;
+
+/// A robot near the one a [`UnitMotion`] is for, as the unit saw it, in
+/// that robot's own frame (metres ahead of it and to its left): what the
+/// agent keeps its robot away from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct Neighbour {
+    /// The neighbour.
+    #[serde(with = "le_u32")]
+    #[cfg_attr(feature = "schema", schemars(with = "u32"))]
+    pub robot_id: RobotId,
+    /// Its centre, metres along this robot's heading.
+    pub ahead_m: f64,
+    /// Its centre, metres to this robot's left.
+    pub left_m: f64,
+    /// Its heading less this robot's, radians counter-clockwise; `None`
+    /// when the unit saw it without one (it gets no vector: it stands).
+    pub heading_rad: Option<f64>,
+    /// Its desired place in the unit's view, `[ahead, left]` metres in
+    /// this robot's frame; `None` when it has none there.
+    pub goal_m: Option<[f64; 2]>,
+}
 
 impl Message for UnitMotion {
     const KIND: u8 = 10;
@@ -212,7 +241,12 @@ impl Message for UnitMotion {
             "UnitMotion",
             [self.stamp_s, self.valid_for_s, self.ahead_m, self.left_m]
                 .into_iter()
-                .chain(self.neighbour_px.iter().copied()),
+                .chain(self.neighbour_px.iter().copied())
+                .chain(self.neighbours.iter().flat_map(|n| {
+                    [n.ahead_m, n.left_m, n.heading_rad.unwrap_or(0.0)]
+                        .into_iter()
+                        .chain(n.goal_m.into_iter().flatten())
+                })),
         )?;
         let invalid = |reason: &str| DecodeError::Invalid {
             message: "UnitMotion",
@@ -231,6 +265,12 @@ impl Message for UnitMotion {
         }
         if self.neighbour_px.iter().any(|d| !(*d > 0.0)) {
             return Err(invalid("neighbour distances must be positive"));
+        }
+        if self.neighbours.len() > MAX_NEIGHBOURS {
+            return Err(invalid("at most 24 neighbours"));
+        }
+        if self.neighbours.iter().any(|n| n.robot_id == self.robot_id) {
+            return Err(invalid("a robot is not its own neighbour"));
         }
         Ok(())
     }

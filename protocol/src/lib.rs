@@ -46,7 +46,8 @@ pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
 pub use controller_to_agent::{
-    law, law_inverse, MotionGains, UnitMotion, UnitStatus, VelocityCommand,
+    law, law_inverse, MotionGains, Neighbour, UnitMotion, UnitStatus, VelocityCommand,
+    MAX_NEIGHBOURS,
 };
 pub use controller_to_operator::{
     CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,

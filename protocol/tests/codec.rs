@@ -188,6 +188,7 @@ fn every_message_round_trips_strictly() {
         left_m: 0.0,
         camera_id: "uav-2".into(),
         neighbour_px: vec![],
+        neighbours: vec![],
     });
 }
 
@@ -484,6 +485,13 @@ fn unit_motion_layout_and_refusals() {
         left_m: -0.125,
         camera_id: "cam1".into(),
         neighbour_px: vec![80.0],
+        neighbours: vec![protocol::Neighbour {
+            robot_id: 4,
+            ahead_m: 0.5,
+            left_m: 0.25,
+            heading_rad: Some(-0.5),
+            goal_m: None,
+        }],
     };
     let bytes = encode(&m);
     let mut want = vec![PROTOCOL_VERSION, 10];
@@ -494,8 +502,16 @@ fn unit_motion_layout_and_refusals() {
     }
     want.extend_from_slice(&[4, b'c', b'a', b'm', b'1', 1]);
     want.extend_from_slice(&80f64.to_le_bytes());
+    // One neighbour: its fixed u32 id, two f64, a heading (Some), no goal.
+    want.extend_from_slice(&[1, 4, 0, 0, 0]);
+    for x in [0.5f64, 0.25] {
+        want.extend_from_slice(&x.to_le_bytes());
+    }
+    want.push(1);
+    want.extend_from_slice(&(-0.5f64).to_le_bytes());
+    want.push(0);
     assert_eq!(bytes, want);
-    assert_eq!(bytes.len(), 2 + 4 + 8 + 32 + 5 + 1 + 8);
+    assert_eq!(bytes.len(), 2 + 4 + 8 + 32 + 5 + 1 + 8 + 1 + 4 + 16 + 9 + 1);
     assert_documented(&bytes);
     assert_eq!(decode::<UnitMotion>(&bytes), Ok(m.clone()));
     let refused = |f: &dyn Fn(&mut UnitMotion)| {
@@ -511,13 +527,19 @@ fn unit_motion_layout_and_refusals() {
         refused(&|b| b.neighbour_px[0] = f64::INFINITY),
         Err(DecodeError::NonFinite("UnitMotion"))
     );
+    assert_eq!(
+        refused(&|b| b.neighbours[0].goal_m = Some([0.0, f64::NAN])),
+        Err(DecodeError::NonFinite("UnitMotion"))
+    );
     for f in [
         &|b: &mut UnitMotion| b.valid_for_s = 0.0,
         &|b: &mut UnitMotion| b.camera_id = "cam/1".into(),
         &|b: &mut UnitMotion| b.camera_id = String::new(),
         &|b: &mut UnitMotion| b.neighbour_px = vec![0.0],
         &|b: &mut UnitMotion| b.neighbour_px = vec![1.0; 9],
-    ] as [&dyn Fn(&mut UnitMotion); 5]
+        &|b: &mut UnitMotion| b.neighbours[0].robot_id = 3,
+        &|b: &mut UnitMotion| b.neighbours = vec![b.neighbours[0]; 25],
+    ] as [&dyn Fn(&mut UnitMotion); 7]
     {
         assert!(
             matches!(refused(f), Err(DecodeError::Invalid { .. })),

@@ -105,6 +105,14 @@ pub struct Cli {
     /// drove this robot sent its vector.
     #[arg(long, value_delimiter = ',')]
     pub lockstep_units: Vec<String>,
+    /// Several cameras: run the safety filter on the robot's own command
+    /// (`robot_agent::avoid`) with these settings (TOML, the fields of
+    /// `safety::SafetyConfig`, the units' `[safety]` resolved; those left
+    /// out take their defaults). The units tell each robot of its
+    /// neighbours when their own filter is on. Without it the units'
+    /// vectors are applied as they come.
+    #[arg(long, value_name = "FILE")]
+    pub safety: Option<std::path::PathBuf>,
     /// Control tick in real time, milliseconds.
     #[arg(long, default_value_t = 20)]
     pub tick_ms: u64,

@@ -39,6 +39,8 @@ pub struct UnitVector {
     pub ahead: f64,
     /// Metres to its left.
     pub left: f64,
+    /// The robots near it that the unit saw (for [`crate::avoid`]).
+    pub neighbours: Vec<protocol::Neighbour>,
 }
 
 pub use protocol::controller_to_agent::{law, MotionGains};
@@ -114,6 +116,16 @@ impl Combiner {
         Some(s)
     }
 
+    /// The neighbours the fresh vectors tell of, each once
+    /// ([`crate::avoid::merge`]), as of the last [`Combiner::sum`].
+    pub fn neighbours(&self) -> Vec<protocol::Neighbour> {
+        crate::avoid::merge(
+            self.latest
+                .iter()
+                .map(|u| (u.stamp_s, u.neighbours.as_slice())),
+        )
+    }
+
     /// The command `(v, omega)` at `now_s` by the law (5), or `None` with
     /// no fresh vector.
     pub fn law_at(&mut self, now_s: f64, gains: MotionGains) -> Option<(f64, f64)> {
@@ -158,6 +170,7 @@ mod tests {
             valid_for_s: 0.5,
             ahead,
             left,
+            neighbours: Vec::new(),
         }
     }
 

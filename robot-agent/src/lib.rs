@@ -9,7 +9,8 @@
 //! fake-firmware`, behind a pseudo-terminal); the simulated robots' wheels
 //! from ROS 2 robots' odometry, for the ROS 2 demo, are `ros2_fake_node`
 //! (`robot-agent fake-ros2-wheels`); the sum of several cameras' control
-//! units' motion vectors and the law that drives by it is [`combine`].
+//! units' motion vectors and the law that drives by it is [`combine`],
+//! and the safety filter on the command that sum makes is [`avoid`].
 //!
 //! The agent rejects non-finite, stale and out-of-order commands, clamps to
 //! the robot's limits keeping the path's curvature, and stops the robot when
@@ -17,6 +18,7 @@
 //! passed in, never read.
 
 pub mod agent;
+pub mod avoid;
 #[cfg(feature = "node")]
 pub mod cli;
 pub mod combine;

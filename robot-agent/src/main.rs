@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{ensure, Result};
+use anyhow::{ensure, Context, Result};
 use clap::{Parser, ValueEnum};
 use protocol::transport::{init_logging, shutdown_requested};
 use protocol::Clock;
@@ -199,6 +199,10 @@ fn run(cli: Cli) -> Result<()> {
             units: cli.lockstep_units.clone(),
         },
     };
+    let safety = match &cli.safety {
+        Some(path) => Some(safety_settings(path)?),
+        None => None,
+    };
     let exit_with_parent = cli.exit_with_parent;
     let inject = cli.inject_panic;
     protocol::transport::run_node(&cli.connect, |session, keys| async move {
@@ -207,12 +211,21 @@ fn run(cli: Cli) -> Result<()> {
             &keys,
             robots,
             clock,
-            inject,
+            node::AgentOptions { safety, inject },
             shutdown_requested(exit_with_parent),
         )
         .await
         .map(|_| ())
     })
+}
+
+/// `--safety FILE`: the safety filter's settings (TOML, the fields of
+/// `safety::SafetyConfig`; those left out take their defaults).
+fn safety_settings(path: &std::path::Path) -> Result<safety::SafetyConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("--safety {}", path.display()))?;
+    robot_agent::avoid::settings_from_toml(&text)
+        .map_err(|e| anyhow::anyhow!("--safety {}: {e}", path.display()))
 }
 
 /// The threads printing panics' backtraces, joined before the process ends.

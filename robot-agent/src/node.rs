@@ -18,7 +18,7 @@
 use std::future::Future;
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use protocol::agent_to_ros2::{
     decode_odometry, encode_twist, encode_twist_stamped, rmw_attachment, Time, Twist,
 };
@@ -214,6 +214,16 @@ impl Sink {
     }
 }
 
+/// What an agent runs with besides its robot's settings.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AgentOptions {
+    /// Several cameras: the safety filter on its own command
+    /// (`--safety`, [`crate::avoid`]).
+    pub safety: Option<safety::SafetyConfig>,
+    /// A fault to inject (`--inject-panic`, tests only).
+    pub inject: Option<InjectedPanic>,
+}
+
 /// A fault to inject, for the fault table's tests (`robot-agent
 /// --inject-panic ID:N`, hidden): robot `robot`'s task panics once it has
 /// received `after_commands` commands, as a bug in its loop would.
@@ -250,7 +260,7 @@ pub async fn run_all(
     keys: &Keys,
     robots: Vec<(AgentConfig, Output)>,
     clock: AgentClock,
-    inject: Option<InjectedPanic>,
+    options: AgentOptions,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Vec<Counters>> {
     let (stop, stopped) = tokio::sync::watch::channel(false);
@@ -260,7 +270,10 @@ pub async fn run_all(
     for (config, output) in robots {
         let id = config.robot_id;
         let (session, keys, mut stopped) = (session.clone(), keys.clone(), stopped.clone());
-        let inject = inject.filter(|p| p.robot == id);
+        let options = AgentOptions {
+            inject: options.inject.filter(|p| p.robot == id),
+            ..options
+        };
         let clock = clock.clone();
         let task = agents.spawn(async move {
             let shutdown = async move {
@@ -268,7 +281,7 @@ pub async fn run_all(
             };
             (
                 id,
-                run(&session, &keys, config, clock, output, inject, shutdown).await,
+                run(&session, &keys, config, clock, output, options, shutdown).await,
             )
         });
         task_robot.insert(task.id(), id);
@@ -701,9 +714,10 @@ pub async fn run(
     config: AgentConfig,
     clock: AgentClock,
     output: Output,
-    inject: Option<InjectedPanic>,
+    options: AgentOptions,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Counters> {
+    let AgentOptions { safety, inject } = options;
     let id = config.robot_id;
     let (mode, delivery, tick) = match clock {
         AgentClock::Realtime { tick } => (Clock::Realtime, Delivery::Latest, Some(tick)),
@@ -725,6 +739,9 @@ pub async fn run(
     }
     let mut shell = NodeShell::open(session, keys, Role::Agent, &id.to_string()).await?;
     let mut node = AgentNode::new(config, mode).with_lockstep_units(units);
+    if let Some(s) = safety {
+        node = node.with_safety(s).context("--safety")?;
+    }
     start(session, keys, &mut node, &mut shell, &sink, &inputs).await?;
     tokio::pin!(shutdown);
     // The watchdog's clock: monotonic, from the agent's start.

@@ -33,6 +33,7 @@ use protocol::{
 };
 
 use crate::agent::{Agent, AgentConfig, Clocks};
+use crate::avoid::Avoider;
 use crate::combine::{Combiner, UnitVector};
 
 /// The node's clock (lockstep: simulated time carried by the messages,
@@ -53,6 +54,8 @@ pub struct AgentNode {
     odometry_invalid: u64,
     combiner: Combiner,
     motion_sequence: u64,
+    // The safety filter on the command of the units' vectors.
+    avoid: Option<Avoider>,
     // Lockstep with several units: the units that answer every frame, and
     // what came of each frame not answered yet.
     lockstep_units: Vec<String>,
@@ -260,6 +263,7 @@ impl AgentNode {
             odometry_invalid: 0,
             combiner: Combiner::default(),
             motion_sequence: 0,
+            avoid: None,
             lockstep_units: Vec::new(),
             waiting: Default::default(),
             answered_up_to: None,
@@ -272,6 +276,23 @@ impl AgentNode {
     pub fn with_lockstep_units(mut self, units: Vec<String>) -> Self {
         self.lockstep_units = units;
         self
+    }
+
+    /// Driven by several units, the safety filter on its own command
+    /// ([`crate::avoid`]): the law of the sum of the fresh vectors,
+    /// filtered against the neighbours the units told of, before the
+    /// agent's caps and watchdog.
+    pub fn with_safety(
+        mut self,
+        config: safety::SafetyConfig,
+    ) -> Result<Self, safety::SafetyError> {
+        self.avoid = Some(Avoider::new(config)?);
+        Ok(self)
+    }
+
+    /// Commands its safety filter changed so far (0 without one).
+    pub fn avoided(&self) -> u64 {
+        self.avoid.as_ref().map_or(0, Avoider::changed)
     }
 
     /// Lockstep with units named: a unit's view of a frame; the answer to
@@ -475,6 +496,7 @@ impl AgentNode {
             valid_for_s: m.valid_for_s,
             ahead: m.ahead_m,
             left: m.left_m,
+            neighbours: m.neighbours.clone(),
         }) {
             Some(format!(
                 "camera {camera}'s motion vector of frame {} dropped (not newer than its last)",
@@ -491,7 +513,18 @@ impl AgentNode {
                 now.unix_s,
                 self.agent.config().motion_gains,
             ) {
-                Some(cmd) => {
+                Some(mut cmd) => {
+                    if let Some(a) = self.avoid.as_mut() {
+                        // The sum's mean: the way to its place.
+                        let goal = self.combiner.sum(now.unix_s).map_or([0.0, 0.0], |s| {
+                            let n = s.units.max(1) as f64;
+                            [s.vector[0] / n, s.vector[1] / n]
+                        });
+                        let near = self.combiner.neighbours();
+                        let out = a.apply((cmd.linear_mps, cmd.angular_radps), goal, &near);
+                        cmd.linear_mps = out.linear;
+                        cmd.angular_radps = out.angular;
+                    }
                     if let Err(r) = self.agent.on_command_at(&cmd, now) {
                         self.counters.dropped += 1;
                         self.problem = Some(r.to_string());
@@ -904,6 +937,7 @@ mod tests {
             left_m: left,
             camera_id: camera.into(),
             neighbour_px: vec![],
+            neighbours: vec![],
         }
     }
 
@@ -912,6 +946,59 @@ mod tests {
             camera: camera.into(),
             motion,
         }
+    }
+
+    /// With the safety filter (`with_safety`, `crate::avoid`): the same
+    /// vector, 0.3 m ahead (v = 0.03 m/s by the law, the Khepera's cap),
+    /// drives the robot while its unit tells of nobody near; with a
+    /// neighbour 0.137 m ahead facing it (under the 0.137 m its point
+    /// keeps) the robot only backs off, and the filter counts the command it
+    /// changed; a neighbour behind it changes nothing.
+    #[test]
+    fn with_the_filter_a_neighbour_ahead_stops_the_robot() {
+        let safety = safety::SafetyConfig {
+            max_speed_mps: 0.03,
+            ..Default::default()
+        };
+        let mut a = AgentNode::new(AgentConfig::khepera(3), Clock::Realtime)
+            .with_safety(safety)
+            .unwrap();
+        let at = |k: u64| Now {
+            unix_s: 100.0 + 0.1 * k as f64,
+            mono_s: 1.0 + 0.1 * k as f64,
+        };
+        let with = |k: u64, near: Vec<protocol::Neighbour>| UnitMotion {
+            stamp_s: 100.0 + 0.1 * k as f64,
+            neighbours: near,
+            ..motion("cam0", 3, k, 0.3, 0.0)
+        };
+        let wheels_at = |a: &mut AgentNode, k: u64, near: Vec<protocol::Neighbour>| {
+            a.step(at(k), from_key("cam0", with(k, near)));
+            a.on_timer(at(k).mono_s + 0.01).wheels
+        };
+        let free = wheels_at(&mut a, 1, vec![]);
+        assert!((free.left_radps - 0.03 / 0.0205).abs() < 1e-9, "{free:?}");
+        assert_eq!(a.avoided(), 0);
+        let n = |ahead: f64| protocol::Neighbour {
+            robot_id: 4,
+            ahead_m: ahead,
+            left_m: 0.0,
+            heading_rad: Some(std::f64::consts::PI),
+            goal_m: None,
+        };
+        let held = wheels_at(&mut a, 2, vec![n(0.137)]);
+        // It may only back off (a few tenths of a millimetre a second).
+        assert!(
+            held.left_radps <= 0.0 && held.left_radps > -0.05,
+            "{held:?}"
+        );
+        assert!(
+            (held.right_radps - held.left_radps).abs() < 1e-9,
+            "{held:?}"
+        );
+        assert_eq!(a.avoided(), 1);
+        let behind = wheels_at(&mut a, 3, vec![n(-0.2)]);
+        assert_eq!(behind, free);
     }
 
     /// Several cameras' units: the vectors for this robot sum and drive it

@@ -20,10 +20,10 @@ use controller_node::config::{
     RectificationSection, SafetySection,
 };
 use controller_node::leader::LeaderSection;
-use controller_node::safety::check_formation;
 use controller_node::start::{StartPose, StartSection};
 use protocol::{ImageObservations, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
+use safety::check_formation;
 use sim_world::WorldSetup;
 
 use crate::scenario::{CameraMode, Scenario, ScenarioError};
@@ -348,6 +348,14 @@ impl NodeSettings {
         }
     }
 
+    /// Several cameras: the units' safety filter's settings, when it is
+    /// on (then the units tell each robot of its neighbours, and each
+    /// agent filters its own command by the same settings).
+    pub fn units_safety(&self) -> Option<safety::SafetyConfig> {
+        let (_, f) = self.units.first()?;
+        f.validate().ok()?.control.safety
+    }
+
     /// The controller's validated settings.
     pub fn controller_settings(&self) -> Result<ControllerSettings, ScenarioError> {
         self.controller
@@ -417,6 +425,10 @@ impl NodeSettings {
         for (id, file) in &self.units {
             let text = toml::to_string(file).map_err(std::io::Error::other)?;
             std::fs::write(files.unit(id), text)?;
+        }
+        if let Some(s) = self.units_safety() {
+            let text = toml::to_string(&s).map_err(std::io::Error::other)?;
+            std::fs::write(files.agent_safety(), text)?;
         }
         if let CameraSettings::Rendered(r) = &self.camera {
             std::fs::write(&files.camera, &r.camera_file)?;
@@ -644,6 +656,11 @@ impl NodeSettings {
                     let units: Vec<&str> = self.units.iter().map(|(id, _)| id.as_str()).collect();
                     args.extend(strings(["--lockstep-units", &units.join(",")]));
                 }
+                // Several cameras with the safety filter: each agent runs
+                // it on its own command, by the units' settings.
+                if !self.units.is_empty() && self.units_safety().is_some() {
+                    args.extend(strings(["--safety", &path(&files.agent_safety())]));
+                }
                 push(name, Role::Agent, "robot-agent", args);
             }
             // Each emulated robot, with its agent's identity (it puts
@@ -840,6 +857,12 @@ impl NodeFiles {
     /// `controller-<id>.toml`: camera `id`'s control unit's settings.
     pub fn unit(&self, id: &str) -> PathBuf {
         self.dir.join(format!("controller-{id}.toml"))
+    }
+
+    /// `agent-safety.toml`: several cameras, the agents' safety filter's
+    /// settings (`robot-agent --safety`).
+    pub fn agent_safety(&self) -> PathBuf {
+        self.dir.join("agent-safety.toml")
     }
 
     /// `teleop.toml`: a scripted person's keys (`rendezvous teleop --script`).
@@ -1122,6 +1145,18 @@ mod tests {
         };
         let plan = settings.commands(&files, &lockstep, &NodeRole::ALL);
         assert_eq!(units_of(&plan), vec![vec!["left", "right"]; 4]);
+        // The units' filter is on (metric landmarks, `[safety]` left at
+        // its default): each agent filters its own command by the first
+        // unit's settings.
+        let resolved = settings.units_safety().expect("on");
+        assert_eq!(resolved.max_speed_mps, 0.03, "the agents' cap");
+        let file = files.agent_safety();
+        for c in plan.iter().filter(|c| c.program == "robot-agent") {
+            assert_eq!(
+                parse::<robot_agent::cli::Cli>(c).safety.as_deref(),
+                Some(file.as_path())
+            );
+        }
         // The world knows both cameras and both sets of landmarks.
         let ids: Vec<&str> = settings
             .world

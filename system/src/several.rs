@@ -80,6 +80,7 @@ impl Units {
             .unwrap_or_default();
         let mut cameras = Vec::new();
         let mut units = Vec::new();
+        let mut safety = None;
         for (k, (id, file)) in settings.units.iter().enumerate() {
             let camera = settings
                 .virtual_world_camera_seeded(k as u64)
@@ -102,7 +103,12 @@ impl Units {
                 &target,
             );
             // The safety filter on what its camera sees, predicting the
-            // agents' law by their gains.
+            // agents' law by their gains; each vector tells of its
+            // robot's neighbours, and the agents filter again by the
+            // first unit's settings.
+            if k == 0 {
+                safety = unit_settings.control.safety;
+            }
             let unit = match unit_settings.control.safety {
                 Some(safety) => unit.with_safety(safety, gains).map_err(|e| {
                     RunError::Scenario(crate::scenario::ScenarioError::Invalid {
@@ -119,8 +125,20 @@ impl Units {
         let ids: Vec<String> = settings.units.iter().map(|(id, _)| id.clone()).collect();
         let agents: Vec<AgentNode> = lockstep_agents(settings)
             .into_iter()
-            .map(|a| a.with_lockstep_units(ids.clone()))
-            .collect();
+            .map(|a| {
+                let a = a.with_lockstep_units(ids.clone());
+                match safety {
+                    Some(s) => a.with_safety(s),
+                    None => Ok(a),
+                }
+            })
+            .collect::<Result<_, _>>()
+            .map_err(|e| {
+                RunError::Scenario(crate::scenario::ScenarioError::Invalid {
+                    field: "safety",
+                    problem: e.to_string(),
+                })
+            })?;
         for a in &agents {
             world.on_liveliness(Role::Agent, &a.robot().to_string(), true);
         }

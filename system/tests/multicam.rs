@@ -82,6 +82,7 @@ fn run(
                     valid_for_s: 0.05,
                     ahead: m.ahead,
                     left: m.left,
+                    neighbours: Vec::new(),
                 });
             }
         }
@@ -525,12 +526,12 @@ fn with_one_pixel_of_noise_two_cameras_end_within_1_5_times_one_cameras_error() 
 /// ground truth: it converges, no robot is ever left unseen and the
 /// graph never comes apart, every pairwise distance ends near the
 /// template's, and the drones moved (each its own way, none under its
-/// lowest height). Each unit's safety filter guards only what its camera
-/// sees, and a shared robot moves by the sum of its units' vectors, which
-/// no unit knows: contacts are counted, not bounded. Measured (seed 312):
-/// converged (0.5 %, held 2 s) at 65.5 s, worst distance error 11.3 mm
-/// over 2 m (bound 25 mm), 1 contact; the left drone climbed from 1.9 m
-/// to 3.5 m.
+/// lowest height), without a contact: each unit's filter steers what
+/// its camera sees, and each agent keeps the floor on its own whole
+/// command (`robot_agent::avoid`). Measured (seed 312): converged (0.5 %,
+/// held 2 s) at 64.9 s, worst distance error 10.0 mm over 2 m
+/// (bound 25 mm), no contact (1 with the agents' filter off); the left
+/// drone climbed from 1.9 m to 3.3 m.
 #[test]
 fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
     let path = format!(
@@ -563,6 +564,7 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
         g.collisions
     );
     assert!(worst < 0.025, "{worst} m");
+    assert_eq!(g.collisions, 0, "{g:?}");
     let moved = (first[0] - last[0])
         .hypot(first[1] - last[1])
         .hypot(first[2] - last[2]);
@@ -708,6 +710,48 @@ fn random_several_camera_starts_converge_without_the_filter() {
         failed.is_empty(),
         "not converged, or a robot unseen: {failed:?}"
     );
+}
+
+/// The same random starts with the safety filter on (the units' filters
+/// steer, each agent keeps the floor on its own command,
+/// `robot_agent::avoid`), against the ground truth: not one contact, and
+/// a start that does not converge is never silent (the summary says
+/// stalled: a unit's cost stopped falling with robots short of their
+/// places). Measured over these 8 starts: 5 converged (median 116.8 s,
+/// slowest 556.7 s), 0 contacts, each of the 3 others stalled (3.7 % to
+/// 57 % at 600 s: a pair of robots held 0.15 m apart by the units'
+/// filters). `STUDY_STARTS=40`: 20 of 40 converged, 0 contacts
+/// (docs/SIMULATION.md).
+#[test]
+fn random_several_camera_starts_with_the_filter_never_touch() {
+    let starts: u64 = std::env::var("STUDY_STARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let (mut converged, mut contacts, mut silent) = (0, 0, Vec::new());
+    for k in 0..starts {
+        let (cameras, n, scn) = random_several_camera_start(k, true);
+        let r = system::run_local(&scn).expect("runs");
+        let g = &r.summary.ground_truth;
+        eprintln!(
+            "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.2} %), {} contacts, stalled {}",
+            g.converged,
+            g.convergence_time_s,
+            g.final_formation_error_percent,
+            g.collisions,
+            r.summary.stalled
+        );
+        contacts += g.collisions;
+        if g.converged {
+            converged += 1;
+        } else if !r.summary.stalled {
+            silent.push(k);
+        }
+    }
+    eprintln!("{starts} starts: {converged} converged, {contacts} contacts");
+    assert_eq!(contacts, 0);
+    assert!(silent.is_empty(), "not converged, and not said: {silent:?}");
+    assert!(2 * converged >= starts / 2, "{converged} of {starts}");
 }
 
 /// The paper's 40-robot, five-camera case (`scenarios/five-cameras-grid.toml`):

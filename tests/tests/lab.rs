@@ -1925,6 +1925,7 @@ async fn a_cameras_unit_may_drive_robots_under_its_own_name_only() {
         left_m: 0.0,
         camera_id: camera.into(),
         neighbour_px: vec![],
+        neighbours: vec![],
     };
     let frame = protocol::ImagePoints {
         camera_id: "a".into(),

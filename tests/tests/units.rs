@@ -45,6 +45,7 @@ fn vector(camera: &str, frame: u64, ahead: f64, left: f64) -> UnitMotion {
         left_m: left,
         camera_id: camera.into(),
         neighbour_px: vec![],
+        neighbours: vec![],
     }
 }
 

@@ -1,5 +1,7 @@
-//! Collision avoidance as a safety filter between the two-step law and the
-//! commands: minimally invasive barrier certificates in the style of the
+//! Collision avoidance as a safety filter between the control law and the
+//! commands (the centralised controller's, `controller_node::control`; a
+//! camera's control unit's, `controller_node::unit`; a robot agent's on its
+//! own command, `robot_agent::avoid`): minimally invasive barrier certificates in the style of the
 //! Robotarium's (`rps.utilities.barrier_certificates`, unicycle version
 //! with a boundary), in the rectified floor frame, in metres.
 //!
@@ -131,8 +133,11 @@ pub enum SafetyError {
     Arena([f64; 4]),
 }
 
-/// The filter's settings (`[safety]` in `controller.toml`).
+/// The filter's settings (`[safety]` in `controller.toml` resolves to
+/// these; as a file of their own, `robot-agent --safety FILE`, a field
+/// left out takes its default and an unknown one is refused by name).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SafetyConfig {
     /// A robot's radius, metres (a Khepera III is 130 mm across).
     pub robot_radius_m: f64,
@@ -267,6 +272,19 @@ impl SafetyConfig {
         self.centre_distance() + self.projection_m
     }
 
+    /// How far from a robot another can stand and still matter to its
+    /// filter within `horizon_s` (a vector's validity), metres: the
+    /// distance beyond which no pair row can bind, for two robots at full
+    /// speed and turn, plus what both can close in `horizon_s`. A control
+    /// unit tells each robot of the others within it
+    /// (`controller_node::unit::ControlUnit::with_safety`).
+    pub fn neighbour_reach_m(&self, horizon_s: f64) -> f64 {
+        let turn = self.max_turn_radps.unwrap_or(FREE_TURN_RADPS);
+        let speed = self.max_speed_mps + self.projection_m * turn;
+        binding_reach(self.barrier_gain, self.point_distance(), 2.0 * speed)
+            + 2.0 * self.max_speed_mps * horizon_s.max(0.0)
+    }
+
     /// The least distance two places of a feasible formation keep.
     pub fn place_distance(&self) -> f64 {
         2.0 * self.robot_radius_m + self.clearance_m
@@ -388,7 +406,7 @@ pub struct Body {
     /// It is driven (false: an obstacle the filter cannot command).
     pub moving: bool,
     /// An obstacle's own velocity, m/s (a leader robot driven by a
-    /// person, [`crate::leader`]): the rows with it count its motion.
+    /// person, `controller_node::leader`): the rows with it count its motion.
     /// Zero for one that stands; ignored for a driven robot.
     pub drift: [f64; 2],
     /// Its distance to its desired point, metres (not finite: 0).
