@@ -716,12 +716,13 @@ fn random_several_camera_starts_converge_without_the_filter() {
 /// steer, each agent keeps the floor on its own command,
 /// `robot_agent::avoid`), against the ground truth: not one contact, and
 /// a start that does not converge is never silent (the summary says
-/// stalled: a unit's cost stopped falling with robots short of their
-/// places). Measured over these 8 starts: 5 converged (median 116.8 s,
+/// stalled, or counts the stalls: a unit's cost stopped falling with
+/// robots short of their places). Measured over these 8 starts: 5 converged (median 116.8 s,
 /// slowest 556.7 s), 0 contacts, each of the 3 others stalled (3.7 % to
 /// 57 % at 600 s: a pair of robots held 0.15 m apart by the units'
-/// filters). `STUDY_STARTS=40`: 20 of 40 converged, 0 contacts
-/// (docs/SIMULATION.md).
+/// filters). `STUDY_STARTS=40` (47 s): 19 of 40 converged, 0 contacts; of
+/// the 21 others 20 ended stalled and one had stalled 18 times while it
+/// crept to 3.7 % (docs/SIMULATION.md).
 #[test]
 fn random_several_camera_starts_with_the_filter_never_touch() {
     let starts: u64 = std::env::var("STUDY_STARTS")
@@ -734,17 +735,18 @@ fn random_several_camera_starts_with_the_filter_never_touch() {
         let r = system::run_local(&scn).expect("runs");
         let g = &r.summary.ground_truth;
         eprintln!(
-            "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.2} %), {} contacts, stalled {}",
+            "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.2} %), {} contacts, stalled {} ({} stalls)",
             g.converged,
             g.convergence_time_s,
             g.final_formation_error_percent,
             g.collisions,
-            r.summary.stalled
+            r.summary.stalled,
+            r.summary.stalls
         );
         contacts += g.collisions;
         if g.converged {
             converged += 1;
-        } else if !r.summary.stalled {
+        } else if !r.summary.stalled && r.summary.stalls == 0 {
             silent.push(k);
         }
     }

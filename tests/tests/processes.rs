@@ -127,9 +127,20 @@ fn lockstep_over_processes_matches_run_local() {
         let controller = &nodes["controller-0"]["counters"];
         assert_eq!(controller["received"].as_u64(), Some(frames), "{nodes}");
         assert_eq!(controller["invalid"].as_u64(), Some(0));
-        assert_eq!(
-            distributed["watchdog_stops"].as_u64(),
-            Some(local.watchdog_stops)
+        // The leader's agent hears a second command stream, the scripted
+        // person's (`rendezvous teleop`), which ends with the run: under
+        // load its last stop may reach the agent after the last frame, and
+        // the agent's watchdog then counts one stop more than in-process
+        // (seen once, CI at fdf3c7c; the poses above are the same bit for
+        // bit, so not during the run).
+        let stops = distributed["watchdog_stops"]
+            .as_u64()
+            .expect("watchdog_stops");
+        let extra = if name == "leader" { 1 } else { 0 };
+        assert!(
+            (local.watchdog_stops..=local.watchdog_stops + extra).contains(&stops),
+            "{name}: {stops} watchdog stops, {} in-process",
+            local.watchdog_stops
         );
         assert_eq!(
             distributed["agent_rejections"].as_u64(),
