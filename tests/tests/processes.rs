@@ -131,8 +131,8 @@ fn lockstep_over_processes_matches_run_local() {
         // person's (`rendezvous teleop`), which ends with the run: under
         // load its last stop may reach the agent after the last frame, and
         // the agent's watchdog then counts one stop more than in-process
-        // (seen once, CI at fdf3c7c; the poses above are the same bit for
-        // bit, so not during the run).
+        // (seen in CI at fdf3c7c and cd63ad6; the poses above are the same
+        // bit for bit, so not during the run).
         let stops = distributed["watchdog_stops"]
             .as_u64()
             .expect("watchdog_stops");
@@ -142,9 +142,15 @@ fn lockstep_over_processes_matches_run_local() {
             "{name}: {stops} watchdog stops, {} in-process",
             local.watchdog_stops
         );
-        assert_eq!(
-            distributed["agent_rejections"].as_u64(),
-            Some(local.agent_rejections)
+        // The same late stop is refused (its stream's numbering is not
+        // the agent's last): one rejection more, the leader's only.
+        let rejections = distributed["agent_rejections"]
+            .as_u64()
+            .expect("agent_rejections");
+        assert!(
+            (local.agent_rejections..=local.agent_rejections + extra).contains(&rejections),
+            "{name}: {rejections} rejections, {} in-process",
+            local.agent_rejections
         );
     }
 }
