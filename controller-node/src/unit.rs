@@ -36,7 +36,7 @@ use thiserror::Error;
 
 use crate::control::Target;
 use crate::error::LandmarkProblem;
-use crate::geometry::RectifiedPoint;
+use crate::geometry::{wrap_angle, RectifiedPoint};
 use crate::multicam::{unit_motions, SeenRobot, UnitError, UnitOutput};
 use crate::rectify::RectificationMode;
 use crate::safety::{Body, SafetyConfig, SafetyError, SafetyFilter};
@@ -464,7 +464,7 @@ impl ControlUnit {
                             robot_id: r.id,
                             ahead_m,
                             left_m,
-                            heading_rad: (k < driven).then(|| wrap(r.heading - me.heading)),
+                            heading_rad: (k < driven).then(|| wrap_angle(r.heading - me.heading)),
                             goal_m: goals.get(&r.id).map(|g| local(g.x, g.y)),
                         },
                     )
@@ -557,16 +557,6 @@ impl ControlUnit {
             seen,
             no_heading: no_heading.into_iter().map(|(id, _)| id).collect(),
         })
-    }
-}
-
-// An angle in (-pi, pi].
-fn wrap(a: f64) -> f64 {
-    let r = a.rem_euclid(std::f64::consts::TAU);
-    if r > std::f64::consts::PI {
-        r - std::f64::consts::TAU
-    } else {
-        r
     }
 }
 
