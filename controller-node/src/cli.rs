@@ -58,9 +58,17 @@ pub enum Command {
         /// partial views, T-RO 2015): its frames in, each robot's motion
         /// vector out on `robot/<id>/motion/<ID>`; the robots' agents sum
         /// the units' vectors. The settings' landmarks must be this
-        /// camera's, with their size (`rectification.size_m`).
+        /// camera's, with their size (`rectification.size_m`) unless
+        /// `--scale-free`.
         #[arg(long, value_name = "ID")]
         camera: Option<String>,
+        /// With `--camera`: the scale-free unit (Aranda et al., IEEE
+        /// TCST 2019): the formation's size is free, and the landmarks'
+        /// shape alone (`rectification.aspect_ratio`) rectifies the image;
+        /// every unit of the team must be scale-free, and the safety
+        /// filter is off (it needs metres).
+        #[arg(long, requires = "camera")]
+        scale_free: bool,
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,

@@ -80,6 +80,7 @@ fn run(cli: Cli) -> Result<()> {
             clock,
             command_valid_ms,
             camera,
+            scale_free,
             exit_with_parent,
             connect,
         } => {
@@ -91,7 +92,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             if let Some(camera) = camera {
                 return run_unit(
-                    camera,
+                    UnitArgs { camera, scale_free },
                     &target,
                     &settings,
                     command_valid_ms / 1000.0,
@@ -137,8 +138,14 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 /// `run --camera ID`: that camera's control unit.
-fn run_unit(
+/// `run --camera ID [--scale-free]`.
+struct UnitArgs {
     camera: String,
+    scale_free: bool,
+}
+
+fn run_unit(
+    UnitArgs { camera, scale_free }: UnitArgs,
     target: &Path,
     settings: &controller_node::config::ControllerSettings,
     valid_for_s: f64,
@@ -157,8 +164,8 @@ fn run_unit(
         "--camera 0: `controller/0` is the centralised controller's name; give the camera another id (e.g. cam0)"
     );
     anyhow::ensure!(
-        settings.metric,
-        "--camera {camera}: a control unit places robots in metres; give the landmarks' size (rectification.size_m) in --settings"
+        settings.metric || scale_free,
+        "--camera {camera}: a control unit places robots in metres; give the landmarks' size (rectification.size_m) in --settings, or run it scale-free (--scale-free: the formation's size is then free)"
     );
     let observations = read_observations(target)?;
     let target = controller_node::control::Target::new(&observations, &settings.rectification)
@@ -168,6 +175,7 @@ fn run_unit(
             camera,
             rectification: settings.rectification,
             valid_for_s,
+            scale_free,
         },
         &target,
     );

@@ -10,6 +10,10 @@
 //!   each robot at `p_d = R (p' - c') + c_p`, and gives each robot its
 //!   motion vector `M = p_d - p` in the robot's own frame (ahead, left),
 //!   with the unit's cost `V_j = 1/2 sum |p_d - p|^2` (eq. (6)).
+//! - [`unit_motions_scale_free`]: the scale-free variant (Aranda et al.,
+//!   IEEE TCST 27(4), 2019): a least-squares similarity, so the
+//!   formation's size is free and the unit needs no scale (its landmarks'
+//!   shape rectifies its frame, their unknown size is its unit).
 //! - [`CameraGraph`]: cameras joined when they share at least two robots;
 //!   the paper's conditions (Proposition 1: connected and every robot
 //!   covered; Corollary 1: a tree, neighbours sharing exactly two robots,
@@ -19,8 +23,8 @@
 //! law (5) of the paper) is `robot_agent::combine`; a unit as a node's
 //! pure step (a frame in, the wire's `UnitMotion`s out) is
 //! [`crate::unit`], and its process `controller-node run --camera ID`
-//! (`unit_node`). Not yet here: the cameras' own motion (the paper's
-//! Algorithm 1) and the scale-free variant (IEEE TCST 27(4), 2019).
+//! (`unit_node`). The cameras' own motion (the paper's Algorithm 1) is
+//! the simulated world's (`sim_world::keep`).
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -65,7 +69,11 @@ pub struct UnitOutput {
     pub desired: Vec<RectifiedPoint>,
     /// The fitted rotation of the template onto the robots, radians.
     pub rotation: f64,
-    /// The unit's cost `V_j = 1/2 sum |p_d - p|^2`, square metres.
+    /// The fitted scale of the template onto the robots (1 in the metric
+    /// mode, which fits no scale).
+    pub scale: f64,
+    /// The unit's cost `V_j = 1/2 sum |p_d - p|^2`, square metres (in
+    /// the scale-free mode, square units of the unit's frame).
     pub cost: f64,
 }
 
@@ -91,6 +99,38 @@ pub enum UnitError {
 pub fn unit_motions(
     seen: &[SeenRobot],
     template: &BTreeMap<RobotId, RectifiedPoint>,
+) -> Result<UnitOutput, UnitError> {
+    fit(seen, template, false)
+}
+
+/// The scale-free unit's step (Aranda, Mezouar, López-Nicolás and
+/// Sagüés, IEEE TCST 27(4), 2019, Algorithm 1 and eq. (2)): the
+/// least-squares *similarity* (rotation and scale) of the template points
+/// of the robots seen onto them, `p_d = c_p + s R (p' - c')`, so that the
+/// formation's size is free and the unit's frame needs no scale: its
+/// landmarks' shape alone rectifies it, and their size, unknown to the
+/// unit, is its unit of length (the paper's unknown per-camera scale
+/// `r_j`; a camera's height, zoom or calibration does not reach it, its
+/// landmarks being fixed on the floor). The vectors and the cost are in
+/// that unit. The robots rescale their units' vectors to one another's by
+/// the ratios of the distances the units give (`robot_agent::combine`,
+/// the paper's eq. (4)).
+///
+/// (Dividing the vectors by the view's own spread instead, which makes
+/// them independent of the landmarks too, was measured and dropped: the
+/// gain then grows as the formation shrinks, and dense random teams
+/// collapsed to a few percent of their size.)
+pub fn unit_motions_scale_free(
+    seen: &[SeenRobot],
+    template: &BTreeMap<RobotId, RectifiedPoint>,
+) -> Result<UnitOutput, UnitError> {
+    fit(seen, template, true)
+}
+
+fn fit(
+    seen: &[SeenRobot],
+    template: &BTreeMap<RobotId, RectifiedPoint>,
+    free: bool,
 ) -> Result<UnitOutput, UnitError> {
     let mut pairs: Vec<(SeenRobot, RectifiedPoint)> = Vec::with_capacity(seen.len());
     for s in seen {
@@ -126,11 +166,26 @@ pub fn unit_motions(
         return Err(UnitError::Degenerate);
     }
     let rotation = cross.atan2(dot);
+    // The scale-free fit: s = |sum conj(t) q| / sum |t|^2 (centred).
+    let spread_t: f64 = pairs
+        .iter()
+        .map(|(_, t)| (t.x - ct.0).powi(2) + (t.y - ct.1).powi(2))
+        .sum();
+    let scale = if free {
+        if !(spread_t > 0.0) {
+            return Err(UnitError::Degenerate);
+        }
+        dot.hypot(cross) / spread_t
+    } else {
+        1.0
+    };
     let (sn, cs) = rotation.sin_cos();
+    let (sn, cs) = (scale * sn, scale * cs);
     let mut out = UnitOutput {
         motions: Vec::with_capacity(pairs.len()),
         desired: Vec::with_capacity(pairs.len()),
         rotation,
+        scale,
         cost: 0.0,
     };
     for (s, t) in &pairs {
@@ -395,6 +450,97 @@ mod tests {
             (a.0 + d.x - r.point.x, a.1 + d.y - r.point.y)
         });
         assert!(sx.abs() < 1e-12 && sy.abs() < 1e-12);
+    }
+
+    /// The scale-free fit by hand: places 2 m apart, robots 1 m apart,
+    /// both on x. The similarity halves the template (s = sum conj(t) q /
+    /// sum |t|^2 = (0.5 + 0.5) / 2 = 0.5), every place
+    /// is its robot's, the vectors are zero. With robot 2 at (1, 0.5) instead: centroid (0.5, 0.25), q =
+    /// (-0.5, -0.25), (0.5, 0.25); a + ib = (1 + 0.5 i) / 2, so the places
+    /// are c +- (0.5, 0.25): the robots again (a pair always fits), and
+    /// the rotation is atan2(0.25, 0.5).
+    #[test]
+    fn the_scale_free_fit_by_hand() {
+        let t = template(&[(1, 0.0, 0.0), (2, 2.0, 0.0)]);
+        let u =
+            unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.0, 2.0)], &t).unwrap();
+        assert!((u.scale - 0.5).abs() < 1e-12, "{u:?}");
+        assert!(u.cost < 1e-24 && u.rotation.abs() < 1e-12);
+        let u =
+            unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.5, 2.0)], &t).unwrap();
+        assert!((u.rotation - 0.25f64.atan2(0.5)).abs() < 1e-12);
+        assert!((u.scale - 1.25f64.sqrt() / 2.0).abs() < 1e-12);
+        assert!(u.cost < 1e-24);
+        // The metric fit keeps the template's size: 0.5 m to go each.
+        let m = unit_motions(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.0, 2.0)], &t).unwrap();
+        assert!((m.cost - 0.25).abs() < 1e-12 && m.scale == 1.0);
+    }
+
+    /// The scale-free fit is the least-squares similarity (the cost is
+    /// quadratic in `s cos`, `s sin`: any step from the fit costs more),
+    /// and when the view is scaled by 3, turned by 1 rad and moved (the
+    /// robots' headings turned alike) its vectors in the robots' frames
+    /// are 3 times as long, its cost 9 times, its desired points move
+    /// with the view: a unit of length 3 times as short, nothing else.
+    #[test]
+    fn the_scale_free_fit_is_least_squares_and_does_not_see_the_camera() {
+        let pts = [(1, 0.0, 0.0), (2, 0.7, 0.1), (3, 0.2, 0.9), (5, -0.4, 0.5)];
+        let t = template(&pts);
+        let s = [
+            seen(1, 1.1, 0.3, 0.0),
+            seen(2, 1.5, 1.2, 1.0),
+            seen(3, 0.2, 0.8, -2.0),
+            seen(5, 0.6, -0.1, 3.0),
+        ];
+        let u = unit_motions_scale_free(&s, &t).unwrap();
+        let n = 4.0;
+        let c = s.iter().fold((0.0, 0.0), |a, r| {
+            (a.0 + r.point.x / n, a.1 + r.point.y / n)
+        });
+        let ct = pts
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.1 / n, a.1 + p.2 / n));
+        let cost = |a: f64, b: f64| -> f64 {
+            s.iter()
+                .zip(&pts)
+                .map(|(r, p)| {
+                    let (tx, ty) = (p.1 - ct.0, p.2 - ct.1);
+                    let d = (c.0 + a * tx - b * ty, c.1 + b * tx + a * ty);
+                    0.5 * ((d.0 - r.point.x).powi(2) + (d.1 - r.point.y).powi(2))
+                })
+                .sum()
+        };
+        let (a, b) = (u.scale * u.rotation.cos(), u.scale * u.rotation.sin());
+        let best = cost(a, b);
+        assert!((u.cost - best).abs() < 1e-12);
+        for (da, db) in [(1e-4, 0.0), (-1e-4, 0.0), (0.0, 1e-4), (0.0, -1e-4)] {
+            assert!(cost(a + da, b + db) > best);
+        }
+        // The same view scaled by 3, turned by 1 rad, moved by (5, -2).
+        let (sn, cs) = 1.0f64.sin_cos();
+        let moved: Vec<SeenRobot> = s
+            .iter()
+            .map(|r| {
+                let (x, y) = (3.0 * r.point.x, 3.0 * r.point.y);
+                seen(
+                    r.id,
+                    5.0 + cs * x - sn * y,
+                    -2.0 + sn * x + cs * y,
+                    r.heading + 1.0,
+                )
+            })
+            .collect();
+        let w = unit_motions_scale_free(&moved, &t).unwrap();
+        assert!((w.cost - 9.0 * u.cost).abs() < 1e-12 && (w.scale - 3.0 * u.scale).abs() < 1e-12);
+        for (m, k) in u.motions.iter().zip(&w.motions) {
+            assert!(
+                (3.0 * m.ahead - k.ahead).abs() < 1e-12 && (3.0 * m.left - k.left).abs() < 1e-12
+            );
+        }
+        let (d, e) = (u.desired[0], w.desired[0]);
+        let (x, y) = (3.0 * d.x, 3.0 * d.y);
+        assert!((e.x - (5.0 + cs * x - sn * y)).abs() < 1e-12);
+        assert!((e.y - (-2.0 + sn * x + cs * y)).abs() < 1e-12);
     }
 
     #[test]

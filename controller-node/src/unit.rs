@@ -24,20 +24,32 @@
 //! law of the sum of its units' vectors, which no unit knows), each
 //! neighbour an obstacle (`robot_agent::avoid`).
 //!
+//! **Scale-free** ([`UnitConfig::scale_free`]; Aranda et al., IEEE TCST
+//! 27(4), 2019): the unit fits a similarity instead
+//! ([`crate::multicam::unit_motions_scale_free`]), so the formation's
+//! size is free and its landmarks need only their shape (their size,
+//! which the unit is not told, is its unit of length); its vectors are
+//! in that unit, and each
+//! tells the robot its distances, in those units, to robots the unit sees
+//! ([`protocol::ScaleRef`]): first those another unit also drives (from
+//! the peers' views), then the nearest. The robot rescales its units'
+//! vectors to one another's by those distances' ratios. Without metres
+//! there is no safety filter: [`ControlUnit::with_safety`] refuses.
+//!
 //! The robot's side (the sum and the law) is `robot_agent::combine`.
 
 use std::collections::BTreeMap;
 
 use protocol::{
     law, law_inverse, ControllerDetail, Counters, ImagePoints, MotionGains, Neighbour, NodeDetail,
-    NodeStatus, RobotId, Role, UnitMotion, UnitStatus, MAX_NEIGHBOURS,
+    NodeStatus, RobotId, Role, ScaleRef, UnitMotion, UnitStatus, MAX_NEIGHBOURS, MAX_SCALE_REFS,
 };
 use thiserror::Error;
 
 use crate::control::Target;
 use crate::error::LandmarkProblem;
 use crate::geometry::{wrap_angle, RectifiedPoint};
-use crate::multicam::{unit_motions, SeenRobot, UnitError, UnitOutput};
+use crate::multicam::{unit_motions, unit_motions_scale_free, SeenRobot, UnitError, UnitOutput};
 use crate::rectify::RectificationMode;
 use crate::safety::{Body, SafetyConfig, SafetyError, SafetyFilter};
 
@@ -51,6 +63,10 @@ pub struct UnitConfig {
     pub rectification: RectificationMode,
     /// How long a vector counts after its frame was taken, seconds.
     pub valid_for_s: f64,
+    /// The scale-free mode (Aranda et al., IEEE TCST 27(4), 2019;
+    /// module docs): the formation's size is free and the unit's frame
+    /// needs no scale.
+    pub scale_free: bool,
 }
 
 /// Why a frame gave no vectors.
@@ -78,6 +94,17 @@ pub enum UnitFrameError {
     /// The robots seen cannot be placed.
     #[error(transparent)]
     Unit(#[from] UnitError),
+}
+
+/// Why a unit cannot run the safety filter.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum UnitSafetyError {
+    /// A setting of the filter.
+    #[error(transparent)]
+    Safety(#[from] SafetyError),
+    /// The unit is scale-free: it has no metres.
+    #[error("the safety filter works in metres and a scale-free unit has none: turn the filter off (safety.enabled = false) or give the landmarks' size (rectification.size_m)")]
+    ScaleFree,
 }
 
 /// What one frame gave.
@@ -237,7 +264,10 @@ impl ControlUnit {
         mut self,
         config: SafetyConfig,
         gains: MotionGains,
-    ) -> Result<Self, SafetyError> {
+    ) -> Result<Self, UnitSafetyError> {
+        if self.config.scale_free {
+            return Err(UnitSafetyError::ScaleFree);
+        }
         // Its floor is its own landmarks' frame, not the arena's: no walls.
         let config = SafetyConfig {
             arena_m: None,
@@ -433,6 +463,33 @@ impl ControlUnit {
         ));
     }
 
+    // The scale-free mode: robot `all[i]`'s distances to the others seen,
+    // on the unit's frame (its own unit of length), for the robot to
+    // rescale this unit's vector to its other units' by (module docs).
+    // The robots that another unit also drives come first (two units
+    // that share a robot share another, the paper's TC3, which is the
+    // one both tell it of), then the nearest; at most [`MAX_SCALE_REFS`].
+    fn scale_refs(&self, all: &[SeenRobot], i: usize, now_s: f64) -> Vec<ScaleRef> {
+        if !self.config.scale_free {
+            return Vec::new();
+        }
+        let me = &all[i];
+        let mut refs: Vec<(bool, f64, RobotId)> = all
+            .iter()
+            .filter(|r| r.id != me.id)
+            .map(|r| {
+                let d = (r.point.x - me.point.x).hypot(r.point.y - me.point.y);
+                (self.drivers(r.id, now_s) < 2.0, d, r.id)
+            })
+            .filter(|(_, d, _)| *d > 0.0 && d.is_finite())
+            .collect();
+        refs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        refs.into_iter()
+            .take(MAX_SCALE_REFS)
+            .map(|(_, distance, robot_id)| ScaleRef { robot_id, distance })
+            .collect()
+    }
+
     // Robot `all[i]`'s neighbours in its own frame (module docs).
     fn neighbours(
         &self,
@@ -523,7 +580,11 @@ impl ControlUnit {
             point,
             heading: 0.0,
         }));
-        let output = unit_motions(&all, &self.template)?;
+        let output = if self.config.scale_free {
+            unit_motions_scale_free(&all, &self.template)?
+        } else {
+            unit_motions(&all, &self.template)?
+        };
         let safe = self.filter(&all, placed.len(), &output, p.capture_time_s);
         let goals: BTreeMap<RobotId, RectifiedPoint> = output
             .motions
@@ -538,6 +599,7 @@ impl ControlUnit {
             .map(|(m, i)| {
                 let [ahead, left] = safe.get(&m.id).copied().unwrap_or([m.ahead, m.left]);
                 let neighbours = self.neighbours(&all, placed.len(), i, &goals);
+                let scale_refs = self.scale_refs(&all, i, p.capture_time_s);
                 UnitMotion {
                     robot_id: m.id,
                     frame: p.frame,
@@ -546,7 +608,7 @@ impl ControlUnit {
                     ahead_m: ahead,
                     left_m: left,
                     camera_id: self.config.camera.clone(),
-                    neighbour_px: Vec::new(),
+                    scale_refs,
                     neighbours,
                 }
             })
@@ -627,6 +689,7 @@ mod tests {
                 camera: "cam1".into(),
                 rectification: mode,
                 valid_for_s: 0.4,
+                scale_free: false,
             },
             &target,
         )
@@ -691,6 +754,84 @@ mod tests {
         assert_eq!((u.counters().received, u.counters().sent), (1, 2));
     }
 
+    /// The scale-free unit by hand, on the last test's frame. Two robots
+    /// always fit a similarity: both vectors are zero, the scale is the
+    /// robots' 0.447214 apart over the template's 0.4. Robot 1 is 0.447214
+    /// from robot 2 and 0.604152 from robot 3: its scale references,
+    /// nearest first; robot 3 first once another unit drives it. The
+    /// landmarks said to be 2 apart instead of 1 double every distance
+    /// (the unit's length halves); the safety filter is refused (no
+    /// metres).
+    #[test]
+    fn a_scale_free_unit_sends_its_robots_distances_in_its_own_units() {
+        let obs = frame(vec![
+            robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+            robot(2, (220.0, 240.0), Some((220.0, 250.0))),
+            robot(3, (250.0, 250.0), None),
+        ]);
+        let scale_free = |size: f64| {
+            let u = unit();
+            let mode = RectificationMode::Rectangle {
+                layout: RectangleLayout {
+                    ids: [0, 1, 2, 3],
+                    width: size,
+                    height: size,
+                },
+                method: RectangleMethod::FourPoint,
+            };
+            ControlUnit {
+                config: UnitConfig {
+                    scale_free: true,
+                    rectification: mode,
+                    ..u.config.clone()
+                },
+                ..u
+            }
+        };
+        let mut u = scale_free(1.0);
+        let f = u.on_points(&points("cam1", 7, obs.clone())).unwrap();
+        assert!((f.output.scale - 1.25f64.sqrt()).abs() < 1e-9);
+        let refs = |m: &UnitMotion| -> Vec<(RobotId, f64)> {
+            m.scale_refs
+                .iter()
+                .map(|r| (r.robot_id, r.distance))
+                .collect()
+        };
+        for m in &f.motions {
+            assert!(m.ahead_m.abs() < 1e-9 && m.left_m.abs() < 1e-9, "{m:?}");
+        }
+        let r = refs(&f.motions[0]);
+        assert_eq!((r[0].0, r[1].0, r.len()), (2, 3, 2));
+        assert!(
+            (r[0].1 - 0.2f64.sqrt()).abs() < 1e-9 && (r[1].1 - 0.604_152).abs() < 1e-6,
+            "{r:?}"
+        );
+        let mut two = scale_free(2.0);
+        let g = two.on_points(&points("cam1", 7, obs.clone())).unwrap();
+        let doubled = refs(&g.motions[0]);
+        assert_eq!(doubled.len(), 2);
+        for (a, b) in doubled.iter().zip(&r) {
+            assert!(a.0 == b.0 && (a.1 - 2.0 * b.1).abs() < 1e-9, "{doubled:?}");
+        }
+        // Another unit drives robot 3: it comes first.
+        u.on_peer_view(&UnitStatus {
+            camera_id: "cam2".into(),
+            frame: 3,
+            stamp_s: 12.5,
+            seen: vec![3],
+            driven: vec![3],
+            cost_m2: 0.0,
+        });
+        let f = u.on_points(&points("cam1", 8, obs)).unwrap();
+        assert_eq!(refs(&f.motions[0])[0].0, 3);
+        assert_eq!(
+            scale_free(1.0)
+                .with_safety(SafetyConfig::default(), MotionGains::default())
+                .err(),
+            Some(UnitSafetyError::ScaleFree)
+        );
+    }
+
     /// Robots 1 and 2, 0.15 m apart and facing each other, that must
     /// cross to reach their places (the template has 1 on the right of
     /// 2), robot 3 0.4 m off, and (`far`) robot 4 without a front point
@@ -717,6 +858,7 @@ mod tests {
             camera: "cam1".into(),
             rectification: mode,
             valid_for_s: 0.4,
+            scale_free: false,
         };
         (target, frame(now), config)
     }

@@ -9,7 +9,7 @@ use thiserror::Error;
 
 /// The wire version this build speaks.
 /// Version 2: typed node details and robot command states.
-pub const PROTOCOL_VERSION: u8 = 7;
+pub const PROTOCOL_VERSION: u8 = 8;
 
 /// Why bytes are not a valid message.
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -187,26 +187,42 @@ pub struct UnitMotion {
     pub stamp_s: f64,
     /// How long after `stamp_s` it may be summed, seconds.
     pub valid_for_s: f64,
-    /// The vector's component along the robot's heading, metres
-    /// (rectified units without a metric layout).
+    /// The vector's component along the robot's heading, metres; in
+    /// the scale-free mode (`scale_refs` not empty) the unit's own unit of
+    /// length (its landmarks' size, which it is not told),
+    /// which only the ratios of `scale_refs` relate to another unit's.
     pub ahead_m: f64,
     /// Its component to the robot's left.
     pub left_m: f64,
     /// The unit's camera (also the key's last chunk).
     pub camera_id: String,
-    /// Scale-free mode (Aranda et al., IEEE TCST 2019): the image
-    /// distances, pixels, from this robot to its nearest neighbours in
-    /// the unit's view, for the robot to rescale the units' vectors by;
-    /// empty otherwise.
-    pub neighbour_px: Vec<f64>,
+    /// Scale-free mode (Aranda et al., IEEE TCST 27(4), 2019): the
+    /// distances, in the unit's own units (those of `ahead_m`), from this
+    /// robot to robots the unit sees, for the robot to rescale its units'
+    /// vectors by the ratios of the distances two units give to one
+    /// robot; empty in the metric mode.
+    pub scale_refs: Vec<ScaleRef>,
     /// The robots near this one in the unit's view, for the agent's
     /// safety filter (`robot_agent::avoid`), nearest first; empty when
     /// the unit's safety filter is off.
     pub neighbours: Vec<Neighbour>,
 }
 
-/// The most neighbour distances a [`UnitMotion`] carries.
-pub const MAX_NEIGHBOUR_DISTANCES: usize = 8;
+/// The most scale references a [`UnitMotion`] carries.
+pub const MAX_SCALE_REFS: usize = 8;
+
+/// A distance a scale-free unit measured from a robot to another robot
+/// it sees ([`UnitMotion::scale_refs`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct ScaleRef {
+    /// The other robot.
+    #[serde(with = "le_u32")]
+    #[cfg_attr(feature = "schema", schemars(with = "u32"))]
+    pub robot_id: RobotId,
+    /// How far it is, in the unit's own units.
+    pub distance: f64,
+}
 
 /// The most neighbours a [`UnitMotion`] carries.
 pub const MAX_NEIGHBOURS: usize = 24;
@@ -241,7 +257,7 @@ impl Message for UnitMotion {
             "UnitMotion",
             [self.stamp_s, self.valid_for_s, self.ahead_m, self.left_m]
                 .into_iter()
-                .chain(self.neighbour_px.iter().copied())
+                .chain(self.scale_refs.iter().map(|r| r.distance))
                 .chain(self.neighbours.iter().flat_map(|n| {
                     [n.ahead_m, n.left_m, n.heading_rad.unwrap_or(0.0)]
                         .into_iter()
@@ -260,11 +276,14 @@ impl Message for UnitMotion {
                 "camera_id must be a key chunk (letters, digits, `-`, `_`, `.`)",
             ));
         }
-        if self.neighbour_px.len() > MAX_NEIGHBOUR_DISTANCES {
-            return Err(invalid("at most 8 neighbour distances"));
+        if self.scale_refs.len() > MAX_SCALE_REFS {
+            return Err(invalid("at most 8 scale references"));
         }
-        if self.neighbour_px.iter().any(|d| !(*d > 0.0)) {
-            return Err(invalid("neighbour distances must be positive"));
+        if self.scale_refs.iter().any(|r| !(r.distance > 0.0)) {
+            return Err(invalid("scale references' distances must be positive"));
+        }
+        if self.scale_refs.iter().any(|r| r.robot_id == self.robot_id) {
+            return Err(invalid("a robot is not its own scale reference"));
         }
         if self.neighbours.len() > MAX_NEIGHBOURS {
             return Err(invalid("at most 24 neighbours"));

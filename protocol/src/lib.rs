@@ -46,8 +46,8 @@ pub use clock::Clock;
 pub use codec::{decode, encode, DecodeError, Message, PROTOCOL_VERSION};
 pub use config_error::ConfigError;
 pub use controller_to_agent::{
-    law, law_inverse, MotionGains, Neighbour, UnitMotion, UnitStatus, VelocityCommand,
-    MAX_NEIGHBOURS,
+    law, law_inverse, MotionGains, Neighbour, ScaleRef, UnitMotion, UnitStatus, VelocityCommand,
+    MAX_NEIGHBOURS, MAX_SCALE_REFS,
 };
 pub use controller_to_operator::{
     CommandState, ControllerStatus, Counters, MotionPhase, MotionStatus, PositioningStatus,

@@ -187,7 +187,7 @@ fn every_message_round_trips_strictly() {
         ahead_m: -0.5,
         left_m: 0.0,
         camera_id: "uav-2".into(),
-        neighbour_px: vec![],
+        scale_refs: vec![],
         neighbours: vec![],
     });
 }
@@ -470,9 +470,10 @@ fn image_points_layout_matches_protocol_md() {
 
 /// A control unit's motion vector: the fixed head (u32 robot id, u64
 /// frame, four f64) at fixed offsets, then the camera id and the
-/// neighbour distances (varint lengths), as docs/PROTOCOL.md shows; a
+/// scale references (varint lengths), as docs/PROTOCOL.md shows; a
 /// non-positive validity, a camera id that is no key chunk, a non-finite
-/// or non-positive distance, or too many distances are refused.
+/// or non-positive distance, too many references or one to the robot
+/// itself are refused.
 #[test]
 fn unit_motion_layout_and_refusals() {
     use protocol::UnitMotion;
@@ -484,7 +485,10 @@ fn unit_motion_layout_and_refusals() {
         ahead_m: 0.25,
         left_m: -0.125,
         camera_id: "cam1".into(),
-        neighbour_px: vec![80.0],
+        scale_refs: vec![protocol::ScaleRef {
+            robot_id: 4,
+            distance: 80.0,
+        }],
         neighbours: vec![protocol::Neighbour {
             robot_id: 4,
             ahead_m: 0.5,
@@ -501,6 +505,8 @@ fn unit_motion_layout_and_refusals() {
         want.extend_from_slice(&x.to_le_bytes());
     }
     want.extend_from_slice(&[4, b'c', b'a', b'm', b'1', 1]);
+    // One scale reference: its fixed u32 id and an f64.
+    want.extend_from_slice(&4u32.to_le_bytes());
     want.extend_from_slice(&80f64.to_le_bytes());
     // One neighbour: its fixed u32 id, two f64, a heading (Some), no goal.
     want.extend_from_slice(&[1, 4, 0, 0, 0]);
@@ -511,7 +517,10 @@ fn unit_motion_layout_and_refusals() {
     want.extend_from_slice(&(-0.5f64).to_le_bytes());
     want.push(0);
     assert_eq!(bytes, want);
-    assert_eq!(bytes.len(), 2 + 4 + 8 + 32 + 5 + 1 + 8 + 1 + 4 + 16 + 9 + 1);
+    assert_eq!(
+        bytes.len(),
+        2 + 4 + 8 + 32 + 5 + 1 + 12 + 1 + 4 + 16 + 9 + 1
+    );
     assert_documented(&bytes);
     assert_eq!(decode::<UnitMotion>(&bytes), Ok(m.clone()));
     let refused = |f: &dyn Fn(&mut UnitMotion)| {
@@ -524,7 +533,7 @@ fn unit_motion_layout_and_refusals() {
         Err(DecodeError::NonFinite("UnitMotion"))
     );
     assert_eq!(
-        refused(&|b| b.neighbour_px[0] = f64::INFINITY),
+        refused(&|b| b.scale_refs[0].distance = f64::INFINITY),
         Err(DecodeError::NonFinite("UnitMotion"))
     );
     assert_eq!(
@@ -535,11 +544,12 @@ fn unit_motion_layout_and_refusals() {
         &|b: &mut UnitMotion| b.valid_for_s = 0.0,
         &|b: &mut UnitMotion| b.camera_id = "cam/1".into(),
         &|b: &mut UnitMotion| b.camera_id = String::new(),
-        &|b: &mut UnitMotion| b.neighbour_px = vec![0.0],
-        &|b: &mut UnitMotion| b.neighbour_px = vec![1.0; 9],
+        &|b: &mut UnitMotion| b.scale_refs[0].distance = 0.0,
+        &|b: &mut UnitMotion| b.scale_refs = vec![b.scale_refs[0]; 9],
+        &|b: &mut UnitMotion| b.scale_refs[0].robot_id = 3,
         &|b: &mut UnitMotion| b.neighbours[0].robot_id = 3,
         &|b: &mut UnitMotion| b.neighbours = vec![b.neighbours[0]; 25],
-    ] as [&dyn Fn(&mut UnitMotion); 7]
+    ] as [&dyn Fn(&mut UnitMotion); 8]
     {
         assert!(
             matches!(refused(f), Err(DecodeError::Invalid { .. })),

@@ -21,6 +21,24 @@
 //! valid while every vector in it is, which the agent applies through its
 //! usual caps, watchdog and stop rules (`crate::step`). Pure: time is
 //! passed in.
+//!
+//! **Scale-free units** (Aranda et al., IEEE TCST 27(4), 2019, eq. (4)):
+//! each unit's vector is in that unit's own unknown scale `r_j`, and
+//! tells the distances, in that scale, from the robot to robots the unit
+//! sees (`UnitMotion::scale_refs`). Two units `j` and `k` that both see
+//! the robot see another robot in common (the paper's TC3), so the robot
+//! knows their scales' ratio `r_kj = r_k / r_j`: the sum of the distances
+//! to their common robots by `k` over that by `j`. The sum is then
+//!
+//! ```text
+//! M_g = 1 / |C| sum_j (sum_k r_kj) M_j      (r_jj = 1)
+//! ```
+//!
+//! that is `r sum_j (x_d,j - x)` with `r` the mean of the units' scales:
+//! every unit's vector enters at one scale (the paper's eq. (5)). Two
+//! units that tell of no robot in common (or a metric unit, which tells
+//! of none) count `r_kj = 1`, and the sum says how many such pairs it
+//! had ([`Sum::unscaled`]).
 
 use protocol::{RobotId, VelocityCommand};
 
@@ -41,6 +59,9 @@ pub struct UnitVector {
     pub left: f64,
     /// The robots near it that the unit saw (for [`crate::avoid`]).
     pub neighbours: Vec<protocol::Neighbour>,
+    /// Scale-free units: the distances to robots the unit sees, in the
+    /// vector's units (module docs); empty for a metric unit.
+    pub scale_refs: Vec<protocol::ScaleRef>,
 }
 
 pub use protocol::controller_to_agent::{law, MotionGains};
@@ -58,6 +79,23 @@ pub struct Sum {
     pub expires_s: f64,
     /// The newest frame among them.
     pub frame: u64,
+    /// Pairs of them without a scale ratio (neither metric nor sharing a
+    /// scale reference), each counted once: summed as if of one scale.
+    pub unscaled: usize,
+}
+
+/// `r_kj = r_k / r_j` of two units' vectors (module docs): the sum of
+/// `k`'s distances to the robots both tell of over `j`'s; `None` when
+/// they tell of none in common.
+pub fn scale_ratio(k: &[protocol::ScaleRef], j: &[protocol::ScaleRef]) -> Option<f64> {
+    let (mut dk, mut dj) = (0.0, 0.0);
+    for a in k {
+        if let Some(b) = j.iter().find(|b| b.robot_id == a.robot_id) {
+            dk += a.distance;
+            dj += b.distance;
+        }
+    }
+    (dj > 0.0 && dk > 0.0).then(|| dk / dj)
 }
 
 /// The vectors a robot has, the newest of each unit.
@@ -105,9 +143,29 @@ impl Combiner {
             oldest_s: first.stamp_s,
             expires_s: first.stamp_s + first.valid_for_s,
             frame: first.frame,
+            unscaled: 0,
         };
-        for u in &self.latest {
-            s.vector = [s.vector[0] + u.ahead, s.vector[1] + u.left];
+        let n = self.latest.len();
+        for (a, u) in self.latest.iter().enumerate() {
+            // sum_k r_kj over the units k (r_jj = 1), over |C|.
+            let mut weight = 1.0;
+            for (b, other) in self.latest.iter().enumerate().filter(|&(b, _)| b != a) {
+                let scaled = !u.scale_refs.is_empty() && !other.scale_refs.is_empty();
+                match scaled
+                    .then(|| scale_ratio(&other.scale_refs, &u.scale_refs))
+                    .flatten()
+                {
+                    Some(r) => weight += r,
+                    None => {
+                        weight += 1.0;
+                        if scaled && b > a {
+                            s.unscaled += 1;
+                        }
+                    }
+                }
+            }
+            let w = weight / n as f64;
+            s.vector = [s.vector[0] + w * u.ahead, s.vector[1] + w * u.left];
             s.units += 1;
             s.oldest_s = s.oldest_s.min(u.stamp_s);
             s.expires_s = s.expires_s.min(u.stamp_s + u.valid_for_s);
@@ -171,6 +229,7 @@ mod tests {
             ahead,
             left,
             neighbours: Vec::new(),
+            scale_refs: Vec::new(),
         }
     }
 
@@ -246,5 +305,66 @@ mod tests {
         // At 1.31 b has run out: a alone, valid until 1.5.
         let cmd = c.command(4, 18, 1.31, G).unwrap();
         assert!((cmd.valid_for_s - 0.5).abs() < 1e-12 && cmd.angular_radps.abs() < 1e-12);
+    }
+
+    fn refs(r: &[(RobotId, f64)]) -> Vec<protocol::ScaleRef> {
+        r.iter()
+            .map(|&(robot_id, distance)| protocol::ScaleRef { robot_id, distance })
+            .collect()
+    }
+
+    /// Scale-free units by hand (TCST 2019, eq. (4)-(6)). The robot is
+    /// 1 m from robot 7; unit a's scale is 2 per metre, unit b's 6: a
+    /// tells of robot 7 at 2 (and of robot 8, which b does not see), b at
+    /// 6, so r_ba = 3 and r_ab = 1/3. Both want it 0.1 m ahead (a: 0.2,
+    /// b: 0.6), a also 0.05 m to the left (0.1). The sum is 1/2 [(1 + 3)
+    /// (0.2, 0.1) + (1 + 1/3) (0.6, 0)] = (0.8, 0.2): the mean scale 4
+    /// times the metric sum (0.2, 0.05). Without a common robot the pair
+    /// sums unscaled and is counted; metric units sum as before.
+    #[test]
+    fn scale_free_vectors_are_rescaled_by_their_units_distances() {
+        let mut c = Combiner::default();
+        c.receive(UnitVector {
+            scale_refs: refs(&[(8, 1.0), (7, 2.0)]),
+            ..unit("a", 1.0, 0.2, 0.1)
+        });
+        c.receive(UnitVector {
+            scale_refs: refs(&[(7, 6.0)]),
+            ..unit("b", 1.0, 0.6, 0.0)
+        });
+        let s = c.sum(1.1).unwrap();
+        assert!(
+            (s.vector[0] - 0.8).abs() < 1e-12 && (s.vector[1] - 0.2).abs() < 1e-12,
+            "{s:?}"
+        );
+        assert_eq!((s.units, s.unscaled), (2, 0));
+        assert_eq!(
+            scale_ratio(&refs(&[(7, 6.0)]), &refs(&[(7, 2.0), (8, 1.0)])),
+            Some(3.0)
+        );
+        // Several common robots: the ratio of the sums, (3 + 9) / (1 + 2).
+        assert_eq!(
+            scale_ratio(&refs(&[(7, 3.0), (9, 9.0)]), &refs(&[(9, 2.0), (7, 1.0)])),
+            Some(4.0)
+        );
+        assert_eq!(scale_ratio(&refs(&[(7, 3.0)]), &refs(&[(9, 2.0)])), None);
+        // b tells of robot 9 only: no ratio, the plain sum, one pair told.
+        c.receive(UnitVector {
+            scale_refs: refs(&[(9, 6.0)]),
+            ..unit("b", 1.05, 0.6, 0.0)
+        });
+        let s = c.sum(1.1).unwrap();
+        assert!(
+            (s.vector[0] - 0.8).abs() < 1e-12 && (s.vector[1] - 0.1).abs() < 1e-12,
+            "{s:?}"
+        );
+        assert_eq!(s.unscaled, 1);
+        // One scale-free unit alone: its vector as it is.
+        let mut one = Combiner::default();
+        one.receive(UnitVector {
+            scale_refs: refs(&[(7, 2.0)]),
+            ..unit("a", 1.0, 0.2, 0.1)
+        });
+        assert_eq!(one.sum(1.1).unwrap().vector, [0.2, 0.1]);
     }
 }

@@ -497,6 +497,7 @@ impl AgentNode {
             ahead: m.ahead_m,
             left: m.left_m,
             neighbours: m.neighbours.clone(),
+            scale_refs: m.scale_refs.clone(),
         }) {
             Some(format!(
                 "camera {camera}'s motion vector of frame {} dropped (not newer than its last)",
@@ -936,7 +937,7 @@ mod tests {
             ahead_m: ahead,
             left_m: left,
             camera_id: camera.into(),
-            neighbour_px: vec![],
+            scale_refs: vec![],
             neighbours: vec![],
         }
     }

@@ -32,6 +32,37 @@ pub fn rigid_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
     100.0 * (err / rad).sqrt()
 }
 
+/// [`rigid_error_percent`] for a formation of free size: the RMS
+/// distance between the robots and the target shape after the best
+/// *similarity* (rotation, scale, translation) of the shape onto them, as
+/// a percentage of the scaled shape's RMS radius; 100 when the best
+/// scale is zero (no shape at all).
+pub fn similarity_error_percent(current: &[RobotPose], target: &[RobotPose]) -> f64 {
+    let n = current.len().min(target.len());
+    let (current, target) = (&current[..n], &target[..n]);
+    let (c, t, _, _) = rigid_fit(current, target);
+    // a + ib = sum conj(q) p / sum |q|^2 (q the shape, p the robots, centred).
+    let (mut re, mut im, mut qq) = (0.0, 0.0, 0.0);
+    for (p, q) in current.iter().zip(target) {
+        let (px, py, qx, qy) = (p.x_m - c.0, p.y_m - c.1, q.x_m - t.0, q.y_m - t.1);
+        re += qx * px + qy * py;
+        im += qx * py - qy * px;
+        qq += qx * qx + qy * qy;
+    }
+    if !(qq > 0.0) || re.hypot(im) == 0.0 {
+        return 100.0;
+    }
+    let (a, b) = (re / qq, im / qq);
+    let (mut err, mut rad) = (0.0, 0.0);
+    for (p, q) in current.iter().zip(target) {
+        let (qx, qy) = (q.x_m - t.0, q.y_m - t.1);
+        let (rx, ry) = (a * qx - b * qy, b * qx + a * qy);
+        err += (p.x_m - c.0 - rx).powi(2) + (p.y_m - c.1 - ry).powi(2);
+        rad += rx * rx + ry * ry;
+    }
+    100.0 * (err / rad).sqrt()
+}
+
 /// The best rigid alignment of `target` onto `current` (paired by index):
 /// their centroids and the rotation's cosine and sine.
 fn rigid_fit(current: &[RobotPose], target: &[RobotPose]) -> ((f64, f64), (f64, f64), f64, f64) {
@@ -353,6 +384,65 @@ mod tests {
         assert!(rigid_error_percent(&c, &t) < 1e-12);
         assert!(distance_error_percent(&c, &t) < 1e-12);
         assert!(heading_error_deg(&c, &t) < 1e-9);
+    }
+
+    /// The similarity error by hand: a unit square's corners against the
+    /// same square doubled, turned and moved: 0 (the rigid error is not).
+    /// One corner 0.2 out on x of a doubled square with corners at +-1:
+    /// the best similarity of the shape is found by hand from sum conj(q)
+    /// p / sum |q|^2 with q = (+-0.5, +-0.5) and the centred robots; the
+    /// error is checked against that; no shape at all gives 100.
+    #[test]
+    fn similarity_error_by_hand() {
+        let t: Vec<RobotPose> = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+            .iter()
+            .map(|&(x, y)| pose(x, y, 0.0))
+            .collect();
+        let (sn, cs) = 0.4f64.sin_cos();
+        let c: Vec<RobotPose> = t
+            .iter()
+            .map(|p| {
+                pose(
+                    5.0 + 2.0 * (cs * p.x_m - sn * p.y_m),
+                    2.0 * (sn * p.x_m + cs * p.y_m),
+                    0.0,
+                )
+            })
+            .collect();
+        assert!(similarity_error_percent(&c, &t) < 1e-12);
+        assert!(rigid_error_percent(&c, &t) > 50.0);
+        // Robots at (-1, -1), (1.2, -1), (1, 1), (-1, 1): centroid (0.05,
+        // 0); centred p = (-1.05, -1), (1.15, -1), (0.95, 1), (-1.05, 1);
+        // q = (-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5), sum |q|^2
+        // = 2; re = sum q.p = 0.5 (1.05 + 1 + 1.15 + 1 + 0.95 + 1 + 1.05 +
+        // 1) = 4.1, im = sum q x p = 0.1: the similarity a + ib = 2.05 +
+        // 0.05 i; the error and the radius from it.
+        let c = [
+            pose(-1.0, -1.0, 0.0),
+            pose(1.2, -1.0, 0.0),
+            pose(1.0, 1.0, 0.0),
+            pose(-1.0, 1.0, 0.0),
+        ];
+        let p = [(-1.05, -1.0), (1.15, -1.0), (0.95, 1.0), (-1.05, 1.0)];
+        let q = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
+        let re: f64 = p.iter().zip(&q).map(|(p, q)| q.0 * p.0 + q.1 * p.1).sum();
+        let im: f64 = p.iter().zip(&q).map(|(p, q)| q.0 * p.1 - q.1 * p.0).sum();
+        assert!(
+            (re - 4.1).abs() < 1e-12 && (im - 0.1).abs() < 1e-12,
+            "{re} {im}"
+        );
+        let (mut err, mut rad) = (0.0, 0.0);
+        let (a, b) = (re / 2.0, im / 2.0);
+        for (p, q) in p.iter().zip(&q) {
+            let r = (a * q.0 - b * q.1, b * q.0 + a * q.1);
+            err += (p.0 - r.0).powi(2) + (p.1 - r.1).powi(2);
+            rad += r.0 * r.0 + r.1 * r.1;
+        }
+        let want = 100.0 * (err / rad).sqrt();
+        assert!((similarity_error_percent(&c, &t) - want).abs() < 1e-9);
+        assert!(want > 4.0 && want < 8.0, "{want}");
+        let point = vec![pose(1.0, 1.0, 0.0); 4];
+        assert_eq!(similarity_error_percent(&point, &t), 100.0);
     }
 
     #[test]

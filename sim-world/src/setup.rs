@@ -83,6 +83,10 @@ pub struct ConvergenceSpec {
     /// pairs the robots with the places that fit them best
     /// ([`crate::metrics::matched_target`]), not by id.
     pub unlabelled: bool,
+    /// The formation's size is free (scale-free units, Aranda et al.,
+    /// IEEE TCST 2019): the formation error is the shape's, after the
+    /// best similarity ([`crate::metrics::similarity_error_percent`]).
+    pub any_size: bool,
 }
 
 impl Default for ConvergenceSpec {
@@ -93,6 +97,7 @@ impl Default for ConvergenceSpec {
             hold_s: 2.0,
             stop_when_converged: true,
             unlabelled: false,
+            any_size: false,
         }
     }
 }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::leader::{LeaderMeter, LeaderTruth};
 use crate::metrics::{
     distance_error_percent, heading_error_deg, matched_target, rematched_target,
-    rigid_error_percent,
+    rigid_error_percent, similarity_error_percent,
 };
 use crate::motion::CameraRig;
 use crate::setup::{SetupError, WorldSetup};
@@ -242,6 +242,16 @@ impl Simulation {
         self.heading_error
     }
 
+    // The formation error now: after the best rigid alignment, or the best
+    // similarity when the formation's size is free.
+    fn shape_error(&self) -> f64 {
+        if self.setup.convergence.any_size {
+            similarity_error_percent(&self.poses, &self.target)
+        } else {
+            rigid_error_percent(&self.poses, &self.target)
+        }
+    }
+
     /// Measures the formation now, tracks convergence, and tells whether the
     /// run ends here (time limit, or converged when it stops at that).
     pub fn check_end(&mut self) -> bool {
@@ -260,7 +270,7 @@ impl Simulation {
                 self.matched_at_s = t;
             }
         }
-        self.formation_error = rigid_error_percent(&self.poses, &self.target);
+        self.formation_error = self.shape_error();
         self.heading_error = heading_error_deg(&self.poses, &self.target);
         self.record_headings(t);
         let conv = &self.setup.convergence;
@@ -489,7 +499,7 @@ impl Simulation {
     /// The ground truth so far.
     pub fn ground_truth(&self) -> GroundTruth {
         let conv = &self.setup.convergence;
-        let formation = rigid_error_percent(&self.poses, &self.target);
+        let formation = self.shape_error();
         let heading = heading_error_deg(&self.poses, &self.target);
         // A run that goes on after converging must also end within the bounds.
         let positioning = self

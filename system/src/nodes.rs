@@ -269,6 +269,11 @@ impl NodeSettings {
                 let mut file = controller_file.clone();
                 file.rectification.landmark_ids = l.ids;
                 file.rectification.size_m = Some(l.size_m);
+                // A scale-free unit is told its landmarks' shape alone.
+                if scn.target.scale == crate::scenario::TargetScale::Free {
+                    file.rectification.size_m = None;
+                    file.rectification.aspect_ratio = Some(l.size_m[0] / l.size_m[1]);
+                }
                 (id, file)
             })
             .collect();
@@ -559,7 +564,7 @@ impl NodeSettings {
             }
         }
         if roles.contains(&NodeRole::Controller) {
-            for (id, _) in &self.units {
+            for (id, file) in &self.units {
                 push(
                     format!("unit-{id}"),
                     Role::Controller,
@@ -576,7 +581,15 @@ impl NodeSettings {
                         &clock,
                         "--command-valid-ms",
                         &self.command_valid_ms.to_string(),
-                    ]),
+                    ])
+                    .into_iter()
+                    .chain(
+                        file.rectification
+                            .size_m
+                            .is_none()
+                            .then(|| "--scale-free".to_string()),
+                    )
+                    .collect(),
                 );
             }
         }
@@ -1051,6 +1064,80 @@ mod tests {
     fn parse<P: Parser>(c: &NodeCommand) -> P {
         P::try_parse_from(std::iter::once(c.program.to_string()).chain(c.args.iter().cloned()))
             .unwrap_or_else(|e| panic!("{} {:?}: {e}", c.program, c.args))
+    }
+
+    /// Scale-free units (`[target] scale = "free"`): each unit's file has
+    /// its landmarks' shape (aspect ratio) and no size, each unit's line
+    /// says `--scale-free`, no agent filters (no metres), and the world
+    /// measures the shape at any size. A scale-free scenario with one
+    /// camera, or with the filter asked for, is refused by name.
+    #[test]
+    fn scale_free_units_are_told_no_size() {
+        let scn = scenario("two-cameras-scale-free.toml");
+        let settings = NodeSettings::from_scenario(&scn).expect("settings");
+        for (_, f) in &settings.units {
+            assert_eq!(f.rectification.size_m, None);
+            assert_eq!(f.rectification.aspect_ratio, Some(0.5 / 0.8));
+            assert_eq!(f.validate().expect("valid").control.safety, None);
+        }
+        assert!(settings.units_safety().is_none());
+        assert!(settings.world.convergence.any_size);
+        let files = NodeFiles::in_dir(Path::new("/runs/free"));
+        let launch = Launch {
+            clock: Clock::Lockstep,
+            speed: 1.0,
+            connection: Connection {
+                peer_links: false,
+                endpoint: "tcp/127.0.0.1:7447".into(),
+                namespace: "rendezvous/free".into(),
+                exit_with_parent: true,
+                lab: None,
+            },
+        };
+        let plan = settings.commands(&files, &launch, &NodeRole::ALL);
+        let mut units = 0;
+        for c in &plan {
+            match c.program {
+                "controller-node" => {
+                    let controller_node::cli::Command::Run { scale_free, .. } =
+                        parse::<controller_node::cli::Cli>(c).command
+                    else {
+                        panic!("not run: {:?}", c.args);
+                    };
+                    assert!(scale_free, "{:?}", c.args);
+                    units += 1;
+                }
+                "robot-agent" => assert_eq!(parse::<robot_agent::cli::Cli>(c).safety, None),
+                _ => {}
+            }
+        }
+        assert_eq!(units, 2);
+        let text = std::fs::read_to_string(format!(
+            "{}/../scenarios/two-cameras-scale-free.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        let filtered = format!("{text}\n[controller.safety]\nenabled = true\n");
+        let e = Scenario::parse(&filtered).expect_err("filter").to_string();
+        assert!(
+            e.contains("controller.safety.enabled") && e.contains("metres"),
+            "{e}"
+        );
+        let start = text.find("[[cameras]]").unwrap();
+        let end = text.find("[convergence]").unwrap();
+        let one = format!("{}{}", &text[..start], &text[end..]);
+        let e = Scenario::parse(&one).expect_err("one camera").to_string();
+        assert!(
+            e.contains("target.scale") && e.contains("several cameras"),
+            "{e}"
+        );
+        // The metric scenario's units still get their landmarks' size.
+        let metric = NodeSettings::from_scenario(&scenario("two-cameras.toml")).expect("settings");
+        assert!(metric
+            .units
+            .iter()
+            .all(|(_, f)| f.rectification.size_m.is_some()));
+        assert!(!metric.world.convergence.any_size);
     }
 
     /// Several cameras: a camera node and a control unit per camera, each

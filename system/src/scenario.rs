@@ -142,6 +142,30 @@ pub struct TargetSpec {
     /// [`controller_node::leader`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leader: Option<RobotId>,
+    /// `metric` (default): the formation has the target's size. `free`
+    /// (several cameras only): scale-free control units (Aranda et al.,
+    /// IEEE TCST 27(4), 2019): the formation's size is free, each unit
+    /// rectifies by its landmarks' shape alone (their size is not given
+    /// it), the robots rescale their units' vectors by the distances the
+    /// units tell them, and the run converges on the shape (the error
+    /// after the best similarity). The safety filter needs metres: off.
+    #[serde(default, skip_serializing_if = "is_default_scale")]
+    pub scale: TargetScale,
+}
+
+/// `[target] scale`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetScale {
+    /// The formation has the target's size.
+    #[default]
+    Metric,
+    /// Its size is free (scale-free units).
+    Free,
+}
+
+fn is_default_scale(s: &TargetScale) -> bool {
+    *s == TargetScale::Metric
 }
 
 /// `[teleop]`: the keys a scripted person presses to drive the leader
@@ -778,7 +802,19 @@ stop_when_converged = false
     /// one place; what several cameras do not do yet refused by name.
     fn validate_cameras(&self) -> Result<(), ScenarioError> {
         if self.cameras.is_empty() {
+            if self.target.scale == TargetScale::Free {
+                return Err(invalid(
+                    "target.scale",
+                    "a formation of free size takes several cameras' scale-free units ([[cameras]]); one camera's controller keeps the target's size: remove scale = \"free\"",
+                ));
+            }
             return Ok(());
+        }
+        if self.target.scale == TargetScale::Free && self.controller.safety.enabled == Some(true) {
+            return Err(invalid(
+                "controller.safety.enabled",
+                "the safety filter works in metres, which scale-free units have none of ([target] scale = \"free\"): set enabled = false, or scale = \"metric\"",
+            ));
         }
         if self.cameras.iter().any(|c| c.id == self.camera.id) {
             return Err(invalid(
@@ -1017,6 +1053,7 @@ stop_when_converged = false
             convergence: ConvergenceSpec {
                 unlabelled: self.convergence.unlabelled
                     || self.controller.assignment == AssignmentMode::Free,
+                any_size: self.convergence.any_size || self.target.scale == TargetScale::Free,
                 ..self.convergence.clone()
             },
             travel: match self.positioning {

@@ -99,6 +99,9 @@ impl Units {
                     camera: id.clone(),
                     rectification: unit_settings.rectification,
                     valid_for_s,
+                    // A unit's file without the landmarks' size is a
+                    // scale-free unit's (`[target] scale = "free"`).
+                    scale_free: !unit_settings.metric,
                 },
                 &target,
             );

@@ -83,6 +83,7 @@ fn run(
                     ahead: m.ahead,
                     left: m.left,
                     neighbours: Vec::new(),
+                    scale_refs: Vec::new(),
                 });
             }
         }
@@ -340,6 +341,7 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
                         camera: cam.to_string(),
                         rectification: *mode,
                         valid_for_s: 0.3,
+                        scale_free: false,
                     },
                     &target,
                 )
@@ -466,6 +468,61 @@ fn the_two_camera_scenarios_converge_in_process() {
     }
 }
 
+/// The scale-free case (`scenarios/two-cameras-scale-free.toml`, TCST
+/// 2019): two cameras of different resolutions, one flying and zooming,
+/// units told no scale. In-process, against the ground truth: the team
+/// reaches the square's shape (0.5 % after the best similarity) at a size
+/// of its own, not the template's (the paper's measure against the
+/// template, its inter-robot distances, is far off); the views switch on
+/// the way (the camera graph's links change); deterministic. Measured:
+/// converged at 30.4 s, 0.27 % of shape, the square 0.69 times the
+/// template's size (31 % off its distances), the cameras sharing 2, then
+/// 3, then 4 robots, one contact (no safety filter without metres).
+#[test]
+fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
+    let path = format!(
+        "{}/../scenarios/two-cameras-scale-free.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let scn =
+        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let r = system::run_local(&scn).expect("runs");
+    let g = &r.summary.ground_truth;
+    assert!(g.converged, "{g:?}");
+    assert!(g.final_formation_error_percent < 0.5);
+    // The size: the mean inter-robot distance over the template's.
+    let mean_distance = |p: &[protocol::RobotPose]| {
+        let mut sum = 0.0;
+        for (i, a) in p.iter().enumerate() {
+            for b in &p[i + 1..] {
+                sum += (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
+            }
+        }
+        sum / (p.len() * (p.len() - 1) / 2) as f64
+    };
+    let size = mean_distance(&g.final_poses) / mean_distance(&scn.target_poses());
+    let cams = r.cameras.as_ref().expect("the camera graph");
+    let mut shared: Vec<u32> = cams
+        .timeline
+        .iter()
+        .flat_map(|e| e.links.iter().map(|l| l.2))
+        .collect();
+    shared.dedup();
+    eprintln!(
+        "converged at {:?} s, {:.3} % of shape, {:.1} % off the template's distances, size {size:.3}, shared over time {shared:?}, {} contacts",
+        g.convergence_time_s, g.final_formation_error_percent, g.final_distance_error_percent, g.collisions
+    );
+    assert!(size > 0.5 && size < 0.9, "{size}");
+    assert!(g.final_distance_error_percent > 10.0);
+    assert!(shared.len() >= 3, "the views switch: {shared:?}");
+    assert!(cams.connected && cams.covered, "{cams:?}");
+    let again = system::run_local(&scn).expect("runs");
+    assert_eq!(
+        again.summary.ground_truth.final_poses, g.final_poses,
+        "deterministic"
+    );
+}
+
 /// Issue 26's noise goal, where one camera can see the whole team: with
 /// sigma = 1 px in every camera, the two-camera square
 /// (`scenarios/two-cameras.toml`) ends no farther from its formation than
@@ -580,6 +637,14 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
 /// a grid of 2 to 4 rows along the row. The target image is one high
 /// picture of everything. The filter is on unless `filtered` is false.
 fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system::Scenario) {
+    random_start(k, filtered, false)
+}
+
+/// A random start (`random_several_camera_start`'s); `free`: scale-free
+/// units (`[target] scale = "free"`, the filter off) and every other
+/// drone with a coarser camera (640x480 behind a 2 mm lens: half the
+/// pixels per metre of a 4 mm lens on 1280x960, the same view).
+fn random_start(k: u64, filtered: bool, free: bool) -> (usize, usize, system::Scenario) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + k);
     let cameras = 2 + (k % 4) as usize;
     let n = rng.random_range((3 * cameras).max(8)..=(10 * cameras).min(40));
@@ -604,11 +669,16 @@ fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system:
         .collect();
     let ids: Vec<String> = (1..=n).map(|i| i.to_string()).collect();
     let centre = (first + last) / 2.0;
-    let drone = |x: f64| {
+    let drone = |x: f64, j: usize| {
+        let (radius, lens) = if free && j % 2 == 1 {
+            (200.0, "focal_mm = 2.0, image_size = [640, 480]")
+        } else {
+            (400.0, "focal_mm = 4.0")
+        };
         format!(
-            "motion = {{ kind = \"keep-shared\", position = [{x}, 0.75, 1.9], min_height_m = 1.0, image_radius_px = 400.0, gain_per_s = 0.2 }}\n\
+            "motion = {{ kind = \"keep-shared\", position = [{x}, 0.75, 1.9], min_height_m = 1.0, image_radius_px = {radius:.1}, gain_per_s = 0.2 }}\n\
              aim = {{ kind = \"explicit\", yaw_rad = 0.0, tilt_rad = 0.0, roll_rad = 1.5707963267948966 }}\n\
-             intrinsics = {{ focal_mm = 4.0 }}\n"
+             intrinsics = {{ {lens} }}\n"
         )
     };
     // Each drone's landmarks, keys and values (a table's lines, or an
@@ -625,7 +695,7 @@ fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system:
     let mut text = format!(
         "name = \"study-{k}\"\nduration_s = 600.0\ndt_s = 0.01\nseed = {k}\n\n\
          [robots]\nids = [{}]\nrandom = {{ area = [[{:.2}, 0.2], [{:.2}, 1.3]], min_spacing_m = 0.22 }}\n\n\
-         [target]\nshape = \"custom\"\ncentre = [0.0, 0.0]\npoints = [{}]\n\n\
+         [target]\nshape = \"custom\"\ncentre = [0.0, 0.0]\npoints = [{}]\n{}\n\
          [target.camera]\nmotion = {{ kind = \"static\", position = [{centre}, 0.75, {:.3}] }}\n\
          aim = {{ kind = \"look-at\", point = [{centre}, 0.75, 0.0] }}\nintrinsics = {{ focal_mm = 4.0 }}\n\n\
          [landmarks]\n{}\n\n[camera]\nid = \"c0\"\nfps = 10.0\n{}\n",
@@ -633,14 +703,15 @@ fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system:
         first - 0.4,
         last + 0.4,
         points.join(", "),
+        if free { "scale = \"free\"\n" } else { "" },
         (width + 1.2) / 1.1,
         marks(0, first, "\n"),
-        drone(first),
+        drone(first, 0),
     );
     for (j, &x) in xs.iter().enumerate().skip(1) {
         text += &format!(
             "[[cameras]]\nid = \"c{j}\"\n{}landmarks = {{ {} }}\n\n",
-            drone(x),
+            drone(x, j),
             marks(j, x, ", ")
         );
     }
@@ -648,7 +719,7 @@ fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system:
         "[convergence]\nheading_error_deg = 180.0\n\n[world]\nboundary = [[-3.0, -3.0], [{:.2}, 4.5]]\n\n[agent]\nmax_linear_mps = 0.03\n",
         last + 3.0
     );
-    if !filtered {
+    if !filtered || free {
         text += "\n[controller.safety]\nenabled = false\n";
     }
     let scn = system::Scenario::parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
@@ -754,6 +825,68 @@ fn random_several_camera_starts_with_the_filter_never_touch() {
     assert_eq!(contacts, 0);
     assert!(silent.is_empty(), "not converged, and not said: {silent:?}");
     assert!(2 * converged >= starts / 2, "{converged} of {starts}");
+}
+
+/// The scale-free units (TCST 2019) from the same random starts, every
+/// other drone with a coarser camera, in-process, against the ground
+/// truth: every start reaches the template's shape at a size of its own
+/// (0.5 % after the best similarity); contacts are counted (no filter
+/// without metres). Measured over these 8 starts: 7 converged (median
+/// 48.2 s, slowest 73.6 s), the formations 0.076 to 0.62 times the
+/// template's size, 1,129 contacts; start 3 (5 drones) did not converge.
+/// The least-squares similarity shrinks a formation while its shape is
+/// off (sum (p_d - p).(p - c) <= 0), and a random start is far off, so
+/// the teams end small and the robots touch: the method's size is free,
+/// not kept (docs/SIMULATION.md). At least three quarters must converge.
+/// `STUDY_STARTS=100`: see docs/SIMULATION.md.
+#[test]
+fn random_scale_free_starts_reach_the_shape() {
+    let starts: u64 = std::env::var("STUDY_STARTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let (mut failed, mut times, mut contacts, mut sizes) = (Vec::new(), Vec::new(), 0, Vec::new());
+    for k in 0..starts {
+        let (cameras, n, scn) = random_start(k, false, true);
+        let r = system::run_local(&scn).expect("runs");
+        let g = &r.summary.ground_truth;
+        // The formation's size against the template's: the ratio of
+        // their RMS radii.
+        let radius = |p: &[protocol::RobotPose]| {
+            let (cx, cy) = p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.x_m, a.1 + q.y_m));
+            let (cx, cy) = (cx / p.len() as f64, cy / p.len() as f64);
+            (p.iter()
+                .map(|q| (q.x_m - cx).powi(2) + (q.y_m - cy).powi(2))
+                .sum::<f64>()
+                / p.len() as f64)
+                .sqrt()
+        };
+        let size = radius(&g.final_poses) / radius(&scn.target_poses());
+        eprintln!(
+            "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.3} % of shape), size {size:.3} of the template's, {} contacts",
+            g.converged, g.convergence_time_s, g.final_formation_error_percent, g.collisions
+        );
+        if !g.converged {
+            failed.push(k);
+        }
+        times.extend(g.convergence_time_s);
+        sizes.push(size);
+        contacts += g.collisions;
+    }
+    times.sort_by(f64::total_cmp);
+    sizes.sort_by(f64::total_cmp);
+    eprintln!(
+        "{starts} starts: {} converged, median {:.1} s, slowest {:.1} s; sizes {:.3} to {:.3}; {contacts} contacts",
+        times.len(),
+        times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+        times.last().copied().unwrap_or(f64::NAN),
+        sizes[0],
+        sizes[sizes.len() - 1]
+    );
+    assert!(
+        4 * failed.len() <= starts as usize,
+        "not converged: {failed:?}"
+    );
 }
 
 /// The paper's 40-robot, five-camera case (`scenarios/five-cameras-grid.toml`):

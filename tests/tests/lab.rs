@@ -1924,7 +1924,7 @@ async fn a_cameras_unit_may_drive_robots_under_its_own_name_only() {
         ahead_m: 0.1,
         left_m: 0.0,
         camera_id: camera.into(),
-        neighbour_px: vec![],
+        scale_refs: vec![],
         neighbours: vec![],
     };
     let frame = protocol::ImagePoints {

@@ -44,7 +44,7 @@ fn vector(camera: &str, frame: u64, ahead: f64, left: f64) -> UnitMotion {
         ahead_m: ahead,
         left_m: left,
         camera_id: camera.into(),
-        neighbour_px: vec![],
+        scale_refs: vec![],
         neighbours: vec![],
     }
 }
