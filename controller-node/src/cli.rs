@@ -69,6 +69,13 @@ pub enum Command {
         /// filter is off (it needs metres).
         #[arg(long, requires = "camera")]
         scale_free: bool,
+        /// With `--scale-free`: the formation is never made smaller than
+        /// this many times the template (a floor on the least-squares
+        /// similarity's scale; the template's picture and the unit's
+        /// frames are rectified by the same landmarks, so this is a size
+        /// ratio without metres). Default: no floor.
+        #[arg(long, requires = "scale_free", value_name = "RATIO")]
+        min_scale: Option<f64>,
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,

@@ -374,6 +374,20 @@ pub struct ControllerFile {
     /// another program, the others follow it ([`crate::leader`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub leader: Option<LeaderSection>,
+    /// `[unit]`: a camera's control unit's own settings (several cameras,
+    /// `controller-node run --camera ID`).
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub unit: UnitSection,
+}
+
+/// `[unit]`: what only a control unit reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct UnitSection {
+    /// The least time, seconds, between two changes of the robots the
+    /// unit drives (`controller_node::unit::UnitConfig::dwell_s`); default
+    /// 0: each frame's view.
+    pub dwell_s: Option<f64>,
 }
 
 /// `[geofence]`: a robot the controller sees outside the arena is stopped
@@ -468,6 +482,9 @@ pub struct ControllerSettings {
     pub start: Option<StartPoses>,
     /// The formation's leader, when it has one.
     pub leader: Option<Leader>,
+    /// A control unit's dwell time, seconds (`[unit] dwell_s`, 0 for
+    /// none).
+    pub unit_dwell_s: f64,
 }
 
 fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
@@ -697,6 +714,16 @@ impl ControllerFile {
             motion: self.motion_config(metric)?,
             start,
             leader: self.leader_config()?,
+            unit_dwell_s: match self.unit.dwell_s {
+                None => 0.0,
+                Some(d) if d >= 0.0 && d.is_finite() => d,
+                Some(d) => {
+                    return Err(ConfigError::Invalid {
+                        field: "unit.dwell_s",
+                        problem: format!("{d}: give the seconds, 0 or more (0: each frame's view)"),
+                    })
+                }
+            },
         })
     }
 
@@ -941,5 +968,24 @@ mod tests {
             .validate()
             .unwrap_err();
         assert!(e.to_string().contains("robot_radius_m"), "{e}");
+    }
+
+    /// `[unit] dwell_s`: 0 when absent, the seconds given, a negative one
+    /// refused by name; an unknown key of `[unit]` refused.
+    #[test]
+    fn a_units_dwell_time() {
+        let s = ControllerFile::parse("").unwrap().validate().unwrap();
+        assert_eq!(s.unit_dwell_s, 0.0);
+        let s = ControllerFile::parse("[unit]\ndwell_s = 5.0\n")
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(s.unit_dwell_s, 5.0);
+        let e = ControllerFile::parse("[unit]\ndwell_s = -1.0\n")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("unit.dwell_s"), "{e}");
+        assert!(ControllerFile::parse("[unit]\ndwel_s = 5.0\n").is_err());
     }
 }

@@ -81,6 +81,7 @@ fn run(cli: Cli) -> Result<()> {
             command_valid_ms,
             camera,
             scale_free,
+            min_scale,
             exit_with_parent,
             connect,
         } => {
@@ -92,7 +93,11 @@ fn run(cli: Cli) -> Result<()> {
             );
             if let Some(camera) = camera {
                 return run_unit(
-                    UnitArgs { camera, scale_free },
+                    UnitArgs {
+                        camera,
+                        scale_free,
+                        min_scale,
+                    },
                     &target,
                     &settings,
                     command_valid_ms / 1000.0,
@@ -142,10 +147,15 @@ fn run(cli: Cli) -> Result<()> {
 struct UnitArgs {
     camera: String,
     scale_free: bool,
+    min_scale: Option<f64>,
 }
 
 fn run_unit(
-    UnitArgs { camera, scale_free }: UnitArgs,
+    UnitArgs {
+        camera,
+        scale_free,
+        min_scale,
+    }: UnitArgs,
     target: &Path,
     settings: &controller_node::config::ControllerSettings,
     valid_for_s: f64,
@@ -167,6 +177,11 @@ fn run_unit(
         settings.metric || scale_free,
         "--camera {camera}: a control unit places robots in metres; give the landmarks' size (rectification.size_m) in --settings, or run it scale-free (--scale-free: the formation's size is then free)"
     );
+    let min_scale = min_scale.unwrap_or(0.0);
+    anyhow::ensure!(
+        min_scale.is_finite() && min_scale >= 0.0,
+        "--min-scale {min_scale}: give a ratio of at least 0 (0.5: the formation no smaller than half the template)"
+    );
     let observations = read_observations(target)?;
     let target = controller_node::control::Target::new(&observations, &settings.rectification)
         .with_context(|| format!("target {}", target.display()))?;
@@ -176,6 +191,8 @@ fn run_unit(
             rectification: settings.rectification,
             valid_for_s,
             scale_free,
+            min_scale,
+            dwell_s: settings.unit_dwell_s,
         },
         &target,
     );

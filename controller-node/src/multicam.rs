@@ -100,7 +100,7 @@ pub fn unit_motions(
     seen: &[SeenRobot],
     template: &BTreeMap<RobotId, RectifiedPoint>,
 ) -> Result<UnitOutput, UnitError> {
-    fit(seen, template, false)
+    fit(seen, template, None)
 }
 
 /// The scale-free unit's step (Aranda, Mezouar, López-Nicolás and
@@ -120,17 +120,32 @@ pub fn unit_motions(
 /// them independent of the landmarks too, was measured and dropped: the
 /// gain then grows as the formation shrinks, and dense random teams
 /// collapsed to a few percent of their size.)
+///
+/// `min_scale` (0 for none) is a floor on the fitted scale: the desired
+/// formation is never smaller than `min_scale` times the template. The
+/// least-squares similarity shrinks a formation while its shape is off
+/// (the robots' net motion is inward, `sum (p_d - p).(p - c) <= 0`), and
+/// from a start far from the shape the team would end small, its robots
+/// touching. The floor is a size in the template's own terms, which
+/// needs no metres either: the unit rectifies the template's picture by
+/// the same landmarks as its own frames, so its scale is the size of the
+/// formation it sees over the template's. At the floor the fit is the
+/// least-squares rotation at that scale (the rotation does not depend on
+/// the scale): the T-RO 2015 unit at a known scale, whose vectors also
+/// decrease the cost.
 pub fn unit_motions_scale_free(
     seen: &[SeenRobot],
     template: &BTreeMap<RobotId, RectifiedPoint>,
+    min_scale: f64,
 ) -> Result<UnitOutput, UnitError> {
-    fit(seen, template, true)
+    fit(seen, template, Some(min_scale))
 }
 
+// The fit: the rotation, and the scale when `free` (at least its floor).
 fn fit(
     seen: &[SeenRobot],
     template: &BTreeMap<RobotId, RectifiedPoint>,
-    free: bool,
+    free: Option<f64>,
 ) -> Result<UnitOutput, UnitError> {
     let mut pairs: Vec<(SeenRobot, RectifiedPoint)> = Vec::with_capacity(seen.len());
     for s in seen {
@@ -171,13 +186,14 @@ fn fit(
         .iter()
         .map(|(_, t)| (t.x - ct.0).powi(2) + (t.y - ct.1).powi(2))
         .sum();
-    let scale = if free {
-        if !(spread_t > 0.0) {
-            return Err(UnitError::Degenerate);
+    let scale = match free {
+        Some(floor) => {
+            if !(spread_t > 0.0) {
+                return Err(UnitError::Degenerate);
+            }
+            (dot.hypot(cross) / spread_t).max(floor)
         }
-        dot.hypot(cross) / spread_t
-    } else {
-        1.0
+        None => 1.0,
     };
     let (sn, cs) = rotation.sin_cos();
     let (sn, cs) = (scale * sn, scale * cs);
@@ -462,15 +478,30 @@ mod tests {
     #[test]
     fn the_scale_free_fit_by_hand() {
         let t = template(&[(1, 0.0, 0.0), (2, 2.0, 0.0)]);
-        let u =
-            unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.0, 2.0)], &t).unwrap();
+        let u = unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.0, 2.0)], &t, 0.0)
+            .unwrap();
         assert!((u.scale - 0.5).abs() < 1e-12, "{u:?}");
         assert!(u.cost < 1e-24 && u.rotation.abs() < 1e-12);
-        let u =
-            unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.5, 2.0)], &t).unwrap();
+        let u = unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.5, 2.0)], &t, 0.0)
+            .unwrap();
         assert!((u.rotation - 0.25f64.atan2(0.5)).abs() < 1e-12);
         assert!((u.scale - 1.25f64.sqrt() / 2.0).abs() < 1e-12);
         assert!(u.cost < 1e-24);
+        // A floor of 0.8: the pair 1 apart is placed 1.6 apart about its
+        // centroid, 0.3 to go each, outwards (robot 1, facing +x, backs
+        // 0.3); the cost 1/2 (0.09 + 0.09).
+        let f = unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.0), seen(2, 1.0, 0.0, 2.0)], &t, 0.8)
+            .unwrap();
+        assert!(
+            (f.scale - 0.8).abs() < 1e-12 && (f.cost - 0.09).abs() < 1e-12,
+            "{f:?}"
+        );
+        assert!((f.desired[0].x + 0.3).abs() < 1e-12 && (f.desired[1].x - 1.3).abs() < 1e-12);
+        assert!((f.motions[0].ahead + 0.3).abs() < 1e-12 && f.motions[0].left.abs() < 1e-12);
+        // Above the floor it changes nothing.
+        let g = unit_motions_scale_free(&[seen(1, 0.0, 0.0, 0.0), seen(2, 1.0, 0.0, 2.0)], &t, 0.4)
+            .unwrap();
+        assert!((g.scale - 0.5).abs() < 1e-12 && g.cost < 1e-24);
         // The metric fit keeps the template's size: 0.5 m to go each.
         let m = unit_motions(&[seen(1, 0.0, 0.0, 0.3), seen(2, 1.0, 0.0, 2.0)], &t).unwrap();
         assert!((m.cost - 0.25).abs() < 1e-12 && m.scale == 1.0);
@@ -492,7 +523,7 @@ mod tests {
             seen(3, 0.2, 0.8, -2.0),
             seen(5, 0.6, -0.1, 3.0),
         ];
-        let u = unit_motions_scale_free(&s, &t).unwrap();
+        let u = unit_motions_scale_free(&s, &t, 0.0).unwrap();
         let n = 4.0;
         let c = s.iter().fold((0.0, 0.0), |a, r| {
             (a.0 + r.point.x / n, a.1 + r.point.y / n)
@@ -530,7 +561,7 @@ mod tests {
                 )
             })
             .collect();
-        let w = unit_motions_scale_free(&moved, &t).unwrap();
+        let w = unit_motions_scale_free(&moved, &t, 0.0).unwrap();
         assert!((w.cost - 9.0 * u.cost).abs() < 1e-12 && (w.scale - 3.0 * u.scale).abs() < 1e-12);
         for (m, k) in u.motions.iter().zip(&w.motions) {
             assert!(

@@ -67,6 +67,16 @@ pub struct UnitConfig {
     /// module docs): the formation's size is free and the unit's frame
     /// needs no scale.
     pub scale_free: bool,
+    /// The scale-free mode's floor on the formation's size, times the
+    /// template's (0 for none; [`unit_motions_scale_free`]).
+    pub min_scale: f64,
+    /// The least time, seconds, between two changes of the robots the
+    /// unit drives (its set `S^c_j`; 0: each frame's view): a robot that
+    /// comes into view joins once the set has held this long; one that
+    /// leaves the view leaves at once (nobody drives what it cannot see).
+    /// Switching views converge when each lasts long enough (Aranda et
+    /// al., TCST 2019, Proposition 1: an average dwell time).
+    pub dwell_s: f64,
 }
 
 /// Why a frame gave no vectors.
@@ -189,6 +199,9 @@ pub struct ControlUnit {
     best_at_s: f64,
     stalled_since_s: Option<f64>,
     stalls: u64,
+    // The dwell time: the robots it drives, since when.
+    controlled: std::collections::BTreeSet<RobotId>,
+    controlled_since_s: f64,
 }
 
 /// A unit has stalled when its cost `V_j` has not fallen below this
@@ -223,6 +236,8 @@ impl ControlUnit {
             best_at_s: f64::NAN,
             stalled_since_s: None,
             stalls: 0,
+            controlled: Default::default(),
+            controlled_since_s: f64::NEG_INFINITY,
         }
     }
 
@@ -463,6 +478,25 @@ impl ControlUnit {
         ));
     }
 
+    // The dwell time ([`UnitConfig::dwell_s`]): the robots it drives after
+    // this frame's view `seen` at `now_s`.
+    fn dwell(&mut self, seen: &[RobotId], now_s: f64) -> std::collections::BTreeSet<RobotId> {
+        let seen: std::collections::BTreeSet<RobotId> = seen.iter().copied().collect();
+        let before = self.controlled.len();
+        self.controlled.retain(|r| seen.contains(r));
+        let mut changed = self.controlled.len() != before;
+        let held = now_s - self.controlled_since_s >= self.config.dwell_s;
+        if self.controlled.is_empty() || (held && !changed) {
+            let n = self.controlled.len();
+            self.controlled.extend(seen.iter().copied());
+            changed |= self.controlled.len() != n;
+        }
+        if changed {
+            self.controlled_since_s = now_s;
+        }
+        self.controlled.clone()
+    }
+
     // The scale-free mode: robot `all[i]`'s distances to the others seen,
     // on the unit's frame (its own unit of length), for the robot to
     // rescale this unit's vector to its other units' by (module docs).
@@ -572,6 +606,11 @@ impl ControlUnit {
                 None => no_heading.push((r.id, point)),
             }
         }
+        if self.config.dwell_s > 0.0 {
+            let kept = self.dwell(&seen, p.capture_time_s);
+            placed.retain(|r| kept.contains(&r.id));
+            no_heading.retain(|r| kept.contains(&r.0));
+        }
         // The robots without a heading still place the others (they are
         // part of the view's formation); they get no vector.
         let mut all = placed.clone();
@@ -581,7 +620,7 @@ impl ControlUnit {
             heading: 0.0,
         }));
         let output = if self.config.scale_free {
-            unit_motions_scale_free(&all, &self.template)?
+            unit_motions_scale_free(&all, &self.template, self.config.min_scale)?
         } else {
             unit_motions(&all, &self.template)?
         };
@@ -690,6 +729,8 @@ mod tests {
                 rectification: mode,
                 valid_for_s: 0.4,
                 scale_free: false,
+                min_scale: 0.0,
+                dwell_s: 0.0,
             },
             &target,
         )
@@ -859,8 +900,51 @@ mod tests {
             rectification: mode,
             valid_for_s: 0.4,
             scale_free: false,
+            min_scale: 0.0,
+            dwell_s: 0.0,
         };
         (target, frame(now), config)
+    }
+
+    /// The dwell time by hand (5 s): robots 1 and 2 seen at 0 s are driven
+    /// at once; robot 3 comes into view at 1 s and joins at 5 s, when the
+    /// set has held 5 s; robot 1 leaves the view at 5.5 s and the set at
+    /// once; back at 6 s, it joins at 10.5 s. Without the dwell time each
+    /// frame's view is driven.
+    #[test]
+    fn a_robot_joins_a_units_set_once_the_set_has_held_its_dwell_time() {
+        let (target, all, config) = crossing(false);
+        let at = |u: &mut ControlUnit, frame_no: u64, t: f64, ids: &[RobotId]| -> Vec<RobotId> {
+            let mut obs = all.clone();
+            obs.robots.retain(|r| ids.contains(&r.id));
+            let f = u
+                .on_points(&ImagePoints {
+                    camera_id: "cam1".into(),
+                    frame: frame_no,
+                    capture_time_s: t,
+                    observations: obs,
+                })
+                .unwrap();
+            f.motions.iter().map(|m| m.robot_id).collect()
+        };
+        let mut u = ControlUnit::new(
+            UnitConfig {
+                dwell_s: 5.0,
+                ..config.clone()
+            },
+            &target,
+        );
+        assert_eq!(at(&mut u, 1, 0.0, &[1, 2]), [1, 2]);
+        assert_eq!(at(&mut u, 2, 1.0, &[1, 2, 3]), [1, 2]);
+        assert_eq!(at(&mut u, 3, 4.9, &[1, 2, 3]), [1, 2]);
+        assert_eq!(at(&mut u, 4, 5.0, &[1, 2, 3]), [1, 2, 3]);
+        assert_eq!(at(&mut u, 5, 5.5, &[2, 3]), [2, 3]);
+        assert_eq!(at(&mut u, 6, 6.0, &[1, 2, 3]), [2, 3]);
+        assert_eq!(at(&mut u, 7, 10.4, &[1, 2, 3]), [2, 3]);
+        assert_eq!(at(&mut u, 8, 10.5, &[1, 2, 3]), [1, 2, 3]);
+        let mut free = ControlUnit::new(config, &target);
+        assert_eq!(at(&mut free, 1, 0.0, &[1, 2]), [1, 2]);
+        assert_eq!(at(&mut free, 2, 1.0, &[1, 2, 3]), [1, 2, 3]);
     }
 
     /// The unit's safety filter: robots 1 and 2, 0.15 m apart (rims

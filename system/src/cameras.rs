@@ -41,6 +41,11 @@ pub struct CamerasSummary {
     pub uncovered_views: u64,
     /// Each robot uncovered at some point, with how many views.
     pub ever_uncovered: BTreeMap<RobotId, u64>,
+    /// How many times a unit's set of driven robots changed (the
+    /// topology's switches; with a dwell time, `[controller.unit]
+    /// dwell_s`, at most one per unit per dwell).
+    #[serde(default)]
+    pub switches: u64,
     /// The run over time: `V(t)` and the graph's state, at most one
     /// sample a second, and one more whenever the graph's state changed
     /// (the figure panels `V(t)` and the graph over time).
@@ -76,6 +81,7 @@ pub struct CamerasWatch {
     ever_uncovered: BTreeMap<RobotId, u64>,
     first_stamp_s: Option<f64>,
     timeline: Vec<CamerasSample>,
+    switches: u64,
 }
 
 /// The timeline's spacing, seconds.
@@ -97,6 +103,13 @@ impl CamerasWatch {
             return;
         }
         let stamp_s = v.stamp_s;
+        if self
+            .last
+            .get(&v.camera_id)
+            .is_some_and(|l| l.driven != v.driven)
+        {
+            self.switches += 1;
+        }
         self.last.insert(v.camera_id.clone(), v);
         // Counted once every unit has said something.
         if self.last.len() < self.cameras.len() {
@@ -180,6 +193,7 @@ impl CamerasWatch {
             disconnected: self.disconnected,
             uncovered_views: self.uncovered_views,
             ever_uncovered: self.ever_uncovered.clone(),
+            switches: self.switches,
             timeline: self.timeline.clone(),
         }
     }
@@ -188,6 +202,25 @@ impl CamerasWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A switch is a unit's driven set changing from its last view: two
+    /// here (a: {1, 2} to {1, 2, 3}, back to {1, 2}); b's first view and
+    /// a's unchanged ones are none.
+    #[test]
+    fn switches_count_changes_of_a_units_driven_set() {
+        let mut w = CamerasWatch::new(&[1, 2, 3], &["a".into(), "b".into()]);
+        for (cam, frame, seen) in [
+            ("a", 1, &[1, 2][..]),
+            ("b", 1, &[2, 3][..]),
+            ("a", 2, &[1, 2][..]),
+            ("a", 3, &[1, 2, 3][..]),
+            ("b", 2, &[2, 3][..]),
+            ("a", 4, &[1, 2][..]),
+        ] {
+            w.on_view(view(cam, frame, seen, 0.0));
+        }
+        assert_eq!(w.summary().switches, 2);
+    }
 
     fn view(camera: &str, frame: u64, seen: &[RobotId], cost: f64) -> UnitStatus {
         UnitStatus {

@@ -136,6 +136,10 @@ pub struct NodeSettings {
     /// unit's file (its own landmarks); then a camera node and a unit per
     /// camera replace the camera and the controller. Empty: one camera.
     pub units: Vec<(String, ControllerFile)>,
+    /// Scale-free units (`[target] scale = "free"`, their files without
+    /// the landmarks' size): the floor on the formation's size, times the
+    /// template's (`[target] min_scale`, 0 for none).
+    pub min_scale: f64,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -195,6 +199,7 @@ pub fn controller_file(scn: &Scenario) -> ControllerFile {
             ..AssignmentSection::default()
         },
         geofence: scn.controller.geofence.clone(),
+        unit: scn.controller.unit.clone(),
         // A positioning run only drives the robots to their start poses.
         motion: scn.target.motion.clone().filter(|_| !scn.positioning),
         // ... the leader too.
@@ -279,6 +284,7 @@ impl NodeSettings {
             .collect();
         let settings = Self {
             units,
+            min_scale: scn.target.min_scale.unwrap_or(0.0),
             world: scn.world_setup()?,
             camera,
             controller: controller_file,
@@ -583,12 +589,7 @@ impl NodeSettings {
                         &self.command_valid_ms.to_string(),
                     ])
                     .into_iter()
-                    .chain(
-                        file.rectification
-                            .size_m
-                            .is_none()
-                            .then(|| "--scale-free".to_string()),
-                    )
+                    .chain(scale_free_args(file, self.min_scale))
                     .collect(),
                 );
             }
@@ -827,6 +828,16 @@ pub const BASE_STATION: &str = "base-station";
 /// Pretty JSON of a node file.
 fn json<T: serde::Serialize>(v: &T) -> std::io::Result<String> {
     serde_json::to_string_pretty(v).map_err(std::io::Error::other)
+}
+
+/// A unit's flags for the scale-free mode: none for a unit told its
+/// landmarks' size.
+fn scale_free_args(file: &ControllerFile, min_scale: f64) -> Vec<String> {
+    match (file.rectification.size_m, min_scale > 0.0) {
+        (Some(_), _) => vec![],
+        (None, false) => strings(["--scale-free"]),
+        (None, true) => strings(["--scale-free", "--min-scale", &min_scale.to_string()]),
+    }
 }
 
 fn strings<const N: usize>(a: [&str; N]) -> Vec<String> {
@@ -1073,7 +1084,19 @@ mod tests {
     /// camera, or with the filter asked for, is refused by name.
     #[test]
     fn scale_free_units_are_told_no_size() {
-        let scn = scenario("two-cameras-scale-free.toml");
+        let text = std::fs::read_to_string(format!(
+            "{}/../scenarios/two-cameras-scale-free.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        let floored = text.replace("scale = \"free\"\n", "scale = \"free\"\nmin_scale = 0.6\n");
+        let scn = Scenario::parse(&floored).expect("parses");
+        assert_eq!(
+            NodeSettings::from_scenario(&scn)
+                .expect("settings")
+                .min_scale,
+            0.6
+        );
         let settings = NodeSettings::from_scenario(&scn).expect("settings");
         for (_, f) in &settings.units {
             assert_eq!(f.rectification.size_m, None);
@@ -1099,12 +1122,16 @@ mod tests {
         for c in &plan {
             match c.program {
                 "controller-node" => {
-                    let controller_node::cli::Command::Run { scale_free, .. } =
-                        parse::<controller_node::cli::Cli>(c).command
+                    let controller_node::cli::Command::Run {
+                        scale_free,
+                        min_scale,
+                        ..
+                    } = parse::<controller_node::cli::Cli>(c).command
                     else {
                         panic!("not run: {:?}", c.args);
                     };
                     assert!(scale_free, "{:?}", c.args);
+                    assert_eq!(min_scale, Some(scn.target.min_scale.expect("set")));
                     units += 1;
                 }
                 "robot-agent" => assert_eq!(parse::<robot_agent::cli::Cli>(c).safety, None),
@@ -1112,11 +1139,23 @@ mod tests {
             }
         }
         assert_eq!(units, 2);
-        let text = std::fs::read_to_string(format!(
-            "{}/../scenarios/two-cameras-scale-free.toml",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap();
+        // Without the floor, no --min-scale.
+        let bare = NodeSettings::from_scenario(&scenario("two-cameras-scale-free.toml")).unwrap();
+        for c in bare.commands(&files, &launch, &NodeRole::ALL) {
+            if c.program == "controller-node" {
+                assert!(c.args.contains(&"--scale-free".to_string()));
+                assert!(!c.args.contains(&"--min-scale".to_string()));
+            }
+        }
+        let bad = text.replace("scale = \"free\"\n", "scale = \"free\"\nmin_scale = -1.0\n");
+        let e = Scenario::parse(&bad).expect_err("negative").to_string();
+        assert!(e.contains("target.min_scale"), "{e}");
+        let metric = text.replace("scale = \"free\"\n", "min_scale = 0.5\n");
+        let e = Scenario::parse(&metric).expect_err("metric").to_string();
+        assert!(
+            e.contains("target.min_scale") && e.contains("free size"),
+            "{e}"
+        );
         let filtered = format!("{text}\n[controller.safety]\nenabled = true\n");
         let e = Scenario::parse(&filtered).expect_err("filter").to_string();
         assert!(
@@ -1131,6 +1170,23 @@ mod tests {
             e.contains("target.scale") && e.contains("several cameras"),
             "{e}"
         );
+        // A dwell time reaches each unit's file; with one camera it is
+        // refused by name.
+        let dwell = format!("{text}\n[controller.unit]\ndwell_s = 5.0\n");
+        let settings = NodeSettings::from_scenario(&Scenario::parse(&dwell).unwrap()).unwrap();
+        for (_, f) in &settings.units {
+            assert_eq!(f.validate().expect("valid").unit_dwell_s, 5.0);
+        }
+        let one = format!(
+            "{}\n[controller.unit]\ndwell_s = 5.0\n",
+            std::fs::read_to_string(format!(
+                "{}/../scenarios/fig5.toml",
+                env!("CARGO_MANIFEST_DIR")
+            ))
+            .unwrap()
+        );
+        let e = Scenario::parse(&one).expect_err("one camera").to_string();
+        assert!(e.contains("controller.unit.dwell_s"), "{e}");
         // The metric scenario's units still get their landmarks' size.
         let metric = NodeSettings::from_scenario(&scenario("two-cameras.toml")).expect("settings");
         assert!(metric

@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use camera_node::step::Occlusion;
 use controller_node::config::{
     AssignmentMode, FilterSection, GainsSection, GeofenceSection, LimitsSection, MethodName,
-    OcclusionSection, SafetySection, SwitchingSection,
+    OcclusionSection, SafetySection, SwitchingSection, UnitSection,
 };
 use controller_node::motion::{MotionKind, MotionSection};
 use protocol::{LandmarkId, RobotId, RobotPose};
@@ -151,6 +151,12 @@ pub struct TargetSpec {
     /// after the best similarity). The safety filter needs metres: off.
     #[serde(default, skip_serializing_if = "is_default_scale")]
     pub scale: TargetScale,
+    /// With `scale = "free"`: the formation is never made smaller than
+    /// this many times the target (a floor on each unit's fitted scale,
+    /// `controller-node run --min-scale`); absent: no floor (the paper's
+    /// method, whose formation shrinks while its shape is off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_scale: Option<f64>,
 }
 
 /// `[target] scale`.
@@ -373,6 +379,10 @@ pub struct ControllerSpec {
     /// `[controller.geofence]`: a robot seen outside the arena is stopped
     /// (off by default).
     pub geofence: GeofenceSection,
+    /// `[controller.unit]`: several cameras, each unit's own settings
+    /// (`dwell_s`: the least time between two changes of the robots it
+    /// drives).
+    pub unit: UnitSection,
 }
 
 /// `[agent]`.
@@ -801,7 +811,27 @@ stop_when_converged = false
     /// each set of landmarks four distinct ids, a landmark in two sets at
     /// one place; what several cameras do not do yet refused by name.
     fn validate_cameras(&self) -> Result<(), ScenarioError> {
+        if let Some(m) = self.target.min_scale {
+            if self.target.scale != TargetScale::Free {
+                return Err(invalid(
+                    "target.min_scale",
+                    "a floor on the size is for a formation of free size: add scale = \"free\" or remove min_scale",
+                ));
+            }
+            if !(m.is_finite() && m >= 0.0) {
+                return Err(invalid(
+                    "target.min_scale",
+                    format!("{m}: give a ratio of at least 0 (0.6: no smaller than 0.6 times the target)"),
+                ));
+            }
+        }
         if self.cameras.is_empty() {
+            if self.controller.unit.dwell_s.is_some() {
+                return Err(invalid(
+                    "controller.unit.dwell_s",
+                    "a dwell time is a control unit's, with several cameras ([[cameras]]): remove it",
+                ));
+            }
             if self.target.scale == TargetScale::Free {
                 return Err(invalid(
                     "target.scale",

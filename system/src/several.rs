@@ -102,6 +102,8 @@ impl Units {
                     // A unit's file without the landmarks' size is a
                     // scale-free unit's (`[target] scale = "free"`).
                     scale_free: !unit_settings.metric,
+                    min_scale: settings.min_scale,
+                    dwell_s: unit_settings.unit_dwell_s,
                 },
                 &target,
             );

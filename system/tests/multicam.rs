@@ -342,6 +342,8 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
                         rectification: *mode,
                         valid_for_s: 0.3,
                         scale_free: false,
+                        min_scale: 0.0,
+                        dwell_s: 0.0,
                     },
                     &target,
                 )
@@ -521,6 +523,25 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
         again.summary.ground_truth.final_poses, g.final_poses,
         "deterministic"
     );
+    // With a floor of 0.8 on the size it does not end below it (measured:
+    // converged at 34.9 s, 1.05 times the template's size: the floor
+    // pushes the units' partial fits out, and the size is free above it).
+    let text = std::fs::read_to_string(format!(
+        "{}/../scenarios/two-cameras-scale-free.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("scenario");
+    let floored = text.replace("scale = \"free\"\n", "scale = \"free\"\nmin_scale = 0.8\n");
+    let scn = system::Scenario::parse(&floored).expect("parses");
+    let r = system::run_local(&scn).expect("runs");
+    let g = &r.summary.ground_truth;
+    let size = mean_distance(&g.final_poses) / mean_distance(&scn.target_poses());
+    eprintln!(
+        "floor 0.8: converged at {:?} s, {:.3} % of shape, size {size:.3}, {} contacts",
+        g.convergence_time_s, g.final_formation_error_percent, g.collisions
+    );
+    assert!(g.converged, "{g:?}");
+    assert!(size > 0.78, "{size}");
 }
 
 /// Issue 26's noise goal, where one camera can see the whole team: with
@@ -637,14 +658,17 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
 /// a grid of 2 to 4 rows along the row. The target image is one high
 /// picture of everything. The filter is on unless `filtered` is false.
 fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system::Scenario) {
-    random_start(k, filtered, false)
+    random_start(k, filtered, None)
 }
 
 /// A random start (`random_several_camera_start`'s); `free`: scale-free
-/// units (`[target] scale = "free"`, the filter off) and every other
-/// drone with a coarser camera (640x480 behind a 2 mm lens: half the
-/// pixels per metre of a 4 mm lens on 1280x960, the same view).
-fn random_start(k: u64, filtered: bool, free: bool) -> (usize, usize, system::Scenario) {
+/// units (`[target] scale = "free"`, the filter off) with this floor on
+/// the size (`min_scale`, 0 for none), and every other drone with a
+/// coarser camera (640x480 behind a 2 mm lens: half the pixels per metre
+/// of a 4 mm lens on 1280x960, the same view).
+fn random_start(k: u64, filtered: bool, free: Option<f64>) -> (usize, usize, system::Scenario) {
+    let floor = free.filter(|m| *m > 0.0);
+    let free = free.is_some();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + k);
     let cameras = 2 + (k % 4) as usize;
     let n = rng.random_range((3 * cameras).max(8)..=(10 * cameras).min(40));
@@ -703,7 +727,11 @@ fn random_start(k: u64, filtered: bool, free: bool) -> (usize, usize, system::Sc
         first - 0.4,
         last + 0.4,
         points.join(", "),
-        if free { "scale = \"free\"\n" } else { "" },
+        match (free, floor) {
+            (true, Some(m)) => format!("scale = \"free\"\nmin_scale = {m}\n"),
+            (true, None) => "scale = \"free\"\n".to_string(),
+            _ => String::new(),
+        },
         (width + 1.2) / 1.1,
         marks(0, first, "\n"),
         drone(first, 0),
@@ -721,6 +749,11 @@ fn random_start(k: u64, filtered: bool, free: bool) -> (usize, usize, system::Sc
     );
     if !filtered || free {
         text += "\n[controller.safety]\nenabled = false\n";
+    }
+    // `STUDY_DUMP=DIR` keeps each start's scenario, to run it on its own
+    // (`rendezvous local DIR/study-K.toml`).
+    if let Ok(dir) = std::env::var("STUDY_DUMP") {
+        std::fs::write(format!("{dir}/study-{k}.toml"), &text).expect("STUDY_DUMP is a folder");
     }
     let scn = system::Scenario::parse(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
     (cameras, n, scn)
@@ -827,46 +860,42 @@ fn random_several_camera_starts_with_the_filter_never_touch() {
     assert!(2 * converged >= starts / 2, "{converged} of {starts}");
 }
 
-/// The scale-free units (TCST 2019) from the same random starts, every
-/// other drone with a coarser camera, in-process, against the ground
-/// truth: every start reaches the template's shape at a size of its own
-/// (0.5 % after the best similarity); contacts are counted (no filter
-/// without metres). Measured over these 8 starts: 7 converged (median
-/// 48.2 s, slowest 73.6 s), the formations 0.076 to 0.62 times the
-/// template's size, 1,129 contacts; start 3 (5 drones) did not converge.
-/// The least-squares similarity shrinks a formation while its shape is
-/// off (sum (p_d - p).(p - c) <= 0), and a random start is far off, so
-/// the teams end small and the robots touch: the method's size is free,
-/// not kept (docs/SIMULATION.md). At least three quarters must converge.
-/// `STUDY_STARTS=100`: see docs/SIMULATION.md.
-#[test]
-fn random_scale_free_starts_reach_the_shape() {
+/// The scale-free study over `STUDY_STARTS` (default 8) of the random
+/// starts, with this floor on the size (0 for none): the starts that did
+/// not converge though their camera graph was connected at the start
+/// (the paper's condition TC1), each formation's final size over the
+/// template's (the ratio of their RMS radii), the contacts.
+fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
     let starts: u64 = std::env::var("STUDY_STARTS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
     let (mut failed, mut times, mut contacts, mut sizes) = (Vec::new(), Vec::new(), 0, Vec::new());
+    let mut apart = Vec::new();
+    let radius = |p: &[protocol::RobotPose]| {
+        let (cx, cy) = p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.x_m, a.1 + q.y_m));
+        let (cx, cy) = (cx / p.len() as f64, cy / p.len() as f64);
+        (p.iter()
+            .map(|q| (q.x_m - cx).powi(2) + (q.y_m - cy).powi(2))
+            .sum::<f64>()
+            / p.len() as f64)
+            .sqrt()
+    };
     for k in 0..starts {
-        let (cameras, n, scn) = random_start(k, false, true);
+        let (cameras, n, scn) = random_start(k, false, Some(floor));
         let r = system::run_local(&scn).expect("runs");
         let g = &r.summary.ground_truth;
-        // The formation's size against the template's: the ratio of
-        // their RMS radii.
-        let radius = |p: &[protocol::RobotPose]| {
-            let (cx, cy) = p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.x_m, a.1 + q.y_m));
-            let (cx, cy) = (cx / p.len() as f64, cy / p.len() as f64);
-            (p.iter()
-                .map(|q| (q.x_m - cx).powi(2) + (q.y_m - cy).powi(2))
-                .sum::<f64>()
-                / p.len() as f64)
-                .sqrt()
-        };
         let size = radius(&g.final_poses) / radius(&scn.target_poses());
         eprintln!(
             "start {k}: {cameras} drones, {n} robots: converged {} at {:?} s ({:.3} % of shape), size {size:.3} of the template's, {} contacts",
             g.converged, g.convergence_time_s, g.final_formation_error_percent, g.collisions
         );
-        if !g.converged {
+        let cams = r.cameras.as_ref().expect("the camera graph");
+        let connected = cams.timeline.first().is_some_and(|e| e.connected);
+        if !connected {
+            apart.push(k);
+        }
+        if !g.converged && connected {
             failed.push(k);
         }
         times.extend(g.convergence_time_s);
@@ -874,19 +903,59 @@ fn random_scale_free_starts_reach_the_shape() {
         contacts += g.collisions;
     }
     times.sort_by(f64::total_cmp);
-    sizes.sort_by(f64::total_cmp);
+    let mut sorted = sizes.clone();
+    sorted.sort_by(f64::total_cmp);
     eprintln!(
-        "{starts} starts: {} converged, median {:.1} s, slowest {:.1} s; sizes {:.3} to {:.3}; {contacts} contacts",
+        "floor {floor}, {starts} starts: {} converged, median {:.1} s, slowest {:.1} s; sizes {:.3} to {:.3}; {contacts} contacts; the graph apart at the start in {apart:?}; not converged though connected {failed:?}",
         times.len(),
         times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
         times.last().copied().unwrap_or(f64::NAN),
-        sizes[0],
-        sizes[sizes.len() - 1]
+        sorted[0],
+        sorted[sorted.len() - 1]
     );
+    (failed, sizes, contacts)
+}
+
+/// The scale-free units (TCST 2019) from the same random starts, every
+/// other drone with a coarser camera, in-process, against the ground
+/// truth, the paper's method (no floor on the size): the starts reach
+/// the template's shape at a size of their own (0.5 % after the best
+/// similarity); contacts are counted (no filter without metres).
+/// Every start whose camera graph is connected at the start (TC1)
+/// converges. Measured over these 8 starts: 7 converged (median 48.2 s,
+/// slowest 73.6 s), the formations 0.076 to 0.62 times the template's
+/// size, 1,129 contacts; start 3, whose fifth drone shares no robot with
+/// the others from the start, did not (nor need it). The least-squares
+/// similarity shrinks a formation while its shape is off (`sum (p_d -
+/// p).(p - c) <= 0`), and a random start is far off, so the teams end
+/// small and the robots touch (docs/SIMULATION.md; a floor on the size:
+/// `a_floor_keeps_the_scale_free_formations_from_shrinking`).
+/// `STUDY_STARTS=100`: docs/SIMULATION.md.
+#[test]
+fn random_scale_free_starts_reach_the_shape() {
+    let (failed, _, _) = scale_free_study(0.0);
     assert!(
-        4 * failed.len() <= starts as usize,
-        "not converged: {failed:?}"
+        failed.is_empty(),
+        "not converged, the graph connected: {failed:?}"
     );
+}
+
+/// The same with a floor of 0.6 on each unit's scale (`[target]
+/// min_scale`): no formation ends smaller than the floor allows (0.55 of
+/// the template's RMS radius, the units' partial fits and the shape's
+/// residue aside). Measured over these 8 starts: all converged (median
+/// 67.1 s, slowest 157.9 s), sizes 0.600 to 0.637, 167 contacts (1,129
+/// without the floor). `STUDY_STARTS=100`: docs/SIMULATION.md.
+#[test]
+fn a_floor_keeps_the_scale_free_formations_from_shrinking() {
+    let (failed, sizes, _) = scale_free_study(0.6);
+    assert!(
+        failed.is_empty(),
+        "not converged, the graph connected: {failed:?}"
+    );
+    for (k, size) in sizes.iter().enumerate() {
+        assert!(*size > 0.55, "start {k}: {size}");
+    }
 }
 
 /// The paper's 40-robot, five-camera case (`scenarios/five-cameras-grid.toml`):

@@ -457,9 +457,12 @@ fn replay_into_fresh_controller(run: &Path, recorded: &BTreeMap<&str, Vec<&Msg>>
             .map(|r| recorded[format!("robot/{r}/cmd_vel").as_str()].len() - 1)
             .sum();
         let mut n = 0;
+        // The controller may still be answering the last frames when the
+        // fast replay has ended; under load a gap of more than 5 s was seen
+        // once (CI at f46c1d8: one command short), so each wait is 30 s.
         while n < expected {
             let Ok(Ok(sample)) =
-                tokio::time::timeout(Duration::from_secs(5), sub.recv_async()).await
+                tokio::time::timeout(Duration::from_secs(30), sub.recv_async()).await
             else {
                 break;
             };

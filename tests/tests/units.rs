@@ -924,3 +924,48 @@ async fn a_units_process_killed_stops_the_robots_only_it_drove() {
     drop(nodes);
     let _ = session.close().await;
 }
+
+/// The scale-free units over processes (`scenarios/two-cameras-scale-free.toml`,
+/// TCST 2019): `rendezvous up` in lockstep starts each unit with
+/// `--scale-free` and a settings file without the landmarks' size, the
+/// agents rescale the units' vectors by the distances on the wire
+/// (`UnitMotion.scale_refs`), and the run ends exactly where the
+/// in-process run ends: the same final poses, bit for bit, the shape
+/// reached at a size of its own.
+#[test]
+fn scale_free_units_over_processes_end_where_the_in_process_run_ends() {
+    let _serial = one_system_at_a_time();
+    let runs = temp_dir("scale-free");
+    let dir = tests::up_to_end(
+        &tests::scenario_path("two-cameras-scale-free"),
+        &runs,
+        &["--clock", "lockstep", "--no-record", "--timeout-s", "240"],
+    );
+    let distributed = tests::summary_of(&dir);
+    let commands = std::fs::read_to_string(dir.join("commands.txt")).expect("commands.txt");
+    assert_eq!(commands.matches("--scale-free").count(), 2, "{commands}");
+    let local = system::run_local(&scenario("two-cameras-scale-free")).expect("runs");
+    let truth = &local.summary.ground_truth;
+    assert!(truth.converged, "{truth:?}");
+    assert_eq!(distributed["converged"], true, "{distributed}");
+    assert_eq!(
+        distributed["lockstep_timeouts"].as_u64(),
+        Some(0),
+        "{distributed}"
+    );
+    let poses: Vec<RobotPose> =
+        serde_json::from_value(distributed["final_poses"].clone()).expect("poses");
+    assert_eq!(poses, truth.final_poses, "{distributed}");
+    assert_eq!(distributed["sim_time_s"].as_f64(), Some(truth.sim_time_s));
+    let shape = distributed["final_formation_error_percent"]
+        .as_f64()
+        .expect("a number");
+    let distances = distributed["final_distance_error_percent"]
+        .as_f64()
+        .expect("a number");
+    eprintln!(
+        "scale-free over processes: converged at {} s, {shape:.3} % of shape, {distances:.1} % off the template's distances",
+        truth.convergence_time_s.unwrap_or(f64::NAN)
+    );
+    assert!(shape < 0.5 && distances > 10.0, "{distributed}");
+}
