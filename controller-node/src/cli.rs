@@ -76,6 +76,13 @@ pub enum Command {
         /// ratio without metres). Default: no floor.
         #[arg(long, requires = "scale_free", value_name = "RATIO")]
         min_scale: Option<f64>,
+        /// With `--scale-free`: the robots' markers' front point is this
+        /// far ahead of their centre, metres. The unit then has metres
+        /// (from the front points it sees) for the agents' safety floor:
+        /// each vector lists its robot's neighbours in metres. Its fit
+        /// does not use them.
+        #[arg(long, requires = "scale_free", value_name = "METRES")]
+        marker_front_m: Option<f64>,
         /// Exit when standard input closes (the launcher died).
         #[arg(long)]
         exit_with_parent: bool,

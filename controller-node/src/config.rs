@@ -485,6 +485,11 @@ pub struct ControllerSettings {
     /// A control unit's dwell time, seconds (`[unit] dwell_s`, 0 for
     /// none).
     pub unit_dwell_s: f64,
+    /// The safety filter's settings as if the floor were in metres (on
+    /// unless `[safety] enabled = false`): a scale-free unit that takes
+    /// its metres from the robots' markers lists each robot's neighbours
+    /// within their reach, for the agents' floor.
+    pub marker_safety: Option<SafetyConfig>,
 }
 
 fn positive(field: &'static str, v: f64, fix: &str) -> Result<f64, ConfigError> {
@@ -666,6 +671,9 @@ impl ControllerFile {
             }
         }
         let safety = self.safety_config(metric, r.size_m, &limits)?;
+        // In metres whatever the landmarks: for a scale-free unit that
+        // takes its metres from the robots' markers.
+        let marker_safety = self.safety_config(true, r.size_m, &limits)?;
         let geofence = self.geofence.arena(
             self.safety.arena_m,
             r.size_m
@@ -714,6 +722,7 @@ impl ControllerFile {
             motion: self.motion_config(metric)?,
             start,
             leader: self.leader_config()?,
+            marker_safety,
             unit_dwell_s: match self.unit.dwell_s {
                 None => 0.0,
                 Some(d) if d >= 0.0 && d.is_finite() => d,

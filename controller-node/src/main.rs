@@ -82,6 +82,7 @@ fn run(cli: Cli) -> Result<()> {
             camera,
             scale_free,
             min_scale,
+            marker_front_m,
             exit_with_parent,
             connect,
         } => {
@@ -97,6 +98,7 @@ fn run(cli: Cli) -> Result<()> {
                         camera,
                         scale_free,
                         min_scale,
+                        marker_front_m,
                     },
                     &target,
                     &settings,
@@ -148,6 +150,7 @@ struct UnitArgs {
     camera: String,
     scale_free: bool,
     min_scale: Option<f64>,
+    marker_front_m: Option<f64>,
 }
 
 fn run_unit(
@@ -155,6 +158,7 @@ fn run_unit(
         camera,
         scale_free,
         min_scale,
+        marker_front_m,
     }: UnitArgs,
     target: &Path,
     settings: &controller_node::config::ControllerSettings,
@@ -193,13 +197,26 @@ fn run_unit(
             scale_free,
             min_scale,
             dwell_s: settings.unit_dwell_s,
+            marker_front_m,
         },
         &target,
     );
     // The safety filter on what its camera sees, predicting the agents'
     // law by their default gains; each vector tells of its robot's
     // neighbours, for the agents' own filter.
-    let unit = match settings.control.safety {
+    // A scale-free unit told its markers: the agents' floor only, in
+    // metres from the markers.
+    let safety = match (scale_free, marker_front_m) {
+        (true, Some(_)) => settings.marker_safety,
+        _ => settings.control.safety,
+    };
+    if let Some(m) = marker_front_m {
+        anyhow::ensure!(
+            m > 0.0 && m.is_finite(),
+            "--marker-front-m {m}: give the markers' front offset in metres (0.05: 5 cm)"
+        );
+    }
+    let unit = match safety {
         Some(safety) => unit
             .with_safety(safety, protocol::MotionGains::default())
             .context("[safety]")?,

@@ -33,8 +33,12 @@
 //! tells the robot its distances, in those units, to robots the unit sees
 //! ([`protocol::ScaleRef`]): first those another unit also drives (from
 //! the peers' views), then the nearest. The robot rescales its units'
-//! vectors to one another's by those distances' ratios. Without metres
-//! there is no safety filter: [`ControlUnit::with_safety`] refuses.
+//! vectors to one another's by those distances' ratios. Told its robots'
+//! markers' front offset ([`UnitConfig::marker_front_m`]), the unit takes
+//! metres from the front points it sees, and with the safety settings
+//! ([`ControlUnit::with_safety`]) lists each robot's neighbours in
+//! metres for the agents' floor; it runs no filter of its own. Without
+//! the markers it has no metres, and `with_safety` refuses.
 //!
 //! The robot's side (the sum and the law) is `robot_agent::combine`.
 
@@ -77,6 +81,13 @@ pub struct UnitConfig {
     /// Switching views converge when each lasts long enough (Aranda et
     /// al., TCST 2019, Proposition 1: an average dwell time).
     pub dwell_s: f64,
+    /// The scale-free mode: how far, metres, a robot's marker's front
+    /// point is ahead of its centre. The unit then takes its length unit
+    /// in metres from the robots' front points (the median over those
+    /// seen), and its vectors list each robot's neighbours in metres, for
+    /// the agents' safety floor ([`ControlUnit::with_safety`]); its fit
+    /// does not use it.
+    pub marker_front_m: Option<f64>,
 }
 
 /// Why a frame gave no vectors.
@@ -112,8 +123,9 @@ pub enum UnitSafetyError {
     /// A setting of the filter.
     #[error(transparent)]
     Safety(#[from] SafetyError),
-    /// The unit is scale-free: it has no metres.
-    #[error("the safety filter works in metres and a scale-free unit has none: turn the filter off (safety.enabled = false) or give the landmarks' size (rectification.size_m)")]
+    /// The unit is scale-free and not told its robots' markers: it has no
+    /// metres.
+    #[error("the safety filter works in metres and a scale-free unit has none: give the markers' front offset (--marker-front-m), turn the filter off (safety.enabled = false) or give the landmarks' size (rectification.size_m)")]
     ScaleFree,
 }
 
@@ -281,7 +293,14 @@ impl ControlUnit {
         gains: MotionGains,
     ) -> Result<Self, UnitSafetyError> {
         if self.config.scale_free {
-            return Err(UnitSafetyError::ScaleFree);
+            // No filter of its own (it would have to predict the agents'
+            // speeds in metres from vectors in its own unit): only the
+            // neighbours, in metres from the markers, for the agents'.
+            if !self.config.marker_front_m.is_some_and(|m| m > 0.0) {
+                return Err(UnitSafetyError::ScaleFree);
+            }
+            self.neighbour_reach_m = Some(config.neighbour_reach_m(self.config.valid_for_s));
+            return Ok(self);
         }
         // Its floor is its own landmarks' frame, not the arena's: no walls.
         let config = SafetyConfig {
@@ -531,14 +550,19 @@ impl ControlUnit {
         driven: usize,
         i: usize,
         goals: &BTreeMap<RobotId, RectifiedPoint>,
+        per_metre: f64,
     ) -> Vec<Neighbour> {
         let Some(reach) = self.neighbour_reach_m else {
             return Vec::new();
         };
+        if !(per_metre > 0.0 && per_metre.is_finite()) {
+            return Vec::new();
+        }
         let me = &all[i];
         let (hs, hc) = me.heading.sin_cos();
+        // In metres: its frame's units over `per_metre`.
         let local = |x: f64, y: f64| {
-            let (dx, dy) = (x - me.point.x, y - me.point.y);
+            let (dx, dy) = ((x - me.point.x) / per_metre, (y - me.point.y) / per_metre);
             [dx * hc + dy * hs, -dx * hs + dy * hc]
         };
         let mut near: Vec<(f64, Neighbour)> = all
@@ -546,7 +570,7 @@ impl ControlUnit {
             .enumerate()
             .filter(|&(k, r)| k != i && r.id != me.id)
             .filter_map(|(k, r)| {
-                let d = (r.point.x - me.point.x).hypot(r.point.y - me.point.y);
+                let d = (r.point.x - me.point.x).hypot(r.point.y - me.point.y) / per_metre;
                 let [ahead_m, left_m] = local(r.point.x, r.point.y);
                 (d <= reach).then(|| {
                     (
@@ -588,6 +612,9 @@ impl ControlUnit {
         let mut seen = Vec::new();
         let mut placed = Vec::new();
         let mut no_heading = Vec::new();
+        // The front points' offsets on the frame (the scale-free mode's
+        // metres).
+        let mut fronts = Vec::new();
         for r in &obs.robots {
             seen.push(r.id);
             let Some(point) = rect.rectify(r.pixel) else {
@@ -595,6 +622,7 @@ impl ControlUnit {
             };
             let heading = r.front.and_then(|f| rect.rectify(f)).and_then(|f| {
                 let (dx, dy) = (f.x - point.x, f.y - point.y);
+                fronts.push(dx.hypot(dy));
                 (dx != 0.0 || dy != 0.0).then(|| dy.atan2(dx))
             });
             match heading {
@@ -606,6 +634,16 @@ impl ControlUnit {
                 None => no_heading.push((r.id, point)),
             }
         }
+        // Its units per metre: 1 in the metric mode; from the markers in
+        // the scale-free mode (NaN without them: no neighbours).
+        let per_metre = match (self.config.scale_free, self.config.marker_front_m) {
+            (false, _) => 1.0,
+            (true, Some(m)) if !fronts.is_empty() => {
+                fronts.sort_by(f64::total_cmp);
+                fronts[fronts.len() / 2] / m
+            }
+            (true, _) => f64::NAN,
+        };
         if self.config.dwell_s > 0.0 {
             let kept = self.dwell(&seen, p.capture_time_s);
             placed.retain(|r| kept.contains(&r.id));
@@ -637,7 +675,7 @@ impl ControlUnit {
             .filter_map(|m| Some((m, placed.iter().position(|s| s.id == m.id)?)))
             .map(|(m, i)| {
                 let [ahead, left] = safe.get(&m.id).copied().unwrap_or([m.ahead, m.left]);
-                let neighbours = self.neighbours(&all, placed.len(), i, &goals);
+                let neighbours = self.neighbours(&all, placed.len(), i, &goals, per_metre);
                 let scale_refs = self.scale_refs(&all, i, p.capture_time_s);
                 UnitMotion {
                     robot_id: m.id,
@@ -731,6 +769,7 @@ mod tests {
                 scale_free: false,
                 min_scale: 0.0,
                 dwell_s: 0.0,
+                marker_front_m: None,
             },
             &target,
         )
@@ -902,8 +941,48 @@ mod tests {
             scale_free: false,
             min_scale: 0.0,
             dwell_s: 0.0,
+            marker_front_m: None,
         };
         (target, frame(now), config)
+    }
+
+    /// A scale-free unit told its markers' front offset lists each robot's
+    /// neighbours in metres. The front points are 10 px = 0.05 of the
+    /// frame's unit from the centres (200 px per unit): told 0.05 m, one
+    /// unit is a metre; told 0.1 m, two. Robot 2, (0.1, 0.05) from robot 1
+    /// on the frame, is then (0.1, 0.05) m, then (0.2, 0.1) m away, ahead
+    /// and to the left of robot 1 (facing +x). The unit filters nothing
+    /// itself.
+    #[test]
+    fn a_scale_free_unit_takes_its_metres_from_the_markers() {
+        let obs = frame(vec![
+            robot(1, (140.0, 200.0), Some((150.0, 200.0))),
+            robot(2, (160.0, 210.0), Some((160.0, 220.0))),
+        ]);
+        let with_markers = |front: f64| {
+            let u = unit();
+            let u = ControlUnit {
+                config: UnitConfig {
+                    scale_free: true,
+                    marker_front_m: Some(front),
+                    ..u.config.clone()
+                },
+                ..u
+            };
+            u.with_safety(SafetyConfig::default(), MotionGains::default())
+                .expect("the agents' floor")
+        };
+        for (front, metres_per_unit) in [(0.05, 1.0), (0.1, 2.0)] {
+            let mut u = with_markers(front);
+            let f = u.on_points(&points("cam1", 1, obs.clone())).unwrap();
+            let n = &f.motions[0].neighbours;
+            assert_eq!(n.len(), 1, "{n:?}");
+            assert_eq!(n[0].robot_id, 2);
+            // Robot 1 faces +x: ahead = dx, left = dy.
+            assert!((n[0].ahead_m - 0.1 * metres_per_unit).abs() < 1e-9, "{n:?}");
+            assert!((n[0].left_m - 0.05 * metres_per_unit).abs() < 1e-9, "{n:?}");
+            assert_eq!(u.filtered(), 0, "no filter of its own");
+        }
     }
 
     /// The dwell time by hand (5 s): robots 1 and 2 seen at 0 s are driven

@@ -98,7 +98,7 @@ pub fn scale_ratio(k: &[protocol::ScaleRef], j: &[protocol::ScaleRef]) -> Option
     (dj > 0.0 && dk > 0.0).then(|| dk / dj)
 }
 
-/// The vectors a robot has, the newest of each unit.
+/// The vectors a robot has, the newest of each unit, in camera order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Combiner {
     latest: Vec<UnitVector>,
@@ -123,7 +123,11 @@ impl Combiner {
                 true
             }
             None => {
-                self.latest.push(v);
+                // Kept in camera order, whatever order they came in: the
+                // sum and the neighbours' merge (a tie of stamps goes to
+                // the first) are then the same in every run, bit for bit.
+                let at = self.latest.partition_point(|u| u.camera < v.camera);
+                self.latest.insert(at, v);
                 true
             }
         }

@@ -140,6 +140,10 @@ pub struct NodeSettings {
     /// the landmarks' size): the floor on the formation's size, times the
     /// template's (`[target] min_scale`, 0 for none).
     pub min_scale: f64,
+    /// Scale-free units: the robots' markers' front offset, metres, from
+    /// which they take metres for the agents' safety floor (`[marker]
+    /// front_offset_m`); `None` for metric units.
+    pub unit_marker_front_m: Option<f64>,
 }
 
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
@@ -285,6 +289,8 @@ impl NodeSettings {
         let settings = Self {
             units,
             min_scale: scn.target.min_scale.unwrap_or(0.0),
+            unit_marker_front_m: (scn.target.scale == crate::scenario::TargetScale::Free)
+                .then_some(scn.marker.front_offset_m),
             world: scn.world_setup()?,
             camera,
             controller: controller_file,
@@ -364,7 +370,13 @@ impl NodeSettings {
     /// agent filters its own command by the same settings).
     pub fn units_safety(&self) -> Option<safety::SafetyConfig> {
         let (_, f) = self.units.first()?;
-        f.validate().ok()?.control.safety
+        let v = f.validate().ok()?;
+        match (v.metric, self.unit_marker_front_m) {
+            (true, _) => v.control.safety,
+            // Scale-free units take their metres from the markers.
+            (false, Some(_)) => v.marker_safety,
+            (false, None) => None,
+        }
     }
 
     /// The controller's validated settings.
@@ -589,7 +601,11 @@ impl NodeSettings {
                         &self.command_valid_ms.to_string(),
                     ])
                     .into_iter()
-                    .chain(scale_free_args(file, self.min_scale))
+                    .chain(scale_free_args(
+                        file,
+                        self.min_scale,
+                        self.units_safety().and(self.unit_marker_front_m),
+                    ))
                     .collect(),
                 );
             }
@@ -830,14 +846,25 @@ fn json<T: serde::Serialize>(v: &T) -> std::io::Result<String> {
     serde_json::to_string_pretty(v).map_err(std::io::Error::other)
 }
 
-/// A unit's flags for the scale-free mode: none for a unit told its
-/// landmarks' size.
-fn scale_free_args(file: &ControllerFile, min_scale: f64) -> Vec<String> {
-    match (file.rectification.size_m, min_scale > 0.0) {
-        (Some(_), _) => vec![],
-        (None, false) => strings(["--scale-free"]),
-        (None, true) => strings(["--scale-free", "--min-scale", &min_scale.to_string()]),
+/// A unit's flags for the scale-free mode (the floor on the size, the
+/// markers' front offset when the agents keep the safety floor): none
+/// for a unit told its landmarks' size.
+fn scale_free_args(
+    file: &ControllerFile,
+    min_scale: f64,
+    marker_front_m: Option<f64>,
+) -> Vec<String> {
+    if file.rectification.size_m.is_some() {
+        return vec![];
     }
+    let mut args = strings(["--scale-free"]);
+    if min_scale > 0.0 {
+        args.extend(strings(["--min-scale", &min_scale.to_string()]));
+    }
+    if let Some(m) = marker_front_m {
+        args.extend(strings(["--marker-front-m", &m.to_string()]));
+    }
+    args
 }
 
 fn strings<const N: usize>(a: [&str; N]) -> Vec<String> {
@@ -1079,9 +1106,10 @@ mod tests {
 
     /// Scale-free units (`[target] scale = "free"`): each unit's file has
     /// its landmarks' shape (aspect ratio) and no size, each unit's line
-    /// says `--scale-free`, no agent filters (no metres), and the world
+    /// says `--scale-free` and the markers' front offset (its metres for
+    /// the agents' floor), each agent keeps the floor, and the world
     /// measures the shape at any size. A scale-free scenario with one
-    /// camera, or with the filter asked for, is refused by name.
+    /// camera is refused by name.
     #[test]
     fn scale_free_units_are_told_no_size() {
         let text = std::fs::read_to_string(format!(
@@ -1103,7 +1131,10 @@ mod tests {
             assert_eq!(f.rectification.aspect_ratio, Some(0.5 / 0.8));
             assert_eq!(f.validate().expect("valid").control.safety, None);
         }
-        assert!(settings.units_safety().is_none());
+        // The agents keep the safety floor, in metres from the markers.
+        let floor = settings.units_safety().expect("the agents' floor");
+        assert_eq!(floor.max_speed_mps, 0.03, "the agents' cap");
+        assert_eq!(settings.unit_marker_front_m, Some(0.05));
         assert!(settings.world.convergence.any_size);
         let files = NodeFiles::in_dir(Path::new("/runs/free"));
         let launch = Launch {
@@ -1125,6 +1156,7 @@ mod tests {
                     let controller_node::cli::Command::Run {
                         scale_free,
                         min_scale,
+                        marker_front_m,
                         ..
                     } = parse::<controller_node::cli::Cli>(c).command
                     else {
@@ -1132,9 +1164,13 @@ mod tests {
                     };
                     assert!(scale_free, "{:?}", c.args);
                     assert_eq!(min_scale, Some(scn.target.min_scale.expect("set")));
+                    assert_eq!(marker_front_m, Some(0.05));
                     units += 1;
                 }
-                "robot-agent" => assert_eq!(parse::<robot_agent::cli::Cli>(c).safety, None),
+                "robot-agent" => assert_eq!(
+                    parse::<robot_agent::cli::Cli>(c).safety.as_deref(),
+                    Some(files.agent_safety().as_path())
+                ),
                 _ => {}
             }
         }
@@ -1156,12 +1192,18 @@ mod tests {
             e.contains("target.min_scale") && e.contains("free size"),
             "{e}"
         );
-        let filtered = format!("{text}\n[controller.safety]\nenabled = true\n");
-        let e = Scenario::parse(&filtered).expect_err("filter").to_string();
-        assert!(
-            e.contains("controller.safety.enabled") && e.contains("metres"),
-            "{e}"
-        );
+        // The filter off: no floor, no markers, no agents' file.
+        let off = format!("{text}\n[controller.safety]\nenabled = false\n");
+        let off = NodeSettings::from_scenario(&Scenario::parse(&off).unwrap()).unwrap();
+        assert!(off.units_safety().is_none());
+        for c in off.commands(&files, &launch, &NodeRole::ALL) {
+            assert!(
+                !c.args.contains(&"--marker-front-m".to_string()),
+                "{:?}",
+                c.args
+            );
+            assert!(!c.args.contains(&"--safety".to_string()), "{:?}", c.args);
+        }
         let start = text.find("[[cameras]]").unwrap();
         let end = text.find("[convergence]").unwrap();
         let one = format!("{}{}", &text[..start], &text[end..]);

@@ -840,12 +840,6 @@ stop_when_converged = false
             }
             return Ok(());
         }
-        if self.target.scale == TargetScale::Free && self.controller.safety.enabled == Some(true) {
-            return Err(invalid(
-                "controller.safety.enabled",
-                "the safety filter works in metres, which scale-free units have none of ([target] scale = \"free\"): set enabled = false, or scale = \"metric\"",
-            ));
-        }
         if self.cameras.iter().any(|c| c.id == self.camera.id) {
             return Err(invalid(
                 "cameras.id",

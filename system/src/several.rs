@@ -104,6 +104,7 @@ impl Units {
                     scale_free: !unit_settings.metric,
                     min_scale: settings.min_scale,
                     dwell_s: unit_settings.unit_dwell_s,
+                    marker_front_m: settings.unit_marker_front_m,
                 },
                 &target,
             );
@@ -111,10 +112,17 @@ impl Units {
             // agents' law by their gains; each vector tells of its
             // robot's neighbours, and the agents filter again by the
             // first unit's settings.
+            // (A scale-free unit: the agents' floor only, its metres from
+            // the markers.)
+            let unit_safety = match (unit_settings.metric, settings.unit_marker_front_m) {
+                (false, Some(_)) => unit_settings.marker_safety,
+                (false, None) => None,
+                (true, _) => unit_settings.control.safety,
+            };
             if k == 0 {
-                safety = unit_settings.control.safety;
+                safety = unit_safety;
             }
-            let unit = match unit_settings.control.safety {
+            let unit = match unit_safety {
                 Some(safety) => unit.with_safety(safety, gains).map_err(|e| {
                     RunError::Scenario(crate::scenario::ScenarioError::Invalid {
                         field: "safety",

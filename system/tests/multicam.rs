@@ -344,6 +344,7 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
                         scale_free: false,
                         min_scale: 0.0,
                         dwell_s: 0.0,
+                        marker_front_m: None,
                     },
                     &target,
                 )
@@ -477,9 +478,10 @@ fn the_two_camera_scenarios_converge_in_process() {
 /// of its own, not the template's (the paper's measure against the
 /// template, its inter-robot distances, is far off); the views switch on
 /// the way (the camera graph's links change); deterministic. Measured:
-/// converged at 30.4 s, 0.27 % of shape, the square 0.69 times the
-/// template's size (31 % off its distances), the cameras sharing 2, then
-/// 3, then 4 robots, one contact (no safety filter without metres).
+/// converged at 31.5 s, 0.27 % of shape, the square 0.72 times the
+/// template's size (28 % off its distances), the cameras sharing 2, then
+/// 3, then 4 robots, no contact (the agents' floor, the units' metres
+/// from the markers; asserted).
 #[test]
 fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
     let path = format!(
@@ -515,6 +517,7 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
         g.convergence_time_s, g.final_formation_error_percent, g.final_distance_error_percent, g.collisions
     );
     assert!(size > 0.5 && size < 0.9, "{size}");
+    assert_eq!(g.collisions, 0, "the agents' floor");
     assert!(g.final_distance_error_percent > 10.0);
     assert!(shared.len() >= 3, "the views switch: {shared:?}");
     assert!(cams.connected && cams.covered, "{cams:?}");
@@ -524,8 +527,9 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
         "deterministic"
     );
     // With a floor of 0.8 on the size it does not end below it (measured:
-    // converged at 34.9 s, 1.05 times the template's size: the floor
-    // pushes the units' partial fits out, and the size is free above it).
+    // converged at 39.4 s, 0.91 times the template's size; 34.9 s and
+    // 1.05 without the agents' floor: the floor pushes the units' partial
+    // fits out, and the size is free above it).
     let text = std::fs::read_to_string(format!(
         "{}/../scenarios/two-cameras-scale-free.toml",
         env!("CARGO_MANIFEST_DIR")
@@ -542,6 +546,7 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
     );
     assert!(g.converged, "{g:?}");
     assert!(size > 0.78, "{size}");
+    assert_eq!(g.collisions, 0, "the agents' floor");
 }
 
 /// Issue 26's noise goal, where one camera can see the whole team: with
@@ -747,7 +752,7 @@ fn random_start(k: u64, filtered: bool, free: Option<f64>) -> (usize, usize, sys
         "[convergence]\nheading_error_deg = 180.0\n\n[world]\nboundary = [[-3.0, -3.0], [{:.2}, 4.5]]\n\n[agent]\nmax_linear_mps = 0.03\n",
         last + 3.0
     );
-    if !filtered || free {
+    if !filtered {
         text += "\n[controller.safety]\nenabled = false\n";
     }
     // `STUDY_DUMP=DIR` keeps each start's scenario, to run it on its own
@@ -865,13 +870,18 @@ fn random_several_camera_starts_with_the_filter_never_touch() {
 /// not converge though their camera graph was connected at the start
 /// (the paper's condition TC1), each formation's final size over the
 /// template's (the ratio of their RMS radii), the contacts.
-fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
+fn scale_free_study(
+    floor: f64,
+    filtered: bool,
+    default_starts: u64,
+) -> (Vec<u64>, Vec<f64>, u64, Vec<u64>) {
     let starts: u64 = std::env::var("STUDY_STARTS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(8);
+        .unwrap_or(default_starts);
     let (mut failed, mut times, mut contacts, mut sizes) = (Vec::new(), Vec::new(), 0, Vec::new());
     let mut apart = Vec::new();
+    let mut silent = Vec::new();
     let radius = |p: &[protocol::RobotPose]| {
         let (cx, cy) = p.iter().fold((0.0, 0.0), |a, q| (a.0 + q.x_m, a.1 + q.y_m));
         let (cx, cy) = (cx / p.len() as f64, cy / p.len() as f64);
@@ -882,7 +892,7 @@ fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
             .sqrt()
     };
     for k in 0..starts {
-        let (cameras, n, scn) = random_start(k, false, Some(floor));
+        let (cameras, n, scn) = random_start(k, filtered, Some(floor));
         let r = system::run_local(&scn).expect("runs");
         let g = &r.summary.ground_truth;
         let size = radius(&g.final_poses) / radius(&scn.target_poses());
@@ -898,6 +908,9 @@ fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
         if !g.converged && connected {
             failed.push(k);
         }
+        if !g.converged && !r.summary.stalled && r.summary.stalls == 0 {
+            silent.push(k);
+        }
         times.extend(g.convergence_time_s);
         sizes.push(size);
         contacts += g.collisions;
@@ -906,14 +919,14 @@ fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
     let mut sorted = sizes.clone();
     sorted.sort_by(f64::total_cmp);
     eprintln!(
-        "floor {floor}, {starts} starts: {} converged, median {:.1} s, slowest {:.1} s; sizes {:.3} to {:.3}; {contacts} contacts; the graph apart at the start in {apart:?}; not converged though connected {failed:?}",
+        "floor {floor}, filtered {filtered}, {starts} starts: {} converged, median {:.1} s, slowest {:.1} s; sizes {:.3} to {:.3}; {contacts} contacts; the graph apart at the start in {apart:?}; not converged though connected {failed:?}",
         times.len(),
         times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
         times.last().copied().unwrap_or(f64::NAN),
         sorted[0],
         sorted[sorted.len() - 1]
     );
-    (failed, sizes, contacts)
+    (failed, sizes, contacts, silent)
 }
 
 /// The scale-free units (TCST 2019) from the same random starts, every
@@ -933,7 +946,7 @@ fn scale_free_study(floor: f64) -> (Vec<u64>, Vec<f64>, u64) {
 /// `STUDY_STARTS=100`: docs/SIMULATION.md.
 #[test]
 fn random_scale_free_starts_reach_the_shape() {
-    let (failed, _, _) = scale_free_study(0.0);
+    let (failed, _, _, _) = scale_free_study(0.0, false, 8);
     assert!(
         failed.is_empty(),
         "not converged, the graph connected: {failed:?}"
@@ -948,7 +961,7 @@ fn random_scale_free_starts_reach_the_shape() {
 /// without the floor). `STUDY_STARTS=100`: docs/SIMULATION.md.
 #[test]
 fn a_floor_keeps_the_scale_free_formations_from_shrinking() {
-    let (failed, sizes, _) = scale_free_study(0.6);
+    let (failed, sizes, _, _) = scale_free_study(0.6, false, 8);
     assert!(
         failed.is_empty(),
         "not converged, the graph connected: {failed:?}"
@@ -956,6 +969,22 @@ fn a_floor_keeps_the_scale_free_formations_from_shrinking() {
     for (k, size) in sizes.iter().enumerate() {
         assert!(*size > 0.55, "start {k}: {size}");
     }
+}
+
+/// The same with the agents' safety floor (`robot_agent::avoid`, the
+/// scale-free units' metres from the robots' markers; the units steer
+/// nothing) and a floor of 0.6 on the size: not one contact, and a start
+/// that does not converge says it stalled (4 starts; `STUDY_STARTS` for
+/// more). Measured over 30 starts: 0
+/// contacts, but 3 converged: a floor that only brakes, with no unit
+/// making robots go round each other, jams dense teams (as it did the
+/// metric units without their own filter); the others stalled and said
+/// so.
+#[test]
+fn scale_free_agents_keep_the_floor() {
+    let (_, _, contacts, silent) = scale_free_study(0.6, true, 4);
+    assert_eq!(contacts, 0);
+    assert!(silent.is_empty(), "not converged, and not said: {silent:?}");
 }
 
 /// The paper's 40-robot, five-camera case (`scenarios/five-cameras-grid.toml`):
