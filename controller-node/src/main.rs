@@ -144,8 +144,7 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-/// `run --camera ID`: that camera's control unit.
-/// `run --camera ID [--scale-free]`.
+/// `run --camera ID [--scale-free ...]`: what the unit is.
 struct UnitArgs {
     camera: String,
     scale_free: bool,
@@ -153,6 +152,7 @@ struct UnitArgs {
     marker_front_m: Option<f64>,
 }
 
+/// `run --camera ID`: that camera's control unit.
 fn run_unit(
     UnitArgs {
         camera,

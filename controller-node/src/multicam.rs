@@ -371,6 +371,25 @@ mod tests {
         }
     }
 
+    /// A random-looking set: four places, their template, four robots
+    /// seen with headings.
+    #[allow(clippy::type_complexity)]
+    fn scattered() -> (
+        [(RobotId, f64, f64); 4],
+        BTreeMap<RobotId, RectifiedPoint>,
+        [SeenRobot; 4],
+    ) {
+        let pts = [(1, 0.0, 0.0), (2, 0.7, 0.1), (3, 0.2, 0.9), (5, -0.4, 0.5)];
+        let t = template(&pts);
+        let s = [
+            seen(1, 1.1, 0.3, 0.0),
+            seen(2, 1.5, 1.2, 1.0),
+            seen(3, 0.2, 0.8, -2.0),
+            seen(5, 0.6, -0.1, 3.0),
+        ];
+        (pts, t, s)
+    }
+
     /// By hand: places 2 m apart along x, robots 1 m apart along x. The
     /// rotation is 0, the centroid (0.5, 0), so the places are (-0.5, 0)
     /// and (1.5, 0): robot 1 must go 0.5 m in -x. Facing +y (heading
@@ -427,14 +446,7 @@ mod tests {
     /// sum to zero, which the paper's proof uses).
     #[test]
     fn the_rotation_is_the_least_squares_one() {
-        let pts = [(1, 0.0, 0.0), (2, 0.7, 0.1), (3, 0.2, 0.9), (5, -0.4, 0.5)];
-        let t = template(&pts);
-        let s = [
-            seen(1, 1.1, 0.3, 0.0),
-            seen(2, 1.5, 1.2, 1.0),
-            seen(3, 0.2, 0.8, -2.0),
-            seen(5, 0.6, -0.1, 3.0),
-        ];
+        let (pts, t, s) = scattered();
         let u = unit_motions(&s, &t).unwrap();
         let cp = s.iter().fold((0.0, 0.0), |a, r| {
             (a.0 + r.point.x / 4.0, a.1 + r.point.y / 4.0)
@@ -515,14 +527,7 @@ mod tests {
     /// with the view: a unit of length 3 times as short, nothing else.
     #[test]
     fn the_scale_free_fit_is_least_squares_and_does_not_see_the_camera() {
-        let pts = [(1, 0.0, 0.0), (2, 0.7, 0.1), (3, 0.2, 0.9), (5, -0.4, 0.5)];
-        let t = template(&pts);
-        let s = [
-            seen(1, 1.1, 0.3, 0.0),
-            seen(2, 1.5, 1.2, 1.0),
-            seen(3, 0.2, 0.8, -2.0),
-            seen(5, 0.6, -0.1, 3.0),
-        ];
+        let (pts, t, s) = scattered();
         let u = unit_motions_scale_free(&s, &t, 0.0).unwrap();
         let n = 4.0;
         let c = s.iter().fold((0.0, 0.0), |a, r| {

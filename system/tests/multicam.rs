@@ -122,6 +122,17 @@ fn run(
     }
 }
 
+/// A shipped scenario's text (`scenarios/NAME.toml`).
+fn shipped_text(name: &str) -> String {
+    let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// A shipped scenario, parsed.
+fn shipped(name: &str) -> system::Scenario {
+    system::Scenario::parse(&shipped_text(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
 /// The two views of the paper's first case, each on a floor frame of its
 /// own (turned and shifted differently: the vectors, in each robot's own
 /// frame, do not depend on it).
@@ -441,9 +452,7 @@ fn two_units_through_cameras_rectification_and_agents_reach_the_square() {
 #[test]
 fn the_two_camera_scenarios_converge_in_process() {
     for (name, bound_m) in [("two-cameras", 6e-3), ("two-cameras-t", 4.5e-3)] {
-        let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-        let scn = system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario"))
-            .expect("parses");
+        let scn = shipped(name);
         let r = system::run_local(&scn).expect("runs");
         let g = &r.summary.ground_truth;
         assert!(g.converged, "{name}: {g:?}");
@@ -484,12 +493,7 @@ fn the_two_camera_scenarios_converge_in_process() {
 /// from the markers; asserted).
 #[test]
 fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
-    let path = format!(
-        "{}/../scenarios/two-cameras-scale-free.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let scn =
-        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let scn = shipped("two-cameras-scale-free");
     let r = system::run_local(&scn).expect("runs");
     let g = &r.summary.ground_truth;
     assert!(g.converged, "{g:?}");
@@ -530,11 +534,7 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
     // converged at 39.4 s, 0.91 times the template's size; 34.9 s and
     // 1.05 without the agents' floor: the floor pushes the units' partial
     // fits out, and the size is free above it).
-    let text = std::fs::read_to_string(format!(
-        "{}/../scenarios/two-cameras-scale-free.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .expect("scenario");
+    let text = shipped_text("two-cameras-scale-free");
     let floored = text.replace("scale = \"free\"\n", "scale = \"free\"\nmin_scale = 0.8\n");
     let scn = system::Scenario::parse(&floored).expect("parses");
     let r = system::run_local(&scn).expect("runs");
@@ -560,12 +560,7 @@ fn the_scale_free_scenario_reaches_the_square_at_a_size_of_its_own() {
 #[test]
 fn with_one_pixel_of_noise_two_cameras_end_within_1_5_times_one_cameras_error() {
     use sim_world::motion::{Aim, Motion};
-    let path = format!(
-        "{}/../scenarios/two-cameras.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut two =
-        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let mut two = shipped("two-cameras");
     two.camera.noise_px = 1.0;
     two.duration_s = 200.0;
     two.convergence.stop_when_converged = false;
@@ -617,12 +612,7 @@ fn with_one_pixel_of_noise_two_cameras_end_within_1_5_times_one_cameras_error() 
 /// drone climbed from 1.9 m to 3.3 m.
 #[test]
 fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
-    let path = format!(
-        "{}/../scenarios/three-cameras-circle.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let scn =
-        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let scn = shipped("three-cameras-circle");
     let r = system::run_local(&scn).expect("runs");
     let g = &r.summary.ground_truth;
     assert!(g.converged, "{g:?}");
@@ -997,12 +987,7 @@ fn scale_free_agents_keep_the_floor() {
 /// 82 contacts; at the end every drone sees all 40 robots.
 #[test]
 fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {
-    let path = format!(
-        "{}/../scenarios/five-cameras-grid.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let scn =
-        system::Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("parses");
+    let scn = shipped("five-cameras-grid");
     let r = system::run_local(&scn).expect("runs");
     let g = &r.summary.ground_truth;
     let cams = r.cameras.as_ref().expect("the camera graph");
