@@ -97,18 +97,19 @@ install() {
 }
 
 # The real ROS 2 peers the ROS 2 tests run: the real zenoh-bridge-ros2dds
-# (upstream's plugin, tests/ros2dds-bridge, a project of its own outside the
-# workspace since it builds CycloneDDS, in a target directory of its own)
-# and the CycloneDDS robots in their venv (tests/python), both then in
-# target/release: scripts/ros2-fake.sh. After the workspace's build, not
-# beside it: beside it (at nice 10) the two took 960 s, one after the
-# other 590 + 307 s.
+# (upstream's plugin, tests/ros2dds-bridge, which builds CycloneDDS: a
+# workspace member outside the default members, so built by the build step
+# below, zenoh compiled once for it and the workspace) and the CycloneDDS
+# robots in their venv (tests/python), both then in target/release:
+# scripts/ros2-fake.sh, the robots only.
 ros2_peers() {
-  bash scripts/ros2-fake.sh
+  bash scripts/ros2-fake.sh --no-build
 }
 
-# The lint pass, the binaries the process tests spawn (tests/src/lib.rs)
-# and every target (tests, benchmarks, examples), in one build. Building
+# The lint pass, the binaries the process tests spawn (tests/src/lib.rs),
+# the ROS 2 bridge and every target (tests, benchmarks, examples) of every
+# member (`--workspace`: the root's default members leave the bridge out),
+# in one build. Building
 # the tests with the binaries matters: a build that takes in
 # dev-dependencies resolves some shared dependencies with more features
 # (syn, bitflags, zerocopy, ahash, ...), and those change serde's and so
@@ -117,7 +118,7 @@ ros2_peers() {
 # binaries' names for the table (executable, then package and target) come
 # from cargo's own JSON messages.
 build() {
-  cargo build --release --all-features --locked --all-targets \
+  cargo build --release --workspace --all-features --locked --all-targets \
     --message-format=json-render-diagnostics >"$log_dir/build.json" || return
   sed -n 's|.*"manifest_path":"[^"]*/\([^/"]*\)/Cargo.toml".*"target":{"kind":\["\([^"]*\)"\][^}]*"name":"\([^"]*\)".*"executable":"[^"]*/\([^/"]*\)".*|\4\t\1 \2 \3|p' \
     "$log_dir/build.json" >"$log_dir/names"

@@ -65,7 +65,10 @@ fn config(a: &Args) -> Result<Config, String> {
     );
     for (key, value) in [
         ("mode", "\"client\"".to_string()),
-        ("connect/endpoints", format!("[{}]", json_string(&a.connect))),
+        (
+            "connect/endpoints",
+            format!("[{}]", json_string(&a.connect)),
+        ),
         ("scouting/multicast/enabled", "false".into()),
         ("scouting/gossip/enabled", "false".into()),
         ("plugins/ros2dds", plugin),
@@ -121,7 +124,10 @@ fn main() {
             std::process::exit(0);
         });
     }
-    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(r) => r,
         Err(e) => {
             eprintln!("the async runtime: {e}");
