@@ -626,6 +626,43 @@ fn two_camera_run(name: &str) {
         assert!(sent > 100, "{unit} sent {sent} vectors");
     }
     let dir = tests::run_dir(&runs);
+    // The figure panels of several cameras, drawn from the recording: V(t)
+    // ends where the summary's does (under 1e-4 m^2, from a start of
+    // at least the formation's scale) and the graph's last row shares the
+    // robots both units' last views (the summary's `seen`) hold.
+    let csv = |name: &str| std::fs::read_to_string(dir.join("figures").join(name)).expect(name);
+    let v = csv("h-lyapunov.csv");
+    let column = |text: &str, row: usize, col: usize| -> String {
+        text.lines()
+            .nth(row)
+            .expect("a row")
+            .split(',')
+            .nth(col)
+            .expect("a column")
+            .to_string()
+    };
+    let rows = v.lines().count() - 1;
+    assert!(rows > 100, "{rows} rows of V(t)");
+    let (v0, v_end): (f64, f64) = (
+        column(&v, 1, 1).parse().expect("V"),
+        column(&v, rows, 1).parse().expect("V"),
+    );
+    eprintln!("{name}: V from {v0:.3e} to {v_end:.3e} m^2 over {rows} views");
+    assert!(v_end < 1e-4 && v0 > 1e3 * v_end, "V {v0} -> {v_end}");
+    let graph = csv("i-camera-graph.csv");
+    assert_eq!(
+        graph.lines().next(),
+        Some("t_s,connected,covered,shared_left_right")
+    );
+    let last = graph.lines().count() - 1;
+    let seen =
+        |id: &str| -> Vec<u32> { serde_json::from_value(cams["seen"][id].clone()).expect("ids") };
+    let shared = seen("left")
+        .iter()
+        .filter(|r| seen("right").contains(r))
+        .count();
+    assert_eq!(column(&graph, last, 3), shared.to_string(), "{cams}");
+    assert_eq!(column(&graph, last, 1), "true");
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
     let mut states: std::collections::BTreeMap<u64, WorldState> = Default::default();
     let mut motions: Vec<UnitMotion> = Vec::new();

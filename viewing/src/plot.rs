@@ -18,6 +18,13 @@
 //!   leader (the robot whose state is `leader`), the followers' spacing
 //!   error about it ([`sim_world::leader::spacing_error_m`]); the
 //!   motion's start and end marked. Only for a run that travels.
+//! - (h) `h-lyapunov`: several cameras (TRO 2015): the Lyapunov function
+//!   `V = sum_j V_j` over time (log scale) and each unit's `V_j`, from the
+//!   units' views (`unit/<cam>/status`);
+//! - (i) `i-camera-graph`: the camera graph over time: how many robots
+//!   each pair of cameras shares (a link from two), and when the graph
+//!   was not connected or a robot seen by no camera. Rows of both panels:
+//!   [`Series::units_timeline`].
 //!
 //! Times are seconds from the first frame. A robot has the same colour in
 //! every panel (by its rank among the ids).
@@ -28,7 +35,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use protocol::{ControllerStatus, ImagePoints, RobotId, WorldState};
+use protocol::{ControllerStatus, ImagePoints, RobotId, UnitStatus, WorldState};
 
 use crate::palette::{colour, PALETTE};
 use crate::recording::Recording;
@@ -59,7 +66,7 @@ pub struct Series {
     pub robots: Vec<RobotId>,
     /// World states (ground truth), in order.
     pub world: Vec<WorldState>,
-    /// Image points of the first camera.
+    /// Image points of the first camera (the first message's).
     pub points: Vec<ImagePoints>,
     /// Controller statuses.
     pub status: Vec<ControllerStatus>,
@@ -70,6 +77,27 @@ pub struct Series {
     pub true_error: Vec<(f64, f64)>,
     /// The target poses, when known.
     pub target: Vec<protocol::RobotPose>,
+    /// Several cameras: the control units' views, in the recording's
+    /// order.
+    pub units: Vec<UnitStatus>,
+    /// Their cameras: the world's order (its views), else by id.
+    pub cameras: Vec<String>,
+}
+
+/// One row of panels (h) and (i): the units' latest views after one of
+/// them, once every camera has had one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitsRow {
+    /// Seconds from the first frame (the view's stamp).
+    pub t_s: f64,
+    /// Each camera's `V_j` (in [`Series::cameras`]' order), square metres.
+    pub cost_m2: Vec<f64>,
+    /// The robots each pair shares (in [`Series::camera_pairs`]' order).
+    pub shared: Vec<u32>,
+    /// The cameras linked (two shared robots or more) into one graph.
+    pub connected: bool,
+    /// Every robot of the team seen by some camera.
+    pub covered: bool,
 }
 
 impl Series {
@@ -91,6 +119,28 @@ impl Series {
             .into_iter()
             .map(|x| x.2)
             .collect();
+        // One camera's points (several cameras' images are not one image).
+        let points: Vec<ImagePoints> = match points.first().map(|p| p.camera_id.clone()) {
+            Some(first) => points
+                .into_iter()
+                .filter(|p| p.camera_id == first)
+                .collect(),
+            None => points,
+        };
+        let units: Vec<UnitStatus> = rec
+            .decoded::<UnitStatus>("unit/")
+            .into_iter()
+            .map(|x| x.2)
+            .collect();
+        let mut cameras: Vec<String> = world
+            .first()
+            .map(|w| w.views.iter().map(|v| v.id.clone()).collect())
+            .unwrap_or_default();
+        if cameras.is_empty() {
+            cameras = units.iter().map(|u| u.camera_id.clone()).collect();
+            cameras.sort_unstable();
+            cameras.dedup();
+        }
         let mut robots: Vec<RobotId> = world
             .first()
             .map(|w| w.robots.iter().map(|r| r.pose.id).collect())
@@ -142,7 +192,78 @@ impl Series {
             image_size,
             true_error,
             target: target.map(<[_]>::to_vec).unwrap_or_default(),
+            units,
+            cameras,
         }
+    }
+
+    /// Every pair of cameras, `(i, j)` with `i < j` in [`Series::cameras`].
+    pub fn camera_pairs(&self) -> Vec<(usize, usize)> {
+        let n = self.cameras.len();
+        (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .collect()
+    }
+
+    /// Panels (h) and (i)'s rows: after each unit's view (of a camera of
+    /// [`Series::cameras`]), once every camera has had one, the latest
+    /// view of each. Two cameras are linked when they see two robots or
+    /// more in common (TRO 2015's `G_c`); covered is every robot of
+    /// [`Series::robots`] in some camera's view.
+    pub fn units_timeline(&self) -> Vec<UnitsRow> {
+        let n = self.cameras.len();
+        let pairs = self.camera_pairs();
+        let t0 = self.t0();
+        let mut last: Vec<Option<&UnitStatus>> = vec![None; n];
+        let mut out = Vec::new();
+        for u in &self.units {
+            let Some(k) = self.cameras.iter().position(|c| *c == u.camera_id) else {
+                continue;
+            };
+            last[k] = Some(u);
+            let Some(views) = last.iter().copied().collect::<Option<Vec<_>>>() else {
+                continue;
+            };
+            let shared: Vec<u32> = pairs
+                .iter()
+                .map(|&(i, j)| {
+                    views[i]
+                        .seen
+                        .iter()
+                        .filter(|r| views[j].seen.contains(r))
+                        .count() as u32
+                })
+                .collect();
+            // Union-find over the links.
+            let mut root: Vec<usize> = (0..n).collect();
+            fn find(root: &mut [usize], mut i: usize) -> usize {
+                while root[i] != i {
+                    root[i] = root[root[i]];
+                    i = root[i];
+                }
+                i
+            }
+            for (&(i, j), &c) in pairs.iter().zip(&shared) {
+                if c >= 2 {
+                    let (a, b) = (find(&mut root, i), find(&mut root, j));
+                    root[a] = b;
+                }
+            }
+            let r0 = find(&mut root, 0);
+            let connected = (0..n).all(|i| find(&mut root, i) == r0);
+            let covered = self
+                .robots
+                .iter()
+                .all(|r| views.iter().any(|v| v.seen.contains(r)));
+            out.push(UnitsRow {
+                t_s: u.stamp_s - t0,
+                cost_m2: views.iter().map(|v| v.cost_m2).collect(),
+                shared,
+                connected,
+                covered,
+            });
+        }
+        out
     }
 
     /// Panel (g)'s rows, `(t_s, centre off the path m, spacing error m)`:
@@ -213,6 +334,7 @@ impl Series {
             .first()
             .map(|p| p.capture_time_s)
             .or_else(|| self.status.first().map(|s| s.capture_time_s))
+            .or_else(|| self.units.first().map(|u| u.stamp_s))
             .unwrap_or(0.0)
     }
 }
@@ -259,13 +381,13 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
         w.robots
             .iter()
             .map(|r| r.pose.x_m)
-            .chain([w.camera.position_m[0]])
+            .chain(camera_paths(w).map(|p| p[0]))
     });
     let ys = s.world.iter().flat_map(|w| {
         w.robots
             .iter()
             .map(|r| r.pose.y_m)
-            .chain([w.camera.position_m[1]])
+            .chain(camera_paths(w).map(|p| p[1]))
     });
     let landmark_x = s
         .world
@@ -281,7 +403,7 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
     let (y0, y1) = span(ys.chain(landmark_y), 0.05);
     let mut chart = t!(ChartBuilder::on(root)
         .caption(
-            "(a) Top view: robots' paths and the camera's path",
+            "(a) Top view: robots' paths and the cameras' paths",
             ("sans-serif", 22)
         )
         .margin(12)
@@ -296,18 +418,41 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
     let (Some(first), Some(last)) = (s.world.first(), s.world.last()) else {
         return Ok(());
     };
-    // The camera's path, grey.
-    t!(chart
-        .draw_series(LineSeries::new(
-            s.world
-                .iter()
-                .map(|w| (w.camera.position_m[0], w.camera.position_m[1])),
-            RGBColor(150, 150, 150).stroke_width(1),
-        ))
-        .map(|a| a.label("camera").legend(|(x, y)| PathElement::new(
-            vec![(x, y), (x + 20, y)],
-            RGBColor(150, 150, 150)
-        ))));
+    // The camera's path, grey; several cameras' each in a grey of its own.
+    let ids: Vec<Option<String>> = if first.views.is_empty() {
+        vec![None]
+    } else {
+        first.views.iter().map(|v| Some(v.id.clone())).collect()
+    };
+    for (k, id) in ids.iter().enumerate() {
+        let grey = 100 + (100 * k / ids.len().max(1)) as u8;
+        let c = RGBColor(grey, grey, grey);
+        let path: Vec<(f64, f64)> = s
+            .world
+            .iter()
+            .filter_map(|w| match id {
+                None => Some(w.camera.position_m),
+                Some(id) => w
+                    .views
+                    .iter()
+                    .find(|v| v.id == *id)
+                    .map(|v| v.camera.position_m),
+            })
+            .map(|p| (p[0], p[1]))
+            .collect();
+        let label = id
+            .as_ref()
+            .map_or("camera".to_string(), |id| format!("camera {id}"));
+        // Where it started (a camera that stays put is this cross only).
+        if let Some(&p) = path.first() {
+            t!(chart.draw_series([Cross::new(p, 6, c.stroke_width(2))]));
+        }
+        t!(chart
+            .draw_series(LineSeries::new(path, c.stroke_width(1)))
+            .map(|a| a
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c))));
+    }
     // Landmarks.
     t!(
         chart.draw_series(first.landmarks.iter().map(|(_, p)| Rectangle::new(
@@ -364,6 +509,13 @@ fn top_view<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Dr
     t!(legend(&mut chart, SeriesLabelPosition::UpperRight, 15));
     t!(root.present());
     Ok(())
+}
+
+/// The floor positions of `w`'s cameras: each view's, or the one camera's.
+fn camera_paths(w: &WorldState) -> impl Iterator<Item = [f64; 3]> + '_ {
+    let one = w.views.is_empty().then_some(w.camera.position_m);
+    one.into_iter()
+        .chain(w.views.iter().map(|v| v.camera.position_m))
 }
 
 /// The robots of `robots` found in `w`, counter-clockwise by their bearing
@@ -581,6 +733,187 @@ fn formation_error<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series
     t!(legend(&mut chart, SeriesLabelPosition::MiddleRight, 15));
     t!(root.present());
     Ok(())
+}
+
+fn lyapunov<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let rows = s.units_timeline();
+    let (x0, x1) = span(rows.iter().map(|r| r.t_s), 0.0);
+    // The log scale spans the positive values; a view that placed nobody
+    // (V_j = 0) is drawn at its floor.
+    let (lo, hi) = span(
+        rows.iter()
+            .flat_map(|r| r.cost_m2.iter().copied().chain([r.cost_m2.iter().sum()]))
+            .filter(|v| *v > 0.0),
+        0.0,
+    );
+    let (y0, y1) = if lo > 0.0 {
+        (lo * 0.5, hi * 2.0)
+    } else {
+        (1e-12, 1.0)
+    };
+    let floor = |v: f64| v.max(y0);
+    let total: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| (r.t_s, floor(r.cost_m2.iter().sum::<f64>())))
+        .collect();
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption(
+            "(h) Lyapunov function V = sum of the units' V_j",
+            ("sans-serif", 22)
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(x0..x1, (y0..y1).log_scale()));
+    t!(chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("V (m^2)")
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .draw());
+    for (k, id) in s.cameras.iter().enumerate() {
+        let c = colour(k);
+        let line: Vec<(f64, f64)> = rows.iter().map(|r| (r.t_s, floor(r.cost_m2[k]))).collect();
+        t!(chart
+            .draw_series(LineSeries::new(line, c.stroke_width(1)))
+            .map(|a| a
+                .label(format!("V_j, camera {id}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c))));
+    }
+    t!(chart
+        .draw_series(LineSeries::new(total, BLACK.stroke_width(3)))
+        .map(|a| a
+            .label("V")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)))));
+    t!(legend(&mut chart, SeriesLabelPosition::UpperRight, 15));
+    t!(root.present());
+    Ok(())
+}
+
+fn camera_graph<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &Series) -> Drawn {
+    t!(root.fill(&WHITE));
+    let rows = s.units_timeline();
+    let pairs = s.camera_pairs();
+    // The pairs that ever share a robot.
+    let drawn: Vec<usize> = (0..pairs.len())
+        .filter(|&p| rows.iter().any(|r| r.shared[p] > 0))
+        .collect();
+    let (x0, x1) = span(rows.iter().map(|r| r.t_s), 0.0);
+    let top = rows
+        .iter()
+        .flat_map(|r| r.shared.iter().copied())
+        .max()
+        .unwrap_or(0)
+        .max(3) as f64
+        + 1.0;
+    let mut chart = t!(ChartBuilder::on(root)
+        .caption(
+            "(i) Camera graph: robots each pair of cameras shares",
+            ("sans-serif", 22)
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, -0.2..top));
+    t!(chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("shared robots")
+        .draw());
+    // The views where the graph came apart (red) or left a robot unseen
+    // (orange), as bands from the view to the next.
+    let mut bands = |bad: &dyn Fn(&UnitsRow) -> bool, colour: RGBColor, label: &str| -> Drawn {
+        let mut rects = Vec::new();
+        for (k, r) in rows.iter().enumerate() {
+            if bad(r) {
+                let end = rows.get(k + 1).map_or(r.t_s, |n| n.t_s);
+                rects.push(Rectangle::new(
+                    [(r.t_s, -0.2), (end, top)],
+                    colour.mix(0.25).filled(),
+                ));
+            }
+        }
+        if !rects.is_empty() {
+            let label = label.to_string();
+            t!(chart
+                .draw_series(rects)
+                .map(|a| a.label(label).legend(move |(x, y)| Rectangle::new(
+                    [(x, y - 5), (x + 20, y + 5)],
+                    colour.mix(0.25).filled()
+                ))));
+        }
+        Ok(())
+    };
+    bands(&|r| !r.connected, RGBColor(220, 40, 40), "not connected")?;
+    bands(&|r| !r.covered, RGBColor(240, 150, 20), "a robot unseen")?;
+    t!(chart
+        .draw_series(DashedLineSeries::new(
+            [(x0, 2.0), (x1, 2.0)],
+            6,
+            4,
+            BLACK.stroke_width(1)
+        ))
+        .map(|a| a
+            .label("a link: 2 shared")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK))));
+    for (n, &p) in drawn.iter().enumerate() {
+        let (i, j) = pairs[p];
+        let c = colour(n);
+        // A step line, each count held until the next view.
+        let mut line: Vec<(f64, f64)> = Vec::new();
+        for r in &rows {
+            let v = f64::from(r.shared[p]);
+            if let Some(&(_, prev)) = line.last() {
+                line.push((r.t_s, prev));
+            }
+            line.push((r.t_s, v));
+        }
+        t!(chart
+            .draw_series(LineSeries::new(line, c.stroke_width(2)))
+            .map(|a| a
+                .label(format!("{} - {}", s.cameras[i], s.cameras[j]))
+                .legend(move |(x, y)| PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    c.stroke_width(2)
+                ))));
+    }
+    t!(legend(&mut chart, SeriesLabelPosition::UpperRight, 15));
+    t!(root.present());
+    Ok(())
+}
+
+fn csv_h(s: &Series) -> String {
+    let mut out = String::from("t_s,V_m2");
+    for id in &s.cameras {
+        let _ = write!(out, ",V_{id}_m2");
+    }
+    out.push('\n');
+    for r in s.units_timeline() {
+        let _ = write!(out, "{},{}", r.t_s, r.cost_m2.iter().sum::<f64>());
+        for v in &r.cost_m2 {
+            let _ = write!(out, ",{v}");
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn csv_i(s: &Series) -> String {
+    let pairs = s.camera_pairs();
+    let mut out = String::from("t_s,connected,covered");
+    for &(i, j) in &pairs {
+        let _ = write!(out, ",shared_{}_{}", s.cameras[i], s.cameras[j]);
+    }
+    out.push('\n');
+    for r in s.units_timeline() {
+        let _ = write!(out, "{},{},{}", r.t_s, r.connected, r.covered);
+        for v in &r.shared {
+            let _ = write!(out, ",{v}");
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// A point `q` of the landmark frame (`c0` at the origin, `x` toward
@@ -815,8 +1148,8 @@ fn write_panel(
     Ok(vec![png_path, svg_path, csv_path])
 }
 
-/// Writes panels (a)-(e), and (g) for a run that travels, of a recording
-/// into `dir`; returns the files.
+/// Writes panels (a)-(e), (g) for a run that travels and (h), (i) for one
+/// of several cameras, of a recording into `dir`; returns the files.
 pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
     font()?;
     std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
@@ -846,6 +1179,10 @@ pub fn plot_series(s: &Series, dir: &Path) -> Result<Vec<PathBuf>> {
     }
     if !s.world.is_empty() && !s.travel().is_empty() {
         panel!("g-travel", csv_g(s), travel);
+    }
+    if !s.units_timeline().is_empty() {
+        panel!("h-lyapunov", csv_h(s), lyapunov);
+        panel!("i-camera-graph", csv_i(s), camera_graph);
     }
     if files.is_empty() {
         bail!("the recording holds no world state, image points or controller status to plot");
@@ -1077,5 +1414,84 @@ mod tests {
         let e = rows[1].2.expect("spacing");
         assert!((e - (0.04f64 * 0.04 / 2.0).sqrt()).abs() < 1e-12, "{e}");
         assert!(csv_g(&s).starts_with("t_s,centroid_off_path_m,spacing_error_m\n"));
+    }
+
+    fn view(camera: &str, stamp_s: f64, seen: &[RobotId], cost_m2: f64) -> UnitStatus {
+        UnitStatus {
+            camera_id: camera.into(),
+            frame: 1,
+            stamp_s,
+            seen: seen.to_vec(),
+            driven: seen.to_vec(),
+            cost_m2,
+        }
+    }
+
+    /// Panels (h) and (i) by hand: cameras a, b, c over robots 1-5. No
+    /// row before every camera has a view; then a {1, 2, 3}, b {2, 3, 4},
+    /// c {4, 5}: a-b linked (2 shared), b-c one robot, so c is apart; b
+    /// then sees 5 too and links c; a then sees 1 only and comes apart.
+    /// A camera of no run is ignored. V is the sum of the latest V_j.
+    #[test]
+    fn the_units_panels_follow_v_and_the_camera_graph() {
+        let s = Series {
+            robots: vec![1, 2, 3, 4, 5],
+            cameras: vec!["a".into(), "b".into(), "c".into()],
+            units: vec![
+                view("a", 10.0, &[1, 2, 3], 0.5),
+                view("b", 10.0, &[2, 3, 4], 0.25),
+                view("c", 10.0, &[4, 5], 0.125),
+                view("b", 10.1, &[2, 3, 4, 5], 0.0625),
+                view("z", 10.15, &[1, 2, 3, 4, 5], 9.0),
+                view("a", 10.2, &[1], 0.0),
+            ],
+            ..Series::default()
+        };
+        assert_eq!(s.camera_pairs(), vec![(0, 1), (0, 2), (1, 2)]);
+        let rows = s.units_timeline();
+        let got: Vec<_> = rows
+            .iter()
+            .map(|r| (r.cost_m2.clone(), r.shared.clone(), r.connected, r.covered))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (vec![0.5, 0.25, 0.125], vec![2, 0, 1], false, true),
+                (vec![0.5, 0.0625, 0.125], vec![2, 0, 2], true, true),
+                (vec![0.0, 0.0625, 0.125], vec![0, 0, 2], false, true),
+            ]
+        );
+        let t: Vec<f64> = rows.iter().map(|r| r.t_s).collect();
+        assert!(
+            (t[0] - 0.0).abs() < 1e-12 && (t[2] - 0.2).abs() < 1e-9,
+            "{t:?}"
+        );
+        let h = csv_h(&s);
+        let mut lines = h.lines();
+        assert_eq!(lines.next(), Some("t_s,V_m2,V_a_m2,V_b_m2,V_c_m2"));
+        assert_eq!(lines.next(), Some("0,0.875,0.5,0.25,0.125"));
+        let i = csv_i(&s);
+        assert_eq!(
+            i.lines().next(),
+            Some("t_s,connected,covered,shared_a_b,shared_a_c,shared_b_c")
+        );
+        assert_eq!(i.lines().nth(1), Some("0,false,true,2,0,1"));
+        // Robot 4 unseen once b loses it and c never had it.
+        let mut s = s;
+        s.units.push(view("b", 10.3, &[2, 3], 0.0));
+        s.units.push(view("c", 10.3, &[5], 0.0));
+        let last = s.units_timeline().pop().expect("a row");
+        assert_eq!((last.connected, last.covered), (false, false));
+        // And drawn: every panel, with the units' two.
+        let dir = std::env::temp_dir().join(format!("plot-units-{}", std::process::id()));
+        let files = plot_series(&s, &dir).expect("panels");
+        let names: Vec<String> = files
+            .iter()
+            .filter_map(|f| f.file_name()?.to_str().map(String::from))
+            .collect();
+        for want in ["h-lyapunov.png", "h-lyapunov.svg", "i-camera-graph.svg"] {
+            assert!(names.iter().any(|n| n == want), "{names:?}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
