@@ -5,8 +5,10 @@
 #
 # For each unit it runs clippy (`clippy-driver`, what `cargo clippy` runs)
 # on the same arguments, metadata only and into a scratch folder, with
-# `-D warnings`; then the real `rustc` with the arguments untouched, so the
-# binaries are exactly what `cargo build --release` makes. Linting this way
+# `-D warnings`, and the real `rustc` with the arguments untouched, so the
+# binaries are exactly what `cargo build --release` makes; the lint runs
+# no other unit waits for go beside rustc (below), and a lint failure fails
+# the unit as a compile error would. Linting this way
 # checks every crate against the dependencies the build compiles anyway:
 # a separate `cargo clippy` would type-check every dependency a second time
 # (6.5 of its 7 minutes on 2 cores).
@@ -68,8 +70,32 @@ lint_args() {
   lint+=(-D warnings)
 }
 
-lint_args "$scratch_all" "${args[@]}"
-"$clippy" "$rustc" "${lint[@]}"
+# Lint runs beside rustc: each into a file of its own, printed after
+# rustc's diagnostics; a failure fails the unit (below).
+tmp=$(mktemp -d "${TMPDIR:-/tmp}/lint-wrapper.XXXXXX")
+beside=()
+run_beside() {
+  local f="$tmp/${#beside[@]}"
+  ("$@") 2>"$f" &
+  beside+=("$!:$f")
+}
+
+# Does anything link this unit's lint metadata? A library's no-opencv and
+# no-default metadata (their folders below) are what its dependents'
+# variants are linted against, and cargo starts a dependent as soon as
+# rustc announces the library's own metadata: those two passes run before
+# rustc. Every other lint run (the first pass of every unit, whose folder
+# nothing reads, and every pass of a binary, test or benchmark) runs beside
+# rustc, on the core the build's serial tail (system, then the binaries
+# and the integration tests) leaves idle.
+is_lib=0
+[[ " ${args[*]} " == *" --crate-type lib "* ]] && is_lib=1
+
+lint_all() {
+  lint_args "$scratch_all" "${args[@]}"
+  "$clippy" "$rustc" "${lint[@]}"
+}
+run_beside lint_all
 
 # A variant of the unit's arguments for lint folder $1: the features
 # `drop_feature` matches (a glob on `feature="..."`) and the crates named in
@@ -129,7 +155,11 @@ if ((linted_as_built)); then
   drop_feature='feature="opencv"' drop_crates=(opencv)
   make_variant "$scratch_bare"
   if ((changed)); then
-    lint_variant "$scratch_bare"
+    if ((is_lib)); then
+      lint_variant "$scratch_bare"
+    else
+      run_beside lint_variant "$scratch_bare"
+    fi
   fi
 fi
 
@@ -154,4 +184,13 @@ case $crate in
     ;;
 esac
 
-exec "$rustc" "$@"
+rc=0
+"$rustc" "$@" || rc=$?
+for entry in "${beside[@]}"; do
+  if ! wait "${entry%%:*}"; then
+    ((rc)) || rc=1
+  fi
+  cat "${entry#*:}" >&2
+done
+rm -rf "$tmp"
+exit "$rc"
