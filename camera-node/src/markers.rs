@@ -108,6 +108,15 @@ pub struct LandmarksSection {
     pub marker_ids: [u32; 4],
     /// The landmark ids they stand for (the controller's `landmark_ids`).
     pub ids: [LandmarkId; 4],
+    /// Several cameras: the markers of the other landmarks on the floor
+    /// (the other cameras' corners), in any order. Each is reported by
+    /// its id (`more_ids`, the same length), as the four are; a control
+    /// unit rectifies by its own four.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub more_marker_ids: Vec<u32>,
+    /// The landmark ids those markers stand for.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub more_ids: Vec<LandmarkId>,
 }
 
 impl Default for LandmarksSection {
@@ -115,6 +124,8 @@ impl Default for LandmarksSection {
         Self {
             marker_ids: [46, 47, 48, 49],
             ids: [100, 101, 102, 103],
+            more_marker_ids: Vec::new(),
+            more_ids: Vec::new(),
         }
     }
 }
@@ -258,6 +269,35 @@ impl CameraFile {
                 field: "landmarks.ids",
                 problem: "the four landmark ids must be distinct".into(),
             });
+        }
+        let l = &self.landmarks;
+        if l.more_marker_ids.len() != l.more_ids.len() {
+            return Err(CameraConfigError::Invalid {
+                field: "landmarks.more_ids",
+                problem: format!(
+                    "{} ids for {} markers (more_marker_ids); give one landmark id per marker",
+                    l.more_ids.len(),
+                    l.more_marker_ids.len()
+                ),
+            });
+        }
+        for (&marker, &id) in l.more_marker_ids.iter().zip(&l.more_ids) {
+            in_dictionary("landmarks.more_marker_ids", marker)?;
+            if roles[marker as usize].is_some() {
+                return Err(CameraConfigError::Invalid {
+                    field: "landmarks.more_marker_ids",
+                    problem: format!(
+                        "marker {marker} is already a landmark's; give every landmark its own marker"
+                    ),
+                });
+            }
+            if roles.contains(&Some(MarkerRole::Landmark(id))) {
+                return Err(CameraConfigError::Invalid {
+                    field: "landmarks.more_ids",
+                    problem: format!("landmark {id} has two markers; give each landmark one"),
+                });
+            }
+            roles[marker as usize] = Some(MarkerRole::Landmark(id));
         }
         if self.robots.markers.is_empty() {
             for (marker, role) in roles.iter_mut().enumerate() {
@@ -434,6 +474,42 @@ mod tests {
             ("[robots]\nmarkers = { 46 = 1 }\n", "robots.markers"),
             ("[robots]\nmarkers = { x = 1 }\n", "robots.markers"),
             ("[robots]\nmarkers = { 1 = 1, 2 = 1 }\n", "robots.markers"),
+        ] {
+            match MarkerConfig::from_toml(text) {
+                Err(CameraConfigError::Invalid { field: f, .. }) => assert_eq!(f, field, "{text}"),
+                other => panic!("{text}: {other:?}"),
+            }
+        }
+        // Several cameras: the other cameras' corners, each by its id.
+        let more = MarkerConfig::from_toml(
+            "[landmarks]\nmore_marker_ids = [45, 44]\nmore_ids = [110, 111]\n",
+        )
+        .unwrap();
+        assert_eq!(more.role(45), Some(MarkerRole::Landmark(110)));
+        assert_eq!(more.landmark_marker(111), Some(44));
+        assert_eq!(more.role(46), Some(MarkerRole::Landmark(100)));
+        assert_eq!(more.role(43), Some(MarkerRole::Robot(43)));
+        for (text, field) in [
+            (
+                "[landmarks]\nmore_marker_ids = [45]\nmore_ids = []\n",
+                "landmarks.more_ids",
+            ),
+            (
+                "[landmarks]\nmore_marker_ids = [46]\nmore_ids = [110]\n",
+                "landmarks.more_marker_ids",
+            ),
+            (
+                "[landmarks]\nmore_marker_ids = [45]\nmore_ids = [101]\n",
+                "landmarks.more_ids",
+            ),
+            (
+                "[landmarks]\nmore_marker_ids = [45, 45]\nmore_ids = [110, 111]\n",
+                "landmarks.more_marker_ids",
+            ),
+            (
+                "[landmarks]\nmore_marker_ids = [50]\nmore_ids = [110]\n",
+                "landmarks.more_marker_ids",
+            ),
         ] {
             match MarkerConfig::from_toml(text) {
                 Err(CameraConfigError::Invalid { field: f, .. }) => assert_eq!(f, field, "{text}"),

@@ -229,11 +229,37 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
 }
 
 /// The rendered camera, counting per frame the markers it did not detect
-/// and keeping the first failure.
+/// (of those whose points the true camera puts in its image) and keeping
+/// the first failure.
 struct Counting {
     camera: Rendered,
+    truth: camera_node::VirtualCamera,
     missing: Vec<u32>,
     failure: Option<String>,
+}
+
+impl Counting {
+    /// Camera `k`'s (its noise from the scenario's seed plus `k`, as the
+    /// launcher seeds camera `k`'s node).
+    fn new(scn: &Scenario, config: MarkerConfig, k: u64) -> Result<Self> {
+        let mut options = render_options(scn);
+        options.seed = options.seed.wrapping_add(k);
+        Ok(Self {
+            camera: Rendered::new(
+                Renderer::new(config.clone(), options)?,
+                Detector::new(config)?,
+            ),
+            truth: camera_node::VirtualCamera::new(
+                camera_node::VirtualCameraConfig {
+                    marker: marker(scn),
+                    ..Default::default()
+                },
+                0,
+            ),
+            missing: Vec::new(),
+            failure: None,
+        })
+    }
 }
 
 impl WorldCamera for Counting {
@@ -241,7 +267,11 @@ impl WorldCamera for Counting {
         let result = self.camera.observe(state);
         match &result {
             Ok(obs) => {
-                let expected = state.robots.len() + state.landmarks.len();
+                let poses: Vec<_> = state.robots.iter().map(|r| r.pose).collect();
+                let inside =
+                    self.truth
+                        .observe(&state.camera, &state.intrinsics, &poses, &state.landmarks);
+                let expected = inside.robots.len() + inside.landmarks.len();
                 let seen = obs.robots.len() + obs.landmarks.len();
                 self.missing.push(expected.saturating_sub(seen) as u32);
             }
@@ -259,26 +289,38 @@ impl WorldCamera for Counting {
     }
 }
 
-/// Runs a rendered scenario in-process: every frame rendered and detected,
-/// the same node steps as every other run (`system::runner`). Also returns,
-/// per frame, how many of the markers were not detected.
+/// Runs a rendered scenario in-process: every frame rendered and detected
+/// (with several cameras, each camera's frame of its own view), the same
+/// node steps as every other run (`system::runner`). Also returns, per
+/// frame (and camera), how many of the markers in the image were not
+/// detected.
 pub fn run_local_rendered(scn: &Scenario) -> Result<(system::RunResult, Vec<u32>)> {
     let dir = std::env::temp_dir().join(format!("rendezvous-local-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let target = rendered_target(scn, &dir)?;
     let _ = std::fs::remove_dir_all(&dir);
     let config = scenario_camera_config(scn)?;
-    let camera = Counting {
-        camera: Rendered::new(
-            Renderer::new(config.clone(), render_options(scn))?,
-            Detector::new(config)?,
-        ),
-        missing: Vec::new(),
-        failure: None,
+    let cameras = if scn.cameras.is_empty() {
+        let camera = Counting::new(scn, config, 0)?;
+        let (result, camera) = system::runner::run_local_keeping(scn, &target, camera)?;
+        (result, vec![camera])
+    } else {
+        let mut made = Vec::new();
+        for k in 0..=scn.cameras.len() {
+            made.push(Counting::new(scn, config.clone(), k as u64)?);
+        }
+        let mut made = made.into_iter();
+        system::runner::run_several_keeping(scn, &target, |_| {
+            made.next().ok_or(system::RunError::RenderedNeedsCamera)
+        })?
     };
-    let (result, camera) = system::runner::run_local_keeping(scn, &target, camera)?;
-    if let Some(f) = camera.failure {
-        bail!("frame failed: {f}");
+    let (result, cameras) = cameras;
+    let mut missing = Vec::new();
+    for camera in cameras {
+        if let Some(f) = camera.failure {
+            bail!("frame failed: {f}");
+        }
+        missing.extend(camera.missing);
     }
-    Ok((result, camera.missing))
+    Ok((result, missing))
 }

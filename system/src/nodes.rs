@@ -21,7 +21,7 @@ use controller_node::config::{
 };
 use controller_node::leader::LeaderSection;
 use controller_node::start::{StartPose, StartSection};
-use protocol::{ImageObservations, RobotId, Role};
+use protocol::{ImageObservations, LandmarkId, RobotId, Role};
 use robot_agent::{AgentConfig, DiffDrive};
 use safety::check_formation;
 use sim_world::WorldSetup;
@@ -146,13 +146,31 @@ pub struct NodeSettings {
     pub unit_marker_front_m: Option<f64>,
 }
 
+/// The markers of a rendered scenario's landmarks (4x4_50): `(lowest,
+/// others)`, the four corners on 46-49 and, with several cameras, the
+/// other cameras' corners (`Scenario::more_landmark_positions`) on 45, 44,
+/// ... in that order, `(marker, landmark id)`. Robot `n` wears marker `n`,
+/// so the robots' ids must be below `lowest`.
+pub fn rendered_landmark_markers(scn: &Scenario) -> (u32, Vec<(u32, LandmarkId)>) {
+    let more = scn.more_landmark_positions();
+    let others: Vec<(u32, LandmarkId)> = more
+        .iter()
+        .enumerate()
+        .map(|(k, (id, _))| (45u32.saturating_sub(k as u32), *id))
+        .collect();
+    (46u32.saturating_sub(more.len() as u32), others)
+}
+
 /// The camera configuration (`camera-node rendered --camera-config`, TOML) a
 /// rendered scenario's markers need: the scenario's landmark ids on markers
-/// 46-49, robot `n` on marker `n`, the scenario's marker sizes and front
-/// offset.
+/// 46-49 (and the other cameras' on the markers below,
+/// [`rendered_landmark_markers`]), robot `n` on marker `n`, the scenario's
+/// marker sizes and front offset. Every camera of a run takes the same
+/// file: each sees and reports every landmark in its image, and its unit
+/// rectifies by its own four.
 pub fn camera_file(scn: &Scenario) -> String {
     let ids = scn.landmarks.ids;
-    format!(
+    let mut text = format!(
         "# Camera configuration for scenario {name} (see camera-node/src/markers.rs).\n\
          [markers]\n\
          dictionary = \"4x4_50\"\n\
@@ -171,7 +189,25 @@ pub fn camera_file(scn: &Scenario) -> String {
         b = ids[1],
         c = ids[2],
         d = ids[3],
-    )
+    );
+    let (_, others) = rendered_landmark_markers(scn);
+    if !others.is_empty() {
+        let list = |f: &dyn Fn(&(u32, LandmarkId)) -> u32| {
+            others
+                .iter()
+                .map(|o| f(o).to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        text.push_str(&format!(
+            "# The other cameras' corners, reported by id.\n\
+             more_marker_ids = [{}]\n\
+             more_ids = [{}]\n",
+            list(&|o| o.0),
+            list(&|o| o.1)
+        ));
+    }
+    text
 }
 
 /// The controller's configuration file for a scenario.
@@ -1358,10 +1394,34 @@ mod tests {
             env!("CARGO_MANIFEST_DIR")
         ))
         .unwrap();
-        for (extra, field) in [
-            ("[camera]\nmode = \"rendered\"", "camera.mode"),
-            ("[agent]\nbase_station = true", "agent.base_station"),
-        ] {
+        // The rendered camera: every camera's file maps both sets of
+        // landmarks, the other camera's on the markers below 46; a robot
+        // numbered onto one of those markers is refused with the bound.
+        let rendered = text.replacen(
+            "[camera]\n",
+            "[camera]\nmode = \"rendered\"\nrender = { robot_marker_m = 0.08, landmark_marker_m = 0.10 }\n",
+            1,
+        );
+        let scn = Scenario::parse(&rendered).expect("rendered, two cameras");
+        assert_eq!(
+            rendered_landmark_markers(&scn),
+            (42, vec![(45, 110), (44, 111), (43, 112), (42, 113)])
+        );
+        let config = camera_node::markers::MarkerConfig::from_toml(&camera_file(&scn))
+            .expect("a valid camera file");
+        for (marker, landmark) in [(46, 100), (49, 103), (45, 110), (42, 113)] {
+            assert_eq!(
+                config.role(marker),
+                Some(camera_node::MarkerRole::Landmark(landmark))
+            );
+        }
+        assert_eq!(config.role(41), Some(camera_node::MarkerRole::Robot(41)));
+        let e = Scenario::parse(&rendered.replace("ids = [1, 2, 3, 4]", "ids = [1, 2, 3, 42]"))
+            .expect_err("robot 42 has no marker")
+            .to_string();
+        assert!(e.contains("robots.ids") && e.contains("below 42"), "{e}");
+        {
+            let (extra, field) = ("[agent]\nbase_station = true", "agent.base_station");
             let (section, line) = extra.split_once('\n').unwrap();
             let changed =
                 text.replacen(&format!("{section}\n"), &format!("{section}\n{line}\n"), 1);

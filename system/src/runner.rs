@@ -49,11 +49,15 @@ pub enum RunError {
     /// camera (the OpenCV build's `rendezvous local`).
     #[error("camera.mode = \"rendered\" needs the OpenCV build's rendered camera (`rendezvous local` built with --all-features); remove camera.mode to project the ground truth")]
     RenderedNeedsCamera,
-    /// The scenario has several cameras (`[[cameras]]`) and a camera of
-    /// its own was handed in: several cameras run in-process with the
-    /// virtual camera only ([`run_local`]).
-    #[error("[[cameras]]: several cameras run in-process with the virtual camera (`rendezvous local SCENARIO`), one per camera; this run was handed one camera")]
+    /// The scenario has several cameras (`[[cameras]]`) and one camera
+    /// was handed in: several cameras run with one camera each
+    /// ([`run_local`], [`run_several_keeping`]).
+    #[error("[[cameras]]: several cameras run in-process with one camera each (`rendezvous local SCENARIO`); this run was handed one camera")]
     SeveralCameras,
+    /// Cameras for several were handed in for a scenario of one camera
+    /// ([`run_local_with`] takes it).
+    #[error("the scenario has one camera (no [[cameras]]); run it with one camera")]
+    OneCamera,
 }
 
 /// One camera frame's record.
@@ -149,6 +153,22 @@ pub fn run_local_with<C: WorldCamera>(
     camera: C,
 ) -> Result<RunResult, RunError> {
     run_local_keeping(scn, target, camera).map(|(r, _)| r)
+}
+
+/// A scenario with several cameras in-process through any world-driven
+/// camera (the rendered one, say): `camera(k)` makes camera `k`'s, in the
+/// order of the scenario's cameras (`[camera]`, then `[[cameras]]`), each
+/// fed its own view of the world. Also hands the cameras back.
+pub fn run_several_keeping<C: WorldCamera>(
+    scn: &Scenario,
+    target: &ImageObservations,
+    camera: impl FnMut(usize) -> Result<C, RunError>,
+) -> Result<(RunResult, Vec<C>), RunError> {
+    let settings = NodeSettings::from_scenario(scn)?;
+    if settings.units.is_empty() {
+        return Err(RunError::OneCamera);
+    }
+    crate::several::run_several_with(&settings, target, camera)
 }
 
 /// [`run_local_with`], also handing the camera back (for its own counts).

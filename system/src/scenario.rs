@@ -797,6 +797,20 @@ stop_when_converged = false
             ));
         }
         self.validate_cameras()?;
+        if c.mode == CameraMode::Rendered {
+            // Robot n wears marker n (4x4_50); the landmarks take 46-49,
+            // and with several cameras the others' corners the markers
+            // below (`nodes::camera_file`).
+            let lowest = crate::nodes::rendered_landmark_markers(self).0;
+            if let Some(id) = self.robots.ids.iter().find(|id| **id >= lowest) {
+                return Err(invalid(
+                    "robots.ids",
+                    format!(
+                        "the rendered camera draws robot n with ArUco marker n of the 4x4_50 dictionary, and markers {lowest}-49 are the landmarks'; robot {id} has no marker: number the robots below {lowest}"
+                    ),
+                ));
+            }
+        }
         check_non_negative("marker.height_m", self.marker.height_m)?;
         check_positive("marker.front_offset_m", self.marker.front_offset_m)?;
         check_positive("agent.watchdog_ms", self.agent.watchdog_ms)?;
@@ -885,9 +899,6 @@ stop_when_converged = false
                 format!("{what} with several cameras is not supported yet; remove [[cameras]] or this setting"),
             ))
         };
-        if self.camera.mode == CameraMode::Rendered {
-            return refuse("camera.mode", "the rendered camera");
-        }
         if !self.camera.occlusions.is_empty() {
             return refuse("camera.occlusions", "occlusion windows");
         }

@@ -1,6 +1,6 @@
 //! The in-process run of a scenario with several cameras (`[[cameras]]`,
-//! T-RO 2015): the world, one virtual camera and one control unit per
-//! camera, and the agents, in one process with no network. The same pure
+//! T-RO 2015): the world, one camera (virtual, or any world-driven camera:
+//! the rendered one) and one control unit per camera, and the agents, in one process with no network. The same pure
 //! steps the processes run (`WorldNode`, `CameraNode`,
 //! `controller_node::unit::ControlUnit`, `AgentNode`), built from the
 //! same settings as `rendezvous up` ([`crate::nodes`]: camera `k` draws
@@ -23,7 +23,7 @@
 
 use std::collections::BTreeMap;
 
-use camera_node::step::{CameraInput, CameraNode, Virtual};
+use camera_node::step::{CameraInput, CameraNode, WorldCamera};
 use controller_node::control::Target;
 use controller_node::unit::{view_of, ControlUnit, UnitConfig};
 use protocol::step::{Now, Step};
@@ -39,38 +39,62 @@ use crate::runner::{drive, image_points, lockstep_agents, Lockstep, RunError, Ru
 use crate::summary::Summary;
 
 /// Runs `scn`, a scenario with several cameras, against `target` (the
-/// picture of the team in formation that shows every landmark).
+/// picture of the team in formation that shows every landmark), through
+/// the virtual camera.
 pub(crate) fn run_several(
     settings: &NodeSettings,
     target: &ImageObservations,
 ) -> Result<RunResult, RunError> {
-    let mut nodes = Units::new(settings, target)?;
+    run_several_with(settings, target, |k| {
+        settings
+            .virtual_world_camera_seeded(k as u64)
+            .ok_or(RunError::RenderedNeedsCamera)
+    })
+    .map(|(r, _)| r)
+}
+
+/// [`run_several`] through any world-driven camera (the rendered camera,
+/// say): `camera(k)` is camera `k`'s (in the settings' units' order), each
+/// fed its own view of the world. Hands the cameras back (for their own
+/// counts).
+pub(crate) fn run_several_with<C: WorldCamera>(
+    settings: &NodeSettings,
+    target: &ImageObservations,
+    camera: impl FnMut(usize) -> Result<C, RunError>,
+) -> Result<(RunResult, Vec<C>), RunError> {
+    let mut nodes = Units::new(settings, target, camera)?;
     let trajectory = drive(&mut nodes);
     let reports = nodes.reports();
     let mut summary = Summary::new(nodes.world.ground_truth(), &reports);
     // Each unit's frames are its own: the summary's cycles are the
     // frames every unit placed, not their sum.
     summary.cycles /= nodes.units.len().max(1) as u64;
-    Ok(RunResult {
+    let result = RunResult {
         summary,
         trajectory,
         target_image: target.clone(),
         reports,
         cameras: Some(nodes.watch.summary()),
-    })
+    };
+    let cameras = nodes.cameras.into_iter().map(CameraNode::into_camera);
+    Ok((result, cameras.collect()))
 }
 
 /// Every node of a several-camera run, in one process.
-struct Units {
+struct Units<C: WorldCamera> {
     world: WorldNode,
-    cameras: Vec<CameraNode<Virtual>>,
+    cameras: Vec<CameraNode<C>>,
     units: Vec<ControlUnit>,
     agents: Vec<AgentNode>,
     watch: CamerasWatch,
 }
 
-impl Units {
-    fn new(settings: &NodeSettings, target: &ImageObservations) -> Result<Self, RunError> {
+impl<C: WorldCamera> Units<C> {
+    fn new(
+        settings: &NodeSettings,
+        target: &ImageObservations,
+        mut camera: impl FnMut(usize) -> Result<C, RunError>,
+    ) -> Result<Self, RunError> {
         let mut world = WorldNode::new(&settings.world, Clock::Lockstep)?;
         let valid_for_s = settings.command_valid_ms / 1000.0;
         let gains = settings
@@ -82,10 +106,7 @@ impl Units {
         let mut units = Vec::new();
         let mut safety = None;
         for (k, (id, file)) in settings.units.iter().enumerate() {
-            let camera = settings
-                .virtual_world_camera_seeded(k as u64)
-                .ok_or(RunError::RenderedNeedsCamera)?;
-            cameras.push(CameraNode::new(id, camera));
+            cameras.push(CameraNode::new(id, camera(k)?));
             let unit_settings = file.validate().map_err(|e| {
                 RunError::Scenario(crate::scenario::ScenarioError::Invalid {
                     field: "cameras",
@@ -238,7 +259,7 @@ impl Units {
     }
 }
 
-impl Lockstep for Units {
+impl<C: WorldCamera> Lockstep for Units<C> {
     fn world(&mut self) -> &mut WorldNode {
         &mut self.world
     }

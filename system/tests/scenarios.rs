@@ -148,7 +148,11 @@ fn bad_scenarios_name_the_key() {
 #[test]
 fn rendered_scenarios_parse_and_refuse_the_virtual_runner() {
     use system::scenario::CameraMode;
-    for name in ["fig5-rendered", "hand-held-rendered"] {
+    for name in [
+        "fig5-rendered",
+        "hand-held-rendered",
+        "two-cameras-rendered",
+    ] {
         let scn = scenario(name);
         assert_eq!(scn.camera.mode, CameraMode::Rendered, "{name}");
         assert!(

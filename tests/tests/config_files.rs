@@ -62,7 +62,11 @@ fn shipped_camera_config_is_the_defaults() {
     let shipped = camera_node::MarkerConfig::from_toml(&text)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     assert_eq!(shipped, camera_node::MarkerConfig::default());
-    for name in ["fig5-rendered", "hand-held-rendered"] {
+    for name in [
+        "fig5-rendered",
+        "hand-held-rendered",
+        "two-cameras-rendered",
+    ] {
         let scn = tests::scenario(name);
         let config = camera_node::MarkerConfig::from_toml(&system::nodes::camera_file(&scn))
             .unwrap_or_else(|e| panic!("{name}: {e}"));

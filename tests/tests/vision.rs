@@ -120,6 +120,79 @@ fn hand_held_rendered_with_a_target_from_another_camera_converges() {
     );
 }
 
+/// Several cameras through image processing (`two-cameras-rendered.toml`,
+/// T-RO 2015's first case): each camera's frames rendered from its own
+/// view and detected with OpenCV, every landmark in its image reported
+/// (its own four and the other camera's), each unit rectifying by its own
+/// four; the target a rendered photo from high above. In one process
+/// (`rendezvous local`), against the world's ground truth: converged
+/// under 0.5 % with no contact, the camera graph connected and covered at
+/// the end. Over processes in lockstep (a camera node per camera, each
+/// rendering its own view) it ends where the in-process run ends, bit for
+/// bit.
+#[test]
+fn two_rendered_cameras_with_partial_views_converge_in_process_and_over_processes() {
+    let _lockstep = lockstep_systems();
+    opencv_binaries();
+    let name = "two-cameras-rendered";
+    let local: Value = serde_json::from_str(&run(
+        "rendezvous",
+        &["local".into(), s(&scenario_path(name))],
+    ))
+    .unwrap();
+    assert_eq!(local["converged"], Value::Bool(true), "{local}");
+    let err = local["final_formation_error_percent"].as_f64().unwrap();
+    assert!(err < 0.5, "{err} %");
+    assert_eq!(local["collisions"], 0, "{local}");
+    let cams = &local["cameras"];
+    assert_eq!(
+        (&cams["connected"], &cams["covered"]),
+        (&Value::Bool(true), &Value::Bool(true)),
+        "{cams}"
+    );
+    let missed = local["missed_markers"].as_u64().unwrap_or(u64::MAX);
+    eprintln!(
+        "{name} in one process: {err:.3} % at {} s, {} frames with a missed marker ({missed} markers), {} of {} views not connected",
+        local["convergence_time_s"], local["frames_with_missed_markers"], cams["disconnected"], cams["views"]
+    );
+    let runs = temp_dir("runs");
+    let summary: Value = tests::run_up(
+        &scenario_path(name),
+        &runs,
+        &["--timeout-s", "300"],
+        Duration::from_secs(400),
+    );
+    for key in [
+        "convergence_time_s",
+        "final_formation_error_percent",
+        "final_poses",
+    ] {
+        assert_eq!(local[key], summary[key], "{key}");
+    }
+    // Each camera's node rendered and detected every frame the world sent.
+    let frames = summary["frames"].as_u64().unwrap();
+    for id in ["left", "right"] {
+        let camera = &summary["nodes"][format!("camera-{id}").as_str()];
+        assert_eq!(
+            camera["detail"]["camera"]["frames_detected"].as_u64(),
+            Some(frames),
+            "{camera}"
+        );
+        // At least its own four landmarks and two robots a frame.
+        assert!(
+            camera["detail"]["camera"]["markers"].as_u64().unwrap() >= 6 * frames,
+            "{camera}"
+        );
+    }
+    let dir = tests::run_dir(&runs);
+    assert!(dir.join("target.png").exists());
+    let camera_toml = std::fs::read_to_string(dir.join("camera.toml")).unwrap();
+    assert!(
+        camera_toml.contains("more_ids = [110, 111, 112, 113]"),
+        "{camera_toml}"
+    );
+}
+
 /// An MJPEG-over-HTTP camera (what phone camera apps and many IP cameras
 /// serve) that can be switched off and on again on the same port.
 struct MjpegServer {
