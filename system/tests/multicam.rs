@@ -652,6 +652,8 @@ fn three_drones_that_keep_their_robots_in_view_bring_twelve_to_a_circle() {
 /// (three to ten per drone) spread at random over the row's floor, to
 /// a grid of 2 to 4 rows along the row. The target image is one high
 /// picture of everything. The filter is on unless `filtered` is false.
+/// The start meets the paper's conditions: the team is drawn again until
+/// the cameras' first views make a connected graph that sees every robot.
 fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system::Scenario) {
     random_start(k, filtered, None)
 }
@@ -662,6 +664,53 @@ fn random_several_camera_start(k: u64, filtered: bool) -> (usize, usize, system:
 /// coarser camera (640x480 behind a 2 mm lens: half the pixels per metre
 /// of a 4 mm lens on 1280x960, the same view).
 fn random_start(k: u64, filtered: bool, free: Option<f64>) -> (usize, usize, system::Scenario) {
+    // A start the paper's conditions hold for (TC1: the camera graph
+    // connected, every robot seen): the team drawn again from another
+    // seed until they do.
+    for attempt in 0..50 {
+        let (cameras, n, scn) = random_start_drawn(k, 1000 * attempt + k, filtered, free);
+        if start_meets_the_conditions(&scn) {
+            return (cameras, n, scn);
+        }
+    }
+    panic!("start {k}: no draw of 50 met the conditions");
+}
+
+/// The cameras' first views of a scenario (each camera's image of the
+/// world at t = 0, noise-free): is the camera graph connected and every
+/// robot seen?
+fn start_meets_the_conditions(scn: &system::Scenario) -> bool {
+    let setup = scn.world_setup().expect("a world");
+    let mut sim = sim_world::simulation::Simulation::new(&setup).expect("a simulation");
+    let first = sim.take_frame().expect("a frame at t = 0");
+    let state = sim.world_state(&first, false);
+    let poses: Vec<protocol::RobotPose> = state.robots.iter().map(|r| r.pose).collect();
+    let mut eye = camera_node::VirtualCamera::new(
+        camera_node::VirtualCameraConfig {
+            marker: system::target::marker(scn),
+            ..Default::default()
+        },
+        0,
+    );
+    let views = state.views.iter().enumerate().map(|(i, v)| {
+        let seen = eye.observe(&v.camera, &v.intrinsics, &poses, &state.landmarks);
+        let mut ids: Vec<u32> = seen.robots.iter().map(|r| r.id).collect();
+        ids.sort_unstable();
+        (i as u32, ids)
+    });
+    let team: Vec<u32> = poses.iter().map(|p| p.id).collect();
+    let c = CameraGraph::new(views).conditions(&team);
+    c.connected() && c.covered()
+}
+
+/// [`random_start`]'s draw: start `k`'s cameras and formation, the team
+/// placed at random from `seed`.
+fn random_start_drawn(
+    k: u64,
+    seed: u64,
+    filtered: bool,
+    free: Option<f64>,
+) -> (usize, usize, system::Scenario) {
     let floor = free.filter(|m| *m > 0.0);
     let free = free.is_some();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + k);
@@ -712,7 +761,7 @@ fn random_start(k: u64, filtered: bool, free: Option<f64>) -> (usize, usize, sys
         .join(sep)
     };
     let mut text = format!(
-        "name = \"study-{k}\"\nduration_s = 600.0\ndt_s = 0.01\nseed = {k}\n\n\
+        "name = \"study-{k}\"\nduration_s = 600.0\ndt_s = 0.01\nseed = {seed}\n\n\
          [robots]\nids = [{}]\nrandom = {{ area = [[{:.2}, 0.2], [{:.2}, 1.3]], min_spacing_m = 0.22 }}\n\n\
          [target]\nshape = \"custom\"\ncentre = [0.0, 0.0]\npoints = [{}]\n{}\n\
          [target.camera]\nmotion = {{ kind = \"static\", position = [{centre}, 0.75, {:.3}] }}\n\
@@ -759,10 +808,10 @@ fn random_start(k: u64, filtered: bool, free: Option<f64>) -> (usize, usize, sys
 /// against the ground truth: with the units' safety filter off, every
 /// start converges (0.5 %); contacts and robots left unseen for a while
 /// are counted. Measured over these 8 starts: all converged, median
-/// 87.1 s, slowest 139.7 s, 133 contacts (dense random starts, robots
+/// 87.1 s, slowest 145.8 s, 134 contacts (dense random starts, robots
 /// driving through each other), no robot unseen. `STUDY_STARTS=100`
-/// runs the issue's study (22 s): all 100 converged, median 87.9 s,
-/// slowest 186.7 s, 1,902 contacts, a robot unseen for a while in 5.
+/// runs the issue's study (23 s): all 100 converged, median 89.5 s,
+/// slowest 186.7 s, 1,942 contacts, a robot unseen for a while in 2.
 /// `STUDY_FILTERED=1` turns the units' filter on (docs/SIMULATION.md).
 #[test]
 fn random_several_camera_starts_converge_without_the_filter() {
@@ -816,12 +865,11 @@ fn random_several_camera_starts_converge_without_the_filter() {
 /// `robot_agent::avoid`), against the ground truth: not one contact, and
 /// a start that does not converge is never silent (the summary says
 /// stalled, or counts the stalls: a unit's cost stopped falling with
-/// robots short of their places). Measured over these 8 starts: 5 converged (median 116.8 s,
-/// slowest 556.7 s), 0 contacts, each of the 3 others stalled (3.7 % to
-/// 57 % at 600 s: a pair of robots held 0.15 m apart by the units'
-/// filters). `STUDY_STARTS=40` (47 s): 19 of 40 converged, 0 contacts; of
-/// the 21 others 20 ended stalled and one had stalled 18 times while it
-/// crept to 3.7 % (docs/SIMULATION.md).
+/// robots short of their places). Measured over these 8 starts: 3
+/// converged, 0 contacts, each of the 5 others said it stalled (a pair
+/// of robots held about 0.15 m apart by the units' filters).
+/// `STUDY_STARTS=40` (67 s): 18 of 40 converged, 0 contacts, every other
+/// start said it stalled (docs/SIMULATION.md).
 #[test]
 fn random_several_camera_starts_with_the_filter_never_touch() {
     let starts: u64 = std::env::var("STUDY_STARTS")
@@ -925,10 +973,9 @@ fn scale_free_study(
 /// the template's shape at a size of their own (0.5 % after the best
 /// similarity); contacts are counted (no filter without metres).
 /// Every start whose camera graph is connected at the start (TC1)
-/// converges. Measured over these 8 starts: 7 converged (median 48.2 s,
-/// slowest 73.6 s), the formations 0.076 to 0.62 times the template's
-/// size, 1,129 contacts; start 3, whose fifth drone shares no robot with
-/// the others from the start, did not (nor need it). The least-squares
+/// converges. Measured over these 8 starts: all converged (median
+/// 54.4 s, slowest 73.6 s), the formations 0.076 to 0.244 times the
+/// template's size, 1,205 contacts. The least-squares
 /// similarity shrinks a formation while its shape is off (`sum (p_d -
 /// p).(p - c) <= 0`), and a random start is far off, so the teams end
 /// small and the robots touch (docs/SIMULATION.md; a floor on the size:
@@ -947,7 +994,7 @@ fn random_scale_free_starts_reach_the_shape() {
 /// min_scale`): no formation ends smaller than the floor allows (0.55 of
 /// the template's RMS radius, the units' partial fits and the shape's
 /// residue aside). Measured over these 8 starts: all converged (median
-/// 67.1 s, slowest 157.9 s), sizes 0.600 to 0.637, 167 contacts (1,129
+/// 67.1 s, slowest 114.4 s), sizes 0.600 to 0.623, 178 contacts (1,205
 /// without the floor). `STUDY_STARTS=100`: docs/SIMULATION.md.
 #[test]
 fn a_floor_keeps_the_scale_free_formations_from_shrinking() {
@@ -966,7 +1013,7 @@ fn a_floor_keeps_the_scale_free_formations_from_shrinking() {
 /// nothing) and a floor of 0.6 on the size: not one contact, and a start
 /// that does not converge says it stalled (4 starts; `STUDY_STARTS` for
 /// more). Measured over 30 starts: 0
-/// contacts, but 3 converged: a floor that only brakes, with no unit
+/// contacts, but 5 converged: a floor that only brakes, with no unit
 /// making robots go round each other, jams dense teams (as it did the
 /// metric units without their own filter); the others stalled and said
 /// so.
