@@ -179,6 +179,18 @@ pub fn rendered_target(scn: &Scenario, run_dir: &Path) -> Result<ImageObservatio
     Ok(obs)
 }
 
+/// The true projections of a scenario's marker points (the virtual
+/// camera, noise-free): what a rendered frame's detector should find.
+fn truth_camera(scn: &Scenario) -> camera_node::VirtualCamera {
+    camera_node::VirtualCamera::new(
+        camera_node::VirtualCameraConfig {
+            marker: marker(scn),
+            ..Default::default()
+        },
+        0,
+    )
+}
+
 /// `rendezvous render`: one frame of a scenario, and optionally its truth.
 pub fn render_preview(o: &RenderPreview) -> Result<()> {
     let text = std::fs::read_to_string(&o.scenario)
@@ -214,14 +226,7 @@ pub fn render_preview(o: &RenderPreview) -> Result<()> {
         .clone();
     write_png(&o.out, &frame)?;
     if let Some(t) = &o.truth {
-        let mut virtual_camera = camera_node::VirtualCamera::new(
-            camera_node::VirtualCameraConfig {
-                marker: marker(&scn),
-                ..Default::default()
-            },
-            0,
-        );
-        let truth = virtual_camera.observe(&camera, &intrinsics, &robots, &landmarks);
+        let truth = truth_camera(&scn).observe(&camera, &intrinsics, &robots, &landmarks);
         std::fs::write(t, serde_json::to_string_pretty(&truth)?)?;
     }
     eprintln!("{}", o.out.display());
@@ -249,13 +254,7 @@ impl Counting {
                 Renderer::new(config.clone(), options)?,
                 Detector::new(config)?,
             ),
-            truth: camera_node::VirtualCamera::new(
-                camera_node::VirtualCameraConfig {
-                    marker: marker(scn),
-                    ..Default::default()
-                },
-                0,
-            ),
+            truth: truth_camera(scn),
             missing: Vec::new(),
             failure: None,
         })
