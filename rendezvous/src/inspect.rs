@@ -4,8 +4,12 @@
 //! message on a key decoded, one line each) and `rendezvous hz KEY` (rate
 //! and gaps). Keys are relative to the namespace (`controller/status`,
 //! `robot/*/cmd_vel`, `world/state`); all take the usual connection flags.
+//! `rendezvous nodes --cameras` adds the camera graph of several cameras'
+//! run: each control unit's latest view, the links and the paper's
+//! conditions ([`cameras_report`]).
 
 use protocol::transport::ZenohContext;
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -25,6 +29,18 @@ pub struct NodesOptions {
     /// (`<lab>/clients/observer.json5`).
     #[arg(long, value_name = "DIR", conflicts_with = "zenoh_config")]
     pub lab: Option<std::path::PathBuf>,
+    /// Also the camera graph of several cameras: each control unit's
+    /// latest view heard in the wait (`unit/*/status`), the cameras that
+    /// share two robots or more, and whether the graph is connected,
+    /// covers the team, is a tree, neighbours share exactly two robots
+    /// and no robot is in three views.
+    #[arg(long)]
+    pub cameras: bool,
+    /// The team, for coverage (`--team 1,2,3,4`). Default: the simulated
+    /// world's robots when one runs, else the robots some unit sees (then
+    /// a robot no unit sees cannot be named).
+    #[arg(long, value_delimiter = ',', requires = "cameras")]
+    pub team: Vec<protocol::RobotId>,
     #[command(flatten)]
     pub connect: ConnectArgs,
 }
@@ -108,6 +124,11 @@ pub fn nodes(mut o: NodesOptions) -> Result<()> {
     let with_lab = o.lab.is_some();
     let wait = Duration::from_millis(o.wait_ms);
     run_node(&o.connect, |session, keys| async move {
+        let started = Instant::now();
+        let heard = match o.cameras {
+            true => Some(listen_to_units(&session, &keys).await?),
+            false => None,
+        };
         let replies = session
             .liveliness()
             .get(format!("{}/alive/**", keys.namespace()))
@@ -129,11 +150,187 @@ pub fn nodes(mut o: NodesOptions) -> Result<()> {
             println!("{:<12} {id}", role.as_str());
         }
         eprintln!("{} node(s) alive under {}", alive.len(), keys.namespace());
+        if let Some((heard, _subscribers)) = heard {
+            tokio::time::sleep(wait.saturating_sub(started.elapsed())).await;
+            let heard = heard.lock().map(|h| h.clone()).unwrap_or_default();
+            let (team, from) = match (&o.team, &heard.world) {
+                (t, _) if !t.is_empty() => (t.clone(), TeamFrom::Given),
+                (_, Some(w)) => (w.clone(), TeamFrom::World),
+                _ => (Vec::new(), TeamFrom::Seen),
+            };
+            print!("{}", cameras_report(&heard.units, &team, from));
+        }
         if with_lab {
             print_denials(&session, wait).await;
         }
         Ok(())
     })
+}
+
+/// What `nodes --cameras` heard: each unit's latest view, and the world's
+/// robots if a simulated world runs.
+#[derive(Debug, Clone, Default)]
+struct Heard {
+    units: BTreeMap<String, protocol::UnitStatus>,
+    world: Option<Vec<protocol::RobotId>>,
+}
+
+type Listening = (
+    std::sync::Arc<std::sync::Mutex<Heard>>,
+    Vec<zenoh::pubsub::Subscriber<()>>,
+);
+
+/// Subscribes to the units' views and the world's state (for its team).
+async fn listen_to_units(session: &zenoh::Session, keys: &protocol::Keys) -> Result<Listening> {
+    let heard = std::sync::Arc::new(std::sync::Mutex::new(Heard::default()));
+    let mut subscribers = Vec::new();
+    let h = heard.clone();
+    subscribers.push(
+        session
+            .declare_subscriber(keys.all_unit_status())
+            .callback(move |s| {
+                // A message that does not decode is left out (a unit of
+                // another build says nothing here).
+                if let Ok(u) = protocol::decode::<protocol::UnitStatus>(&s.payload().to_bytes()) {
+                    if let Ok(mut h) = h.lock() {
+                        h.units.insert(u.camera_id.clone(), u);
+                    }
+                }
+            })
+            .await
+            .zenoh_context("subscribe to the units' views")?,
+    );
+    let h = heard.clone();
+    subscribers.push(
+        session
+            .declare_subscriber(keys.world_state())
+            .callback(move |s| {
+                if let Ok(w) = protocol::decode::<protocol::WorldState>(&s.payload().to_bytes()) {
+                    if let Ok(mut h) = h.lock() {
+                        h.world = Some(w.robots.iter().map(|r| r.pose.id).collect());
+                    }
+                }
+            })
+            .await
+            .zenoh_context("subscribe to the world's state")?,
+    );
+    Ok((heard, subscribers))
+}
+
+/// Where the team of [`cameras_report`] comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TeamFrom {
+    /// `--team`.
+    Given,
+    /// The simulated world's robots.
+    World,
+    /// Nobody said: the robots some unit sees.
+    Seen,
+}
+
+fn ids(r: &[protocol::RobotId]) -> String {
+    if r.is_empty() {
+        return "-".into();
+    }
+    r.iter()
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn yes(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "NO"
+    }
+}
+
+/// The camera graph of the units' latest views (`G_c`: two cameras
+/// linked when they share two robots or more), as `nodes --cameras`
+/// prints it: a row per unit, the links, then each of the paper's
+/// conditions (connected and covered: Proposition 1, local stability; a
+/// tree, exactly two shared, no robot in three views: Corollary 1, global
+/// convergence). `team` empty: the robots some unit sees.
+pub fn cameras_report(
+    units: &BTreeMap<String, protocol::UnitStatus>,
+    team: &[protocol::RobotId],
+    from: TeamFrom,
+) -> String {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    if units.is_empty() {
+        out.push_str(
+            "camera graph: no control unit's view heard (one camera's centralised controller, \
+             or no unit running)\n",
+        );
+        return out;
+    }
+    let cameras: Vec<String> = units.keys().cloned().collect();
+    let mut team = team.to_vec();
+    if team.is_empty() {
+        team = units
+            .values()
+            .flat_map(|u| u.seen.iter().copied())
+            .collect();
+        team.sort_unstable();
+        team.dedup();
+    }
+    let mut watch = system::cameras::CamerasWatch::new(&team, &cameras);
+    for u in units.values() {
+        watch.on_view(u.clone());
+    }
+    let s = watch.summary();
+    let _ = writeln!(out, "camera graph (each control unit's latest view):");
+    let _ = writeln!(
+        out,
+        "{:<12} {:>8} {:>10}  {:<20} driven",
+        "camera", "frame", "V_j (m^2)", "seen"
+    );
+    for u in units.values() {
+        let _ = writeln!(
+            out,
+            "{:<12} {:>8} {:>10.3e}  {:<20} {}",
+            u.camera_id,
+            u.frame,
+            u.cost_m2,
+            ids(&u.seen),
+            ids(&u.driven)
+        );
+    }
+    if s.links.is_empty() {
+        let _ = writeln!(out, "links: none (no two cameras share two robots)");
+    }
+    for (a, b, shared) in &s.links {
+        let _ = writeln!(out, "link {a} - {b}: shares {}", ids(shared));
+    }
+    let team_from = match from {
+        TeamFrom::Given => "--team",
+        TeamFrom::World => "the world's robots",
+        TeamFrom::Seen => "the robots seen; give --team to check the others",
+    };
+    let _ = writeln!(out, "connected: {}", yes(s.connected));
+    let _ = writeln!(
+        out,
+        "covered: {} (team {}: {team_from}){}",
+        yes(s.covered),
+        ids(&team),
+        match s.uncovered.is_empty() {
+            true => String::new(),
+            false => format!("; no camera sees {}", ids(&s.uncovered)),
+        }
+    );
+    let _ = writeln!(out, "tree: {}", yes(s.tree));
+    let _ = writeln!(out, "exactly two shared: {}", yes(s.exactly_two_shared));
+    let _ = writeln!(out, "no robot in three views: {}", yes(s.no_triple_overlap));
+    let _ = writeln!(
+        out,
+        "V = {:.3e} m^2; locally stable (connected, covered): {}; globally convergent (and a tree, two shared, no triple): {}",
+        s.cost_m2,
+        yes(s.connected && s.covered),
+        yes(s.connected && s.covered && s.tree && s.exactly_two_shared && s.no_triple_overlap)
+    );
+    out
 }
 
 /// The lab router's access-control denials (its metrics; the router needs
@@ -436,6 +633,92 @@ pub fn hz(mut o: HzOptions) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn view(
+        camera: &str,
+        frame: u64,
+        seen: &[u32],
+        driven: &[u32],
+        cost: f64,
+    ) -> (String, protocol::UnitStatus) {
+        (
+            camera.to_string(),
+            protocol::UnitStatus {
+                camera_id: camera.into(),
+                frame,
+                stamp_s: frame as f64 * 0.1,
+                seen: seen.to_vec(),
+                driven: driven.to_vec(),
+                cost_m2: cost,
+            },
+        )
+    }
+
+    /// By hand: a and b share {2, 3} (a link), b and c share {4} alone
+    /// (no link, and not exactly two), so c is cut off; robot 6 of the
+    /// team is in nobody's view. Then a path a - b - c, each link of two
+    /// robots, every robot seen, none in three views: every condition.
+    #[test]
+    fn the_camera_graph_report_by_hand() {
+        let units: BTreeMap<_, _> = [
+            view("a", 10, &[1, 2, 3], &[1, 2, 3], 0.01),
+            view("b", 11, &[2, 3, 4], &[2, 3], 0.02),
+            view("c", 9, &[4, 5], &[], 0.0),
+        ]
+        .into_iter()
+        .collect();
+        let got = cameras_report(&units, &[1, 2, 3, 4, 5, 6], TeamFrom::Given);
+        let want = "\
+camera graph (each control unit's latest view):
+camera          frame  V_j (m^2)  seen                 driven
+a                  10   1.000e-2  1 2 3                1 2 3
+b                  11   2.000e-2  2 3 4                2 3
+c                   9    0.000e0  4 5                  -
+link a - b: shares 2 3
+connected: NO
+covered: NO (team 1 2 3 4 5 6: --team); no camera sees 6
+tree: NO
+exactly two shared: NO
+no robot in three views: yes
+V = 3.000e-2 m^2; locally stable (connected, covered): NO; globally convergent (and a tree, two shared, no triple): NO
+";
+        assert_eq!(got, want, "{got}");
+        let path: BTreeMap<_, _> = [
+            view("a", 1, &[1, 2, 3], &[1, 2, 3], 0.0),
+            view("b", 1, &[2, 3, 4, 5], &[2, 3, 4, 5], 0.0),
+            view("c", 1, &[4, 5, 6], &[4, 5, 6], 0.0),
+        ]
+        .into_iter()
+        .collect();
+        let got = cameras_report(&path, &[], TeamFrom::Seen);
+        for line in [
+            "link a - b: shares 2 3\n",
+            "link b - c: shares 4 5\n",
+            "connected: yes\n",
+            "covered: yes (team 1 2 3 4 5 6: the robots seen; give --team to check the others)\n",
+            "tree: yes\n",
+            "exactly two shared: yes\n",
+            "no robot in three views: yes\n",
+            "globally convergent (and a tree, two shared, no triple): yes\n",
+        ] {
+            assert!(got.contains(line), "{line:?} in\n{got}");
+        }
+        // A triangle of links is no tree.
+        let cycle: BTreeMap<_, _> = [
+            view("a", 1, &[1, 2, 5, 6], &[], 0.0),
+            view("b", 1, &[1, 2, 3, 4], &[], 0.0),
+            view("c", 1, &[3, 4, 5, 6], &[], 0.0),
+        ]
+        .into_iter()
+        .collect();
+        let got = cameras_report(&cycle, &[], TeamFrom::World);
+        assert!(
+            got.contains("connected: yes\ncovered: yes") && got.contains("tree: NO\n"),
+            "{got}"
+        );
+        assert!(cameras_report(&BTreeMap::new(), &[], TeamFrom::Seen)
+            .contains("no control unit's view heard"));
+    }
 
     #[test]
     fn rates_by_hand() {

@@ -98,6 +98,7 @@ impl Stats {
             keys.all_camera_points(),
             keys.all_camera_images(),
             keys.controller_status(),
+            keys.all_unit_status(),
         ] {
             let (counting, tx) = (self.clone(), tx.clone());
             let sub = session

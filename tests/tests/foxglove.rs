@@ -43,20 +43,20 @@ fn s(p: &Path) -> String {
 
 // ---- protobuf through reflection -------------------------------------------
 
-fn field(m: &DynamicMessage, name: &str) -> PV {
+pub(crate) fn field(m: &DynamicMessage, name: &str) -> PV {
     m.get_field_by_name(name)
         .unwrap_or_else(|| panic!("{} has no field {name}", m.descriptor().full_name()))
         .into_owned()
 }
 
-fn msg(v: PV) -> DynamicMessage {
+pub(crate) fn msg(v: PV) -> DynamicMessage {
     match v {
         PV::Message(m) => m,
         other => panic!("not a message: {other:?}"),
     }
 }
 
-fn list(v: PV) -> Vec<PV> {
+pub(crate) fn list(v: PV) -> Vec<PV> {
     match v {
         PV::List(l) => l,
         other => panic!("not a list: {other:?}"),
@@ -70,7 +70,7 @@ fn num(v: PV) -> f64 {
     }
 }
 
-fn text(v: PV) -> String {
+pub(crate) fn text(v: PV) -> String {
     match v {
         PV::String(x) => x,
         other => panic!("not a string: {other:?}"),
@@ -85,7 +85,7 @@ fn at(m: &DynamicMessage, path: &[&str]) -> f64 {
     num(field(&cur, path[path.len() - 1]))
 }
 
-fn metadata(m: &DynamicMessage) -> BTreeMap<String, String> {
+pub(crate) fn metadata(m: &DynamicMessage) -> BTreeMap<String, String> {
     list(field(m, "metadata"))
         .into_iter()
         .map(|kv| {
@@ -97,14 +97,14 @@ fn metadata(m: &DynamicMessage) -> BTreeMap<String, String> {
 
 /// A message descriptor from the schema bytes stored with a channel
 /// (a serialized `FileDescriptorSet`).
-fn descriptor(schema: &[u8], name: &str) -> MessageDescriptor {
+pub(crate) fn descriptor(schema: &[u8], name: &str) -> MessageDescriptor {
     let pool = DescriptorPool::decode(schema).unwrap_or_else(|e| panic!("{name}: {e}"));
     pool.get_message_by_name(name)
         .unwrap_or_else(|| panic!("{name} not in its own schema"))
 }
 
 /// Decodes strictly: no bytes the schema does not know.
-fn decode_proto(desc: &MessageDescriptor, data: &[u8]) -> DynamicMessage {
+pub(crate) fn decode_proto(desc: &MessageDescriptor, data: &[u8]) -> DynamicMessage {
     let m = DynamicMessage::decode(desc.clone(), data)
         .unwrap_or_else(|e| panic!("{}: {e}", desc.full_name()));
     assert_eq!(m.unknown_fields().count(), 0, "{}", desc.full_name());
@@ -222,7 +222,7 @@ fn check_transforms(tf: &DynamicMessage, w: &WorldState) {
 }
 
 /// The circles of an annotation message by their metadata `kind -> id`.
-fn circles(a: &DynamicMessage) -> BTreeMap<(String, String), [f64; 2]> {
+pub(crate) fn circles(a: &DynamicMessage) -> BTreeMap<(String, String), [f64; 2]> {
     list(field(a, "circles"))
         .into_iter()
         .map(|c| {

@@ -11,7 +11,8 @@
 //!   vector out, equal to the one computed here from the ground truth (the
 //!   least-squares rotation on the floor, the vector turned into the
 //!   robot's frame); nothing while the emergency stop is engaged;
-//! - two routers, a unit on each, one robot driven by their sum;
+//! - two routers, a unit on each, one robot driven by their sum; the
+//!   camera graph as `rendezvous nodes --cameras` reports it;
 //! - the shipped two-camera scenarios as `rendezvous up` runs them, each
 //!   camera and unit its own process, against the ground truth; in
 //!   lockstep across two routers, against the in-process run;
@@ -533,6 +534,63 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
             "unit {camera}: {got:?}, want {m:?}"
         );
     }
+    // `rendezvous nodes --cameras`, on the drone's router: both units'
+    // latest views and the graph, by hand: S1 = {1, 2, 3} and S2 = {2, 3,
+    // 4} make one link sharing robots 2 and 3 (a tree, exactly two
+    // shared, no robot in three views) and cover the team.
+    let args: Vec<String> = [
+        "nodes",
+        "--cameras",
+        "--team",
+        "1,2,3,4",
+        "--wait-ms",
+        "1500",
+        "--mode",
+        "client",
+        "--connect",
+        &drone,
+        "--namespace",
+        &ns,
+    ]
+    .map(String::from)
+    .to_vec();
+    let nodes = tokio::task::spawn_blocking(move || {
+        tests::run_to_end("rendezvous", &args, Duration::from_secs(20))
+    });
+    while !nodes.is_finished() {
+        let (fa, fb) = (a.frame(frame, &pa), b.frame(frame, &pb));
+        frame += 1;
+        on_laptop
+            .put(keys.camera_points("a"), encode(&fa))
+            .await
+            .expect("put a");
+        on_drone
+            .put(keys.camera_points("b"), encode(&fb))
+            .await
+            .expect("put b");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let listed = nodes.await.expect("rendezvous nodes --cameras");
+    let row = |camera: &str| -> Vec<String> {
+        let line = listed
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(camera))
+            .unwrap_or_else(|| panic!("no row for camera {camera}:\n{listed}"));
+        line.split_whitespace().map(String::from).collect()
+    };
+    // camera, frame, V_j, then the seen and the driven robots.
+    assert_eq!(row("a")[3..], ["1", "2", "3", "1", "2", "3"], "{listed}");
+    assert_eq!(row("b")[3..], ["2", "3", "4", "2", "3", "4"], "{listed}");
+    for line in [
+        "link a - b: shares 2 3",
+        "connected: yes",
+        "covered: yes (team 1 2 3 4: --team)",
+        "tree: yes",
+        "exactly two shared: yes",
+        "no robot in three views: yes",
+    ] {
+        assert!(listed.lines().any(|l| l == line), "{line:?} in\n{listed}");
+    }
 }
 
 /// The shipped two-camera scenarios (T-RO 2015's first case: 4 robots, a
@@ -666,17 +724,71 @@ fn two_camera_run(name: &str) {
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
     let mut states: std::collections::BTreeMap<u64, WorldState> = Default::default();
     let mut motions: Vec<UnitMotion> = Vec::new();
+    // Each camera's frames (raw) and the view's annotations and images of
+    // them (Foxglove's topics: the world's first camera on `/camera/...`,
+    // the other on `/camera/right/...`).
+    let mut frames: std::collections::BTreeMap<(String, u64), Vec<u32>> = Default::default();
+    let mut annotated: std::collections::BTreeMap<(String, u64), Vec<u32>> = Default::default();
+    let mut images: std::collections::BTreeMap<String, usize> = Default::default();
     for m in mcap::MessageStream::new(&bytes).expect("MCAP") {
         let m = m.expect("a whole recording");
-        let Some(key) = m.channel.topic.strip_prefix("raw/") else {
+        let topic = m.channel.topic.as_str();
+        let camera = match topic {
+            "/camera/annotations" | "/camera/image" => Some("left"),
+            "/camera/right/annotations" | "/camera/right/image" => Some("right"),
+            _ => None,
+        };
+        if let Some(camera) = camera {
+            use crate::foxglove::{circles, decode_proto, descriptor, field, metadata, text};
+            let schema = m.channel.schema.as_ref().expect("a schema");
+            let d = decode_proto(&descriptor(&schema.data, &schema.name), &m.data);
+            if topic.ends_with("/image") {
+                let frame = if camera == "left" {
+                    "camera"
+                } else {
+                    "camera/right"
+                };
+                assert_eq!(text(field(&d, "frame_id")), frame, "{topic}");
+                *images.entry(camera.to_string()).or_default() += 1;
+            } else {
+                let frame: u64 = metadata(&d)["frame"].parse().expect("a frame");
+                let robots: Vec<u32> = circles(&d)
+                    .into_keys()
+                    .filter(|(k, _)| k == "robot")
+                    .map(|(_, id)| id.parse().expect("an id"))
+                    .collect::<std::collections::BTreeSet<u32>>()
+                    .into_iter()
+                    .collect();
+                annotated.insert((camera.to_string(), frame), robots);
+            }
+            continue;
+        }
+        let Some(key) = topic.strip_prefix("raw/") else {
             continue;
         };
+        if let Some(camera) = key
+            .strip_prefix("camera/")
+            .and_then(|k| k.strip_suffix("/points"))
+        {
+            let p: protocol::ImagePoints = decode(&m.data).expect("image points");
+            let mut robots: Vec<u32> = p.observations.robots.iter().map(|r| r.id).collect();
+            robots.sort_unstable();
+            frames.insert((camera.to_string(), p.frame), robots);
+            continue;
+        }
         if key == "world/state" {
             let w: WorldState = decode(&m.data).expect("a world state");
             states.insert(w.tick, w);
         } else if key.starts_with("robot/") && key.contains("/motion/") {
             motions.push(decode(&m.data).expect("a motion vector"));
         }
+    }
+    // Every frame of each camera annotated on that camera's own topic,
+    // with the robots of that frame; each camera's images drawn on its own.
+    assert_eq!(annotated, frames, "each camera's annotations, by frame");
+    assert!(frames.keys().any(|(c, _)| c == "right") && frames.len() > 200);
+    for camera in ["left", "right"] {
+        assert!(images.get(camera).is_some_and(|n| *n > 10), "{images:?}");
     }
     let h = scn.marker.height_m;
     let mut checked = std::collections::BTreeMap::<(String, u32), usize>::new();

@@ -12,9 +12,10 @@
 //! | topic | schema | from |
 //! |---|---|---|
 //! | `/floor/scene` | `foxglove.SceneUpdate` | world state (robots, landmarks, the camera's frustum and footprint, and with several cameras each one's as `camera/<id>`; the paths once per world second), controller status (desired points, target formation) |
-//! | `/floor/tf` | `foxglove.FrameTransforms` | `floor` -> `camera`, `floor` -> `robot/N` |
+//! | `/floor/tf` | `foxglove.FrameTransforms` | `floor` -> `camera` (and `camera/<id>` for each further camera), `floor` -> `robot/N` |
 //! | `/camera/image` | `foxglove.CompressedImage` | the camera's own JPEG frames (`camera/<id>/image`: rendered or real camera), else a PNG drawn from the observations (rate-limited) |
-//! | `/camera/annotations` | `foxglove.ImageAnnotations` | detected points, front points, landmark outline, desired pixels |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | detected points, front points, landmark outline, desired pixels; with several cameras, the unit's robots driven and its `V_j` |
+//! | `/camera/<id>/image`, `/camera/<id>/annotations` | the same | each further camera of several ([`Visualizer::camera_topics`]) |
 //! | `/plot/controller` | JSON | formation and distance error, scale, rotation, step |
 //! | `/plot/robot/N` | JSON | commanded v and omega (from the status), frame -> status latency |
 //!
@@ -65,6 +66,48 @@ const DRAW_AFTER_NS: u64 = 500_000_000;
 pub const FLOOR_FRAME: &str = "floor";
 /// The camera's optical frame: x right, y down, z forward.
 pub const CAMERA_FRAME: &str = "camera";
+
+/// Which topics and frame one camera's images go to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CameraTopics {
+    /// Its images' topic.
+    pub image: String,
+    /// Its annotations' topic.
+    pub annotations: String,
+    /// Its optical frame.
+    pub frame: String,
+}
+
+impl CameraTopics {
+    /// The first (or only) camera's: [`IMAGE`], [`ANNOTATIONS`],
+    /// [`CAMERA_FRAME`].
+    pub fn first() -> Self {
+        Self {
+            image: IMAGE.into(),
+            annotations: ANNOTATIONS.into(),
+            frame: CAMERA_FRAME.into(),
+        }
+    }
+
+    /// A further camera's: `/camera/<id>/image`, `/camera/<id>/annotations`,
+    /// frame `camera/<id>`.
+    pub fn further(id: &str) -> Self {
+        Self {
+            image: format!("/camera/{id}/image"),
+            annotations: format!("/camera/{id}/annotations"),
+            frame: format!("{CAMERA_FRAME}/{id}"),
+        }
+    }
+}
+
+/// What the view keeps of each camera's images.
+#[derive(Debug, Clone, Default)]
+struct CameraImages {
+    last_image_ns: Option<u64>,
+    // It sends pixels of its own: nothing is drawn for it.
+    pixels: bool,
+    first_points_ns: Option<u64>,
+}
 
 /// A robot's frame id.
 pub fn robot_frame(id: RobotId) -> String {
@@ -186,10 +229,14 @@ pub struct Visualizer {
     // desired pixels of a frame are cast through the camera that took it
     // (its status can arrive after the next world state).
     cameras: VecDeque<(u64, CameraPose, Intrinsics)>,
-    last_image_ns: Option<u64>,
     image_encoding_failed: bool,
-    camera_pixels: bool,
-    first_points_ns: Option<u64>,
+    // Camera id -> its images' state.
+    images: HashMap<String, CameraImages>,
+    // The camera on the first topics: the world's first of several, else
+    // the first heard (`None`: one camera, or none heard yet).
+    first_camera: Option<String>,
+    // Each camera's control unit's last view (several cameras).
+    units: BTreeMap<String, protocol::UnitStatus>,
     unwanted: Vec<String>,
     last_sent: HashMap<String, u64>,
     schemas: HashMap<&'static str, Schema>,
@@ -330,10 +377,10 @@ impl Visualizer {
             reference: VecDeque::new(),
             frames: VecDeque::new(),
             cameras: VecDeque::new(),
-            last_image_ns: None,
             image_encoding_failed: false,
-            camera_pixels: false,
-            first_points_ns: None,
+            images: HashMap::new(),
+            first_camera: None,
+            units: BTreeMap::new(),
             unwanted: Vec::new(),
             last_sent: HashMap::new(),
             schemas,
@@ -344,6 +391,25 @@ impl Visualizer {
     /// What it has done so far.
     pub fn counts(&self) -> Counts {
         self.counts
+    }
+
+    /// The topics of camera `id`'s images: the first topics
+    /// ([`CameraTopics::first`]) for the world's first camera of several
+    /// (or its only one), and without a world for the first camera heard;
+    /// every other camera's of its own ([`CameraTopics::further`]).
+    pub fn camera_topics(&mut self, id: &str) -> CameraTopics {
+        if self.is_first_camera(id) {
+            CameraTopics::first()
+        } else {
+            CameraTopics::further(id)
+        }
+    }
+
+    fn is_first_camera(&mut self, id: &str) -> bool {
+        if let Some(w) = &self.world {
+            return w.views.first().is_none_or(|v| v.id == id);
+        }
+        self.first_camera.get_or_insert_with(|| id.to_string()) == id
     }
 
     fn rank(&mut self, id: RobotId) -> usize {
@@ -447,15 +513,22 @@ impl Visualizer {
             AnyMessage::Status(s) => self.on_status(s, log_time_ns, &mut out),
             AnyMessage::Image(i) => {
                 // A camera with pixels: its images replace the drawn ones.
-                self.camera_pixels = true;
+                let topics = self.camera_topics(&i.camera_id);
+                self.images.entry(i.camera_id.clone()).or_default().pixels = true;
                 self.counts.images += 1;
                 let image = CompressedImage {
                     timestamp: timestamp(log_time_ns),
-                    frame_id: CAMERA_FRAME.into(),
+                    frame_id: topics.frame,
                     data: i.data.clone().into(),
                     format: i.format.as_str().into(),
                 };
-                self.proto(IMAGE, &image, log_time_ns, &mut out);
+                self.proto(&topics.image, &image, log_time_ns, &mut out);
+            }
+            AnyMessage::Unit(u) => {
+                for r in &u.seen {
+                    self.rank(*r);
+                }
+                self.units.insert(u.camera_id.clone(), u.clone());
             }
             _ => {}
         }
@@ -485,23 +558,14 @@ impl Visualizer {
             }
         }
         // Transforms.
-        let q = UnitQuaternion::from_rotation_matrix(&camera_to_floor(&w.camera));
-        let mut transforms = vec![FrameTransform {
-            timestamp: timestamp(t),
-            parent_frame_id: FLOOR_FRAME.into(),
-            child_frame_id: CAMERA_FRAME.into(),
-            translation: Some(Vector3 {
-                x: w.camera.position_m[0],
-                y: w.camera.position_m[1],
-                z: w.camera.position_m[2],
-            }),
-            rotation: Some(Quaternion {
-                x: q.i,
-                y: q.j,
-                z: q.k,
-                w: q.w,
-            }),
-        }];
+        let mut transforms = vec![camera_transform(&w.camera, CAMERA_FRAME, t)];
+        for v in w.views.iter().skip(1) {
+            transforms.push(camera_transform(
+                &v.camera,
+                &CameraTopics::further(&v.id).frame,
+                t,
+            ));
+        }
         for r in &w.robots {
             transforms.push(FrameTransform {
                 timestamp: timestamp(t),
@@ -815,37 +879,50 @@ impl Visualizer {
         }
         // A camera with pixels sends its first image with its first frame:
         // nothing is drawn for the first half second, nor once one came.
-        let first = *self.first_points_ns.get_or_insert(t);
-        let due = self.options.image_hz > 0.0
-            && !self.camera_pixels
+        let topics = self.camera_topics(&p.camera_id);
+        let image_hz = self.options.image_hz;
+        let wanted = self.wants(&topics.image);
+        let cam = self.images.entry(p.camera_id.clone()).or_default();
+        let first = *cam.first_points_ns.get_or_insert(t);
+        let due = image_hz > 0.0
+            && !cam.pixels
             && t.saturating_sub(first) >= DRAW_AFTER_NS
-            && self
+            && cam
                 .last_image_ns
-                .is_none_or(|last| t.saturating_sub(last) as f64 >= 1e9 / self.options.image_hz);
+                .is_none_or(|last| t.saturating_sub(last) as f64 >= 1e9 / image_hz);
         if due && pressure {
+            cam.last_image_ns = Some(t);
             self.counts.images_dropped += 1;
-            self.last_image_ns = Some(t);
-        } else if due && self.wants(IMAGE) {
-            self.last_image_ns = Some(t);
+        } else if due && wanted {
+            cam.last_image_ns = Some(t);
             if let Some(png) = self.draw(p) {
                 self.counts.images += 1;
                 let image = CompressedImage {
                     timestamp: timestamp(t),
-                    frame_id: CAMERA_FRAME.into(),
+                    frame_id: topics.frame.clone(),
                     data: png.into(),
                     format: "png".into(),
                 };
-                self.proto(IMAGE, &image, t, out);
+                self.proto(&topics.image, &image, t, out);
             }
         }
-        let annotations = self.annotations(p, t);
-        self.proto(ANNOTATIONS, &annotations, t, out);
+        let first_camera = topics.image == IMAGE;
+        let annotations = self.camera_annotations(p, t, first_camera);
+        self.proto(&topics.annotations, &annotations, t, out);
     }
 
     /// The annotations of one frame: landmarks and their outline, robots'
     /// centres and front points with their ids, and the controller's last
     /// desired pixels joined to the robots.
     pub fn annotations(&self, p: &ImagePoints, t: u64) -> ImageAnnotations {
+        self.camera_annotations(p, t, true)
+    }
+
+    /// [`Visualizer::annotations`] of one camera's frame: the
+    /// controller's desired pixels only on the first camera's (the
+    /// centralised controller's camera); with several cameras, the robots
+    /// the camera's unit drives ringed and its `V_j` written.
+    fn camera_annotations(&self, p: &ImagePoints, t: u64, first_camera: bool) -> ImageAnnotations {
         let o = &p.observations;
         let mut circles = Vec::new();
         let mut points = Vec::new();
@@ -936,7 +1013,39 @@ impl Visualizer {
                 ..Default::default()
             });
         }
-        if let Some(s) = &self.status {
+        if let Some(u) = self.units.get(&p.camera_id) {
+            texts.push(TextAnnotation {
+                timestamp: timestamp(t),
+                position: Some(Point2 { x: 12.0, y: 20.0 }),
+                text: format!(
+                    "unit {}: frame {}, drives {} of {} seen, V_j = {:.2e} m^2",
+                    u.camera_id,
+                    u.frame,
+                    u.driven.len(),
+                    u.seen.len(),
+                    u.cost_m2
+                ),
+                font_size: 16.0,
+                text_color: grey(1.0, 1.0),
+                background_color: grey(0.0, 0.6),
+                ..Default::default()
+            });
+            for r in o.robots.iter().filter(|r| u.driven.contains(&r.id)) {
+                circles.push(CircleAnnotation {
+                    timestamp: timestamp(t),
+                    position: Some(Point2 {
+                        x: r.pixel.u,
+                        y: r.pixel.v,
+                    }),
+                    diameter: 22.0,
+                    thickness: 1.5,
+                    outline_color: grey(1.0, 0.9),
+                    metadata: vec![kv("driven", r.id)],
+                    ..Default::default()
+                });
+            }
+        }
+        if let Some(s) = self.status.as_ref().filter(|_| first_camera) {
             for r in &s.robots {
                 let Some([u, v]) = r.desired_px else { continue };
                 let c = self.colour(r.id);
@@ -1117,6 +1226,27 @@ fn kv(key: &str, value: impl std::fmt::Display) -> foxglove::messages::KeyValueP
 /// A camera (entity `id`): its centre and the rays through the image's
 /// corners to the floor (or 3 m along them where they miss it), and its
 /// footprint, the corners' outline on the floor, on the floor frame.
+/// `floor` -> a camera's optical frame.
+fn camera_transform(camera: &CameraPose, frame: &str, t: u64) -> FrameTransform {
+    let q = UnitQuaternion::from_rotation_matrix(&camera_to_floor(camera));
+    FrameTransform {
+        timestamp: timestamp(t),
+        parent_frame_id: FLOOR_FRAME.into(),
+        child_frame_id: frame.into(),
+        translation: Some(Vector3 {
+            x: camera.position_m[0],
+            y: camera.position_m[1],
+            z: camera.position_m[2],
+        }),
+        rotation: Some(Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        }),
+    }
+}
+
 fn camera_entity(camera: &CameraPose, intrinsics: &Intrinsics, id: &str, t: u64) -> SceneEntity {
     let c = camera.position_m;
     let size = intrinsics.image_size;
@@ -1452,6 +1582,170 @@ mod tests {
                 "{outline:?}"
             );
         }
+    }
+
+    fn points_of(camera: &str, frame: u64) -> AnyMessage {
+        let AnyMessage::Points(mut p) = points(frame) else {
+            unreachable!()
+        };
+        p.camera_id = camera.into();
+        AnyMessage::Points(p)
+    }
+
+    fn topics(out: &[Output]) -> Vec<&str> {
+        out.iter().map(|o| o.topic.as_str()).collect()
+    }
+
+    /// Several cameras: each camera's image and annotations on topics of
+    /// its own, in its own optical frame (the world's first camera keeps
+    /// `/camera/...`), drawn at the rate asked each, a camera's JPEGs
+    /// stopping only its own drawing; its unit's view on its annotations.
+    #[test]
+    fn each_camera_of_several_has_its_own_image_and_annotations() {
+        let mut w = looking_down(1, 0.0);
+        let right = looking_down(1, 2.0);
+        w.views = ["left", "right"]
+            .iter()
+            .zip([w.camera, right.camera])
+            .map(|(id, camera)| protocol::CameraView {
+                id: id.to_string(),
+                camera,
+                intrinsics: w.intrinsics,
+            })
+            .collect();
+        let mut v = Visualizer::new(Options::default());
+        let out = v.on_message(&AnyMessage::World(w), 1, false);
+        let tf = out.iter().find(|o| o.topic == TF).expect("transforms");
+        let tf = <FrameTransforms as foxglove::Decode>::decode(&mut tf.data.as_slice()).unwrap();
+        let right_tf = tf
+            .transforms
+            .iter()
+            .find(|f| f.child_frame_id == "camera/right")
+            .expect("floor -> camera/right");
+        let at = right_tf.translation.unwrap();
+        assert_eq!((at.x, at.y, at.z), (2.0, 0.0, 3.0));
+        assert_eq!(
+            tf.transforms
+                .iter()
+                .filter(|f| f.child_frame_id.starts_with("camera"))
+                .count(),
+            2
+        );
+        v.on_message(
+            &AnyMessage::Unit(protocol::UnitStatus {
+                camera_id: "right".into(),
+                frame: 7,
+                stamp_s: 0.7,
+                seen: vec![3, 4],
+                driven: vec![3],
+                cost_m2: 0.0125,
+            }),
+            2,
+            false,
+        );
+        let ms = 1_000_000u64;
+        let t0 = 1_700_000_000_000 * ms;
+        let mut drawn: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+        for k in 0..100 {
+            for cam in ["left", "right"] {
+                let out = v.on_message(&points_of(cam, k), t0 + k * 10 * ms, false);
+                let (image, annotations) = match cam {
+                    "left" => ("/camera/image", "/camera/annotations"),
+                    _ => ("/camera/right/image", "/camera/right/annotations"),
+                };
+                assert_eq!(
+                    topics(&out).iter().filter(|t| **t == annotations).count(),
+                    1
+                );
+                assert!(out
+                    .iter()
+                    .all(|o| o.topic == image || o.topic == annotations));
+                for o in out.iter().filter(|o| o.topic == image) {
+                    let m = <CompressedImage as foxglove::Decode>::decode(&mut o.data.as_slice())
+                        .unwrap();
+                    let frame = if cam == "left" {
+                        "camera"
+                    } else {
+                        "camera/right"
+                    };
+                    assert_eq!((m.frame_id.as_str(), m.format.as_str()), (frame, "png"));
+                    drawn
+                        .entry(cam.to_string())
+                        .or_default()
+                        .push((o.log_time_ns - t0) / ms);
+                }
+            }
+        }
+        assert_eq!(drawn["left"], vec![500, 700, 900]);
+        assert_eq!(drawn["right"], vec![500, 700, 900]);
+        // Right's annotations: its unit's view, robot 3 ringed as driven.
+        let out = v.on_message(&points_of("right", 100), t0 + 1000 * ms, false);
+        let a = out
+            .iter()
+            .find(|o| o.topic == "/camera/right/annotations")
+            .unwrap();
+        let a = <ImageAnnotations as foxglove::Decode>::decode(&mut a.data.as_slice()).unwrap();
+        assert!(a
+            .texts
+            .iter()
+            .any(|x| x.text == "unit right: frame 7, drives 1 of 2 seen, V_j = 1.25e-2 m^2"));
+        let driven: Vec<&str> = a
+            .circles
+            .iter()
+            .flat_map(|c| &c.metadata)
+            .filter(|m| m.key == "driven")
+            .map(|m| m.value.as_str())
+            .collect();
+        assert_eq!(driven, ["3"]);
+        // Left's unit said nothing: no such text on its annotations.
+        let out = v.on_message(&points_of("left", 100), t0 + 1000 * ms, false);
+        let a = out.iter().find(|o| o.topic == ANNOTATIONS).unwrap();
+        let a = <ImageAnnotations as foxglove::Decode>::decode(&mut a.data.as_slice()).unwrap();
+        assert!(a.texts.iter().all(|x| !x.text.starts_with("unit ")));
+        // Right's own JPEGs: passed through on its topic, its drawing stops,
+        // left's goes on.
+        let jpeg = AnyMessage::Image(CameraImage {
+            camera_id: "right".into(),
+            frame: 101,
+            capture_time_s: 1.01,
+            width: 320,
+            height: 240,
+            format: ImageFormat::Jpeg,
+            data: vec![0xff, 0xd8, 0xff, 0xd9],
+        });
+        let out = v.on_message(&jpeg, t0 + 1010 * ms, false);
+        assert_eq!(topics(&out), ["/camera/right/image"]);
+        let m = <CompressedImage as foxglove::Decode>::decode(&mut out[0].data.as_slice()).unwrap();
+        assert_eq!(
+            (m.frame_id.as_str(), m.format.as_str()),
+            ("camera/right", "jpeg")
+        );
+        let right = v.on_message(&points_of("right", 102), t0 + 2000 * ms, false);
+        assert_eq!(topics(&right), ["/camera/right/annotations"]);
+        let left = v.on_message(&points_of("left", 102), t0 + 2000 * ms, false);
+        assert_eq!(topics(&left), ["/camera/image", "/camera/annotations"]);
+    }
+
+    /// Without a world (a lab), the first camera heard takes the first
+    /// topics and keeps them; one camera alone has them whatever its id.
+    #[test]
+    fn without_a_world_the_first_camera_heard_has_the_first_topics() {
+        let mut v = Visualizer::new(Options::default());
+        assert_eq!(v.camera_topics("b"), CameraTopics::first());
+        assert_eq!(v.camera_topics("a"), CameraTopics::further("a"));
+        assert_eq!(v.camera_topics("b"), CameraTopics::first());
+        assert_eq!(
+            CameraTopics::further("a"),
+            CameraTopics {
+                image: "/camera/a/image".into(),
+                annotations: "/camera/a/annotations".into(),
+                frame: "camera/a".into(),
+            }
+        );
+        let mut one = Visualizer::new(Options::default());
+        one.on_message(&AnyMessage::World(looking_down(1, 0.0)), 1, false);
+        assert_eq!(one.camera_topics("b"), CameraTopics::first());
+        assert_eq!(one.camera_topics("a"), CameraTopics::first());
     }
 
     /// The desired entity's discs' centres in a drawn scene, if any.
