@@ -57,6 +57,10 @@ use crate::multicam::{unit_motions, unit_motions_scale_free, SeenRobot, UnitErro
 use crate::rectify::RectificationMode;
 use crate::safety::{Body, SafetyConfig, SafetyError, SafetyFilter};
 
+/// Views kept of each other unit: enough for a few frames of a faster
+/// unit to come ahead of this one's.
+const PEER_VIEWS_KEPT: usize = 8;
+
 /// A unit's settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnitConfig {
@@ -199,8 +203,9 @@ pub struct ControlUnit {
     // gains it predicts their motion by.
     safety: Option<(SafetyFilter, MotionGains)>,
     filtered: u64,
-    // The other units' last views: the robots each drove, and when.
-    peers: BTreeMap<String, (f64, Vec<RobotId>)>,
+    // The other units' last few views: when each was taken, and the
+    // robots it drove, oldest first.
+    peers: BTreeMap<String, std::collections::VecDeque<(f64, Vec<RobotId>)>>,
     // With the safety filter on: how far from a robot the others it is
     // told of may be, metres.
     neighbour_reach_m: Option<f64>,
@@ -255,20 +260,36 @@ impl ControlUnit {
 
     /// Another unit's view of a frame (`unit/<cam>/status`): which robots
     /// it drives, so that the safety filter counts a shared robot's other
-    /// vectors. Its own views are ignored.
+    /// vectors. Its own views are ignored; an older one than the last of
+    /// that unit too.
     pub fn on_peer_view(&mut self, v: &UnitStatus) {
-        if v.camera_id != self.config.camera {
-            self.peers
-                .insert(v.camera_id.clone(), (v.stamp_s, v.driven.clone()));
+        if v.camera_id == self.config.camera || !v.stamp_s.is_finite() {
+            return;
+        }
+        let views = self.peers.entry(v.camera_id.clone()).or_default();
+        if views.back().is_some_and(|(t, _)| *t >= v.stamp_s) {
+            return;
+        }
+        views.push_back((v.stamp_s, v.driven.clone()));
+        while views.len() > PEER_VIEWS_KEPT {
+            views.pop_front();
         }
     }
 
-    // How many units drive robot `id` at `now_s`: this one and the others
-    // whose last view (newer than a vector's validity) drove it.
+    // How many units drive robot `id` in the frame taken at `now_s`: this
+    // one and the others whose last view taken before it (and within a
+    // vector's validity) drove it. Before it, not the newest heard: in
+    // lockstep every unit's frame k is taken at the same time, and over
+    // processes a faster unit's view of frame k may come before or after
+    // this unit's frame k, while its view of frame k - 1 went out before
+    // the world could step to frame k: so the count, and the run, are the
+    // same as in one process (which hands every view of frame k to the
+    // units after they all placed it), whatever the order.
     fn drivers(&self, id: RobotId, now_s: f64) -> f64 {
         let others = self
             .peers
             .values()
+            .filter_map(|views| views.iter().rev().find(|(t, _)| *t < now_s))
             .filter(|(t, driven)| now_s - t <= self.config.valid_for_s && driven.contains(&id))
             .count();
         (1 + others) as f64
@@ -406,7 +427,7 @@ impl ControlUnit {
         // from frame to frame.
         let mut order: Vec<usize> = (0..all.len()).collect();
         order.sort_by_key(|&k| all[k].id);
-        let bodies: Vec<Body> = order
+        let (bodies, reversed): (Vec<Body>, Vec<bool>) = order
             .iter()
             .map(|&k| {
                 let r = &all[k];
@@ -419,26 +440,44 @@ impl ControlUnit {
                     .map(|(m, _)| law([n * m[0], n * m[1]], *gains));
                 let (linear, angular) = command.unwrap_or((0.0, 0.0));
                 let goal = plan.map(|(_, d)| [d.x, d.y]);
-                Body {
+                // A robot the law drives backwards (T-RO 2015's law does,
+                // to any place behind it) is the same robot turned round
+                // driving forwards: so taken, the filter's point ahead of
+                // it is where it goes, behind its centre, and not its nose
+                // swinging into a neighbour as it turns (two robots backing
+                // apart held each other there, each nose turning into the
+                // other's point).
+                let back = linear < 0.0;
+                let turn = if back { std::f64::consts::PI } else { 0.0 };
+                let body = Body {
                     x: r.point.x,
                     y: r.point.y,
                     // The filter's headings are from +y.
-                    heading: (k < driven).then_some(r.heading - std::f64::consts::FRAC_PI_2),
-                    linear,
+                    heading: (k < driven).then_some(r.heading - std::f64::consts::FRAC_PI_2 + turn),
+                    linear: if back { -linear } else { linear },
                     angular,
                     moving: command.is_some(),
                     drift: [0.0, 0.0],
                     to_go_m: goal.map_or(0.0, |g| (g[0] - r.point.x).hypot(g[1] - r.point.y)),
                     goal,
-                }
+                };
+                (body, back)
             })
-            .collect();
+            .unzip();
         let out = filter.apply(&bodies);
         let mut changed = BTreeMap::new();
         self.held.clear();
-        for ((&k, b), f) in order.iter().zip(&bodies).zip(out) {
+        for (((&k, b), mut f), back) in order.iter().zip(&bodies).zip(out).zip(reversed) {
             if !b.moving {
                 continue;
+            }
+            // A robot turned round for the filter: its commands back.
+            let b = &Body {
+                linear: if back { -b.linear } else { b.linear },
+                ..*b
+            };
+            if back {
+                f.linear = -f.linear;
             }
             if let Some(by) = f.held_by {
                 self.held.push((all[k].id, all[order[by]].id));
@@ -893,16 +932,23 @@ mod tests {
         for (a, b) in doubled.iter().zip(&r) {
             assert!(a.0 == b.0 && (a.1 - 2.0 * b.1).abs() < 1e-9, "{doubled:?}");
         }
-        // Another unit drives robot 3: it comes first.
-        u.on_peer_view(&UnitStatus {
-            camera_id: "cam2".into(),
+        // Another unit drives robot 3: it comes first, from that unit's
+        // view taken before this frame (12.5 s); one taken with it (in
+        // lockstep, the same frame's, which may come before or after this
+        // one over processes) is not counted yet.
+        let peer = |camera: &str, stamp_s: f64| UnitStatus {
+            camera_id: camera.into(),
             frame: 3,
-            stamp_s: 12.5,
+            stamp_s,
             seen: vec![3],
             driven: vec![3],
             cost_m2: 0.0,
-        });
-        let f = u.on_points(&points("cam1", 8, obs)).unwrap();
+        };
+        u.on_peer_view(&peer("cam2", 12.5));
+        let f = u.on_points(&points("cam1", 8, obs.clone())).unwrap();
+        assert_eq!(refs(&f.motions[0])[0].0, 2);
+        u.on_peer_view(&peer("cam3", 12.4));
+        let f = u.on_points(&points("cam1", 9, obs)).unwrap();
         assert_eq!(refs(&f.motions[0])[0].0, 3);
         assert_eq!(
             scale_free(1.0)

@@ -86,8 +86,43 @@ pub async fn run(
     tokio::pin!(shutdown);
     info!(namespace = keys.namespace(), camera = %camera, "control unit up");
     loop {
+        // In this order when several are ready: an emergency stop before
+        // anything else, and the other units' views before the next frame
+        // (a frame counts the robots they drive from their views taken
+        // before it, `ControlUnit::on_peer_view`: so a view that came
+        // first is always in, and a lockstep run ends where the in-process
+        // run ends).
         tokio::select! {
+            biased;
             _ = shutdown.as_mut() => break,
+            s = estops.recv_async() => {
+                let Ok(s) = s else { break };
+                match decode_sample::<EmergencyStop>(&s) {
+                    Ok(stop) => {
+                        estopped = stop.engaged;
+                        info!(engaged = stop.engaged, reason = %stop.reason, "emergency stop");
+                    }
+                    Err(e) => {
+                        unit.on_invalid();
+                        warn!("dropped EmergencyStop: {e}");
+                    }
+                }
+            }
+            s = peers.recv_async() => {
+                let Ok(s) = s else { break };
+                let key = keys.unit_status_camera(s.key_expr().as_str()).map(str::to_string);
+                match decode_sample::<UnitStatus>(&s) {
+                    Ok(v) if key.as_deref() == Some(v.camera_id.as_str()) => unit.on_peer_view(&v),
+                    Ok(v) => {
+                        unit.on_invalid();
+                        warn!("dropped a view of camera {} on {}", v.camera_id, s.key_expr());
+                    }
+                    Err(e) => {
+                        unit.on_invalid();
+                        warn!("dropped UnitStatus: {e}");
+                    }
+                }
+            }
             s = points.recv_async() => {
                 let Ok(s) = s else { break };
                 let frame = match decode_sample::<ImagePoints>(&s) {
@@ -123,34 +158,6 @@ pub async fn run(
                     }
                     Ok(_) => {}
                     Err(e) => warn!("frame not used: {e}"),
-                }
-            }
-            s = peers.recv_async() => {
-                let Ok(s) = s else { break };
-                let key = keys.unit_status_camera(s.key_expr().as_str()).map(str::to_string);
-                match decode_sample::<UnitStatus>(&s) {
-                    Ok(v) if key.as_deref() == Some(v.camera_id.as_str()) => unit.on_peer_view(&v),
-                    Ok(v) => {
-                        unit.on_invalid();
-                        warn!("dropped a view of camera {} on {}", v.camera_id, s.key_expr());
-                    }
-                    Err(e) => {
-                        unit.on_invalid();
-                        warn!("dropped UnitStatus: {e}");
-                    }
-                }
-            }
-            s = estops.recv_async() => {
-                let Ok(s) = s else { break };
-                match decode_sample::<EmergencyStop>(&s) {
-                    Ok(stop) => {
-                        estopped = stop.engaged;
-                        info!(engaged = stop.engaged, reason = %stop.reason, "emergency stop");
-                    }
-                    Err(e) => {
-                        unit.on_invalid();
-                        warn!("dropped EmergencyStop: {e}");
-                    }
                 }
             }
             tick = shell.tick() => {

@@ -334,11 +334,46 @@ impl AgentNode {
         if !complete {
             return None;
         }
-        let stamp_s = w.stamp_s;
+        let (stamp_s, vectors) = (w.stamp_s, !w.vectors.is_empty());
+        if vectors {
+            self.drive_by_vectors(Clocks::same(stamp_s));
+        }
         self.waiting = self.waiting.split_off(&(frame + 1));
         self.answered_up_to = Some(frame);
         let wheels = self.agent.tick(stamp_s);
         Some(self.actuation(wheels, Some(frame)))
+    }
+
+    /// The command of the fresh vectors' sum by the law, through the
+    /// safety filter when it runs, handed to the agent (its caps,
+    /// watchdog and stop rules); with no fresh vector, nothing (counted).
+    fn drive_by_vectors(&mut self, now: Clocks) {
+        self.motion_sequence += 1;
+        let Some(mut cmd) = self.combiner.command(
+            self.robot(),
+            self.motion_sequence,
+            now.unix_s,
+            self.agent.config().motion_gains,
+        ) else {
+            // Stale on arrival: nothing fresh to drive by.
+            self.counters.dropped += 1;
+            return;
+        };
+        if let Some(a) = self.avoid.as_mut() {
+            // The sum's mean: the way to its place.
+            let goal = self.combiner.sum(now.unix_s).map_or([0.0, 0.0], |s| {
+                let n = s.units.max(1) as f64;
+                [s.vector[0] / n, s.vector[1] / n]
+            });
+            let near = self.combiner.neighbours();
+            let out = a.apply((cmd.linear_mps, cmd.angular_radps), goal, &near);
+            cmd.linear_mps = out.linear;
+            cmd.angular_radps = out.angular;
+        }
+        if let Err(r) = self.agent.on_command_at(&cmd, now) {
+            self.counters.dropped += 1;
+            self.problem = Some(r.to_string());
+        }
     }
 
     /// The robot's latest odometry, for its status.
@@ -506,36 +541,18 @@ impl AgentNode {
         } else {
             None
         };
-        if refused.is_none() {
-            self.motion_sequence += 1;
-            match self.combiner.command(
-                self.robot(),
-                self.motion_sequence,
-                now.unix_s,
-                self.agent.config().motion_gains,
-            ) {
-                Some(mut cmd) => {
-                    if let Some(a) = self.avoid.as_mut() {
-                        // The sum's mean: the way to its place.
-                        let goal = self.combiner.sum(now.unix_s).map_or([0.0, 0.0], |s| {
-                            let n = s.units.max(1) as f64;
-                            [s.vector[0] / n, s.vector[1] / n]
-                        });
-                        let near = self.combiner.neighbours();
-                        let out = a.apply((cmd.linear_mps, cmd.angular_radps), goal, &near);
-                        cmd.linear_mps = out.linear;
-                        cmd.angular_radps = out.angular;
-                    }
-                    if let Err(r) = self.agent.on_command_at(&cmd, now) {
-                        self.counters.dropped += 1;
-                        self.problem = Some(r.to_string());
-                    }
-                }
-                // Stale on arrival: nothing fresh to drive by.
-                None => self.counters.dropped += 1,
-            }
-        } else {
+        // In lockstep under several units the robot is driven once per
+        // frame, by all of that frame's vectors, when the frame is
+        // answered (`answer_if_complete`): a command and a
+        // filter step per vector would depend on the order the vectors
+        // came in (the filter keeps a count of the frames a robot was
+        // held back), and the run would no longer end where the
+        // in-process run ends.
+        let per_frame = self.mode == Clock::Lockstep && !self.lockstep_units.is_empty();
+        if refused.is_some() {
             self.counters.dropped += 1;
+        } else if !per_frame {
+            self.drive_by_vectors(now);
         }
         let answer = match self.mode {
             // Several units: the frame is answered once all of them spoke.

@@ -862,14 +862,17 @@ fn random_several_camera_starts_converge_without_the_filter() {
 
 /// The same random starts with the safety filter on (the units' filters
 /// steer, each agent keeps the floor on its own command,
-/// `robot_agent::avoid`), against the ground truth: not one contact, and
-/// a start that does not converge is never silent (the summary says
+/// `robot_agent::avoid`), against the ground truth: not one contact, at
+/// most 6 % of the starts left short (twice the 3 % measured), and a
+/// start that does not converge is never silent (the summary says
 /// stalled, or counts the stalls: a unit's cost stopped falling with
-/// robots short of their places). Measured over these 8 starts: 3
-/// converged, 0 contacts, each of the 5 others said it stalled (a pair
-/// of robots held about 0.15 m apart by the units' filters).
-/// `STUDY_STARTS=40` (67 s): 18 of 40 converged, 0 contacts, every other
-/// start said it stalled (docs/SIMULATION.md).
+/// robots short of their places). Measured over these 8 starts: all 8
+/// converged, 0 contacts. `STUDY_STARTS=100` (72 s): 98 of 100
+/// converged (median 124.0 s, slowest 502.9 s), 0 contacts, the other
+/// two said they stalled (docs/SIMULATION.md). Before the units' filter
+/// took a robot the law drives backwards as turned round (its point
+/// behind it), 18 of 40: two robots backing apart held each other, each
+/// nose swinging into the other's point.
 #[test]
 fn random_several_camera_starts_with_the_filter_never_touch() {
     let starts: u64 = std::env::var("STUDY_STARTS")
@@ -900,7 +903,10 @@ fn random_several_camera_starts_with_the_filter_never_touch() {
     eprintln!("{starts} starts: {converged} converged, {contacts} contacts");
     assert_eq!(contacts, 0);
     assert!(silent.is_empty(), "not converged, and not said: {silent:?}");
-    assert!(2 * converged >= starts / 2, "{converged} of {starts}");
+    assert!(
+        100 * (starts - converged) <= 6 * starts,
+        "{converged} of {starts}"
+    );
 }
 
 /// The scale-free study over `STUDY_STARTS` (default 8) of the random
@@ -1028,10 +1034,11 @@ fn scale_free_agents_keep_the_floor() {
 /// five keep-shared drones on a ring over a team going to a grid of 5 by
 /// 8, in-process, against the ground truth. At the start the camera
 /// graph is a cycle (each drone shares robots with its two neighbours on
-/// the ring only); the run converges with no robot unseen. The units'
-/// filter is off in that scenario (on, it holds the team back): contacts
-/// are counted. Measured: a 5-cycle at the start, converged at 92.0 s,
-/// 82 contacts; at the end every drone sees all 40 robots.
+/// the ring only); the run converges with no robot unseen, and with the
+/// safety filters (the units steering, the agents keeping the floor) no
+/// robot touches another. Measured: a 5-cycle at the start, converged at
+/// 216.5 s, 0 contacts (with the filters off: 92.0 s, 82 contacts); at
+/// the end every drone sees all 40 robots.
 #[test]
 fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {
     let scn = shipped("five-cameras-grid");
@@ -1043,6 +1050,7 @@ fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {
         g.converged, g.convergence_time_s, g.collisions, cams.timeline[0].links
     );
     assert!(g.converged, "{g:?}");
+    assert_eq!(g.collisions, 0, "{g:?}");
     assert_eq!(cams.uncovered_views, 0, "{cams:?}");
     let start: Vec<(u32, u32)> = cams.timeline[0]
         .links
