@@ -483,8 +483,22 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
     assert!(v.abs() < 0.03, "{v}");
     let want = khepera_wheels(v, omega);
     let near = |w: &WheelSpeeds| close(w, &want, 1e-6);
-    let start = Instant::now();
+    // Each camera's next frame, through its own router, then 50 ms.
     let mut frame = 0;
+    let mut next_frame = async |a: &mut View, b: &mut View| {
+        let (fa, fb) = (a.frame(frame, &pa), b.frame(frame, &pb));
+        frame += 1;
+        on_laptop
+            .put(keys.camera_points("a"), encode(&fa))
+            .await
+            .expect("put a");
+        on_drone
+            .put(keys.camera_points("b"), encode(&fb))
+            .await
+            .expect("put b");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    let start = Instant::now();
     while actuation
         .lock()
         .unwrap()
@@ -506,18 +520,7 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
                 .collect::<Vec<_>>(),
             std::fs::read_to_string(&log).unwrap_or_default()
         );
-        let fa = a.frame(frame, &pa);
-        let fb = b.frame(frame, &pb);
-        frame += 1;
-        on_laptop
-            .put(keys.camera_points("a"), encode(&fa))
-            .await
-            .expect("put a");
-        on_drone
-            .put(keys.camera_points("b"), encode(&fb))
-            .await
-            .expect("put b");
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        next_frame(&mut a, &mut b).await;
     }
     // Both units' vectors reached the laptop, each as computed here.
     for (camera, m) in [("a", ma), ("b", mb)] {
@@ -558,17 +561,7 @@ async fn two_routers_two_units_one_robot_driven_by_their_sum() {
         tests::run_to_end("rendezvous", &args, Duration::from_secs(20))
     });
     while !nodes.is_finished() {
-        let (fa, fb) = (a.frame(frame, &pa), b.frame(frame, &pb));
-        frame += 1;
-        on_laptop
-            .put(keys.camera_points("a"), encode(&fa))
-            .await
-            .expect("put a");
-        on_drone
-            .put(keys.camera_points("b"), encode(&fb))
-            .await
-            .expect("put b");
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        next_frame(&mut a, &mut b).await;
     }
     let listed = nodes.await.expect("rendezvous nodes --cameras");
     let row = |camera: &str| -> Vec<String> {
