@@ -471,18 +471,13 @@ impl ControlUnit {
             if !b.moving {
                 continue;
             }
-            // A robot turned round for the filter: its commands back.
-            let b = &Body {
-                linear: if back { -b.linear } else { b.linear },
-                ..*b
-            };
-            if back {
-                f.linear = -f.linear;
-            }
+            // A robot turned round for the filter: its speeds back.
+            let sign = if back { -1.0 } else { 1.0 };
+            f.linear *= sign;
             if let Some(by) = f.held_by {
                 self.held.push((all[k].id, all[order[by]].id));
             }
-            let (v, w) = filter.config().saturate(b.linear, b.angular);
+            let (v, w) = filter.config().saturate(sign * b.linear, b.angular);
             if (f.linear - v).abs() > 1e-12 || (f.angular - w).abs() > 1e-12 {
                 // This unit's share of the filtered command.
                 let n = shares[&all[k].id];
