@@ -5,7 +5,8 @@
 //! grid (0.2 m apart: both rows of every neighbour in the QP), by each way
 //! of solving its QP: one crowded frame again and again
 //! (`safety_filter`), and a run of 60 frames of the crowd driving to its
-//! places (`safety_run`, the warm start's case);
+//! places (`safety_run`, the warm start's case; also without settled
+//! robots making way, `dual-warm-no-make-way`, its baseline);
 //! and the step with and without the measurement filter
 //! (`measurement_filter`) at N = 6, 12, 100.
 
@@ -133,12 +134,22 @@ fn bench_safety(c: &mut Criterion) {
     let mut group = c.benchmark_group("safety_run");
     for n in [6usize, 12, 24, 100, 200] {
         let frames = crowd_run(config, n, 60);
-        for (name, method) in &methods {
+        // The default, against the same without settled robots making
+        // way (its own baseline).
+        let still = SafetyConfig {
+            make_way_frames: 0,
+            ..config
+        };
+        let runs = methods
+            .iter()
+            .map(|&(name, method)| (name, method, config))
+            .chain([("dual-warm-no-make-way", QpMethod::default(), still)]);
+        for (name, method, config) in runs {
             group.throughput(Throughput::Elements(frames.len() as u64));
-            group.bench_with_input(BenchmarkId::new(*name, n), &frames, |b, frames| {
+            group.bench_with_input(BenchmarkId::new(name, n), &frames, |b, frames| {
                 let mut filter = SafetyFilter::new(config)
                     .expect("valid")
-                    .with_method(*method);
+                    .with_method(method);
                 b.iter(|| {
                     for f in frames {
                         black_box(filter.apply(black_box(f)).len());

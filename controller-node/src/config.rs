@@ -220,6 +220,9 @@ pub struct SafetySection {
     /// and look-ahead fade out, so that formations denser than the margin
     /// arrive (default 0.1; 0: never).
     pub settle_m: Option<f64>,
+    /// A robot held back this many frames asks the settled robot holding
+    /// it to drive off its path for as many frames (default 20; 0: never).
+    pub make_way_frames: Option<u32>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -540,6 +543,7 @@ impl ControllerFile {
             give_way_m: s.give_way_m.unwrap_or(d.give_way_m),
             clearance_m: s.clearance_m.unwrap_or(d.clearance_m),
             settle_m: s.settle_m.unwrap_or(d.settle_m),
+            make_way_frames: s.make_way_frames.unwrap_or(d.make_way_frames),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the

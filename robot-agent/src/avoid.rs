@@ -63,7 +63,7 @@ pub struct Avoided {
 impl Avoider {
     /// A filter with these settings, keeping the floor (module docs: the
     /// margin half the clearance, the point [`FLOOR_POINT_M`] ahead, no
-    /// give-way rule, the arena left out).
+    /// give-way rule and no making way, the arena left out).
     pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
         config.validate()?;
         let config = SafetyConfig {
@@ -71,6 +71,7 @@ impl Avoider {
             margin_m: config.clearance_m / 2.0,
             projection_m: FLOOR_POINT_M,
             give_way_m: 0.0,
+            make_way_frames: 0,
             barrier_gain: config.barrier_gain * FLOOR_GAIN,
             ..config
         };

@@ -98,6 +98,19 @@
 //! fraction of the asked one for some frames; while it lasts, the law's
 //! velocity of that robot is turned clockwise by a fixed bias angle before
 //! filtering, so both robots of a symmetric pair veer the same way round.
+//!
+//! A jam (a robot whose place is inside a dense formation, held back by
+//! neighbours already settled at theirs, whose own neighbours hold them in
+//! turn) is not a pair's deadlock, and neither the weights nor the bias
+//! free it (two dense grids of the study jammed for good: docs/SIMULATION.md).
+//! So a robot held back for
+//! [`SafetyConfig::make_way_frames`] frames asks the robot holding it, if
+//! that one is settled (within `settle_m` of its place, with less to go),
+//! to make way: for as many frames its ask is to drive off the held
+//! robot's path to its place, to the side of that path it stands on, at
+//! full speed (or as fast as its turn bound lets it turn that way). The
+//! law then brings it back. The ask goes through the QP like any other, so
+//! the guarantee is the same.
 
 use std::collections::HashMap;
 
@@ -176,6 +189,11 @@ pub struct SafetyConfig {
     /// Within this distance of their places, metres, two robots' margin
     /// and look-ahead fade out (module docs; 0: never).
     pub settle_m: f64,
+    /// A robot held back this many frames asks the settled robot that
+    /// holds it (within `settle_m` of its place, with less to go) to make
+    /// way: for as many frames that one drives off the other's path
+    /// (module docs; 0: never).
+    pub make_way_frames: u32,
 }
 
 impl Default for SafetyConfig {
@@ -196,6 +214,7 @@ impl Default for SafetyConfig {
             give_way_m: 0.03,
             clearance_m: 0.01,
             settle_m: 0.1,
+            make_way_frames: 20,
         }
     }
 }
@@ -483,6 +502,9 @@ pub struct SafetyFilter {
     config: SafetyConfig,
     method: QpMethod,
     held: Vec<u32>,
+    /// Each robot making way for another: the way it drives off the
+    /// other's path, and for how many more frames.
+    way: Vec<Option<Way>>,
     warm: HashMap<RowKey, f64>,
     stats: SolveStats,
     solves: u64,
@@ -491,6 +513,15 @@ pub struct SafetyFilter {
     /// (the reach is the same frame after frame; the bisection is not
     /// redone).
     cutoff: Option<(f64, f64)>,
+}
+
+/// A robot making way for another ([`SafetyFilter`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Way {
+    /// The way it drives, a unit vector off the other's path.
+    dir: [f64; 2],
+    /// Frames left.
+    left: u32,
 }
 
 fn dir(phi: f64) -> [f64; 2] {
@@ -621,6 +652,7 @@ impl SafetyFilter {
             config,
             method: QpMethod::default(),
             held: Vec::new(),
+            way: Vec::new(),
             warm: HashMap::new(),
             stats: SolveStats::default(),
             solves: 0,
@@ -657,6 +689,7 @@ impl SafetyFilter {
         let n = bodies.len();
         if self.held.len() != n {
             self.held = vec![0; n];
+            self.way = vec![None; n];
             self.warm.clear();
         }
         let mut frame = self.frame(bodies);
@@ -711,6 +744,13 @@ impl SafetyFilter {
             if moving && self.held[i] >= c.deadlock_frames {
                 let (s, co) = (-c.deadlock_bias_rad).sin_cos();
                 u = [co * u[0] - s * u[1], s * u[0] + co * u[1]];
+            }
+            if let (true, Some(Way { dir: way, .. })) = (moving, self.way[i]) {
+                // Making way: off the held robot's path at full speed, or
+                // as fast as its turn bound lets it turn toward that way.
+                let turn = c.max_turn_radps.unwrap_or(FREE_TURN_RADPS) * d;
+                let speed = c.max_speed_mps.min(turn / dot(nn, way).abs().max(1e-12));
+                u = [way[0] * speed, way[1] * speed];
             }
             f.asked.push(u);
             if moving {
@@ -910,7 +950,11 @@ impl SafetyFilter {
             let held_back = asked_speed > 0.05 * c.max_speed_mps
                 && got_speed < c.deadlock_fraction * asked_speed;
             self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
-            let (linear, angular) = if met[k] && self.held[i] < c.deadlock_frames && !gave_way[i] {
+            let (linear, angular) = if met[k]
+                && self.held[i] < c.deadlock_frames
+                && !gave_way[i]
+                && self.way[i].is_none()
+            {
                 (v, w)
             } else if self.held[i] >= c.deadlock_frames
                 && self.at_a_side(f.p[i])
@@ -938,7 +982,60 @@ impl SafetyFilter {
                 },
             });
         }
+        self.ask_to_make_way(bodies, f, &out);
         out
+    }
+
+    /// Counts down the robots making way, and asks a settled robot that
+    /// has held another back for [`SafetyConfig::make_way_frames`] (and
+    /// every as many frames after) to make way: to drive off the held
+    /// robot's path to its place, to the side of that path it stands on.
+    fn ask_to_make_way(&mut self, bodies: &[Body], f: &Frame, out: &[Filtered]) {
+        for way in &mut self.way {
+            *way = way.and_then(|w| {
+                (w.left > 1).then_some(Way {
+                    left: w.left - 1,
+                    ..w
+                })
+            });
+        }
+        let c = self.config;
+        let m = c.make_way_frames;
+        if m == 0 {
+            return;
+        }
+        for (i, a) in bodies.iter().enumerate() {
+            let held = self.held[i];
+            let Some(j) = out[i]
+                .held_by
+                .filter(|_| held >= m && held.is_multiple_of(m))
+            else {
+                continue;
+            };
+            let b = &bodies[j];
+            let settled = b.goal.is_some() && b.to_go_m < c.settle_m && b.to_go_m < a.to_go_m;
+            if f.var[j] == usize::MAX || self.way[j].is_some() || !settled {
+                continue;
+            }
+            // The held robot's way: to its place, else as the law asks.
+            let g = a.goal.map_or(f.asked[i], |g| [g[0] - a.x, g[1] - a.y]);
+            let len = dot(g, g).sqrt();
+            if !(len > 1e-9) {
+                continue;
+            }
+            let g = [g[0] / len, g[1] / len];
+            let r = [b.x - a.x, b.y - a.y];
+            let along = dot(r, g);
+            let side = [r[0] - along * g[0], r[1] - along * g[1]];
+            let off = dot(side, side).sqrt();
+            // On the path itself: to its left.
+            let way = if off > 1e-3 {
+                [side[0] / off, side[1] / off]
+            } else {
+                [-g[1], g[0]]
+            };
+            self.way[j] = Some(Way { dir: way, left: m });
+        }
     }
 
     /// A point within a centimetre of where the arena's rows hold it.
@@ -1936,6 +2033,78 @@ mod tests {
         eprintln!("not told: {left} m left, centres {min_dist} m apart at least");
         assert!(left > 0.03, "{left}");
         assert!(min_dist >= c.centre_distance() - 1e-4, "{min_dist}");
+    }
+
+    /// Making way by hand. Robot 0 is held back on its way from (0, -0.3)
+    /// to (0, 0.3); robot 1 holds it, settled at its place (0.02, 0),
+    /// facing +y, beside the path to the right. When robot 0 has been held
+    /// [`SafetyConfig::make_way_frames`] frames, robot 1 is asked to drive
+    /// off the path to its own side, `+x`: its point velocity along `+x`
+    /// is all turn, so it is asked as fast as the turn bound lets it
+    /// (0.04 m/s, `omega = n . u / d = -2` rad/s: clockwise, toward `+x`,
+    /// not the 0.2 m/s of full speed, 10 rad/s). It
+    /// does so for as many frames, then is left to the law again. A robot
+    /// that is not settled (11 cm to go, against `settle_m` 0.1) or has
+    /// farther to go than the held one (0.7 m against 0.6 m) is not asked.
+    #[test]
+    fn a_settled_robot_holding_another_makes_way() {
+        let c = SafetyConfig::default();
+        let body = |x: f64, y: f64, goal: [f64; 2], linear: f64| Body {
+            x,
+            y,
+            heading: Some(0.0),
+            linear,
+            angular: 0.0,
+            moving: true,
+            drift: [0.0, 0.0],
+            to_go_m: (goal[0] - x).hypot(goal[1] - y),
+            goal: Some(goal),
+        };
+        let held = |f: &mut SafetyFilter, bodies: &[Body], frames: u32| {
+            f.held = vec![frames, 0];
+            f.way = vec![None; 2];
+            let frame = f.frame(bodies);
+            let out: Vec<Filtered> = (0..2)
+                .map(|i| Filtered {
+                    linear: 0.0,
+                    angular: 0.0,
+                    deadlock: true,
+                    held_by: (i == 0).then_some(1),
+                })
+                .collect();
+            f.ask_to_make_way(bodies, &frame, &out);
+        };
+        let mut f = SafetyFilter::new(c).unwrap();
+        let bodies = [
+            body(0.0, -0.3, [0.0, 0.3], 0.1),
+            body(0.02, 0.0, [0.02, 0.0], 0.0),
+        ];
+        held(&mut f, &bodies, c.make_way_frames - 1);
+        assert_eq!(f.way[1], None, "asked before its time");
+        held(&mut f, &bodies, c.make_way_frames);
+        let way = f.way[1].expect("asked");
+        assert_eq!((way.dir, way.left), ([1.0, 0.0], c.make_way_frames));
+        // Apart (0.3 m: no row binds) robot 0 moves as asked; robot 1 turns.
+        let out = f.apply(&bodies);
+        assert!((out[0].linear - 0.1).abs() < 1e-12, "{:?}", out[0]);
+        assert!(out[1].linear.abs() < 1e-9, "{:?}", out[1]);
+        assert!((out[1].angular + 2.0).abs() < 1e-6, "{:?}", out[1]);
+        // For make_way_frames frames in all, then the law's zero again.
+        for _ in 1..c.make_way_frames {
+            assert!(f.apply(&bodies)[1].angular < -1.9);
+        }
+        let out = f.apply(&bodies);
+        assert_eq!((out[1].linear, out[1].angular), (0.0, 0.0), "{:?}", out[1]);
+        // Not settled, or with farther to go: not asked.
+        for b in [
+            body(0.02, 0.0, [0.02, 0.11], 0.0),
+            body(0.02, 0.0, [0.02, -0.7], 0.0),
+        ] {
+            let far = SafetyConfig { settle_m: 1.0, ..c };
+            let mut f = SafetyFilter::new(if b.to_go_m > 0.5 { far } else { c }).unwrap();
+            held(&mut f, &[bodies[0], b], c.make_way_frames);
+            assert_eq!(f.way[1], None, "{b:?}");
+        }
     }
 
     /// The refusal by hand: a triangle of side 0.139 m is 1 mm short of

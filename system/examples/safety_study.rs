@@ -5,7 +5,7 @@
 //! ```text
 //! cargo run --release -p system --example safety_study -- \
 //!     [--family triangle|square|line|circle|grid|star|random|all] \
-//!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each] \
+//!     [--starts 0-700] [--safety 'margin_m = 0.005'] [--bound 1.5] [--each] [--dense] \
 //!     [--assignment fixed|free] [--write DIR]
 //! ```
 //!
@@ -13,7 +13,8 @@
 //! seed `1000 + k`; the forms in turn, 4 to 24 robots, 1.2 to 3 diameters
 //! apart, arenas filled 30 % to 70 %); `--safety` is the body of a
 //! `[controller.safety]` table (newlines as `;`); `--each` prints every
-//! run. It prints, per form, the contacts both ways and the
+//! run; `--dense` keeps only the dense starts (places under 1.5 diameters
+//! apart). It prints, per form, the contacts both ways and the
 //! convergence-time ratios (median, 90th percentile, worst, runs above
 //! the bound), then the same over the dense starts and over all.
 //! `--write DIR` also writes each start as a scenario file
@@ -24,12 +25,17 @@ use std::process::ExitCode;
 use controller_node::config::AssignmentMode;
 use system::study::{self, Comparison, Family, FORMS};
 
+/// A start is dense when its nearest two places are under this many
+/// diameters apart.
+const DENSE: f64 = 1.5;
+
 struct Args {
     forms: Vec<&'static str>,
     starts: std::ops::Range<u64>,
     safety: String,
     bound: f64,
     each: bool,
+    dense: bool,
     free: bool,
     write: Option<std::path::PathBuf>,
 }
@@ -45,12 +51,17 @@ fn parse(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
         safety: String::new(),
         bound: 1.5,
         each: false,
+        dense: false,
         free: false,
         write: None,
     };
     while let Some(flag) = it.next() {
         if flag == "--each" {
             a.each = true;
+            continue;
+        }
+        if flag == "--dense" {
+            a.dense = true;
             continue;
         }
         let value = it.next().ok_or(format!("{flag} needs a value"))?;
@@ -150,6 +161,7 @@ fn main() -> ExitCode {
         .clone()
         .map(|k| (k, study::family(k)))
         .filter(|(_, f)| args.forms.contains(&f.form.name()))
+        .filter(|(_, f)| !args.dense || f.spacing < DENSE)
         .collect();
     let chunk = starts.len().div_ceil(threads).max(1);
     let parts: Vec<Result<Vec<(Family, Comparison)>, String>> = std::thread::scope(|s| {
@@ -199,7 +211,7 @@ fn main() -> ExitCode {
     }
     let dense: Vec<&Comparison> = runs
         .iter()
-        .filter(|(f, _)| f.spacing < 1.5)
+        .filter(|(f, _)| f.spacing < DENSE)
         .map(|(_, c)| c)
         .collect();
     report("dense (spacing under 1.5 diameters)", &dense, args.bound);

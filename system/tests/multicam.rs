@@ -867,9 +867,9 @@ fn random_several_camera_starts_converge_without_the_filter() {
 /// start that does not converge is never silent (the summary says
 /// stalled, or counts the stalls: a unit's cost stopped falling with
 /// robots short of their places). Measured over these 8 starts: all 8
-/// converged, 0 contacts. `STUDY_STARTS=100` (72 s): 98 of 100
-/// converged (median 124.0 s, slowest 502.9 s), 0 contacts, the other
-/// two said they stalled (docs/SIMULATION.md). Before the units' filter
+/// converged, 0 contacts. `STUDY_STARTS=100`: 99 of 100 converged
+/// (median 124.0 s, slowest 502.9 s), 0 contacts, the other said it
+/// stalled (docs/SIMULATION.md; 98 before settled robots made way). Before the units' filter
 /// took a robot the law drives backwards as turned round (its point
 /// behind it), 18 of 40: two robots backing apart held each other, each
 /// nose swinging into the other's point.
@@ -1037,7 +1037,7 @@ fn scale_free_agents_keep_the_floor() {
 /// the ring only); the run converges with no robot unseen, and with the
 /// safety filters (the units steering, the agents keeping the floor) no
 /// robot touches another. Measured: a 5-cycle at the start, converged at
-/// 216.5 s, 0 contacts (with the filters off: 92.0 s, 82 contacts); at
+/// 190.1 s (216.5 s before settled robots made way), 0 contacts (with the filters off: 92.0 s, 82 contacts); at
 /// the end every drone sees all 40 robots.
 #[test]
 fn five_drones_on_a_ring_bring_forty_robots_to_a_grid() {

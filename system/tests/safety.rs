@@ -259,6 +259,26 @@ fn places_by_a_wall_are_brought_within_reach() {
     }
 }
 
+/// Dense grids that jammed: a robot whose place is inside the grid held
+/// back by settled neighbours (random-24-grid-1760 and random-21-grid-1977,
+/// 1.23 and 1.26 diameters apart, rims 3.0 and 3.4 cm apart). Before
+/// settled robots made way (`make_way_frames = 0`) they ended at 21.0 %
+/// and 9.2 % after 600 s, reported stalled; now they converge at 321.5 and
+/// 292.6 s (the paper's law alone 90.3 and 87.2 s, with 57 and 33
+/// contacts), without a contact; bound about twice the measured time,
+/// within the run's 600 s.
+#[test]
+fn settled_robots_make_way_into_a_dense_grid() {
+    for (k, measured) in [(760, 321.47f64), (977, 292.58)] {
+        let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+        let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+        assert!(g.converged, "{}: {g:?}", scn.name);
+        assert_eq!(g.collisions, 0, "{}", scn.name);
+        let t = g.convergence_time_s.expect("converged");
+        assert!(t < (2.0 * measured).min(590.0), "{}: {t:.2} s", scn.name);
+    }
+}
+
 /// A robot that starts in a corner of the arena facing into it turns out
 /// of it (the filter's rows on its point ahead forbid both turns; held
 /// there for `deadlock_frames`, it turns in place): random-19-circle-1759
