@@ -223,6 +223,16 @@ pub struct SafetySection {
     /// A robot held back this many frames asks the settled robot holding
     /// it to drive off its path for as many frames (default 20; 0: never).
     pub make_way_frames: Option<u32>,
+    /// Spread a dense formation's places while the robots reach them, so
+    /// that a robot fits between any two neighbours, and close them in as
+    /// the robots arrive (default true; fixed assignment only).
+    pub spread: Option<bool>,
+    /// The farthest robot's distance from its spread place below which
+    /// the places close in with it, metres (default 0.5).
+    pub spread_close_m: Option<f64>,
+    /// Without a centimetre of progress of the farthest robot for this
+    /// long, seconds, the places close in at once (default 30).
+    pub spread_stall_s: Option<f64>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -544,6 +554,9 @@ impl ControllerFile {
             clearance_m: s.clearance_m.unwrap_or(d.clearance_m),
             settle_m: s.settle_m.unwrap_or(d.settle_m),
             make_way_frames: s.make_way_frames.unwrap_or(d.make_way_frames),
+            spread: s.spread.unwrap_or(d.spread),
+            spread_close_m: s.spread_close_m.unwrap_or(d.spread_close_m),
+            spread_stall_s: s.spread_stall_s.unwrap_or(d.spread_stall_s),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the

@@ -27,6 +27,7 @@ use crate::leader::{Leader, LeaderTrack};
 use crate::motion::{ReferencePose, TargetMotion, Tracking};
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
+use crate::spread::{self, Spread};
 use crate::start::StartPoses;
 pub use protocol::MotionPhase;
 pub use protocol::PositioningStatus;
@@ -637,6 +638,13 @@ pub struct FormationController {
     start: Option<Positioning>,
     leader: Option<LeaderState>,
     weights: Vec<f64>,
+    // The spread of a dense formation's places while the robots reach
+    // them (None: not decided yet).
+    spread: Option<Spread>,
+    // This frame's spread: the centre and the factor (1: none), and the
+    // last frame's factor.
+    spread_now: (RectifiedPoint, f64),
+    spread_last: f64,
 }
 
 /// A leader robot's state ([`crate::leader`]).
@@ -701,6 +709,9 @@ impl FormationController {
             start: None,
             leader: None,
             weights: Vec::with_capacity(n),
+            spread: None,
+            spread_now: (RectifiedPoint::default(), 1.0),
+            spread_last: 1.0,
             target,
         }
     }
@@ -831,6 +842,12 @@ impl FormationController {
             cmd.held_by = None;
         }
         self.best_error = f64::NAN;
+    }
+
+    /// The spread of a dense formation's places ([`crate::spread`]; None
+    /// until the first fit, or where it does not apply).
+    pub fn spread(&self) -> Option<&Spread> {
+        self.spread.as_ref()
     }
 
     /// The safety filter in force.
@@ -1071,15 +1088,29 @@ impl FormationController {
                 fit = self.fit()?;
             }
         }
+        let k = self.spread_factor();
         let placement = match self.place_on_path(&fit) {
             Some(p) => p,
             // The leader decides where the formation stands.
             None if self.leader.is_some() => fit,
-            None => self.inside_arena(fit),
+            None => self.inside_arena(fit, k),
         };
+        let c = placement.current_centroid;
+        self.spread_now = (c, k);
         self.desired.clear();
         for t in &self.targets {
-            self.desired.push(placement.desired_point(*t));
+            self.desired
+                .push(spread::scaled(k, c, placement.desired_point(*t)));
+        }
+        if k > 1.0 {
+            let far = self
+                .current
+                .iter()
+                .zip(&self.desired)
+                .fold(0.0f64, |m, (p, d)| m.max(p.distance(*d)));
+            if let (Some(s), Some(c)) = (&mut self.spread, &self.config.safety) {
+                s.update(c, far, self.now_s);
+            }
         }
         if let Some(l) = &mut self.leader {
             // A follower held away from its place goes aside.
@@ -1126,7 +1157,7 @@ impl FormationController {
     /// this a place by a wall can be out of reach, its robot held at the
     /// wall, and the others wait while the fit slides inward at a rate of
     /// one robot in N (a tail of hundreds of seconds in large formations).
-    fn inside_arena(&self, mut fit: RobotHomography) -> RobotHomography {
+    fn inside_arena(&self, mut fit: RobotHomography, k: f64) -> RobotHomography {
         let Some((s, [x0, x1, y0, y1])) =
             self.config.safety.and_then(|s| s.arena_m.map(|a| (s, a)))
         else {
@@ -1134,8 +1165,10 @@ impl FormationController {
         };
         let m = s.robot_radius_m + s.projection_m + s.clearance_m;
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        let c = fit.current_centroid;
         for r in &self.target.robots {
             let d = fit.desired_point(r.point);
+            let d = spread::scaled(k, c, d);
             lo = [lo[0].min(d.x), lo[1].min(d.y)];
             hi = [hi[0].max(d.x), hi[1].max(d.y)];
         }
@@ -1157,6 +1190,28 @@ impl FormationController {
             fit.current_centroid.y + shift(lo[1], hi[1], y0 + m, y1 - m),
         );
         fit
+    }
+
+    /// The factor a dense formation's places are spread by about their
+    /// centre while the robots reach them ([`crate::spread`]; 1: not
+    /// spread). Only for the paper's own placement with fixed assignment:
+    /// not for a travelling formation, a leader, start positioning or free
+    /// assignment, and not in step 2.
+    fn spread_factor(&mut self) -> f64 {
+        let own = self.travel.is_none() && self.leader.is_none() && self.start.is_none();
+        if self.step != Step::Reach || !own || self.config.assignment.is_some() {
+            return 1.0;
+        }
+        let Some(config) = self.config.safety else {
+            return 1.0;
+        };
+        let target = &self.target;
+        self.spread
+            .get_or_insert_with(|| {
+                let places: Vec<RectifiedPoint> = target.robots.iter().map(|r| r.point).collect();
+                Spread::new(&config, &places)
+            })
+            .factor
     }
 
     /// A travelling formation's places this frame: the target shape on
@@ -1282,7 +1337,12 @@ impl FormationController {
             self.offline[i] || !hidden_briefly
         });
         self.step = match self.step {
-            Step::Reach if max_rho < sw.enter_fraction * radius && all_seen && self.settling() => {
+            Step::Reach
+                if max_rho < sw.enter_fraction * radius
+                    && all_seen
+                    && self.settling()
+                    && self.spread.is_none_or(|s| s.factor <= 1.0) =>
+            {
                 Step::Align
             }
             Step::Align if max_rho > sw.exit_fraction * radius => Step::Reach,
@@ -1637,8 +1697,25 @@ impl FormationController {
         out.step = Some(step);
         out.homography = Some(fit);
         out.target_homography = Some(fit.target_homography());
-        out.formation_error_percent = formation_error_percent(&self.current, &self.desired, radius);
-        let e = out.formation_error_percent;
+        // The error the law drives down (to the places as spread), and the
+        // formation's own (to the places themselves), reported.
+        let e = formation_error_percent(&self.current, &self.desired, radius);
+        let (c, k) = self.spread_now;
+        out.formation_error_percent = match k > 1.0 {
+            true => {
+                let sum: f64 = (self.current.iter().zip(&self.desired))
+                    .map(|(p, d)| p.distance(spread::scaled(1.0 / k, c, *d)).powi(2))
+                    .sum();
+                100.0 * (sum / self.current.len() as f64).sqrt() / radius
+            }
+            false => e,
+        };
+        // Places closing in move away from the robots: the stall test
+        // starts again.
+        if k != self.spread_last {
+            self.best_error = f64::NAN;
+        }
+        self.spread_last = k;
         out.stalled_s = None;
         if !settling {
             // Forming to wait for the start, or following the path: the

@@ -34,6 +34,7 @@ pub mod rectify;
 /// The safety filter (the `safety` crate, shared with the agents).
 pub use ::safety;
 pub mod solve;
+pub mod spread;
 pub mod start;
 pub mod step;
 pub mod unit;

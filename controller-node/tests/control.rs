@@ -499,3 +499,60 @@ fn a_robot_seen_outside_the_geofence_is_stopped() {
     assert_eq!(c2.status, CommandStatus::Active);
     assert!(c2.linear.abs() + c2.angular.abs() > 1e-3, "{c2:?}");
 }
+
+/// A dense formation is reached spread out, then closed in
+/// (`controller_node::spread`): four places in a row 0.156 m apart (1.2
+/// diameters of 13 cm robots) spread by k = (4 r + clearance) / 0.156 =
+/// 0.27 / 0.156 about their centre, so that a robot fits between two.
+/// Robots standing on the spread places have nothing to drive; the
+/// farthest being within 0.1 m of its spread place, the places close in,
+/// and on the next frame each robot's distance to go is its place's
+/// (k - 1) |x_i|. The error reported is to the places themselves. With
+/// free assignment the places are never spread.
+#[test]
+fn a_dense_formation_is_reached_spread_then_closed_in() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let xs = [-0.234, -0.078, 0.078, 0.234];
+    let places: Vec<(f64, f64)> = xs.iter().map(|&x| (x, 0.0)).collect();
+    let tgt = Target::new(
+        &observe(&cam, &shape(&places, (0.4, 0.4), 0.0), SIDE, SIDE),
+        &m,
+    )
+    .expect("target");
+    let k = 0.27 / 0.156;
+    let spread: Vec<(f64, f64)> = xs.iter().map(|&x| (k * x, 0.0)).collect();
+    let robots = observe(&cam, &shape(&spread, (0.4, 0.4), 0.0), SIDE, SIDE);
+    let safety = controller_node::safety::SafetyConfig::default();
+    let config = ControlConfig {
+        safety: Some(safety),
+        ..ControlConfig::default()
+    };
+    let mut ctl = FormationController::new(config, m, tgt.clone());
+    let out = ctl.update_at(&robots, 0.0).expect("usable");
+    assert!(
+        out.commands.iter().all(|c| c.rho < 1e-6),
+        "{:?}",
+        out.commands
+    );
+    // The error reported is the formation's own: each robot (k - 1) |x_i|
+    // from its place, (k - 1) of the target's RMS radius.
+    let e = out.formation_error_percent;
+    assert!((e - 100.0 * (k - 1.0)).abs() < 1e-6, "{e}");
+    let s = *ctl.spread().expect("decided");
+    assert!((s.start - k).abs() < 1e-9 && s.factor == 1.0, "{s:?}");
+    let out = ctl.update_at(&robots, 0.1).expect("usable");
+    for (c, x) in out.commands.iter().zip(xs) {
+        assert!((c.rho - (k - 1.0) * x.abs()).abs() < 1e-6, "{c:?}");
+    }
+    let free = ControlConfig {
+        assignment: Some(0.1),
+        ..config
+    };
+    let mut ctl = FormationController::new(free, m, tgt);
+    let out = ctl.update_at(&robots, 0.0).expect("usable");
+    for (c, x) in out.commands.iter().zip(xs) {
+        assert!((c.rho - (k - 1.0) * x.abs()).abs() < 1e-6, "{c:?}");
+    }
+    assert!(ctl.spread().is_none());
+}

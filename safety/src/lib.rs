@@ -194,6 +194,16 @@ pub struct SafetyConfig {
     /// way: for as many frames that one drives off the other's path
     /// (module docs; 0: never).
     pub make_way_frames: u32,
+    /// Spread a dense formation's places while the robots reach them, so
+    /// that a robot fits between any two, and close them in as the robots
+    /// arrive (the controller's `spread` module; fixed assignment only).
+    pub spread: bool,
+    /// The farthest robot's distance from its spread place below which
+    /// the places close in with it, metres.
+    pub spread_close_m: f64,
+    /// Without a centimetre of progress of the farthest robot for this
+    /// long, seconds, the places close in at once.
+    pub spread_stall_s: f64,
 }
 
 impl Default for SafetyConfig {
@@ -215,6 +225,9 @@ impl Default for SafetyConfig {
             clearance_m: 0.01,
             settle_m: 0.1,
             make_way_frames: 20,
+            spread: true,
+            spread_close_m: 0.5,
+            spread_stall_s: 30.0,
         }
     }
 }
@@ -239,6 +252,8 @@ impl SafetyConfig {
             ("give_way_m", self.give_way_m),
             ("clearance_m", self.clearance_m),
             ("settle_m", self.settle_m),
+            ("spread_close_m", self.spread_close_m),
+            ("spread_stall_s", self.spread_stall_s),
         ] {
             if !(value >= 0.0) || !value.is_finite() {
                 return Err(SafetyError::NotPositive { field, value });

@@ -87,7 +87,9 @@ fn dense_starts() -> Vec<(Family, u64)> {
 /// Measured: 24 of 24 converge (one line of 7 at 1.2 diameters stalled at
 /// 3.3 % until the places were kept within the arena's reach,
 /// docs/SIMULATION.md); convergence time against the paper's law alone
-/// on the same seed median 1.268x, 90th percentile 2.003x, worst 2.685x. With the margin kept in full (`settle_m = 0`,
+/// on the same seed median 1.230x, 90th percentile 1.611x, worst 1.859x
+/// (with the places not spread, `spread = false`: 1.268x, 2.003x and
+/// 2.685x). With the margin kept in full (`settle_m = 0`,
 /// the filter before the pair distances) every one sampled stalled
 /// (`a_stalled_formation_is_reported`).
 #[test]
@@ -125,8 +127,8 @@ fn dense_formations_converge_without_a_collision() {
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<(&str, f64)>::new());
     // About twice the measured excess over 1.
-    assert!(r.median <= 1.55, "median {:.3}", r.median);
-    assert!(r.worst <= 4.5, "worst {:.3}", r.worst);
+    assert!(r.median <= 1.46, "median {:.3}", r.median);
+    assert!(r.worst <= 2.75, "worst {:.3}", r.worst);
 }
 
 /// Three of the dense starts (lines of 7 at 1.38 and 1.2 diameters, a
@@ -225,9 +227,10 @@ fn random_starts_converge_without_a_collision() {
     assert!(off_collisions >= 100, "{off_collisions}");
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
-    // Measured: median 1.083x, 90th percentile 1.549x, worst 1.586x.
+    // Measured: median 1.082x, 90th percentile 1.228x, worst 1.328x
+    // (1.083x, 1.549x and 1.586x with the places not spread).
     assert!(r.median <= 1.2, "median {:.3}", r.median);
-    assert!(r.worst <= 2.4, "worst {:.3}", r.worst);
+    assert!(r.worst <= 1.7, "worst {:.3}", r.worst);
 }
 
 /// Places by a wall are brought within reach: the fitted formation's
@@ -236,13 +239,13 @@ fn random_starts_converge_without_a_collision() {
 /// was held at the wall while the others waited for the fit to slide
 /// inward, one robot in N at a time. Seven unseen starts of the study
 /// that did not converge in 600 s that way (18 to 22 robots, loose) now
-/// do, without a contact; each within twice its measured time (100.9,
+/// do, without a contact; each within twice its measured time (134.8,
 /// 102.8, 138.1, 163.5, 122.4, 95.0 and 95.0 s; the paper's law alone,
 /// which knows no arena, takes 287 to 592 s where it converges).
 #[test]
 fn places_by_a_wall_are_brought_within_reach() {
     for (k, measured) in [
-        (430, 100.87),
+        (430, 134.84),
         (444, 102.80),
         (461, 138.11),
         (568, 163.50),
@@ -263,14 +266,15 @@ fn places_by_a_wall_are_brought_within_reach() {
 /// back by settled neighbours (random-24-grid-1760 and random-21-grid-1977,
 /// 1.23 and 1.26 diameters apart, rims 3.0 and 3.4 cm apart). Before
 /// settled robots made way (`make_way_frames = 0`) they ended at 21.0 %
-/// and 9.2 % after 600 s, reported stalled; now they converge at 321.5 and
-/// 292.6 s (the paper's law alone 90.3 and 87.2 s, with 57 and 33
-/// contacts), without a contact; bound about twice the measured time,
-/// within the run's 600 s.
+/// and 9.2 % after 600 s, reported stalled; making way alone (the places
+/// not spread, `spread = false`) they converge at 321.5 and 292.6 s (the
+/// paper's law alone 90.3 and 87.2 s, with 57 and 33 contacts), without
+/// a contact; bound about twice the measured time, within the run's 600 s.
 #[test]
 fn settled_robots_make_way_into_a_dense_grid() {
     for (k, measured) in [(760, 321.47f64), (977, 292.58)] {
-        let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+        let scn = study::random_start(study::family(k), 1000 + k, "spread = false")
+            .expect("random start");
         let g = system::run_local(&scn).expect("runs").summary.ground_truth;
         assert!(g.converged, "{}: {g:?}", scn.name);
         assert_eq!(g.collisions, 0, "{}", scn.name);
@@ -279,10 +283,36 @@ fn settled_robots_make_way_into_a_dense_grid() {
     }
 }
 
+/// Dense grids reached spread out, then closed in (the controller's
+/// `spread`, on by default): the two grids above and the two slowest
+/// dense grids of the study without the spread (random-19-grid-1284 and
+/// random-20-grid-2908, 1.21 and 1.25 diameters). Measured with the
+/// spread 185.2, 138.3, 181.5 and 187.0 s; without it (making way only)
+/// 321.5, 292.6, 223.4 and 251.2 s; the paper's law alone 90.3, 87.2,
+/// 87.4 and 86.6 s. Each converges without a contact, within twice its
+/// measured time, and sooner than without the spread.
+#[test]
+fn dense_grids_are_reached_spread_then_closed_in() {
+    for (k, measured, unspread) in [
+        (760, 185.16f64, 321.47f64),
+        (977, 138.26, 292.58),
+        (284, 181.54, 223.36),
+        (1908, 186.98, 251.24),
+    ] {
+        let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+        let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+        assert!(g.converged, "{}: {g:?}", scn.name);
+        assert_eq!(g.collisions, 0, "{}", scn.name);
+        let t = g.convergence_time_s.expect("converged");
+        eprintln!("{}: {t:.2} s with the spread", scn.name);
+        assert!(t < 2.0 * measured && t < unspread, "{}: {t:.2} s", scn.name);
+    }
+}
+
 /// A robot that starts in a corner of the arena facing into it turns out
 /// of it (the filter's rows on its point ahead forbid both turns; held
 /// there for `deadlock_frames`, it turns in place): random-19-circle-1759
-/// took 494 s while its place came round to it, now 107.4 s (the paper's
+/// took 494 s while its place came round to it, now 117.4 s (the paper's
 /// law alone 92.1 s); bound twice that, no contact.
 #[test]
 fn a_robot_facing_into_a_corner_gets_out() {
