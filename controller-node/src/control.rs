@@ -641,10 +641,11 @@ pub struct FormationController {
     // The spread of a dense formation's places while the robots reach
     // them (None: not decided yet).
     spread: Option<Spread>,
-    // This frame's spread: the centre and the factor (1: none), and the
-    // last frame's factor.
-    spread_now: (RectifiedPoint, f64),
+    // This frame's spread factor (1: none) and the last frame's, and,
+    // while spread, the places themselves (`desired` holds them spread).
+    spread_now: f64,
     spread_last: f64,
+    unspread: Vec<RectifiedPoint>,
 }
 
 /// A leader robot's state ([`crate::leader`]).
@@ -669,6 +670,14 @@ struct LeaderState {
 const FOLLOWER_THERE_M: f64 = 0.05;
 
 const NOT_SEEN: usize = usize::MAX;
+
+/// The largest distance of a point of `current` from its pair in `desired`.
+fn farthest(current: &[RectifiedPoint], desired: &[RectifiedPoint]) -> f64 {
+    current
+        .iter()
+        .zip(desired)
+        .fold(0.0f64, |m, (p, d)| m.max(p.distance(*d)))
+}
 
 impl FormationController {
     /// A controller for `target`, starting in step 1.
@@ -710,8 +719,9 @@ impl FormationController {
             leader: None,
             weights: Vec::with_capacity(n),
             spread: None,
-            spread_now: (RectifiedPoint::default(), 1.0),
+            spread_now: 1.0,
             spread_last: 1.0,
+            unspread: Vec::with_capacity(n),
             target,
         }
     }
@@ -1096,18 +1106,18 @@ impl FormationController {
             None => self.inside_arena(fit, k),
         };
         let c = placement.current_centroid;
-        self.spread_now = (c, k);
+        self.spread_now = k;
         self.desired.clear();
+        self.unspread.clear();
         for t in &self.targets {
-            self.desired
-                .push(spread::scaled(k, c, placement.desired_point(*t)));
+            let d = placement.desired_point(*t);
+            if k > 1.0 {
+                self.unspread.push(d);
+            }
+            self.desired.push(spread::scaled(k, c, d));
         }
         if k > 1.0 {
-            let far = self
-                .current
-                .iter()
-                .zip(&self.desired)
-                .fold(0.0f64, |m, (p, d)| m.max(p.distance(*d)));
+            let far = farthest(&self.current, &self.desired);
             if let (Some(s), Some(c)) = (&mut self.spread, &self.config.safety) {
                 s.update(c, far, self.now_s);
             }
@@ -1320,11 +1330,7 @@ impl FormationController {
     /// in the target.
     #[allow(clippy::type_complexity)]
     fn switch_step(&mut self, radius: f64) -> (Option<(usize, usize)>, Option<(f64, f64)>) {
-        let max_rho = self
-            .current
-            .iter()
-            .zip(&self.desired)
-            .fold(0.0f64, |m, (p, d)| m.max(p.distance(*d)));
+        let max_rho = farthest(&self.current, &self.desired);
         let sw = self.config.switching;
         // Step 2 only on a frame that sees every robot but those given up
         // (offline, or not seen for longer than hold_s): a fit over a
@@ -1700,14 +1706,9 @@ impl FormationController {
         // The error the law drives down (to the places as spread), and the
         // formation's own (to the places themselves), reported.
         let e = formation_error_percent(&self.current, &self.desired, radius);
-        let (c, k) = self.spread_now;
+        let k = self.spread_now;
         out.formation_error_percent = match k > 1.0 {
-            true => {
-                let sum: f64 = (self.current.iter().zip(&self.desired))
-                    .map(|(p, d)| p.distance(spread::scaled(1.0 / k, c, *d)).powi(2))
-                    .sum();
-                100.0 * (sum / self.current.len() as f64).sqrt() / radius
-            }
+            true => formation_error_percent(&self.current, &self.unspread, radius),
             false => e,
         };
         // Places closing in move away from the robots: the stall test
