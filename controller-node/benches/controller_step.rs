@@ -140,10 +140,20 @@ fn bench_safety(c: &mut Criterion) {
             make_way_frames: 0,
             ..config
         };
+        // And without the centres' linear term and the held count's
+        // release (the cube alone, any free frame ends a hold).
+        let cube = SafetyConfig {
+            centre_gain: 0.0,
+            release_frames: 1,
+            ..config
+        };
         let runs = methods
             .iter()
             .map(|&(name, method)| (name, method, config))
-            .chain([("dual-warm-no-make-way", QpMethod::default(), still)]);
+            .chain([
+                ("dual-warm-no-make-way", QpMethod::default(), still),
+                ("dual-warm-cube", QpMethod::default(), cube),
+            ]);
         for (name, method, config) in runs {
             group.throughput(Throughput::Elements(frames.len() as u64));
             group.bench_with_input(BenchmarkId::new(name, n), &frames, |b, frames| {

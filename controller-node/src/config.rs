@@ -223,6 +223,14 @@ pub struct SafetySection {
     /// A robot held back this many frames asks the settled robot holding
     /// it to drive off its path for as many frames (default 20; 0: never).
     pub make_way_frames: Option<u32>,
+    /// A held robot counts as held until it has moved freely this many
+    /// frames in a row (default 3; 1: any free frame ends it).
+    pub release_frames: Option<u32>,
+    /// The linear gain of the centres' barrier, 1/s: two centres may
+    /// close as fast as `max(barrier_gain g^3, centre_gain g)`, `g` their
+    /// squared distance's excess over the kept one (default 1; 0: the
+    /// cube alone, under which robots a centimetre apart creep).
+    pub centre_gain: Option<f64>,
     /// Spread a dense formation's places while the robots reach them, so
     /// that a robot fits between any two neighbours, and close them in as
     /// the robots arrive (default true; fixed assignment only).
@@ -554,6 +562,8 @@ impl ControllerFile {
             clearance_m: s.clearance_m.unwrap_or(d.clearance_m),
             settle_m: s.settle_m.unwrap_or(d.settle_m),
             make_way_frames: s.make_way_frames.unwrap_or(d.make_way_frames),
+            release_frames: s.release_frames.unwrap_or(d.release_frames),
+            centre_gain: s.centre_gain.unwrap_or(d.centre_gain),
             spread: s.spread.unwrap_or(d.spread),
             spread_close_m: s.spread_close_m.unwrap_or(d.spread_close_m),
             spread_stall_s: s.spread_stall_s.unwrap_or(d.spread_stall_s),

@@ -63,7 +63,9 @@ pub struct Avoided {
 impl Avoider {
     /// A filter with these settings, keeping the floor (module docs: the
     /// margin half the clearance, the point [`FLOOR_POINT_M`] ahead, no
-    /// give-way rule and no making way, the arena left out).
+    /// give-way rule and no making way, the arena left out, the centres'
+    /// barrier the cube alone: the agent filters at its own rate, not
+    /// the controller's frames that `centre_gain` is set for).
     pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
         config.validate()?;
         let config = SafetyConfig {
@@ -73,6 +75,7 @@ impl Avoider {
             give_way_m: 0.0,
             make_way_frames: 0,
             barrier_gain: config.barrier_gain * FLOOR_GAIN,
+            centre_gain: 0.0,
             ..config
         };
         Ok(Self {

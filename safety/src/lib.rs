@@ -15,7 +15,7 @@
 //! ```text
 //! min sum_i w_i |u_i - u^_i|^2   subject to, for every pair i < j,
 //!     -2 (p_i - p_j) . (u_i - u_j) <= gamma h_ij^3,  h_ij = |p_i - p_j|^2 - Dp^2
-//!     -2 (c_i - c_j) . (v_i e_i - v_j e_j) <= gamma g_ij^3,  g_ij = |c_i - c_j|^2 - Dc^2
+//!     -2 (c_i - c_j) . (v_i e_i - v_j e_j) <= max(gamma g_ij^3, beta g_ij),  g_ij = |c_i - c_j|^2 - Dc^2
 //! (the barrier h' >= -gamma h^3 keeps h >= 0), for every robot
 //! and side of the arena  u . n_side <= kappa gamma (distance to side - radius)^3,
 //! and the speed bounds  |e . u| <= v_max,  |n . u| <= d w_i,
@@ -28,7 +28,15 @@
 //!
 //! Two barriers per pair. The centres' (`c = x`, `v = e . u`, exact for a
 //! unicycle, whose centre moves only along its heading) is the guarantee:
-//! `Dc = 2 radius + margin` between the centres. Alone it can only brake;
+//! `Dc = 2 radius + margin` between the centres. Its bound is the larger
+//! of the cube and a linear term `beta g` ([`SafetyConfig::centre_gain`],
+//! 1/s): both are class-K, and the cube alone lets two robots a centimetre
+//! above `Dc` close at a tenth of a millimetre per second. In a dense
+//! formation two neighbours whose straight paths to their places dip that
+//! close (a pair turned against its places) crept for 50 to 100 s, the
+//! study's worst tail; with the linear term the gap still only decays
+//! (by at most `beta` of it per second, a tenth per frame at 10 frames/s
+//! for the default 1). Alone it can only brake;
 //! the points' barrier is what steers a robot round another, with `Dp =
 //! 2 radius + margin + d`. The Robotarium inflates the points' distance by
 //! `2 d` instead, which guarantees the centres' distance by itself but
@@ -95,7 +103,11 @@
 //!
 //! A deadlock (two robots facing each other: the filter cancels what the
 //! law asks) is detected per robot when the filtered speed stays under a
-//! fraction of the asked one for some frames; while it lasts, the law's
+//! fraction of the asked one for some frames (a robot counts as held
+//! until it has moved freely [`SafetyConfig::release_frames`] frames in a
+//! row: a pair in contact that slips forward one frame in five, as the
+//! QP's active rows change, was never counted held for the five frames
+//! that start the bias, nor the twenty of making way); while it lasts, the law's
 //! velocity of that robot is turned clockwise by a fixed bias angle before
 //! filtering, so both robots of a symmetric pair veer the same way round.
 //!
@@ -194,6 +206,14 @@ pub struct SafetyConfig {
     /// way: for as many frames that one drives off the other's path
     /// (module docs; 0: never).
     pub make_way_frames: u32,
+    /// A held robot counts as held until it has moved freely this many
+    /// frames in a row (1: any free frame ends it; module docs).
+    pub release_frames: u32,
+    /// The linear gain `beta` of the centres' barrier, 1/s: a pair's
+    /// centres may close as fast as `max(gamma g^3, beta g)` (module docs;
+    /// 0: the cube alone). Keep it well under the frame rate: the gap
+    /// falls by at most `beta / fps` of itself per frame.
+    pub centre_gain: f64,
     /// Spread a dense formation's places while the robots reach them, so
     /// that a robot fits between any two, and close them in as the robots
     /// arrive (the controller's `spread` module; fixed assignment only).
@@ -225,6 +245,8 @@ impl Default for SafetyConfig {
             clearance_m: 0.01,
             settle_m: 0.1,
             make_way_frames: 20,
+            release_frames: 3,
+            centre_gain: 1.0,
             spread: true,
             spread_close_m: 0.5,
             spread_stall_s: 30.0,
@@ -252,12 +274,19 @@ impl SafetyConfig {
             ("give_way_m", self.give_way_m),
             ("clearance_m", self.clearance_m),
             ("settle_m", self.settle_m),
+            ("centre_gain", self.centre_gain),
             ("spread_close_m", self.spread_close_m),
             ("spread_stall_s", self.spread_stall_s),
         ] {
             if !(value >= 0.0) || !value.is_finite() {
                 return Err(SafetyError::NotPositive { field, value });
             }
+        }
+        if self.release_frames == 0 {
+            return Err(SafetyError::NotPositive {
+                field: "release_frames",
+                value: 0.0,
+            });
         }
         if !(self.margin_m >= 0.0) || !self.deadlock_bias_rad.is_finite() {
             return Err(SafetyError::NotPositive {
@@ -517,6 +546,8 @@ pub struct SafetyFilter {
     config: SafetyConfig,
     method: QpMethod,
     held: Vec<u32>,
+    // Frames each robot has moved freely in a row.
+    free: Vec<u32>,
     /// Each robot making way for another: the way it drives off the
     /// other's path, and for how many more frames.
     way: Vec<Option<Way>>,
@@ -667,6 +698,7 @@ impl SafetyFilter {
             config,
             method: QpMethod::default(),
             held: Vec::new(),
+            free: Vec::new(),
             way: Vec::new(),
             warm: HashMap::new(),
             stats: SolveStats::default(),
@@ -702,8 +734,9 @@ impl SafetyFilter {
     /// from frame to frame keep their deadlock counts and warm start).
     pub fn apply(&mut self, bodies: &[Body]) -> Vec<Filtered> {
         let n = bodies.len();
-        if self.held.len() != n {
+        if self.held.len() != n || self.free.len() != n {
             self.held = vec![0; n];
+            self.free = vec![0; n];
             self.way = vec![None; n];
             self.warm.clear();
         }
@@ -955,6 +988,7 @@ impl SafetyFilter {
                     held_by: None,
                 });
                 self.held[i] = 0;
+                self.free[i] = 0;
                 continue;
             }
             let (e, nn) = f.axes[i];
@@ -964,7 +998,15 @@ impl SafetyFilter {
             let (asked_speed, got_speed) = (dot(ask, ask).sqrt(), dot(u[k], u[k]).sqrt());
             let held_back = asked_speed > 0.05 * c.max_speed_mps
                 && got_speed < c.deadlock_fraction * asked_speed;
-            self.held[i] = if held_back { self.held[i] + 1 } else { 0 };
+            if held_back {
+                self.held[i] += 1;
+                self.free[i] = 0;
+            } else {
+                self.free[i] += 1;
+                if self.free[i] >= c.release_frames {
+                    self.held[i] = 0;
+                }
+            }
             let (linear, angular) = if met[k]
                 && self.held[i] < c.deadlock_frames
                 && !gave_way[i]
@@ -1197,7 +1239,7 @@ impl SafetyFilter {
                 let dc = [centres[i][0] - centres[j][0], centres[i][1] - centres[j][1]];
                 let dist2 = dot(dc, dc);
                 let g = dist2 - dc_min * dc_min;
-                let b = gamma * g * g * g;
+                let b = (gamma * g * g * g).max(c.centre_gain * g);
                 if 4.0 * dist2.sqrt() * c.max_speed_mps >= b {
                     let along = |k: usize, sign: f64| {
                         let e = f.axes[k].0;
@@ -2063,7 +2105,12 @@ mod tests {
     /// farther to go than the held one (0.7 m against 0.6 m) is not asked.
     #[test]
     fn a_settled_robot_holding_another_makes_way() {
-        let c = SafetyConfig::default();
+        // Robot 0, let go, at once no longer held (`release_frames` 1): its
+        // ask is not turned by the deadlock bias on the frames after.
+        let c = SafetyConfig {
+            release_frames: 1,
+            ..SafetyConfig::default()
+        };
         let body = |x: f64, y: f64, goal: [f64; 2], linear: f64| Body {
             x,
             y,
@@ -2077,6 +2124,7 @@ mod tests {
         };
         let held = |f: &mut SafetyFilter, bodies: &[Body], frames: u32| {
             f.held = vec![frames, 0];
+            f.free = vec![0; 2];
             f.way = vec![None; 2];
             let frame = f.frame(bodies);
             let out: Vec<Filtered> = (0..2)
@@ -2148,11 +2196,14 @@ mod tests {
 
     /// The centres' barrier binding alone: a robot backing onto a standing
     /// one, its point ahead and away, so the points' row is the looser of
-    /// the two. One binding row, `-2 (dc . e)(e . u) <= gamma g^3`, whose
-    /// projection has a closed form.
+    /// the two. One binding row, `-2 (dc . e)(e . u) <= gamma g^3` (the
+    /// cube alone, `centre_gain = 0`), whose projection has a closed form.
     #[test]
     fn the_centres_row_binds_where_the_points_are_apart() {
-        let c = SafetyConfig::default();
+        let c = SafetyConfig {
+            centre_gain: 0.0,
+            ..SafetyConfig::default()
+        };
         let mut f = SafetyFilter::new(c).unwrap();
         let d = c.projection_m;
         // Robot 0 at the origin heading +y, backing (v < 0) towards an
@@ -2172,6 +2223,81 @@ mod tests {
         assert!(-c.barrier_gain * hp.powi(3) / (2.0 * (0.17 + d)) < want_v);
         assert!((out[0].linear - want_v).abs() < 1e-6, "{out:?} vs {want_v}");
         assert!(out[0].angular.abs() < 1e-6);
+    }
+
+    /// Two robots at their places 0.15 m apart, one backing onto the
+    /// other: the points' barrier has faded out, the centres' is down to
+    /// the floor, `Dc = 2 r + clearance / 2 = 0.135 m` (`pair_distances`),
+    /// so `g = 0.15^2 - 0.135^2 = 0.004275 m^2`. The cube lets it close at
+    /// `1000 g^3 / 0.3 = 0.26 mm/s`; the linear term (`centre_gain` 1/s)
+    /// at `g / 0.3 = 14.25 mm/s`, the larger of the two binds.
+    #[test]
+    fn near_their_places_the_centres_close_at_the_linear_rate() {
+        let speed = |beta: f64| {
+            let c = SafetyConfig {
+                centre_gain: beta,
+                ..SafetyConfig::default()
+            };
+            let at_place = |x: f64, y: f64, v: f64| Body {
+                goal: Some([x, y]),
+                to_go_m: 0.0,
+                ..body(x, y, 0.0, v)
+            };
+            let mut obstacle = at_place(0.0, -0.15, 0.0);
+            obstacle.moving = false;
+            let a = at_place(0.0, 0.0, -0.1);
+            assert_eq!(c.pair_distances(&a, &obstacle), (0.135, 0.0));
+            -SafetyFilter::new(c).unwrap().apply(&[a, obstacle])[0].linear
+        };
+        let g: f64 = 0.15 * 0.15 - 0.135 * 0.135;
+        assert!(
+            (speed(0.0) - 1000.0 * g.powi(3) / 0.3).abs() < 1e-7,
+            "{}",
+            speed(0.0)
+        );
+        assert!((speed(1.0) - g / 0.3).abs() < 1e-7, "{}", speed(1.0));
+        assert!((speed(1.0) - 0.01425).abs() < 1e-6);
+    }
+
+    /// A robot held back, then let go for fewer than `release_frames`
+    /// frames, is still counted held: its count goes on, and the deadlock
+    /// (five frames held, `deadlock_frames`) starts on its fifth held
+    /// frame, not after five in a row. Let go for `release_frames` frames
+    /// in a row, its count starts again.
+    #[test]
+    fn a_robot_let_go_for_a_frame_is_still_held() {
+        let c = SafetyConfig::default();
+        assert_eq!((c.deadlock_frames, c.release_frames), (5, 3));
+        let mut f = SafetyFilter::new(c).unwrap();
+        // Driving at 0.1 m/s straight at a standing robot 0.16 m ahead
+        // (centres' g = 0.0031: the cube and the linear term allow at
+        // most 9 mm/s, under a fifth of the ask): held. The obstacle 1 m
+        // off: free.
+        let obstacle = |y: f64| Body {
+            moving: false,
+            heading: None,
+            ..body(0.0, y, 0.0, 0.0)
+        };
+        let mut frame = |near: bool| {
+            f.apply(&[
+                body(0.0, 0.0, 0.0, 0.1),
+                obstacle(if near { 0.16 } else { 1.0 }),
+            ])[0]
+        };
+        // Held 4, free 2 (fewer than 3: still held 4), held 1: the fifth.
+        let script = [true, true, true, true, false, false, true];
+        let flags: Vec<bool> = script.iter().map(|&near| frame(near).deadlock).collect();
+        assert_eq!(
+            flags,
+            [false, false, false, false, false, false, true],
+            "{flags:?}"
+        );
+        // Free 3 in a row: the count starts again (held 4 more: no deadlock).
+        for _ in 0..3 {
+            frame(false);
+        }
+        let flags: Vec<bool> = (0..4).map(|_| frame(true).deadlock).collect();
+        assert_eq!(flags, [false; 4]);
     }
 
     /// Two robots driving straight at each other, 0.25 m apart (their
