@@ -226,6 +226,9 @@ pub struct SafetySection {
     /// A held robot counts as held until it has moved freely this many
     /// frames in a row (default 3; 1: any free frame ends it).
     pub release_frames: Option<u32>,
+    /// A deadlock that lasts turns its bias the other way every this many
+    /// frames (default 50; 0: always clockwise).
+    pub deadlock_flip_frames: Option<u32>,
     /// The linear gain of the centres' barrier, 1/s: two centres may
     /// close as fast as `max(barrier_gain g^3, centre_gain g)`, `g` their
     /// squared distance's excess over the kept one (default 1; 0: the
@@ -563,6 +566,7 @@ impl ControllerFile {
             settle_m: s.settle_m.unwrap_or(d.settle_m),
             make_way_frames: s.make_way_frames.unwrap_or(d.make_way_frames),
             release_frames: s.release_frames.unwrap_or(d.release_frames),
+            deadlock_flip_frames: s.deadlock_flip_frames.unwrap_or(d.deadlock_flip_frames),
             centre_gain: s.centre_gain.unwrap_or(d.centre_gain),
             spread: s.spread.unwrap_or(d.spread),
             spread_close_m: s.spread_close_m.unwrap_or(d.spread_close_m),

@@ -626,6 +626,8 @@ pub struct FormationController {
     landmark_filter: Option<LandmarkFilter>,
     robot_filter: Option<RobotFilter>,
     now_s: f64,
+    // The time between this frame and the one before (NaN: none yet).
+    frame_dt_s: f64,
     bodies: Vec<Body>,
     body_of: Vec<usize>,
     best_error: f64,
@@ -707,6 +709,7 @@ impl FormationController {
             landmark_filter: config.filter.map(LandmarkFilter::new),
             robot_filter: config.filter.map(|f| RobotFilter::new(f, n)),
             now_s: f64::NAN,
+            frame_dt_s: f64::NAN,
             bodies: Vec::with_capacity(n),
             body_of: Vec::with_capacity(n),
             best_error: f64::NAN,
@@ -941,6 +944,7 @@ impl FormationController {
                 CommandStatus::Halted,
             ));
         }
+        self.hold_apart();
         self.apply_estop();
         let out = &mut self.output;
         if let Some(f) = &mut self.robot_filter {
@@ -960,6 +964,52 @@ impl FormationController {
         err
     }
 
+    /// On a frame it cannot use, a held command was filtered for an
+    /// earlier frame only: nothing keeps it from driving its robot into
+    /// another for the whole hold (random-24-star-1075 closed two robots'
+    /// centres from 0.1439 m to 0.1289 m, a contact, in the 1 s of an
+    /// unusable stretch). So, with the safety filter on, a held robot
+    /// that drives (`v != 0`) is stopped when any other robot's last seen
+    /// centre is within the filter's floor plus what the two could close
+    /// from the older of their sightings until the next frame (one more
+    /// frame interval, as the last two frames were apart; `hold_s` before
+    /// a second frame), at its own speed and the other's at the filter's
+    /// `max_speed_mps`. Each frame decides again, with the sightings one
+    /// frame older; without frames the agents' watchdogs stop the robots.
+    /// A robot with no one that near keeps its command; one turning in
+    /// place, too.
+    fn hold_apart(&mut self) {
+        let (Some(s), true) = (self.config.safety, self.safety.is_some()) else {
+            return;
+        };
+        let next = match self.frame_dt_s {
+            dt if dt > 0.0 => dt.min(self.config.hold_s),
+            _ => self.config.hold_s,
+        };
+        let n = self.target.robots.len();
+        for i in 0..n {
+            let cmd = &self.output.commands[i];
+            if cmd.linear == 0.0 || !self.last_seen_s[i].is_finite() {
+                continue;
+            }
+            let v = cmd.linear.abs();
+            let (p, t) = (self.seen_point[i], self.last_seen_s[i]);
+            let near = (0..n).any(|j| {
+                let tj = self.last_seen_s[j];
+                if j == i || !tj.is_finite() {
+                    return false;
+                }
+                let horizon = self.now_s - t.min(tj) + next;
+                let gap = p.distance(self.seen_point[j]) - s.floor_distance();
+                !(gap > (v + s.max_speed_mps) * horizon)
+            });
+            if near {
+                let id = self.target.robots[i].id;
+                self.output.commands[i] = RobotCommand::stop(id, self.step, CommandStatus::Halted);
+            }
+        }
+    }
+
     /// Runs the law on one current image. On error the output holds a stop
     /// for every target robot (fewer than two common robots stops everyone).
     /// O(N) and, once the buffers have grown to the target's size, free of
@@ -976,6 +1026,7 @@ impl FormationController {
         obs: &ImageObservations,
         time_s: f64,
     ) -> Result<&ControlOutput, GeometryError> {
+        self.frame_dt_s = time_s - self.now_s;
         self.now_s = time_s;
         match self.update_inner(obs) {
             Ok(()) => Ok(&self.output),

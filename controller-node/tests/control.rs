@@ -465,6 +465,58 @@ fn an_offline_robot_is_an_obstacle() {
     assert!(blocked.abs() < 0.2 * free, "{blocked} vs {free}");
 }
 
+/// A frame the controller cannot use holds the robots on their last
+/// commands for `hold_s`, but a command was filtered for its own frame
+/// only. With the safety filter on, robots 1 and 2 (0.17 m apart: 0.035 m
+/// above the floor of 0.135 m, which the two could close at 0.2 m/s in
+/// the 0.2 s from their sighting to the next frame, one frame interval
+/// on) are stopped, while robot 3, 0.6 m from both, keeps its command;
+/// without the filter all three keep theirs.
+#[test]
+fn an_unusable_frame_stops_held_robots_near_another() {
+    let m = mode(RectangleMethod::FourPoint);
+    let cam = Pinhole::looking_at(Vector3::new(0.4, 0.4, 0.0), 2.0, 0.3, 0.0, 0.0, 6.0);
+    let target = shape(&[(-0.1, 0.0), (0.1, 0.0), (0.0, 0.2)], (0.4, 0.5), 0.0);
+    let tgt = Target::new(&observe(&cam, &target, SIDE, SIDE), &m).expect("target");
+    // Each robot facing the formation's centre, so that it drives.
+    let at = |id: u32, x: f64, y: f64| (id, x, y, (-(0.4 - x)).atan2(0.55 - y));
+    let robots = [at(1, 0.1, 0.1), at(2, 0.27, 0.1), at(3, 0.8, 0.7)];
+    for (safety, stopped) in [
+        (Some(controller_node::safety::SafetyConfig::default()), 2),
+        (None, 0),
+    ] {
+        let config = ControlConfig {
+            safety,
+            hold_s: 1.0,
+            ..ControlConfig::default()
+        };
+        let mut ctl = FormationController::new(config, m, tgt.clone());
+        ctl.update_at(&observe(&cam, &robots, SIDE, SIDE), 0.9)
+            .expect("usable");
+        let out = ctl
+            .update_at(&observe(&cam, &robots, SIDE, SIDE), 1.0)
+            .expect("usable");
+        let driven: Vec<(f64, f64)> = out.commands.iter().map(|c| (c.linear, c.angular)).collect();
+        assert!(driven.iter().all(|c| c.0 > 0.0), "{driven:?}");
+        // One robot seen: unusable.
+        let err = ctl
+            .update_at(&observe(&cam, &robots[2..], SIDE, SIDE), 1.1)
+            .expect_err("one robot");
+        assert_eq!(err, GeometryError::TooFewCommonRobots { found: 1 });
+        let held = &ctl.output().commands;
+        let halted = held
+            .iter()
+            .filter(|c| c.status == CommandStatus::Halted && c.linear == 0.0)
+            .count();
+        assert_eq!(halted, stopped, "{held:?}");
+        assert_eq!((held[2].linear, held[2].angular), driven[2]);
+        assert_eq!(held[2].status, CommandStatus::Predicted);
+        if stopped == 0 {
+            assert_eq!((held[0].linear, held[0].angular), driven[0]);
+        }
+    }
+}
+
 /// The geofence: a robot seen outside it is stopped and reported
 /// out-of-arena, whatever the law asks, while the others are driven; seen
 /// inside again, it is driven again.

@@ -110,6 +110,11 @@
 //! that start the bias, nor the twenty of making way); while it lasts, the law's
 //! velocity of that robot is turned clockwise by a fixed bias angle before
 //! filtering, so both robots of a symmetric pair veer the same way round.
+//! A deadlock that lasts [`SafetyConfig::deadlock_flip_frames`] turns the
+//! bias the other way, and back, as long as it lasts: two robots held
+//! face to face by a wall may go round each other one way only (in a
+//! circle of 22 by its arena's side two robots stayed held for over 5000
+//! frames and the run never converged; with the flip it converges).
 //!
 //! A jam (a robot whose place is inside a dense formation, held back by
 //! neighbours already settled at theirs, whose own neighbours hold them in
@@ -209,6 +214,10 @@ pub struct SafetyConfig {
     /// A held robot counts as held until it has moved freely this many
     /// frames in a row (1: any free frame ends it; module docs).
     pub release_frames: u32,
+    /// A deadlock that lasts turns its bias the other way every this many
+    /// frames (clockwise first; 0: always clockwise): a pair held by a
+    /// wall can go round only one way (module docs).
+    pub deadlock_flip_frames: u32,
     /// The linear gain `beta` of the centres' barrier, 1/s: a pair's
     /// centres may close as fast as `max(gamma g^3, beta g)` (module docs;
     /// 0: the cube alone). Keep it well under the frame rate: the gap
@@ -246,6 +255,7 @@ impl Default for SafetyConfig {
             settle_m: 0.1,
             make_way_frames: 20,
             release_frames: 3,
+            deadlock_flip_frames: 50,
             centre_gain: 1.0,
             spread: true,
             spread_close_m: 0.5,
@@ -308,6 +318,17 @@ impl SafetyConfig {
             }
         }
         Ok(())
+    }
+
+    /// The deadlock bias's sense for a robot held `held` frames: 1
+    /// (clockwise) for the first `deadlock_flip_frames` frames of the
+    /// deadlock, then -1 for as many, and so on.
+    pub fn deadlock_bias_sign(&self, held: u32) -> f64 {
+        let f = self.deadlock_flip_frames;
+        match f > 0 && (held.saturating_sub(self.deadlock_frames) / f) % 2 == 1 {
+            true => -1.0,
+            false => 1.0,
+        }
     }
 
     /// `(v, omega)` scaled by one factor into the bounds (curvature kept),
@@ -790,7 +811,7 @@ impl SafetyFilter {
                 [0.0, 0.0]
             };
             if moving && self.held[i] >= c.deadlock_frames {
-                let (s, co) = (-c.deadlock_bias_rad).sin_cos();
+                let (s, co) = (-c.deadlock_bias_sign(self.held[i]) * c.deadlock_bias_rad).sin_cos();
                 u = [co * u[0] - s * u[1], s * u[0] + co * u[1]];
             }
             if let (true, Some(Way { dir: way, .. })) = (moving, self.way[i]) {
@@ -2257,6 +2278,25 @@ mod tests {
         );
         assert!((speed(1.0) - g / 0.3).abs() < 1e-7, "{}", speed(1.0));
         assert!((speed(1.0) - 0.01425).abs() < 1e-6);
+    }
+
+    /// The bias's sense over a deadlock (5 frames to start, a flip every
+    /// 50): clockwise for held frames 5 to 54, the other way for 55 to
+    /// 104, clockwise again from 105; always clockwise with 0.
+    #[test]
+    fn a_lasting_deadlock_turns_its_bias_the_other_way() {
+        let c = SafetyConfig::default();
+        assert_eq!((c.deadlock_frames, c.deadlock_flip_frames), (5, 50));
+        let signs: Vec<f64> = [5, 54, 55, 104, 105, 200]
+            .iter()
+            .map(|&h| c.deadlock_bias_sign(h))
+            .collect();
+        assert_eq!(signs, [1.0, 1.0, -1.0, -1.0, 1.0, -1.0]);
+        let never = SafetyConfig {
+            deadlock_flip_frames: 0,
+            ..c
+        };
+        assert_eq!(never.deadlock_bias_sign(55), 1.0);
     }
 
     /// A robot held back, then let go for fewer than `release_frames`

@@ -87,10 +87,10 @@ fn dense_starts() -> Vec<(Family, u64)> {
 /// Measured: 24 of 24 converge (one line of 7 at 1.2 diameters stalled at
 /// 3.3 % until the places were kept within the arena's reach,
 /// docs/SIMULATION.md); convergence time against the paper's law alone
-/// on the same seed median 1.119x, 90th percentile 1.354x, worst 1.623x
-/// (with the centres' barrier the cube alone and a held robot's count
-/// reset by any free frame, `centre_gain = 0`, `release_frames = 1`:
-/// 1.230x, 1.611x and 1.859x). With the margin kept in full (`settle_m = 0`,
+/// on the same seed median 1.119x, 90th percentile 1.354x, worst 1.937x
+/// (before the centres' barrier's linear term, the held count's release,
+/// the deadlock bias's flip and the stop of a held robot near another on
+/// an unusable frame: 1.230x, 1.611x and 1.859x). With the margin kept in full (`settle_m = 0`,
 /// the filter before the pair distances) every one sampled stalled
 /// (`a_stalled_formation_is_reported`).
 #[test]
@@ -129,7 +129,7 @@ fn dense_formations_converge_without_a_collision() {
     assert_eq!(not_converged, Vec::<(&str, f64)>::new());
     // About twice the measured excess over 1.
     assert!(r.median <= 1.25, "median {:.3}", r.median);
-    assert!(r.worst <= 2.25, "worst {:.3}", r.worst);
+    assert!(r.worst <= 2.9, "worst {:.3}", r.worst);
 }
 
 /// Three of the dense starts (lines of 7 at 1.38 and 1.2 diameters, a
@@ -228,10 +228,10 @@ fn random_starts_converge_without_a_collision() {
     assert!(off_collisions >= 100, "{off_collisions}");
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
-    // Measured: median 1.081x, 90th percentile 1.220x, worst 1.638x
-    // (random-10-star-1012; 1.082x, 1.228x and 1.328x with the centres'
-    // barrier the cube alone: over the whole study the linear term cut
-    // the worst case, 2.51x to 1.75x, but the runs are chaotic one by one).
+    // Measured: median 1.081x, 90th percentile 1.222x, worst 1.638x
+    // (1.082x, 1.228x and 1.328x before the centres' barrier's linear
+    // term and the rules that came with it: over the whole study they cut
+    // the starts above 1.5x, but the runs are chaotic one by one).
     assert!(r.median <= 1.2, "median {:.3}", r.median);
     assert!(r.worst <= 2.3, "worst {:.3}", r.worst);
 }
@@ -242,15 +242,15 @@ fn random_starts_converge_without_a_collision() {
 /// was held at the wall while the others waited for the fit to slide
 /// inward, one robot in N at a time. Seven unseen starts of the study
 /// that did not converge in 600 s that way (18 to 22 robots, loose) now
-/// do, without a contact; each within twice its measured time (129.9,
-/// 102.9, 136.8, 163.1, 122.8, 94.3 and 94.8 s; the paper's law alone,
+/// do, without a contact; each within twice its measured time (101.4,
+/// 102.9, 136.9, 163.1, 122.8, 94.3 and 94.8 s; the paper's law alone,
 /// which knows no arena, takes 287 to 592 s where it converges).
 #[test]
 fn places_by_a_wall_are_brought_within_reach() {
     for (k, measured) in [
-        (430, 129.93),
+        (430, 101.43),
         (444, 102.89),
-        (461, 136.76),
+        (461, 136.86),
         (568, 163.13),
         (589, 122.78),
         (290, 94.32),
@@ -270,13 +270,13 @@ fn places_by_a_wall_are_brought_within_reach() {
 /// 1.23 and 1.26 diameters apart, rims 3.0 and 3.4 cm apart). Before
 /// settled robots made way (`make_way_frames = 0`) they ended at 21.0 %
 /// and 9.2 % after 600 s, reported stalled; making way alone (the places
-/// not spread, `spread = false`) they converge at 216.9 and 217.0 s (321.5
+/// not spread, `spread = false`) they converge at 329.3 and 217.2 s (321.5
 /// and 292.6 s with the centres' barrier the cube alone; the paper's law
 /// alone 90.3 and 87.2 s, with 57 and 33 contacts), without a contact;
 /// bound about twice the measured time, within the run's 600 s.
 #[test]
 fn settled_robots_make_way_into_a_dense_grid() {
-    for (k, measured) in [(760, 216.90f64), (977, 216.97)] {
+    for (k, measured) in [(760, 329.30f64), (977, 217.22)] {
         let scn = study::random_start(study::family(k), 1000 + k, "spread = false")
             .expect("random start");
         let g = system::run_local(&scn).expect("runs").summary.ground_truth;
@@ -291,17 +291,17 @@ fn settled_robots_make_way_into_a_dense_grid() {
 /// `spread`, on by default): the two grids above and the two slowest
 /// dense grids of the study without the spread (random-19-grid-1284 and
 /// random-20-grid-2908, 1.21 and 1.25 diameters). Measured with the
-/// spread 154.5, 147.7, 122.5 and 134.1 s; without it (making way only)
-/// 216.9, 217.0, 258.2 and 244.4 s; the paper's law alone 90.3, 87.2,
+/// spread 154.7, 150.6, 122.7 and 138.7 s; without it (making way only)
+/// 329.3, 217.2, 203.6 and 200.8 s; the paper's law alone 90.3, 87.2,
 /// 87.4 and 86.6 s. Each converges without a contact, within twice its
 /// measured time, and sooner than without the spread.
 #[test]
 fn dense_grids_are_reached_spread_then_closed_in() {
     for (k, measured, unspread) in [
-        (760, 154.45f64, 216.90f64),
-        (977, 147.65, 216.97),
-        (284, 122.51, 258.17),
-        (1908, 134.06, 244.41),
+        (760, 154.73f64, 329.30f64),
+        (977, 150.59, 217.22),
+        (284, 122.71, 203.62),
+        (1908, 138.65, 200.80),
     ] {
         let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
         let g = system::run_local(&scn).expect("runs").summary.ground_truth;
@@ -316,7 +316,7 @@ fn dense_grids_are_reached_spread_then_closed_in() {
 /// A robot that starts in a corner of the arena facing into it turns out
 /// of it (the filter's rows on its point ahead forbid both turns; held
 /// there for `deadlock_frames`, it turns in place): random-19-circle-1759
-/// took 494 s while its place came round to it, now 118.8 s (the paper's
+/// took 494 s while its place came round to it, now 119.9 s (the paper's
 /// law alone 92.1 s); bound twice that, no contact.
 #[test]
 fn a_robot_facing_into_a_corner_gets_out() {
