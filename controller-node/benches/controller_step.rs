@@ -268,10 +268,39 @@ fn bench_measurement_filter(c: &mut Criterion) {
     group.finish();
 }
 
+/// The order of arrival's one-time peel of a target's places
+/// (`Order::new`, on the first frame of a dense target whose spread the
+/// arena caps), against the spread's own one-time decision on the same
+/// places (`Spread::new`, the baseline): square grids 1.2 diameters
+/// apart, the order's worst case (every inner place walled in).
+fn bench_order(c: &mut Criterion) {
+    use controller_node::geometry::RectifiedPoint;
+    use controller_node::order::Order;
+    use controller_node::safety::SafetyConfig;
+    use controller_node::spread::Spread;
+    let config = SafetyConfig::default();
+    let mut group = c.benchmark_group("order_peel");
+    for n in [24usize, 100, 200] {
+        let side = (n as f64).sqrt().ceil() as usize;
+        let places: Vec<RectifiedPoint> = (0..n)
+            .map(|k| RectifiedPoint::new((k % side) as f64 * 0.156, (k / side) as f64 * 0.156))
+            .collect();
+        assert!(Order::new(&config, &places).layers().iter().any(|&l| l > 0));
+        group.bench_with_input(BenchmarkId::new("order", n), &places, |b, p| {
+            b.iter(|| black_box(Order::new(&config, black_box(p)).layers().len()))
+        });
+        group.bench_with_input(BenchmarkId::new("spread", n), &places, |b, p| {
+            b.iter(|| black_box(Spread::new(&config, black_box(p)).start))
+        });
+    }
+    group.finish();
+}
+
 mod group {
     criterion::criterion_group!(
         benches,
         super::bench,
+        super::bench_order,
         super::bench_safety,
         super::bench_measurement_filter
     );

@@ -244,6 +244,17 @@ pub struct SafetySection {
     /// Without a centimetre of progress of the farthest robot for this
     /// long, seconds, the places close in at once (default 30).
     pub spread_stall_s: Option<f64>,
+    /// Reach a place its neighbours would wall in first, its walls
+    /// waiting a little outside (default true; fixed assignment only).
+    pub order: Option<bool>,
+    /// Within this distance of its place, metres, an enclosed place's
+    /// robot has arrived and its walls go on (default 0.1).
+    pub order_there_m: Option<f64>,
+    /// While the formation is stalled (the error not falling for
+    /// `switching.stall_s`), the margin and look-ahead fade within this
+    /// distance of the robots' places, metres (default 0.2; at most
+    /// `settle_m`: never).
+    pub stalled_settle_m: Option<f64>,
 }
 
 /// `[filter]`: temporal filtering of the landmarks and the robots
@@ -571,6 +582,9 @@ impl ControllerFile {
             spread: s.spread.unwrap_or(d.spread),
             spread_close_m: s.spread_close_m.unwrap_or(d.spread_close_m),
             spread_stall_s: s.spread_stall_s.unwrap_or(d.spread_stall_s),
+            order: s.order.unwrap_or(d.order),
+            order_there_m: s.order_there_m.unwrap_or(d.order_there_m),
+            stalled_settle_m: s.stalled_settle_m.unwrap_or(d.stalled_settle_m),
             max_turn_radps: s.max_turn_radps.or(limits.max_angular),
             // The desired formation's place on the floor is free (the
             // fitted similarity), so a boundary can stand between the

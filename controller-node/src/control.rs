@@ -25,6 +25,7 @@ use crate::geometry::{direction_angle, wrap_angle, RectifiedPoint, SimilarityHom
 pub use crate::kinematics::{drive, Limits};
 use crate::leader::{Leader, LeaderTrack};
 use crate::motion::{ReferencePose, TargetMotion, Tracking};
+use crate::order::Order;
 use crate::rectify::{Orientation, Rectification, RectificationMode};
 use crate::safety::{Body, SafetyConfig, SafetyFilter};
 use crate::spread::{self, Spread};
@@ -648,6 +649,15 @@ pub struct FormationController {
     spread_now: f64,
     spread_last: f64,
     unspread: Vec<RectifiedPoint>,
+    // The order of arrival of enclosed places (None: not decided yet),
+    // whether it held a robot this frame, and per update the place of
+    // each robot seen and every place as the law puts it.
+    order: Option<Order>,
+    ordered: bool,
+    // The last frame's report found the formation stalled.
+    stalled: bool,
+    place_seen: Vec<usize>,
+    all_places: Vec<RectifiedPoint>,
 }
 
 /// A leader robot's state ([`crate::leader`]).
@@ -725,6 +735,11 @@ impl FormationController {
             spread_now: 1.0,
             spread_last: 1.0,
             unspread: Vec::with_capacity(n),
+            order: None,
+            ordered: false,
+            stalled: false,
+            place_seen: Vec::with_capacity(n),
+            all_places: Vec::with_capacity(n),
             target,
         }
     }
@@ -1160,9 +1175,10 @@ impl FormationController {
         self.spread_now = k;
         self.desired.clear();
         self.unspread.clear();
+        let ordered = self.own_reach() && self.order.as_ref().is_some_and(|o| o.active());
         for t in &self.targets {
             let d = placement.desired_point(*t);
-            if k > 1.0 {
+            if k > 1.0 || ordered {
                 self.unspread.push(d);
             }
             self.desired.push(spread::scaled(k, c, d));
@@ -1172,6 +1188,23 @@ impl FormationController {
             if let (Some(s), Some(c)) = (&mut self.spread, &self.config.safety) {
                 s.update(c, far, self.now_s);
             }
+        }
+        self.ordered = false;
+        if let (true, Some(o), Some(config)) = (ordered, &mut self.order, &self.config.safety) {
+            self.all_places.clear();
+            for r in &self.target.robots {
+                let d = placement.desired_point(r.point);
+                self.all_places.push(spread::scaled(k, c, d));
+            }
+            o.hold(
+                config,
+                &self.all_places,
+                &self.place_seen,
+                &self.current,
+                &mut self.desired,
+                self.now_s,
+            );
+            self.ordered = true;
         }
         if let Some(l) = &mut self.leader {
             // A follower held away from its place goes aside.
@@ -1259,20 +1292,39 @@ impl FormationController {
     /// not for a travelling formation, a leader, start positioning or free
     /// assignment, and not in step 2.
     fn spread_factor(&mut self) -> f64 {
-        let own = self.travel.is_none() && self.leader.is_none() && self.start.is_none();
-        if self.step != Step::Reach || !own || self.config.assignment.is_some() {
+        if !self.own_reach() {
             return 1.0;
         }
         let Some(config) = self.config.safety else {
             return 1.0;
         };
         let target = &self.target;
-        self.spread
-            .get_or_insert_with(|| {
-                let places: Vec<RectifiedPoint> = target.robots.iter().map(|r| r.point).collect();
-                Spread::new(&config, &places)
-            })
-            .factor
+        let places = || -> Vec<RectifiedPoint> { target.robots.iter().map(|r| r.point).collect() };
+        let spread = *self
+            .spread
+            .get_or_insert_with(|| Spread::new(&config, &places()));
+        // The order of the places as the robots set out for them: spread
+        // as far as the arena let them.
+        self.order.get_or_insert_with(|| match spread.opens {
+            true => Order::none(),
+            false => {
+                let p = places();
+                let c = centroid(&p);
+                let p: Vec<RectifiedPoint> = p
+                    .iter()
+                    .map(|d| spread::scaled(spread.start, c, *d))
+                    .collect();
+                Order::new(&config, &p)
+            }
+        });
+        spread.factor
+    }
+
+    /// Step 1 of the paper's own placement with fixed assignment (where
+    /// the spread and the order of arrival apply).
+    fn own_reach(&self) -> bool {
+        let own = self.travel.is_none() && self.leader.is_none() && self.start.is_none();
+        self.step == Step::Reach && own && self.config.assignment.is_none()
     }
 
     /// A travelling formation's places this frame: the target shape on
@@ -1398,7 +1450,8 @@ impl FormationController {
                 if max_rho < sw.enter_fraction * radius
                     && all_seen
                     && self.settling()
-                    && self.spread.is_none_or(|s| s.factor <= 1.0) =>
+                    && self.spread.is_none_or(|s| s.factor <= 1.0)
+                    && !self.ordered =>
             {
                 Step::Align
             }
@@ -1626,6 +1679,14 @@ impl FormationController {
         let Some(filter) = &mut self.safety else {
             return;
         };
+        // A stalled formation: the margin fades farther from the places
+        // (the centres' floor stays), as it does for robots settling.
+        if let Some(base) = self.config.safety {
+            filter.set_settle_m(match self.stalled {
+                true => base.settle_m.max(base.stalled_settle_m),
+                false => base.settle_m,
+            });
+        }
         let limits = self.config.limits;
         let filtered = filter.apply(&self.bodies);
         let positioning = self.start.is_some();
@@ -1758,7 +1819,7 @@ impl FormationController {
         // formation's own (to the places themselves), reported.
         let e = formation_error_percent(&self.current, &self.desired, radius);
         let k = self.spread_now;
-        out.formation_error_percent = match k > 1.0 {
+        out.formation_error_percent = match k > 1.0 || self.ordered {
             true => formation_error_percent(&self.current, &self.unspread, radius),
             false => e,
         };
@@ -1769,6 +1830,7 @@ impl FormationController {
         }
         self.spread_last = k;
         out.stalled_s = None;
+        self.stalled = false;
         if !settling {
             // Forming to wait for the start, or following the path: the
             // error is not meant to fall.
@@ -1781,6 +1843,7 @@ impl FormationController {
             let since = self.now_s - self.best_at_s;
             if since >= self.config.switching.stall_s {
                 out.stalled_s = Some(since);
+                self.stalled = true;
             }
         } else if step == Step::Align {
             self.best_error = f64::NAN;
@@ -1793,6 +1856,7 @@ impl FormationController {
         self.current.clear();
         self.targets.clear();
         self.weights.clear();
+        self.place_seen.clear();
         let leader = self
             .leader
             .as_ref()
@@ -1802,6 +1866,7 @@ impl FormationController {
                 self.current.push(self.seen_point[i]);
                 self.targets
                     .push(self.target.robots[self.place_of[i]].point);
+                self.place_seen.push(self.place_of[i]);
                 self.weights.push(match leader {
                     Some((l, w)) if l == i => w,
                     _ => 1.0,

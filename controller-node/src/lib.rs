@@ -30,6 +30,7 @@ pub mod motion;
 pub mod multicam;
 #[cfg(feature = "node")]
 pub mod node;
+pub mod order;
 pub mod rectify;
 /// The safety filter (the `safety` crate, shared with the agents).
 pub use ::safety;

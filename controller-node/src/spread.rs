@@ -46,6 +46,10 @@ pub struct Spread {
     pub start: f64,
     /// The factor now.
     pub factor: f64,
+    /// Whether the spread opens a robot's width between every two places
+    /// (or they are that far apart already); false where the arena caps
+    /// it or it is off ([`crate::order`] then orders the arrival).
+    pub opens: bool,
     // The least farthest distance so far, and when it was reached.
     best_m: f64,
     best_at_s: f64,
@@ -56,6 +60,7 @@ impl Spread {
     pub const NONE: Spread = Spread {
         start: 1.0,
         factor: 1.0,
+        opens: false,
         best_m: f64::NAN,
         best_at_s: f64::NAN,
     };
@@ -83,13 +88,18 @@ impl Spread {
         });
         let wanted = (4.0 * config.robot_radius_m + config.clearance_m) / nearest;
         let k = wanted.min(room);
+        let opens = wanted <= room;
         match k.is_finite() && k > 1.0 {
             true => Spread {
                 start: k,
                 factor: k,
+                opens,
                 ..Spread::NONE
             },
-            false => Spread::NONE,
+            false => Spread {
+                opens: wanted <= 1.0,
+                ..Spread::NONE
+            },
         }
     }
 

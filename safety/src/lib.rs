@@ -233,6 +233,18 @@ pub struct SafetyConfig {
     /// Without a centimetre of progress of the farthest robot for this
     /// long, seconds, the places close in at once.
     pub spread_stall_s: f64,
+    /// Reach a place its neighbours would wall in first, its walls
+    /// waiting a little outside (the controller's `order` module; fixed
+    /// assignment only).
+    pub order: bool,
+    /// Within this distance of its place, metres, an enclosed place's
+    /// robot has arrived: its walls go on to their places.
+    pub order_there_m: f64,
+    /// While the formation is stalled (its error not falling for the
+    /// controller's `stall_s`), the margin and look-ahead fade within
+    /// this distance of the robots' places instead of `settle_m`, metres
+    /// (the larger of the two counts; the centres' floor stays).
+    pub stalled_settle_m: f64,
 }
 
 impl Default for SafetyConfig {
@@ -260,6 +272,9 @@ impl Default for SafetyConfig {
             spread: true,
             spread_close_m: 0.5,
             spread_stall_s: 30.0,
+            order: true,
+            order_there_m: 0.1,
+            stalled_settle_m: 0.2,
         }
     }
 }
@@ -287,6 +302,8 @@ impl SafetyConfig {
             ("centre_gain", self.centre_gain),
             ("spread_close_m", self.spread_close_m),
             ("spread_stall_s", self.spread_stall_s),
+            ("order_there_m", self.order_there_m),
+            ("stalled_settle_m", self.stalled_settle_m),
         ] {
             if !(value >= 0.0) || !value.is_finite() {
                 return Err(SafetyError::NotPositive { field, value });
@@ -738,6 +755,15 @@ impl SafetyFilter {
     /// Its settings.
     pub fn config(&self) -> &SafetyConfig {
         &self.config
+    }
+
+    /// From the next frame on, the margin and look-ahead fade within
+    /// `settle_m` of the robots' places ([`SafetyConfig::settle_m`]; a
+    /// negative or non-finite value is ignored).
+    pub fn set_settle_m(&mut self, settle_m: f64) {
+        if settle_m >= 0.0 && settle_m.is_finite() {
+            self.config.settle_m = settle_m;
+        }
     }
 
     /// QPs solved so far (one per coupled group that needed one), and how

@@ -228,8 +228,8 @@ fn random_starts_converge_without_a_collision() {
     assert!(off_collisions >= 100, "{off_collisions}");
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
-    // Measured: median 1.081x, 90th percentile 1.222x, worst 1.638x
-    // (1.082x, 1.228x and 1.328x before the centres' barrier's linear
+    // Measured: median 1.081x, 90th percentile 1.222x, worst 1.635x
+    // (1.638x before the stalled formation's wider fade; 1.082x, 1.228x and 1.328x before the centres' barrier's linear
     // term and the rules that came with it: over the whole study they cut
     // the starts above 1.5x, but the runs are chaotic one by one).
     assert!(r.median <= 1.2, "median {:.3}", r.median);
@@ -287,6 +287,16 @@ fn settled_robots_make_way_into_a_dense_grid() {
     }
 }
 
+/// Study start `k` with the defaults, run alone: it converges without a
+/// contact; its name and convergence time.
+fn converges_alone(k: u64) -> (String, f64) {
+    let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+    let g = system::run_local(&scn).expect("runs").summary.ground_truth;
+    assert!(g.converged, "{}: {g:?}", scn.name);
+    assert_eq!(g.collisions, 0, "{}", scn.name);
+    (scn.name, g.convergence_time_s.expect("converged"))
+}
+
 /// Dense grids reached spread out, then closed in (the controller's
 /// `spread`, on by default): the two grids above and the two slowest
 /// dense grids of the study without the spread (random-19-grid-1284 and
@@ -303,14 +313,62 @@ fn dense_grids_are_reached_spread_then_closed_in() {
         (284, 122.71, 203.62),
         (1908, 138.65, 200.80),
     ] {
-        let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
-        let g = system::run_local(&scn).expect("runs").summary.ground_truth;
-        assert!(g.converged, "{}: {g:?}", scn.name);
-        assert_eq!(g.collisions, 0, "{}", scn.name);
-        let t = g.convergence_time_s.expect("converged");
-        eprintln!("{}: {t:.2} s with the spread", scn.name);
-        assert!(t < 2.0 * measured && t < unspread, "{}: {t:.2} s", scn.name);
+        let (name, t) = converges_alone(k);
+        eprintln!("{name}: {t:.2} s with the spread");
+        assert!(t < 2.0 * measured && t < unspread, "{name}: {t:.2} s");
     }
+}
+
+/// A star's centre is reached first (the controller's `order`): the
+/// three slowest dense stars of the study, whose first ring walls the
+/// centre in (rims 3 to 4 cm apart) in arenas too full to spread them
+/// (random-24-star-1075, random-18-star-1649, random-24-star-3287).
+/// Measured with the order 117.0, 110.7 and 121.6 s; without it
+/// (`order = false`) 191.3, 140.0 and 194.7 s, the centre's robot held
+/// outside the ring; the paper's law alone 93.6, 78.0 and 86.8 s. Each
+/// converges without a contact, sooner than without the order and
+/// within a quarter over its measured time.
+#[test]
+fn a_stars_centre_is_reached_first() {
+    for (k, measured, unordered) in [
+        (75, 117.0f64, 191.3f64),
+        (649, 110.7, 140.0),
+        (2287, 121.6, 194.7),
+    ] {
+        let (name, t) = converges_alone(k);
+        eprintln!("{name}: {t:.2} s with the order");
+        assert!(t < (1.25 * measured).min(unordered), "{name}: {t:.2} s");
+    }
+}
+
+/// A stalled formation lets the margin fade farther from the places
+/// (`stalled_settle_m`, 0.2 m, against `settle_m`, 0.1 m, while the
+/// error has not fallen for `stall_s`): random-4-grid-4217, four robots
+/// to a square of 1.22 diameters in an arena of 0.83 m, stood in a chain
+/// across the square, each 0.16 m from its place and held there by the
+/// next one's margin, for the whole 600 s (144 % formation error at the
+/// end). Measured: converged at 157.75 s (the law alone 70.95 s); with
+/// `stalled_settle_m = 0` never. No contact either way.
+#[test]
+fn a_stalled_formation_lets_its_margin_fade() {
+    let k = 3217;
+    let run = |safety: &str| {
+        let scn = study::random_start(study::family(k), 1000 + k, safety).expect("random start");
+        system::run_local(&scn).expect("runs").summary.ground_truth
+    };
+    let g = run("");
+    assert!(g.converged, "{g:?}");
+    assert_eq!(g.collisions, 0);
+    let t = g.convergence_time_s.expect("converged");
+    assert!(t < 2.0 * 157.75, "{t:.2} s");
+    let stuck = run("stalled_settle_m = 0");
+    assert!(!stuck.converged, "{stuck:?}");
+    assert_eq!(stuck.collisions, 0);
+    assert!(
+        stuck.final_formation_error_percent > 50.0,
+        "{:.2} %",
+        stuck.final_formation_error_percent
+    );
 }
 
 /// A robot that starts in a corner of the arena facing into it turns out
