@@ -158,6 +158,23 @@ pub enum SafetyError {
         /// Its value.
         value: f64,
     },
+    /// A number that may be zero but must not be negative (and must be
+    /// finite) is not.
+    #[error("safety.{field} = {value}: must be zero or a positive number")]
+    Negative {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A number that must be finite (any sign) is not.
+    #[error("safety.{field} = {value}: must be a finite number")]
+    NotFinite {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// The arena is empty.
     #[error("safety.arena_m = {0:?}: give [x_min, x_max, y_min, y_max] with x_min < x_max, y_min < y_max")]
     Arena([f64; 4]),
@@ -306,7 +323,7 @@ impl SafetyConfig {
             ("stalled_settle_m", self.stalled_settle_m),
         ] {
             if !(value >= 0.0) || !value.is_finite() {
-                return Err(SafetyError::NotPositive { field, value });
+                return Err(SafetyError::Negative { field, value });
             }
         }
         if self.release_frames == 0 {
@@ -315,10 +332,16 @@ impl SafetyConfig {
                 value: 0.0,
             });
         }
-        if !(self.margin_m >= 0.0) || !self.deadlock_bias_rad.is_finite() {
-            return Err(SafetyError::NotPositive {
+        if !(self.margin_m >= 0.0) || !self.margin_m.is_finite() {
+            return Err(SafetyError::Negative {
                 field: "margin_m",
                 value: self.margin_m,
+            });
+        }
+        if !self.deadlock_bias_rad.is_finite() {
+            return Err(SafetyError::NotFinite {
+                field: "deadlock_bias_rad",
+                value: self.deadlock_bias_rad,
             });
         }
         if let Some(value) = self.max_turn_radps {
@@ -2592,7 +2615,11 @@ mod tests {
         ];
         for (c, want) in bad {
             assert!(
-                matches!(SafetyFilter::new(c), Err(SafetyError::NotPositive { field, .. }) if field == want),
+                matches!(
+                    SafetyFilter::new(c),
+                    Err(SafetyError::NotPositive { field, .. } | SafetyError::Negative { field, .. })
+                        if field == want
+                ),
                 "{want}"
             );
         }
@@ -2601,6 +2628,61 @@ mod tests {
             ..SafetyConfig::default()
         };
         assert!(matches!(SafetyFilter::new(c), Err(SafetyError::Arena(_))));
+        // A field that may be zero says so, and one that may not says that.
+        let e = SafetyFilter::new(SafetyConfig {
+            give_way_m: -0.01,
+            ..d
+        })
+        .expect_err("refused");
+        assert_eq!(
+            e.to_string(),
+            "safety.give_way_m = -0.01: must be zero or a positive number"
+        );
+        let e = SafetyFilter::new(SafetyConfig {
+            robot_radius_m: 0.0,
+            ..d
+        })
+        .expect_err("refused");
+        assert_eq!(
+            e.to_string(),
+            "safety.robot_radius_m = 0: must be a positive number"
+        );
+        // A bias of any sign is fine; a non-finite one is named as itself
+        // (it was once reported as `margin_m`).
+        let c = SafetyConfig {
+            deadlock_bias_rad: f64::NAN,
+            ..d
+        };
+        let e = SafetyFilter::new(c).expect_err("refused");
+        assert!(
+            matches!(
+                e,
+                SafetyError::NotFinite {
+                    field: "deadlock_bias_rad",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("deadlock_bias_rad"), "{e}");
+        for field_value in [-0.5, 0.0] {
+            let c = SafetyConfig {
+                deadlock_bias_rad: field_value,
+                ..d
+            };
+            assert!(SafetyFilter::new(c).is_ok(), "{field_value}");
+        }
+        let c = SafetyConfig {
+            margin_m: f64::INFINITY,
+            ..d
+        };
+        assert!(matches!(
+            SafetyFilter::new(c),
+            Err(SafetyError::Negative {
+                field: "margin_m",
+                ..
+            })
+        ));
         let c = SafetyConfig {
             priority_gain: 0.0,
             ..SafetyConfig::default()
