@@ -30,10 +30,7 @@
 
 use crate::geometry::RectifiedPoint;
 use crate::safety::SafetyConfig;
-
-/// The least fall of an enclosed place's robot's distance that counts as
-/// progress, metres.
-pub const PROGRESS_M: f64 = 0.01;
+use crate::spread::Progress;
 
 /// Places above this many are not ordered (the peeling's grid grows with
 /// the formation's area; a formation that large is left to the filter).
@@ -48,8 +45,7 @@ struct Wait {
     radius_m: f64,
     walls: Vec<usize>,
     open: bool,
-    best_m: f64,
-    best_at_s: f64,
+    progress: Progress,
 }
 
 /// The order of arrival of one target's places (module docs).
@@ -102,8 +98,7 @@ impl Order {
                         radius_m: 0.0,
                         walls: grid.walls(places, &pocket, q, w),
                         open: true,
-                        best_m: f64::NAN,
-                        best_at_s: f64::NAN,
+                        progress: Progress::NONE,
                     });
                 }
             }
@@ -191,10 +186,8 @@ impl Order {
                 continue;
             };
             let far = current[c].distance(places[wait.place]);
-            if wait.best_m.is_nan() || far < wait.best_m - PROGRESS_M {
-                (wait.best_m, wait.best_at_s) = (far, now_s);
-            }
-            if !(far >= config.order_there_m) || now_s - wait.best_at_s > config.spread_stall_s {
+            let since = wait.progress.update(far, now_s);
+            if !(far >= config.order_there_m) || since > config.spread_stall_s {
                 wait.open = false;
             }
         }
@@ -241,8 +234,6 @@ struct Grid {
     nx: usize,
     ny: usize,
 }
-
-const NONE: u32 = u32::MAX;
 
 // The cells one flood has been to: those marked with the flood's stamp.
 struct Marks {
@@ -301,11 +292,11 @@ impl Grid {
     }
 
     // Per cell: how many present places' discs of radius w cover its
-    // centre, and (the last) one of them.
-    fn cover(&self, places: &[RectifiedPoint], present: &[bool], w: f64) -> Vec<(u16, u32)> {
-        let mut cover = vec![(0u16, NONE); self.nx * self.ny];
+    // centre.
+    fn cover(&self, places: &[RectifiedPoint], present: &[bool], w: f64) -> Vec<u16> {
+        let mut cover = vec![0u16; self.nx * self.ny];
         let reach = (w / self.cell).ceil() as isize + 1;
-        for (j, p) in places.iter().enumerate().filter(|(j, _)| present[*j]) {
+        for (p, _) in places.iter().zip(present).filter(|(_, &on)| on) {
             let c = self.index(*p) as isize;
             let (cx, cy) = (c % self.nx as isize, c / self.nx as isize);
             for iy in (cy - reach).max(0)..(cy + reach + 1).min(self.ny as isize) {
@@ -313,7 +304,7 @@ impl Grid {
                     let i = iy as usize * self.nx + ix as usize;
                     let (x, y) = self.centre(i);
                     if (x - p.x).hypot(y - p.y) < w {
-                        cover[i] = (cover[i].0.saturating_add(1), j as u32);
+                        cover[i] = cover[i].saturating_add(1);
                     }
                 }
             }
@@ -322,20 +313,20 @@ impl Grid {
     }
 
     // The free cells joined to the grid's edge.
-    fn outside(&self, cover: &[(u16, u32)]) -> Vec<bool> {
+    fn outside(&self, cover: &[u16]) -> Vec<bool> {
         let mut seen = vec![false; cover.len()];
         let mut stack = Vec::new();
         for i in 0..cover.len() {
             let (ix, iy) = (i % self.nx, i / self.nx);
             let edge = ix == 0 || iy == 0 || ix + 1 == self.nx || iy + 1 == self.ny;
-            if edge && cover[i].0 == 0 {
+            if edge && cover[i] == 0 {
                 seen[i] = true;
                 stack.push(i);
             }
         }
         while let Some(i) = stack.pop() {
             for k in self.neighbours(i) {
-                if !seen[k] && cover[k].0 == 0 {
+                if !seen[k] && cover[k] == 0 {
                     seen[k] = true;
                     stack.push(k);
                 }
@@ -349,7 +340,7 @@ impl Grid {
     fn reach(
         &self,
         places: &[RectifiedPoint],
-        cover: &[(u16, u32)],
+        cover: &[u16],
         outside: &[bool],
         q: usize,
         w: f64,
@@ -358,7 +349,7 @@ impl Grid {
         let stamp = marks.stamp;
         let p = places[q];
         let free = |i: usize| {
-            let (n, _) = cover[i];
+            let n = cover[i];
             n == 0
                 || (n == 1 && {
                     let (x, y) = self.centre(i);

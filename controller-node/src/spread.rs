@@ -39,6 +39,33 @@ pub const THERE_M: f64 = 0.1;
 /// progress, metres.
 pub const PROGRESS_M: f64 = 0.01;
 
+/// The least distance of a robot from where it goes so far, and when it
+/// was reached: no fall by [`PROGRESS_M`] for a while is a stall (the
+/// spread's farthest robot; an enclosed place's robot in
+/// [`crate::order`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    best_m: f64,
+    best_at_s: f64,
+}
+
+impl Progress {
+    /// Nothing recorded yet.
+    pub const NONE: Progress = Progress {
+        best_m: f64::NAN,
+        best_at_s: f64::NAN,
+    };
+
+    /// Records the distance `far_m` at `now_s`; the seconds since the
+    /// last fall by [`PROGRESS_M`] (0 on the first record).
+    pub fn update(&mut self, far_m: f64, now_s: f64) -> f64 {
+        if self.best_m.is_nan() || far_m < self.best_m - PROGRESS_M {
+            (self.best_m, self.best_at_s) = (far_m, now_s);
+        }
+        now_s - self.best_at_s
+    }
+}
+
 /// The spread of one target's places (module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Spread {
@@ -50,9 +77,8 @@ pub struct Spread {
     /// (or they are that far apart already); false where the arena caps
     /// it or it is off ([`crate::order`] then orders the arrival).
     pub opens: bool,
-    // The least farthest distance so far, and when it was reached.
-    best_m: f64,
-    best_at_s: f64,
+    // The farthest robot's progress.
+    progress: Progress,
 }
 
 impl Spread {
@@ -61,8 +87,7 @@ impl Spread {
         start: 1.0,
         factor: 1.0,
         opens: false,
-        best_m: f64::NAN,
-        best_at_s: f64::NAN,
+        progress: Progress::NONE,
     };
 
     /// The spread of a target whose places are `places` (metres, on the
@@ -115,10 +140,7 @@ impl Spread {
         if self.factor <= 1.0 {
             return;
         }
-        if self.best_m.is_nan() || far_m < self.best_m - PROGRESS_M {
-            (self.best_m, self.best_at_s) = (far_m, now_s);
-        }
-        let stalled = now_s - self.best_at_s > config.spread_stall_s;
+        let stalled = self.progress.update(far_m, now_s) > config.spread_stall_s;
         if !(far_m >= THERE_M) || stalled {
             self.factor = 1.0;
             return;
