@@ -96,8 +96,13 @@ fn bench(c: &mut Criterion) {
 
 fn bench_safety(c: &mut Criterion) {
     use controller_node::safety::{QpMethod, SafetyConfig, SafetyFilter};
+    // The margin and look-ahead the filter had by default when these
+    // figures began (2 cm each, BENCHMARKS.md): wider distances than
+    // today's defaults, so more rows bind in the crowd, the harder case.
     let config = SafetyConfig {
         max_speed_mps: 0.03,
+        margin_m: 0.02,
+        projection_m: 0.02,
         ..SafetyConfig::default()
     };
     let methods = [

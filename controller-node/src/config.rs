@@ -182,9 +182,12 @@ pub struct SafetySection {
     pub enabled: Option<bool>,
     /// A robot's radius, metres (default 0.065, a Khepera III).
     pub robot_radius_m: Option<f64>,
-    /// Extra distance kept between two robots' rims, metres (default 0.02).
+    /// Extra distance kept between two robots' rims, metres (default
+    /// 0.005, the least the filter keeps anyway, `clearance_m / 2`; raise
+    /// it for noisier tracking, at a cost in time, docs/SIMULATION.md).
     pub margin_m: Option<f64>,
-    /// How far ahead of its centre a robot's point is taken, metres (default 0.02).
+    /// How far ahead of its centre a robot's point is taken, metres
+    /// (default 0.0125).
     pub projection_m: Option<f64>,
     /// The barrier gain (default 1000).
     pub barrier_gain: Option<f64>,

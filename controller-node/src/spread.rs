@@ -203,8 +203,9 @@ mod tests {
     }
 
     /// The spread formation must fit in the arena: a row 0.468 m long
-    /// (reach 0.234 m) in an arena 0.9 m wide, with 0.095 m kept by each
-    /// side, spreads by at most (0.9 - 0.19) / 0.468.
+    /// (reach 0.234 m) in an arena 0.9 m wide, with 0.0875 m kept by each
+    /// side (radius, look-ahead and clearance), spreads by at most (0.9 -
+    /// 0.175) / 0.468.
     #[test]
     fn the_spread_is_capped_by_the_arena() {
         let c = SafetyConfig {
@@ -212,7 +213,7 @@ mod tests {
             ..SafetyConfig::default()
         };
         let s = Spread::new(&c, &row(4, 0.156));
-        assert!((s.factor - 0.71 / 0.468).abs() < 1e-12, "{s:?}");
+        assert!((s.factor - 0.725 / 0.468).abs() < 1e-12, "{s:?}");
         let tight = SafetyConfig {
             arena_m: Some([0.0, 0.6, 0.0, 0.6]),
             ..c

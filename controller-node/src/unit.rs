@@ -233,6 +233,14 @@ pub const UNIT_STALL_S: f64 = 20.0;
 /// A robot this far from its place, metres, is not there yet.
 pub const UNIT_STALL_FAR_M: f64 = 0.02;
 
+/// The least margin a unit's safety filter keeps between two rims, metres
+/// ([`ControlUnit::with_safety`]).
+pub const UNIT_LEAST_MARGIN_M: f64 = 0.02;
+
+/// The least look-ahead of a unit's safety filter, metres
+/// ([`ControlUnit::with_safety`]).
+pub const UNIT_LEAST_PROJECTION_M: f64 = 0.02;
+
 impl ControlUnit {
     /// A unit placing its robots on `target`'s formation.
     pub fn new(config: UnitConfig, target: &Target) -> Self {
@@ -308,6 +316,14 @@ impl ControlUnit {
     /// vector then lists the robots seen within
     /// [`SafetyConfig::neighbour_reach_m`] of its robot (over the vector's
     /// validity), nearest first, at most [`MAX_NEIGHBOURS`].
+    ///
+    /// The unit's margin and look-ahead are at least [`UNIT_LEAST_MARGIN_M`]
+    /// and [`UNIT_LEAST_PROJECTION_M`], above the centralised filter's
+    /// defaults: the agents filter again at the floor on their own
+    /// commands, and a unit steering its pairs to that same floor leaves
+    /// the agents' rows binding where its prediction of their commands is
+    /// off (over 100 random several-camera starts: 92 converged with the
+    /// unit at the controller's defaults, 99 with 2 cm, docs/SIMULATION.md).
     pub fn with_safety(
         mut self,
         config: SafetyConfig,
@@ -326,6 +342,8 @@ impl ControlUnit {
         // Its floor is its own landmarks' frame, not the arena's: no walls.
         let config = SafetyConfig {
             arena_m: None,
+            margin_m: config.margin_m.max(UNIT_LEAST_MARGIN_M),
+            projection_m: config.projection_m.max(UNIT_LEAST_PROJECTION_M),
             ..config
         };
         self.neighbour_reach_m = Some(config.neighbour_reach_m(self.config.valid_for_s));
@@ -1080,7 +1098,13 @@ mod tests {
         let (target, now, config) = crossing(false);
         let now = || now.clone();
         let gains = MotionGains::default();
-        let safety = SafetyConfig::default();
+        // The 2 cm margin and look-ahead of the filter's first defaults,
+        // whose distances (0.15 and 0.17 m) bind at once at 0.15 m apart.
+        let safety = SafetyConfig {
+            margin_m: 0.02,
+            projection_m: 0.02,
+            ..SafetyConfig::default()
+        };
         let vectors = |u: &mut ControlUnit| -> BTreeMap<RobotId, [f64; 2]> {
             let f = u.on_points(&points("cam1", 1, now())).unwrap();
             f.motions

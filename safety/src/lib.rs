@@ -188,9 +188,14 @@ pub enum SafetyError {
 pub struct SafetyConfig {
     /// A robot's radius, metres (a Khepera III is 130 mm across).
     pub robot_radius_m: f64,
-    /// Extra distance kept between two robots' rims, metres.
+    /// Extra distance kept between two robots' rims, metres (default
+    /// 0.005: with the centres' floor, `clearance_m / 2`, no margin beyond
+    /// it; 2 cm cost convergence time at every density of the study and
+    /// bought no contact less, docs/SIMULATION.md; raise it where the
+    /// robots' measured positions are noisier than the clearance).
     pub margin_m: f64,
-    /// How far ahead of its centre a robot's point is taken, metres.
+    /// How far ahead of its centre a robot's point is taken, metres
+    /// (default 0.0125).
     pub projection_m: f64,
     /// The barrier gain `gamma`.
     pub barrier_gain: f64,
@@ -268,8 +273,8 @@ impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
             robot_radius_m: 0.065,
-            margin_m: 0.02,
-            projection_m: 0.02,
+            margin_m: 0.005,
+            projection_m: 0.0125,
             barrier_gain: 1000.0,
             boundary_gain: 0.4,
             max_speed_mps: 0.2,
@@ -1813,6 +1818,18 @@ fn interior_point(asked: &[[f64; 2]], w: &[f64], rows: &[Row]) -> Option<Vec<[f6
 mod tests {
     use super::*;
 
+    /// The settings the hand computations below were made with: the
+    /// defaults, but the margin and look-ahead the filter had by default
+    /// until the study of docs/SIMULATION.md lowered them (2 cm each), so
+    /// that the numbers stay round.
+    fn hand() -> SafetyConfig {
+        SafetyConfig {
+            margin_m: 0.02,
+            projection_m: 0.02,
+            ..SafetyConfig::default()
+        }
+    }
+
     /// A robot at the arena's corner facing into it, its goal behind it
     /// on the left: the point's rows forbid both turns and the law's
     /// forward drive, so it is held; after `deadlock_frames` frames held
@@ -1822,7 +1839,7 @@ mod tests {
     fn a_robot_facing_into_a_corner_turns_out_of_it() {
         let c = SafetyConfig {
             arena_m: Some([0.0, 1.0, 0.0, 1.0]),
-            ..SafetyConfig::default()
+            ..hand()
         };
         let phi = -std::f64::consts::FRAC_PI_4;
         let (e, r, d) = (dir(phi), c.robot_radius_m, c.projection_m);
@@ -1898,7 +1915,7 @@ mod tests {
     fn a_robot_backing_to_a_side_keeps_its_centre_off_it() {
         let c = SafetyConfig {
             arena_m: Some([0.0, 2.0, 0.0, 2.0]),
-            ..SafetyConfig::default()
+            ..hand()
         };
         let y = 2.0 - c.robot_radius_m - 0.005;
         // Heading pi: e = (0, -1), away from the top side; v < 0 backs up.
@@ -1924,7 +1941,7 @@ mod tests {
     /// Far apart, the law's commands pass unchanged.
     #[test]
     fn far_apart_nothing_changes() {
-        let mut f = SafetyFilter::new(SafetyConfig::default()).unwrap();
+        let mut f = SafetyFilter::new(hand()).unwrap();
         let bodies = [body(0.0, 0.0, 0.0, 0.1), body(2.0, 0.0, 0.0, 0.1)];
         let out = f.apply(&bodies);
         for (o, b) in out.iter().zip(&bodies) {
@@ -1937,7 +1954,7 @@ mod tests {
     /// whose projection has a closed form (the independent reference).
     #[test]
     fn one_binding_row_matches_the_closed_form_projection() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let mut f = SafetyFilter::new(c).unwrap();
         let ds = c.point_distance();
         // Robot 0 at the origin heading +y (e = (0, 1)) at 0.1 m/s; robot 1
@@ -1971,7 +1988,7 @@ mod tests {
     /// approach, the deadlock is reported, and the bias lets them pass.
     #[test]
     fn a_head_on_pair_never_touches_and_gets_past() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let mut f = SafetyFilter::new(c).unwrap();
         // Robot 0 at (0, 0) heading +x (phi = -pi/2), robot 1 at (1, 0)
         // heading -x: each to the other's start, straight at each other.
@@ -2085,7 +2102,7 @@ mod tests {
     /// 0.135 and half the points'; at their places the floor and no points'.
     #[test]
     fn the_pair_distances_by_hand() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let body = |x: f64, goal: Option<[f64; 2]>, to_go: f64| Body {
             x,
             y: 0.0,
@@ -2146,7 +2163,7 @@ mod tests {
     /// 16.8 cm apart: the stall of a dense formation.
     #[test]
     fn a_dense_line_arrives_and_keeps_the_floor() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let pi = std::f64::consts::PI;
         let starts: Vec<(f64, f64, f64)> = (0..4)
             .map(|k| (0.2 * k as f64 - 0.08, 0.4, pi + 0.2 * (k as f64 - 1.5)))
@@ -2179,7 +2196,7 @@ mod tests {
         // ask is not turned by the deadlock bias on the frames after.
         let c = SafetyConfig {
             release_frames: 1,
-            ..SafetyConfig::default()
+            ..hand()
         };
         let body = |x: f64, y: f64, goal: [f64; 2], linear: f64| Body {
             x,
@@ -2244,7 +2261,7 @@ mod tests {
     /// 2 x 0.065 + 0.01; the error names the closest pair and the factor.
     #[test]
     fn an_infeasible_formation_names_its_closest_pair() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let h = 0.139 * 3f64.sqrt() / 2.0;
         let mut places = vec![("a", [0.0, 0.0]), ("b", [0.139, 0.0]), ("c", [0.0695, h])];
         places.push(("d", [1.0, 1.0]));
@@ -2272,7 +2289,7 @@ mod tests {
     fn the_centres_row_binds_where_the_points_are_apart() {
         let c = SafetyConfig {
             centre_gain: 0.0,
-            ..SafetyConfig::default()
+            ..hand()
         };
         let mut f = SafetyFilter::new(c).unwrap();
         let d = c.projection_m;
@@ -2306,7 +2323,7 @@ mod tests {
         let speed = |beta: f64| {
             let c = SafetyConfig {
                 centre_gain: beta,
-                ..SafetyConfig::default()
+                ..hand()
             };
             let at_place = |x: f64, y: f64, v: f64| Body {
                 goal: Some([x, y]),
@@ -2334,7 +2351,7 @@ mod tests {
     /// 104, clockwise again from 105; always clockwise with 0.
     #[test]
     fn a_lasting_deadlock_turns_its_bias_the_other_way() {
-        let c = SafetyConfig::default();
+        let c = hand();
         assert_eq!((c.deadlock_frames, c.deadlock_flip_frames), (5, 50));
         let signs: Vec<f64> = [5, 54, 55, 104, 105, 200]
             .iter()
@@ -2355,7 +2372,7 @@ mod tests {
     /// in a row, its count starts again.
     #[test]
     fn a_robot_let_go_for_a_frame_is_still_held() {
-        let c = SafetyConfig::default();
+        let c = hand();
         assert_eq!((c.deadlock_frames, c.release_frames), (5, 3));
         let mut f = SafetyFilter::new(c).unwrap();
         // Driving at 0.1 m/s straight at a standing robot 0.16 m ahead
@@ -2410,7 +2427,7 @@ mod tests {
             let c = SafetyConfig {
                 max_speed_mps: v,
                 priority_gain: gain,
-                ..SafetyConfig::default()
+                ..hand()
             };
             // The points' row binds, the centres' does not (module docs):
             // h = 0.21^2 - 0.17^2, gamma h^3 = 3.5e-3 < 2 x 0.21 x 0.06;
@@ -2443,7 +2460,7 @@ mod tests {
     #[test]
     fn random_encounters_keep_the_centres_apart() {
         use rand::{Rng, SeedableRng};
-        let c = SafetyConfig::default();
+        let c = hand();
         let mut worst = f64::INFINITY;
         for seed in 0..40u64 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -2517,7 +2534,7 @@ mod tests {
     /// tangent +y.
     #[test]
     fn the_robot_with_less_to_go_steps_off_the_tangent_the_other_slides_along() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let run =
             |c: &SafetyConfig, at: f64, to_go: [f64; 2], asks: [[f64; 2]; 2], var: [usize; 2]| {
                 let bodies: Vec<Body> = to_go
@@ -2568,7 +2585,7 @@ mod tests {
 
     #[test]
     fn bad_settings_name_the_field() {
-        let d = SafetyConfig::default();
+        let d = hand();
         let bad = [
             (
                 SafetyConfig {
@@ -2625,7 +2642,7 @@ mod tests {
         }
         let c = SafetyConfig {
             arena_m: Some([1.0, 0.0, 0.0, 1.0]),
-            ..SafetyConfig::default()
+            ..hand()
         };
         assert!(matches!(SafetyFilter::new(c), Err(SafetyError::Arena(_))));
         // A field that may be zero says so, and one that may not says that.
@@ -2685,7 +2702,7 @@ mod tests {
         ));
         let c = SafetyConfig {
             priority_gain: 0.0,
-            ..SafetyConfig::default()
+            ..hand()
         };
         assert!(SafetyFilter::new(c).is_ok());
     }
@@ -2802,7 +2819,7 @@ mod tests {
     fn every_method_finds_the_interior_points_solution() {
         let c = SafetyConfig {
             max_speed_mps: 0.05,
-            ..SafetyConfig::default()
+            ..hand()
         };
         let methods = [
             QpMethod::Groups,
@@ -2849,7 +2866,7 @@ mod tests {
     /// alone is in none.
     #[test]
     fn pairs_far_apart_are_solved_apart() {
-        let c = SafetyConfig::default();
+        let c = hand();
         let half_pi = std::f64::consts::FRAC_PI_2;
         // Two head-on pairs 0.2 m apart (binding), 5 m from each other,
         // and a robot driving alone.

@@ -868,8 +868,11 @@ fn random_several_camera_starts_converge_without_the_filter() {
 /// stalled, or counts the stalls: a unit's cost stopped falling with
 /// robots short of their places). Measured over these 8 starts: all 8
 /// converged, 0 contacts. `STUDY_STARTS=100`: 99 of 100 converged
-/// (median 124.0 s, slowest 502.9 s), 0 contacts, the other said it
-/// stalled (docs/SIMULATION.md; 98 before settled robots made way). Before the units' filter
+/// (median 101.5 s, slowest 236.0 s; before the centralised filter's
+/// margin was lowered, the units keeping theirs: median 124.0 s, slowest
+/// 502.9 s), 0 contacts, the other said it stalled (docs/SIMULATION.md;
+/// 98 before settled robots made way; 92 with the units at the lowered
+/// margin). Before the units' filter
 /// took a robot the law drives backwards as turned round (its point
 /// behind it), 18 of 40: two robots backing apart held each other, each
 /// nose swinging into the other's point.

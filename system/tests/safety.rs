@@ -83,12 +83,14 @@ fn dense_starts() -> Vec<(Family, u64)> {
 }
 
 /// Dense formations arrive: 24 starts whose neighbours stand closer than
-/// the filter's full margin plus look-ahead (17 cm), without a contact.
-/// Measured: 24 of 24 converge (one line of 7 at 1.2 diameters stalled at
-/// 3.3 % until the places were kept within the arena's reach,
-/// docs/SIMULATION.md); convergence time against the paper's law alone
-/// on the same seed median 1.119x, 90th percentile 1.354x, worst 1.937x
-/// (before the centres' barrier's linear term, the held count's release,
+/// the filter's full margin plus look-ahead of its first defaults (17
+/// cm), without a contact. Measured: 24 of 24 converge (one line of 7 at
+/// 1.2 diameters stalled at 3.3 % until the places were kept within the
+/// arena's reach, docs/SIMULATION.md); convergence time against the
+/// paper's law alone on the same seed median 1.078x, 90th percentile
+/// 1.174x, worst 1.237x (with the margin and look-ahead at 2 cm each, the
+/// defaults until the study lowered them: 1.119x, 1.354x and 1.937x;
+/// before the centres' barrier's linear term, the held count's release,
 /// the deadlock bias's flip and the stop of a held robot near another on
 /// an unusable frame: 1.230x, 1.611x and 1.859x). With the margin kept in full (`settle_m = 0`,
 /// the filter before the pair distances) every one sampled stalled
@@ -127,9 +129,10 @@ fn dense_formations_converge_without_a_collision() {
     );
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<(&str, f64)>::new());
-    // About twice the measured excess over 1.
-    assert!(r.median <= 1.25, "median {:.3}", r.median);
-    assert!(r.worst <= 2.9, "worst {:.3}", r.worst);
+    // About twice the measured excess over 1 (the worst: the issue's
+    // bound).
+    assert!(r.median <= 1.16, "median {:.3}", r.median);
+    assert!(r.worst <= 1.5, "worst {:.3}", r.worst);
 }
 
 /// Three of the dense starts (lines of 7 at 1.38 and 1.2 diameters, a
@@ -228,12 +231,14 @@ fn random_starts_converge_without_a_collision() {
     assert!(off_collisions >= 100, "{off_collisions}");
     assert_eq!(on_collisions, 0);
     assert_eq!(not_converged, Vec::<&str>::new());
-    // Measured: median 1.081x, 90th percentile 1.222x, worst 1.635x
-    // (1.638x before the stalled formation's wider fade; 1.082x, 1.228x and 1.328x before the centres' barrier's linear
-    // term and the rules that came with it: over the whole study they cut
-    // the starts above 1.5x, but the runs are chaotic one by one).
-    assert!(r.median <= 1.2, "median {:.3}", r.median);
-    assert!(r.worst <= 2.3, "worst {:.3}", r.worst);
+    // Measured: median 1.065x, 90th percentile 1.166x, worst 1.397x
+    // (with the margin and look-ahead at 2 cm each, the old defaults:
+    // 1.081x, 1.222x and 1.635x; 1.082x, 1.228x and 1.328x before the
+    // centres' barrier's linear term and the rules that came with it:
+    // over the whole study they cut the starts above 1.5x, but the runs
+    // are chaotic one by one). About twice the measured excess over 1.
+    assert!(r.median <= 1.13, "median {:.3}", r.median);
+    assert!(r.worst <= 1.8, "worst {:.3}", r.worst);
 }
 
 /// Places by a wall are brought within reach: the fitted formation's
@@ -242,19 +247,21 @@ fn random_starts_converge_without_a_collision() {
 /// was held at the wall while the others waited for the fit to slide
 /// inward, one robot in N at a time. Seven unseen starts of the study
 /// that did not converge in 600 s that way (18 to 22 robots, loose) now
-/// do, without a contact; each within twice its measured time (101.4,
-/// 102.9, 136.9, 163.1, 122.8, 94.3 and 94.8 s; the paper's law alone,
-/// which knows no arena, takes 287 to 592 s where it converges).
+/// do, without a contact; each within twice its measured time (119.9,
+/// 102.2, 132.3, 162.7, 122.2, 95.0 and 94.1 s; with the old 2 cm margin
+/// and look-ahead 101.4, 102.9, 136.9, 163.1, 122.8, 94.3 and 94.8 s; the
+/// paper's law alone, which knows no arena, takes 287 to 592 s where it
+/// converges).
 #[test]
 fn places_by_a_wall_are_brought_within_reach() {
     for (k, measured) in [
-        (430, 101.43),
-        (444, 102.89),
-        (461, 136.86),
-        (568, 163.13),
-        (589, 122.78),
-        (290, 94.32),
-        (411, 94.82),
+        (430, 119.90),
+        (444, 102.15),
+        (461, 132.29),
+        (568, 162.70),
+        (589, 122.16),
+        (290, 95.00),
+        (411, 94.13),
     ] {
         let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
         let g = system::run_local(&scn).expect("runs").summary.ground_truth;
@@ -273,10 +280,12 @@ fn places_by_a_wall_are_brought_within_reach() {
 /// not spread, `spread = false`) they converge at 329.3 and 217.2 s (321.5
 /// and 292.6 s with the centres' barrier the cube alone; the paper's law
 /// alone 90.3 and 87.2 s, with 57 and 33 contacts), without a contact;
-/// bound about twice the measured time, within the run's 600 s.
+/// all that with the old 2 cm margin and look-ahead; with today's
+/// defaults 180.5 and 145.7 s. Bound about twice the measured time,
+/// within the run's 600 s.
 #[test]
 fn settled_robots_make_way_into_a_dense_grid() {
-    for (k, measured) in [(760, 329.30f64), (977, 217.22)] {
+    for (k, measured) in [(760, 180.48f64), (977, 145.66)] {
         let scn = study::random_start(study::family(k), 1000 + k, "spread = false")
             .expect("random start");
         let g = system::run_local(&scn).expect("runs").summary.ground_truth;
@@ -287,10 +296,11 @@ fn settled_robots_make_way_into_a_dense_grid() {
     }
 }
 
-/// Study start `k` with the defaults, run alone: it converges without a
-/// contact; its name and convergence time.
-fn converges_alone(k: u64) -> (String, f64) {
-    let scn = study::random_start(study::family(k), 1000 + k, "").expect("random start");
+/// Study start `k` with `safety` (a `[controller.safety]` body; empty: the
+/// defaults), run alone: it converges without a contact; its name and
+/// convergence time.
+fn converges_alone(k: u64, safety: &str) -> (String, f64) {
+    let scn = study::random_start(study::family(k), 1000 + k, safety).expect("random start");
     let g = system::run_local(&scn).expect("runs").summary.ground_truth;
     assert!(g.converged, "{}: {g:?}", scn.name);
     assert_eq!(g.collisions, 0, "{}", scn.name);
@@ -301,19 +311,21 @@ fn converges_alone(k: u64) -> (String, f64) {
 /// `spread`, on by default): the two grids above and the two slowest
 /// dense grids of the study without the spread (random-19-grid-1284 and
 /// random-20-grid-2908, 1.21 and 1.25 diameters). Measured with the
-/// spread 154.7, 150.6, 122.7 and 138.7 s; without it (making way only)
-/// 329.3, 217.2, 203.6 and 200.8 s; the paper's law alone 90.3, 87.2,
-/// 87.4 and 86.6 s. Each converges without a contact, within twice its
-/// measured time, and sooner than without the spread.
+/// spread 127.3, 109.1, 107.9 and 105.8 s; without it (making way only)
+/// 180.5, 145.7, 128.7 and 137.3 s (with the old 2 cm margin and
+/// look-ahead 154.7, 150.6, 122.7 and 138.7 s against 329.3, 217.2,
+/// 203.6 and 200.8 s); the paper's law alone 90.3, 87.2, 87.4 and 86.6
+/// s. Each converges without a contact, within twice its measured time,
+/// and sooner than without the spread.
 #[test]
 fn dense_grids_are_reached_spread_then_closed_in() {
     for (k, measured, unspread) in [
-        (760, 154.73f64, 329.30f64),
-        (977, 150.59, 217.22),
-        (284, 122.71, 203.62),
-        (1908, 138.65, 200.80),
+        (760, 127.32f64, 180.48f64),
+        (977, 109.11, 145.66),
+        (284, 107.86, 128.68),
+        (1908, 105.78, 137.33),
     ] {
-        let (name, t) = converges_alone(k);
+        let (name, t) = converges_alone(k, "");
         eprintln!("{name}: {t:.2} s with the spread");
         assert!(t < 2.0 * measured && t < unspread, "{name}: {t:.2} s");
     }
@@ -322,33 +334,44 @@ fn dense_grids_are_reached_spread_then_closed_in() {
 /// A star's centre is reached first (the controller's `order`): the
 /// three slowest dense stars of the study, whose first ring walls the
 /// centre in (rims 3 to 4 cm apart) in arenas too full to spread them
-/// (random-24-star-1075, random-18-star-1649, random-24-star-3287).
-/// Measured with the order 117.0, 110.7 and 121.6 s; without it
-/// (`order = false`) 191.3, 140.0 and 194.7 s, the centre's robot held
-/// outside the ring; the paper's law alone 93.6, 78.0 and 86.8 s. Each
-/// converges without a contact, sooner than without the order and
-/// within a quarter over its measured time.
+/// (random-24-star-1075, random-18-star-1649, random-24-star-3287), with
+/// the margin and look-ahead at 2 cm each (the defaults until the study
+/// lowered them, what a user with noisier tracking sets). Measured with
+/// the order 117.0, 110.7 and 121.6 s; without it (`order = false`)
+/// 161.2, 140.0 and 194.7 s, the centre's robot held outside the ring;
+/// the paper's law alone 93.6, 78.0 and 86.8 s. Each converges without a
+/// contact, sooner than without the order and within a quarter over its
+/// measured time. With today's defaults the ring no longer shuts the
+/// centre's robot out for long (without the order 105.4, 96.3 and 135.7
+/// s): with the order 102.5, 98.3 and 131.5 s, each bound a quarter over.
 #[test]
 fn a_stars_centre_is_reached_first() {
-    for (k, measured, unordered) in [
-        (75, 117.0f64, 191.3f64),
-        (649, 110.7, 140.0),
-        (2287, 121.6, 194.7),
+    let wide = "margin_m = 0.02\nprojection_m = 0.02";
+    for (k, measured, unordered, default) in [
+        (75, 117.0f64, 161.2f64, 102.53f64),
+        (649, 110.7, 140.0, 98.26),
+        (2287, 121.6, 194.7, 131.54),
     ] {
-        let (name, t) = converges_alone(k);
-        eprintln!("{name}: {t:.2} s with the order");
+        let (name, t) = converges_alone(k, wide);
+        eprintln!("{name}: {t:.2} s with the order, 2 cm margin");
         assert!(t < (1.25 * measured).min(unordered), "{name}: {t:.2} s");
+        let (_, t) = converges_alone(k, "");
+        eprintln!("{name}: {t:.2} s with the order, the defaults");
+        assert!(t < 1.25 * default, "{name}: {t:.2} s");
     }
 }
 
 /// A stalled formation lets the margin fade farther from the places
 /// (`stalled_settle_m`, 0.2 m, against `settle_m`, 0.1 m, while the
 /// error has not fallen for `stall_s`): random-4-grid-4217, four robots
-/// to a square of 1.22 diameters in an arena of 0.83 m, stood in a chain
-/// across the square, each 0.16 m from its place and held there by the
-/// next one's margin, for the whole 600 s (144 % formation error at the
-/// end). Measured: converged at 157.75 s (the law alone 70.95 s); with
-/// `stalled_settle_m = 0` never. No contact either way.
+/// to a square of 1.22 diameters in an arena of 0.83 m, with the margin
+/// and look-ahead a user raises for noisier tracking (2 cm each, the
+/// defaults until the study of docs/SIMULATION.md lowered them), stood in
+/// a chain across the square, each 0.16 m from its place and held there
+/// by the next one's margin, for the whole 600 s (144 % formation error
+/// at the end). Measured: converged at 157.75 s (the law alone 70.95 s);
+/// with `stalled_settle_m = 0` never. With the defaults it does not jam:
+/// 82.79 s. No contact in any.
 #[test]
 fn a_stalled_formation_lets_its_margin_fade() {
     let k = 3217;
@@ -356,12 +379,13 @@ fn a_stalled_formation_lets_its_margin_fade() {
         let scn = study::random_start(study::family(k), 1000 + k, safety).expect("random start");
         system::run_local(&scn).expect("runs").summary.ground_truth
     };
-    let g = run("");
+    let wide = "margin_m = 0.02\nprojection_m = 0.02";
+    let g = run(wide);
     assert!(g.converged, "{g:?}");
     assert_eq!(g.collisions, 0);
     let t = g.convergence_time_s.expect("converged");
     assert!(t < 2.0 * 157.75, "{t:.2} s");
-    let stuck = run("stalled_settle_m = 0");
+    let stuck = run(&format!("{wide}\nstalled_settle_m = 0"));
     assert!(!stuck.converged, "{stuck:?}");
     assert_eq!(stuck.collisions, 0);
     assert!(
@@ -369,6 +393,11 @@ fn a_stalled_formation_lets_its_margin_fade() {
         "{:.2} %",
         stuck.final_formation_error_percent
     );
+    let d = run("");
+    assert!(d.converged, "{d:?}");
+    assert_eq!(d.collisions, 0);
+    let t = d.convergence_time_s.expect("converged");
+    assert!(t < 2.0 * 82.79, "{t:.2} s");
 }
 
 /// A robot that starts in a corner of the arena facing into it turns out
@@ -430,7 +459,8 @@ fn free_assignment_converges_sooner_without_a_collision() {
 /// the team, whose fit put those robots within the bound while the others
 /// were not, and ended at 0.605 %, never converged. Step 2 now waits for a
 /// frame that sees every robot not given up. Measured (seeds 6, 11, 12):
-/// converged at 90.4, 82.1, 80.1 s, 0.212 / 0.223 / 0.228 %, no contact.
+/// converged at 88.4, 82.3, 78.7 s, 0.238 / 0.206 / 0.253 %, no contact
+/// (90.4, 82.1, 80.1 s with the old 2 cm margin and look-ahead).
 #[test]
 fn fig6_with_lost_detections_converges() {
     for seed in [6, 11, 12] {
