@@ -1098,13 +1098,10 @@ mod tests {
         let (target, now, config) = crossing(false);
         let now = || now.clone();
         let gains = MotionGains::default();
-        // The 2 cm margin and look-ahead of the filter's first defaults,
-        // whose distances (0.15 and 0.17 m) bind at once at 0.15 m apart.
-        let safety = SafetyConfig {
-            margin_m: 0.02,
-            projection_m: 0.02,
-            ..SafetyConfig::default()
-        };
+        // The unit keeps its margin and look-ahead at 2 cm at least
+        // (`UNIT_LEAST_MARGIN_M`): distances of 0.15 and 0.17 m, which
+        // bind at once at 0.15 m apart.
+        let safety = SafetyConfig::default();
         let vectors = |u: &mut ControlUnit| -> BTreeMap<RobotId, [f64; 2]> {
             let f = u.on_points(&points("cam1", 1, now())).unwrap();
             f.motions

@@ -8,6 +8,12 @@ use controller_node::config::AssignmentMode;
 use system::study::{self, Comparison, Family, Form};
 use system::Scenario;
 
+/// The margin and look-ahead at 2 cm each, the filter's defaults until
+/// the study of docs/SIMULATION.md lowered them (what a user with noisier
+/// tracking sets): the tests of rules that free robots the wider
+/// inflation jammed run with it.
+const WIDE: &str = "margin_m = 0.02\nprojection_m = 0.02";
+
 fn shipped(name: &str) -> Scenario {
     let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     Scenario::parse(&std::fs::read_to_string(path).expect("scenario")).expect("valid")
@@ -346,13 +352,12 @@ fn dense_grids_are_reached_spread_then_closed_in() {
 /// s): with the order 102.5, 98.3 and 131.5 s, each bound a quarter over.
 #[test]
 fn a_stars_centre_is_reached_first() {
-    let wide = "margin_m = 0.02\nprojection_m = 0.02";
     for (k, measured, unordered, default) in [
         (75, 117.0f64, 161.2f64, 102.53f64),
         (649, 110.7, 140.0, 98.26),
         (2287, 121.6, 194.7, 131.54),
     ] {
-        let (name, t) = converges_alone(k, wide);
+        let (name, t) = converges_alone(k, WIDE);
         eprintln!("{name}: {t:.2} s with the order, 2 cm margin");
         assert!(t < (1.25 * measured).min(unordered), "{name}: {t:.2} s");
         let (_, t) = converges_alone(k, "");
@@ -379,13 +384,12 @@ fn a_stalled_formation_lets_its_margin_fade() {
         let scn = study::random_start(study::family(k), 1000 + k, safety).expect("random start");
         system::run_local(&scn).expect("runs").summary.ground_truth
     };
-    let wide = "margin_m = 0.02\nprojection_m = 0.02";
-    let g = run(wide);
+    let g = run(WIDE);
     assert!(g.converged, "{g:?}");
     assert_eq!(g.collisions, 0);
     let t = g.convergence_time_s.expect("converged");
     assert!(t < 2.0 * 157.75, "{t:.2} s");
-    let stuck = run(&format!("{wide}\nstalled_settle_m = 0"));
+    let stuck = run(&format!("{WIDE}\nstalled_settle_m = 0"));
     assert!(!stuck.converged, "{stuck:?}");
     assert_eq!(stuck.collisions, 0);
     assert!(
