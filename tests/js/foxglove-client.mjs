@@ -33,7 +33,7 @@ for (let i = 0; i < rest.length; i += 2) {
   else throw new Error(`unknown flag ${flag}`);
 }
 
-const out = { ok: false, protocol: null, serverInfo: null, channels: [], messages: {}, json: {} };
+const out = { ok: false, protocol: null, serverInfo: null, channels: [], messages: {}, json: {}, statuses: [] };
 let done = false;
 const finish = (code, extra) => {
   if (done) return;
@@ -75,6 +75,8 @@ client.on("serverInfo", (info) => {
   out.firstOp = out.firstOp ?? "serverInfo";
   if (options.exitOnInfo) finish(0, { ok: true });
 });
+// Every status the server sent (a refused subscription among them).
+client.on("status", (s) => out.statuses.push({ level: s.level, message: s.message }));
 client.on("advertise", (channels) => {
   out.firstOp = out.firstOp ?? "advertise";
   for (const c of channels) {

@@ -814,26 +814,10 @@ async fn client_loop(
                                 .unwrap();
                         }
                     }
-                    // The SDK's server (0.30.3) sends an advertisement
-                    // before it records the channel as advertised to this
-                    // client, and refuses a subscription arriving in
-                    // between ("Unknown channel ID: N"): subscribe again,
-                    // as a robust client would.
-                    Some("status") => {
-                        let text = v["message"].as_str().unwrap_or("");
-                        if let Some(id) = text
-                            .strip_prefix("Unknown channel ID: ")
-                            .and_then(|n| n.trim().parse::<u64>().ok())
-                        {
-                            if let Some((&sub, _)) = subs.iter().find(|(_, &c)| c == id) {
-                                tokio::time::sleep(Duration::from_millis(20)).await;
-                                let m = serde_json::json!({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": id}]});
-                                ws.send(WsMessage::Text(m.to_string().into()))
-                                    .await
-                                    .unwrap();
-                            }
-                        }
-                    }
+                    // No asking again on `Unknown channel ID: N`: like
+                    // `@foxglove/ws-protocol`, this client subscribes once,
+                    // and the view's proxy mends the SDK's advertising race
+                    // (`viewing::resubscribe`).
                     _ => {}
                 }
             }
@@ -892,6 +876,19 @@ fn check_ws_protocol_client(
     for t in ["/floor/scene", "/floor/tf", "/plot/controller"] {
         assert!(topics.contains(&t), "{t} not advertised: {topics:?}");
     }
+    // No subscription refused reached it (the proxy asks again).
+    let refused: Vec<&Value> = real["statuses"]
+        .as_array()
+        .expect("the statuses")
+        .iter()
+        .filter(|s| {
+            s["message"]
+                .as_str()
+                .unwrap_or("")
+                .starts_with("Unknown channel")
+        })
+        .collect();
+    assert!(refused.is_empty(), "{refused:?}");
     let scenes = real["messages"]["/floor/scene"].as_u64().unwrap_or(0) as usize;
     eprintln!("ws-protocol client: {scenes} scenes of {frames} frames, topics {topics:?}");
     assert!(scenes * 10 >= frames * 9, "{scenes} scenes of {frames}");

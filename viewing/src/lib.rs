@@ -11,7 +11,9 @@
 //! - [`plot`]: the paper's figure panels from a recording;
 //! - [`palette`]: the robots' colours, the same in all of them;
 //! - [`handshake`]: the WebSocket subprotocol names reconciled between
-//!   Foxglove clients and the SDK's server (the live view's proxy).
+//!   Foxglove clients and the SDK's server (the live view's proxy);
+//! - [`resubscribe`]: a subscription the SDK's server refused in a race,
+//!   asked again for the client (the live view's proxy).
 //!
 //! Modules depend downwards only: `plot` -> `recording` -> `visual` ->
 //! `message`, and `palette` below `plot` and `visual`.
@@ -21,4 +23,5 @@ pub mod message;
 pub mod palette;
 pub mod plot;
 pub mod recording;
+pub mod resubscribe;
 pub mod visual;
