@@ -15,9 +15,14 @@ use std::io;
 use std::sync::Arc;
 use std::time::Duration;
 
+use futures_util::{SinkExt, StreamExt};
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
+use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
+use tokio_tungstenite::tungstenite::{Error as WsError, Message};
+use tokio_tungstenite::WebSocketStream;
 use viewing::handshake::{self, Gate, MAX_HEAD};
+use viewing::resubscribe::{FromServer, Resubscribe};
 
 /// How long a client may take to finish TLS and send its upgrade request.
 const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
@@ -114,12 +119,6 @@ async fn messages<S>(
 where
     S: AsyncRead + AsyncWrite + Unpin,
 {
-    use futures_util::{SinkExt, StreamExt};
-    use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
-    use tokio_tungstenite::tungstenite::Message;
-    use tokio_tungstenite::WebSocketStream;
-    use viewing::resubscribe::{FromServer, Resubscribe};
-
     // The client is held to tungstenite's limits; the SDK's server on
     // loopback is not (a camera image may be one large message).
     let from_server = WebSocketConfig::default()
@@ -132,7 +131,7 @@ where
             .await;
     let (again_tx, mut again) = tokio::sync::mpsc::unbounded_channel::<String>();
     let mut mend = Resubscribe::new();
-    let closed = |e: tokio_tungstenite::tungstenite::Error| io::Error::other(e.to_string());
+    let closed = |e: WsError| io::Error::other(e.to_string());
     loop {
         tokio::select! {
             m = client.next() => match m {
@@ -143,18 +142,7 @@ where
                 Some(Ok(m @ Message::Binary(_))) => server.send(m).await.map_err(closed)?,
                 // Pings are answered by each side's own socket.
                 Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
-                Some(Ok(Message::Close(c))) => {
-                    let _ = server.send(Message::Close(c)).await;
-                    return Ok(());
-                }
-                Some(Err(e)) => {
-                    let _ = server.close(None).await;
-                    return Err(closed(e));
-                }
-                None => {
-                    let _ = server.close(None).await;
-                    return Ok(());
-                }
+                end => return finish(&mut server, end).await,
             },
             m = server.next() => match m {
                 Some(Ok(Message::Text(t))) => match mend.from_server(t.as_str()) {
@@ -170,22 +158,36 @@ where
                 },
                 Some(Ok(m @ Message::Binary(_))) => client.send(m).await.map_err(closed)?,
                 Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
-                Some(Ok(Message::Close(c))) => {
-                    let _ = client.send(Message::Close(c)).await;
-                    return Ok(());
-                }
-                Some(Err(e)) => {
-                    let _ = client.close(None).await;
-                    return Err(closed(e));
-                }
-                None => {
-                    let _ = client.close(None).await;
-                    return Ok(());
-                }
+                end => return finish(&mut client, end).await,
             },
             Some(subscribe) = again.recv() => {
                 server.send(Message::Text(subscribe.into())).await.map_err(closed)?;
             }
+        }
+    }
+}
+
+/// A session ended by one side (`end`: its close, its error or the end
+/// of its stream), ended on the `other` side too.
+async fn finish<T>(
+    other: &mut WebSocketStream<T>,
+    end: Option<Result<Message, WsError>>,
+) -> io::Result<()>
+where
+    T: AsyncRead + AsyncWrite + Unpin,
+{
+    match end {
+        Some(Ok(Message::Close(c))) => {
+            let _ = other.send(Message::Close(c)).await;
+            Ok(())
+        }
+        Some(Err(e)) => {
+            let _ = other.close(None).await;
+            Err(io::Error::other(e.to_string()))
+        }
+        _ => {
+            let _ = other.close(None).await;
+            Ok(())
         }
     }
 }
@@ -242,11 +244,9 @@ pub fn tls(credentials: &lab::Credentials) -> anyhow::Result<tokio_rustls::TlsAc
 #[cfg(test)]
 mod tests {
     use super::*;
-    use futures_util::{SinkExt, StreamExt};
     use serde_json::{json, Value};
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     use tokio_tungstenite::tungstenite::handshake::server::{Request, Response};
-    use tokio_tungstenite::tungstenite::Message;
 
     /// A stand-in for the SDK's server (0.30.3) at its race: it advertises
     /// channels 3 and 4, refuses the first `refusals` subscriptions to
