@@ -142,7 +142,7 @@ where
                 Some(Ok(m @ Message::Binary(_))) => server.send(m).await.map_err(closed)?,
                 // Pings are answered by each side's own socket.
                 Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
-                end => return finish(&mut server, end).await,
+                end => return finish(&mut client, &mut server, end).await,
             },
             m = server.next() => match m {
                 Some(Ok(Message::Text(t))) => match mend.from_server(t.as_str()) {
@@ -158,7 +158,7 @@ where
                 },
                 Some(Ok(m @ Message::Binary(_))) => client.send(m).await.map_err(closed)?,
                 Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
-                end => return finish(&mut client, end).await,
+                end => return finish(&mut server, &mut client, end).await,
             },
             Some(subscribe) = again.recv() => {
                 server.send(Message::Text(subscribe.into())).await.map_err(closed)?;
@@ -167,18 +167,37 @@ where
     }
 }
 
+/// How long the proxy waits for the other side's answer to a close it
+/// passed on.
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(1);
+
 /// A session ended by one side (`end`: its close, its error or the end
-/// of its stream), ended on the `other` side too.
-async fn finish<T>(
-    other: &mut WebSocketStream<T>,
+/// of its stream), ended on the `other` side too. A close is passed on as
+/// the closing side sent it: the closing side gets its answer (queued by
+/// its socket) and the other side's answer is waited for, a second at
+/// most, so that both ends see a complete closing handshake.
+async fn finish<A, B>(
+    closing: &mut WebSocketStream<A>,
+    other: &mut WebSocketStream<B>,
     end: Option<Result<Message, WsError>>,
 ) -> io::Result<()>
 where
-    T: AsyncRead + AsyncWrite + Unpin,
+    A: AsyncRead + AsyncWrite + Unpin,
+    B: AsyncRead + AsyncWrite + Unpin,
 {
     match end {
         Some(Ok(Message::Close(c))) => {
-            let _ = other.send(Message::Close(c)).await;
+            let _ = closing.flush().await;
+            if other.send(Message::Close(c)).await.is_ok() {
+                let _ = tokio::time::timeout(CLOSE_TIMEOUT, async {
+                    while let Some(Ok(m)) = other.next().await {
+                        if m.is_close() {
+                            break;
+                        }
+                    }
+                })
+                .await;
+            }
             Ok(())
         }
         Some(Err(e)) => {
@@ -279,6 +298,12 @@ mod tests {
             .unwrap();
         let mut refused = 0;
         while let Some(Ok(m)) = ws.next().await {
+            if let Message::Close(c) = m {
+                // The client's own close, as it sent it.
+                let code = c.map(|c| u16::from(c.code));
+                seen.send(json!({"op": "closed", "code": code})).unwrap();
+                continue;
+            }
             let Message::Text(t) = m else { continue };
             let v: Value = serde_json::from_str(t.as_str()).unwrap();
             seen.send(v.clone()).unwrap();
@@ -420,5 +445,34 @@ mod tests {
             9
         );
         assert!(seen.try_recv().is_err());
+    }
+
+    #[tokio::test(flavor = "multi_thread")]
+    async fn a_clients_close_reaches_the_server_and_is_answered() {
+        use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+        use tokio_tungstenite::tungstenite::protocol::CloseFrame;
+        let (mut ws, mut seen) = through_proxy(0).await;
+        let _advertise = next(&mut ws).await;
+        ws.close(Some(CloseFrame {
+            code: CloseCode::Away,
+            reason: "bye".into(),
+        }))
+        .await
+        .unwrap();
+        // The client's socket ends cleanly: the closing handshake's answer
+        // (or the end), no error.
+        match tokio::time::timeout(Duration::from_secs(5), ws.next())
+            .await
+            .expect("the close answered within 5 s")
+        {
+            Some(Ok(Message::Close(_))) | None => {}
+            Some(Ok(m)) => panic!("after the close: {m:?}"),
+            Some(Err(e)) => panic!("the close not answered: {e}"),
+        }
+        let closed = tokio::time::timeout(Duration::from_secs(5), seen.recv())
+            .await
+            .expect("the server told within 5 s")
+            .unwrap();
+        assert_eq!(closed, json!({"op": "closed", "code": 1001}));
     }
 }
