@@ -4,7 +4,8 @@
 //! The Foxglove SDK's server (0.30.3, `ConnectedClient::advertise_channels`)
 //! queues a channel's `advertise` to a client *before* it records the
 //! channel as advertised to that client. A client that subscribes at once,
-//! as `@foxglove/ws-protocol`'s `FoxgloveClient` and Foxglove Studio do,
+//! as `@foxglove/ws-protocol`'s `FoxgloveClient` does (the protocol
+//! library of Foxglove's own tools; Foxglove Studio itself not checked),
 //! can be answered `Unknown channel ID: N` (an error `status`) for a channel
 //! the server has just advertised; such a client does not ask again and
 //! shows nothing of that channel for the whole session. On a busy machine
